@@ -46,7 +46,8 @@ MATERIAL_PARAMETERS: dict[str, tuple[str, ...]] = {
     "holzapfel_ogden": ("a", "b", "af", "bf"),
 }
 FIBRE_RULES = ("none", "uniform", "land-helix")
-# backends of solver_service.mechanics.linear_solver (an optional one missing falls back to superlu)
+# backends of solver_service.mechanics.linear_solver (a named one must be installed where the
+# request is solved: solver_service.simulate.build checks it; only 'auto' chooses among them)
 LINEAR_SOLVERS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
 # The request's fields besides its header and mesh, in document order.
 BODY_FIELDS = ("materials", "incompressibility", "fibres", "loads", "constraints", "load_steps",

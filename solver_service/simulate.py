@@ -29,7 +29,7 @@ from .mechanics import load_stepping
 from .mechanics.active_stress import active_stress_tensor
 from .mechanics.constraints import Constraint, dirichlet
 from .mechanics.fibres import land_helix_frames, uniform_frames
-from .mechanics.linear_solver import LinearSolver
+from .mechanics.linear_solver import LinearSolver, check_backend
 from .mechanics.materials import MATERIALS
 from .mechanics.newton import NewtonOptions
 from .mechanics.probes import ProbeLaw, deformation_at, locate, stress_at
@@ -127,6 +127,10 @@ def build(request: SimulationRequest) -> Setup:
     """Validate and assemble the fixed parts of a simulation (raises DocumentError)."""
     t0 = time.perf_counter()
     mesh = _mesh(request)
+    try:  # a named backend must be installed here; only "auto" chooses among the installed
+        check_backend(request.solver["linear_solver"])
+    except ValueError as exc:
+        raise DocumentError("solver.linear_solver", str(exc)) from None
     space = build_space(mesh, request.quadrature["order"])
     bad = space.detJ <= 0
     if np.any(bad):

@@ -25,11 +25,47 @@ UMFPACK backends keep the symbolic analysis (ordering, elimination tree) of the 
 matrix and only refactorise numerically while the pattern is unchanged (checked on every
 call: a new pattern starts a new analysis). SuperLU and PARDISO (through pypardiso, which
 re-analyses whenever the matrix object changes) cannot reuse it from Python.
+
+Factorise once, solve many times
+--------------------------------
+A sequence of solves (Newton iterations, load and time steps, a bordered 3D–0D coupling)
+need not refactorise for every system. The API, for callers with their own Newton loop:
+
+``solver.factorise(K)``
+    Factorise the square CSR matrix ``K`` (n, n) with the picked backend and keep the factor
+    as the *current* one (replacing any previous). Raises ``RuntimeError`` on a singular K.
+``solver.back_solve(B)``
+    Apply the inverse of the current factor to ``B`` (n,) or (n, k) — several right-hand
+    sides in one call (the residual and one load vector per cavity, say); returns the same
+    shape. Raises ``RuntimeError`` when nothing has been factorised.
+``solver.krylov(K, b, rtol=..., maxiter=...)``
+    Solve the *true* system ``K x = b`` by GMRES preconditioned by the current factor
+    (which may belong to an older matrix of the same size); returns a :class:`KrylovResult`
+    (``x``, ``iterations``, ``converged``: whether ‖K x − b‖ ≤ rtol ‖b‖, checked on the true
+    residual). The caller decides when to refactorise (``converged`` false, or
+    ``iterations`` above its threshold).
+``solver.solve(K, b)``
+    ``factorise(K)`` then ``back_solve(b)``: a fresh direct solve (full Newton).
+
+Counters for the timing report: ``factorisations`` (numeric factorisations),
+``back_solves`` (right-hand sides applied to a factor, one per column and per Krylov
+preconditioner application), ``krylov_iterations``, ``analyses`` (symbolic analyses),
+``calls`` (``solve`` calls); ``factor_s`` / ``solve_s`` / ``krylov_s`` accumulate seconds.
+
+Example (a bordered system, one factor for three right-hand sides)::
+
+    s = LinearSolver("auto")
+    s.factorise(K)                           # K: reduced CSR tangent (n_free, n_free)
+    Y = s.back_solve(np.column_stack([-r, g1, g2]))
+    res = s.krylov(K_new, -r_new, rtol=1e-8) # later: the old factor preconditions K_new
+    if not res.converged or res.iterations > 20:
+        s.factorise(K_new)
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,12 +91,40 @@ def available_backends() -> list[str]:
     return out
 
 
+class BackendUnavailable(ValueError):
+    """A backend was named explicitly but its library does not import here."""
+
+
+@dataclass(frozen=True)
+class KrylovResult:
+    """Outcome of :meth:`LinearSolver.krylov`: solution (n,), inner iterations, true relative
+    residual ‖K x − b‖ / ‖b‖ and whether it reached the requested ``rtol``."""
+
+    x: NDArray[np.float64]
+    iterations: int
+    relative_residual: float
+    converged: bool
+
+
+def check_backend(backend: str) -> None:
+    """Raise ValueError (unknown name) or :class:`BackendUnavailable` (not installed)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown linear solver {backend!r}; known: {', '.join(BACKENDS)}")
+    if backend != "auto":
+        have = available_backends()
+        if backend not in have:
+            raise BackendUnavailable(
+                f"linear solver {backend!r} is not installed here; installed: {', '.join(have)} "
+                "(or 'auto', which picks among them)"
+            )
+
+
 @dataclass
 class LinearSolver:
-    """``solve(K, b)``; accumulates factorisation and solve time (s) for the timing report.
+    """Direct solves with a reusable factor; see the module docstring for the API.
 
-    ``analyses`` counts symbolic analyses (MUMPS/UMFPACK), ``calls`` all solves; their
-    difference is the number of numeric-only refactorisations.
+    ``analyses`` counts symbolic analyses (MUMPS/UMFPACK), ``calls`` the ``solve`` calls,
+    ``factorisations`` all numeric factorisations (``solve`` and ``factorise``).
     """
 
     backend: str = "auto"
@@ -68,16 +132,20 @@ class LinearSolver:
     reuse: bool = True  # keep the symbolic analysis while the pattern is unchanged
     factor_s: float = 0.0
     solve_s: float = 0.0
+    krylov_s: float = 0.0
     calls: int = 0
     analyses: int = 0
+    factorisations: int = 0
+    back_solves: int = 0
+    krylov_iterations: int = 0
     _state: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown linear solver {self.backend!r}; known: {', '.join(BACKENDS)}")
-        if self.backend not in ("auto", "dense", "superlu") and self.backend not in available_backends():
-            self.backend = "superlu"  # the optional wheel is missing: the documented fallback
+        # an explicit backend that is not installed is an error (the request validation turns
+        # it into DocumentError("solver.linear_solver")); only "auto" chooses among the installed
+        check_backend(self.backend)
         self.used: set[str] = set()
+        self._factor: tuple[str, object, sp.csr_matrix] | None = None
 
     def _pick(self, n: int) -> str:
         if self.backend != "auto":
@@ -98,48 +166,157 @@ class LinearSolver:
             return True
         return np.array_equal(indptr, K.indptr) and np.array_equal(indices, K.indices)
 
-    def solve(self, K: sp.csr_matrix, b: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Solve K x = b (K square CSR, b (n,)); raises RuntimeError on a singular matrix."""
-        self.calls += 1
+    @property
+    def has_factor(self) -> bool:
+        """Whether :meth:`back_solve` has a factor to apply."""
+        return self._factor is not None
+
+    @property
+    def factor_size(self) -> int:
+        """Order n of the current factor (0 when there is none)."""
+        return 0 if self._factor is None else self._factor[2].shape[0]
+
+    def factorise(self, K: sp.csr_matrix) -> None:
+        """Factorise square CSR ``K`` (n, n) and keep it as the current factor.
+
+        Raises RuntimeError on a (numerically) singular matrix; the previous factor is
+        dropped then, so a caller never back-solves with a factor it did not ask for.
+        """
         backend = self._pick(K.shape[0])
         self.used.add(backend)
+        self._factor = None
+        t0 = time.perf_counter()
+        try:
+            if backend == "dense":
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("error", sla.LinAlgWarning)
+                        obj = sla.lu_factor(K.toarray(), check_finite=False)
+                except (ValueError, np.linalg.LinAlgError, sla.LinAlgWarning) as exc:
+                    raise RuntimeError(str(exc)) from None
+                if not np.all(np.isfinite(obj[0])) or np.any(np.diag(obj[0]) == 0.0):
+                    raise RuntimeError("singular matrix (zero pivot)")
+            elif backend == "pardiso":
+                import pypardiso
+
+                if "pardiso" not in self._state:
+                    self._state["pardiso"] = pypardiso.PyPardisoSolver(mtype=11)
+                K = K.tocsr()
+                self._state["pardiso"].factorize(K)
+                obj = self._state["pardiso"]
+            elif backend == "mumps":
+                obj = self._mumps_factor(K)
+            elif backend == "umfpack":
+                obj = self._umfpack_factor(K)
+            else:
+                try:
+                    obj = spla.splu(K.tocsc(), permc_spec=self.ordering)
+                except RuntimeError as exc:
+                    raise RuntimeError(str(exc)) from None
+        finally:
+            self.factor_s += time.perf_counter() - t0
+        self.factorisations += 1
+        self._factor = (backend, obj, K)
+
+    def back_solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Apply the current factor's inverse to ``b`` (n,) or (n, k); same shape back.
+
+        Raises RuntimeError without a factor or when the result is not finite.
+        """
+        if self._factor is None:
+            raise RuntimeError("no factorisation: call factorise(K) first")
+        backend, obj, K = self._factor
+        b = np.asarray(b, dtype=np.float64)
+        if b.shape[0] != K.shape[0]:
+            raise ValueError(f"right-hand side has {b.shape[0]} rows, the factor {K.shape[0]}")
         t0 = time.perf_counter()
         if backend == "dense":
-            try:
-                lu = sla.lu_factor(K.toarray(), check_finite=False)
-            except (ValueError, np.linalg.LinAlgError) as exc:
-                raise RuntimeError(str(exc)) from None
-            t1 = time.perf_counter()
-            x = sla.lu_solve(lu, b, check_finite=False)
+            x = sla.lu_solve(obj, b, check_finite=False)
         elif backend == "pardiso":
-            import pypardiso
-
-            if "pardiso" not in self._state:
-                self._state["pardiso"] = pypardiso.PyPardisoSolver(mtype=11)
-            x = np.asarray(self._state["pardiso"].solve(K.tocsr(), b))
-            t1 = time.perf_counter()
-            # PARDISO perturbs tiny pivots instead of failing, so a singular K returns a
-            # finite non-solution: check the residual (one product, cheap beside the factor)
-            if np.linalg.norm(K @ x - b) > 1e-6 * np.linalg.norm(b):
-                raise RuntimeError("singular matrix (PARDISO residual check)")
+            x = np.asarray(obj.solve(K, b))  # the stored factor of this K: phase 33 only
         elif backend == "mumps":
-            x, t1 = self._mumps(K, b)
+            x = np.asarray(obj.solve(b))
         elif backend == "umfpack":
-            x, t1 = self._umfpack(K, b)
+            from kvxopt import matrix, umfpack
+
+            A, numeric = obj
+            B = matrix(np.array(b.reshape(b.shape[0], -1), dtype=np.float64))
+            umfpack.solve(A, numeric, B)
+            x = np.array(B)
         else:
-            try:
-                lu = spla.splu(K.tocsc(), permc_spec=self.ordering)
-            except RuntimeError as exc:
-                raise RuntimeError(str(exc)) from None
-            t1 = time.perf_counter()
-            x = lu.solve(b)
-        self.factor_s += t1 - t0
-        self.solve_s += time.perf_counter() - t1
+            x = obj.solve(b)
+        x = np.asarray(x, dtype=np.float64).reshape(b.shape)
+        self.solve_s += time.perf_counter() - t0
+        self.back_solves += 1 if b.ndim == 1 else b.shape[1]
         if not np.all(np.isfinite(x)):
             raise RuntimeError("singular matrix")
         return x
 
-    def _mumps(self, K: sp.csr_matrix, b: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    def solve(self, K: sp.csr_matrix, b: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Solve K x = b (K square CSR, b (n,)) with a fresh factor; RuntimeError if singular."""
+        self.calls += 1
+        self.factorise(K)
+        x = self.back_solve(b)
+        if self._factor[0] == "pardiso":
+            # PARDISO perturbs tiny pivots instead of failing, so a singular K returns a
+            # finite non-solution: check the residual (one product, cheap beside the factor)
+            if np.linalg.norm(K @ x - b) > 1e-6 * np.linalg.norm(b):
+                self._factor = None
+                raise RuntimeError("singular matrix (PARDISO residual check)")
+        return x
+
+    def preconditioner(self) -> spla.LinearOperator:
+        """The current factor's inverse as a LinearOperator (for any scipy Krylov method)."""
+        n = self.factor_size
+        if n == 0:
+            raise RuntimeError("no factorisation: call factorise(K) first")
+        return spla.LinearOperator((n, n), matvec=self.back_solve, dtype=np.float64)
+
+    def krylov(
+        self,
+        K: sp.csr_matrix,
+        b: NDArray[np.float64],
+        rtol: float = 1e-8,
+        maxiter: int = 30,
+    ) -> KrylovResult:
+        """GMRES on the true ``K x = b``, right-preconditioned by the current factor P.
+
+        scipy's GMRES applies ``M`` on the left, so its stopping test measures ‖P⁻¹(b − K x)‖
+        (for cond K ~ 1e6 that stopped at a true residual 50× above the request); here GMRES
+        runs on ``K P⁻¹ y = b`` without ``M``, whose residual *is* the true one, and
+        ``x = P⁻¹ y`` (one more back-solve). One cycle of at most ``maxiter`` iterations (no
+        restart: a factor that poor is cheaper to replace). ``converged`` is then checked on
+        ‖K x − b‖ ≤ rtol ‖b‖ computed here. ``x0`` is not supported by the right-preconditioned
+        form cheaply and the Newton corrections start from zero anyway.
+        """
+        if self.factor_size != K.shape[0]:
+            raise RuntimeError("no factorisation of this size: call factorise(K) first")
+        b = np.asarray(b, dtype=np.float64)
+        bn = float(np.linalg.norm(b))
+        if bn == 0.0:
+            return KrylovResult(np.zeros_like(b), 0, 0.0, True)
+        t0 = time.perf_counter()
+        solve_before = self.solve_s
+        count = [0]
+
+        def tick(_res: float) -> None:
+            count[0] += 1
+
+        n = K.shape[0]
+        KPinv = spla.LinearOperator((n, n), matvec=lambda v: K @ self.back_solve(v), dtype=np.float64)
+        y, _info = spla.gmres(
+            KPinv, b, rtol=rtol, atol=0.0, restart=maxiter, maxiter=1, callback=tick, callback_type="pr_norm"
+        )
+        x = self.back_solve(y)
+        rel = float(np.linalg.norm(K @ x - b)) / bn
+        self.krylov_iterations += count[0]
+        # the back-solves inside are counted in solve_s already; krylov_s is the rest
+        self.krylov_s += time.perf_counter() - t0 - (self.solve_s - solve_before)
+        # a little slack over rtol: x = P^-1 y adds round-off of order cond(P^-1 K)·eps
+        ok = bool(np.all(np.isfinite(x))) and rel <= 2.0 * rtol
+        return KrylovResult(np.asarray(x), count[0], rel, ok)
+
+    def _mumps_factor(self, K: sp.csr_matrix):
         import mumps
 
         reuse = self._same_pattern(K) and self._state.get("kind") == "mumps"
@@ -154,10 +331,9 @@ class LinearSolver:
         except mumps.MUMPSError as exc:
             self._state.clear()
             raise RuntimeError(f"MUMPS: {exc}") from None
-        t1 = time.perf_counter()
-        return np.asarray(ctx.solve(b)).reshape(-1), t1
+        return ctx
 
-    def _umfpack(self, K: sp.csr_matrix, b: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    def _umfpack_factor(self, K: sp.csr_matrix):
         from kvxopt import matrix, spmatrix, umfpack
 
         reuse = self._same_pattern(K) and self._state.get("kind") == "umfpack"
@@ -177,7 +353,4 @@ class LinearSolver:
             numeric = umfpack.numeric(A, self._state["symbolic"])
         except ArithmeticError as exc:
             raise RuntimeError(f"UMFPACK: {exc}") from None
-        t1 = time.perf_counter()
-        B = matrix(np.array(b, dtype=np.float64))
-        umfpack.solve(A, numeric, B)
-        return np.array(B).reshape(-1), t1
+        return (A, numeric)

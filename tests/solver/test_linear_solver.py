@@ -66,3 +66,74 @@ def test_singular_matrix_raises_runtime_error(backend):
 def test_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="unknown linear solver"):
         LinearSolver("cholmod")
+
+
+@pytest.mark.parametrize("backend", ["dense", *SPARSE])
+def test_one_factor_many_right_hand_sides(tangents, backend):
+    """factorise once, back_solve a block (n, 3) and a vector: the API the 3D-0D coupling uses."""
+    K0, b0, _, b1 = tangents
+    s = LinearSolver(backend)
+    s.factorise(K0)
+    B = np.column_stack([b0, b1, K0 @ np.ones(K0.shape[0])])
+    X = s.back_solve(B)
+    x = s.back_solve(b1)
+    ref = np.linalg.solve(K0.toarray(), B)
+    # cond(K) ~ 1e6 (see above): agreement ~cond·eps per column
+    assert np.linalg.norm(X - ref) <= 1e-8 * np.linalg.norm(ref)
+    assert np.linalg.norm(x - ref[:, 1]) <= 1e-8 * np.linalg.norm(ref[:, 1])
+    assert X.shape == B.shape and x.shape == b1.shape
+    assert (s.factorisations, s.back_solves, s.calls) == (1, 4, 0)
+
+
+def test_back_solve_without_factor_raises():
+    with pytest.raises(RuntimeError, match="factorise"):
+        LinearSolver("dense").back_solve(np.ones(3))
+
+
+@pytest.mark.parametrize("backend", ["dense", *SPARSE])
+def test_krylov_with_an_old_factor_solves_the_new_matrix(tangents, backend):
+    """GMRES on K1 preconditioned by the factor of K0 reaches the true-residual tolerance
+    in a few iterations; a factor of K1 itself needs at most 2 (round-off only)."""
+    K0, _, K1, b1 = tangents
+    s = LinearSolver(backend)
+    s.factorise(K0)
+    res = s.krylov(K1, b1, rtol=1e-10, maxiter=40)
+    assert res.converged and res.relative_residual <= 2e-10
+    assert np.linalg.norm(K1 @ res.x - b1) <= 1e-10 * np.linalg.norm(b1)
+    assert 1 <= res.iterations <= 40 and s.krylov_iterations == res.iterations
+    assert s.factorisations == 1  # Krylov never refactorises by itself
+    s.factorise(K1)
+    assert s.krylov(K1, b1, rtol=1e-10).iterations <= 2
+
+
+def test_krylov_reports_failure_when_the_cycle_is_too_short(tangents):
+    """maxiter=1 with the factor of another matrix cannot reach 1e-12: converged is False
+    (judged on the true residual), which is what tells Newton to refactorise."""
+    K0, _, K1, b1 = tangents
+    s = LinearSolver("dense")
+    s.factorise(K0)
+    res = s.krylov(K1, b1, rtol=1e-12, maxiter=1)
+    assert not res.converged and res.relative_residual > 1e-12
+
+
+def test_named_backend_that_is_not_installed_is_an_error(monkeypatch):
+    import solver_service.mechanics.linear_solver as ls
+
+    monkeypatch.setattr(ls, "available_backends", lambda: ["dense", "superlu"])
+    with pytest.raises(ls.BackendUnavailable, match=r"'mumps' is not installed here; installed: dense, s"):
+        LinearSolver("mumps")
+    assert LinearSolver("auto")._pick(5000) == "superlu"  # auto still falls back
+
+
+def test_request_naming_a_missing_backend_fails_validation(monkeypatch):
+    import solver_service.mechanics.linear_solver as ls
+    from shared.errors import DocumentError
+    from shared.simulation_request import SimulationRequest
+    from solver_service.simulate import validate_request
+
+    monkeypatch.setattr(ls, "available_backends", lambda: ["dense", "superlu"])
+    d = land.problem1(nx=1, ny=1, nz=1).to_dict()
+    d["solver"] = {"linear_solver": "pardiso"}
+    with pytest.raises(DocumentError) as err:
+        validate_request(SimulationRequest.from_dict(d))
+    assert err.value.path == "solver.linear_solver" and "installed: dense, superlu" in str(err.value)
