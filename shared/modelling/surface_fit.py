@@ -1,0 +1,199 @@
+"""Fit a control mesh so that its *derived Hermite surface* matches an imaged surface.
+
+What scaffold users do after building a scaffold: bring it onto a patient's segmented surface.
+The control nodes are the unknowns, but what must fit is the smooth tricubic-Hermite surface
+that :func:`shared.subdivision.derive.derive` makes from them, not the cage. Each iteration:
+
+1. derive the Hermite mesh of the current control mesh;
+2. sample its surface on the chosen face set at fixed (element, face, s, t) points;
+3. project every sample onto the target triangle mesh (:mod:`.surface_projection`);
+4. a regularised least-squares update of all control nodes,
+   ``min_δ Σ_i |Σ_a w_ia δ_a − r_i|² + μ ‖L δ‖²``, where ``r_i`` is the sample's residual to its
+   projection, ``w_ia`` the bilinear weight of face corner ``a`` at the sample (the interpolatory
+   subdivision passes through the control nodes, so a corner's displacement moves the surface
+   near it by about as much: a Gauss–Newton model of the subdivision-plus-fit map) and ``L`` the
+   graph Laplacian of the control mesh's edges. The penalty acts on the *update*, so it damps
+   and smooths each step without biasing the converged fit; it also carries the surface's motion
+   into nodes off the face set (the other wall surface, interior nodes), keeping the wall whole.
+
+It stops when the RMS distance changes by less than ``tol`` (relative) or after ``iterations``;
+the history of RMS and max distances and the quality report of the final derivation come back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import DocumentError
+from ..geometry import at_points
+from ..mesh_document import MeshDocument
+from ..subdivision.classify import element_lines
+from ..subdivision.control_mesh import ControlMesh
+from ..subdivision.derive import derive
+from ..subdivision.quality import QualityReport
+from ..topology import FACE_LOCAL_NODES, face_xi
+from .surface_projection import project_to_mesh
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """Outcome of :func:`fit_to_surface`.
+
+    Attributes
+    ----------
+    control : ControlMesh
+        The fitted control mesh.
+    mesh : MeshDocument
+        Its derived Hermite mesh.
+    quality : QualityReport
+        The quality report of that derivation.
+    rms, max : list of float
+        Distance of the surface samples to the target (mm) before each update and after the
+        last one (length iterations + 1).
+    """
+
+    control: ControlMesh
+    mesh: MeshDocument
+    quality: QualityReport
+    rms: list[float] = field(default_factory=list)
+    max: list[float] = field(default_factory=list)
+
+    def summary(self) -> str:
+        return (
+            f"fit in {len(self.rms) - 1} iterations: RMS {self.rms[0]:.3g} -> {self.rms[-1]:.3g} mm, "
+            f"max {self.max[0]:.3g} -> {self.max[-1]:.3g} mm; min scaled Jacobian "
+            f"{float(np.min(self.quality.min_scaled_jacobian)):.3g}"
+            + (f"; {len(self.quality.inverted)} inverted" if self.quality.inverted else "")
+        )
+
+
+def _samples(faces: NDArray[np.int64], n: int) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+    """Element, xi and bilinear corner weights (k, 4) of an n×n interior grid on each face."""
+    g = (np.arange(n) + 0.5) / n
+    s, t = np.meshgrid(g, g, indexing="ij")
+    st = np.stack([s.ravel(), t.ravel()], axis=1)
+    w = np.stack([(1 - st[:, 0]) * (1 - st[:, 1]), st[:, 0] * (1 - st[:, 1]),
+                  (1 - st[:, 0]) * st[:, 1], st[:, 0] * st[:, 1]], axis=1)  # face grid order
+    els, xis, ws = [], [], []
+    for e, lf in faces.tolist():
+        els.append(np.full(st.shape[0], e))
+        xis.append(face_xi(lf, st))
+        ws.append(w)
+    return np.concatenate(els), np.vstack(xis), np.vstack(ws)
+
+
+def surface_samples(mesh: MeshDocument, face_set: str, n: int = 4) -> FloatArray:
+    """Points (k, 3) of the Hermite surface on ``face_set`` (an n×n grid per face)."""
+    faces = mesh.face_sets[face_set]
+    el, xi, _ = _samples(faces, n)
+    pts, _ = at_points(mesh.element_values(), el, xi)
+    return pts
+
+
+def laplacian(hexes: NDArray[np.int64], n_nodes: int) -> FloatArray:
+    """Graph Laplacian (N, N) of the control mesh's edges (dense: control meshes are small)."""
+    edges = element_lines(hexes, n_nodes).edges
+    L = np.zeros((n_nodes, n_nodes))
+    np.add.at(L, (edges[:, 0], edges[:, 1]), -1.0)
+    np.add.at(L, (edges[:, 1], edges[:, 0]), -1.0)
+    L[np.diag_indices(n_nodes)] = -L.sum(axis=1)
+    return L
+
+
+def fit_to_surface(
+    control: ControlMesh,
+    face_set: str,
+    target_vertices: ArrayLike,
+    target_triangles: ArrayLike,
+    *,
+    iterations: int = 8,
+    smoothing: float = 0.1,
+    samples: int = 4,
+    tol: float = 1e-3,
+    fixed_nodes: ArrayLike | None = None,
+    progress=None,
+) -> FitResult:
+    """Move ``control``'s nodes so its derived Hermite surface on ``face_set`` fits a target.
+
+    Parameters
+    ----------
+    control : ControlMesh
+        Hexahedral control mesh; ``face_set`` must be one of its face sets.
+    target_vertices : (V, 3) float; target_triangles : (T, 3) int
+        The imaged surface (mm), e.g. a segmentation's STL/OBJ/PLY as triangles.
+    iterations : int
+        At most this many updates.
+    smoothing : float
+        μ relative to the mean diagonal of the data term: larger is smoother and slower.
+    samples : int
+        Surface samples per face and direction.
+    tol : float
+        Stop when the RMS changes by less than this fraction.
+    fixed_nodes : (k,) int, optional
+        Control nodes that must not move (e.g. a valve ring).
+    progress : callable(iteration, rms, max), optional
+
+    Returns
+    -------
+    FitResult
+    """
+    if control.dim != 3:
+        raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
+    if face_set not in control.face_sets:
+        raise DocumentError("face_set", f"unknown face set {face_set!r}; the mesh has {sorted(control.face_sets)}")
+    if not (0 < int(iterations) <= 100):
+        raise DocumentError("iterations", f"must be in 1..100, got {iterations}")
+    if not smoothing >= 0:
+        raise DocumentError("smoothing", f"must be >= 0, got {smoothing}")
+    V = np.asarray(target_vertices, dtype=np.float64)
+    T = np.asarray(target_triangles)
+    N = control.n_nodes
+    L = laplacian(control.hexes, N)
+    LtL = L.T @ L
+    fixed = np.zeros(N, dtype=bool)
+    if fixed_nodes is not None:
+        fixed[np.asarray(fixed_nodes, dtype=np.int64)] = True
+    rms_hist: list[float] = []
+    max_hist: list[float] = []
+    current = control
+    mesh, quality = derive(current)
+    for it in range(int(iterations) + 1):
+        faces = mesh.face_sets[face_set]
+        el, xi, w = _samples(faces, samples)
+        pts, _ = at_points(mesh.element_values(), el, xi)
+        proj, dist = project_to_mesh(pts, V, T)
+        rms_hist.append(float(np.sqrt(np.mean(dist**2))))
+        max_hist.append(float(dist.max()))
+        if progress is not None:
+            progress(it, rms_hist[-1], max_hist[-1])
+        if it == int(iterations) or (
+            it > 0 and abs(rms_hist[-2] - rms_hist[-1]) <= tol * max(rms_hist[-2], 1e-12)
+        ):
+            break
+        corners = mesh.elements[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(samples * samples)]]
+        W = np.zeros((pts.shape[0], N))
+        np.add.at(W, (np.repeat(np.arange(pts.shape[0]), 4), corners.ravel()), w.ravel())
+        A = W.T @ W
+        mu = smoothing * float(np.mean(np.diag(A)[np.diag(A) > 0]))
+        A = A + mu * LtL + 1e-9 * mu * np.eye(N)
+        rhs = W.T @ (proj - pts)
+        free = ~fixed
+        delta = np.zeros((N, 3))
+        delta[free] = np.linalg.solve(A[np.ix_(free, free)], rhs[free])
+        trial = replace(current, nodes=current.nodes + delta)
+        t_mesh, t_quality = derive(trial)
+        step = 1.0
+        while t_quality.inverted and step > 1.0 / 16:
+            # keep every element valid: shorten the update until no element inverts
+            step *= 0.5
+            trial = replace(current, nodes=current.nodes + step * delta)
+            t_mesh, t_quality = derive(trial)
+        if t_quality.inverted:
+            break
+        current, mesh, quality = trial, t_mesh, t_quality
+    return FitResult(control=current, mesh=mesh, quality=quality, rms=rms_hist, max=max_hist)
