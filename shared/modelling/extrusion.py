@@ -47,7 +47,9 @@ def vertex_normals(nodes: FloatArray, quads: IntArray) -> FloatArray:
 def _check_quads(nodes: FloatArray, quads: ArrayLike, path: str) -> IntArray:
     q = np.asarray(quads)
     if q.ndim != 2 or q.shape[1] != 4 or q.shape[0] == 0:
-        raise DocumentError(path, f"expected a non-empty (F, 4) array of quad vertex cycles, got shape {q.shape}")
+        raise DocumentError(
+            path, f"expected a non-empty (F, 4) array of quad vertex cycles, got shape {q.shape}"
+        )
     q = q.astype(np.int64)
     if q.min() < 0 or q.max() >= nodes.shape[0]:
         bad = int(np.flatnonzero((q < 0).any(1) | (q >= nodes.shape[0]).any(1))[0])
@@ -80,7 +82,11 @@ def _layered(columns: FloatArray, quads: IntArray, used: IntArray, metadata: dic
     F = quads.shape[0]
     det = hex_centre_det(nodes, hexes)
     if np.any(det <= 0) and not np.all(det < 0):
-        worst = int(np.argmin(np.abs(det)) if np.any(det == 0) else np.flatnonzero(np.sign(det) != np.sign(det[0]))[0])
+        if np.any(det == 0):
+            worst = int(np.argmin(np.abs(det)))
+        else:  # the minority sign folds
+            minority = det < 0 if np.count_nonzero(det < 0) <= det.size // 2 else det > 0
+            worst = int(np.flatnonzero(minority)[0])
         raise DocumentError(
             f"quads[{worst % F}]",
             f"the wall folds over itself at layer {worst // F + 1} (centre Jacobian {det[worst]:.3g}): "
@@ -165,9 +171,7 @@ def extrude_surface(
     return _layered(columns, q, used, meta)
 
 
-def wall_between(
-    inner: ArrayLike, outer: ArrayLike, quads: ArrayLike, layers: int = 1
-) -> ControlMesh:
+def wall_between(inner: ArrayLike, outer: ArrayLike, quads: ArrayLike, layers: int = 1) -> ControlMesh:
     """Hex layers between two quad surfaces of the same topology (e.g. endo- and epicardium).
 
     Parameters

@@ -77,8 +77,15 @@ def _samples(faces: NDArray[np.int64], n: int) -> tuple[NDArray[np.int64], Float
     g = (np.arange(n) + 0.5) / n
     s, t = np.meshgrid(g, g, indexing="ij")
     st = np.stack([s.ravel(), t.ravel()], axis=1)
-    w = np.stack([(1 - st[:, 0]) * (1 - st[:, 1]), st[:, 0] * (1 - st[:, 1]),
-                  (1 - st[:, 0]) * st[:, 1], st[:, 0] * st[:, 1]], axis=1)  # face grid order
+    w = np.stack(
+        [
+            (1 - st[:, 0]) * (1 - st[:, 1]),
+            st[:, 0] * (1 - st[:, 1]),
+            (1 - st[:, 0]) * st[:, 1],
+            st[:, 0] * st[:, 1],
+        ],
+        axis=1,
+    )  # face grid order
     els, xis, ws = [], [], []
     for e, lf in faces.tolist():
         els.append(np.full(st.shape[0], e))
@@ -145,7 +152,9 @@ def fit_to_surface(
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
     if face_set not in control.face_sets:
-        raise DocumentError("face_set", f"unknown face set {face_set!r}; the mesh has {sorted(control.face_sets)}")
+        raise DocumentError(
+            "face_set", f"unknown face set {face_set!r}; the mesh has {sorted(control.face_sets)}"
+        )
     if not (0 < int(iterations) <= 100):
         raise DocumentError("iterations", f"must be in 1..100, got {iterations}")
     if not smoothing >= 0:

@@ -99,8 +99,10 @@ def project_to_mesh(
     for s in range(0, P.shape[0], chunk):
         p = P[s : s + chunk]
         d2 = cc[None, :] - 2.0 * p @ cen.T + np.einsum("ij,ij->i", p, p)[:, None]
-        idx = np.argpartition(d2, k - 1, axis=1)[:, :k] if k < T.shape[0] else np.broadcast_to(
-            np.arange(T.shape[0]), (p.shape[0], k)
+        idx = (
+            np.argpartition(d2, k - 1, axis=1)[:, :k]
+            if k < T.shape[0]
+            else np.broadcast_to(np.arange(T.shape[0]), (p.shape[0], k))
         )
         q = closest_on_triangles(p[:, None, :], A[idx], B[idx], C[idx])  # (n, k, 3)
         dist = np.linalg.norm(q - p[:, None, :], axis=2)

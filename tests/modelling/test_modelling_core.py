@@ -43,8 +43,14 @@ def test_recovery_with_only_exterior_faces_drawn_finds_the_interior_cells_of_a_b
     # A 3 x 3 x 3 block of hexes: the centre cell has no drawn face at all, only edges.
     g = np.stack(np.meshgrid(*[np.arange(4.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
     idx = np.arange(64).reshape(4, 4, 4)
-    hexes = np.array([[idx[i + a, j + b, k + c] for c in (0, 1) for b in (0, 1) for a in (0, 1)]
-                      for i in range(3) for j in range(3) for k in range(3)])
+    hexes = np.array(
+        [
+            [idx[i + a, j + b, k + c] for c in (0, 1) for b in (0, 1) for a in (0, 1)]
+            for i in range(3)
+            for j in range(3)
+            for k in range(3)
+        ]
+    )
     ext = exterior_faces(hexes)
     polys = [hexes[e][FACE_LOCAL_NODES[f]][CYCLE].tolist() for e, f in ext.tolist()]
     edges = element_lines(hexes, 64).edges
@@ -111,8 +117,9 @@ def test_deleting_a_column_drops_its_members_and_reports_it():
     new_nodes = c.nodes[used]
     r = recover_hexes(new_nodes, element_lines(node_map[hexes], used.size).edges)
     assert r.hexes.shape[0] == hexes.shape[0]
-    faces, els, notes = carry_sets(c.hexes, r.hexes, c.face_sets, {"all": np.arange(c.hexes.shape[0])},
-                                   node_map=node_map)
+    _, els, notes = carry_sets(
+        c.hexes, r.hexes, c.face_sets, {"all": np.arange(c.hexes.shape[0])}, node_map=node_map
+    )
     assert els["all"].size == hexes.shape[0]
     assert any("element set 'all': 1 of" in n for n in notes)
 
@@ -193,8 +200,12 @@ def _ellipsoid_mesh(rs, rl, nu=48, nv=96, noise=0.0, seed=0):
     tris = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)])
     top, bot = n * nv, n * nv + 1
     jj = np.arange(nv)
-    caps = np.concatenate([np.stack([np.full(nv, top), jj, (jj + 1) % nv], 1),
-                           np.stack([np.full(nv, bot), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1)])
+    caps = np.concatenate(
+        [
+            np.stack([np.full(nv, top), jj, (jj + 1) % nv], 1),
+            np.stack([np.full(nv, bot), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1),
+        ]
+    )
     pts = pts + noise * np.random.default_rng(seed).standard_normal(pts.shape)
     return pts, np.concatenate([tris, caps])
 
@@ -236,7 +247,8 @@ def test_lv_control_mesh_fitted_to_a_noisy_ellipsoid_reaches_the_exact_surface()
     assert r.quality.ok and float(np.min(r.quality.min_scaled_jacobian)) > 0.5
     # the epicardium followed (the wall stays whole): its nodes moved outwards too
     epi = c.node_sets["epicardium"]
-    assert np.all(np.linalg.norm(r.control.nodes[epi, :2], axis=1) >= np.linalg.norm(c.nodes[epi, :2], axis=1) - 1e-9)
+    grown = np.linalg.norm(r.control.nodes[epi, :2], axis=1) - np.linalg.norm(c.nodes[epi, :2], axis=1)
+    assert np.all(grown >= -1e-9)
 
 
 def test_fit_refuses_unknown_face_sets_and_keeps_fixed_nodes():
@@ -252,4 +264,11 @@ def test_fit_refuses_unknown_face_sets_and_keeps_fixed_nodes():
 
 def test_edges_of_polygons_dedups():
     assert edges_of_polygons([[0, 1, 2, 3], [1, 4, 5, 2]]).tolist() == [
-        [0, 1], [0, 3], [1, 2], [1, 4], [2, 3], [2, 5], [4, 5]]
+        [0, 1],
+        [0, 3],
+        [1, 2],
+        [1, 4],
+        [2, 3],
+        [2, 5],
+        [4, 5],
+    ]
