@@ -14,6 +14,8 @@ winding, so a surface whose normals point out of the cavity grows outwards.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -199,3 +201,83 @@ def wall_between(inner: ArrayLike, outer: ArrayLike, quads: ArrayLike, layers: i
     columns = A[used][None] + frac[:, None, None] * (B[used] - A[used])[None]
     meta = {"generator": "hermite-heart wall_between", "layers": int(layers)}
     return _layered(columns, q, used, meta)
+
+
+def extrude_face_set(
+    control: ControlMesh,
+    face_set: str,
+    thickness: float | ArrayLike,
+    layers: int = 1,
+    *,
+    move_set: bool = True,
+    element_set: str = "extruded",
+) -> ControlMesh:
+    """Grow new hex layers on a face set of a control mesh, merged into it.
+
+    Parameters
+    ----------
+    control : ControlMesh
+        A hexahedral control mesh.
+    face_set : str
+        The faces to extrude; they grow along their outward normals.
+    thickness : float or (N,) float
+        Per control node if an array (mm).
+    layers : int
+    move_set : bool
+        Move ``face_set`` (and a node set of the same name) to the new outer surface, so an
+        ``epicardium`` stays the epicardium after a layer is added outside it.
+    element_set : str
+        Name of the element set holding the new hexes (layer sets ``<name>_1 …`` too).
+
+    Returns
+    -------
+    ControlMesh
+        Old nodes and hexes first, unchanged; every other set kept.
+    """
+    if control.dim != 3:
+        raise DocumentError("hexes", "face sets can only be extruded on a hexahedral control mesh")
+    if face_set not in control.face_sets:
+        raise DocumentError(
+            "face_set", f"unknown face set {face_set!r}; the mesh has {sorted(control.face_sets)}"
+        )
+    from ..topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN
+
+    faces = control.face_sets[face_set]
+    grid = control.hexes[faces[:, 0][:, None], FACE_LOCAL_NODES[faces[:, 1]]]  # (k, 4) tensor order
+    cyc = grid[:, _TENSOR]  # cycle with normal x_p x x_q
+    inward = FACE_NORMAL_SIGN[faces[:, 1]] < 0
+    cyc[inward] = cyc[inward][:, ::-1]
+    # left-handed hexes flip the face normal too; orient() would have reflected them, so do the same
+    det = hex_centre_det(control.nodes, control.hexes[faces[:, 0]])
+    cyc[det < 0] = cyc[det < 0][:, ::-1]
+    t = np.broadcast_to(np.asarray(thickness, dtype=np.float64), (control.n_nodes,))
+    wall = extrude_surface(control.nodes, cyc, t, layers)
+    used = np.unique(cyc)
+    n, nu, L = control.n_nodes, used.size, int(layers)
+    to_merged = np.concatenate([used, n + np.arange(L * nu)])
+    hexes = np.vstack([control.hexes, to_merged[wall.hexes]])
+    nodes = np.vstack([control.nodes, wall.nodes[nu:]])
+    E0, F = control.hexes.shape[0], cyc.shape[0]
+    face_sets = dict(control.face_sets)
+    node_sets = dict(control.node_sets)
+    if move_set:
+        outer = wall.face_sets["outer"].copy()
+        outer[:, 0] += E0
+        face_sets[face_set] = outer
+        if face_set in node_sets:
+            node_sets[face_set] = to_merged[wall.node_sets["outer"]]
+    element_sets = dict(control.element_sets)
+    element_sets[element_set] = E0 + np.arange(L * F)
+    for k in range(L):
+        element_sets[f"{element_set}_{k + 1}"] = E0 + k * F + np.arange(F)
+    meta = dict(control.metadata)
+    meta["extruded"] = [*meta.get("extruded", []), {"face_set": face_set, "layers": L}]
+    return replace(
+        control,
+        nodes=nodes,
+        hexes=hexes,
+        face_sets=face_sets,
+        node_sets=node_sets,
+        element_sets=element_sets,
+        metadata=meta,
+    ).validated()

@@ -272,3 +272,59 @@ def test_edges_of_polygons_dedups():
         [2, 5],
         [4, 5],
     ]
+
+
+# ------------------------------------------------------------------ merged layers, regularisation
+def test_a_layer_grown_on_the_epicardium_is_merged_and_the_set_moves_outwards():
+    from shared.geometry import element_volumes
+    from shared.modelling.extrusion import extrude_face_set
+
+    c = template_control_mesh("lv-ellipsoid")
+    e = extrude_face_set(c, "epicardium", 1.5, layers=2)
+    k = c.face_sets["epicardium"].shape[0]
+    assert e.hexes.shape[0] == c.hexes.shape[0] + 2 * k
+    np.testing.assert_array_equal(e.nodes[: c.n_nodes], c.nodes)  # old nodes untouched
+    assert e.face_sets["epicardium"][:, 0].min() >= c.hexes.shape[0]  # the set is on the new layer
+    assert e.element_sets["extruded"].size == 2 * k
+    m0, _ = derive(c)
+    m1, q = derive(e)
+    assert q.ok and float(np.min(q.min_scaled_jacobian)) > 0.4
+    # A shell grown along the normals of a convex surface has a volume between (inner area) x t
+    # and (outer area) x t (Steiner: V = ∫ t (1 + H t + K t²/3) dA with H, K > 0 here).
+    from shared.cavity import face_points_and_normals
+
+    def area(mesh):
+        _, nda, w = face_points_and_normals(mesh.element_values(), mesh.face_sets["epicardium"])
+        return float((np.linalg.norm(nda, axis=2) * w).sum())
+
+    grown = element_volumes(m1.element_values()).sum() - element_volumes(m0.element_values()).sum()
+    assert 1.5 * area(m0) < grown < 1.5 * area(m1)  # 1.5 mm in total, in two layers
+
+
+def test_regularisation_improves_a_jittered_cage_and_keeps_ridges_and_evs():
+    from dataclasses import replace
+
+    from shared.modelling.regularise_control import regularise_control
+    from shared.subdivision.classify import element_lines, exterior
+
+    c = template_control_mesh("lv-ellipsoid")
+    rng = np.random.default_rng(0)
+    jitter = replace(c, nodes=c.nodes + 0.25 * rng.standard_normal(c.nodes.shape))
+    r = regularise_control(jitter, sweeps=10)
+    assert r.quality_after.mean() > r.quality_before.mean() + 0.1
+    lines = element_lines(c.hexes, c.n_nodes)
+    ext = exterior(c.hexes, lines)
+    still = np.unique(np.concatenate([np.flatnonzero(~lines.ordinary), ext.ridges.reshape(-1)]))
+    np.testing.assert_array_equal(r.control.nodes[still], jitter.nodes[still])
+    # tangential only: exterior nodes did not move along their normals (to first order)
+    from shared.subdivision.regularise import exterior_normals
+
+    nrm = exterior_normals(jitter.nodes, ext.quads)
+    on = np.unique(ext.quads)
+    moved_normal = np.abs(np.einsum("ij,ij->i", r.control.nodes[on] - jitter.nodes[on], nrm[on]))
+    assert (
+        moved_normal.max() < 0.2 * np.linalg.norm(r.control.nodes[on] - jitter.nodes[on], axis=1).max() + 1e-9
+    )
+    with pytest.raises(DocumentError) as e:
+        regularise_control(c, relax=2.0)
+    assert e.value.path == "relax"
