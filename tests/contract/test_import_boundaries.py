@@ -50,6 +50,19 @@ def test_numerics_do_not_import_the_web_layer(package):
     assert not bad, "\n".join(bad)
 
 
+def test_circulation_imports_only_numpy_scipy_stdlib_and_shared_errors():
+    # The 0D circulation (issue 10) is its own package: no FE code, no web layer.
+    bad = []
+    for f in _files("solver_service/circulation"):
+        for line, name, level in _imports(f):
+            top = name.split(".")[0]
+            if level > 0 or top in STDLIB or top in {"numpy", "scipy"} or name == "shared.errors":
+                continue
+            bad.append(f"{f.relative_to(ROOT)}:{line}: imports {name}")
+    assert _files("solver_service/circulation"), "solver_service/circulation is missing"
+    assert not bad, "\n".join(bad)
+
+
 def test_blender_addon_imports_only_bpy_numpy_stdlib_and_shared():
     allowed = {
         "bpy",
