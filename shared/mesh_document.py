@@ -257,13 +257,15 @@ def _parse(data: Any) -> MeshDocument:
     el_of = rows // VALUES_PER_ELEMENT
     local = rows % VALUES_PER_ELEMENT
     owner = elements[el_of, local // 8]
-    wrong = np.flatnonzero(pnode[cols] != owner)
+    # A value may read a parameter of any node of its element, not only its own corner's: an
+    # imported Lagrange-linear direction is a difference of two corners (shared.ex_reader).
+    wrong = np.flatnonzero((pnode[cols][:, None] != elements[el_of]).all(axis=1))
     if wrong.size:
         t = int(wrong[0])
         raise DocumentError(
             f"map_params[{t}]",
             f"element {int(el_of[t])} local node {int(local[t] // 8)} is node {int(owner[t])}, "
-            f"but parameter {int(cols[t])} belongs to node {int(pnode[cols[t]])}",
+            f"but parameter {int(cols[t])} belongs to node {int(pnode[cols[t]])}, not a node of the element",
         )
     # Positions must be C0: slot 0 of every local node is exactly its node's 'x' parameter.
     xpar = np.empty(n_nodes, dtype=np.int64)
