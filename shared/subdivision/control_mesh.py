@@ -224,10 +224,12 @@ def template_control_mesh(name: str, **options: Any) -> ControlMesh:
     """
     from dataclasses import replace
 
-    from ..templates import TEMPLATES
+    from ..templates import CONTROL_TEMPLATES, TEMPLATES
 
     if name not in TEMPLATES:
         raise DocumentError("template", f"unknown template {name!r}; known: {sorted(TEMPLATES)}")
+    if name in CONTROL_TEMPLATES:  # built as a control mesh in the first place (e.g. biventricular)
+        return CONTROL_TEMPLATES[name](**options)
     opts = {**CONTROL_DEFAULTS.get(name, {}), **options}
     control = control_mesh_from_heart_mesh(TEMPLATES[name](**opts))
     meta = dict(control.metadata)

@@ -23,14 +23,23 @@ from .parametric import build_parametric_mesh
 
 ENDO_RS, ENDO_RL, EPI_RS, EPI_RL, BASE_Z = 7.0, 17.0, 10.0, 20.0, 5.0
 
+# size presets: (endo (r_s, r_l), epi (r_s, r_l), base_z), mm. "land" is the benchmark LV;
+# "human" an unloaded adult LV with the closed-form cavity 50.2 mL and wall 129.8 mL (Jafari 2019
+# report an unloaded LV cavity of 49 mL; an LV wall of ~130 mL is ~137 g at 1.05 g/mL).
+SIZES: dict[str, tuple[tuple[float, float], tuple[float, float], float]] = {
+    "land": ((ENDO_RS, ENDO_RL), (EPI_RS, EPI_RL), BASE_Z),
+    "human": ((19.0, 46.0), (33.5, 56.0), 14.0),
+}
+
 
 def lv_ellipsoid(
     circumferential: int = 12,
     longitudinal: int = 6,
     transmural: int = 1,
-    endo: tuple[float, float] = (ENDO_RS, ENDO_RL),
-    epi: tuple[float, float] = (EPI_RS, EPI_RL),
-    base_z: float = BASE_Z,
+    endo: tuple[float, float] | None = None,
+    epi: tuple[float, float] | None = None,
+    base_z: float | None = None,
+    size: str = "land",
 ) -> MeshDocument:
     """Build the LV template.
 
@@ -42,6 +51,9 @@ def lv_ellipsoid(
         Short and long semi-axes (mm) of the endocardial and epicardial ellipsoids.
     base_z : float
         Height (mm) of the base plane; the apex is at z = -r_l.
+    size : {"land", "human"}
+        Preset for ``endo``, ``epi`` and ``base_z`` where they are not given (:data:`SIZES`):
+        the Land benchmark LV (default) or an unloaded adult human LV.
 
     Returns
     -------
@@ -52,6 +64,11 @@ def lv_ellipsoid(
     """
     if min(circumferential, longitudinal, transmural) < 1 or circumferential < 3:
         raise ValueError("need at least 3 circumferential and 1 longitudinal/transmural element")
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
+    endo = SIZES[size][0] if endo is None else tuple(endo)
+    epi = SIZES[size][1] if epi is None else tuple(epi)
+    base_z = SIZES[size][2] if base_z is None else float(base_z)
     (rs0, rl0), (rs1, rl1) = endo, epi
 
     def mapping(v: jets.Jet, eta: jets.Jet, t: jets.Jet) -> tuple[jets.Jet, jets.Jet, jets.Jet]:
@@ -98,6 +115,7 @@ def lv_ellipsoid(
                 "endo": list(endo),
                 "epi": list(epi),
                 "base_z": base_z,
+                "size": size,
             },
         },
     )

@@ -11,13 +11,17 @@ from shared.templates import TEMPLATES
 from ..cli import UserError
 
 
-def _options(text: list[str]) -> dict[str, object]:
+def _options(text: list[str], strings: frozenset[str] = frozenset()) -> dict[str, object]:
+    """Parse ``NAME=VALUE`` options: booleans, numbers, and text for the names in ``strings``."""
     out: dict[str, object] = {}
     for item in text:
         if "=" not in item:
             raise UserError(f"option {item!r} must look like NAME=VALUE")
         key, value = item.split("=", 1)
         key = key.replace("-", "_")
+        if key in strings:
+            out[key] = value
+            continue
         if value.lower() in ("true", "false"):
             out[key] = value.lower() == "true"
             continue
@@ -35,8 +39,9 @@ def run(args: argparse.Namespace) -> int:
     if args.name not in TEMPLATES:
         raise UserError(f"unknown template {args.name!r}; choose from {sorted(TEMPLATES)}")
     builder = TEMPLATES[args.name]
-    opts = _options(args.option or [])
-    for key in ("circumferential", "longitudinal", "transmural"):
+    params = inspect.signature(builder).parameters
+    opts = _options(args.option or [], frozenset(k for k, p in params.items() if isinstance(p.default, str)))
+    for key in ("circumferential", "longitudinal", "transmural", "size"):
         if getattr(args, key) is not None:
             opts[key] = getattr(args, key)
     allowed = set(inspect.signature(builder).parameters)
@@ -61,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "template",
-        help="write a built-in template mesh (lv-ellipsoid, sphere-shell, beam)",
+        help="write a built-in template mesh (" + ", ".join(sorted(TEMPLATES)) + ")",
         description="Write a built-in template as a heart-mesh document (.json or .npz).",
     )
     p.add_argument("name", help=f"one of {sorted(TEMPLATES)}")
@@ -69,6 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--circumferential", type=int, help="elements around (lv-ellipsoid, sphere-shell)")
     p.add_argument("--longitudinal", type=int, help="elements apex to base (lv-ellipsoid)")
     p.add_argument("--transmural", type=int, help="elements through the wall")
+    p.add_argument("--size", choices=("land", "human"), help="lv-ellipsoid size preset (default land)")
     p.add_argument(
         "-o",
         "--option",

@@ -1,0 +1,383 @@
+"""Biventricular control mesh: an LV shell with an RV shell attached on its septal side.
+
+The control mesh is derived by the existing Li–Kobbelt pipeline (:func:`shared.subdivision.derive`,
+``../shared/docs/hermite-subdivision.md`` §3–§4); the derived Hermite mesh has the same nodes and
+elements, so every set below keeps its meaning.
+
+Geometry (lengths in mm; z runs from the apex to the base, x points from the LV centre to the
+septum and RV, y is anterior)::
+
+    LV surfaces (t = 0 endocardium, 1 epicardium): prolate ellipsoids
+        x = r_s(t) sin psi cos phi,  y = r_s(t) sin psi sin phi,  z = -r_l(t) cos psi
+    truncated by the base plane z = base_z (psi = arccos(-base_z / r_l(t))).
+
+Topology of the LV shell [E]: a "cube cup", as on a cube-sphere: a ``k x k`` grid cap around
+the apex (its four corners are valence-3 extraordinary nodes, like the grid caps of
+:mod:`shared.subdivision.poles`) and four side sectors of ``k`` columns by ``rows`` rows up to
+the base; one hex through the wall. Sector A (columns 0..k-1) is the septum; it spans the
+azimuth ``[-rv_half_angle, +rv_half_angle]`` and the three other sectors share the rest.
+
+The RV free wall [E] is a sheet of hexes, one thick, over the septum. Its quad topology is that
+of the region R of the LV epicardium made of sector A, the column of each neighbouring sector
+next to it and the row of the cap next to it (R contains the two cap corners on the septal side,
+so R, and the sheet, has two interior valence-3 nodes and no boundary corner except at the base).
+Each hex on the sheet's boundary stands on one epicardial quad of that ring round sector A
+(the hex's ``xi1``/``xi2`` end face *is* that quad): its inner (``xi3 = 0``) nodes there are the
+septum's boundary nodes, its outer nodes the ring's outer nodes. So the RV cavity is closed by
+faces, not pinched along a line, along the two insertion lines and round the RV apex; the nodes
+of those lines (and the ring's outer line) are extraordinary (6 hexes each) and the
+derivation's ensemble frames keep the wall G1 there. The RV endocardium's interior nodes are the
+LV epicardium of sector A (R shrunk onto it) lifted along its normal by
+``rv_depth * sin(pi a)**0.6 * g(height)``, the RV epicardium by a further ``rv_wall``.
+
+Sets: face sets ``lv_endocardium``, ``rv_endocardium`` (RV free wall inside plus the septum's
+RV side), ``epicardium``, ``base``; node sets ``mitral_annulus`` (LV endocardial base rim),
+``tricuspid_annulus`` (the RV cavity's base rim), ``base`` (every node in the base plane),
+``lv_apex``; element sets ``LV`` (free wall and septum), ``RV`` (free wall), ``septum`` and the
+AHA-like wall regions ``{basal,mid,apical}_{anterior,lateral,inferior,septal}`` plus ``apex``
+(the cap) and ``rv_{basal,mid,apical}``; cavities ``lv`` and ``rv``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import DocumentError
+from ..mesh_document import MeshDocument
+from ..subdivision.control_mesh import ControlMesh
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# Human end-diastolic-ish defaults (mm): LV cavity ~ 110-120 mL, LV wall ~ 10 mm (lateral) and
+# 8 mm (apex), RV free wall 4 mm (physiology.md; typical adult imaging values).
+LV_ENDO = (27.0, 50.0)
+LV_EPI = (37.0, 58.0)
+BASE_Z = 18.0
+
+
+def _warp(theta: FloatArray, half: float) -> FloatArray:
+    """Azimuth of a cube-grid angle ``theta`` (rad): sector A [-pi/4, pi/4] -> [-half, half].
+
+    Piecewise linear, so sector A spans ``2 half`` and the other three share the rest equally.
+    """
+    th = np.mod(np.asarray(theta, dtype=float) + np.pi / 4, 2 * np.pi) - np.pi / 4  # [-pi/4, 7pi/4)
+    a = np.pi / 4
+    inside = th <= a
+    out = np.where(inside, th * half / a, half + (th - a) * (2 * np.pi - 2 * half) / (1.5 * np.pi))
+    return out
+
+
+def _ring_psi(s: FloatArray, cap_scale: float) -> FloatArray:
+    """Polar angle (rad, from the apex) of the cap's boundary at edge coordinate s in [-1, 1]."""
+    return cap_scale * np.arctan(1.0 / np.cos(np.pi / 4 * s))
+
+
+def _surface(phi: FloatArray, psi: FloatArray, rs: float, rl: float) -> FloatArray:
+    return np.stack([rs * np.sin(psi) * np.cos(phi), rs * np.sin(psi) * np.sin(phi), -rl * np.cos(psi)], -1)
+
+
+def _normal(phi: FloatArray, psi: FloatArray, rs: float, rl: float) -> FloatArray:
+    """Outward unit normal of the ellipsoid (x^2 + y^2) / rs^2 + z^2 / rl^2 = 1."""
+    p = _surface(phi, psi, rs, rl)
+    n = p / np.array([rs * rs, rs * rs, rl * rl])
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def biventricular_control(
+    lv_endo: tuple[float, float] = LV_ENDO,
+    lv_epi: tuple[float, float] = LV_EPI,
+    base_z: float = BASE_Z,
+    rv_half_angle: float = 65.0,
+    rv_depth: float = 30.0,
+    rv_wall: float = 4.0,
+    k: int = 4,
+    rows: int = 6,
+    cap_angle: float = 34.0,
+) -> ControlMesh:
+    """Build the biventricular control mesh (see the module docstring).
+
+    Parameters
+    ----------
+    lv_endo, lv_epi : (float, float)
+        Short and long semi-axes (mm) of the LV endocardial and epicardial ellipsoids.
+    base_z : float
+        Height (mm) of the base plane (the apex is at z = -r_l).
+    rv_half_angle : float
+        Half the azimuth (degrees) of the septum covered by the RV (insertion lines at +-).
+    rv_depth : float
+        Largest gap (mm) between the septum and the RV free-wall endocardium.
+    rv_wall : float
+        RV free-wall thickness (mm).
+    k : int
+        Elements across each of the four sectors (``4 k`` around the LV) and across the cap.
+    rows : int
+        Element rows from the cap to the base.
+    cap_angle : float
+        Polar angle (degrees, from the apex) of the middle of the cap's edges.
+    """
+    if k < 2 or rows < 2:
+        raise DocumentError("template.k", "need k >= 2 and rows >= 2")
+    if not (lv_epi[0] > lv_endo[0] > 0 and lv_epi[1] > lv_endo[1] > 0):
+        raise DocumentError("template.lv_epi", "the epicardium must enclose the endocardium")
+    if not (-lv_endo[1] < base_z < lv_endo[1]):
+        raise DocumentError("template.base_z", f"base_z must lie in (-{lv_endo[1]}, {lv_endo[1]})")
+    if not 20.0 <= rv_half_angle <= 100.0:
+        raise DocumentError("template.rv_half_angle", "must lie in [20, 100] degrees")
+    if rv_depth <= 0 or rv_wall <= 0:
+        raise DocumentError("template.rv_depth", "rv_depth and rv_wall must be positive")
+    half = np.radians(rv_half_angle)
+    cap_scale = np.radians(cap_angle) / (np.pi / 4)
+    nc = 4 * k  # LV columns
+    n_side = nc * (rows + 1)
+    n_cap = (k - 1) ** 2
+    n_layer = n_side + n_cap
+
+    # --- LV: per layer, side nodes (i, j) then the cap's interior nodes -------------------------
+    ring_i = np.arange(nc)
+    pos = ring_i % k
+    s_ring = 2.0 * pos / k - 1.0  # edge coordinate of ring node i on its cube edge
+    theta_ring = -np.pi / 4 + np.pi / 2 * ring_i / k
+    phi_ring = _warp(theta_ring, half)
+    psi_ring = _ring_psi(s_ring, cap_scale)
+
+    def cap_id(a: int, b: int) -> int:
+        """Layer-local id of cap node (a, b); (a, 0) lies on sector A's bottom edge."""
+        if b == 0:
+            return a % nc
+        if a == k:
+            return (k + b) % nc
+        if b == k:
+            return (2 * k + (k - a)) % nc
+        if a == 0:
+            return (3 * k + (k - b)) % nc
+        return n_side + (a - 1) * (k - 1) + (b - 1)
+
+    a_in, b_in = np.meshgrid(np.arange(1, k), np.arange(1, k), indexing="ij")
+    X = np.tan(np.pi / 4 * (1 - 2 * b_in.ravel() / k))
+    Y = np.tan(np.pi / 4 * (2 * a_in.ravel() / k - 1))
+    phi_cap = _warp(np.arctan2(Y, X), half)
+    psi_cap = cap_scale * np.arctan(np.hypot(X, Y))
+
+    layers = []
+    psi_base = []
+    for rs, rl in (lv_endo, lv_epi):
+        pb = np.arccos(-base_z / rl)
+        psi_base.append(pb)
+        f = np.arange(rows + 1)[:, None] / rows
+        psi_side = psi_ring[None, :] + (pb - psi_ring[None, :]) * f  # (rows+1, nc)
+        phi_side = np.broadcast_to(phi_ring, psi_side.shape)
+        pts = np.vstack(
+            [_surface(phi_side, psi_side, rs, rl).reshape(-1, 3), _surface(phi_cap, psi_cap, rs, rl)]
+        )
+        layers.append(pts)
+
+    def side_id(i: int, j: int) -> int:
+        return j * nc + (i % nc)
+
+    hexes: list[list[int]] = []
+    region: list[str] = []  # "cap", "side:i:j", "rv:..."
+    lv_side_hex: dict[tuple[int, int], int] = {}
+    for j in range(rows):
+        for i in range(nc):
+            q = [side_id(i, j), side_id(i + 1, j), side_id(i, j + 1), side_id(i + 1, j + 1)]
+            lv_side_hex[(i, j)] = len(hexes)
+            hexes.append(q + [n + n_layer for n in q])
+            region.append("side")
+    lv_cap_hex: dict[tuple[int, int], int] = {}
+    for b in range(k):
+        for a in range(k):
+            q = [cap_id(a, b), cap_id(a + 1, b), cap_id(a, b + 1), cap_id(a + 1, b + 1)]
+            lv_cap_hex[(a, b)] = len(hexes)
+            hexes.append(q + [n + n_layer for n in q])
+            region.append("cap")
+    n_lv_hex = len(hexes)
+    epi = n_layer  # offset of the epicardial layer
+
+    # --- RV: the sheet with the topology of R ----------------------------------------------------
+    # R's nodes in the chart (a, j): a in -1..k+1, j in -1..rows; (0, -1) is (-1, 0) and
+    # (k, -1) is (k+1, 0) (the cap corners' neighbours); (-1, -1), (k+1, -1) do not exist.
+    def canon(a: int, j: int) -> tuple[int, int]:
+        if j == -1 and a == 0:
+            return (-1, 0)
+        if j == -1 and a == k:
+            return (k + 1, 0)
+        return (a, j)
+
+    def glued(a: int, j: int) -> bool:
+        return a in (-1, k + 1) or j == -1
+
+    nodes = [*layers[0], *layers[1]]
+    c_img: dict[tuple[int, int], int] = {}
+    d_img: dict[tuple[int, int], int] = {}
+    rv_free: list[tuple[int, int]] = []
+    chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
+    for a, j in chart:
+        if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
+            continue
+        if glued(a, j):
+            if a == -1:
+                c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
+            elif a == k + 1:
+                c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
+            else:
+                c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
+        else:
+            rv_free.append((a, j))
+
+    # free nodes: R shrunk onto sector A (chart box [-1, k+1] x [-1, rows] -> [0, k] x [0, rows])
+    fa = np.array([(a + 1) * k / (k + 2) for a, _ in rv_free])
+    fj = np.array([(j + 1) * rows / (rows + 1) for _, j in rv_free])
+    s = 2 * fa / k - 1
+    phi = _warp(-np.pi / 4 + np.pi / 2 * fa / k, half)
+    psi0 = _ring_psi(s, cap_scale)
+    psi = psi0 + (psi_base[1] - psi0) * fj / rows
+    rs1, rl1 = lv_epi
+    base_pt = _surface(phi, psi, rs1, rl1)
+    nrm = _normal(phi, psi, rs1, rl1)
+    lift = rv_depth * np.sin(np.pi * fa / k) ** 0.6 * np.sin(np.pi / 2 * np.minimum(1.0, fj / (0.7 * rows)))
+    endo_pts = base_pt + lift[:, None] * nrm
+    epi_pts = base_pt + (lift + rv_wall)[:, None] * nrm
+    top = fj >= rows - 1e-12
+    endo_pts[top, 2] = base_z
+    epi_pts[top, 2] = base_z
+    for idx, key in enumerate(rv_free):
+        c_img[key] = len(nodes)
+        nodes.append(endo_pts[idx])
+    for idx, key in enumerate(rv_free):
+        d_img[key] = len(nodes)
+        nodes.append(epi_pts[idx])
+
+    # R's quads in tensor order (c00, c10, c01, c11), each with the LV hex it stands on, if any
+    rv_quads: list[tuple[list[tuple[int, int]], str]] = []
+    for j in range(rows):
+        for a in range(k):
+            rv_quads.append(([(a, j), (a + 1, j), (a, j + 1), (a + 1, j + 1)], f"A:{j}"))
+        rv_quads.append(([(-1, j), (0, j), (-1, j + 1), (0, j + 1)], f"B:{j}"))
+        rv_quads.append(([(k, j), (k + 1, j), (k, j + 1), (k + 1, j + 1)], f"D:{j}"))
+    for a in range(k):
+        rv_quads.append(([canon(a, -1), canon(a + 1, -1), (a, 0), (a + 1, 0)], "cap:-1"))
+    rv_rows: list[int] = []
+    for corners, tag in rv_quads:
+        hexes.append([c_img[canon(*c)] for c in corners] + [d_img[canon(*c)] for c in corners])
+        region.append("rv")
+        rv_rows.append(int(tag.split(":")[1]))
+    H = np.array(hexes, dtype=np.int64)
+    P = np.array(nodes, dtype=float)
+    n_rv_hex = H.shape[0] - n_lv_hex
+    rv_hex = n_lv_hex + np.arange(n_rv_hex)
+
+    # --- sets ------------------------------------------------------------------------------------
+    septal = np.array([lv_side_hex[(i, j)] for j in range(rows) for i in range(k)], dtype=np.int64)
+    covered = np.array(
+        [lv_side_hex[(nc - 1, j)] for j in range(rows)]
+        + [lv_side_hex[(k, j)] for j in range(rows)]
+        + [lv_cap_hex[(a, 0)] for a in range(k)],
+        dtype=np.int64,
+    )
+    lv_all = np.arange(n_lv_hex)
+
+    def faces(els: IntArray, lf: int) -> IntArray:
+        return np.stack([els, np.full(els.size, lf)], 1).astype(np.int64)
+
+    lv_epi_exposed = np.setdiff1d(lv_all, np.concatenate([septal, covered]))
+    top_lv = np.array([lv_side_hex[(i, rows - 1)] for i in range(nc)], dtype=np.int64)
+    top_rv = rv_hex[np.array(rv_rows) == rows - 1]
+    face_sets = {
+        "lv_endocardium": faces(lv_all, 4),
+        "rv_endocardium": np.vstack([faces(rv_hex, 4), faces(septal, 5)]),
+        "epicardium": np.vstack([faces(lv_epi_exposed, 5), faces(rv_hex, 5)]),
+        "base": np.vstack([faces(top_lv, 3), faces(top_rv, 3)]),
+    }
+    mitral = np.array([side_id(i, rows) for i in range(nc)], dtype=np.int64)
+    rv_top_c = [c_img[(a, rows)] for a in range(-1, k + 2)]
+    tricuspid = np.unique(np.array(rv_top_c + [epi + side_id(a, rows) for a in range(k + 1)], dtype=np.int64))
+    base_nodes = np.flatnonzero(np.abs(P[:, 2] - base_z) < 1e-9)
+    # AHA-like regions by the azimuth of each LV hex's centre and its height along the long axis
+    cen = P[H].mean(axis=1)
+    phi_c = np.degrees(np.arctan2(cen[:, 1], cen[:, 0]))
+    z_rel = (cen[:, 2] + lv_epi[1]) / (base_z + lv_epi[1])
+    band = np.where(z_rel > 2 / 3, "basal", np.where(z_rel > 1 / 3, "mid", "apical"))
+    sector = np.where(
+        np.abs(phi_c) <= rv_half_angle,
+        "septal",
+        np.where(
+            phi_c > 0,
+            np.where(phi_c < 150, "anterior", "lateral"),
+            np.where(phi_c > -150, "inferior", "lateral"),
+        ),
+    )
+    element_sets: dict[str, IntArray] = {
+        "LV": lv_all,
+        "RV": rv_hex,
+        "septum": septal,
+        "apex": np.array(sorted(lv_cap_hex.values()), dtype=np.int64),
+    }
+    side_lv = np.array(sorted(lv_side_hex.values()), dtype=np.int64)
+    for b in ("basal", "mid", "apical"):
+        for sname in ("anterior", "lateral", "inferior", "septal"):
+            sel = side_lv[(band[side_lv] == b) & (sector[side_lv] == sname)]
+            if sel.size:
+                element_sets[f"{b}_{sname}"] = sel
+        sel = rv_hex[band[rv_hex] == b]
+        if sel.size:
+            element_sets[f"rv_{b}"] = sel
+    meta: dict[str, Any] = {
+        "generator": "hermite-heart template biventricular --control",
+        "template": {
+            "name": "biventricular",
+            "lv_endo": list(lv_endo),
+            "lv_epi": list(lv_epi),
+            "base_z": base_z,
+            "rv_half_angle": rv_half_angle,
+            "rv_depth": rv_depth,
+            "rv_wall": rv_wall,
+            "k": k,
+            "rows": rows,
+            "cap_angle": cap_angle,
+        },
+    }
+    return ControlMesh(
+        nodes=P,
+        hexes=H,
+        node_sets={
+            "mitral_annulus": mitral,
+            "tricuspid_annulus": tricuspid,
+            "base": base_nodes,
+            "lv_apex": np.array([cap_id(k // 2, k // 2)] if k % 2 == 0 else [], dtype=np.int64),
+        },
+        face_sets=face_sets,
+        element_sets=element_sets,
+        cavities={"lv": "lv_endocardium", "rv": "rv_endocardium"},
+        metadata=meta,
+    ).validated()
+
+
+def biventricular(
+    lv_endo: tuple[float, float] = LV_ENDO,
+    lv_epi: tuple[float, float] = LV_EPI,
+    base_z: float = BASE_Z,
+    rv_half_angle: float = 65.0,
+    rv_depth: float = 30.0,
+    rv_wall: float = 4.0,
+    k: int = 4,
+    rows: int = 6,
+    cap_angle: float = 34.0,
+) -> MeshDocument:
+    """The tricubic-Hermite biventricular mesh: :func:`biventricular_control` derived (§4.6).
+
+    Same parameters as :func:`biventricular_control`; raises
+    :class:`~shared.errors.DocumentError` if the derived mesh has an inverted element.
+    """
+    from ..subdivision.derive import derive
+
+    control = biventricular_control(
+        lv_endo, lv_epi, base_z, rv_half_angle, rv_depth, rv_wall, k, rows, cap_angle
+    )
+    doc, report = derive(control)
+    if not report.ok:
+        raise DocumentError("template", f"biventricular: derived elements {report.inverted} are inverted")
+    return doc

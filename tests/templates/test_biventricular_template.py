@@ -1,0 +1,116 @@
+"""The biventricular control-mesh template, derived by the Li–Kobbelt pipeline (§4.6)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from shared.errors import DocumentError
+from shared.mesh_summary import mesh_summary
+from shared.subdivision.control_mesh import template_control_mesh
+from shared.subdivision.derive import derive
+from shared.templates import TEMPLATES
+from shared.templates.biventricular import biventricular_control
+from shared.topology import exterior_faces
+
+
+@pytest.fixture(scope="module")
+def derived():
+    control = biventricular_control()
+    doc, report = derive(control)
+    return control, doc, report
+
+
+def test_derives_without_inverted_or_skewed_elements(derived):
+    control, doc, report = derived
+    assert report.ok
+    # the issue's bar: min scaled Jacobian >= 0.2 at the 4x4x4 Gauss points (measured 0.376)
+    assert report.min_scaled_jacobian.min() >= 0.2
+    assert doc.n_elements == control.n_elements == 152
+    # G1 between ordinary nodes is exact by construction (§4.4): round-off only
+    assert report.g1_ordinary_max_deg < 1e-6
+    # the cap corners (LV apex) and the RV apex corners are the extraordinary nodes
+    assert report.n_extraordinary == 12
+
+
+def test_cavity_and_wall_volumes_are_adult_end_diastolic(derived):
+    _, doc, _ = derived
+    s = mesh_summary(doc)
+    lv, rv = s["cavities_mm3"]["lv"], s["cavities_mm3"]["rv"]
+    # adult ED: LV ~ 120 mL, RV ~ 130 mL (physiology.md); the defaults give 115.6 / 128.7 mL
+    assert 100e3 < lv < 135e3
+    assert 110e3 < rv < 150e3
+    walls = s["element_set_volumes_mm3"]
+    assert 100e3 < walls["LV"] < 160e3  # LV myocardium ~ 130 mL (~ 140 g)
+    assert 25e3 < walls["RV"] < 70e3
+    assert walls["LV"] + walls["RV"] == pytest.approx(s["wall_volume_mm3"], rel=1e-12)
+    assert s["min_jacobian"] > 0
+
+
+def test_surfaces_partition_the_exterior(derived):
+    control, _, _ = derived
+    ext = {tuple(f) for f in exterior_faces(control.hexes).tolist()}
+    parts = [control.face_sets[n] for n in ("lv_endocardium", "rv_endocardium", "epicardium", "base")]
+    union = [tuple(f) for p in parts for f in p.tolist()]
+    assert len(union) == len(set(union))  # disjoint
+    assert set(union) == ext  # and together the whole boundary
+
+
+def test_cavities_are_closed_by_their_base_rims(derived):
+    control, doc, _ = derived
+    from shared.cavity import _FACE_EDGES, rim_edges
+    from shared.topology import FACE_LOCAL_NODES
+
+    for cav, rim_set in (("lv", "mitral_annulus"), ("rv", "tricuspid_annulus")):
+        faces = doc.face_sets[doc.cavities[cav]]
+        rim = rim_edges(doc.elements, faces)
+        assert np.unique(rim[:, 2]).size == 1  # one rim loop: the base
+        corners = np.array(_FACE_EDGES)[rim[:, 1]]  # face-local corner pairs
+        local = FACE_LOCAL_NODES[faces[rim[:, 0], 1][:, None], corners]
+        rim_nodes = np.unique(doc.elements[faces[rim[:, 0], 0][:, None], local])
+        assert set(rim_nodes.tolist()) == set(control.node_sets[rim_set].tolist())
+        assert np.allclose(control.nodes[rim_nodes, 2], control.metadata["template"]["base_z"])
+
+
+def test_element_sets(derived):
+    control, _, _ = derived
+    es = control.element_sets
+    E = control.n_elements
+    assert np.intersect1d(es["LV"], es["RV"]).size == 0
+    assert np.union1d(es["LV"], es["RV"]).size == E
+    assert np.all(np.isin(es["septum"], es["LV"]))
+    regions = [n for n in es if n.split("_")[0] in ("basal", "mid", "apical")] + ["apex"]
+    allr = np.concatenate([es[n] for n in regions])
+    assert allr.size == np.unique(allr).size == es["LV"].size  # the LV regions tile the LV
+    # septal regions are the septum
+    sept = np.concatenate([es[n] for n in regions if n.endswith("septal")])
+    assert set(sept.tolist()) == set(es["septum"].tolist())
+
+
+def test_registered_and_control_path(derived):
+    control, _, _ = derived
+    assert "biventricular" in TEMPLATES
+    assert template_control_mesh("biventricular").digest() == control.digest()
+    with pytest.raises(DocumentError, match="rv_half_angle"):
+        biventricular_control(rv_half_angle=5.0)
+
+
+def test_cli_template_and_info(tmp_path):
+    out = tmp_path / "biv.json"
+    run = [sys.executable, "-m", "solver_service"]
+    subprocess.run(
+        [*run, "template", "biventricular", "--out", str(out)], check=True, capture_output=True, timeout=120
+    )
+    info = json.loads(
+        subprocess.run(
+            [*run, "info", str(out), "--json"], check=True, capture_output=True, text=True, timeout=120
+        ).stdout
+    )
+    assert set(info["cavities_mm3"]) == {"lv", "rv"}
+    assert all(v > 0 for v in info["cavities_mm3"].values())
+    assert {"LV", "RV", "septum"} <= set(info["element_set_volumes_mm3"])
+    assert info["min_jacobian"] > 0
