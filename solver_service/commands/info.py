@@ -44,8 +44,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"  cavity ({name})  {vol:.3f} mm^3")
     for name, vol in s["element_set_volumes_mm3"].items():
         print(f"  wall volume of element set {name}  {vol:.3f} mm^3")
-    for name, vol in s["element_set_volumes_mm3"].items():
-        print(f"  wall volume of element set {name}  {vol:.3f} mm^3")
     print(f"  min det(dx/dxi)      {s['min_jacobian']:.6g} (element {s['min_jacobian_element']})")
     if s["min_jacobian"] <= 0:
         inv = s["inverted_elements"]
