@@ -1,0 +1,153 @@
+"""Lumens et al. 2009 sarcomere model (CircAdapt), ``../shared/docs/physiology.md`` §2.1–§2.5.
+
+State per material point: contractile-element length Lsc (µm) and contractility C (–). Input:
+the sarcomere length Ls (µm) and t, the time since *local* activation (s). Within one FE step
+(§2.3), with Ls frozen at its end-of-step value Ls_{n+1}:
+
+- Lsc is updated exactly (its ODE is linear in Lsc): ρ = exp(−v_max·Δt/Lse_iso),
+  Lsc_{n+1} = (Ls_{n+1} − Lse_iso) + (Lsc_n − Ls_{n+1} + Lse_iso)·ρ;
+- C by explicit Euler with C_L, T lagged on Lsc_n and F_rise and the decay term at t_n:
+  C_{n+1} = C_n + Δt·[C_L(Lsc_n)·F_rise(t_n)/τ_R + (C_rest − C_n)/τ_D / (1 + exp((T(Lsc_n) − t_n)/τ_D))];
+- σ_f = σ_act·s·C_{n+1}·(Lsc_{n+1} − Lsc0)·(Ls_{n+1} − Lsc_{n+1})/Lse_iso for Lsc_{n+1} > Lsc0, else 0,
+  where s = ``sigma_scale`` × the point's contractility scale (0.1 in an infarct, §2.6).
+
+Its consistent derivative (§2.5), C_{n+1} being independent of Ls_{n+1}:
+∂σ_f/∂Ls = (σ_act·s·C_{n+1}/Lse_iso)·[(1 − ρ)(Ls − Lsc) + ρ(Lsc − Lsc0)].
+With Ls = Ls_ref·√I4 (§2.2), ∂σ_f/∂I4 = ∂σ_f/∂Ls · Ls_ref/(2√I4).
+
+Nothing is stored here: every function returns the trial state, and the caller commits it only
+on a converged step (and discards it on a failed one), §2.3 "History". All kernels are
+vectorised over n points: arrays (n,) in, arrays (n,) out (scalars broadcast).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LumensParameters:
+    """Lumens 2009 parameters, the §2.1 table: stresses kPa, lengths µm, velocities µm/s, times s.
+
+    ``sigma_scale`` (–) multiplies σ_act: the calibration knob of §2.7 / §8 risk 2.
+    """
+
+    sigma_act: float = 120.0
+    lsc0: float = 1.51
+    lse_iso: float = 0.04
+    v_max: float = 7.0
+    tau_r: float = 0.048
+    tau_d: float = 0.032
+    tau_sc: float = 0.425
+    c_rest: float = 0.02
+    ls_ref: float = 2.0
+    sigma_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("sigma_act", "lse_iso", "v_max", "tau_r", "tau_d", "tau_sc", "ls_ref"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"LumensParameters.{name} must be positive, got {getattr(self, name)!r}")
+        if not (self.c_rest >= 0 and self.sigma_scale >= 0):
+            raise ValueError("LumensParameters.c_rest and sigma_scale must be non-negative")
+
+
+class LumensState(NamedTuple):
+    """History per point: ``lsc`` contractile-element length (n,) µm, ``c`` contractility (n,)."""
+
+    lsc: FloatArray
+    c: FloatArray
+
+
+def initial_state(ls: ArrayLike, params: LumensParameters = LumensParameters()) -> LumensState:
+    """Lsc = Ls − Lse_iso (so dLsc/dt = 0) and C = C_rest, for Ls (n,) in µm (§2.1 "Initial state")."""
+    ls = np.asarray(ls, dtype=float)
+    return LumensState(ls - params.lse_iso, np.full_like(ls, params.c_rest))
+
+
+def rise(t: ArrayLike, tau_r: float) -> FloatArray:
+    """F_rise(t) = 0.02·x³·(8 − x)²·e^{−x}, x = min(8, max(0, t/τ_R)) (dimensionless; t in s)."""
+    x = np.clip(np.asarray(t, dtype=float) / tau_r, 0.0, 8.0)
+    return 0.02 * x**3 * (8.0 - x) ** 2 * np.exp(-x)
+
+
+def contractility_rate(lsc: ArrayLike, c: ArrayLike, t: ArrayLike, params: LumensParameters) -> FloatArray:
+    """dC/dt (1/s) of §2.1 item 5 at Lsc (µm), C and t since activation (s)."""
+    lsc = np.asarray(lsc, dtype=float)
+    c_l = np.tanh(4.0 * (lsc - params.lsc0) ** 2)
+    duration = params.tau_sc * (0.29 + 0.3 * lsc)
+    # exp argument clipped: far before the decay the term is 0, and exp(>700) would overflow.
+    arg = np.minimum((duration - np.asarray(t, dtype=float)) / params.tau_d, 700.0)
+    decay = (params.c_rest - np.asarray(c, dtype=float)) / params.tau_d / (1.0 + np.exp(arg))
+    return c_l * rise(t, params.tau_r) / params.tau_r + decay
+
+
+def update(
+    lsc_n: ArrayLike,
+    c_n: ArrayLike,
+    t_n: ArrayLike,
+    dt: float,
+    ls_next: ArrayLike,
+    params: LumensParameters = LumensParameters(),
+    contractility: ArrayLike = 1.0,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """One step t_n → t_n + Δt with Ls frozen at ``ls_next``; nothing is committed.
+
+    Parameters
+    ----------
+    lsc_n, c_n : array (n,)
+        Committed history at t_n (µm, –).
+    t_n : float or array (n,)
+        Time since local activation at the start of the step (s).
+    dt : float
+        Δt (s).
+    ls_next : array (n,)
+        Ls_{n+1} (µm).
+    params : LumensParameters
+    contractility : float or array (n,)
+        Contractility scale per point (1 healthy, 0.1 infarct, §2.6).
+
+    Returns
+    -------
+    lsc_next, c_next, sigma, dsigma_dls : arrays (n,)
+        Trial history, active fibre stress σ_f (kPa) and its exact derivative ∂σ_f/∂Ls_{n+1} (kPa/µm).
+    """
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    lsc_n = np.asarray(lsc_n, dtype=float)
+    c_n = np.asarray(c_n, dtype=float)
+    ls = np.asarray(ls_next, dtype=float)
+    rho = np.exp(-params.v_max * dt / params.lse_iso)
+    lsc = (ls - params.lse_iso) + (lsc_n - ls + params.lse_iso) * rho
+    c = c_n + dt * contractility_rate(lsc_n, c_n, t_n, params)
+    k = params.sigma_act * params.sigma_scale * np.asarray(contractility, dtype=float) * c / params.lse_iso
+    on = lsc > params.lsc0
+    sigma = np.where(on, k * (lsc - params.lsc0) * (ls - lsc), 0.0)
+    dsigma = np.where(on, k * ((1.0 - rho) * (ls - lsc) + rho * (lsc - params.lsc0)), 0.0)
+    return lsc, c, sigma, dsigma
+
+
+def active_fibre_stress(
+    i4: ArrayLike,
+    state_n: LumensState,
+    t_n: ArrayLike,
+    dt: float,
+    params: LumensParameters = LumensParameters(),
+    contractility: ArrayLike = 1.0,
+    ls_ref: float | None = None,
+) -> tuple[LumensState, FloatArray, FloatArray]:
+    """σ_f (kPa) from the fibre invariant I4 = f0·C·f0 (n,), with Ls = Ls_ref·√I4 (§2.2).
+
+    Returns the trial state at t_n + Δt, σ_f (n,) and ∂σ_f/∂I4 (n,) in kPa, for the S_act and
+    ℂ_act of §2.4–§2.5 (ℂ_act = 2·(0.7M + 0.3I) ⊗ ∂σ_f/∂C with ∂σ_f/∂C = ∂σ_f/∂I4 · M).
+    ``ls_ref`` defaults to ``params.ls_ref`` (µm).
+    """
+    ref = params.ls_ref if ls_ref is None else ls_ref
+    stretch = np.sqrt(np.asarray(i4, dtype=float))
+    lsc, c, sigma, dsigma_dls = update(state_n.lsc, state_n.c, t_n, dt, ref * stretch, params, contractility)
+    return LumensState(lsc, c), sigma, dsigma_dls * ref / (2.0 * stretch)
