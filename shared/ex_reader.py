@@ -237,7 +237,7 @@ def _field_header(r: _Reader, where: str) -> tuple[str, str, str, str, int, str]
     words = [w.strip() for w in m.group(2).split(",") if w.strip()]
     ftype = words[0] if words else ""
     vtype = words[-1] if len(words) >= 2 else "real"
-    csys = words[1] if len(words) == 3 else ""
+    csys = words[1] if len(words) >= 3 else ""
     return name, ftype, csys, vtype, int(m.group(3)), m.group(4)
 
 
@@ -311,7 +311,7 @@ def _element_header(r: _Reader, dim: int, shape: str, template: str, start: int)
         total += int(m.group(2))
     n_nodes = int(r.expect(r"#Nodes=(\d+)", f"'#Nodes=' in element template {template}").group(1))
     nf = int(r.expect(r"#Fields=(\d+)", f"'#Fields=' in element template {template}").group(1))
-    t = _ElementTemplate(dim, shape, n_nodes, total, start)
+    t = _ElementTemplate(dim, shape, n_nodes, total, start + 1)
     for _ in range(nf):
         name, ftype, csys, vtype, ncomp, _rest = _field_header(r, f"element template {template}")
         per_comp = []
@@ -488,14 +488,15 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
             rep.ex_version = int(m.group(1))
             if rep.ex_version not in (2, 3):
                 raise r.error(
-                    f"EX Version {rep.ex_version}: only Versions 2 and 3 (what zinc 4 writes) are read", start
+                    f"EX Version {rep.ex_version}: only Versions 2 and 3 (what zinc 4 writes) are read",
+                    start + 1,
                 )
         elif m := re.fullmatch(r"Region:\s*(\S+)", line):
             if region_seen and m.group(1) != rep.region:
                 raise r.error(
                     f"a second region {m.group(1)!r} (after {rep.region!r}): child regions are not "
                     "imported; write the region holding the mesh on its own",
-                    start,
+                    start + 1,
                 )
             region_seen, rep.region = True, m.group(1)
         elif m := re.fullmatch(r"Group name:\s*(.+)", line):
@@ -508,13 +509,13 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
         elif m := re.fullmatch(r"!#mesh\s+\S+,\s*dimension=(\d+).*", line):
             mesh_dim, nodeset, cur_et = int(m.group(1)), None, None
             if mesh_dim not in (1, 2, 3):
-                raise r.error(f"a mesh of dimension {mesh_dim}", start)
+                raise r.error(f"a mesh of dimension {mesh_dim}", start + 1)
         elif m := re.fullmatch(r"Define node template:\s*(\S+)", line):
             r.expect(r"Shape\.\s*Dimension=0", "'Shape. Dimension=0'")
             node_templates[m.group(1)] = cur_nt = _node_header(r, m.group(1))
         elif m := re.fullmatch(r"Node template:\s*(\S+)", line):
             if m.group(1) not in node_templates:
-                raise r.error(f"node template {m.group(1)!r} is used before it is defined", start)
+                raise r.error(f"node template {m.group(1)!r} is used before it is defined", start + 1)
             cur_nt = node_templates[m.group(1)]
         elif re.fullmatch(r"Shape\.\s*Dimension=0", line):
             cur_nt = _node_header(r, f"at line {start + 1}")
@@ -524,11 +525,11 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
                 groups[group]["nodes"].append(nid)
                 continue
             if cur_nt is None:
-                raise r.error(f"node {nid} comes before any node field header", start)
+                raise r.error(f"node {nid} comes before any node field header", start + 1)
             toks = r.data_tokens()
             need = sum(f.n_tokens() for f in cur_nt)
             if len(toks) != need:
-                raise r.error(f"node {nid}: its fields need {need} values, found {len(toks)}", start)
+                raise r.error(f"node {nid}: its fields need {need} values, found {len(toks)}", start + 1)
             if group is not None:
                 groups[group]["nodes"].append(nid)
             if nodeset != "nodes":
@@ -542,14 +543,14 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
                         raise r.error(
                             f"node {nid}: coordinate field {f.name!r}, but other nodes use "
                             f"{sorted(coord_names)}: one coordinate field is imported",
-                            start,
+                            start + 1,
                         )
                     coord_names.add(f.name)
                     if [c for c in f.components] != [f.components[0]] * 3:
                         raise r.error(
                             f"node {nid}, field {f.name!r}: x, y and z carry different value labels; "
                             "the document needs one parameter set per node for all three",
-                            start,
+                            start + 1,
                         )
                     vals = np.array([float(t) for t in toks[pos : pos + n]]).reshape(3, -1)
                     params: dict[tuple[str, int], np.ndarray] = {}
@@ -563,10 +564,10 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
                         raise r.error(
                             f"node {nid}: the value has several versions; positions must be "
                             "continuous (one value per node)",
-                            start,
+                            start + 1,
                         )
                     if ("x", 0) not in params:
-                        raise r.error(f"node {nid}: field {f.name!r} has no 'value'", start)
+                        raise r.error(f"node {nid}: field {f.name!r} has no 'value'", start + 1)
                     nodes[nid], node_line[nid], got = params, start + 1, True
                 pos += n
             if not got:
@@ -578,7 +579,7 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
             )
         elif m := re.fullmatch(r"Element template:\s*(\S+)", line):
             if (mesh_dim, m.group(1)) not in el_templates:
-                raise r.error(f"element template {m.group(1)!r} is used before it is defined", start)
+                raise r.error(f"element template {m.group(1)!r} is used before it is defined", start + 1)
             cur_et = el_templates[(mesh_dim, m.group(1))]
         elif sm := re.fullmatch(r"Shape\.\s*Dimension=(\d+),\s*(\S+)", line):
             d = int(sm.group(1))
@@ -590,7 +591,7 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
                 groups[group][str(mesh_dim)].append(eid)
                 continue
             if cur_et is None:
-                raise r.error(f"element {eid} comes before any element template", start)
+                raise r.error(f"element {eid} comes before any element template", start + 1)
             faces = None
             if (r.peek() or "") == "Faces:":
                 r.i += 1
@@ -612,13 +613,13 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
                 ids += _ranges(nl)
                 r.i += 1
             if group is None:
-                raise r.error(f"{line!r} outside any 'Group name:'", start)
+                raise r.error(f"{line!r} outside any 'Group name:'", start + 1)
             groups[group]["nodes" if line == "Node group:" else str(mesh_dim)] += ids
         else:
             raise r.error(
                 f"unexpected line {line!r}: not part of the EX format read here (nodes, node and "
                 "element templates, elements, groups)",
-                start,
+                start + 1,
             )
     return _build(r, nodes, node_line, elems, groups, skipped_nodes, sorted(coord_names), source)
 

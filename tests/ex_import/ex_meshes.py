@@ -43,8 +43,9 @@ def zinc_volume(region, gauss_points: int) -> float:
     from cmlibs.zinc.result import RESULT_OK
 
     fm = region.getFieldmodule()
-    integral = fm.createFieldMeshIntegral(fm.createFieldConstant([1.0]), fm.findFieldByName("coordinates"),
-                                          fm.findMeshByDimension(3))
+    integral = fm.createFieldMeshIntegral(
+        fm.createFieldConstant([1.0]), fm.findFieldByName("coordinates"), fm.findMeshByDimension(3)
+    )
     assert integral.setNumbersOfPoints([gauss_points]) == RESULT_OK
     result, value = integral.evaluateReal(fm.createFieldcache(), 1)
     assert result == RESULT_OK

@@ -4,12 +4,11 @@ test, written by zinc and compared with zinc's own evaluation and integration
 
 import numpy as np
 import pytest
+from ex_meshes import scaffold_text, zinc_region, zinc_volume
 
 from shared.ex_reader import import_ex
 from shared.geometry import at_points, jacobian_determinants
 from shared.quadrature import gauss_tensor
-
-from ex_meshes import scaffold_text, zinc_region, zinc_volume
 
 pytest.importorskip("cmlibs.zinc")
 
@@ -18,12 +17,26 @@ SCAFFOLDS = [  # (module, class, parameter set, expected elements per basis or N
     ("meshtype_3d_box1", "MeshType_3d_box1", "Default", {HERMITE3: 1}, ()),
     ("meshtype_3d_solidsphere1", "MeshType_3d_solidsphere1", "Default", None, ()),
     ("meshtype_3d_tubeseptum1", "MeshType_3d_tubeseptum1", "Default", None, ()),
-    ("meshtype_3d_heartventricles1", "MeshType_3d_heartventricles1", "Human 1", {HERMITE3: 103},
-     ("left ventricle myocardium", "endocardium of left ventricle", "epicardium")),
-    pytest.param("meshtype_3d_heart1", "MeshType_3d_heart1", "Human 1",
-                 {HERMITE3: 355, "c.Hermite*c.Hermite*l.Lagrange": 18, "c.Hermite*l.Lagrange*c.Hermite": 19},
-                 ("left atrium myocardium", "left atrium endocardium", "left fibrous ring", "left ventricle myocardium"),
-                 marks=pytest.mark.slow),
+    (
+        "meshtype_3d_heartventricles1",
+        "MeshType_3d_heartventricles1",
+        "Human 1",
+        {HERMITE3: 103},
+        ("left ventricle myocardium", "endocardium of left ventricle", "epicardium"),
+    ),
+    pytest.param(
+        "meshtype_3d_heart1",
+        "MeshType_3d_heart1",
+        "Human 1",
+        {HERMITE3: 355, "c.Hermite*c.Hermite*l.Lagrange": 18, "c.Hermite*l.Lagrange*c.Hermite": 19},
+        (
+            "left atrium myocardium",
+            "left atrium endocardium",
+            "left fibrous ring",
+            "left ventricle myocardium",
+        ),
+        marks=pytest.mark.slow,
+    ),
 ]
 
 
@@ -31,7 +44,7 @@ SCAFFOLDS = [  # (module, class, parameter set, expected elements per basis or N
 def test_scaffold_imports_with_zincs_volume_and_geometry(tmp_path, module, cls, pset, per_basis, groups):
     text = scaffold_text(tmp_path, module, cls, pset)
     doc, report = import_ex(text)
-    context, region = zinc_region(text, tmp_path)
+    _context, region = zinc_region(text, tmp_path)
     fm = region.getFieldmodule()
     mesh = fm.findMeshByDimension(3)
     assert doc.n_elements == mesh.getSize()
@@ -97,8 +110,9 @@ def test_heart_scaffold_has_inverted_elements_reported_by_info(tmp_path, capsys)
     point (it does; zinc's integral takes |det J|): info flags them instead of refusing the file."""
     from solver_service.cli import main
 
-    text = scaffold_text(tmp_path, "meshtype_3d_heartventriclesbase1", "MeshType_3d_heartventriclesbase1",
-                         "Human 1")
+    text = scaffold_text(
+        tmp_path, "meshtype_3d_heartventriclesbase1", "MeshType_3d_heartventriclesbase1", "Human 1"
+    )
     path = tmp_path / "hvb.exf"
     path.write_text(text)
     assert main(["info", str(path)]) == 0

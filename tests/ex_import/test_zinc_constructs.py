@@ -1,0 +1,134 @@
+"""Constructs built with zinc's own API, written by zinc and imported: derivative versions, general
+terms (a function that is a sum of two node derivatives), element scale factors of the
+global_general kind, and a Lagrange-linear direction in xi1 (l.Lagrange*c.Hermite*c.Hermite) —
+compared with zinc's interpolation and its mesh integral."""
+
+import numpy as np
+import pytest
+
+from shared.ex_reader import import_ex
+from shared.geometry import at_points, element_volumes, jacobian_determinants
+from shared.quadrature import gauss_tensor
+
+pytest.importorskip("cmlibs.zinc")
+
+
+def _mesh(tmp_path):
+    from cmlibs.zinc.context import Context
+    from cmlibs.zinc.element import Element, Elementbasis, Elementfieldtemplate
+    from cmlibs.zinc.field import Field
+    from cmlibs.zinc.node import Node
+
+    context = Context("constructs")
+    region = context.getDefaultRegion()
+    fm = region.getFieldmodule()
+    fm.beginChange()
+    coords = fm.createFieldFiniteElement(3)
+    coords.setName("coordinates")
+    coords.setTypeCoordinate(True)
+    coords.setManaged(True)
+    nodes = fm.findNodesetByFieldDomainType(Field.DOMAIN_TYPE_NODES)
+    nt = nodes.createNodetemplate()
+    nt.defineField(coords)
+    for lab in (Node.VALUE_LABEL_D_DS1, Node.VALUE_LABEL_D_DS2, Node.VALUE_LABEL_D_DS3):
+        nt.setValueNumberOfVersions(coords, -1, lab, 1)
+    nt.setValueNumberOfVersions(coords, -1, Node.VALUE_LABEL_D_DS1, 2)
+    cache = fm.createFieldcache()
+    rng = np.random.default_rng(7)
+    # 3 x 2 x 2 nodes of two Hermite elements along x, then 8 more nodes for a Lagrange-Hermite one
+    grid = [(i, j, k) for k in range(2) for j in range(2) for i in range(3)]
+    pts = [np.array(g, float) + 0.05 * rng.standard_normal(3) for g in grid]
+    pts += [
+        np.array([(c & 1) + 3.0, (c >> 1) & 1, (c >> 2) & 1]) + 0.05 * rng.standard_normal(3)
+        for c in range(8)
+    ]
+    for n, p in enumerate(pts):
+        node = nodes.createNode(n + 1, nt)
+        cache.setNode(node)
+        coords.setNodeParameters(cache, -1, Node.VALUE_LABEL_VALUE, 1, list(p))
+        coords.setNodeParameters(cache, -1, Node.VALUE_LABEL_D_DS1, 1, [1.0, 0.1 * rng.random(), 0.0])
+        coords.setNodeParameters(cache, -1, Node.VALUE_LABEL_D_DS1, 2, [1.3, 0.0, 0.1 * rng.random()])
+        coords.setNodeParameters(cache, -1, Node.VALUE_LABEL_D_DS2, 1, [0.0, 1.0 + 0.1 * rng.random(), 0.0])
+        coords.setNodeParameters(cache, -1, Node.VALUE_LABEL_D_DS3, 1, [0.05, 0.0, 1.0])
+    mesh = fm.findMeshByDimension(3)
+    hermite = fm.createElementbasis(3, Elementbasis.FUNCTION_TYPE_CUBIC_HERMITE)
+    plain = mesh.createElementfieldtemplate(hermite)
+    for n in range(8):  # cross derivatives zero, as scaffoldmaker writes them
+        for f in (4, 6, 7, 8):
+            plain.setFunctionNumberOfTerms(8 * n + f, 0)
+    general = mesh.createElementfieldtemplate(hermite)
+    for n in range(8):
+        for f in (4, 6, 7, 8):
+            general.setFunctionNumberOfTerms(8 * n + f, 0)
+        general.setTermNodeParameter(8 * n + 2, 1, n + 1, Node.VALUE_LABEL_D_DS1, 2)  # version 2 of d/ds1
+    general.setNumberOfLocalScaleFactors(1)
+    general.setScaleFactorType(1, Elementfieldtemplate.SCALE_FACTOR_TYPE_GLOBAL_GENERAL)
+    general.setScaleFactorIdentifier(1, 1)
+    general.setFunctionNumberOfTerms(8 * 0 + 3, 2)  # local node 1: d/dxi2 = d/ds2 + 0.5 d/ds3
+    general.setTermNodeParameter(3, 1, 1, Node.VALUE_LABEL_D_DS2, 1)
+    general.setTermNodeParameter(3, 2, 1, Node.VALUE_LABEL_D_DS3, 1)
+    general.setTermScaling(3, 2, [1])
+    mixed_basis = fm.createElementbasis(3, Elementbasis.FUNCTION_TYPE_CUBIC_HERMITE)
+    mixed_basis.setFunctionType(1, Elementbasis.FUNCTION_TYPE_LINEAR_LAGRANGE)
+    mixed = mesh.createElementfieldtemplate(mixed_basis)
+    for n in range(8):  # per node: value, d/dxi2, d/dxi3, d2/dxi2dxi3 -> the last zero
+        mixed.setFunctionNumberOfTerms(4 * n + 4, 0)
+    assert plain.validate() and general.validate() and mixed.validate()
+    for eid, eft, enodes, sfs in (
+        (1, plain, [1, 2, 4, 5, 7, 8, 10, 11], None),
+        (2, general, [2, 3, 5, 6, 8, 9, 11, 12], [0.5]),
+        (3, mixed, list(range(13, 21)), None),
+    ):
+        et = mesh.createElementtemplate()
+        et.setElementShapeType(Element.SHAPE_TYPE_CUBE)
+        assert et.defineField(coords, -1, eft) == 1
+        element = mesh.createElement(eid, et)
+        element.setNodesByIdentifier(eft, enodes)
+        if sfs:
+            element.setScaleFactors(eft, sfs)
+    fm.endChange()
+    path = tmp_path / "constructs.exf"
+    region.writeFile(str(path))
+    return context, region, path.read_text()
+
+
+def test_versions_general_terms_scale_factors_and_a_lagrange_direction(tmp_path):
+    _context, region, text = _mesh(tmp_path)
+    assert "d/ds1(2)" in text and "d/ds2+d/ds3" in text and "l.Lagrange*c.Hermite*c.Hermite" in text
+    assert "global_general" in text
+    doc, report = import_ex(text)
+    assert report.elements_per_basis == {
+        "c.Hermite*c.Hermite*c.Hermite": 2,
+        "l.Lagrange*c.Hermite*c.Hermite": 1,
+    }
+    assert int(doc.parameter_version.max()) == 1  # the second version of d/ds1 is its own parameter
+    fm = region.getFieldmodule()
+    coords = fm.findFieldByName("coordinates")
+    mesh = fm.findMeshByDimension(3)
+    cache = fm.createFieldcache()
+    X = doc.element_values()
+    xi = np.random.default_rng(1).random((6, 3))
+    for e, eid in enumerate(doc.metadata["element_ids"]):
+        ours, _dours = at_points(X, np.full(len(xi), e), xi)
+        for k in range(len(xi)):
+            cache.setMeshLocation(mesh.findElementByIdentifier(eid), list(xi[k]))
+            _, v = coords.evaluateReal(cache, 3)
+            assert np.abs(np.array(v) - ours[k]).max() <= 1e-13  # measured ~1e-16
+    # the Lagrange direction is still exactly linear in the tricubic space: x along xi1 at fixed
+    # xi2, xi3 is a straight segment (the second xi1-derivative vanishes up to round-off)
+    t = np.linspace(0, 1, 5)
+    pts = np.stack([t, np.full(5, 0.3), np.full(5, 0.7)], 1)
+    line, _ = at_points(X, np.full(5, 2), pts)
+    assert np.abs(line[2] - 0.5 * (line[0] + line[4])).max() <= 1e-14
+    # volume against zinc's integral with the same rule
+    from cmlibs.zinc.result import RESULT_OK
+
+    for n in (2, 4):
+        integral = fm.createFieldMeshIntegral(fm.createFieldConstant([1.0]), coords, mesh)
+        integral.setNumbersOfPoints([n])
+        r, ref = integral.evaluateReal(fm.createFieldcache(), 1)  # a fresh cache: no mesh location
+        assert r == RESULT_OK
+        q = gauss_tensor(n)
+        ours = float((np.abs(jacobian_determinants(X, q)) @ q.weights).sum())
+        assert abs(ours - ref) <= 1e-6 * ref  # measured ~1e-16 relative
+    assert element_volumes(X).sum() > 0
