@@ -1,5 +1,8 @@
 """Vectorised volume kernel: residual and tangent of a chunk of elements at once.
 
+The numpy *reference* of the compiled kernels (:mod:`.kernels`), used by the tests that pin
+them (``tests/solver/test_compiled_kernels.py``) and selectable with ``Problem.kernel``.
+
 Weak form (total Lagrangian, ``../shared/docs/physiology.md`` §1.4), per element:
 
 * ``R_u[a, i] = Σ_q dV (F S)_iJ G_aJ``
@@ -10,7 +13,9 @@ Weak form (total Lagrangian, ``../shared/docs/physiology.md`` §1.4), per elemen
 * penalty ``U = κ/2 (J − 1)²``: the same terms with ``p = −U'(J)`` plus ``J² U'' C⁻¹⊗C⁻¹``.
 
 Every contraction is a batched einsum/matmul over (element, point); there is no loop over
-elements. Shapes: Ec elements, q points, n_loc = 192 (+ 8 pressures).
+elements. Shapes: Ec elements, q points, n_loc = 192 (+ n_pl pressures, ``psi`` (q, n_pl)).
+An active tangent ``active_D`` (Voigt, possibly not major-symmetric: physiology.md §2.5) is
+added to the material one; the product below never assumes ℂ symmetric.
 """
 
 from __future__ import annotations
@@ -20,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..mechanics.kinematics import deformation_gradient, det3, inv3
-from ..mechanics.voigt import PAIRS, stress_to_voigt, symmetric_product
+from .kinematics import deformation_gradient, det3, inv3
+from .voigt import PAIRS, stress_to_voigt, symmetric_product
 
 _VIDX = np.empty((3, 3), dtype=np.int64)
 _VIDX[PAIRS[:, 0], PAIRS[:, 1]] = np.arange(6)
@@ -38,16 +43,28 @@ class ChunkResult:
 
 
 def volume_chunk(
-    G, dV, psi, ue, pe, material, frames, active_S, vol, reference_pressure, with_tangent: bool = True
+    G,
+    dV,
+    psi,
+    ue,
+    pe,
+    material,
+    frames,
+    active_S,
+    vol,
+    reference_pressure,
+    with_tangent: bool = True,
+    active_D=None,
 ) -> ChunkResult:
     """Residual and tangent of one chunk.
 
     Parameters
     ----------
-    G : (Ec, q, 64, 3) reference gradients; dV : (Ec, q) mm^3; psi : (q, 8) pressure basis.
-    ue : (Ec, 64, 3) displacement element values (mm); pe : (Ec, 8) corner pressures (kPa) or None.
+    G : (Ec, q, 64, 3) reference gradients; dV : (Ec, q) mm^3; psi : (q, n_pl) pressure basis.
+    ue : (Ec, 64, 3) displacement element values (mm); pe : (Ec, n_pl) element pressures (kPa) or None.
     material : object with ``stress_tangent(C, frame)``; frames : (Ec, q, 3, 3) or None.
     active_S : (Ec, q, 3, 3) active second Piola–Kirchhoff stress (kPa) or None.
+    active_D : (Ec, q, 6, 6) its tangent dS_act/dE (kPa, Voigt) or None.
     vol : ("mixed", kappa_stab) or ("penalty", kappa) or ("none", None); kappa in kPa
         (kappa_stab None or 0: pure multiplier).
     reference_pressure : float
@@ -67,6 +84,8 @@ def volume_chunk(
     D = D.reshape(Ec, q, 6, 6)
     if active_S is not None:
         S = S + active_S
+    if active_D is not None:
+        D = D + active_D
     kind, kappa = vol
     Jpos = np.where(J > 0, J, 1.0)
     if kind != "none":
@@ -93,7 +112,7 @@ def volume_chunk(
             D = D + (kappa * J * (2.0 * J - 1.0))[..., None, None] * cc - 2.0 * hyd[..., None, None] * II
     FS = F @ S
     Ru = np.einsum("eqiJ,eqaJ,eq->eai", FS, G, dV, optimize=True).reshape(Ec, 192)
-    n_loc = 192 + (8 if kind == "mixed" else 0)
+    n_loc = 192 + (psi.shape[1] if kind == "mixed" else 0)
     R = np.zeros((Ec, n_loc))
     R[:, :192] = Ru
     if kind == "mixed":

@@ -1,4 +1,4 @@
-"""Voigt notation shared by the kinematics and every material.
+"""Voigt notation shared by the kinematics, the kernels and every material.
 
 Strain-like quantities use *engineering* Voigt vectors ``[E11, E22, E33, 2E23, 2E13, 2E12]``,
 stress-like ones tensor components ``[S11, S22, S33, S23, S13, S12]``, so ``S : dE = s . e``

@@ -63,6 +63,22 @@ def test_circulation_imports_only_numpy_scipy_stdlib_and_shared_errors():
     assert not bad, "\n".join(bad)
 
 
+def test_fem_layer_never_imports_mechanics():
+    """One direction (issue 9 item 5): fem/ (spaces, DOF maps, quadrature, tensor algebra,
+    compiled kernels) sits below mechanics/ (materials, loads, problem, Newton)."""
+    bad = []
+    for f in _files("solver_service/fem"):
+        for line, name, level in _imports(f):
+            absolute = name.startswith("solver_service.mechanics") or name.startswith(
+                "solver_service.simulate"
+            )
+            # from .. import mechanics / from ..mechanics.x import y (level 2 from solver_service/fem)
+            relative = level >= 2 and (name.split(".")[0] in {"mechanics", "simulate"} or name == "")
+            if absolute or relative:
+                bad.append(f"{f.relative_to(ROOT)}:{line}: imports {'.' * level}{name}")
+    assert not bad, "\n".join(bad)
+
+
 def test_blender_addon_imports_only_bpy_numpy_stdlib_and_shared():
     allowed = {
         "bpy",

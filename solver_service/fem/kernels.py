@@ -1,0 +1,758 @@
+"""Compiled (numba) element kernels: kinematics, volume and follower-pressure residual and
+tangent, written straight into the CSR data of a :class:`~.dofmap.DofMap` scatter plan.
+
+The same weak form as the numpy reference :func:`.assembly.volume_chunk` (its docstring has
+the formulas; ``../shared/docs/physiology.md`` §1.4–1.5), split so that each part runs where
+it is cheapest:
+
+* :func:`deformation` (numba): ``F``, ``J = det F`` and ``C = FᵀF`` at every point (E, q);
+* the constitutive law ``S``, ``D`` (numpy, vectorised over all points; the mechanics layer
+  calls the materials, this module never sees them);
+* :func:`volume` (numba): per element the volumetric terms (mixed u–p, penalty, the
+  stabilised mixed form), ``R_u``, ``R_p``, ``K_uu = Gᵀ Y`` as one BLAS product
+  (64 × 3q) @ (3q × 576), ``K_up``, then the scatter ``Tᵀ K_e T`` through the plan's
+  (local, glob, weight, slot) triplets into the reduced CSR data and the full residual;
+* :func:`follower` (numba): pressure on deformed faces, its non-symmetric tangent, the
+  unit-pressure load vector ∂R/∂P, scattered the same way.
+
+No (E, n_loc, n_loc) array exists: each thread owns one element's buffers
+(:class:`Buffers`, allocated in numpy so the memory is visible to ``tracemalloc``).
+Shapes: E elements, q points, 64 tricubic values (192 displacement dofs), ``n_pl`` pressure
+basis functions per element (``psi`` (q, n_pl), any number), m triplets per element.
+
+Threads: ``HERMITE_HEART_THREADS`` > 1 runs the element loop with ``numba.prange`` over
+element colours (:func:`colour_elements`: elements of one colour share no global dof, so
+their scatters never touch the same entry); the default (1) is the serial loop.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from .voigt import PAIRS
+
+U_DOFS = 192
+
+VIDX = np.empty((3, 3), dtype=np.int64)
+VIDX[PAIRS[:, 0], PAIRS[:, 1]] = np.arange(6)
+VIDX[PAIRS[:, 1], PAIRS[:, 0]] = np.arange(6)
+
+MODES = {"none": 0, "mixed": 1, "penalty": 2}
+
+
+_CONTROLLER = None
+
+
+def blas_single_thread():
+    """Context: BLAS on one thread while the kernels run.
+
+    Each element's products are small ((64 × 3q) @ (3q × 576)); with OpenBLAS's own threads
+    on this 2-core machine one assembly of the 32-element test ball took 0.25–0.9 s against
+    0.075 s single-threaded. Parallelism, if wanted, is the element loop's (``threads()``).
+    The controller is made once (``threadpool_limits`` re-scans the libraries, ~2 ms a call).
+    """
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        import scipy.linalg.cython_blas  # noqa: F401  (the BLAS numba's np.dot calls)
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def threads() -> int:
+    """Element-loop threads from ``HERMITE_HEART_THREADS`` (default 1 = serial loop)."""
+    raw = os.environ.get("HERMITE_HEART_THREADS", "1")
+    try:
+        n = int(raw)
+    except ValueError as exc:
+        raise ValueError(f"HERMITE_HEART_THREADS must be an integer, got {raw!r}") from exc
+    return max(1, min(n, numba.config.NUMBA_NUM_THREADS))
+
+
+# --------------------------------------------------------------------------- kinematics
+
+
+@njit(cache=True)
+def _deformation(G, ue, F, J, C):  # pragma: no cover - compiled
+    E, nq = G.shape[0], G.shape[1]
+    for e in range(E):
+        for q in range(nq):
+            f = np.zeros((3, 3))
+            for a in range(64):
+                u0, u1, u2 = ue[e, a, 0], ue[e, a, 1], ue[e, a, 2]
+                g0, g1, g2 = G[e, q, a, 0], G[e, q, a, 1], G[e, q, a, 2]
+                f[0, 0] += u0 * g0
+                f[0, 1] += u0 * g1
+                f[0, 2] += u0 * g2
+                f[1, 0] += u1 * g0
+                f[1, 1] += u1 * g1
+                f[1, 2] += u1 * g2
+                f[2, 0] += u2 * g0
+                f[2, 1] += u2 * g1
+                f[2, 2] += u2 * g2
+            for i in range(3):
+                f[i, i] += 1.0
+            for i in range(3):
+                for j in range(3):
+                    F[e, q, i, j] = f[i, j]
+            J[e, q] = (
+                f[0, 0] * (f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1])
+                - f[0, 1] * (f[1, 0] * f[2, 2] - f[1, 2] * f[2, 0])
+                + f[0, 2] * (f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0])
+            )
+            for i in range(3):
+                for j in range(3):
+                    C[e, q, i, j] = f[0, i] * f[0, j] + f[1, i] * f[1, j] + f[2, i] * f[2, j]
+
+
+def deformation(G: NDArray[np.float64], ue: NDArray[np.float64]):
+    """``F`` (E, q, 3, 3), ``J`` (E, q), ``C`` (E, q, 3, 3) from gradients G (E, q, 64, 3) (1/mm)
+    and element displacement values ue (E, 64, 3) (mm)."""
+    E, nq = G.shape[:2]
+    F = np.empty((E, nq, 3, 3))
+    J = np.empty((E, nq))
+    C = np.empty((E, nq, 3, 3))
+    _deformation(np.ascontiguousarray(G), np.ascontiguousarray(ue), F, J, C)
+    return F, J, C
+
+
+# --------------------------------------------------------------------------- buffers
+
+
+@dataclass(frozen=True)
+class Buffers:
+    """One element's work arrays per thread (leading axis: thread).
+
+    Re (n_loc,), Ke (n_loc, n_loc), Y (3q, 576), Gt (64, 3q), Kuu (64, 576), HGt (192, q),
+    Kup (192, n_pl); the face kernel's Zf (q_f, 576) and Wf (64, q_f). Exact shapes: numba's
+    ``np.dot(a, b, out)`` needs contiguous operands.
+    """
+
+    Re: NDArray[np.float64]
+    Ke: NDArray[np.float64]
+    Y: NDArray[np.float64]
+    Gt: NDArray[np.float64]
+    Kuu: NDArray[np.float64]
+    HGt: NDArray[np.float64]
+    Kup: NDArray[np.float64]
+    Zf: NDArray[np.float64]
+    Wf: NDArray[np.float64]
+
+
+def buffers(n_threads: int, nq: int, n_pl: int, nq_face: int = 0) -> Buffers:
+    n_loc = U_DOFS + n_pl
+    return Buffers(
+        Re=np.zeros((n_threads, n_loc)),
+        Ke=np.zeros((n_threads, n_loc, n_loc)),
+        Y=np.zeros((n_threads, 3 * nq, 576)),
+        Gt=np.zeros((n_threads, 64, 3 * nq)),
+        Kuu=np.zeros((n_threads, 64, 576)),
+        HGt=np.zeros((n_threads, U_DOFS, nq)),
+        Kup=np.zeros((n_threads, U_DOFS, n_pl)),
+        Zf=np.zeros((nq_face, 576)),
+        Wf=np.zeros((64, nq_face)),
+    )
+
+
+# --------------------------------------------------------------------------- volume
+
+
+@njit(cache=True)
+def _element(
+    e, G, dV, psi, F, Jd, S, D, pe, mode, kappa, s0, tangent, vidx, pairs, Re, Ke, Y, Gt, Kuu, HGt, Kup
+):  # pragma: no cover - compiled
+    """Element residual Re (n_loc,) and, if ``tangent``, matrix Ke (n_loc, n_loc) of element e."""
+    nq = dV.shape[1]
+    npl = psi.shape[1]
+    mixed = mode == 1
+    nloc = U_DOFS + (npl if mixed else 0)
+    Sq = np.empty((3, 3))
+    Dq = np.empty((6, 6))
+    P = np.empty((3, 3))
+    Ci = np.empty((3, 3))
+    ci = np.empty(6)
+    T1 = np.empty((3, 3, 3, 3))
+    A = np.empty((3, 3, 3, 3))
+    adj = np.empty((3, 3))
+    for l in range(nloc):
+        Re[l] = 0.0
+    for q in range(nq):
+        w = dV[e, q]
+        Jq = Jd[e, q]
+        for i in range(3):
+            for j in range(3):
+                Sq[i, j] = S[e, q, i, j]
+        if tangent:
+            for i in range(6):
+                for j in range(6):
+                    Dq[i, j] = D[e, q, i, j]
+        if mode != 0:
+            # C⁻¹ by the adjugate, as fem.kinematics.inv3 does (det 0 -> divide by 1)
+            c00 = (
+                F[e, q, 0, 0] * F[e, q, 0, 0] + F[e, q, 1, 0] * F[e, q, 1, 0] + F[e, q, 2, 0] * F[e, q, 2, 0]
+            )
+            c11 = (
+                F[e, q, 0, 1] * F[e, q, 0, 1] + F[e, q, 1, 1] * F[e, q, 1, 1] + F[e, q, 2, 1] * F[e, q, 2, 1]
+            )
+            c22 = (
+                F[e, q, 0, 2] * F[e, q, 0, 2] + F[e, q, 1, 2] * F[e, q, 1, 2] + F[e, q, 2, 2] * F[e, q, 2, 2]
+            )
+            c01 = (
+                F[e, q, 0, 0] * F[e, q, 0, 1] + F[e, q, 1, 0] * F[e, q, 1, 1] + F[e, q, 2, 0] * F[e, q, 2, 1]
+            )
+            c02 = (
+                F[e, q, 0, 0] * F[e, q, 0, 2] + F[e, q, 1, 0] * F[e, q, 1, 2] + F[e, q, 2, 0] * F[e, q, 2, 2]
+            )
+            c12 = (
+                F[e, q, 0, 1] * F[e, q, 0, 2] + F[e, q, 1, 1] * F[e, q, 1, 2] + F[e, q, 2, 1] * F[e, q, 2, 2]
+            )
+            a00 = c11 * c22 - c12 * c12
+            a01 = c02 * c12 - c01 * c22
+            a02 = c01 * c12 - c02 * c11
+            a11 = c00 * c22 - c02 * c02
+            a12 = c02 * c01 - c00 * c12
+            a22 = c00 * c11 - c01 * c01
+            det = c00 * a00 + c01 * a01 + c02 * a02
+            if det == 0.0:
+                det = 1.0
+            Ci[0, 0] = a00 / det
+            Ci[0, 1] = a01 / det
+            Ci[1, 0] = a01 / det
+            Ci[0, 2] = a02 / det
+            Ci[2, 0] = a02 / det
+            Ci[1, 1] = a11 / det
+            Ci[1, 2] = a12 / det
+            Ci[2, 1] = a12 / det
+            Ci[2, 2] = a22 / det
+            for v in range(6):
+                ci[v] = Ci[pairs[v, 0], pairs[v, 1]]
+            # volumetric part: S += h C⁻¹, D += a C⁻¹⊗C⁻¹ + b 𝕀_{C⁻¹}
+            h = 0.0
+            ac = 0.0
+            bi = 0.0
+            if mixed:
+                p = 0.0
+                for c in range(npl):
+                    p += pe[e, c] * psi[q, c]
+                h = -p * Jq
+                ac = -p * Jq
+                bi = 2.0 * p * Jq
+                if kappa != 0.0:
+                    hyd = kappa * Jq * (Jq - 1.0)
+                    h += hyd
+                    ac += kappa * Jq * (2.0 * Jq - 1.0)
+                    bi += -2.0 * hyd
+            else:
+                hyd = kappa * Jq * (Jq - 1.0) - s0[e]
+                h = hyd
+                ac = kappa * Jq * (2.0 * Jq - 1.0)
+                bi = -2.0 * hyd
+            for i in range(3):
+                for j in range(3):
+                    Sq[i, j] += h * Ci[i, j]
+            if tangent:
+                for v in range(6):
+                    i, j = pairs[v, 0], pairs[v, 1]
+                    for u in range(6):
+                        k, l = pairs[u, 0], pairs[u, 1]
+                        II = 0.5 * (Ci[i, k] * Ci[j, l] + Ci[i, l] * Ci[j, k])
+                        Dq[v, u] += ac * ci[v] * ci[u] + bi * II
+        # residual R_u[a, i] = Σ_q dV (F S)_iJ G_aJ
+        for i in range(3):
+            for j in range(3):
+                P[i, j] = w * (F[e, q, i, 0] * Sq[0, j] + F[e, q, i, 1] * Sq[1, j] + F[e, q, i, 2] * Sq[2, j])
+        for a in range(64):
+            g0, g1, g2 = G[e, q, a, 0], G[e, q, a, 1], G[e, q, a, 2]
+            for i in range(3):
+                Re[3 * a + i] += P[i, 0] * g0 + P[i, 1] * g1 + P[i, 2] * g2
+        if mixed:
+            for c in range(npl):
+                Re[U_DOFS + c] -= w * (Jq - 1.0) * psi[q, c]
+        if not tangent:
+            continue
+        # A_iJkL = dV (F_iI ℂ_IJKL F_kK + S_JL δ_ik)
+        for i in range(3):
+            for J in range(3):
+                for K in range(3):
+                    for L in range(3):
+                        s = 0.0
+                        for I in range(3):
+                            s += F[e, q, i, I] * Dq[vidx[I, J], vidx[K, L]]
+                        T1[i, J, K, L] = s
+        for i in range(3):
+            for J in range(3):
+                for k in range(3):
+                    for L in range(3):
+                        s = (
+                            T1[i, J, 0, L] * F[e, q, k, 0]
+                            + T1[i, J, 1, L] * F[e, q, k, 1]
+                            + T1[i, J, 2, L] * F[e, q, k, 2]
+                        )
+                        if i == k:
+                            s += Sq[J, L]
+                        A[i, J, k, L] = w * s
+        # Y[3q + J, (3i + k) 64 + b] = Σ_L A_iJkL G_bL ; Gt[a, 3q + J] = G_aJ
+        for J in range(3):
+            row = 3 * q + J
+            for i in range(3):
+                for k in range(3):
+                    x0, x1, x2 = A[i, J, k, 0], A[i, J, k, 1], A[i, J, k, 2]
+                    base = (3 * i + k) * 64
+                    for b in range(64):
+                        Y[row, base + b] = x0 * G[e, q, b, 0] + x1 * G[e, q, b, 1] + x2 * G[e, q, b, 2]
+            for a in range(64):
+                Gt[a, row] = G[e, q, a, J]
+        if mixed:
+            # H = J F⁻ᵀ dV (J > 0; as the reference, F⁻¹ with det 0 -> 1 and J ≤ 0 -> factor 1)
+            f = F[e, q]
+            adj[0, 0] = f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1]
+            adj[0, 1] = f[0, 2] * f[2, 1] - f[0, 1] * f[2, 2]
+            adj[0, 2] = f[0, 1] * f[1, 2] - f[0, 2] * f[1, 1]
+            adj[1, 0] = f[1, 2] * f[2, 0] - f[1, 0] * f[2, 2]
+            adj[1, 1] = f[0, 0] * f[2, 2] - f[0, 2] * f[2, 0]
+            adj[1, 2] = f[0, 2] * f[1, 0] - f[0, 0] * f[1, 2]
+            adj[2, 0] = f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0]
+            adj[2, 1] = f[0, 1] * f[2, 0] - f[0, 0] * f[2, 1]
+            adj[2, 2] = f[0, 0] * f[1, 1] - f[0, 1] * f[1, 0]
+            dd = Jq if Jq != 0.0 else 1.0
+            jp = Jq if Jq > 0.0 else 1.0
+            fac = jp * w / dd
+            for a in range(64):
+                g0, g1, g2 = G[e, q, a, 0], G[e, q, a, 1], G[e, q, a, 2]
+                for i in range(3):
+                    # F⁻ᵀ[i, J] = F⁻¹[J, i] = adj[J, i] / det
+                    HGt[3 * a + i, q] = fac * (adj[0, i] * g0 + adj[1, i] * g1 + adj[2, i] * g2)
+    if not tangent:
+        return
+    np.dot(Gt, Y, Kuu)
+    for a in range(64):
+        for i in range(3):
+            r = 3 * a + i
+            for b in range(64):
+                for k in range(3):
+                    Ke[r, 3 * b + k] = Kuu[a, (3 * i + k) * 64 + b]
+    if mixed:
+        np.dot(HGt, psi, Kup)
+        for r in range(U_DOFS):
+            for c in range(npl):
+                Ke[r, U_DOFS + c] = -Kup[r, c]
+                Ke[U_DOFS + c, r] = -Kup[r, c]
+        for c in range(npl):
+            for d in range(npl):
+                Ke[U_DOFS + c, U_DOFS + d] = 0.0
+
+
+@njit(cache=True)
+def _scatter(e, Re, Ke, tangent, u_only, local, glob, weight, slot, counts, R, data):  # pragma: no cover
+    """R[glob] += w Re[local]; data[slot] += w w' Ke[local, local'] (the sink slot = len(data) - 1)."""
+    m = counts[e]
+    for t1 in range(m):
+        l1 = local[e, t1]
+        g1 = glob[e, t1]
+        if g1 < 0 or (u_only and l1 >= U_DOFS):
+            continue
+        w1 = weight[e, t1]
+        R[g1] += w1 * Re[l1]
+        if tangent:
+            for t2 in range(m):
+                l2 = local[e, t2]
+                if u_only and l2 >= U_DOFS:
+                    continue
+                data[slot[e, t1, t2]] += w1 * weight[e, t2] * Ke[l1, l2]
+
+
+@njit(cache=True)
+def _volume_serial(
+    order,
+    cstart,
+    G,
+    dV,
+    psi,
+    F,
+    Jd,
+    S,
+    D,
+    pe,
+    mode,
+    kappa,
+    s0,
+    tangent,
+    vidx,
+    pairs,
+    local,
+    glob,
+    weight,
+    slot,
+    counts,
+    R,
+    data,
+    Re,
+    Ke,
+    Y,
+    Gt,
+    Kuu,
+    HGt,
+    Kup,
+):  # pragma: no cover
+    for k in range(order.shape[0]):
+        e = order[k]
+        _element(
+            e,
+            G,
+            dV,
+            psi,
+            F,
+            Jd,
+            S,
+            D,
+            pe,
+            mode,
+            kappa,
+            s0,
+            tangent,
+            vidx,
+            pairs,
+            Re[0],
+            Ke[0],
+            Y[0],
+            Gt[0],
+            Kuu[0],
+            HGt[0],
+            Kup[0],
+        )
+        _scatter(e, Re[0], Ke[0], tangent, False, local, glob, weight, slot, counts, R, data)
+
+
+@njit(cache=True, parallel=True)
+def _volume_parallel(
+    order,
+    cstart,
+    G,
+    dV,
+    psi,
+    F,
+    Jd,
+    S,
+    D,
+    pe,
+    mode,
+    kappa,
+    s0,
+    tangent,
+    vidx,
+    pairs,
+    local,
+    glob,
+    weight,
+    slot,
+    counts,
+    R,
+    data,
+    Re,
+    Ke,
+    Y,
+    Gt,
+    Kuu,
+    HGt,
+    Kup,
+):  # pragma: no cover
+    nt = Re.shape[0]
+    for c in range(cstart.shape[0] - 1):
+        lo, hi = cstart[c], cstart[c + 1]
+        # elements of one colour share no global dof: their scatters are disjoint
+        for t in prange(nt):
+            for k in range(lo + t, hi, nt):
+                e = order[k]
+                _element(
+                    e,
+                    G,
+                    dV,
+                    psi,
+                    F,
+                    Jd,
+                    S,
+                    D,
+                    pe,
+                    mode,
+                    kappa,
+                    s0,
+                    tangent,
+                    vidx,
+                    pairs,
+                    Re[t],
+                    Ke[t],
+                    Y[t],
+                    Gt[t],
+                    Kuu[t],
+                    HGt[t],
+                    Kup[t],
+                )
+                _scatter(e, Re[t], Ke[t], tangent, False, local, glob, weight, slot, counts, R, data)
+
+
+def colour_elements(
+    glob: NDArray[np.int64], counts: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Greedy colouring: elements of one colour share no global dof (setup, once per mesh).
+
+    Returns ``order`` (E,) elements sorted by colour and ``cstart`` (n_colours + 1,) the
+    colour boundaries in ``order``.
+    """
+    import scipy.sparse as sp
+
+    E, m = glob.shape
+    ok = (glob >= 0) & (np.arange(m)[None, :] < counts[:, None])
+    rows = np.repeat(np.arange(E), m)[ok.reshape(-1)]
+    B = sp.csr_matrix((np.ones(rows.size), (rows, glob[ok])), shape=(E, int(glob.max()) + 1))
+    adj = (B @ B.T).tocsr()
+    colour = np.full(E, -1, dtype=np.int64)
+    for e in range(E):  # setup only: once per mesh, never per Newton iteration
+        taken = set(colour[adj.indices[adj.indptr[e] : adj.indptr[e + 1]]].tolist())
+        c = 0
+        while c in taken:
+            c += 1
+        colour[e] = c
+    order = np.argsort(colour, kind="stable")
+    cstart = np.concatenate([[0], np.cumsum(np.bincount(colour))]).astype(np.int64)
+    return order.astype(np.int64), cstart
+
+
+def volume(
+    plan,
+    G,
+    dV,
+    psi,
+    F,
+    J,
+    S,
+    D,
+    pe,
+    mode: int,
+    kappa: float,
+    s0,
+    R,
+    data,
+    tangent: bool,
+    bufs: Buffers,
+    order,
+    cstart,
+) -> None:
+    """Add the volume residual to ``R`` (n_dofs,) and tangent to ``data`` (nnz + 1,) in place.
+
+    ``plan`` is the :class:`~.dofmap.DofMap`; ``S`` (E, q, 3, 3), ``D`` (E, q, 6, 6) the
+    constitutive stress and tangent (kPa, active part included, volumetric part not);
+    ``pe`` (E, n_pl) element pressures (kPa; (E, 0) without); ``mode`` :data:`MODES`;
+    ``kappa`` (kPa) the penalty or the mixed form's stabilisation; ``s0`` (E,) the
+    reference pressure cancelled in penalty form; ``order``/``cstart`` the element order
+    and colour boundaries (serial: any order, one colour). ``bufs`` has one row per thread.
+    """
+    run = _volume_parallel if bufs.Re.shape[0] > 1 else _volume_serial
+    with blas_single_thread():
+        run(
+            order,
+            cstart,
+            G,
+            dV,
+            psi,
+            F,
+            J,
+            S,
+            D,
+            pe,
+            mode,
+            float(kappa),
+            s0,
+            tangent,
+            VIDX,
+            PAIRS,
+            plan.local,
+            plan.glob,
+            plan.weight,
+            plan.slot,
+            plan.counts,
+            R,
+            data,
+            bufs.Re,
+            bufs.Ke,
+            bufs.Y,
+            bufs.Gt,
+            bufs.Kuu,
+            bufs.HGt,
+            bufs.Kup,
+        )
+
+
+# --------------------------------------------------------------------------- follower pressure
+
+
+@njit(cache=True)
+def _follower(
+    elements,
+    X,
+    ue,
+    wts,
+    phi,
+    dps,
+    dqs,
+    sign,
+    pressure,
+    tangent,
+    want_unit,
+    local,
+    glob,
+    weight,
+    slot,
+    counts,
+    R,
+    data,
+    unit,
+    Re,
+    Ke,
+    Z,
+    Wt,
+    Kuu,
+):  # pragma: no cover
+    nqf = wts.shape[0]
+    xe = np.empty((64, 3))
+    xs = np.empty(3)
+    xt = np.empty(3)
+    nda = np.empty(3)
+    Ms = np.empty((3, 3))
+    Mt = np.empty((3, 3))
+    for idx in range(elements.shape[0]):
+        e = elements[idx]
+        for a in range(64):
+            for i in range(3):
+                xe[a, i] = X[e, a, i] + ue[e, a, i]
+        for l in range(U_DOFS):
+            Re[l] = 0.0
+        for q in range(nqf):
+            for i in range(3):
+                s0 = 0.0
+                s1 = 0.0
+                for a in range(64):
+                    s0 += dps[q, a] * xe[a, i]
+                    s1 += dqs[q, a] * xe[a, i]
+                xs[i] = s0
+                xt[i] = s1
+            nda[0] = sign * (xs[1] * xt[2] - xs[2] * xt[1])
+            nda[1] = sign * (xs[2] * xt[0] - xs[0] * xt[2])
+            nda[2] = sign * (xs[0] * xt[1] - xs[1] * xt[0])
+            for a in range(64):
+                c = wts[q] * phi[q, a]
+                for i in range(3):
+                    Re[3 * a + i] += c * nda[i]  # unit pressure
+            if tangent:
+                # Ms = −[x_,t]×, Mt = [x_,s]× (see faces.py); Z[q, (3i + k) 64 + b]
+                Ms[0, 0], Ms[0, 1], Ms[0, 2] = 0.0, xt[2], -xt[1]
+                Ms[1, 0], Ms[1, 1], Ms[1, 2] = -xt[2], 0.0, xt[0]
+                Ms[2, 0], Ms[2, 1], Ms[2, 2] = xt[1], -xt[0], 0.0
+                Mt[0, 0], Mt[0, 1], Mt[0, 2] = 0.0, -xs[2], xs[1]
+                Mt[1, 0], Mt[1, 1], Mt[1, 2] = xs[2], 0.0, -xs[0]
+                Mt[2, 0], Mt[2, 1], Mt[2, 2] = -xs[1], xs[0], 0.0
+                for i in range(3):
+                    for k in range(3):
+                        base = (3 * i + k) * 64
+                        ms, mt = Ms[i, k], Mt[i, k]
+                        for b in range(64):
+                            Z[q, base + b] = ms * dps[q, b] + mt * dqs[q, b]
+                c = pressure * sign * wts[q]
+                for a in range(64):
+                    Wt[a, q] = c * phi[q, a]
+        if want_unit:
+            _scatter_vector(e, Re, local, glob, weight, counts, unit, 1.0)
+        _scatter_vector(e, Re, local, glob, weight, counts, R, pressure)
+        if tangent:
+            np.dot(Wt, Z, Kuu)
+            for a in range(64):
+                for i in range(3):
+                    r = 3 * a + i
+                    for b in range(64):
+                        for k in range(3):
+                            Ke[r, 3 * b + k] = Kuu[a, (3 * i + k) * 64 + b]
+            _scatter_matrix_u(e, Ke, local, glob, weight, slot, counts, data)
+
+
+@njit(cache=True)
+def _scatter_vector(e, Re, local, glob, weight, counts, R, factor):  # pragma: no cover
+    for t in range(counts[e]):
+        l1 = local[e, t]
+        g1 = glob[e, t]
+        if g1 >= 0 and l1 < U_DOFS:
+            R[g1] += factor * weight[e, t] * Re[l1]
+
+
+@njit(cache=True)
+def _scatter_matrix_u(e, Ke, local, glob, weight, slot, counts, data):  # pragma: no cover
+    m = counts[e]
+    for t1 in range(m):
+        l1 = local[e, t1]
+        if l1 >= U_DOFS or glob[e, t1] < 0:
+            continue
+        w1 = weight[e, t1]
+        for t2 in range(m):
+            l2 = local[e, t2]
+            if l2 < U_DOFS:
+                data[slot[e, t1, t2]] += w1 * weight[e, t2] * Ke[l1, l2]
+
+
+def follower(
+    plan,
+    group,
+    X,
+    ue,
+    pressure: float,
+    R,
+    data,
+    tangent: bool,
+    bufs: Buffers,
+    unit=None,
+) -> None:
+    """Add pressure ``pressure`` (kPa) on a :class:`~.faces.FaceGroup` to ``R`` and ``data``.
+
+    ``X``, ``ue`` (E, 64, 3): reference positions and displacements (mm). ``unit`` (n_dofs,)
+    or None: receives the unit-pressure load ∂R/∂P (mm²). Serial (faces of one group share
+    dofs and are few).
+    """
+    from shared.topology import FACE_AXES, FACE_NORMAL_SIGN
+
+    p, q = FACE_AXES[group.face]
+    nqf = group.weights.shape[0]
+    Zf, Wf = bufs.Zf, bufs.Wf
+    if Zf.shape[0] != nqf:  # a group with another face rule than the buffers were made for
+        Zf, Wf = np.zeros((nqf, 576)), np.zeros((64, nqf))
+    want_unit = unit is not None
+    with blas_single_thread():
+        _follower(
+            group.elements,
+            X,
+            ue,
+            group.weights,
+            group.phi,
+            np.ascontiguousarray(group.dphi[:, :, p]),
+            np.ascontiguousarray(group.dphi[:, :, q]),
+            float(FACE_NORMAL_SIGN[group.face]),
+            float(pressure),
+            tangent,
+            want_unit,
+            plan.local,
+            plan.glob,
+            plan.weight,
+            plan.slot,
+            plan.counts,
+            R,
+            data,
+            unit if want_unit else np.zeros(1),
+            bufs.Re[0],
+            bufs.Ke[0],
+            Zf,
+            Wf,
+            bufs.Kuu[0],
+        )

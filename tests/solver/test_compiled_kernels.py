@@ -1,0 +1,232 @@
+"""Compiled (numba) kernels against the numpy reference, and the active-stress / pressure API.
+
+Compiled and reference evaluate the same weak form with the same floating-point operations
+up to the summation order, so residual and tangent agree to round-off: 1e-12 relative to the
+largest entry leaves ~1e4 ulps of slack for summation over ~10³ terms and still catches any
+wrong term (a missing factor or index swap is O(1) relative). Meshes: the derived solid ball
+``cube_ball(2)`` (32 elements, 28 extraordinary nodes carrying g-parameters, the map weights
+of hermite-subdivision.md §2.3) and the LV template with its collapsed apex (6 elements whose
+apex parameters are shared through weighted map triplets).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from shared.simulation_request import SimulationRequest
+from shared.subdivision import derive
+from shared.templates import control_meshes as cm
+from solver_service import land
+from solver_service.mechanics.active_stress import active_stress_tensor
+from solver_service.mechanics.materials import MATERIALS as MATERIAL_LAWS
+from solver_service.mechanics.problem import MaterialRegion, evaluate
+from solver_service.simulate import build
+
+pytest.importorskip("numba")
+
+MATERIALS = {
+    "neo_hookean": {"model": "neo_hookean", "parameters": {"mu": 10.0}},
+    "mooney_rivlin": {"model": "mooney_rivlin", "parameters": {"c1": 3.0, "c2": 2.0}},
+    "guccione_iso": {"model": "guccione", "parameters": land.GUCCIONE_P2},
+    "guccione_aniso": {"model": "guccione", "parameters": land.GUCCIONE_P1},
+    "holzapfel_ogden": {
+        "model": "holzapfel_ogden",
+        "parameters": {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779},
+    },
+}
+FORMS = {
+    "mixed_continuous": {"method": "mixed", "pressure": "continuous"},
+    "mixed_discontinuous": {"method": "mixed", "pressure": "discontinuous"},
+    "mixed_stabilised": {"method": "mixed", "pressure": "continuous", "stabilisation": 30.0},
+    "penalty": {"method": "penalty", "bulk_modulus": 200.0},
+}
+REL = 1e-12  # see the module docstring
+
+
+def _ball_mesh():
+    mesh, report = derive(cm.cube_ball(2))
+    assert report.ok and report.n_extraordinary == 28
+    return mesh
+
+
+BALL = _ball_mesh()
+
+
+@functools.cache
+def _ball_base(form, order=3):
+    """One build per volumetric form (the DOF map is the slow part); materials and loads vary."""
+    req = SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": BALL.to_dict(),
+            "materials": [{"element_set": None, **MATERIALS["holzapfel_ogden"]}],
+            "incompressibility": FORMS[form],
+            "fibres": {"rule": "uniform", "fibre": [0.6, 0.8, 0.0], "sheet": [-0.8, 0.6, 0.0]},
+            "loads": [
+                {"type": "pressure", "face_set": "outer", "value": 1.5, "name": "outer"},
+                {"type": "active_tension", "value": 20.0, "transverse_fraction": 0.2},
+            ],
+            "constraints": [],
+            "quadrature": {"order": order},
+        }
+    )
+    return build(req).problem
+
+
+def _ball_problem(material, form, active=True, pressure=True):
+    base = _ball_base(form)
+    m = MATERIALS[material]
+    mat = MATERIAL_LAWS[m["model"]](**m["parameters"])
+    S0, _ = mat.stress_tangent(np.eye(3)[None], np.eye(3)[None])  # as simulate._regions
+    region = MaterialRegion(np.arange(BALL.n_elements), mat, float(S0[0, 0, 0]))
+    return dataclasses.replace(
+        base,
+        regions=[region],
+        active_unit=base.active_unit if active else None,
+        pressures=base.pressures if pressure else [],
+        _cache={},
+    )
+
+
+def _state(pr, seed=0, scale=2e-2):
+    """A random non-trivial state: every term (pressure, fibre tension, I4 > 1 and < 1) active."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros(pr.n_dofs)
+    x[: pr.dofmap.n_u] = scale * rng.normal(size=pr.dofmap.n_u)
+    x[pr.dofmap.n_u :] = rng.normal(size=pr.dofmap.n_p)  # kPa
+    return x
+
+
+def lumens_like(I4):
+    """A stretch-dependent tension sigma(I4) with nonzero slope (kPa), like the Lumens law's
+    length dependence (physiology.md §2.4): sigma = 40 (1 + 2 (sqrt(I4) − 1)) + 5 (I4 − 1)²."""
+    lam = np.sqrt(I4)
+    sigma = 40.0 * (1.0 + 2.0 * (lam - 1.0)) + 5.0 * (I4 - 1.0) ** 2
+    dsigma = 40.0 / lam + 10.0 * (I4 - 1.0)
+    return sigma, dsigma
+
+
+def _compare(pr, x, lam=0.7, **kw):
+    pr.kernel = "reference"
+    ref = evaluate(pr, x, lam, **kw)
+    pr.kernel = "compiled"
+    new = evaluate(pr, x, lam, **kw)
+    scale_r = np.abs(ref.residual).max()
+    assert scale_r > 0
+    assert np.abs(new.residual - ref.residual).max() <= REL * scale_r
+    np.testing.assert_array_equal(new.min_J, ref.min_J)
+    assert new.tangent.shape == ref.tangent.shape
+    d = (new.tangent - ref.tangent).tocsr()
+    scale_k = np.abs(ref.tangent.data).max()
+    assert (np.abs(d.data).max() if d.nnz else 0.0) <= REL * scale_k
+    rno = evaluate(pr, x, lam, with_tangent=False, **kw)  # the residual-only path (line search)
+    assert rno.tangent is None
+    assert np.abs(rno.residual - ref.residual).max() <= REL * scale_r
+    return ref, new
+
+
+@pytest.mark.parametrize("form", list(FORMS))
+@pytest.mark.parametrize("material", list(MATERIALS))
+def test_compiled_matches_reference_on_a_derived_ball(material, form):
+    pr = _ball_problem(material, form)
+    _compare(pr, _state(pr))
+
+
+def test_compiled_matches_reference_with_an_active_law_on_the_ball():
+    pr = _ball_problem("holzapfel_ogden", "mixed_continuous", active=False)
+    pr.active_law = lumens_like
+    pr.active_eta = np.full(pr.space.dV.shape, 0.15)
+    _, new = _compare(pr, _state(pr))
+    K = new.tangent
+    assert abs(K - K.T).max() > 1e-6 * abs(K).max()  # the active tangent is not symmetric
+
+
+def test_tangent_matches_finite_differences_with_active_law_and_follower_pressure():
+    pr = _ball_problem("guccione_aniso", "mixed_stabilised", active=True)
+    pr.active_law = lumens_like
+    pr.active_eta = 0.1
+    dm = pr.dofmap
+    x = _state(pr, seed=3)
+    K = evaluate(pr, x, 1.0).tangent
+    v = np.random.default_rng(4).normal(size=dm.n_free)
+    h = 1e-6
+    xp, xm = x.copy(), x.copy()
+    xp[dm.free] += h * v
+    xm[dm.free] -= h * v
+    fd = (evaluate(pr, xp, 1.0, False).residual - evaluate(pr, xm, 1.0, False).residual)[dm.free] / (2 * h)
+    # central differences: truncation ~h² R''' ~1e-12 relative, round-off ~1e-16 |R|/h ~1e-10
+    assert np.abs(K @ v - fd).max() <= 1e-7 * np.abs(fd).max()
+    # and without the active slope the same check fails: the test sees the A⊗M term
+    pr.active_law = lambda I4: (lumens_like(I4)[0], np.zeros_like(I4))
+    K0 = evaluate(pr, x, 1.0).tangent
+    assert np.abs(K0 @ v - fd).max() > 1e-4 * np.abs(fd).max()
+
+
+def test_lv_with_collapsed_apex_matches_reference():
+    pr = build(land.problem3(circumferential=4, longitudinal=2, transmural=1)).problem
+    assert len(np.unique(pr.dofmap.counts)) > 1  # the apex elements carry extra triplets
+    _compare(pr, _state(pr, seed=5, scale=1e-2))
+    pr.active_law = lumens_like
+    pr.active_eta = 0.25
+    _compare(pr, _state(pr, seed=6, scale=1e-2), load_vectors=True)
+
+
+def test_active_law_with_constant_tension_equals_static_active_unit():
+    """S_act = sigma((1 − η) f⊗f + η I) is today's T_a (f⊗f + η(s⊗s + n⊗n)) (frames orthonormal)."""
+    pr = _ball_problem("neo_hookean", "mixed_continuous", active=True, pressure=False)
+    x = _state(pr, seed=7)
+    static = evaluate(pr, x, 1.0)
+    unit = active_stress_tensor(pr.frames, 20.0, 0.2)
+    np.testing.assert_allclose(pr.active_unit, unit, atol=1e-14)  # the request's tension is 20 kPa
+    pr.active_unit = None
+    pr.active_law = lambda I4: (np.full_like(I4, 20.0), np.zeros_like(I4))
+    pr.active_eta = 0.2
+    law = evaluate(pr, x, 1.0)
+    assert np.abs(law.residual - static.residual).max() <= 1e-12 * np.abs(static.residual).max()
+    assert abs(law.tangent - static.tangent).max() <= 1e-12 * abs(static.tangent).max()
+
+
+@pytest.mark.parametrize("kernel", ["compiled", "reference"])
+def test_pressure_values_and_load_vectors(kernel):
+    pr = _ball_problem("neo_hookean", "mixed_continuous", active=False)
+    pr.kernel = kernel
+    x = _state(pr, seed=8)
+    # override: 3 kPa whatever λ is; equals λ = 2 with the request's 1.5 kPa
+    a = evaluate(pr, x, 0.3, pressure_values={"outer": 3.0}, load_vectors=True)
+    b = evaluate(pr, x, 2.0)
+    assert np.abs(a.residual - b.residual).max() <= 1e-13 * np.abs(b.residual).max()
+    # ∂R/∂P: the residual is affine in P, so a difference quotient is exact up to round-off
+    lo = evaluate(pr, x, 0.3, pressure_values={"outer": 1.0})
+    hi = evaluate(pr, x, 0.3, pressure_values={"outer": 2.0})
+    g = a.load_vectors["outer"]
+    assert g.shape == (pr.n_dofs,) and np.abs(g).max() > 0
+    assert np.abs(g - (hi.residual - lo.residual)).max() <= 1e-12 * np.abs(g).max()
+    # a zero pressure still reports its load vector
+    z = evaluate(pr, x, 0.0, with_tangent=False, load_vectors=True)
+    np.testing.assert_allclose(z.load_vectors["outer"], g, rtol=0, atol=1e-13 * np.abs(g).max())
+    with pytest.raises(ValueError, match="unknown pressure loads"):
+        evaluate(pr, x, 0.3, pressure_values={"nowhere": 1.0})
+
+
+@pytest.mark.slow  # compiles the parallel variant once (~12 s here; cached afterwards)
+def test_parallel_element_loop_matches_serial(monkeypatch):
+    pr = _ball_problem("holzapfel_ogden", "mixed_continuous")
+    pr.active_law = lumens_like
+    x = _state(pr, seed=9)
+    serial = evaluate(pr, x, 1.0)
+    monkeypatch.setenv("HERMITE_HEART_THREADS", "2")
+    par = evaluate(pr, x, 1.0)
+    assert np.abs(par.residual - serial.residual).max() <= REL * np.abs(serial.residual).max()
+    assert abs(par.tangent - serial.tangent).max() <= REL * abs(serial.tangent).max()
+
+
+def test_unknown_kernel_is_rejected():
+    pr = _ball_problem("neo_hookean", "penalty", active=False, pressure=False)
+    pr.kernel = "fortran"
+    with pytest.raises(ValueError, match=r"Problem\.kernel"):
+        evaluate(pr, np.zeros(pr.n_dofs), 1.0)
