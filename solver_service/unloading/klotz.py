@@ -4,7 +4,8 @@ From one measured point (EDV in mL, EDP in mmHg):
 
 - unloaded volume V0 = EDV·(0.6 − 0.006·EDP);
 - V30 = V0 + (EDV − V0)/(EDP/An)^(1/Bn), An = 27.78 mmHg, Bn = 2.76;
-- normalised EDPVR P(V) = An·[(V − V0)/(V30 − V0)]^Bn, through (EDV, EDP) and (V30, 30 mmHg);
+- normalised EDPVR P(V) = An·[(V − V0)/(V30 − V0)]^Bn, through (EDV, EDP) and (V30, An = 27.78 mmHg)
+  (§4.1 says "(V30, 30 mmHg)": only approximately, An is a fit constant);
 - single-beat power law P = α·V^β (Klotz 2007): for EDP ≤ 22 mmHg β = ln(EDP/30)/ln(EDV/V30),
   α = 30/V30^β; otherwise with V15 = 0.8·(V30 − V0) + V0, β = ln(EDP/15)/ln(EDV/V15), α = EDP/EDV^β.
 
