@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, panels, preferences, properties, sim_operators
+from . import modelling_operators, operators, panels, preferences, properties, sim_operators
 
 # Properties first (operators and panels refer to them), preferences last-but-not-least.
 CLASSES = (
@@ -18,6 +18,7 @@ CLASSES = (
     *preferences.CLASSES,
     *operators.CLASSES,
     *sim_operators.CLASSES,
+    *modelling_operators.CLASSES,
     *panels.CLASSES,
 )
 
@@ -27,9 +28,11 @@ def register() -> None:
         bpy.utils.register_class(cls)
     properties.attach()
     operators.add_menus()
+    modelling_operators.add_menus()
 
 
 def unregister() -> None:
+    modelling_operators.remove_menus()
     operators.remove_menus()
     properties.detach()
     for cls in reversed(CLASSES):

@@ -61,3 +61,12 @@ def same_pairs(a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
     ua = np.unique(np.asarray(a, dtype=np.int64).reshape(-1, 2), axis=0)
     ub = np.unique(np.asarray(b, dtype=np.int64).reshape(-1, 2), axis=0)
     return ua.shape == ub.shape and bool(np.all(ua == ub))
+
+
+def hex_edges(elements: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The distinct edges (k, 2) of hexahedra (sorted pairs; collapsed edges dropped)."""
+    el = np.asarray(elements, dtype=np.int64)
+    pairs = [(c, c ^ bit) for c in range(8) for bit in (1, 2, 4) if not c & bit]
+    e = np.sort(np.concatenate([el[:, [a, b]] for a, b in pairs]), axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    return np.unique(e, axis=0) if e.size else e.reshape(0, 2)

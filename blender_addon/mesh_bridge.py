@@ -30,7 +30,7 @@ import bpy
 import numpy as np
 
 from . import document_blob
-from .hex_faces import display_faces, same_pairs
+from .hex_faces import display_faces, hex_edges, same_pairs
 from .mesh_tags import edge_vertices, read_tags, write_tags
 from .shared.errors import DocumentError
 from .shared.mesh_document import FORMAT as MESH_FORMAT
@@ -77,7 +77,10 @@ def object_from_document(
     positions, elements = _hex_view(data)
     polygons, pairs = display_faces(elements, data.get("face_sets", {}))
     mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(positions.tolist(), [], polygons)
+    # Every hex edge is drawn (interior ones as loose wire edges), so the mesh's edge graph holds
+    # the whole hex topology: after Blender's own topology edits the cells are recovered from it
+    # (Update Hexes, :mod:`.modelling`), like HexBlender's full wireframe.
+    mesh.from_pydata(positions.tolist(), hex_edges(elements).tolist(), polygons)
     mesh.update()
     _set_int(mesh, NODE_ATTR, "POINT", np.arange(positions.shape[0]))
     _set_int(mesh, ELEMENT_ATTR, "FACE", pairs[:, 0])
@@ -129,7 +132,8 @@ def document_from_object(obj: bpy.types.Object) -> dict[str, Any]:
         raise DocumentError(
             obj.name,
             f"the mesh has {len(mesh.vertices)} vertices for {n} document nodes: "
-            "vertices were added or deleted; hexahedra cannot follow such edits",
+            "vertices were added or deleted; run Hermite Heart > Update Hexes (Edit Mode: Mesh menu) "
+            "to find the hexahedra again",
         )
     stored_hexes = np.asarray(mesh[HEXES_PROP], dtype=np.int64).reshape(-1, 8)
     if not np.array_equal(stored_hexes, elements):

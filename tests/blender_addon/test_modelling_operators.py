@@ -1,0 +1,216 @@
+"""Issue 15 with the real bpy wheel: Blender's own edit tools, then Update Hexes, walls, fitting.
+
+Each test edits a template with Blender's own mesh operators (Extrude, Delete, Duplicate + Merge by
+Distance), runs the add-on's operators headless, and checks the recovered hexahedra derive.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared.subdivision.control_mesh import ControlMesh
+from shared.subdivision.derive import derive
+
+bpy = pytest.importorskip("bpy")
+
+
+def _template(name, **settings):
+    s = bpy.context.scene.hermite_heart
+    for k, v in settings.items():
+        setattr(s, k, v)
+    assert bpy.ops.heart.new_template(template=name) == {"FINISHED"}
+    return bpy.context.active_object
+
+
+def _control(obj):
+    from hermite_heart import mesh_bridge
+
+    return ControlMesh.from_dict(mesh_bridge.document_from_object(obj))
+
+
+def _edit(obj):
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+
+
+def _select_faces_of_set(obj, name):
+    import bmesh
+
+    bm = bmesh.from_edit_mesh(obj.data)
+    layer = bm.faces.layers.bool.get(f"face_set:{name}")
+    for v in bm.verts:
+        v.select = False
+    for e in bm.edges:
+        e.select = False
+    for f in bm.faces:
+        f.select = False
+    n = 0
+    for f in bm.faces:
+        if f[layer]:
+            f.select_set(True)  # selects its vertices and edges too (Extrude acts on those)
+            n += 1
+    bmesh.update_edit_mesh(obj.data)
+    return n
+
+
+def test_extruding_the_base_ring_with_blenders_extrude_adds_a_ring_of_hexes(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    _edit(obj)
+    n_base = _select_faces_of_set(obj, "base")
+    assert n_base == before.face_sets["base"].shape[0]
+    bpy.ops.mesh.extrude_region_move(TRANSFORM_OT_translate={"value": (0.0, 0.0, 3.0)})
+    # Export now refuses: the vertex count changed; the message says what to do.
+    from hermite_heart import mesh_bridge
+    from hermite_heart.shared.errors import DocumentError
+
+    bpy.ops.object.mode_set(mode="OBJECT")
+    with pytest.raises(DocumentError, match="Update Hexes"):
+        mesh_bridge.document_from_object(obj)
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    assert obj.mode == "EDIT"  # operators leave the user where they were
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == before.hexes.shape[0] + n_base
+    # Blender copies face attributes onto the faces Extrude makes: the new ring's inner and outer
+    # side faces join the endocardium and epicardium sets, its top faces the base set
+    for name in ("endocardium", "epicardium"):
+        assert after.face_sets[name].shape[0] == before.face_sets[name].shape[0] + n_base
+    assert after.face_sets["base"].shape[0] == n_base
+    # the base face set (copied by Extrude onto the new top faces) now marks the new top
+    top_z = after.nodes[np.unique(after.hexes[after.face_sets["base"][:, 0]])][:, 2].max()
+    assert top_z == pytest.approx(before.nodes[:, 2].max() + 3.0, abs=1e-5)
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.2
+
+
+def test_deleting_a_column_of_nodes_leaves_valid_hexes_around_the_hole(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    # a mid-wall column: the endocardial and epicardial node of one corner of a mid-height hex
+    # (the template's xi3 runs endocardium -> epicardium, so local corners 0 and 4 are a column)
+    centre_z = before.nodes[before.hexes].mean(axis=1)[:, 2]
+    h = int(np.argmin(np.abs(centre_z - np.median(centre_z))))
+    doomed = {int(before.hexes[h, 0]), int(before.hexes[h, 4])}
+    _edit(obj)
+    import bmesh
+
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    for v in bm.verts:
+        v.select = v.index in doomed
+    bm.select_flush(True)
+    bmesh.update_edit_mesh(obj.data)
+    bpy.ops.mesh.delete(type="VERT")
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    gone = np.any(np.isin(before.hexes, list(doomed)), axis=1).sum()
+    assert after.hexes.shape[0] == before.hexes.shape[0] - gone > 0
+    _, report = derive(after)
+    assert report.ok
+
+
+def test_duplicate_translate_and_merge_by_distance_joins_two_beams(addon):
+    obj = _template("beam")
+    before = _control(obj)
+    _edit(obj)
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.mesh.duplicate_move(TRANSFORM_OT_translate={"value": (10.0, 0.0, 0.0)})
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.mesh.remove_doubles(threshold=1e-4)
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == 2 * before.hexes.shape[0]
+    assert after.nodes[:, 0].max() == pytest.approx(20.0)
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.5
+
+
+def test_faces_that_close_no_hexahedron_are_reported_and_selected(addon):
+    obj = _template("beam")
+    _edit(obj)
+    import bmesh
+
+    bm = bmesh.from_edit_mesh(obj.data)
+    a = bm.verts.new((30.0, 0.0, 0.0))
+    b = bm.verts.new((31.0, 0.0, 0.0))
+    c = bm.verts.new((31.0, 1.0, 0.0))
+    d = bm.verts.new((30.0, 1.0, 0.0))
+    bm.faces.new((a, b, c, d))
+    bmesh.update_edit_mesh(obj.data)
+    with pytest.raises(RuntimeError, match="faces that close no hexahedron"):
+        bpy.ops.heart.update_hexes()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    sel = np.zeros(len(obj.data.polygons), dtype=bool)
+    obj.data.polygons.foreach_get("select", sel)
+    assert sel.sum() == 1  # the lonely quad, and nothing else, is selected
+
+
+def test_quad_sphere_extruded_into_two_layers_derives_with_min_jacobian_half(addon):
+    bpy.ops.mesh.primitive_cube_add(size=20.0)
+    cube = bpy.context.active_object
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.mesh.subdivide(number_cuts=1)
+    bpy.ops.transform.tosphere(value=1.0)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert bpy.ops.heart.extrude_wall(thickness=2.0, layers=2) == {"FINISHED"}
+    wall = bpy.context.active_object
+    assert wall.name == f"{cube.name}.wall"
+    control = _control(wall)
+    assert control.hexes.shape[0] == 2 * len(cube.data.polygons)
+    _, report = derive(control)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) >= 0.5
+
+
+def test_fit_to_a_target_object_moves_the_hermite_surface_onto_it(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    # target: a UV sphere scaled into an ellipsoid r_s 8, r_l 18 (Blender's own primitive)
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=64, ring_count=32, radius=1.0)
+    target = bpy.context.active_object
+    target.scale = (8.0, 8.0, 18.0)
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.heart.fit_surface(target=target.name, face_set="endocardium", iterations=3) == {"FINISHED"}
+    from hermite_heart.shared.modelling.surface_fit import surface_samples
+
+    mesh, _ = derive(_control(obj))
+    p = surface_samples(mesh, "endocardium", 4)
+    r = np.hypot(p[:, 0], p[:, 1])
+    # on the ellipsoid (r/8)^2 + (z/18)^2 = 1 up to the UV sphere's chordal error (~0.1 mm here)
+    level = np.sqrt((r / 8.0) ** 2 + (p[:, 2] / 18.0) ** 2)
+    assert np.abs(level - 1).max() < 0.02
+
+
+def test_grow_layer_on_the_epicardium(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    n0 = _control(obj).hexes.shape[0]
+    # a layer as thick as the 3 mm wall under it (much thinner ones fold in the transmural
+    # four-point rule: the operator warns then, see shared/modelling tests)
+    assert bpy.ops.heart.grow_layer(face_set="epicardium", thickness=3.0, layers=1) == {"FINISHED"}
+    c = _control(obj)
+    assert c.hexes.shape[0] == n0 + c.face_sets["epicardium"].shape[0]
+    _, report = derive(c)
+    assert report.ok
+
+
+def test_regularise_and_quality_overlay(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    rng = np.random.default_rng(0)
+    for v in obj.data.vertices:
+        v.co += __import__("mathutils").Vector(rng.normal(scale=0.2, size=3))
+    assert bpy.ops.heart.quality_overlay(worst=3) == {"FINISHED"}
+    assert obj.data.color_attributes.get("hermite_quality_colour") is not None
+    q0 = np.array([a.value for a in obj.data.attributes["hermite_quality"].data])
+    sel = np.zeros(len(obj.data.polygons), dtype=bool)
+    obj.data.polygons.foreach_get("select", sel)
+    el = np.array([a.value for a in obj.data.attributes["hermite_element"].data])
+    assert np.unique(el[sel]).size == 3  # the three worst hexes' faces are selected
+    assert bpy.ops.heart.regularise(sweeps=10) == {"FINISHED"}
+    assert bpy.ops.heart.quality_overlay(worst=0) == {"FINISHED"}
+    q1 = np.array([a.value for a in obj.data.attributes["hermite_quality"].data])
+    assert q1.mean() > q0.mean()
+    assert bpy.ops.heart.surface_regularise(sweeps=5) == {"FINISHED"}
