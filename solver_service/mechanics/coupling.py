@@ -1,0 +1,330 @@
+"""Bordered implicit 3D–0D coupling, scheme C of ``../shared/docs/physiology.md`` §3.4.
+
+Unknowns of one time step: the body's free unknowns ``y`` (displacement parameters and the
+hydrostatic pressure field of the FE model) and one pressure ``P_k`` (kPa) per coupled cavity.
+Equations::
+
+    R(y, P) = 0                      body equilibrium, P_k a follower pressure on cavity k
+    g_k(y, P) = V_k(y) − V0D_k(P) = 0  cavity volume equals the 0D model's, whose implicit
+                                     (backward-Euler) step with the FE pressures is inside V0D
+
+Newton matrix (bordered tangent) and its block elimination (one factorisation of K, one
+back-substitution for the residual and one per cavity)::
+
+    [ K   B ] [dy]     [R]        B = ∂R/∂P (load vectors), G = ∂V/∂y (volume gradients),
+    [ Gᵀ −D ] [dP] = − [g]        D = ∂V0D/∂P (k x k, from the 0D step)
+
+    a = −K⁻¹R,  Z = −K⁻¹B,  (GᵀZ − D) dP = −g − Gᵀa,  dy = a + Z dP
+
+With every valve of a chamber closed, D's row vanishes and the cavity equation is the pure
+volume constraint V(y) = V_n (isovolumic phases, the cavity pressure a Lagrange multiplier).
+The 0D step resolves its valve states for the given pressures (an exact active-set solve), so
+a valve opening or closing during the iteration re-solves the step with the new states and D
+is the Jacobian at those states.
+
+Two bodies share this interface (:class:`Body`): :class:`FEBody`, the FE model with its
+cavities, and :class:`ElastanceBody`, the §3.1 elastance law as a surrogate "FE" chamber
+(unknown: its volume), the test that the coupling reproduces a monolithic 0D run.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from shared.cavity import CavityPlan, cavity_plan, volume
+
+from .linear_solver import LinearSolver
+
+# 0D step for given cavity pressures (kPa, (k,)): V0D (mm³, (k,)) and dV0D/dP (mm³/kPa, (k, k))
+ZeroD = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
+
+
+@dataclass
+class BodyEvaluation:
+    """One evaluation of a coupled body at (y, P).
+
+    residual (n_free,), tangent (n_free, n_free) CSR or None, B (n_free, k) = ∂R/∂P,
+    V (k,) cavity volumes (mm³), G (n_free, k) = ∂V/∂y, min_J (E,) smallest det F per element.
+    """
+
+    residual: NDArray[np.float64]
+    tangent: sp.csr_matrix | None
+    B: NDArray[np.float64]
+    V: NDArray[np.float64]
+    G: NDArray[np.float64]
+    min_J: NDArray[np.float64]
+
+
+class Body(Protocol):
+    """What the bordered Newton needs of the 3D side."""
+
+    free: NDArray[np.bool_]
+
+    def evaluate(self, x: NDArray[np.float64], P: NDArray[np.float64], with_tangent: bool) -> BodyEvaluation:
+        """Residual, tangent, load vectors, volumes and their gradients at full unknowns x, pressures P."""
+        ...
+
+
+@dataclass
+class FEBody:
+    """The FE model with k coupled cavities.
+
+    ``problem`` must have one :class:`~.problem.PressureLoad` per cavity, named ``loads[k]``
+    (its ``value`` is unused: the pressure comes from ``P``); ``plans[k]`` the
+    :class:`~shared.cavity.CavityPlan` of the cavity's face set (the same volume definition,
+    lids included, as the reported volumes, physiology.md §5.1).
+    """
+
+    problem: object
+    loads: Sequence[str]
+    plans: Sequence[CavityPlan]
+    evaluations: int = 0
+
+    @property
+    def free(self) -> NDArray[np.bool_]:
+        return self.problem.dofmap.free
+
+    def volumes(self, x: NDArray[np.float64], gradient: bool = False):
+        """Cavity volumes (k,) in mm³ at full unknowns x; with ``gradient`` also G (n_dofs, k)."""
+        dm = self.problem.dofmap
+        loc = dm.gather(x)
+        E = loc.shape[0]
+        xe = self.problem.space.X + loc[:, :192].reshape(E, 64, 3)
+        V = np.empty(len(self.plans))
+        if not gradient:
+            for k, plan in enumerate(self.plans):
+                V[k] = volume(plan, xe)
+            return V
+        G = np.empty((dm.n_dofs, len(self.plans)))
+        Re = np.zeros_like(loc)
+        for k, plan in enumerate(self.plans):
+            V[k], gX = volume(plan, xe, gradient=True)
+            Re[:, :192] = gX.reshape(E, 192)
+            G[:, k] = dm.vector(Re, np.arange(E))  # Tᵀ dV/dX: the element map's transpose
+        return V, G
+
+    def evaluate(self, x, P, with_tangent=True) -> BodyEvaluation:
+        from .problem import evaluate
+
+        self.evaluations += 1
+        ev = evaluate(
+            self.problem,
+            x,
+            1.0,
+            with_tangent,
+            pressure_values={name: float(p) for name, p in zip(self.loads, P, strict=True)},
+            load_vectors=True,
+        )
+        free = self.free
+        V, G = self.volumes(x, gradient=True)
+        B = np.column_stack([ev.load_vectors[name][free] for name in self.loads])
+        return BodyEvaluation(ev.residual[free], ev.tangent, B, V, G[free], ev.min_J)
+
+
+@dataclass
+class ElastanceBody:
+    """Surrogate chambers p = E (V − V0) pushed through the coupling (physiology.md §3.1, §3.4).
+
+    Unknowns y = V (mm³, one per chamber); residual R = E (V − V0) − P (kPa); so K = E,
+    B = −1, the cavity volume is y itself (G = 1). ``elastance`` (kPa/mm³) and ``v0`` (mm³)
+    are per chamber and set by the caller for t_{n+1} before each step.
+    """
+
+    elastance: NDArray[np.float64]
+    v0: NDArray[np.float64]
+
+    @property
+    def free(self) -> NDArray[np.bool_]:
+        return np.ones(self.v0.size, dtype=bool)
+
+    def evaluate(self, x, P, with_tangent=True) -> BodyEvaluation:
+        k = self.v0.size
+        R = self.elastance * (x - self.v0) - P
+        K = sp.csr_matrix(np.diag(self.elastance)) if with_tangent else None
+        return BodyEvaluation(R, K, -np.eye(k), x.copy(), np.eye(k), np.ones(1))
+
+
+@dataclass(frozen=True)
+class CouplingOptions:
+    """Tolerances of the bordered Newton.
+
+    Converged when ‖R‖ ≤ max(atol, rtol · scale) and every |V_k − V0D_k| ≤ vtol · V_k.
+    ``vtol`` 1e-6 is well inside the 1e-4 volume criterion of Kerckhoffs/Jafari (§3.4), so
+    that criterion holds at every accepted step with margin. ``strategy`` "newton" factorises
+    every iteration; "newton-krylov" first solves the k + 1 systems by GMRES preconditioned by
+    the previous factor (the factor of an earlier iteration or time step) and refactorises
+    only when GMRES misses ``krylov_rtol`` within ``krylov_max`` iterations.
+    """
+
+    max_iterations: int = 25
+    rtol: float = 1e-9
+    atol: float = 1e-10
+    vtol: float = 1e-6
+    max_backtracks: int = 8
+    growth: float = 100.0
+    strategy: str = "newton"
+    krylov_max: int = 30
+    krylov_rtol: float = 1e-10
+
+
+@dataclass
+class CoupledResult:
+    """Outcome of :func:`solve_step` (never raises for a diverging solve)."""
+
+    converged: bool
+    x: NDArray[np.float64]
+    P: NDArray[np.float64]
+    iterations: int
+    residuals: list[float]
+    volume_errors: list[float]  # max_k |V_k − V0D_k| / V_k per iteration
+    V: NDArray[np.float64] | None = None
+    V0D: NDArray[np.float64] | None = None
+    reason: str = ""
+    worst_element: int = -1
+    worst_min_J: float = float("nan")
+    factorisations: int = 0
+    krylov_iterations: int = 0
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def _directions(solver: LinearSolver, K, rhs: NDArray[np.float64], options: CouplingOptions):
+    """K⁻¹ rhs (n, m); by GMRES on the old factor first when the strategy allows."""
+    n = K.shape[0]
+    if options.strategy == "newton-krylov" and solver.factor_size == n:
+        cols, ok = [], True
+        for j in range(rhs.shape[1]):
+            res = solver.krylov(K, rhs[:, j], rtol=options.krylov_rtol, maxiter=options.krylov_max)
+            if not res.converged:
+                ok = False
+                break
+            cols.append(res.x)
+        if ok:
+            return np.column_stack(cols)
+    solver.factorise(K)
+    return solver.back_solve(rhs)
+
+
+def solve_step(
+    body: Body,
+    zero_d: ZeroD,
+    x0: NDArray[np.float64],
+    P0: NDArray[np.float64],
+    solver: LinearSolver,
+    options: CouplingOptions = CouplingOptions(),
+    scale: float | None = None,
+    on_iteration: Callable[[int, float, float], None] | None = None,
+) -> CoupledResult:
+    """Solve one coupled step from (x0, P0); see the module docstring.
+
+    ``scale``: the residual norm ``rtol`` refers to (default: ‖B‖ times max(|P|, 1 kPa) at the
+    start, the size of the pressure load). ``on_iteration(it, ‖R‖, volume error)``.
+    """
+    t0 = time.perf_counter()
+    f0, k0 = solver.factorisations, solver.krylov_iterations
+    free = body.free
+    x = x0.copy()
+    P = np.array(P0, dtype=float)
+    ev = body.evaluate(x, P, True)
+    V0, D = zero_d(P)
+    if scale is None:
+        scale = float(np.linalg.norm(ev.B, axis=0).max() * max(np.abs(P).max(), 1.0))
+    target = max(options.atol, options.rtol * scale)
+
+    def measures(ev_, V0_):
+        r = float(np.linalg.norm(ev_.residual))
+        gv = float(np.max(np.abs(ev_.V - V0_) / np.maximum(np.abs(ev_.V), 1e-30)))
+        return r, gv
+
+    norm, gerr = measures(ev, V0)
+    history, verr = [norm], [gerr]
+
+    def result(ok: bool, it: int, reason: str = "", min_J=None) -> CoupledResult:
+        worst = -1 if min_J is None else int(np.argmin(min_J))
+        return CoupledResult(
+            ok,
+            x,
+            P,
+            it,
+            history,
+            verr,
+            ev.V.copy(),
+            V0.copy(),
+            reason,
+            worst,
+            float("nan") if min_J is None else float(min_J[worst]),
+            solver.factorisations - f0,
+            solver.krylov_iterations - k0,
+            {"total_s": time.perf_counter() - t0},
+        )
+
+    if not np.all(ev.min_J > 0):
+        return result(False, 0, "inverted element (det F <= 0) in the starting state", ev.min_J)
+
+    def merit(n_, g_):
+        return (n_ / target) ** 2 + (g_ / options.vtol) ** 2
+
+    for it in range(1, options.max_iterations + 1):
+        if norm <= target and gerr <= options.vtol:
+            return result(True, it - 1)
+        g = ev.V - V0
+        try:
+            Y = _directions(solver, ev.tangent, np.column_stack([-ev.residual, -ev.B]), options)
+        except RuntimeError as exc:
+            return result(False, it, f"singular tangent ({exc})", ev.min_J)
+        a, Z = Y[:, 0], Y[:, 1:]
+        S = ev.G.T @ Z - D
+        try:
+            dP = np.linalg.solve(S, -g - ev.G.T @ a)
+        except np.linalg.LinAlgError:
+            return result(False, it, "singular cavity Schur complement", ev.min_J)
+        dy = a + Z @ dP
+        if not (np.all(np.isfinite(dy)) and np.all(np.isfinite(dP))):
+            return result(False, it, "linear solve produced non-finite values", ev.min_J)
+        m0 = merit(norm, gerr)
+        alpha, accepted = 1.0, None
+        for k in range(options.max_backtracks + 1):
+            xt = x.copy()
+            xt[free] += alpha * dy
+            Pt = P + alpha * dP
+            ev_t = body.evaluate(xt, Pt, True)
+            if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
+                V0t, Dt = zero_d(Pt)
+                n_t, g_t = measures(ev_t, V0t)
+                m_t = merit(n_t, g_t)
+                if (
+                    m_t < m0
+                    or (n_t <= target and g_t <= options.vtol)
+                    or (k == 0 and m_t < options.growth * m0)
+                ):
+                    accepted = (xt, Pt, ev_t, V0t, Dt, n_t, g_t)
+                    break
+            alpha *= 0.5
+        if accepted is None:
+            return result(False, it, "line search failed (no decrease with det F > 0)", ev.min_J)
+        x, P, ev, V0, D, norm, gerr = accepted
+        history.append(norm)
+        verr.append(gerr)
+        if on_iteration is not None:
+            on_iteration(it, norm, gerr)
+    if norm <= target and gerr <= options.vtol:
+        return result(True, options.max_iterations)
+    return result(
+        False, options.max_iterations, f"no convergence in {options.max_iterations} iterations", ev.min_J
+    )
+
+
+def fe_body(problem, cavities: dict[str, tuple[str, NDArray[np.int64]]], elements) -> FEBody:
+    """An :class:`FEBody` from {chamber: (pressure load name, face set (k, 2))} (insertion order)."""
+    names = list(cavities)
+    return FEBody(
+        problem,
+        [cavities[c][0] for c in names],
+        [cavity_plan(elements, cavities[c][1]) for c in names],
+    )

@@ -1,0 +1,71 @@
+"""The bordered 3D–0D coupling (scheme C, physiology.md §3.4) with a surrogate ventricle.
+
+The §3.1 elastance LV is pushed through the same interface as the FE cavity
+(:class:`ElastanceBody` + :func:`solve_step` + :class:`CirculationStep`); the run must
+reproduce the monolithic backward-Euler 0D run of R1.
+"""
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from solver_service.circulation.activation import elastance
+from solver_service.circulation.metrics import MMHG_TO_KPA, chamber_metrics
+from solver_service.circulation.parameters import R1Parameters
+from solver_service.circulation.r1 import COMPARTMENTS, run
+from solver_service.mechanics.coupling import CouplingOptions, ElastanceBody, solve_step
+from solver_service.mechanics.linear_solver import LinearSolver
+from solver_service.protocols.zero_d import ML_TO_MM3, CirculationStep
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    # tiny dense solves: OpenBLAS threads on a loaded 2-core machine cost 20x (as run_simulation)
+    with threadpool_limits(limits=1):
+        yield
+
+
+def _coupled_run(params, beats, dt, chambers=("lv",)):
+    solver = LinearSolver("dense")
+    stats = {"iterations": [], "verr": []}
+
+    def step(state, t_next, dt_, p):
+        blocks = [getattr(p, c) for c in chambers]
+        e = np.array([float(elastance(b, t_next, p.cycle_length)) for b in blocks])
+        body = ElastanceBody(e * MMHG_TO_KPA / ML_TO_MM3, np.array([b.v0 for b in blocks]) * ML_TO_MM3)
+        idx = [COMPARTMENTS.index(c) for c in chambers]
+        x0 = state.volumes[idx] * ML_TO_MM3
+        P0 = state.pressures[idx] * MMHG_TO_KPA
+        zd = CirculationStep(state, t_next, dt_, p, chambers)
+        res = solve_step(body, zd, x0, P0, solver, CouplingOptions(vtol=1e-10), scale=1.0)
+        assert res.converged, res.reason
+        zd(res.P)  # the 0D state of the converged pressures
+        stats["iterations"].append(res.iterations)
+        stats["verr"].append(res.volume_errors[-1])
+        return zd.last.state
+
+    return run(params, beats=beats, dt=dt, step=step), stats
+
+
+@pytest.mark.parametrize("chambers", [("lv",), ("lv", "rv")])
+def test_surrogate_ventricle_reproduces_the_monolithic_0d_run(chambers):
+    params = R1Parameters.from_dict({})
+    beats, dt = 2, 1e-3
+    mono = run(params, beats=beats, dt=dt, scheme="be")
+    coupled, stats = _coupled_run(params, beats, dt, chambers)
+    s = mono.beat(beats - 1)
+    for name in chambers:
+        vm, pm = mono.compartment(name)
+        vc, pc = coupled.compartment(name)
+        ref = chamber_metrics(vm[s], pm[s])
+        got = chamber_metrics(vc[s], pc[s])
+        for key in ("edv", "esv", "peak_pressure", "work_mmhg_ml", "edp"):
+            # the issue's bound is 0.5 %; the same backward-Euler equations solved to
+            # |V − V0D| <= 1e-10 V agree far closer (measured ~1e-9), so 1e-6 is asserted too
+            assert getattr(got, key) == pytest.approx(getattr(ref, key), rel=5e-3)
+            assert getattr(got, key) == pytest.approx(getattr(ref, key), rel=1e-6, abs=1e-9)
+    # every accepted step meets the volume criterion; blood is conserved by the 0D update
+    assert max(stats["verr"]) <= 1e-10
+    assert np.allclose(coupled.volumes.sum(axis=1), params.total_volume, rtol=1e-12)
+    # linear surrogate: one Newton correction per step except where a valve switches
+    assert np.mean(stats["iterations"]) < 1.5
