@@ -65,6 +65,21 @@ def sample_volume(doc: MeshDocument, resolution: int = 2) -> VolumeSampling:
     )
 
 
+def fibre_point_data(doc: MeshDocument, sampling: VolumeSampling) -> dict[str, NDArray[np.float64]]:
+    """Reference fibre, sheet and sheet-normal vectors at the samples, if the mesh has nodal frames.
+
+    Log-Euclidean interpolation of ``node_fields["fibre_frame"]`` (shared/fibres.py), with the sign
+    alignment recorded in the mesh metadata; empty if the mesh has no frames.
+    """
+    from shared.fibres import FIELD, interpolate_frames_at, recorded_axis
+
+    if FIELD not in doc.node_fields:
+        return {}
+    R = interpolate_frames_at(doc.node_fields[FIELD], doc.elements, sampling.element, sampling.xi,
+                              recorded_axis(doc))
+    return {"fibre": R[:, :, 0], "sheet": R[:, :, 1], "sheet_normal": R[:, :, 2]}
+
+
 def _mesh(
     doc: MeshDocument,
     sampling: VolumeSampling,
@@ -74,6 +89,7 @@ def _mesh(
     ref = sampling.positions(doc.element_values())
     cur = ref if parameters is None else sampling.positions(doc.element_values(parameters))
     data = {"displacement": cur - ref}
+    data.update(fibre_point_data(doc, sampling))
     data.update(point_data or {})
     return meshio.Mesh(
         points=cur,

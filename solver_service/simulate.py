@@ -1,5 +1,8 @@
 """THE solver entry point: a :class:`SimulationRequest` in, a :class:`SolutionDocument` out.
 
+It dispatches by ``request.protocol``: ``static`` (below: load stepping) or ``beat``
+(:mod:`solver_service.protocols.beat`, the heartbeat coupled to the circulation).
+
 ``run_simulation`` never raises for a diverging solve (it returns ``outcome="failed"`` with a
 structured ``failure``); it raises :class:`~shared.errors.DocumentError` only for a request
 that :func:`validate_request` rejects. Progress dicts: ``{"step", "load_fraction",
@@ -27,8 +30,8 @@ from .fem.faces import face_groups
 from .fem.space import Space, build_space, trilinear_basis
 from .mechanics import load_stepping
 from .mechanics.active_stress import active_stress_tensor
-from .mechanics.constraints import Constraint, dirichlet
-from .mechanics.fibres import land_helix_frames, uniform_frames
+from .mechanics.constraints import request_constraints
+from .mechanics.fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
 from .mechanics.linear_solver import LinearSolver, check_backend
 from .mechanics.materials import MATERIALS
 from .mechanics.newton import NewtonOptions
@@ -89,16 +92,23 @@ def _regions(mesh: MeshDocument, request: SimulationRequest) -> list[MaterialReg
     return regions
 
 
-def _frames(space: Space, request: SimulationRequest):
+def _frames(space: Space, request: SimulationRequest, mesh=None):
+    if request.fibres["rule"] == "nodal":
+        return nodal_frames(mesh, space.points, request.fibres["field"], request.fibres.get("axis"))
     return _frames_at(space.Xq, request)
 
 
-def _frames_at(Xq: np.ndarray, request: SimulationRequest):
-    """Fibre frames (E, q, 3, 3) of the request's rule at reference points Xq (E, q, 3), or None."""
+def _frames_at(Xq: np.ndarray, request: SimulationRequest, mesh=None, element=None, xi=None):
+    """Fibre frames (E, q, 3, 3) of the request's rule at reference points Xq (E, q, 3), or None.
+
+    The ``nodal`` rule reads the mesh's frames at ``element`` (k,) and ``xi`` (k, 3) instead (E = k, q = 1).
+    """
     f = request.fibres
     shape = Xq.shape[:2]
     if f["rule"] == "none":
         return None
+    if f["rule"] == "nodal":
+        return nodal_frames_at(mesh, element, xi, f["field"], f.get("axis"))[:, None]
     if f["rule"] == "uniform":
         return uniform_frames(shape, f["fibre"], f["sheet"])
     return land_helix_frames(Xq, tuple(f["endo"]), tuple(f["epi"]), f["endo_deg"], f["epi_deg"])
@@ -110,7 +120,7 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
     for _, e, xi in probes:
         region = next(r for r in regions if e in r.elements)
         Xp, _ = at_points(space.X, [e], xi[None, :])
-        frames = _frames_at(Xp[None], request)
+        frames = _frames_at(Xp[None], request, mesh, [e], xi[None, :])
         frame = None if frames is None else frames[0, 0]
         active = None
         for i, ld in enumerate(request.loads):
@@ -123,12 +133,16 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
     return laws
 
 
-def build(request: SimulationRequest) -> Setup:
-    """Validate and assemble the fixed parts of a simulation (raises DocumentError)."""
+def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
+    """Validate and assemble the fixed parts of a simulation (raises DocumentError).
+
+    ``assemble=False`` (validation) stops before the DOF map and the problem: they cannot
+    refuse a request and are most of the setup time (1.3 of 1.5 s for a 288-element LV).
+    """
     t0 = time.perf_counter()
     mesh = _mesh(request)
     try:  # a named backend must be installed here; only "auto" chooses among the installed
-        check_backend(request.solver["linear_solver"])
+        check_backend(request.solver.get("linear_solver", "auto"))
     except ValueError as exc:
         raise DocumentError("solver.linear_solver", str(exc)) from None
     space = build_space(mesh, request.quadrature["order"])
@@ -141,18 +155,9 @@ def build(request: SimulationRequest) -> Setup:
             f"{space.detJ[e, q]:.3g} <= 0 at Gauss point {int(q)}",
         )
     regions = _regions(mesh, request)
-    frames = _frames(space, request)
-    constraints = [
-        Constraint(
-            node_set=c.get("node_set"),
-            face_set=c.get("face_set"),
-            components=tuple(c["components"]),
-            labels=c["labels"] if isinstance(c["labels"], str) else tuple(c["labels"]),
-            displacement=tuple(c["displacement"]),
-        )
-        for c in request.constraints
-    ]
-    fixed, value = dirichlet(mesh, constraints)
+    frames = _frames(space, request, mesh)
+    # Dirichlet entries and valve planes (multi-point constraints), errors name constraints[k]
+    fixed, value, mpc = request_constraints(mesh, request.constraints)
     mixed = request.incompressibility["method"] == "mixed"
     vol = (
         ("mixed", request.incompressibility.get("stabilisation", 0.0))
@@ -182,8 +187,18 @@ def build(request: SimulationRequest) -> Setup:
             tension[els] = ld["value"]
             term = active_stress_tensor(frames, tension, ld["transverse_fraction"])
             active = term if active is None else active + term
+    probes = [
+        (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
+        for i, p in enumerate(request.probes)
+    ]
+    laws = _probe_laws(mesh, space, request, regions, vol, probes)
+    if not assemble:
+        return Setup(mesh, None, probes, time.perf_counter() - t0, laws)  # type: ignore[arg-type]
     dofmap = build_dofmap(
-        mesh, fixed, pressure=request.incompressibility.get("pressure", "continuous") if mixed else False
+        mesh,
+        fixed,
+        pressure=request.incompressibility.get("pressure", "continuous") if mixed else False,
+        mpc=mpc,
     )
     prescribed = np.zeros(dofmap.n_dofs)
     prescribed[: dofmap.n_u] = value
@@ -198,17 +213,17 @@ def build(request: SimulationRequest) -> Setup:
         prescribed=prescribed,
         n_parameters=mesh.n_parameters,
     )
-    probes = [
-        (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
-        for i, p in enumerate(request.probes)
-    ]
-    laws = _probe_laws(mesh, space, request, regions, vol, probes)
     return Setup(mesh, problem, probes, time.perf_counter() - t0, laws)
 
 
 def validate_request(request: SimulationRequest) -> None:
     """Raise DocumentError(path, message) for anything that would stop a solve before it starts."""
-    build(request)
+    if request.protocol == "beat":
+        from .protocols.beat import build_beat
+
+        build_beat(request)
+        return
+    build(request, assemble=False)
 
 
 def run_simulation(
@@ -229,6 +244,10 @@ def run_simulation(
 
     threads = int(os.environ.get("HERMITE_HEART_BLAS_THREADS", "1"))
     with threadpool_limits(limits=threads):
+        if request.protocol == "beat":
+            from .protocols.beat import run_beat
+
+            return run_beat(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
         return _run_simulation(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
 
 
@@ -246,7 +265,14 @@ def _run_simulation(
     sv = request.solver
     solver = LinearSolver(sv["linear_solver"])
     options = NewtonOptions(
-        max_iterations=sv["max_iterations"], rtol=sv["rtol"], line_search=sv["line_search"]
+        max_iterations=sv["max_iterations"],
+        rtol=sv["rtol"],
+        line_search=sv["line_search"],
+        **{
+            k: sv[k]
+            for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
+            if k in sv
+        },
     )
     X = problem.space.X
     cavities = {name: mesh.face_sets[fs] for name, fs in mesh.cavities.items()}
@@ -269,19 +295,20 @@ def _run_simulation(
         if resume_from.mesh_digest != mesh.digest():
             raise DocumentError("resume_from.mesh_digest", "the solution belongs to another mesh")
         x0[: dm.n_u] = (resume_from.parameters[-1] - mesh.parameters).reshape(-1)
+        x0 = dm.restrict(x0)  # valve-plane masters from the stored ring displacements
         if dm.n_p and resume_from.pressure_field.shape[1] == dm.n_p:
-            x0[dm.n_u :] = resume_from.pressure_field[-1]
+            x0[dm.n_u : dm.n_u + dm.n_p] = resume_from.pressure_field[-1]
         lam0 = float(resume_from.load_fraction[-1])
         for s in range(resume_from.n_steps):
             _append(record, resume_from, s)
 
     def on_step(lam: float, result) -> None:
-        x = result.x
+        x = dm.expand(result.x)  # valve-plane slaves u = T z from their masters
         par = mesh.parameters + x[: dm.n_u].reshape(-1, 3)
         xe = mesh.element_values(par)
         record["lf"].append(lam)
         record["par"].append(par)
-        record["pf"].append(x[dm.n_u :].copy())
+        record["pf"].append(x[dm.n_u : dm.n_u + dm.n_p].copy())
         record["its"].append(result.iterations)
         record["res"].append(list(result.residuals))
         for name, faces in cavities.items():
@@ -348,6 +375,10 @@ def _run_simulation(
             "factorisation_s": solver.factor_s,
             "solve_s": solver.solve_s,
             "linear_solves": solver.calls,
+            "factorisations": solver.factorisations,
+            "back_solves": solver.back_solves,
+            "krylov_iterations": solver.krylov_iterations,
+            "krylov_s": solver.krylov_s,
         },
         metadata={
             "linear_solver": ",".join(sorted(solver.used)) or solver.backend,

@@ -31,7 +31,8 @@ LV epicardium of sector A (R shrunk onto it) lifted along its normal by
 ``rv_depth * sin(pi a)**0.6 * g(height)``, the RV epicardium by a further ``rv_wall``.
 
 Sets: face sets ``lv_endocardium``, ``rv_endocardium`` (RV free wall inside plus the septum's
-RV side), ``epicardium``, ``base``; node sets ``mitral_annulus`` (LV endocardial base rim),
+RV side), ``septum_rv`` (the septum's RV side alone), ``epicardium``, ``base``; node sets
+``mitral_annulus`` (LV endocardial base rim),
 ``tricuspid_annulus`` (the RV cavity's base rim), ``base`` (every node in the base plane),
 ``lv_apex``; element sets ``LV`` (free wall and septum), ``RV`` (free wall), ``septum`` and the
 AHA-like wall regions ``{basal,mid,apical}_{anterior,lateral,inferior,septal}`` plus ``apex``
@@ -289,6 +290,7 @@ def biventricular_control(
     face_sets = {
         "lv_endocardium": faces(lv_all, 4),
         "rv_endocardium": np.vstack([faces(rv_hex, 4), faces(septal, 5)]),
+        "septum_rv": faces(septal, 5),
         "epicardium": np.vstack([faces(lv_epi_exposed, 5), faces(rv_hex, 5)]),
         "base": np.vstack([faces(top_lv, 3), faces(top_rv, 3)]),
     }

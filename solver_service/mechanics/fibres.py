@@ -3,6 +3,8 @@
 Rules:
 
 * ``uniform``: the same orthonormal frame everywhere (Land Problem 1: f = x, s = y, n = z).
+* ``nodal``: nodal frames stored in the mesh document (``node_fields["fibre_frame"]``, from
+  :mod:`shared.fibres`), log-Euclidean interpolated to the points (Jafari 2019).
 * ``land-helix``: the Land 2015 Problem 3 rule as the peer builds it
   (``../shared/docs/verification-benchmarks.md`` §2 Problem 3, steps 1–5): each reference
   point lies on the ellipsoid r_s(t) = rs_endo + (rs_epi − rs_endo) t, r_l(t) likewise; t is
@@ -80,3 +82,39 @@ def land_helix_frames(
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     s = np.cross(f, n)
     return np.stack([f, s, n], axis=2).reshape((*Xq.shape[:2], 3, 3))
+
+
+def nodal_frames(mesh, xi: NDArray[np.float64], field: str = "fibre_frame", axis=None) -> NDArray[np.float64]:
+    """Frames (E, q, 3, 3) at reference xi (q, 3) of every element, from the mesh's nodal frames.
+
+    Log-Euclidean interpolation of ``mesh.node_fields[field]`` (N, 3, 3) with the trilinear
+    corner weights (:func:`shared.fibres.interpolate_frames`; ``axis`` chooses the sign
+    alignment; default: the axis recorded in the mesh metadata by shared.fibres.with_frames).
+    Raises :class:`~shared.errors.DocumentError` at ``fibres.field`` if the mesh has no such
+    field or it is not a field of frames.
+    """
+    from shared.fibres import interpolate_frames, recorded_axis
+
+    axis = recorded_axis(mesh) if axis is None else axis
+    return interpolate_frames(_nodal(mesh, field), mesh.elements, xi, axis)
+
+
+def nodal_frames_at(mesh, elements, xi, field: str = "fibre_frame", axis=None) -> NDArray[np.float64]:
+    """Frames (k, 3, 3) at one reference point per entry: ``elements`` (k,), ``xi`` (k, 3)."""
+    from shared.fibres import interpolate_frames_at, recorded_axis
+
+    axis = recorded_axis(mesh) if axis is None else axis
+    return interpolate_frames_at(_nodal(mesh, field), mesh.elements, elements, xi, axis)
+
+
+def _nodal(mesh, field: str) -> NDArray[np.float64]:
+    from shared.errors import DocumentError
+    from shared.fibres import check_frames
+
+    if field not in mesh.node_fields:
+        raise DocumentError(
+            "fibres.field",
+            f"the mesh has no node field {field!r} (known: {sorted(mesh.node_fields)}); generate one with "
+            "shared.fibres (e.g. hermite-heart fibres) or choose another fibre rule",
+        )
+    return check_frames(mesh.node_fields[field], f"mesh.node_fields.{field}")
