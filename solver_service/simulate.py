@@ -1,8 +1,5 @@
 """THE solver entry point: a :class:`SimulationRequest` in, a :class:`SolutionDocument` out.
 
-It dispatches by ``request.protocol``: ``static`` (below: load stepping) or ``beat``
-(:mod:`solver_service.protocols.beat`, the heartbeat coupled to the circulation).
-
 ``run_simulation`` never raises for a diverging solve (it returns ``outcome="failed"`` with a
 structured ``failure``); it raises :class:`~shared.errors.DocumentError` only for a request
 that :func:`validate_request` rejects. Progress dicts: ``{"step", "load_fraction",
@@ -30,7 +27,7 @@ from .fem.faces import face_groups
 from .fem.space import Space, build_space, trilinear_basis
 from .mechanics import load_stepping
 from .mechanics.active_stress import active_stress_tensor
-from .mechanics.constraints import request_constraints
+from .mechanics.constraints import Constraint, dirichlet
 from .mechanics.fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
 from .mechanics.linear_solver import LinearSolver, check_backend
 from .mechanics.materials import MATERIALS
@@ -133,16 +130,12 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
     return laws
 
 
-def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
-    """Validate and assemble the fixed parts of a simulation (raises DocumentError).
-
-    ``assemble=False`` (validation) stops before the DOF map and the problem: they cannot
-    refuse a request and are most of the setup time (1.3 of 1.5 s for a 288-element LV).
-    """
+def build(request: SimulationRequest) -> Setup:
+    """Validate and assemble the fixed parts of a simulation (raises DocumentError)."""
     t0 = time.perf_counter()
     mesh = _mesh(request)
     try:  # a named backend must be installed here; only "auto" chooses among the installed
-        check_backend(request.solver.get("linear_solver", "auto"))
+        check_backend(request.solver["linear_solver"])
     except ValueError as exc:
         raise DocumentError("solver.linear_solver", str(exc)) from None
     space = build_space(mesh, request.quadrature["order"])
@@ -156,8 +149,17 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
         )
     regions = _regions(mesh, request)
     frames = _frames(space, request, mesh)
-    # Dirichlet entries and valve planes (multi-point constraints), errors name constraints[k]
-    fixed, value, mpc = request_constraints(mesh, request.constraints)
+    constraints = [
+        Constraint(
+            node_set=c.get("node_set"),
+            face_set=c.get("face_set"),
+            components=tuple(c["components"]),
+            labels=c["labels"] if isinstance(c["labels"], str) else tuple(c["labels"]),
+            displacement=tuple(c["displacement"]),
+        )
+        for c in request.constraints
+    ]
+    fixed, value = dirichlet(mesh, constraints)
     mixed = request.incompressibility["method"] == "mixed"
     vol = (
         ("mixed", request.incompressibility.get("stabilisation", 0.0))
@@ -187,18 +189,8 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
             tension[els] = ld["value"]
             term = active_stress_tensor(frames, tension, ld["transverse_fraction"])
             active = term if active is None else active + term
-    probes = [
-        (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
-        for i, p in enumerate(request.probes)
-    ]
-    laws = _probe_laws(mesh, space, request, regions, vol, probes)
-    if not assemble:
-        return Setup(mesh, None, probes, time.perf_counter() - t0, laws)  # type: ignore[arg-type]
     dofmap = build_dofmap(
-        mesh,
-        fixed,
-        pressure=request.incompressibility.get("pressure", "continuous") if mixed else False,
-        mpc=mpc,
+        mesh, fixed, pressure=request.incompressibility.get("pressure", "continuous") if mixed else False
     )
     prescribed = np.zeros(dofmap.n_dofs)
     prescribed[: dofmap.n_u] = value
@@ -213,17 +205,17 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
         prescribed=prescribed,
         n_parameters=mesh.n_parameters,
     )
+    probes = [
+        (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
+        for i, p in enumerate(request.probes)
+    ]
+    laws = _probe_laws(mesh, space, request, regions, vol, probes)
     return Setup(mesh, problem, probes, time.perf_counter() - t0, laws)
 
 
 def validate_request(request: SimulationRequest) -> None:
     """Raise DocumentError(path, message) for anything that would stop a solve before it starts."""
-    if request.protocol == "beat":
-        from .protocols.beat import build_beat
-
-        build_beat(request)
-        return
-    build(request, assemble=False)
+    build(request)
 
 
 def run_simulation(
@@ -244,10 +236,6 @@ def run_simulation(
 
     threads = int(os.environ.get("HERMITE_HEART_BLAS_THREADS", "1"))
     with threadpool_limits(limits=threads):
-        if request.protocol == "beat":
-            from .protocols.beat import run_beat
-
-            return run_beat(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
         return _run_simulation(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
 
 
@@ -265,14 +253,7 @@ def _run_simulation(
     sv = request.solver
     solver = LinearSolver(sv["linear_solver"])
     options = NewtonOptions(
-        max_iterations=sv["max_iterations"],
-        rtol=sv["rtol"],
-        line_search=sv["line_search"],
-        **{
-            k: sv[k]
-            for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
-            if k in sv
-        },
+        max_iterations=sv["max_iterations"], rtol=sv["rtol"], line_search=sv["line_search"]
     )
     X = problem.space.X
     cavities = {name: mesh.face_sets[fs] for name, fs in mesh.cavities.items()}
@@ -295,20 +276,19 @@ def _run_simulation(
         if resume_from.mesh_digest != mesh.digest():
             raise DocumentError("resume_from.mesh_digest", "the solution belongs to another mesh")
         x0[: dm.n_u] = (resume_from.parameters[-1] - mesh.parameters).reshape(-1)
-        x0 = dm.restrict(x0)  # valve-plane masters from the stored ring displacements
         if dm.n_p and resume_from.pressure_field.shape[1] == dm.n_p:
-            x0[dm.n_u : dm.n_u + dm.n_p] = resume_from.pressure_field[-1]
+            x0[dm.n_u :] = resume_from.pressure_field[-1]
         lam0 = float(resume_from.load_fraction[-1])
         for s in range(resume_from.n_steps):
             _append(record, resume_from, s)
 
     def on_step(lam: float, result) -> None:
-        x = dm.expand(result.x)  # valve-plane slaves u = T z from their masters
+        x = result.x
         par = mesh.parameters + x[: dm.n_u].reshape(-1, 3)
         xe = mesh.element_values(par)
         record["lf"].append(lam)
         record["par"].append(par)
-        record["pf"].append(x[dm.n_u : dm.n_u + dm.n_p].copy())
+        record["pf"].append(x[dm.n_u :].copy())
         record["its"].append(result.iterations)
         record["res"].append(list(result.residuals))
         for name, faces in cavities.items():
@@ -375,10 +355,6 @@ def _run_simulation(
             "factorisation_s": solver.factor_s,
             "solve_s": solver.solve_s,
             "linear_solves": solver.calls,
-            "factorisations": solver.factorisations,
-            "back_solves": solver.back_solves,
-            "krylov_iterations": solver.krylov_iterations,
-            "krylov_s": solver.krylov_s,
         },
         metadata={
             "linear_solver": ",".join(sorted(solver.used)) or solver.backend,
