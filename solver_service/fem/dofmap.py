@@ -13,7 +13,8 @@ constrained dof go to a sink slot — and each assembly is then one gather and o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -49,6 +50,12 @@ class DofMap:
     indptr: NDArray[np.int32]
     indices: NDArray[np.int32]
     counts: NDArray[np.int64]  # (E,) real triplets per element (the rest is padding)
+    #: master unknowns of multi-point constraints (valve planes), dofs n_u + n_p + j; the slave
+    #: dofs (not free, referenced by no triplet) are recovered by :meth:`expand`
+    n_m: int = 0
+    mpc_rows: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mpc_masters: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mpc_coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     @property
     def count_groups(self) -> list[NDArray[np.int64]]:
@@ -57,7 +64,35 @@ class DofMap:
 
     @property
     def n_dofs(self) -> int:
-        return self.n_u + self.n_p
+        return self.n_u + self.n_p + self.n_m
+
+    def expand(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``x`` (n_dofs,) with the multi-point slave dofs set to ``T z`` from the masters ``z``.
+
+        The nodal displacement parameters are ``expand(x)[:n_u]`` (Newton's x has zeros, or
+        anything, at the slaves: no element reads them).
+        """
+        if not self.n_m and not self.mpc_rows.size:
+            return x
+        out = np.array(x, dtype=np.float64, copy=True)
+        z = out[self.n_u + self.n_p :]
+        slave = np.zeros(self.n_u, dtype=bool)
+        slave[self.mpc_rows] = True
+        u = np.bincount(self.mpc_rows, weights=self.mpc_coef * z[self.mpc_masters], minlength=self.n_u)
+        out[: self.n_u][slave] = u[slave]
+        return out
+
+    def restrict(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``x`` with the masters set to the least-squares fit ``z = argmin |T z − u_slaves|``
+        of its slave displacements (to resume from stored nodal parameters)."""
+        if not self.n_m:
+            return x
+        out = np.array(x, dtype=np.float64, copy=True)
+        slaves = np.unique(self.mpc_rows)
+        T = np.zeros((slaves.size, self.n_m))
+        T[np.searchsorted(slaves, self.mpc_rows), self.mpc_masters] = self.mpc_coef
+        out[self.n_u + self.n_p :] = np.linalg.lstsq(T, out[slaves], rcond=None)[0]
+        return out
 
     @property
     def n_free(self) -> int:
@@ -101,7 +136,12 @@ class DofMap:
         return out
 
 
-def build_dofmap(mesh: MeshDocument, fixed: NDArray[np.bool_], pressure: bool | str) -> DofMap:
+def build_dofmap(
+    mesh: MeshDocument,
+    fixed: NDArray[np.bool_],
+    pressure: bool | str,
+    mpc: Any = None,
+) -> DofMap:
     """Scatter plan for ``mesh`` with displacement dofs ``fixed`` (3P,) removed.
 
     Parameters
@@ -113,6 +153,13 @@ def build_dofmap(mesh: MeshDocument, fixed: NDArray[np.bool_], pressure: bool | 
         Mixed u–p (``../shared/docs/physiology.md`` §1.5) with a trilinear pressure:
         ``"continuous"`` (or True): one per mesh node, shared by the elements around it;
         ``"discontinuous"``: eight per element (its corners), not shared. False: no pressure.
+    mpc : optional, duck-typed (``slaves, rows, masters, coef, n_masters``; built by
+        :class:`solver_service.mechanics.constraints.MultiPointConstraints`, which fem may not import)
+        ``u[slaves] = T z`` (valve planes, :mod:`solver_service.mechanics.constraints`): every
+        triplet (local, slave, w) becomes the triplets (local, master j, w T_sj), merged per
+        (element, local, global) — the element map composed with T, so the assembly's single
+        (local, glob, weight, slot) scatter is unchanged. Masters are dofs n_u + n_p + j, free;
+        slaves leave the free set.
     """
     emap = mesh.element_map
     E, P = mesh.n_elements, mesh.n_parameters
@@ -139,6 +186,11 @@ def build_dofmap(mesh: MeshDocument, fixed: NDArray[np.bool_], pressure: bool | 
         pglob = mesh.elements.reshape(-1) if pressure == "continuous" else np.arange(8 * E)
         t_glob = np.concatenate([t_glob, n_u + pglob])
         t_w = np.concatenate([t_w, np.ones(8 * E)])
+    n_m = 0 if mpc is None else int(mpc.n_masters)
+    slave = np.zeros(n_u, dtype=bool)
+    if mpc is not None and mpc.slaves.size:
+        slave[mpc.slaves] = True
+        t_el, t_loc, t_glob, t_w = _compose(t_el, t_loc, t_glob, t_w, slave, mpc, n_u + n_p)
     order = np.argsort(t_el, kind="stable")
     t_el, t_loc, t_glob, t_w = t_el[order], t_loc[order], t_glob[order], t_w[order]
     counts = np.bincount(t_el, minlength=E)
@@ -150,9 +202,9 @@ def build_dofmap(mesh: MeshDocument, fixed: NDArray[np.bool_], pressure: bool | 
     weight = np.zeros((E, m))
     local[t_el, pos], glob[t_el, pos], weight[t_el, pos] = t_loc, t_glob, t_w
 
-    free = np.ones(n_u + n_p, dtype=bool)
-    free[:n_u] = ~np.asarray(fixed, dtype=bool)
-    reduced = np.full(n_u + n_p, -1, dtype=np.int64)
+    free = np.ones(n_u + n_p + n_m, dtype=bool)
+    free[:n_u] = ~np.asarray(fixed, dtype=bool) & ~slave
+    reduced = np.full(n_u + n_p + n_m, -1, dtype=np.int64)
     reduced[free] = np.arange(int(free.sum()))
     n_free = int(free.sum())
     r = np.where(glob >= 0, reduced[np.maximum(glob, 0)], -1)
@@ -176,4 +228,33 @@ def build_dofmap(mesh: MeshDocument, fixed: NDArray[np.bool_], pressure: bool | 
         indptr=indptr,
         indices=indices,
         counts=counts,
+        n_m=n_m,
+        mpc_rows=np.zeros(0, dtype=np.int64) if mpc is None else mpc.rows,
+        mpc_masters=np.zeros(0, dtype=np.int64) if mpc is None else mpc.masters,
+        mpc_coef=np.zeros(0) if mpc is None else mpc.coef,
     )
+
+
+def _compose(t_el, t_loc, t_glob, t_w, slave, mpc, master0):  # type: ignore[no-untyped-def]
+    """Triplets with every slave global dof replaced by its masters (weights multiplied)."""
+    hit = (t_glob < slave.size) & slave[np.minimum(t_glob, slave.size - 1)]
+    order = np.argsort(mpc.rows, kind="stable")
+    rows, masters, coef = mpc.rows[order], mpc.masters[order], mpc.coef[order]
+    count = np.bincount(rows, minlength=slave.size)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    g = t_glob[hit]
+    k = count[g]
+    first = np.repeat(start[g], k)
+    offset = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+    idx = first + offset
+    el = np.concatenate([t_el[~hit], np.repeat(t_el[hit], k)])
+    loc = np.concatenate([t_loc[~hit], np.repeat(t_loc[hit], k)])
+    glob = np.concatenate([t_glob[~hit], master0 + masters[idx]])
+    w = np.concatenate([t_w[~hit], np.repeat(t_w[hit], k) * coef[idx]])
+    # one triplet per (element, local, global): several slaves of one element value (a collapsed or
+    # extraordinary node's ensemble map) reach the same master
+    key = np.stack([el, loc, glob], axis=1)
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    wsum = np.bincount(inv.reshape(-1), weights=w, minlength=uniq.shape[0])
+    keep = wsum != 0.0
+    return uniq[keep, 0], uniq[keep, 1], uniq[keep, 2], wsum[keep]
