@@ -175,9 +175,35 @@ def test_pv_image_has_tick_labels_in_its_margins(core):
     left = dark[:, : int(0.1 * 320) - 2]  # y tick labels sit left of the axis
     below = dark[int(0.9 * 240) + 2 :, :]  # x tick labels below it
     assert left.sum() > 20 and below.sum() > 20
-    # Glyphs are stamped exactly: "1" at scale 1 is the 3 x 5 pattern.
-    img = np.ones((5, 3, 4), dtype=np.float32)
+    # Glyphs are stamped exactly: "1" at scale 1 is the 5 x 7 pattern of the font.
+    img = np.ones((7, 5, 4), dtype=np.float32)
     pv.draw_text(img, "1", 0, 0, scale=1)
     np.testing.assert_array_equal(
-        img[..., 0] == 0, np.array([c == "1" for c in "010110010010111"]).reshape(5, 3)
+        img[..., 0] == 0,
+        np.array([c == "#" for c in "..#...##....#....#....#....#...###."]).reshape(7, 5),
     )
+
+
+def test_pv_image_has_title_axis_names_legend_and_a_marker(core):
+    pv = _mod(core, "pv_image")
+    font = _mod(core, "bitmap_font")
+    t = np.linspace(0.0, 1.0, 200)
+    v, p = 100 + 40 * np.cos(2 * np.pi * t), 8 + 7 * np.sin(2 * np.pi * t)
+    img, frame = pv.rasterise(v, p, title="LV", labels=["LV"], with_frame=True)
+    # the title is the font's "LV" at scale 3, centred in the top rows
+    dark = img[..., :3].sum(axis=-1) < 0.5
+    mask = font.text_mask("LV", 3)
+    r0 = 2 * 2  # two pixels of the base scale (2 at 800 x 600) above the title
+    c0 = round(800 / 2 - mask.shape[1] / 2)
+    np.testing.assert_array_equal(dark[r0 : r0 + mask.shape[0], c0 : c0 + mask.shape[1]], mask)
+    # the y axis name is drawn rotated (taller than wide) left of the tick labels
+    left = dark[:, :20]
+    rows, cols = np.nonzero(left)
+    assert rows.ptp() > 5 * cols.ptp()
+    # a marker at a state is a ring centred on the state's pixel
+    before = img.copy()
+    pv.draw_marker(img, frame, v[50], p[50], radius=8.0)
+    cx, cy = frame.to_px(v[50], p[50])
+    changed = np.argwhere(np.any(img != before, axis=-1))
+    centre = changed.mean(axis=0)
+    assert abs(centre[0] + 0.5 - cy) < 1.5 and abs(centre[1] + 0.5 - cx) < 1.5
