@@ -18,7 +18,8 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``loads``           ``{type: pressure, face_set, value}`` (follower, kPa) and
                     ``{type: active_tension, element_set (null = all), value, transverse_fraction}``
 ``constraints``     ``{node_set | face_set, components [0..2], labels: face | all | [names],
-                    displacement [mm x3]}`` (see solver_service/mechanics/constraints.py)
+                    displacement [mm x3]}`` (Dirichlet) or ``{type: valve_plane, node_set,
+                    motion: rigid | in_plane | fixed}`` (see solver_service/mechanics/constraints.py)
 ``load_steps``      ``{count, max_cuts}``: equal load-fraction steps, each cut in half on failure
 ``probes``          ``{name, point [x, y, z]}`` in the reference configuration (mm)
 ``quadrature``      ``{order}`` Gauss points per direction (default 4)
@@ -50,6 +51,7 @@ MATERIAL_PARAMETERS: dict[str, tuple[str, ...]] = {
 FIBRE_RULES = ("none", "uniform", "land-helix", "nodal")
 # backends of solver_service.mechanics.linear_solver (a named one must be installed where the
 # request is solved: solver_service.simulate.build checks it; only 'auto' chooses among them)
+VALVE_MOTIONS = ("rigid", "in_plane", "fixed")
 LINEAR_SOLVERS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
 # The request's fields besides its header and mesh, in document order.
 BODY_FIELDS = ("materials", "incompressibility", "fibres", "loads", "constraints", "load_steps",
@@ -207,8 +209,28 @@ def _load(ld: Any, path: str) -> dict[str, Any]:
     raise DocumentError(f"{path}.type", f"unknown load type {kind!r}; known: pressure, active_tension")
 
 
+def _valve_plane(c: dict[str, Any], path: str) -> dict[str, Any]:
+    """``{type: valve_plane, node_set, motion: rigid | in_plane | fixed}``; the set and the ring's
+    geometry (3+ nodes, not collinear) are checked against the mesh by the solver
+    (solver_service/mechanics/constraints.py), naming this path."""
+    _unknown_keys(c, {"type", "node_set", "motion"}, path)
+    if "node_set" not in c:
+        raise DocumentError(f"{path}.node_set", "a valve plane needs the node set of its annulus")
+    motion = c.get("motion")
+    if motion not in VALVE_MOTIONS:
+        raise DocumentError(f"{path}.motion", f"must be one of {list(VALVE_MOTIONS)}, got {motion!r}")
+    return {"type": "valve_plane", "node_set": _name(c["node_set"], f"{path}.node_set"), "motion": motion}
+
+
 def _constraint(c: Any, path: str) -> dict[str, Any]:
     c = require_mapping(c, path)
+    if "type" in c:
+        if c["type"] != "valve_plane":
+            raise DocumentError(
+                f"{path}.type",
+                f"unknown constraint type {c['type']!r}; known: valve_plane (or no type: Dirichlet)",
+            )
+        return _valve_plane(c, path)
     _unknown_keys(c, {"node_set", "face_set", "components", "labels", "displacement"}, path)
     if ("node_set" in c) == ("face_set" in c):
         raise DocumentError(path, "give exactly one of node_set or face_set")

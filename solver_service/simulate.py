@@ -27,7 +27,7 @@ from .fem.faces import face_groups
 from .fem.space import Space, build_space, trilinear_basis
 from .mechanics import load_stepping
 from .mechanics.active_stress import active_stress_tensor
-from .mechanics.constraints import Constraint, dirichlet
+from .mechanics.constraints import request_constraints
 from .mechanics.fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
 from .mechanics.linear_solver import LinearSolver, check_backend
 from .mechanics.materials import MATERIALS
@@ -149,17 +149,8 @@ def build(request: SimulationRequest) -> Setup:
         )
     regions = _regions(mesh, request)
     frames = _frames(space, request, mesh)
-    constraints = [
-        Constraint(
-            node_set=c.get("node_set"),
-            face_set=c.get("face_set"),
-            components=tuple(c["components"]),
-            labels=c["labels"] if isinstance(c["labels"], str) else tuple(c["labels"]),
-            displacement=tuple(c["displacement"]),
-        )
-        for c in request.constraints
-    ]
-    fixed, value = dirichlet(mesh, constraints)
+    # Dirichlet entries and valve planes (multi-point constraints), errors name constraints[k]
+    fixed, value, mpc = request_constraints(mesh, request.constraints)
     mixed = request.incompressibility["method"] == "mixed"
     vol = (
         ("mixed", request.incompressibility.get("stabilisation", 0.0))
@@ -190,7 +181,10 @@ def build(request: SimulationRequest) -> Setup:
             term = active_stress_tensor(frames, tension, ld["transverse_fraction"])
             active = term if active is None else active + term
     dofmap = build_dofmap(
-        mesh, fixed, pressure=request.incompressibility.get("pressure", "continuous") if mixed else False
+        mesh,
+        fixed,
+        pressure=request.incompressibility.get("pressure", "continuous") if mixed else False,
+        mpc=mpc,
     )
     prescribed = np.zeros(dofmap.n_dofs)
     prescribed[: dofmap.n_u] = value
@@ -276,19 +270,20 @@ def _run_simulation(
         if resume_from.mesh_digest != mesh.digest():
             raise DocumentError("resume_from.mesh_digest", "the solution belongs to another mesh")
         x0[: dm.n_u] = (resume_from.parameters[-1] - mesh.parameters).reshape(-1)
+        x0 = dm.restrict(x0)  # valve-plane masters from the stored ring displacements
         if dm.n_p and resume_from.pressure_field.shape[1] == dm.n_p:
-            x0[dm.n_u :] = resume_from.pressure_field[-1]
+            x0[dm.n_u : dm.n_u + dm.n_p] = resume_from.pressure_field[-1]
         lam0 = float(resume_from.load_fraction[-1])
         for s in range(resume_from.n_steps):
             _append(record, resume_from, s)
 
     def on_step(lam: float, result) -> None:
-        x = result.x
+        x = dm.expand(result.x)  # valve-plane slaves u = T z from their masters
         par = mesh.parameters + x[: dm.n_u].reshape(-1, 3)
         xe = mesh.element_values(par)
         record["lf"].append(lam)
         record["par"].append(par)
-        record["pf"].append(x[dm.n_u :].copy())
+        record["pf"].append(x[dm.n_u : dm.n_u + dm.n_p].copy())
         record["its"].append(result.iterations)
         record["res"].append(list(result.residuals))
         for name, faces in cavities.items():
