@@ -368,6 +368,16 @@ class Trace:
         k = COMPARTMENTS.index(name)
         return self.volumes[:, k], self.pressures[:, k]
 
+    def state(self, i: int = -1) -> R1State:
+        """The sampled state i (default: the last one), e.g. to start an FE run from a 0D pre-run."""
+        return R1State(
+            float(self.t[i]),
+            self.volumes[i].copy(),
+            self.pressures[i].copy(),
+            self.flows[i].copy(),
+            self.valves[i].copy(),
+        )
+
 
 Stepper = Callable[[R1State, float, float, R1Parameters], R1State]
 
@@ -500,3 +510,28 @@ def run(
         state = step(state, t_next, dt, params) if step is not None else _be_step(state, t_next, dt, params)
         store(i, state)
     return Trace(out_t, out_v, out_p, out_q, out_valves, n, params)
+
+
+def run_to_periodic(
+    params: R1Parameters,
+    tol_ml: float = 1.0,
+    max_beats: int = 50,
+    dt: float = 1e-3,
+    scheme: str = "be",
+    state0: R1State | None = None,
+) -> tuple[Trace, int]:
+    """Beat after beat until the LV and RV EDV change by less than ``tol_ml`` (mL) between beats.
+
+    The 0D pre-run of §3.1 ("initialise the FE run from a 0D-only pre-run"). Returns (the last
+    beat's trace, beats run); raises RuntimeError if ``max_beats`` pass without convergence.
+    """
+    state = initial_state(params) if state0 is None else state0
+    previous = None
+    k_lv, k_rv = COMPARTMENTS.index("lv"), COMPARTMENTS.index("rv")
+    for beat in range(1, max_beats + 1):
+        trace = run(params, beats=1, dt=dt, scheme=scheme, state0=state)
+        edv = np.array([trace.volumes[:, k_lv].max(), trace.volumes[:, k_rv].max()])
+        if previous is not None and np.all(np.abs(edv - previous) < tol_ml):
+            return trace, beat
+        previous, state = edv, trace.state()
+    raise RuntimeError(f"no periodic steady state (EDV change < {tol_ml} mL) within {max_beats} beats")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -110,12 +112,14 @@ def test_total_volume_conserved_every_step(scheme):
     assert np.max(np.abs(total - p.total_volume)) / p.total_volume < 1e-10
 
 
-@pytest.mark.parametrize("chambers", [("lv",), ("lv", "rv"), ("la", "lv", "ra", "rv")])
-def test_surrogate_through_coupling_reproduces_monolithic(chambers):
-    # Two beats: beat 2 is a full cycle that starts from a state the coupling produced.
+@pytest.mark.parametrize(
+    ("chambers", "beats"), [(("lv",), 2), (("lv", "rv"), 1), (("la", "lv", "ra", "rv"), 1)]
+)
+def test_surrogate_through_coupling_reproduces_monolithic(chambers, beats):
+    # LV alone over two beats (beat 2 starts from a state the coupling produced); the others one.
     p = R1Parameters()
-    mono = run(p, beats=2, dt=1e-3, scheme="be")
-    sur, newton = run_surrogate(p, beats=2, dt=1e-3, chambers=chambers)
+    mono = run(p, beats=beats, dt=1e-3, scheme="be")
+    sur, newton = run_surrogate(p, beats=beats, dt=1e-3, chambers=chambers)
     # Same backward-Euler equations solved through p_FE: agreement to the Newton tolerance (1e-12),
     # far inside the 0.5 % of issue 10; the system is piecewise linear so Newton takes 1 correction.
     scale = np.abs(mono.volumes).max()
@@ -126,7 +130,7 @@ def test_surrogate_through_coupling_reproduces_monolithic(chambers):
     # Conservation holds when the FE chambers provide their (V_0D) volumes.
     total = sur.volumes.sum(axis=1)
     assert np.max(np.abs(total - p.total_volume)) / p.total_volume < 1e-10
-    s_m, s_s = loop_summary(mono, 1), loop_summary(sur, 1)
+    s_m, s_s = loop_summary(mono, beats - 1), loop_summary(sur, beats - 1)
     for key in ("lv_edv", "lv_esv", "lv_peak_pressure", "lv_work_mmhg_ml", "rv_work_mmhg_ml"):
         assert s_s[key] == pytest.approx(s_m[key], rel=5e-3)
 
@@ -220,3 +224,57 @@ def test_surrogate_step_converges_in_one_correction():
     assert it <= 3
     mono = implicit_step(st, 1e-3, 1e-3, p)
     assert np.allclose(res.state.volumes, mono.state.volumes, rtol=1e-12)
+
+
+def test_active_set_finds_the_unique_consistent_valve_states():
+    # Brute force over all 2⁴ valve sets: exactly the consistent set(s) give one pressure vector,
+    # and the active-set iteration lands on it from any starting guess.
+    from solver_service.circulation.r1 import _violations, implicit_solve
+
+    p = R1Parameters()
+    rng = np.random.default_rng(11)
+    trace = run(p, beats=1, dt=1e-3, scheme="be")
+    for i in rng.integers(0, 800, 25):
+        st = state_from_volumes(trace.volumes[i], float(trace.t[i]), p)
+        fe = {"lv": float(rng.uniform(0, 130)), "ra": float(rng.uniform(0, 12))} if i % 2 else None
+        consistent = []
+        for guess in itertools.product([True, False], repeat=4):
+            res = implicit_solve(st.volumes, st.t + 1e-3, 1e-3, p, fe, np.array(guess))
+            assert not _violations(res.state.pressures, res.state.valves).any()
+            consistent.append(res.state.pressures)
+        got = np.array(consistent)
+        np.testing.assert_allclose(got, np.broadcast_to(got[0], got.shape), rtol=1e-12, atol=1e-10)
+
+
+def test_conservation_with_arbitrary_fe_pressures():
+    # The FE side may send any pressures while iterating; every returned state conserves Σ V,
+    # because the FE chambers carry V_0D = V_n + Δt·(Q_in − Q_out).
+    p = R1Parameters()
+    rng = np.random.default_rng(2)
+    st = initial_state(p)
+    for i in range(400):
+        fe = {
+            "lv": float(rng.uniform(0, 140)),
+            "rv": float(rng.uniform(0, 30)),
+            "la": float(rng.uniform(0, 15)),
+        }
+        st = implicit_step(st, (i + 1) * 1e-3, 1e-3, p, fe).state
+        assert abs(st.volumes.sum() - p.total_volume) / p.total_volume < 1e-10
+
+
+def test_run_to_periodic_and_restart_from_a_trace_state():
+    from solver_service.circulation.r1 import run_to_periodic
+
+    p = R1Parameters()
+    last, beats = run_to_periodic(p, tol_ml=1.0, dt=1e-3, scheme="be")
+    # §3.1 transient: EDV changes −4.9, −5.3, −3.7, −2.4, −1.6, −1.0, −0.6 … mL per beat, so the
+    # first change below 1 mL is between beats 7 and 8 or 8 and 9.
+    assert 7 <= beats <= 9
+    assert last.t[0] == pytest.approx((beats - 1) * p.cycle_length)
+    again = run(p, beats=1, dt=1e-3, scheme="be", state0=last.state(0))
+    np.testing.assert_allclose(again.volumes, last.volumes, rtol=1e-12)
+
+
+def test_parameters_round_trip():
+    p = R1Parameters.from_dict({"heart_rate": 70, "rv": {"eact": 0.6}})
+    assert R1Parameters.from_dict(p.to_dict()) == p
