@@ -23,7 +23,9 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``load_steps``      ``{count, max_cuts}``: equal load-fraction steps, each cut in half on failure
 ``probes``          ``{name, point [x, y, z]}`` in the reference configuration (mm)
 ``quadrature``      ``{order}`` Gauss points per direction (default 4)
-``solver``          ``{max_iterations, rtol, linear_solver, line_search}``
+``solver``          ``{max_iterations, rtol, linear_solver, line_search, strategy: newton |
+                    newton-krylov | modified-newton, krylov_max, krylov_rtol, refactor_after,
+                    refactor_rate}`` (see solver_service/mechanics/newton.py)
 ``metadata``        free provenance
 ==================  ==========================================================================
 """
@@ -56,7 +58,10 @@ LINEAR_SOLVERS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
 # The request's fields besides its header and mesh, in document order.
 BODY_FIELDS = ("materials", "incompressibility", "fibres", "loads", "constraints", "load_steps",
                "probes", "quadrature", "solver", "metadata")
-DEFAULT_SOLVER = {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "line_search": True}
+DEFAULT_SOLVER = {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "line_search": True,
+                  "strategy": "newton", "krylov_max": 40, "krylov_rtol": 1e-8,
+                  "refactor_after": 12, "refactor_rate": 0.25}
+NEWTON_STRATEGIES = ("newton", "newton-krylov", "modified-newton")
 
 
 @dataclass(frozen=True)
@@ -378,6 +383,24 @@ def _parse(data: Any) -> SimulationRequest:
         if not isinstance(sv["line_search"], bool):
             raise DocumentError("solver.line_search", "must be true or false")
         solver["line_search"] = sv["line_search"]
+    if "strategy" in sv:
+        if sv["strategy"] not in NEWTON_STRATEGIES:
+            raise DocumentError(
+                "solver.strategy", f"must be one of {', '.join(NEWTON_STRATEGIES)}, got {sv['strategy']!r}"
+            )
+        solver["strategy"] = sv["strategy"]
+    for key in ("krylov_max", "refactor_after"):
+        if key in sv:
+            solver[key] = _integer(sv[key], f"solver.{key}", 1)
+    if "krylov_rtol" in sv:
+        solver["krylov_rtol"] = _number(sv["krylov_rtol"], "solver.krylov_rtol", positive=True)
+        if solver["krylov_rtol"] >= 1.0:
+            raise DocumentError("solver.krylov_rtol", f"must be < 1, got {sv['krylov_rtol']!r}")
+    if "refactor_rate" in sv:
+        rate = _number(sv["refactor_rate"], "solver.refactor_rate", positive=True)
+        if rate >= 1.0:
+            raise DocumentError("solver.refactor_rate", f"must be in (0, 1), got {sv['refactor_rate']!r}")
+        solver["refactor_rate"] = rate
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise DocumentError("metadata", "must be an object")

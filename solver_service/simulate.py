@@ -247,7 +247,14 @@ def _run_simulation(
     sv = request.solver
     solver = LinearSolver(sv["linear_solver"])
     options = NewtonOptions(
-        max_iterations=sv["max_iterations"], rtol=sv["rtol"], line_search=sv["line_search"]
+        max_iterations=sv["max_iterations"],
+        rtol=sv["rtol"],
+        line_search=sv["line_search"],
+        **{
+            k: sv[k]
+            for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
+            if k in sv
+        },
     )
     X = problem.space.X
     cavities = {name: mesh.face_sets[fs] for name, fs in mesh.cavities.items()}
@@ -350,6 +357,10 @@ def _run_simulation(
             "factorisation_s": solver.factor_s,
             "solve_s": solver.solve_s,
             "linear_solves": solver.calls,
+            "factorisations": solver.factorisations,
+            "back_solves": solver.back_solves,
+            "krylov_iterations": solver.krylov_iterations,
+            "krylov_s": solver.krylov_s,
         },
         metadata={
             "linear_solver": ",".join(sorted(solver.used)) or solver.backend,

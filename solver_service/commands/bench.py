@@ -2,13 +2,16 @@
 
 Per problem: elements, DOFs, Newton iterations, wall time (with its split into assembly,
 factorisation and solve), the benchmark quantity and its error against the reference
-band of ``../shared/docs/verification-benchmarks.md`` §6b.
+band of ``../shared/docs/verification-benchmarks.md`` §6b. Exit status 0 only when every
+problem converged with every quantity inside its band; otherwise 1, and each offender is
+named on stderr (a benchmark that fails quietly is no benchmark).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 from .. import land
@@ -69,6 +72,23 @@ def run_problem(problem: int, refine: int = 1) -> dict:
     return out
 
 
+def offenders(results: list[dict]) -> list[str]:
+    """One line per problem that failed to converge or has a quantity outside its band."""
+    out = []
+    for r in results:
+        if not r["converged"]:
+            reason = r.get("failure", {}).get("reason", "?")
+            out.append(f"problem {r['problem']}: did not converge ({reason})")
+            continue
+        for name, q in r["quantities"].items():
+            if not q["within_band"]:
+                out.append(
+                    f"problem {r['problem']}: {name} = {q['value']:.5f} mm outside "
+                    f"{q['reference']} ± {q['band']} (error {q['error']:+.5f})"
+                )
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
     if args.suite != "land":
         raise UserError(f"unknown benchmark suite {args.suite!r}; known: land")
@@ -83,9 +103,12 @@ def run(args: argparse.Namespace) -> int:
     if args.refine < 1:
         raise UserError("--refine must be >= 1")
     results = [run_problem(p, args.refine) for p in problems]
+    bad = offenders(results)
     if args.json:
-        print(json.dumps({"suite": "land2015", "refine": args.refine, "results": results}))
-        return 0
+        print(json.dumps({"suite": "land2015", "refine": args.refine, "ok": not bad, "results": results}))
+        for line in bad:
+            print(f"hermite-heart bench: {line}", file=sys.stderr)
+        return 1 if bad else 0
     for r in results:
         t = r["timings"]
         print(
@@ -102,7 +125,9 @@ def run(args: argparse.Namespace) -> int:
                 f"  {name} = {q['value']:.4f} mm (reference {q['reference']} ± {q['band']}, "
                 f"error {q['error']:+.4f}) {flag}"
             )
-    return 0
+    for line in bad:
+        print(f"hermite-heart bench: {line}", file=sys.stderr)
+    return 1 if bad else 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

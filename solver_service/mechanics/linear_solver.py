@@ -138,6 +138,7 @@ class LinearSolver:
     factorisations: int = 0
     back_solves: int = 0
     krylov_iterations: int = 0
+    stale: bool = False  # set by a caller (Newton) to ask for a refactorisation before the next use
     _state: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -216,6 +217,7 @@ class LinearSolver:
         finally:
             self.factor_s += time.perf_counter() - t0
         self.factorisations += 1
+        self.stale = False
         self._factor = (backend, obj, K)
 
     def back_solve(self, b: NDArray[np.float64]) -> NDArray[np.float64]:

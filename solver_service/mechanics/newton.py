@@ -4,6 +4,28 @@ The line search rejects any trial state with det F ≤ 0 at a quadrature point
 (``../shared/docs/physiology.md`` §1.6) and otherwise asks for a decrease of the residual
 norm. Failure never raises: it returns the iteration history, the worst element and its
 smallest det F, so the caller can cut the load step or report.
+
+Three ways to get each correction (``NewtonOptions.strategy``); the convergence criterion
+‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
+
+``newton``
+    Factorise the true tangent every iteration (quadratic convergence, one factorisation
+    per iteration).
+``newton-krylov``
+    Solve the true tangent system by GMRES, right-preconditioned by the most recent
+    factorisation (:meth:`LinearSolver.krylov`), to ``krylov_rtol`` relative residual.
+    The factor lives in the :class:`LinearSolver`, so it survives across Newton iterations
+    *and* load/time steps. Refactorise (with the tangent at hand) when there is no factor
+    of this size, when GMRES misses ``krylov_rtol`` within ``krylov_max`` iterations, or —
+    at the next correction — when it needed more than ``refactor_after``. A correction to
+    1e-8 is as good as a direct one for the nonlinear iteration (still quadratic until the
+    residual is 1e-8 of where it started), so the Newton iteration counts stay those of
+    full Newton while factorisations become rare.
+``modified-newton``
+    Use the most recent factorisation as the Newton matrix itself (one back-solve per
+    iteration, no tangent assembly); the tangent is assembled and refactorised only when
+    the residual contracts by less than ``refactor_rate`` per iteration, when the line
+    search fails with the old factor, or when there is no factor.
 """
 
 from __future__ import annotations
@@ -16,12 +38,25 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .linear_solver import LinearSolver
-from .problem import Problem, evaluate
+from .problem import Evaluation, Problem, evaluate
+
+STRATEGIES = ("newton", "newton-krylov", "modified-newton")
+# A residual this many machine epsilons of the load scale is round-off: summing element
+# contributions of size ~scale cannot resolve it further (a 16k-dof LV sums ~27 elements
+# per row; 1e3 eps leaves a wide margin above that without accepting a real residual).
+ROUNDOFF = 1e3 * np.finfo(float).eps
 
 
 @dataclass(frozen=True)
 class NewtonOptions:
-    """Tolerances: converged when ‖R‖ ≤ max(atol, rtol ‖R₀‖) (kPa·mm² residual units)."""
+    """Tolerances: converged when ‖R‖ ≤ max(atol, rtol ‖R₀‖) (kPa·mm² residual units).
+
+    ``strategy`` picks how corrections are solved (module docstring); ``krylov_max`` is the
+    longest GMRES cycle, ``krylov_rtol`` its relative true-residual target,
+    ``refactor_after`` the Krylov count above which the next correction refactorises, and
+    ``refactor_rate`` the residual contraction ‖R_k+1‖/‖R_k‖ above which modified Newton
+    refactorises.
+    """
 
     max_iterations: int = 25
     rtol: float = 1e-9
@@ -29,6 +64,15 @@ class NewtonOptions:
     line_search: bool = True
     max_backtracks: int = 8
     growth: float = 100.0  # largest residual growth a full step may cause
+    strategy: str = "newton"
+    krylov_max: int = 40
+    krylov_rtol: float = 1e-8
+    refactor_after: int = 12
+    refactor_rate: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"unknown Newton strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}")
 
 
 @dataclass
@@ -41,6 +85,57 @@ class NewtonResult:
     worst_element: int = -1
     worst_min_J: float = float("nan")
     timings: dict[str, float] = field(default_factory=dict)
+
+
+class _Corrections:
+    """Newton corrections by the chosen strategy; the factor and its staleness flag live on
+    the LinearSolver (``solver.stale``) so they carry over between calls of :func:`solve`."""
+
+    def __init__(self, problem: Problem, solver: LinearSolver, options: NewtonOptions, lam: float):
+        self.problem, self.solver, self.options, self.lam = problem, solver, options, lam
+        self.assembly_s = 0.0
+
+    def _factor_ready(self, n: int) -> bool:
+        return self.solver.factor_size == n and not self.solver.stale
+
+    def _refactorise(self, K) -> None:
+        self.solver.factorise(K)
+        self.solver.stale = False
+
+    def direction(self, ev: Evaluation, x: NDArray[np.float64], r: NDArray[np.float64], fresh: bool = False):
+        """Correction dx for residual r at x; returns (dx, ev, from_fresh_factor).
+
+        ``fresh`` forces a factorisation of the true tangent at x (used after a failed line
+        search with an old factor). ``ev`` comes back with a tangent when one was needed.
+        """
+        o, s = self.options, self.solver
+        n = r.shape[0]
+        if o.strategy == "newton":
+            return s.solve(ev.tangent, -r), ev, True
+        if o.strategy == "newton-krylov":
+            if fresh or not self._factor_ready(n):
+                self._refactorise(ev.tangent)
+                return s.back_solve(-r), ev, True
+            res = s.krylov(ev.tangent, -r, rtol=o.krylov_rtol, maxiter=o.krylov_max)
+            if not res.converged:
+                self._refactorise(ev.tangent)
+                return s.back_solve(-r), ev, True
+            if res.iterations > o.refactor_after:
+                s.stale = True  # the next correction gets a factor of a nearer tangent
+            return res.x, ev, False
+        # modified Newton: the old factor is the Newton matrix
+        if fresh or not self._factor_ready(n):
+            if ev.tangent is None:
+                ev = evaluate(self.problem, x, self.lam)
+                self.assembly_s += ev.assembly_s
+            self._refactorise(ev.tangent)
+            return s.back_solve(-r), ev, True
+        return s.back_solve(-r), ev, False
+
+    @property
+    def needs_tangent(self) -> bool:
+        """Whether trial states need a tangent (modified Newton assembles one only to refactorise)."""
+        return self.options.strategy != "modified-newton"
 
 
 def solve(
@@ -57,30 +152,50 @@ def solve(
     ``scale`` is the residual norm the relative tolerance refers to (the load stepping
     passes the norm of the full external load, so a tiny cut step is not asked to reach
     ``rtol`` of its own tiny starting residual); default: the starting residual.
+    ``timings`` reports assembly seconds and this call's factorisations, back-solves and
+    Krylov iterations.
     """
     free = problem.dofmap.free
     x = x0.copy()
+    corr = _Corrections(problem, solver, options, lam)
+    counts0 = (solver.factorisations, solver.back_solves, solver.krylov_iterations)
     t_asm = 0.0
-    ev = evaluate(problem, x, lam)
+    ev = evaluate(problem, x, lam, with_tangent=corr.needs_tangent)
     t_asm += ev.assembly_s
     r = ev.residual[free]
     norm = float(np.linalg.norm(r))
     history = [norm]
-    target = max(options.atol, options.rtol * (norm if scale is None else scale))
+    ref = norm if scale is None else scale
+    target = max(options.atol, options.rtol * ref)
+
+    def timings() -> dict[str, float]:
+        return {
+            "assembly_s": t_asm + corr.assembly_s,
+            "factorisations": solver.factorisations - counts0[0],
+            "back_solves": solver.back_solves - counts0[1],
+            "krylov_iterations": solver.krylov_iterations - counts0[2],
+        }
+
+    def done(it: int) -> NewtonResult:
+        return NewtonResult(True, x, it, history, "", timings=timings())
 
     def fail(reason: str, it: int, min_J: NDArray[np.float64]) -> NewtonResult:
+        solver.stale = True  # the factor may belong to a diverged state: the retry refactorises
         worst = int(np.argmin(min_J))
-        return NewtonResult(False, x, it, history, reason, worst, float(min_J[worst]), {"assembly_s": t_asm})
+        return NewtonResult(False, x, it, history, reason, worst, float(min_J[worst]), timings())
 
     if not np.all(ev.min_J > 0):
         return fail("inverted element (det F <= 0) in the starting state", 0, ev.min_J)
+    fresh = False
+    krylov = options.strategy == "newton-krylov"  # corrections as accurate as a direct solve
     for it in range(1, options.max_iterations + 1):
         if norm <= target:
-            return NewtonResult(True, x, it - 1, history, "", timings={"assembly_s": t_asm})
+            return done(it - 1)
         try:
-            dx = solver.solve(ev.tangent, -r)
+            dx, ev, from_fresh = corr.direction(ev, x, r, fresh)
         except RuntimeError as exc:
             return fail(f"singular tangent ({exc})", it, ev.min_J)
+        fresh = False
         if not np.all(np.isfinite(dx)):
             return fail("linear solve produced non-finite values", it, ev.min_J)
         # Line search: det F > 0 is required; then a full step is taken unless it raises ‖R‖
@@ -93,7 +208,7 @@ def solve(
         for k in range(options.max_backtracks + 1):
             trial = x.copy()
             trial[free] += alpha * dx
-            ev_t = evaluate(problem, trial, lam, with_tangent=(k == 0))
+            ev_t = evaluate(problem, trial, lam, with_tangent=(k == 0 and corr.needs_tangent))
             t_asm += ev_t.assembly_s
             if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
                 r_t = ev_t.residual[free]
@@ -104,7 +219,7 @@ def solve(
                     or n_t <= target
                     or n_t < norm
                     or abs(s_t) <= 0.5 * abs(s0)
-                    or (k == 0 and it == 1 and n_t < options.growth * norm)
+                    or (k == 0 and it == 1 and n_t < options.growth * norm and (from_fresh or krylov))
                 ):
                     accepted = (trial, ev_t, n_t)
                     break
@@ -113,23 +228,38 @@ def solve(
                 alpha *= float(np.clip(ratio, 0.1, 0.7)) if s0 * s_t < 0 else 0.5
             else:
                 alpha *= 0.5
+        if accepted is None and not from_fresh:
+            # the direction came from an old factor: retry this iteration with a fresh one
+            fresh = True
+            continue
         if accepted is None and float(np.linalg.norm(dx)) <= 1e-10 * max(1.0, float(np.linalg.norm(x[free]))):
-            # the update is at round-off: the residual cannot decrease further
-            return NewtonResult(True, x, it, history, "", timings={"assembly_s": t_asm})
+            # The update is at round-off and the residual cannot decrease further. That is
+            # convergence only if the residual itself is at round-off of the load scale;
+            # otherwise it is a stall (e.g. a near-singular tangent giving tiny steps).
+            if norm <= max(target, ROUNDOFF * ref):
+                return done(it)
+            return fail(
+                f"line search failed at a round-off step with residual {norm:.3g} "
+                f"above the target {target:.3g}",
+                it,
+                ev.min_J,
+            )
         if accepted is None:
             last = ev_t.min_J if not np.all(ev_t.min_J > 0) else ev.min_J
             return fail("line search failed (no decrease with det F > 0)", it, last)
-        if accepted[1].tangent is None:
+        if corr.needs_tangent and accepted[1].tangent is None:
             ev_full = evaluate(problem, accepted[0], lam)
             t_asm += ev_full.assembly_s
             accepted = (accepted[0], ev_full, accepted[2])
+        if options.strategy == "modified-newton" and accepted[2] > options.refactor_rate * norm:
+            solver.stale = True  # slow contraction: the factor is too far from the tangent
         x, ev, norm = accepted
         r = ev.residual[free]
         history.append(norm)
         if on_iteration is not None:
             on_iteration(it, norm)
     if norm <= target:
-        return NewtonResult(True, x, options.max_iterations, history, "", timings={"assembly_s": t_asm})
+        return done(options.max_iterations)
     return fail(f"no convergence in {options.max_iterations} iterations", options.max_iterations, ev.min_J)
 
 

@@ -26,11 +26,25 @@ def test_helix_frames_tangent_orthonormal_and_angle():
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     f = R[:, :, 0]
     assert np.abs(np.einsum("ni,ni->n", f, normal)).max() < 1e-10  # fibres lie in the t-surface
-    # helix angle against the circumferential direction: α = 90° − 180° t
-    circ = np.stack([-pts[:, 1], pts[:, 0], np.zeros(len(pts))], axis=1)
-    circ /= np.linalg.norm(circ, axis=1, keepdims=True)
-    sin_alpha_abs = np.sqrt(np.maximum(0.0, 1 - np.einsum("ni,ni->n", f, circ) ** 2))
-    assert np.allclose(sin_alpha_abs, np.abs(np.sin(np.deg2rad(90 - 180 * t))), atol=1e-8)
+    # Signed helix angle (§2 Problem 3 steps 2–5): f = sin α ê_u + cos α ê_v, α = 90° − 180° t,
+    # with x = r_s sin u cos v, y = r_s sin u sin v, z = r_l cos u and sin u <= 0 on the wall
+    # (the peer's parameterisation). Then ê_v = ∂x/∂v ∝ −sin u (sin v, −cos v, 0) is the
+    # counter-clockwise circumferential direction (−y, x, 0)/ρ seen from +z, and ê_u = ∂x/∂u has
+    # z-component −r_l sin u ≥ 0: the meridian tangent of the t-ellipsoid pointing apex → base.
+    # Both are built here from the geometry alone (surface normal and the z axis), so a flipped
+    # handedness (−cos α ê_v) or a flipped angle (−sin α ê_u) fails, unlike a |sin α| check.
+    rho = np.hypot(pts[:, 0], pts[:, 1])
+    keep = rho > 1e-6  # ê_v is undefined on the axis (no Gauss point lies there)
+    circ = np.stack([-pts[:, 1], pts[:, 0], np.zeros(len(pts))], axis=1)[keep] / rho[keep, None]
+    merid = np.cross(normal[keep], circ)  # tangent to the t-surface, orthogonal to circ
+    merid *= np.sign(merid[:, 2])[:, None]  # apex -> base
+    merid /= np.linalg.norm(merid, axis=1, keepdims=True)
+    alpha = np.deg2rad(90 - 180 * t[keep])
+    fk = f[keep]
+    assert np.allclose(np.einsum("ni,ni->n", fk, merid), np.sin(alpha), atol=1e-8)
+    assert np.allclose(np.einsum("ni,ni->n", fk, circ), np.cos(alpha), atol=1e-8)
+    # the wall spans the whole rule: endocardial fibres run up the meridian, epicardial down
+    assert t[keep].min() < 0.2 and t[keep].max() > 0.8
 
 
 def test_active_stress_is_fibre_tension():

@@ -37,7 +37,41 @@ def test_run_simulation_converges_and_reports(solved):
     pole = sol.probes["inner_pole"][-1]
     assert pole[2] == pytest.approx(7.68589, rel=3e-3)  # exact a, verification-benchmarks.md §6
     assert sol.parameters.shape == (sol.n_steps, small_request().mesh.n_parameters, 3)
-    assert np.all(np.diff([h[-1] for h in sol.residuals]) < 1)  # every step converged to a small residual
+
+
+def test_every_step_converged_to_the_tolerance_used(solved):
+    """Each step's last reported residual is at or below the target Newton used,
+    max(atol, rtol · scale) with scale = ‖R(start state, λ = 1)‖ (load_stepping's residual
+    scale), and re-evaluating the residual at the stored states gives the same: the reported
+    figure is the real one, not a stale or optimistic number."""
+    sol, _ = solved
+    req = small_request()
+    pr = build(req).problem
+    free, n_u = pr.dofmap.free, pr.dofmap.n_u
+    start = np.zeros(pr.n_dofs)
+    start[~free] = pr.prescribed[~free]
+    r1 = evaluate(pr, start, 1.0, with_tangent=False).residual[free]
+    r0 = evaluate(pr, start, 0.0, with_tangent=False).residual[free]
+    scale = max(np.linalg.norm(r1), np.linalg.norm(r1 - r0))
+    target = max(1e-10, req.solver["rtol"] * scale)  # NewtonOptions.atol = 1e-10
+    assert scale > 1e-3  # a real load, so the target is a real bar
+    for s, hist in enumerate(sol.residuals):
+        assert hist[-1] <= target, (s, hist)
+        x = np.concatenate([(sol.parameters[s] - req.mesh.parameters).reshape(-1), sol.pressure_field[s]])
+        x[~free] = sol.load_fraction[s] * pr.prescribed[~free]
+        r = evaluate(pr, x, float(sol.load_fraction[s]), with_tangent=False).residual[free]
+        # re-evaluation: round-off of the state's storage only (same arithmetic otherwise)
+        assert np.linalg.norm(r) <= target * (1 + 1e-6) + 1e-12 * scale, s
+    assert x.shape == (pr.n_dofs,) and n_u < pr.n_dofs
+
+
+def test_timings_report_factorisations_back_solves_and_krylov(solved):
+    sol, _ = solved
+    t = sol.timings
+    assert t["factorisations"] >= 1 and t["back_solves"] >= t["factorisations"]
+    # every Newton correction is a back-solve (direct) or a Krylov solve with >= 1 back-solve
+    assert t["back_solves"] >= int(sol.newton_iterations.sum())
+    assert t["krylov_iterations"] >= 0 and t["factorisations"] <= int(sol.newton_iterations.sum())
 
 
 def test_should_stop_cancels_between_steps():

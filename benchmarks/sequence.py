@@ -1,0 +1,247 @@
+"""Factorisation reuse over a beat-like sequence of quasi-static solves.
+
+60 steps (``--steps``) on the LV template with Holzapfel–Ogden (ventricular parameters,
+``../shared/docs/physiology.md`` §1.2), mixed u–p, base fixed, and active stress along the
+land-helix fibres (+90° endo → −90° epi, ``verification-benchmarks.md`` §2 Problem 3):
+
+* phase 1 (first third): endocardial follower pressure 0 → ``--pressure``;
+* phase 2: pressure held, active tension 0 → ``--tension``;
+* phase 3: release, tension → 0 and pressure → half of its peak (a non-trivial end state).
+
+The same sequence runs with each Newton strategy (``solver_service/mechanics/newton.py``:
+full Newton with a fresh factorisation per iteration, Newton–Krylov preconditioned by the
+last factor, modified Newton), every step through the real ``Problem`` / ``evaluate`` /
+``newton.solve`` built from a request by ``solver_service.simulate.build``. Printed: wall time
+per step, factorisations per step, Newton and Krylov iterations per step, the speed-up over
+full Newton measured in this run, and the largest difference of every strategy's states
+from full Newton's (displacement in mm, pressure in kPa; all converge to the same residual
+tolerance, so the differences are of the order cond · tolerance).
+
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/sequence.py [--mesh 16,10,3] [--steps 60]``
+(``--mesh 8,6,2`` by default: the 16×10×3 mesh takes ~25 min of full Newton on the 2-core
+machine until the compiled kernels land).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from shared.simulation_request import SimulationRequest
+from shared.templates import lv_ellipsoid
+from solver_service.mechanics.linear_solver import LinearSolver
+from solver_service.mechanics.newton import NewtonOptions, solve
+from solver_service.mechanics.problem import PressureLoad, evaluate
+from solver_service.simulate import build
+
+HO_VENTRICLE = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # physiology.md §1.2 (kPa, -)
+
+
+def request(
+    mesh: tuple[int, int, int], pressure: float, tension: float, linear_solver: str
+) -> SimulationRequest:
+    c, l, t = mesh
+    lv = lv_ellipsoid(circumferential=c, longitudinal=l, transmural=t)
+    return SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": lv.to_dict(),
+            "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_VENTRICLE}],
+            # the stabilising penalty of the Land LV requests (solver_service/land.py: 3 x the
+            # stiffness), with HO's a as the stiffness
+            "incompressibility": {"method": "mixed", "pressure": "continuous", "stabilisation": 3 * 0.684},
+            "fibres": {
+                "rule": "land-helix",
+                "endo_deg": 90.0,
+                "epi_deg": -90.0,
+                "endo": [7, 17],
+                "epi": [10, 20],
+            },
+            "loads": [
+                {"type": "pressure", "face_set": "endocardium", "value": pressure},
+                {"type": "active_tension", "element_set": None, "value": tension},
+            ],
+            "constraints": [{"face_set": "base", "components": [0, 1, 2], "labels": "face"}],
+            "solver": {"linear_solver": linear_solver},
+        }
+    )
+
+
+def schedule(steps: int, pressure: float, tension: float) -> list[tuple[float, float]]:
+    """(pressure kPa, tension kPa) per step: ramp, contract, release (module docstring)."""
+    a = steps // 3
+    b = steps // 3
+    c = steps - a - b
+    out = [(pressure * (i + 1) / a, 0.0) for i in range(a)]
+    out += [(pressure, tension * (i + 1) / b) for i in range(b)]
+    out += [(pressure * (1 - 0.5 * (i + 1) / c), tension * (1 - (i + 1) / c)) for i in range(c)]
+    return out
+
+
+def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: dict) -> dict:
+    problem = setup.problem
+    p_load = problem.pressures[0]
+    unit = problem.active_unit / setup_tension(setup)
+    free = problem.dofmap.free
+    solver = LinearSolver(linear_solver)
+    options = NewtonOptions(rtol=rtol, strategy=strategy, **tuning)
+    x = np.zeros(problem.n_dofs)
+    # residual scale: the peak loads on the reference state (as load_stepping does)
+    scale = 0.0
+    for p, ta in ((max(q for q, _ in loads), 0.0), (0.0, max(t for _, t in loads))):
+        set_loads(problem, p_load, unit, p, ta)
+        scale = max(
+            scale, float(np.linalg.norm(evaluate(problem, x, 1.0, with_tangent=False).residual[free]))
+        )
+    rows, states, prev = [], [], None
+    for k, (p, ta) in enumerate(loads):
+        set_loads(problem, p_load, unit, p, ta)
+        trial = x.copy()
+        if prev is not None:  # secant predictor from the last two states (as load_stepping)
+            trial[free] += x[free] - prev[free]
+        f0, b0, k0 = solver.factorisations, solver.back_solves, solver.krylov_iterations
+        t0 = time.perf_counter()
+        res = solve(problem, trial, 1.0, solver, options, scale=scale)
+        if not res.converged and prev is not None:  # the predictor overshot: restart from x
+            res = solve(problem, x.copy(), 1.0, solver, options, scale=scale)
+        wall = time.perf_counter() - t0
+        if not res.converged:
+            raise RuntimeError(f"{strategy}: step {k + 1} (p={p:.3g}, Ta={ta:.3g}) failed: {res.reason}")
+        prev, x = x, res.x
+        states.append(x.copy())
+        rows.append(
+            {
+                "wall_s": wall,
+                "factorisations": solver.factorisations - f0,
+                "back_solves": solver.back_solves - b0,
+                "newton": res.iterations,
+                "krylov": solver.krylov_iterations - k0,
+            }
+        )
+    return {"rows": rows, "states": np.array(states)}
+
+
+def setup_tension(setup) -> float:
+    return setup.tension
+
+
+def set_loads(problem, p_load: PressureLoad, unit, pressure: float, tension: float) -> None:
+    """Set the pressure and active tension of the next solve (evaluated at λ = 1)."""
+    problem.pressures[0] = PressureLoad(p_load.name, p_load.groups, pressure)
+    problem.active_unit = unit * tension
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--mesh", default="8,6,2", help="circumferential,longitudinal,transmural")
+    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--pressure", type=float, default=1.5, help="peak endocardial pressure (kPa)")
+    ap.add_argument("--tension", type=float, default=20.0, help="peak active tension (kPa)")
+    ap.add_argument("--rtol", type=float, default=1e-9, help="Newton tolerance (the request default)")
+    ap.add_argument("--linear-solver", default="auto")
+    ap.add_argument("--strategies", default="newton,newton-krylov,modified-newton")
+    ap.add_argument("--krylov-max", type=int, default=NewtonOptions.krylov_max)
+    ap.add_argument("--refactor-after", type=int, default=NewtonOptions.refactor_after)
+    ap.add_argument("--refactor-rate", type=float, default=NewtonOptions.refactor_rate)
+    ap.add_argument("--krylov-rtol", type=float, default=NewtonOptions.krylov_rtol)
+    ap.add_argument("--max-iterations", type=int, default=NewtonOptions.max_iterations)
+    ap.add_argument("--per-step", action="store_true", help="print every step, not only the phases")
+    ap.add_argument("--json", help="also write the table to this file")
+    args = ap.parse_args()
+    mesh = tuple(int(v) for v in args.mesh.split(","))
+    loads = schedule(args.steps, args.pressure, args.tension)
+    results = {}
+    with threadpool_limits(limits=1):  # as run_simulation: BLAS single-threaded during a solve
+        for strategy in args.strategies.split(","):
+            setup = build(request(mesh, args.pressure, args.tension, args.linear_solver))
+            setup.tension = args.tension
+            t0 = time.perf_counter()
+            tuning = {
+                "krylov_max": args.krylov_max,
+                "refactor_after": args.refactor_after,
+                "refactor_rate": args.refactor_rate,
+                "krylov_rtol": args.krylov_rtol,
+                "max_iterations": args.max_iterations,
+            }
+            results[strategy] = run(setup, loads, strategy, args.linear_solver, args.rtol, tuning)
+            results[strategy]["total_s"] = time.perf_counter() - t0
+            results[strategy]["n_free"] = int(setup.problem.dofmap.n_free)
+            print(f"# {strategy}: {results[strategy]['total_s']:.1f} s", flush=True)
+    n_u = setup.problem.dofmap.n_u
+    first = next(iter(results))
+    ref = results[first]["states"]
+    print(
+        f"\nLV {args.mesh} ({setup.problem.space.n_elements} elements, "
+        f"{results[first]['n_free']} free dofs), "
+        f"HO + active stress, {args.steps} steps, rtol {args.rtol:g}, linear solver {args.linear_solver}"
+    )
+    if args.per_step:
+        for s, res in results.items():
+            for k, r in enumerate(res["rows"]):
+                p, ta = loads[k]
+                print(
+                    f"{s:16s} step {k + 1:3d} p={p:5.3f} Ta={ta:6.2f} {r['wall_s']:7.2f} s "
+                    f"fact {r['factorisations']} newton {r['newton']} krylov {r['krylov']}"
+                )
+    header = (
+        f"{'strategy':16s} {'total s':>8s} {'s/step':>7s} {'speed-up':>8s} {'fact/step':>9s} "
+        f"{'newton/step':>11s} {'krylov/step':>11s} {'max |du| mm':>12s} {'max |dp| kPa':>12s}"
+    )
+    print(header)
+    table = []
+    for s, res in results.items():
+        rows = res["rows"]
+        n = len(rows)
+        du = float(np.abs(res["states"][:, :n_u] - ref[:, :n_u]).max())
+        dp = (
+            float(np.abs(res["states"][:, n_u:] - ref[:, n_u:]).max())
+            if res["states"].shape[1] > n_u
+            else 0.0
+        )
+        row = {
+            "strategy": s,
+            "total_s": res["total_s"],
+            "s_per_step": res["total_s"] / n,
+            "speedup_vs_first": results[first]["total_s"] / res["total_s"],
+            "factorisations_per_step": sum(r["factorisations"] for r in rows) / n,
+            "newton_per_step": sum(r["newton"] for r in rows) / n,
+            "krylov_per_step": sum(r["krylov"] for r in rows) / n,
+            "max_du_mm": du,
+            "max_dp_kPa": dp,
+            "end_du_mm": float(np.abs(res["states"][-1, :n_u] - ref[-1, :n_u]).max()),
+        }
+        table.append(row)
+        print(
+            f"{s:16s} {row['total_s']:8.1f} {row['s_per_step']:7.2f} {row['speedup_vs_first']:7.2f}x "
+            f"{row['factorisations_per_step']:9.2f} {row['newton_per_step']:11.2f} "
+            f"{row['krylov_per_step']:11.2f} "
+            f"{du:12.2e} {dp:12.2e}"
+        )
+    # per phase (ramp / contract / release) for the reuse strategies
+    a = args.steps // 3
+    phases = {
+        "pressure ramp": slice(0, a),
+        "active ramp": slice(a, 2 * a),
+        "release": slice(2 * a, args.steps),
+    }
+    for s, res in results.items():
+        parts = []
+        for name, sl in phases.items():
+            rows = res["rows"][sl]
+            parts.append(
+                f"{name}: {sum(r['wall_s'] for r in rows) / len(rows):.2f} s/step, "
+                f"{sum(r['factorisations'] for r in rows) / len(rows):.2f} fact/step"
+            )
+        print(f"{s:16s} " + "; ".join(parts))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"mesh": args.mesh, "steps": args.steps, "table": table}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
