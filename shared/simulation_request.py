@@ -27,6 +27,10 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
                     newton-krylov | modified-newton, krylov_max, krylov_rtol, refactor_after,
                     refactor_rate}`` (see solver_service/mechanics/newton.py)
 ``metadata``        free provenance
+``protocol``        ``static`` (default: load stepping to the loads above) or ``beat`` (a
+                    heartbeat coupled to a closed-loop circulation; needs ``beat``)
+``beat``            the heartbeat block (:data:`BEAT_VERSION`; see :func:`_beat` for fields,
+                    units s, mmHg, mL inside ``circulation``); only with ``protocol: beat``
 ==================  ==========================================================================
 """
 
@@ -62,6 +66,13 @@ DEFAULT_SOLVER = {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "
                   "strategy": "newton", "krylov_max": 40, "krylov_rtol": 1e-8,
                   "refactor_after": 12, "refactor_rate": 0.25}
 NEWTON_STRATEGIES = ("newton", "newton-krylov", "modified-newton")
+PROTOCOLS = ("static", "beat")
+BEAT_VERSION = 1
+# Lumens 2009 sarcomere model parameters (../shared/docs/physiology.md §2.1 names)
+LUMENS_PARAMETERS = ("sigma_act", "lsc0", "lse_iso", "v_max", "tau_r", "tau_d", "tau_sc", "c_rest", "ls_ref")
+ACTIVE_MODELS = ("lumens", "none")
+CIRCULATION_MODELS = ("R1",)
+FE_CHAMBERS = ("lv", "rv", "la", "ra")
 
 
 @dataclass(frozen=True)
@@ -80,6 +91,8 @@ class SimulationRequest:
     quadrature: dict[str, Any] = field(default_factory=lambda: {"order": 4})
     solver: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_SOLVER))
     metadata: dict[str, Any] = field(default_factory=dict)
+    protocol: str = "static"
+    beat: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -93,6 +106,9 @@ class SimulationRequest:
             d["mesh_id"] = self.mesh_id
         for key in BODY_FIELDS:
             d[key] = json.loads(json.dumps(to_jsonable(getattr(self, key))))
+        if self.protocol != "static":  # static documents (and their digests) stay as they were
+            d["protocol"] = self.protocol
+            d["beat"] = json.loads(json.dumps(to_jsonable(self.beat)))
         return d
 
     @classmethod
@@ -303,6 +319,8 @@ def _parse(data: Any) -> SimulationRequest:
             "mesh",
             "mesh_id",
             *BODY_FIELDS,
+            "protocol",
+            "beat",
         },
         "$",
     )
@@ -404,6 +422,18 @@ def _parse(data: Any) -> SimulationRequest:
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise DocumentError("metadata", "must be an object")
+    protocol = d.get("protocol", "static")
+    if protocol not in PROTOCOLS:
+        raise DocumentError("protocol", f"must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+    beat = None
+    if protocol == "beat":
+        if "beat" not in d:
+            raise DocumentError("beat", "a beat request needs the beat block")
+        if loads:
+            raise DocumentError("loads", "a beat request takes its loads from the circulation; give none")
+        beat = _beat(d["beat"])
+    elif "beat" in d:
+        raise DocumentError("beat", "only with protocol: beat")
     return SimulationRequest(
         materials=materials,
         mesh=mesh,
@@ -417,4 +447,150 @@ def _parse(data: Any) -> SimulationRequest:
         quadrature=quad,
         solver=solver,
         metadata=dict(meta),
+        protocol=protocol,
+        beat=beat,
     )
+
+
+def _numbers(value: Any, path: str) -> dict[str, float]:
+    """A flat or nested mapping of names to finite numbers (circulation overrides)."""
+    value = require_mapping(value, path)
+    out: dict[str, Any] = {}
+    for k, v in value.items():
+        out[k] = _numbers(v, f"{path}.{k}") if isinstance(v, dict) else _number(v, f"{path}.{k}")
+    return out
+
+
+def _beat(b: Any) -> dict[str, Any]:
+    """The ``beat`` block, version 1 (times s; lengths µm in ``active``; kPa; mmHg/mL in
+    ``circulation``). Fields and defaults:
+
+    ``version``            1
+    ``heart_rate_bpm`` | ``cycle_length_s``  one of them (default 75 bpm, 0.8 s); the cycle
+                           must be >= 8 tau_r = 0.384 s (physiology.md §2.1 timing)
+    ``beats``              beats to run (1); the run stops earlier at a periodic steady state,
+                           ``steady_state_ml`` (1.0 mL) change of every FE chamber's EDV
+    ``dt_s``               time step (0.001) wherever an activation rises or a valve moves
+    ``dt_max_s``           diastolic step (0.005, = dt_s disables adaptivity): the step doubles
+                           (up to dt_max_s) after a step in which no valve changed state, every
+                           activation is past its contraction (t_loc > tau_sc(0.29+0.3 Lsc)
+                           + 4 tau_d is not known per point, so t_loc >= ``relaxed_after_s``,
+                           0.55 s) and no activation onset lies within the next step; it drops
+                           back to dt_s before an onset
+    ``max_cuts``           step halvings after a failed step before the run fails (4)
+    ``activation``         ``[{element_set (null = all), onset_s}]`` (ventricles 0, atria
+                           −0.120 s); later entries override
+    ``active``             ``{model: lumens | none, parameters: {LUMENS_PARAMETERS},
+                           sigma_scale (1), transverse_fraction (0.3),
+                           contractility: [{element_set, scale}]}`` (scale 0.1 = infarct)
+    ``circulation``        ``{model: R1, parameters: {overrides}, initial_state: {overrides},
+                           prerun_beats (10)}``
+    ``fe_chambers``        ``{chamber (lv|rv|la|ra): mesh cavity name}`` (at least one); the
+                           other chambers stay 0D elastances
+    ``inflation_steps``    load steps of the passive inflation to the pre-run's EDP (4)
+    ``output``             ``{state_every_ms (10): playback states}``; scalars every step
+    """
+    b = require_mapping(b, "beat")
+    allowed = {"version", "heart_rate_bpm", "cycle_length_s", "beats", "dt_s", "dt_max_s",
+               "relaxed_after_s", "max_cuts", "activation", "active", "circulation", "fe_chambers",
+               "inflation_steps", "steady_state_ml", "output"}
+    _unknown_keys(b, allowed, "beat")
+    version = b.get("version", BEAT_VERSION)
+    if version != BEAT_VERSION:
+        raise DocumentError("beat.version", f"unsupported beat block version {version!r}; supported: 1")
+    if "heart_rate_bpm" in b and "cycle_length_s" in b:
+        raise DocumentError("beat.cycle_length_s", "give heart_rate_bpm or cycle_length_s, not both")
+    if "cycle_length_s" in b:
+        cycle = _number(b["cycle_length_s"], "beat.cycle_length_s", positive=True)
+        where = "beat.cycle_length_s"
+    else:
+        cycle = 60.0 / _number(b.get("heart_rate_bpm", 75.0), "beat.heart_rate_bpm", positive=True)
+        where = "beat.heart_rate_bpm"
+    if cycle < 0.384:
+        raise DocumentError(where, f"cycle length {cycle:.4g} s is below 8 tau_r = 0.384 s (Lumens rise)")
+    dt = _number(b.get("dt_s", 0.001), "beat.dt_s", positive=True)
+    if dt > 0.01:
+        raise DocumentError("beat.dt_s", f"must be <= 0.01 s, got {dt!r}")
+    dt_max = _number(b.get("dt_max_s", 0.005), "beat.dt_max_s", positive=True)
+    if dt_max < dt or dt_max > 0.02:
+        raise DocumentError("beat.dt_max_s", f"must be in [dt_s, 0.02] s, got {dt_max!r}")
+    activation = []
+    for i, a in enumerate(b.get("activation", [{"element_set": None, "onset_s": 0.0}])):
+        a = require_mapping(a, f"beat.activation[{i}]")
+        _unknown_keys(a, {"element_set", "onset_s"}, f"beat.activation[{i}]")
+        onset = _number(a.get("onset_s", 0.0), f"beat.activation[{i}].onset_s")
+        if abs(onset) >= cycle:
+            raise DocumentError(f"beat.activation[{i}].onset_s", f"must lie within one cycle ({cycle} s)")
+        activation.append(
+            {"element_set": _name(a.get("element_set"), f"beat.activation[{i}].element_set", optional=True),
+             "onset_s": onset}
+        )
+    act = require_mapping(b.get("active", {}), "beat.active")
+    _unknown_keys(act, {"model", "parameters", "sigma_scale", "transverse_fraction", "contractility"},
+                  "beat.active")
+    model = act.get("model", "lumens")
+    if model not in ACTIVE_MODELS:
+        raise DocumentError("beat.active.model", f"must be one of {', '.join(ACTIVE_MODELS)}, got {model!r}")
+    params = require_mapping(act.get("parameters", {}), "beat.active.parameters")
+    for k in params:
+        if k not in LUMENS_PARAMETERS:
+            raise DocumentError(
+                f"beat.active.parameters.{k}", f"not a Lumens parameter; known: {list(LUMENS_PARAMETERS)}"
+            )
+    params = {k: _number(v, f"beat.active.parameters.{k}", positive=k != "c_rest", minimum=0.0)
+              for k, v in params.items()}
+    eta = _number(act.get("transverse_fraction", 0.3), "beat.active.transverse_fraction", minimum=0.0)
+    if eta > 1.0:
+        raise DocumentError("beat.active.transverse_fraction", f"must be in [0, 1], got {eta!r}")
+    contractility = []
+    for i, c in enumerate(act.get("contractility", [])):
+        c = require_mapping(c, f"beat.active.contractility[{i}]")
+        _unknown_keys(c, {"element_set", "scale"}, f"beat.active.contractility[{i}]")
+        contractility.append(
+            {"element_set": _name(c.get("element_set"), f"beat.active.contractility[{i}].element_set"),
+             "scale": _number(c.get("scale"), f"beat.active.contractility[{i}].scale", minimum=0.0)}
+        )
+    circ = require_mapping(b.get("circulation", {}), "beat.circulation")
+    _unknown_keys(circ, {"model", "parameters", "initial_state", "prerun_beats"}, "beat.circulation")
+    cmodel = circ.get("model", "R1")
+    if cmodel not in CIRCULATION_MODELS:
+        raise DocumentError(
+            "beat.circulation.model", f"must be one of {list(CIRCULATION_MODELS)}, got {cmodel!r}"
+        )
+    fe = require_mapping(b.get("fe_chambers", {"lv": "lv"}), "beat.fe_chambers")
+    if not fe:
+        raise DocumentError("beat.fe_chambers", "name at least one FE chamber (e.g. {lv: lv})")
+    for k, v in fe.items():
+        if k not in FE_CHAMBERS:
+            raise DocumentError(f"beat.fe_chambers.{k}", f"unknown chamber; known: {list(FE_CHAMBERS)}")
+        _name(v, f"beat.fe_chambers.{k}")
+    out = require_mapping(b.get("output", {}), "beat.output")
+    _unknown_keys(out, {"state_every_ms"}, "beat.output")
+    return {
+        "version": BEAT_VERSION,
+        "cycle_length_s": cycle,
+        "beats": _integer(b.get("beats", 1), "beat.beats", 1),
+        "dt_s": dt,
+        "dt_max_s": dt_max,
+        "relaxed_after_s": _number(b.get("relaxed_after_s", 0.55), "beat.relaxed_after_s", minimum=0.0),
+        "max_cuts": _integer(b.get("max_cuts", 4), "beat.max_cuts", 0),
+        "activation": activation,
+        "active": {
+            "model": model,
+            "parameters": params,
+            "sigma_scale": _number(act.get("sigma_scale", 1.0), "beat.active.sigma_scale", minimum=0.0),
+            "transverse_fraction": eta,
+            "contractility": contractility,
+        },
+        "circulation": {
+            "model": cmodel,
+            "parameters": _numbers(circ.get("parameters", {}), "beat.circulation.parameters"),
+            "initial_state": _numbers(circ.get("initial_state", {}), "beat.circulation.initial_state"),
+            "prerun_beats": _integer(circ.get("prerun_beats", 10), "beat.circulation.prerun_beats", 0),
+        },
+        "fe_chambers": dict(fe),
+        "inflation_steps": _integer(b.get("inflation_steps", 4), "beat.inflation_steps", 1),
+        "steady_state_ml": _number(b.get("steady_state_ml", 1.0), "beat.steady_state_ml", positive=True),
+        "output": {"state_every_ms": _number(out.get("state_every_ms", 10.0), "beat.output.state_every_ms",
+                                             positive=True)},
+    }

@@ -1,7 +1,9 @@
 """The solution document: what the solver returns for a simulation request.
 
-Format ``hermite-heart-solution``, version 1 (numpy + stdlib only). Per converged load step
-``s`` (S steps; lengths mm, pressures kPa, volumes mm³):
+Format ``hermite-heart-solution``, version 2 (numpy + stdlib only; version 1 documents, which
+lack the beat fields, are still read). Per converged load step ``s`` (S steps; lengths mm,
+pressures kPa, volumes mm³); for a ``protocol: beat`` run the steps are the sampled playback
+states (every ``beat.output.state_every_ms``) and ``load_fraction`` is t / (beats × T):
 
 =========================  ==================  ===============================================
 ``mesh_digest``            str                 :meth:`MeshDocument.digest` of the reference mesh
@@ -25,6 +27,24 @@ Format ``hermite-heart-solution``, version 1 (numpy + stdlib only). Per converge
 ``residuals``              list of lists       residual-norm history per step
 ``reference_cavity_volumes`` {name: float}
 ``timings``                dict                seconds: total, assembly, factorisation, solve, setup
+``time``                   float (S,)          time of each state (s; beat runs, else empty)
+``series``                 {name: (n,) | (n,m)} beat runs: scalars at every accepted time step n:
+                                               ``t``, ``dt`` (s), ``<chamber>.p_kpa``,
+                                               ``<chamber>.v_ml``, ``<chamber>.v0d_ml``,
+                                               ``volumes_ml``, ``pressures_mmhg``,
+                                               ``flows_ml_s`` (n, 8; order ``beat.compartments``
+                                               / ``beat.flows``), ``valves`` (n, 4; 1 open),
+                                               ``newton_iterations``, ``factorisations``,
+                                               ``krylov_iterations``, ``residual``,
+                                               ``volume_error`` (max |V_FE − V_0D| / V_FE)
+``beat``                   dict or null        beat runs: ``version``, ``cycle_length_s``,
+                                               ``chambers`` {chamber: cavity}, ``compartments``,
+                                               ``flows``, ``valves``, ``beats`` (per beat: t_start,
+                                               t_end, wall_s, steps, newton_iterations,
+                                               factorisations, peak_memory_mb, ``chambers``
+                                               {name: edv, esv, sv, ef, peak_pressure (mmHg), edp,
+                                               work_mmhg_ml, work_kpa_ml, fe}), ``prerun``,
+                                               ``inflation``, ``sigma_scale``
 =========================  ==================  ===============================================
 """
 
@@ -40,7 +60,7 @@ from .errors import DocumentError
 from .mesh_document import check_header, float_array, int_array, require_mapping
 
 FORMAT = "hermite-heart-solution"
-SUPPORTED_VERSIONS = (1,)
+SUPPORTED_VERSIONS = (1, 2)
 OUTCOMES = ("converged", "failed", "cancelled")
 
 
@@ -67,6 +87,9 @@ class SolutionDocument:
     timings: dict[str, float] = field(default_factory=dict)
     request_digest: str = ""
     metadata: dict[str, Any] = field(default_factory=dict)
+    time: NDArray[np.float64] | None = None
+    series: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    beat: dict[str, Any] | None = None
 
     @property
     def converged(self) -> bool:
@@ -101,6 +124,9 @@ class SolutionDocument:
             "reference_cavity_volumes": {k: float(v) for k, v in self.reference_cavity_volumes.items()},
             "timings": {k: float(v) for k, v in self.timings.items()},
             "metadata": dict(self.metadata),
+            "time": np.zeros(0) if self.time is None else self.time,
+            "series": dict(self.series),
+            "beat": self.beat,
         }
 
     @classmethod
@@ -167,6 +193,19 @@ def _parse(data: Any) -> SolutionDocument:
         raise DocumentError("failure", "must be an object or null")
     timings = require_mapping(d.get("timings", {}), "timings")
     ref = require_mapping(d.get("reference_cavity_volumes", {}), "reference_cavity_volumes")
+    times = float_array(d.get("time", np.zeros(0)), "time", (None,))
+    if times.size and times.shape != (S,):
+        raise DocumentError("time", f"needs {S} entries (one per state), got {times.shape}")
+    series_raw = require_mapping(d.get("series", {}) or {}, "series")
+    series = {name: float_array(arr, f"series.{name}") for name, arr in series_raw.items()}
+    lengths = {a.shape[0] if a.ndim else -1 for a in series.values()}
+    if len(lengths) > 1:
+        raise DocumentError("series", f"every series needs the same number of steps, got {sorted(lengths)}")
+    beat = d.get("beat")
+    if beat is not None:
+        beat = require_mapping(beat, "beat")
+        if not isinstance(beat.get("beats", []), list):
+            raise DocumentError("beat.beats", "must be a list of per-beat metrics")
     return SolutionDocument(
         mesh_digest=d["mesh_digest"],
         outcome=d["outcome"],
@@ -187,4 +226,7 @@ def _parse(data: Any) -> SolutionDocument:
         timings={k: float(v) for k, v in timings.items()},
         request_digest=str(d.get("request_digest", "")),
         metadata=dict(d.get("metadata", {}) or {}),
+        time=times if times.size else None,
+        series=series,
+        beat=beat,
     )

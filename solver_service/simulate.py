@@ -1,5 +1,8 @@
 """THE solver entry point: a :class:`SimulationRequest` in, a :class:`SolutionDocument` out.
 
+It dispatches by ``request.protocol``: ``static`` (below: load stepping) or ``beat``
+(:mod:`solver_service.protocols.beat`, the heartbeat coupled to the circulation).
+
 ``run_simulation`` never raises for a diverging solve (it returns ``outcome="failed"`` with a
 structured ``failure``); it raises :class:`~shared.errors.DocumentError` only for a request
 that :func:`validate_request` rejects. Progress dicts: ``{"step", "load_fraction",
@@ -209,6 +212,11 @@ def build(request: SimulationRequest) -> Setup:
 
 def validate_request(request: SimulationRequest) -> None:
     """Raise DocumentError(path, message) for anything that would stop a solve before it starts."""
+    if request.protocol == "beat":
+        from .protocols.beat import build_beat
+
+        build_beat(request)
+        return
     build(request)
 
 
@@ -230,6 +238,10 @@ def run_simulation(
 
     threads = int(os.environ.get("HERMITE_HEART_BLAS_THREADS", "1"))
     with threadpool_limits(limits=threads):
+        if request.protocol == "beat":
+            from .protocols.beat import run_beat
+
+            return run_beat(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
         return _run_simulation(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
 
 

@@ -1,0 +1,89 @@
+"""Write a heartbeat request for the human-size LV template: ``python examples/beat_lv.py [OUT.json]``.
+
+The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL), reduced
+Holzapfel–Ogden with the Jafari 2019 parameters (a 0.684, b 9.726, af 0.51, bf 15.779 kPa;
+``../shared/docs/physiology.md`` §1.2), helix fibres +60° (endocardium) to −60° (epicardium),
+the Lumens active stress (§2) with the calibrated ``sigma_scale``, the R1 closed loop with 0D
+atria and RV (§3.1), base fixed. Options: ``--mesh C L T`` element counts, ``--beats N``,
+``--dt S``, ``--sigma-scale S``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
+
+HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}
+# Lumens sigma_act scale calibrated on the 6x4x1 human LV to EF in 40-70 % (README "Heartbeat").
+SIGMA_SCALE = 0.5
+
+
+def beat_request(
+    mesh=(6, 4, 1),
+    beats: int = 3,
+    dt: float = 0.001,
+    dt_max: float = 0.005,
+    sigma_scale: float = SIGMA_SCALE,
+    prerun_beats: int = 10,
+    state_every_ms: float = 10.0,
+    strategy: str | None = None,
+) -> dict:
+    """The request document (a dict) of the human LV heartbeat."""
+    endo, epi, _ = SIZES["human"]
+    doc = lv_ellipsoid(*mesh, size="human")
+    return {
+        "format": "hermite-heart-simulation-request",
+        "version": 1,
+        "mesh": json.loads(json.dumps(doc.to_dict(), default=lambda a: a.tolist())),
+        "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_JAFARI}],
+        "incompressibility": {"method": "mixed", "pressure": "continuous", "stabilisation": 0.0},
+        "fibres": {
+            "rule": "land-helix",
+            "endo_deg": 60.0,
+            "epi_deg": -60.0,
+            "endo": list(endo),
+            "epi": list(epi),
+        },
+        "constraints": [{"face_set": "base", "components": [0, 1, 2], "labels": "face"}],
+        "load_steps": {"count": 4, "max_cuts": 6},
+        "solver": {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto"}
+        | ({} if strategy is None else {"strategy": strategy}),
+        "protocol": "beat",
+        "beat": {
+            "version": 1,
+            "heart_rate_bpm": 75,
+            "beats": beats,
+            "dt_s": dt,
+            "dt_max_s": dt_max,
+            "activation": [{"element_set": None, "onset_s": 0.0}],
+            "active": {"model": "lumens", "sigma_scale": sigma_scale, "transverse_fraction": 0.3},
+            "circulation": {"model": "R1", "prerun_beats": prerun_beats},
+            "fe_chambers": {"lv": "lv"},
+            "output": {"state_every_ms": state_every_ms},
+        },
+        "metadata": {"example": "examples/beat_lv.py", "mesh": list(mesh)},
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out", nargs="?", default="beat_lv.json")
+    ap.add_argument("--mesh", nargs=3, type=int, default=[6, 4, 1], metavar=("C", "L", "T"))
+    ap.add_argument("--beats", type=int, default=3)
+    ap.add_argument("--dt", type=float, default=0.001)
+    ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
+    a = ap.parse_args(argv)
+    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale)
+    Path(a.out).write_text(json.dumps(req))
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

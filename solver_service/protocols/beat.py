@@ -1,0 +1,652 @@
+"""The heartbeat protocol: FE chambers coupled to the R1 closed loop, beat after beat.
+
+Sequence (``../shared/docs/physiology.md`` §2–§3, §5.1):
+
+1. **0D pre-run** (§3.1 recommendation): R1 alone with its elastance ventricles for
+   ``circulation.prerun_beats`` beats from its initial state, ending at a ventricular onset
+   (t = 0 of the FE run, end diastole).
+2. **Passive inflation**: each FE cavity is load-stepped to the pre-run's end-diastolic
+   pressure of its chamber, with the Lumens rest tension (C = C_rest, Lsc = Ls − Lse_iso,
+   §2.1 "initial state") along the fibres. The 0D chamber volumes are then set to the FE
+   volumes, the difference taken from the systemic veins so that the total blood volume is
+   unchanged, and the Lumens history starts from the inflated state.
+3. **Time loop**: every step solves the bordered 3D–0D Newton
+   (:mod:`solver_service.mechanics.coupling`, scheme C of §3.4) with the Lumens stress at
+   every Gauss point (:mod:`solver_service.mechanics.lumens`, history committed only on a
+   converged step) and the backward-Euler R1 step inside. A failed step is discarded (FE
+   state, Lumens history, 0D state) and retried with half the step, ``max_cuts`` times in a
+   row, then the run fails with a structured report (step, t, residuals, worst element).
+   Step size: ``dt_s`` while any activation is younger than ``relaxed_after_s`` or a valve
+   changed state in the last step; otherwise the step doubles up to ``dt_max_s``; steps
+   never cross an activation onset (FE element sets or the 0D atria) or a beat boundary.
+4. **Beats**: metrics per beat and chamber (EDV, ESV, SV, EF, peak p, EDP, W = −∮ p dV);
+   the run stops after ``beats`` or when every FE chamber's EDV changed by less than
+   ``steady_state_ml`` from the previous beat.
+
+Progress dicts (between Newton iterations and after every accepted step): ``beat``, ``t``,
+``cycle_time``, ``phase``, ``step``, ``newton_iteration``, ``residual``, ``volume_error``,
+``cavities`` ({chamber: {p_mmHg, V_mL}}), ``accepted``, ``elapsed_s``. ``should_stop`` is
+polled between steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import tracemalloc
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shared.cavity import cavity_plan, volume
+from shared.errors import DocumentError
+from shared.simulation_request import SimulationRequest
+from shared.solution_document import SolutionDocument
+
+from ..circulation import r1
+from ..circulation.metrics import MMHG_TO_KPA, chamber_metrics
+from ..circulation.parameters import R1Parameters
+from ..fem.faces import face_groups
+from ..fem.kinematics import deformation_gradient
+from ..mechanics import load_stepping
+from ..mechanics import lumens as lm
+from ..mechanics.active_stress import fibre_invariant
+from ..mechanics.coupling import CouplingOptions, FEBody, solve_step
+from ..mechanics.linear_solver import LinearSolver
+from ..mechanics.newton import NewtonOptions
+from ..mechanics.problem import PressureLoad
+from .zero_d import ML_TO_MM3, CirculationStep
+
+Progress = Callable[[dict], None]
+IN_VALVE = {"lv": "mv", "rv": "tv"}
+OUT_VALVE = {"lv": "av", "rv": "pvv"}
+
+
+@dataclass
+class BeatModel:
+    """Everything fixed of a beat run (built once from the request; see :func:`build_beat`)."""
+
+    setup: object  # solver_service.simulate.Setup
+    body: FEBody
+    chambers: tuple[str, ...]  # FE chambers, R1 names, request order
+    cavities: dict[str, str]  # chamber -> mesh cavity name
+    params: R1Parameters
+    lumens: lm.LumensParameters | None
+    contractility: NDArray[np.float64]  # (E, q) scale per Gauss point
+    onset: NDArray[np.float64]  # (E, q) activation onset (s)
+    eta: float
+    cycle: float
+
+
+def _elements(mesh, name, path):
+    if name is None:
+        return np.arange(mesh.n_elements)
+    if name not in mesh.element_sets:
+        raise DocumentError(path, f"unknown element set {name!r}; the mesh has {sorted(mesh.element_sets)}")
+    return mesh.element_sets[name]
+
+
+def circulation_parameters(beat: dict) -> R1Parameters:
+    """R1 parameters of a beat block: defaults, overrides, the block's heart rate and initial state."""
+    circ = beat["circulation"]
+    over = dict(circ["parameters"])
+    if "heart_rate" in over:
+        raise DocumentError(
+            "beat.circulation.parameters.heart_rate", "set beat.heart_rate_bpm (or cycle_length_s) instead"
+        )
+    over["heart_rate"] = 60.0 / beat["cycle_length_s"]
+    if circ["initial_state"]:
+        over["initial"] = {**over.get("initial", {}), **circ["initial_state"]}
+    return R1Parameters.from_dict(over, path="beat.circulation.parameters")
+
+
+def build_beat(request: SimulationRequest) -> BeatModel:
+    """Validate and assemble a beat request (raises DocumentError with the field path)."""
+    from ..simulate import build
+
+    setup = build(request)
+    mesh, problem = setup.mesh, setup.problem
+    beat = request.beat
+    order = request.quadrature["order"]
+    chambers, cavities, plans, loads = [], {}, [], []
+    for ch, cav in beat["fe_chambers"].items():
+        if cav not in mesh.cavities:
+            raise DocumentError(
+                f"beat.fe_chambers.{ch}", f"unknown cavity {cav!r}; the mesh has {sorted(mesh.cavities)}"
+            )
+        faces = mesh.face_sets[mesh.cavities[cav]]
+        name = f"cavity.{ch}"
+        problem.pressures.append(PressureLoad(name, face_groups(faces, order), 0.0))
+        chambers.append(ch)
+        cavities[ch] = cav
+        plans.append(cavity_plan(mesh.elements, faces))
+        loads.append(name)
+    E, q = problem.space.dV.shape
+    onset = np.zeros((E, q))
+    for i, a in enumerate(beat["activation"]):
+        onset[_elements(mesh, a["element_set"], f"beat.activation[{i}].element_set")] = a["onset_s"]
+    contractility = np.ones((E, q))
+    for i, c in enumerate(beat["active"]["contractility"]):
+        els = _elements(mesh, c["element_set"], f"beat.active.contractility[{i}].element_set")
+        contractility[els] = c["scale"]
+    lp = None
+    if beat["active"]["model"] == "lumens":
+        if problem.frames is None:
+            raise DocumentError("fibres.rule", "the Lumens active stress acts along fibres; set fibres.rule")
+        try:
+            lp = lm.LumensParameters(
+                **beat["active"]["parameters"], sigma_scale=beat["active"]["sigma_scale"]
+            )
+        except ValueError as exc:
+            raise DocumentError("beat.active.parameters", str(exc)) from None
+    params = circulation_parameters(beat)
+    return BeatModel(
+        setup,
+        FEBody(problem, loads, plans),
+        tuple(chambers),
+        cavities,
+        params,
+        lp,
+        contractility,
+        onset,
+        beat["active"]["transverse_fraction"],
+        beat["cycle_length_s"],
+    )
+
+
+def fibre_stretch_invariant(problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """I4 = f·C f (E, q) at full unknowns x."""
+    E = problem.space.n_elements
+    ue = problem.dofmap.gather(x)[:, :192].reshape(E, 64, 3)
+    F = deformation_gradient(problem.space.G, ue)
+    return fibre_invariant(problem.frames, np.einsum("eqkI,eqkJ->eqIJ", F, F))
+
+
+def rest_law(lp: lm.LumensParameters, contractility: NDArray[np.float64]):
+    """Lumens at rest (C = C_rest, Lsc = Ls − Lse_iso): σ = σ_act s C_rest (Ls − Lse_iso − Lsc0)."""
+
+    def law(i4):
+        stretch = np.sqrt(i4)
+        ls = lp.ls_ref * stretch
+        k = lp.sigma_act * lp.sigma_scale * lp.c_rest * contractility
+        on = ls - lp.lse_iso > lp.lsc0
+        sigma = np.where(on, k * (ls - lp.lse_iso - lp.lsc0), 0.0)
+        return sigma, np.where(on, k, 0.0) * lp.ls_ref / (2.0 * stretch)
+
+    return law
+
+
+def _newton_options(sv: dict) -> NewtonOptions:
+    extra = {
+        k: sv[k]
+        for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
+        if k in sv
+    }
+    return NewtonOptions(
+        max_iterations=sv["max_iterations"], rtol=sv["rtol"], line_search=sv["line_search"], **extra
+    )
+
+
+def _coupling_options(sv: dict) -> CouplingOptions:
+    strategy = "newton-krylov" if sv.get("strategy", "newton") == "newton-krylov" else "newton"
+    return CouplingOptions(max_iterations=sv["max_iterations"], rtol=sv["rtol"], strategy=strategy)
+
+
+def _prerun(params: R1Parameters, beats: int, cycle: float) -> tuple[r1.R1State, dict]:
+    n = max(1, round(cycle / 1e-3))
+    dt = cycle / n
+    state = r1.initial_state(params)
+    info = {"beats": beats, "dt_s": dt}
+    if beats:
+        tr = r1.run(params, beats=beats, dt=dt, scheme="be")
+        state = r1.state_from_volumes(tr.volumes[-1], 0.0, params)
+        from ..circulation.metrics import loop_summary
+
+        last = loop_summary(tr, beats - 1)
+        info["last_beat"] = {k: float(v) for k, v in last.items() if k.startswith(("lv_", "rv_"))}
+    return state, info
+
+
+def _with_fe_chambers(state: r1.R1State, params, chambers, v_ml, p_mmhg) -> r1.R1State:
+    """The 0D state with FE chamber volumes (conserving total blood volume through SV) and pressures."""
+    v = state.volumes.copy()
+    for ch, vol in zip(chambers, v_ml, strict=True):
+        k = r1.COMPARTMENTS.index(ch)
+        v[r1.COMPARTMENTS.index("sv")] -= vol - v[k]
+        v[k] = vol
+    p = r1.pressures(v, state.t, params)
+    for ch, pr in zip(chambers, p_mmhg, strict=True):
+        p[r1.COMPARTMENTS.index(ch)] = pr
+    q = r1.flows(p, params)
+    return r1.R1State(state.t, v, p, q, q[[0, 1, 4, 5]] > 0.0)
+
+
+def _phase(ch: str, valves: NDArray[np.bool_], last: str) -> str:
+    if ch not in IN_VALVE:
+        return "atrial"
+    vi, vo = r1.VALVES.index(IN_VALVE[ch]), r1.VALVES.index(OUT_VALVE[ch])
+    if valves[vi]:
+        return "filling"
+    if valves[vo]:
+        return "ejection"
+    if last in ("filling", "isovolumic contraction"):
+        return "isovolumic contraction"
+    return "isovolumic relaxation"
+
+
+def _onsets(model: BeatModel) -> NDArray[np.float64]:
+    """Activation onsets within a cycle (s, in [0, T)): FE element sets and the 0D chambers."""
+    T = model.cycle
+    fe = np.unique(np.mod(model.onset, T))
+    zd = [
+        np.mod(getattr(model.params, c).onset, T) for c in ("la", "lv", "ra", "rv") if c not in model.chambers
+    ]
+    return np.unique(np.concatenate([fe, np.array(zd), [0.0]]))
+
+
+def _next_dt(model, beat, t, dt_prev, valve_changed, cut) -> float:
+    """The step size rule of the module docstring (never across an onset or a beat boundary)."""
+    T = model.cycle
+    tloc = np.mod(t - model.onset, T)
+    busy = bool(np.any(tloc < beat["relaxed_after_s"] - 1e-12)) or valve_changed
+    dt = beat["dt_s"] if busy else min(beat["dt_max_s"], 2.0 * dt_prev)
+    if cut is not None:
+        dt = min(dt, cut)
+    # stop at the next onset (incl. the next beat's t = kT)
+    phase = np.mod(t, T)
+    ahead = np.mod(_onsets(model) - phase, T)
+    ahead = ahead[ahead > 1e-9]
+    gap = float(ahead.min()) if ahead.size else T - phase
+    if gap < dt + 1e-9:
+        dt = gap
+    elif gap < 2 * dt:  # no sliver step just before an onset
+        dt = 0.5 * gap if gap > 1.5 * beat["dt_s"] else dt
+    return dt
+
+
+def run_beat(
+    request: SimulationRequest,
+    *,
+    progress: Progress | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    resume_from: SolutionDocument | None = None,
+) -> SolutionDocument:
+    """Run a ``protocol: beat`` request; see the module docstring. Never raises for a diverging
+    solve (``outcome = "failed"`` with ``failure``); raises DocumentError for a bad request."""
+    if resume_from is not None and resume_from.n_steps:
+        raise DocumentError("resume_from", "resuming a beat run is not supported yet")
+    t_wall = time.perf_counter()
+    tracemalloc.start()
+    model = build_beat(request)
+    beat = request.beat
+    setup = model.setup
+    mesh, problem, body = setup.mesh, setup.problem, model.body
+    dm = problem.dofmap
+    sv = request.solver
+    solver = LinearSolver(sv["linear_solver"])
+    copts = _coupling_options(sv)
+    chambers = model.chambers
+    T = model.cycle
+    lp = model.lumens
+    problem.active_eta = model.eta
+
+    # 1. 0D pre-run
+    state, prerun = _prerun(model.params, beat["circulation"]["prerun_beats"], T)
+    edp_mmhg = np.array([state.pressure(c) for c in chambers])
+    prerun["edp_mmHg"] = edp_mmhg.tolist()
+
+    # 2. passive inflation to the pre-run EDP (rest tension on)
+    x = np.zeros(dm.n_dofs)
+    if problem.prescribed is not None:
+        x[~dm.free] = problem.prescribed[~dm.free]
+    if lp is not None:
+        problem.active_law = rest_law(lp, model.contractility)
+    base_loads = list(problem.pressures)
+    problem.pressures = [
+        dataclasses.replace(ld, value=float(edp_mmhg[chambers.index(ld.name.split(".", 1)[1])] * MMHG_TO_KPA))
+        if ld.name.startswith("cavity.")
+        else ld
+        for ld in base_loads
+    ]
+    t_inf = time.perf_counter()
+    f0 = solver.factorisations
+    inflation = load_stepping.run(
+        problem,
+        x,
+        0.0,
+        beat["inflation_steps"],
+        request.load_steps["max_cuts"],
+        solver,
+        _newton_options(sv),
+        lambda lam, res: None,
+        None,
+        should_stop,
+    )
+    problem.pressures = base_loads
+    ref_vol = {c: volume(p, problem.space.X) for c, p in zip(chambers, body.plans, strict=True)}
+    inflation_info = {
+        "outcome": inflation.outcome,
+        "wall_s": time.perf_counter() - t_inf,
+        "factorisations": solver.factorisations - f0,
+        "pressure_mmHg": edp_mmhg.tolist(),
+    }
+    if inflation.outcome != "converged":
+        failure = dict(inflation.failure or {}, stage="inflation")
+        return _document(
+            request,
+            model,
+            [],
+            {},
+            [],
+            {},
+            ref_vol,
+            inflation.outcome,
+            failure,
+            t_wall,
+            solver,
+            {"prerun": prerun, "inflation": inflation_info},
+        )
+    x = inflation.x
+    v_fe = body.volumes(x)
+    inflation_info["volume_ml"] = (v_fe / ML_TO_MM3).tolist()
+    state = _with_fe_chambers(state, model.params, chambers, v_fe / ML_TO_MM3, edp_mmhg)
+    P = edp_mmhg * MMHG_TO_KPA
+    hist = None
+    if lp is not None:
+        i4 = fibre_stretch_invariant(problem, x)
+        hist = lm.initial_state(lp.ls_ref * np.sqrt(i4), lp)
+
+    # 3. time loop
+    series: dict[str, list] = {
+        key: []
+        for key in (
+            "t",
+            "dt",
+            "newton_iterations",
+            "factorisations",
+            "krylov_iterations",
+            "residual",
+            "volume_error",
+            "volumes_ml",
+            "pressures_mmhg",
+            "flows_ml_s",
+            "valves",
+        )
+    }
+    for ch in chambers:
+        for key in ("p_kpa", "v_ml", "v0d_ml"):
+            series[f"{ch}.{key}"] = []
+    samples: list[dict] = []
+
+    def record(t, dt_, res, st, x_, P_, v_, v0d_):
+        series["t"].append(t)
+        series["dt"].append(dt_)
+        series["newton_iterations"].append(0 if res is None else res.iterations)
+        series["factorisations"].append(0 if res is None else res.factorisations)
+        series["krylov_iterations"].append(0 if res is None else res.krylov_iterations)
+        series["residual"].append(0.0 if res is None else res.residuals[-1])
+        series["volume_error"].append(float(np.max(np.abs(v_ - v0d_) / v_)))
+        series["volumes_ml"].append(st.volumes.copy())
+        series["pressures_mmhg"].append(st.pressures.copy())
+        series["flows_ml_s"].append(st.flows.copy())
+        series["valves"].append(st.valves.astype(float))
+        for j, ch in enumerate(chambers):
+            series[f"{ch}.p_kpa"].append(float(P_[j]))
+            series[f"{ch}.v_ml"].append(float(v_[j] / ML_TO_MM3))
+            series[f"{ch}.v0d_ml"].append(float(v0d_[j] / ML_TO_MM3))
+
+    def sample(t, x_, res):
+        samples.append(
+            {
+                "t": t,
+                "par": mesh.parameters + x_[: dm.n_u].reshape(-1, 3),
+                "pf": x_[dm.n_u :].copy(),
+                "its": 0 if res is None else res.iterations,
+                "res": [] if res is None else list(res.residuals),
+                "vol": {model.cavities[c]: float(v) for c, v in zip(chambers, body.volumes(x_), strict=True)},
+            }
+        )
+
+    record(0.0, 0.0, None, state, x, P, v_fe, v_fe)
+    sample(0.0, x, None)
+    every = beat["output"]["state_every_ms"] * 1e-3
+    next_sample = every
+    t, dt_prev, step = 0.0, beat["dt_s"], 0
+    cut, cuts, valve_changed = None, 0, False
+    x_prev = P_prev = None
+    dt_last = None
+    beats_out: list[dict] = []
+    beat_index, beat_start = (
+        0,
+        {"wall": time.perf_counter(), "steps": 0, "its": 0, "fact": solver.factorisations},
+    )
+    t_end = beat["beats"] * T
+    outcome, failure = "converged", None
+    phase = {ch: "filling" for ch in chambers}
+    t_loop = time.perf_counter()
+    scale = None
+    while t < t_end - 1e-9:
+        if should_stop is not None and should_stop():
+            outcome = "cancelled"
+            break
+        dt = _next_dt(model, beat, t, dt_prev, valve_changed, cut)
+        t_next = t + dt
+        step += 1
+        if lp is not None:
+            tloc = np.mod(t - model.onset, T)
+            h = hist
+
+            def law(i4, _h=h, _t=tloc, _dt=dt):
+                _, s, ds = lm.active_fibre_stress(i4, _h, _t, _dt, lp, model.contractility)
+                return s, ds
+
+            problem.active_law = law
+        zd = CirculationStep(state, t_next, dt, model.params, chambers)
+        x0, P0 = x, P
+        if x_prev is not None and dt_last:
+            r = dt / dt_last
+            x0 = x + r * (x - x_prev)
+            P0 = P + r * (P - P_prev)
+        cycle_t = float(np.mod(t_next, T))
+
+        def on_it(it, rn, ge, _s=step, _t=t_next, _c=cycle_t, _b=beat_index, _P=P):
+            if progress is not None:
+                progress(
+                    {
+                        "beat": _b + 1,
+                        "t": _t,
+                        "cycle_time": _c,
+                        "phase": phase[chambers[0]],
+                        "step": _s,
+                        "newton_iteration": it,
+                        "residual": rn,
+                        "volume_error": ge,
+                        "cavities": {
+                            c: {"p_mmHg": float(_P[j] / MMHG_TO_KPA)} for j, c in enumerate(chambers)
+                        },
+                        "accepted": False,
+                        "elapsed_s": time.perf_counter() - t_wall,
+                    }
+                )
+
+        if scale is None:
+            scale = _residual_scale(body, x, P)
+        res = solve_step(body, zd, x0, P0, solver, copts, scale=scale, on_iteration=on_it)
+        if not res.converged and x0 is not x:
+            res = solve_step(body, zd, x, P, solver, copts, scale=scale, on_iteration=on_it)
+        if not res.converged:
+            cuts += 1
+            if cuts > beat["max_cuts"]:
+                outcome = "failed"
+                failure = {
+                    "stage": "beat",
+                    "step": step,
+                    "t": t_next,
+                    "dt": dt,
+                    "last_converged_t": t,
+                    "reason": res.reason,
+                    "residuals": res.residuals,
+                    "volume_errors": res.volume_errors,
+                    "worst_element": res.worst_element,
+                    "worst_min_J": res.worst_min_J,
+                    "cuts": cuts - 1,
+                }
+                break
+            cut = 0.5 * dt
+            continue
+        # commit: 0D state of the converged pressures, Lumens history at the converged state
+        zd(res.P)
+        new_state = zd.last.state
+        if lp is not None:
+            i4 = fibre_stretch_invariant(problem, res.x)
+            hist = lm.active_fibre_stress(i4, hist, np.mod(t - model.onset, T), dt, lp, model.contractility)[
+                0
+            ]
+        valve_changed = bool(np.any(new_state.valves != state.valves))
+        cut, cuts = None, 0
+        x_prev, P_prev, dt_last = x, P, dt
+        x, P, state, t, dt_prev = res.x, res.P, new_state, t_next, dt
+        for ch in chambers:
+            phase[ch] = _phase(ch, state.valves, phase[ch])
+        record(t, dt, res, state, x, P, res.V, res.V0D)
+        beat_start["steps"] += 1
+        beat_start["its"] += res.iterations
+        if t >= next_sample - 1e-9 or t >= t_end - 1e-9:
+            sample(t, x, res)
+            while next_sample <= t + 1e-9:
+                next_sample += every
+        if progress is not None:
+            progress(
+                {
+                    "beat": beat_index + 1,
+                    "t": t,
+                    "cycle_time": float(np.mod(t, T)),
+                    "phase": phase[chambers[0]],
+                    "step": step,
+                    "newton_iteration": res.iterations,
+                    "residual": res.residuals[-1],
+                    "volume_error": res.volume_errors[-1],
+                    "cavities": {
+                        c: {"p_mmHg": float(P[j] / MMHG_TO_KPA), "V_mL": float(res.V[j] / ML_TO_MM3)}
+                        for j, c in enumerate(chambers)
+                    },
+                    "accepted": True,
+                    "elapsed_s": time.perf_counter() - t_wall,
+                }
+            )
+        if t >= (beat_index + 1) * T - 1e-9:
+            m = _beat_metrics(series, chambers, beat_index, T)
+            m.update(
+                wall_s=time.perf_counter() - beat_start["wall"],
+                steps=beat_start["steps"],
+                newton_iterations=beat_start["its"],
+                factorisations=solver.factorisations - beat_start["fact"],
+                peak_memory_mb=tracemalloc.get_traced_memory()[1] / 2**20,
+            )
+            beats_out.append(m)
+            beat_index += 1
+            beat_start = {"wall": time.perf_counter(), "steps": 0, "its": 0, "fact": solver.factorisations}
+            if len(beats_out) >= 2 and all(
+                abs(beats_out[-1]["chambers"][c]["edv"] - beats_out[-2]["chambers"][c]["edv"])
+                < beat["steady_state_ml"]
+                for c in chambers
+            ):
+                break
+    tracemalloc.stop()
+    extra = {
+        "prerun": prerun,
+        "inflation": inflation_info,
+        "loop_wall_s": time.perf_counter() - t_loop,
+        "steady_state": len(beats_out) < beat["beats"] and outcome == "converged",
+    }
+    return _document(
+        request, model, samples, series, beats_out, {}, ref_vol, outcome, failure, t_wall, solver, extra
+    )
+
+
+def _residual_scale(body: FEBody, x, P) -> float:
+    """Residual norm the relative tolerance refers to: the pressure load at 1 kPa or the current P."""
+    ev = body.evaluate(x, P, False)
+    return float(np.linalg.norm(ev.B, axis=0).max() * max(float(np.abs(P).max()), 1.0))
+
+
+def _beat_metrics(series, chambers, beat_index, T) -> dict:
+    t = np.asarray(series["t"])
+    sel = (t >= beat_index * T - 1e-9) & (t <= (beat_index + 1) * T + 1e-9)
+    out = {"beat": beat_index + 1, "t_start": beat_index * T, "t_end": (beat_index + 1) * T, "chambers": {}}
+    vols = np.asarray(series["volumes_ml"])[sel]
+    prs = np.asarray(series["pressures_mmhg"])[sel]
+    for ch in chambers:
+        v = np.asarray(series[f"{ch}.v_ml"])[sel]
+        p = np.asarray(series[f"{ch}.p_kpa"])[sel]
+        out["chambers"][ch] = dict(chamber_metrics(v, p, "kPa").to_dict(), fe=True)
+    for ch in ("lv", "rv", "la", "ra"):
+        if ch not in chambers:
+            j = r1.COMPARTMENTS.index(ch)
+            out["chambers"][ch] = dict(chamber_metrics(vols[:, j], prs[:, j]).to_dict(), fe=False)
+    return out
+
+
+def _document(
+    request, model, samples, series, beats_out, _unused, ref_vol, outcome, failure, t_wall, solver, extra
+):
+    setup = model.setup
+    mesh, dm = setup.mesh, setup.problem.dofmap
+    S = len(samples)
+    P = mesh.n_parameters
+    times = np.array([s["t"] for s in samples], dtype=float)
+    t_total = max(request.beat["beats"] * model.cycle, 1e-30)
+    arrays = {}
+    for key, vals in series.items():
+        arrays[key] = np.asarray(vals, dtype=float)
+    beat_info = {
+        "version": 1,
+        "cycle_length_s": model.cycle,
+        "chambers": dict(model.cavities),
+        "compartments": list(r1.COMPARTMENTS),
+        "flows": list(r1.FLOWS),
+        "valves": list(r1.VALVES),
+        "beats": beats_out,
+        "sigma_scale": None if model.lumens is None else model.lumens.sigma_scale,
+        "circulation_parameters": model.params.to_dict(),
+        **extra,
+    }
+    return SolutionDocument(
+        mesh_digest=mesh.digest(),
+        request_digest=request.digest(),
+        outcome=outcome,
+        n_dofs=dm.n_dofs,
+        load_fraction=times / t_total,
+        parameters=np.asarray([s["par"] for s in samples], dtype=float).reshape(S, P, 3),
+        pressure_field=np.asarray([s["pf"] for s in samples], dtype=float).reshape(S, -1)
+        if S
+        else np.zeros((0, 0)),
+        newton_iterations=np.asarray([s["its"] for s in samples], dtype=np.int64),
+        residuals=[s["res"] for s in samples],
+        cavity_volumes={
+            model.cavities[c]: np.asarray([s["vol"][model.cavities[c]] for s in samples], dtype=float)
+            for c in model.chambers
+        },
+        reference_cavity_volumes={model.cavities[c]: float(v) for c, v in ref_vol.items()},
+        failure=failure,
+        timings={
+            "total_s": time.perf_counter() - t_wall,
+            "setup_s": setup.setup_s,
+            "assembly_s": getattr(setup.problem, "assembly_s", 0.0),
+            "factorisation_s": solver.factor_s,
+            "solve_s": solver.solve_s,
+            "factorisations": solver.factorisations,
+            "back_solves": solver.back_solves,
+            "krylov_iterations": solver.krylov_iterations,
+        },
+        metadata={
+            "protocol": "beat",
+            "linear_solver": ",".join(sorted(solver.used)) or solver.backend,
+            "n_free_dofs": dm.n_free,
+        },
+        time=times,
+        series=arrays,
+        beat=beat_info,
+    )

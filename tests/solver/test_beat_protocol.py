@@ -1,0 +1,176 @@
+"""The heartbeat request block and the FE beat on a coarse human LV (physiology.md §2–§3, §5.1)."""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from shared import document_files
+from shared.errors import DocumentError
+from shared.simulation_request import SimulationRequest
+from shared.solution_document import SolutionDocument
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+from beat_lv import beat_request
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    return beat_request((4, 2, 1), beats=1, dt=0.002, prerun_beats=2, state_every_ms=20.0)
+
+
+def test_static_requests_are_unchanged(coarse):
+    d = copy.deepcopy(coarse)
+    d.pop("protocol")
+    d.pop("beat")
+    r = SimulationRequest.from_dict(d)
+    assert r.protocol == "static" and r.beat is None
+    assert "protocol" not in r.to_dict() and "beat" not in r.to_dict()
+
+
+def test_beat_block_defaults_and_round_trip(coarse):
+    r = SimulationRequest.from_dict(coarse)
+    b = r.beat
+    assert b["version"] == 1 and b["cycle_length_s"] == pytest.approx(0.8)
+    assert b["dt_max_s"] == 0.005 and b["activation"] == [{"element_set": None, "onset_s": 0.0}]
+    assert b["circulation"]["model"] == "R1" and b["fe_chambers"] == {"lv": "lv"}
+    again = SimulationRequest.from_dict(r.to_dict())
+    assert again.beat == b and again.digest() == r.digest()
+
+
+@pytest.mark.parametrize(
+    ("edit", "path"),
+    [
+        (lambda b: b.update(heart_rate_bpm=200), "beat.heart_rate_bpm"),
+        (lambda b: b.update(cycle_length_s=1.0), "beat.cycle_length_s"),
+        (lambda b: b.update(dt_s=0.0), "beat.dt_s"),
+        (lambda b: b.update(dt_max_s=0.0005), "beat.dt_max_s"),
+        (lambda b: b.update(version=9), "beat.version"),
+        (lambda b: b.update(beats=0), "beat.beats"),
+        (lambda b: b.update(bogus=1), "beat.bogus"),
+        (lambda b: b["active"].update(model="land"), "beat.active.model"),
+        (lambda b: b["active"].update(parameters={"sigma": 1}), "beat.active.parameters.sigma"),
+        (
+            lambda b: b["active"].update(contractility=[{"element_set": "LV", "scale": -1}]),
+            "beat.active.contractility[0].scale",
+        ),
+        (lambda b: b.update(fe_chambers={"lx": "lv"}), "beat.fe_chambers.lx"),
+        (lambda b: b.update(fe_chambers={}), "beat.fe_chambers"),
+        (lambda b: b["circulation"].update(model="R2"), "beat.circulation.model"),
+        (
+            lambda b: b["circulation"].update(parameters={"lv": {"emin": "x"}}),
+            "beat.circulation.parameters.lv.emin",
+        ),
+        (lambda b: b["output"].update(state_every_ms=0), "beat.output.state_every_ms"),
+        (
+            lambda b: b["activation"].append({"element_set": None, "onset_s": 0.9}),
+            "beat.activation[1].onset_s",
+        ),
+    ],
+)
+def test_bad_beat_values_name_their_field(coarse, edit, path):
+    d = copy.deepcopy(coarse)
+    edit(d["beat"])
+    with pytest.raises(DocumentError) as exc:
+        SimulationRequest.from_dict(d)
+    assert exc.value.path == path
+
+
+@pytest.mark.parametrize(
+    ("edit", "path"),
+    [
+        (lambda b: b.update(fe_chambers={"lv": "nope"}), "beat.fe_chambers.lv"),
+        (
+            lambda b: b["activation"].append({"element_set": "nope", "onset_s": -0.1}),
+            "beat.activation[1].element_set",
+        ),
+        (
+            lambda b: b["circulation"].update(parameters={"lv": {"emin": -1}}),
+            "beat.circulation.parameters.lv.emin",
+        ),
+        (
+            lambda b: b["circulation"].update(parameters={"heart_rate": 60}),
+            "beat.circulation.parameters.heart_rate",
+        ),
+    ],
+)
+def test_bad_beat_references_fail_validation(coarse, edit, path):
+    from solver_service.simulate import validate_request
+
+    d = copy.deepcopy(coarse)
+    edit(d["beat"])
+    with pytest.raises(DocumentError) as exc:
+        validate_request(SimulationRequest.from_dict(d))
+    assert exc.value.path == path
+
+
+def _run(doc, until=None):
+    from solver_service.simulate import run_simulation
+
+    seen = []
+
+    def progress(p):
+        if p["accepted"]:
+            seen.append(p)
+
+    stop = (lambda: bool(seen) and seen[-1]["t"] >= until - 1e-9) if until else None
+    with threadpool_limits(limits=1):
+        sol = run_simulation(SimulationRequest.from_dict(doc), progress=progress, should_stop=stop)
+    return sol, seen
+
+
+def test_fe_beat_systole_on_a_coarse_lv(coarse, tmp_path):
+    # 4x2x1 human LV, dt 2 ms, stopped after isovolumic contraction and early ejection (0.16 s)
+    sol, seen = _run(coarse, until=0.16)
+    assert sol.outcome == "cancelled"
+    s = sol.series
+    # Kerckhoffs/Jafari criterion at every accepted step (the coupling converges to 1e-6)
+    assert np.all(s["volume_error"] <= 1e-4)
+    assert s["volume_error"].max() <= 1e-6
+    t, v, p = s["t"], s["lv.v_ml"], s["lv.p_kpa"] / 0.133322
+    valves = s["valves"]
+    av = valves[:, 1] > 0.5
+    mv = valves[:, 0] > 0.5
+    assert av.any(), "the aortic valve must open within 160 ms"
+    first_ej = int(np.argmax(av))
+    iso = (~av) & (~mv) & (np.arange(t.size) < first_ej)
+    iso[0] = False
+    # isovolumic contraction: the volume is held to the coupling tolerance while p rises by > 60 mmHg
+    assert iso.sum() >= 5
+    assert np.ptp(v[iso]) <= 1e-5 * v[0]
+    assert p[first_ej - 1] - p[1] > 60.0
+    # ejection: the LV pressure exceeds the aortic pressure and the volume falls
+    assert v[-1] < v[first_ej] - 1.0
+    assert {q["phase"] for q in seen} >= {"isovolumic contraction", "ejection"}
+    # the document round-trips (version 2: time, series, beat)
+    path = document_files.save(sol.to_dict(), tmp_path / "beat.npz")
+    back = SolutionDocument.from_dict(document_files.load(path))
+    assert back.beat["chambers"] == {"lv": "lv"} and np.array_equal(back.series["t"], s["t"])
+    assert back.n_steps == sol.n_steps >= 8 and back.time[0] == 0.0
+
+
+@pytest.mark.slow
+def test_one_fe_beat_pv_loop_counter_clockwise(coarse, tmp_path):
+    from solver_service.cli import main
+
+    path = document_files.save(coarse, tmp_path / "req.json")
+    out = tmp_path / "sol.npz"
+    with threadpool_limits(limits=1):
+        rc = main(["solve", str(path), "--out", str(out), "--quiet", "--csv", "--png"])
+    assert rc == 0
+    sol = SolutionDocument.from_dict(document_files.load(out))
+    m = sol.beat["beats"][0]["chambers"]["lv"]
+    v, p = sol.series["lv.v_ml"], sol.series["lv.p_kpa"]
+    # counter-clockwise in (V, p): the shoelace area is positive and W = −∮ p dV = that area > 0
+    area = 0.5 * np.sum(v * np.roll(p, -1) - np.roll(v, -1) * p)
+    assert area > 0 and m["work_kpa_ml"] > 0
+    assert m["work_kpa_ml"] == pytest.approx(area, rel=1e-6)
+    assert np.all(sol.series["volume_error"] <= 1e-4)
+    assert 0.2 < m["ef"] < 0.8 and m["peak_pressure"] > 60
+    assert (tmp_path / "sol.cycle.csv").stat().st_size > 1000
+    assert (tmp_path / "sol.pv.png").stat().st_size > 1000
