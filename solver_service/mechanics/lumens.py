@@ -7,7 +7,9 @@ the sarcomere length Ls (µm) and t, the time since *local* activation (s). With
 - Lsc is updated exactly (its ODE is linear in Lsc): ρ = exp(−v_max·Δt/Lse_iso),
   Lsc_{n+1} = (Ls_{n+1} − Lse_iso) + (Lsc_n − Ls_{n+1} + Lse_iso)·ρ;
 - C by explicit Euler with C_L, T lagged on Lsc_n and F_rise and the decay term at t_n:
-  C_{n+1} = C_n + Δt·[C_L(Lsc_n)·F_rise(t_n)/τ_R + (C_rest − C_n)/τ_D / (1 + exp((T(Lsc_n) − t_n)/τ_D))];
+  C_{n+1} = C_n + Δt·[C_L(Lsc_n)·F_rise(t_n)/τ_R + (C_rest − C_n)/τ_D / (1 + exp((T(Lsc_n) − t_n)/τ_D))]
+  (``c_update="euler"``, the default), or with the same lagging but F_rise and the decay weight
+  integrated exactly over the step (``c_update="exact"``, our option);
 - σ_f = σ_act·s·C_{n+1}·(Lsc_{n+1} − Lsc0)·(Ls_{n+1} − Lsc_{n+1})/Lse_iso for Lsc_{n+1} > Lsc0, else 0,
   where s = ``sigma_scale`` × the point's contractility scale (0.1 in an infarct, §2.6).
 
@@ -36,6 +38,10 @@ class LumensParameters:
     """Lumens 2009 parameters, the §2.1 table: stresses kPa, lengths µm, velocities µm/s, times s.
 
     ``sigma_scale`` (–) multiplies σ_act: the calibration knob of §2.7 / §8 risk 2.
+    ``c_update``: ``"euler"`` (§2.3 as specified: explicit Euler, rise and decay at t_n) or
+    ``"exact"`` (our option, see :func:`update`): same lagging of C_L and T on Lsc_n, but F_rise and
+    the decay weight integrated exactly over the step; it removes the Δt/2 lag of the rise and the
+    explicit-decay error (twitch samples within 0.04 % at Δt = 5 ms instead of −12 %).
     """
 
     sigma_act: float = 120.0
@@ -48,8 +54,11 @@ class LumensParameters:
     c_rest: float = 0.02
     ls_ref: float = 2.0
     sigma_scale: float = 1.0
+    c_update: str = "euler"
 
     def __post_init__(self) -> None:
+        if self.c_update not in ("euler", "exact"):
+            raise ValueError(f"LumensParameters.c_update must be 'euler' or 'exact', got {self.c_update!r}")
         for name in ("sigma_act", "lse_iso", "v_max", "tau_r", "tau_d", "tau_sc", "ls_ref"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"LumensParameters.{name} must be positive, got {getattr(self, name)!r}")
@@ -74,6 +83,22 @@ def rise(t: ArrayLike, tau_r: float) -> FloatArray:
     """F_rise(t) = 0.02·x³·(8 − x)²·e^{−x}, x = min(8, max(0, t/τ_R)) (dimensionless; t in s)."""
     x = np.clip(np.asarray(t, dtype=float) / tau_r, 0.0, 8.0)
     return 0.02 * x**3 * (8.0 - x) ** 2 * np.exp(-x)
+
+
+def rise_integral(t: ArrayLike, tau_r: float) -> FloatArray:
+    """∫₀ᵗ F_rise(s)/τ_R ds = ∫₀ˣ 0.02·u³(8 − u)²·e^{−u} du, x = min(8, max(0, t/τ_R)) (closed form).
+
+    With I_k(x) = ∫₀ˣ u^k e^{−u} du = k!·(1 − e^{−x}·Σ_{j≤k} x^j/j!): 0.02·(64·I₃ − 16·I₄ + I₅).
+    Its value at x = 8 is 2.381 (§2.7).
+    """
+    x = np.clip(np.asarray(t, dtype=float) / tau_r, 0.0, 8.0)
+    e = np.exp(-x)
+    # Partial exponential sums Σ_{j≤k} x^j/j! for k = 3, 4, 5.
+    s3 = 1.0 + x + x**2 / 2.0 + x**3 / 6.0
+    s4 = s3 + x**4 / 24.0
+    s5 = s4 + x**5 / 120.0
+    i3, i4, i5 = 6.0 * (1.0 - e * s3), 24.0 * (1.0 - e * s4), 120.0 * (1.0 - e * s5)
+    return 0.02 * (64.0 * i3 - 16.0 * i4 + i5)
 
 
 def contractility_rate(lsc: ArrayLike, c: ArrayLike, t: ArrayLike, params: LumensParameters) -> FloatArray:
@@ -124,12 +149,28 @@ def update(
     ls = np.asarray(ls_next, dtype=float)
     rho = np.exp(-params.v_max * dt / params.lse_iso)
     lsc = (ls - params.lse_iso) + (lsc_n - ls + params.lse_iso) * rho
-    c = c_n + dt * contractility_rate(lsc_n, c_n, t_n, params)
+    if params.c_update == "euler":
+        c = c_n + dt * contractility_rate(lsc_n, c_n, t_n, params)
+    else:
+        c = _exact_c(lsc_n, c_n, np.asarray(t_n, dtype=float), dt, params)
     k = params.sigma_act * params.sigma_scale * np.asarray(contractility, dtype=float) * c / params.lse_iso
     on = lsc > params.lsc0
     sigma = np.where(on, k * (lsc - params.lsc0) * (ls - lsc), 0.0)
     dsigma = np.where(on, k * ((1.0 - rho) * (ls - lsc) + rho * (lsc - params.lsc0)), 0.0)
     return lsc, c, sigma, dsigma
+
+
+def _exact_c(lsc_n: FloatArray, c_n: FloatArray, t_n: FloatArray, dt: float, params: LumensParameters):
+    """C_{n+1} with C_L(Lsc_n), T(Lsc_n) frozen: the rise integrated exactly, then the linear decay
+    dC/dt = (C_rest − C)·w(t)/τ_D, w = 1/(1 + e^{(T − t)/τ_D}), whose weight integrates to a
+    softplus: exp(−∫w dt/τ_D) = (1 + e^{(t_n − T)/τ_D}) / (1 + e^{(t_{n+1} − T)/τ_D})."""
+    c_l = np.tanh(4.0 * (lsc_n - params.lsc0) ** 2)
+    duration = params.tau_sc * (0.29 + 0.3 * lsc_n)
+    c = c_n + c_l * (rise_integral(t_n + dt, params.tau_r) - rise_integral(t_n, params.tau_r))
+    a = (t_n - duration) / params.tau_d
+    b = (t_n + dt - duration) / params.tau_d
+    factor = np.exp(np.logaddexp(0.0, a) - np.logaddexp(0.0, b))
+    return params.c_rest + (c - params.c_rest) * factor
 
 
 def active_fibre_stress(

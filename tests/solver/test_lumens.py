@@ -201,3 +201,42 @@ def test_no_stress_below_lsc0_and_bad_parameters():
         LumensParameters(lse_iso=0.0)
     with pytest.raises(ValueError, match="dt"):
         update(np.array([2.0]), np.array([1.0]), 0.0, 0.0, np.array([2.0]), params)
+
+
+def test_rise_integral_closed_form():
+    from solver_service.mechanics.lumens import rise, rise_integral
+
+    tau = 0.048
+    assert float(rise_integral(1.0, tau)) == pytest.approx(2.381, abs=5e-4)  # §2.7: 2.381 over x ∈ [0, 8]
+    t = np.linspace(0.001, 0.38, 50)
+    h = 1e-6
+    fd = (rise_integral(t + h, tau) - rise_integral(t - h, tau)) / (2 * h)
+    np.testing.assert_allclose(fd, rise(t, tau) / tau, rtol=1e-6, atol=1e-6)
+    assert float(rise_integral(0.0, tau)) == 0.0 and float(rise_integral(-1.0, tau)) == 0.0
+
+
+@pytest.mark.parametrize("dt", [1e-3, 5e-3])
+def test_exact_c_update_reproduces_twitch_and_samples(dt):
+    # The "exact" option integrates F_rise and the decay weight over the step (C_L, T still lagged
+    # on Lsc_n): no Δt/2 lag, so the raw time to peak and the time samples hold 0.5 % at 5 ms too
+    # (measured: samples within 0.04 %, peak time 273.0 ms at both steps).
+    params = LumensParameters(c_update="exact")
+    t, sig, c = _run(lambda tt: np.full_like(tt, 2.2), dt, params)
+    p, tp = _peak(t, sig[:, 0])
+    assert p == pytest.approx(169.03, rel=5e-3)
+    assert tp * 1e3 == pytest.approx(273, abs=1.0)
+    assert c[:, 0].max() == pytest.approx(2.167, rel=5e-3)
+    assert _half_relaxation(t, sig[:, 0], sig[0, 0], p) * 1e3 == pytest.approx(401, rel=5e-3)
+    for tm, (c_ref, s_ref) in SAMPLES_22.items():
+        i = round(tm * 1e-3 / dt)
+        assert c[i, 0] == pytest.approx(c_ref, rel=5e-3), tm
+        assert sig[i, 0] == pytest.approx(s_ref, rel=5e-3), tm
+    # The tangent is the same formula (C_{n+1} does not depend on Ls_{n+1}).
+    rng = np.random.default_rng(1)
+    ls = rng.uniform(1.9, 2.3, 20)
+    args = (ls - 0.03, rng.uniform(0.1, 2.0, 20), rng.uniform(0.0, 0.6, 20), dt)
+    d = update(*args, ls, params)[3]
+    fd = (update(*args, ls + 1e-6, params)[2] - update(*args, ls - 1e-6, params)[2]) / 2e-6
+    np.testing.assert_allclose(d, fd, rtol=1e-6)
+    with pytest.raises(ValueError, match="c_update"):
+        LumensParameters(c_update="rk4")
