@@ -67,13 +67,14 @@ def _half_relaxation(t, s, rest, peak):
     return t[j - 1] + (s[j - 1] - half) / (s[j - 1] - s[j]) * (t[j] - t[j - 1])
 
 
+@pytest.mark.parametrize("mode", ["euler", "exact"])
 @pytest.mark.parametrize("dt", [1e-3, 5e-3])
-def test_isometric_twitch_reproduces_table(dt):
+def test_isometric_twitch_reproduces_table(dt, mode):
     ls = np.array(sorted(TWITCH))
     # All five lengths at once: the kernel is vectorised over points.
     n = round(0.8 / dt)
     t = np.arange(n + 1) * dt
-    params = LumensParameters()
+    params = LumensParameters(c_update=mode)
     state = initial_state(ls, params)
     sig = np.empty((n + 1, ls.size))
     c = np.empty((n + 1, ls.size))
@@ -95,6 +96,9 @@ def test_isometric_twitch_reproduces_table(dt):
         # rule on dC/dt = f(t)), so the peak moves by Δt/2 (+0.5 ms at 1 ms, +2.5 ms at 5 ms, as §2.3's
         # "273–275 ms"). With that lag removed the peak time matches the printed one to 1 ms
         # (its rounding 0.5 ms + 0.5 ms for the parabola); at 1 ms the raw time is within 0.5 % too.
+        if mode == "exact":  # no lag: the raw peak time matches to 1 ms at both steps
+            assert abs(tp * 1e3 - t_peak) <= 1.0
+            continue
         assert abs((tp - dt / 2) * 1e3 - t_peak) <= 1.0
         if dt == 1e-3:
             assert tp * 1e3 == pytest.approx(t_peak, rel=5e-3)
