@@ -42,9 +42,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 nice=settings.worker_nice,
             )
         )
-        validator = Validator()
+        validator = Validator(
+            settings.validator_workers, settings.validation_timeout_s, settings.limits_value
+        )
         app.state.settings, app.state.store, app.state.runner = settings, store, runner
         app.state.validator = validator
+        app.state.limits = settings.limits_value
         resumed = runner.start()
         log.info(
             "hermite-heart service: %s, data in %s, %d job(s) re-queued",

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
+from typing import Any
 
-from pydantic import Field, SecretStr, model_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from shared.limits import DEFAULT_LIMITS, Limits
 
 LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
 
@@ -56,6 +59,24 @@ class Settings(BaseSettings):
     )
     event_poll_s: float = Field(default=0.2, gt=0, description="SSE refresh interval (s)")
     heartbeat_s: float = Field(default=15.0, gt=0, description="SSE keep-alive comment interval (s)")
+    limits: dict[str, int] = Field(
+        default_factory=dict,
+        description="raise or lower document limits (shared/limits.py), e.g. "
+        'HERMITE_HEART_LIMITS=\'{"max_elements": 200000, "max_cost": 2000000000}\'',
+    )
+    validator_workers: int = Field(
+        default=2, ge=1, le=64, description="processes that validate submissions in parallel"
+    )
+    validation_timeout_s: float = Field(
+        default=30.0, gt=0, description="a validation taking longer is stopped and refused (422)"
+    )
+
+    @field_validator("limits", mode="before")
+    @classmethod
+    def _known_limits(cls, value: Any) -> Any:
+        if isinstance(value, dict):
+            DEFAULT_LIMITS.with_overrides(value)  # unknown names, non-positive values: refused
+        return value
 
     @model_validator(mode="after")
     def _token_off_loopback(self) -> Settings:
@@ -63,9 +84,19 @@ class Settings(BaseSettings):
             raise ValueError(
                 f"binding {self.host!r} (not loopback) requires an API token (--token or HERMITE_HEART_TOKEN)"
             )
-        if self.token is not None and len(self.token.get_secret_value()) < 16:
-            raise ValueError("the API token must be at least 16 characters")
+        if self.token is not None:
+            secret = self.token.get_secret_value()
+            if len(secret.strip()) < 16:
+                raise ValueError("the API token must be at least 16 characters, not counting spaces")
+            if any(c.isspace() for c in secret) or not secret.isprintable():
+                # A header value cannot carry it reliably (RFC 7230 field values; RFC 6750 b64token).
+                raise ValueError("the API token must not contain spaces or control characters")
         return self
+
+    @property
+    def limits_value(self) -> Limits:
+        """The document limits in force: the defaults with :attr:`limits` applied."""
+        return DEFAULT_LIMITS.with_overrides(self.limits)
 
     @property
     def token_value(self) -> str | None:

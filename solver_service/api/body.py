@@ -1,20 +1,29 @@
 """Decode a request body into a plain document dict: JSON, or NPZ by ``Content-Type``.
 
-The size limit is enforced before this runs (:class:`.middleware.BodyLimit`). Non-finite
-numbers are refused here with their field path: Python's json accepts ``NaN``/``Infinity``
-tokens, and a NaN pressure must be a 422 naming ``loads[0].pressure``, not a failed solve.
+The size limit is enforced before this runs (:class:`.middleware.BodyLimit`). Then, before
+any dict is built (issue 14): JSON must be UTF-8, nest at most ``max_depth`` levels and hold
+no integer over ``max_integer_digits`` digits (:func:`shared.limits.parse_json`); an NPZ
+archive is checked entry by entry from its directory and ``.npy`` headers (count, total
+uncompressed size, dtypes: no objects, no structures, shapes against the stored bytes) before
+an array is read, and its ``__document__`` entry must be a JSON object read by the same
+parser. Non-finite numbers are refused with their field path: a NaN pressure must be a 422
+naming ``loads[0].value``, not a failed solve.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import math
+import struct
 import zipfile
 from typing import Any
 
+import numpy as np
 from fastapi import HTTPException, Request
 
-from shared.document_files import loads_npz
 from shared.errors import DocumentError
+from shared.limits import DEFAULT_LIMITS, LimitError, Limits, parse_json
 
 from ..jobs.intake import find_non_finite
 
@@ -50,31 +59,106 @@ SIMULATION_BODY = {
 }
 
 
-def _reject_constant(name: str) -> float:
-    raise DocumentError("$", f"{name} is not a valid number (non-finite values are refused)")
+ARRAY_KINDS = "biufU"  # bool, integers, floats, unicode; never objects or raw bytes
+DOCUMENT_ENTRY = "__document__"
 
 
-async def read_document(request: Request) -> dict[str, Any]:
+def _entry_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> tuple[tuple[int, ...], np.dtype]:
+    """Shape and dtype from a ``.npy`` header, refusing what cannot be a document array."""
+    name = info.filename[:-4]
+    with zf.open(info) as fh:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+        else:
+            shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+        header = fh.tell()
+    if dtype.kind not in ARRAY_KINDS or dtype.fields is not None or dtype.subdtype is not None:
+        raise DocumentError(name, f"NPZ entry of dtype {dtype.str!r}; only numbers and text are read")
+    need = math.prod(shape) * dtype.itemsize
+    if need != info.file_size - header:
+        raise DocumentError(
+            name,
+            f"NPZ entry header declares shape {shape} ({need} bytes) but holds {info.file_size - header}",
+        )
+    return shape, dtype
+
+
+def read_npz(raw: bytes, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
+    """The document dict of an NPZ body (shared.document_files layout), checked before reading."""
+    # The entry count from the end record first: opening reads the whole central directory.
+    end = raw.rfind(b"PK\x05\x06", max(0, len(raw) - 65557))
+    if end >= 0 and len(raw) >= end + 12:
+        (declared,) = struct.unpack("<H", raw[end + 10 : end + 12])
+        if declared > limits.max_npz_entries:
+            raise LimitError("$", f"NPZ archive of {declared} entries; the limit is {limits.max_npz_entries}")
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(raw))
+        infos = zf.infolist()
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError) as exc:
+        raise DocumentError("$", f"not a readable NPZ archive ({type(exc).__name__})") from None
+    if len(infos) > limits.max_npz_entries:
+        raise LimitError("$", f"NPZ archive of {len(infos)} entries; the limit is {limits.max_npz_entries}")
+    total = sum(i.file_size for i in infos)
+    if total > limits.max_npz_bytes:
+        raise LimitError(
+            "$", f"NPZ archive of {total} bytes uncompressed; the limit is {limits.max_npz_bytes}"
+        )
+    arrays: dict[str, np.ndarray] = {}
+    for info in infos:
+        if not info.filename.endswith(".npy") or len(info.filename) <= 4 or info.is_dir():
+            raise DocumentError("$", f"NPZ entry {info.filename[:80]!r} is not a .npy array")
+        name = info.filename[:-4]
+        if name in arrays:
+            raise DocumentError(name, "NPZ entry appears twice")
+        try:
+            _entry_header(zf, info)
+            with zf.open(info) as fh:
+                arrays[name] = np.lib.format.read_array(fh, allow_pickle=False)
+        except DocumentError:
+            raise
+        except Exception as exc:  # zlib, CRC, encryption, truncated data: all bad input
+            raise DocumentError(name, f"unreadable NPZ entry ({type(exc).__name__})") from None
+    doc = arrays.pop(DOCUMENT_ENTRY, None)
+    if doc is None:
+        raise DocumentError("$", f"NPZ archive lacks its {DOCUMENT_ENTRY!r} entry")
+    if doc.dtype.kind != "U" or doc.ndim != 0:
+        raise DocumentError(
+            DOCUMENT_ENTRY, f"must be one JSON string, got dtype {doc.dtype.str} shape {doc.shape}"
+        )
+    data = parse_json(str(doc).encode("utf-8", "surrogatepass"), limits, DOCUMENT_ENTRY, allow_nan=True)
+    if not isinstance(data, dict):
+        raise DocumentError(DOCUMENT_ENTRY, f"must be a JSON object, got {type(data).__name__}")
+    mappings = data.pop("__mappings__", [])
+    if not isinstance(mappings, list) or not all(isinstance(k, str) for k in mappings):
+        raise DocumentError(f"{DOCUMENT_ENTRY}.__mappings__", "must be a list of field names")
+    for key in mappings:
+        data[key] = {}
+    for key, arr in arrays.items():
+        if "/" in key:
+            group, sub = key.split("/", 1)
+            target = data.setdefault(group, {})
+            if not isinstance(target, dict) or not sub:
+                raise DocumentError(key, f"NPZ entry {key!r} does not fit field {group!r}")
+            target[sub] = arr
+        else:
+            data[key] = arr
+    return data
+
+
+async def read_document(request: Request, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
     """The body as a dict; 415 for an unknown content type, 422 (with a path) for bad content."""
     raw = await request.body()
     ctype = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
     if ctype in NPZ_TYPES:
-        try:
-            data: Any = loads_npz(raw)
-        except DocumentError:
-            raise
-        except (zipfile.BadZipFile, ValueError, KeyError, OSError, EOFError, TypeError) as exc:
-            # shared.loads_npz lets a few archive errors through (BadZipFile); still bad input.
-            raise DocumentError(
-                "$", f"not a readable NPZ archive ({type(exc).__name__}: {exc})"[:300]
-            ) from None
+        data: Any = read_npz(raw, limits)
+        bad = find_non_finite({k: v for k, v in data.items() if not isinstance(v, np.ndarray)})
+        if bad:
+            raise DocumentError(bad, "is not finite (NaN or infinity)")
     elif ctype in ("application/json", "") or ctype.endswith("+json"):
         if not raw:
             raise DocumentError("$", "empty body; expected a JSON document")
-        try:
-            data = json.loads(raw, parse_constant=_reject_constant)
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
-            raise DocumentError("$", f"not valid JSON ({type(exc).__name__}: {exc})"[:300]) from None
+        data = parse_json(raw, limits, allow_nan=True)  # NaN is refused below, with its path
         try:  # fast path in C; an overflow such as 1e999 parses to inf and fails here
             json.dumps(data, allow_nan=False)
         except ValueError:
@@ -82,7 +166,7 @@ async def read_document(request: Request) -> dict[str, Any]:
             raise DocumentError(bad or "$", "is not finite (NaN or infinity)") from None
     else:
         raise HTTPException(
-            415, f"unsupported content type {ctype!r}; send application/json or application/x-npz"
+            415, f"unsupported content type {ctype[:80]!r}; send application/json or application/x-npz"
         )
     if not isinstance(data, dict):
         raise DocumentError("$", f"expected a JSON object, got {type(data).__name__}")

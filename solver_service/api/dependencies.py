@@ -10,6 +10,8 @@ from typing import Annotated, cast
 
 from fastapi import Depends, HTTPException, Path, Request
 
+from shared.limits import Limits
+
 from ..jobs.runner.runner import JobRunner
 from ..jobs.store import Job, JobStore
 from ..jobs.validator import Validator
@@ -31,6 +33,10 @@ def get_validator(request: Request) -> Validator:
     return cast(Validator, request.app.state.validator)
 
 
+def get_limits(request: Request) -> Limits:
+    return cast(Limits, request.app.state.limits)
+
+
 def get_settings(request: Request) -> Settings:
     return cast(Settings, request.app.state.settings)
 
@@ -39,6 +45,7 @@ StoreDep = Annotated[JobStore, Depends(get_store)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 ValidatorDep = Annotated[Validator, Depends(get_validator)]
+LimitsDep = Annotated[Limits, Depends(get_limits)]
 IdPath = Annotated[str, Path(pattern=ID_PATTERN, description=ID_DOC, min_length=32, max_length=32)]
 
 

@@ -1,8 +1,11 @@
 """Exception handlers: every bad input is a 4xx with a field path and a plain message, never a 500.
 
 ``DocumentError`` (from shared/ and the solver's ``validate_request``) → 422
-``{"detail": [{"path", "message"}]}``; FastAPI's own validation errors are reshaped the same
-way, so a client handles one error format.
+``{"detail": [{"path", "message"}]}`` (a :class:`~shared.limits.LimitError` may name several
+fields, e.g. every factor of an over-budget cost estimate); FastAPI's own validation errors are
+reshaped the same way, so a client handles one error format. Anything else is a bug: a 500
+``{"detail": "internal error", "incident": "<id>"}``, the traceback in the server log under
+the same id (:mod:`solver_service.jobs.incidents`); no traceback or path reaches a client.
 """
 
 from __future__ import annotations
@@ -14,8 +17,11 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from shared.errors import DocumentError
+from shared.limits import LimitError
 
+from ..jobs.incidents import record, scrub
 from ..jobs.intake import QueueFull
+from ..jobs.validator import ValidationIncident
 
 log = logging.getLogger("hermite_heart.api")
 
@@ -30,16 +36,29 @@ def _loc(loc: tuple[object, ...] | list[object]) -> str:
 def install(app: FastAPI) -> None:
     @app.exception_handler(DocumentError)
     async def document_error(_: Request, exc: DocumentError) -> JSONResponse:
-        return JSONResponse({"detail": [exc.to_dict()]}, status_code=422)
+        items = exc.to_list() if isinstance(exc, LimitError) else [exc.to_dict()]
+        for item in items:  # messages may quote client values; keep them short
+            item["message"] = scrub(str(item["message"]), 500)
+            item["path"] = str(item["path"])[:300]
+        return JSONResponse({"detail": items}, status_code=422)
 
     @app.exception_handler(QueueFull)
     async def queue_full(_: Request, exc: QueueFull) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=429, headers={"Retry-After": "30"})
 
+    @app.exception_handler(ValidationIncident)
+    async def validation_incident(_: Request, exc: ValidationIncident) -> JSONResponse:
+        # Logged with its traceback by the helper process under the same id.
+        return JSONResponse(
+            {"detail": f"internal error (incident {exc.incident})", "incident": exc.incident},
+            status_code=500,
+        )
+
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
         items = [
-            {"path": _loc(e.get("loc", ())), "message": str(e.get("msg", "invalid"))} for e in exc.errors()
+            {"path": _loc(e.get("loc", ()))[:300], "message": scrub(str(e.get("msg", "invalid")))}
+            for e in exc.errors()
         ]
         return JSONResponse(
             {"detail": items or [{"path": "$", "message": "invalid request"}]}, status_code=422
@@ -47,8 +66,8 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:
-        # A bug, not bad input; log it and keep the message plain (no traceback to clients).
-        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        # A bug, not bad input: the traceback goes to the log under an id the client can quote.
+        incident = record(f"{request.method} {request.url.path}", exc)
         return JSONResponse(
-            {"detail": f"internal error ({type(exc).__name__}); see the server log"}, status_code=500
+            {"detail": f"internal error (incident {incident})", "incident": incident}, status_code=500
         )

@@ -13,7 +13,7 @@ from .schemas import Health, Version
 router = APIRouter(tags=["service"])
 
 
-@router.get("/healthz", response_model=Health)
+@router.api_route("/healthz", methods=["GET", "HEAD"], response_model=Health)
 def healthz(store: StoreDep, runner: RunnerDep) -> Health:
     """Liveness: the database answers; counts of queued and running jobs."""
     return Health(

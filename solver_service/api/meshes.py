@@ -8,17 +8,19 @@ from fastapi import APIRouter, HTTPException, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from shared.document_files import dumps_npz
+from shared.limits import Limits, check_mesh
 from shared.mesh_document import MeshDocument
 
 from ..jobs.store import JobStore
 from .body import JSON_BODY, read_document
-from .dependencies import IdPath, StoreDep
+from .dependencies import IdPath, LimitsDep, StoreDep
 from .schemas import ErrorBody, MeshAccepted
 
 router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
 
 
-def _store_mesh(data: dict[str, Any], store: JobStore) -> MeshAccepted:
+def _store_mesh(data: dict[str, Any], store: JobStore, limits: Limits) -> MeshAccepted:
+    check_mesh(data, limits)  # sizes and declared counts before any array is converted
     doc = MeshDocument.from_dict(data)
     mesh_id, created = store.add_mesh(doc.digest(), dumps_npz(doc.to_dict()))
     return MeshAccepted(
@@ -38,10 +40,12 @@ def _store_mesh(data: dict[str, Any], store: JobStore) -> MeshAccepted:
     responses={422: {"model": ErrorBody}, 413: {"model": ErrorBody}},
     openapi_extra={"requestBody": JSON_BODY},
 )
-async def upload_mesh(request: Request, response: Response, store: StoreDep) -> MeshAccepted:
+async def upload_mesh(
+    request: Request, response: Response, store: StoreDep, limits: LimitsDep
+) -> MeshAccepted:
     """Validate and store a mesh document (JSON or NPZ); an identical mesh keeps its id (200)."""
-    data = await read_document(request)
-    accepted = await run_in_threadpool(_store_mesh, data, store)
+    data = await read_document(request, limits)
+    accepted = await run_in_threadpool(_store_mesh, data, store, limits)
     if not accepted.created:
         response.status_code = 200
     response.headers["Location"] = accepted.url

@@ -33,16 +33,27 @@ async def _reply(
 
 
 class BearerToken:
-    """Refuse requests whose ``Authorization`` is not ``Bearer <token>`` (constant-time compare)."""
+    """Refuse requests whose ``Authorization`` is not ``Bearer <token>`` (constant-time compare).
+
+    The scheme is case-insensitive and may be followed by several spaces (RFC 7235 §2.1:
+    ``credentials = auth-scheme [ 1*SP token68 ]``; RFC 6750 §2.1 uses this grammar).
+    """
 
     def __init__(self, app: Any, token: str) -> None:
         self.app = app
-        self.expected = f"Bearer {token}".encode()
+        self.expected = token.encode()
+
+    def _authorised(self, header: bytes) -> bool:
+        scheme, _, credentials = header.partition(b" ")
+        given = credentials.strip(b" ")
+        ok_scheme = scheme.lower() == b"bearer"
+        # compare_digest on every path: no early return that times the token's prefix.
+        return hmac.compare_digest(given, self.expected) and ok_scheme
 
     async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
         if scope["type"] == "http":
             given = dict(scope["headers"]).get(b"authorization", b"")
-            if not hmac.compare_digest(given, self.expected):
+            if not self._authorised(given):
                 await _reply(
                     send,
                     401,

@@ -3,8 +3,10 @@
 The stored form is the solution document's NPZ encoding (shared.document_files); everything
 else is derived on request. VTU goes through the lead's :func:`solver_service.export.export_mesh`;
 the XDMF series is written here with meshio's XML data format, so one self-contained file can
-be downloaded (``export_series`` writes an HDF5 side file and needs h5py). Temporary files get
-server-made names in a private temporary directory; no client text reaches the filesystem.
+be downloaded, or (``heavy=hdf5``, :func:`xdmf_hdf5`) as a zip of ``<id>.xdmf`` and ``<id>.h5``:
+the light XML names datasets of the HDF5 file, which holds the points, the hexahedra and one
+displacement array per step in binary. Temporary files get server-made names in a private
+temporary directory; no client text reaches the filesystem.
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ import csv
 import io
 import json
 import tempfile
+import zipfile
 from pathlib import Path
 
+import numpy as np
 from fastapi import HTTPException
 
 from shared.document_files import dumps_json, loads_npz
@@ -27,7 +31,10 @@ from ..jobs.store import Job, JobStore
 def solution_bytes(store: JobStore, job: Job) -> bytes:
     path = store.result_path(job.id)
     if not path.exists():
-        why = f": {job.failure.get('message') or job.failure.get('reason')}" if job.failure else ""
+        from .schemas import public_failure
+
+        failure = public_failure(job.failure)
+        why = f": {failure.get('message') or failure.get('reason')}" if failure else ""
         raise HTTPException(404, f"simulation {job.id} is {job.state} and has no result{why}")
     return path.read_bytes()
 
@@ -72,6 +79,63 @@ def xdmf(store: JobStore, job: Job, resolution: int) -> bytes:
                 current = sampling.positions(mesh.element_values(par))
                 writer.write_data(float(fraction), point_data={"displacement": current - reference})
         return path.read_bytes()
+
+
+_XDMF_ITEM = (
+    '<DataItem Dimensions="{dims}" NumberType="{kind}" Precision="8" Format="HDF">{h5}:/{name}</DataItem>'
+)
+
+
+def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
+    """Every converged step as XDMF with HDF5 heavy data: a zip of ``<id>.xdmf`` + ``<id>.h5``.
+
+    Written with h5py directly (meshio's HDF writer puts the ``.h5`` file in the process's
+    working directory, which a server must not do). One copy of the points and hexahedra;
+    one ``displacement/<k>`` dataset (N, 3) float64 per step; ``Time`` = load fraction. The
+    zip is stored uncompressed: float data barely deflates and the time goes into zlib.
+    """
+    import h5py
+
+    from ..export import sample_volume
+
+    mesh, solution = _documents(store, job)
+    sampling = sample_volume(mesh, resolution)
+    reference = sampling.positions(mesh.element_values())
+    hexes = np.asarray(sampling.hexes, dtype=np.int64)
+    h5name = f"{job.id}.h5"
+    n, m = reference.shape[0], hexes.shape[0]
+    grids = []
+    with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
+        h5path = Path(tmp) / "result.h5"
+        with h5py.File(h5path, "w") as h5:
+            h5.create_dataset("mesh/points", data=reference)
+            h5.create_dataset("mesh/hexahedra", data=hexes)
+            for k, (fraction, par) in enumerate(
+                zip(solution.load_fraction, solution.parameters, strict=False)
+            ):
+                current = sampling.positions(mesh.element_values(par))
+                h5.create_dataset(f"displacement/{k}", data=current - reference)
+                grids.append(
+                    f'<Grid Name="step {k + 1}" GridType="Uniform"><Time Value="{float(fraction)!r}"/>'
+                    f'<Topology TopologyType="Hexahedron" NumberOfElements="{m}">'
+                    + _XDMF_ITEM.format(dims=f"{m} 8", kind="Int", h5=h5name, name="mesh/hexahedra")
+                    + '</Topology><Geometry GeometryType="XYZ">'
+                    + _XDMF_ITEM.format(dims=f"{n} 3", kind="Float", h5=h5name, name="mesh/points")
+                    + '</Geometry><Attribute Name="displacement" AttributeType="Vector" Center="Node">'
+                    + _XDMF_ITEM.format(dims=f"{n} 3", kind="Float", h5=h5name, name=f"displacement/{k}")
+                    + "</Attribute></Grid>"
+                )
+        light = (
+            '<?xml version="1.0"?>\n<Xdmf Version="3.0"><Domain>'
+            '<Grid Name="TimeSeries" GridType="Collection" CollectionType="Temporal">\n'
+            + "\n".join(grids)
+            + "\n</Grid></Domain></Xdmf>\n"
+        )
+        out = io.BytesIO()
+        with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_STORED) as zf:
+            zf.writestr(f"{job.id}.xdmf", light)
+            zf.write(h5path, h5name)
+        return out.getvalue()
 
 
 def series_csv(blob: bytes) -> str:

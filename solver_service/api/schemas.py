@@ -69,7 +69,7 @@ class SimulationStatus(BaseModel):
             started=job.started,
             finished=job.finished,
             progress=None if job.progress is None else Progress(**job.progress),
-            failure=job.failure,
+            failure=public_failure(job.failure),
             attempts=job.attempts,
             note=job.note,
             cancel_requested=job.cancel_requested,
@@ -78,6 +78,18 @@ class SimulationStatus(BaseModel):
             parameters=job.parameters,
             links=links(job.id),
         )
+
+
+def public_failure(failure: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A failure as clients see it (reason, message, step, incident…); never a traceback or a path.
+
+    Records written before issue 14 may hold a ``traceback``; it is dropped here too.
+    """
+    if failure is None:
+        return None
+    from ..jobs.incidents import scrub
+
+    return {k: scrub(v) if isinstance(v, str) else v for k, v in failure.items() if k != "traceback"}
 
 
 def links(job_id: str) -> Links:
@@ -97,6 +109,9 @@ class SimulationAccepted(BaseModel):
     url: str
     state: State
     reused_from: str | None = None
+    shared: bool = Field(
+        False, description="an identical request was already queued or running: this is its job"
+    )
     links: Links
 
 

@@ -6,21 +6,25 @@ import asyncio
 import json
 import time
 from collections.abc import AsyncIterator
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
+from shared.limits import check_request
+
 from ..jobs import intake
 from ..jobs.store import ACTIVE, STATES
 from . import results
 from .body import SIMULATION_BODY, read_document
-from .dependencies import IdPath, JobDep, RunnerDep, SettingsDep, StoreDep, ValidatorDep
+from .dependencies import IdPath, JobDep, LimitsDep, RunnerDep, SettingsDep, StoreDep, ValidatorDep
+from .negotiation import choose
 from .schemas import ErrorBody, SimulationAccepted, SimulationStatus, State, links
 
 router = APIRouter(prefix="/v1/simulations", tags=["simulations"])
 ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+RESULT_TYPES = ("application/json", "application/x-npz", "application/npz", "application/octet-stream")
 
 
 @router.post(
@@ -37,10 +41,23 @@ async def submit_simulation(
     runner: RunnerDep,
     settings: SettingsDep,
     validator: ValidatorDep,
-    reuse: Annotated[bool, Query(description="reuse an identical finished result")] = True,
+    limits: LimitsDep,
+    reuse: Annotated[
+        bool,
+        Query(
+            description="share an identical queued or running job, or reuse an identical finished "
+            "result (false: always a new solve)"
+        ),
+    ] = True,
 ) -> SimulationAccepted:
-    """Validate a simulation request (mesh inline, or ``mesh_id``) and queue it; 202 with its id and URL."""
-    data = await read_document(request)
+    """Validate a simulation request (mesh inline, or ``mesh_id``) and queue it; 202 with its id and URL.
+
+    An identical request that is queued or running is answered with *that* job (same id,
+    ``shared: true``): one solve for every identical submission. Limits and the cost budget
+    are checked before anything else (shared/limits.py; a 422 names the fields).
+    """
+    data = await read_document(request, limits)
+    await run_in_threadpool(check_request, data, limits)  # cheap; before a validator is taken
     await run_in_threadpool(intake.check_capacity, store, 1, settings.max_queued)
     resolved = await run_in_threadpool(intake.resolve_mesh, data, store)
     prepared = await validator.prepare(resolved)
@@ -55,6 +72,7 @@ async def submit_simulation(
         url=f"/v1/simulations/{job.id}",
         state=job.state,  # type: ignore[arg-type]
         reused_from=job.reused_from,
+        shared=not needs_run and job.reused_from is None,
         links=links(job.id),
     )
 
@@ -130,12 +148,17 @@ def _finished(job: JobDep) -> None:
 def simulation_result(
     job: JobDep, store: StoreDep, accept: Annotated[str | None, Header()] = None
 ) -> Response:
-    """The solution document: JSON by default, NPZ with ``Accept: application/x-npz``."""
+    """The solution document: JSON by default, NPZ with ``Accept: application/x-npz``.
+
+    ``Accept`` is negotiated with q-values (``application/x-npz;q=0`` never gets NPZ); 406
+    when neither JSON nor NPZ is acceptable.
+    """
     _finished(job)
+    media = choose(accept, list(RESULT_TYPES))
+    if media is None:
+        raise HTTPException(406, f"the result is available as {', '.join(RESULT_TYPES)}")
     blob = results.solution_bytes(store, job)
-    if accept and any(
-        t in accept for t in ("application/x-npz", "application/npz", "application/octet-stream")
-    ):
+    if media != "application/json":
         return Response(
             blob,
             media_type="application/x-npz",
@@ -159,14 +182,32 @@ def simulation_vtu(
     )
 
 
-@router.get("/{job_id}/result.xdmf", responses={**ERRORS, 409: {"model": ErrorBody}})
+@router.get(
+    "/{job_id}/result.xdmf",
+    responses={
+        **ERRORS,
+        409: {"model": ErrorBody},
+        200: {"content": {"application/xml": {}, "application/zip": {}}},
+    },
+)
 def simulation_xdmf(
     job: JobDep,
     store: StoreDep,
     resolution: Annotated[int, Query(ge=1, le=8, description="samples per element edge")] = 2,
+    heavy: Annotated[
+        Literal["xml", "hdf5"],
+        Query(description="xml: one self-contained file; hdf5: a zip of <id>.xdmf and its <id>.h5"),
+    ] = "xml",
 ) -> Response:
-    """Every load step as one self-contained XDMF time series (XML data, no HDF5 side file)."""
+    """Every load step as an XDMF time series: inline XML data, or (``heavy=hdf5``) a zip of the
+    light ``.xdmf`` and its binary ``.h5`` (several times smaller and faster for large results)."""
     _finished(job)
+    if heavy == "hdf5":
+        return Response(
+            results.xdmf_hdf5(store, job, resolution),
+            media_type="application/zip",
+            headers={"Content-Disposition": f'attachment; filename="{job.id}-xdmf.zip"'},
+        )
     return Response(
         results.xdmf(store, job, resolution),
         media_type="application/xml",

@@ -9,6 +9,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from shared.errors import DocumentError
+from shared.limits import Limits, check_request
 
 from ..jobs import intake
 from ..jobs.runner.runner import JobRunner
@@ -16,7 +17,7 @@ from ..jobs.store import ACTIVE, JobStore
 from ..jobs.validator import Validator
 from . import results
 from .body import EXAMPLE_REQUEST, read_document
-from .dependencies import IdPath, RunnerDep, SettingsDep, StoreDep, ValidatorDep
+from .dependencies import IdPath, LimitsDep, RunnerDep, SettingsDep, StoreDep, ValidatorDep
 from .schemas import ErrorBody, SweepJob, SweepStatus
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"])
@@ -55,12 +56,17 @@ def _create(
     max_jobs: int,
     reuse: bool,
     max_queued: int,
+    limits: Limits,
 ) -> str:
     extra = sorted(set(data) - {"request", "grid"})
     if extra:
         raise DocumentError(extra[0], "unknown field; a sweep is {request, grid}")
     if not isinstance(data.get("request"), dict):
         raise DocumentError("request", "expected the simulation request document (an object)")
+    try:
+        check_request(data["request"], limits)  # before the grid multiplies it
+    except DocumentError as exc:
+        raise DocumentError(f"request.{exc.path}", exc.message) from None
     base = intake.resolve_mesh(data["request"], store)
     variants = intake.expand_grid(base, data.get("grid"), max_jobs)
     intake.check_capacity(store, len(variants), max_queued)
@@ -124,10 +130,11 @@ async def create_sweep(
     runner: RunnerDep,
     settings: SettingsDep,
     validator: ValidatorDep,
+    limits: LimitsDep,
     reuse: Annotated[bool, Query(description="reuse identical finished results")] = True,
 ) -> SweepStatus:
     """Validate every grid point, then queue them all as one group; 202 with the group status."""
-    data = await read_document(request)
+    data = await read_document(request, limits)
     sweep_id = await run_in_threadpool(
         _create,
         data,
@@ -137,6 +144,7 @@ async def create_sweep(
         settings.max_sweep_jobs,
         reuse and settings.reuse_results,
         settings.max_queued,
+        limits,
     )
     response.headers["Location"] = f"/v1/sweeps/{sweep_id}"
     return await run_in_threadpool(status, store, sweep_id)

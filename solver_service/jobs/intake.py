@@ -1,12 +1,18 @@
 """From a client's document to a stored job: resolve ``mesh_id``, validate, hash, dedup, queue.
 
-Validation happens here, before queuing (issue 5): :meth:`SimulationRequest.from_dict` checks
-the document, :func:`solver_service.simulate.validate_request` checks it against the mesh
-(unknown set names, inverted elements). Either raises ``DocumentError(path, message)``.
+Validation happens here, before queuing (issue 5), cheapest first (issue 14):
+:func:`shared.limits.check_request` bounds every size, count and order of the raw dict and
+the estimated cost; :meth:`SimulationRequest.from_dict` checks the document;
+:func:`solver_service.simulate.validate_request` checks it against the mesh (unknown set
+names, inverted elements; no DOF map); :mod:`.checks` refuses what would fail in the
+solver (degenerate fibre frames, empty cavities, free rigid-body motions). Each raises
+``DocumentError(path, message)``.
 
 Identical requests are recognised by a SHA-256 of the canonical request (sorted-key JSON of
 ``to_dict()`` with the mesh inline) and the solver version (ecosystem.md §d: key results by a
-hash of mesh + parameters + code version).
+hash of mesh + parameters + code version). An identical request that is still queued or
+running is *shared*: the submission gets that job's id (one solve, one record; see
+:func:`submit`); one that already succeeded is reused as a new record sharing its result.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from typing import Any
 
 from shared.document_files import loads_npz, to_jsonable
 from shared.errors import DocumentError
+from shared.limits import DEFAULT_LIMITS, Limits, check_request
 
 from .. import __version__
 from .store import Job, JobStore, check_id
@@ -80,18 +87,24 @@ def resolve_mesh(data: dict[str, Any], store: JobStore) -> dict[str, Any]:
     return out
 
 
-def prepare(data: dict[str, Any], store: JobStore) -> Prepared:
+def prepare(data: dict[str, Any], store: JobStore, limits: Limits = DEFAULT_LIMITS) -> Prepared:
     """Validate a simulation request dict; returns its canonical JSON and content hash."""
-    return prepare_resolved(resolve_mesh(data, store))
+    check_request(data, limits)  # before the mesh is read from disk
+    return prepare_resolved(resolve_mesh(data, store), limits)
 
 
-def prepare_resolved(data: dict[str, Any]) -> Prepared:
+def prepare_resolved(data: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Prepared:
     """:func:`prepare` for a request whose ``mesh_id`` is already resolved (needs no store)."""
     from shared.simulation_request import SimulationRequest
     from solver_service.simulate import validate_request
 
+    from .checks import check_fibre_rule, check_physics
+
+    check_request(data, limits)
     request = SimulationRequest.from_dict(data)
+    check_fibre_rule(request)
     validate_request(request)
+    check_physics(request)
     stored = to_jsonable(request.to_dict())
     # The hash ignores metadata (provenance only, house-style §4.2); the stored request keeps it.
     content = {k: v for k, v in stored.items() if k != "metadata"}
@@ -113,16 +126,28 @@ def submit(
     group_id: str | None = None,
     parameters: dict[str, Any] | None = None,
 ) -> tuple[Job, bool]:
-    """Create the job record; returns (job, needs_running). A finished twin is reused if allowed."""
-    if reuse:
-        twin = store.find_succeeded(prepared.request_hash)
-        if twin is not None:
-            return store.reuse_job(
-                twin, prepared.request_json, group_id=group_id, parameters=parameters
-            ), False
-    return store.create_job(
-        prepared.request_json, prepared.request_hash, group_id=group_id, parameters=parameters
-    ), True
+    """Create the job record; returns (job, needs_running).
+
+    With ``reuse``: a finished twin (same hash, succeeded) is reused as a new record sharing
+    its result file; an active twin (queued or running) *is* the answer for a plain
+    submission (``group_id`` None): its id comes back and no second solve is queued. The
+    look-up and the insert happen under one lock, so five identical requests at once make
+    one job. Sweep points always get their own record (a sweep lists its own jobs).
+    """
+    with store.submit_lock:
+        if reuse:
+            twin = store.find_succeeded(prepared.request_hash)
+            if twin is not None:
+                return store.reuse_job(
+                    twin, prepared.request_json, group_id=group_id, parameters=parameters
+                ), False
+            if group_id is None:
+                active = store.find_active(prepared.request_hash)
+                if active is not None:
+                    return active, False
+        return store.create_job(
+            prepared.request_json, prepared.request_hash, group_id=group_id, parameters=parameters
+        ), True
 
 
 # ---------------------------------------------------------------------- sweeps

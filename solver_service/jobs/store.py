@@ -90,6 +90,8 @@ class JobStore:
         for sub in ("requests", "results", "meshes", "cancel", "checkpoints"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._lock = threading.Lock()
+        # Held by intake.submit across "find an identical job, else create one" (de-duplication).
+        self.submit_lock = threading.Lock()
         self._readers = threading.local()
         self._all: list[sqlite3.Connection] = []
         self._db = self._connect()
@@ -229,6 +231,15 @@ class JobStore:
         if row is None or not self.result_path(row["id"]).exists():
             return None
         return _job(row)
+
+    def find_active(self, request_hash: str) -> Job | None:
+        """The oldest queued or running job with this request hash, not asked to cancel."""
+        row = self._read(
+            "SELECT * FROM jobs WHERE request_hash=? AND state IN ('queued','running') "
+            "AND cancel_requested=0 AND group_id IS NULL ORDER BY created LIMIT 1",
+            (request_hash,),
+        ).fetchone()
+        return None if row is None else _job(row)
 
     def mark_running(self, job_id: str) -> None:
         self._exec(

@@ -1,33 +1,61 @@
-"""Request validation in a separate process, so checking a large mesh never stalls the API.
+"""Request validation in helper processes, off the API's critical path (issue 14).
 
-``validate_request`` builds the solver's setup (quadrature geometry, DOF map): seconds of
-numpy work for a few hundred elements. Run in the API process it holds the GIL against every
-status request; here it runs in one spawned helper process (not niced: a client is waiting).
-``DocumentError`` does not survive pickling (its ``__init__`` takes two arguments), so the
-helper returns ``("error", path, message)`` and the error is raised again on this side.
+``validate_request`` builds the solver's geometry (quadrature points, Jacobians, fibre frames,
+constraints): tenths of a second of numpy work for a few hundred elements. Run in the API
+process it would hold the GIL against every status request; here it runs in
+``workers`` spawned helper processes (not niced: a client is waiting), each its own
+one-process pool (a *slot*), so that:
+
+* several submissions validate at once, and one slow validation occupies one slot only;
+* a validation that runs past ``timeout_s`` is stopped by killing its process (a thread
+  cannot be interrupted) and refused with a 422; a fresh helper takes the slot;
+* a helper that dies (killed, out of memory) is replaced and the request tried once more.
+
+The cheap checks (limits, declared sizes, cost) run in the API process *before* a slot is
+taken (:func:`shared.limits.check_request`), so a hostile document never waits for a slot
+and never delays a good one. ``DocumentError`` does not survive pickling (its ``__init__``
+takes two arguments), so a helper returns ``("error", [(path, message), …])`` and the error
+is raised again on this side; any other exception is an incident (logged with its
+traceback in the helper, ``("internal", id)`` here).
 """
 
 from __future__ import annotations
 
-import asyncio
 import multiprocessing
 import os
-import threading
-from concurrent.futures import Future, ProcessPoolExecutor
+import queue
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from starlette.concurrency import run_in_threadpool
+
 from shared.errors import DocumentError
+from shared.limits import DEFAULT_LIMITS, LimitError, Limits
 
 from . import intake
+from .incidents import record
 from .runner.task import init_helper
 
 
-def _check(data: dict[str, Any]) -> tuple[Any, ...]:
+class ValidationIncident(Exception):
+    """A validation failed for a reason other than the document (a bug): the API answers 500."""
+
+    def __init__(self, incident: str) -> None:
+        super().__init__(f"validation failed unexpectedly (incident {incident})")
+        self.incident = incident
+
+
+def _check(data: dict[str, Any], limits: Limits) -> tuple[Any, ...]:
     try:
-        return ("ok", intake.prepare_resolved(data))
+        return ("ok", intake.prepare_resolved(data, limits))
+    except LimitError as exc:
+        return ("error", exc.items)
     except DocumentError as exc:
-        return ("error", exc.path, exc.message)
+        return ("error", [(exc.path, exc.message)])
+    except Exception as exc:  # a bug: the traceback stays in this process's log
+        return ("internal", record("request validation", exc))
 
 
 def _warm() -> None:
@@ -36,50 +64,97 @@ def _warm() -> None:
 
 def _unpack(out: tuple[Any, ...]) -> intake.Prepared:
     if out[0] == "error":
-        raise DocumentError(out[1], out[2])
+        items = [(str(p), str(m)) for p, m in out[1]]
+        if len(items) == 1:
+            raise DocumentError(*items[0])
+        raise LimitError(items[0][0], items[0][1], items)
+    if out[0] == "internal":
+        raise ValidationIncident(out[1])
     return out[1]  # type: ignore[no-any-return]
 
 
-class Validator:
-    def __init__(self) -> None:
-        self._ctx = multiprocessing.get_context("spawn")
-        self._lock = threading.Lock()
-        self._pool = self._new_pool()
-        self._pool.submit(_warm)
+class _Slot:
+    """One helper process (a one-worker pool), warmed up as soon as it exists."""
 
-    def _new_pool(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
-            max_workers=1, mp_context=self._ctx, initializer=init_helper, initargs=(os.getpid(),)
+    def __init__(self, ctx: Any) -> None:
+        self.pool = ProcessPoolExecutor(
+            max_workers=1, mp_context=ctx, initializer=init_helper, initargs=(os.getpid(),)
         )
+        self.pool.submit(_warm)
 
-    def _submit(self, data: dict[str, Any]) -> Future[tuple[Any, ...]]:
-        with self._lock:
+    def submit(self, data: dict[str, Any], limits: Limits) -> Future[tuple[Any, ...]]:
+        return self.pool.submit(_check, data, limits)
+
+    def kill(self) -> None:
+        for proc in list(getattr(self.pool, "_processes", {}).values()):
             try:
-                return self._pool.submit(_check, data)
-            except BrokenProcessPool:  # the helper died (killed); start another
-                self._pool = self._new_pool()
-                return self._pool.submit(_check, data)
+                proc.kill()
+            except (OSError, AttributeError):
+                pass
+        self.pool.shutdown(wait=False, cancel_futures=True)
+
+
+class Validator:
+    """``workers`` helper processes; :meth:`prepare` validates one request within ``timeout_s``."""
+
+    def __init__(self, workers: int = 2, timeout_s: float = 30.0, limits: Limits = DEFAULT_LIMITS) -> None:
+        self._ctx = multiprocessing.get_context("spawn")
+        self.timeout_s = timeout_s
+        self.limits = limits
+        self.workers = workers
+        self._free: queue.Queue[_Slot] = queue.Queue()
+        self._all: list[_Slot] = []
+        for _ in range(workers):
+            slot = _Slot(self._ctx)
+            self._all.append(slot)
+            self._free.put(slot)
+
+    def _replace(self, slot: _Slot) -> _Slot:
+        slot.kill()
+        fresh = _Slot(self._ctx)
+        self._all = [fresh if s is slot else s for s in self._all]
+        return fresh
+
+    def run(self, data: dict[str, Any]) -> intake.Prepared:
+        """Validate in a free slot (waiting for one), within the time limit; blocking."""
+        slot = self._free.get()
+        try:
+            for attempt in (1, 2):
+                try:
+                    out = slot.submit(data, self.limits).result(timeout=self.timeout_s)
+                    return _unpack(out)
+                except FutureTimeout:
+                    slot = self._replace(slot)
+                    raise DocumentError(
+                        "$",
+                        f"validation took longer than {self.timeout_s:g} s and was stopped; the "
+                        "request is too large for this service (see its limits)",
+                    ) from None
+                except (BrokenProcessPool, RuntimeError):
+                    # The helper died under this request (or the pool was shut down): once more.
+                    slot = self._replace(slot)
+                    if attempt == 2:
+                        raise
+            raise AssertionError("unreachable")
+        finally:
+            self._free.put(slot)
 
     async def prepare(self, data: dict[str, Any]) -> intake.Prepared:
         """Validate one resolved request without blocking the event loop."""
-        try:
-            return _unpack(await asyncio.wrap_future(self._submit(data)))
-        except BrokenProcessPool:  # the helper died under this request: once more, on a new one
-            return _unpack(await asyncio.wrap_future(self._submit(data)))
+        return await run_in_threadpool(self.run, data)
 
     def prepare_many(self, items: list[dict[str, Any]]) -> list[intake.Prepared | DocumentError]:
-        """Validate several (a sweep's grid points); each result is a Prepared or its error."""
-        futures = [self._submit(d) for d in items]
-        out: list[intake.Prepared | DocumentError] = []
-        for data, fut in zip(items, futures, strict=True):
+        """Validate several (a sweep's grid points) across the slots; each a Prepared or its error."""
+
+        def one(data: dict[str, Any]) -> intake.Prepared | DocumentError:
             try:
-                try:
-                    out.append(_unpack(fut.result()))
-                except BrokenProcessPool:
-                    out.append(_unpack(self._submit(data).result()))
+                return self.run(data)
             except DocumentError as exc:
-                out.append(exc)
-        return out
+                return exc
+
+        with ThreadPoolExecutor(max_workers=self.workers) as pool:
+            return list(pool.map(one, items))
 
     def shutdown(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        for slot in self._all:
+            slot.pool.shutdown(wait=False, cancel_futures=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from service_process import ServiceProcess
 
@@ -11,7 +13,11 @@ def service(tmp_path_factory: pytest.TempPathFactory):
     """A shared service (2 local workers) for tests that do not restart it."""
     svc = ServiceProcess(
         tmp_path_factory.mktemp("service") / "data",
-        env={"HERMITE_HEART_MAX_BODY_BYTES": str(8 * 1024 * 1024)},
+        env={
+            "HERMITE_HEART_MAX_BODY_BYTES": str(8 * 1024 * 1024),
+            # NPZ bodies may inflate to 32 MiB (the bad-input corpus sends a 48 MiB zip bomb).
+            "HERMITE_HEART_LIMITS": json.dumps({"max_npz_bytes": 32 * 1024 * 1024}),
+        },
     ).start()
     yield svc
     svc.stop()

@@ -114,3 +114,13 @@ def test_a_full_queue_answers_429(tmp_path):
             assert c.http.post("/v1/sweeps", json=grid).status_code == 429
     finally:
         svc.stop()
+
+
+@pytest.mark.parametrize("scheme", ["bearer", "BEARER", "Bearer  ", "bEaReR"])
+def test_the_bearer_scheme_is_case_insensitive(guarded, scheme):
+    # RFC 7235 §2.1: the auth-scheme is case-insensitive (and 1*SP may separate it).
+    sep = "" if scheme.endswith(" ") else " "
+    r = httpx.get(guarded.url + "/healthz", headers={"Authorization": f"{scheme}{sep}{TOKEN}"})
+    assert r.status_code == 200
+    for wrong in (f"Basic {TOKEN}", f"Bearer{TOKEN}", f"Bearer {TOKEN}x", f"Bearer {TOKEN[:-1]}"):
+        assert httpx.get(guarded.url + "/healthz", headers={"Authorization": wrong}).status_code == 401

@@ -39,3 +39,25 @@ def test_serve_refuses_an_open_bind_without_token(capsys):
     assert main(["serve", "--host", "0.0.0.0", "--port", "1"]) == 2
     assert "requires an API token" in capsys.readouterr().err
     assert callable(register)
+
+
+@pytest.mark.parametrize("token", [" " * 20, "\t" * 16 + "abc", "abc" + " " * 16, "short-token-123 "])
+def test_blank_or_padded_short_tokens_are_refused(token):
+    # 20 spaces used to pass the length check (issue 14): what counts is the non-space characters.
+    with pytest.raises(ValidationError, match="at least 16 characters"):
+        Settings(token=token)
+
+
+def test_tokens_with_inner_spaces_or_controls_are_refused():
+    for token in ("abcdefgh ijklmnopq", "abcdefghijklmnopq\x00", "abcdefghijklmnopq\n"):
+        with pytest.raises(ValidationError, match="spaces or control"):
+            Settings(token=token)
+
+
+def test_limits_setting_overrides_the_defaults(monkeypatch):
+    monkeypatch.setenv("HERMITE_HEART_LIMITS", '{"max_elements": 7, "max_cost": 123}')
+    s = Settings()
+    assert s.limits_value.max_elements == 7 and s.limits_value.max_cost == 123
+    assert s.limits_value.max_nodes == Settings(limits={}).limits_value.max_nodes
+    with pytest.raises(ValidationError, match="unknown limit"):
+        Settings(limits={"max_elephants": 3})

@@ -52,10 +52,12 @@ def test_a_killed_validator_is_replaced(tmp_path):
                 and "spawn_main" in " ".join(k.cmdline())
                 and "resource_tracker" not in " ".join(k.cmdline())
             ]
-            assert len(helpers) == 1
-            helpers[0].send_signal(signal.SIGKILL)
-            helpers[0].wait(10)
-            job = c.submit(inflation_request(pressure=0.31, steps=1), reuse=False)
-            assert c.wait(job, timeout_s=60)["state"] == "succeeded"
+            assert len(helpers) == 2  # validator_workers (default 2), one process each
+            for helper in helpers:  # both: the next submission surely meets a dead one
+                helper.send_signal(signal.SIGKILL)
+                helper.wait(10)
+            for k in range(3):
+                job = c.submit(inflation_request(pressure=0.31 + 0.01 * k, steps=1), reuse=False)
+                assert c.wait(job, timeout_s=60)["state"] == "succeeded"
     finally:
         svc.stop()

@@ -120,12 +120,15 @@ class JobRunner:
                     self.store.requeue(job_id, f"re-queued: its worker was lost ({type(exc).__name__})")
                     self.enqueue(job_id)
                     return
+                from ..incidents import record, scrub
+
                 self.store.finish(
                     job_id,
                     "failed",
                     failure={
                         "reason": type(exc).__name__,
-                        "message": f"the worker running this job was lost: {exc}",
+                        "message": scrub(f"the worker running this job was lost: {exc}"),
+                        "incident": record(f"job {job_id}", exc),
                     },
                 )
                 return

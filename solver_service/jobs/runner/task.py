@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 import traceback
@@ -145,11 +146,21 @@ def solve(
         state, failure = outcome_of(solution)
         result = dumps_npz(solution.to_dict())
     except Exception as exc:  # a solver exception is a failed job, never a dead service
+        from ..incidents import new_incident, scrub
+
         state, result = "failed", None
+        incident = new_incident()
+        # The traceback goes to the server log (the workers share its stderr) under an id the
+        # job's failure carries; the failure itself holds no traceback and no paths (issue 14).
+        print(
+            f"hermite-heart incident {incident} in job {job_id}:\n{traceback.format_exc()}",
+            file=sys.stderr,
+            flush=True,
+        )
         failure = {
             "reason": type(exc).__name__,
-            "message": str(exc) or repr(exc),
-            "traceback": traceback.format_exc(limit=8),
+            "message": scrub(str(exc) or type(exc).__name__),
+            "incident": incident,
         }
         if hasattr(exc, "path"):
             failure["path"] = str(exc.path)

@@ -1,0 +1,152 @@
+"""Issue 14 against the real server: de-duplication, negotiation, HEAD, HDF5 XDMF, incidents."""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import threading
+import zipfile
+
+import httpx
+import meshio
+import numpy as np
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from service_process import inflation_request
+
+from solver_service.api import errors
+from solver_service.jobs.runner import task
+
+
+def test_head_healthz(service):
+    r = httpx.head(service.url + "/healthz")
+    assert r.status_code == 200 and r.content == b""
+
+
+def test_five_identical_requests_at_once_share_one_solve(service):
+    body = inflation_request(pressure=0.3337, steps=2)  # a value no other test submits
+    out: list[dict] = []
+
+    def submit() -> None:
+        r = httpx.post(service.url + "/v1/simulations", json=body, timeout=120)
+        out.append({"status": r.status_code, **r.json()})
+
+    threads = [threading.Thread(target=submit) for _ in range(5)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert [o["status"] for o in out] == [202] * 5, out
+    ids = {o["id"] for o in out}
+    assert len(ids) == 1, out  # one job, one solve
+    assert sorted(o["shared"] for o in out) == [False, True, True, True, True]
+    job = ids.pop()
+    with service.client() as c:
+        final = c.wait(job, timeout_s=180)
+        assert final["state"] == "succeeded" and final["attempts"] == 0
+        listed = [j for j in c.http.get("/v1/simulations", params={"limit": 1000}).json() if j["id"] == job]
+        assert len(listed) == 1
+        # Once finished, an identical request is a new record reusing the result (no solve).
+        again = c.http.post("/v1/simulations", json=body).json()
+        assert again["id"] != job and again["reused_from"] == job and again["shared"] is False
+        # reuse=false always solves again.
+        fresh = c.http.post("/v1/simulations", json=body, params={"reuse": "false"}).json()
+        assert fresh["id"] not in (job, again["id"]) and fresh["reused_from"] is None
+        c.http.delete(f"/v1/simulations/{fresh['id']}")
+
+
+@pytest.fixture(scope="module")
+def finished(service):
+    with service.client() as c:
+        job = c.submit(inflation_request(pressure=0.41, steps=2), reuse=False)
+        assert c.wait(job, timeout_s=180)["state"] == "succeeded"
+        return job
+
+
+@pytest.mark.parametrize(
+    ("accept", "status", "media"),
+    [
+        ("application/x-npz;q=0", 406, None),
+        ("application/x-npz;q=0, application/json", 200, "application/json"),
+        ("application/x-npz;q=0, */*;q=0.1", 200, "application/json"),
+        ("application/json;q=0.1, application/x-npz", 200, "application/x-npz"),
+        ("*/*", 200, "application/json"),
+        ("text/csv", 406, None),
+    ],
+)
+def test_result_accept_negotiation(service, finished, accept, status, media):
+    r = httpx.get(f"{service.url}/v1/simulations/{finished}/result", headers={"Accept": accept})
+    assert r.status_code == status, r.text[:300]
+    if media:
+        assert r.headers["content-type"].startswith(media)
+
+
+def test_xdmf_with_hdf5_heavy_data_matches_the_xml_one(service, finished, tmp_path):
+    base = f"{service.url}/v1/simulations/{finished}/result.xdmf"
+    xml = httpx.get(base, params={"resolution": 2}, timeout=120)
+    hdf = httpx.get(base, params={"resolution": 2, "heavy": "hdf5"}, timeout=120)
+    assert xml.status_code == hdf.status_code == 200 and hdf.headers["content-type"] == "application/zip"
+    (tmp_path / "xml").mkdir()
+    (tmp_path / "xml" / "r.xdmf").write_bytes(xml.content)
+    with zipfile.ZipFile(io.BytesIO(hdf.content)) as zf:
+        assert sorted(zf.namelist()) == [f"{finished}.h5", f"{finished}.xdmf"]
+        zf.extractall(tmp_path / "hdf")
+
+    def read(path):
+        with meshio.xdmf.TimeSeriesReader(path) as reader:
+            points, cells = reader.read_points_cells()
+            steps = [reader.read_data(k) for k in range(reader.num_steps)]
+        return points, cells, steps
+
+    p1, c1, s1 = read(tmp_path / "xml" / "r.xdmf")
+    p2, c2, s2 = read(tmp_path / "hdf" / f"{finished}.xdmf")
+    # XML holds decimal text of the same float64 values; binary is exact, so compare to 1e-12.
+    np.testing.assert_allclose(p2, p1, rtol=0, atol=1e-12 * np.abs(p1).max())
+    np.testing.assert_array_equal(c2[0].data, c1[0].data)
+    assert [t for t, _, _ in s2] == pytest.approx([t for t, _, _ in s1], abs=1e-15)
+    for (_, d1, _), (_, d2, _) in zip(s1, s2, strict=True):
+        np.testing.assert_allclose(d2["displacement"], d1["displacement"], rtol=0, atol=1e-12)
+    bad = httpx.get(base, params={"heavy": "zip"})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["path"] == "query.heavy"
+
+
+def test_an_unexpected_error_is_a_500_with_an_incident_id(caplog):
+    app = FastAPI()
+    errors.install(app)
+
+    @app.get("/boom")
+    def boom() -> None:
+        raise RuntimeError("cannot open /srv/hermite/secret/results/x.npz")
+
+    with caplog.at_level(logging.ERROR, logger="hermite_heart.incident"):
+        r = TestClient(app, raise_server_exceptions=False).get("/boom")
+    assert r.status_code == 500
+    incident = r.json()["incident"]
+    assert "/srv" not in r.text and "Traceback" not in r.text and "RuntimeError" not in r.text
+    logged = "\n".join(rec.getMessage() for rec in caplog.records)
+    assert incident in logged and "Traceback" in logged and "/srv/hermite/secret" in logged
+
+
+class _Channel:
+    def __init__(self) -> None:
+        self.events: list[dict] = []
+
+    def report(self, job_id, event):
+        self.events.append(event)
+
+    def should_stop(self, job_id):
+        return False
+
+    def checkpoint(self, job_id, blob):
+        pass
+
+
+def test_a_failed_job_shows_a_reason_and_an_incident_not_a_traceback(capfd):
+    out = task.solve("f" * 32, b"{not json", None, _Channel())
+    failure = out["failure"]
+    assert out["state"] == "failed" and failure["reason"] == "JSONDecodeError" and failure["incident"]
+    assert "traceback" not in failure and "Traceback" not in json.dumps(failure)
+    err = capfd.readouterr().err
+    assert failure["incident"] in err and "Traceback" in err  # the server log has the details
