@@ -13,7 +13,7 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
-from . import display, mesh_bridge
+from . import display, mesh_bridge, scene_setup
 from .properties import SET_KIND_ITEMS, TEMPLATE_ITEMS
 from .shared import document_files
 from .shared.errors import DocumentError
@@ -51,6 +51,13 @@ def _activate(context: bpy.types.Context, obj: bpy.types.Object) -> None:
 def _heart_object(context: bpy.types.Context) -> bpy.types.Object | None:
     obj = context.active_object
     return obj if obj is not None and mesh_bridge.KIND_PROP in obj else None
+
+
+def _present(context: bpy.types.Context, preview: bpy.types.Object) -> None:
+    """Millimetres, myocardium colour, and a camera and light framing the preview."""
+    scene_setup.set_millimetres(context.scene)
+    scene_setup.dress_preview(preview)
+    scene_setup.frame_heart(context.scene, [preview])
 
 
 def mesh_document_of(obj: bpy.types.Object) -> MeshDocument:
@@ -91,6 +98,8 @@ class HEART_OT_new_template(bpy.types.Operator):
             self.report({"ERROR"}, f"template {self.template}: {exc}")
             return {"CANCELLED"}
         obj = mesh_bridge.object_from_document(data, self.template)
+        scene_setup.set_millimetres(context.scene)
+        scene_setup.dress_cage(obj)
         _activate(context, obj)
         self.report({"INFO"}, f"added {self.template} ({mesh_bridge.kind_of(data)} mesh)")
         return {"FINISHED"}
@@ -193,7 +202,10 @@ class HEART_OT_preview(bpy.types.Operator):
         except DocumentError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        display.preview_object(doc, f"{obj.name}.preview", settings(context).resolution, source=obj.name)
+        preview = display.preview_object(
+            doc, f"{obj.name}.preview", settings(context).resolution, source=obj.name
+        )
+        _present(context, preview)
         return {"FINISHED"}
 
 
@@ -225,7 +237,8 @@ class HEART_OT_derive(bpy.types.Operator):
             s.quality = derive_step.quality_summary(report, seconds)
             # Highlight: extraordinary nodes as selected vertices, inverted/skewed elements as selected faces.
             mesh_bridge.highlight(obj, mesh.extraordinary_nodes, [*report.inverted, *report.skewed])
-        display.preview_object(mesh, f"{obj.name}.preview", s.resolution, source=obj.name)
+        preview = display.preview_object(mesh, f"{obj.name}.preview", s.resolution, source=obj.name)
+        _present(context, preview)
         level = {"WARNING"} if report.inverted else {"INFO"}
         self.report(
             level, s.quality.split("; ")[0] + ("; INVERTED elements selected" if report.inverted else "")

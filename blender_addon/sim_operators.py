@@ -13,7 +13,7 @@ import bpy
 from bpy.props import StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import display, document_blob, playback, preferences, pv_image, request_builder
+from . import display, document_blob, playback, preferences, pv_image, request_builder, scene_setup
 from .operators import mesh_document_of, settings
 from .service_client import JobFollower, ServiceClient, ServiceError, progress_fraction
 from .shared import document_files
@@ -45,8 +45,14 @@ def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: 
     series = playback_series(doc, solution)
     if obj.get("hermite_kind") == "preview":
         preview = obj
+        cage = bpy.data.objects.get(obj.get("hermite_source", ""))
     else:
         preview = display.preview_object(doc, f"{obj.name}.preview", s.resolution, source=obj.name)
+        cage = obj
+    scene_setup.dress_preview(preview)
+    if context.scene.camera is None:
+        scene_setup.frame_heart(context.scene, [preview])
+    scene_setup.hide_cage_for_playback(cage)
     playback.load_states(preview, list(series.states), frame_start=1, frame_step=s.frame_step)
     preview[SOLUTION_PROP] = document_blob.encode(solution)
     if series.cavity:
@@ -71,7 +77,8 @@ class HEART_OT_simulate(bpy.types.Operator):
 
     bl_idname = "heart.simulate"
     bl_label = "Simulate"
-    bl_options = {"REGISTER"}  # noqa: RUF012 (Blender reads a class-level set)
+    # UNDO: loading the result adds shape keys, an image and hides the cage (one undo step)
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (Blender reads a class-level set)
 
     _follower: JobFollower | None = None
     _timer = None
@@ -93,6 +100,7 @@ class HEART_OT_simulate(bpy.types.Operator):
             client = client_from_preferences(context)
             job = client.submit(request_for(context, obj))
             s.job_id, s.job_state = job, "queued"
+
             def note(st: dict) -> None:
                 s.job_state, s.job_progress = st.get("state", ""), progress_fraction(st)
 
