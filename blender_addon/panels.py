@@ -39,6 +39,26 @@ class HEART_PT_sets(_HeartPanel, bpy.types.Panel):
         col.prop(s, "set_name")
         op = col.operator("heart.mark_set")
         op.kind, op.name = s.set_kind, s.set_name
+        obj = context.active_object
+        if obj is None or "hermite_kind" not in obj:
+            return
+        box = col.box()
+        box.label(text="Marked sets")
+        for kind, names in marked_sets(obj):
+            if names:
+                box.label(text=f"{kind}: {', '.join(names)}")
+
+
+def marked_sets(obj) -> list[tuple[str, list[str]]]:
+    """The object's node sets (vertex groups), face sets (face attributes) and regions, by name."""
+    mesh = obj.data
+    faces = sorted(a.name[len("face_set:") :] for a in mesh.attributes if a.name.startswith("face_set:"))
+    regions = sorted(dict(mesh.get("hermite_element_sets", {})).keys())
+    return [
+        ("Node sets", sorted(g.name for g in obj.vertex_groups)),
+        ("Face sets", faces),
+        ("Regions", regions),
+    ]
 
 
 class HEART_PT_derive(_HeartPanel, bpy.types.Panel):
@@ -50,7 +70,9 @@ class HEART_PT_derive(_HeartPanel, bpy.types.Panel):
         col = self.layout.column()
         col.prop(s, "levels")
         col.prop(s, "resolution")
-        col.operator("heart.preview")
+        row = col.row()
+        row.operator("heart.derive", text="Derive", icon="MOD_SUBSURF")
+        row.operator("heart.preview")
         if s.quality:
             for line in s.quality.split("; "):
                 col.label(text=line)
@@ -72,8 +94,11 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         row.operator("heart.cancel_simulation", text="Cancel")
         col.operator("heart.load_result")
         if s.job_state:
-            col.label(text=f"{s.job_id[:12]} {s.job_state}")
-            col.prop(s, "job_progress")
+            text = f"{s.job_id[:12]} {s.job_state}"
+            if hasattr(col, "progress"):  # Blender 4.0+: a read-only bar, not an editable slider
+                col.progress(factor=s.job_progress, type="BAR", text=f"{text} {100 * s.job_progress:.0f} %")
+            else:
+                col.label(text=f"{text} {100 * s.job_progress:.0f} %")
         if s.job_message:
             col.label(text=s.job_message)
         obj = context.active_object
