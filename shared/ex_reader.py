@@ -152,10 +152,19 @@ _RANGE = re.compile(r"^[\d.,\s]+$")
 
 
 class _Reader:
-    def __init__(self, text: str) -> None:
+    def __init__(self, text: str, field: str | None = None) -> None:
         self.lines = text.splitlines()
         self.i = 0
         self.report = ImportReport()
+        self.field = field  # the coordinate field asked for, or None: 'coordinates', else the first
+        self.chosen: str | None = field
+        self.others: set[str] = set()  # other coordinate fields seen (skipped)
+
+    def choose(self, names: list[str]) -> None:
+        """Fix the imported coordinate field at the first template that has coordinate fields."""
+        if self.chosen is None and names:
+            self.chosen = "coordinates" if "coordinates" in names else names[0]
+        self.others.update(n for n in names if n != self.chosen)
 
     # -- low level
     def error(self, msg: str, line: int | None = None) -> DocumentError:
@@ -247,11 +256,20 @@ def _is_coordinate(ftype: str, csys: str, vtype: str, ncomp: int) -> bool:
 
 # ----------------------------------------------------------------------------- nodes
 def _node_header(r: _Reader, template: str) -> list[_NodeField]:
+    start0 = r.i
     n = int(r.expect(r"#Fields=(\d+)", f"'#Fields=' in node template {template}").group(1))
     fields = []
+    heads = []
+    for _ in range(n):
+        heads.append(_field_header(r, f"node template {template}"))
+        while (nl := r.peek()) is not None and re.fullmatch(r"\S+\.\s*#Values=.*", nl):
+            r.i += 1  # its component lines: read below once the imported field is known
+    r.choose([h[0] for h in heads if h[1] == "coordinate"])
+    r.i = start0
+    r.expect(r"#Fields=(\d+)", "'#Fields='")
     for _ in range(n):
         name, ftype, csys, vtype, ncomp, rest = _field_header(r, f"node template {template}")
-        coord = ftype == "coordinate"
+        coord = ftype == "coordinate" and name == r.chosen
         if coord and not _is_coordinate(ftype, csys, vtype, ncomp):
             raise r.error(
                 f"node template {template}: coordinate field {name!r} is {csys or 'untyped'} {vtype} "
@@ -342,8 +360,10 @@ def _element_header(r: _Reader, dim: int, shape: str, template: str, start: int)
                     f"one of the template's sets {list(offsets)}"
                 )
             per_comp.append(_functions(r, basis, offsets.get(sfset or "", 0), template, name))
-        is_coord = _is_coordinate(ftype, csys, vtype, ncomp)
-        if ftype == "coordinate" and not is_coord:
+        if ftype == "coordinate":
+            r.choose([name])
+        is_coord = _is_coordinate(ftype, csys, vtype, ncomp) and name == r.chosen
+        if ftype == "coordinate" and name == r.chosen and not is_coord:
             raise r.error(
                 f"element template {template}: coordinate field {name!r} is {csys} {vtype} with "
                 f"{ncomp} components; only rectangular cartesian real fields of 3 components are imported"
@@ -453,8 +473,18 @@ def _tricubic_terms(basis: str, funcs: list[list[_Term]]) -> list[list[tuple[_Te
 
 
 # ----------------------------------------------------------------------------- the reader
-def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport]:
+def import_ex(text: str, source: str = "EX", field: str | None = None) -> tuple[MeshDocument, ImportReport]:
     """Read EX text into a mesh document; see the module docstring for what is read.
+
+    Parameters
+    ----------
+    text : str
+        The EX file's content.
+    source : str
+        Provenance for the document's metadata.
+    field : str, optional
+        The coordinate field to import (default ``coordinates``, else the first coordinate field;
+        others, e.g. scaffoldfitter's ``fitted coordinates``, are skipped with a note).
 
     Returns
     -------
@@ -465,13 +495,12 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
     DocumentError
         Path ``line N``; the message names the unsupported construct and where it is.
     """
-    r = _Reader(text)
+    r = _Reader(text, field)
     rep = r.report
     node_templates: dict[str, list[_NodeField]] = {}
     el_templates: dict[tuple[int, str], _ElementTemplate] = {}
     nodes: dict[int, dict[tuple[str, int], np.ndarray]] = {}  # EX id -> (label, version) -> xyz
     node_line: dict[int, int] = {}
-    coord_names: set[str] = set()
     elems: dict[int, list] = {1: [], 2: [], 3: []}  # per dim: (id, template, nodes, sfs, faces, line)
     groups: dict[str, dict[str, list[int]]] = {}
     nodeset = None
@@ -539,13 +568,6 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
             for f in cur_nt:
                 n = f.n_tokens()
                 if f.coordinate:
-                    if coord_names and f.name not in coord_names:
-                        raise r.error(
-                            f"node {nid}: coordinate field {f.name!r}, but other nodes use "
-                            f"{sorted(coord_names)}: one coordinate field is imported",
-                            start + 1,
-                        )
-                    coord_names.add(f.name)
                     if [c for c in f.components] != [f.components[0]] * 3:
                         raise r.error(
                             f"node {nid}, field {f.name!r}: x, y and z carry different value labels; "
@@ -615,13 +637,24 @@ def import_ex(text: str, source: str = "EX") -> tuple[MeshDocument, ImportReport
             if group is None:
                 raise r.error(f"{line!r} outside any 'Group name:'", start + 1)
             groups[group]["nodes" if line == "Node group:" else str(mesh_dim)] += ids
+        elif line.startswith("#Fields="):
+            raise r.error(
+                "a field header outside any node or element template: this is an old cmgui EX file "
+                "(fields declared right after 'Group name:', no 'Shape.' line); only EX Version 2/3 as "
+                "zinc 4 writes it is read: read it with zinc and write it again (Region.writeFile)",
+                start + 1,
+            )
         else:
             raise r.error(
                 f"unexpected line {line!r}: not part of the EX format read here (nodes, node and "
                 "element templates, elements, groups)",
                 start + 1,
             )
-    return _build(r, nodes, node_line, elems, groups, skipped_nodes, sorted(coord_names), source)
+    if r.field is not None and not nodes:
+        raise r.error(f"no node carries the coordinate field {r.field!r} asked for", len(r.lines))
+    if r.others:
+        rep.notes.append(f"other coordinate field(s) {sorted(r.others)} not imported (only {r.chosen!r})")
+    return _build(r, nodes, node_line, elems, groups, skipped_nodes, [r.chosen] if r.chosen else [], source)
 
 
 def _build(r, nodes, node_line, elems, groups, skipped_nodes, coord_names, source):  # type: ignore[no-untyped-def]

@@ -21,7 +21,7 @@ from shared.ex_reader import import_ex
 
 def run(args: argparse.Namespace) -> int:
     path = Path(args.path)
-    doc, report = import_ex(path.read_text(), source=f"EX file {path.name}")
+    doc, report = import_ex(path.read_text(), source=f"EX file {path.name}", field=args.field)
     if args.scale != 1.0:
         # scaffoldmaker writes dimensionless coordinates: a length scale makes them mm (every
         # parameter is a length or a length per unit arc length, so all scale alike)
@@ -52,6 +52,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         type=float,
         default=1.0,
         help="multiply all coordinates by this (mm per file unit; default 1)",
+    )
+    p.add_argument(
+        "--field",
+        default=None,
+        help="coordinate field to import (default: 'coordinates', else the file's first)",
     )
     p.add_argument("--json", action="store_true", help="print the import report as JSON")
     p.set_defaults(func=run)

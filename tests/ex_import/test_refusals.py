@@ -202,6 +202,13 @@ CORPUS = [  # (what, bad text, words the message must contain, text of the line 
         "scale factor set=s2",
     ),
     (
+        "old cmgui file",
+        "Group name: heart\n#Fields=1\n1) coordinates, coordinate, rectangular cartesian, #Components=3\n"
+        " x.  Value index= 1, #Derivatives= 0\n",
+        ["old cmgui EX file", "Region.writeFile"],
+        "#Fields",
+    ),
+    (
         "node data count",
         _sub(B, "Node: 2\n", "Node: 2\n 7.0\n"),
         ["node 2", "need 3 values, found 4"],
@@ -225,3 +232,33 @@ def test_each_unsupported_construct_is_named_in_words(what, text, words, line_ha
         n = int(m.group(1))
         assert 1 <= n <= len(text.splitlines())
         assert line_has in text.splitlines()[n - 1], (what, n, text.splitlines()[n - 1])
+
+
+def test_the_coordinate_field_is_chosen_by_name_and_others_are_skipped():
+    """Two coordinate fields (as scaffoldfitter writes 'fitted coordinates' beside 'coordinates'):
+    'coordinates' by default, the other when asked for; the other is noted, not an error."""
+    second = "2) fitted coordinates, coordinate, rectangular cartesian, real, #Components=3"
+    lines = B.splitlines()
+    out = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        out.append("#Fields=2" if line == "#Fields=1" else line)
+        if line == " z. #Values=1 (value)":  # the node field header gets the second field
+            out += [second] + [f" {c}. #Values=1 (value)" for c in "xyz"]
+        if line.startswith("Node: "):  # the node's values: X, then 2 X
+            vals = [float(v) for v in lines[i + 1 : i + 4]]
+            out += lines[i + 1 : i + 4] + [f" {2 * v:.15e}" for v in vals]
+            i += 3
+        i += 1
+    text = "\n".join(out) + "\n"
+    tmpl = text[text.index(" x. l.Lagrange") : text.index("Element template: element1")]
+    text = text.replace("Element template: element1", second + "\n" + tmpl + "Element template: element1")
+    doc, report = import_ex(text)
+    assert report.coordinate_field == "coordinates"
+    assert any("fitted coordinates" in n for n in report.notes)
+    fitted, rep2 = import_ex(text, field="fitted coordinates")
+    assert rep2.coordinate_field == "fitted coordinates"
+    assert np.allclose(fitted.node_positions, 2 * doc.node_positions, rtol=0, atol=1e-14)
+    with pytest.raises(DocumentError, match="coordinate field 'geometry' asked for"):
+        import_ex(text, field="geometry")
