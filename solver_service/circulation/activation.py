@@ -14,9 +14,15 @@ from .parameters import Elastance
 
 
 def activation(
-    t: ArrayLike, onset: float, contraction: float, relaxation: float, cycle: float
+    t: ArrayLike, onset: ArrayLike, contraction: ArrayLike, relaxation: ArrayLike, cycle: float
 ) -> NDArray[np.float64]:
-    """φ(t) ∈ [0, 1] (dimensionless) for times ``t`` (s); onset, durations and cycle in s."""
+    """φ(t) ∈ [0, 1] (dimensionless) for times ``t`` (s); onset, durations and cycle in s.
+
+    Arguments broadcast: times (n, 1) against per-chamber onsets and durations (4,) give (n, 4).
+    """
+    onset = np.asarray(onset, dtype=float)
+    contraction = np.asarray(contraction, dtype=float)
+    relaxation = np.asarray(relaxation, dtype=float)
     s = np.mod(np.asarray(t, dtype=float) - onset, cycle)
     rise = 0.5 * (1.0 - np.cos(np.pi * s / contraction))
     fall = 0.5 * (1.0 + np.cos(np.pi * (s - contraction) / relaxation))
