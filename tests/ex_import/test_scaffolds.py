@@ -123,3 +123,48 @@ def test_heart_scaffold_has_inverted_elements_reported_by_info(tmp_path, capsys)
     assert "152 elements  c.Hermite*c.Hermite*c.Hermite" in out and "WARNING" in out
     assert main(["info", str(tmp_path / "hvb.json")]) == 0
     assert "inverted element(s)" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_an_imported_biventricular_scaffold_inflates_with_its_base_in_plane(tmp_path):
+    """End to end: scaffoldmaker's 'Human 1' ventricles imported (mm), LV 1 kPa / RV 0.5 kPa on the
+    imported endocardial face sets, the base ring as an in-plane valve plane and the apex fixed:
+    converges, and every ring parameter's displacement stays in the ring's best-fit plane."""
+    from dataclasses import replace
+
+    from shared.simulation_request import SimulationRequest
+    from solver_service.simulate import run_simulation
+
+    text = scaffold_text(tmp_path, "meshtype_3d_heartventricles1", "MeshType_3d_heartventricles1", "Human 1")
+    doc, report = import_ex(text)
+    assert not report.inverted
+    doc = doc.with_parameters(doc.parameters * 40.0)  # scaffold units -> mm (apex at z = -40)
+    z = doc.node_positions[:, 2]
+    base, apex = np.flatnonzero(z > -0.4), np.flatnonzero(z < -36.4)
+    doc = replace(doc, node_sets={**doc.node_sets, "base": base, "apex": apex})
+    request = SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": doc.to_dict(),
+            "materials": [{"element_set": None, "model": "neo_hookean", "parameters": {"mu": 10.0}}],
+            "incompressibility": {"method": "mixed", "pressure": "continuous"},
+            "loads": [
+                {"type": "pressure", "face_set": "endocardium of left ventricle", "value": 1.0},
+                {"type": "pressure", "face_set": "endocardium of right ventricle", "value": 0.5},
+            ],
+            "constraints": [
+                {"type": "valve_plane", "node_set": "base", "motion": "in_plane"},
+                {"node_set": "apex", "components": [0, 1, 2], "labels": "all"},
+            ],
+            "load_steps": {"count": 2, "max_cuts": 4},
+        }
+    )
+    sol = run_simulation(request)
+    assert sol.converged
+    u = sol.parameters[-1] - doc.parameters
+    X = doc.node_positions[base]
+    normal = np.linalg.svd(X - X.mean(axis=0))[2][2]
+    ring = np.isin(doc.parameter_node, base)
+    assert np.abs(u[ring] @ normal).max() <= 1e-12 * np.abs(u).max()  # exactly in plane (round-off)
+    assert np.abs(u).max() > 0.5  # the wall did inflate (measured 2.1 mm)
