@@ -99,7 +99,8 @@ class StepResult:
     v0d : ndarray (k,)
         V_0D = V_n + Δt·(Q_in − Q_out) of the FE chambers (mL).
     dv0d_dp : ndarray (k, k)
-        Exact ∂V_0D/∂p_FE at the converged valve states (mL/mmHg); symmetric negative definite.
+        Exact ∂V_0D/∂p_FE at the converged valve states (mL/mmHg); symmetric negative
+        semi-definite (a chamber whose valves are both shut has a zero row: isovolumic).
     valve_iterations : int
         Linear solves used by the active-set iteration (1 when the previous valve states hold).
     """
@@ -334,7 +335,9 @@ def implicit_step(
     -------
     StepResult
         New state, V_0D (k,) and ∂V_0D/∂p_FE (k, k) for the FE chambers (order ``fe_chambers``).
-        Nothing is committed: call again with other p_FE freely.
+        Nothing is committed: call again with other p_FE freely. Commit ``state`` as returned
+        (FE chambers at V_0D, not V_FE): that keeps Σ V = V_tot to round-off, and at convergence
+        of the coupling |V_FE − V_0D|/V < 1e-4 anyway.
     """
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt!r}")
