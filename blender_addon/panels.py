@@ -88,6 +88,7 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         col.prop(s, "protocol")
         col.prop(s, "pressure_kpa")
         col.prop(s, "steps")
+        col.prop(s, "fixed_face_set")
         col.prop(s, "frame_step")
         row = col.row()
         row.operator("heart.simulate")

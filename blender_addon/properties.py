@@ -11,6 +11,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 TEMPLATE_ITEMS = [
     ("lv-ellipsoid", "LV ellipsoid", "Land et al. (2015) truncated-ellipsoid left ventricle"),
+    ("biventricular", "Biventricular", "LV and RV sharing the septum, base cut in a plane (adult size)"),
     ("sphere-shell", "Sphere shell", "Thick-walled spherical shell"),
     ("beam", "Beam", "Rectangular beam (Land 2015 problem 1)"),
 ]
@@ -48,6 +49,11 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     protocol: EnumProperty(name="Protocol", items=PROTOCOL_ITEMS, default="passive_inflation")
     pressure_kpa: FloatProperty(name="End pressure (kPa)", default=2.0, min=0.0, max=50.0)
     steps: IntProperty(name="Load steps", default=5, min=1, max=200)
+    fixed_face_set: StringProperty(
+        name="Fixed face set",
+        default="base",
+        description="Face set held fixed (e.g. the base or a valve plane)",
+    )
     frame_step: IntProperty(name="Frames per state", default=5, min=1, max=100)
     job_id: StringProperty(name="Job", default="")
     job_state: StringProperty(name="State", default="")

@@ -143,6 +143,45 @@ def progress_fraction(status: dict[str, Any]) -> float:
     return float(frac) if isinstance(frac, (int, float)) else 0.0
 
 
+def describe_outcome(job_id: str, status: dict[str, Any]) -> str:
+    """One line for a job that did not succeed: its state and the failure's reason, in words.
+
+    The service's ``failure`` is a structured dict (reason, step, load fraction or time, worst
+    element, incident id); a cancelled job has a ``note``. Never the raw dict.
+    """
+    state = status.get("state", "unknown")
+    failure = status.get("failure")
+    parts = [f"job {job_id[:12]} {state}"]
+    if isinstance(failure, dict):
+        reason = failure.get("message") or failure.get("reason")
+        if reason:
+            parts.append(str(reason))
+        where = []
+        for key, label in (
+            ("step", "step"),
+            ("beat", "beat"),
+            ("time_s", "t (s)"),
+            ("load_fraction", "load fraction"),
+        ):
+            if isinstance(failure.get(key), (int, float)):
+                where.append(f"{label} {failure[key]:g}")
+        if isinstance(failure.get("worst_element"), int) and failure["worst_element"] >= 0:
+            where.append(f"worst element {failure['worst_element']}")
+        if where:
+            parts.append(", ".join(where))
+        if failure.get("incident"):
+            parts.append(f"incident {failure['incident']}")
+    elif failure:
+        parts.append(str(failure))
+    note = status.get("note")
+    if note and not isinstance(failure, dict):
+        parts.append(str(note))
+    progress = status.get("progress") or {}
+    if state == "cancelled" and isinstance(progress.get("load_fraction"), (int, float)):
+        parts.append(f"stopped at load fraction {progress['load_fraction']:.2f}")
+    return ": ".join(parts[:2]) + ("; " + "; ".join(parts[2:]) if len(parts) > 2 else "")
+
+
 @dataclass
 class JobFollower:
     """Submit one request and follow it on a worker thread.
@@ -187,7 +226,6 @@ class JobFollower:
             if st["state"] == "succeeded":
                 self.messages.put(("result", self.client.result(self.job_id)))
             else:
-                reason = st.get("failure") or st.get("note") or st["state"]
-                self.messages.put(("error", f"job {self.job_id} {st['state']}: {reason}"))
+                self.messages.put(("error", describe_outcome(self.job_id, st)))
         except ServiceError as exc:
             self.messages.put(("error", str(exc)))

@@ -15,7 +15,7 @@ from bpy_extras.io_utils import ImportHelper
 
 from . import display, document_blob, playback, preferences, pv_image, request_builder, scene_setup
 from .operators import mesh_document_of, settings
-from .service_client import JobFollower, ServiceClient, ServiceError, progress_fraction
+from .service_client import JobFollower, ServiceClient, ServiceError, describe_outcome, progress_fraction
 from .shared import document_files
 from .shared.errors import DocumentError
 from .solution_series import playback_series
@@ -35,7 +35,9 @@ def client_from_preferences(context: bpy.types.Context) -> ServiceClient:
 
 def request_for(context: bpy.types.Context, obj: bpy.types.Object) -> dict:
     s = settings(context)
-    return request_builder.passive_inflation(mesh_document_of(obj), s.pressure_kpa, s.steps)
+    return request_builder.passive_inflation(
+        mesh_document_of(obj), s.pressure_kpa, s.steps, fixed_face_set=s.fixed_face_set
+    )
 
 
 def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: dict) -> bpy.types.Object:
@@ -107,7 +109,7 @@ class HEART_OT_simulate(bpy.types.Operator):
             status = client.wait(job, on_status=note)
             s.job_state, s.job_progress = status["state"], 1.0
             if status["state"] != "succeeded":
-                return self._fail(context, f"job {job} {status['state']}: {status.get('failure') or ''}")
+                return self._fail(context, describe_outcome(job, status))
             apply_solution(context, obj, client.result(job))
         except (ServiceError, DocumentError) as exc:
             return self._fail(context, str(exc))

@@ -145,6 +145,7 @@ def _simulate(args) -> None:
     prefs.service_url, prefs.token, prefs.timeout_s = args.url, args.token or "", args.timeout
     s = bpy.context.scene.hermite_heart
     s.pressure_kpa, s.steps, s.frame_step = args.pressure, args.steps, args.frame_step
+    s.fixed_face_set = args.fixed_face_set
     heart_object(args.object)
     _check(bpy.ops.heart.simulate(), "simulate")
     print(
@@ -212,6 +213,7 @@ def parser() -> argparse.ArgumentParser:
             c.add_argument("--pressure", type=float, default=2.0, help="end pressure (kPa)")
             c.add_argument("--steps", type=int, default=4)
             c.add_argument("--frame-step", type=int, default=5)
+            c.add_argument("--fixed-face-set", default="base", help="face set held fixed (default base)")
         c.set_defaults(func=func)
     r = sub.add_parser("load-result", help="shape keys from a solution document file")
     r.add_argument("blend", type=Path)
@@ -224,10 +226,27 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; bad input and failed operators end in one line on stderr (exit 2)."""
     if argv is None:
         argv = sys.argv[sys.argv.index("--") + 1 :] if "--" in sys.argv else sys.argv[1:]
     args = parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except RuntimeError as exc:
+        # bpy.ops raises RuntimeError("Error: <the operator's report>") when an operator reports
+        # an error: that report is already the one-line reason
+        print(f"error: {args.command}: {str(exc).removeprefix('Error: ').strip()}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        print(f"error: {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        from hermite_heart.shared.errors import DocumentError
+
+        if isinstance(exc, DocumentError):
+            print(f"error: {args.command}: {exc}", file=sys.stderr)
+            return 2
+        raise
 
 
 if __name__ == "__main__":

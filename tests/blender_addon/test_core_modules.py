@@ -207,3 +207,20 @@ def test_pv_image_has_title_axis_names_legend_and_a_marker(core):
     changed = np.argwhere(np.any(img != before, axis=-1))
     centre = changed.mean(axis=0)
     assert abs(centre[0] + 0.5 - cy) < 1.5 and abs(centre[1] + 0.5 - cx) < 1.5
+
+
+def test_job_outcomes_read_as_one_line_not_a_raw_dict(core):
+    sc = _mod(core, "service_client")
+    failed = {
+        "state": "failed",
+        "failure": {"reason": "no convergence in 25 iterations", "step": 3, "load_fraction": 0.6,
+                    "worst_element": 17, "residuals": [1.0, 0.5], "incident": "ab12"},
+    }
+    text = sc.describe_outcome("0123456789abcdef", failed)
+    assert text == ("job 0123456789ab failed: no convergence in 25 iterations; step 3, load fraction 0.6, "
+                    "worst element 17; incident ab12")
+    cancelled = {"state": "cancelled", "failure": None, "note": "cancelled by the client",
+                 "progress": {"load_fraction": 0.4}}
+    text = sc.describe_outcome("j1", cancelled)
+    assert text == "job j1 cancelled: cancelled by the client; stopped at load fraction 0.40"
+    assert "{" not in text and "{" not in sc.describe_outcome("j2", {"state": "failed", "failure": {}})

@@ -1,0 +1,39 @@
+"""tools/headless.py ends bad input in one line (issue 13), never a Python traceback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("bpy")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _headless(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "headless.py"), *args],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_export_derived_before_derive_and_a_missing_fixed_face_set(tmp_path):
+    blend = tmp_path / "s.blend"
+    assert _headless("template", "sphere-shell", "--out", str(blend)).returncode == 0
+    res = _headless("export", str(blend), "--derived", "--out", str(tmp_path / "d.json"))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    err = res.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: export:") and "derive" in err[0].lower()
+    # a sphere shell has no 'base': run names the missing face set in one line (the service is
+    # never reached: the request is validated in the add-on before sending)
+    res = _headless("run", str(blend), "--url", "http://127.0.0.1:9")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert "face set 'base' to fix is missing" in last and last.startswith("error: run:")
