@@ -294,8 +294,9 @@ def implicit_solve(
             break
         seen.add(valves.tobytes())
         nxt = valves ^ bad
-        if nxt.tobytes() in seen or iterations >= max_iter:
-            # A cycle (possible only at ties): try every valve set, the consistent one exists.
+        if candidates is not None or nxt.tobytes() in seen or iterations >= max_iter:
+            # A cycle (possible only at ties) or too many flips: try every valve set in turn; a
+            # consistent one exists because the flow law is monotone.
             if candidates is None:
                 candidates = iter(np.array(c, dtype=bool) for c in itertools.product([True, False], repeat=4))
             try:

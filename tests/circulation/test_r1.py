@@ -242,6 +242,10 @@ def test_active_set_finds_the_unique_consistent_valve_states():
             res = implicit_solve(st.volumes, st.t + 1e-3, 1e-3, p, fe, np.array(guess))
             assert not _violations(res.state.pressures, res.state.valves).any()
             consistent.append(res.state.pressures)
+            # The fallback enumeration (entered at once with max_iter=1) finds the same solution.
+            alt = implicit_solve(st.volumes, st.t + 1e-3, 1e-3, p, fe, np.array(guess), max_iter=1)
+            assert not _violations(alt.state.pressures, alt.state.valves).any()
+            consistent.append(alt.state.pressures)
         got = np.array(consistent)
         np.testing.assert_allclose(got, np.broadcast_to(got[0], got.shape), rtol=1e-12, atol=1e-10)
 
