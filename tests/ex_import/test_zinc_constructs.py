@@ -1,6 +1,6 @@
 """Constructs built with zinc's own API, written by zinc and imported: derivative versions, general
 terms (a function that is a sum of two node derivatives), element scale factors of the
-global_general kind, and a Lagrange-linear direction in xi1 (l.Lagrange*c.Hermite*c.Hermite) —
+global_general kind, and Lagrange-linear directions in xi1 and xi3 (l.L*c.H*c.H, c.H*c.H*l.L) —
 compared with zinc's interpolation and its mesh integral."""
 
 import numpy as np
@@ -73,11 +73,17 @@ def _mesh(tmp_path):
     mixed = mesh.createElementfieldtemplate(mixed_basis)
     for n in range(8):  # per node: value, d/dxi2, d/dxi3, d2/dxi2dxi3 -> the last zero
         mixed.setFunctionNumberOfTerms(4 * n + 4, 0)
-    assert plain.validate() and general.validate() and mixed.validate()
+    top_basis = fm.createElementbasis(3, Elementbasis.FUNCTION_TYPE_CUBIC_HERMITE)
+    top_basis.setFunctionType(3, Elementbasis.FUNCTION_TYPE_LINEAR_LAGRANGE)
+    top = mesh.createElementfieldtemplate(top_basis)  # c.Hermite*c.Hermite*l.Lagrange
+    for n in range(8):  # per node: value, d/dxi1, d/dxi2, d2/dxi1dxi2 -> the last zero
+        top.setFunctionNumberOfTerms(4 * n + 4, 0)
+    assert plain.validate() and general.validate() and mixed.validate() and top.validate()
     for eid, eft, enodes, sfs in (
         (1, plain, [1, 2, 4, 5, 7, 8, 10, 11], None),
         (2, general, [2, 3, 5, 6, 8, 9, 11, 12], [0.5]),
         (3, mixed, list(range(13, 21)), None),
+        (4, top, [1, 2, 4, 5, 7, 8, 10, 11], None),  # over element 1, linear through the wall
     ):
         et = mesh.createElementtemplate()
         et.setElementShapeType(Element.SHAPE_TYPE_CUBE)
@@ -100,6 +106,7 @@ def test_versions_general_terms_scale_factors_and_a_lagrange_direction(tmp_path)
     assert report.elements_per_basis == {
         "c.Hermite*c.Hermite*c.Hermite": 2,
         "l.Lagrange*c.Hermite*c.Hermite": 1,
+        "c.Hermite*c.Hermite*l.Lagrange": 1,
     }
     assert int(doc.parameter_version.max()) == 1  # the second version of d/ds1 is its own parameter
     fm = region.getFieldmodule()
@@ -117,9 +124,12 @@ def test_versions_general_terms_scale_factors_and_a_lagrange_direction(tmp_path)
     # the Lagrange direction is still exactly linear in the tricubic space: x along xi1 at fixed
     # xi2, xi3 is a straight segment (the second xi1-derivative vanishes up to round-off)
     t = np.linspace(0, 1, 5)
-    pts = np.stack([t, np.full(5, 0.3), np.full(5, 0.7)], 1)
-    line, _ = at_points(X, np.full(5, 2), pts)
-    assert np.abs(line[2] - 0.5 * (line[0] + line[4])).max() <= 1e-14
+    for e, axis in ((2, 0), (3, 2)):  # element 3 linear in xi1, element 4 in xi3
+        pts = np.tile([0.3, 0.7, 0.4], (5, 1))
+        pts[:, axis] = t
+        line, _ = at_points(X, np.full(5, e), pts)
+        assert np.abs(line[2] - 0.5 * (line[0] + line[4])).max() <= 1e-14
+        assert np.abs(line[1] - 0.75 * line[0] - 0.25 * line[4]).max() <= 1e-14
     # volume against zinc's integral with the same rule
     from cmlibs.zinc.result import RESULT_OK
 

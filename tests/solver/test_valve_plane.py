@@ -105,7 +105,12 @@ def test_the_composed_dof_map_is_the_element_map_times_T():
     assert np.allclose(r_mpc[plain.n_dofs :], T.T @ r_plain[slaves], rtol=1e-13, atol=1e-12)
     free_plain = np.flatnonzero(dm.free[: plain.n_dofs])
     assert np.allclose(r_mpc[free_plain], r_plain[free_plain], rtol=0, atol=1e-12)
-    K = evaluate(pr, x, 1.0).tangent
+    ev = evaluate(pr, x, 1.0)
+    K = ev.tangent
+    # the compiled kernels and the numpy reference scatter through the same composed triplets
+    other = evaluate(replace(pr, kernel="reference" if pr.kernel == "compiled" else "compiled"), x, 1.0)
+    assert np.abs(other.residual - ev.residual).max() <= 1e-12 * np.abs(ev.residual).max()  # measured 9e-16
+    assert abs(other.tangent - K).max() <= 1e-12 * abs(K).max()
     v = rng.normal(size=dm.n_free)
     h = 1e-6
     xp, xm = x.copy(), x.copy()
