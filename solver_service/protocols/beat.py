@@ -401,8 +401,9 @@ def run_beat(
         samples.append(
             {
                 "t": t,
-                "par": mesh.parameters + x_[: dm.n_u].reshape(-1, 3),
-                "pf": x_[dm.n_u :].copy(),
+                # valve-plane slaves from their masters; pressures only (masters follow them)
+                "par": mesh.parameters + dm.expand(x_)[: dm.n_u].reshape(-1, 3),
+                "pf": x_[dm.n_u : dm.n_u + dm.n_p].copy(),
                 "its": 0 if res is None else res.iterations,
                 "res": [] if res is None else list(res.residuals),
                 "vol": {model.cavities[c]: float(v) for c, v in zip(chambers, body.volumes(x_), strict=True)},
