@@ -9,8 +9,9 @@ it is cheapest:
 * the constitutive law ``S``, ``D`` (numpy, vectorised over all points; the mechanics layer
   calls the materials, this module never sees them);
 * :func:`volume` (numba): per element the volumetric terms (mixed u–p, penalty, the
-  stabilised mixed form), ``R_u``, ``R_p``, ``K_uu = Gᵀ Y`` as one BLAS product
-  (64 × 3q) @ (3q × 576), ``K_up``, then the scatter ``Tᵀ K_e T`` through the plan's
+  stabilised mixed form), ``R_u``, ``R_p``, ``K_uu = Gᵀ Y`` as BLAS products of 4 × 4
+  blocks (16 × 3q) @ (3q × 144) (the upper 10 when the tangent is symmetric), ``K_up``,
+  then the scatter ``Tᵀ K_e T`` through the plan's
   (local, glob, weight, slot) triplets into the reduced CSR data and the full residual;
 * :func:`follower` (numba): pressure on deformed faces, its non-symmetric tangent, the
   unit-pressure load vector ∂R/∂P, scattered the same way.
@@ -84,32 +85,39 @@ def _deformation(G, ue, F, J, C):  # pragma: no cover - compiled
     E, nq = G.shape[0], G.shape[1]
     for e in range(E):
         for q in range(nq):
-            f = np.zeros((3, 3))
+            # scalar accumulators: no per-point temporary array
+            f00 = f01 = f02 = f10 = f11 = f12 = f20 = f21 = f22 = 0.0
             for a in range(64):
                 u0, u1, u2 = ue[e, a, 0], ue[e, a, 1], ue[e, a, 2]
                 g0, g1, g2 = G[e, q, a, 0], G[e, q, a, 1], G[e, q, a, 2]
-                f[0, 0] += u0 * g0
-                f[0, 1] += u0 * g1
-                f[0, 2] += u0 * g2
-                f[1, 0] += u1 * g0
-                f[1, 1] += u1 * g1
-                f[1, 2] += u1 * g2
-                f[2, 0] += u2 * g0
-                f[2, 1] += u2 * g1
-                f[2, 2] += u2 * g2
-            for i in range(3):
-                f[i, i] += 1.0
-            for i in range(3):
-                for j in range(3):
-                    F[e, q, i, j] = f[i, j]
+                f00 += u0 * g0
+                f01 += u0 * g1
+                f02 += u0 * g2
+                f10 += u1 * g0
+                f11 += u1 * g1
+                f12 += u1 * g2
+                f20 += u2 * g0
+                f21 += u2 * g1
+                f22 += u2 * g2
+            f00 += 1.0
+            f11 += 1.0
+            f22 += 1.0
+            F[e, q, 0, 0], F[e, q, 0, 1], F[e, q, 0, 2] = f00, f01, f02
+            F[e, q, 1, 0], F[e, q, 1, 1], F[e, q, 1, 2] = f10, f11, f12
+            F[e, q, 2, 0], F[e, q, 2, 1], F[e, q, 2, 2] = f20, f21, f22
             J[e, q] = (
-                f[0, 0] * (f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1])
-                - f[0, 1] * (f[1, 0] * f[2, 2] - f[1, 2] * f[2, 0])
-                + f[0, 2] * (f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0])
+                f00 * (f11 * f22 - f12 * f21) - f01 * (f10 * f22 - f12 * f20) + f02 * (f10 * f21 - f11 * f20)
             )
-            for i in range(3):
-                for j in range(3):
-                    C[e, q, i, j] = f[0, i] * f[0, j] + f[1, i] * f[1, j] + f[2, i] * f[2, j]
+            c00 = f00 * f00 + f10 * f10 + f20 * f20
+            c11 = f01 * f01 + f11 * f11 + f21 * f21
+            c22 = f02 * f02 + f12 * f12 + f22 * f22
+            c01 = f00 * f01 + f10 * f11 + f20 * f21
+            c02 = f00 * f02 + f10 * f12 + f20 * f22
+            c12 = f01 * f02 + f11 * f12 + f21 * f22
+            C[e, q, 0, 0], C[e, q, 1, 1], C[e, q, 2, 2] = c00, c11, c22
+            C[e, q, 0, 1], C[e, q, 1, 0] = c01, c01
+            C[e, q, 0, 2], C[e, q, 2, 0] = c02, c02
+            C[e, q, 1, 2], C[e, q, 2, 1] = c12, c12
 
 
 def deformation(G: NDArray[np.float64], ue: NDArray[np.float64]):
@@ -130,8 +138,9 @@ def deformation(G: NDArray[np.float64], ue: NDArray[np.float64]):
 class Buffers:
     """One element's work arrays per thread (leading axis: thread).
 
-    Re (n_loc,), Ke (n_loc, n_loc), Y (3q, 576), Gt (64, 3q), Kuu (64, 576), HGt (192, q),
-    Kup (192, n_pl); the face kernel's Zf (q_f, 576) and Wf (64, q_f). Exact shapes: numba's
+    Re (n_loc,), Ke (n_loc, n_loc), Y (4, 3q, 144), Gt (4, 16, 3q), GT (3q, 64),
+    Kb (4, 4, 16, 144), HGt (192, q), Kup (192, n_pl); the face kernel's Kuu (64, 576),
+    Zf (q_f, 576) and Wf (64, q_f). Exact shapes: numba's
     ``np.dot(a, b, out)`` needs contiguous operands.
     """
 
@@ -139,6 +148,8 @@ class Buffers:
     Ke: NDArray[np.float64]
     Y: NDArray[np.float64]
     Gt: NDArray[np.float64]
+    GT: NDArray[np.float64]
+    Kb: NDArray[np.float64]
     Kuu: NDArray[np.float64]
     HGt: NDArray[np.float64]
     Kup: NDArray[np.float64]
@@ -151,9 +162,11 @@ def buffers(n_threads: int, nq: int, n_pl: int, nq_face: int = 0) -> Buffers:
     return Buffers(
         Re=np.zeros((n_threads, n_loc)),
         Ke=np.zeros((n_threads, n_loc, n_loc)),
-        Y=np.zeros((n_threads, 3 * nq, 576)),
-        Gt=np.zeros((n_threads, 64, 3 * nq)),
-        Kuu=np.zeros((n_threads, 64, 576)),
+        Y=np.zeros((n_threads, 4, 3 * nq, 144)),
+        Gt=np.zeros((n_threads, 4, 16, 3 * nq)),
+        GT=np.zeros((n_threads, 3 * nq, 64)),
+        Kb=np.zeros((n_threads, 4, 4, 16, 144)),
+        Kuu=np.zeros((1, 64, 576)),
         HGt=np.zeros((n_threads, U_DOFS, nq)),
         Kup=np.zeros((n_threads, U_DOFS, n_pl)),
         Zf=np.zeros((nq_face, 576)),
@@ -166,9 +179,37 @@ def buffers(n_threads: int, nq: int, n_pl: int, nq_face: int = 0) -> Buffers:
 
 @njit(cache=True)
 def _element(
-    e, G, dV, psi, F, Jd, S, D, pe, mode, kappa, s0, tangent, vidx, pairs, Re, Ke, Y, Gt, Kuu, HGt, Kup
+    e,
+    G,
+    dV,
+    psi,
+    F,
+    Jd,
+    S,
+    D,
+    pe,
+    mode,
+    kappa,
+    s0,
+    tangent,
+    sym,
+    vidx,
+    pairs,
+    Re,
+    Ke,
+    Y,
+    Gt,
+    GT,
+    Kb,
+    HGt,
+    Kup,
 ):  # pragma: no cover - compiled
-    """Element residual Re (n_loc,) and, if ``tangent``, matrix Ke (n_loc, n_loc) of element e."""
+    """Element residual Re (n_loc,) and, if ``tangent``, matrix Ke (n_loc, n_loc) of element e.
+
+    K_uu is assembled in 4 × 4 blocks of 16 basis functions, ``Kb[A, B] = Gt[A] @ Y[B]``
+    ((16 × 3q) @ (3q × 144), column (3i + k) 16 + b'); ``sym`` (ℂ major-symmetric: no active
+    slope) computes the 10 blocks A ≤ B and mirrors the rest.
+    """
     nq = dV.shape[1]
     npl = psi.shape[1]
     mixed = mode == 1
@@ -183,6 +224,16 @@ def _element(
     adj = np.empty((3, 3))
     for l in range(nloc):
         Re[l] = 0.0
+    # gradients with the basis index last (contiguous inner loops): GT[3q + L, b] = G_bL,
+    # and the left factor of the block products Gt[A, a', 3q + J] = G_(16A + a')J
+    for q in range(nq):
+        for b in range(64):
+            for L in range(3):
+                GT[3 * q + L, b] = G[e, q, b, L]
+        if tangent:
+            for b in range(64):
+                for L in range(3):
+                    Gt[b // 16, b % 16, 3 * q + L] = G[e, q, b, L]
     for q in range(nq):
         w = dV[e, q]
         Jq = Jd[e, q]
@@ -268,10 +319,10 @@ def _element(
         for i in range(3):
             for j in range(3):
                 P[i, j] = w * (F[e, q, i, 0] * Sq[0, j] + F[e, q, i, 1] * Sq[1, j] + F[e, q, i, 2] * Sq[2, j])
+        g0, g1, g2 = GT[3 * q], GT[3 * q + 1], GT[3 * q + 2]
         for a in range(64):
-            g0, g1, g2 = G[e, q, a, 0], G[e, q, a, 1], G[e, q, a, 2]
             for i in range(3):
-                Re[3 * a + i] += P[i, 0] * g0 + P[i, 1] * g1 + P[i, 2] * g2
+                Re[3 * a + i] += P[i, 0] * g0[a] + P[i, 1] * g1[a] + P[i, 2] * g2[a]
         if mixed:
             for c in range(npl):
                 Re[U_DOFS + c] -= w * (Jq - 1.0) * psi[q, c]
@@ -298,17 +349,18 @@ def _element(
                         if i == k:
                             s += Sq[J, L]
                         A[i, J, k, L] = w * s
-        # Y[3q + J, (3i + k) 64 + b] = Σ_L A_iJkL G_bL ; Gt[a, 3q + J] = G_aJ
+        # Y[B, 3q + J, (3i + k) 16 + b'] = Σ_L A_iJkL G_bL, b = 16 B + b'
         for J in range(3):
             row = 3 * q + J
             for i in range(3):
                 for k in range(3):
                     x0, x1, x2 = A[i, J, k, 0], A[i, J, k, 1], A[i, J, k, 2]
-                    base = (3 * i + k) * 64
-                    for b in range(64):
-                        Y[row, base + b] = x0 * G[e, q, b, 0] + x1 * G[e, q, b, 1] + x2 * G[e, q, b, 2]
-            for a in range(64):
-                Gt[a, row] = G[e, q, a, J]
+                    base = (3 * i + k) * 16
+                    for B in range(4):
+                        y = Y[B, row]
+                        for bb in range(16):
+                            b = 16 * B + bb
+                            y[base + bb] = x0 * g0[b] + x1 * g1[b] + x2 * g2[b]
         if mixed:
             # H = J F⁻ᵀ dV (J > 0; as the reference, F⁻¹ with det 0 -> 1 and J ≤ 0 -> factor 1)
             f = F[e, q]
@@ -325,19 +377,26 @@ def _element(
             jp = Jq if Jq > 0.0 else 1.0
             fac = jp * w / dd
             for a in range(64):
-                g0, g1, g2 = G[e, q, a, 0], G[e, q, a, 1], G[e, q, a, 2]
                 for i in range(3):
                     # F⁻ᵀ[i, J] = F⁻¹[J, i] = adj[J, i] / det
-                    HGt[3 * a + i, q] = fac * (adj[0, i] * g0 + adj[1, i] * g1 + adj[2, i] * g2)
+                    HGt[3 * a + i, q] = fac * (adj[0, i] * g0[a] + adj[1, i] * g1[a] + adj[2, i] * g2[a])
     if not tangent:
         return
-    np.dot(Gt, Y, Kuu)
-    for a in range(64):
-        for i in range(3):
-            r = 3 * a + i
-            for b in range(64):
-                for k in range(3):
-                    Ke[r, 3 * b + k] = Kuu[a, (3 * i + k) * 64 + b]
+    for Ab in range(4):
+        for Bb in range(Ab if sym else 0, 4):
+            np.dot(Gt[Ab], Y[Bb], Kb[Ab, Bb])
+            blk = Kb[Ab, Bb]
+            for aa in range(16):
+                for i in range(3):
+                    r = 3 * (16 * Ab + aa) + i
+                    for k in range(3):
+                        col = (3 * i + k) * 16
+                        for bb in range(16):
+                            Ke[r, 3 * (16 * Bb + bb) + k] = blk[aa, col + bb]
+    if sym:
+        for r in range(16 * 3, U_DOFS):
+            for c in range(0, 48 * (r // 48)):
+                Ke[r, c] = Ke[c, r]
     if mixed:
         np.dot(HGt, psi, Kup)
         for r in range(U_DOFS):
@@ -372,6 +431,9 @@ def _scatter(e, Re, Ke, tangent, u_only, local, glob, weight, slot, counts, R, d
 def _volume_serial(
     order,
     cstart,
+    sym,
+    GT,
+    Kb,
     G,
     dV,
     psi,
@@ -397,7 +459,6 @@ def _volume_serial(
     Ke,
     Y,
     Gt,
-    Kuu,
     HGt,
     Kup,
 ):  # pragma: no cover
@@ -417,13 +478,15 @@ def _volume_serial(
             kappa,
             s0,
             tangent,
+            sym,
             vidx,
             pairs,
             Re[0],
             Ke[0],
             Y[0],
             Gt[0],
-            Kuu[0],
+            GT[0],
+            Kb[0],
             HGt[0],
             Kup[0],
         )
@@ -434,6 +497,9 @@ def _volume_serial(
 def _volume_parallel(
     order,
     cstart,
+    sym,
+    GT,
+    Kb,
     G,
     dV,
     psi,
@@ -459,7 +525,6 @@ def _volume_parallel(
     Ke,
     Y,
     Gt,
-    Kuu,
     HGt,
     Kup,
 ):  # pragma: no cover
@@ -484,13 +549,15 @@ def _volume_parallel(
                     kappa,
                     s0,
                     tangent,
+                    sym,
                     vidx,
                     pairs,
                     Re[t],
                     Ke[t],
                     Y[t],
                     Gt[t],
-                    Kuu[t],
+                    GT[t],
+                    Kb[t],
                     HGt[t],
                     Kup[t],
                 )
@@ -543,6 +610,7 @@ def volume(
     bufs: Buffers,
     order,
     cstart,
+    symmetric: bool = False,
 ) -> None:
     """Add the volume residual to ``R`` (n_dofs,) and tangent to ``data`` (nnz + 1,) in place.
 
@@ -552,12 +620,17 @@ def volume(
     ``kappa`` (kPa) the penalty or the mixed form's stabilisation; ``s0`` (E,) the
     reference pressure cancelled in penalty form; ``order``/``cstart`` the element order
     and colour boundaries (serial: any order, one colour). ``bufs`` has one row per thread.
+    ``symmetric``: D is major-symmetric at every point (no active slope), so K_uu is built
+    from its upper block triangle (10 of 16 block products).
     """
     run = _volume_parallel if bufs.Re.shape[0] > 1 else _volume_serial
     with blas_single_thread():
         run(
             order,
             cstart,
+            bool(symmetric),
+            bufs.GT,
+            bufs.Kb,
             G,
             dV,
             psi,
@@ -583,7 +656,6 @@ def volume(
             bufs.Ke,
             bufs.Y,
             bufs.Gt,
-            bufs.Kuu,
             bufs.HGt,
             bufs.Kup,
         )

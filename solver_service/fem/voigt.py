@@ -53,12 +53,13 @@ def frame_transform(R: NDArray[np.float64]) -> NDArray[np.float64]:
 
     ``R`` (..., 3, 3) has the local unit axes (f, s, n) as columns; ``E' = Rᵀ E R``. Stresses
     and tangents go back with ``s = Tᵀ s'`` and ``D = Tᵀ D' T`` (energy conjugacy).
+
+    Closed form: the engineering strain e_w (w = (p, q)) is the tensor ½(e_p⊗e_q + e_q⊗e_p)
+    (e_p⊗e_p for p = q), so ``E'_IJ = Σ_w e_w ½(R_pI R_qJ + R_qI R_pJ)`` and row v = (I, J)
+    of T is that times 2 for a shear row. Gathered in one fancy-index product (the Guccione
+    law calls this at every point of every evaluation).
     """
-    basis = np.zeros((6, 3, 3))
-    for b, (i, j) in enumerate(PAIRS):
-        if i == j:
-            basis[b, i, i] = 1.0
-        else:
-            basis[b, i, j] = basis[b, j, i] = 0.5
-    rotated = np.einsum("...ai,bac,...cj->...bij", R, basis, R, optimize=True)
-    return np.swapaxes(strain_to_voigt(rotated), -1, -2)
+    I, J = PAIRS[:, 0][:, None], PAIRS[:, 1][:, None]
+    p, q = PAIRS[:, 0][None, :], PAIRS[:, 1][None, :]
+    mult = np.where(SHEAR, 1.0, 0.5)[:, None]  # ½ of the symmetrised pair, doubled on shear rows
+    return mult * (R[..., p, I] * R[..., q, J] + R[..., q, I] * R[..., p, J])

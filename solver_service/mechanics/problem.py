@@ -308,6 +308,7 @@ def _evaluate_compiled(problem, x, lam, with_tangent, pressures, want_vectors):
         bufs,
         order,
         cstart,
+        symmetric=act_D is None,  # the materials' and volumetric tangents are major-symmetric
     )
     vectors = {} if want_vectors else None
     for load, P in zip(problem.pressures, pressures, strict=True):

@@ -21,6 +21,7 @@ from shared.simulation_request import SimulationRequest
 from shared.subdivision import derive
 from shared.templates import control_meshes as cm
 from solver_service import land
+from solver_service.fem.voigt import frame_transform, strain_to_voigt
 from solver_service.mechanics.active_stress import active_stress_tensor
 from solver_service.mechanics.materials import MATERIALS as MATERIAL_LAWS
 from solver_service.mechanics.problem import MaterialRegion, evaluate
@@ -230,3 +231,14 @@ def test_unknown_kernel_is_rejected():
     pr.kernel = "fortran"
     with pytest.raises(ValueError, match=r"Problem\.kernel"):
         evaluate(pr, np.zeros(pr.n_dofs), 1.0)
+
+
+def test_frame_transform_rotates_engineering_strain():
+    """e' = T e is the engineering Voigt vector of E' = Rᵀ E R (checked directly, any R)."""
+    rng = np.random.default_rng(11)
+    R, _ = np.linalg.qr(rng.normal(size=(7, 3, 3)))
+    A = rng.normal(size=(7, 3, 3))
+    E = A + A.transpose(0, 2, 1)
+    lhs = np.einsum("nab,nb->na", frame_transform(R), strain_to_voigt(E))
+    rhs = strain_to_voigt(R.transpose(0, 2, 1) @ E @ R)
+    assert np.abs(lhs - rhs).max() <= 1e-14 * np.abs(rhs).max()  # round-off of 3x3 products
