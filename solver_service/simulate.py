@@ -1,7 +1,9 @@
 """THE solver entry point: a :class:`SimulationRequest` in, a :class:`SolutionDocument` out.
 
-It dispatches by ``request.protocol``: ``static`` (below: load stepping) or ``beat``
-(:mod:`solver_service.protocols.beat`, the heartbeat coupled to the circulation).
+It builds the fixed parts of a simulation (:func:`build`, shared by every protocol) and
+dispatches by ``request.protocol``: ``static`` (:mod:`solver_service.protocols.static`, load
+stepping) or ``beat`` (:mod:`solver_service.protocols.beat`, the heartbeat coupled to the
+circulation).
 
 ``run_simulation`` never raises for a diverging solve (it returns ``outcome="failed"`` with a
 structured ``failure``); it raises :class:`~shared.errors.DocumentError` only for a request
@@ -18,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.cavity import cavity_volume
 from shared.errors import DocumentError
 from shared.geometry import at_points
 from shared.mesh_document import MeshDocument
@@ -27,15 +28,13 @@ from shared.solution_document import SolutionDocument
 
 from .fem.dofmap import build_dofmap
 from .fem.faces import face_groups
-from .fem.space import Space, build_space, trilinear_basis
-from .mechanics import load_stepping
+from .fem.space import Space, build_space
 from .mechanics.active_stress import active_stress_tensor
 from .mechanics.constraints import request_constraints
 from .mechanics.fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
-from .mechanics.linear_solver import LinearSolver, check_backend
+from .mechanics.linear_solver import check_backend
 from .mechanics.materials import MATERIALS
-from .mechanics.newton import NewtonOptions
-from .mechanics.probes import ProbeLaw, deformation_at, locate, stress_at
+from .mechanics.probes import ProbeLaw, locate
 from .mechanics.problem import MaterialRegion, PressureLoad, Problem
 
 Progress = Callable[[dict], None]
@@ -242,162 +241,6 @@ def run_simulation(
             from .protocols.beat import run_beat
 
             return run_beat(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
-        return _run_simulation(request, progress=progress, should_stop=should_stop, resume_from=resume_from)
+        from .protocols.static import run_static
 
-
-def _run_simulation(
-    request: SimulationRequest,
-    *,
-    progress: Progress | None,
-    should_stop: Callable[[], bool] | None,
-    resume_from: SolutionDocument | None,
-) -> SolutionDocument:
-    t0 = time.perf_counter()
-    setup = build(request)
-    mesh, problem = setup.mesh, setup.problem
-    dm = problem.dofmap
-    sv = request.solver
-    solver = LinearSolver(sv["linear_solver"])
-    options = NewtonOptions(
-        max_iterations=sv["max_iterations"],
-        rtol=sv["rtol"],
-        line_search=sv["line_search"],
-        **{
-            k: sv[k]
-            for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
-            if k in sv
-        },
-    )
-    X = problem.space.X
-    cavities = {name: mesh.face_sets[fs] for name, fs in mesh.cavities.items()}
-    record = {
-        "lf": [],
-        "par": [],
-        "pf": [],
-        "its": [],
-        "res": [],
-        "vol": {k: [] for k in cavities},
-        "probe": {p[0]: [] for p in setup.probes},
-        "strain": {p[0]: [] for p in setup.probes},
-        "cauchy": {p[0]: [] for p in setup.probes},
-        "pk2": {p[0]: [] for p in setup.probes},
-        "loads": {},
-    }
-    x0 = np.zeros(dm.n_dofs)
-    lam0 = 0.0
-    if resume_from is not None and resume_from.n_steps:
-        if resume_from.mesh_digest != mesh.digest():
-            raise DocumentError("resume_from.mesh_digest", "the solution belongs to another mesh")
-        x0[: dm.n_u] = (resume_from.parameters[-1] - mesh.parameters).reshape(-1)
-        x0 = dm.restrict(x0)  # valve-plane masters from the stored ring displacements
-        if dm.n_p and resume_from.pressure_field.shape[1] == dm.n_p:
-            x0[dm.n_u : dm.n_u + dm.n_p] = resume_from.pressure_field[-1]
-        lam0 = float(resume_from.load_fraction[-1])
-        for s in range(resume_from.n_steps):
-            _append(record, resume_from, s)
-
-    def on_step(lam: float, result) -> None:
-        x = dm.expand(result.x)  # valve-plane slaves u = T z from their masters
-        par = mesh.parameters + x[: dm.n_u].reshape(-1, 3)
-        xe = mesh.element_values(par)
-        record["lf"].append(lam)
-        record["par"].append(par)
-        record["pf"].append(x[dm.n_u : dm.n_u + dm.n_p].copy())
-        record["its"].append(result.iterations)
-        record["res"].append(list(result.residuals))
-        for name, faces in cavities.items():
-            record["vol"][name].append(cavity_volume(mesh.elements, xe, faces))
-        pe = dm.gather(x)[:, 192:] if dm.n_p else None
-        for (name, e, xi), law in zip(setup.probes, setup.probe_laws, strict=True):
-            val, _ = at_points(xe, [e], xi[None, :])
-            record["probe"][name].append(val[0])
-            F = deformation_at(X, xe, e, xi)
-            record["strain"][name].append(0.5 * (F.T @ F - np.eye(3)))
-            p = 0.0 if pe is None else float(pe[e] @ trilinear_basis(np.clip(xi, 1e-6, 1 - 1e-6)[None])[0])
-            S, sigma = stress_at(F, law, lam, p)
-            record["pk2"][name].append(S)
-            record["cauchy"][name].append(sigma)
-        for ld in request.loads:
-            key = ld.get("name") or f"active_tension:{ld.get('element_set') or 'all'}"
-            record["loads"].setdefault(key, []).append(lam * ld["value"])
-
-    out = load_stepping.run(
-        problem,
-        x0,
-        lam0,
-        request.load_steps["count"],
-        request.load_steps["max_cuts"],
-        solver,
-        options,
-        on_step,
-        progress,
-        should_stop,
-    )
-    total = time.perf_counter() - t0
-    n_steps = len(record["lf"])
-    P = mesh.n_parameters
-    ref_vol = {name: cavity_volume(mesh.elements, X, faces) for name, faces in cavities.items()}
-    assembly = getattr(problem, "assembly_s", 0.0)
-    return SolutionDocument(
-        mesh_digest=mesh.digest(),
-        request_digest=request.digest(),
-        outcome=out.outcome,
-        n_dofs=dm.n_dofs,
-        load_fraction=np.asarray(record["lf"], dtype=float),
-        parameters=np.asarray(record["par"], dtype=float).reshape(n_steps, P, 3),
-        pressure_field=np.asarray(record["pf"], dtype=float).reshape(n_steps, -1)
-        if n_steps
-        else np.zeros((0, 0)),
-        newton_iterations=np.asarray(record["its"], dtype=np.int64),
-        residuals=record["res"],
-        loads={k: np.asarray(v, dtype=float) for k, v in record["loads"].items()},
-        cavity_volumes={k: np.asarray(v, dtype=float) for k, v in record["vol"].items()},
-        probes={k: np.asarray(v, dtype=float).reshape(n_steps, 3) for k, v in record["probe"].items()},
-        probe_strain={
-            k: np.asarray(v, dtype=float).reshape(n_steps, 3, 3) for k, v in record["strain"].items()
-        },
-        probe_stress={
-            k: np.asarray(v, dtype=float).reshape(n_steps, 3, 3) for k, v in record["cauchy"].items()
-        },
-        probe_pk2={k: np.asarray(v, dtype=float).reshape(n_steps, 3, 3) for k, v in record["pk2"].items()},
-        reference_cavity_volumes=ref_vol,
-        failure=out.failure,
-        timings={
-            "total_s": total,
-            "setup_s": setup.setup_s,
-            "assembly_s": assembly,
-            "factorisation_s": solver.factor_s,
-            "solve_s": solver.solve_s,
-            "linear_solves": solver.calls,
-            "factorisations": solver.factorisations,
-            "back_solves": solver.back_solves,
-            "krylov_iterations": solver.krylov_iterations,
-            "krylov_s": solver.krylov_s,
-        },
-        metadata={
-            "linear_solver": ",".join(sorted(solver.used)) or solver.backend,
-            "n_free_dofs": dm.n_free,
-            "nnz": dm.nnz,
-        },
-    )
-
-
-def _append(record: dict, sol: SolutionDocument, s: int) -> None:
-    record["lf"].append(float(sol.load_fraction[s]))
-    record["par"].append(sol.parameters[s])
-    record["pf"].append(sol.pressure_field[s])
-    record["its"].append(int(sol.newton_iterations[s]))
-    record["res"].append(list(sol.residuals[s]))
-    for k in record["vol"]:
-        if k in sol.cavity_volumes:
-            record["vol"][k].append(float(sol.cavity_volumes[k][s]))
-    for k in record["probe"]:
-        if k in sol.probes:
-            record["probe"][k].append(sol.probes[k][s])
-            record["strain"][k].append(sol.probe_strain[k][s])
-            # a solution written before probe stresses existed resumes with NaN for them
-            nan = np.full((3, 3), np.nan)
-            record["cauchy"][k].append(sol.probe_stress[k][s] if k in sol.probe_stress else nan)
-            record["pk2"][k].append(sol.probe_pk2[k][s] if k in sol.probe_pk2 else nan)
-    for k, v in sol.loads.items():
-        record["loads"].setdefault(k, []).append(float(v[s]))
+        return run_static(request, progress=progress, should_stop=should_stop, resume_from=resume_from)

@@ -32,8 +32,8 @@ polled between steps.
 from __future__ import annotations
 
 import dataclasses
+import resource
 import time
-import tracemalloc
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -278,7 +278,6 @@ def run_beat(
     if resume_from is not None and resume_from.n_steps:
         raise DocumentError("resume_from", "resuming a beat run is not supported yet")
     t_wall = time.perf_counter()
-    tracemalloc.start()
     model = build_beat(request)
     beat = request.beat
     setup = model.setup
@@ -544,7 +543,8 @@ def run_beat(
                 steps=beat_start["steps"],
                 newton_iterations=beat_start["its"],
                 factorisations=solver.factorisations - beat_start["fact"],
-                peak_memory_mb=tracemalloc.get_traced_memory()[1] / 2**20,
+                peak_memory_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                / 1024.0,  # process peak RSS
             )
             beats_out.append(m)
             beat_index += 1
@@ -555,7 +555,6 @@ def run_beat(
                 for c in chambers
             ):
                 break
-    tracemalloc.stop()
     extra = {
         "prerun": prerun,
         "inflation": inflation_info,
