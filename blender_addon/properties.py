@@ -12,6 +12,8 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 TEMPLATE_ITEMS = [
     ("lv-ellipsoid", "LV ellipsoid", "Land et al. (2015) truncated-ellipsoid left ventricle"),
     ("biventricular", "Biventricular", "LV and RV sharing the septum, base cut in a plane (adult size)"),
+    ("four-chamber", "Four-chamber", "LV, RV, LA and RA with valve and vein orifices (adult size)"),
+    ("biventricular", "Biventricular", "LV and RV sharing the septum, base cut in a plane (adult size)"),
     ("sphere-shell", "Sphere shell", "Thick-walled spherical shell"),
     ("beam", "Beam", "Rectangular beam (Land 2015 problem 1)"),
 ]

@@ -414,6 +414,14 @@ TEMPLATE_CHAMBERS: dict[str, tuple[Chamber, ...]] = {
         Chamber("ventricle", "RV", ("rv_endocardium",), ("epicardium",)),
         Chamber("ventricle", "LV", ("lv_endocardium",), ("epicardium", "septum_rv")),
     ),
+    "four-chamber": (
+        Chamber(
+            "atrium", "LA", ("la_endocardium",), orifices=("mitral_annulus", "pv_1", "pv_2", "pv_3", "pv_4")
+        ),
+        Chamber("atrium", "RA", ("ra_endocardium",), orifices=("tricuspid_annulus", "svc", "ivc")),
+        Chamber("ventricle", "RV", ("rv_endocardium",), ("epicardium",)),
+        Chamber("ventricle", "LV", ("lv_endocardium",), ("epicardium", "septum_rv")),
+    ),
 }
 
 

@@ -1,0 +1,78 @@
+"""The four-chamber control-mesh template (shared/templates/four_chamber.py), derived by Li–Kobbelt."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared.cavity import rim_edges
+from shared.fibres import with_template_fibres
+from shared.mesh_summary import mesh_summary
+from shared.subdivision.control_mesh import template_control_mesh
+from shared.subdivision.derive import derive
+from shared.templates import TEMPLATES
+from shared.templates.four_chamber import four_chamber_control
+from shared.topology import exterior_faces
+
+ORIFICES = ("aortic_orifice", "pulmonary_orifice", "pv_1", "pv_2", "pv_3", "pv_4", "svc", "ivc")
+
+
+@pytest.fixture(scope="module")
+def derived():
+    control = four_chamber_control()
+    doc, report = derive(control)
+    return control, doc, report
+
+
+def test_derives_cleanly_with_400_to_600_elements(derived):
+    control, doc, report = derived
+    assert 400 <= control.n_elements <= 600  # 430
+    assert report.ok
+    assert report.min_scaled_jacobian.min() >= 0.2  # measured 0.291
+    assert report.g1_ordinary_max_deg < 1e-6
+
+
+def test_each_cavity_is_closed_by_one_lid_per_orifice(derived):
+    _, doc, _ = derived
+    want = {"lv": 2, "rv": 2, "la": 5, "ra": 3}  # mitral+aortic, tricuspid+pulmonary, mitral+4 PVs, tricuspid+SVC+IVC
+    for cav, n in want.items():
+        rims = rim_edges(doc.elements, doc.face_sets[doc.cavities[cav]])
+        assert np.unique(rims[:, 2]).size == n, cav
+
+
+def test_adult_end_diastolic_volumes(derived):
+    _, doc, _ = derived
+    s = mesh_summary(doc)
+    v = {k: x / 1e3 for k, x in s["cavities_mm3"].items()}  # mL
+    # LV ~ 120, RV ~ 130, atria ~ 60-80 mL; measured 115.4 / 129.0 / 79.7 (LA) / 74.5 (RA)
+    assert 100 < v["lv"] < 135 and 110 < v["rv"] < 150
+    assert 55 < v["la"] < 90 and 55 < v["ra"] < 90
+    walls = s["element_set_volumes_mm3"]
+    assert sum(walls[c] for c in ("LV", "RV", "LA", "RA")) == pytest.approx(s["wall_volume_mm3"], rel=1e-12)
+    assert s["min_jacobian"] > 0
+
+
+def test_sets(derived):
+    control, _, _ = derived
+    es, fs, ns = control.element_sets, control.face_sets, control.node_sets
+    chambers = np.concatenate([es[c] for c in ("LV", "RV", "LA", "RA")])
+    assert chambers.size == np.unique(chambers).size == control.n_elements
+    ext = {tuple(f) for f in exterior_faces(control.hexes).tolist()}
+    surfaces = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium", *ORIFICES)
+    union = [tuple(f) for n in surfaces for f in fs[n].tolist()]
+    assert len(union) == len(set(union)) and set(union) == ext  # the surfaces tile the boundary
+    for name in ORIFICES:
+        assert fs[name].shape == (4, 2) and ns[name].size == 4
+    base_z = control.metadata["template"]["base_z"]
+    for ring in ("mitral_annulus", "tricuspid_annulus"):
+        assert np.allclose(control.nodes[ns[ring], 2], base_z)
+        assert np.all(np.isin(ns[ring], ns["av_plane"]))
+
+
+def test_registered_and_fibres(derived):
+    control, doc, _ = derived
+    assert "four-chamber" in TEMPLATES
+    assert template_control_mesh("four-chamber").digest() == control.digest()
+    R = with_template_fibres(doc).node_fields["fibre_frame"]
+    assert np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() < 1e-12
+    assert np.linalg.det(R).min() > 0
