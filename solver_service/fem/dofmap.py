@@ -53,6 +53,7 @@ class DofMap:
     #: master unknowns of multi-point constraints (valve planes), dofs n_u + n_p + j; the slave
     #: dofs (not free, referenced by no triplet) are recovered by :meth:`expand`
     n_m: int = 0
+    mpc_slaves: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_rows: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_masters: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
@@ -72,14 +73,12 @@ class DofMap:
         The nodal displacement parameters are ``expand(x)[:n_u]`` (Newton's x has zeros, or
         anything, at the slaves: no element reads them).
         """
-        if not self.n_m and not self.mpc_rows.size:
+        if not self.mpc_slaves.size:
             return x
         out = np.array(x, dtype=np.float64, copy=True)
         z = out[self.n_u + self.n_p :]
-        slave = np.zeros(self.n_u, dtype=bool)
-        slave[self.mpc_rows] = True
         u = np.bincount(self.mpc_rows, weights=self.mpc_coef * z[self.mpc_masters], minlength=self.n_u)
-        out[: self.n_u][slave] = u[slave]
+        out[self.mpc_slaves] = u[self.mpc_slaves]  # every slave, those with no T entry at zero
         return out
 
     def restrict(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -88,7 +87,7 @@ class DofMap:
         if not self.n_m:
             return x
         out = np.array(x, dtype=np.float64, copy=True)
-        slaves = np.unique(self.mpc_rows)
+        slaves = self.mpc_slaves
         T = np.zeros((slaves.size, self.n_m))
         T[np.searchsorted(slaves, self.mpc_rows), self.mpc_masters] = self.mpc_coef
         out[self.n_u + self.n_p :] = np.linalg.lstsq(T, out[slaves], rcond=None)[0]
@@ -229,6 +228,7 @@ def build_dofmap(
         indices=indices,
         counts=counts,
         n_m=n_m,
+        mpc_slaves=np.zeros(0, dtype=np.int64) if mpc is None else mpc.slaves,
         mpc_rows=np.zeros(0, dtype=np.int64) if mpc is None else mpc.rows,
         mpc_masters=np.zeros(0, dtype=np.int64) if mpc is None else mpc.masters,
         mpc_coef=np.zeros(0) if mpc is None else mpc.coef,

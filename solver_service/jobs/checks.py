@@ -125,9 +125,17 @@ def rigid_modes(mesh: MeshDocument) -> np.ndarray:
     return modes / np.where(norms > 0, norms, 1.0)
 
 
-def free_rigid_modes(mesh: MeshDocument, fixed: np.ndarray) -> list[str]:
-    """Names (or a description) of the rigid motions that the fixed dofs (3 P,) leave free."""
+def free_rigid_modes(
+    mesh: MeshDocument, fixed: np.ndarray, extra_rows: np.ndarray | None = None
+) -> list[str]:
+    """Names (or a description) of the rigid motions that the fixed dofs (3 P,) leave free.
+
+    ``extra_rows`` (k, 6): further linear conditions on the six mode amplitudes (a valve ring's
+    part of a mode that its multi-point constraint does not allow).
+    """
     restricted = rigid_modes(mesh)[np.asarray(fixed, dtype=bool)]
+    if extra_rows is not None and extra_rows.size:
+        restricted = np.vstack([restricted, extra_rows])
     if restricted.shape[0] == 0:
         return list(MODE_NAMES)
     _, s, vt = np.linalg.svd(restricted, full_matrices=True)
@@ -141,23 +149,13 @@ def free_rigid_modes(mesh: MeshDocument, fixed: np.ndarray) -> list[str]:
 
 
 def check_rigid_modes(request: SimulationRequest, mesh: MeshDocument) -> None:
-    """Plain Dirichlet constraints must remove all six rigid motions."""
-    if any(set(c) - DIRICHLET_KEYS for c in request.constraints):
+    """Dirichlet constraints and valve planes together must remove all six rigid motions."""
+    if any(set(c) - DIRICHLET_KEYS and c.get("type") != "valve_plane" for c in request.constraints):
         return
-    from solver_service.mechanics.constraints import Constraint, dirichlet
+    from solver_service.mechanics.constraints import request_constraints, ring_blocked_modes
 
-    constraints = [
-        Constraint(
-            node_set=c.get("node_set"),
-            face_set=c.get("face_set"),
-            components=tuple(c["components"]),
-            labels=c["labels"] if isinstance(c["labels"], str) else tuple(c["labels"]),
-            displacement=tuple(c["displacement"]),
-        )
-        for c in request.constraints
-    ]
-    fixed, _ = dirichlet(mesh, constraints)
-    free = free_rigid_modes(mesh, fixed)
+    fixed, _, mpc = request_constraints(mesh, request.constraints)
+    free = free_rigid_modes(mesh, fixed, ring_blocked_modes(mpc, rigid_modes(mesh)))
     if free:
         raise DocumentError(
             "constraints",

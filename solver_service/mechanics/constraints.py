@@ -156,7 +156,9 @@ class MultiPointConstraints:
     rows, masters, coef : (k,) COO entries of T: slave dof, master index in [0, n_masters), weight
         (mm per master unit: 1 for a translation, mm per rad for a rotation).
     n_masters : number of master unknowns (6 per rigid ring, 3 per in-plane ring).
-    rings : per valve plane, (constraint index, node set, motion, first master, n masters).
+    rings : per valve plane, (constraint index, node set, motion, first master, n masters, its
+        displacement dofs (3 r,)); a slave with no entry in T is held at zero (a component the
+        ring may not move, e.g. the normal one of an in-plane ring).
     """
 
     slaves: NDArray[np.int64]
@@ -164,7 +166,7 @@ class MultiPointConstraints:
     masters: NDArray[np.int64]
     coef: NDArray[np.float64]
     n_masters: int
-    rings: list[tuple[int, str, str, int, int]] = field(default_factory=list)
+    rings: list[tuple[int, str, str, int, int, NDArray[np.int64]]] = field(default_factory=list)
 
     def expand(self, z: NDArray[np.float64], n_u: int) -> NDArray[np.float64]:
         """Slave displacements (n_u,) with zeros elsewhere, of master values ``z`` (n_masters,)."""
@@ -252,7 +254,7 @@ def valve_planes(
         dofs = (3 * params[:, None] + np.arange(3)).reshape(-1)
         if plane.motion == "fixed":
             fixed[dofs] = True
-            rings.append((k, plane.node_set, plane.motion, m0, 0))
+            rings.append((k, plane.node_set, plane.motion, m0, 0, dofs))
             continue
         m = modes.shape[2]
         T = modes.reshape(-1, m)  # (3 r, m), row 3 i + comp
@@ -261,7 +263,7 @@ def valve_planes(
         masters.append(m0 + j)
         coef.append(T[r, j])
         slaves.append(dofs)
-        rings.append((k, plane.node_set, plane.motion, m0, m))
+        rings.append((k, plane.node_set, plane.motion, m0, m, dofs))
         m0 += m
     cat = lambda a, t: np.concatenate(a).astype(t) if a else np.zeros(0, dtype=t)  # noqa: E731
     mpc = MultiPointConstraints(
@@ -318,3 +320,23 @@ def request_constraints(
                 "parameters are either Dirichlet-constrained or move with the ring, not both",
             )
     return fixed | ring_fixed, value, mpc
+
+
+def ring_blocked_modes(mpc: MultiPointConstraints, modes: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The part of given global modes (3P, k) that the valve rings forbid, rows (·, k).
+
+    For each ring with masters, ``M - T T⁺ M`` with ``M`` the modes on the ring's dofs: zero
+    rows for a mode the ring allows (every rigid motion for a rigid ring; the in-plane ones for an
+    in-plane ring). A mode ``c`` (k,) passes every ring iff ``rows @ c = 0``. Fixed rings are
+    Dirichlet dofs and appear in the fixed mask instead.
+    """
+    out = [np.zeros((0, modes.shape[1]))]
+    for _k, _name, _motion, m0, m, dofs in mpc.rings:
+        if m == 0:
+            continue
+        sel = (mpc.masters >= m0) & (mpc.masters < m0 + m)
+        T = np.zeros((dofs.size, m))
+        T[np.searchsorted(dofs, mpc.rows[sel]), mpc.masters[sel] - m0] = mpc.coef[sel]
+        M = modes[dofs]
+        out.append(M - T @ np.linalg.lstsq(T, M, rcond=None)[0])
+    return np.vstack(out)

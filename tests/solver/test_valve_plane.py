@@ -97,6 +97,9 @@ def test_the_composed_dof_map_is_the_element_map_times_T():
     x = np.zeros(dm.n_dofs)
     x[dm.free] = 1e-2 * rng.normal(size=dm.n_free)
     full = dm.expand(x)
+    noisy = x.copy()  # whatever Newton's x holds at the slaves: no element reads it, expand overwrites it
+    noisy[mpc.slaves] = rng.normal(size=mpc.slaves.size)
+    assert np.array_equal(dm.gather(noisy), dm.gather(x)) and np.array_equal(dm.expand(noisy), full)
     assert np.allclose(dm.gather(x), plain.gather(full[: plain.n_dofs]), rtol=0, atol=1e-15)
     Re = rng.normal(size=(mesh.n_elements, dm.gather(x).shape[1]))
     r_plain = plain.vector(Re, np.arange(mesh.n_elements))
@@ -244,3 +247,43 @@ def test_bad_valve_planes_name_the_field():
     with pytest.raises(DocumentError) as info:
         SimulationRequest.from_dict(d)
     assert info.value.path == "constraints[0].type"
+
+
+@pytest.mark.parametrize(
+    ("constraints", "free"),
+    [
+        ([{"type": "valve_plane", "node_set": "base", "motion": "rigid"}], 6),  # the ring allows them all
+        ([{"type": "valve_plane", "node_set": "base", "motion": "in_plane"}], 3),  # x, y and the twist
+        ([{"type": "valve_plane", "node_set": "base", "motion": "fixed"}], 0),
+        # apex position fixed: a rigid ring still lets the heart spin about the axis through it
+        (
+            [
+                {"type": "valve_plane", "node_set": "base", "motion": "rigid"},
+                {"node_set": "apex", "components": [0, 1, 2], "labels": ["x"]},
+            ],
+            1,
+        ),
+        (
+            [
+                {"type": "valve_plane", "node_set": "base", "motion": "in_plane"},
+                {"node_set": "apex", "components": [0, 1, 2], "labels": "all"},
+            ],
+            0,
+        ),
+    ],
+)
+def test_the_rigid_motion_check_counts_what_the_rings_allow(constraints, free):
+    """The submission check (solver_service/jobs/checks.py) refuses valve-plane requests that leave
+    the whole heart free to move rigidly, instead of a singular first Newton step."""
+    from solver_service.jobs.checks import check_rigid_modes
+
+    mesh = _mesh()
+    d = _lv_request(mesh).to_dict()
+    d["constraints"] = constraints
+    request = SimulationRequest.from_dict(d)
+    if free == 0:
+        check_rigid_modes(request, mesh)
+        return
+    with pytest.raises(DocumentError) as err:
+        check_rigid_modes(request, mesh)
+    assert err.value.path == "constraints" and f"leave {free} rigid-body" in err.value.message
