@@ -69,3 +69,38 @@ def test_surrogate_ventricle_reproduces_the_monolithic_0d_run(chambers):
     assert np.allclose(coupled.volumes.sum(axis=1), params.total_volume, rtol=1e-12)
     # linear surrogate: one Newton correction per step except where a valve switches
     assert np.mean(stats["iterations"]) < 1.5
+
+
+def test_fe_body_volume_gradient_and_load_vectors_match_differences():
+    # The bordered tangent's G (cavity-volume gradient through the DOF map, Tᵀ dV/dX) and
+    # B = ∂R/∂P of the FE body, against central differences on a deformed coarse LV.
+    import sys
+    from pathlib import Path
+
+    from shared.simulation_request import SimulationRequest
+    from solver_service.protocols.beat import build_beat
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+    from beat_lv import beat_request
+
+    model = build_beat(SimulationRequest.from_dict(beat_request((4, 2, 1), beats=1, prerun_beats=0)))
+    body = model.body
+    dm = body.problem.dofmap
+    rng = np.random.default_rng(3)
+    x = np.zeros(dm.n_dofs)
+    x[: dm.n_u][dm.free[: dm.n_u]] = 0.02 * rng.standard_normal(int(dm.free[: dm.n_u].sum()))
+    P = np.array([1.2])
+    ev = body.evaluate(x, P, True)
+    free = np.flatnonzero(dm.free)
+    h = 1e-4
+    for j in rng.choice(np.flatnonzero(dm.free[: dm.n_u]), size=12, replace=False):
+        d = np.zeros(dm.n_dofs)
+        d[j] = h
+        fd = (body.volumes(x + d)[0] - body.volumes(x - d)[0]) / (2 * h)
+        # V is cubic in each dof: the central difference is exact up to h² V''' and round-off
+        assert ev.G[np.searchsorted(free, j), 0] == pytest.approx(fd, rel=1e-6, abs=1e-6 * np.abs(ev.G).max())
+    rp = body.evaluate(x, P + 0.5, False).residual
+    rm = body.evaluate(x, P - 0.5, False).residual
+    # R is linear in the cavity pressure: the difference quotient is B to round-off of |R|
+    assert np.abs((rp - rm) / 1.0 - ev.B[:, 0]).max() <= 1e-12 * max(np.abs(rp).max(), np.abs(ev.B).max())
+    assert np.abs(ev.B).max() > 1.0
