@@ -48,9 +48,25 @@ def _request(mesh, material: dict[str, Any], stab: float = 0.0, **kw: Any) -> Si
     )
 
 
-def problem1(nx: int = 8, ny: int = 2, nz: int = 2, steps: int = 4) -> SimulationRequest:
-    """Bending beam: clamp x = 0, follower pressure 0.004 kPa on z = 0, probe (10, 0.5, 1)."""
-    mesh = beam(nx=nx, ny=ny, nz=nz)
+# Land P1 mesh grading towards the clamp (shared/templates/beam.py: x_i = L (i/n)^g). The
+# clamped end of an incompressible beam is a stress singularity (on the clamped face J = 1
+# forces du_x/dx = 0 against the bending strain; README "Land problem 1 convergence"):
+# uniform meshes converge at ~h^1.3 from above (8x2x2 +0.018 mm, 24x6x6 +0.0097 mm against
+# the peer's 4.1706). Graded with g = 3 the tip converges in a few elements (8x1x2: 4.16897;
+# 16x1x4: 4.16870), the cross-section (ny = 1 vs 2: 2e-4 mm) hardly matters.
+P1_GRADING = 3.0
+
+
+def problem1(
+    nx: int = 8, ny: int = 1, nz: int = 2, steps: int = 2, grading: float = P1_GRADING
+) -> SimulationRequest:
+    """Bending beam: clamp x = 0, follower pressure 0.004 kPa on z = 0, probe (10, 0.5, 1).
+
+    ``grading`` power-grades the x nodes towards the clamp (1 = the uniform mesh used
+    before; see :data:`P1_GRADING`). Two load steps reach the same end state as four or
+    eight (to 1e-6 mm, measured), the Newton iteration count being the cost.
+    """
+    mesh = beam(nx=nx, ny=ny, nz=nz, grading=grading)
     return _request(
         mesh,
         {"model": "guccione", "parameters": GUCCIONE_P1},

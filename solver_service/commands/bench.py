@@ -22,7 +22,9 @@ def meshes(refine: int) -> dict[int, dict]:
     """Mesh sizes per problem at refinement level ``refine`` (1 = the default)."""
     k = refine
     return {
-        1: {"nx": 8 * k, "ny": 2 * k, "nz": 2 * k},
+        # P1: graded towards the clamp (land.P1_GRADING); one element across y is enough
+        # (2e-4 mm against two), README "Land problem 1 convergence".
+        1: {"nx": 8 * k, "ny": k, "nz": 2 * k},
         # 6x4x1 is the coarsest LV mesh inside the P2 band (-26.66 / -28.31 mm): the
         # performance goal is stated for it; --refine 2 gives 12x8x2 (-26.61 / -28.27).
         2: {"circumferential": 6 * k, "longitudinal": 4 * k, "transmural": k},
