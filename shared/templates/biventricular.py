@@ -24,9 +24,12 @@ so R, and the sheet, has two interior valence-3 nodes and no boundary corner exc
 Each hex on the sheet's boundary stands on one epicardial quad of that ring round sector A
 (the hex's ``xi1``/``xi2`` end face *is* that quad): its inner (``xi3 = 0``) nodes there are the
 septum's boundary nodes, its outer nodes the ring's outer nodes. So the RV cavity is closed by
-faces, not pinched along a line, along the two insertion lines and round the RV apex; the nodes
-of those lines (and the ring's outer line) are extraordinary (6 hexes each) and the
-derivation's ensemble frames keep the wall G1 there. The RV endocardium's interior nodes are the
+faces, not pinched along a line, along the two insertion lines and round the RV apex. The nodes
+of those lines (and of the ring's outer line) have 6 hexes, 6 of the 8 octants of an interior
+node, so §2.2 finds them topologically regular: they are ordinary nodes on ridges of the exterior
+(the RV cavity's corner at the septum, the interventricular groove). The extraordinary nodes are
+the grid-cap corners and the sheet's two valence-3 nodes at the RV apex corners, where ensemble
+frames keep the surfaces G1. The RV endocardium's interior nodes are the
 LV epicardium of sector A (R shrunk onto it) lifted along its normal by
 ``rv_depth * sin(pi a)**0.6 * g(height)``, the RV epicardium by a further ``rv_wall``.
 
