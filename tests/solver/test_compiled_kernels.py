@@ -242,3 +242,45 @@ def test_frame_transform_rotates_engineering_strain():
     lhs = np.einsum("nab,nb->na", frame_transform(R), strain_to_voigt(E))
     rhs = strain_to_voigt(R.transpose(0, 2, 1) @ E @ R)
     assert np.abs(lhs - rhs).max() <= 1e-14 * np.abs(rhs).max()  # round-off of 3x3 products
+
+
+@pytest.mark.parametrize("n_pl", [1, 4, 11])
+def test_kernel_is_generic_in_the_number_of_pressure_functions(n_pl):
+    """The element kernel against ``volume_chunk`` with a pressure basis of any size (q, n_pl),
+    through an identity scatter plan (one element, every local dof its own global dof), so the
+    CSR data is the element matrix itself."""
+    from types import SimpleNamespace
+
+    from solver_service.fem import kernels
+    from solver_service.fem.assembly import volume_chunk
+    from solver_service.mechanics.materials import HolzapfelOgden
+
+    pr = _ball_base("mixed_continuous")
+    e = np.array([5])
+    rng = np.random.default_rng(n_pl)
+    nq = pr.space.n_points
+    psi = rng.uniform(size=(nq, n_pl))
+    n_loc = 192 + n_pl
+    ue = 2e-2 * rng.normal(size=(1, 64, 3))
+    pe = rng.normal(size=(1, n_pl))
+    mat = HolzapfelOgden()
+    G, dV, frames = pr.space.G[e], pr.space.dV[e], pr.frames[e]
+    ref = volume_chunk(G, dV, psi, ue, pe, mat, frames, None, ("mixed", 7.0), 0.0, True)
+    plan = SimpleNamespace(
+        local=np.arange(n_loc)[None],
+        glob=np.arange(n_loc)[None],
+        weight=np.ones((1, n_loc)),
+        slot=np.arange(n_loc * n_loc, dtype=np.int64).reshape(1, n_loc, n_loc),
+        counts=np.array([n_loc]),
+    )
+    F, J, C = kernels.deformation(G, ue)
+    S, D = mat.stress_tangent(C.reshape(-1, 3, 3), frames.reshape(-1, 3, 3))
+    R = np.zeros(n_loc)
+    data = np.zeros(n_loc * n_loc + 1)
+    one = np.zeros(1, dtype=np.int64)
+    kernels.volume(
+        plan, G, dV, psi, F, J, S.reshape(1, nq, 3, 3), D.reshape(1, nq, 6, 6), pe, 1, 7.0, np.zeros(1),
+        R, data, True, kernels.buffers(1, nq, n_pl), one, np.array([0, 1]), symmetric=True,
+    )  # fmt: skip
+    assert np.abs(R - ref.R[0]).max() <= REL * np.abs(ref.R).max()
+    assert np.abs(data[:-1].reshape(n_loc, n_loc) - ref.K[0]).max() <= REL * np.abs(ref.K).max()
