@@ -2,19 +2,21 @@
 
 Issue 9 "Done when": on the LV template 16×10×3 (480 elements, ≈16k unknowns; mixed u–p with
 continuous pressure and the stabilisation of Land P2/P3, 4³ Gauss points, land-helix fibres,
-10 kPa endocardial follower pressure and 60 kPa static active tension), with Holzapfel–Ogden
+15 kPa endocardial follower pressure and 60 kPa static active tension: Land P3 at λ = 1), with Holzapfel–Ogden
 and with anisotropic Guccione, in ONE run:
 
 * tangent + residual and residual only (the line search's path), ms per element, compiled
-  (serial and with ``HERMITE_HEART_THREADS`` element threads) and reference, wall clock (min of
-  ``--repeat``) and process CPU time (the honest figure on a machine shared with other work);
+  (serial and with ``HERMITE_HEART_THREADS`` element threads, each with
+  ``HERMITE_HEART_BLAS_THREADS`` BLAS threads inside the kernels) and reference, wall clock
+  (min of ``--repeat``) and process CPU time (the honest figure on a machine shared with
+  other work; with threads CPU time sums over them);
 * peak memory of one evaluation: ``tracemalloc`` peak (numpy allocations: the kernels'
   work arrays are numpy-allocated too) and the sampled RSS growth above the resident set;
 * first-call JIT cost: a fresh process compiles with an empty numba cache (cold) and then
   loads the cache (warm), first call minus a steady call.
 
-BLAS runs single-threaded (as in a solve: ``run_simulation`` limits it; the compiled kernels
-force it inside their products). Run: ``.venv/bin/python benchmarks/assembly.py``
+BLAS runs single-threaded outside the kernels (as in a solve: ``run_simulation`` limits it).
+Run: ``.venv/bin/python benchmarks/assembly.py``
 (``--quick`` for the 8×6×2 LV, ``--no-reference`` to skip the slow numpy path).
 """
 
@@ -140,6 +142,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="the 8x6x2 LV")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--threads", default="1,2", help="element-loop thread counts to time")
+    ap.add_argument("--blas", default="1,2", help="BLAS thread counts inside the kernels to time")
     ap.add_argument("--materials", default="holzapfel_ogden,guccione")
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--no-jit", action="store_true")
@@ -154,7 +157,7 @@ def main() -> None:
     from solver_service.mechanics.problem import evaluate
 
     circ, long, trans = (8, 6, 2) if args.quick else tuple(int(v) for v in args.mesh.split(","))
-    threads = [int(t) for t in args.threads.split(",")]
+    threads = [(int(t), int(b)) for t in args.threads.split(",") for b in args.blas.split(",")]
     print(f"LV {circ}x{long}x{trans}; machine: {os.cpu_count()} cores (shared: see the CPU columns)")
     t0 = time.perf_counter()
     base = _problem(circ, long, trans)
@@ -168,20 +171,22 @@ def main() -> None:
             x = _state(pr)
             res = {}
             ms = 1e3 / E
-            for nt in threads:
+            for nt, nb in threads:
                 os.environ["HERMITE_HEART_THREADS"] = str(nt)
+                os.environ["HERMITE_HEART_BLAS_THREADS"] = str(nb)
                 pr.kernel = "compiled"
                 evaluate(pr, x, 1.0)  # JIT / cache load, buffers, colouring
                 evaluate(pr, x, 1.0, with_tangent=False)
                 w, c = _time(lambda pr=pr, x=x: evaluate(pr, x, 1.0), args.repeat)
                 wr, cr = _time(lambda pr=pr, x=x: evaluate(pr, x, 1.0, with_tangent=False), 2 * args.repeat)
-                res[f"compiled_t{nt}"] = {
+                res[f"compiled_t{nt}_b{nb}"] = {
                     "tangent_wall": w * ms,
                     "tangent_cpu": c * ms,
                     "residual_wall": wr * ms,
                     "residual_cpu": cr * ms,
                 }
             os.environ["HERMITE_HEART_THREADS"] = "1"
+            os.environ["HERMITE_HEART_BLAS_THREADS"] = "1"
             tpk, rss = _rss_peak(lambda pr=pr, x=x: evaluate(pr, x, 1.0))
             res["compiled_memory_mib"] = {"tracemalloc_peak": tpk, "rss_growth": rss}
             if not args.no_reference:
@@ -215,17 +220,17 @@ def main() -> None:
 
 def _print(name, res, threads) -> None:
     print(f"\n{name}: ms per element (wall min / process CPU)")
-    rows = [(f"compiled, {nt} thread{'s' if nt > 1 else ''}", res[f"compiled_t{nt}"]) for nt in threads]
+    rows = [(f"compiled, {nt} el. x {nb} BLAS thr", res[f"compiled_t{nt}_b{nb}"]) for nt, nb in threads]
     if "reference" in res:
         rows.append(("numpy reference", res["reference"]))
-    print(f"  {'':24s} {'tangent+residual':>20s} {'residual only':>20s}")
+    print(f"  {'':30s} {'tangent+residual':>20s} {'residual only':>20s}")
     for label, r in rows:
         print(
-            f"  {label:24s} {r['tangent_wall']:9.3f} / {r['tangent_cpu']:8.3f} "
+            f"  {label:30s} {r['tangent_wall']:9.3f} / {r['tangent_cpu']:8.3f} "
             f"{r['residual_wall']:9.3f} / {r['residual_cpu']:8.3f}"
         )
     if "reference" in res:
-        c, r = res["compiled_t1"], res["reference"]
+        c, r = res["compiled_t1_b1"], res["reference"]
         sp = {k: r[k] / c[k] for k in c}
         print(
             f"  speed-up compiled (1 thread) vs reference: tangent+residual {sp['tangent_wall']:.1f}x wall / "

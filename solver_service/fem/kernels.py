@@ -51,12 +51,13 @@ _CONTROLLER = None
 
 
 def blas_single_thread():
-    """Context: BLAS on one thread while the kernels run.
+    """Context: BLAS on ``HERMITE_HEART_BLAS_THREADS`` threads (default 1) while the kernels run.
 
-    Each element's products are small ((64 × 3q) @ (3q × 576)); with OpenBLAS's own threads
+    Each element's products are small ((16 × 3q) @ (3q × 144)); with OpenBLAS's own threads
     on this 2-core machine one assembly of the 32-element test ball took 0.25–0.9 s against
-    0.075 s single-threaded. Parallelism, if wanted, is the element loop's (``threads()``).
-    The controller is made once (``threadpool_limits`` re-scans the libraries, ~2 ms a call).
+    0.075 s single-threaded (benchmarks/assembly.py times both). Parallelism, if wanted, is
+    the element loop's (:func:`threads`). The controller is made once (``threadpool_limits``
+    re-scans the loaded libraries, ~2 ms a call).
     """
     global _CONTROLLER
     if _CONTROLLER is None:
@@ -64,17 +65,20 @@ def blas_single_thread():
         from threadpoolctl import ThreadpoolController
 
         _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+    return _CONTROLLER.limit(limits=_env_int("HERMITE_HEART_BLAS_THREADS", 1), user_api="blas")
+
+
+def _env_int(name: str, default: int) -> int:
+    raw = os.environ.get(name, str(default))
+    try:
+        return max(1, int(raw))
+    except ValueError as exc:
+        raise ValueError(f"{name} must be an integer, got {raw!r}") from exc
 
 
 def threads() -> int:
     """Element-loop threads from ``HERMITE_HEART_THREADS`` (default 1 = serial loop)."""
-    raw = os.environ.get("HERMITE_HEART_THREADS", "1")
-    try:
-        n = int(raw)
-    except ValueError as exc:
-        raise ValueError(f"HERMITE_HEART_THREADS must be an integer, got {raw!r}") from exc
-    return max(1, min(n, numba.config.NUMBA_NUM_THREADS))
+    return min(_env_int("HERMITE_HEART_THREADS", 1), numba.config.NUMBA_NUM_THREADS)
 
 
 # --------------------------------------------------------------------------- kinematics
