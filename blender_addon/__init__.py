@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import modelling_operators, operators, panels, preferences, properties, sim_operators
+from . import beat_playback, modelling_operators, operators, panels, preferences, properties, sim_operators
 
 # Properties first (operators and panels refer to them), preferences last-but-not-least.
 CLASSES = (
@@ -29,9 +29,11 @@ def register() -> None:
     properties.attach()
     operators.add_menus()
     modelling_operators.add_menus()
+    beat_playback.register_handler()
 
 
 def unregister() -> None:
+    beat_playback.unregister_handler()
     modelling_operators.remove_menus()
     operators.remove_menus()
     properties.detach()

@@ -89,6 +89,7 @@ class HEART_OT_new_template(bpy.types.Operator):
                 "circumferential": s.circumferential,
                 "longitudinal": s.longitudinal,
                 "transmural": s.transmural,
+                "size": s.template_size,
             }
         from . import derive_step
 

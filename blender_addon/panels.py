@@ -19,6 +19,8 @@ class HEART_PT_mesh(_HeartPanel, bpy.types.Panel):
         s = context.scene.hermite_heart
         col = self.layout.column()
         col.prop(s, "template")
+        if s.template == "lv-ellipsoid":
+            col.prop(s, "template_size")
         col.prop(s, "circumferential")
         col.prop(s, "longitudinal")
         col.prop(s, "transmural")
@@ -86,14 +88,33 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         s = context.scene.hermite_heart
         col = self.layout.column()
         col.prop(s, "protocol")
-        col.prop(s, "pressure_kpa")
-        col.prop(s, "steps")
+        if s.protocol == "heartbeat":
+            for name in (
+                "heart_rate",
+                "beats",
+                "sigma_scale",
+                "helix_endo",
+                "helix_epi",
+                "infarct_set",
+                "infarct_scale",
+                "dt_ms",
+                "state_every_ms",
+                "prerun_beats",
+            ):
+                col.prop(s, name)
+            col.label(text="Circulation: R1 closed loop; FE chambers: the mesh's lv/rv/la/ra cavities")
+        else:
+            col.prop(s, "pressure_kpa")
+            col.prop(s, "steps")
         col.prop(s, "fixed_face_set")
         col.prop(s, "frame_step")
         row = col.row()
         row.operator("heart.simulate")
         row.operator("heart.cancel_simulation", text="Cancel")
         col.operator("heart.load_result")
+        col.prop(s, "playback_beat")
+        col.prop(s, "playback_speed")
+        col.prop(s, "field")
         if s.job_state:
             text = f"{s.job_id[:12]} {s.job_state}"
             if hasattr(col, "progress"):  # Blender 4.0+: a read-only bar, not an editable slider
@@ -105,9 +126,26 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         obj = context.active_object
         preview = None if obj is None else bpy.data.objects.get(f"{obj.name}.preview", obj)
         image = None if preview is None else bpy.data.images.get(f"PV {preview.name}")
+        meta = None if preview is None else preview.get("hermite_beat")
+        if meta is not None:
+            times = list(meta["times"])
+            s_ = (context.scene.frame_current - meta["frame_start"]) / meta["frame_step"]
+            k = min(max(round(s_), 0), len(times) - 1)
+            col.label(
+                text=f"frame {context.scene.frame_current} = t {times[k]:.3f} s (beat {meta['beat'] + 1})"
+            )
+            for chamber, m in dict(meta.get("metrics", {})).items():
+                if m.get("fe"):
+                    col.label(
+                        text=f"{chamber.upper()}: EF {100 * m['ef']:.0f} %, peak {m['peak_pressure']:.0f} "
+                        f"mmHg, W {m['work_kpa_ml']:.0f} kPa·mL"
+                    )
         if image is not None and image.preview is not None:
             col.label(text="Pressure (kPa) vs cavity volume (mL)")
             col.template_icon(icon_value=image.preview.icon_id, scale=10.0)
+        legend = None if preview is None else bpy.data.images.get(f"Legend {s.field} {preview.name}")
+        if legend is not None and legend.preview is not None:
+            col.template_icon(icon_value=legend.preview.icon_id, scale=4.0)
 
 
 CLASSES = (HEART_PT_mesh, HEART_PT_sets, HEART_PT_derive, HEART_PT_simulate)

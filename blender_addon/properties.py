@@ -13,7 +13,6 @@ TEMPLATE_ITEMS = [
     ("lv-ellipsoid", "LV ellipsoid", "Land et al. (2015) truncated-ellipsoid left ventricle"),
     ("biventricular", "Biventricular", "LV and RV sharing the septum, base cut in a plane (adult size)"),
     ("four-chamber", "Four-chamber", "LV, RV, LA and RA with valve and vein orifices (adult size)"),
-    ("biventricular", "Biventricular", "LV and RV sharing the septum, base cut in a plane (adult size)"),
     ("sphere-shell", "Sphere shell", "Thick-walled spherical shell"),
     ("beam", "Beam", "Rectangular beam (Land 2015 problem 1)"),
 ]
@@ -24,6 +23,16 @@ SET_KIND_ITEMS = [
 ]
 PROTOCOL_ITEMS = [
     ("passive_inflation", "Passive inflation", "Ramp the cavity pressure on a passive ventricle"),
+    ("heartbeat", "Heartbeat", "Beats coupled to a closed-loop circulation (Lumens contraction, R1)"),
+]
+SIZE_ITEMS = [
+    ("land", "Land benchmark", "The Land et al. 2015 LV (cavity 2.5 mL)"),
+    ("human", "Human", "A human-size LV (unloaded cavity 50 mL, wall 130 mL)"),
+]
+FIELD_ITEMS = [
+    ("none", "None", "Myocardium colour only"),
+    ("displacement", "Displacement (mm)", "Displacement magnitude from the reference state"),
+    ("fibre_strain", "Fibre strain E_ff", "Green-Lagrange strain along the fibres"),
 ]
 
 
@@ -65,6 +74,32 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     quality: StringProperty(
         name="Quality", default="", description="Summary of the last derive's quality report"
     )
+    template_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="land")
+    heart_rate: FloatProperty(name="Heart rate (bpm)", default=75.0, min=30.0, max=156.0)
+    beats: IntProperty(name="Beats", default=3, min=1, max=50)
+    sigma_scale: FloatProperty(
+        name="Contractility (σ_act scale)",
+        default=0.5,
+        min=0.0,
+        max=5.0,
+        description="Scale of the Lumens active stress scale σ_act = 120 kPa",
+    )
+    infarct_set: StringProperty(
+        name="Infarct region", default="", description="Element set (region) with reduced contractility"
+    )
+    infarct_scale: FloatProperty(name="Infarct contractility", default=0.1, min=0.0, max=1.0)
+    helix_endo: FloatProperty(name="Helix endocardium (°)", default=60.0, min=-90.0, max=90.0)
+    helix_epi: FloatProperty(name="Helix epicardium (°)", default=-60.0, min=-90.0, max=90.0)
+    state_every_ms: FloatProperty(name="State every (ms)", default=10.0, min=1.0, max=100.0)
+    dt_ms: FloatProperty(name="Time step (ms)", default=1.0, min=0.1, max=10.0)
+    prerun_beats: IntProperty(name="0D pre-run beats", default=10, min=0, max=100)
+    playback_beat: IntProperty(
+        name="Beat to play", default=-1, min=-50, max=49, description="-1 = the last beat, 0 = the first"
+    )
+    playback_speed: FloatProperty(
+        name="Playback speed", default=0.25, min=0.01, max=4.0, description="Fraction of real time"
+    )
+    field: EnumProperty(name="Field", items=FIELD_ITEMS, default="fibre_strain")
 
 
 CLASSES = (HEART_PG_settings,)

@@ -13,12 +13,21 @@ import bpy
 from bpy.props import StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import display, document_blob, playback, preferences, pv_image, request_builder, scene_setup
+from . import (
+    beat_playback,
+    display,
+    document_blob,
+    playback,
+    preferences,
+    pv_image,
+    request_builder,
+    scene_setup,
+)
 from .operators import mesh_document_of, settings
 from .service_client import JobFollower, ServiceClient, ServiceError, describe_outcome, progress_fraction
 from .shared import document_files
 from .shared.errors import DocumentError
-from .solution_series import playback_series
+from .solution_series import is_beat, playback_series
 
 SOLUTION_PROP = "hermite_solution"
 
@@ -35,15 +44,41 @@ def client_from_preferences(context: bpy.types.Context) -> ServiceClient:
 
 def request_for(context: bpy.types.Context, obj: bpy.types.Object) -> dict:
     s = settings(context)
+    if s.protocol == "heartbeat":
+        return request_builder.heartbeat(
+            mesh_document_of(obj),
+            heart_rate_bpm=s.heart_rate,
+            beats=s.beats,
+            sigma_scale=s.sigma_scale,
+            fixed_face_set=s.fixed_face_set,
+            infarct_set=s.infarct_set,
+            infarct_scale=s.infarct_scale,
+            helix_deg=(s.helix_endo, s.helix_epi),
+            state_every_ms=s.state_every_ms,
+            dt_s=s.dt_ms / 1000.0,
+            prerun_beats=s.prerun_beats,
+        )
     return request_builder.passive_inflation(
         mesh_document_of(obj), s.pressure_kpa, s.steps, fixed_face_set=s.fixed_face_set
     )
+
+
+def _solved_document(context, doc, solution: dict):
+    """The document the solution was computed on: the object's, or it with the beat's fibres."""
+    digest = solution.get("mesh_digest") if isinstance(solution, dict) else None
+    if digest is None or digest == doc.digest():
+        return doc
+    s = settings(context)
+    fibred = request_builder.with_beat_fibres(doc, s.helix_endo, s.helix_epi)
+    return fibred if fibred.digest() == digest else doc
 
 
 def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: dict) -> bpy.types.Object:
     """Shape keys (reference + one per step) on ``obj``'s preview, the PV image, the solution kept."""
     s = settings(context)
     doc = mesh_document_of(obj)
+    if is_beat(solution):
+        return _apply_beat(context, obj, doc, solution)
     series = playback_series(doc, solution)
     if obj.get("hermite_kind") == "preview":
         preview = obj
@@ -60,6 +95,26 @@ def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: 
     if series.cavity:
         rgba = pv_image.rasterise(series.volumes_ml, series.pressures_kpa)
         playback.pv_image(pv_image_name(preview), rgba).preview_ensure()
+    context.scene.frame_set(context.scene.frame_start)
+    return preview
+
+
+def _apply_beat(context, obj, doc, solution: dict) -> bpy.types.Object:
+    """Shape keys, field colours and the PV loops of one beat (the panel's choice, default the last)."""
+    s = settings(context)
+    if obj.get("hermite_kind") == "preview":
+        preview = obj
+        cage = bpy.data.objects.get(obj.get("hermite_source", ""))
+    else:
+        preview = display.preview_object(doc, f"{obj.name}.preview", s.resolution, source=obj.name)
+        cage = obj
+    scene_setup.dress_preview(preview)
+    if context.scene.camera is None:
+        scene_setup.frame_heart(context.scene, [preview])
+    scene_setup.hide_cage_for_playback(cage)
+    solved = _solved_document(context, doc, solution)
+    beat_playback.load_beat(context, preview, solved, solution, s.playback_beat, s.playback_speed, s.field)
+    preview[SOLUTION_PROP] = document_blob.encode(solution)
     context.scene.frame_set(context.scene.frame_start)
     return preview
 

@@ -51,3 +51,83 @@ def playback_series(
     loads = sol.loads.get(face_set)
     pressures = np.concatenate([[0.0], loads]) if loads is not None else np.zeros(states.shape[0])
     return PlaybackSeries(states, volumes, pressures, name)
+
+
+@dataclass(frozen=True)
+class BeatSeries:
+    """One beat of a ``protocol: beat`` solution, ready to play.
+
+    Attributes
+    ----------
+    states : (S, P, 3) mm
+        The sampled playback states of the beat (its first state at ``times[0]``).
+    times : (S,) s
+        Time of each state since the start of the run.
+    beat : int
+        Which beat (0-based).
+    t_start, t_end : float
+        The beat's time span (s).
+    loops : {chamber: (t (n,), V mL (n,), p kPa (n,))}
+        Every accepted time step of the beat, for the PV loops and the frame marker.
+    metrics : {chamber: {edv, esv, ef, peak_pressure, work_kpa_ml, ...}}
+        The solver's per-beat metrics of this beat.
+    """
+
+    states: NDArray[np.float64]
+    times: NDArray[np.float64]
+    beat: int
+    t_start: float
+    t_end: float
+    loops: dict[str, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]
+    metrics: dict[str, dict[str, float]]
+
+    def at(self, chamber: str, t: float) -> tuple[float, float]:
+        """(V mL, p kPa) of a chamber at time ``t`` (linear between time steps)."""
+        tt, v, p = self.loops[chamber]
+        return float(np.interp(t, tt, v)), float(np.interp(t, tt, p))
+
+
+def is_beat(solution: dict[str, Any] | SolutionDocument) -> bool:
+    sol = solution if isinstance(solution, SolutionDocument) else SolutionDocument.from_dict(solution)
+    return sol.beat is not None
+
+
+def beat_series(
+    mesh: MeshDocument, solution: dict[str, Any] | SolutionDocument, beat: int = -1
+) -> BeatSeries:
+    """The states, loops and metrics of one beat (default the last) of a beat solution."""
+    sol = solution if isinstance(solution, SolutionDocument) else SolutionDocument.from_dict(solution)
+    if sol.beat is None or sol.time is None or sol.time.size == 0:
+        raise DocumentError("beat", "not a heartbeat solution (no beat block or state times)")
+    if sol.mesh_digest != mesh.digest():
+        raise DocumentError("mesh_digest", "the solution was computed on another mesh than this object's")
+    beats = sol.beat.get("beats", [])
+    if not beats:
+        raise DocumentError("beat.beats", "the run finished no beat")
+    index = beat if beat >= 0 else len(beats) + beat
+    if not 0 <= index < len(beats):
+        raise DocumentError("beat", f"beat {beat} out of range: the run has {len(beats)} beats")
+    info = beats[index]
+    t0, t1 = float(info["t_start"]), float(info["t_end"])
+    # states sampled within the beat, and the one at its end (the loop closes on it)
+    eps = 1e-9
+    sel = np.flatnonzero((sol.time >= t0 - eps) & (sol.time <= t1 + eps))
+    if sel.size < 2:
+        raise DocumentError("time", f"beat {index} holds {sel.size} sampled states; sample more often")
+    t = np.asarray(sol.series.get("t", []), dtype=float)
+    in_beat = (t >= t0 - eps) & (t <= t1 + eps)
+    loops = {}
+    for chamber in sol.beat.get("chambers", {}):
+        v = sol.series.get(f"{chamber}.v_ml")
+        p = sol.series.get(f"{chamber}.p_kpa")
+        if v is not None and p is not None and in_beat.any():
+            loops[chamber] = (t[in_beat], np.asarray(v)[in_beat], np.asarray(p)[in_beat])
+    return BeatSeries(
+        states=sol.parameters[sel],
+        times=sol.time[sel],
+        beat=index,
+        t_start=t0,
+        t_end=t1,
+        loops=loops,
+        metrics={k: dict(v) for k, v in info.get("chambers", {}).items()},
+    )

@@ -45,11 +45,20 @@ class StateSampler:
 
     @classmethod
     def build(
-        cls, element_map: ElementMap, element: NDArray[np.int64], xi: NDArray[np.float64]
+        cls,
+        element_map: ElementMap,
+        element: NDArray[np.int64],
+        xi: NDArray[np.float64],
+        derivative: int | None = None,
     ) -> StateSampler:
-        """Compose the basis at (element, xi) of each vertex with the element map."""
+        """Compose the basis at (element, xi) of each vertex with the element map.
+
+        With ``derivative = k`` the map gives ∂x/∂ξ_k at the vertices instead of x (for strains).
+        """
         el = np.asarray(element, dtype=np.int64)
-        phi, _ = tricubic_basis(np.asarray(xi, dtype=np.float64))  # (V, 64)
+        phi, dphi = tricubic_basis(np.asarray(xi, dtype=np.float64))  # (V, 64), (V, 64, 3)
+        if derivative is not None:
+            phi = dphi[:, :, int(derivative)]
         t_el = element_map.rows // VALUES_PER_ELEMENT
         order = np.argsort(t_el, kind="stable")
         n_el = int(max(t_el.max(initial=-1), el.max(initial=-1))) + 1

@@ -87,6 +87,10 @@ def _segments(
 
     cancelled = False
     allow = checkpoint is not None and every_s is not None
+    if getattr(request, "protocol", "static") == "beat":
+        # A beat cannot yet resume from a partial solution (its Lumens history and circulation
+        # state are not in the document): run it as one segment, so a crash re-runs it whole.
+        allow = False
     while True:
         seg_start = time.monotonic()
         calls = 0

@@ -1,0 +1,215 @@
+"""A heartbeat on the timeline: shape keys for one beat, field colours and a PV marker that follow the frame.
+
+:func:`load_beat` keys the chosen beat's sampled states (the last by default) at a speed the user
+picks (a fraction of real time; frame ↔ time is stored on the preview and shown in the panel),
+stores each state's fields as point attributes (``hermite_field:<field>:<state>``), draws the
+cavities' PV loops once into a base image, and :func:`on_frame` (a frame-change handler) then
+interpolates the field between the two states around the frame into the colour attribute
+``hermite_field_colour`` and redraws the PV image with a marker at the frame's time. The handler
+only reads attributes and the base image, so scrubbing costs a few milliseconds per frame
+(``benchmarks/beat_playback_bench.py``).
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+from bpy.app.handlers import persistent
+
+from . import fields, playback, pv_image
+from .shared.mesh_document import MeshDocument
+from .solution_series import BeatSeries, beat_series
+
+BEAT_PROP = "hermite_beat"
+FIELD_PREFIX = "hermite_field:"
+COLOUR_ATTR = "hermite_field_colour"
+FIELDS = ("displacement", "fibre_strain")
+
+
+def pv_name(preview: bpy.types.Object) -> str:
+    return f"PV {preview.name}"
+
+
+def pv_base_name(preview: bpy.types.Object) -> str:
+    return f"PV base {preview.name}"
+
+
+def legend_name(preview: bpy.types.Object, field: str) -> str:
+    return f"Legend {field} {preview.name}"
+
+
+def frames_for(times: np.ndarray, fps: float, speed: float) -> int:
+    """Frames per state so that the beat plays at ``speed`` × real time (at least 1)."""
+    dt = float(np.median(np.diff(times))) if times.size > 1 else 0.01
+    return max(1, round(fps * dt / max(speed, 1e-6)))
+
+
+def time_at_frame(meta, frame: float) -> tuple[float, int, float]:
+    """(t, state index i, weight w) at ``frame``: the frame shows (1 − w) state i + w state i+1."""
+    times = np.asarray(meta["times"], dtype=float)
+    s = (frame - meta["frame_start"]) / meta["frame_step"]
+    s = float(np.clip(s, 0.0, times.size - 1))
+    i = min(int(np.floor(s)), times.size - 2) if times.size > 1 else 0
+    w = s - i if times.size > 1 else 0.0
+    t = times[i] + w * (times[i + 1] - times[i]) if times.size > 1 else times[0]
+    return float(t), i, float(w)
+
+
+def load_beat(
+    context: bpy.types.Context,
+    preview: bpy.types.Object,
+    doc: MeshDocument,
+    solution: dict,
+    beat: int = -1,
+    speed: float = 0.25,
+    field: str = "fibre_strain",
+) -> BeatSeries:
+    """Key one beat on ``preview`` (see the module docstring); returns its :class:`BeatSeries`."""
+    from .display import sampler_of, tessellation_of
+
+    bs = beat_series(doc, solution, beat)
+    scene = context.scene
+    fps = scene.render.fps / scene.render.fps_base
+    step = frames_for(bs.times, fps, speed)
+    sampler = sampler_of(preview)
+    positions = sampler.positions_of_states(bs.states)
+    playback.load_positions(preview, positions, frame_start=1, frame_step=step)
+    # fields per state, as point attributes (they survive save/reload with the mesh)
+    tess = tessellation_of(doc, int(preview["hermite_resolution"]))
+    fs = fields.FieldSamplers.build(doc, tess.element, tess.xi)
+    mesh = preview.data
+    for attr in [a.name for a in mesh.attributes if a.name.startswith(FIELD_PREFIX)]:
+        mesh.attributes.remove(mesh.attributes[attr])
+    ranges = {}
+    for name, values in (
+        ("displacement", fs.displacement(bs.states)),
+        ("fibre_strain", fs.fibre_strain(bs.states)),
+    ):
+        for i in range(values.shape[0]):
+            a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")
+            a.data.foreach_set("value", values[i].astype(np.float32))
+        lo, hi = fields.symmetric_range(values, signed=(name == "fibre_strain"))
+        ranges[name] = [lo, hi]
+        playback.pv_image(legend_name(preview, name), fields.legend(name, lo, hi))
+    if mesh.color_attributes.get(COLOUR_ATTR) is None:
+        mesh.color_attributes.new(COLOUR_ATTR, "BYTE_COLOR", "POINT")
+    mesh.color_attributes.active_color = mesh.color_attributes[COLOUR_ATTR]
+    # the colour attribute renders (Workbench "Attribute" colour, and materials' default colour)
+    if hasattr(mesh.attributes, "default_color_name"):
+        mesh.attributes.default_color_name = COLOUR_ATTR
+    # PV loops of the FE cavities: one base image, the marker drawn per frame
+    chambers = sorted(bs.loops)
+    if chambers:
+        curves = [(bs.loops[c][1], bs.loops[c][2]) for c in chambers]
+        plural = "s" if len(chambers) > 1 else ""
+        title = f"PV loop{plural}, beat {bs.beat + 1} ({bs.t_start:.2f}-{bs.t_end:.2f} s)"
+        img, frame = pv_image.rasterise(
+            curves[0][0],
+            curves[0][1],
+            curves=curves[1:],
+            labels=[c.upper() for c in chambers],
+            title=title,
+            with_frame=True,
+        )
+        playback.pv_image(pv_base_name(preview), img)
+        playback.pv_image(pv_name(preview), img).preview_ensure()
+        frame_box = [frame.x0, frame.x1, frame.y0, frame.y1, frame.vlo, frame.vhi, frame.plo, frame.phi]
+    else:
+        frame_box = []
+    preview[BEAT_PROP] = {
+        "beat": bs.beat,
+        "t_start": bs.t_start,
+        "t_end": bs.t_end,
+        "times": [float(t) for t in bs.times],
+        "frame_start": 1,
+        "frame_step": step,
+        "field": field,
+        "ranges": ranges,
+        "chambers": chambers,
+        "loops": {
+            c: {"t": bs.loops[c][0].tolist(), "v": bs.loops[c][1].tolist(), "p": bs.loops[c][2].tolist()}
+            for c in chambers
+        },
+        "pv_frame": frame_box,
+        "metrics": {
+            c: {k: float(v) for k, v in m.items() if isinstance(v, (int, float))}
+            for c, m in bs.metrics.items()
+        },
+    }
+    if field in FIELDS:
+        # Workbench shows the active colour attribute with the "Attribute" (VERTEX) colour type
+        scene.display.shading.color_type = "VERTEX"
+    scene.frame_start = 1
+    scene.frame_end = 1 + step * (bs.times.size - 1)
+    update(preview, scene.frame_current)
+    return bs
+
+
+def _field_values(mesh, field: str, i: int) -> np.ndarray | None:
+    a = mesh.attributes.get(f"{FIELD_PREFIX}{field}:{i:04d}")
+    if a is None:
+        return None
+    out = np.empty(len(mesh.vertices), dtype=np.float32)
+    a.data.foreach_get("value", out)
+    return out
+
+
+def update(preview: bpy.types.Object, frame: float) -> float:
+    """Colour and PV marker of ``preview`` at ``frame``; returns the frame's time (s)."""
+    meta = preview.get(BEAT_PROP)
+    if meta is None:
+        return float("nan")
+    t, i, w = time_at_frame(meta, frame)
+    mesh = preview.data
+    field = str(meta.get("field", "fibre_strain"))
+    col = mesh.color_attributes.get(COLOUR_ATTR)
+    if col is not None and field in FIELDS:
+        a = _field_values(mesh, field, i)
+        b = _field_values(mesh, field, min(i + 1, len(meta["times"]) - 1))
+        if a is not None and b is not None:
+            lo, hi = meta["ranges"][field]
+            rgba = fields.colour_map((1 - w) * a + w * b, lo, hi)
+            col.data.foreach_set("color", rgba.reshape(-1))
+            mesh.update()
+    base = bpy.data.images.get(pv_base_name(preview))
+    shown = bpy.data.images.get(pv_name(preview))
+    box = list(meta.get("pv_frame", []))
+    if base is not None and shown is not None and len(box) == 8:
+        w_, h_ = base.size
+        px = np.empty(w_ * h_ * 4, dtype=np.float32)
+        base.pixels.foreach_get(px)
+        img = px.reshape(h_, w_, 4)[::-1].copy()  # row 0 on top, as rasterise draws
+        frame_map = pv_image.PlotFrame(*box)
+        for c in meta["chambers"]:
+            loop = meta["loops"][c]
+            v = float(np.interp(t, loop["t"], loop["v"]))
+            p = float(np.interp(t, loop["t"], loop["p"]))
+            pv_image.draw_marker(img, frame_map, v, p, radius=9.0)
+        shown.pixels.foreach_set(np.ascontiguousarray(img[::-1]).reshape(-1))
+        shown.update()
+    return t
+
+
+@persistent
+def on_frame(scene, depsgraph=None) -> None:
+    """Frame-change handler: every beat preview of the scene follows the frame."""
+    for obj in scene.objects:
+        if obj.type == "MESH" and BEAT_PROP in obj:
+            update(obj, scene.frame_current)
+
+
+def _ours(handler) -> bool:
+    # by name and module: a reloaded add-on has a new function object for the same handler
+    return getattr(handler, "__name__", "") == "on_frame" and str(
+        getattr(handler, "__module__", "")
+    ).endswith("beat_playback")
+
+
+def register_handler() -> None:
+    unregister_handler()
+    bpy.app.handlers.frame_change_post.append(on_frame)
+
+
+def unregister_handler() -> None:
+    for h in [h for h in bpy.app.handlers.frame_change_post if _ours(h)]:
+        bpy.app.handlers.frame_change_post.remove(h)

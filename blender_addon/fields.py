@@ -1,0 +1,122 @@
+"""Fields on the preview surface for every playback state: displacement magnitude, fibre strain.
+
+Each preview vertex sits at a fixed (element, ξ) (:mod:`.state_sampler`), so a state's field at
+the vertices is a few sparse products: positions for the displacement, and ∂x/∂ξ_k (the
+derivative samplers) for the deformation gradient F = (∂x/∂ξ)(∂X/∂ξ)⁻¹; with the reference
+fibre direction f₀ at the vertex (log-Euclidean interpolation of the nodal frames,
+:mod:`shared.fibres`), the Green–Lagrange fibre strain is E_ff = ½(|F f₀|² − 1). Where the
+reference map is singular (a collapsed apex, where ∂X/∂ξ₁ vanishes) the field is undefined and
+left at zero. numpy only; the colour map and its legend are here too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .bitmap_font import stamp
+from .shared.mesh_document import MeshDocument
+from .state_sampler import StateSampler
+
+UNITS = {"displacement": "mm", "fibre_strain": "-"}
+TITLES = {"displacement": "Displacement", "fibre_strain": "Fibre strain E_ff"}
+
+
+@dataclass(frozen=True)
+class FieldSamplers:
+    """Position and ∂/∂ξ_k samplers of a preview's vertices, and the reference fibre directions."""
+
+    position: StateSampler
+    gradient: tuple[StateSampler, StateSampler, StateSampler]
+    reference_inverse: NDArray[np.float64]  # (V, 3, 3) (∂X/∂ξ)⁻¹, zero where singular
+    fibre: NDArray[np.float64] | None  # (V, 3) unit reference fibre, or None without fibres
+    reference: NDArray[np.float64]  # (V, 3) reference positions
+
+    @classmethod
+    def build(cls, doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.float64]) -> FieldSamplers:
+        pos = StateSampler.build(doc.element_map, element, xi)
+        grads = tuple(StateSampler.build(doc.element_map, element, xi, derivative=k) for k in range(3))
+        J = np.stack([g.positions(doc.parameters) for g in grads], axis=2)  # (V, 3 x_i, 3 xi_k)
+        det = np.linalg.det(J)
+        scale = np.abs(det) ** (1 / 3)
+        ok = scale > 1e-6 * max(float(np.median(scale)), 1e-30)
+        inv = np.zeros_like(J)
+        inv[ok] = np.linalg.inv(J[ok])
+        fibre = None
+        from .shared import fibres as fib
+
+        if fib.FIELD in doc.node_fields:
+            frames = fib.interpolate_frames_at(
+                np.asarray(doc.node_fields[fib.FIELD]), doc.elements, element, xi, fib.recorded_axis(doc)
+            )
+            fibre = frames[:, :, 0]
+        return cls(pos, grads, inv, fibre, pos.positions(doc.parameters))  # type: ignore[arg-type]
+
+    def displacement(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
+        """|u| at the vertices (S, V), mm."""
+        x = self.position.positions_of_states(states).astype(np.float64)
+        return np.linalg.norm(x - self.reference[None], axis=2)
+
+    def fibre_strain(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
+        """E_ff at the vertices (S, V); zero where undefined or without fibres."""
+        S = np.asarray(states).shape[0]
+        V = self.reference.shape[0]
+        if self.fibre is None:
+            return np.zeros((S, V))
+        dx = np.stack([g.positions_of_states(states).astype(np.float64) for g in self.gradient], axis=3)
+        F = np.einsum("svik,vkj->svij", dx, self.reference_inverse)  # (S, V, 3, 3)
+        Ff = np.einsum("svij,vj->svi", F, self.fibre)
+        E = 0.5 * (np.einsum("svi,svi->sv", Ff, Ff) - 1.0)
+        undefined = ~np.any(self.reference_inverse != 0, axis=(1, 2))
+        E[:, undefined] = 0.0
+        return E
+
+
+# Moreland's "cool to warm" end points and midpoint (sRGB) for signed fields; a white-yellow-red
+# ramp for magnitudes. Anchors are interpolated linearly.
+_DIVERGING = np.array([[0.230, 0.299, 0.754], [0.865, 0.865, 0.865], [0.706, 0.016, 0.150]])
+_SEQUENTIAL = np.array([[1.0, 1.0, 0.85], [0.99, 0.70, 0.30], [0.89, 0.10, 0.11], [0.5, 0.0, 0.15]])
+
+
+def colour_map(values: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.float32]:
+    """RGBA (n, 4): cool-to-warm for signed fields (lo < 0 < hi, white at 0), white-yellow-red
+    for magnitudes (lo >= 0)."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    out = np.ones((v.size, 4), dtype=np.float32)
+    if lo < 0 < hi:
+        t = np.clip(np.where(v < 0, v / -lo, v / hi), -1.0, 1.0)  # -1 .. 1
+        anchors, x = _DIVERGING, (t + 1.0) / 2.0 * 2.0
+    else:
+        t = np.clip((v - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
+        anchors, x = _SEQUENTIAL, t * (len(_SEQUENTIAL) - 1)
+    k = np.clip(np.floor(x).astype(int), 0, len(anchors) - 2)
+    f = (x - k)[:, None]
+    out[:, :3] = (1 - f) * anchors[k] + f * anchors[k + 1]
+    return out
+
+
+def legend(field: str, lo: float, hi: float, width: int = 420, height: int = 90) -> NDArray[np.float32]:
+    """A colour bar with the field's name, unit and range (RGBA, row 0 on top)."""
+    img = np.ones((height, width, 4), dtype=np.float32)
+    x0, x1 = 20, width - 20
+    bar = colour_map(np.linspace(lo, hi, x1 - x0), lo, hi)
+    img[34:58, x0:x1] = bar[None]
+    img[34:58, [x0, x1 - 1]] = (0, 0, 0, 1)
+    img[[34, 57], x0:x1] = (0, 0, 0, 1)
+    unit = UNITS.get(field, "")
+    stamp(img, f"{TITLES.get(field, field)} ({unit})", width / 2, 8, scale=2, align="center")
+    stamp(img, f"{lo:.3g}", x0, 64, scale=2)
+    stamp(img, f"{hi:.3g}", x1, 64, scale=2, align="right")
+    if lo < 0 < hi:
+        stamp(img, "0", x0 + (x1 - x0) * (-lo) / (hi - lo), 64, scale=2, align="center")
+    return img
+
+
+def symmetric_range(values: NDArray[np.float64], signed: bool) -> tuple[float, float]:
+    """Colour range: ±the 99th percentile of |value| for strains, [0, max] for magnitudes."""
+    v = np.abs(np.asarray(values)) if signed else np.asarray(values)
+    top = float(np.percentile(v, 99)) if v.size else 1.0
+    top = top if top > 0 else 1.0
+    return (-top, top) if signed else (0.0, top)

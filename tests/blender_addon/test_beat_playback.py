@@ -1,0 +1,174 @@
+"""Issue 13: a heartbeat from the panel's properties to shape keys, field colours and the PV marker.
+
+Against a real solver service on loopback (the e2e module's fixture): the Simulate panel's
+heartbeat properties build a ``protocol: beat`` request (validated in the add-on), the service
+runs the beat, and the test checks, independently of the add-on's playback code where it can:
+
+* the shape key shown at a state's frame holds the solver's state at that time (float32);
+* the colour attribute at a frame is the colour of the fibre strain computed from the solution's
+  states around that time (:mod:`fields`, interpolated as the frame lies between two states);
+* the PV marker sits at the cavity's (V, p) at the frame's time and moves with the frame;
+* heart.blend reloads with all of it (the handler follows frames after reload) and renders.
+
+The beat is short (heart rate 120, dt 4 ms, one beat, coarse 5-element human LV) so it runs in
+the default suite; the physiology of full beats is tested in tests/solver.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_service_e2e import service  # noqa: F401 (the real service fixture)
+
+bpy = pytest.importorskip("bpy")
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def beat_scene(addon, service, tmp_path_factory):  # noqa: F811
+    from conftest import clear_scene
+
+    clear_scene()
+    module = addon
+    prefs = module.preferences.get(bpy.context)
+    prefs.service_url, prefs.timeout_s = service, 600.0
+    s = bpy.context.scene.hermite_heart
+    s.circumferential, s.longitudinal, s.transmural, s.template_size, s.resolution = 4, 2, 1, "human", 3
+    assert bpy.ops.heart.new_template(template="lv-ellipsoid") == {"FINISHED"}
+    cage = bpy.context.active_object
+    assert bpy.ops.heart.derive() == {"FINISHED"}
+    s.protocol, s.heart_rate, s.beats, s.dt_ms, s.prerun_beats, s.state_every_ms = (
+        "heartbeat",
+        120.0,
+        1,
+        4.0,
+        1,
+        20.0,
+    )
+    s.playback_speed, s.field = 0.25, "fibre_strain"
+    bpy.context.view_layer.objects.active = cage
+    assert bpy.ops.heart.simulate() == {"FINISHED"}, s.job_message
+    preview = bpy.data.objects[f"{cage.name}.preview"]
+    path = tmp_path_factory.mktemp("beat") / "heart.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return cage.name, preview.name, path
+
+
+def _open(beat_scene):
+    """Each test starts from the saved file (the suite empties the scene between tests)."""
+    _, name, path = beat_scene
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    return bpy.data.objects[name]
+
+
+def _evaluated(obj, frame):
+    bpy.context.scene.frame_set(frame)
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = ev.to_mesh()
+    co = np.empty(3 * len(mesh.vertices), dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    return co.reshape(-1, 3)
+
+
+def _solution(preview):
+    from hermite_heart import document_blob
+
+    return document_blob.decode(preview["hermite_solution"])
+
+
+def test_shape_keys_hold_the_solver_states_at_their_times(beat_scene):
+    from hermite_heart import display
+    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.tessellation import tessellate
+
+    preview = _open(beat_scene)
+    meta = preview["hermite_beat"]
+    sol = SolutionDocument.from_dict(_solution(preview))
+    doc = display.preview_document(preview)
+    tess = tessellate(doc.element_values(), doc.elements, resolution=int(preview["hermite_resolution"]))
+    times = np.asarray(meta["times"])
+    assert times.size >= 10 and meta["beat"] == len(sol.beat["beats"]) - 1  # the last beat by default
+    for k in (0, times.size // 2, times.size - 1):
+        frame = meta["frame_start"] + k * meta["frame_step"]
+        s = int(np.flatnonzero(np.isclose(sol.time, times[k]))[0])
+        want = tess.positions(doc.element_values(sol.parameters[s]))  # independent of the sampler
+        np.testing.assert_allclose(_evaluated(preview, frame), want, atol=2e-5 * np.abs(want).max())
+
+
+def test_field_colour_at_a_frame_is_the_fibre_strain_of_the_solution(beat_scene):
+    from hermite_heart import beat_playback, display, fields
+    from hermite_heart.request_builder import with_beat_fibres
+    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.tessellation import tessellate
+
+    preview = _open(beat_scene)
+    meta = preview["hermite_beat"]
+    sol = SolutionDocument.from_dict(_solution(preview))
+    doc = with_beat_fibres(display.preview_document(preview))
+    assert doc.digest() == sol.mesh_digest
+    tess = tessellate(doc.element_values(), doc.elements, resolution=int(preview["hermite_resolution"]))
+    fs = fields.FieldSamplers.build(doc, tess.element, tess.xi)
+    times = np.asarray(meta["times"])
+    k = times.size // 2
+    frame = meta["frame_start"] + k * meta["frame_step"] + meta["frame_step"] // 2  # between two states
+    _, i, w = beat_playback.time_at_frame(meta, frame)
+    s = [int(np.flatnonzero(np.isclose(sol.time, times[j]))[0]) for j in (i, i + 1)]
+    E = fs.fibre_strain(sol.parameters[s])
+    assert np.abs(E).max() > 0.01  # the beat strains the fibres
+    lo, hi = meta["ranges"]["fibre_strain"]
+    want = fields.colour_map((1 - w) * E[0] + w * E[1], lo, hi)
+    bpy.context.scene.frame_set(frame)
+    col = preview.data.color_attributes["hermite_field_colour"]
+    got = np.empty(len(preview.data.vertices) * 4, dtype=np.float32)
+    col.data.foreach_get("color", got)
+    np.testing.assert_allclose(got.reshape(-1, 4), want, atol=1.5 / 255)  # byte colours
+
+
+def test_the_pv_marker_follows_the_frame(beat_scene):
+    from hermite_heart import pv_image
+
+    preview = _open(beat_scene)
+    meta = preview["hermite_beat"]
+    frame_map = pv_image.PlotFrame(*meta["pv_frame"])
+    img = bpy.data.images[f"PV {preview.name}"]
+    base = bpy.data.images[f"PV base {preview.name}"]
+    w, h = img.size
+    centres = []
+    for k in (2, len(meta["times"]) // 2):
+        frame = meta["frame_start"] + k * meta["frame_step"]
+        bpy.context.scene.frame_set(frame)
+        a = np.empty(w * h * 4, dtype=np.float32)
+        b = np.empty(w * h * 4, dtype=np.float32)
+        img.pixels.foreach_get(a)
+        base.pixels.foreach_get(b)
+        diff = np.argwhere(np.any(a.reshape(h, w, 4)[::-1] != b.reshape(h, w, 4)[::-1], axis=-1))
+        assert diff.size, "a marker is drawn"
+        t = meta["times"][k]
+        loop = meta["loops"]["lv"]
+        cx, cy = frame_map.to_px(np.interp(t, loop["t"], loop["v"]), np.interp(t, loop["t"], loop["p"]))
+        centre = diff.mean(axis=0)
+        assert abs(centre[0] + 0.5 - cy) < 2.0 and abs(centre[1] + 0.5 - cx) < 2.0
+        centres.append(centre)
+    assert np.linalg.norm(centres[0] - centres[1]) > 5  # it moved
+
+
+def test_heart_blend_reloads_and_renders_a_frame(beat_scene, tmp_path):
+    prev = _open(beat_scene)
+    name = prev.name
+    assert "hermite_beat" in prev and bpy.data.images.get(f"PV {name}") is not None
+    assert bpy.data.images.get(f"Legend fibre_strain {name}") is not None
+    scene = bpy.context.scene
+    assert scene.camera is not None and scene.unit_settings.length_unit == "MILLIMETERS"
+    col = prev.data.color_attributes["hermite_field_colour"]
+    before = np.empty(len(prev.data.vertices) * 4, dtype=np.float32)
+    col.data.foreach_get("color", before)
+    meta = prev["hermite_beat"]
+    scene.frame_set(meta["frame_start"] + meta["frame_step"] * (len(meta["times"]) // 3))
+    after = np.empty_like(before)
+    col.data.foreach_get("color", after)
+    assert np.any(before != after), "the frame handler runs after reload"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 320, 240, 100
+    scene.render.filepath = str(tmp_path / "beat.png")
+    bpy.ops.render.render(write_still=True)
+    assert (tmp_path / "beat.png").stat().st_size > 1000
