@@ -80,6 +80,31 @@ def fibre_point_data(doc: MeshDocument, sampling: VolumeSampling) -> dict[str, N
     return {"fibre": R[:, :, 0], "sheet": R[:, :, 1], "sheet_normal": R[:, :, 2]}
 
 
+def fibre_strain_point_data(
+    doc: MeshDocument, sampling: VolumeSampling, parameters: NDArray[np.float64] | None
+) -> dict[str, NDArray[np.float64]]:
+    """Green–Lagrange fibre strain E_ff = ½(|F f₀|² − 1) at the samples (needs nodal fibres).
+
+    F = (∂x/∂ξ)(∂X/∂ξ)⁻¹ from the Hermite geometry at each sample's (element, ξ); samples where the
+    reference map is singular (a collapsed apex) get 0.
+    """
+    from shared.fibres import FIELD
+    from shared.geometry import at_points
+
+    if FIELD not in doc.node_fields or parameters is None:
+        return {}
+    f0 = fibre_point_data(doc, sampling)["fibre"]
+    _, dX = at_points(doc.element_values(), sampling.element, sampling.xi)  # (k, 3, 3) dX_i/dxi_k
+    _, dx = at_points(doc.element_values(parameters), sampling.element, sampling.xi)
+    det = np.linalg.det(dX)
+    ok = np.abs(det) > 1e-9 * max(float(np.median(np.abs(det))), 1e-30)
+    E = np.zeros(det.shape[0])
+    F = np.einsum("kij,kjl->kil", dx[ok], np.linalg.inv(dX[ok]))
+    Ff = np.einsum("kij,kj->ki", F, f0[ok])
+    E[ok] = 0.5 * (np.einsum("ki,ki->k", Ff, Ff) - 1.0)
+    return {"fibre_strain": E}
+
+
 def _mesh(
     doc: MeshDocument,
     sampling: VolumeSampling,
@@ -90,6 +115,7 @@ def _mesh(
     cur = ref if parameters is None else sampling.positions(doc.element_values(parameters))
     data = {"displacement": cur - ref}
     data.update(fibre_point_data(doc, sampling))
+    data.update(fibre_strain_point_data(doc, sampling, parameters))
     data.update(point_data or {})
     return meshio.Mesh(
         points=cur,
@@ -121,7 +147,9 @@ def export_series(
     """Write a sequence of states for ParaView.
 
     ``path`` ending in ``.xdmf`` gives one XDMF time series (plus its .h5); ending in
-    ``.pvd`` gives one VTU per state beside a PVD collection. Returns the files written.
+    ``.pvd`` gives one VTU per state beside a PVD collection. ``times`` are the states' times
+    (seconds for a heartbeat; default: the step numbers). Point data: displacement, and with
+    nodal fibres the fibre/sheet/normal vectors and the fibre strain E_ff. Returns the files.
     """
     p = Path(path)
     sampling = sample_volume(doc, resolution)

@@ -48,3 +48,25 @@ def test_sampling_welds_shared_points():
     s = sample_volume(doc, resolution=1)
     assert s.element.shape[0] == doc.n_nodes  # resolution 1 samples exactly the nodes
     assert np.unique(s.hexes).size == doc.n_nodes
+
+
+def test_vtu_series_carries_fibres_and_the_fibre_strain_of_a_uniaxial_stretch(tmp_path):
+    """A homogeneous stretch λ along x of a beam whose fibres run along x: E_ff = (λ² − 1)/2."""
+    import meshio
+
+    from shared.fibres import with_frames
+    from shared.templates import beam
+    from solver_service.export import export_series
+
+    doc = beam(nx=2, ny=1, nz=1)
+    frames = np.broadcast_to(np.eye(3), (doc.n_nodes, 3, 3)).copy()
+    doc = with_frames(doc, frames)
+    lam = 1.1
+    stretched = doc.parameters * np.array([lam, 1.0, 1.0])  # x and every derivative scale by λ in x
+    files = export_series(doc, [doc.parameters, stretched], tmp_path / "s.pvd", times=[0.0, 0.25])
+    assert 'timestep="0.25"' in files[0].read_text()  # seconds, not step numbers
+    m = meshio.read(files[2])
+    np.testing.assert_allclose(
+        m.point_data["fibre"], np.tile([1.0, 0.0, 0.0], (len(m.points), 1)), atol=1e-12
+    )
+    np.testing.assert_allclose(m.point_data["fibre_strain"], 0.5 * (lam**2 - 1), rtol=1e-10)
