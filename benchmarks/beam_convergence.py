@@ -11,7 +11,7 @@ tricubic-Hermite displacement with the continuous trilinear pressure, on two mes
 Errors are against the peer's finest value (fenicsx-pulse Q2/Q1 60 x 6 x 6, 4.170553 mm,
 §4.2) and against this study's own finest graded value (``self``), with the observed order
 in nx against the latter. ``L2(J-1)`` is the volume-weighted RMS of J - 1 over the beam and
-``clamp share`` the fraction of its square in the elements touching x = 0: where the
+``clamp share`` the fraction of its integral of (J - 1)^2 within 1 mm of the clamp: where the
 incompressibility is violated. ``--inf-sup`` also prints the discrete inf-sup constant of the
 pressure spaces on unit cubes of n^3 elements clamped on one face
 (:mod:`solver_service.fem.inf_sup`). Run:
@@ -46,7 +46,7 @@ SETS = {
 
 
 def volume_error(request, sol) -> tuple[float, float]:
-    """(RMS of J - 1 over the beam, share of its square in the clamp elements)."""
+    """(RMS of J - 1 over the beam, share of its square within x < 1 mm)."""
     from solver_service.fem.kinematics import deformation_gradient, det3
 
     setup = build(request)
@@ -54,8 +54,8 @@ def volume_error(request, sol) -> tuple[float, float]:
     ue = setup.mesh.element_values(sol.parameters[-1]) - sp.X
     J = det3(deformation_gradient(sp.G, ue))
     sq = (J - 1.0) ** 2 * sp.dV
-    clamp = sp.X[:, :, 0].min(axis=1) <= 1e-12
-    return float(np.sqrt(sq.sum() / sp.dV.sum())), float(sq[clamp].sum() / sq.sum())
+    near = sp.Xq[..., 0] < 1.0  # quadrature points within 1 mm of the clamp (a tenth of the beam)
+    return float(np.sqrt(sq.sum() / sp.dV.sum())), float(sq[near].sum() / sq.sum())
 
 
 def run_case(nx: int, ny: int, nz: int, grading: float, pressure: str = "continuous") -> dict:
