@@ -1,14 +1,17 @@
-"""The main job (README command 1): the whole path on the embedded defaults, in one command.
+"""The main job (README command 1): a heartbeat end to end on the embedded defaults, in one command.
 
 1. start the solver service on a free loopback port (SQLite job store under ``out/service-data``);
-2. build the LV template's control mesh in a headless Blender scene (the bpy wheel) and derive
-   its cubic-Hermite mesh and smooth preview;
-3. submit a passive inflation (Land et al. 2015 Problem 2 material, base fixed) and wait;
-4. load the states as shape keys, save ``out/heart.blend``; write a VTU series for ParaView
-   (``out/heart_series.pvd`` + one ``.vtu`` per state) and the pressure–volume curve ``out/pv.png``;
-5. print where everything is, and stop the service.
+2. build the human-size LV template's control mesh in a headless Blender scene (the bpy wheel)
+   and derive its cubic-Hermite mesh and smooth preview;
+3. submit a heartbeat from the Simulate panel's properties (reduced Holzapfel–Ogden of Jafari
+   2019, helix fibres +60° → −60°, Lumens active stress, R1 closed loop with 0D atria and RV) and
+   wait;
+4. key the last beat as shape keys with fibre-strain colours and the PV marker, save
+   ``out/heart.blend``; write the last beat as a VTU series for ParaView (times in seconds,
+   fibres and E_ff), the PV loops ``out/pv.png`` and the cycle table ``out/cycle.csv``;
+5. print EF, peak pressure and work per beat and where everything is, and stop the service.
 
-Usage: ``python tools/main_job.py [--out out] [--pressure 2.0] [--steps 4]``
+Usage: ``python tools/main_job.py [--out out] [--beats 2] [--dt-ms 2] [--protocol inflation]``
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import bpy  # noqa: E402
 import headless  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 def _free_port() -> int:
@@ -96,8 +100,12 @@ def save_pv_plot(volumes_ml, pressures_kpa, path: Path, title: str) -> Path:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=ROOT / "out")
-    p.add_argument("--pressure", type=float, default=2.0, help="end cavity pressure (kPa)")
-    p.add_argument("--steps", type=int, default=4, help="load steps")
+    p.add_argument("--protocol", choices=("heartbeat", "inflation"), default="heartbeat")
+    p.add_argument("--beats", type=int, default=2, help="heartbeats (the last one is keyed)")
+    p.add_argument("--dt-ms", type=float, default=2.0, help="time step in systole (ms)")
+    p.add_argument("--prerun-beats", type=int, default=5, help="0D beats before the FE beat starts")
+    p.add_argument("--pressure", type=float, default=2.0, help="inflation: end cavity pressure (kPa)")
+    p.add_argument("--steps", type=int, default=4, help="inflation: load steps")
     p.add_argument("--circumferential", type=int, default=8)
     p.add_argument("--longitudinal", type=int, default=4)
     p.add_argument("--resolution", type=int, default=6, help="preview samples per face edge")
@@ -107,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    beat = args.protocol == "heartbeat"
 
     proc, url = start_service(out / "service-data", out / "service.log")
     try:
@@ -114,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         bpy.ops.wm.read_homefile(use_empty=True)
         s = bpy.context.scene.hermite_heart
         s.circumferential, s.longitudinal, s.transmural = args.circumferential, args.longitudinal, 1
+        s.template_size = "human" if beat else "land"
         s.resolution, s.pressure_kpa, s.steps, s.frame_step = args.resolution, args.pressure, args.steps, 10
         headless._check(bpy.ops.heart.new_template(template="lv-ellipsoid"), "template")
         obj = bpy.context.active_object
@@ -121,8 +131,21 @@ def main(argv: list[str] | None = None) -> int:
             headless._check(bpy.ops.heart.derive(), "derive")
             print(f"derived: {s.quality}")
         prefs = module.preferences.get(bpy.context)
-        prefs.service_url, prefs.timeout_s = url, 120.0
-        print(f"submitting a passive inflation to {url} ({args.pressure} kPa in {args.steps} steps) ...")
+        prefs.service_url, prefs.timeout_s = url, 3600.0
+        if beat:
+            s.protocol, s.beats, s.dt_ms, s.prerun_beats = (
+                "heartbeat",
+                args.beats,
+                args.dt_ms,
+                args.prerun_beats,
+            )
+            s.state_every_ms, s.field, s.playback_speed = 10.0, "fibre_strain", 0.25
+            print(
+                f"submitting {args.beats} heartbeats of the human LV to {url} (R1 circulation, Lumens, "
+                f"HO; dt {args.dt_ms} ms) ..."
+            )
+        else:
+            print(f"submitting a passive inflation to {url} ({args.pressure} kPa in {args.steps} steps) ...")
         headless._check(bpy.ops.heart.simulate(), "simulate")
         print(f"job {s.job_id}: {s.job_state}")
         blend = out / "heart.blend"
@@ -135,11 +158,48 @@ def main(argv: list[str] | None = None) -> int:
     from hermite_heart.solution_series import playback_series
 
     from shared.mesh_document import MeshDocument
+    from shared.solution_document import SolutionDocument
     from solver_service.export import export_series
 
     preview = next(o for o in bpy.data.objects if o.get("hermite_kind") == "preview")
+    solution = document_blob.decode(preview["hermite_solution"])
     doc = MeshDocument.from_dict(display.preview_document(preview).to_dict())
-    series = playback_series(doc, document_blob.decode(preview["hermite_solution"]))
+    scene = bpy.context.scene
+    if beat:
+        from hermite_heart.request_builder import with_beat_fibres
+
+        from solver_service.commands.solve import write_cycle_csv, write_pv_png
+
+        sol = SolutionDocument.from_dict(solution)
+        fibred = with_beat_fibres(doc, s.helix_endo, s.helix_epi)
+        meta = preview["hermite_beat"]
+        t0_, t1_ = meta["t_start"], meta["t_end"]
+        sel = np.flatnonzero((sol.time >= t0_ - 1e-9) & (sol.time <= t1_ + 1e-9))
+        vtu = export_series(
+            fibred,
+            list(sol.parameters[sel]),
+            out / "heart_series.pvd",
+            times=[float(t) for t in sol.time[sel]],
+        )
+        png = write_pv_png(sol, out / "pv.png")
+        csv = write_cycle_csv(sol, out / "cycle.csv")
+        print(f"\nfinished in {time.perf_counter() - t0:.1f} s")
+        print(
+            f"  Blender scene (last beat as shape keys, fibre-strain colours, frames "
+            f"{scene.frame_start}-{scene.frame_end}): {blend}"
+        )
+        print(f"  ParaView series (last beat, times in s): {vtu[0]} ({len(vtu) - 1} VTU files)")
+        print(f"  PV loops: {png}")
+        print(f"  cycle table (t, p, V, flows): {csv}")
+        for i, b in enumerate(sol.beat["beats"]):
+            lv = b["chambers"]["lv"]
+            print(
+                f"  beat {i + 1}: LV EDV {lv['edv']:.1f} mL, ESV {lv['esv']:.1f} mL, "
+                f"EF {100 * lv['ef']:.1f} %, peak {lv['peak_pressure']:.1f} mmHg, "
+                f"work {lv['work_kpa_ml']:.1f} kPa·mL ({b['wall_s']:.0f} s)"
+            )
+        return 0
+    series = playback_series(doc, solution)
     vtu = export_series(
         doc, list(series.states), out / "heart_series.pvd", times=list(range(series.states.shape[0]))
     )
@@ -150,7 +210,6 @@ def main(argv: list[str] | None = None) -> int:
         title="LV passive inflation (Guccione C = 10 kPa, isotropic)",
     )
     print(f"\nfinished in {time.perf_counter() - t0:.1f} s")
-    scene = bpy.context.scene
     print(f"  Blender scene (shape keys, frames {scene.frame_start}-{scene.frame_end}): {blend}")
     print(f"  ParaView series: {vtu[0]} ({len(vtu) - 1} VTU files)")
     print(f"  pressure-volume curve: {png}")
