@@ -114,3 +114,10 @@ def test_cli_template_and_info(tmp_path):
     assert all(v > 0 for v in info["cavities_mm3"].values())
     assert {"LV", "RV", "septum"} <= set(info["element_set_volumes_mm3"])
     assert info["min_jacobian"] > 0
+
+
+@pytest.mark.parametrize("opts", [{"k": 6, "rows": 8}, {"rv_depth": 20.0}, {"k": 3, "rows": 4}])
+def test_other_resolutions_and_shapes_derive_cleanly(opts):
+    # measured min scaled Jacobian 0.398 / 0.262 / 0.325
+    _, report = derive(biventricular_control(**opts))
+    assert report.ok and report.min_scaled_jacobian.min() >= 0.2

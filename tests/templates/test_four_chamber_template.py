@@ -25,7 +25,7 @@ def derived():
 
 
 def test_derives_cleanly_with_400_to_600_elements(derived):
-    control, doc, report = derived
+    control, _, report = derived
     assert 400 <= control.n_elements <= 600  # 430
     assert report.ok
     assert report.min_scaled_jacobian.min() >= 0.2  # measured 0.291
@@ -34,7 +34,12 @@ def test_derives_cleanly_with_400_to_600_elements(derived):
 
 def test_each_cavity_is_closed_by_one_lid_per_orifice(derived):
     _, doc, _ = derived
-    want = {"lv": 2, "rv": 2, "la": 5, "ra": 3}  # mitral+aortic, tricuspid+pulmonary, mitral+4 PVs, tricuspid+SVC+IVC
+    want = {
+        "lv": 2,
+        "rv": 2,
+        "la": 5,
+        "ra": 3,
+    }  # mitral+aortic, tricuspid+pulmonary, mitral+4 PVs, tricuspid+SVC+IVC
     for cav, n in want.items():
         rims = rim_edges(doc.elements, doc.face_sets[doc.cavities[cav]])
         assert np.unique(rims[:, 2]).size == n, cav
@@ -58,7 +63,14 @@ def test_sets(derived):
     chambers = np.concatenate([es[c] for c in ("LV", "RV", "LA", "RA")])
     assert chambers.size == np.unique(chambers).size == control.n_elements
     ext = {tuple(f) for f in exterior_faces(control.hexes).tolist()}
-    surfaces = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium", *ORIFICES)
+    surfaces = (
+        "lv_endocardium",
+        "rv_endocardium",
+        "la_endocardium",
+        "ra_endocardium",
+        "epicardium",
+        *ORIFICES,
+    )
     union = [tuple(f) for n in surfaces for f in fs[n].tolist()]
     assert len(union) == len(set(union)) and set(union) == ext  # the surfaces tile the boundary
     for name in ORIFICES:
@@ -76,3 +88,10 @@ def test_registered_and_fibres(derived):
     R = with_template_fibres(doc).node_fields["fibre_frame"]
     assert np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() < 1e-12
     assert np.linalg.det(R).min() > 0
+
+
+def test_finer_mesh_derives_cleanly():
+    control = four_chamber_control(k=6, rows_v=9, rows_a=7)
+    _, report = derive(control)
+    assert control.n_elements == 588
+    assert report.ok and report.min_scaled_jacobian.min() >= 0.2  # measured 0.333
