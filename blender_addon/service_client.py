@@ -135,12 +135,41 @@ class ServiceClient:
             time.sleep(poll_s)
 
 
-def progress_fraction(status: dict[str, Any]) -> float:
-    """0..1 from a status body (its load fraction while running, 1 when final)."""
+def progress_fraction(status: dict[str, Any], total_s: float | None = None) -> float:
+    """0..1 from a status body: a beat's time over ``total_s`` (beats × cycle), else its load
+    fraction; 1 when final."""
     if status.get("state") in FINAL_STATES:
         return 1.0
-    frac = (status.get("progress") or {}).get("load_fraction")
+    prog = status.get("progress") or {}
+    if total_s and isinstance(prog.get("t"), (int, float)):
+        return float(min(max(prog["t"] / total_s, 0.0), 1.0))
+    frac = prog.get("load_fraction")
     return float(frac) if isinstance(frac, (int, float)) else 0.0
+
+
+def progress_text(status: dict[str, Any]) -> str:
+    """One line for the panel: phase, beat, time in cycle, Newton iteration, cavity p/V."""
+    prog = status.get("progress") or {}
+    state = status.get("state", "")
+    if "beat" in prog:
+        parts = [f"beat {prog['beat']}"]
+        if isinstance(prog.get("cycle_time"), (int, float)):
+            parts.append(f"t {prog['cycle_time']:.3f} s")
+        if prog.get("phase"):
+            parts.append(str(prog["phase"]))
+        if isinstance(prog.get("newton_iteration"), int):
+            parts.append(f"Newton {prog['newton_iteration']}")
+        for name, c in (prog.get("cavities") or {}).items():
+            if isinstance(c, dict) and isinstance(c.get("p_mmHg"), (int, float)):
+                v = f", {c['V_mL']:.0f} mL" if isinstance(c.get("V_mL"), (int, float)) else ""
+                parts.append(f"{name.upper()} {c['p_mmHg']:.0f} mmHg{v}")
+        return ", ".join(parts)
+    if isinstance(prog.get("step"), int):
+        text = f"{state}: step {prog['step']}"
+        if isinstance(prog.get("newton_iteration"), int):
+            text += f", Newton {prog['newton_iteration']}"
+        return text
+    return state
 
 
 def describe_outcome(job_id: str, status: dict[str, Any]) -> str:

@@ -24,7 +24,14 @@ from . import (
     scene_setup,
 )
 from .operators import mesh_document_of, settings
-from .service_client import JobFollower, ServiceClient, ServiceError, describe_outcome, progress_fraction
+from .service_client import (
+    JobFollower,
+    ServiceClient,
+    ServiceError,
+    describe_outcome,
+    progress_fraction,
+    progress_text,
+)
 from .shared import document_files
 from .shared.errors import DocumentError
 from .solution_series import is_beat, playback_series
@@ -124,6 +131,15 @@ def pv_image_name(preview: bpy.types.Object) -> str:
     return f"PV {preview.name}"
 
 
+def _total_time(request: dict) -> float | None:
+    """Simulated time of a beat request (beats × cycle, s), for its progress fraction."""
+    beat = request.get("beat")
+    if not beat:
+        return None
+    cycle = beat.get("cycle_length_s") or 60.0 / float(beat.get("heart_rate_bpm", 75.0))
+    return float(beat.get("beats", 1)) * float(cycle)
+
+
 def _heart(context) -> bool:
     obj = context.active_object
     return obj is not None and "hermite_kind" in obj
@@ -155,11 +171,14 @@ class HEART_OT_simulate(bpy.types.Operator):
         obj = context.active_object
         try:
             client = client_from_preferences(context)
-            job = client.submit(request_for(context, obj))
+            request = request_for(context, obj)
+            total = _total_time(request)
+            job = client.submit(request)
             s.job_id, s.job_state = job, "queued"
 
             def note(st: dict) -> None:
-                s.job_state, s.job_progress = st.get("state", ""), progress_fraction(st)
+                s.job_state, s.job_progress = st.get("state", ""), progress_fraction(st, total)
+                s.job_message = progress_text(st)
 
             status = client.wait(job, on_status=note)
             s.job_state, s.job_progress = status["state"], 1.0
@@ -181,6 +200,7 @@ class HEART_OT_simulate(bpy.types.Operator):
         except (ServiceError, DocumentError) as exc:
             return self._fail(context, str(exc))
         self._source = context.active_object.name
+        self._total = _total_time(request)
         self._follower = JobFollower(client, request)
         self._follower.start()
         s.job_state, s.job_progress, s.job_message, s.job_cancel = "submitting", 0.0, "", False
@@ -202,7 +222,8 @@ class HEART_OT_simulate(bpy.types.Operator):
             kind, payload = self._follower.messages.get()
             if kind == "status":
                 s.job_id, s.job_state = payload.get("id", s.job_id), payload.get("state", "")
-                s.job_progress = progress_fraction(payload)
+                s.job_progress = progress_fraction(payload, self._total)
+                s.job_message = progress_text(payload)
                 context.window_manager.progress_update(s.job_progress)
                 continue
             self._finish(context)

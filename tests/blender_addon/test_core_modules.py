@@ -213,14 +213,44 @@ def test_job_outcomes_read_as_one_line_not_a_raw_dict(core):
     sc = _mod(core, "service_client")
     failed = {
         "state": "failed",
-        "failure": {"reason": "no convergence in 25 iterations", "step": 3, "load_fraction": 0.6,
-                    "worst_element": 17, "residuals": [1.0, 0.5], "incident": "ab12"},
+        "failure": {
+            "reason": "no convergence in 25 iterations",
+            "step": 3,
+            "load_fraction": 0.6,
+            "worst_element": 17,
+            "residuals": [1.0, 0.5],
+            "incident": "ab12",
+        },
     }
     text = sc.describe_outcome("0123456789abcdef", failed)
-    assert text == ("job 0123456789ab failed: no convergence in 25 iterations; step 3, load fraction 0.6, "
-                    "worst element 17; incident ab12")
-    cancelled = {"state": "cancelled", "failure": None, "note": "cancelled by the client",
-                 "progress": {"load_fraction": 0.4}}
+    assert text == (
+        "job 0123456789ab failed: no convergence in 25 iterations; step 3, load fraction 0.6, "
+        "worst element 17; incident ab12"
+    )
+    cancelled = {
+        "state": "cancelled",
+        "failure": None,
+        "note": "cancelled by the client",
+        "progress": {"load_fraction": 0.4},
+    }
     text = sc.describe_outcome("j1", cancelled)
     assert text == "job j1 cancelled: cancelled by the client; stopped at load fraction 0.40"
     assert "{" not in text and "{" not in sc.describe_outcome("j2", {"state": "failed", "failure": {}})
+
+
+def test_beat_progress_reads_as_beat_time_phase_and_pressure(core):
+    sc = _mod(core, "service_client")
+    st = {
+        "state": "running",
+        "progress": {
+            "beat": 2,
+            "t": 1.2,
+            "cycle_time": 0.4,
+            "phase": "ejection",
+            "newton_iteration": 3,
+            "cavities": {"lv": {"p_mmHg": 101.4, "V_mL": 88.2}},
+        },
+    }
+    assert sc.progress_text(st) == "beat 2, t 0.400 s, ejection, Newton 3, LV 101 mmHg, 88 mL"
+    assert sc.progress_fraction(st, total_s=2.4) == 0.5
+    assert sc.progress_fraction({"state": "running", "progress": {"load_fraction": 0.3}}) == 0.3
