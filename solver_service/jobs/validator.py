@@ -59,7 +59,25 @@ def _check(data: dict[str, Any], limits: Limits) -> tuple[Any, ...]:
 
 
 def _warm() -> None:
-    import solver_service.simulate  # noqa: F401  (the first request should not pay the imports)
+    """Validate a one-element beam, so the first client request pays no imports or first calls."""
+    from shared.document_files import to_jsonable
+    from shared.templates.beam import beam
+
+    mesh = to_jsonable(beam(nx=1).to_dict())
+    request = {
+        "format": "hermite-heart-simulation-request",
+        "version": 1,
+        "mesh": mesh,
+        "materials": [{"model": "neo_hookean", "parameters": {"mu": 1.0}}],
+        "fibres": {"rule": "uniform", "fibre": [1, 0, 0], "sheet": [0, 1, 0]},
+        "constraints": [{"face_set": "x0", "components": [0, 1, 2]}],
+        "loads": [{"type": "pressure", "face_set": "x1", "value": 0.1}],
+        "probes": [{"name": "tip", "point": [1.0, 0.5, 0.5]}],
+    }
+    try:
+        intake.prepare_resolved(request)
+    except Exception:  # warming is best effort; a real request reports its own errors
+        pass
 
 
 def _unpack(out: tuple[Any, ...]) -> intake.Prepared:

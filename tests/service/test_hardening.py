@@ -150,3 +150,19 @@ def test_a_failed_job_shows_a_reason_and_an_incident_not_a_traceback(capfd):
     assert "traceback" not in failure and "Traceback" not in json.dumps(failure)
     err = capfd.readouterr().err
     assert failure["incident"] in err and "Traceback" in err  # the server log has the details
+
+
+def test_a_validation_past_its_time_limit_is_stopped_and_refused():
+    from shared.errors import DocumentError
+    from solver_service.jobs.validator import Validator
+
+    v = Validator(workers=1, timeout_s=0.05)  # below a validation of this mesh (0.1-0.5 s)
+    try:
+        big = inflation_request(circumferential=12, longitudinal=8)
+        with pytest.raises(DocumentError, match=r"longer than 0\.05 s") as err:
+            v.run(big)
+        assert err.value.path == "$"
+        v.timeout_s = 120.0
+        assert len(v.run(inflation_request()).request_hash) == 64  # a fresh helper took the slot
+    finally:
+        v.shutdown()
