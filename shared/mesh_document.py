@@ -200,6 +200,8 @@ def _parse(data: Any) -> MeshDocument:
 
     parameters = float_array(d["parameters"], "parameters", (None, 3))
     n_par = parameters.shape[0]
+    if n_nodes > n_par:  # each node owns an 'x' parameter; refused before any per-node array
+        raise DocumentError("n_nodes", f"declares {n_nodes} nodes but the mesh has only {n_par} parameters")
     pnode = int_array(d["parameter_node"], "parameter_node", 1)
     if pnode.shape[0] != n_par:
         raise DocumentError(
@@ -213,7 +215,7 @@ def _parse(data: Any) -> MeshDocument:
         raise DocumentError("parameter_label", f"needs a list of {n_par} label names")
     codes = np.empty(n_par, dtype=np.int64)
     for i, name in enumerate(labels_list):
-        if name not in LABEL_CODE:
+        if not isinstance(name, str) or name not in LABEL_CODE:
             raise DocumentError(
                 f"parameter_label[{i}]", f"unknown label {name!r}; known: {list(PARAMETER_LABELS)}"
             )
