@@ -132,8 +132,12 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
     return laws
 
 
-def build(request: SimulationRequest) -> Setup:
-    """Validate and assemble the fixed parts of a simulation (raises DocumentError)."""
+def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
+    """Validate and assemble the fixed parts of a simulation (raises DocumentError).
+
+    ``assemble=False`` (validation) stops before the DOF map and the problem: they cannot
+    refuse a request and are most of the setup time (1.3 of 1.5 s for a 288-element LV).
+    """
     t0 = time.perf_counter()
     mesh = _mesh(request)
     try:  # a named backend must be installed here; only "auto" chooses among the installed
@@ -182,6 +186,13 @@ def build(request: SimulationRequest) -> Setup:
             tension[els] = ld["value"]
             term = active_stress_tensor(frames, tension, ld["transverse_fraction"])
             active = term if active is None else active + term
+    probes = [
+        (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
+        for i, p in enumerate(request.probes)
+    ]
+    laws = _probe_laws(mesh, space, request, regions, vol, probes)
+    if not assemble:
+        return Setup(mesh, None, probes, time.perf_counter() - t0, laws)  # type: ignore[arg-type]
     dofmap = build_dofmap(
         mesh,
         fixed,
@@ -201,11 +212,6 @@ def build(request: SimulationRequest) -> Setup:
         prescribed=prescribed,
         n_parameters=mesh.n_parameters,
     )
-    probes = [
-        (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
-        for i, p in enumerate(request.probes)
-    ]
-    laws = _probe_laws(mesh, space, request, regions, vol, probes)
     return Setup(mesh, problem, probes, time.perf_counter() - t0, laws)
 
 
@@ -216,7 +222,7 @@ def validate_request(request: SimulationRequest) -> None:
 
         build_beat(request)
         return
-    build(request)
+    build(request, assemble=False)
 
 
 def run_simulation(
