@@ -1,0 +1,87 @@
+"""``hermite-heart reproduce jafari2019 --out DIR [--mesh biventricular|four-chamber] [--beats 7] [--quick]``.
+
+Runs the healthy and the acute-infarct heart of Jafari et al. 2019 side by side (two worker
+processes) and writes ``DIR/table3.csv``, ``DIR/table3.md``, ``DIR/pv_loops.png``,
+``DIR/metrics.csv``, ``DIR/provenance.json`` and the two solution documents
+(:mod:`solver_service.reproduction.jafari2019`). Prints the headline relative effects, the wall
+time and the peak memory. ``--quick``: one beat on the coarse mesh (the test's variant).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..cli import UserError
+
+PAPERS = ("jafari2019",)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..reproduction.jafari2019 import Options, headline, reproduce
+
+    if args.paper not in PAPERS:
+        raise UserError(f"unknown paper {args.paper!r}; known: {', '.join(PAPERS)}")
+    if args.beats < 1:
+        raise UserError(f"--beats must be >= 1, got {args.beats}")
+    if not 1e-4 <= args.dt <= 0.01:
+        raise UserError(f"--dt must lie in [0.0001, 0.01] s, got {args.dt}")
+    opts = Options(
+        out=Path(args.out),
+        mesh=args.mesh,
+        beats=args.beats,
+        quick=args.quick,
+        resolution=args.resolution,
+        unload=None if args.unload == "none" else args.unload,
+        workers=args.workers,
+        dt_s=args.dt,
+        prerun_beats=args.prerun_beats,
+    )
+    try:
+        prov = reproduce(opts)
+    except RuntimeError as exc:
+        raise UserError(str(exc)) from None
+    h = headline(prov)
+    if args.json:
+        print(json.dumps({"headline": h, "wall_s": prov["wall_s"], "peak_rss_mb": prov["peak_rss_mb"]}))
+        return 0
+    print((Path(args.out) / "table3.md").read_text())
+    print(
+        f"infarct effect: total work {h['total_work_pct']:+.1f} % (paper -19.8 %), LV peak pressure "
+        f"{h['lv_peak_pressure_pct']:+.1f} % (paper -13.1 %), RV work {h['rv_work_pct']:+.1f} % "
+        f"(paper -10.4 %), LV work {h['lv_work_pct']:+.1f} % (paper -25.7 %)"
+    )
+    print(
+        f"wall time {prov['wall_s']:.0f} s, peak memory {prov['peak_rss_mb']['cases_sum']:.0f} MB "
+        f"(both cases together, process peak RSS), outputs in {args.out}"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "reproduce", help="reproduce a paper's result (jafari2019: healthy vs infarct, Table 3)"
+    )
+    p.add_argument("paper", help="jafari2019")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--mesh", choices=["biventricular", "four-chamber"], default="biventricular")
+    p.add_argument(
+        "--resolution",
+        choices=["coarse", "refined"],
+        default="coarse",
+        help="biventricular template resolution (coarse: k=2 rows=3, 42 elements)",
+    )
+    p.add_argument("--beats", type=int, default=7, help="beats to run (default 7; stops at a steady state)")
+    p.add_argument("--quick", action="store_true", help="one beat on the coarse mesh (a test-sized run)")
+    p.add_argument(
+        "--unload",
+        choices=["none", "klotz", "fixed-point"],
+        default="none",
+        help="unload the template to a zero-pressure reference first (physiology.md 4)",
+    )
+    p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
+    p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")
+    p.add_argument("--prerun-beats", type=int, default=10, help="0D pre-run beats (default 10)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
+    p.set_defaults(func=run)

@@ -1,0 +1,143 @@
+"""The Jafari 2019 heartbeat request for a mesh with cavities ``lv`` (and ``rv``).
+
+Materials and activation as in the paper (``../shared/docs/physiology.md`` §0–§3):
+
+- reduced Holzapfel–Ogden everywhere, a 0.684, b 9.726, af 0.51, bf 15.779 kPa (§1.2);
+  atria (element sets ``LA``/``RA`` if the mesh has them) twice as stiff (a, af doubled, §3.3);
+- Lumens active stress with 30 % of it transverse (§2.4), contractility scaled per element set
+  (0.1 in an infarct, §2.6);
+- ventricles activated at t = 0, atria 120 ms earlier;
+- valve planes: ``{type: valve_plane, motion: fixed}`` on the annulus node sets when the mesh has
+  a base face set shared by all annuli is *not* what we do: the annuli of the templates are
+  rims of one flat base, whose other nodes would then float. We fix the ``base`` face set (the
+  whole valve plane, positions and derivatives), which is the "fixed" valve-plane motion of the
+  paper's rigid base, and record that in the request metadata.
+
+Nodal fibre frames (``fibres: {rule: nodal}``) come from the template rule of
+:mod:`shared.fibres` (helix +60° → −60°) unless the mesh carries its own.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from shared import fibres
+from shared.errors import DocumentError
+from shared.mesh_document import MeshDocument
+from shared.simulation_request import FORMAT, SimulationRequest
+
+HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # kPa, -, kPa, - (physiology.md §1.2)
+ATRIAL_STIFFENING = 2.0  # Jafari 2019: atria twice as stiff
+ATRIAL_ONSET_S = -0.120  # atria activated 120 ms before the ventricles
+TRANSVERSE_FRACTION = 0.3  # 30 % of the active stress across the fibres (§2.4)
+INFARCT_SCALE = 0.1  # 10x lower contractility (§2.6)
+# Lumens sigma_act scale: the calibration of examples/beat_lv.py (human LV, EF in 40-70 %).
+SIGMA_SCALE = 0.5
+
+
+def with_fibres(mesh: MeshDocument) -> MeshDocument:
+    """The mesh with nodal fibre frames: its own, else its template's rule (helix +60/-60 deg)."""
+    if fibres.FIELD in mesh.node_fields:
+        return mesh
+    return fibres.with_template_fibres(mesh)
+
+
+def jafari_request(
+    mesh: MeshDocument,
+    *,
+    beats: int = 7,
+    infarct_set: str | None = None,
+    dt_s: float = 0.002,
+    dt_max_s: float = 0.005,
+    heart_rate_bpm: float = 75.0,
+    sigma_scale: float = SIGMA_SCALE,
+    prerun_beats: int = 10,
+    state_every_ms: float = 10.0,
+    fixed_face_set: str = "base",
+    label: str = "",
+) -> dict[str, Any]:
+    """A validated ``protocol: beat`` request mapping (see the module docstring).
+
+    Parameters
+    ----------
+    mesh : MeshDocument
+        Cavities ``lv`` and/or ``rv`` (``la``/``ra`` too) become FE chambers; needs the face set
+        ``fixed_face_set``.
+    infarct_set : str, optional
+        Element set whose contractility is scaled by :data:`INFARCT_SCALE`.
+    dt_s, dt_max_s : float
+        Time step (s) where activations rise or valves move, and the diastolic step.
+    """
+    chambers = {k: k for k in mesh.cavities if k in ("lv", "rv", "la", "ra")}
+    if not chambers:
+        raise DocumentError("mesh.cavities", f"no cavity lv/rv/la/ra; the mesh has {sorted(mesh.cavities)}")
+    if fixed_face_set not in mesh.face_sets:
+        raise DocumentError(
+            "constraints", f"face set {fixed_face_set!r} missing; the mesh has {sorted(mesh.face_sets)}"
+        )
+    if infarct_set is not None and infarct_set not in mesh.element_sets:
+        raise DocumentError("infarct_set", f"unknown element set {infarct_set!r}")
+    fibred = with_fibres(mesh)
+    mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": dict(HO_JAFARI)}]
+    activation = [{"element_set": None, "onset_s": 0.0}]
+    for atrium in ("LA", "RA"):
+        if atrium in mesh.element_sets:
+            stiff = {k: v * ATRIAL_STIFFENING if k in ("a", "af") else v for k, v in HO_JAFARI.items()}
+            mats.append({"element_set": atrium, "model": "holzapfel_ogden", "parameters": stiff})
+            activation.append({"element_set": atrium, "onset_s": ATRIAL_ONSET_S})
+    active: dict[str, Any] = {
+        "model": "lumens",
+        "sigma_scale": float(sigma_scale),
+        "transverse_fraction": TRANSVERSE_FRACTION,
+    }
+    if infarct_set is not None:
+        active["contractility"] = [{"element_set": infarct_set, "scale": INFARCT_SCALE}]
+    mesh_dict = json.loads(json.dumps(fibred.to_dict(), default=_plain))
+    data = {
+        "format": FORMAT,
+        "version": 1,
+        "mesh": mesh_dict,
+        "materials": mats,
+        "incompressibility": {"method": "mixed", "pressure": "continuous"},
+        "fibres": {"rule": "nodal"},
+        "constraints": [{"face_set": fixed_face_set, "components": [0, 1, 2], "labels": "face"}],
+        "load_steps": {"count": 4, "max_cuts": 6},
+        "solver": {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto"},
+        "protocol": "beat",
+        "beat": {
+            "version": 1,
+            "heart_rate_bpm": float(heart_rate_bpm),
+            "beats": int(beats),
+            "dt_s": float(dt_s),
+            "dt_max_s": float(max(dt_max_s, dt_s)),
+            "activation": activation,
+            "active": active,
+            "circulation": {"model": "R1", "prerun_beats": int(prerun_beats)},
+            "fe_chambers": chambers,
+            "output": {"state_every_ms": float(state_every_ms)},
+        },
+        "metadata": {
+            "reproduction": "jafari2019",
+            "case": label or ("infarct" if infarct_set else "healthy"),
+            "valve_planes": f"face set {fixed_face_set!r} fixed (positions and derivatives)",
+        },
+    }
+    return SimulationRequest.from_dict(data).to_dict()
+
+
+def _plain(a):
+    if isinstance(a, np.ndarray):
+        return a.tolist()
+    if isinstance(a, np.generic):
+        return a.item()
+    raise TypeError(type(a))
+
+
+def with_element_set(mesh: MeshDocument, name: str, elements) -> MeshDocument:
+    """The mesh with one more element set (validated)."""
+    sets = {**mesh.element_sets, name: np.asarray(sorted(int(e) for e in elements), dtype=np.int64)}
+    return MeshDocument.from_dict(replace(mesh, element_sets=sets).to_dict())

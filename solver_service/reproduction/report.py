@@ -1,0 +1,221 @@
+"""Table 3 of Jafari 2019 side by side with ours, the PV loops, metrics.csv and the provenance.
+
+The paper's numbers are ``../shared/docs/physiology.md`` §0 (Table 3; "lowest pressure" read as
+the minimum systemic arterial pressure, §0 interpretation notes). Ours come from the last beat of
+each run: the solution document's ``beat.beats[-1].chambers`` (W = −∮ p dV, §5.1) and the
+``series.pressures_mmhg`` column of the R1 compartment ``sa`` over that beat.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+MMHG_TO_KPA = 0.133322
+
+# physiology.md §0 (Jafari 2019 Table 3): (healthy, infarct); pressures in mmHg, work kPa·mL.
+PAPER = {
+    "lv_work_kpa_ml": (557.0, 414.0),
+    "rv_work_kpa_ml": (345.0, 309.0),
+    "total_work_kpa_ml": (902.0, 723.0),
+    "lv_peak_pressure_mmhg": (11.04 / MMHG_TO_KPA, 9.59 / MMHG_TO_KPA),
+    "min_aortic_pressure_mmhg": (5.58 / MMHG_TO_KPA, 5.47 / MMHG_TO_KPA),
+    "lv_unloaded_ml": (49.0, None),
+    "rv_unloaded_ml": (47.0, None),
+}
+
+ROWS = (
+    ("lv_work_kpa_ml", "LV work", "kPa·mL"),
+    ("rv_work_kpa_ml", "RV work", "kPa·mL"),
+    ("total_work_kpa_ml", "total work", "kPa·mL"),
+    ("lv_peak_pressure_mmhg", "LV peak pressure", "mmHg"),
+    ("min_aortic_pressure_mmhg", "minimum aortic pressure", "mmHg"),
+    ("lv_edv_ml", "LV EDV", "mL"),
+    ("lv_esv_ml", "LV ESV", "mL"),
+    ("lv_ef_pct", "LV EF", "%"),
+    ("rv_edv_ml", "RV EDV", "mL"),
+    ("rv_esv_ml", "RV ESV", "mL"),
+    ("rv_ef_pct", "RV EF", "%"),
+    ("rv_peak_pressure_mmhg", "RV peak pressure", "mmHg"),
+    ("lv_unloaded_ml", "LV unloaded volume", "mL"),
+    ("rv_unloaded_ml", "RV unloaded volume", "mL"),
+)
+
+
+def last_beat_summary(solution) -> dict[str, float]:
+    """Table-3 quantities of the last completed beat of a beat-protocol solution document."""
+    b = solution.beat
+    if not b["beats"]:
+        raise ValueError("the run completed no beat")
+    last = b["beats"][-1]
+    ch = last["chambers"]
+    out: dict[str, float] = {}
+    for c in ("lv", "rv"):
+        if c in ch:
+            m = ch[c]
+            out[f"{c}_work_kpa_ml"] = float(m["work_kpa_ml"])
+            out[f"{c}_edv_ml"] = float(m["edv"])
+            out[f"{c}_esv_ml"] = float(m["esv"])
+            out[f"{c}_ef_pct"] = 100.0 * float(m["ef"])
+            out[f"{c}_peak_pressure_mmhg"] = float(m["peak_pressure"])
+            out[f"{c}_fe"] = bool(m.get("fe", False))
+    out["total_work_kpa_ml"] = out.get("lv_work_kpa_ml", 0.0) + out.get("rv_work_kpa_ml", 0.0)
+    out["lv_peak_pressure_mmhg"] = out.get("lv_peak_pressure_mmhg", float("nan"))
+    t = np.asarray(solution.series["t"])
+    sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
+    j = list(b["compartments"]).index("sa")
+    out["min_aortic_pressure_mmhg"] = float(np.asarray(solution.series["pressures_mmhg"])[sel, j].min())
+    out["beats_run"] = len(b["beats"])
+    return out
+
+
+def _rel(a, b):
+    if a is None or b is None or not np.isfinite(a) or not np.isfinite(b) or a == 0:
+        return None
+    return 100.0 * (b - a) / a
+
+
+def table_rows(healthy: dict, infarct: dict, unloaded: dict | None = None) -> list[dict]:
+    """One dict per Table-3 row: ours (healthy, infarct, change %) and the paper's."""
+    rows = []
+    for key, name, unit in ROWS:
+        h = healthy.get(key)
+        i = infarct.get(key)
+        if key.endswith("_unloaded_ml") and unloaded:
+            h = unloaded.get(key)
+            i = None
+        ph, pi = PAPER.get(key, (None, None))
+        rows.append(
+            {
+                "quantity": name,
+                "unit": unit,
+                "ours_healthy": h,
+                "ours_infarct": i,
+                "ours_change_pct": _rel(h, i),
+                "paper_healthy": ph,
+                "paper_infarct": pi,
+                "paper_change_pct": _rel(ph, pi),
+            }
+        )
+    return rows
+
+
+def _fmt(v, digits=1):
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "—"
+    return f"{v:.{digits}f}"
+
+
+def write_table(rows: list[dict], out_dir: Path, caption: str) -> tuple[Path, Path]:
+    """DIR/table3.csv (full precision) and DIR/table3.md (rounded, with ``caption``)."""
+    out_dir = Path(out_dir)
+    csv_path, md_path = out_dir / "table3.csv", out_dir / "table3.md"
+    keys = list(rows[0])
+    with csv_path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(keys)
+        for r in rows:
+            w.writerow(
+                ["" if r[k] is None else (repr(r[k]) if isinstance(r[k], float) else r[k]) for k in keys]
+            )
+    lines = [
+        caption,
+        "",
+        "| quantity | unit | ours healthy | ours infarct | ours change "
+        "| paper healthy | paper infarct | paper change |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ch = _fmt(r["ours_change_pct"])
+        pc = _fmt(r["paper_change_pct"])
+        lines.append(
+            f"| {r['quantity']} | {r['unit']} | {_fmt(r['ours_healthy'])} | {_fmt(r['ours_infarct'])} | "
+            f"{ch if ch == '—' else ch + ' %'} | {_fmt(r['paper_healthy'])} | {_fmt(r['paper_infarct'])} | "
+            f"{pc if pc == '—' else pc + ' %'} |"
+        )
+    md_path.write_text("\n".join(lines) + "\n")
+    return csv_path, md_path
+
+
+def _last_beat_loop(solution, chamber):
+    b = solution.beat
+    last = b["beats"][-1]
+    t = np.asarray(solution.series["t"])
+    sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
+    if chamber in b["chambers"]:
+        v = np.asarray(solution.series[f"{chamber}.v_ml"])[sel]
+        p = np.asarray(solution.series[f"{chamber}.p_kpa"])[sel] / MMHG_TO_KPA
+    else:  # a 0D chamber of R1
+        j = list(b["compartments"]).index(chamber)
+        v = np.asarray(solution.series["volumes_ml"])[sel, j]
+        p = np.asarray(solution.series["pressures_mmhg"])[sel, j]
+    return v, p
+
+
+def write_pv_loops(solutions: dict, path: Path, title: str) -> Path:
+    """LV and RV PV loops of the last beat, one panel per ventricle, one curve per case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3))
+    styles = {"healthy": ("tab:blue", "-"), "infarct": ("tab:red", "--")}
+    for ax, ch in zip(axes, ("lv", "rv"), strict=True):
+        for case, sol in solutions.items():
+            v, p = _last_beat_loop(sol, ch)
+            w = sol.beat["beats"][-1]["chambers"][ch]["work_kpa_ml"]
+            color, ls = styles.get(case, ("k", "-"))
+            ax.plot(
+                np.append(v, v[:1]), np.append(p, p[:1]), ls, color=color, label=f"{case}: W = {w:.0f} kPa·mL"
+            )
+        ax.set_xlabel(f"{ch.upper()} cavity volume V (mL)")
+        ax.set_ylabel(f"{ch.upper()} pressure p (mmHg)")
+        ax.set_title(f"{ch.upper()}, last beat", fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def write_metrics_csv(metrics: dict[str, dict], path: Path) -> Path:
+    """DIR/metrics.csv: case, metric, ED (mm), ES (mm), ratio and its kind, ED/ES sample times."""
+    with Path(path).open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["case", "metric", "ed_mm", "es_mm", "ratio", "ratio_kind", "t_ed_s", "t_es_s"])
+        for case, ms in metrics.items():
+            for k, m in ms.items():
+                w.writerow(
+                    [
+                        case,
+                        k,
+                        repr(m["ed_mm"]),
+                        repr(m["es_mm"]),
+                        repr(m["ratio"]),
+                        m["ratio_kind"],
+                        m["t_ed_s"],
+                        m["t_es_s"],
+                    ]
+                )
+    return Path(path)
+
+
+def write_json(obj, path: Path) -> Path:
+    Path(path).write_text(json.dumps(obj, indent=1, default=_plain))
+    return Path(path)
+
+
+def _plain(a):
+    if isinstance(a, np.ndarray):
+        return a.tolist()
+    if isinstance(a, np.generic):
+        return a.item()
+    if isinstance(a, Path):
+        return str(a)
+    raise TypeError(type(a))

@@ -1,0 +1,157 @@
+"""The pieces of ``reproduce jafari2019`` that need no beat: infarct region, request, metrics, Table 3."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from shared.errors import DocumentError
+from shared.geometry import element_volumes
+from shared.simulation_request import SimulationRequest
+from solver_service.reproduction import report
+from solver_service.reproduction.infarct import face_neighbours, grow_infarct
+from solver_service.reproduction.jafari2019 import heart_mesh
+from solver_service.reproduction.metrics import distances, material_points
+from solver_service.reproduction.protocol import HO_JAFARI, jafari_request, with_element_set
+
+
+@pytest.fixture(scope="module")
+def biv():
+    return heart_mesh("biventricular", "coarse")
+
+
+def _connected(elements, region) -> bool:
+    nbr = face_neighbours(elements)
+    todo, seen = [int(region[0])], {int(region[0])}
+    inside = set(region.tolist())
+    while todo:
+        e = todo.pop()
+        for f in nbr[e]:
+            if f in inside and f not in seen:
+                seen.add(f)
+                todo.append(f)
+    return seen == inside
+
+
+def test_infarct_region_fraction_contiguous_anterior_apical(biv):
+    r = grow_infarct(biv, 0.15)
+    lv = biv.element_sets["LV"]
+    vol = element_volumes(biv.element_values())
+    assert set(r.elements) <= set(lv.tolist())
+    assert r.seed in biv.element_sets["apical_anterior"]
+    # the fraction is the integral over the region's elements / over the LV wall (4^3 Gauss, exact
+    # to round-off of the same sum)
+    assert r.fraction == pytest.approx(vol[r.elements].sum() / vol[lv].sum(), rel=1e-12)
+    # nearest achievable: within half the largest LV element's share of 15 %
+    assert abs(r.fraction - 0.15) <= 0.5 * vol[lv].max() / vol[lv].sum()
+    assert _connected(biv.elements, r.elements)
+    # anterior (y > 0) and apical (below mid-height) on average
+    X = biv.element_values().reshape(biv.n_elements, 8, 8, 3)[:, :, 0, :].mean(axis=1)
+    assert X[r.elements, 1].mean() > 0
+    assert X[r.elements, 2].mean() < X[lv, 2].mean()
+
+
+def test_infarct_refinement_hits_fraction_closer():
+    fine = heart_mesh("biventricular", "refined")
+    r = grow_infarct(fine, 0.15)
+    assert abs(r.fraction - 0.15) < 0.02
+
+
+def test_infarct_bad_input(biv):
+    with pytest.raises(DocumentError, match="fraction"):
+        grow_infarct(biv, 1.5)
+    with pytest.raises(DocumentError, match="wall_set"):
+        grow_infarct(biv, 0.15, wall_set="nope")
+    with pytest.raises(DocumentError, match="seed"):
+        grow_infarct(biv, 0.15, seed=int(biv.element_sets["RV"][0]))
+
+
+def test_request_is_the_paper_setup(biv):
+    mesh = with_element_set(biv, "infarct", grow_infarct(biv).elements)
+    req = SimulationRequest.from_dict(jafari_request(mesh, beats=2, infarct_set="infarct"))
+    assert req.materials[0]["parameters"] == HO_JAFARI
+    b = req.beat
+    assert b["active"]["transverse_fraction"] == 0.3
+    assert b["active"]["contractility"] == [{"element_set": "infarct", "scale": 0.1}]
+    assert b["fe_chambers"] == {"lv": "lv", "rv": "rv"}
+    assert req.fibres["rule"] == "nodal"
+    healthy = SimulationRequest.from_dict(jafari_request(mesh, beats=2))
+    assert healthy.beat["active"]["contractility"] == []
+    # atria (element sets LA/RA) twice as stiff and activated 120 ms earlier
+    la = with_element_set(mesh, "LA", mesh.element_sets["RV"][:2])
+    r4 = SimulationRequest.from_dict(jafari_request(la, beats=1))
+    assert r4.materials[1]["parameters"]["a"] == pytest.approx(2 * HO_JAFARI["a"])
+    assert r4.materials[1]["parameters"]["b"] == HO_JAFARI["b"]
+    assert {"element_set": "LA", "onset_s": -0.12} in r4.beat["activation"]
+    with pytest.raises(DocumentError, match="infarct_set"):
+        jafari_request(mesh, infarct_set="nope")
+
+
+def test_metrics_scale_with_a_similarity(biv):
+    """Distances between material points scale exactly by s under x -> s R x + c."""
+    pts = material_points(biv)
+    assert {"apex_epi", "lv_septal_mid", "lv_lateral_mid", "rv_free_mid", "rv_free_basal"} <= set(pts)
+    d0 = distances(biv, pts, biv.parameters)
+    assert 60 < d0["apex_base"] < 100 and 40 < d0["lv_septum_lateral"] < 60
+    th = 0.3
+    R = np.array([[np.cos(th), -np.sin(th), 0], [np.sin(th), np.cos(th), 0], [0, 0, 1.0]])
+    s = 0.9
+    par = s * biv.parameters @ R.T
+    par[biv.position_parameter] += np.array([3.0, -2.0, 1.0])  # translation moves positions only
+    d1 = distances(biv, pts, par)
+    for k in d0:
+        assert d1[k] == pytest.approx(s * d0[k], rel=1e-12)
+
+
+def _fake_solution(T=0.8, n=400):
+    t = np.linspace(0.0, T, n + 1)
+    ph = 2 * np.pi * t / T
+    v = 100 + 30 * np.cos(ph)  # mL
+    p = 40 + 40 * np.sin(ph)  # mmHg: counter-clockwise ellipse, W = pi * 30 * 40 mmHg mL
+    comp = ("la", "lv", "sa", "sv", "ra", "rv", "pa", "pv")
+    pr = np.zeros((t.size, 8))
+    pr[:, 2] = 70 + 10 * np.sin(ph)
+    w = np.pi * 30 * 40 * report.MMHG_TO_KPA
+    ch = {"edv": 130.0, "esv": 70.0, "ef": 60 / 130, "peak_pressure": 80.0, "work_kpa_ml": w}
+    return SimpleNamespace(
+        beat={
+            "beats": [
+                {"t_start": 0.0, "t_end": T, "chambers": {"lv": dict(ch), "rv": dict(ch, work_kpa_ml=w / 4)}}
+            ],
+            "compartments": list(comp),
+            "chambers": {"lv": "lv", "rv": "rv"},
+        },
+        series={
+            "t": t,
+            "pressures_mmhg": pr,
+            "lv.v_ml": v,
+            "lv.p_kpa": p * report.MMHG_TO_KPA,
+            "rv.v_ml": v,
+            "rv.p_kpa": p * report.MMHG_TO_KPA / 4,
+        },
+    )
+
+
+def test_table3_rows_and_files(tmp_path):
+    sol = _fake_solution()
+    s = report.last_beat_summary(sol)
+    assert s["total_work_kpa_ml"] == pytest.approx(1.25 * np.pi * 1200 * report.MMHG_TO_KPA)
+    assert s["min_aortic_pressure_mmhg"] == pytest.approx(60.0, abs=1e-3)
+    worse = dict(s, total_work_kpa_ml=0.8 * s["total_work_kpa_ml"])
+    rows = report.table_rows(s, worse, {"lv_unloaded_ml": 60.0, "rv_unloaded_ml": 55.0})
+    by = {r["quantity"]: r for r in rows}
+    assert by["total work"]["ours_change_pct"] == pytest.approx(-20.0)
+    # the paper's changes (physiology.md §0): total -19.8 %, LV -25.7 %, RV -10.4 %, LV peak -13.1 %
+    assert by["total work"]["paper_change_pct"] == pytest.approx(-19.84, abs=0.01)
+    assert by["LV work"]["paper_change_pct"] == pytest.approx(-25.67, abs=0.01)
+    assert by["RV work"]["paper_change_pct"] == pytest.approx(-10.43, abs=0.01)
+    assert by["LV peak pressure"]["paper_change_pct"] == pytest.approx(-13.13, abs=0.01)
+    assert by["LV unloaded volume"]["ours_healthy"] == 60.0
+    assert by["LV unloaded volume"]["paper_healthy"] == 49.0
+    csv_path, md_path = report.write_table(rows, tmp_path, "caption")
+    assert "| total work | kPa·mL |" in md_path.read_text()
+    assert len(csv_path.read_text().splitlines()) == len(rows) + 1
+    png = report.write_pv_loops({"healthy": sol, "infarct": sol}, tmp_path / "pv.png", "t")
+    assert png.stat().st_size > 1000
