@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 
 from shared.simulation_request import SimulationRequest
 from shared.templates import lv_ellipsoid
+from solver_service.mechanics import newton as newton_module
 from solver_service.mechanics.linear_solver import LinearSolver
 from solver_service.mechanics.newton import NewtonOptions, solve
 from solver_service.mechanics.problem import PressureLoad, evaluate
@@ -89,6 +90,9 @@ def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: di
     unit = problem.active_unit / setup_tension(setup)
     free = problem.dofmap.free
     solver = LinearSolver(linear_solver)
+    if strategy.startswith("modified-newton+aa"):  # Anderson-accelerated modified Newton
+        tuning = {**tuning, "anderson": int(strategy.removeprefix("modified-newton+aa"))}
+        strategy = "modified-newton"
     options = NewtonOptions(rtol=rtol, strategy=strategy, **tuning)
     x = np.zeros(problem.n_dofs)
     # residual scale: the peak loads on the reference state (as load_stepping does)
@@ -99,12 +103,21 @@ def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: di
             scale, float(np.linalg.norm(evaluate(problem, x, 1.0, with_tangent=False).residual[free]))
         )
     rows, states, prev = [], [], None
+    counts = {"tangent": 0, "residual": 0}
+    real_evaluate = newton_module.evaluate
+
+    def counting(problem, x, lam, with_tangent=True, **kw):  # how many assemblies Newton asks for
+        counts["tangent" if with_tangent else "residual"] += 1
+        return real_evaluate(problem, x, lam, with_tangent, **kw)
+
+    newton_module.evaluate = counting
     for k, (p, ta) in enumerate(loads):
         set_loads(problem, p_load, unit, p, ta)
         trial = x.copy()
         if prev is not None:  # secant predictor from the last two states (as load_stepping)
             trial[free] += x[free] - prev[free]
         f0, b0, k0 = solver.factorisations, solver.back_solves, solver.krylov_iterations
+        a0, r0 = counts["tangent"], counts["residual"]
         t0 = time.perf_counter()
         res = solve(problem, trial, 1.0, solver, options, scale=scale)
         if not res.converged and prev is not None:  # the predictor overshot: restart from x
@@ -121,9 +134,49 @@ def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: di
                 "back_solves": solver.back_solves - b0,
                 "newton": res.iterations,
                 "krylov": solver.krylov_iterations - k0,
+                "tangents": counts["tangent"] - a0,
+                "residuals": counts["residual"] - r0,
             }
         )
+    newton_module.evaluate = real_evaluate
     return {"rows": rows, "states": np.array(states)}
+
+
+def unit_costs(setup, linear_solver: str, repeat: int = 2) -> dict[str, float]:
+    """Seconds of one tangent + residual assembly, residual, factorisation, back-solve and
+    tangent product on this problem (best of ``repeat``), measured in the same run: on a
+    machine shared with other jobs the wall times of the three strategies, run one after the
+    other, see different loads; counts × these unit costs compare them at one load."""
+    pr = setup.problem
+    x = np.zeros(pr.n_dofs)
+    free = pr.dofmap.free
+    best = {}
+
+    def timed(key, fn):
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            out = fn()
+            best[key] = min(best.get(key, np.inf), time.perf_counter() - t0)
+        return out
+
+    ev = timed("tangent", lambda: evaluate(pr, x, 1.0))
+    timed("residual", lambda: evaluate(pr, x, 1.0, with_tangent=False))
+    s = LinearSolver(linear_solver)
+    timed("factorisation", lambda: s.factorise(ev.tangent))
+    b = ev.residual[free]
+    timed("back_solve", lambda: s.back_solve(b))
+    timed("matvec", lambda: ev.tangent @ b)
+    return best
+
+
+def modelled(rows: list[dict], unit: dict[str, float]) -> float:
+    """Σ counts × unit costs (s): assemblies, factorisations, back-solves, Krylov products."""
+    tot = 0.0
+    for r in rows:
+        tot += r["tangents"] * unit["tangent"] + r["residuals"] * unit["residual"]
+        tot += r["factorisations"] * unit["factorisation"] + r["back_solves"] * unit["back_solve"]
+        tot += r["krylov"] * unit["matvec"]
+    return tot
 
 
 def setup_tension(setup) -> float:
@@ -144,7 +197,11 @@ def main() -> None:
     ap.add_argument("--tension", type=float, default=20.0, help="peak active tension (kPa)")
     ap.add_argument("--rtol", type=float, default=1e-9, help="Newton tolerance (the request default)")
     ap.add_argument("--linear-solver", default="auto")
-    ap.add_argument("--strategies", default="newton,newton-krylov,modified-newton")
+    ap.add_argument(
+        "--strategies",
+        default="newton,newton-krylov,modified-newton,modified-newton+aa5",
+        help="comma-separated; modified-newton+aaM = Anderson acceleration of depth M",
+    )
     ap.add_argument("--krylov-max", type=int, default=NewtonOptions.krylov_max)
     ap.add_argument("--refactor-after", type=int, default=NewtonOptions.refactor_after)
     ap.add_argument("--refactor-rate", type=float, default=NewtonOptions.refactor_rate)
@@ -157,6 +214,10 @@ def main() -> None:
     loads = schedule(args.steps, args.pressure, args.tension)
     results = {}
     with threadpool_limits(limits=1):  # as run_simulation: BLAS single-threaded during a solve
+        unit = unit_costs(
+            build(request(mesh, args.pressure, args.tension, args.linear_solver)), args.linear_solver
+        )
+        print("# unit costs (s): " + ", ".join(f"{k} {v:.4f}" for k, v in unit.items()), flush=True)
         for strategy in args.strategies.split(","):
             setup = build(request(mesh, args.pressure, args.tension, args.linear_solver))
             setup.tension = args.tension
@@ -185,12 +246,13 @@ def main() -> None:
             for k, r in enumerate(res["rows"]):
                 p, ta = loads[k]
                 print(
-                    f"{s:16s} step {k + 1:3d} p={p:5.3f} Ta={ta:6.2f} {r['wall_s']:7.2f} s "
+                    f"{s:20s} step {k + 1:3d} p={p:5.3f} Ta={ta:6.2f} {r['wall_s']:7.2f} s "
                     f"fact {r['factorisations']} newton {r['newton']} krylov {r['krylov']}"
                 )
     header = (
-        f"{'strategy':16s} {'total s':>8s} {'s/step':>7s} {'speed-up':>8s} {'fact/step':>9s} "
-        f"{'newton/step':>11s} {'krylov/step':>11s} {'max |du| mm':>12s} {'max |dp| kPa':>12s}"
+        f"{'strategy':20s} {'total s':>8s} {'s/step':>7s} {'speed-up':>8s} {'fact/step':>9s} "
+        f"{'newton/step':>11s} {'krylov/step':>11s} {'max |du| mm':>12s} {'max |dp| kPa':>12s} "
+        f"{'model s':>8s} {'model x':>7s}"
     )
     print(header)
     table = []
@@ -214,13 +276,17 @@ def main() -> None:
             "max_du_mm": du,
             "max_dp_kPa": dp,
             "end_du_mm": float(np.abs(res["states"][-1, :n_u] - ref[-1, :n_u]).max()),
+            "tangents_per_step": sum(r["tangents"] for r in rows) / n,
+            "residuals_per_step": sum(r["residuals"] for r in rows) / n,
+            "modelled_s": modelled(rows, unit),
+            "modelled_speedup_vs_first": modelled(results[first]["rows"], unit) / modelled(rows, unit),
         }
         table.append(row)
         print(
-            f"{s:16s} {row['total_s']:8.1f} {row['s_per_step']:7.2f} {row['speedup_vs_first']:7.2f}x "
+            f"{s:20s} {row['total_s']:8.1f} {row['s_per_step']:7.2f} {row['speedup_vs_first']:7.2f}x "
             f"{row['factorisations_per_step']:9.2f} {row['newton_per_step']:11.2f} "
             f"{row['krylov_per_step']:11.2f} "
-            f"{du:12.2e} {dp:12.2e}"
+            f"{du:12.2e} {dp:12.2e} {row['modelled_s']:8.1f} {row['modelled_speedup_vs_first']:6.2f}x"
         )
     # per phase (ramp / contract / release) for the reuse strategies
     a = args.steps // 3
@@ -237,10 +303,10 @@ def main() -> None:
                 f"{name}: {sum(r['wall_s'] for r in rows) / len(rows):.2f} s/step, "
                 f"{sum(r['factorisations'] for r in rows) / len(rows):.2f} fact/step"
             )
-        print(f"{s:16s} " + "; ".join(parts))
+        print(f"{s:20s} " + "; ".join(parts))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"mesh": args.mesh, "steps": args.steps, "table": table}, fh, indent=1)
+            json.dump({"mesh": args.mesh, "steps": args.steps, "unit_s": unit, "table": table}, fh, indent=1)
 
 
 if __name__ == "__main__":

@@ -23,9 +23,9 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``load_steps``      ``{count, max_cuts}``: equal load-fraction steps, each cut in half on failure
 ``probes``          ``{name, point [x, y, z]}`` in the reference configuration (mm)
 ``quadrature``      ``{order}`` Gauss points per direction (default 4)
-``solver``          ``{max_iterations, rtol, linear_solver, line_search, strategy: newton |
-                    newton-krylov | modified-newton, krylov_max, krylov_rtol, refactor_after,
-                    refactor_rate}`` (see solver_service/mechanics/newton.py)
+``solver``          ``{max_iterations, rtol, linear_solver, line_search, strategy: auto | newton |
+                    newton-krylov | modified-newton, krylov_max, krylov_rtol, krylov_adaptive,
+                    refactor_after, refactor_rate, anderson}`` (solver_service/mechanics/newton.py)
 ``metadata``        free provenance
 ``protocol``        ``static`` (default: load stepping to the loads above) or ``beat`` (a
                     heartbeat coupled to a closed-loop circulation; needs ``beat``)
@@ -63,9 +63,10 @@ LINEAR_SOLVERS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
 BODY_FIELDS = ("materials", "incompressibility", "fibres", "loads", "constraints", "load_steps",
                "probes", "quadrature", "solver", "metadata")
 DEFAULT_SOLVER = {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "line_search": True,
-                  "strategy": "newton", "krylov_max": 40, "krylov_rtol": 1e-8,
-                  "refactor_after": 12, "refactor_rate": 0.25}
-NEWTON_STRATEGIES = ("newton", "newton-krylov", "modified-newton")
+                  "strategy": "auto", "krylov_max": 40, "krylov_rtol": 1e-8, "krylov_adaptive": True,
+                  "refactor_after": 12, "refactor_rate": 0.25, "anderson": 0}
+# solver_service/mechanics/newton.py STRATEGIES (auto: full Newton on small systems, Newton-Krylov above)
+NEWTON_STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton")
 PROTOCOLS = ("static", "beat")
 BEAT_VERSION = 1
 # Lumens 2009 sarcomere model parameters (../shared/docs/physiology.md §2.1 names)
@@ -181,7 +182,7 @@ def _material(m: Any, path: str) -> dict[str, Any]:
     m = require_mapping(m, path)
     _unknown_keys(m, {"element_set", "model", "parameters"}, path)
     model = m.get("model")
-    if not isinstance(model, str) or model not in MATERIAL_PARAMETERS:
+    if model not in MATERIAL_PARAMETERS:
         raise DocumentError(
             f"{path}.model", f"unknown material {model!r}; known: {sorted(MATERIAL_PARAMETERS)}"
         )
@@ -259,7 +260,7 @@ def _constraint(c: Any, path: str) -> dict[str, Any]:
     if (
         not isinstance(comps, list)
         or not comps
-        or any(isinstance(k, bool) or not isinstance(k, int) or k not in (0, 1, 2) for k in comps)
+        or any(k not in (0, 1, 2) or isinstance(k, bool) for k in comps)
     ):
         raise DocumentError(f"{path}.components", f"must be a non-empty list of 0, 1, 2; got {comps!r}")
     labels = c.get("labels", "face" if "face_set" in c else "all")
@@ -410,6 +411,12 @@ def _parse(data: Any) -> SimulationRequest:
     for key in ("krylov_max", "refactor_after"):
         if key in sv:
             solver[key] = _integer(sv[key], f"solver.{key}", 1)
+    if "anderson" in sv:
+        solver["anderson"] = _integer(sv["anderson"], "solver.anderson", 0)
+    if "krylov_adaptive" in sv:
+        if not isinstance(sv["krylov_adaptive"], bool):
+            raise DocumentError("solver.krylov_adaptive", "must be true or false")
+        solver["krylov_adaptive"] = sv["krylov_adaptive"]
     if "krylov_rtol" in sv:
         solver["krylov_rtol"] = _number(sv["krylov_rtol"], "solver.krylov_rtol", positive=True)
         if solver["krylov_rtol"] >= 1.0:

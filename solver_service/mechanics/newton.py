@@ -5,8 +5,9 @@ The line search rejects any trial state with det F ≤ 0 at a quadrature point
 norm. Failure never raises: it returns the iteration history, the worst element and its
 smallest det F, so the caller can cut the load step or report.
 
-Three ways to get each correction (``NewtonOptions.strategy``); the convergence criterion
-‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
+Three ways to get each correction (``NewtonOptions.strategy``, or ``auto``: full Newton on
+small systems, Newton–Krylov on large ones, see ``AUTO_DIRECT_LIMIT``); the convergence
+criterion ‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
 
 ``newton``
     Factorise the true tangent every iteration (quadratic convergence, one factorisation
@@ -25,14 +26,19 @@ Three ways to get each correction (``NewtonOptions.strategy``); the convergence 
     Use the most recent factorisation as the Newton matrix itself (one back-solve per
     iteration, no tangent assembly); the tangent is assembled and refactorised only when
     the residual contracts by less than ``refactor_rate`` per iteration, when the line
-    search fails with the old factor, or when there is no factor.
+    search fails with the old factor, or when there is no factor. With ``anderson = m > 0``
+    the corrections are Anderson-accelerated (Walker & Ni 2011, type II, over the last m
+    pairs): x_k+1 = x_k + f_k − (ΔX + ΔF) γ, γ = argmin ‖f_k − ΔF γ‖, f_k = −P⁻¹ R(x_k). On a
+    linear problem this is GMRES on P⁻¹K built from residual differences, so it converges
+    like Newton–Krylov with neither a tangent assembly nor a matrix product per iteration;
+    the history restarts with every new factor (a new fixed-point map).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,11 +46,26 @@ from numpy.typing import NDArray
 from .linear_solver import LinearSolver
 from .problem import Evaluation, Problem, evaluate
 
-STRATEGIES = ("newton", "newton-krylov", "modified-newton")
+STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton")
+# "auto": full Newton up to this many free unknowns (a dense LU there costs about what the
+# Krylov iterations cost: LV 6x4x1, n = 1082, Newton-Krylov 0.97-1.06x of full Newton in
+# benchmarks/sequence.py), Newton-Krylov above (8x6x2, n = 3351: see the README table).
+AUTO_DIRECT_LIMIT = 1500
+AUTO_LARGE = "newton-krylov"
+
+
+def resolve_strategy(strategy: str, n_free: int) -> str:
+    """The concrete strategy ``auto`` stands for at ``n_free`` unknowns (others unchanged)."""
+    if strategy != "auto":
+        return strategy
+    return "newton" if n_free <= AUTO_DIRECT_LIMIT else AUTO_LARGE
+
+
 # A residual this many machine epsilons of the load scale is round-off: summing element
 # contributions of size ~scale cannot resolve it further (a 16k-dof LV sums ~27 elements
 # per row; 1e3 eps leaves a wide margin above that without accepting a real residual).
 ROUNDOFF = 1e3 * np.finfo(float).eps
+ETA_MAX = 1e-2  # loosest GMRES tolerance of the adaptive forcing (NewtonOptions.krylov_adaptive)
 
 
 @dataclass(frozen=True)
@@ -52,10 +73,11 @@ class NewtonOptions:
     """Tolerances: converged when ‖R‖ ≤ max(atol, rtol ‖R₀‖) (kPa·mm² residual units).
 
     ``strategy`` picks how corrections are solved (module docstring); ``krylov_max`` is the
-    longest GMRES cycle, ``krylov_rtol`` its relative true-residual target,
+    longest GMRES cycle, ``krylov_rtol`` its relative true-residual target (the tightest
+    one when ``krylov_adaptive``: see ``_Corrections.forcing``),
     ``refactor_after`` the Krylov count above which the next correction refactorises, and
     ``refactor_rate`` the residual contraction ‖R_k+1‖/‖R_k‖ above which modified Newton
-    refactorises.
+    refactorises, ``anderson`` the depth of Anderson acceleration of modified Newton (0: plain).
     """
 
     max_iterations: int = 25
@@ -69,6 +91,8 @@ class NewtonOptions:
     krylov_rtol: float = 1e-8
     refactor_after: int = 12
     refactor_rate: float = 0.25
+    anderson: int = 0
+    krylov_adaptive: bool = True
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -94,6 +118,32 @@ class _Corrections:
     def __init__(self, problem: Problem, solver: LinearSolver, options: NewtonOptions, lam: float):
         self.problem, self.solver, self.options, self.lam = problem, solver, options, lam
         self.assembly_s = 0.0
+        self.target = 0.0  # the Newton target, set by solve()
+        self._prev: tuple[float, float] | None = None  # (‖R‖, η) of the previous correction
+
+    def forcing(self, norm: float) -> float:
+        """Relative GMRES tolerance η for a correction at residual norm ``norm``.
+
+        Fixed ``krylov_rtol`` unless ``krylov_adaptive``: then Eisenstat & Walker (1996)
+        choice 2, η = 0.9 (‖R_k‖/‖R_k−1‖)², safeguarded by 0.9 η²_k−1 when that exceeds 0.1,
+        first η = ETA_MAX, kept in [krylov_rtol, ETA_MAX] — loose while Newton is far from the
+        solution, tight once it converges quadratically — and never tighter than needed to
+        land at 1e-3 of the target (the last correction still ends far below the target, so
+        the end state matches full Newton's, not just the criterion).
+        """
+        o = self.options
+        if not o.krylov_adaptive:
+            return o.krylov_rtol
+        if self._prev is None:
+            eta = ETA_MAX
+        else:
+            prev_norm, prev_eta = self._prev
+            eta = 0.9 * (norm / prev_norm) ** 2
+            if 0.9 * prev_eta**2 > 0.1:
+                eta = max(eta, 0.9 * prev_eta**2)
+        eta = min(ETA_MAX, max(eta, o.krylov_rtol, 1e-3 * self.target / max(norm, 1e-300)))
+        self._prev = (norm, eta)
+        return eta
 
     def _factor_ready(self, n: int) -> bool:
         return self.solver.factor_size == n and not self.solver.stale
@@ -116,7 +166,8 @@ class _Corrections:
             if fresh or not self._factor_ready(n):
                 self._refactorise(ev.tangent)
                 return s.back_solve(-r), ev, True
-            res = s.krylov(ev.tangent, -r, rtol=o.krylov_rtol, maxiter=o.krylov_max)
+            eta = self.forcing(float(np.linalg.norm(r)))
+            res = s.krylov(ev.tangent, -r, rtol=eta, maxiter=o.krylov_max)
             if not res.converged:
                 self._refactorise(ev.tangent)
                 return s.back_solve(-r), ev, True
@@ -156,6 +207,7 @@ def solve(
     Krylov iterations.
     """
     free = problem.dofmap.free
+    options = replace(options, strategy=resolve_strategy(options.strategy, int(np.count_nonzero(free))))
     x = x0.copy()
     corr = _Corrections(problem, solver, options, lam)
     counts0 = (solver.factorisations, solver.back_solves, solver.krylov_iterations)
@@ -167,6 +219,7 @@ def solve(
     history = [norm]
     ref = norm if scale is None else scale
     target = max(options.atol, options.rtol * ref)
+    corr.target = target
 
     def timings() -> dict[str, float]:
         return {
@@ -187,6 +240,7 @@ def solve(
     if not np.all(ev.min_J > 0):
         return fail("inverted element (det F <= 0) in the starting state", 0, ev.min_J)
     fresh = False
+    aa: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []  # Anderson history (x, f)
     krylov = options.strategy == "newton-krylov"  # corrections as accurate as a direct solve
     for it in range(1, options.max_iterations + 1):
         if norm <= target:
@@ -198,6 +252,8 @@ def solve(
         fresh = False
         if not np.all(np.isfinite(dx)):
             return fail("linear solve produced non-finite values", it, ev.min_J)
+        if options.anderson and options.strategy == "modified-newton":
+            dx = _anderson(aa, x[free], dx, options.anderson, restart=from_fresh)
         # Line search: det F > 0 is required; then a full step is taken unless it raises ‖R‖
         # a hundredfold in the first iteration (the first full Newton step of a bending beam
         # raises ‖R‖ ~30x and then
@@ -261,6 +317,25 @@ def solve(
     if norm <= target:
         return done(options.max_iterations)
     return fail(f"no convergence in {options.max_iterations} iterations", options.max_iterations, ev.min_J)
+
+
+def _anderson(hist: list, x: NDArray[np.float64], f: NDArray[np.float64], depth: int, restart: bool):
+    """Anderson-accelerated correction (type II) from the history of (x_k, f_k) pairs.
+
+    ``hist`` is updated in place (cleared on ``restart``, at most depth + 1 pairs kept).
+    With fewer than two pairs the plain correction ``f`` comes back.
+    """
+    if restart:
+        hist.clear()
+    hist.append((x.copy(), f.copy()))
+    del hist[: max(0, len(hist) - depth - 1)]
+    if len(hist) < 2:
+        return f
+    X = np.array([h[0] for h in hist])
+    Fm = np.array([h[1] for h in hist])
+    dX, dF = np.diff(X, axis=0).T, np.diff(Fm, axis=0).T  # (n, m)
+    gamma = np.linalg.lstsq(dF, f, rcond=1e-12)[0]
+    return f - (dX + dF) @ gamma
 
 
 def elapsed(t0: float) -> float:

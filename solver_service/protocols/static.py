@@ -50,7 +50,15 @@ def run_static(
         line_search=sv["line_search"],
         **{
             k: sv[k]
-            for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
+            for k in (
+                "strategy",
+                "krylov_max",
+                "krylov_rtol",
+                "krylov_adaptive",
+                "refactor_after",
+                "refactor_rate",
+                "anderson",
+            )
             if k in sv
         },
     )

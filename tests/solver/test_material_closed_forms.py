@@ -257,3 +257,65 @@ def test_holzapfel_ogden_shear_stretches_fibres_only_one_way(gamma):
     assert cauchy_tilde(ho, shear(2, 0, gamma))[2, 0] == pytest.approx(
         (two_psi1 + two_psi4) * gamma, rel=RTOL
     )
+
+
+# ------------------------------------------------- energies, batching, immutability (pins
+# found by the mutation pass, benchmarks/mutation_pass.py)
+def W_closed(law: str, C: np.ndarray) -> float:
+    """The strain energies as written in physiology.md §1.2 / verification-benchmarks.md §1."""
+    i1 = np.trace(C)
+    if law == "neo_hookean":
+        return MU / 2 * (i1 - 3)
+    if law == "mooney_rivlin":
+        i2 = 0.5 * (i1**2 - np.trace(C @ C))
+        return C1 * (i1 - 3) + C2 * (i2 - 3)
+    if law == "guccione":
+        E = 0.5 * (C - np.eye(3))
+        Q = GUC["bf"] * E[0, 0] ** 2 + GUC["bt"] * (E[1, 1] ** 2 + E[2, 2] ** 2 + 2 * E[1, 2] ** 2)
+        Q += GUC["bfs"] * (2 * E[0, 1] ** 2 + 2 * E[0, 2] ** 2)
+        return GUC["C"] / 2 * (np.exp(Q) - 1)
+    i4 = C[0, 0]
+    w = HO["a"] / (2 * HO["b"]) * (np.exp(HO["b"] * (i1 - 3)) - 1)
+    if i4 > 1:
+        w += HO["af"] / (2 * HO["bf"]) * (np.exp(HO["bf"] * (i4 - 1) ** 2) - 1)
+    return w
+
+
+@pytest.mark.parametrize("law", list(LAWS))
+def test_energy_matches_closed_form_and_vanishes_at_rest(law):
+    material = LAWS[law][0]
+    R = _rotation(4)
+    assert material.energy(np.eye(3)[None], R[None])[0] == pytest.approx(0.0, abs=1e-15)
+    for case in DEFORMATIONS:
+        F = deformation(*case)
+        C_local = F.T @ F
+        w = material.energy((R @ C_local @ R.T)[None], R[None])[0]
+        assert w == pytest.approx(W_closed(law, C_local), rel=RTOL, abs=1e-15)
+
+
+@pytest.mark.parametrize("law", list(LAWS))
+def test_stacked_points_give_per_point_results(law):
+    """(n, 3, 3) in, (n, 3, 3) S and (n, 6, 6) D out, each row the single-point answer, for
+    n = 5 (not 1 or 3, so a wrong axis cannot pass by coincidence)."""
+    material = LAWS[law][0]
+    Fs = [deformation(*c) for c in DEFORMATIONS[:5]]
+    Rs = [_rotation(s) for s in range(5)]
+    C = np.array([R @ F.T @ F @ R.T for F, R in zip(Fs, Rs, strict=True)])
+    S, D = material.stress_tangent(C, np.array(Rs))
+    W = material.energy(C, np.array(Rs))
+    assert S.shape == (5, 3, 3) and D.shape == (5, 6, 6) and W.shape == (5,)
+    for k in range(5):
+        S1, D1 = material.stress_tangent(C[k : k + 1], Rs[k][None])
+        np.testing.assert_allclose(S[k], S1[0], rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(D[k], D1[0], rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("law", list(LAWS))
+def test_materials_are_frozen(law):
+    """House style: parameters are small frozen dataclasses (a shared instance cannot drift)."""
+    import dataclasses
+
+    material = LAWS[law][0]
+    field = dataclasses.fields(material)[0].name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(material, field, 1.0)

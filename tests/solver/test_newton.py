@@ -54,6 +54,12 @@ def test_line_search_failure_at_round_off_of_the_load_scale_is_convergence(monke
     assert res.converged and res.residuals[-1] > 1e-16
 
 
+def test_auto_is_full_newton_on_small_systems_and_krylov_on_large():
+    assert newton.resolve_strategy("auto", newton.AUTO_DIRECT_LIMIT) == "newton"
+    assert newton.resolve_strategy("auto", newton.AUTO_DIRECT_LIMIT + 1) == newton.AUTO_LARGE
+    assert newton.resolve_strategy("modified-newton", 10) == "modified-newton"
+
+
 def test_unknown_strategy_is_refused():
     with pytest.raises(ValueError, match="unknown Newton strategy"):
         newton.NewtonOptions(strategy="bfgs")
@@ -86,8 +92,9 @@ def test_reuse_strategies_factorise_less(sphere_solutions):
     # Newton–Krylov: the factor survives iterations and load steps; Krylov does the rest
     assert t["newton-krylov"]["factorisations"] < its["newton-krylov"] / 2
     assert t["newton-krylov"]["krylov_iterations"] > 0
-    # same Newton iteration counts as full Newton (corrections solved to 1e-8)
-    assert its["newton-krylov"] == its["newton"]
+    # the adaptive GMRES tolerance (loose far from the solution) costs at most one extra
+    # Newton iteration per load step over full Newton
+    assert its["newton"] <= its["newton-krylov"] <= its["newton"] + sphere_solutions["newton"].n_steps
     # modified Newton: back-solves only between refactorisations, more (cheaper) iterations
     assert t["modified-newton"]["factorisations"] < its["modified-newton"] / 2
     assert t["modified-newton"]["krylov_iterations"] == 0
@@ -103,6 +110,8 @@ def test_reuse_strategies_factorise_less(sphere_solutions):
         ({"krylov_rtol": -1e-8}, "solver.krylov_rtol"),
         ({"refactor_rate": 1.2}, "solver.refactor_rate"),
         ({"krylov": 3}, "solver.krylov"),
+        ({"anderson": -1}, "solver.anderson"),
+        ({"krylov_adaptive": 1}, "solver.krylov_adaptive"),
     ],
 )
 def test_solver_block_validation_names_the_field(solver, path):
