@@ -44,8 +44,22 @@ states (every ``beat.output.state_every_ms``) and ``load_fraction`` is t / (beat
                                                factorisations, peak_memory_mb, ``chambers``
                                                {name: edv, esv, sv, ef, peak_pressure (mmHg), edp,
                                                work_mmhg_ml, work_kpa_ml, fe}), ``prerun``,
-                                               ``inflation``, ``sigma_scale``
+                                               ``inflation``, ``sigma_scale``; a stopped
+                                               (``cancelled``) run's ``resume`` block (below)
 =========================  ==================  ===============================================
+
+``beat.resume`` (version 1) is what a beat run stopped between time steps needs to go on
+exactly as if it had not stopped (``run_beat(..., resume_from=partial)``): the time loop's
+scalars ``t``, ``step``, ``dt_prev``, ``dt_last`` (null before the first step), ``cut`` (null
+or the halved step after a failed attempt), ``cuts``, ``valve_changed``, ``next_sample``,
+``scale`` (the residual scale of the coupled Newton), the current beat's accumulators
+``beat_index``, ``beat_steps``, ``beat_newton_iterations``, ``beat_factorisations``,
+``beat_wall_s``, ``phase`` {chamber: phase}; arrays ``x`` (n_dofs,) and ``P`` (k,) kPa (the
+unknowns and cavity pressures), ``x_prev``/``P_prev`` (the previous step's, for the
+predictor; null before the first step), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
+null without Lumens) and ``circulation`` {``t``, ``volumes``, ``pressures``, ``flows``
+(len(compartments) / len(flows)), ``valves`` (len(valves), bools)}. The series, states and
+per-beat metrics so far are the document's own fields.
 """
 
 from __future__ import annotations
@@ -206,6 +220,8 @@ def _parse(data: Any) -> SolutionDocument:
         beat = require_mapping(beat, "beat")
         if not isinstance(beat.get("beats", []), list):
             raise DocumentError("beat.beats", "must be a list of per-beat metrics")
+        if beat.get("resume") is not None:
+            beat = {**beat, "resume": check_resume(beat, int(n_dofs))}
     return SolutionDocument(
         mesh_digest=d["mesh_digest"],
         outcome=d["outcome"],
@@ -230,3 +246,67 @@ def _parse(data: Any) -> SolutionDocument:
         series=series,
         beat=beat,
     )
+
+
+RESUME_VERSION = 1
+_RESUME_INTS = ("step", "cuts", "beat_index", "beat_steps", "beat_newton_iterations", "beat_factorisations")
+_RESUME_FLOATS = ("t", "dt_prev", "next_sample", "beat_wall_s")
+_RESUME_OPTIONAL = ("dt_last", "cut", "scale")
+
+
+def check_resume(beat: dict[str, Any], n_dofs: int) -> dict[str, Any]:
+    """Validate ``beat.resume`` (see the module docstring) and return it with numpy arrays."""
+    path = "beat.resume"
+    r = require_mapping(beat["resume"], path)
+    if r.get("version") != RESUME_VERSION:
+        raise DocumentError(f"{path}.version", f"must be {RESUME_VERSION}, got {r.get('version')!r}")
+    chambers = require_mapping(beat.get("chambers", {}), "beat.chambers")
+    k = len(chambers)
+    out: dict[str, Any] = {"version": RESUME_VERSION}
+    for key in _RESUME_INTS:
+        v = r.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise DocumentError(f"{path}.{key}", f"must be a non-negative integer, got {v!r}")
+        out[key] = int(v)
+    for key in _RESUME_FLOATS + _RESUME_OPTIONAL:
+        v = r.get(key)
+        if v is None and key in _RESUME_OPTIONAL:
+            out[key] = None
+            continue
+        out[key] = float(float_array(v, f"{path}.{key}", ()))
+    if not isinstance(r.get("valve_changed"), bool):
+        raise DocumentError(f"{path}.valve_changed", "must be true or false")
+    out["valve_changed"] = r["valve_changed"]
+    phase = require_mapping(r.get("phase"), f"{path}.phase")
+    if set(phase) != set(chambers) or not all(isinstance(v, str) for v in phase.values()):
+        raise DocumentError(f"{path}.phase", f"must map each FE chamber {sorted(chambers)} to a phase name")
+    out["phase"] = dict(phase)
+    for key, n in (("x", n_dofs), ("P", k)):
+        out[key] = float_array(r.get(key), f"{path}.{key}", (n,))
+        prev = r.get(f"{key}_prev")
+        out[f"{key}_prev"] = None if prev is None else float_array(prev, f"{path}.{key}_prev", (n,))
+    given = {out["x_prev"] is None, out["P_prev"] is None, out["dt_last"] is None}
+    if len(given) > 1:
+        raise DocumentError(f"{path}.x_prev", "x_prev, P_prev and dt_last are all null or all given")
+    lum = r.get("lumens")
+    if lum is not None:
+        lum = require_mapping(lum, f"{path}.lumens")
+        lsc = float_array(lum.get("lsc"), f"{path}.lumens.lsc", (None, None))
+        c = float_array(lum.get("c"), f"{path}.lumens.c", lsc.shape)
+        lum = {"lsc": lsc, "c": c}
+    out["lumens"] = lum
+    circ = require_mapping(r.get("circulation"), f"{path}.circulation")
+    n_c = len(beat.get("compartments", [])) or None
+    n_f = len(beat.get("flows", [])) or None
+    n_v = len(beat.get("valves", [])) or None
+    out["circulation"] = {
+        "t": float(float_array(circ.get("t"), f"{path}.circulation.t", ())),
+        "volumes": float_array(circ.get("volumes"), f"{path}.circulation.volumes", (n_c,)),
+        "pressures": float_array(circ.get("pressures"), f"{path}.circulation.pressures", (n_c,)),
+        "flows": float_array(circ.get("flows"), f"{path}.circulation.flows", (n_f,)),
+    }
+    valves = np.asarray(circ.get("valves"))
+    if valves.dtype != np.bool_ or valves.ndim != 1 or (n_v is not None and valves.shape != (n_v,)):
+        raise DocumentError(f"{path}.circulation.valves", f"must be {n_v or 'a list of'} booleans")
+    out["circulation"]["valves"] = valves
+    return out

@@ -275,8 +275,7 @@ def run_beat(
 ) -> SolutionDocument:
     """Run a ``protocol: beat`` request; see the module docstring. Never raises for a diverging
     solve (``outcome = "failed"`` with ``failure``); raises DocumentError for a bad request."""
-    if resume_from is not None and resume_from.n_steps:
-        raise DocumentError("resume_from", "resuming a beat run is not supported yet")
+    resume = _resume_block(resume_from)
     t_wall = time.perf_counter()
     model = build_beat(request)
     beat = request.beat
@@ -291,71 +290,82 @@ def run_beat(
     lp = model.lumens
     problem.active_eta = model.eta
 
-    # 1. 0D pre-run
-    state, prerun = _prerun(model.params, beat["circulation"]["prerun_beats"], T)
-    edp_mmhg = np.array([state.pressure(c) for c in chambers])
-    prerun["edp_mmHg"] = edp_mmhg.tolist()
+    if resume is None:
+        # 1. 0D pre-run
+        state, prerun = _prerun(model.params, beat["circulation"]["prerun_beats"], T)
+        edp_mmhg = np.array([state.pressure(c) for c in chambers])
+        prerun["edp_mmHg"] = edp_mmhg.tolist()
 
-    # 2. passive inflation to the pre-run EDP (rest tension on)
-    x = np.zeros(dm.n_dofs)
-    if problem.prescribed is not None:
-        x[~dm.free] = problem.prescribed[~dm.free]
-    if lp is not None:
-        problem.active_law = rest_law(lp, model.contractility)
-    base_loads = list(problem.pressures)
-    problem.pressures = [
-        dataclasses.replace(ld, value=float(edp_mmhg[chambers.index(ld.name.split(".", 1)[1])] * MMHG_TO_KPA))
-        if ld.name.startswith("cavity.")
-        else ld
-        for ld in base_loads
-    ]
-    t_inf = time.perf_counter()
-    f0 = solver.factorisations
-    inflation = load_stepping.run(
-        problem,
-        x,
-        0.0,
-        beat["inflation_steps"],
-        request.load_steps["max_cuts"],
-        solver,
-        _newton_options(sv),
-        lambda lam, res: None,
-        None,
-        should_stop,
-    )
-    problem.pressures = base_loads
-    ref_vol = {c: volume(p, problem.space.X) for c, p in zip(chambers, body.plans, strict=True)}
-    inflation_info = {
-        "outcome": inflation.outcome,
-        "wall_s": time.perf_counter() - t_inf,
-        "factorisations": solver.factorisations - f0,
-        "pressure_mmHg": edp_mmhg.tolist(),
-    }
-    if inflation.outcome != "converged":
-        failure = dict(inflation.failure or {}, stage="inflation")
-        return _document(
-            request,
-            model,
-            [],
-            {},
-            [],
-            {},
-            ref_vol,
-            inflation.outcome,
-            failure,
-            t_wall,
+        # 2. passive inflation to the pre-run EDP (rest tension on)
+        x = np.zeros(dm.n_dofs)
+        if problem.prescribed is not None:
+            x[~dm.free] = problem.prescribed[~dm.free]
+        if lp is not None:
+            problem.active_law = rest_law(lp, model.contractility)
+        base_loads = list(problem.pressures)
+        problem.pressures = [
+            dataclasses.replace(
+                ld, value=float(edp_mmhg[chambers.index(ld.name.split(".", 1)[1])] * MMHG_TO_KPA)
+            )
+            if ld.name.startswith("cavity.")
+            else ld
+            for ld in base_loads
+        ]
+        t_inf = time.perf_counter()
+        f0 = solver.factorisations
+        inflation = load_stepping.run(
+            problem,
+            x,
+            0.0,
+            beat["inflation_steps"],
+            request.load_steps["max_cuts"],
             solver,
-            {"prerun": prerun, "inflation": inflation_info},
+            _newton_options(sv),
+            lambda lam, res: None,
+            None,
+            should_stop,
         )
-    x = inflation.x
-    v_fe = body.volumes(x)
-    inflation_info["volume_ml"] = (v_fe / ML_TO_MM3).tolist()
-    state = _with_fe_chambers(state, model.params, chambers, v_fe / ML_TO_MM3, edp_mmhg)
-    P = edp_mmhg * MMHG_TO_KPA
-    hist = None
-    if lp is not None:
-        i4 = fibre_stretch_invariant(problem, x)
-        hist = lm.initial_state(lp.ls_ref * np.sqrt(i4), lp)
+        problem.pressures = base_loads
+        ref_vol = {c: volume(p, problem.space.X) for c, p in zip(chambers, body.plans, strict=True)}
+        inflation_info = {
+            "outcome": inflation.outcome,
+            "wall_s": time.perf_counter() - t_inf,
+            "factorisations": solver.factorisations - f0,
+            "pressure_mmHg": edp_mmhg.tolist(),
+        }
+        if inflation.outcome != "converged":
+            failure = dict(inflation.failure or {}, stage="inflation")
+            return _document(
+                request,
+                model,
+                [],
+                {},
+                [],
+                {},
+                ref_vol,
+                inflation.outcome,
+                failure,
+                t_wall,
+                solver,
+                {"prerun": prerun, "inflation": inflation_info},
+            )
+        x = inflation.x
+        v_fe = body.volumes(x)
+        inflation_info["volume_ml"] = (v_fe / ML_TO_MM3).tolist()
+        state = _with_fe_chambers(state, model.params, chambers, v_fe / ML_TO_MM3, edp_mmhg)
+        P = edp_mmhg * MMHG_TO_KPA
+        hist = None
+        if lp is not None:
+            i4 = fibre_stretch_invariant(problem, x)
+            hist = lm.initial_state(lp.ls_ref * np.sqrt(i4), lp)
+    else:  # a stopped run goes on from its checkpoint (no pre-run, no inflation)
+        prerun, inflation_info = resume_from.beat["prerun"], resume_from.beat["inflation"]
+        ref_vol = {c: volume(p, problem.space.X) for c, p in zip(chambers, body.plans, strict=True)}
+        x, P, hist = resume["x"].copy(), resume["P"].copy(), None
+        c = resume["circulation"]
+        state = r1.R1State(c["t"], c["volumes"].copy(), c["pressures"].copy(), c["flows"].copy(), c["valves"])
+        if lp is not None:
+            hist = lm.LumensState(resume["lumens"]["lsc"].copy(), resume["lumens"]["c"].copy())
 
     # 3. time loop
     series: dict[str, list] = {
@@ -409,8 +419,9 @@ def run_beat(
             }
         )
 
-    record(0.0, 0.0, None, state, x, P, v_fe, v_fe)
-    sample(0.0, x, None)
+    if resume is None:
+        record(0.0, 0.0, None, state, x, P, v_fe, v_fe)
+        sample(0.0, x, None)
     every = beat["output"]["state_every_ms"] * 1e-3
     next_sample = every
     t, dt_prev, step = 0.0, beat["dt_s"], 0
@@ -427,6 +438,24 @@ def run_beat(
     phase = {ch: "filling" for ch in chambers}
     t_loop = time.perf_counter()
     scale = None
+    if resume is not None:
+        _restore_record(resume_from, model, series, samples, beats_out)
+        r = resume
+        t, dt_prev, step, cut, cuts = r["t"], r["dt_prev"], r["step"], r["cut"], r["cuts"]
+        valve_changed, next_sample, scale, beat_index = (
+            r["valve_changed"],
+            r["next_sample"],
+            r["scale"],
+            r["beat_index"],
+        )
+        x_prev, P_prev, dt_last = r["x_prev"], r["P_prev"], r["dt_last"]
+        phase = dict(r["phase"])
+        beat_start = {
+            "wall": time.perf_counter() - r["beat_wall_s"],
+            "steps": r["beat_steps"],
+            "its": r["beat_newton_iterations"],
+            "fact": solver.factorisations - r["beat_factorisations"],
+        }
     while t < t_end - 1e-9:
         if should_stop is not None and should_stop():
             outcome = "cancelled"
@@ -561,9 +590,86 @@ def run_beat(
         "loop_wall_s": time.perf_counter() - t_loop,
         "steady_state": len(beats_out) < beat["beats"] and outcome == "converged",
     }
-    return _document(
+    if outcome == "cancelled":  # stopped between steps: everything needed to go on exactly
+        extra["resume"] = {
+            "version": 1,
+            "t": t,
+            "step": step,
+            "dt_prev": dt_prev,
+            "dt_last": dt_last,
+            "cut": cut,
+            "cuts": cuts,
+            "valve_changed": valve_changed,
+            "next_sample": next_sample,
+            "scale": scale,
+            "beat_index": beat_index,
+            "beat_steps": beat_start["steps"],
+            "beat_newton_iterations": beat_start["its"],
+            "beat_factorisations": solver.factorisations - beat_start["fact"],
+            "beat_wall_s": time.perf_counter() - beat_start["wall"],
+            "phase": dict(phase),
+            "x": x,
+            "P": P,
+            "x_prev": x_prev,
+            "P_prev": P_prev,
+            "lumens": None if hist is None else {"lsc": hist.lsc, "c": hist.c},
+            "circulation": {
+                "t": state.t,
+                "volumes": state.volumes,
+                "pressures": state.pressures,
+                "flows": state.flows,
+                "valves": state.valves,
+            },
+        }
+    doc = _document(
         request, model, samples, series, beats_out, {}, ref_vol, outcome, failure, t_wall, solver, extra
     )
+    if resume is not None:  # the work of the earlier segments counts too
+        before = resume_from.timings
+        doc = dataclasses.replace(
+            doc, timings={k: v + before.get(k, 0.0) if k != "setup_s" else v for k, v in doc.timings.items()}
+        )
+    return doc
+
+
+def _resume_block(resume_from: SolutionDocument | None) -> dict | None:
+    """The ``beat.resume`` block of a stopped beat run (None: start from scratch).
+
+    A run stopped before its time loop (in the pre-run or the passive inflation) has no block
+    and starts again; a document of another protocol cannot be resumed as a beat.
+    """
+    if resume_from is None:
+        return None
+    if resume_from.beat is None:
+        raise DocumentError("resume_from", "not a beat run's solution (it has no beat block)")
+    if resume_from.beat.get("resume") is None:
+        return None
+    from shared.solution_document import check_resume
+
+    # checked on parse too; a document made in memory is checked here (and its arrays copied)
+    return check_resume(resume_from.beat, resume_from.n_dofs)
+
+
+def _restore_record(doc: SolutionDocument, model: BeatModel, series, samples, beats_out) -> None:
+    """Refill the time loop's series, sampled states and per-beat metrics from a stopped run."""
+    missing = sorted(set(series) - set(doc.series))
+    if missing:
+        raise DocumentError(f"resume_from.series.{missing[0]}", "missing from the stopped run")
+    for key in series:
+        series[key] = list(doc.series[key])
+    for s in range(doc.n_steps):
+        its = int(doc.newton_iterations[s])
+        samples.append(
+            {
+                "t": float(doc.time[s]),
+                "par": doc.parameters[s],
+                "pf": doc.pressure_field[s],
+                "its": its,
+                "res": list(doc.residuals[s]),
+                "vol": {cav: float(doc.cavity_volumes[cav][s]) for cav in model.cavities.values()},
+            }
+        )
+    beats_out.extend(doc.beat.get("beats", []))
 
 
 def _residual_scale(body: FEBody, x, P) -> float:

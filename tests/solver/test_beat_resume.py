@@ -1,0 +1,185 @@
+"""A beat run stopped between time steps and resumed from its partial solution equals an
+uninterrupted run (the ``beat.resume`` block of shared/solution_document.py).
+
+The resumed run repeats the same floating-point operations from the same values (unknowns,
+predictor, Lumens history, circulation state, step-size state, residual scale), so with full
+Newton (one factorisation per iteration) the two runs agree bit for bit; the asserted 1e-8 is
+the issue's bound (issue 13), far above round-off and far below any physical change (a
+different predictor or history would move volumes by > 1e-6 mL).
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from shared.document_files import dumps_npz, loads_npz
+from shared.errors import DocumentError
+from shared.simulation_request import SimulationRequest
+from shared.solution_document import SolutionDocument
+from solver_service.simulate import run_simulation
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+from beat_lv import beat_request
+
+TIMING_KEYS = {"wall_s", "peak_memory_mb"}  # per-beat metrics that measure the machine
+
+
+def _run(doc, until=None, resume=None, stop=None):
+    """Run ``doc``, stopped once an accepted step reaches ``until`` (s) or when ``stop(step)``."""
+    seen = []
+
+    def progress(event):
+        if event.get("accepted"):
+            seen.append(event)
+
+    def should_stop():
+        if not seen:
+            return False
+        if until is not None and seen[-1]["t"] >= until - 1e-9:
+            return True
+        return stop is not None and stop(seen[-1]["step"])
+
+    with threadpool_limits(limits=1):
+        sol = run_simulation(
+            SimulationRequest.from_dict(doc), progress=progress, should_stop=should_stop, resume_from=resume
+        )
+    return sol, seen
+
+
+def _through_npz(sol: SolutionDocument) -> SolutionDocument:
+    """What the service stores as a checkpoint and reads back."""
+    return SolutionDocument.from_dict(loads_npz(dumps_npz(sol.to_dict())))
+
+
+def _metrics(beats):
+    return [
+        {k: v for k, v in b.items() if k not in TIMING_KEYS} for b in beats
+    ]  # wall time and memory are not results
+
+
+def max_difference(a: SolutionDocument, b: SolutionDocument) -> float:
+    """Largest absolute difference over states, series and the resume block's arrays; asserts
+    equal shapes, keys and per-beat metrics."""
+    diffs = [0.0]
+    for name in ("time", "load_fraction", "parameters", "pressure_field", "newton_iterations"):
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        assert x.shape == y.shape, name
+        diffs.append(float(np.max(np.abs(x - y), initial=0.0)))
+    assert set(a.series) == set(b.series) and set(a.cavity_volumes) == set(b.cavity_volumes)
+    for d_a, d_b in ((a.series, b.series), (a.cavity_volumes, b.cavity_volumes)):
+        for key in d_a:
+            assert d_a[key].shape == d_b[key].shape, key
+            diffs.append(float(np.max(np.abs(d_a[key] - d_b[key]), initial=0.0)))
+    ma, mb = _metrics(a.beat["beats"]), _metrics(b.beat["beats"])
+    assert len(ma) == len(mb)
+    for x, y in zip(ma, mb, strict=True):
+        for ch in x["chambers"]:
+            for key, v in x["chambers"][ch].items():
+                if isinstance(v, float):
+                    diffs.append(abs(v - y["chambers"][ch][key]))
+        assert {k: v for k, v in x.items() if k != "chambers"} == {
+            k: v for k, v in y.items() if k != "chambers"
+        }
+    ra, rb = a.beat.get("resume"), b.beat.get("resume")
+    assert (ra is None) == (rb is None)
+    if ra is not None:
+        for key in ("x", "P", "x_prev", "P_prev"):
+            diffs.append(float(np.max(np.abs(ra[key] - rb[key]))))
+        for key in ("lsc", "c"):
+            diffs.append(float(np.max(np.abs(ra["lumens"][key] - rb["lumens"][key]))))
+        assert ra["step"] == rb["step"] and ra["t"] == pytest.approx(rb["t"], abs=1e-12)
+    return max(diffs)
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    # full Newton (strategy None): one factorisation per iteration, no state in the linear solver
+    return beat_request((4, 2, 1), beats=1, dt=0.002, prerun_beats=2, state_every_ms=4.0, strategy=None)
+
+
+@pytest.fixture(scope="module")
+def runs(coarse):
+    # 0.016 s = 8 steps of 2 ms in early isovolumic contraction (Lumens history changing fast)
+    direct, _ = _run(coarse, until=0.016)
+    first, seen1 = _run(coarse, until=0.008)
+    partial = _through_npz(first)
+    second, seen2 = _run(coarse, until=0.016, resume=partial)
+    return direct, first, partial, second, seen1, seen2
+
+
+def test_stopped_then_resumed_beat_equals_an_uninterrupted_one(runs):
+    direct, first, partial, second, seen1, seen2 = runs
+    assert first.outcome == "cancelled" and partial.beat["resume"]["step"] == len(seen1) == 4
+    # the resumed run goes on at the next step: no inflation, no repeated step
+    assert [e["step"] for e in seen2] == list(range(5, 9))
+    assert second.outcome == direct.outcome == "cancelled"
+    assert len(second.series["t"]) == len(direct.series["t"]) == 9
+    diff = max_difference(direct, second)
+    print(f"max |resumed - uninterrupted| = {diff:.3e}")
+    assert diff <= 1e-8
+
+
+def test_the_partial_document_carries_what_resuming_needs(runs):
+    _, first, partial, _, _, _ = runs
+    r = partial.beat["resume"]
+    assert r["version"] == 1 and r["x"].shape == (first.n_dofs,) and r["P"].shape == (1,)
+    assert r["t"] == pytest.approx(first.series["t"][-1]) and r["x_prev"].shape == r["x"].shape
+    assert r["lumens"]["lsc"].shape == r["lumens"]["c"].shape and r["lumens"]["c"].ndim == 2
+    assert r["circulation"]["valves"].dtype == bool and r["circulation"]["volumes"].shape == (8,)
+    # the state the loop goes on from is the last recorded step's
+    assert r["P"][0] == pytest.approx(first.series["lv.p_kpa"][-1], abs=0)
+
+
+@pytest.mark.parametrize(
+    ("edit", "path"),
+    [
+        (lambda r: r.update(version=7), "beat.resume.version"),
+        (lambda r: r.update(x=r["x"][:-1]), "beat.resume.x"),
+        (lambda r: r.update(step=-1), "beat.resume.step"),
+        (lambda r: r.update(P_prev=None), "beat.resume.x_prev"),
+        (lambda r: r["lumens"].update(c=r["lumens"]["c"][:1]), "beat.resume.lumens.c"),
+        (lambda r: r["circulation"].update(valves=[1, 0, 0, 1]), "beat.resume.circulation.valves"),
+        (lambda r: r.update(phase={"rv": "filling"}), "beat.resume.phase"),
+    ],
+)
+def test_a_bad_resume_block_names_its_field(runs, edit, path):
+    _, _, partial, _, _, _ = runs
+    data = loads_npz(dumps_npz(partial.to_dict()))
+    edit(data["beat"]["resume"])
+    with pytest.raises(DocumentError) as err:
+        SolutionDocument.from_dict(data)
+    assert err.value.path == path
+
+
+def test_a_static_solution_cannot_resume_a_beat(coarse, runs):
+    _, first, _, _, _, _ = runs
+    static = copy.copy(first)
+    object.__setattr__(static, "beat", None)
+    with pytest.raises(DocumentError) as err:
+        _run(coarse, resume=static)
+    assert err.value.path == "resume_from"
+
+
+@pytest.mark.benchmark  # two whole beats: minutes on a 2-core machine
+def test_a_whole_beat_stopped_three_times_equals_an_uninterrupted_one():
+    # One 0.5 s beat at 120 bpm, dt 4 ms with the example's Newton-Krylov strategy; stopped after
+    # steps 15, 40 and 70 (isovolumic contraction, ejection, relaxation) and resumed each time.
+    doc = beat_request((4, 2, 1), beats=1, dt=0.004, dt_max=0.02, prerun_beats=2, state_every_ms=20.0)
+    doc["beat"].pop("heart_rate_bpm", None)
+    doc["beat"]["heart_rate_bpm"] = 120
+    direct, _ = _run(doc)
+    assert direct.outcome == "converged"
+    partial = None
+    for stop_at in (15, 40, 70, None):
+        sol, _ = _run(doc, resume=partial, stop=None if stop_at is None else (lambda s, _n=stop_at: s >= _n))
+        partial = _through_npz(sol)
+    assert sol.outcome == "converged" and sol.beat.get("resume") is None
+    diff = max_difference(direct, sol)
+    print(f"whole beat: max |resumed - uninterrupted| = {diff:.3e}")
+    assert diff <= 1e-8
