@@ -32,7 +32,12 @@ def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict
 
     req = SimulationRequest.from_dict(
         beat_request(
-            tuple(mesh), beats=beats, dt=dt, sigma_scale=sigma_scale, prerun_beats=prerun, strategy=strategy
+            tuple(mesh),
+            beats=beats,
+            dt=dt,
+            sigma_scale=sigma_scale,
+            prerun_beats=prerun,
+            **({} if strategy is None else {"strategy": strategy}),
         )
     )
     t0 = time.perf_counter()
@@ -95,7 +100,12 @@ def main(argv=None) -> int:
     ap.add_argument("--beats", type=int, default=3)
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
-    ap.add_argument("--strategy", default=None, choices=["newton", "newton-krylov"])
+    ap.add_argument(
+        "--strategy",
+        default=None,
+        choices=["newton", "newton-krylov"],
+        help="default: the example's (newton-krylov)",
+    )
     ap.add_argument("--prerun", type=int, default=10, help="0D pre-run beats")
     ap.add_argument("--refine", action="store_true", help="also run the 2x circumferential/longitudinal mesh")
     ap.add_argument("--quiet", action="store_true")

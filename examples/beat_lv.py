@@ -20,8 +20,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
 
 HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}
-# Lumens sigma_act scale calibrated on the 6x4x1 human LV to EF in 40-70 % (README "Heartbeat").
-SIGMA_SCALE = 0.5
+# Lumens sigma_act scale calibrated on the 4x2x1 human LV (README "Heartbeat"): 0.5 gave EF 41.3 %
+# in beat 1, 0.6 gives 45.0 / 48.8 / 50.6 % in beats 1-3 (EF 40-70 % asked by issue 10).
+SIGMA_SCALE = 0.6
+# Newton-Krylov (GMRES on the old factor) with rtol 1e-6: on the 8x4x1 LV, 30 systolic steps took
+# 45.8 s against 100.2 s for full Newton at 1e-8 (same script; p and V identical to 4 and 5 digits).
+STRATEGY, RTOL = "newton-krylov", 1e-6
 
 
 def beat_request(
@@ -32,7 +36,8 @@ def beat_request(
     sigma_scale: float = SIGMA_SCALE,
     prerun_beats: int = 10,
     state_every_ms: float = 10.0,
-    strategy: str | None = None,
+    strategy: str | None = STRATEGY,
+    rtol: float = RTOL,
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat."""
     endo, epi, _ = SIZES["human"]
@@ -52,7 +57,7 @@ def beat_request(
         },
         "constraints": [{"face_set": "base", "components": [0, 1, 2], "labels": "face"}],
         "load_steps": {"count": 4, "max_cuts": 6},
-        "solver": {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto"}
+        "solver": {"max_iterations": 20, "rtol": rtol, "linear_solver": "auto"}
         | ({} if strategy is None else {"strategy": strategy}),
         "protocol": "beat",
         "beat": {

@@ -268,7 +268,9 @@ def solve_step(
         return result(False, 0, "inverted element (det F <= 0) in the starting state", ev.min_J)
 
     def merit(n_, g_):
-        return (n_ / target) ** 2 + (g_ / options.vtol) ** 2
+        # both parts relative: force imbalance per unit pressure load, volume mismatch per volume
+        # (dividing by the two tolerances instead weighted them 1e4 apart and stalled the search)
+        return (n_ / scale) ** 2 + g_**2
 
     for it in range(1, options.max_iterations + 1):
         if norm <= target and gerr <= options.vtol:
@@ -301,7 +303,7 @@ def solve_step(
                 if (
                     m_t < m0
                     or (n_t <= target and g_t <= options.vtol)
-                    or (k == 0 and m_t < options.growth * m0)
+                    or (k == 0 and it == 1 and m_t < options.growth * m0)
                 ):
                     accepted = (xt, Pt, ev_t, V0t, Dt, n_t, g_t)
                     break

@@ -125,8 +125,11 @@ def _run(doc, until=None):
 
 
 def test_fe_beat_systole_on_a_coarse_lv(coarse, tmp_path):
-    # 4x2x1 human LV, dt 2 ms, stopped after isovolumic contraction and early ejection (0.16 s)
-    sol, seen = _run(coarse, until=0.16)
+    # 4x2x1 human LV, dt 4 ms (40 steps: a fast default test), stopped after isovolumic
+    # contraction and early ejection (0.16 s)
+    doc = copy.deepcopy(coarse)
+    doc["beat"]["dt_s"] = 0.004
+    sol, seen = _run(doc, until=0.16)
     assert sol.outcome == "cancelled"
     s = sol.series
     # Kerckhoffs/Jafari criterion at every accepted step (the coupling converges to 1e-6)
@@ -141,7 +144,7 @@ def test_fe_beat_systole_on_a_coarse_lv(coarse, tmp_path):
     iso = (~av) & (~mv) & (np.arange(t.size) < first_ej)
     iso[0] = False
     # isovolumic contraction: the volume is held to the coupling tolerance while p rises by > 60 mmHg
-    assert iso.sum() >= 5
+    assert iso.sum() >= 4
     assert np.ptp(v[iso]) <= 1e-5 * v[0]
     assert p[first_ej - 1] - p[1] > 60.0
     # ejection: the LV pressure exceeds the aortic pressure and the volume falls
@@ -174,3 +177,35 @@ def test_one_fe_beat_pv_loop_counter_clockwise(coarse, tmp_path):
     assert 0.2 < m["ef"] < 0.8 and m["peak_pressure"] > 60
     assert (tmp_path / "sol.cycle.csv").stat().st_size > 1000
     assert (tmp_path / "sol.pv.png").stat().st_size > 1000
+
+
+def test_failed_steps_are_cut_and_then_reported(coarse, monkeypatch):
+    # Force the coupled Newton to fail. A failed attempt from the predictor is retried once from
+    # the last state (2 calls), then the step is halved. Calls 3-4 fail (step 3 is cut once and
+    # converges at dt/2); from call 7 on everything fails: step 5 is tried at dt, dt/2, dt/4 and
+    # the run fails after max_cuts = 2 cuts. Failed attempts leave no trace in the record.
+    import solver_service.protocols.beat as beat_mod
+
+    real = beat_mod.solve_step
+    calls = {"n": 0}
+
+    def flaky(body, zd, x0, P0, solver, options, **kw):
+        calls["n"] += 1
+        n = calls["n"]
+        res = real(body, zd, x0, P0, solver, options, **kw)
+        if n in (3, 4) or n >= 7:
+            res.converged, res.reason = False, "forced failure (test)"
+        return res
+
+    monkeypatch.setattr(beat_mod, "solve_step", flaky)
+    doc = copy.deepcopy(coarse)
+    doc["beat"]["max_cuts"] = 2
+    sol, seen = _run(doc)
+    assert sol.outcome == "failed"
+    f = sol.failure
+    assert f["stage"] == "beat" and f["reason"] == "forced failure (test)" and f["cuts"] == 2
+    assert calls["n"] == 12
+    dt = sol.series["dt"][1:]
+    assert len(dt) == 4 and len(seen) == 4 and all(q["accepted"] for q in seen)
+    assert dt[2] == pytest.approx(dt[0] / 2) and dt[3] == pytest.approx(dt[0])
+    assert f["dt"] == pytest.approx(dt[0] / 4) and f["last_converged_t"] == pytest.approx(sol.series["t"][-1])
