@@ -213,3 +213,43 @@ def register_handler() -> None:
 def unregister_handler() -> None:
     for h in [h for h in bpy.app.handlers.frame_change_post if _ours(h)]:
         bpy.app.handlers.frame_change_post.remove(h)
+
+
+def fibre_overlay(
+    preview: bpy.types.Object, doc: MeshDocument, length_mm: float = 3.0, every: int = 2
+) -> bpy.types.Object | None:
+    """Toggle short line segments along the reference fibre direction at surface vertices.
+
+    Creates ``<preview>.fibres`` (a wire mesh parented to the preview) or removes it when it
+    exists; returns the new object, or None when it was removed. Needs nodal fibre frames.
+    """
+    from .display import tessellation_of
+
+    name = f"{preview.name}.fibres"
+    old = bpy.data.objects.get(name)
+    if old is not None:
+        mesh = old.data
+        bpy.data.objects.remove(old)
+        if mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+        return None
+    tess = tessellation_of(doc, int(preview["hermite_resolution"]))
+    fs = fields.FieldSamplers.build(doc, tess.element, tess.xi)
+    if fs.fibre is None:
+        from .shared.errors import DocumentError
+
+        raise DocumentError("fibres", "the mesh has no nodal fibre frames (simulate a heartbeat first)")
+    sel = np.arange(0, fs.reference.shape[0], max(1, int(every)))
+    centre, f = fs.reference[sel], fs.fibre[sel]
+    pts = np.concatenate([centre - 0.5 * length_mm * f, centre + 0.5 * length_mm * f])
+    n = sel.size
+    edges = np.stack([np.arange(n), n + np.arange(n)], axis=1)
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(pts.tolist(), edges.tolist(), [])
+    obj = bpy.data.objects.new(name, mesh)
+    for coll in preview.users_collection:
+        coll.objects.link(obj)
+    obj.parent = preview
+    obj.color = (0.1, 0.1, 0.1, 1.0)
+    obj.hide_render = True
+    return obj

@@ -115,6 +115,7 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         col.prop(s, "playback_beat")
         col.prop(s, "playback_speed")
         col.prop(s, "field")
+        col.operator("heart.fibre_overlay")
         if s.job_state:
             text = f"{s.job_id[:12]} {s.job_state}"
             if hasattr(col, "progress"):  # Blender 4.0+: a read-only bar, not an editable slider

@@ -285,4 +285,32 @@ class HEART_OT_load_result(bpy.types.Operator, ImportHelper):
         return {"FINISHED"}
 
 
-CLASSES = (HEART_OT_simulate, HEART_OT_cancel_simulation, HEART_OT_load_result)
+class HEART_OT_fibre_overlay(bpy.types.Operator):
+    """Show or hide the fibre directions on the preview surface (short lines along the fibres)"""
+
+    bl_idname = "heart.fibre_overlay"
+    bl_label = "Toggle Fibre Directions"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (Blender reads a class-level set)
+
+    @classmethod
+    def poll(cls, context):
+        return _heart(context)
+
+    def execute(self, context):
+        obj = context.active_object
+        preview = obj if obj.get("hermite_kind") == "preview" else bpy.data.objects.get(f"{obj.name}.preview")
+        if preview is None:
+            self.report({"ERROR"}, "derive (or simulate) first: there is no preview surface")
+            return {"CANCELLED"}
+        s = settings(context)
+        doc = request_builder.with_beat_fibres(display.preview_document(preview), s.helix_endo, s.helix_epi)
+        try:
+            made = beat_playback.fibre_overlay(preview, doc)
+        except DocumentError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self.report({"INFO"}, "fibre directions shown" if made is not None else "fibre directions hidden")
+        return {"FINISHED"}
+
+
+CLASSES = (HEART_OT_simulate, HEART_OT_cancel_simulation, HEART_OT_load_result, HEART_OT_fibre_overlay)

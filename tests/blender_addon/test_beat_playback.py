@@ -172,3 +172,29 @@ def test_heart_blend_reloads_and_renders_a_frame(beat_scene, tmp_path):
     scene.render.filepath = str(tmp_path / "beat.png")
     bpy.ops.render.render(write_still=True)
     assert (tmp_path / "beat.png").stat().st_size > 1000
+
+
+def test_fibre_overlay_toggles_lines_along_the_fibres(beat_scene):
+    preview = _open(beat_scene)
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    bpy.context.view_layer.objects.active = preview
+    assert bpy.ops.heart.fibre_overlay() == {"FINISHED"}
+    overlay = bpy.data.objects[f"{preview.name}.fibres"]
+    co = np.array([v.co[:] for v in overlay.data.vertices])
+    e = np.array([ed.vertices[:] for ed in overlay.data.edges])
+    seg = co[e[:, 1]] - co[e[:, 0]]
+    np.testing.assert_allclose(np.linalg.norm(seg, axis=1), 3.0, rtol=1e-5)  # 3 mm unit fibres
+    # each segment lies along the log-Euclidean interpolated fibre at its surface vertex
+    from hermite_heart import display, fields
+    from hermite_heart.request_builder import with_beat_fibres
+
+    doc = with_beat_fibres(display.preview_document(preview))
+    tess = display.tessellation_of(doc, int(preview["hermite_resolution"]))
+    fs = fields.FieldSamplers.build(doc, tess.element, tess.xi)
+    sel = np.arange(0, fs.reference.shape[0], 2)
+    np.testing.assert_allclose(seg / 3.0, fs.fibre[sel], atol=1e-5)
+    np.testing.assert_allclose(0.5 * (co[e[:, 0]] + co[e[:, 1]]), fs.reference[sel], atol=1e-4)
+    assert overlay.hide_render and overlay.parent == preview
+    assert bpy.ops.heart.fibre_overlay() == {"FINISHED"}
+    assert bpy.data.objects.get(f"{preview.name}.fibres") is None
