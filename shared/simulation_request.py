@@ -479,11 +479,10 @@ def _beat(b: Any) -> dict[str, Any]:
                            ``steady_state_ml`` (1.0 mL) change of every FE chamber's EDV
     ``dt_s``               time step (0.001) wherever an activation rises or a valve moves
     ``dt_max_s``           diastolic step (0.005, = dt_s disables adaptivity): the step doubles
-                           (up to dt_max_s) after a step in which no valve changed state, every
-                           activation is past its contraction (t_loc > tau_sc(0.29+0.3 Lsc)
-                           + 4 tau_d is not known per point, so t_loc >= ``relaxed_after_s``,
-                           0.55 s) and no activation onset lies within the next step; it drops
-                           back to dt_s before an onset
+                           (up to dt_max_s) after a step in which no valve changed state while
+                           every activation is older than ``relaxed_after_s`` (0.55 s, local
+                           time since onset); otherwise it is dt_s. Steps end exactly on every
+                           activation onset (FE element sets and 0D chambers) and beat boundary
     ``max_cuts``           step halvings after a failed step before the run fails (4)
     ``activation``         ``[{element_set (null = all), onset_s}]`` (ventricles 0, atria
                            −0.120 s); later entries override

@@ -209,3 +209,23 @@ def test_failed_steps_are_cut_and_then_reported(coarse, monkeypatch):
     assert len(dt) == 4 and len(seen) == 4 and all(q["accepted"] for q in seen)
     assert dt[2] == pytest.approx(dt[0] / 2) and dt[3] == pytest.approx(dt[0])
     assert f["dt"] == pytest.approx(dt[0] / 4) and f["last_converged_t"] == pytest.approx(sol.series["t"][-1])
+
+
+def test_step_size_rule():
+    # dt_s while an activation is young or a valve moved; doubling up to dt_max_s in late
+    # diastole; steps end exactly on onsets (the 0D atria at T − 0.12 s) and beat boundaries.
+    from types import SimpleNamespace
+
+    from solver_service.circulation.parameters import R1Parameters
+    from solver_service.protocols.beat import _next_dt
+
+    model = SimpleNamespace(cycle=0.8, onset=np.zeros((2, 3)), params=R1Parameters(), chambers=("lv",))
+    b = {"dt_s": 0.001, "dt_max_s": 0.005, "relaxed_after_s": 0.55}
+    assert _next_dt(model, b, 0.1, 0.001, False, None) == pytest.approx(0.001)
+    assert _next_dt(model, b, 0.6, 0.001, False, None) == pytest.approx(0.002)
+    assert _next_dt(model, b, 0.6, 0.004, False, None) == pytest.approx(0.005)
+    assert _next_dt(model, b, 0.6, 0.004, True, None) == pytest.approx(0.001)
+    assert _next_dt(model, b, 0.676, 0.005, False, None) == pytest.approx(0.004)  # lands on 0.68
+    assert 0.79 + _next_dt(model, b, 0.79, 0.005, False, None) <= 0.8 + 1e-12
+    assert 0.797 + _next_dt(model, b, 0.797, 0.005, False, None) == pytest.approx(0.8)
+    assert _next_dt(model, b, 0.1, 0.001, False, 0.00025) == pytest.approx(0.00025)
