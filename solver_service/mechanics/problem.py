@@ -276,10 +276,14 @@ def _evaluate_compiled(problem, x, lam, with_tangent, pressures, want_vectors):
         for start in range(0, region.elements.size, MATERIAL_CHUNK):
             els = region.elements[start : start + MATERIAL_CHUNK]
             fr = None if problem.frames is None else problem.frames[els].reshape(-1, 3, 3)
-            s, d = region.material.stress_tangent(C[els].reshape(-1, 3, 3), fr)
+            Cr = C[els].reshape(-1, 3, 3)
+            if with_tangent or not hasattr(region.material, "stress"):
+                s, d = region.material.stress_tangent(Cr, fr)
+                if with_tangent:
+                    D[els] = d.reshape(-1, nq, 6, 6)
+            else:  # residual only (line search): a law that can skip its tangent does
+                s = region.material.stress(Cr, fr)
             S[els] = s.reshape(-1, nq, 3, 3)
-            if with_tangent:
-                D[els] = d.reshape(-1, nq, 6, 6)
     act_S, act_D = _active(problem, C, lam, with_tangent)
     if act_S is not None:
         S += act_S

@@ -284,3 +284,16 @@ def test_kernel_is_generic_in_the_number_of_pressure_functions(n_pl):
     )  # fmt: skip
     assert np.abs(R - ref.R[0]).max() <= REL * np.abs(ref.R).max()
     assert np.abs(data[:-1].reshape(n_loc, n_loc) - ref.K[0]).max() <= REL * np.abs(ref.K).max()
+
+
+@pytest.mark.parametrize("name", ["guccione_iso", "guccione_aniso"])
+def test_stress_only_law_is_the_stress_of_stress_tangent(name):
+    """The residual-only path calls ``stress`` where a law has one: it must be the S of
+    ``stress_tangent`` exactly (same operations), or the line search would see another R."""
+    m = MATERIALS[name]
+    mat = MATERIAL_LAWS[m["model"]](**m["parameters"])
+    rng = np.random.default_rng(12)
+    F = np.eye(3) + 0.1 * rng.normal(size=(20, 3, 3))
+    C = F.transpose(0, 2, 1) @ F
+    frames, _ = np.linalg.qr(rng.normal(size=(20, 3, 3)))
+    np.testing.assert_array_equal(mat.stress(C, frames), mat.stress_tangent(C, frames)[0])

@@ -53,6 +53,18 @@ class Guccione:
         Q = np.einsum("na,a->n", e * e, B * mult)
         return 0.5 * self.C * (np.exp(np.minimum(Q, _Q_MAX)) - 1.0)
 
+    def stress(self, C: NDArray[np.float64], frame: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """S (n, 3, 3) alone, the same operations as :meth:`stress_tangent`: a residual-only
+        evaluation (the line search) skips the rotated tangent, most of this law's cost."""
+        e, T = self._local_strain(C, frame)
+        be = self._coefficients() * e
+        mult = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+        Q = np.einsum("na,a->n", e * be, mult)
+        s_local = (self.C * np.exp(np.minimum(Q, _Q_MAX)))[:, None] * be
+        if T is None:
+            return voigt_to_tensor(s_local)
+        return voigt_to_tensor(np.einsum("nba,nb->na", T, s_local))
+
     def stress_tangent(
         self, C: NDArray[np.float64], frame: NDArray[np.float64] | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
