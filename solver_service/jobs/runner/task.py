@@ -41,16 +41,22 @@ def limit_threads() -> None:
         os.environ.setdefault(var, "1")
 
 
-def _jsonable(event: dict[str, Any]) -> dict[str, Any]:
-    """Progress values as plain JSON numbers/strings (the solver may hand numpy scalars)."""
+def _jsonable(event: dict[str, Any], depth: int = 0) -> dict[str, Any]:
+    """Progress values as plain JSON numbers/strings (the solver may hand numpy scalars).
+
+    Nested objects of such values (a beat's ``cavities`` {chamber: {p_mmHg, V_mL}}) are kept,
+    two levels deep at most; anything else (arrays, lists) is dropped.
+    """
     out: dict[str, Any] = {}
     for key, value in event.items():
-        if hasattr(value, "item"):
+        if hasattr(value, "item") and getattr(value, "ndim", 0) == 0:
             value = value.item()
         if isinstance(value, float) and value != value:  # NaN is not JSON
             value = None
         if isinstance(value, (int, float, str, bool)) or value is None:
             out[str(key)] = value
+        elif isinstance(value, dict) and depth < 2:
+            out[str(key)] = _jsonable(value, depth + 1)
     return out
 
 
@@ -82,35 +88,55 @@ def _segments(
     load-fraction grid (mechanics/load_stepping.py). So a checkpoint is: stop, store the
     partial solution, resume from it. A segment that converged no new step is not stopped
     again, so a slow step cannot loop forever. With ``every_s=None`` the solve is one segment.
+
+    A beat run (``protocol: beat``) stops the same way between time steps; its partial
+    solution carries a ``beat.resume`` block (unknowns, predictor, Lumens history, circulation
+    and step-size state) from which it goes on exactly (protocols/beat.py). It is stopped for
+    a checkpoint only inside its time loop (once a time-step event was seen): a pre-run or
+    inflation stopped half way has nothing to resume from. Its progress is counted in
+    accepted time steps (``series.t``), and its events already carry the global step number.
     """
     from solver_service.simulate import run_simulation
 
     cancelled = False
     allow = checkpoint is not None and every_s is not None
-    if getattr(request, "protocol", "static") == "beat":
-        # A beat cannot yet resume from a partial solution (its Lumens history and circulation
-        # state are not in the document): run it as one segment, so a crash re-runs it whole.
-        allow = False
+    beat = getattr(request, "protocol", "static") == "beat"
+
+    def done(doc: Any) -> int:
+        if doc is None:
+            return 0
+        if beat:  # accepted time steps, resumable only with a resume block
+            ok = isinstance(doc.beat, dict) and doc.beat.get("resume") is not None
+            return len(doc.series.get("t", ())) if ok else 0
+        return int(doc.n_steps)
+
     while True:
         seg_start = time.monotonic()
         calls = 0
-        done_before = 0 if resume is None else resume.n_steps
+        done_before = done(resume)
+        in_loop = [not beat]  # a beat: only once its time loop runs
 
-        def should_stop(_start: float = seg_start, _allow: bool = allow) -> bool:
+        def should_stop(_start: float = seg_start, _allow: bool = allow, _loop: list = in_loop) -> bool:
             nonlocal calls, cancelled
             calls += 1
             if user_stop():
                 cancelled = True
                 return True
+            if not _loop[0]:
+                return False
             return _allow and calls > 1 and time.monotonic() - _start >= every_s  # type: ignore[operator]
 
-        def offset(event: dict[str, Any], _n: int = done_before) -> None:
+        def offset(
+            event: dict[str, Any], _n: int = 0 if beat else done_before, _loop: list = in_loop
+        ) -> None:
+            if "beat" in event:
+                _loop[0] = True
             progress({**event, "step": event.get("step", 0) + _n} if "step" in event else event)
 
         solution = run_simulation(request, progress=offset, should_stop=should_stop, resume_from=resume)
         if solution.outcome != "cancelled" or cancelled:
             return solution
-        allow = solution.n_steps > done_before
+        allow = done(solution) > done_before
         if allow:
             checkpoint(solution)  # type: ignore[misc]
         resume = solution
