@@ -15,7 +15,8 @@ in nx against the latter. ``L2(J-1)`` is the volume-weighted RMS of J - 1 over t
 incompressibility is violated. ``--inf-sup`` also prints the discrete inf-sup constant of the
 pressure spaces on unit cubes of n^3 elements clamped on one face
 (:mod:`solver_service.fem.inf_sup`). Run:
-``PYTHONPATH=. python benchmarks/beam_convergence.py [--set graded|uniform|cross|all] [--inf-sup] [--json]``.
+``PYTHONPATH=. python benchmarks/beam_convergence.py [--set graded,uniform,cross,fine|all]
+[--inf-sup] [--json]``.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ SETS = {
     "uniform": [(4, 2, 2, 1.0), (8, 2, 2, 1.0), (16, 2, 2, 1.0), (8, 4, 4, 1.0)],
     # cross-section at fixed graded x: what ny, nz do once the clamp is resolved
     "cross": [(8, 1, 1, 3.0), (8, 2, 2, 3.0), (8, 1, 4, 3.0), (16, 1, 4, 3.0)],
+    # the finest graded meshes (30-45 s each here): where the graded limit 4.1685 comes from
+    "fine": [(16, 1, 6, 3.0), (16, 2, 4, 3.0), (24, 1, 4, 3.0)],
 }
 
 
@@ -109,7 +112,7 @@ def inf_sup_rows(levels=(1, 2, 3)) -> list[dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--set", default="graded", help="graded, uniform, cross or all")
+    ap.add_argument("--set", default="graded", help="comma-separated: graded, uniform, cross, fine; or all")
     ap.add_argument("--pressure", default="continuous", help="continuous or discontinuous")
     ap.add_argument("--inf-sup", action="store_true")
     ap.add_argument("--json", action="store_true")
