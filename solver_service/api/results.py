@@ -16,7 +16,9 @@ import io
 import json
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fastapi import HTTPException
@@ -62,6 +64,30 @@ def vtu(store: JobStore, job: Job, resolution: int) -> bytes:
         return path.read_bytes()
 
 
+def _sampler(sampling: Any, resolution: int) -> Callable[[np.ndarray], np.ndarray]:
+    """``X (E, 64, 3) -> positions (N, 3)`` at the welded samples, the basis evaluated once.
+
+    Every sample sits on the (n+1)^3 lattice of its element, so the 64 basis values come
+    from one table of (n+1)^3 rows instead of a basis (and gradient) evaluation per sample
+    per step, which was 97 % of an export (0.5 M samples at resolution 8, 2.2 s per step).
+    """
+    from shared.tricubic import tricubic_basis
+
+    n = resolution
+    s = np.linspace(0.0, 1.0, n + 1)
+    g3, g2, g1 = np.meshgrid(s, s, s, indexing="ij")
+    lattice = np.stack([g1.reshape(-1), g2.reshape(-1), g3.reshape(-1)], axis=1)  # xi1 fastest
+    table = tricubic_basis(lattice)[0]  # (m, 64)
+    ijk = np.rint(np.asarray(sampling.xi) * n).astype(np.int64)
+    phi = table[ijk[:, 0] + (n + 1) * ijk[:, 1] + (n + 1) ** 2 * ijk[:, 2]]
+    element = np.asarray(sampling.element)
+
+    def positions(X: np.ndarray) -> np.ndarray:
+        return np.einsum("ka,kac->kc", phi, X[element])
+
+    return positions
+
+
 def xdmf(store: JobStore, job: Job, resolution: int) -> bytes:
     """Every converged step as an XDMF time series (time = load fraction), data inline as XML."""
     import meshio
@@ -70,13 +96,14 @@ def xdmf(store: JobStore, job: Job, resolution: int) -> bytes:
 
     mesh, solution = _documents(store, job)
     sampling = sample_volume(mesh, resolution)
-    reference = sampling.positions(mesh.element_values())
+    positions = _sampler(sampling, resolution)
+    reference = positions(mesh.element_values())
     with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
         path = Path(tmp) / "result.xdmf"
         with meshio.xdmf.TimeSeriesWriter(path, data_format="XML") as writer:
             writer.write_points_cells(reference, [("hexahedron", sampling.hexes)])
             for fraction, par in zip(solution.load_fraction, solution.parameters, strict=False):
-                current = sampling.positions(mesh.element_values(par))
+                current = positions(mesh.element_values(par))
                 writer.write_data(float(fraction), point_data={"displacement": current - reference})
         return path.read_bytes()
 
@@ -100,7 +127,8 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
 
     mesh, solution = _documents(store, job)
     sampling = sample_volume(mesh, resolution)
-    reference = sampling.positions(mesh.element_values())
+    positions = _sampler(sampling, resolution)
+    reference = positions(mesh.element_values())
     hexes = np.asarray(sampling.hexes, dtype=np.int64)
     h5name = f"{job.id}.h5"
     n, m = reference.shape[0], hexes.shape[0]
@@ -113,7 +141,7 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
             for k, (fraction, par) in enumerate(
                 zip(solution.load_fraction, solution.parameters, strict=False)
             ):
-                current = sampling.positions(mesh.element_values(par))
+                current = positions(mesh.element_values(par))
                 h5.create_dataset(f"displacement/{k}", data=current - reference)
                 grids.append(
                     f'<Grid Name="step {k + 1}" GridType="Uniform"><Time Value="{float(fraction)!r}"/>'

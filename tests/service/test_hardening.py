@@ -166,3 +166,27 @@ def test_a_validation_past_its_time_limit_is_stopped_and_refused():
         assert len(v.run(inflation_request()).request_hash) == 64  # a fresh helper took the slot
     finally:
         v.shutdown()
+
+
+@pytest.mark.benchmark
+def test_xdmf_hdf5_against_xml_at_resolution_8(service):
+    """Size and time of the two XDMF flavours for a 72-element LV, 4 load steps, resolution 8."""
+    import time
+
+    with service.client() as c:
+        job = c.submit(inflation_request(circumferential=12, longitudinal=6, steps=4), reuse=False)
+        assert c.wait(job, timeout_s=600)["state"] == "succeeded"
+    base = f"{service.url}/v1/simulations/{job}/result.xdmf"
+    sizes, times = {}, {}
+    for heavy in ("xml", "hdf5"):
+        t = time.perf_counter()
+        r = httpx.get(base, params={"resolution": 8, "heavy": heavy}, timeout=600)
+        times[heavy] = time.perf_counter() - t
+        assert r.status_code == 200
+        sizes[heavy] = len(r.content)
+    print(
+        f"\nXDMF resolution 8: xml {sizes['xml'] / 1e6:.1f} MB in {times['xml']:.2f} s, "
+        f"hdf5 zip {sizes['hdf5'] / 1e6:.1f} MB in {times['hdf5']:.2f} s "
+        f"(x{sizes['xml'] / sizes['hdf5']:.1f} smaller, x{times['xml'] / times['hdf5']:.1f} faster)"
+    )
+    assert sizes["hdf5"] < sizes["xml"]
