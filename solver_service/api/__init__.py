@@ -20,6 +20,7 @@ The OpenAPI document is served at ``/openapi.json`` (interactive at ``/docs``). 
     curl -s -H 'Accept: application/x-npz' localhost:8000/v1/simulations/9a…/result > sol.npz
     curl -s localhost:8000/v1/simulations/9a…/result.vtu > sol.vtu      # last state (ParaView)
     curl -s localhost:8000/v1/simulations/9a…/result.xdmf > sol.xdmf    # every load step
+    curl -s 'localhost:8000/v1/simulations/9a…/result.xdmf?heavy=hdf5' > sol.zip  # .xdmf + .h5
     curl -s localhost:8000/v1/simulations/9a…/series.csv                 # loads, volumes, probes
     curl -s -X DELETE localhost:8000/v1/simulations/9a…   # cancel (active) or delete (finished)
 
@@ -29,6 +30,10 @@ The OpenAPI document is served at ``/openapi.json`` (interactive at ``/docs``). 
          localhost:8000/v1/sweeps
     curl -s localhost:8000/v1/sweeps/<id>                 # counts per state, jobs with their values
     curl -s localhost:8000/v1/sweeps/<id>/summary.csv     # one row per job
+
+An identical request already queued or running answers with that job (``"shared": true``).
+Every document limit (shared/limits.py) and the cost budget are checked first; refusals are
+422 ``{"detail": [{"path", "message"}, …]}``, unexpected errors a 500 with an ``incident`` id.
 
 From Python, :class:`solver_service.client.ServiceClient` does the same (submit, wait with
 progress, fetch results). Off loopback (``--host 0.0.0.0``) a token is required and every
