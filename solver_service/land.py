@@ -51,9 +51,9 @@ def _request(mesh, material: dict[str, Any], stab: float = 0.0, **kw: Any) -> Si
 # Land P1 mesh grading towards the clamp (shared/templates/beam.py: x_i = L (i/n)^g). The
 # clamped end of an incompressible beam is a stress singularity (on the clamped face J = 1
 # forces du_x/dx = 0 against the bending strain; README "Land problem 1 convergence"):
-# uniform meshes converge at ~h^1.3 from above (8x2x2 +0.018 mm, 24x6x6 +0.0097 mm against
-# the peer's 4.1706). Graded with g = 3 the tip converges in a few elements (8x1x2: 4.16897;
-# 16x1x4: 4.16870), the cross-section (ny = 1 vs 2: 2e-4 mm) hardly matters.
+# uniform meshes converge at an observed order below 1 (8x2x2 +0.018 mm, 24x6x6 +0.0097 mm
+# against the peer's 4.1706). Graded with g = 3 the tip converges in a few elements (8x1x2:
+# 4.16897; every mesh up to 24x1x4 / 16x2x4 / 16x1x6 lies in 4.1682-4.1690).
 P1_GRADING = 3.0
 
 
