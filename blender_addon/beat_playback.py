@@ -65,26 +65,30 @@ def load_beat(
     field: str = "fibre_strain",
 ) -> BeatSeries:
     """Key one beat on ``preview`` (see the module docstring); returns its :class:`BeatSeries`."""
-    from .display import sampler_of, tessellation_of
+    from .display import tessellation_of
+    from .state_sampler import StateSampler
 
     bs = beat_series(doc, solution, beat)
     scene = context.scene
     fps = scene.render.fps / scene.render.fps_base
     step = frames_for(bs.times, fps, speed)
-    sampler = sampler_of(preview)
+    tess = tessellation_of(doc, int(preview["hermite_resolution"]))  # once: samplers share it
+    if tess.n_vertices != len(preview.data.vertices):
+        raise ValueError(f"preview {preview.name!r} does not match its document; rebuild the preview")
+    sampler = StateSampler.build(doc.element_map, tess.element, tess.xi)
     positions = sampler.positions_of_states(bs.states)
     playback.load_positions(preview, positions, frame_start=1, frame_step=step)
     # fields per state, as point attributes (they survive save/reload with the mesh)
-    tess = tessellation_of(doc, int(preview["hermite_resolution"]))
-    fs = fields.FieldSamplers.build(doc, tess.element, tess.xi)
+    fs = fields.FieldSamplers.build(doc, tess.element, tess.xi, position=sampler)
     mesh = preview.data
     for attr in [a.name for a in mesh.attributes if a.name.startswith(FIELD_PREFIX)]:
         mesh.attributes.remove(mesh.attributes[attr])
     ranges = {}
-    for name, values in (
-        ("displacement", fs.displacement(bs.states)),
+    computed = (
+        ("displacement", fs.displacement(bs.states, positions)),
         ("fibre_strain", fs.fibre_strain(bs.states)),
-    ):
+    )
+    for name, values in computed:
         for i in range(values.shape[0]):
             a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")
             a.data.foreach_set("value", values[i].astype(np.float32))

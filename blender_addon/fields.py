@@ -35,8 +35,15 @@ class FieldSamplers:
     reference: NDArray[np.float64]  # (V, 3) reference positions
 
     @classmethod
-    def build(cls, doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.float64]) -> FieldSamplers:
-        pos = StateSampler.build(doc.element_map, element, xi)
+    def build(
+        cls,
+        doc: MeshDocument,
+        element: NDArray[np.int64],
+        xi: NDArray[np.float64],
+        position: StateSampler | None = None,
+    ) -> FieldSamplers:
+        """Samplers at (element, xi); ``position`` reuses a position sampler already built."""
+        pos = position if position is not None else StateSampler.build(doc.element_map, element, xi)
         grads = tuple(StateSampler.build(doc.element_map, element, xi, derivative=k) for k in range(3))
         J = np.stack([g.positions(doc.parameters) for g in grads], axis=2)  # (V, 3 x_i, 3 xi_k)
         det = np.linalg.det(J)
@@ -54,10 +61,12 @@ class FieldSamplers:
             fibre = frames[:, :, 0]
         return cls(pos, grads, inv, fibre, pos.positions(doc.parameters))  # type: ignore[arg-type]
 
-    def displacement(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
-        """|u| at the vertices (S, V), mm."""
-        x = self.position.positions_of_states(states).astype(np.float64)
-        return np.linalg.norm(x - self.reference[None], axis=2)
+    def displacement(
+        self, states: NDArray[np.float64], positions: NDArray[np.float32] | None = None
+    ) -> NDArray[np.float64]:
+        """|u| at the vertices (S, V), mm (``positions`` (S, V, 3) if already sampled)."""
+        x = self.position.positions_of_states(states) if positions is None else positions
+        return np.linalg.norm(x - self.reference[None].astype(np.float32), axis=2).astype(np.float64)
 
     def fibre_strain(self, states: NDArray[np.float64]) -> NDArray[np.float64]:
         """E_ff at the vertices (S, V); zero where undefined or without fibres."""
@@ -65,9 +74,12 @@ class FieldSamplers:
         V = self.reference.shape[0]
         if self.fibre is None:
             return np.zeros((S, V))
-        dx = np.stack([g.positions_of_states(states).astype(np.float64) for g in self.gradient], axis=3)
-        F = np.einsum("svik,vkj->svij", dx, self.reference_inverse)  # (S, V, 3, 3)
-        Ff = np.einsum("svij,vj->svi", F, self.fibre)
+        # F f0 = (dx/dxi) (dX/dxi)^-1 f0 = sum_k dx/dxi_k a_k with a = (dX/dxi)^-1 f0 per vertex,
+        # so the (S, V, 3, 3) deformation gradient is never formed
+        a = np.einsum("vkj,vj->vk", self.reference_inverse, self.fibre)  # (V, 3)
+        Ff = np.zeros((S, V, 3))
+        for k, g in enumerate(self.gradient):
+            Ff += g.positions_of_states(states) * a[None, :, k, None].astype(np.float32)
         E = 0.5 * (np.einsum("svi,svi->sv", Ff, Ff) - 1.0)
         undefined = ~np.any(self.reference_inverse != 0, axis=(1, 2))
         E[:, undefined] = 0.0
