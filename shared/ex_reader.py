@@ -59,7 +59,8 @@ EX_LABELS = {
     "d3/ds1ds2ds3": "d123",
 }
 #: per-direction basis names this importer maps into the tricubic-Hermite space
-HERMITE, LINEAR = "c.Hermite", "l.Lagrange"
+HERMITE, LINEAR, SERENDIPITY = "c.Hermite", "l.Lagrange", "c.HermiteSerendipity"
+_KEYWORD = re.compile(r"(Node:|Element:|Define |Node template:|Element template:|Group name:|!#|Shape\.|#)")
 N_FACES = {"line": 2, "line*line": 4, "line*line*line": 6}
 
 
@@ -159,6 +160,7 @@ class _Reader:
         self.field = field  # the coordinate field asked for, or None: 'coordinates', else the first
         self.chosen: str | None = field
         self.others: set[str] = set()  # other coordinate fields seen (skipped)
+        self.other_fields: set[str] = set()  # non-coordinate fields (fibres, markers ...), skipped
 
     def choose(self, names: list[str]) -> None:
         """Fix the imported coordinate field at the first template that has coordinate fields."""
@@ -201,10 +203,10 @@ class _Reader:
             raise self.error(f"{what}: expected {n} numbers, found {len(vals)}")
         return vals
 
-    def data_tokens(self) -> list[str]:
-        """Tokens of the data lines that follow (numbers and quoted strings)."""
+    def data_tokens(self, need: int) -> list[str]:
+        """``need`` tokens of the data lines that follow (numbers, quoted or bare strings)."""
         out: list[str] = []
-        while (line := self.peek()) is not None and line[0] in '0123456789-+."':
+        while len(out) < need and (line := self.peek()) is not None and not _KEYWORD.match(line):
             out += shlex.split(line) if '"' in line else line.split()
             self.i += 1
         return out
@@ -262,7 +264,7 @@ def _node_header(r: _Reader, template: str) -> list[_NodeField]:
     heads = []
     for _ in range(n):
         heads.append(_field_header(r, f"node template {template}"))
-        while (nl := r.peek()) is not None and re.fullmatch(r"\S+\.\s*#Values=.*", nl):
+        while (nl := r.peek()) is not None and re.fullmatch(r".+?\.\s*#Values=.*", nl):
             r.i += 1  # its component lines: read below once the imported field is known
     r.choose([h[0] for h in heads if h[1] == "coordinate"])
     r.i = start0
@@ -270,6 +272,8 @@ def _node_header(r: _Reader, template: str) -> list[_NodeField]:
     for _ in range(n):
         name, ftype, csys, vtype, ncomp, rest = _field_header(r, f"node template {template}")
         coord = ftype == "coordinate" and name == r.chosen
+        if ftype != "coordinate" and not name.startswith("marker"):
+            r.other_fields.add(name)
         if coord and not _is_coordinate(ftype, csys, vtype, ncomp):
             raise r.error(
                 f"node template {template}: coordinate field {name!r} is {csys or 'untyped'} {vtype} "
@@ -280,7 +284,7 @@ def _node_header(r: _Reader, template: str) -> list[_NodeField]:
         comps = []
         for _c in range(ncomp):
             line = r.next(f"a component of field {name!r}")
-            m = re.fullmatch(r"\S+\.\s*#Values=(\d+)\s*(?:\((.*)\))?", line)
+            m = re.fullmatch(r".+?\.\s*#Values=(\d+)\s*(?:\((.*)\))?", line)
             if m is None:
                 raise r.error(
                     f"node template {template}, field {name!r}: expected a component line like "
@@ -309,8 +313,30 @@ def _basis_factors(basis: str) -> list[str]:
     return basis.split("*")
 
 
-def _n_functions(basis: str) -> int:
-    return 8 * 2 ** sum(1 for f in _basis_factors(basis) if f == HERMITE)
+def basis_kinds(basis: str) -> list[str] | None:
+    """Per direction ``H`` (c.Hermite), ``L`` (l.Lagrange) or ``S`` (c.HermiteSerendipity), or
+    None for a basis not mapped here: other factors (quadratic/cubic Lagrange, simplex), a
+    serendipity group mixed with tensor Hermite directions, or a serendipity link list (the
+    ``(2;3)`` on the group's first factor) that does not name exactly the other S directions."""
+    facs = _basis_factors(basis)
+    if len(facs) != 3:
+        return None
+    kinds = [{HERMITE: "H", LINEAR: "L", SERENDIPITY: "S"}.get(f.split("(")[0]) for f in facs]
+    if None in kinds:
+        return None
+    ser = [j for j in range(3) if kinds[j] == "S"]
+    if ser:
+        link = re.search(r"\(([\d;]+)\)", facs[ser[0]])
+        linked = sorted(int(v) - 1 for v in link.group(1).split(";")) if link else []
+        if len(ser) < 2 or "H" in kinds or linked != ser[1:]:
+            return None
+    return kinds  # type: ignore[return-value]
+
+
+def _n_functions(kinds: list[str]) -> int:
+    """Basis functions of the element: per node 2^h (tensor Hermite) or 1 + s (serendipity)."""
+    s = kinds.count("S")
+    return 8 * (1 + s if s else 2 ** kinds.count("H"))
 
 
 def _element_header(r: _Reader, dim: int, shape: str, template: str, start: int) -> _ElementTemplate:
@@ -336,7 +362,7 @@ def _element_header(r: _Reader, dim: int, shape: str, template: str, start: int)
         bases = []
         for _c in range(ncomp):
             line = r.next(f"a component of field {name!r}")
-            m = re.fullmatch(r"(\S+)\.\s*([^,]+),\s*([^,]+),\s*(.*?)\.?(?:\s*scale factor set=(\S+))?", line)
+            m = re.fullmatch(r"(.+?)\.\s+([^,]+),\s*([^,]+),\s*(.*?)\.?(?:\s*scale factor set=(\S+))?", line)
             if m is None:
                 raise r.error(
                     f"element template {template}, field {name!r}: cannot read component line {line!r}"
@@ -385,9 +411,10 @@ def _key(funcs: list[list[_Term]] | None) -> list:
 def _functions(r: _Reader, basis: str, sf0: int, template: str, fname: str) -> list[list[_Term]] | None:
     """The basis functions' terms of one component (``#Nodes=`` then blocks of functions)."""
     r.expect(r"#Nodes=(\d+)", f"'#Nodes=' of field {fname!r}")
-    known = all(f in (HERMITE, LINEAR) for f in _basis_factors(basis)) and len(_basis_factors(basis)) <= 3
+    kinds = basis_kinds(basis)
+    known = kinds is not None
     out: list[list[_Term]] = []
-    want = _n_functions(basis) if known else None
+    want = _n_functions(kinds) if kinds is not None else None
     while want is None or len(out) < want:
         line = r.peek() or ""
         m = re.fullmatch(r"(\d+(?:\+\d+)*)\.\s*#Values=(\d+)", line)
@@ -449,21 +476,55 @@ def _functions(r: _Reader, basis: str, sf0: int, template: str, fname: str) -> l
 def _tricubic_terms(basis: str, funcs: list[list[_Term]]) -> list[list[tuple[_Term, float]]]:
     """The 64 tricubic element values (corner-major, binary slot) as signed term lists.
 
-    A Hermite direction carries its own derivative functions; a Lagrange-linear direction j
-    has derivative slot = (slot without the j flag at the corner with bit j = 1) minus (the
-    same at bit j = 0): the exact cubic-Hermite form of a linear function.
+    * A tensor Hermite direction carries its own derivative functions (zinc orders a node's
+      functions xi1-fastest over the Hermite directions' derivative flags, like our slots).
+    * A Lagrange-linear direction j: derivative slot = (slot without the j flag at the corner
+      with bit j = 1) minus (the same at bit j = 0), the exact cubic-Hermite form of a linear
+      function.
+    * A serendipity group G (zinc's c.HermiteSerendipity: per node the value and d/dxi_j, j in G):
+      its basis functions lie in the tricubic space (checked against zinc, tests/ex_import), with
+      the cross derivatives at every corner ``d_K = Σ_{i∈K} D_{K∖i}(d_i) − (|K| − 1) D_K(x)`` for
+      K ⊆ G, |K| ≥ 2, where ``D_T`` is the mixed difference over the directions T of the face
+      through the corner (``D_1 g = g(ξ1 = 1) − g(ξ1 = 0)``, ``D_12 g = g11 − g10 − g01 + g00``).
     """
-    dirs = _basis_factors(basis)
-    herm = [j for j in range(3) if dirs[j] == HERMITE]
-    per_node = 2 ** len(herm)
+    kinds = basis_kinds(basis)
+    assert kinds is not None
+    herm = [j for j in range(3) if kinds[j] == "H"]
+    ser = [j for j in range(3) if kinds[j] == "S"]
+    per_node = (1 + len(ser)) if ser else 2 ** len(herm)
+    Terms = list[tuple[_Term, float]]
 
-    def own(c: int, k: int) -> list[tuple[_Term, float]]:
-        f = sum(((k >> j) & 1) << h for h, j in enumerate(herm))
-        return [(t, 1.0) for t in funcs[c * per_node + f]]
+    def diff(g, c: int, dirs: list[int]) -> Terms:  # mixed difference D_dirs of g(corner) at c
+        out: Terms = []
+        for sub in range(1 << len(dirs)):
+            corner, sign = c, 1.0
+            for b, j in enumerate(dirs):
+                if (sub >> b) & 1:
+                    corner |= 1 << j
+                else:
+                    corner &= ~(1 << j)
+                    sign = -sign
+            out += [(t, sign * w) for t, w in g(corner)]
+        return out
 
-    def val(c: int, k: int) -> list[tuple[_Term, float]]:
+    def own(c: int, k: int) -> Terms:
+        if not ser:
+            f = sum(((k >> j) & 1) << h for h, j in enumerate(herm))
+            return [(t, 1.0) for t in funcs[c * per_node + f]]
+        K = [j for j in ser if (k >> j) & 1]
+        if len(K) <= 1:
+            f = 0 if not K else 1 + ser.index(K[0])
+            return [(t, 1.0) for t in funcs[c * per_node + f]]
+        out: Terms = []
+        for i in K:
+            rest = [j for j in K if j != i]
+            out += diff(lambda cc, i=i: own(cc, 1 << i), c, rest)
+        out += [(t, -(len(K) - 1) * w) for t, w in diff(lambda cc: own(cc, 0), c, K)]
+        return out
+
+    def val(c: int, k: int) -> Terms:
         for j in range(3):
-            if dirs[j] == LINEAR and (k >> j) & 1:
+            if kinds[j] == "L" and (k >> j) & 1:
                 hi = val(c | (1 << j), k & ~(1 << j))
                 lo = val(c & ~(1 << j), k & ~(1 << j))
                 return hi + [(t, -w) for t, w in lo]
@@ -555,8 +616,10 @@ def import_ex(text: str, source: str = "EX", field: str | None = None) -> tuple[
                 continue
             if cur_nt is None:
                 raise r.error(f"node {nid} comes before any node field header", start + 1)
-            toks = r.data_tokens()
             need = sum(f.n_tokens() for f in cur_nt)
+            toks = r.data_tokens(need)
+            if len(toks) == need and (nl := r.peek()) is not None and not _KEYWORD.match(nl):
+                toks += r.data_tokens(10**9)  # more data than the fields take: counted for the message
             if len(toks) != need:
                 raise r.error(f"node {nid}: its fields need {need} values, found {len(toks)}", start + 1)
             if group is not None:
@@ -688,13 +751,16 @@ def _build(r, nodes, node_line, elems, groups, skipped_nodes, coord_names, sourc
                 "(simplex/wedge shapes are not; zinc collapses hexahedra by repeating nodes instead)",
                 line,
             )
-        bad = [f for f in _basis_factors(t.coord_basis) if f not in (HERMITE, LINEAR)]
-        if bad or len(_basis_factors(t.coord_basis)) != 3:
+        bad = [
+            f for f in _basis_factors(t.coord_basis) if f.split("(")[0] not in (HERMITE, LINEAR, SERENDIPITY)
+        ]
+        if basis_kinds(t.coord_basis) is None:
             raise r.error(
-                f"element {eid}, field {rep.coordinate_field!r}: basis {t.coord_basis!r} is not a "
-                f"product of three factors c.Hermite / l.Lagrange (unsupported: {bad or 'dimension'}); "
-                "quadratic/cubic Lagrange and simplex bases cannot be mapped into the tricubic-Hermite "
-                "space exactly",
+                f"element {eid}, field {rep.coordinate_field!r}: basis {t.coord_basis!r} is not one "
+                "mapped here: three factors c.Hermite / l.Lagrange, or a c.HermiteSerendipity group with "
+                f"l.Lagrange (unsupported: {bad or 'this combination'}); quadratic/cubic Lagrange and "
+                "simplex bases cannot be mapped into the tricubic-Hermite space exactly, and a serendipity "
+                "group beside tensor Hermite directions is not read",
                 line,
             )
         rep.elements_per_basis[t.coord_basis] = rep.elements_per_basis.get(t.coord_basis, 0) + 1
@@ -815,5 +881,14 @@ def _build(r, nodes, node_line, elems, groups, skipped_nodes, coord_names, sourc
     rep.n_nodes, rep.n_elements = doc.n_nodes, doc.n_elements
     rep.min_scaled_jacobian = float(sj.min())
     rep.inverted = [eids[e] for e in np.flatnonzero(sj <= 0.0).tolist()]
+    if len(rep.inverted) == len(eids):
+        rep.notes.append(
+            "every element has det(dx/dxi) <= 0 somewhere: probably a left-handed xi frame "
+            "throughout (zinc integrates |det J|); the solver needs right-handed elements"
+        )
+    if r.other_fields:
+        rep.notes.append(
+            f"node/element field(s) {sorted(r.other_fields)} not imported (only the coordinates)"
+        )
     rep.sets = {"node sets": len(node_sets), "face sets": len(face_sets), "element sets": len(element_sets)}
     return doc, rep

@@ -17,6 +17,14 @@ SCAFFOLDS = [  # (module, class, parameter set, expected elements per basis or N
     ("meshtype_3d_box1", "MeshType_3d_box1", "Default", {HERMITE3: 1}, ()),
     ("meshtype_3d_solidsphere1", "MeshType_3d_solidsphere1", "Default", None, ()),
     ("meshtype_3d_tubeseptum1", "MeshType_3d_tubeseptum1", "Default", None, ()),
+    # tricubic Hermite serendipity (no cross derivatives, not zero ones): mapped exactly
+    (
+        "meshtype_3d_tubenetwork1",
+        "MeshType_3d_tubenetwork1",
+        "Default",
+        {"c.HermiteSerendipity(2;3)*c.HermiteSerendipity*c.HermiteSerendipity": 32},
+        (),
+    ),
     (
         "meshtype_3d_heartventricles1",
         "MeshType_3d_heartventricles1",
@@ -78,26 +86,22 @@ def test_scaffold_imports_with_zincs_volume_and_geometry(tmp_path, module, cls, 
         assert name in doc.element_sets or name in doc.face_sets, name
     mesh2 = fm.findMeshByDimension(2)
     faces_checked = 0
-    for name, pairs in doc.face_sets.items():
-        group = fm.findFieldByName(name).castGroup()
-        mg = group.getMeshGroup(mesh2)
+    for name, pairs in list(doc.face_sets.items())[:8]:
+        mg = fm.findFieldByName(name).castGroup().getMeshGroup(mesh2)
         assert mg.isValid() and mg.getSize() >= 1
-        for e, f in pairs[:4]:
-            axis, side = f // 2, f % 2
-            centre = np.full((1, 3), 0.5)
-            centre[0, axis] = side
-            ours, _ = at_points(X, np.array([e]), centre)
-            # the zinc 2-D element that is this face: search the group's elements for the centroid
-            it = mg.createElementiterator()
+        centroids = []  # zinc's centroids of the group's 2-D elements (evaluated through a parent)
+        it = mg.createElementiterator()
+        el = it.next()
+        while el.isValid():
+            cache.setMeshLocation(el, [0.5, 0.5])
+            centroids.append(coords.evaluateReal(cache, 3)[1])
             el = it.next()
-            best = np.inf
-            while el.isValid():
-                cache.setMeshLocation(el, [0.5, 0.5])
-                _, v = coords.evaluateReal(cache, 3)
-                best = min(best, np.abs(np.array(v) - ours[0]).max())
-                el = it.next()
-            assert best <= 1e-12 * scale, (name, e, f)
-            faces_checked += 1
+        centre = np.full((len(pairs), 3), 0.5)
+        centre[np.arange(len(pairs)), pairs[:, 1] // 2] = pairs[:, 1] % 2
+        ours, _ = at_points(X, pairs[:, 0], centre)
+        gap = np.abs(ours[:, None, :] - np.array(centroids)[None]).max(axis=2).min(axis=1)
+        assert gap.max() <= 1e-12 * scale, name  # every face pair is one of the group's faces
+        faces_checked += len(pairs)
     assert faces_checked or not groups
     # elements inverted somewhere are imported and reported, not refused
     det = jacobian_determinants(X, gauss_tensor(4))

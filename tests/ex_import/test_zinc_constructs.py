@@ -142,3 +142,78 @@ def test_versions_general_terms_scale_factors_and_a_lagrange_direction(tmp_path)
         ours = float((np.abs(jacobian_determinants(X, q)) @ q.weights).sum())
         assert abs(ours - ref) <= 1e-6 * ref  # measured ~1e-16 relative
     assert element_volumes(X).sum() > 0
+
+
+@pytest.mark.parametrize("lagrange_xi3", [False, True], ids=["serendipity(2;3)", "serendipity(2)*l.Lagrange"])
+def test_hermite_serendipity_maps_exactly_into_the_tricubic_space(tmp_path, lagrange_xi3):
+    """zinc's c.HermiteSerendipity (value and first derivatives per node, no cross derivatives) is
+    NOT tricubic Hermite with zero cross derivatives (they differ by 5e-2 here), but its functions
+    lie in the tricubic space: the import's corner cross derivatives (mixed differences, see
+    shared.ex_reader._tricubic_terms) reproduce zinc's field at random points of a random element."""
+    from cmlibs.zinc.context import Context
+    from cmlibs.zinc.element import Element, Elementbasis
+    from cmlibs.zinc.field import Field
+    from cmlibs.zinc.node import Node
+
+    from shared.tricubic import tensor_basis
+
+    context = Context("serendipity")
+    region = context.getDefaultRegion()
+    fm = region.getFieldmodule()
+    fm.beginChange()
+    coords = fm.createFieldFiniteElement(3)
+    coords.setName("coordinates")
+    coords.setTypeCoordinate(True)
+    coords.setManaged(True)
+    nodes = fm.findNodesetByFieldDomainType(Field.DOMAIN_TYPE_NODES)
+    nt = nodes.createNodetemplate()
+    nt.defineField(coords)
+    labels = [Node.VALUE_LABEL_VALUE, Node.VALUE_LABEL_D_DS1, Node.VALUE_LABEL_D_DS2, Node.VALUE_LABEL_D_DS3]
+    for lab in labels[1:]:
+        nt.setValueNumberOfVersions(coords, -1, lab, 1)
+    cache = fm.createFieldcache()
+    rng = np.random.default_rng(11)
+    for n in range(8):
+        node = nodes.createNode(n + 1, nt)
+        cache.setNode(node)
+        corner = np.array([n & 1, (n >> 1) & 1, (n >> 2) & 1], float)
+        coords.setNodeParameters(cache, -1, labels[0], 1, list(corner + 0.1 * rng.standard_normal(3)))
+        for k in range(3):
+            coords.setNodeParameters(
+                cache, -1, labels[k + 1], 1, list(np.eye(3)[k] + 0.3 * rng.standard_normal(3))
+            )
+    basis = fm.createElementbasis(3, Elementbasis.FUNCTION_TYPE_CUBIC_HERMITE_SERENDIPITY)
+    if lagrange_xi3:
+        basis.setFunctionType(3, Elementbasis.FUNCTION_TYPE_LINEAR_LAGRANGE)
+    mesh = fm.findMeshByDimension(3)
+    eft = mesh.createElementfieldtemplate(basis)
+    et = mesh.createElementtemplate()
+    et.setElementShapeType(Element.SHAPE_TYPE_CUBE)
+    assert et.defineField(coords, -1, eft) == 1
+    element = mesh.createElement(1, et)
+    element.setNodesByIdentifier(eft, list(range(1, 9)))
+    fm.endChange()
+    path = tmp_path / "serendipity.exf"
+    region.writeFile(str(path))
+    text = path.read_text()
+    doc, report = import_ex(text)
+    (name,) = report.elements_per_basis
+    assert name.startswith("c.HermiteSerendipity(2") and name.endswith("l.Lagrange") == lagrange_xi3
+    X = doc.element_values()
+    xi = rng.random((30, 3))
+    ours, _ = at_points(X, np.zeros(len(xi), dtype=np.int64), xi)
+    ref = []
+    for p in xi:
+        cache.setMeshLocation(element, list(p))
+        ref.append(coords.evaluateReal(cache, 3)[1])
+    assert np.abs(ours - np.array(ref)).max() <= 1e-13  # measured ~4e-16
+    # the naive reading (cross derivatives zero) is a different surface: the mapping matters
+    if not lagrange_xi3:
+        naive = X[0].copy()
+        naive[[8 * n + k for n in range(8) for k in (3, 5, 6, 7)]] = 0.0  # every cross-derivative slot
+        assert np.abs(tensor_basis(xi) @ naive - np.array(ref)).max() > 1e-3
+    q = gauss_tensor(4)
+    integral = fm.createFieldMeshIntegral(fm.createFieldConstant([1.0]), coords, mesh)
+    integral.setNumbersOfPoints([4])
+    _, vol = integral.evaluateReal(fm.createFieldcache(), 1)
+    assert abs(float((np.abs(jacobian_determinants(X, q)) @ q.weights).sum()) - vol) <= 1e-12 * vol
