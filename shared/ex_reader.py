@@ -23,7 +23,11 @@ What is read, and how it becomes a :class:`~shared.mesh_document.MeshDocument`:
   linear function is the cubic Hermite one whose two end derivatives equal the difference of
   the end values, so a derivative slot in that direction is (term list at the far corner) minus
   (term list at the near corner). Hence an element value may read parameters of another node of
-  the element; the document allows that (``shared.mesh_document``).
+  the element; the document allows that (``shared.mesh_document``). zinc's tricubic
+  ``c.HermiteSerendipity`` (value and first derivatives only, alone or with an ``l.Lagrange``
+  direction) is not "tricubic Hermite with zero cross derivatives": its functions lie in the
+  tricubic space with corner cross derivatives given by mixed differences
+  (:func:`_tricubic_terms`), which is how it is mapped, exactly.
 * **Faces**: 2-D elements named in a 3-D element's ``Faces:`` list become (element, local face)
   pairs (zinc's face order xi1=0, xi1=1, xi2=0, ... equals ours, ``2 * axis + side``).
 * **Groups** become sets of the same name: their nodes a node set, their 3-D elements an
