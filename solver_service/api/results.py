@@ -88,23 +88,37 @@ def _sampler(sampling: Any, resolution: int) -> Callable[[np.ndarray], np.ndarra
     return positions
 
 
+def times_of(solution: SolutionDocument) -> np.ndarray:
+    """Time value of each state: seconds for a beat (``time``), else the load fraction."""
+    return solution.time if solution.time is not None else solution.load_fraction
+
+
 def xdmf(store: JobStore, job: Job, resolution: int) -> bytes:
-    """Every converged step as an XDMF time series (time = load fraction), data inline as XML."""
+    """Every converged step as an XDMF time series, data inline as XML.
+
+    Time values: seconds for a beat, else the load fraction. Point data: displacement, and
+    with nodal fibres the fibre/sheet/normal directions and the fibre strain E_ff per state
+    (:mod:`solver_service.export`; only then is the basis gradient evaluated per state).
+    """
     import meshio
 
-    from ..export import sample_volume
+    from ..export import fibre_point_data, fibre_strain_point_data, sample_volume
 
     mesh, solution = _documents(store, job)
     sampling = sample_volume(mesh, resolution)
     positions = _sampler(sampling, resolution)
     reference = positions(mesh.element_values())
+    frames = fibre_point_data(mesh, sampling)
     with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
         path = Path(tmp) / "result.xdmf"
         with meshio.xdmf.TimeSeriesWriter(path, data_format="XML") as writer:
             writer.write_points_cells(reference, [("hexahedron", sampling.hexes)])
-            for fraction, par in zip(solution.load_fraction, solution.parameters, strict=False):
+            for t, par in zip(times_of(solution), solution.parameters, strict=False):
                 current = positions(mesh.element_values(par))
-                writer.write_data(float(fraction), point_data={"displacement": current - reference})
+                data = {"displacement": current - reference, **frames}
+                if frames:
+                    data.update(fibre_strain_point_data(mesh, sampling, par))
+                writer.write_data(float(t), point_data=data)
         return path.read_bytes()
 
 
@@ -118,7 +132,8 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
 
     Written with h5py directly (meshio's HDF writer puts the ``.h5`` file in the process's
     working directory, which a server must not do). One copy of the points and hexahedra;
-    one ``displacement/<k>`` dataset (N, 3) float64 per step; ``Time`` = load fraction. The
+    one ``displacement/<k>`` dataset (N, 3) float64 per step; ``Time`` = load fraction (seconds
+    for a beat). The
     zip is stored uncompressed: float data barely deflates and the time goes into zlib.
     """
     import h5py
@@ -138,9 +153,7 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
         with h5py.File(h5path, "w") as h5:
             h5.create_dataset("mesh/points", data=reference)
             h5.create_dataset("mesh/hexahedra", data=hexes)
-            for k, (fraction, par) in enumerate(
-                zip(solution.load_fraction, solution.parameters, strict=False)
-            ):
+            for k, (fraction, par) in enumerate(zip(times_of(solution), solution.parameters, strict=False)):
                 current = positions(mesh.element_values(par))
                 h5.create_dataset(f"displacement/{k}", data=current - reference)
                 grids.append(
@@ -185,8 +198,13 @@ def series_csv(blob: bytes) -> str:
     return out.getvalue()
 
 
+BEAT_METRICS = ("edv", "esv", "sv", "ef", "peak_pressure", "edp", "work_mmhg_ml")
+
+
 def sweep_csv(store: JobStore, jobs: list[Job], grid: dict[str, object]) -> str:
-    """One row per job of a sweep: its grid values, state, and its last converged step."""
+    """One row per job of a sweep: its grid values, state, and its last converged step; for
+    beat runs also the last completed beat's metrics per FE chamber (``<chamber>.<metric>``:
+    EDV, ESV, SV in mL, EF as a fraction, peak pressure and EDP in mmHg, work in mmHg·mL)."""
     summaries = []
     for job in jobs:
         path = store.result_path(job.id)
@@ -194,21 +212,89 @@ def sweep_csv(store: JobStore, jobs: list[Job], grid: dict[str, object]) -> str:
         summaries.append((job, s))
     vols = sorted({n for _, s in summaries if s is not None for n in s.cavity_volumes})
     probes = sorted({n for _, s in summaries if s is not None for n in s.probes})
+    fe = sorted({c for _, s in summaries if s is not None and s.beat for c in s.beat.get("chambers", {})})
+    metrics = [(c, m) for c in fe for m in BEAT_METRICS]
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
     w.writerow(
         ["job", *grid, "state", "steps", "load_fraction"]
         + [f"cavity_volume.{n}_mm3" for n in vols]
         + [f"probe.{n}.{c}_mm" for n in probes for c in "xyz"]
+        + ["beats"] * bool(fe)
+        + [f"{c}.{m}" for c, m in metrics]
     )
     for job, s in summaries:
         row: list[object] = [job.id, *((job.parameters or {}).get(k, "") for k in grid), job.state]
         if s is None or s.n_steps == 0:
-            w.writerow(row + [0, ""] + [""] * (len(vols) + 3 * len(probes)))
+            w.writerow(row + [0, ""] + [""] * (len(vols) + 3 * len(probes) + bool(fe) + len(metrics)))
             continue
         row += [s.n_steps, repr(float(s.load_fraction[-1]))]
         row += [repr(float(s.cavity_volumes[n][-1])) if n in s.cavity_volumes else "" for n in vols]
         for n in probes:
             row += [repr(float(x)) for x in s.probes[n][-1]] if n in s.probes else ["", "", ""]
+        if fe:
+            beats = (s.beat or {}).get("beats") or []
+            last = beats[-1]["chambers"] if beats else {}
+            row.append(len(beats))
+            row += [repr(float(last[c][m])) if c in last and m in last[c] else "" for c, m in metrics]
         w.writerow(row)
     return out.getvalue()
+
+
+def _beat_solution(blob: bytes, job: Job) -> SolutionDocument:
+    s = SolutionDocument.from_dict(loads_npz(blob))
+    if s.beat is None:
+        raise HTTPException(409, f"simulation {job.id} is not a beat run; its table is series.csv")
+    return s
+
+
+def cycle_csv(blob: bytes, job: Job) -> str:
+    """Every accepted time step of a beat result: t, p and V per FE chamber, every compartment's
+    p and V, flows and valve states (:func:`solver_service.commands.solve.write_cycle_csv`)."""
+    from ..commands.solve import write_cycle_csv
+
+    s = _beat_solution(blob, job)
+    with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
+        return write_cycle_csv(s, Path(tmp) / "cycle.csv").read_text()
+
+
+def partial(store: JobStore, job: Job) -> dict[str, object]:
+    """What a job has so far, while it runs: the PV series of its last checkpoint (or of its
+    result once finished) and its live progress.
+
+    ``source`` says where the series come from: ``result``, ``checkpoint`` (a running job's
+    last checkpoint, written every ``checkpoint_s``) or ``none`` (nothing saved yet; only
+    ``progress``). A beat gives ``t`` (s) and per FE chamber ``p_mmHg`` and ``V_mL`` at every
+    accepted time step, plus the metrics of the beats completed; a static run its load
+    fractions and cavity volumes (mm³).
+    """
+    from shared.errors import DocumentError
+
+    from ..circulation.metrics import MMHG_TO_KPA
+    from ..jobs.store import ACTIVE
+
+    body: dict[str, object] = {"id": job.id, "state": job.state, "progress": job.progress, "source": "none"}
+    result, checkpoint = store.result_path(job.id), store.checkpoint_path(job.id)
+    source = "result" if job.state not in ACTIVE and result.exists() else "checkpoint"
+    path = result if source == "result" else checkpoint
+    try:
+        s = SolutionDocument.from_dict(loads_npz(path.read_bytes()))
+    except (FileNotFoundError, DocumentError):  # nothing saved yet (or the job was deleted)
+        return body
+    body["source"] = source
+    if s.beat is not None:
+        body["t"] = s.series["t"].tolist() if "t" in s.series else []
+        body["chambers"] = {
+            ch: {
+                "p_mmHg": (s.series[f"{ch}.p_kpa"] / MMHG_TO_KPA).tolist(),
+                "V_mL": s.series[f"{ch}.v_ml"].tolist(),
+            }
+            for ch in s.beat["chambers"]
+            if f"{ch}.p_kpa" in s.series
+        }
+        body["beats"] = s.beat.get("beats", [])
+        body["cycle_length_s"] = s.beat.get("cycle_length_s")
+    else:
+        body["load_fraction"] = s.load_fraction.tolist()
+        body["cavity_volumes_mm3"] = {k: v.tolist() for k, v in s.cavity_volumes.items()}
+    return body

@@ -222,6 +222,27 @@ def simulation_series(job: JobDep, store: StoreDep) -> Response:
     return Response(results.series_csv(results.solution_bytes(store, job)), media_type="text/csv")
 
 
+@router.get("/{job_id}/cycle.csv", responses={**ERRORS, 409: {"model": ErrorBody}})
+def simulation_cycle(job: JobDep, store: StoreDep) -> Response:
+    """A beat result per accepted time step: t, p and V per FE chamber, every compartment's p and V,
+    flows and valve states (409 for a static run: its table is series.csv)."""
+    _finished(job)
+    blob = results.solution_bytes(store, job)
+    return Response(
+        results.cycle_csv(blob, job),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="{job.id}.cycle.csv"'},
+    )
+
+
+@router.get("/{job_id}/partial", responses=ERRORS)
+def simulation_partial(job: JobDep, store: StoreDep) -> dict[str, Any]:
+    """Results so far, also while the job runs: a beat's PV series (t, p_mmHg, V_mL per FE
+    chamber) and completed beats' metrics from its last checkpoint (``source``) or its result,
+    a static run's load fractions and cavity volumes, and the live ``progress``."""
+    return results.partial(store, job)
+
+
 @router.delete(
     "/{job_id}",
     status_code=202,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from typing import Annotated, Any
 
@@ -21,6 +22,7 @@ from .dependencies import IdPath, LimitsDep, RunnerDep, SettingsDep, StoreDep, V
 from .schemas import ErrorBody, SweepJob, SweepStatus
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"])
+_INDEX = re.compile(r"\[(\d+)\]")  # list indices may be written a[0] as well as a.0
 
 SWEEP_BODY = {
     "required": True,
@@ -34,7 +36,8 @@ SWEEP_BODY = {
                     "grid": {
                         "type": "object",
                         "description": "{dotted field path: [values]}, e.g. "
-                        '{"loads.0.value": [0.5, 1.0]}; the cartesian product is run',
+                        '{"loads.0.value": [0.5, 1.0]} or, for a beat, '
+                        '{"beat.active.contractility[0].scale": [1.0, 0.3]}; the cartesian product is run',
                         "additionalProperties": {"type": "array"},
                     },
                 },
@@ -68,7 +71,10 @@ def _create(
     except DocumentError as exc:
         raise DocumentError(f"request.{exc.path}", exc.message) from None
     base = intake.resolve_mesh(data["request"], store)
-    variants = intake.expand_grid(base, data.get("grid"), max_jobs)
+    grid = data.get("grid")
+    if isinstance(grid, dict):  # "beat.active.contractility[0].scale" == "...contractility.0.scale"
+        data["grid"] = grid = {_INDEX.sub(r".\1", str(k)): v for k, v in grid.items()}
+    variants = intake.expand_grid(base, grid, max_jobs)
     intake.check_capacity(store, len(variants), max_queued)
     checked = validator.prepare_many([v for v, _ in variants])  # every point before queuing any
     prepared = []

@@ -119,3 +119,98 @@ def test_a_beat_killed_mid_beat_resumes_and_equals_an_uninterrupted_one(tmp_path
         assert len(result.series["t"]) == len(direct.series["t"])
     finally:
         svc.stop()
+
+
+def test_static_job_partial_and_no_cycle_table(client):
+    from service_process import inflation_request
+
+    job = client.submit(inflation_request(pressure=0.3, steps=2), reuse=False)
+    assert client.wait(job, timeout_s=120)["state"] == "succeeded"
+    r = client.http.get(f"/v1/simulations/{job}/partial")
+    assert r.status_code == 200
+    body = r.json()
+    assert body["source"] == "result" and body["load_fraction"] == [0.5, 1.0]
+    assert body["cavity_volumes_mm3"]["lv"][1] > body["cavity_volumes_mm3"]["lv"][0]
+    r = client.http.get(f"/v1/simulations/{job}/cycle.csv")
+    assert r.status_code == 409 and "series.csv" in r.text
+    assert client.http.get("/v1/simulations/nosuchjob0000/partial").status_code in (404, 422)
+
+
+def _time_values(xdmf: str) -> list[float]:
+    import re
+
+    return [float(v) for v in re.findall(r'<Time Value="([^"]+)"', xdmf)]
+
+
+@pytest.mark.slow
+def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports(tmp_path):
+    import threading
+
+    base = tiny_beat()
+    base["mesh"]["element_sets"]["infarct"] = [0]  # one of the four elements
+    base["beat"]["active"]["contractility"] = [{"element_set": "infarct", "scale": 1.0}]
+    grid = {"beat.active.sigma_scale": [0.6], "beat.active.contractility[0].scale": [1.0, 0.1]}
+    svc = ServiceProcess(tmp_path / "data", env={"HERMITE_HEART_CHECKPOINT_S": "1"}).start()
+    try:
+        with svc.client() as c, svc.client() as c2:
+            sweep = c.sweep(base, grid, reuse=False)
+            assert len(sweep["jobs"]) == 2
+            healthy, infarct = (j["id"] for j in sweep["jobs"])
+            assert sweep["jobs"][1]["parameters"] == {
+                "beat.active.sigma_scale": 0.6,
+                "beat.active.contractility.0.scale": 0.1,
+            }
+            events: list[dict] = []
+            follower = threading.Thread(target=lambda: events.extend(c2.events(infarct)), daemon=True)
+            follower.start()
+            partials = []
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and c.status(healthy)["state"] in ("queued", "running"):
+                body = c.http.get(f"/v1/simulations/{healthy}/partial").json()
+                if body["source"] == "checkpoint":
+                    partials.append(body)
+                time.sleep(0.3)
+            follower.join(timeout=300)
+            status = c.sweep_status(sweep["id"])
+            assert status["state"] == "succeeded", status
+            # SSE: per-step beat progress with time, phase and the cavity's p and V
+            prog = [e["progress"] for e in events if e.get("progress") and e["progress"].get("accepted")]
+            assert prog, "no accepted-step progress event seen"
+            assert all(p["beat"] == 1 and 0 < p["t"] <= 0.5 + 1e-9 for p in prog)
+            assert {"filling", "isovolumic contraction", "ejection"} & {p["phase"] for p in prog}
+            assert all({"p_mmHg", "V_mL"} <= set(p["cavities"]["lv"]) for p in prog)
+            # the healthy beat's result, its partial views while it ran, and its exports
+            sol = SolutionDocument.from_dict(c.result(healthy))
+            sick = SolutionDocument.from_dict(c.result(infarct))
+            assert sol.beat["sigma_scale"] == 0.6
+            ef = sol.beat["beats"][0]["chambers"]["lv"]["ef"]
+            ef_sick = sick.beat["beats"][0]["chambers"]["lv"]["ef"]
+            assert ef_sick < ef - 0.01, (ef, ef_sick)  # a quarter of the wall at 10 % contractility
+            t = sol.series["t"]
+            assert partials, "no checkpoint-backed partial result while running"
+            for body in partials:
+                n = len(body["t"])
+                assert 0 < n < len(t)
+                # a prefix of the final series (the resumed segments go on exactly)
+                np.testing.assert_array_equal(body["t"], t[:n])
+                np.testing.assert_allclose(body["chambers"]["lv"]["V_mL"], sol.series["lv.v_ml"][:n], rtol=0)
+            final = c.http.get(f"/v1/simulations/{healthy}/partial").json()
+            assert final["source"] == "result" and len(final["t"]) == len(t)
+            assert final["beats"][0]["chambers"]["lv"]["ef"] == ef
+            csv_text = c.http.get(f"/v1/simulations/{healthy}/cycle.csv").text
+            rows = csv_text.strip().splitlines()
+            head = rows[0].split(",")
+            assert len(rows) == len(t) + 1
+            for col in ("t_s", "lv_p_mmHg", "lv_V_mL", "V_sa_mL", "p_la_mmHg", "open_av"):
+                assert col in head, col
+            last = dict(zip(head, rows[-1].split(","), strict=True))
+            assert float(last["t_s"]) == t[-1] and float(last["lv_V_mL"]) == sol.series["lv.v_ml"][-1]
+            xdmf = c.http.get(f"/v1/simulations/{healthy}/result.xdmf", params={"resolution": 1}).text
+            np.testing.assert_allclose(_time_values(xdmf), sol.time, rtol=1e-15)
+            assert sol.time[-1] == pytest.approx(0.5)  # seconds, not load fractions
+            summary = c.http.get(f"/v1/sweeps/{sweep['id']}/summary.csv").text.strip().splitlines()
+            head = summary[0].split(",")
+            rows = [dict(zip(head, r.split(","), strict=True)) for r in summary[1:]]
+            assert [float(r["lv.ef"]) for r in rows] == [ef, ef_sick]
+    finally:
+        svc.stop()
