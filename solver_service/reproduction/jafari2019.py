@@ -153,7 +153,8 @@ def prepare(opts: Options) -> tuple[MeshDocument, dict, dict]:
     if opts.unload:
         from ..unloading.unload import unload_for_reproduction
 
-        mesh, unload_info = unload_for_reproduction(mesh, opts.unload)
+        mesh, unload_info = unload_for_reproduction(mesh, opts.unload, log=_log)
+        document_files.save(mesh.to_dict(), Path(opts.out) / f"unloaded_{opts.unload}.npz")
     region = grow_infarct(mesh, TARGET_FRACTION)
     mesh = with_element_set(mesh, INFARCT_SET, region.elements)
     return mesh, region.to_dict(), unload_info

@@ -1,0 +1,384 @@
+"""Unloaded reference states (``../shared/docs/physiology.md`` §4.2, §4.3).
+
+Two methods, both on the passive model of the reproduction (reduced Holzapfel–Ogden of Jafari
+2019, mixed u–p incompressibility, nodal fibres, the ``base`` face set fixed — the same valve
+plane as the beat):
+
+- **Klotz deflation** (§4.2): V0 = EDV·(0.6 − 0.006·EDP) per ventricle (:mod:`.klotz`), then
+  volume-constrained passive solves from the loaded (imaged) geometry down to V0 — the bordered
+  Newton of :mod:`solver_service.mechanics.coupling` with a "0D side" that prescribes the cavity
+  volumes (V0D(P) = V_target, ∂V0D/∂P = 0: the cavity pressures are Lagrange multipliers,
+  negative while deflating), in ``steps`` equal volume decrements. Incompressibility keeps the
+  wall volume; |ΔV_wall|/V_wall is measured and reported (the mixed form holds J = 1 weakly, so
+  it is small but not zero).
+- **Fixed point / backward displacement** (§4.3, Sellier 2011, Bols 2013):
+  X^{k+1} = x_target − u(X^k), u the displacement of the forward passive inflation of X^k to
+  EDP, applied to *all* geometric parameters (positions and Hermite derivatives), until
+  ‖x(X^k) − x_target‖/‖x_target‖ < tol (1e-4), at most ``max_iterations`` (10), optionally with
+  Aitken relaxation.
+
+The new reference is a MeshDocument with the deformed ``parameters`` (positions *and*
+derivatives). Scale factors: the element map (its weights hold the arc-length scale factors of
+the loaded mesh) is kept unchanged. The displacement lives in the same space (the solver uses
+the document's own map for u), so ``X_new = X + u`` is exactly the deformed geometry element by
+element and stays G1 where the loaded mesh was; only the derivative parameters no longer have
+unit arc length, which changes the parameterisation, not the geometry. Recomputing scale factors
+would re-fit the map and move the geometry; we do not.
+
+Fibres: recomputed on the unloaded reference by the template rule (:func:`shared.fibres.
+with_template_fibres`, helix +60° → −60° across the wall), because the rule is defined by the
+wall geometry (transmural depth, local circumferential direction) and the paper assigns fibres
+on the reference it simulates; pushing the loaded-state frames back by F⁻¹ would need the
+loaded fibres to be data, which for a rule-based field they are not. A mesh without a template
+rule keeps its nodal frames (stated in the result's ``fibres``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shared import fibres
+from shared.cavity import cavity_plan, volume
+from shared.errors import DocumentError
+from shared.geometry import element_volumes
+from shared.mesh_document import MeshDocument
+from shared.simulation_request import FORMAT, SimulationRequest
+
+from ..circulation.metrics import MMHG_TO_KPA
+from ..mechanics import load_stepping
+from ..mechanics.coupling import CouplingOptions, FEBody, solve_step
+from ..mechanics.linear_solver import LinearSolver
+from ..mechanics.newton import NewtonOptions
+from .klotz import klotz_edpvr
+
+HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # kPa (physiology.md §1.2)
+ML = 1000.0  # mm^3 per mL
+
+
+@dataclass
+class PassiveModel:
+    """The passive FE model of a reference mesh with one pressure load per cavity."""
+
+    mesh: MeshDocument
+    problem: Any
+    body: FEBody
+    chambers: tuple[str, ...]
+
+    @property
+    def dofmap(self):
+        return self.problem.dofmap
+
+    def deformed_parameters(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Global parameters (P, 3) of the state x (valve-plane slaves expanded)."""
+        dm = self.dofmap
+        return self.mesh.parameters + dm.expand(x)[: dm.n_u].reshape(-1, 3)
+
+
+def passive_model(
+    mesh: MeshDocument,
+    chambers: tuple[str, ...] | None = None,
+    *,
+    fixed_face_set: str = "base",
+    materials: dict | None = None,
+) -> PassiveModel:
+    """Assemble the passive model (HO of Jafari 2019, mixed, nodal fibres, ``fixed_face_set`` fixed)."""
+    from ..simulate import build
+
+    chambers = tuple(chambers or [c for c in mesh.cavities if c in ("lv", "rv", "la", "ra")])
+    for c in chambers:
+        if c not in mesh.cavities:
+            raise DocumentError(
+                f"cavities.{c}", f"unknown cavity {c!r}; the mesh has {sorted(mesh.cavities)}"
+            )
+    if fixed_face_set not in mesh.face_sets:
+        raise DocumentError(
+            "constraints", f"face set {fixed_face_set!r} missing; the mesh has {sorted(mesh.face_sets)}"
+        )
+    if fibres.FIELD not in mesh.node_fields:
+        raise DocumentError("node_fields.fibre_frame", "the mesh needs nodal fibre frames")
+    data = {
+        "format": FORMAT,
+        "version": 1,
+        "mesh": mesh.to_dict(),
+        "materials": [
+            {"element_set": None, "model": "holzapfel_ogden", "parameters": dict(materials or HO_JAFARI)}
+        ],
+        "incompressibility": {"method": "mixed", "pressure": "continuous"},
+        "fibres": {"rule": "nodal"},
+        "loads": [
+            {"type": "pressure", "face_set": mesh.cavities[c], "value": 0.0, "name": f"cavity.{c}"}
+            for c in chambers
+        ],
+        "constraints": [{"face_set": fixed_face_set, "components": [0, 1, 2], "labels": "face"}],
+        "load_steps": {"count": 4, "max_cuts": 6},
+        "solver": {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto"},
+    }
+    request = SimulationRequest.from_dict(data)
+    setup = build(request)
+    problem = setup.problem
+    plans = [cavity_plan(mesh.elements, mesh.face_sets[mesh.cavities[c]]) for c in chambers]
+    names = [f"cavity.{c}" for c in chambers]
+    have = {ld.name for ld in problem.pressures}
+    if not set(names) <= have:  # pragma: no cover - build names loads by the request
+        raise RuntimeError(f"pressure loads {names} not built (have {sorted(have)})")
+    return PassiveModel(setup.mesh, problem, FEBody(problem, names, plans), chambers)
+
+
+def cavity_volumes_ml(mesh: MeshDocument, parameters=None) -> dict[str, float]:
+    """Cavity volumes (mL) of ``mesh`` (at ``parameters``), lids included (shared.cavity)."""
+    X = mesh.element_values(parameters)
+    return {
+        c: volume(cavity_plan(mesh.elements, mesh.face_sets[f]), X) / ML for c, f in mesh.cavities.items()
+    }
+
+
+def wall_volume_mm3(mesh: MeshDocument, parameters=None) -> float:
+    return float(element_volumes(mesh.element_values(parameters)).sum())
+
+
+def inflate(
+    model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 6
+) -> tuple[NDArray[np.float64], dict]:
+    """Forward passive inflation of the model's reference to the cavity pressures (mmHg).
+
+    Returns the full unknowns x and {outcome, volumes_ml, wall_s}; raises RuntimeError when the
+    load stepping fails.
+    """
+    problem = model.problem
+    t0 = time.perf_counter()
+    base = list(problem.pressures)
+    problem.pressures = [
+        dataclasses.replace(ld, value=float(pressures_mmhg[ld.name.split(".", 1)[1]]) * MMHG_TO_KPA)
+        if ld.name.startswith("cavity.")
+        else ld
+        for ld in base
+    ]
+    x = np.zeros(model.dofmap.n_dofs)
+    if problem.prescribed is not None:
+        x[~model.dofmap.free] = problem.prescribed[~model.dofmap.free]
+    solver = LinearSolver("auto")
+    try:
+        out = load_stepping.run(
+            problem,
+            x,
+            0.0,
+            steps,
+            max_cuts,
+            solver,
+            NewtonOptions(max_iterations=25, rtol=1e-9),
+            lambda lam, res: None,
+        )
+    finally:
+        problem.pressures = base
+    if out.outcome != "converged":
+        raise RuntimeError(
+            f"passive inflation {out.outcome} at load fraction {out.load_fraction:.3g}: {out.failure}"
+        )
+    v = model.body.volumes(out.x) / ML
+    return out.x, {
+        "outcome": out.outcome,
+        "volumes_ml": dict(zip(model.chambers, v.tolist(), strict=True)),
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def _new_reference(mesh: MeshDocument, parameters: NDArray[np.float64], note: dict) -> MeshDocument:
+    """The unloaded reference: deformed parameters, the same map, fibres by the template rule."""
+    fields = {k: v for k, v in mesh.node_fields.items() if k != fibres.FIELD}
+    meta = dict(mesh.metadata)
+    meta.pop("fibres", None)
+    meta["unloading"] = note
+    bare = replace(mesh, parameters=np.asarray(parameters, dtype=float), node_fields=fields, metadata=meta)
+    try:
+        return fibres.with_template_fibres(MeshDocument.from_dict(bare.to_dict()))
+    except DocumentError:
+        kept = replace(bare, node_fields=dict(mesh.node_fields))
+        meta["unloading"] = {**note, "fibres": "nodal frames of the loaded mesh kept (no template rule)"}
+        return MeshDocument.from_dict(replace(kept, metadata=meta).to_dict())
+
+
+def klotz_unload(
+    mesh: MeshDocument,
+    edv_ml: dict[str, float],
+    edp_mmhg: dict[str, float],
+    *,
+    steps: int = 8,
+    tol: float = 1e-4,
+    log: Callable[[str], None] | None = None,
+) -> tuple[MeshDocument, dict]:
+    """Klotz deflation of ``mesh`` (the loaded geometry) to V0 per chamber (see module docstring).
+
+    Parameters
+    ----------
+    edv_ml, edp_mmhg : {chamber: float}
+        The loaded state's EDV (mL; e.g. the mesh's own cavity volumes) and its assumed EDP (mmHg)
+        for every chamber to deflate (the others are left free, at zero pressure).
+    steps : int
+        Equal volume decrements from the mesh's volumes to V0 (each halved on failure, 4 times).
+    tol : float
+        Required relative volume error |V − V0|/V0 at the end.
+
+    Returns
+    -------
+    (MeshDocument, dict)
+        The unloaded reference and a report (V0, reached volumes and errors, wall volume change,
+        cavity pressures at V0 in mmHg, Newton iterations, wall time).
+    """
+    t0 = time.perf_counter()
+    chambers = tuple(edv_ml)
+    if set(edp_mmhg) != set(chambers):
+        raise DocumentError("edp", f"give an EDP for exactly the chambers {sorted(chambers)}")
+    curves = {c: klotz_edpvr(float(edv_ml[c]), float(edp_mmhg[c]), path=f"klotz.{c}") for c in chambers}
+    model = passive_model(mesh, chambers)
+    body = model.body
+    x = np.zeros(model.dofmap.n_dofs)
+    v_start = body.volumes(x)
+    v0 = np.array([curves[c].v0 * ML for c in chambers])
+    solver = LinearSolver("auto")
+    opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))
+    P = np.zeros(len(chambers))
+    frac, incr, its, cuts = 0.0, 1.0 / steps, 0, 0
+    while frac < 1.0 - 1e-12:
+        nxt = min(1.0, frac + incr)
+        target = v_start + nxt * (v0 - v_start)
+
+        def zero_d(_P, _t=target):
+            return _t.copy(), np.zeros((len(_t), len(_t)))
+
+        res = solve_step(body, zero_d, x, P, solver, opts)
+        if log is not None:
+            log(
+                f"klotz deflation: {100 * nxt:.0f} % of the way to V0 "
+                f"{'converged' if res.converged else 'failed (' + res.reason + ')'}, "
+                f"P = {np.round(res.P / MMHG_TO_KPA, 2).tolist()} mmHg"
+            )
+        if not res.converged:
+            cuts += 1
+            if cuts > 4:
+                raise RuntimeError(
+                    f"Klotz deflation failed at {100 * frac:.0f} % of the way to V0: {res.reason}"
+                )
+            incr *= 0.5
+            continue
+        x, P, frac, cuts = res.x, res.P, nxt, 0
+        its += res.iterations
+    par = model.deformed_parameters(x)
+    wall0, wall1 = wall_volume_mm3(mesh), wall_volume_mm3(mesh, par)
+    reached = body.volumes(x)
+    note = {
+        "method": "klotz",
+        "edv_ml": {c: float(edv_ml[c]) for c in chambers},
+        "edp_mmhg": {c: float(edp_mmhg[c]) for c in chambers},
+        "v0_ml": {c: curves[c].v0 for c in chambers},
+        "reached_ml": dict(zip(chambers, (reached / ML).tolist(), strict=True)),
+        "volume_error": dict(zip(chambers, (np.abs(reached - v0) / v0).tolist(), strict=True)),
+        "pressure_at_v0_mmhg": dict(zip(chambers, (P / MMHG_TO_KPA).tolist(), strict=True)),
+        "wall_volume_change": (wall1 - wall0) / wall0,
+        "newton_iterations": its,
+        "steps": steps,
+        "wall_s": time.perf_counter() - t0,
+        "scale_factors": "element map (scale factors) of the loaded mesh kept; parameters deformed",
+    }
+    return _new_reference(mesh, par, note), note
+
+
+def fixed_point_unload(
+    mesh: MeshDocument,
+    edp_mmhg: dict[str, float],
+    *,
+    tol: float = 1e-4,
+    max_iterations: int = 10,
+    aitken: bool = False,
+    steps: int = 4,
+    log: Callable[[str], None] | None = None,
+) -> tuple[MeshDocument, dict]:
+    """Backward-displacement unloading of ``mesh`` (the target loaded at ``edp_mmhg``), §4.3.
+
+    X^{k+1} = x_target − u(X^k) on all parameters; error ‖x(X^k) − x_target‖/‖x_target‖ over all
+    parameters (positions and derivatives, mm); Aitken's Δ² relaxation of the update if
+    ``aitken``. Raises RuntimeError when a forward solve fails; the report says whether ``tol``
+    was met within ``max_iterations``.
+    """
+    t0 = time.perf_counter()
+    chambers = tuple(edp_mmhg)
+    target = mesh.parameters.copy()
+    norm_t = float(np.linalg.norm(target))
+    X = target.copy()
+    history: list[float] = []
+    omega, r_prev = 1.0, None
+    converged = False
+    inflations = []
+    for k in range(max_iterations + 1):
+        ref = _new_reference(mesh, X, {"method": "fixed-point", "iteration": k})
+        model = passive_model(ref, chambers)
+        xk, info = inflate(model, edp_mmhg, steps=steps)
+        inflations.append(info)
+        loaded = model.deformed_parameters(xk)
+        r = target - loaded  # residual of the fixed point
+        err = float(np.linalg.norm(r)) / norm_t
+        history.append(err)
+        if log is not None:
+            log(f"fixed point: iteration {k}, error {err:.3e} (tol {tol:g}), V {info['volumes_ml']} mL")
+        if err < tol:
+            converged = True
+            break
+        if k == max_iterations:
+            break
+        if aitken and r_prev is not None:
+            dr = (r - r_prev).ravel()
+            den = float(dr @ dr)
+            if den > 0:
+                omega = -omega * float(r_prev.ravel() @ dr) / den
+                omega = float(np.clip(omega, 0.1, 2.0))
+        X = X + omega * r  # = x_target − u(X) when omega = 1
+        r_prev = r
+    unloaded = ref
+    note = {
+        "method": "fixed-point",
+        "edp_mmhg": {c: float(edp_mmhg[c]) for c in chambers},
+        "iterations": len(history) - 1,
+        "errors": history,
+        "converged": converged,
+        "tol": tol,
+        "aitken": aitken,
+        "volumes_ml": {c: v for c, v in cavity_volumes_ml(unloaded).items() if c in chambers},
+        "reinflated_ml": inflations[-1]["volumes_ml"],
+        "target_ml": {c: v for c, v in cavity_volumes_ml(mesh).items() if c in chambers},
+        "wall_volume_change": (wall_volume_mm3(unloaded) - wall_volume_mm3(mesh)) / wall_volume_mm3(mesh),
+        "wall_s": time.perf_counter() - t0,
+        "scale_factors": "element map (scale factors) of the loaded mesh kept; parameters updated",
+    }
+    unloaded = MeshDocument.from_dict(
+        replace(unloaded, metadata={**unloaded.metadata, "unloading": note}).to_dict()
+    )
+    return unloaded, note
+
+
+# Assumed end-diastolic pressures of the imaged (template) geometry, physiology.md §4.2 step 1:
+# LV 8-10 mmHg, RV 4-6 mmHg; we take the middle.
+DEFAULT_EDP_MMHG = {"lv": 9.0, "rv": 5.0}
+
+
+def unload_for_reproduction(
+    mesh: MeshDocument, method: str, log: Callable[[str], None] | None = None
+) -> tuple[MeshDocument, dict]:
+    """Unload a template heart taken as the ED geometry (EDV = its cavities, EDP :data:`DEFAULT_EDP_MMHG`)."""
+    chambers = [c for c in ("lv", "rv") if c in mesh.cavities]
+    edp = {c: DEFAULT_EDP_MMHG[c] for c in chambers}
+    vols = cavity_volumes_ml(mesh)
+    if method == "klotz":
+        ref, note = klotz_unload(mesh, {c: vols[c] for c in chambers}, edp, log=log)
+    elif method == "fixed-point":
+        ref, note = fixed_point_unload(mesh, edp, log=log)
+    else:
+        raise DocumentError("unload", f"must be 'klotz' or 'fixed-point', got {method!r}")
+    after = cavity_volumes_ml(ref)
+    note = {**note, "volumes_ml": {f"{c}_unloaded_ml": after[c] for c in chambers}}
+    return ref, note
