@@ -25,12 +25,20 @@ class HEART_AP_preferences(bpy.types.AddonPreferences):
         description="Bearer token; needed when the service binds a non-loopback address",
     )
     timeout_s: FloatProperty(name="Request timeout (s)", default=30.0, min=1.0, max=600.0)
+    job_timeout_min: FloatProperty(
+        name="Job timeout (min)",
+        default=120.0,
+        min=1.0,
+        max=24 * 60.0,
+        description="How long a blocking (script) Simulate waits for its job; heartbeats take minutes",
+    )
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
         layout.prop(self, "service_url")
         layout.prop(self, "token")
         layout.prop(self, "timeout_s")
+        layout.prop(self, "job_timeout_min")
         layout.label(text="A loopback URL (127.0.0.1, localhost) needs no online access;")
         layout.label(text="any other URL needs Preferences > System > Network > Allow Online Access.")
 

@@ -180,7 +180,8 @@ class HEART_OT_simulate(bpy.types.Operator):
                 s.job_state, s.job_progress = st.get("state", ""), progress_fraction(st, total)
                 s.job_message = progress_text(st)
 
-            status = client.wait(job, on_status=note)
+            job_timeout = 60.0 * preferences.get(context).job_timeout_min
+            status = client.wait(job, on_status=note, timeout_s=job_timeout)
             s.job_state, s.job_progress = status["state"], 1.0
             if status["state"] != "succeeded":
                 return self._fail(context, describe_outcome(job, status))

@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             headless._check(bpy.ops.heart.derive(), "derive")
             print(f"derived: {s.quality}")
         prefs = module.preferences.get(bpy.context)
-        prefs.service_url, prefs.timeout_s = url, 3600.0
+        prefs.service_url, prefs.timeout_s, prefs.job_timeout_min = url, 120.0, 120.0
         if beat:
             s.protocol, s.beats, s.dt_ms, s.prerun_beats = (
                 "heartbeat",
