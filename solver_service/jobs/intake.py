@@ -197,8 +197,15 @@ def expand_grid(
     if total > max_jobs:
         raise DocumentError("grid", f"the grid has {total} combinations; the limit is {max_jobs}")
     out = []
+    # The inline mesh is shared by every variant unless the grid varies it: 256 deep copies of
+    # a large mesh would be gigabytes for one request.
+    share_mesh = "mesh" in request and not any(path.split(".")[0] == "mesh" for path, _ in axes)
     for combo in itertools.product(*(values for _, values in axes)):
-        variant = copy.deepcopy(request)
+        if share_mesh:
+            variant = copy.deepcopy({k: v for k, v in request.items() if k != "mesh"})
+            variant["mesh"] = request["mesh"]
+        else:
+            variant = copy.deepcopy(request)
         chosen = {}
         for (path, _), value in zip(axes, combo, strict=False):
             _set_path(variant, path, value)

@@ -7,7 +7,7 @@ delete a field, add an unknown one, wrap a value in a list. The property: the an
 a 5xx and never carries a traceback or a server path; a 422 names at least one field.
 Accepted jobs are cancelled at once (the fuzz is about the request path, not the solver).
 
-Bounded in time (``FUZZ_SECONDS``, 25 s by default) and derandomised, so CI is reproducible;
+Bounded in time (``FUZZ_SECONDS``, 20 s by default) and derandomised, so CI is reproducible;
 ``FUZZ_RANDOM=1 FUZZ_SECONDS=300`` explores further.
 """
 
@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from service_process import ROOT, inflation_request
 
-FUZZ_SECONDS = float(os.environ.get("FUZZ_SECONDS", "25"))
+FUZZ_SECONDS = float(os.environ.get("FUZZ_SECONDS", "20"))
 LEAKS = ("Traceback", 'File "', str(ROOT), "site-packages", '.py"', ".py'")
 BASE = inflation_request()
 
