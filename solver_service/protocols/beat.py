@@ -589,6 +589,10 @@ def run_beat(
         "inflation": inflation_info,
         "loop_wall_s": time.perf_counter() - t_loop,
         "steady_state": len(beats_out) < beat["beats"] and outcome == "converged",
+        # provenance: the step each resumed segment went on from (empty for one segment)
+        "resumed_at_steps": []
+        if resume is None
+        else [*resume_from.beat.get("resumed_at_steps", []), resume["step"]],
     }
     if outcome == "cancelled":  # stopped between steps: everything needed to go on exactly
         extra["resume"] = {

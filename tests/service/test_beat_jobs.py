@@ -36,6 +36,12 @@ def tiny_beat(**beat) -> dict:
     return doc
 
 
+def chain_of(checkpoint: Path) -> list[int]:
+    """The steps a job went on from so far, plus where its checkpoint would go on from."""
+    partial = SolutionDocument.from_dict(loads_npz(checkpoint.read_bytes()))
+    return [*partial.beat["resumed_at_steps"], partial.beat["resume"]["step"]]
+
+
 def uninterrupted(doc: dict) -> SolutionDocument:
     from solver_service.simulate import run_simulation
 
@@ -96,6 +102,7 @@ def test_a_beat_killed_mid_beat_resumes_and_equals_an_uninterrupted_one(tmp_path
             _gone, alive = psutil.wait_procs(workers, timeout=10)
             assert not alive
             killed_at = time.monotonic()
+            chain = chain_of(checkpoint)  # nobody writes it any more
 
             svc.start()
             assert "resumes from its last checkpoint" in c.status(job)["note"]
@@ -108,6 +115,8 @@ def test_a_beat_killed_mid_beat_resumes_and_equals_an_uninterrupted_one(tmp_path
             assert steps and min(steps) > step_at_kill - 1
             result = SolutionDocument.from_dict(c.result(job))
         assert result.outcome == "converged" and result.beat.get("resume") is None
+        # the restarted job went on from the file's state (its segments continue the chain)
+        assert result.beat["resumed_at_steps"][: len(chain)] == chain and chain[-1] >= step_at_kill
         direct = uninterrupted(doc)
         diff = max_difference(result, direct)
         print(
@@ -214,3 +223,55 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
             assert [float(r["lv.ef"]) for r in rows] == [ef, ef_sick]
     finally:
         svc.stop()
+
+
+def _wait_for_mid_beat_checkpoint(checkpoint: Path, min_step: int = 5, timeout_s: float = 120) -> int:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if checkpoint.exists():
+            try:
+                partial = SolutionDocument.from_dict(loads_npz(checkpoint.read_bytes()))
+            except Exception:  # read while replaced: try again
+                partial = None
+            if partial is not None and partial.beat["resume"]["step"] >= min_step:
+                return int(partial.beat["resume"]["step"])
+        time.sleep(0.05)
+    raise AssertionError(f"no checkpoint at step >= {min_step} within {timeout_s} s")
+
+
+@pytest.mark.slow
+def test_a_beat_on_dask_checkpoints_to_the_service_and_resumes_after_sigkill(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    doc = tiny_beat()
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp://",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as lc:
+        svc = ServiceProcess(
+            tmp_path / "data", dask_scheduler=lc.scheduler_address, env={"HERMITE_HEART_CHECKPOINT_S": "1"}
+        ).start()
+        try:
+            with svc.client() as c:
+                job = c.submit(doc, reuse=False)
+                # the worker shares no disk with the service: the checkpoint reached the service's
+                # data folder through the scheduler
+                checkpoint = tmp_path / "data" / "checkpoints" / f"{job}.npz"
+                step = _wait_for_mid_beat_checkpoint(checkpoint)
+                svc.kill(signal.SIGKILL)
+                chain = chain_of(checkpoint)  # what the restarted service resumes from
+                svc.start()
+                assert "resumes from its last checkpoint" in c.status(job)["note"]
+                final = c.wait(job, timeout_s=300)
+                assert final["state"] == "succeeded", final
+                result = SolutionDocument.from_dict(c.result(job))
+        finally:
+            svc.stop()
+    assert result.beat["resumed_at_steps"][: len(chain)] == chain and chain[-1] >= step
+    direct = uninterrupted(doc)
+    diff = max_difference(result, direct)
+    print(f"\nDask: SIGKILL after a checkpoint at step {step}; max |resumed - uninterrupted| = {diff:.3e}")
+    assert diff <= 1e-8

@@ -4,29 +4,78 @@ Jobs are ``client.submit(task.run_dask, ...)`` calls with ``pure=False`` (every 
 so a sweep spreads over the cluster's workers. Progress comes back as worker events on
 :data:`.task.PROGRESS_TOPIC` (``Worker.log_event`` → ``Client.subscribe_topic``), cancellation
 goes out as a named ``distributed.Event`` the task polls between load steps (ecosystem.md §d).
+
+Checkpoints (every ``checkpoint_s``, static and beat jobs alike, see :func:`.task._segments`):
+the task puts the partial solution into a named scheduler ``Variable`` and logs a
+``checkpoint`` event; a thread here fetches the Variable and writes it atomically into the
+service's checkpoint folder, from where a restarted service resumes the job exactly as on the
+local pool. The Variable is deleted when the job ends. (A task orphaned by a killed service
+runs on in its worker thread, which Dask cannot interrupt; its result is dropped, and any
+checkpoint it still sends is a state of the same deterministic run, so equally valid.)
 """
 
 from __future__ import annotations
 
+import queue
 import threading
 from concurrent.futures import Future
+from pathlib import Path
 from typing import Any
 
-from distributed import Client, Event
+from distributed import Client, Event, Variable
 
+from ..store import check_id, write_atomic
 from . import task
 from .executor import OnEvent
 
 
 class DaskExecutor:
-    def __init__(self, scheduler: str, on_event: OnEvent, *, timeout_s: float = 20.0) -> None:
+    def __init__(
+        self,
+        scheduler: str,
+        on_event: OnEvent,
+        *,
+        timeout_s: float = 20.0,
+        checkpoint_dir: Path | None = None,
+        checkpoint_s: float | None = None,
+    ) -> None:
         self.description = f"dask cluster at {scheduler}"
         self._client = Client(scheduler, timeout=timeout_s, set_as_default=False)  # type: ignore[no-untyped-call]
         self._on_event = on_event
         self._futures: dict[str, Any] = {}
         self._started: set[str] = set()
         self._lock = threading.Lock()
+        self._checkpoint_dir = checkpoint_dir
+        self._checkpoint_s = checkpoint_s if checkpoint_dir is not None else None
+        # Variable get/delete are blocking client calls: never on the client's event loop
+        # (where topic handlers and future callbacks run), so one thread does them in order.
+        self._io: queue.Queue[tuple[str, str] | None] = queue.Queue()
+        self._io_thread = threading.Thread(target=self._io_loop, name="dask-checkpoints", daemon=True)
+        self._io_thread.start()
         self._client.subscribe_topic(task.PROGRESS_TOPIC, self._event)  # type: ignore[no-untyped-call]
+
+    def _io_loop(self) -> None:
+        while True:
+            item = self._io.get()
+            if item is None:
+                return
+            op, job_id = item
+            try:
+                var = Variable(task.checkpoint_variable_name(job_id), client=self._client)  # type: ignore[no-untyped-call]
+                if op == "delete":
+                    var.delete()  # type: ignore[no-untyped-call]
+                    continue
+                with self._lock:
+                    active = job_id in self._futures
+                if not active or self._checkpoint_dir is None:
+                    continue
+                blob = var.get(timeout=10)  # type: ignore[no-untyped-call]
+                with self._lock:
+                    active = job_id in self._futures
+                if active and isinstance(blob, bytes):
+                    write_atomic(self._checkpoint_dir / f"{check_id(job_id)}.npz", blob)
+            except Exception:  # best effort: a lost checkpoint costs only recomputation
+                pass
 
     def _event(self, item: Any) -> None:
         # The handler receives (timestamp, message); the message is the dict the task logged.
@@ -36,6 +85,8 @@ class DaskExecutor:
             if event.get("event") == "started":
                 with self._lock:
                     self._started.add(msg["job"])
+            elif event.get("event") == "checkpoint":
+                self._io.put(("fetch", msg["job"]))
             try:
                 self._on_event(msg["job"], event)
             except Exception:  # progress is best effort; the job's outcome is still its result
@@ -50,6 +101,7 @@ class DaskExecutor:
             job_id,
             request_json,
             resume_npz,
+            self._checkpoint_s,
             pure=False,
             key=f"hermite-heart-solve-{job_id}-{id(out):x}",
         )
@@ -60,6 +112,7 @@ class DaskExecutor:
             with self._lock:
                 self._futures.pop(job_id, None)
                 self._started.discard(job_id)
+            self._io.put(("delete", job_id))
             if f.cancelled():
                 out.cancel()
                 out.set_running_or_notify_cancel()
@@ -88,4 +141,6 @@ class DaskExecutor:
         return False
 
     def shutdown(self) -> None:
+        self._io.put(None)
+        self._io_thread.join(timeout=5)
         self._client.close()  # type: ignore[no-untyped-call]

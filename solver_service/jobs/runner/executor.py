@@ -165,5 +165,7 @@ def make_executor(
     if dask_scheduler:
         from .dask_executor import DaskExecutor
 
-        return DaskExecutor(dask_scheduler, on_event)
+        return DaskExecutor(
+            dask_scheduler, on_event, checkpoint_dir=Path(data_dir) / "checkpoints", checkpoint_s=checkpoint_s
+        )
     return LocalExecutor(workers, data_dir, on_event, checkpoint_s=checkpoint_s, nice=nice)

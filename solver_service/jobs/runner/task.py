@@ -273,6 +273,11 @@ def cancel_event_name(job_id: str) -> str:
     return f"hermite-heart-cancel-{job_id}"
 
 
+def checkpoint_variable_name(job_id: str) -> str:
+    """The scheduler ``Variable`` holding a Dask job's latest checkpoint (see :class:`_DaskChannel`)."""
+    return f"hermite-heart-checkpoint-{job_id}"
+
+
 class _DaskChannel:
     """Progress as worker events on a topic the service subscribes to; cancel via a Dask Event."""
 
@@ -297,9 +302,21 @@ class _DaskChannel:
         return self._stop
 
     def checkpoint(self, job_id: str, blob: bytes) -> None:
-        """Not used: Dask workers need not share the service's disk (solves run in one segment)."""
+        """Hand the checkpoint to the service, which stores it on its own disk.
+
+        Dask workers need not share the service's disk, so the blob goes to a named scheduler
+        ``Variable`` (which keeps only the latest value: the scheduler's memory holds one
+        checkpoint per running job, not a history as a pub-sub topic's event log would) and a
+        ``checkpoint`` event tells the service to fetch it (dask_executor.py).
+        """
+        from distributed import Variable
+
+        Variable(checkpoint_variable_name(job_id)).set(blob)  # type: ignore[no-untyped-call]
+        self.report(job_id, {"event": "checkpoint", "bytes": len(blob)})
 
 
-def run_dask(job_id: str, request_json: bytes, resume_npz: bytes | None = None) -> dict[str, Any]:
+def run_dask(
+    job_id: str, request_json: bytes, resume_npz: bytes | None = None, checkpoint_s: float | None = None
+) -> dict[str, Any]:
     limit_threads()
-    return solve(job_id, request_json, resume_npz, _DaskChannel())
+    return solve(job_id, request_json, resume_npz, _DaskChannel(), checkpoint_s)
