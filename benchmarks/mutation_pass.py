@@ -13,6 +13,9 @@ imports the project modules fresh from the mutated file. Run it on a *copy* of t
 
 A mutant is *killed* when its test selection fails (or errors, or times out) and *survives*
 when it passes. Prints the catch rate per module and every survivor as a diff line.
+``--every k`` runs a fixed sample (every k-th mutant in mutmut's order) when the CPU budget
+does not allow all; ``--survivors-of earlier.json`` re-runs only an earlier pass's survivors
+(to show that the tests added for them kill them).
 """
 
 from __future__ import annotations
@@ -75,6 +78,7 @@ def main() -> None:
     ap.add_argument("--modules", default=",".join(PLAN))
     ap.add_argument("--timeout", type=float, default=60.0)
     ap.add_argument("--out", default="mutants.json")
+    ap.add_argument("--every", type=int, default=1, help="run every k-th mutant only (a fixed sample)")
     ap.add_argument("--survivors-of", help="re-run only the survivors listed in this earlier --out file")
     args = ap.parse_args()
     os.environ.update(
@@ -112,7 +116,7 @@ def main() -> None:
         with open(path) as fh:
             original = fh.read()
         assert run_child(tests, args.timeout) == "survived", f"{path}: tests fail without mutation"
-        ids = list_mutations(Context(source=original, filename=path))
+        ids = list_mutations(Context(source=original, filename=path))[:: args.every]
         rows = []
         t0 = time.perf_counter()
         try:

@@ -319,3 +319,65 @@ def test_materials_are_frozen(law):
     field = dataclasses.fields(material)[0].name
     with pytest.raises(dataclasses.FrozenInstanceError):
         setattr(material, field, 1.0)
+
+
+@pytest.mark.parametrize("law", list(LAWS))
+@pytest.mark.parametrize("case", DEFORMATIONS[::3], ids=lambda c: f"{c[0]}-{c[1]}-{c[2]}")
+def test_tangent_is_the_derivative_of_the_hand_stress(law, case):
+    """D (Voigt, engineering shear: PAIRS order of solver_service/fem/voigt.py) against central
+    differences of the hand-derived S above, not of the material's own S: h = 1e-6 leaves
+    truncation ~h² S''' and round-off ~1e-16 S/h, so 1e-7 of the largest entry is a real bar.
+    D must also be finite (an inf entry would make a relative comparison vacuous)."""
+    from solver_service.mechanics.voigt import PAIRS
+
+    material, hand = LAWS[law]
+    R = _rotation(6)
+    F = deformation(*case)
+    if law == "holzapfel_ogden" and abs((F.T @ F)[0, 0] - 1.0) < 1e-6:
+        pytest.skip("I4 = 1 is the fibre switch: S is not differentiable there (physiology.md §1.6)")
+    C = R @ F.T @ F @ R.T
+
+    def S_hand_global(Cg):
+        return R @ hand(R.T @ Cg @ R) @ R.T
+
+    _, D = material.stress_tangent(C[None], R[None])
+    assert np.all(np.isfinite(D))
+    h = 1e-6
+    D_fd = np.zeros((6, 6))
+    for b, (k, m) in enumerate(PAIRS):
+        dE = np.zeros((3, 3))
+        dE[k, m] = dE[m, k] = h if k == m else h / 2  # engineering shear strain h
+        dS = (S_hand_global(C + 2 * dE) - S_hand_global(C - 2 * dE)) / (2 * h)
+        D_fd[:, b] = [dS[i, j] for i, j in PAIRS]
+    assert np.abs(D[0] - D_fd).max() <= 1e-7 * max(1.0, np.abs(D_fd).max())
+
+
+def test_guccione_isotropy_flag_and_frame_requirement():
+    """b_f = b_t = b_fs is isotropic (no frame needed, S = C e^Q b E with Q = b E:E); any
+    unequal pair is anisotropic and refuses to run without a frame."""
+    assert Guccione(2.0, 5.0, 5.0, 5.0).isotropic
+    for bf, bt, bfs in ((8.0, 8.0, 4.0), (8.0, 2.0, 2.0), (2.0, 2.0, 4.0), (8.0, 2.0, 4.0)):
+        assert not Guccione(2.0, bf, bt, bfs).isotropic
+    iso = Guccione(2.0, 5.0, 5.0, 5.0)
+    F = shear(0, 1, 0.2) @ uniaxial(2, 1.1)
+    C = F.T @ F
+    E = 0.5 * (C - np.eye(3))
+    Q = 5.0 * np.sum(E * E)
+    S, _ = iso.stress_tangent(C[None], None)
+    np.testing.assert_allclose(S[0], 2.0 * np.exp(Q) * 5.0 * E, rtol=RTOL, atol=1e-14)
+    assert iso.energy(C[None])[0] == pytest.approx(1.0 * (np.exp(Q) - 1), rel=RTOL)
+    with pytest.raises(ValueError, match=r"^an anisotropic Guccione material needs a fibre frame$"):
+        Guccione(**GUC).stress_tangent(C[None], None)
+
+
+def test_exponential_guards_clip_at_200():
+    """physiology.md §1.6 'exponential overflow': the exponents are clipped at 200 so a wild
+    Newton iterate gives a huge finite energy (the line search rejects it), W = C/2 (e^200 − 1)
+    for Guccione and a/(2b)(e^200 − 1) for the isotropic HO term."""
+    C = np.diag([40.0, 40.0, 40.0])  # E = 19.5 I: Q far above 200, b (I1 − 3) = 1138
+    w = Guccione(**GUC).energy(C[None], np.eye(3)[None])[0]
+    assert w == pytest.approx(GUC["C"] / 2 * (np.exp(200.0) - 1), rel=1e-12)
+    ho = HolzapfelOgden(HO["a"], HO["b"], 0.0, HO["bf"])
+    assert ho.energy(C[None], np.eye(3)[None])[0] == pytest.approx(
+        HO["a"] / (2 * HO["b"]) * np.expm1(200.0), rel=1e-12
+    )

@@ -152,3 +152,38 @@ def test_reference_tangent_is_the_derivative_of_its_residual():
     ) / (2 * h)
     Kd = K @ d
     assert np.abs(Kd - fd).max() <= 1e-6 * np.abs(Kd).max()
+
+
+def test_volume_chunk_direct_call_without_volumetric_term_and_with_fibres():
+    """The kernel called as the compiled kernels' tests call it: default ``with_tangent``
+    (True), no volumetric term (``("none", None)``) and a fibre frame (Holzapfel–Ogden with
+    the fibre along a generic direction, stretched: I4 > 1). R_u · v = V P : W with the
+    closed-form P = F S, S = a e^{b(I1−3)} I + 2 af (I4 − 1) e^{bf (I4−1)²} f⊗f
+    (physiology.md §1.3)."""
+    from solver_service.fem.assembly import volume_chunk
+    from solver_service.mechanics.materials import HolzapfelOgden
+
+    mesh, pr = _problem(
+        {"model": "neo_hookean", "parameters": {"mu": MU}}, {"method": "penalty", "bulk_modulus": 1.0}
+    )
+    sp_ = pr.space
+    A = F0 - np.eye(3)
+    ue = sp_.X @ A.T  # element values of u = A X (the map is linear)
+    f = np.array([0.6, 0.0, 0.8])
+    s = np.array([0.0, 1.0, 0.0])
+    frame = np.stack([f, s, np.cross(f, s)], axis=1)
+    E, q = sp_.dV.shape
+    frames = np.broadcast_to(frame, (E, q, 3, 3)).copy()
+    ho = HolzapfelOgden(0.684, 9.726, 0.51, 15.779)
+    out = volume_chunk(sp_.G, sp_.dV, sp_.psi, ue, None, ho, frames, None, ("none", None), 0.0)
+    assert out.K is not None and out.K.shape == (E, 192, 192)
+    C = F0.T @ F0
+    i1, i4 = np.trace(C), f @ C @ f
+    assert i4 > 1
+    S = 0.684 * np.exp(9.726 * (i1 - 3)) * np.eye(3)
+    S += 2 * 0.51 * (i4 - 1) * np.exp(15.779 * (i4 - 1) ** 2) * np.outer(f, f)
+    P = F0 @ S
+    ve = sp_.X @ W1.T
+    V = float(sp_.dV.sum())
+    assert np.einsum("ea,ea->", out.R, ve.reshape(E, 192)) == pytest.approx(V * np.sum(P * W1), rel=TOL)
+    assert out.R.shape == (E, 192)  # no pressure rows without a mixed form
