@@ -163,7 +163,7 @@ def test_volume_chunk_direct_call_without_volumetric_term_and_with_fibres():
     from solver_service.fem.assembly import volume_chunk
     from solver_service.mechanics.materials import HolzapfelOgden
 
-    mesh, pr = _problem(
+    _mesh, pr = _problem(
         {"model": "neo_hookean", "parameters": {"mu": MU}}, {"method": "penalty", "bulk_modulus": 1.0}
     )
     sp_ = pr.space
