@@ -28,6 +28,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
 from beat_lv import beat_request
 
 TIMING_KEYS = {"wall_s", "peak_memory_mb"}  # per-beat metrics that measure the machine
+# solver effort: with Newton-Krylov the resumed run's first step factorises (a fresh process has
+# no old factor to precondition GMRES with) where the uninterrupted one ran GMRES, so these
+# counts differ there while the states agree to round-off
+EFFORT = {"newton_iterations", "factorisations", "krylov_iterations", "residual"}
 
 
 def _run(doc, until=None, resume=None, stop=None):
@@ -57,17 +61,16 @@ def _through_npz(sol: SolutionDocument) -> SolutionDocument:
     return SolutionDocument.from_dict(loads_npz(dumps_npz(sol.to_dict())))
 
 
-def _metrics(beats):
-    return [
-        {k: v for k, v in b.items() if k not in TIMING_KEYS} for b in beats
-    ]  # wall time and memory are not results
+def _metrics(beats, skip):
+    return [{k: v for k, v in b.items() if k not in skip} for b in beats]
 
 
-def max_difference(a: SolutionDocument, b: SolutionDocument) -> float:
+def max_difference(a: SolutionDocument, b: SolutionDocument, effort: bool = True) -> float:
     """Largest absolute difference over states, series and the resume block's arrays; asserts
-    equal shapes, keys and per-beat metrics."""
+    equal shapes, keys and per-beat metrics (``effort=False``: without the solver-effort counts)."""
     diffs = [0.0]
-    for name in ("time", "load_fraction", "parameters", "pressure_field", "newton_iterations"):
+    names = ("time", "load_fraction", "parameters", "pressure_field")
+    for name in names + ("newton_iterations",) * effort:
         x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
         assert x.shape == y.shape, name
         diffs.append(float(np.max(np.abs(x - y), initial=0.0)))
@@ -75,8 +78,11 @@ def max_difference(a: SolutionDocument, b: SolutionDocument) -> float:
     for d_a, d_b in ((a.series, b.series), (a.cavity_volumes, b.cavity_volumes)):
         for key in d_a:
             assert d_a[key].shape == d_b[key].shape, key
+            if not effort and key in EFFORT:
+                continue
             diffs.append(float(np.max(np.abs(d_a[key] - d_b[key]), initial=0.0)))
-    ma, mb = _metrics(a.beat["beats"]), _metrics(b.beat["beats"])
+    skip = TIMING_KEYS if effort else TIMING_KEYS | EFFORT
+    ma, mb = _metrics(a.beat["beats"], skip), _metrics(b.beat["beats"], skip)
     assert len(ma) == len(mb)
     for x, y in zip(ma, mb, strict=True):
         for ch in x["chambers"]:
@@ -122,6 +128,21 @@ def test_stopped_then_resumed_beat_equals_an_uninterrupted_one(runs):
     assert len(second.series["t"]) == len(direct.series["t"]) == 9
     diff = max_difference(direct, second)
     print(f"max |resumed - uninterrupted| = {diff:.3e}")
+    assert diff <= 1e-8
+
+
+@pytest.mark.slow
+def test_resumed_newton_krylov_beat_equals_an_uninterrupted_one(coarse):
+    # the example's strategy: GMRES preconditioned by the last factor (see EFFORT)
+    doc = copy.deepcopy(coarse)
+    doc["solver"]["strategy"] = "newton-krylov"
+    direct, _ = _run(doc, until=0.016)
+    first, _ = _run(doc, until=0.008)
+    second, _ = _run(doc, until=0.016, resume=_through_npz(first))
+    diff = max_difference(direct, second, effort=False)
+    print(f"newton-krylov: max |resumed - uninterrupted| = {diff:.3e} (states, p, V, flows)")
+    # GMRES solves to krylov_rtol 1e-10 against the direct solve: the Newton iterates differ at
+    # that relative level at most (measured: 1.2e-10 overall, 1.3e-13 mL on the volume), inside 1e-8
     assert diff <= 1e-8
 
 
@@ -180,6 +201,6 @@ def test_a_whole_beat_stopped_three_times_equals_an_uninterrupted_one():
         sol, _ = _run(doc, resume=partial, stop=None if stop_at is None else (lambda s, _n=stop_at: s >= _n))
         partial = _through_npz(sol)
     assert sol.outcome == "converged" and sol.beat.get("resume") is None
-    diff = max_difference(direct, sol)
+    diff = max_difference(direct, sol, effort=False)
     print(f"whole beat: max |resumed - uninterrupted| = {diff:.3e}")
     assert diff <= 1e-8
