@@ -43,7 +43,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
         )
         validator = Validator(
-            settings.validator_workers, settings.validation_timeout_s, settings.limits_value
+            settings.validator_workers,
+            settings.validation_timeout_s,
+            settings.limits_value,
+            fast_lane_elements=settings.validator_fast_lane_elements,
         )
         app.state.settings, app.state.store, app.state.runner = settings, store, runner
         app.state.validator = validator

@@ -67,6 +67,11 @@ class Settings(BaseSettings):
     validator_workers: int = Field(
         default=2, ge=1, le=64, description="processes that validate submissions in parallel"
     )
+    validator_fast_lane_elements: int = Field(
+        default=500,
+        ge=0,
+        description="one more validator only for requests of at most this many elements (0: none)",
+    )
     validation_timeout_s: float = Field(
         default=30.0, gt=0, description="a validation taking longer is stopped and refused (422)"
     )

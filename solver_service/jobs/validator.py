@@ -9,7 +9,11 @@ one-process pool (a *slot*), so that:
 * several submissions validate at once, and one slow validation occupies one slot only;
 * a validation that runs past ``timeout_s`` is stopped by killing its process (a thread
   cannot be interrupted) and refused with a 422; a fresh helper takes the slot;
-* a helper that dies (killed, out of memory) is replaced and the request tried once more.
+* a helper that dies (killed, out of memory) is replaced and the request tried once more;
+* one more helper, the *fast lane*, validates only small requests (at most
+  ``fast_lane_elements`` elements): a small request takes a general slot if one is free,
+  else waits for the fast lane, so even two large (slow but valid) submissions holding both
+  general slots delay it by one small validation at most.
 
 The cheap checks (limits, declared sizes, cost) run in the API process *before* a slot is
 taken (:func:`shared.limits.check_request`), so a hostile document never waits for a slot
@@ -112,20 +116,45 @@ class _Slot:
         self.pool.shutdown(wait=False, cancel_futures=True)
 
 
-class Validator:
-    """``workers`` helper processes; :meth:`prepare` validates one request within ``timeout_s``."""
+def _elements(data: dict[str, Any]) -> int:
+    mesh = data.get("mesh")
+    elements = mesh.get("elements") if isinstance(mesh, dict) else None
+    return len(elements) if isinstance(elements, list) or hasattr(elements, "shape") else 0
 
-    def __init__(self, workers: int = 2, timeout_s: float = 30.0, limits: Limits = DEFAULT_LIMITS) -> None:
+
+class Validator:
+    """``workers`` helper processes (+ the fast lane); :meth:`prepare` validates one request
+    within ``timeout_s``."""
+
+    def __init__(
+        self,
+        workers: int = 2,
+        timeout_s: float = 30.0,
+        limits: Limits = DEFAULT_LIMITS,
+        fast_lane_elements: int = 500,
+    ) -> None:
         self._ctx = multiprocessing.get_context("spawn")
         self.timeout_s = timeout_s
         self.limits = limits
         self.workers = workers
+        self.fast_lane_elements = fast_lane_elements
         self._free: queue.Queue[_Slot] = queue.Queue()
+        self._fast: queue.Queue[_Slot] = queue.Queue()
         self._all: list[_Slot] = []
-        for _ in range(workers):
-            slot = _Slot(self._ctx)
-            self._all.append(slot)
-            self._free.put(slot)
+        for lane, count in ((self._free, workers), (self._fast, 1 if fast_lane_elements > 0 else 0)):
+            for _ in range(count):
+                slot = _Slot(self._ctx)
+                self._all.append(slot)
+                lane.put(slot)
+
+    def _acquire(self, data: dict[str, Any]) -> tuple[_Slot, queue.Queue[_Slot]]:
+        """A free general slot; for a small request, the fast lane if none is free."""
+        if self.fast_lane_elements > 0 and _elements(data) <= self.fast_lane_elements:
+            try:
+                return self._free.get_nowait(), self._free
+            except queue.Empty:
+                return self._fast.get(), self._fast
+        return self._free.get(), self._free
 
     def _replace(self, slot: _Slot) -> _Slot:
         slot.kill()
@@ -135,7 +164,7 @@ class Validator:
 
     def run(self, data: dict[str, Any]) -> intake.Prepared:
         """Validate in a free slot (waiting for one), within the time limit; blocking."""
-        slot = self._free.get()
+        slot, lane = self._acquire(data)
         try:
             for attempt in (1, 2):
                 try:
@@ -155,7 +184,7 @@ class Validator:
                         raise
             raise AssertionError("unreachable")
         finally:
-            self._free.put(slot)
+            lane.put(slot)
 
     async def prepare(self, data: dict[str, Any]) -> intake.Prepared:
         """Validate one resolved request without blocking the event loop."""

@@ -190,3 +190,34 @@ def test_xdmf_hdf5_against_xml_at_resolution_8(service):
         f"(x{sizes['xml'] / sizes['hdf5']:.1f} smaller, x{times['xml'] / times['hdf5']:.1f} faster)"
     )
     assert sizes["hdf5"] < sizes["xml"]
+
+
+def test_a_small_request_overtakes_two_slow_ones_in_the_fast_lane():
+    import time
+
+    from shared.document_files import to_jsonable
+    from shared.templates import lv_ellipsoid
+    from solver_service.jobs.validator import Validator
+
+    v = Validator(workers=2, timeout_s=300.0, fast_lane_elements=500)
+    try:
+        v.run(inflation_request())  # warm every lane up (the first small one may take either)
+        v.run(inflation_request(pressure=0.2))
+        big = inflation_request()
+        big["mesh"] = to_jsonable(lv_ellipsoid(circumferential=20, longitudinal=9, transmural=3).to_dict())
+        t0 = time.perf_counter()
+        v.run(big)
+        slow = time.perf_counter() - t0  # one large validation alone
+        threads = [threading.Thread(target=v.run, args=(big,)) for _ in range(2)]
+        for t in threads:
+            t.start()
+        time.sleep(0.3)  # both general slots are busy now
+        t0 = time.perf_counter()
+        v.run(inflation_request(pressure=0.3))
+        fast = time.perf_counter() - t0
+        for t in threads:
+            t.join()
+        print(f"\nlarge validation alone {slow:.2f} s; small one behind two large: {fast:.2f} s")
+        assert fast < min(1.0, 0.5 * slow), (fast, slow)
+    finally:
+        v.shutdown()

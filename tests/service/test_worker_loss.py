@@ -52,7 +52,7 @@ def test_a_killed_validator_is_replaced(tmp_path):
                 and "spawn_main" in " ".join(k.cmdline())
                 and "resource_tracker" not in " ".join(k.cmdline())
             ]
-            assert len(helpers) == 2  # validator_workers (default 2), one process each
+            assert len(helpers) == 3  # validator_workers (default 2) + the fast lane, one process each
             for helper in helpers:  # both: the next submission surely meets a dead one
                 helper.send_signal(signal.SIGKILL)
                 helper.wait(10)
