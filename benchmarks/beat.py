@@ -54,7 +54,9 @@ def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict
                 flush=True,
             )
 
+    c0 = time.process_time()
     sol = run_simulation(req, progress=progress)
+    cpu = time.process_time() - c0  # CPU seconds of this process: less load-dependent than wall
     return {
         "mesh": list(mesh),
         "dofs": sol.n_dofs,
@@ -63,6 +65,7 @@ def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict
         if sol.failure is None
         else {k: v for k, v in sol.failure.items() if k != "residuals"},
         "wall_s": time.perf_counter() - t0,
+        "cpu_s": cpu,
         "inflation": sol.beat["inflation"],
         "prerun_edp_mmHg": sol.beat["prerun"]["edp_mmHg"],
         "beats": sol.beat["beats"],
@@ -73,7 +76,8 @@ def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict
 
 def print_run(r: dict) -> None:
     print(
-        f"mesh {'x'.join(map(str, r['mesh']))} ({r['dofs']} dofs): {r['outcome']}, {r['wall_s']:.1f} s, "
+        f"mesh {'x'.join(map(str, r['mesh']))} ({r['dofs']} dofs): {r['outcome']}, {r['wall_s']:.1f} s wall, "
+        f"{r['cpu_s']:.1f} s CPU, "
         f"inflation {r['inflation']['wall_s']:.1f} s to {r['prerun_edp_mmHg'][0]:.2f} mmHg -> "
         f"{r['inflation'].get('volume_ml', [float('nan')])[0]:.1f} mL, "
         f"max |V_FE - V_0D|/V {r['max_volume_error']:.1e}"
