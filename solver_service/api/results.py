@@ -53,14 +53,21 @@ def _documents(store: JobStore, job: Job) -> tuple[MeshDocument, SolutionDocumen
     return MeshDocument.from_dict(request["mesh"]), solution
 
 
-def vtu(store: JobStore, job: Job, resolution: int) -> bytes:
-    """The last converged state, sampled ``resolution`` times per element edge."""
+def vtu(store: JobStore, job: Job, resolution: int, t: float | None = None) -> bytes:
+    """One converged state, sampled ``resolution`` times per element edge: the last, or for a
+    beat the state nearest to time ``t`` (s). Point data: displacement, and with nodal fibres
+    the fibre frame and fibre strain E_ff (:func:`solver_service.export.export_mesh`)."""
     from ..export import export_mesh
 
     mesh, solution = _documents(store, job)
+    k = -1
+    if t is not None:
+        if solution.time is None:
+            raise HTTPException(422, "t (s) selects a state of a beat run; this run has load steps")
+        k = int(np.argmin(np.abs(solution.time - t)))
     with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
         path = Path(tmp) / "result.vtu"
-        export_mesh(mesh, path, resolution=resolution, parameters=solution.parameters[-1])
+        export_mesh(mesh, path, resolution=resolution, parameters=solution.parameters[k])
         return path.read_bytes()
 
 

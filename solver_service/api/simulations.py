@@ -172,11 +172,13 @@ def simulation_vtu(
     job: JobDep,
     store: StoreDep,
     resolution: Annotated[int, Query(ge=1, le=8, description="samples per element edge")] = 2,
+    t: Annotated[float | None, Query(ge=0, description="beat runs: the state nearest this time (s)")] = None,
 ) -> Response:
-    """The final deformed state as a VTK unstructured grid (displacement as point data)."""
+    """The final deformed state (or a beat's state nearest ``t`` s) as a VTK unstructured grid
+    (displacement, and with nodal fibres the fibre frame and E_ff, as point data)."""
     _finished(job)
     return Response(
-        results.vtu(store, job, resolution),
+        results.vtu(store, job, resolution, t),
         media_type="application/xml",
         headers={"Content-Disposition": f'attachment; filename="{job.id}.vtu"'},
     )

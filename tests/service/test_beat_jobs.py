@@ -142,6 +142,8 @@ def test_static_job_partial_and_no_cycle_table(client):
     assert body["cavity_volumes_mm3"]["lv"][1] > body["cavity_volumes_mm3"]["lv"][0]
     r = client.http.get(f"/v1/simulations/{job}/cycle.csv")
     assert r.status_code == 409 and "series.csv" in r.text
+    r = client.http.get(f"/v1/simulations/{job}/result.vtu", params={"t": 0.1})
+    assert r.status_code == 422 and "beat" in r.text
     assert client.http.get("/v1/simulations/nosuchjob0000/partial").status_code in (404, 422)
 
 
@@ -217,6 +219,24 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
             xdmf = c.http.get(f"/v1/simulations/{healthy}/result.xdmf", params={"resolution": 1}).text
             np.testing.assert_allclose(_time_values(xdmf), sol.time, rtol=1e-15)
             assert sol.time[-1] == pytest.approx(0.5)  # seconds, not load fractions
+            # a VTU of the state nearest t: its points are that state's deformed positions
+            import meshio
+
+            k = int(np.argmin(np.abs(sol.time - 0.2)))
+            vtus = {}
+            for name, params in (("mid", {"t": 0.2, "resolution": 1}), ("last", {"resolution": 1})):
+                r = c.http.get(f"/v1/simulations/{healthy}/result.vtu", params=params)
+                assert r.status_code == 200
+                (tmp_path / f"{name}.vtu").write_bytes(r.content)
+                vtus[name] = meshio.read(tmp_path / f"{name}.vtu")
+            u_mid = vtus["mid"].point_data["displacement"]
+            assert np.abs(u_mid - vtus["last"].point_data["displacement"]).max() > 1e-3
+            # displacement at the element corners (resolution 1) = the state's nodal positions - X
+            from shared.mesh_document import MeshDocument
+
+            mesh = MeshDocument.from_dict(base["mesh"])
+            corner = mesh.element_values(sol.parameters[k])[:, 0, :] - mesh.element_values()[:, 0, :]
+            assert min(np.abs(u_mid - u).sum(axis=1).min() for u in corner) < 1e-9
             summary = c.http.get(f"/v1/sweeps/{sweep['id']}/summary.csv").text.strip().splitlines()
             head = summary[0].split(",")
             rows = [dict(zip(head, r.split(","), strict=True)) for r in summary[1:]]
