@@ -227,6 +227,10 @@ def ring_modes(
     return params, modes
 
 
+def _cat(parts: list[NDArray], dtype: type) -> NDArray:
+    return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype=dtype)
+
+
 def valve_planes(
     mesh: MeshDocument, planes: Sequence[tuple[int, ValvePlane]], path: str = "constraints"
 ) -> tuple[MultiPointConstraints, NDArray[np.bool_]]:
@@ -258,6 +262,9 @@ def valve_planes(
             continue
         m = modes.shape[2]
         T = modes.reshape(-1, m)  # (3 r, m), row 3 i + comp
+        # round-off of the plane's frame (1e-17 normal parts of t1, t2) is dropped: exact zeros keep
+        # the in-plane ring's normal displacement exactly zero and the triplets few
+        T = np.where(np.abs(T) > 1e-13 * np.abs(T).max(axis=0), T, 0.0)
         r, j = np.nonzero(T)
         rows.append(dofs[r])
         masters.append(m0 + j)
@@ -265,12 +272,11 @@ def valve_planes(
         slaves.append(dofs)
         rings.append((k, plane.node_set, plane.motion, m0, m, dofs))
         m0 += m
-    cat = lambda a, t: np.concatenate(a).astype(t) if a else np.zeros(0, dtype=t)  # noqa: E731
     mpc = MultiPointConstraints(
-        slaves=np.unique(cat(slaves, np.int64)),
-        rows=cat(rows, np.int64),
-        masters=cat(masters, np.int64),
-        coef=cat(coef, np.float64),
+        slaves=np.unique(_cat(slaves, np.int64)),
+        rows=_cat(rows, np.int64),
+        masters=_cat(masters, np.int64),
+        coef=_cat(coef, np.float64),
         n_masters=m0,
         rings=rings,
     )
