@@ -62,6 +62,7 @@ EX_LABELS = {
     "d2/ds2ds3": "d23",
     "d3/ds1ds2ds3": "d123",
 }
+EX_OF_PROJECT = {p: ex for ex, p in EX_LABELS.items()}
 #: per-direction basis names this importer maps into the tricubic-Hermite space
 HERMITE, LINEAR, SERENDIPITY = "c.Hermite", "l.Lagrange", "c.HermiteSerendipity"
 _KEYWORD = re.compile(r"(Node:|Element:|Define |Node template:|Element template:|Group name:|!#|Shape\.|#)")
@@ -785,7 +786,7 @@ def _build(r, nodes, node_line, elems, groups, skipped_nodes, coord_names, sourc
                     )
                 if (term.label, term.version) not in nodes[gid]:
                     raise r.error(
-                        f"element {eid} reads {term.label} version {term.version + 1} of node {gid}, "
+                        f"element {eid} reads {EX_OF_PROJECT[term.label]} version {term.version + 1} of node {gid}, "
                         f"which node {gid} does not carry (line {node_line[gid]})",
                         line,
                     )

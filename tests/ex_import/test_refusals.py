@@ -160,7 +160,7 @@ CORPUS = [  # (what, bad text, words the message must contain, text of the line 
     (
         "label the node lacks",
         _sub(B, "  8. #Values=1\n   Value labels: value", "  8. #Values=1\n   Value labels: d/ds1", 3),
-        ["element 1 reads d1 version 1 of node 8", "does not carry"],
+        ["element 1 reads d/ds1 version 1 of node 8", "does not carry"],
         "Element: 1",
     ),
     (
