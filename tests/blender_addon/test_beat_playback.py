@@ -26,9 +26,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def beat_scene(addon, service, tmp_path_factory):  # noqa: F811
-    from conftest import clear_scene
-
-    clear_scene()
+    bpy.ops.wm.read_homefile(use_empty=True)  # a fresh scene (no conftest import: several exist)
     module = addon
     prefs = module.preferences.get(bpy.context)
     prefs.service_url, prefs.timeout_s = service, 600.0
