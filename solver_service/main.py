@@ -31,7 +31,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = JobStore(settings.data_dir)
-        runner = JobRunner(store)
+        runner = JobRunner(store, max_job_s=settings.max_job_s)
         runner.attach(
             make_executor(
                 settings.workers,

@@ -64,6 +64,11 @@ class Settings(BaseSettings):
         description="raise or lower document limits (shared/limits.py), e.g. "
         'HERMITE_HEART_LIMITS=\'{"max_elements": 200000, "max_cost": 2000000000}\'',
     )
+    max_job_s: float | None = Field(
+        default=86400.0,
+        gt=0,
+        description="a running job is stopped (failed: time limit) after this many seconds; none: no limit",
+    )
     validator_workers: int = Field(
         default=2, ge=1, le=64, description="processes that validate submissions in parallel"
     )

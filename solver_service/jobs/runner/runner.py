@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import logging
 import threading
+import time
 from concurrent.futures import CancelledError, Future
 from typing import Any
 
@@ -27,8 +28,15 @@ class JobRunner:
         *,
         flush_s: float = 0.2,
         max_lost_retries: int = 1,
+        max_job_s: float | None = None,
     ) -> None:
         self.max_lost_retries = max_lost_retries
+        # Wall-clock bound of a running job (issue 14: every job has a bounded cost; step
+        # cutting can multiply the estimated steps). Past it the job is stopped at its next
+        # load step like a cancel, and fails with reason "time limit" (its steps are kept).
+        self.max_job_s = max_job_s
+        self._timed_out: set[str] = set()
+        self._checked = 0.0
         self.store = store
         self.executor: SolveExecutor = executor  # type: ignore[assignment]  # or attach() it
         self._lock = threading.Lock()
@@ -44,6 +52,26 @@ class JobRunner:
     def _flush_loop(self) -> None:
         while not self._stopping.wait(self._flush_s):
             self.flush()
+            self.stop_overdue()
+
+    def stop_overdue(self) -> None:
+        """Stop running jobs past ``max_job_s`` (checked about once a second)."""
+        now = time.time()
+        if self.max_job_s is None or now - self._checked < 1.0:
+            return
+        self._checked = now
+        try:
+            for job in self.store.jobs(states=("running",)):
+                if (
+                    job.started is not None
+                    and now - job.started > self.max_job_s
+                    and not job.cancel_requested
+                ):
+                    with self._lock:
+                        self._timed_out.add(job.id)
+                    self.cancel(job.id)
+        except Exception:  # the watchdog must never die
+            log.exception("could not check job time limits")
 
     def flush(self) -> None:
         with self._lock:
@@ -132,12 +160,22 @@ class JobRunner:
                     },
                 )
                 return
-            state = out["state"]
+            state, failure = out["state"], out["failure"]
             job = self.store.get(job_id)
+            with self._lock:
+                overdue = job_id in self._timed_out
+                self._timed_out.discard(job_id)
             if job is not None and job.cancel_requested and state != "succeeded":
                 state = "cancelled"
+                if overdue:
+                    state = "failed"
+                    failure = {
+                        "reason": "time limit",
+                        "message": f"stopped after running longer than {self.max_job_s:g} s "
+                        "(HERMITE_HEART_MAX_JOB_S); the converged steps are in the result",
+                    }
             self.store.finish(
-                job_id, state, result=out["result"], failure=out["failure"], progress=out.get("progress")
+                job_id, state, result=out["result"], failure=failure, progress=out.get("progress")
             )
         except Exception:  # e.g. the job was deleted meanwhile; never kill the executor's thread
             log.exception("could not record the outcome of job %s", job_id)
