@@ -786,7 +786,8 @@ def _build(r, nodes, node_line, elems, groups, skipped_nodes, coord_names, sourc
                     )
                 if (term.label, term.version) not in nodes[gid]:
                     raise r.error(
-                        f"element {eid} reads {EX_OF_PROJECT[term.label]} version {term.version + 1} of node {gid}, "
+                        f"element {eid} reads {EX_OF_PROJECT[term.label]} version {term.version + 1} "
+                        f"of node {gid}, "
                         f"which node {gid} does not carry (line {node_line[gid]})",
                         line,
                     )
