@@ -24,6 +24,12 @@ basis functions per element (``psi`` (q, n_pl), any number), m triplets per elem
 Threads: ``HERMITE_HEART_THREADS`` > 1 runs the element loop with ``numba.prange`` over
 element colours (:func:`colour_elements`: elements of one colour share no global dof, so
 their scatters never touch the same entry); the default (1) is the serial loop.
+
+Where the time goes (LV 16×10×3, Land P3 loads, 4³ points, process CPU per element on the
+shared 2-core machine; ``benchmarks/assembly.py``): :func:`volume` with the tangent 0.54 ms,
+of which the block products 0.21, the scatter 0.17 (memory-bound: it streams the plan's
+(E, m, m) slot array and the 8M-entry CSR data), building Y 0.07, copying blocks 0.03; the
+materials and kinematics in numpy/numba most of the rest of the ~0.85 ms of one evaluation.
 """
 
 from __future__ import annotations
