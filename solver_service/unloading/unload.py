@@ -25,12 +25,14 @@ element and stays G1 where the loaded mesh was; only the derivative parameters n
 unit arc length, which changes the parameterisation, not the geometry. Recomputing scale factors
 would re-fit the map and move the geometry; we do not.
 
-Fibres: recomputed on the unloaded reference by the template rule (:func:`shared.fibres.
-with_template_fibres`, helix +60° → −60° across the wall), because the rule is defined by the
-wall geometry (transmural depth, local circumferential direction) and the paper assigns fibres
-on the reference it simulates; pushing the loaded-state frames back by F⁻¹ would need the
-loaded fibres to be data, which for a rule-based field they are not. A mesh without a template
-rule keeps its nodal frames (stated in the result's ``fibres``).
+Fibres: the nodal frames (``node_fields.fibre_frame``, interpolated log-Euclidean per element)
+are kept, node by node, on the unloaded reference. They are a material field attached to the
+nodes, so every tissue point keeps its frame; what is not done is the push-back of the frame by
+F⁻¹ (the unloading deformation is mostly a wall-normal thickening and a cavity shrink, which turn
+the fibres little). Recomputing them by the template rule on every iterate was tried first: the
+rule's nearest-surface search makes the fixed-point map non-smooth and the iteration stalled at
+a parameter error of ~1e-3 on the human LV (errors 8e-2, 2e-2, 3.9e-3, 1.5e-3, 4.0e-3, 9.5e-4,
+2.6e-3, ...), whereas kept frames give a smooth map.
 """
 
 from __future__ import annotations
@@ -190,18 +192,12 @@ def inflate(
 
 
 def _new_reference(mesh: MeshDocument, parameters: NDArray[np.float64], note: dict) -> MeshDocument:
-    """The unloaded reference: deformed parameters, the same map, fibres by the template rule."""
-    fields = {k: v for k, v in mesh.node_fields.items() if k != fibres.FIELD}
+    """The unloaded reference: deformed parameters, the same element map, the same nodal frames."""
     meta = dict(mesh.metadata)
-    meta.pop("fibres", None)
-    meta["unloading"] = note
-    bare = replace(mesh, parameters=np.asarray(parameters, dtype=float), node_fields=fields, metadata=meta)
-    try:
-        return fibres.with_template_fibres(MeshDocument.from_dict(bare.to_dict()))
-    except DocumentError:
-        kept = replace(bare, node_fields=dict(mesh.node_fields))
-        meta["unloading"] = {**note, "fibres": "nodal frames of the loaded mesh kept (no template rule)"}
-        return MeshDocument.from_dict(replace(kept, metadata=meta).to_dict())
+    meta["unloading"] = {**note, "fibres": "nodal frames of the loaded mesh kept"}
+    return MeshDocument.from_dict(
+        replace(mesh, parameters=np.asarray(parameters, dtype=float), metadata=meta).to_dict()
+    )
 
 
 def klotz_unload(

@@ -62,7 +62,7 @@ def test_fixed_point_reinflation_reproduces_target(lv, tmp_path):
 
 def test_klotz_reaches_v0_and_keeps_wall_volume(lv):
     v = cavity_volumes_ml(lv)["lv"]
-    ref, note = klotz_unload(lv, {"lv": v}, EDP)
+    ref, note = klotz_unload(lv, {"lv": v}, EDP, steps=16)  # 4 or 8 steps stall past 25 % here
     v0 = klotz_edpvr(v, EDP["lv"]).v0
     assert note["v0_ml"]["lv"] == pytest.approx(v0)
     assert abs(cavity_volumes_ml(ref)["lv"] - v0) / v0 < 1e-4
