@@ -105,14 +105,16 @@ def test_a_beat_killed_mid_beat_resumes_and_equals_an_uninterrupted_one(tmp_path
             chain = chain_of(checkpoint)  # nobody writes it any more
 
             svc.start()
-            assert "resumes from its last checkpoint" in c.status(job)["note"]
-            events = [e for e in c.events(job) if e.get("progress")]
+            restarted = c.status(job)
+            assert "resumes from its last checkpoint" in restarted["note"]
+            stale = restarted["progress"]  # the last report before the kill, still on record
+            events = [e for e in c.events(job) if e.get("progress") and e["progress"] != stale]
             final = c.status(job)
             assert final["state"] == "succeeded", final
             resumed_wall = time.monotonic() - killed_at
             # it went on from the checkpoint's step, not from the inflation (step 1)
             steps = [e["progress"]["step"] for e in events if "step" in e["progress"]]
-            assert steps and min(steps) > step_at_kill - 1
+            assert steps and min(steps) > chain[-1]
             result = SolutionDocument.from_dict(c.result(job))
         assert result.outcome == "converged" and result.beat.get("resume") is None
         # the restarted job went on from the file's state (its segments continue the chain)
