@@ -162,6 +162,7 @@ def test_rigid_modes_are_exact_motions_of_the_mesh():
             assert np.allclose(dXe, s * rot, atol=1e-12 * np.abs(Xe).max())
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the degenerate helix divides by zero (refused)
 def test_fibre_frames_and_cavities():
     with pytest.raises(DocumentError) as err:
         _prepare(fibres={"rule": "uniform", "fibre": [0, 0, 2], "sheet": [0, 0, -1e-3]})
