@@ -125,7 +125,8 @@ def main() -> None:
                 if n == 0:
                     continue
                 if only is not None:
-                    new_line = mutated.splitlines()[mid.line_number].strip()
+                    lines = mutated.splitlines()
+                    new_line = lines[mid.line_number].strip() if mid.line_number < len(lines) else ""
                     if (mid.line_number + 1, new_line) not in only[path]:
                         continue
                 with open(path, "w") as fh:

@@ -67,3 +67,46 @@ def test_volume_is_independent_of_rigid_motion_to_round_off(geometries):
     faces = mesh.face_sets["endocardium"]
     v, vm = cavity_volume(mesh.elements, X, faces), cavity_volume(mesh.elements, Xm, faces)
     assert abs(vm - v) <= TOL * abs(v)
+
+
+def test_tube_along_z_rims_on_t_edges_exact_volume():
+    """Lateral faces x0, x1, y0, y1 of a box are a tube open at z = 0 and z = H whose rims are
+    the faces' t = 0 / t = 1 edges (edge ids 0 and 1; the x-tube of test_cavity_gradient.py
+    has its rims on s edges): flat lids, so V is the box volume exactly, also under an
+    affine map (det A x box). Lateral normals point out of the box: minus sign."""
+    from shared.cavity import rim_edges
+    from shared.templates import beam
+
+    b = beam(length=3.0, width=2.0, height=1.5, nx=2, ny=2, nz=3)
+    f = np.vstack([b.face_sets[k] for k in ("x0", "x1", "y0", "y1")])
+    rims = rim_edges(b.elements, f)
+    assert set(rims[:, 1]) == {0, 1} and rims[:, 2].max() == 1  # two loops on t edges
+    X = b.element_values()
+    assert cavity_volume(b.elements, X, f) == pytest.approx(-9.0, rel=1e-13)
+    A = np.array([[1.1, 0.2, 0.05], [-0.1, 0.95, 0.3], [0.2, 0.1, 1.2]])
+    XA = X @ A.T
+    XA[:, 0::8] += np.array([-2.0, 4.0, 1.0])
+    assert cavity_volume(b.elements, XA, f) == pytest.approx(-9.0 * np.linalg.det(A), rel=1e-13)
+
+
+def test_closed_surface_has_no_rim_and_zero_vector_area():
+    """The full sphere's inner surface is closed: no rim edges or rim points (empty (0, 3)),
+    no lid, a volume close to 4/3 π 7³ (the template's geometric error, 0.26 % measured), and
+    a vector area ∮ ν dA that vanishes to round-off (the 5-point rule integrates it exactly)."""
+    from shared.cavity import face_points_and_normals, rim_edges, rim_points
+    from shared.templates import sphere_shell
+
+    m = sphere_shell()
+    f = m.face_sets["inner"]
+    X = m.element_values()
+    assert rim_edges(m.elements, f).shape == (0, 3)
+    assert rim_points(m.elements, X, f).shape == (0, 3)
+    assert cavity_plan(m.elements, f).n_loops == 0
+    v = cavity_volume(m.elements, X, f)
+    assert v == pytest.approx(4 / 3 * np.pi * 7.0**3, rel=5e-3)
+    x, nda, w = face_points_and_normals(X, f)
+    assert x.shape == (len(f), 25, 3) and nda.shape == (len(f), 25, 3) and w.sum() == pytest.approx(1.0)
+    area = np.einsum("kqi,q->i", nda, w)
+    assert np.abs(area).max() <= 1e-12 * np.einsum("kqi,q->", np.abs(nda), w)
+    # the same closed volume from the face points directly (any origin: closed surface)
+    assert -np.einsum("kqi,kqi,q->", x + 3.0, nda, w) / 3.0 == pytest.approx(v, rel=1e-12)

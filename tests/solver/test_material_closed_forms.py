@@ -381,3 +381,11 @@ def test_exponential_guards_clip_at_200():
     assert ho.energy(C[None], np.eye(3)[None])[0] == pytest.approx(
         HO["a"] / (2 * HO["b"]) * np.expm1(200.0), rel=1e-12
     )
+
+
+def test_holzapfel_ogden_needs_a_frame():
+    C = np.eye(3)[None]
+    with pytest.raises(ValueError, match=r"^the Holzapfel–Ogden material needs a fibre frame$"):
+        HolzapfelOgden(**HO).stress_tangent(C, None)
+    with pytest.raises(ValueError, match=r"^the Holzapfel–Ogden material needs a fibre frame$"):
+        HolzapfelOgden(**HO).energy(C, None)
