@@ -132,10 +132,21 @@ def test_a_beat_killed_mid_beat_resumes_and_equals_an_uninterrupted_one(tmp_path
         svc.stop()
 
 
-def test_static_job_partial_and_no_cycle_table(client):
+def test_static_job_partial_and_no_cycle_table(client, tmp_path):
+    import meshio
     from service_process import inflation_request
 
-    job = client.submit(inflation_request(pressure=0.3, steps=2), reuse=False)
+    from shared.document_files import to_jsonable
+    from shared.fibres import with_frames
+    from shared.mesh_document import MeshDocument
+    from solver_service.export import fibre_strain_point_data, sample_volume
+
+    doc = inflation_request(pressure=0.3, steps=2)
+    mesh = MeshDocument.from_dict(doc["mesh"])
+    # nodal fibre frames (here the identity: fibre = x everywhere) make fibres and E_ff point data
+    mesh = with_frames(mesh, np.tile(np.eye(3), (mesh.n_nodes, 1, 1)))
+    doc["mesh"] = to_jsonable(mesh.to_dict())
+    job = client.submit(doc, reuse=False)
     assert client.wait(job, timeout_s=120)["state"] == "succeeded"
     r = client.http.get(f"/v1/simulations/{job}/partial")
     assert r.status_code == 200
@@ -146,6 +157,23 @@ def test_static_job_partial_and_no_cycle_table(client):
     assert r.status_code == 409 and "series.csv" in r.text
     r = client.http.get(f"/v1/simulations/{job}/result.vtu", params={"t": 0.1})
     assert r.status_code == 422 and "beat" in r.text
+    # XDMF: time = load fraction for a static run; fibres and E_ff per state
+    # (resolution 2: at resolution 1 the samples are the coarse mesh's corners, the apex and the
+    # clamped base ring, where E_ff vanishes)
+    r = client.http.get(f"/v1/simulations/{job}/result.xdmf", params={"resolution": 2})
+    assert r.status_code == 200
+    (tmp_path / "r.xdmf").write_bytes(r.content)
+    sol = SolutionDocument.from_dict(client.result(job))
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "r.xdmf") as reader:
+        reader.read_points_cells()
+        steps = [reader.read_data(k) for k in range(reader.num_steps)]
+    assert [t for t, _, _ in steps] == [0.5, 1.0]
+    data = steps[-1][1]
+    assert {"displacement", "fibre", "sheet", "sheet_normal", "fibre_strain"} <= set(data)
+    np.testing.assert_allclose(data["fibre"], np.tile([1.0, 0.0, 0.0], (len(data["fibre"]), 1)), atol=1e-12)
+    want = fibre_strain_point_data(mesh, sample_volume(mesh, 2), sol.parameters[-1])["fibre_strain"]
+    np.testing.assert_allclose(data["fibre_strain"], want, rtol=0, atol=1e-12)
+    assert np.abs(want).max() > 1e-3  # the inflation stretches the wall along x
     assert client.http.get("/v1/simulations/nosuchjob0000/partial").status_code in (404, 422)
 
 
