@@ -47,6 +47,11 @@ need not refactorise for every system. The API, for callers with their own Newto
 ``solver.solve(K, b)``
     ``factorise(K)`` then ``back_solve(b)``: a fresh direct solve (full Newton).
 
+``solver.stale``
+    A flag for callers sharing one solver across Newton loops: set it to ask the next user
+    for a refactorisation (``newton.solve`` sets it after a slow Krylov solve or a failure;
+    :meth:`factorise` clears it).
+
 Counters for the timing report: ``factorisations`` (numeric factorisations),
 ``back_solves`` (right-hand sides applied to a factor, one per column and per Krylov
 preconditioner application), ``krylov_iterations``, ``analyses`` (symbolic analyses),
