@@ -140,12 +140,13 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
     Written with h5py directly (meshio's HDF writer puts the ``.h5`` file in the process's
     working directory, which a server must not do). One copy of the points and hexahedra;
     one ``displacement/<k>`` dataset (N, 3) float64 per step; ``Time`` = load fraction (seconds
-    for a beat). The
-    zip is stored uncompressed: float data barely deflates and the time goes into zlib.
+    for a beat). With nodal fibres also ``fibre``, ``sheet``, ``sheet_normal`` (N, 3) once and
+    ``fibre_strain/<k>`` (N,) per step. The zip is stored uncompressed: float data barely
+    deflates and the time goes into zlib.
     """
     import h5py
 
-    from ..export import sample_volume
+    from ..export import fibre_point_data, fibre_strain_point_data, sample_volume
 
     mesh, solution = _documents(store, job)
     sampling = sample_volume(mesh, resolution)
@@ -155,14 +156,32 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
     h5name = f"{job.id}.h5"
     n, m = reference.shape[0], hexes.shape[0]
     grids = []
+    frames = fibre_point_data(mesh, sampling)
+
+    def attribute(name: str, dataset: str, vector: bool) -> str:
+        kind, dims = ("Vector", f"{n} 3") if vector else ("Scalar", f"{n}")
+        return (
+            f'<Attribute Name="{name}" AttributeType="{kind}" Center="Node">'
+            + _XDMF_ITEM.format(dims=dims, kind="Float", h5=h5name, name=dataset)
+            + "</Attribute>"
+        )
+
+    static = "".join(attribute(name, f"fibres/{name}", True) for name in frames)
     with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
         h5path = Path(tmp) / "result.h5"
         with h5py.File(h5path, "w") as h5:
             h5.create_dataset("mesh/points", data=reference)
             h5.create_dataset("mesh/hexahedra", data=hexes)
+            for name, arr in frames.items():
+                h5.create_dataset(f"fibres/{name}", data=arr)
             for k, (fraction, par) in enumerate(zip(times_of(solution), solution.parameters, strict=False)):
                 current = positions(mesh.element_values(par))
                 h5.create_dataset(f"displacement/{k}", data=current - reference)
+                extra = static
+                if frames:
+                    e_ff = fibre_strain_point_data(mesh, sampling, par)["fibre_strain"]
+                    h5.create_dataset(f"fibre_strain/{k}", data=e_ff)
+                    extra += attribute("fibre_strain", f"fibre_strain/{k}", False)
                 grids.append(
                     f'<Grid Name="step {k + 1}" GridType="Uniform"><Time Value="{float(fraction)!r}"/>'
                     f'<Topology TopologyType="Hexahedron" NumberOfElements="{m}">'
@@ -171,7 +190,9 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
                     + _XDMF_ITEM.format(dims=f"{n} 3", kind="Float", h5=h5name, name="mesh/points")
                     + '</Geometry><Attribute Name="displacement" AttributeType="Vector" Center="Node">'
                     + _XDMF_ITEM.format(dims=f"{n} 3", kind="Float", h5=h5name, name=f"displacement/{k}")
-                    + "</Attribute></Grid>"
+                    + "</Attribute>"
+                    + extra
+                    + "</Grid>"
                 )
         light = (
             '<?xml version="1.0"?>\n<Xdmf Version="3.0"><Domain>'

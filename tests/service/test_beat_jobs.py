@@ -174,6 +174,20 @@ def test_static_job_partial_and_no_cycle_table(client, tmp_path):
     want = fibre_strain_point_data(mesh, sample_volume(mesh, 2), sol.parameters[-1])["fibre_strain"]
     np.testing.assert_allclose(data["fibre_strain"], want, rtol=0, atol=1e-12)
     assert np.abs(want).max() > 1e-3  # the inflation stretches the wall along x
+    # the same with HDF5 heavy data: a zip of <id>.xdmf and <id>.h5, read back by meshio
+    import io
+    import zipfile
+
+    r = client.http.get(f"/v1/simulations/{job}/result.xdmf", params={"resolution": 2, "heavy": "hdf5"})
+    assert r.status_code == 200
+    with zipfile.ZipFile(io.BytesIO(r.content)) as zf:
+        zf.extractall(tmp_path / "h5")
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "h5" / f"{job}.xdmf") as reader:
+        reader.read_points_cells()
+        t_last, data5, _ = reader.read_data(reader.num_steps - 1)
+    assert t_last == 1.0 and {"fibre", "sheet", "sheet_normal", "fibre_strain"} <= set(data5)
+    np.testing.assert_allclose(data5["fibre_strain"], want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(data5["displacement"], data["displacement"], rtol=0, atol=1e-12)
     assert client.http.get("/v1/simulations/nosuchjob0000/partial").status_code in (404, 422)
 
 
