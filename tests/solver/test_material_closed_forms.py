@@ -389,3 +389,19 @@ def test_holzapfel_ogden_needs_a_frame():
         HolzapfelOgden(**HO).stress_tangent(C, None)
     with pytest.raises(ValueError, match=r"^the Holzapfel–Ogden material needs a fibre frame$"):
         HolzapfelOgden(**HO).energy(C, None)
+
+
+def test_holzapfel_ogden_fibre_switch_is_off_at_i4_equal_one():
+    """H(I4 − 1) with H(0) = 0 (physiology.md §1.2, §1.6 "fibre switch"): at I4 = 1 exactly —
+    the reference state, where every Newton solve starts — neither the stress nor the tangent
+    has a fibre part: D = 4 ψ11 1⊗1 = 2 a b e^{b(I1−3)} 1⊗1 with ψ11 = a b/2 e^{b(I1−3)}."""
+    ho = LAWS["holzapfel_ogden"][0]
+    R = np.eye(3)  # unrotated, so that I4 = C_ff is exactly 1 (a rotation leaves 1 ± eps)
+    for F in (np.eye(3), shear(0, 1, 0.2)):  # both keep the fibre length: I4 = 1
+        C = F.T @ F
+        assert C[0, 0] == 1.0
+        _, D = ho.stress_tangent(C[None], R[None])
+        i1 = np.trace(C)
+        one = np.array([1.0, 1, 1, 0, 0, 0])
+        expected = 2 * HO["a"] * HO["b"] * np.exp(HO["b"] * (i1 - 3)) * np.outer(one, one)
+        np.testing.assert_allclose(D[0], expected, rtol=RTOL, atol=1e-14)
