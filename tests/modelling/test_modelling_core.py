@@ -328,3 +328,35 @@ def test_regularisation_improves_a_jittered_cage_and_keeps_ridges_and_evs():
     with pytest.raises(DocumentError) as e:
         regularise_control(c, relax=2.0)
     assert e.value.path == "relax"
+
+
+@pytest.mark.slow
+def test_biventricular_control_mesh_fitted_to_another_noisy_biventricular_surface():
+    """Issue 15 done-when, biventricular: the epicardium of a BiV of other proportions (its derived
+    Hermite surface, finely tessellated) with 0.1 mm noise; 0.2 mm RMS and 0.5 mm max required."""
+    from shared.geometry import at_points
+    from shared.templates.biventricular import LV_EPI, biventricular_control
+    from shared.topology import face_xi
+
+    control = biventricular_control()
+    target_mesh, _ = derive(biventricular_control(lv_epi=(LV_EPI[0] + 2.0, LV_EPI[1] + 3.0), rv_depth=34.0))
+    n = 10
+    g = np.linspace(0, 1, n + 1)
+    st = np.stack([a.ravel() for a in np.meshgrid(g, g, indexing="ij")], 1)
+    X = target_mesh.element_values()
+    V, T = [], []
+    for e, lf in target_mesh.face_sets["epicardium"].tolist():
+        pts, _ = at_points(X, np.full(st.shape[0], e), face_xi(lf, st))
+        idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1) + sum(len(v) for v in V)
+        V.append(pts)
+        a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[:-1, 1:], idx[1:, 1:]
+        T += [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
+    V, T = np.vstack(V), np.vstack(T)
+    noisy = V + 0.1 * np.random.default_rng(0).standard_normal(V.shape)
+    r = fit_to_surface(control, "epicardium", noisy, T, iterations=8, samples=6)
+    # distance of the fitted Hermite epicardium (8 x 8 per face, finer than the fit's samples) to
+    # the noise-free target: its tessellation's chordal error is < 0.01 mm at 10 x 10 per face
+    _, d = project_to_mesh(surface_samples(r.mesh, "epicardium", 8), V, T)
+    rms, mx = float(np.sqrt(np.mean(d**2))), float(d.max())
+    assert rms < 0.2 and mx < 0.5, (rms, mx, r.summary())
+    assert r.rms[0] > 2.0 and r.quality.ok  # it started ~3 mm away; nothing inverted
