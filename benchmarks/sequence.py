@@ -277,6 +277,7 @@ def main() -> None:
             "max_dp_kPa": dp,
             "end_du_mm": float(np.abs(res["states"][-1, :n_u] - ref[-1, :n_u]).max()),
             "tangents_per_step": sum(r["tangents"] for r in rows) / n,
+            "back_solves_per_step": sum(r["back_solves"] for r in rows) / n,
             "residuals_per_step": sum(r["residuals"] for r in rows) / n,
             "modelled_s": modelled(rows, unit),
             "modelled_speedup_vs_first": modelled(results[first]["rows"], unit) / modelled(rows, unit),

@@ -264,7 +264,10 @@ def solve(
         for k in range(options.max_backtracks + 1):
             trial = x.copy()
             trial[free] += alpha * dx
-            ev_t = evaluate(problem, trial, lam, with_tangent=(k == 0 and corr.needs_tangent))
+            # residual only: a trial that converges needs no tangent (the last one of every
+            # solve used to be assembled and thrown away); an accepted, unconverged trial
+            # gets its tangent below (one extra residual evaluation, ~1/9 of a tangent)
+            ev_t = evaluate(problem, trial, lam, with_tangent=False)
             t_asm += ev_t.assembly_s
             if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
                 r_t = ev_t.residual[free]
@@ -303,7 +306,7 @@ def solve(
         if accepted is None:
             last = ev_t.min_J if not np.all(ev_t.min_J > 0) else ev.min_J
             return fail("line search failed (no decrease with det F > 0)", it, last)
-        if corr.needs_tangent and accepted[1].tangent is None:
+        if corr.needs_tangent and accepted[1].tangent is None and accepted[2] > target:
             ev_full = evaluate(problem, accepted[0], lam)
             t_asm += ev_full.assembly_s
             accepted = (accepted[0], ev_full, accepted[2])
