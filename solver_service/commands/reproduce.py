@@ -27,6 +27,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--beats must be >= 1, got {args.beats}")
     if not 1e-4 <= args.dt <= 0.01:
         raise UserError(f"--dt must lie in [0.0001, 0.01] s, got {args.dt}")
+    if args.reference is not None and args.unload != "none":
+        raise UserError("--reference is run as given: drop --unload (unload first: hermite-heart unload)")
     opts = Options(
         out=Path(args.out),
         mesh=args.mesh,
@@ -37,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         dt_s=args.dt,
         prerun_beats=args.prerun_beats,
+        reference=None if args.reference is None else Path(args.reference),
     )
     try:
         prov = reproduce(opts)
@@ -79,6 +82,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         choices=["none", "klotz", "fixed-point"],
         default="none",
         help="unload the template to a zero-pressure reference first (physiology.md 4)",
+    )
+    p.add_argument(
+        "--reference", help="heart-mesh document to run on instead of the template (e.g. unloaded)"
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
     p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")

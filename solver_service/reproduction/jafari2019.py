@@ -53,6 +53,7 @@ class Options:
     workers: int = 2
     dt_s: float = 0.002
     prerun_beats: int = 10
+    reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -148,9 +149,18 @@ def versions() -> dict[str, str]:
 
 def prepare(opts: Options) -> tuple[MeshDocument, dict, dict]:
     """The reference mesh (unloaded if asked) with the infarct set, and the unloading report."""
-    mesh = heart_mesh(opts.mesh, opts.resolution)
     unload_info: dict = {}
-    if opts.unload:
+    if opts.reference is not None:
+        from ..unloading.unload import cavity_volumes_ml
+
+        mesh = with_fibres(MeshDocument.from_dict(document_files.load(opts.reference)))
+        unload_info = dict(mesh.metadata.get("unloading", {}))
+        vols = cavity_volumes_ml(mesh)
+        unload_info["volumes_ml"] = {f"{c}_unloaded_ml": vols[c] for c in ("lv", "rv") if c in vols}
+        unload_info["reference"] = str(opts.reference)
+    else:
+        mesh = heart_mesh(opts.mesh, opts.resolution)
+    if opts.unload and opts.reference is None:
         from ..unloading.unload import unload_for_reproduction
 
         mesh, unload_info = unload_for_reproduction(mesh, opts.unload, log=_log)
@@ -202,7 +212,7 @@ def reproduce(opts: Options) -> dict:
         f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms"
         f"{' (quick: one beat, not a periodic steady state)' if opts.quick else ''}; reference "
-        f"{'unloaded by ' + opts.unload if opts.unload else 'the template geometry (not unloaded)'}; "
+        f"{_reference_words(opts, unload_info)}; "
         f"infarct {100 * region['fraction']:.1f} % of the LV wall volume."
     )
     report.write_table(rows, out, caption)
@@ -236,6 +246,13 @@ def reproduce(opts: Options) -> dict:
     }
     report.write_json(prov, out / "provenance.json")
     return prov
+
+
+def _reference_words(opts: Options, info: dict) -> str:
+    if opts.reference is not None:
+        how = info.get("method")
+        return f"{opts.reference} ({'unloaded by ' + how if how else 'as given'})"
+    return f"unloaded by {opts.unload}" if opts.unload else "the template geometry (not unloaded)"
 
 
 def headline(prov: dict) -> dict[str, float]:

@@ -1,0 +1,24 @@
+"""``hermite-heart reproduce``: argument errors are one line with exit code 2, before any solve."""
+
+from __future__ import annotations
+
+import pytest
+
+from solver_service.cli import main
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["nature2020"], "unknown paper 'nature2020'"),
+        (["jafari2019", "--beats", "0"], "--beats must be >= 1"),
+        (["jafari2019", "--dt", "0.5"], "--dt must lie in"),
+        (["jafari2019", "--reference", "x.json", "--unload", "klotz"], "drop --unload"),
+    ],
+)
+def test_reproduce_argument_errors(tmp_path, capsys, args, message):
+    rc = main(["reproduce", *args, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
