@@ -28,7 +28,7 @@ import sys
 import time
 
 PLAN = {
-    "shared/hermite.py": ["tests/shared/test_hermite_basis.py"],
+    "shared/hermite.py": ["tests/shared/test_hermite_basis.py", "tests/shared/test_hermite_pins.py"],
     "solver_service/mechanics/materials/neo_hookean.py": [
         "tests/solver/test_material_closed_forms.py",
         "tests/solver/test_materials.py",
