@@ -11,6 +11,8 @@ from service_process import ServiceProcess, inflation_request
 
 from shared.solution_document import SolutionDocument
 
+STEPS = 400
+
 
 def test_sigkill_mid_solve_then_restart(tmp_path):
     svc = ServiceProcess(tmp_path / "data", env={"HERMITE_HEART_CHECKPOINT_S": "1"}).start()
@@ -20,8 +22,10 @@ def test_sigkill_mid_solve_then_restart(tmp_path):
             assert c.wait(finished, timeout_s=60)["state"] == "succeeded"
             before = c.download(finished, "npz")
 
-            job = c.submit(inflation_request(pressure=0.5, steps=40), reuse=False)
-            # Kill once the job has saved a checkpoint (about 1 s in) and is still solving.
+            # Enough steps that it is still solving when its first checkpoint (about 1 s in)
+            # appears, however fast the compiled kernels make each step.
+            job = c.submit(inflation_request(pressure=0.5, steps=STEPS), reuse=False)
+            # Kill once the job has saved a checkpoint and is still solving.
             checkpoint = tmp_path / "data" / "checkpoints" / f"{job}.npz"
             deadline = time.monotonic() + 60
             while not checkpoint.exists() and time.monotonic() < deadline:
@@ -35,6 +39,10 @@ def test_sigkill_mid_solve_then_restart(tmp_path):
             assert not alive
             checkpoints = list((tmp_path / "data" / "checkpoints").glob("*.npz"))
             assert [p.stem for p in checkpoints] == [job]
+            from shared.document_files import loads_npz
+
+            saved = SolutionDocument.from_dict(loads_npz(checkpoints[0].read_bytes())).n_steps
+            assert saved >= 1
 
             svc.start()
             status = c.status(job)
@@ -43,11 +51,15 @@ def test_sigkill_mid_solve_then_restart(tmp_path):
             resumed_steps = [e["progress"]["step"] for e in c.events(job) if e["progress"]]
             final = c.status(job)
             assert final["state"] == "succeeded", final
-            # It went on from the checkpoint instead of starting again at step 1.
-            assert resumed_steps and min(resumed_steps) > 1
+            # It went on from the checkpoint instead of starting again at step 1: every step
+            # reported after the replayed record is past the checkpoint's. (The first events replay
+            # the progress kept on record from before the kill, which may be older than the
+            # checkpoint: progress reports are throttled, the checkpoint is written later.)
+            fresh = [k for k in resumed_steps if k != resumed_steps[0]]
+            assert fresh and min(fresh) > saved, (resumed_steps[:5], saved)
             solution = SolutionDocument.from_dict(c.result(job))
-            assert solution.n_steps == 40
-            np.testing.assert_allclose(solution.load_fraction, np.arange(1, 41) / 40, rtol=1e-12)
+            assert solution.n_steps == STEPS
+            np.testing.assert_allclose(solution.load_fraction, np.arange(1, STEPS + 1) / STEPS, rtol=1e-12)
             # Resuming continues on the same load grid from the same state. Hyperelastic
             # equilibrium at full load does not depend on the path, so an uninterrupted solve in
             # 4 steps must land on the same state, to the Newton tolerance (rtol 1e-9).
