@@ -199,7 +199,7 @@ def test_pv_image_has_title_axis_names_legend_and_a_marker(core):
     # the y axis name is drawn rotated (taller than wide) left of the tick labels
     left = dark[:, :20]
     rows, cols = np.nonzero(left)
-    assert rows.ptp() > 5 * cols.ptp()
+    assert np.ptp(rows) > 5 * np.ptp(cols)  # ndarray.ptp is gone in numpy 2
     # a marker at a state is a ring centred on the state's pixel
     before = img.copy()
     pv.draw_marker(img, frame, v[50], p[50], radius=8.0)

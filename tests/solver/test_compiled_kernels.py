@@ -120,7 +120,9 @@ def _compare(pr, x, lam=0.7, **kw):
     scale_r = np.abs(ref.residual).max()
     assert scale_r > 0
     assert np.abs(new.residual - ref.residual).max() <= REL * scale_r
-    np.testing.assert_array_equal(new.min_J, ref.min_J)
+    # det F is computed by different (equally exact) formulas: equal to round-off, not bit for bit
+    # (numpy 2's reductions round differently from numpy 1's; measured 2.2e-16)
+    np.testing.assert_allclose(new.min_J, ref.min_J, rtol=1e-13, atol=0)
     assert new.tangent.shape == ref.tangent.shape
     d = (new.tangent - ref.tangent).tocsr()
     scale_k = np.abs(ref.tangent.data).max()
