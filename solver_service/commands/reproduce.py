@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         dt_s=args.dt,
         prerun_beats=args.prerun_beats,
+        sigma_scale=args.sigma_scale,
         reference=None if args.reference is None else Path(args.reference),
     )
     try:
@@ -85,6 +86,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument(
         "--reference", help="heart-mesh document to run on instead of the template (e.g. unloaded)"
+    )
+    p.add_argument(
+        "--sigma-scale",
+        type=float,
+        default=None,
+        help="Lumens sigma_act scale (contractility calibration; default 0.5, examples/beat_lv.py)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
     p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")

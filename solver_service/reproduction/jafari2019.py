@@ -53,6 +53,7 @@ class Options:
     workers: int = 2
     dt_s: float = 0.002
     prerun_beats: int = 10
+    sigma_scale: float | None = None  # Lumens sigma_act scale (None: protocol.SIGMA_SCALE)
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -182,6 +183,8 @@ def reproduce(opts: Options) -> dict:
         f"{len(region['elements'])} elements = {100 * region['fraction']:.1f} % of the LV wall volume"
     )
     common = {"beats": beats, "dt_s": opts.dt_s, "prerun_beats": opts.prerun_beats}
+    if opts.sigma_scale is not None:
+        common["sigma_scale"] = opts.sigma_scale
     requests = {
         "healthy": jafari_request(mesh, label="healthy", **common),
         "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
@@ -210,7 +213,8 @@ def reproduce(opts: Options) -> dict:
     n_beats = min(s["beats_run"] for s in summaries.values())
     caption = (
         f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
-        f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms"
+        f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
+        f"Lumens sigma_scale {requests['healthy']['beat']['active']['sigma_scale']:g}"
         f"{' (quick: one beat, not a periodic steady state)' if opts.quick else ''}; reference "
         f"{_reference_words(opts, unload_info)}; "
         f"infarct {100 * region['fraction']:.1f} % of the LV wall volume."
