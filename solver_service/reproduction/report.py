@@ -169,15 +169,15 @@ def write_pv_loops(solutions: dict, path: Path, title: str) -> Path:
             v, p = _last_beat_loop(sol, ch)
             w = sol.beat["beats"][-1]["chambers"][ch]["work_kpa_ml"]
             color, ls = styles.get(case, ("k", "-"))
-            ax.plot(
-                np.append(v, v[:1]), np.append(p, p[:1]), ls, color=color, label=f"{case}: W = {w:.0f} kPa·mL"
-            )
+            ax.plot(v, p, ls, color=color, label=f"{case}: W = {w:.0f} kPa·mL")
         ax.set_xlabel(f"{ch.upper()} cavity volume V (mL)")
         ax.set_ylabel(f"{ch.upper()} pressure p (mmHg)")
         ax.set_title(f"{ch.upper()}, last beat", fontsize=10)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(title, fontsize=9)
+    import textwrap
+
+    fig.suptitle(textwrap.fill(title, 120), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
