@@ -182,7 +182,7 @@ def _material(m: Any, path: str) -> dict[str, Any]:
     m = require_mapping(m, path)
     _unknown_keys(m, {"element_set", "model", "parameters"}, path)
     model = m.get("model")
-    if model not in MATERIAL_PARAMETERS:
+    if not isinstance(model, str) or model not in MATERIAL_PARAMETERS:
         raise DocumentError(
             f"{path}.model", f"unknown material {model!r}; known: {sorted(MATERIAL_PARAMETERS)}"
         )
@@ -260,7 +260,7 @@ def _constraint(c: Any, path: str) -> dict[str, Any]:
     if (
         not isinstance(comps, list)
         or not comps
-        or any(k not in (0, 1, 2) or isinstance(k, bool) for k in comps)
+        or any(isinstance(k, bool) or not isinstance(k, int) or k not in (0, 1, 2) for k in comps)
     ):
         raise DocumentError(f"{path}.components", f"must be a non-empty list of 0, 1, 2; got {comps!r}")
     labels = c.get("labels", "face" if "face_set" in c else "all")

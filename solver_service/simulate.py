@@ -141,7 +141,7 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
     t0 = time.perf_counter()
     mesh = _mesh(request)
     try:  # a named backend must be installed here; only "auto" chooses among the installed
-        check_backend(request.solver["linear_solver"])
+        check_backend(request.solver.get("linear_solver", "auto"))
     except ValueError as exc:
         raise DocumentError("solver.linear_solver", str(exc)) from None
     space = build_space(mesh, request.quadrature["order"])
