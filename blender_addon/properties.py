@@ -79,7 +79,7 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     beats: IntProperty(name="Beats", default=3, min=1, max=50)
     sigma_scale: FloatProperty(
         name="Contractility (σ_act scale)",
-        default=0.5,
+        default=0.6,
         min=0.0,
         max=5.0,
         description="Scale of the Lumens active stress scale σ_act = 120 kPa",

@@ -71,7 +71,7 @@ def passive_inflation(
 # twice as stiff (§3.3). The Lumens σ_act scale: the calibration of examples/beat_lv.py.
 HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}
 ATRIAL_STIFFENING = 2.0
-SIGMA_SCALE = 0.5
+SIGMA_SCALE = 0.6  # examples/beat_lv.py: EF 45-51 % over three beats of the human LV
 ATRIAL_ONSET_S = -0.120  # atria activated 120 ms before the ventricles (Jafari 2019)
 
 
