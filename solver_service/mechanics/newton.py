@@ -5,8 +5,8 @@ The line search rejects any trial state with det F ≤ 0 at a quadrature point
 norm. Failure never raises: it returns the iteration history, the worst element and its
 smallest det F, so the caller can cut the load step or report.
 
-Three ways to get each correction (``NewtonOptions.strategy``, or ``auto``: full Newton on
-small systems, Newton–Krylov on large ones, see ``AUTO_DIRECT_LIMIT``); the convergence
+Three ways to get each correction (``NewtonOptions.strategy``, or ``auto``: full Newton, see
+``AUTO_LARGE`` for why not Newton–Krylov on large systems yet); the convergence
 criterion ‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
 
 ``newton``
@@ -51,7 +51,12 @@ STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton")
 # Krylov iterations cost: LV 6x4x1, n = 1082, Newton-Krylov 0.97-1.06x of full Newton in
 # benchmarks/sequence.py), Newton-Krylov above (8x6x2, n = 3351: see the README table).
 AUTO_DIRECT_LIMIT = 1500
-AUTO_LARGE = "newton-krylov"
+# Above the limit "auto" also stays full Newton for now: with the adaptive GMRES forcing,
+# Newton-Krylov did not converge on the neo-Hookean exact sphere at n = 6 (the benchmark
+# test_sphere case: 2.2e-2 error after 60 iterations, against 1.5e-4 in 11 iterations with full
+# Newton), so it is opt-in (strategy: newton-krylov, 2.2x faster on the 60-step LV sequence)
+# until it is robust there. Correct first.
+AUTO_LARGE = "newton"
 
 
 def resolve_strategy(strategy: str, n_free: int) -> str:
