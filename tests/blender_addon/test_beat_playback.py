@@ -49,7 +49,10 @@ def beat_scene(addon, service, tmp_path_factory):  # noqa: F811
     preview = bpy.data.objects[f"{cage.name}.preview"]
     path = tmp_path_factory.mktemp("beat") / "heart.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    return cage.name, preview.name, path
+    yield cage.name, preview.name, path
+    # The tests leave heart.blend open: its scene carries this module's settings (human size,
+    # heartbeat protocol, ...). Start the next module from a fresh scene with default settings.
+    bpy.ops.wm.read_homefile(use_empty=True)
 
 
 def _open(beat_scene):

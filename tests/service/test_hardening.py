@@ -232,13 +232,15 @@ def test_a_job_past_its_time_limit_is_stopped_and_fails(tmp_path):
     svc = ServiceProcess(tmp_path / "data", workers=1, env={"HERMITE_HEART_MAX_JOB_S": "6"}).start()
     try:
         with svc.client() as c:
-            job = c.submit(inflation_request(pressure=0.2, steps=400), reuse=False)  # minutes of work
+            # 5000 steps: minutes of work even for the compiled kernels on a quiet machine (400
+            # finished inside the 6 s limit once assembly was compiled)
+            job = c.submit(inflation_request(pressure=0.2, steps=5000), reuse=False)
             final = c.wait(job, timeout_s=180)
             assert final["state"] == "failed" and final["failure"]["reason"] == "time limit", final
             assert final["finished"] - final["started"] < 60  # stopped at a load step soon after 6 s
             partial = SolutionDocument.from_dict(loads_npz(c.download(job, "npz")))
             # the converged steps are kept (none if the machine is so loaded that the first
-            # step took the whole 6 s); never all 400
-            assert partial.outcome == "cancelled" and partial.n_steps < 400
+            # step took the whole 6 s); never all 5000
+            assert partial.outcome == "cancelled" and partial.n_steps < 5000
     finally:
         svc.stop()
