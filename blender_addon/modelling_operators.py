@@ -215,6 +215,34 @@ class _RegulariseOptions:
     keep_extraordinary: BoolProperty(name="Keep extraordinary nodes", default=True)
     keep_ridges: BoolProperty(name="Keep ridges and creases", default=True)
     selected_only: BoolProperty(name="Selected only", default=False)
+    normal: BoolProperty(name="Normal motion", default=False)
+
+    @classmethod
+    def poll(cls, context):
+        return _control_object(context) is not None
+
+    def _motions(self) -> dict:
+        raise NotImplementedError
+
+    def execute(self, context):
+        obj = context.active_object
+        opts = {
+            "sweeps": self.sweeps,
+            "relax": self.relax,
+            "normal": self.normal,
+            "keep_extraordinary": self.keep_extraordinary,
+            "keep_ridges": self.keep_ridges,
+            **self._motions(),
+        }
+        with object_mode(obj):
+            try:
+                r = modelling.regularise(obj, self.selected_only, **opts)
+            except DocumentError as exc:
+                self.report({"ERROR"}, str(exc))
+                return {"CANCELLED"}
+            modelling.set_positions(obj, r.control)
+        self.report({"INFO"}, r.summary())
+        return {"FINISHED"}
 
 
 class HEART_OT_regularise(_RegulariseOptions, bpy.types.Operator):
@@ -226,34 +254,9 @@ class HEART_OT_regularise(_RegulariseOptions, bpy.types.Operator):
 
     interior: BoolProperty(name="Interior motion", default=True)
     tangent: BoolProperty(name="Tangent motion", default=True)
-    normal: BoolProperty(name="Normal motion", default=False)
 
-    @classmethod
-    def poll(cls, context):
-        return _control_object(context) is not None
-
-    def _options(self) -> dict:
-        return {
-            "sweeps": self.sweeps,
-            "relax": self.relax,
-            "interior": self.interior,
-            "tangent": self.tangent,
-            "normal": self.normal,
-            "keep_extraordinary": self.keep_extraordinary,
-            "keep_ridges": self.keep_ridges,
-        }
-
-    def execute(self, context):
-        obj = context.active_object
-        with object_mode(obj):
-            try:
-                r = modelling.regularise(obj, self.selected_only, **self._options())
-            except DocumentError as exc:
-                self.report({"ERROR"}, str(exc))
-                return {"CANCELLED"}
-            modelling.set_positions(obj, r.control)
-        self.report({"INFO"}, r.summary())
-        return {"FINISHED"}
+    def _motions(self) -> dict:
+        return {"interior": self.interior, "tangent": self.tangent}
 
 
 class HEART_OT_surface_regularise(_RegulariseOptions, bpy.types.Operator):
@@ -263,32 +266,8 @@ class HEART_OT_surface_regularise(_RegulariseOptions, bpy.types.Operator):
     bl_label = "Regularise Surface"
     bl_options = _UNDO
 
-    normal: BoolProperty(name="Normal motion", default=False)
-
-    @classmethod
-    def poll(cls, context):
-        return _control_object(context) is not None
-
-    def execute(self, context):
-        obj = context.active_object
-        opts = {
-            "sweeps": self.sweeps,
-            "relax": self.relax,
-            "interior": False,
-            "tangent": True,
-            "normal": self.normal,
-            "keep_extraordinary": self.keep_extraordinary,
-            "keep_ridges": self.keep_ridges,
-        }
-        with object_mode(obj):
-            try:
-                r = modelling.regularise(obj, self.selected_only, **opts)
-            except DocumentError as exc:
-                self.report({"ERROR"}, str(exc))
-                return {"CANCELLED"}
-            modelling.set_positions(obj, r.control)
-        self.report({"INFO"}, r.summary())
-        return {"FINISHED"}
+    def _motions(self) -> dict:
+        return {"interior": False, "tangent": True}
 
 
 class HEART_OT_quality_overlay(bpy.types.Operator):

@@ -80,47 +80,41 @@ def _solved_document(context, doc, solution: dict):
     return fibred if fibred.digest() == digest else doc
 
 
-def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: dict) -> bpy.types.Object:
-    """Shape keys (reference + one per step) on ``obj``'s preview, the PV image, the solution kept."""
-    s = settings(context)
-    doc = mesh_document_of(obj)
-    if is_beat(solution):
-        return _apply_beat(context, obj, doc, solution)
-    series = playback_series(doc, solution)
+def _stage(context, obj, doc) -> bpy.types.Object:
+    """The preview that plays ``obj``'s result (made if needed), dressed, framed, the cage hidden."""
     if obj.get("hermite_kind") == "preview":
         preview = obj
         cage = bpy.data.objects.get(obj.get("hermite_source", ""))
     else:
-        preview = display.preview_object(doc, f"{obj.name}.preview", s.resolution, source=obj.name)
+        preview = display.preview_object(
+            doc, f"{obj.name}.preview", settings(context).resolution, source=obj.name
+        )
         cage = obj
     scene_setup.dress_preview(preview)
     if context.scene.camera is None:
         scene_setup.frame_heart(context.scene, [preview])
     scene_setup.hide_cage_for_playback(cage)
-    playback.load_states(preview, list(series.states), frame_start=1, frame_step=s.frame_step)
-    preview[SOLUTION_PROP] = document_blob.encode(solution)
-    if series.cavity:
-        rgba = pv_image.rasterise(series.volumes_ml, series.pressures_kpa)
-        playback.pv_image(pv_image_name(preview), rgba).preview_ensure()
-    context.scene.frame_set(context.scene.frame_start)
     return preview
 
 
-def _apply_beat(context, obj, doc, solution: dict) -> bpy.types.Object:
-    """Shape keys, field colours and the PV loops of one beat (the panel's choice, default the last)."""
+def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: dict) -> bpy.types.Object:
+    """Play a result on ``obj``'s preview: a beat (one beat, fields, PV loops; :mod:`.beat_playback`)
+    or load steps (reference + one shape key per step, the PV image); the solution is kept."""
     s = settings(context)
-    if obj.get("hermite_kind") == "preview":
-        preview = obj
-        cage = bpy.data.objects.get(obj.get("hermite_source", ""))
+    doc = mesh_document_of(obj)
+    if is_beat(solution):
+        preview = _stage(context, obj, doc)
+        solved = _solved_document(context, doc, solution)
+        beat_playback.load_beat(
+            context, preview, solved, solution, s.playback_beat, s.playback_speed, s.field
+        )
     else:
-        preview = display.preview_object(doc, f"{obj.name}.preview", s.resolution, source=obj.name)
-        cage = obj
-    scene_setup.dress_preview(preview)
-    if context.scene.camera is None:
-        scene_setup.frame_heart(context.scene, [preview])
-    scene_setup.hide_cage_for_playback(cage)
-    solved = _solved_document(context, doc, solution)
-    beat_playback.load_beat(context, preview, solved, solution, s.playback_beat, s.playback_speed, s.field)
+        series = playback_series(doc, solution)
+        preview = _stage(context, obj, doc)
+        playback.load_states(preview, list(series.states), frame_start=1, frame_step=s.frame_step)
+        if series.cavity:
+            rgba = pv_image.rasterise(series.volumes_ml, series.pressures_kpa)
+            playback.pv_image(pv_image_name(preview), rgba).preview_ensure()
     preview[SOLUTION_PROP] = document_blob.encode(solution)
     context.scene.frame_set(context.scene.frame_start)
     return preview
