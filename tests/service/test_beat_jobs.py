@@ -72,7 +72,9 @@ def max_difference(a: SolutionDocument, b: SolutionDocument) -> float:
 def test_a_beat_killed_mid_beat_resumes_and_equals_an_uninterrupted_one(tmp_path):
     t_start = time.monotonic()
     doc = tiny_beat()
-    svc = ServiceProcess(tmp_path / "data", env={"HERMITE_HEART_CHECKPOINT_S": "1"}).start()
+    # checkpoints every 0.25 s: on a quiet machine the whole tiny beat takes ~1-2 s, so a 1 s
+    # interval could miss the beat's time loop (the first stop falls on its first step)
+    svc = ServiceProcess(tmp_path / "data", env={"HERMITE_HEART_CHECKPOINT_S": "0.25"}).start()
     try:
         with svc.client() as c:
             job = c.submit(doc, reuse=False)
@@ -316,7 +318,7 @@ def test_a_beat_on_dask_checkpoints_to_the_service_and_resumes_after_sigkill(tmp
         dashboard_address=None,
     ) as lc:
         svc = ServiceProcess(
-            tmp_path / "data", dask_scheduler=lc.scheduler_address, env={"HERMITE_HEART_CHECKPOINT_S": "1"}
+            tmp_path / "data", dask_scheduler=lc.scheduler_address, env={"HERMITE_HEART_CHECKPOINT_S": "0.25"}
         ).start()
         try:
             with svc.client() as c:
