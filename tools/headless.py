@@ -16,6 +16,8 @@ Commands (each opens/saves .blend files; lengths mm, pressures kPa):
                                                 shape keys and the PV image, save
 ``load-result F.blend SOL.json [--out G.blend]``  shape keys from a solution document file
 ``run F.blend --url URL [--out G.blend]``       derive + simulate + save
+``update-hexes | fit --target OBJ | regularise | quality F.blend``  the modelling operators (issue 15)
+``extrude-wall F.blend --object OBJ --thickness T``  a control mesh from a quad surface object
 
 The add-on is used as it ships: ``tools/build_extension.py`` stages it (with ``shared/`` inside)
 in a temporary folder, which is put on ``sys.path`` and enabled through ``addon_utils``.
@@ -182,6 +184,41 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_model(args) -> int:
+    """The modelling operators on a saved scene (issue 15), each saved back."""
+    enable_addon()
+    _open(args.blend)
+    if args.command == "extrude-wall":  # any mesh object with quads: a new control-mesh object
+        src = bpy.data.objects.get(args.object or "")
+        if src is None or src.type != "MESH":
+            raise SystemExit(
+                f"error: extrude-wall: give --object, a mesh object with quads (got {args.object!r})"
+            )
+        for other in bpy.context.view_layer.objects:
+            other.select_set(False)
+        src.select_set(True)
+        bpy.context.view_layer.objects.active = src
+        _check(bpy.ops.heart.extrude_wall(thickness=args.thickness, layers=args.layers), "extrude-wall")
+    else:
+        heart_object(args.object)
+        if args.command == "update-hexes":
+            _check(bpy.ops.heart.update_hexes(), "update-hexes")
+        elif args.command == "fit":
+            _check(
+                bpy.ops.heart.fit_surface(
+                    target=args.target, face_set=args.face_set, iterations=args.iterations
+                ),
+                "fit",
+            )
+            print(f"fit: {bpy.context.scene.hermite_heart.quality}")
+        elif args.command == "regularise":
+            _check(bpy.ops.heart.regularise(sweeps=args.sweeps), "regularise")
+        elif args.command == "quality":
+            _check(bpy.ops.heart.quality_overlay(worst=args.worst), "quality")
+    _save(args.out or args.blend)
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="headless.py", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -220,6 +257,28 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("solution", type=Path)
     r.add_argument("--out", type=Path)
     r.set_defaults(func=cmd_load_result)
+    for name, help_ in (
+        ("update-hexes", "recover the hexahedra after edits made with Blender's own tools"),
+        ("extrude-wall", "a hex wall from the quads of --object (a new control mesh)"),
+        ("fit", "fit the derived Hermite surface of a face set to a target object"),
+        ("regularise", "Laplacian regularisation of the control mesh"),
+        ("quality", "scaled-Jacobian colours per hex, the worst selected"),
+    ):
+        m = sub.add_parser(name, help=help_)
+        m.add_argument("blend", type=Path)
+        m.add_argument("--out", type=Path)
+        m.set_defaults(func=cmd_model)
+        if name == "extrude-wall":
+            m.add_argument("--thickness", type=float, default=3.0)
+            m.add_argument("--layers", type=int, default=1)
+        if name == "fit":
+            m.add_argument("--target", required=True, help="name of the target mesh object")
+            m.add_argument("--face-set", default="endocardium")
+            m.add_argument("--iterations", type=int, default=6)
+        if name == "regularise":
+            m.add_argument("--sweeps", type=int, default=10)
+        if name == "quality":
+            m.add_argument("--worst", type=int, default=5)
     for c in sub.choices.values():
         c.add_argument("--object", help="object to use (default: the scene's first Hermite Heart mesh)")
     return p

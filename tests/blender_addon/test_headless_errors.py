@@ -37,3 +37,15 @@ def test_export_derived_before_derive_and_a_missing_fixed_face_set(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     last = res.stderr.strip().splitlines()[-1]
     assert "face set 'base' to fix is missing" in last and last.startswith("error: run:")
+
+
+def test_modelling_commands_run_headless(tmp_path):
+    """issue 15: the modelling operators from tools/headless.py on a saved scene."""
+    blend = tmp_path / "lv.blend"
+    assert _headless("template", "lv-ellipsoid", "--out", str(blend)).returncode == 0
+    for cmd in (["regularise", "--sweeps", "2"], ["quality", "--worst", "2"], ["update-hexes"]):
+        res = _headless(cmd[0], str(blend), *cmd[1:])
+        assert res.returncode == 0, res.stderr[-2000:]
+    res = _headless("fit", str(blend), "--target", "nope")
+    assert res.returncode == 2 and "target 'nope': no such mesh object" in res.stderr
+    assert "Traceback" not in res.stderr
