@@ -23,7 +23,9 @@ def test_a_killed_worker_is_survived(tmp_path):
     svc = ServiceProcess(tmp_path / "data", workers=1).start()
     try:
         with svc.client() as c:
-            job = c.submit(inflation_request(pressure=0.35, steps=8), reuse=False)
+            # 400 steps: still solving when it is killed, however fast each step (8 steps could
+            # finish between the first progress report and the kill on a quiet machine)
+            job = c.submit(inflation_request(pressure=0.35, steps=400), reuse=False)
             deadline = time.monotonic() + 60
             while not c.status(job)["progress"] and time.monotonic() < deadline:
                 time.sleep(0.05)
