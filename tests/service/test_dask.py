@@ -70,7 +70,7 @@ def test_solves_and_sweeps_run_on_the_cluster(cluster, dask_service):
 
 def test_cancel_reaches_a_dask_worker(dask_service):
     with dask_service.client() as c:
-        job = c.submit(inflation_request(pressure=0.25, steps=60), reuse=False)
+        job = c.submit(inflation_request(pressure=0.25, steps=600), reuse=False)  # still running at step 2
         deadline = time.monotonic() + 60
         while (c.status(job)["progress"] or {}).get("step", 0) < 2 and time.monotonic() < deadline:
             time.sleep(0.05)
@@ -78,4 +78,4 @@ def test_cancel_reaches_a_dask_worker(dask_service):
         final = c.wait(job, timeout_s=60)
         assert final["state"] == "cancelled"
         partial = SolutionDocument.from_dict(c.result(job))
-        assert partial.outcome == "cancelled" and 2 <= partial.n_steps < 60
+        assert partial.outcome == "cancelled" and 2 <= partial.n_steps < 600

@@ -101,11 +101,11 @@ def test_a_full_queue_answers_429(tmp_path):
     svc = ServiceProcess(tmp_path / "data", workers=1, env={"HERMITE_HEART_MAX_QUEUED": "1"}).start()
     try:
         with svc.client() as c:
-            first = c.submit(inflation_request(pressure=0.2, steps=40), reuse=False)  # runs
+            first = c.submit(inflation_request(pressure=0.2, steps=400), reuse=False)  # runs (for seconds)
             deadline = time.monotonic() + 60
             while c.status(first)["state"] != "running" and time.monotonic() < deadline:
                 time.sleep(0.05)
-            c.submit(inflation_request(pressure=0.21, steps=40), reuse=False)  # waits: the queue is full
+            c.submit(inflation_request(pressure=0.21, steps=400), reuse=False)  # waits: the queue is full
             r = c.http.post(
                 "/v1/simulations", json=inflation_request(pressure=0.22), params={"reuse": "false"}
             )

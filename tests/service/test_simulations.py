@@ -111,7 +111,7 @@ def test_four_jobs_at_once_on_two_workers(client):
 
 def test_cancel_running_and_queued_jobs_then_delete(client):
     long_jobs = [
-        client.submit(inflation_request(pressure=0.2 + 0.01 * k, steps=60), reuse=False) for k in range(3)
+        client.submit(inflation_request(pressure=0.2 + 0.01 * k, steps=600), reuse=False) for k in range(3)
     ]
     running = long_jobs[0]
     deadline = time.monotonic() + 60
@@ -128,7 +128,7 @@ def test_cancel_running_and_queued_jobs_then_delete(client):
     final = client.wait(running, timeout_s=60)
     assert final["state"] == "cancelled"
     partial = SolutionDocument.from_dict(client.result(running))
-    assert partial.outcome == "cancelled" and 0 <= partial.n_steps < 60  # it stopped between steps
+    assert partial.outcome == "cancelled" and 0 <= partial.n_steps < 600  # it stopped between steps
     client.cancel(long_jobs[1])
     assert client.wait(long_jobs[1], timeout_s=60)["state"] == "cancelled"
 
