@@ -302,19 +302,7 @@ def biventricular_control(
     tricuspid = np.unique(np.array(rv_top_c + [epi + side_id(a, rows) for a in range(k + 1)], dtype=np.int64))
     base_nodes = np.flatnonzero(np.abs(P[:, 2] - base_z) < 1e-9)
     # AHA-like regions by the azimuth of each LV hex's centre and its height along the long axis
-    cen = P[H].mean(axis=1)
-    phi_c = np.degrees(np.arctan2(cen[:, 1], cen[:, 0]))
-    z_rel = (cen[:, 2] + lv_epi[1]) / (base_z + lv_epi[1])
-    band = np.where(z_rel > 2 / 3, "basal", np.where(z_rel > 1 / 3, "mid", "apical"))
-    sector = np.where(
-        np.abs(phi_c) <= rv_half_angle,
-        "septal",
-        np.where(
-            phi_c > 0,
-            np.where(phi_c < 150, "anterior", "lateral"),
-            np.where(phi_c > -150, "inferior", "lateral"),
-        ),
-    )
+    band, sector = wall_regions(P, H, lv_epi[1], base_z, rv_half_angle)
     element_sets: dict[str, IntArray] = {
         "LV": lv_all,
         "RV": rv_hex,
@@ -386,3 +374,28 @@ def biventricular(
     if not report.ok:
         raise DocumentError("template", f"biventricular: derived elements {report.inverted} are inverted")
     return doc
+
+
+def wall_regions(
+    P: FloatArray, H: IntArray, epi_long: float, base_z: float, rv_half_angle: float
+) -> tuple[NDArray[np.str_], NDArray[np.str_]]:
+    """AHA-like band (basal/mid/apical) and sector (septal/anterior/lateral/inferior) of each hex.
+
+    By the azimuth of the hex centre (septal within ``rv_half_angle`` of +x, where the RV sits)
+    and its height from the apex (z = −``epi_long``) to the base plane in thirds; used for the
+    per-region element sets of the biventricular and four-chamber templates.
+    """
+    cen = P[H].mean(axis=1)
+    phi_c = np.degrees(np.arctan2(cen[:, 1], cen[:, 0]))
+    z_rel = (cen[:, 2] + epi_long) / (base_z + epi_long)
+    band = np.where(z_rel > 2 / 3, "basal", np.where(z_rel > 1 / 3, "mid", "apical"))
+    sector = np.where(
+        np.abs(phi_c) <= rv_half_angle,
+        "septal",
+        np.where(
+            phi_c > 0,
+            np.where(phi_c < 150, "anterior", "lateral"),
+            np.where(phi_c > -150, "inferior", "lateral"),
+        ),
+    )
+    return band, sector

@@ -45,7 +45,7 @@ from ..errors import DocumentError
 from ..mesh_document import MeshDocument
 from ..subdivision.control_mesh import ControlMesh
 from ..topology import FACE_LOCAL_NODES
-from .biventricular import BASE_Z, LV_ENDO, LV_EPI, _normal, _ring_psi, _surface, _warp
+from .biventricular import BASE_Z, LV_ENDO, LV_EPI, _normal, _ring_psi, _surface, _warp, wall_regions
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -365,19 +365,7 @@ def four_chamber_control(
     )
     node_sets["av_plane"] = np.flatnonzero(np.abs(P[:, 2] - base_z) < 1e-9)
 
-    cen = P[H].mean(axis=1)
-    phi_c = np.degrees(np.arctan2(cen[:, 1], cen[:, 0]))
-    z_rel = (cen[:, 2] + lv_epi[1]) / (base_z + lv_epi[1])
-    band = np.where(z_rel > 2 / 3, "basal", np.where(z_rel > 1 / 3, "mid", "apical"))
-    sector = np.where(
-        np.abs(phi_c) <= rv_half_angle,
-        "septal",
-        np.where(
-            phi_c > 0,
-            np.where(phi_c < 150, "anterior", "lateral"),
-            np.where(phi_c > -150, "inferior", "lateral"),
-        ),
-    )
+    band, sector = wall_regions(P, H, lv_epi[1], base_z, rv_half_angle)
     element_sets: dict[str, IntArray] = {
         "LV": lv,
         "RV": rv,
