@@ -19,11 +19,17 @@ import bpy
 import numpy as np
 
 from . import mesh_bridge
-from .hex_faces import hex_edges
 from .mesh_tags import edge_vertices
 from .shared.errors import DocumentError
 from .shared.modelling.extrusion import extrude_face_set, extrude_surface, wall_between
-from .shared.modelling.hex_recovery import Recovery, carry_sets, face_sets_from_quads, recover_hexes
+from .shared.modelling.hex_recovery import (
+    Recovery,
+    carry_sets,
+    copied_cells,
+    face_sets_from_quads,
+    recover_hexes,
+)
+from .shared.modelling.loop_cut import propagate_loop_cut
 from .shared.modelling.regularise_control import Regularised, regularise_control
 from .shared.modelling.surface_fit import FitResult, fit_to_surface
 from .shared.modelling.surface_projection import triangulate
@@ -60,16 +66,22 @@ def _control_of(obj: bpy.types.Object) -> ControlMesh:
     return ControlMesh.from_dict(data)
 
 
-def _node_identity(obj: bpy.types.Object, stored: ControlMesh) -> np.ndarray:
-    """``node_map[old node] = vertex index`` now, or -1 where the node's vertex is gone."""
-    mesh = obj.data
-    co = _positions(mesh).astype(np.float32)
+def _node_ids(mesh: bpy.types.Mesh) -> np.ndarray:
+    """The ``hermite_node`` attribute per vertex (-1 without one): the node it was made from."""
     attr = mesh.attributes.get(mesh_bridge.NODE_ATTR)
     ids = np.full(len(mesh.vertices), -1, dtype=np.int64)
     if attr is not None and attr.domain == "POINT":
         tmp = np.empty(len(mesh.vertices), dtype=np.int32)
         attr.data.foreach_get("value", tmp)
         ids = tmp.astype(np.int64)
+    return ids
+
+
+def _node_identity(obj: bpy.types.Object, stored: ControlMesh) -> np.ndarray:
+    """``node_map[old node] = vertex index`` now, or -1 where the node's vertex is gone."""
+    mesh = obj.data
+    co = _positions(mesh).astype(np.float32)
+    ids = _node_ids(mesh)
     node_map = np.full(stored.n_nodes, -1, dtype=np.int64)
     valid = (ids >= 0) & (ids < stored.n_nodes)
     at_home = valid & np.all(
@@ -104,31 +116,6 @@ def recover(obj: bpy.types.Object) -> tuple[Recovery, ControlMesh | None, list[s
     keep = node_map >= 0
     same = np.all(X[node_map[keep]].astype(np.float32) == stored.nodes[keep].astype(np.float32), axis=1)
     X[node_map[keep][same]] = stored.nodes[keep][same]
-    # Blender's Extrude deletes an original face's edges that no other drawn face uses (a hex
-    # wall's transmural edges at an extruded face), so the stored cells' edges between nodes that
-    # survived the edit are added back to the graph.
-    stored_edges = node_map[hex_edges(stored.hexes)]
-    stored_edges = stored_edges[np.all(stored_edges >= 0, axis=1)]
-    r = recover_hexes(X, np.vstack([edge_vertices(mesh), stored_edges]), _polygons(mesh))
-    if not r.complete or r.hexes.shape[0] == 0:
-        return r, None, []
-    faces, elements, notes = carry_sets(
-        stored.hexes, r.hexes, stored.face_sets, stored.element_sets, node_map=node_map
-    )
-    # face sets marked on the drawn polygons (Blender copies face attributes on extrude)
-    flagged: dict[str, list[list[int]]] = {}
-    polys = _polygons(mesh)
-    for attr in mesh.attributes:
-        if attr.name.startswith(mesh_bridge.FACE_SET_PREFIX) and attr.domain == "FACE":
-            flags = np.zeros(len(mesh.polygons), dtype=bool)
-            attr.data.foreach_get("value", flags)
-            flagged[attr.name[len(mesh_bridge.FACE_SET_PREFIX) :]] = [polys[i] for i in np.flatnonzero(flags)]
-    # Every face of a face set is drawn with the set's face attribute, so the drawn polygons are
-    # the truth for sets that have one: Extrude moves "base" onto the new top faces (it copies
-    # face attributes) and deletes the old ones; only sets without an attribute are carried.
-    for name in flagged:
-        faces.pop(name, None)
-    faces.update(face_sets_from_quads(r.hexes, flagged))
     node_sets = {}
     for g in obj.vertex_groups:
         members = [
@@ -139,6 +126,51 @@ def recover(obj: bpy.types.Object) -> tuple[Recovery, ControlMesh | None, list[s
     crease = stored.crease_edges
     crease = node_map[crease] if crease.size else crease
     crease = crease[np.all(crease >= 0, axis=1)] if crease.size else crease
+    # A Loop Cut splits only the drawn quads of its ring: finish it through the cells first
+    # (shared.modelling.loop_cut); without one, this passes the stored cells through.
+    mesh_edges = edge_vertices(mesh)
+    cut = propagate_loop_cut(
+        X, node_map[stored.hexes], mesh_edges, stored.face_sets, stored.element_sets, node_sets, crease
+    )
+    X = cut.nodes
+    # Blender's Extrude deletes an original face's edges that no other drawn face uses (a hex
+    # wall's transmural edges at an extruded face), so the stored cells' edges between nodes that
+    # survived the edit are added back to the graph (graph_edges does, less the cut ones).
+    polys = _polygons(mesh)
+    pieces = [cut.polygons([p]) for p in polys]
+    origin = np.repeat(np.arange(len(polys)), np.asarray([len(x) for x in pieces], dtype=np.int64))
+    r = recover_hexes(X, cut.graph_edges(mesh_edges), [q for x in pieces for q in x])
+    r = replace(r, stray_polygons=np.unique(origin[r.stray_polygons]))  # back to mesh polygons
+    if not r.complete or r.hexes.shape[0] == 0:
+        return r, None, []
+    faces, elements, notes = carry_sets(cut.hexes, r.hexes, cut.face_sets, cut.element_sets)
+    # cells Duplicate / Mirror / Symmetrize copied from a member join its element sets
+    source = np.concatenate([_node_ids(mesh), np.full(cut.n_added, -1, dtype=np.int64)])
+    source[(source < 0) | (source >= stored.n_nodes)] = -1
+    for name, cells in copied_cells(stored.hexes, r.hexes, source, stored.element_sets).items():
+        elements[name] = np.union1d(elements.get(name, np.zeros(0, dtype=np.int64)), cells)
+        if elements[name].size >= stored.element_sets[name].size:  # copies took the lost members' place
+            notes = [n for n in notes if not n.startswith(f"element set {name!r}:")]
+    if cut.n_cut_cells:
+        notes.insert(0, cut.summary())
+    # face sets marked on the drawn polygons (Blender copies face attributes on extrude)
+    flagged: dict[str, list[list[int]]] = {}
+    for attr in mesh.attributes:
+        if attr.name.startswith(mesh_bridge.FACE_SET_PREFIX) and attr.domain == "FACE":
+            flags = np.zeros(len(mesh.polygons), dtype=bool)
+            attr.data.foreach_get("value", flags)
+            flagged[attr.name[len(mesh_bridge.FACE_SET_PREFIX) :]] = cut.polygons(
+                [polys[i] for i in np.flatnonzero(flags)]
+            )
+    # Every face of a face set is drawn with the set's face attribute, so the drawn polygons are
+    # the truth for sets that have one: Extrude moves "base" onto the new top faces (it copies
+    # face attributes) and deletes the old ones; only sets without an attribute are carried.
+    for name in flagged:
+        faces.pop(name, None)
+    notes = [n for n in notes if not any(n.startswith(f"face set {k!r}:") for k in flagged)]
+    faces.update(face_sets_from_quads(r.hexes, flagged))
+    node_sets = cut.node_sets
+    crease = cut.crease_edges
     corners = node_map[stored.corner_nodes] if stored.corner_nodes.size else stored.corner_nodes
     corners = corners[corners >= 0]
     from .shared.subdivision.classify import element_lines
@@ -158,7 +190,10 @@ def recover(obj: bpy.types.Object) -> tuple[Recovery, ControlMesh | None, list[s
         face_sets=faces,
         element_sets=elements,
         cavities={k: v for k, v in stored.cavities.items() if v in faces},
-        metadata={**stored.metadata, "hexes_recovered": r.summary()},
+        metadata={
+            **stored.metadata,
+            "hexes_recovered": "; ".join([r.summary(), *notes[: int(cut.n_cut_cells > 0)]]),
+        },
     ).validated()
     return r, control, notes
 

@@ -256,6 +256,44 @@ def carry_sets(
     return out_faces, out_el, notes
 
 
+def copied_cells(
+    old_hexes: IntArray, new_hexes: IntArray, source: IntArray, element_sets: dict[str, IntArray]
+) -> dict[str, IntArray]:
+    """Element sets of the cells that Duplicate, Mirror or Symmetrize copied from a member.
+
+    Blender copies a vertex's attributes to the vertices it makes from it, so ``source[v]`` (the
+    add-on's ``hermite_node`` attribute) names the old node each vertex came from; a new cell
+    whose eight sources are the nodes of an old cell is that cell or a copy of it.
+
+    Parameters
+    ----------
+    old_hexes : (E_old, 8) int
+        Cells before the edit, in OLD node ids.
+    new_hexes : (E_new, 8) int
+        Recovered cells (vertex indices).
+    source : (N,) int
+        Old node id each vertex was made from (-1: none).
+    element_sets : {name: (k,) old element}
+
+    Returns
+    -------
+    {name: (k,) new cells}
+    """
+    src = np.asarray(source, dtype=np.int64)[np.asarray(new_hexes, dtype=np.int64).reshape(-1, 8)]
+    by_key: dict[tuple[int, ...], list[int]] = {}
+    for c, row in enumerate(np.sort(src, axis=1).tolist()):
+        by_key.setdefault(tuple(row), []).append(c)
+    old = np.sort(np.asarray(old_hexes, dtype=np.int64).reshape(-1, 8), axis=1).tolist()
+    out = {}
+    for name, members in element_sets.items():
+        cells = [
+            c for e in np.asarray(members, dtype=np.int64).tolist() for c in by_key.get(tuple(old[e]), [])
+        ]
+        if cells:
+            out[name] = np.unique(np.asarray(cells, dtype=np.int64))
+    return out
+
+
 def face_sets_from_quads(new_hexes: IntArray, quads: dict[str, list[list[int]]]) -> dict[str, IntArray]:
     """Face sets given as vertex quads (e.g. Blender polygons flagged by a face attribute)."""
     face_index: dict[tuple[int, ...], tuple[int, int]] = {}
@@ -270,4 +308,11 @@ def face_sets_from_quads(new_hexes: IntArray, quads: dict[str, list[list[int]]])
     return out
 
 
-__all__ = ["Recovery", "carry_sets", "edges_of_polygons", "face_sets_from_quads", "recover_hexes"]
+__all__ = [
+    "Recovery",
+    "carry_sets",
+    "copied_cells",
+    "edges_of_polygons",
+    "face_sets_from_quads",
+    "recover_hexes",
+]

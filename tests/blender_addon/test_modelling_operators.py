@@ -214,3 +214,107 @@ def test_regularise_and_quality_overlay(addon):
     q1 = np.array([a.value for a in obj.data.attributes["hermite_quality"].data])
     assert q1.mean() > q0.mean()
     assert bpy.ops.heart.surface_regularise(sweeps=5) == {"FINISHED"}
+
+
+def _view3d_override():
+    """A window, VIEW_3D area and its WINDOW region: ``mesh.loopcut`` reads the region's view
+    (without one it crashes the wheel) even when the edge is given by index."""
+    win = bpy.context.window_manager.windows[0]
+    area = next((a for a in win.screen.areas if a.type == "VIEW_3D"), None)
+    if area is None:
+        area = win.screen.areas[0]
+        area.type = "VIEW_3D"
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return bpy.context.temp_override(window=win, area=area, region=region)
+
+
+def _edge_index(obj, a, b):
+    import bmesh
+
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.edges.ensure_lookup_table()
+    node = bm.verts.layers.int.get("hermite_node")
+    return next(e.index for e in bm.edges if {v[node] for v in e.verts} == {a, b})
+
+
+def _mid_epicardial_edge(control, axis):
+    """Node ids of an epicardial edge of a mid-height cell along local ``axis`` (0 around, 1 up)."""
+    centre_z = control.nodes[control.hexes].mean(axis=1)[:, 2]
+    epi = control.face_sets["epicardium"][:, 0]
+    e = epi[np.argmin(np.abs(centre_z[epi] - np.median(centre_z[epi])))]
+    return int(e), int(control.hexes[e, 4]), int(control.hexes[e, 4 + (1 << axis)])
+
+
+def _loop_cut(obj, a, b, slide=0.0):
+    with _view3d_override():
+        return bpy.ops.mesh.loopcut_slide(
+            MESH_OT_loopcut={"number_cuts": 1, "edge_index": _edge_index(obj, a, b), "object_index": 0},
+            TRANSFORM_OT_edge_slide={"value": slide},
+        )
+
+
+def test_blenders_loop_cut_on_the_epicardium_is_propagated_through_the_wall(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    _, a, b = _mid_epicardial_edge(before, axis=1)  # an apex-base edge: the ring runs around
+    _edit(obj)
+    assert _loop_cut(obj, a, b, slide=0.3) == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    n_ring = len(obj.data.vertices) - before.n_nodes
+    assert n_ring == 8  # Blender cut the 8 epicardial edges of the ring, nothing else
+    bpy.ops.object.mode_set(mode="EDIT")
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == before.hexes.shape[0] + 8  # the ring's cells, each split in two
+    assert after.n_nodes == before.n_nodes + 8 + 8  # Blender's 8 and the 8 endocardial ones
+    assert "loop cut propagated through 8 cells, 8 vertices added" in after.metadata["hexes_recovered"]
+    for name in ("epicardium", "endocardium"):
+        assert after.face_sets[name].shape[0] == before.face_sets[name].shape[0] + 8
+    assert after.element_sets["LV"].size == after.hexes.shape[0]
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.0
+
+
+def test_loop_cuts_on_both_surfaces_are_joined_through_the_wall(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    e, a, b = _mid_epicardial_edge(before, axis=1)
+    _edit(obj)
+    assert _loop_cut(obj, a, b) == {"FINISHED"}
+    assert _loop_cut(obj, int(before.hexes[e, 0]), int(before.hexes[e, 2])) == {"FINISHED"}  # endo
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == before.hexes.shape[0] + 8
+    assert after.n_nodes == before.n_nodes + 16  # Blender's vertices only: none invented
+    assert "8 cells, 0 vertices added" in after.metadata["hexes_recovered"]
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.0
+
+
+def test_symmetrize_mirrors_half_the_lv_into_valid_hexes(addon):
+    import math
+
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    _edit(obj)
+    bpy.ops.mesh.select_all(action="SELECT")
+    # The apex cap's mirror planes are at 45 degrees to x (the cap quads' diagonals lie on
+    # x = 0, which Symmetrize would bisect into triangles): turn the cage, mirror, turn back.
+    bpy.ops.transform.rotate(value=math.pi / 4, orient_axis="Z")
+    assert bpy.ops.mesh.symmetrize(direction="POSITIVE_X", threshold=1e-4) == {"FINISHED"}
+    bpy.ops.transform.rotate(value=-math.pi / 4, orient_axis="Z")
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == before.hexes.shape[0]
+    assert after.n_nodes == before.n_nodes
+    # the mirrored half is the mirror image of the kept half
+    u = after.nodes[:, 0] + after.nodes[:, 1]  # across the mirror plane x + y = 0 ... as many on each side
+    assert np.allclose(np.sort(u), np.sort(-u), atol=1e-4)
+    for name in ("epicardium", "endocardium", "base"):
+        assert after.face_sets[name].shape[0] == before.face_sets[name].shape[0]
+    assert after.element_sets["LV"].size == after.hexes.shape[0]  # mirrored cells join their source's set
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.2
