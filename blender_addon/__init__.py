@@ -10,7 +10,16 @@ from __future__ import annotations
 
 import bpy
 
-from . import beat_playback, modelling_operators, operators, panels, preferences, properties, sim_operators
+from . import (
+    beat_playback,
+    index_overlay,
+    modelling_operators,
+    operators,
+    panels,
+    preferences,
+    properties,
+    sim_operators,
+)
 
 # Properties first (operators and panels refer to them), preferences last-but-not-least.
 CLASSES = (
@@ -19,6 +28,7 @@ CLASSES = (
     *operators.CLASSES,
     *sim_operators.CLASSES,
     *modelling_operators.CLASSES,
+    *index_overlay.CLASSES,
     *panels.CLASSES,
 )
 
@@ -33,6 +43,7 @@ def register() -> None:
 
 
 def unregister() -> None:
+    index_overlay.remove()
     beat_playback.unregister_handler()
     modelling_operators.remove_menus()
     operators.remove_menus()

@@ -11,7 +11,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
-from . import mesh_bridge, modelling
+from . import index_overlay, mesh_bridge, modelling
 from .operators import _activate, _heart_object, object_mode
 from .shared.errors import DocumentError
 
@@ -315,6 +315,7 @@ class HEART_MT_modelling(bpy.types.Menu):
             "regularise",
             "surface_regularise",
             "quality_overlay",
+            "index_overlay",
         ):
             col.operator(f"heart.{op}")
 
@@ -340,6 +341,7 @@ class HEART_PT_modelling(bpy.types.Panel):
         col.operator("heart.regularise")
         col.operator("heart.surface_regularise")
         col.operator("heart.quality_overlay")
+        col.operator("heart.index_overlay", depress=index_overlay.enabled())
 
 
 def _menu_edit(self, context):

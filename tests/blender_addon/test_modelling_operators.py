@@ -318,3 +318,61 @@ def test_symmetrize_mirrors_half_the_lv_into_valid_hexes(addon):
     assert after.element_sets["LV"].size == after.hexes.shape[0]  # mirrored cells join their source's set
     _, report = derive(after)
     assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.2
+
+
+def test_element_label_positions_are_hex_centroids_in_world_space(addon):
+    from hermite_heart.index_overlay import element_label_positions
+    from mathutils import Matrix, Vector
+
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    obj.matrix_world = Matrix.Translation((1.0, -2.0, 3.0)) @ Matrix.Rotation(0.7, 4, "X")
+    c = _control(obj)
+    pos = element_label_positions(c.nodes, c.hexes, obj.matrix_world)
+    for e in (0, 7, c.hexes.shape[0] - 1):
+        centre = sum((Vector(c.nodes[v]) for v in c.hexes[e]), Vector()) / 8.0
+        assert np.allclose(pos[e], obj.matrix_world @ centre, atol=1e-9)
+    # a unit cube cell: the label sits at its centre
+    cube = np.array([[i & 1, i >> 1 & 1, i >> 2] for i in range(8)], dtype=float)
+    assert np.allclose(element_label_positions(cube, np.arange(8)[None]), [[0.5, 0.5, 0.5]])
+
+
+def test_labels_project_as_blenders_view3d_utils_and_the_overlay_toggles(addon):
+    from bpy_extras.view3d_utils import location_3d_to_region_2d
+    from hermite_heart import index_overlay
+
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    win = bpy.context.window_manager.windows[0]
+    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    rv3d = area.spaces.active.region_3d  # the start-up view (RegionView3D.update() crashes headless)
+    labels = {int(t): (x, y) for t, x, y in index_overlay.region_labels(obj, region, rv3d)}
+    c = _control(obj)
+    centres = index_overlay.element_label_positions(c.nodes, c.hexes, obj.matrix_world)
+    seen = {}
+    for e, p in enumerate(centres):
+        ref = location_3d_to_region_2d(region, rv3d, p)
+        if ref is not None and 0 <= ref.x <= region.width and 0 <= ref.y <= region.height:
+            seen[e] = (ref.x, ref.y)
+    assert seen  # the start-up view shows (part of) the LV
+    assert labels.keys() == seen.keys()
+    assert np.allclose([labels[e] for e in seen], [seen[e] for e in seen], atol=1e-3)
+
+    # identity projection: clip x, y in [-1, 1] map onto the region; w <= 0 is behind the viewer
+    pts = np.array([[0.0, 0.0, 0.0], [0.5, -1.0, 0.0], [2.0, 0.0, 0.0]])
+    xy, ok = index_overlay.project_to_region(pts, np.eye(4), 200, 100)
+    assert np.allclose(xy, [[100, 50], [150, 0], [300, 50]]) and ok.tolist() == [True, True, False]
+    behind = np.diag([1.0, 1.0, 1.0, -1.0])
+    assert not index_overlay.project_to_region(pts[:1], behind, 200, 100)[1].any()
+
+    developer = bpy.context.preferences.view.show_developer_ui
+    try:
+        assert bpy.ops.heart.index_overlay() == {"FINISHED"}
+        assert index_overlay.enabled()
+        assert bpy.context.preferences.view.show_developer_ui
+        assert area.spaces.active.overlay.show_extra_indices
+        assert bpy.ops.heart.index_overlay() == {"FINISHED"}
+        assert not index_overlay.enabled() and not area.spaces.active.overlay.show_extra_indices
+        index_overlay.remove()  # removing twice (as unregister may) is harmless
+    finally:
+        index_overlay.remove()
+        bpy.context.preferences.view.show_developer_ui = developer

@@ -88,6 +88,7 @@ def test_blender_addon_imports_only_bpy_numpy_stdlib_and_shared():
         "bmesh",
         "gpu",
         "gpu_extras",
+        "blf",  # Blender's text drawing (the index overlay's element labels)
         "bl_ui",
         "addon_utils",
         "rna_prop_ui",
