@@ -245,10 +245,10 @@ def _mid_epicardial_edge(control, axis):
     return int(e), int(control.hexes[e, 4]), int(control.hexes[e, 4 + (1 << axis)])
 
 
-def _loop_cut(obj, a, b, slide=0.0):
+def _loop_cut(obj, a, b, slide=0.0, cuts=1):
     with _view3d_override():
         return bpy.ops.mesh.loopcut_slide(
-            MESH_OT_loopcut={"number_cuts": 1, "edge_index": _edge_index(obj, a, b), "object_index": 0},
+            MESH_OT_loopcut={"number_cuts": cuts, "edge_index": _edge_index(obj, a, b), "object_index": 0},
             TRANSFORM_OT_edge_slide={"value": slide},
         )
 
@@ -272,6 +272,33 @@ def test_blenders_loop_cut_on_the_epicardium_is_propagated_through_the_wall(addo
     for name in ("epicardium", "endocardium"):
         assert after.face_sets[name].shape[0] == before.face_sets[name].shape[0] + 8
     assert after.element_sets["LV"].size == after.hexes.shape[0]
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.0
+
+
+@pytest.mark.parametrize(
+    ("axis", "cuts", "blender", "added", "base"),
+    [
+        # around the LV with 2 cuts: 2 x 8 epicardial vertices by Blender, 2 x 8 endocardial added
+        (1, 2, 16, 16, 0),
+        # apex to base: Blender's ring runs over the base faces into the endocardium and back,
+        # so every vertex is Blender's (9 + 9 edges) and the base gains the 2 split faces
+        (0, 1, 18, 0, 2),
+    ],
+)
+def test_blenders_loop_cut_variants(addon, axis, cuts, blender, added, base):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    _, a, b = _mid_epicardial_edge(before, axis=axis)
+    _edit(obj)
+    assert _loop_cut(obj, a, b, cuts=cuts) == {"FINISHED"}
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == before.hexes.shape[0] + 8 * cuts
+    assert after.n_nodes == before.n_nodes + blender + added
+    assert f"8 cells, {added} vertices added" in after.metadata["hexes_recovered"]
+    assert after.face_sets["base"].shape[0] == before.face_sets["base"].shape[0] + base
     _, report = derive(after)
     assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.0
 
