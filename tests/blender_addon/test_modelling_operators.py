@@ -272,6 +272,10 @@ def test_blenders_loop_cut_on_the_epicardium_is_propagated_through_the_wall(addo
     for name in ("epicardium", "endocardium"):
         assert after.face_sets[name].shape[0] == before.face_sets[name].shape[0] + 8
     assert after.element_sets["LV"].size == after.hexes.shape[0]
+    # Blender's ring vertices join the epicardium vertex group (Loop Cut interpolates weights),
+    # the propagated ones the endocardium node set (both ends of their edge are members)
+    for name in ("epicardium", "endocardium"):
+        assert after.node_sets[name].size == before.node_sets[name].size + 8
     _, report = derive(after)
     assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.0
 
