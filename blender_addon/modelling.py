@@ -230,13 +230,19 @@ def replace_document(obj: bpy.types.Object, data: dict[str, Any] | ControlMesh) 
     """Rebuild ``obj``'s mesh and object data from a document (object mode), keeping the object."""
     doc = data.to_dict() if hasattr(data, "to_dict") else data
     tmp = mesh_bridge.object_from_document(doc, f"{obj.name}.tmp")
+    # Vertex group names live on the mesh (Blender >= 3.0): read the new groups before the swap,
+    # and clear the old ones while the object still holds the old mesh; removing them after the
+    # swap would strip the new mesh (shared with tmp) of its groups and weights.
+    groups = [
+        (g.name, [v.index for v in tmp.data.vertices if any(x.group == g.index for x in v.groups)])
+        for g in tmp.vertex_groups
+    ]
+    obj.vertex_groups.clear()
     old = obj.data
     obj.data = tmp.data
-    for g in list(obj.vertex_groups):
-        obj.vertex_groups.remove(g)
-    for g in tmp.vertex_groups:
-        members = [v.index for v in tmp.data.vertices if any(x.group == g.index for x in v.groups)]
-        obj.vertex_groups.new(name=g.name).add(members, 1.0, "REPLACE")
+    for name, members in groups:
+        g = obj.vertex_groups.get(name) or obj.vertex_groups.new(name=name)
+        g.add(members, 1.0, "REPLACE")
     for key in (mesh_bridge.DOCUMENT_PROP, mesh_bridge.KIND_PROP):
         obj[key] = tmp[key]
     bpy.data.objects.remove(tmp)

@@ -210,6 +210,15 @@ def test_regularise_and_quality_overlay(addon):
     el = np.array([a.value for a in obj.data.attributes["hermite_element"].data])
     assert np.unique(el[sel]).size == 3  # the three worst hexes' faces are selected
     assert bpy.ops.heart.regularise(sweeps=10) == {"FINISHED"}
+    # node sets (vertex groups) survive the rebuild of the object's mesh
+    assert sorted(_control(obj).node_sets) == [
+        "apex",
+        "apex_endo",
+        "apex_epi",
+        "base",
+        "endocardium",
+        "epicardium",
+    ]
     assert bpy.ops.heart.quality_overlay(worst=0) == {"FINISHED"}
     q1 = np.array([a.value for a in obj.data.attributes["hermite_quality"].data])
     assert q1.mean() > q0.mean()
