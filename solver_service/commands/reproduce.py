@@ -29,12 +29,22 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--dt must lie in [0.0001, 0.01] s, got {args.dt}")
     if args.reference is not None and args.unload != "none":
         raise UserError("--reference is run as given: drop --unload (unload first: hermite-heart unload)")
+    if args.unload != "none" and args.geometry == "unloaded":
+        raise UserError(
+            "--geometry unloaded is already the zero-pressure state: drop --unload or use --geometry ed"
+        )
+    if args.convergence_beats < 1:
+        raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
     opts = Options(
         out=Path(args.out),
         mesh=args.mesh,
         beats=args.beats,
         quick=args.quick,
         resolution=args.resolution,
+        geometry=args.geometry,
+        convergence=args.convergence,
+        convergence_beats=args.convergence_beats,
+        unloading_check=not args.no_unloading_check,
         unload=None if args.unload == "none" else args.unload,
         workers=args.workers,
         dt_s=args.dt,
@@ -51,14 +61,17 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"headline": h, "wall_s": prov["wall_s"], "peak_rss_mb": prov["peak_rss_mb"]}))
         return 0
     print((Path(args.out) / "table3.md").read_text())
+    for extra in ("convergence.md", "unloading.md"):
+        if (Path(args.out) / extra).exists():
+            print((Path(args.out) / extra).read_text())
     print(
         f"infarct effect: total work {h['total_work_pct']:+.1f} % (paper -19.8 %), LV peak pressure "
         f"{h['lv_peak_pressure_pct']:+.1f} % (paper -13.1 %), RV work {h['rv_work_pct']:+.1f} % "
         f"(paper -10.4 %), LV work {h['lv_work_pct']:+.1f} % (paper -25.7 %)"
     )
     print(
-        f"wall time {prov['wall_s']:.0f} s, peak memory {prov['peak_rss_mb']['cases_sum']:.0f} MB "
-        f"(both cases together, process peak RSS), outputs in {args.out}"
+        f"wall time {prov['wall_s']:.0f} s, peak memory {prov['peak_rss_mb']['together']:.0f} MB "
+        f"(the two case workers' and the main process's peak RSS added), outputs in {args.out}"
     )
     return 0
 
@@ -76,6 +89,24 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="coarse",
         help="biventricular template resolution (coarse: k=2 rows=3, 42 elements)",
     )
+    p.add_argument(
+        "--geometry",
+        choices=["unloaded", "ed"],
+        default=None,
+        help="biventricular size: 'unloaded' (zero-pressure, LV 49.7 / RV 48.2 mL; default) or 'ed' "
+        "(LV 114.5 / RV 126.3 mL, the default with --unload)",
+    )
+    p.add_argument(
+        "--convergence",
+        action="store_true",
+        help="also run the next finer resolution with the same settings and compare (convergence.md)",
+    )
+    p.add_argument("--convergence-beats", type=int, default=1, help="beats of the refined run (default 1)")
+    p.add_argument(
+        "--no-unloading-check",
+        action="store_true",
+        help="skip Klotz / fixed-point unloading of the healthy ED state (unloading.md)",
+    )
     p.add_argument("--beats", type=int, default=7, help="beats to run (default 7; stops at a steady state)")
     p.add_argument("--quick", action="store_true", help="one beat on the coarse mesh (a test-sized run)")
     p.add_argument(
@@ -91,7 +122,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--sigma-scale",
         type=float,
         default=None,
-        help="Lumens sigma_act scale (contractility calibration; default 0.5, examples/beat_lv.py)",
+        help="Lumens sigma_act scale (contractility calibration; default protocol.SIGMA_SCALE)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
     p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")

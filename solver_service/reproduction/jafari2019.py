@@ -38,6 +38,26 @@ from .protocol import jafari_request, with_element_set, with_fibres
 INFARCT_SET = "infarct"
 # Template resolutions (biventricular k, rows): coarse (the default and --quick) and its refinement.
 RESOLUTIONS = {"coarse": {"k": 2, "rows": 3}, "refined": {"k": 3, "rows": 4}}
+REFINEMENT = {"coarse": "refined"}
+# Biventricular template geometries (mm; shared.templates.biventricular parameters):
+# - "unloaded" (default): the zero-pressure reference itself, sized to the paper's unloaded volumes
+#   (LV 49 / RV 47 mL): the LV of ``lv-ellipsoid --size human`` (endocardium 19 x 46, epicardium
+#   33.5 x 56, base plane 14 mm; LV cavity 49.7 mL, LV wall 129 mL) with the RV 15.5 mm deep and a
+#   4 mm free wall (cavity 48.2 mL). The beat inflates it to the pre-run EDP.
+# - "ed": the template's own end-diastolic-sized defaults (LV 114.5 / RV 126.3 mL), to be unloaded
+#   first (--unload klotz|fixed-point). Deflating it by 45 % leaves a reference in which ED fibres
+#   are stretched only ~4 % (sarcomere 2.08 um instead of 2.2-2.3): the wall folds instead of
+#   shortening, the length-dependent Lumens activation stays weak and the healthy EF is ~23 %.
+GEOMETRIES: dict[str, dict[str, Any]] = {
+    "unloaded": {
+        "lv_endo": (19.0, 46.0),
+        "lv_epi": (33.5, 56.0),
+        "base_z": 14.0,
+        "rv_depth": 15.5,
+        "rv_wall": 4.0,
+    },
+    "ed": {},
+}
 
 
 @dataclass(frozen=True)
@@ -49,25 +69,42 @@ class Options:
     beats: int = 7
     quick: bool = False
     resolution: str = "coarse"
+    geometry: str | None = None  # "unloaded" | "ed" (None: "ed" when unloading, else "unloaded")
     unload: str | None = None  # None | "klotz" | "fixed-point"
     workers: int = 2
     dt_s: float = 0.002
     prerun_beats: int = 10
     sigma_scale: float | None = None  # Lumens sigma_act scale (None: protocol.SIGMA_SCALE)
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
+    convergence: bool = False  # also run the refined mesh (same settings) and compare
+    convergence_beats: int = 1  # beats of the refined run (compared beat by beat with the chosen mesh)
+    unloading_check: bool = True  # Klotz and fixed point on the healthy ED state (known reference)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def heart_mesh(name: str, resolution: str = "coarse") -> MeshDocument:
-    """The template mesh of the reproduction, with nodal fibres (template rule)."""
+def heart_mesh(name: str, resolution: str = "coarse", geometry: str = "ed") -> MeshDocument:
+    """The template mesh of the reproduction, with nodal fibres (template rule).
+
+    ``geometry`` picks the biventricular size (:data:`GEOMETRIES`); the four-chamber template has
+    one size.
+    """
     from shared.templates import TEMPLATES
 
     if name not in ("biventricular", "four-chamber"):
         raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
     if resolution not in RESOLUTIONS:
         raise DocumentError("resolution", f"must be one of {sorted(RESOLUTIONS)}, got {resolution!r}")
-    opts = RESOLUTIONS[resolution] if name == "biventricular" else {}
+    if geometry not in GEOMETRIES:
+        raise DocumentError("geometry", f"must be one of {sorted(GEOMETRIES)}, got {geometry!r}")
+    opts = {**RESOLUTIONS[resolution], **GEOMETRIES[geometry]} if name == "biventricular" else {}
     return with_fibres(TEMPLATES[name](**opts))
+
+
+def geometry_of(opts: Options) -> str:
+    """The template geometry a run uses: ``opts.geometry``, else "ed" when unloading, else "unloaded"."""
+    if opts.geometry is not None:
+        return opts.geometry
+    return "ed" if opts.unload else "unloaded"
 
 
 def _log(msg: str) -> None:
@@ -82,6 +119,7 @@ def run_case(case: str, request: dict, out_dir: str) -> dict:
     from ..protocols.beat import run_beat
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     req = SimulationRequest.from_dict(request)
     last = [0.0]
 
@@ -108,6 +146,7 @@ def run_case(case: str, request: dict, out_dir: str) -> dict:
         "request_digest": req.digest(),
         "mesh_digest": sol.mesh_digest,
         "wall_s": wall,
+        "cpu_s": time.process_time() - c0,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "beats": len(sol.beat["beats"]),
         "n_dofs": sol.n_dofs,
@@ -148,9 +187,10 @@ def versions() -> dict[str, str]:
     return out
 
 
-def prepare(opts: Options) -> tuple[MeshDocument, dict, dict]:
+def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument, dict, dict]:
     """The reference mesh (unloaded if asked) with the infarct set, and the unloading report."""
     unload_info: dict = {}
+    resolution = resolution or opts.resolution
     if opts.reference is not None:
         from ..unloading.unload import cavity_volumes_ml
 
@@ -160,15 +200,54 @@ def prepare(opts: Options) -> tuple[MeshDocument, dict, dict]:
         unload_info["volumes_ml"] = {f"{c}_unloaded_ml": vols[c] for c in ("lv", "rv") if c in vols}
         unload_info["reference"] = str(opts.reference)
     else:
-        mesh = heart_mesh(opts.mesh, opts.resolution)
+        mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts))
     if opts.unload and opts.reference is None:
         from ..unloading.unload import unload_for_reproduction
 
         mesh, unload_info = unload_for_reproduction(mesh, opts.unload, log=_log)
-        document_files.save(mesh.to_dict(), Path(opts.out) / f"unloaded_{opts.unload}.npz")
+        document_files.save(mesh.to_dict(), Path(opts.out) / f"unloaded_{opts.unload}_{resolution}.npz")
+    elif opts.reference is None and geometry_of(opts) == "unloaded":
+        from ..unloading.unload import cavity_volumes_ml
+
+        vols = cavity_volumes_ml(mesh)
+        unload_info = {
+            "method": "template sized as the zero-pressure reference",
+            "volumes_ml": {f"{c}_unloaded_ml": vols[c] for c in ("lv", "rv") if c in vols},
+        }
     region = grow_infarct(mesh, TARGET_FRACTION)
     mesh = with_element_set(mesh, INFARCT_SET, region.elements)
     return mesh, region.to_dict(), unload_info
+
+
+def run_cases(mesh: MeshDocument, opts: Options, beats: int, out: Path, tag: str = "") -> tuple[dict, dict]:
+    """Healthy and infarct on ``mesh`` in parallel; (results, solution documents) by case."""
+    from shared.solution_document import SolutionDocument
+
+    common: dict[str, Any] = {"beats": beats, "dt_s": opts.dt_s, "prerun_beats": opts.prerun_beats}
+    if opts.sigma_scale is not None:
+        common["sigma_scale"] = opts.sigma_scale
+    requests = {
+        "healthy": jafari_request(mesh, label="healthy", **common),
+        "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
+    }
+    names = {c: f"{c}{tag}" for c in requests}
+    results: dict[str, dict] = {}
+    if opts.workers > 1:
+        with ProcessPoolExecutor(max_workers=min(opts.workers, 2)) as pool:
+            futs = {c: pool.submit(run_case, names[c], r, str(out)) for c, r in requests.items()}
+            for c, f in futs.items():
+                results[c] = f.result()
+    else:
+        for c, r in requests.items():
+            results[c] = run_case(names[c], r, str(out))
+    sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
+    for c, r in results.items():
+        r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
+    failed = {c: r["failure"] for c, r in results.items() if not sols[c].beat["beats"]}
+    if failed:
+        report.write_json({"results": results}, out / "provenance.json")
+        raise RuntimeError(f"no completed beat in {sorted(failed)}{tag}: {failed}")
+    return results, sols
 
 
 def reproduce(opts: Options) -> dict:
@@ -179,53 +258,50 @@ def reproduce(opts: Options) -> dict:
     beats = 1 if opts.quick else opts.beats
     mesh, region, unload_info = prepare(opts)
     _log(
-        f"mesh {opts.mesh} ({opts.resolution}): {mesh.n_elements} elements; infarct "
-        f"{len(region['elements'])} elements = {100 * region['fraction']:.1f} % of the LV wall volume"
+        f"mesh {opts.mesh} ({opts.resolution}, geometry {geometry_of(opts)}): {mesh.n_elements} "
+        f"elements; infarct {len(region['elements'])} elements = {100 * region['fraction']:.1f} % of "
+        "the LV wall volume"
     )
-    common = {"beats": beats, "dt_s": opts.dt_s, "prerun_beats": opts.prerun_beats}
-    if opts.sigma_scale is not None:
-        common["sigma_scale"] = opts.sigma_scale
-    requests = {
-        "healthy": jafari_request(mesh, label="healthy", **common),
-        "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
-    }
-    results: dict[str, dict] = {}
-    if opts.workers > 1:
-        with ProcessPoolExecutor(max_workers=min(opts.workers, 2)) as pool:
-            futs = {c: pool.submit(run_case, c, r, str(out)) for c, r in requests.items()}
-            for c, f in futs.items():
-                results[c] = f.result()
-    else:
-        for c, r in requests.items():
-            results[c] = run_case(c, r, str(out))
-    sols = {}
-    from shared.solution_document import SolutionDocument
-
-    for c, r in results.items():
-        sols[c] = SolutionDocument.from_dict(document_files.load(r["solution"]))
-    failed = {c: r["failure"] for c, r in results.items() if not sols[c].beat["beats"]}
-    if failed:
-        report.write_json({"results": results}, out / "provenance.json")
-        raise RuntimeError(f"no completed beat in {sorted(failed)}: {failed}")
+    results, sols = run_cases(mesh, opts, beats, out)
     summaries = {c: report.last_beat_summary(s) for c, s in sols.items()}
+    per_beat = {c: report.beat_summaries(s) for c, s in sols.items()}
+    periodic = {c: report.periodicity(per_beat[c]) for c in sols}
     unloaded = {k: v for k, v in unload_info.get("volumes_ml", {}).items()}
     rows = report.table_rows(summaries["healthy"], summaries["infarct"], unloaded)
     n_beats = min(s["beats_run"] for s in summaries.values())
+    sigma = results["healthy"]["sigma_scale"]
+    steady = all(p["periodic"] for p in periodic.values())
+    change = max(p["max_change_pct"] for p in periodic.values()) if n_beats > 1 else float("nan")
+    state_words = (
+        " (quick: one beat, not a periodic steady state)"
+        if n_beats == 1
+        else f", {'periodic' if steady else 'not yet periodic'}: last-beat change of EDV/ESV/work/peak "
+        f"up to {change:.1f} %"
+    )
     caption = (
         f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
-        f"Lumens sigma_scale {requests['healthy']['beat']['active']['sigma_scale']:g}"
-        f"{' (quick: one beat, not a periodic steady state)' if opts.quick else ''}; reference "
+        f"Lumens sigma_scale {sigma:g}{state_words}; reference "
         f"{_reference_words(opts, unload_info)}; "
         f"infarct {100 * region['fraction']:.1f} % of the LV wall volume."
     )
     report.write_table(rows, out, caption)
+    report.write_beats_csv(per_beat, out / "beats.csv")
     report.write_pv_loops(sols, out / "pv_loops.png", caption[: caption.index(";")])
     from .metrics import ed_es_metrics
 
     metrics = {c: ed_es_metrics(mesh, s) for c, s in sols.items()}
     report.write_metrics_csv(metrics, out / "metrics.csv")
+    check = None
+    if opts.unloading_check and opts.reference is None and not opts.unload:
+        check = _unloading_check(mesh, summaries["healthy"], out)
+    conv = None
+    if opts.convergence:
+        conv = _convergence(opts, per_beat, out)
     wall = time.perf_counter() - t0
+    peaks = [float(sum(r["peak_rss_mb"] for r in results.values()))]
+    if conv is not None:
+        peaks.append(float(sum(r["peak_rss_mb"] for r in conv["results"].values())))
     prov = {
         "reproduction": "jafari2019",
         "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in opts.__dict__.items()},
@@ -233,18 +309,25 @@ def reproduce(opts: Options) -> dict:
         "mesh": {
             "name": opts.mesh,
             "resolution": opts.resolution,
+            "geometry": geometry_of(opts),
             "elements": mesh.n_elements,
             "digest": mesh.digest(),
         },
         "infarct": region,
         "unloading": unload_info,
+        "unloading_check": check,
         "results": results,
         "summaries": summaries,
+        "per_beat": per_beat,
+        "periodicity": periodic,
+        "convergence": conv,
         "metrics": metrics,
         "wall_s": wall,
         "peak_rss_mb": {
             "main": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-            "cases_sum": float(sum(r["peak_rss_mb"] for r in results.values())),
+            # the two case workers run at the same time: their peaks add (upper bound)
+            "cases_sum": max(peaks),
+            "together": max(peaks) + resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         },
         "cpu_count": os.cpu_count(),
     }
@@ -252,11 +335,55 @@ def reproduce(opts: Options) -> dict:
     return prov
 
 
+def _unloading_check(mesh: MeshDocument, healthy: dict, out: Path) -> dict | None:
+    """Klotz and fixed point on the healthy heart's ED state, against the known reference volumes."""
+    from ..unloading.unload import unloading_check
+
+    edp = {c: healthy[f"{c}_edp_mmhg"] for c in ("lv", "rv") if f"{c}_edp_mmhg" in healthy}
+    edv = {c: healthy[f"{c}_edv_ml"] for c in edp}
+    try:
+        check = unloading_check(mesh, edp, beat_edv_ml=edv, log=_log)
+    except RuntimeError as exc:  # a failed passive solve is reported, not fatal to the table
+        _log(f"unloading check failed: {exc}")
+        return {"failed": str(exc)}
+    report.write_unloading_md(check, out / "unloading.md")
+    return check
+
+
+def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
+    """The same run on the next finer resolution, compared beat by beat (``convergence.md|csv``)."""
+    finer = REFINEMENT.get(opts.resolution)
+    if finer is None or opts.reference is not None or opts.mesh != "biventricular":
+        raise RuntimeError(f"no refinement of {opts.mesh} {opts.resolution} to compare with")
+    mesh_f, region_f, _ = prepare(opts, finer)
+    n = max(1, min(opts.convergence_beats, min(len(v) for v in per_beat.values())))
+    _log(
+        f"convergence: {opts.mesh} ({finer}): {mesh_f.n_elements} elements, infarct "
+        f"{100 * region_f['fraction']:.1f} %, {n} beat(s)"
+    )
+    results, sols = run_cases(mesh_f, opts, n, out, tag=f"_{finer}")
+    fine = {c: report.beat_summaries(s) for c, s in sols.items()}
+    rows = report.convergence_rows(per_beat, fine, n)
+    report.write_convergence(rows, out, opts.resolution, finer, n, region_f)
+    return {
+        "resolution": finer,
+        "elements": mesh_f.n_elements,
+        "infarct": region_f,
+        "beat": n,
+        "rows": rows,
+        "results": results,
+    }
+
+
 def _reference_words(opts: Options, info: dict) -> str:
     if opts.reference is not None:
         how = info.get("method")
         return f"{opts.reference} ({'unloaded by ' + how if how else 'as given'})"
-    return f"unloaded by {opts.unload}" if opts.unload else "the template geometry (not unloaded)"
+    if opts.unload:
+        return f"the ED-sized template unloaded by {opts.unload}"
+    if geometry_of(opts) == "unloaded":
+        return "the template sized as the zero-pressure state (LV 49.7 / RV 48.2 mL), inflated by the beat"
+    return "the ED-sized template geometry (not unloaded)"
 
 
 def headline(prov: dict) -> dict[str, float]:

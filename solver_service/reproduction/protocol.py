@@ -35,8 +35,9 @@ ATRIAL_STIFFENING = 2.0  # Jafari 2019: atria twice as stiff
 ATRIAL_ONSET_S = -0.120  # atria activated 120 ms before the ventricles
 TRANSVERSE_FRACTION = 0.3  # 30 % of the active stress across the fibres (§2.4)
 INFARCT_SCALE = 0.1  # 10x lower contractility (§2.6)
-# Lumens sigma_act scale: the calibration of examples/beat_lv.py (human LV, EF in 40-70 %).
-SIGMA_SCALE = 0.5
+# Lumens sigma_act scale, calibrated on the unloaded biventricular template (jafari2019.GEOMETRIES,
+# coarse, first beat: EF 40 % at 0.6, 43 % at 0.8; README "Reproducing the paper").
+SIGMA_SCALE = 0.8
 
 
 def with_fibres(mesh: MeshDocument) -> MeshDocument:

@@ -45,12 +45,12 @@ ROWS = (
 )
 
 
-def last_beat_summary(solution) -> dict[str, float]:
-    """Table-3 quantities of the last completed beat of a beat-protocol solution document."""
+def last_beat_summary(solution, beat: int = -1) -> dict[str, float]:
+    """Table-3 quantities of one completed beat (default the last) of a beat-protocol solution."""
     b = solution.beat
     if not b["beats"]:
         raise ValueError("the run completed no beat")
-    last = b["beats"][-1]
+    last = b["beats"][beat]
     ch = last["chambers"]
     out: dict[str, float] = {}
     for c in ("lv", "rv"):
@@ -61,6 +61,7 @@ def last_beat_summary(solution) -> dict[str, float]:
             out[f"{c}_esv_ml"] = float(m["esv"])
             out[f"{c}_ef_pct"] = 100.0 * float(m["ef"])
             out[f"{c}_peak_pressure_mmhg"] = float(m["peak_pressure"])
+            out[f"{c}_edp_mmhg"] = float(m.get("edp", float("nan")))
             out[f"{c}_fe"] = bool(m.get("fe", False))
     out["total_work_kpa_ml"] = out.get("lv_work_kpa_ml", 0.0) + out.get("rv_work_kpa_ml", 0.0)
     out["lv_peak_pressure_mmhg"] = out.get("lv_peak_pressure_mmhg", float("nan"))
@@ -68,8 +69,159 @@ def last_beat_summary(solution) -> dict[str, float]:
     sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
     j = list(b["compartments"]).index("sa")
     out["min_aortic_pressure_mmhg"] = float(np.asarray(solution.series["pressures_mmhg"])[sel, j].min())
+    out["beat"] = int(last.get("beat", len(b["beats"]) if beat == -1 else beat + 1))
     out["beats_run"] = len(b["beats"])
     return out
+
+
+def beat_summaries(solution) -> list[dict[str, float]]:
+    """:func:`last_beat_summary` of every completed beat, in order."""
+    return [last_beat_summary(solution, i) for i in range(len(solution.beat["beats"]))]
+
+
+# quantities whose beat-to-beat change decides periodicity; PERIODIC_PCT: the largest relative
+# change between the last two beats that counts as a periodic steady state
+PERIODIC_KEYS = (
+    "lv_edv_ml",
+    "lv_esv_ml",
+    "rv_edv_ml",
+    "rv_esv_ml",
+    "lv_work_kpa_ml",
+    "rv_work_kpa_ml",
+    "lv_peak_pressure_mmhg",
+)
+PERIODIC_PCT = 1.0
+
+
+def periodicity(beats: list[dict]) -> dict:
+    """Relative change (%) of :data:`PERIODIC_KEYS` from the second-last to the last beat."""
+    if len(beats) < 2:
+        return {"periodic": False, "max_change_pct": float("nan"), "changes_pct": {}}
+    a, b = beats[-2], beats[-1]
+    ch = {k: 100.0 * (b[k] - a[k]) / a[k] for k in PERIODIC_KEYS if a.get(k)}
+    worst = max(abs(v) for v in ch.values())
+    return {"periodic": bool(worst < PERIODIC_PCT), "max_change_pct": worst, "changes_pct": ch}
+
+
+BEAT_COLUMNS = (
+    "lv_edv_ml",
+    "lv_esv_ml",
+    "lv_ef_pct",
+    "lv_edp_mmhg",
+    "lv_peak_pressure_mmhg",
+    "lv_work_kpa_ml",
+    "rv_edv_ml",
+    "rv_esv_ml",
+    "rv_ef_pct",
+    "rv_edp_mmhg",
+    "rv_peak_pressure_mmhg",
+    "rv_work_kpa_ml",
+    "total_work_kpa_ml",
+    "min_aortic_pressure_mmhg",
+)
+
+
+def write_beats_csv(per_beat: dict[str, list[dict]], path: Path) -> Path:
+    """DIR/beats.csv: one row per case and beat (:data:`BEAT_COLUMNS`)."""
+    with Path(path).open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["case", "beat", *BEAT_COLUMNS])
+        for case, beats in per_beat.items():
+            for i, s in enumerate(beats):
+                w.writerow([case, i + 1, *(repr(float(s.get(k, float("nan")))) for k in BEAT_COLUMNS)])
+    return Path(path)
+
+
+# headline numbers of the mesh-convergence comparison: (key, label, kind) with kind "rel" (relative
+# difference of the values, %) or "abs" (difference in points, for percentages)
+CONVERGENCE_KEYS = (
+    ("lv_work_kpa_ml", "LV work (kPa·mL)", "rel"),
+    ("rv_work_kpa_ml", "RV work (kPa·mL)", "rel"),
+    ("total_work_kpa_ml", "total work (kPa·mL)", "rel"),
+    ("lv_peak_pressure_mmhg", "LV peak pressure (mmHg)", "rel"),
+    ("lv_ef_pct", "LV EF (%)", "abs"),
+    ("rv_ef_pct", "RV EF (%)", "abs"),
+)
+
+
+def convergence_rows(coarse: dict[str, list[dict]], fine: dict[str, list[dict]], beat: int) -> list[dict]:
+    """Healthy values and infarct effects at ``beat`` (1-based) on the chosen mesh and its refinement."""
+    rows = []
+    for key, label, kind in CONVERGENCE_KEYS:
+        hc, ic = coarse["healthy"][beat - 1][key], coarse["infarct"][beat - 1][key]
+        hf, i_f = fine["healthy"][beat - 1][key], fine["infarct"][beat - 1][key]
+        eff_c, eff_f = _rel(hc, ic), _rel(hf, i_f)
+        rows.append(
+            {
+                "quantity": label,
+                "key": key,
+                "chosen_healthy": hc,
+                "chosen_infarct": ic,
+                "chosen_effect_pct": eff_c,
+                "refined_healthy": hf,
+                "refined_infarct": i_f,
+                "refined_effect_pct": eff_f,
+                "healthy_difference": (hf - hc) if kind == "abs" else _rel(hc, hf),
+                "healthy_difference_unit": "points" if kind == "abs" else "%",
+                "effect_difference_points": None if eff_c is None or eff_f is None else eff_f - eff_c,
+            }
+        )
+    return rows
+
+
+def write_convergence(
+    rows: list[dict], out_dir: Path, chosen: str, finer: str, beat: int, region: dict
+) -> None:
+    """DIR/convergence.csv (full precision) and DIR/convergence.md."""
+    out_dir = Path(out_dir)
+    keys = list(rows[0])
+    with (out_dir / "convergence.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(keys)
+        for r in rows:
+            w.writerow(
+                ["" if r[k] is None else (repr(r[k]) if isinstance(r[k], float) else r[k]) for k in keys]
+            )
+    lines = [
+        f"Mesh convergence at beat {beat}: the chosen mesh ({chosen}) against one refinement ({finer}, "
+        f"infarct {100 * region['fraction']:.1f} % of the LV wall); same settings, same beat.",
+        "",
+        f"| quantity | {chosen} healthy | {chosen} infarct effect | {finer} healthy | {finer} infarct effect "
+        "| healthy difference | effect difference |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        unit = " points" if r["healthy_difference_unit"] == "points" else " %"
+        lines.append(
+            f"| {r['quantity']} | {_fmt(r['chosen_healthy'])} | {_fmt(r['chosen_effect_pct'])} % | "
+            f"{_fmt(r['refined_healthy'])} | {_fmt(r['refined_effect_pct'])} % | "
+            f"{_fmt(r['healthy_difference'])}{unit} | {_fmt(r['effect_difference_points'])} points |"
+        )
+    (out_dir / "convergence.md").write_text("\n".join(lines) + "\n")
+
+
+def write_unloading_md(check: dict, path: Path) -> Path:
+    """DIR/unloading.md: Klotz and fixed-point V0 of the healthy ED state beside the truth and the paper."""
+    fp = check["fixed_point"]
+    lines = [
+        "Unloaded volumes (mL): the reference the beat ran on (known), Klotz's V0 = EDV (0.6 - 0.006 EDP) "
+        "from the healthy last beat's EDV/EDP and from the passive inflation to that EDP, the fixed-point "
+        f"(backward displacement) unloading of that passive ED geometry ({fp['iterations']} "
+        f"iterations, error {fp['errors'][-1]:.1e}), and the paper's.",
+        "",
+        "| chamber | EDP (mmHg) | beat EDV | passive EDV | reference | Klotz (beat) | Klotz (passive) "
+        "| fixed point | paper |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c, r in check["chambers"].items():
+        lines.append(
+            f"| {c.upper()} | {_fmt(r['edp_mmhg'])} | {_fmt(r['beat_edv_ml'])} | "
+            f"{_fmt(r['passive_edv_ml'])} | "
+            f"{_fmt(r['reference_ml'])} | {_fmt(r['klotz_beat_ml'])} | {_fmt(r['klotz_passive_ml'])} | "
+            f"{_fmt(r['fixed_point_ml'])} | {_fmt(r['paper_ml'], 0)} |"
+        )
+    Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)
 
 
 def _rel(a, b):

@@ -378,3 +378,66 @@ def unload_for_reproduction(
     after = cavity_volumes_ml(ref)
     note = {**note, "volumes_ml": {f"{c}_unloaded_ml": after[c] for c in chambers}}
     return ref, note
+
+
+PAPER_UNLOADED_ML = {"lv": 49.0, "rv": 47.0}  # Jafari 2019 Table 3 (physiology.md §0)
+
+
+def unloading_check(
+    reference: MeshDocument,
+    edp_mmhg: dict[str, float],
+    *,
+    beat_edv_ml: dict[str, float] | None = None,
+    tol: float = 1e-4,
+    max_iterations: int = 10,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Both unloading methods applied to the ED state of a heart whose zero-pressure reference is known.
+
+    The reference is inflated passively to ``edp_mmhg`` (the loaded, "imaged" geometry); Klotz's
+    V0 = EDV (0.6 − 0.006 EDP) is taken from that passive EDV and from ``beat_edv_ml`` (a beat's
+    EDV at the same EDP), and the fixed-point method unloads the passive ED geometry. The fixed
+    point must return the reference (the same passive law both ways); Klotz's empirical V0 says
+    how the FE heart's EDPVR compares with the human EDPVR it was fitted to.
+
+    Returns
+    -------
+    dict
+        ``chambers: {c: {edp_mmhg, beat_edv_ml, passive_edv_ml, reference_ml, klotz_beat_ml,
+        klotz_passive_ml, fixed_point_ml, paper_ml}}`` (mL, mmHg) and the fixed point's report
+        (``fixed_point``: iterations, errors, wall time).
+    """
+    t0 = time.perf_counter()
+    chambers = tuple(edp_mmhg)
+    model = passive_model(reference, chambers)
+    x, info = inflate(model, edp_mmhg)
+    loaded = _new_reference(
+        reference,
+        model.deformed_parameters(x),
+        {"method": "passive inflation of the reference", "edp_mmhg": dict(edp_mmhg)},
+    )
+    if log is not None:
+        log(f"unloading check: passive ED state {info['volumes_ml']} mL at {edp_mmhg} mmHg")
+    fp_ref, fp = fixed_point_unload(loaded, edp_mmhg, tol=tol, max_iterations=max_iterations, log=log)
+    truth = cavity_volumes_ml(reference)
+    back = cavity_volumes_ml(fp_ref)
+    rows = {}
+    for c in chambers:
+        edp = float(edp_mmhg[c])
+        passive = float(info["volumes_ml"][c])
+        beat = None if beat_edv_ml is None else float(beat_edv_ml[c])
+        rows[c] = {
+            "edp_mmhg": edp,
+            "beat_edv_ml": beat,
+            "passive_edv_ml": passive,
+            "reference_ml": float(truth[c]),
+            "klotz_beat_ml": None if beat is None else klotz_edpvr(beat, edp, path=f"klotz.{c}").v0,
+            "klotz_passive_ml": klotz_edpvr(passive, edp, path=f"klotz.{c}").v0,
+            "fixed_point_ml": float(back[c]),
+            "paper_ml": PAPER_UNLOADED_ML.get(c),
+        }
+    return {
+        "chambers": rows,
+        "fixed_point": {k: fp[k] for k in ("iterations", "errors", "converged", "tol", "wall_s")},
+        "wall_s": time.perf_counter() - t0,
+    }

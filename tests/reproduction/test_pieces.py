@@ -155,3 +155,59 @@ def test_table3_rows_and_files(tmp_path):
     assert len(csv_path.read_text().splitlines()) == len(rows) + 1
     png = report.write_pv_loops({"healthy": sol, "infarct": sol}, tmp_path / "pv.png", "t")
     assert png.stat().st_size > 1000
+
+
+def test_unloaded_geometry_has_the_papers_unloaded_volumes():
+    """The default reproduction geometry is sized as the zero-pressure state: LV 49 / RV 47 mL (paper)."""
+    from solver_service.unloading.unload import cavity_volumes_ml
+
+    for res in ("coarse", "refined"):
+        m = heart_mesh("biventricular", res, "unloaded")
+        v = cavity_volumes_ml(m)
+        # closed-form LV ellipsoid cavity 50.2 mL (lv-ellipsoid --size human); Hermite surfaces of the
+        # coarse and refined control meshes come within 1 mL of it, the RV within 1.5 mL of the paper
+        assert v["lv"] == pytest.approx(49.0, abs=1.5) and v["rv"] == pytest.approx(47.0, abs=1.5)
+        r = grow_infarct(m, 0.15)
+        assert abs(r.fraction - 0.15) < 0.02
+    with pytest.raises(DocumentError, match="geometry"):
+        heart_mesh("biventricular", "coarse", "huge")
+
+
+def _beat(**kw):
+    base = dict.fromkeys(report.PERIODIC_KEYS, 100.0)
+    return {**base, "lv_ef_pct": 50.0, "rv_ef_pct": 40.0, "total_work_kpa_ml": 200.0, **kw}
+
+
+def test_periodicity_is_the_largest_last_beat_change():
+    beats = [_beat(lv_edv_ml=90.0), _beat(), _beat(lv_work_kpa_ml=100.5, rv_esv_ml=99.2)]
+    p = report.periodicity(beats)
+    assert p["max_change_pct"] == pytest.approx(0.8)
+    assert p["changes_pct"]["lv_work_kpa_ml"] == pytest.approx(0.5)
+    assert p["periodic"]  # 0.8 % < PERIODIC_PCT
+    assert not report.periodicity(beats[:2])["periodic"]  # 90 -> 100 mL: 11 %
+    assert not report.periodicity(beats[:1])["periodic"]  # one beat says nothing
+
+
+def test_convergence_rows_compare_the_same_beat(tmp_path):
+    coarse = {
+        "healthy": [_beat(), _beat(lv_work_kpa_ml=400.0)],
+        "infarct": [_beat(), _beat(lv_work_kpa_ml=300.0)],
+    }
+    fine = {
+        "healthy": [_beat(), _beat(lv_work_kpa_ml=420.0, lv_ef_pct=52.0)],
+        "infarct": [_beat(), _beat(lv_work_kpa_ml=310.8)],
+    }
+    rows = {r["key"]: r for r in report.convergence_rows(coarse, fine, 2)}
+    lw = rows["lv_work_kpa_ml"]
+    assert lw["chosen_effect_pct"] == pytest.approx(-25.0) and lw["refined_effect_pct"] == pytest.approx(
+        -26.0
+    )
+    assert lw["healthy_difference"] == pytest.approx(5.0)  # 400 -> 420: +5 %
+    assert lw["effect_difference_points"] == pytest.approx(-1.0)
+    assert rows["lv_ef_pct"]["healthy_difference"] == pytest.approx(2.0)  # points, not %
+    report.write_convergence(list(rows.values()), tmp_path, "coarse", "refined", 2, {"fraction": 0.147})
+    md = (tmp_path / "convergence.md").read_text()
+    assert "| LV work (kPa·mL) | 400.0 | -25.0 % | 420.0 | -26.0 % | 5.0 % | -1.0 points |" in md
+    report.write_beats_csv(coarse, tmp_path / "beats.csv")
+    lines = (tmp_path / "beats.csv").read_text().splitlines()
+    assert len(lines) == 5 and lines[2].startswith("healthy,2,")

@@ -14,6 +14,8 @@ from solver_service.cli import main
         (["jafari2019", "--beats", "0"], "--beats must be >= 1"),
         (["jafari2019", "--dt", "0.5"], "--dt must lie in"),
         (["jafari2019", "--reference", "x.json", "--unload", "klotz"], "drop --unload"),
+        (["jafari2019", "--geometry", "unloaded", "--unload", "klotz"], "already the zero-pressure state"),
+        (["jafari2019", "--convergence-beats", "0"], "--convergence-beats must be >= 1"),
     ],
 )
 def test_reproduce_argument_errors(tmp_path, capsys, args, message):

@@ -28,6 +28,8 @@ def test_reproduce_quick(tmp_path, capsys):
         "table3.md",
         "pv_loops.png",
         "metrics.csv",
+        "beats.csv",
+        "unloading.md",
         "provenance.json",
         "healthy.npz",
         "infarct.npz",
@@ -43,5 +45,13 @@ def test_reproduce_quick(tmp_path, capsys):
     assert i["lv_peak_pressure_mmhg"] < h["lv_peak_pressure_mmhg"]
     assert out["headline"]["total_work_pct"] < 0
     assert 0.10 < prov["infarct"]["fraction"] < 0.20
+    # the default geometry is the zero-pressure state; the fixed point unloads its passive ED state
+    # back to it (the same passive law both ways; 1e-4 on the parameters), Klotz estimates it
+    chk = prov["unloading_check"]["chambers"]
+    for c in ("lv", "rv"):
+        assert chk[c]["fixed_point_ml"] == pytest.approx(chk[c]["reference_ml"], rel=5e-3)
+        assert chk[c]["passive_edv_ml"] > chk[c]["reference_ml"]
+    assert prov["mesh"]["geometry"] == "unloaded"
+    assert prov["peak_rss_mb"]["together"] < 12 * 1024
     rows = list(csv.DictReader((tmp_path / "metrics.csv").open()))
     assert {r["metric"] for r in rows} >= {"apex_base", "lv_septum_lateral", "rv_basal"}

@@ -77,3 +77,20 @@ def test_klotz_reaches_v0_and_keeps_wall_volume(lv):
         f"({100 * (edv - v) / v:+.1f} %)"
     )
     assert np.isfinite(edv) and edv > v0
+
+
+def test_unloading_check_returns_the_known_reference(lv):
+    """The human LV template *is* a zero-pressure state: inflate it to 8 mmHg, unload by fixed point,
+    and the cavity comes back (the same passive law both ways; 1e-4 on the parameters gives < 0.5 %);
+    Klotz's V0 of the same ED state is the empirical estimate, reported beside it."""
+    from solver_service.unloading.unload import unloading_check
+
+    chk = unloading_check(lv, EDP, beat_edv_ml={"lv": 80.0})
+    r = chk["chambers"]["lv"]
+    assert chk["fixed_point"]["converged"]
+    assert r["reference_ml"] == pytest.approx(cavity_volumes_ml(lv)["lv"])
+    assert r["fixed_point_ml"] == pytest.approx(r["reference_ml"], rel=5e-3)
+    assert r["passive_edv_ml"] > r["reference_ml"]
+    assert r["klotz_passive_ml"] == pytest.approx(klotz_edpvr(r["passive_edv_ml"], 8.0).v0)
+    assert r["klotz_beat_ml"] == pytest.approx(80.0 * (0.6 - 0.006 * 8.0))
+    assert r["paper_ml"] == 49.0
