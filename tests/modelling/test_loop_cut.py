@@ -287,3 +287,25 @@ def test_split_cells_inherit_their_element_sets_and_cut_creases_become_pieces():
     assert one.size == 2 and set(np.unique(control.hexes[one]).tolist()) >= set(c.hexes[e].tolist())
     assert control.crease_edges.shape == (4, 2)  # the epicardial and endocardial crease, halved
     _check_valid(control)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_loop_cut_on_the_biventricular_epicardium_runs_through_the_septum_and_derives(seed):
+    # The BiV cage has extraordinary nodes and a septum between two cavities, so the ring of
+    # cells leaves the epicardium's ring (more cells are cut than the ring has quads).
+    c = template_control_mesh("biventricular")
+    quads = _quads(c, "epicardium")
+    q = quads[[3, 40][seed]]
+    X, E, cut_quads, ring = _surface_loop_cut(
+        c.nodes, element_lines(c.hexes, c.n_nodes).edges, quads, (q[seed], q[seed + 1])
+    )
+    drawn = _drawn(c)
+    drawn["epicardium"] = cut_quads
+    cut, _, control = _update_hexes(c, X, E, drawn)
+    assert cut.n_cut_cells >= len(ring)
+    assert control.hexes.shape[0] == c.hexes.shape[0] + cut.n_cut_cells
+    assert c.element_sets  # the AHA-like wall regions
+    for name, members in c.element_sets.items():  # a split cell's pieces stay in its sets
+        pieces = np.isin(cut.parent, members).sum()
+        assert control.element_sets[name].size == pieces >= members.size
+    _check_valid(control)
