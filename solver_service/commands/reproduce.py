@@ -33,6 +33,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             "--geometry unloaded is already the zero-pressure state: drop --unload or use --geometry ed"
         )
+    for name in ("time_limit", "convergence_time_limit"):
+        v = getattr(args, name)
+        if v is not None and not v > 0:
+            raise UserError(f"--{name.replace('_', '-')} must be > 0 minutes, got {v}")
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
     opts = Options(
@@ -45,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         convergence=args.convergence,
         convergence_beats=args.convergence_beats,
         unloading_check=not args.no_unloading_check,
+        time_limit_min=args.time_limit,
+        convergence_time_limit_min=args.convergence_time_limit,
         unload=None if args.unload == "none" else args.unload,
         workers=args.workers,
         dt_s=args.dt,
@@ -102,6 +108,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="also run the next finer resolution with the same settings and compare (convergence.md)",
     )
     p.add_argument("--convergence-beats", type=int, default=1, help="beats of the refined run (default 1)")
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="minutes of wall time for the chosen mesh's cases; they stop between time steps and the "
+        "tables use the beats both completed",
+    )
+    p.add_argument("--convergence-time-limit", type=float, default=None, help="minutes for the refined cases")
     p.add_argument(
         "--no-unloading-check",
         action="store_true",

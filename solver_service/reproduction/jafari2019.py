@@ -78,6 +78,8 @@ class Options:
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     convergence: bool = False  # also run the refined mesh (same settings) and compare
     convergence_beats: int = 1  # beats of the refined run (compared beat by beat with the chosen mesh)
+    time_limit_min: float | None = None  # wall budget of the chosen mesh's cases (completed beats kept)
+    convergence_time_limit_min: float | None = None  # wall budget of the refined cases
     unloading_check: bool = True  # Klotz and fixed point on the healthy ED state (known reference)
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -111,8 +113,12 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def run_case(case: str, request: dict, out_dir: str) -> dict:
-    """Worker: run one beat request, save its solution document, return a small summary."""
+def run_case(case: str, request: dict, out_dir: str, deadline: float | None = None) -> dict:
+    """Worker: run one beat request, save its solution document, return a small summary.
+
+    ``deadline`` (``time.time()`` seconds): the run stops between time steps once it passes and
+    keeps the beats completed by then (``outcome: cancelled``).
+    """
     from shared.simulation_request import SimulationRequest
 
     from ..mechanics.linear_solver import LinearSolver  # noqa: F401  (imports numba kernels early)
@@ -133,7 +139,10 @@ def run_case(case: str, request: dict, out_dir: str) -> dict:
             )
             _log(f"[{case}] {now - t0:6.0f} s  beat {p['beat']}  t = {p['t']:.3f} s  {p['phase']:<22} {cav}")
 
-    sol = run_beat(req, progress=progress)
+    def should_stop() -> bool:
+        return deadline is not None and time.time() > deadline
+
+    sol = run_beat(req, progress=progress, should_stop=should_stop)
     path = Path(out_dir) / f"{case}.npz"
     document_files.save(sol.to_dict(), path)
     wall = time.perf_counter() - t0
@@ -219,8 +228,18 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
     return mesh, region.to_dict(), unload_info
 
 
-def run_cases(mesh: MeshDocument, opts: Options, beats: int, out: Path, tag: str = "") -> tuple[dict, dict]:
-    """Healthy and infarct on ``mesh`` in parallel; (results, solution documents) by case."""
+def run_cases(
+    mesh: MeshDocument,
+    opts: Options,
+    beats: int,
+    out: Path,
+    tag: str = "",
+    limit_min: float | None = None,
+    while_running=None,
+) -> tuple[dict, dict, Any]:
+    """Healthy and infarct on ``mesh`` in parallel; (results, solution documents, the value of
+    ``while_running()``, called in this process while the workers run)."""
+    deadline = None if limit_min is None else time.time() + 60.0 * limit_min
     from shared.solution_document import SolutionDocument
 
     common: dict[str, Any] = {"beats": beats, "dt_s": opts.dt_s, "prerun_beats": opts.prerun_beats}
@@ -232,14 +251,19 @@ def run_cases(mesh: MeshDocument, opts: Options, beats: int, out: Path, tag: str
     }
     names = {c: f"{c}{tag}" for c in requests}
     results: dict[str, dict] = {}
+    side = None
     if opts.workers > 1:
         with ProcessPoolExecutor(max_workers=min(opts.workers, 2)) as pool:
-            futs = {c: pool.submit(run_case, names[c], r, str(out)) for c, r in requests.items()}
+            futs = {c: pool.submit(run_case, names[c], r, str(out), deadline) for c, r in requests.items()}
+            if while_running is not None:
+                side = while_running(requests["healthy"])
             for c, f in futs.items():
                 results[c] = f.result()
     else:
+        if while_running is not None:
+            side = while_running(requests["healthy"])
         for c, r in requests.items():
-            results[c] = run_case(names[c], r, str(out))
+            results[c] = run_case(names[c], r, str(out), deadline)
     sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
     for c, r in results.items():
         r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
@@ -247,7 +271,7 @@ def run_cases(mesh: MeshDocument, opts: Options, beats: int, out: Path, tag: str
     if failed:
         report.write_json({"results": results}, out / "provenance.json")
         raise RuntimeError(f"no completed beat in {sorted(failed)}{tag}: {failed}")
-    return results, sols
+    return results, sols, side
 
 
 def reproduce(opts: Options) -> dict:
@@ -262,18 +286,29 @@ def reproduce(opts: Options) -> dict:
         f"elements; infarct {len(region['elements'])} elements = {100 * region['fraction']:.1f} % of "
         "the LV wall volume"
     )
-    results, sols = run_cases(mesh, opts, beats, out)
-    summaries = {c: report.last_beat_summary(s) for c, s in sols.items()}
-    per_beat = {c: report.beat_summaries(s) for c, s in sols.items()}
+    checking = opts.unloading_check and opts.reference is None and not opts.unload
+    results, sols, check = run_cases(
+        mesh,
+        opts,
+        beats,
+        out,
+        limit_min=opts.time_limit_min,
+        while_running=(lambda req: _unloading_check(mesh, req)) if checking else None,
+    )
+    # both cases compared at the same beat: the last one both completed (a time limit may stop
+    # them at different beats)
+    n_beats = min(len(s.beat["beats"]) for s in sols.values())
+    summaries = {c: report.last_beat_summary(s, n_beats - 1) for c, s in sols.items()}
+    per_beat = {c: report.beat_summaries(s)[:n_beats] for c, s in sols.items()}
     periodic = {c: report.periodicity(per_beat[c]) for c in sols}
     unloaded = {k: v for k, v in unload_info.get("volumes_ml", {}).items()}
     rows = report.table_rows(summaries["healthy"], summaries["infarct"], unloaded)
-    n_beats = min(s["beats_run"] for s in summaries.values())
+    stopped = n_beats < beats and any(r["outcome"] == "cancelled" for r in results.values())
     sigma = results["healthy"]["sigma_scale"]
     steady = all(p["periodic"] for p in periodic.values())
     change = max(p["max_change_pct"] for p in periodic.values()) if n_beats > 1 else float("nan")
     state_words = (
-        " (quick: one beat, not a periodic steady state)"
+        " (one beat, not a periodic steady state)"
         if n_beats == 1
         else f", {'periodic' if steady else 'not yet periodic'}: last-beat change of EDV/ESV/work/peak "
         f"up to {change:.1f} %"
@@ -281,20 +316,26 @@ def reproduce(opts: Options) -> dict:
     caption = (
         f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
-        f"Lumens sigma_scale {sigma:g}{state_words}; reference "
+        f"Lumens sigma_scale {sigma:g}{state_words}"
+        f"{f' (stopped by the {opts.time_limit_min:g}-min time limit)' if stopped else ''}; reference "
         f"{_reference_words(opts, unload_info)}; "
         f"infarct {100 * region['fraction']:.1f} % of the LV wall volume."
     )
     report.write_table(rows, out, caption)
     report.write_beats_csv(per_beat, out / "beats.csv")
-    report.write_pv_loops(sols, out / "pv_loops.png", caption[: caption.index(";")])
+    report.write_pv_loops(sols, out / "pv_loops.png", caption[: caption.index(";")], beat=n_beats - 1)
     from .metrics import ed_es_metrics
 
-    metrics = {c: ed_es_metrics(mesh, s) for c, s in sols.items()}
+    metrics = {c: ed_es_metrics(mesh, s, n_beats - 1) for c, s in sols.items()}
     report.write_metrics_csv(metrics, out / "metrics.csv")
-    check = None
-    if opts.unloading_check and opts.reference is None and not opts.unload:
-        check = _unloading_check(mesh, summaries["healthy"], out)
+    if check is not None and "chambers" in check:
+        from ..unloading.klotz import klotz_edpvr
+
+        h = summaries["healthy"]
+        for c, r in check["chambers"].items():  # Klotz from the healthy beat's own ED point
+            r["beat_edv_ml"], r["beat_edp_mmhg"] = h[f"{c}_edv_ml"], h[f"{c}_edp_mmhg"]
+            r["klotz_beat_ml"] = klotz_edpvr(r["beat_edv_ml"], r["beat_edp_mmhg"]).v0
+        report.write_unloading_md(check, out / "unloading.md")
     conv = None
     if opts.convergence:
         conv = _convergence(opts, per_beat, out)
@@ -321,6 +362,8 @@ def reproduce(opts: Options) -> dict:
         "per_beat": per_beat,
         "periodicity": periodic,
         "convergence": conv,
+        "beats_compared": n_beats,
+        "stopped_by_time_limit": stopped,
         "metrics": metrics,
         "wall_s": wall,
         "peak_rss_mb": {
@@ -335,19 +378,27 @@ def reproduce(opts: Options) -> dict:
     return prov
 
 
-def _unloading_check(mesh: MeshDocument, healthy: dict, out: Path) -> dict | None:
-    """Klotz and fixed point on the healthy heart's ED state, against the known reference volumes."""
+def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
+    """Klotz and fixed point on the reference inflated to the beat's pre-run EDP (known reference).
+
+    Runs in the main process while the case workers beat; the Klotz V0 of the healthy beat's
+    own ED point is added once it has run.
+    """
+    from shared.simulation_request import SimulationRequest
+
+    from ..protocols.beat import _prerun, circulation_parameters
     from ..unloading.unload import unloading_check
 
-    edp = {c: healthy[f"{c}_edp_mmhg"] for c in ("lv", "rv") if f"{c}_edp_mmhg" in healthy}
-    edv = {c: healthy[f"{c}_edv_ml"] for c in edp}
+    beat = SimulationRequest.from_dict(request).beat
+    state, _ = _prerun(
+        circulation_parameters(beat), beat["circulation"]["prerun_beats"], beat["cycle_length_s"]
+    )
+    edp = {c: float(state.pressure(c)) for c in ("lv", "rv") if c in mesh.cavities}
     try:
-        check = unloading_check(mesh, edp, beat_edv_ml=edv, log=_log)
+        return unloading_check(mesh, edp, log=_log)
     except RuntimeError as exc:  # a failed passive solve is reported, not fatal to the table
         _log(f"unloading check failed: {exc}")
         return {"failed": str(exc)}
-    report.write_unloading_md(check, out / "unloading.md")
-    return check
 
 
 def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
@@ -361,8 +412,16 @@ def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
         f"convergence: {opts.mesh} ({finer}): {mesh_f.n_elements} elements, infarct "
         f"{100 * region_f['fraction']:.1f} %, {n} beat(s)"
     )
-    results, sols = run_cases(mesh_f, opts, n, out, tag=f"_{finer}")
+    try:
+        results, sols, _ = run_cases(
+            mesh_f, opts, n, out, tag=f"_{finer}", limit_min=opts.convergence_time_limit_min
+        )
+    except RuntimeError as exc:  # e.g. no refined beat completed within its time limit
+        _log(f"convergence: {exc}")
+        (out / "convergence.md").write_text(f"Mesh convergence not measured: {exc}\n")
+        return {"resolution": finer, "elements": mesh_f.n_elements, "failed": str(exc), "results": {}}
     fine = {c: report.beat_summaries(s) for c, s in sols.items()}
+    n = min(n, *(len(v) for v in fine.values()))
     rows = report.convergence_rows(per_beat, fine, n)
     report.write_convergence(rows, out, opts.resolution, finer, n, region_f)
     return {

@@ -205,18 +205,18 @@ def write_unloading_md(check: dict, path: Path) -> Path:
     fp = check["fixed_point"]
     lines = [
         "Unloaded volumes (mL): the reference the beat ran on (known), Klotz's V0 = EDV (0.6 - 0.006 EDP) "
-        "from the healthy last beat's EDV/EDP and from the passive inflation to that EDP, the fixed-point "
-        f"(backward displacement) unloading of that passive ED geometry ({fp['iterations']} "
+        "from the healthy compared beat's EDV/EDP and from the passive inflation to the pre-run EDP, the "
+        f"fixed-point (backward displacement) unloading of that passive ED geometry ({fp['iterations']} "
         f"iterations, error {fp['errors'][-1]:.1e}), and the paper's.",
         "",
-        "| chamber | EDP (mmHg) | beat EDV | passive EDV | reference | Klotz (beat) | Klotz (passive) "
+        "| chamber | beat EDV / EDP | pre-run EDP | passive EDV | reference | Klotz (beat) | Klotz (passive) "
         "| fixed point | paper |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for c, r in check["chambers"].items():
         lines.append(
-            f"| {c.upper()} | {_fmt(r['edp_mmhg'])} | {_fmt(r['beat_edv_ml'])} | "
-            f"{_fmt(r['passive_edv_ml'])} | "
+            f"| {c.upper()} | {_fmt(r['beat_edv_ml'])} / {_fmt(r.get('beat_edp_mmhg'))} | "
+            f"{_fmt(r['edp_mmhg'])} | {_fmt(r['passive_edv_ml'])} | "
             f"{_fmt(r['reference_ml'])} | {_fmt(r['klotz_beat_ml'])} | {_fmt(r['klotz_passive_ml'])} | "
             f"{_fmt(r['fixed_point_ml'])} | {_fmt(r['paper_ml'], 0)} |"
         )
@@ -292,9 +292,9 @@ def write_table(rows: list[dict], out_dir: Path, caption: str) -> tuple[Path, Pa
     return csv_path, md_path
 
 
-def _last_beat_loop(solution, chamber):
+def _last_beat_loop(solution, chamber, beat=-1):
     b = solution.beat
-    last = b["beats"][-1]
+    last = b["beats"][beat]
     t = np.asarray(solution.series["t"])
     sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
     if chamber in b["chambers"]:
@@ -307,8 +307,8 @@ def _last_beat_loop(solution, chamber):
     return v, p
 
 
-def write_pv_loops(solutions: dict, path: Path, title: str) -> Path:
-    """LV and RV PV loops of the last beat, one panel per ventricle, one curve per case."""
+def write_pv_loops(solutions: dict, path: Path, title: str, beat: int = -1) -> Path:
+    """LV and RV PV loops of one beat (default the last), one panel per ventricle, one curve per case."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -318,13 +318,14 @@ def write_pv_loops(solutions: dict, path: Path, title: str) -> Path:
     styles = {"healthy": ("tab:blue", "-"), "infarct": ("tab:red", "--")}
     for ax, ch in zip(axes, ("lv", "rv"), strict=True):
         for case, sol in solutions.items():
-            v, p = _last_beat_loop(sol, ch)
-            w = sol.beat["beats"][-1]["chambers"][ch]["work_kpa_ml"]
+            v, p = _last_beat_loop(sol, ch, beat)
+            w = sol.beat["beats"][beat]["chambers"][ch]["work_kpa_ml"]
             color, ls = styles.get(case, ("k", "-"))
             ax.plot(v, p, ls, color=color, label=f"{case}: W = {w:.0f} kPa·mL")
         ax.set_xlabel(f"{ch.upper()} cavity volume V (mL)")
         ax.set_ylabel(f"{ch.upper()} pressure p (mmHg)")
-        ax.set_title(f"{ch.upper()}, last beat", fontsize=10)
+        n = len(next(iter(solutions.values())).beat["beats"]) if beat == -1 else beat + 1
+        ax.set_title(f"{ch.upper()}, beat {n}", fontsize=10)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     import textwrap
