@@ -5,7 +5,10 @@ Holzapfel–Ogden with the Jafari 2019 parameters (a 0.684, b 9.726, af 0.51, bf
 ``../shared/docs/physiology.md`` §1.2), helix fibres +60° (endocardium) to −60° (epicardium),
 the Lumens active stress (§2) with the calibrated ``sigma_scale``, the R1 closed loop with 0D
 atria and RV (§3.1), base fixed. Options: ``--mesh C L T`` element counts, ``--beats N``,
-``--dt S``, ``--sigma-scale S``.
+``--dt S``, ``--sigma-scale S``; ``--mesh-file LV.json`` beats a derived LV of your own instead (e.g.
+one fitted to a segmentation, README "Modelling control meshes"): it needs the face sets
+``endocardium``, ``epicardium`` and ``base`` and the cavity ``lv``, and gets nodal helix fibres
+(+60° → −60°, ``shared.fibres``) unless it carries its own ``fibre_frame``.
 """
 
 from __future__ import annotations
@@ -17,6 +20,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from shared import document_files
+from shared.fibres import FIELD, Chamber, heart_frames, with_frames
+from shared.mesh_document import MeshDocument
 from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
 
 HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}
@@ -38,23 +44,43 @@ def beat_request(
     state_every_ms: float = 10.0,
     strategy: str | None = STRATEGY,
     rtol: float = RTOL,
+    mesh_doc: MeshDocument | None = None,
 ) -> dict:
-    """The request document (a dict) of the human LV heartbeat."""
+    """The request document (a dict) of the human LV heartbeat.
+
+    ``mesh_doc`` replaces the template (then ``mesh`` is ignored): its fibres are nodal frames, its
+    own or the helix rule's, because the analytic ``land-helix`` rule assumes the template's
+    ellipsoids.
+    """
     endo, epi, _ = SIZES["human"]
-    doc = lv_ellipsoid(*mesh, size="human")
+    if mesh_doc is None:
+        doc = lv_ellipsoid(*mesh, size="human")
+        fibres = {
+            "rule": "land-helix",
+            "endo_deg": 60.0,
+            "epi_deg": -60.0,
+            "endo": list(endo),
+            "epi": list(epi),
+        }
+    else:
+        missing = [
+            f"face set {n!r}" for n in ("endocardium", "epicardium", "base") if n not in mesh_doc.face_sets
+        ]
+        missing += [] if "lv" in mesh_doc.cavities else ["cavity 'lv'"]
+        if missing:
+            raise SystemExit(f"--mesh-file: the mesh has no {', '.join(missing)} (an LV needs them)")
+        doc = mesh_doc
+        if FIELD not in doc.node_fields:
+            R = heart_frames(doc, [Chamber("ventricle", "LV", ("endocardium",), ("epicardium",))])
+            doc = with_frames(doc, R, rule={"rule": "helix", "endo_deg": 60.0, "epi_deg": -60.0})
+        fibres = {"rule": "nodal"}
     return {
         "format": "hermite-heart-simulation-request",
         "version": 1,
         "mesh": json.loads(json.dumps(doc.to_dict(), default=lambda a: a.tolist())),
         "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_JAFARI}],
         "incompressibility": {"method": "mixed", "pressure": "continuous", "stabilisation": 0.0},
-        "fibres": {
-            "rule": "land-helix",
-            "endo_deg": 60.0,
-            "epi_deg": -60.0,
-            "endo": list(endo),
-            "epi": list(epi),
-        },
+        "fibres": fibres,
         "constraints": [{"face_set": "base", "components": [0, 1, 2], "labels": "face"}],
         "load_steps": {"count": 4, "max_cuts": 6},
         "solver": {"max_iterations": 20, "rtol": rtol, "linear_solver": "auto"}
@@ -72,7 +98,7 @@ def beat_request(
             "fe_chambers": {"lv": "lv"},
             "output": {"state_every_ms": state_every_ms},
         },
-        "metadata": {"example": "examples/beat_lv.py", "mesh": list(mesh)},
+        "metadata": {"example": "examples/beat_lv.py", "mesh": list(mesh) if mesh_doc is None else "file"},
     }
 
 
@@ -83,8 +109,12 @@ def main(argv=None) -> int:
     ap.add_argument("--beats", type=int, default=3)
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
+    ap.add_argument(
+        "--mesh-file", help="a derived LV heart-mesh document (.json/.npz) instead of the template"
+    )
     a = ap.parse_args(argv)
-    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale)
+    doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
+    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc)
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0

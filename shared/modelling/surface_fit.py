@@ -22,6 +22,7 @@ the history of RMS and max distances and the quality report of the final derivat
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -62,6 +63,7 @@ class FitResult:
     quality: QualityReport
     rms: list[float] = field(default_factory=list)
     max: list[float] = field(default_factory=list)
+    per_target: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
 
     def summary(self) -> str:
         return (
@@ -69,6 +71,11 @@ class FitResult:
             f"max {self.max[0]:.3g} -> {self.max[-1]:.3g} mm; min scaled Jacobian "
             f"{float(np.min(self.quality.min_scaled_jacobian)):.3g}"
             + (f"; {len(self.quality.inverted)} inverted" if self.quality.inverted else "")
+            + (
+                "".join(f"; {k} {v[-1][0]:.3g} / {v[-1][1]:.3g} mm" for k, v in self.per_target.items())
+                if len(self.per_target) > 1
+                else ""
+            )
         )
 
 
@@ -149,18 +156,57 @@ def fit_to_surface(
     -------
     FitResult
     """
+    return fit_to_surfaces(
+        control,
+        [(face_set, target_vertices, target_triangles)],
+        iterations=iterations,
+        smoothing=smoothing,
+        samples=samples,
+        tol=tol,
+        fixed_nodes=fixed_nodes,
+        progress=progress,
+    )
+
+
+def fit_to_surfaces(
+    control: ControlMesh,
+    targets: Sequence[tuple[str, ArrayLike, ArrayLike]],
+    *,
+    iterations: int = 8,
+    smoothing: float = 0.1,
+    samples: int = 4,
+    tol: float = 1e-3,
+    fixed_nodes: ArrayLike | None = None,
+    progress=None,
+) -> FitResult:
+    """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
+    epicardium).
+
+    Fitting the surfaces one after the other undoes the first: the Laplacian penalty carries each
+    update across the wall (that is what keeps a one-surface fit's wall whole). Here the data terms
+    of every ``(face_set, vertices, triangles)`` are summed in one least-squares update, so each
+    surface is pulled onto its own target and the wall between them follows both. Parameters as
+    :func:`fit_to_surface`; ``rms``/``max`` in the result are over all samples, ``per_target``
+    gives each face set's history.
+    """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
-    if face_set not in control.face_sets:
-        raise DocumentError(
-            "face_set", f"unknown face set {face_set!r}; the mesh has {sorted(control.face_sets)}"
-        )
+    if len(targets) == 0:
+        raise DocumentError("targets", "give at least one (face set, target surface)")
+    names = [str(t[0]) for t in targets]
+    for i, name in enumerate(names):
+        if name not in control.face_sets:
+            raise DocumentError(
+                f"targets[{i}].face_set" if len(targets) > 1 else "face_set",
+                f"unknown face set {name!r}; the mesh has {sorted(control.face_sets)}",
+            )
+    if len(set(names)) != len(names):
+        raise DocumentError("targets", f"each face set may have one target, got {names}")
     if not (0 < int(iterations) <= 100):
         raise DocumentError("iterations", f"must be in 1..100, got {iterations}")
     if not smoothing >= 0:
         raise DocumentError("smoothing", f"must be >= 0, got {smoothing}")
-    V = np.asarray(target_vertices, dtype=np.float64)
-    T = np.asarray(target_triangles)
+    surfaces = [(name, np.asarray(V, dtype=np.float64), np.asarray(T)) for name, V, T in targets]
     N = control.n_nodes
     L = laplacian(control.hexes, N)
     LtL = L.T @ L
@@ -169,13 +215,24 @@ def fit_to_surface(
         fixed[np.asarray(fixed_nodes, dtype=np.int64)] = True
     rms_hist: list[float] = []
     max_hist: list[float] = []
+    per_target: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
     current = control
     mesh, quality = derive(current)
     for it in range(int(iterations) + 1):
-        faces = mesh.face_sets[face_set]
-        el, xi, w = _samples(faces, samples)
-        pts, _ = at_points(mesh.element_values(), el, xi)
-        proj, dist = project_to_mesh(pts, V, T)
+        pts_all, res_all, W_rows = [], [], []
+        for name, V, T in surfaces:
+            faces = mesh.face_sets[name]
+            el, xi, w = _samples(faces, samples)
+            pts, _ = at_points(mesh.element_values(), el, xi)
+            proj, dist = project_to_mesh(pts, V, T)
+            per_target[name].append((float(np.sqrt(np.mean(dist**2))), float(dist.max())))
+            corners = mesh.elements[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(samples * samples)]]
+            W = np.zeros((pts.shape[0], N))
+            np.add.at(W, (np.repeat(np.arange(pts.shape[0]), 4), corners.ravel()), w.ravel())
+            pts_all.append(dist)
+            res_all.append(proj - pts)
+            W_rows.append(W)
+        dist = np.concatenate(pts_all)
         rms_hist.append(float(np.sqrt(np.mean(dist**2))))
         max_hist.append(float(dist.max()))
         if progress is not None:
@@ -184,13 +241,11 @@ def fit_to_surface(
             it > 0 and abs(rms_hist[-2] - rms_hist[-1]) <= tol * max(rms_hist[-2], 1e-12)
         ):
             break
-        corners = mesh.elements[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(samples * samples)]]
-        W = np.zeros((pts.shape[0], N))
-        np.add.at(W, (np.repeat(np.arange(pts.shape[0]), 4), corners.ravel()), w.ravel())
+        W = np.vstack(W_rows)
         A = W.T @ W
         mu = smoothing * float(np.mean(np.diag(A)[np.diag(A) > 0]))
         A = A + mu * LtL + 1e-9 * mu * np.eye(N)
-        rhs = W.T @ (proj - pts)
+        rhs = W.T @ np.vstack(res_all)
         free = ~fixed
         delta = np.zeros((N, 3))
         delta[free] = np.linalg.solve(A[np.ix_(free, free)], rhs[free])
@@ -205,4 +260,6 @@ def fit_to_surface(
         if t_quality.inverted:
             break
         current, mesh, quality = trial, t_mesh, t_quality
-    return FitResult(control=current, mesh=mesh, quality=quality, rms=rms_hist, max=max_hist)
+    return FitResult(
+        control=current, mesh=mesh, quality=quality, rms=rms_hist, max=max_hist, per_target=per_target
+    )

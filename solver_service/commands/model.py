@@ -25,7 +25,7 @@ import numpy as np
 from shared import document_files
 from shared.modelling.extrusion import extrude_face_set, extrude_surface, wall_between
 from shared.modelling.regularise_control import regularise_control
-from shared.modelling.surface_fit import fit_to_surface
+from shared.modelling.surface_fit import fit_to_surfaces
 from shared.subdivision import ControlMesh
 from shared.subdivision.derive import derive
 
@@ -92,12 +92,15 @@ def run_grow(args: argparse.Namespace) -> int:
 
 
 def run_fit(args: argparse.Namespace) -> int:
-    V, T = _read_surface(args.target, quads_only=False)
-    result = fit_to_surface(
+    if len(args.face_set) != len(args.target):
+        raise UserError(
+            f"give one --target per --face-set (got {len(args.face_set)} face sets, "
+            f"{len(args.target)} targets): they pair up in order"
+        )
+    targets = [(fs, *_read_surface(path, quads_only=False)) for fs, path in zip(args.face_set, args.target)]
+    result = fit_to_surfaces(
         _load(args.control),
-        args.face_set,
-        V,
-        T,
+        targets,
         iterations=args.iterations,
         smoothing=args.smoothing,
         progress=lambda it, rms, mx: print(f"iteration {it}: RMS {rms:.4g} mm, max {mx:.4g} mm"),
@@ -146,8 +149,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g.set_defaults(func=run_grow)
     f = ms.add_parser("fit", help="fit the derived Hermite surface of a face set to a target surface")
     f.add_argument("control")
-    f.add_argument("--face-set", required=True)
-    f.add_argument("--target", required=True, help="segmented surface (.stl, .obj, .ply, ...)")
+    f.add_argument(
+        "--face-set",
+        required=True,
+        action="append",
+        help="face set to fit; repeat with --target to fit several surfaces at once",
+    )
+    f.add_argument(
+        "--target",
+        required=True,
+        action="append",
+        help="segmented surface (.stl, .obj, .ply, ...) for the face set in the same position",
+    )
     f.add_argument("--iterations", type=int, default=8)
     f.add_argument("--smoothing", type=float, default=0.1)
     f.add_argument("--out", required=True)

@@ -99,5 +99,13 @@ def test_bad_inputs_end_in_one_line(tmp_path, capsys):
     )
     assert "unknown face set 'nope'" in capsys.readouterr().err
 
+    V, T = _ellipsoid_mesh(8.5, 19.0, nu=12, nv=24)
+    stl = tmp_path / "seg.stl"
+    meshio.write(stl, meshio.Mesh(V, [("triangle", T)]))
+    args = ["model", "fit", str(control), "--face-set", "endocardium", "--face-set", "epicardium"]
+    assert main(args + ["--target", str(stl), "--out", str(tmp_path / "z.json")]) == 2
+    err = capsys.readouterr().err
+    assert "give one --target per --face-set (got 2 face sets, 1 targets)" in err and "Traceback" not in err
+
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")

@@ -12,7 +12,7 @@ import pytest
 from shared.errors import DocumentError
 from shared.modelling.extrusion import extrude_surface, vertex_normals, wall_between
 from shared.modelling.hex_recovery import carry_sets, edges_of_polygons, recover_hexes
-from shared.modelling.surface_fit import fit_to_surface, surface_samples
+from shared.modelling.surface_fit import fit_to_surface, fit_to_surfaces, surface_samples
 from shared.modelling.surface_projection import closest_on_triangles, project_to_mesh
 from shared.subdivision.classify import element_lines
 from shared.subdivision.control_mesh import template_control_mesh
@@ -260,6 +260,39 @@ def test_fit_refuses_unknown_face_sets_and_keeps_fixed_nodes():
     base = c.node_sets["base"]
     r = fit_to_surface(c, "endocardium", V, T, iterations=1, fixed_nodes=base)
     np.testing.assert_array_equal(r.control.nodes[base], c.nodes[base])
+
+
+@pytest.mark.slow
+def test_endo_and_epicardium_fitted_together_each_reach_their_own_surface():
+    """A segmentation gives both wall surfaces. Fitted one after the other, the second fit drags the
+    first surface off its target (the update's Laplacian penalty carries motion across the wall);
+    fitted together, each surface ends within the issue's 0.2 mm RMS / 0.5 mm max of its exact
+    ellipsoid (the noise, 0.1 mm, is averaged out by the fit)."""
+    c = template_control_mesh("lv-ellipsoid")  # Land LV: endo 7/17, epi 10/20 mm
+    endo, epi = (8.0, 18.5), (10.8, 21.5)  # the "patient"
+    Ve, Te = _ellipsoid_mesh(*endo, noise=0.1, seed=1)
+    Vp, Tp = _ellipsoid_mesh(*epi, noise=0.1, seed=2)
+    r = fit_to_surfaces(c, [("endocardium", Ve, Te), ("epicardium", Vp, Tp)], iterations=5)
+
+    def err(mesh, face_set, radii):
+        d = _ellipsoid_distance(surface_samples(mesh, face_set, 8), *radii)
+        return float(np.sqrt(np.mean(d**2))), float(d.max())
+
+    for face_set, radii in (("endocardium", endo), ("epicardium", epi)):
+        rms, mx = err(r.mesh, face_set, radii)
+        assert rms < 0.2 and mx < 0.5, (face_set, rms, mx, r.summary())
+        assert len(r.per_target[face_set]) == len(r.rms)
+    assert r.quality.ok and float(np.min(r.quality.min_scaled_jacobian)) > 0.5
+    # the sequential fit, for contrast: the endocardium is pulled away by the epicardium's fit
+    first = fit_to_surface(c, "endocardium", Ve, Te, iterations=5)
+    second = fit_to_surface(first.control, "epicardium", Vp, Tp, iterations=5)
+    assert err(second.mesh, "endocardium", endo)[0] > 2 * err(r.mesh, "endocardium", endo)[0]
+    with pytest.raises(DocumentError) as e:
+        fit_to_surfaces(c, [("endocardium", Ve, Te), ("endocardium", Vp, Tp)])
+    assert e.value.path == "targets"
+    with pytest.raises(DocumentError) as e:
+        fit_to_surfaces(c, [("endocardium", Ve, Te), ("nope", Vp, Tp)])
+    assert e.value.path == "targets[1].face_set"
 
 
 def test_edges_of_polygons_dedups():
