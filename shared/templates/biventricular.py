@@ -20,24 +20,41 @@ azimuth ``[-rv_half_angle, +rv_half_angle]`` and the three other sectors share t
 The RV free wall [E] is a sheet of hexes, one thick, over the septum. Its quad topology is that
 of the region R of the LV epicardium made of sector A, the column of each neighbouring sector
 next to it and the row of the cap next to it (R contains the two cap corners on the septal side,
-so R, and the sheet, has two interior valence-3 nodes and no boundary corner except at the base).
-Each hex on the sheet's boundary stands on one epicardial quad of that ring round sector A
-(the hex's ``xi1``/``xi2`` end face *is* that quad): its inner (``xi3 = 0``) nodes there are the
-septum's boundary nodes, its outer nodes the ring's outer nodes. So the RV cavity is closed by
-faces, not pinched along a line, along the two insertion lines and round the RV apex. The nodes
-of those lines (and of the ring's outer line) have 6 hexes, 6 of the 8 octants of an interior
-node, so §2.2 finds them topologically regular: they are ordinary nodes on ridges of the exterior
-(the RV cavity's corner at the septum, the interventricular groove). The extraordinary nodes are
-the grid-cap corners and the sheet's two valence-3 nodes at the RV apex corners, where ensemble
-frames keep the surfaces G1. The RV endocardium's interior nodes are the
-LV epicardium of sector A (R shrunk onto it) lifted along its normal by
+so R, and the sheet, has two interior valence-3 nodes and no boundary corner except at the base:
+the RV apex corners). Each hex on the sheet's boundary ring stands on one epicardial quad of the
+ring round sector A (the hex's ``xi1``/``xi2`` end face *is* that quad), so the RV cavity is
+closed by faces, not pinched along a line.
+
+The insertion (``insertion="junction"``, the default; needs ``k >= 4``) [E]: the sheet's next
+chart loop inwards (its end columns' inner lines and its cap row's inner line) is glued by its
+epicardial nodes onto the LV epicardium's *second* ring round sector A (columns ``-2`` and
+``k + 2``, cap row 2). Every hex of the sheet's boundary ring is then glued on two LV quads (of the
+first and the second ring, which share a line of the first ring), and the first ring's nodes lie
+where the LV free wall, the septal region and the RV free wall meet: interior, in 6 hexes, 3 in the
+short-axis section where an ordinary interior node has 4 — a Y junction, a line of extraordinary
+nodes along each insertion, joined round the RV apex (node set ``rv_insertion``). They sit inside
+the wall (``insertion_depth``). The second ring is the interventricular groove on the epicardium
+(nodes in 7-8 hexes on the surface: extraordinary too). The sheet's endocardial nodes on that loop
+are the RV cavity's horns: ``rv_wall`` from the groove, leaning towards the Y node
+(``horn_angle`` above the surface) and tagged as creases; the septum's edge is a C0 ridge. The
+RV endocardium's other nodes are a Coons patch of that loop and the base, on the LV epicardium,
+lifted by ``rv_wall + rv_depth * sin(pi a / k)**0.6 * g(height)``; the RV epicardium is the
+endocardium offset by ``rv_wall`` along its own normal in the section. The junction hexes count
+as RV wall. Other extraordinary nodes: the grid-cap corners and the sheet's two RV apex corners,
+where ensemble frames keep the surfaces G1.
+
+``insertion="regular"`` is the earlier construction (any ``k >= 2``; the reproduction's coarse
+meshes use it): the sheet's inner loop is free, so the insertion nodes have 6 hexes, 6 of the 8
+octants of an interior node, which §2.2 finds topologically regular (ordinary nodes on ridges of
+the exterior); the RV endocardium is R shrunk onto sector A lifted by
 ``rv_depth * sin(pi a)**0.6 * g(height)``, the RV epicardium by a further ``rv_wall``.
 
 Sets: face sets ``lv_endocardium``, ``rv_endocardium`` (RV free wall inside plus the septum's
 RV side), ``septum_rv`` (the septum's RV side alone), ``epicardium``, ``base``; node sets
 ``mitral_annulus`` (LV endocardial base rim),
 ``tricuspid_annulus`` (the RV cavity's base rim), ``base`` (every node in the base plane),
-``lv_apex``; element sets ``LV`` (free wall and septum), ``RV`` (free wall), ``septum`` and the
+``lv_apex``, ``rv_insertion`` (junction: the Y nodes); element sets ``LV`` (free wall and
+septum), ``RV`` (free wall), ``septum`` and the
 AHA-like wall regions ``{basal,mid,apical}_{anterior,lateral,inferior,septal}`` plus ``apex``
 (the cap) and ``rv_{basal,mid,apical}``; cavities ``lv`` and ``rv``.
 """
@@ -96,11 +113,14 @@ def biventricular_control(
     lv_epi: tuple[float, float] = LV_EPI,
     base_z: float = BASE_Z,
     rv_half_angle: float = 65.0,
-    rv_depth: float = 30.0,
+    rv_depth: float | None = None,
     rv_wall: float = 4.0,
     k: int = 4,
     rows: int = 6,
-    cap_angle: float = 34.0,
+    cap_angle: float | None = None,
+    insertion: str = "junction",
+    insertion_depth: float = 0.7,
+    horn_angle: float = 8.0,
 ) -> ControlMesh:
     """Build the biventricular control mesh (see the module docstring).
 
@@ -112,19 +132,43 @@ def biventricular_control(
         Height (mm) of the base plane (the apex is at z = -r_l).
     rv_half_angle : float
         Half the azimuth (degrees) of the septum covered by the RV (insertion lines at +-).
-    rv_depth : float
-        Largest gap (mm) between the septum and the RV free-wall endocardium.
+    rv_depth : float, optional
+        Largest gap (mm) between the septum and the RV free-wall endocardium (default 12 with
+        the junction, 30 with the regular insertion: RV cavity ~129 mL either way).
     rv_wall : float
         RV free-wall thickness (mm).
     k : int
         Elements across each of the four sectors (``4 k`` around the LV) and across the cap.
     rows : int
         Element rows from the cap to the base.
-    cap_angle : float
-        Polar angle (degrees, from the apex) of the middle of the cap's edges.
+    cap_angle : float, optional
+        Polar angle (degrees, from the apex) of the middle of the cap's edges (default 26 with
+        the junction, 34 with the regular insertion).
+    insertion : {"junction", "regular"}
+        ``junction`` (needs ``k >= 4``): the RV insertion lines are lines of extraordinary nodes
+        (a Y junction, see the module docstring); ``regular``: the earlier construction whose
+        insertion nodes are ordinary (6 of the 8 octants; any ``k >= 2``).
+    insertion_depth : float
+        Junction only: how far the Y's interior node sits inside the LV epicardial surface, as a
+        fraction of the smaller of the wall's thickness and the column's width there.
+    horn_angle : float
+        Junction only: angle (degrees) above the LV surface at which the RV cavity's horn leans
+        from the groove towards the Y node.
     """
+    if insertion not in ("junction", "regular"):
+        raise DocumentError("template.insertion", f"must be 'junction' or 'regular', got {insertion!r}")
     if k < 2 or rows < 2:
         raise DocumentError("template.k", "need k >= 2 and rows >= 2")
+    if insertion == "junction" and k < 4:
+        raise DocumentError(
+            "template.k",
+            f"the junction insertion needs k >= 4 (its free wall spans k - 1 columns), got k = {k}; "
+            "use insertion='regular' for coarser meshes",
+        )
+    if rv_depth is None:
+        rv_depth = 30.0 if insertion == "regular" else 12.0
+    if cap_angle is None:
+        cap_angle = 34.0 if insertion == "regular" else 26.0
     if not (lv_epi[0] > lv_endo[0] > 0 and lv_epi[1] > lv_endo[1] > 0):
         raise DocumentError("template.lv_epi", "the epicardium must enclose the endocardium")
     if not (-lv_endo[1] < base_z < lv_endo[1]):
@@ -214,46 +258,207 @@ def biventricular_control(
     def glued(a: int, j: int) -> bool:
         return a in (-1, k + 1) or j == -1
 
-    nodes = [*layers[0], *layers[1]]
-    c_img: dict[tuple[int, int], int] = {}
-    d_img: dict[tuple[int, int], int] = {}
-    rv_free: list[tuple[int, int]] = []
-    chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
-    for a, j in chart:
-        if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
-            continue
-        if glued(a, j):
-            if a == -1:
-                c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
-            elif a == k + 1:
-                c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
+    if insertion == "regular":
+        nodes = [*layers[0], *layers[1]]
+        c_img: dict[tuple[int, int], int] = {}
+        d_img: dict[tuple[int, int], int] = {}
+        rv_free: list[tuple[int, int]] = []
+        chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
+        for a, j in chart:
+            if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
+                continue
+            if glued(a, j):
+                if a == -1:
+                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
+                elif a == k + 1:
+                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
+                else:
+                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
             else:
-                c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
-        else:
-            rv_free.append((a, j))
+                rv_free.append((a, j))
 
-    # free nodes: R shrunk onto sector A (chart box [-1, k+1] x [-1, rows] -> [0, k] x [0, rows])
-    fa = np.array([(a + 1) * k / (k + 2) for a, _ in rv_free])
-    fj = np.array([(j + 1) * rows / (rows + 1) for _, j in rv_free])
-    s = 2 * fa / k - 1
-    phi = _warp(-np.pi / 4 + np.pi / 2 * fa / k, half)
-    psi0 = _ring_psi(s, cap_scale)
-    psi = psi0 + (psi_base[1] - psi0) * fj / rows
-    rs1, rl1 = lv_epi
-    base_pt = _surface(phi, psi, rs1, rl1)
-    nrm = _normal(phi, psi, rs1, rl1)
-    lift = rv_depth * np.sin(np.pi * fa / k) ** 0.6 * np.sin(np.pi / 2 * np.minimum(1.0, fj / (0.7 * rows)))
-    endo_pts = base_pt + lift[:, None] * nrm
-    epi_pts = base_pt + (lift + rv_wall)[:, None] * nrm
-    top = fj >= rows - 1e-12
-    endo_pts[top, 2] = base_z
-    epi_pts[top, 2] = base_z
-    for idx, key in enumerate(rv_free):
-        c_img[key] = len(nodes)
-        nodes.append(endo_pts[idx])
-    for idx, key in enumerate(rv_free):
-        d_img[key] = len(nodes)
-        nodes.append(epi_pts[idx])
+        # free nodes: R shrunk onto sector A (chart box [-1, k+1] x [-1, rows] -> [0, k] x [0, rows])
+        fa = np.array([(a + 1) * k / (k + 2) for a, _ in rv_free])
+        fj = np.array([(j + 1) * rows / (rows + 1) for _, j in rv_free])
+        s = 2 * fa / k - 1
+        phi = _warp(-np.pi / 4 + np.pi / 2 * fa / k, half)
+        psi0 = _ring_psi(s, cap_scale)
+        psi = psi0 + (psi_base[1] - psi0) * fj / rows
+        rs1, rl1 = lv_epi
+        base_pt = _surface(phi, psi, rs1, rl1)
+        nrm = _normal(phi, psi, rs1, rl1)
+        lift = (
+            rv_depth * np.sin(np.pi * fa / k) ** 0.6 * np.sin(np.pi / 2 * np.minimum(1.0, fj / (0.7 * rows)))
+        )
+        endo_pts = base_pt + lift[:, None] * nrm
+        epi_pts = base_pt + (lift + rv_wall)[:, None] * nrm
+        top = fj >= rows - 1e-12
+        endo_pts[top, 2] = base_z
+        epi_pts[top, 2] = base_z
+        for idx, key in enumerate(rv_free):
+            c_img[key] = len(nodes)
+            nodes.append(endo_pts[idx])
+        for idx, key in enumerate(rv_free):
+            d_img[key] = len(nodes)
+            nodes.append(epi_pts[idx])
+        crease = np.zeros((0, 2), dtype=np.int64)
+    else:
+        # The insertion junction [E]: the sheet's inner chart loop (a = 0, a = k, j = 0) stands on the
+        # LV epicardium's second ring round sector A (columns -2 and k + 2, cap row 2): its epicardial
+        # nodes d are glued there, so each hex of the sheet's boundary ring is glued on two LV faces
+        # (the first and the second ring's quads, which share a line of the first ring). The first
+        # ring's nodes (columns -1, k + 1, cap row 1) then lie between the LV free wall, the septum
+        # region and the RV free wall: interior, 3 hexes in the section (6 in all), a line of
+        # extraordinary nodes, a Y junction of the three walls as at a real insertion. The second
+        # ring is the interventricular groove on the epicardium; the sheet's inner-loop endocardial
+        # nodes c, free, are the RV cavity's horns (tagged creases).
+        def second_ring(a: int, j: int) -> int:
+            if a == 0:
+                return epi + side_id(-2, j)
+            if a == k:
+                return epi + side_id(k + 2, j)
+            return epi + cap_id(a, 2)
+
+        def first_ring(a: int, j: int) -> int:
+            """The LV node the horn at inner-loop node (a, j) leans towards (the Y's interior node)."""
+            if (a, j) == (0, 0):
+                return epi + cap_id(1, 1)
+            if (a, j) == (k, 0):
+                return epi + cap_id(k - 1, 1)
+            if a == 0:
+                return epi + side_id(-1, j)
+            if a == k:
+                return epi + side_id(k + 1, j)
+            return epi + cap_id(a, 1)
+
+        nodes = [*layers[0], *layers[1]]
+        c_img: dict[tuple[int, int], int] = {}
+        d_img: dict[tuple[int, int], int] = {}
+        rv_free: list[tuple[int, int]] = []
+        rv_inner: list[tuple[int, int]] = []
+        chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
+        for a, j in chart:
+            if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
+                continue
+            if glued(a, j):
+                if a == -1:
+                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
+                elif a == k + 1:
+                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
+                else:
+                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
+            elif a in (0, k) or j == 0:
+                d_img[(a, j)] = second_ring(a, j)
+                rv_inner.append((a, j))
+            else:
+                rv_free.append((a, j))
+
+        rs1, rl1 = lv_epi
+        P0 = np.array(nodes)
+
+        def on_epi(x: FloatArray) -> FloatArray:
+            """Radial projection onto the LV epicardial ellipsoid."""
+            return x / np.sqrt((x[..., :1] ** 2 + x[..., 1:2] ** 2) / rs1**2 + x[..., 2:] ** 2 / rl1**2)
+
+        def epi_normal(x: FloatArray) -> FloatArray:
+            n = x / np.array([rs1 * rs1, rs1 * rs1, rl1 * rl1])
+            return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+        # free nodes: a Coons patch of the glued loop (left, right, bottom) and the base ring (top),
+        # projected onto the LV epicardium, lifted by the crescent's depth profile
+        fa_top = -2.0 + np.arange(k + 1) * (k + 4) / k  # ring column positions along the base
+        phi_top = _warp(-np.pi / 4 + np.pi / 2 * fa_top / k, half)
+        top_pts = _surface(phi_top, np.full(k + 1, psi_base[1]), rs1, rl1)
+        left = np.array([P0[second_ring(0, j)] for j in range(rows + 1)])
+        right = np.array([P0[second_ring(k, j)] for j in range(rows + 1)])
+        bottom = np.array(
+            [P0[second_ring(a, 0)] if 0 < a < k else (left[0] if a == 0 else right[0]) for a in range(k + 1)]
+        )
+        endo_pts, epi_pts = [], []
+        for a, j in rv_free:
+            u, v = a / k, j / rows
+            x = (
+                (1 - u) * left[j]
+                + u * right[j]
+                + (1 - v) * bottom[a]
+                + v * top_pts[a]
+                - (
+                    (1 - u) * (1 - v) * left[0]
+                    + u * (1 - v) * right[0]
+                    + (1 - u) * v * left[rows]
+                    + u * v * right[rows]
+                )
+            )
+            x = on_epi(x)
+            n = epi_normal(x)
+            lift = rv_wall + rv_depth * np.sin(np.pi * u) ** 0.6 * np.sin(
+                np.pi / 2 * min(1.0, j / (0.7 * rows))
+            )
+            endo_pts.append(x + lift * n)
+        for idx, key in enumerate(rv_free):
+            c_img[key] = len(nodes)
+            pt = endo_pts[idx]
+            if key[1] == rows:
+                pt[2] = base_z
+            nodes.append(pt)
+        # the horns: rv_wall from the groove, leaning (horn_angle above the LV surface) towards the Y
+        horn = np.radians(horn_angle)
+        for a, j in rv_inner:
+            g = P0[d_img[(a, j)]]
+            n = epi_normal(g)
+            t = P0[first_ring(a, j)] - g
+            reach = min(rv_wall, 0.5 * np.linalg.norm(t))  # stay short of the Y node
+            t -= (t @ n) * n
+            t /= np.linalg.norm(t)
+            # at the loop's two corners the horn lies in the tangent plane (the corner hexes,
+            # whose horn has loop neighbours on both sides, came out best so: 0.23 against 0.14
+            # at 5 degrees)
+            h = 0.0 if (a, j) in ((0, 0), (k, 0)) else horn
+            pt = g + reach * (np.cos(h) * t + np.sin(h) * n)
+            if j == rows:
+                pt[2] = base_z
+            c_img[(a, j)] = len(nodes)
+            nodes.append(pt)
+        # RV epicardium of the free nodes: the endocardium offset by rv_wall along its normal in the
+        # section (the LV normal less its part along the sheet's a-direction)
+        cpos = {key: nodes[c_img[key]] for key in c_img}
+
+        def c_at(a: int, j: int) -> FloatArray:
+            return cpos[canon(a, j)]
+
+        for a, j in rv_free:
+            x = nodes[c_img[(a, j)]]
+            n = epi_normal(on_epi(x))
+            t = c_at(a + 1, j) - c_at(a - 1, j)
+            t /= np.linalg.norm(t)
+            n_rv = n - (n @ t) * t
+            pt = x + rv_wall * n_rv / np.linalg.norm(n_rv)
+            if j == rows:
+                pt[2] = base_z
+            d_img[(a, j)] = len(nodes)
+            nodes.append(pt)
+        # the Y's interior nodes (the first ring) move into the wall by insertion_depth
+        first = {side_id(-1, j): side_id(-2, j) for j in range(rows + 1)}
+        first |= {side_id(k + 1, j): side_id(k + 2, j) for j in range(rows + 1)}
+        first |= {cap_id(a, 1): cap_id(a, 2) for a in range(k + 1)}
+        for node, outer in first.items():
+            x = nodes[epi + node]
+            n = epi_normal(x)
+            if abs(x[2] - base_z) < 1e-9:
+                n = np.array([n[0], n[1], 0.0]) / np.hypot(n[0], n[1])
+            # a fraction of the wall's thickness there, or of the column's width where that is less
+            size = min(np.linalg.norm(x - nodes[node]), np.linalg.norm(x - nodes[epi + outer]))
+            nodes[epi + node] = x - insertion_depth * size * n
+        insertion_nodes = np.array(sorted(epi + n for n in first), dtype=np.int64)
+        crease = np.array(
+            [
+                [c_img[canon(*p)], c_img[canon(*q)]]
+                for p, q in [((0, j), (0, j + 1)) for j in range(rows)]
+                + [((k, j), (k, j + 1)) for j in range(rows)]
+                + [((a, 0), (a + 1, 0)) for a in range(k)]
+            ],
+            dtype=np.int64,
+        )
 
     # R's quads in tensor order (c00, c10, c01, c11), each with the LV hex it stands on, if any
     rv_quads: list[tuple[list[tuple[int, int]], str]] = []
@@ -276,10 +481,12 @@ def biventricular_control(
 
     # --- sets ------------------------------------------------------------------------------------
     septal = np.array([lv_side_hex[(i, j)] for j in range(rows) for i in range(k)], dtype=np.int64)
+    ring_cols, cap_rows = (
+        ((nc - 1, k), (0,)) if insertion == "regular" else ((nc - 2, nc - 1, k, k + 1), (0, 1))
+    )
     covered = np.array(
-        [lv_side_hex[(nc - 1, j)] for j in range(rows)]
-        + [lv_side_hex[(k, j)] for j in range(rows)]
-        + [lv_cap_hex[(a, 0)] for a in range(k)],
+        [lv_side_hex[(i, j)] for j in range(rows) for i in ring_cols]
+        + [lv_cap_hex[(a, b)] for a in range(k) for b in cap_rows],
         dtype=np.int64,
     )
     lv_all = np.arange(n_lv_hex)
@@ -288,13 +495,20 @@ def biventricular_control(
         return np.stack([els, np.full(els.size, lf)], 1).astype(np.int64)
 
     lv_epi_exposed = np.setdiff1d(lv_all, np.concatenate([septal, covered]))
+    # the junction's boundary-ring hexes (end columns B, D and the cap row) have their outer face
+    # glued on the LV's second ring: not epicardium
+    junction_hex = (
+        np.zeros(0, dtype=np.int64)
+        if insertion == "regular"
+        else rv_hex[[t.split(":")[0] in ("B", "D", "cap") for _, t in rv_quads]]
+    )
     top_lv = np.array([lv_side_hex[(i, rows - 1)] for i in range(nc)], dtype=np.int64)
     top_rv = rv_hex[np.array(rv_rows) == rows - 1]
     face_sets = {
         "lv_endocardium": faces(lv_all, 4),
         "rv_endocardium": np.vstack([faces(rv_hex, 4), faces(septal, 5)]),
         "septum_rv": faces(septal, 5),
-        "epicardium": np.vstack([faces(lv_epi_exposed, 5), faces(rv_hex, 5)]),
+        "epicardium": np.vstack([faces(lv_epi_exposed, 5), faces(np.setdiff1d(rv_hex, junction_hex), 5)]),
         "base": np.vstack([faces(top_lv, 3), faces(top_rv, 3)]),
     }
     mitral = np.array([side_id(i, rows) for i in range(nc)], dtype=np.int64)
@@ -331,6 +545,9 @@ def biventricular_control(
             "k": k,
             "rows": rows,
             "cap_angle": cap_angle,
+            "insertion": insertion,
+            "insertion_depth": insertion_depth,
+            "horn_angle": horn_angle,
         },
     }
     return ControlMesh(
@@ -341,10 +558,12 @@ def biventricular_control(
             "tricuspid_annulus": tricuspid,
             "base": base_nodes,
             "lv_apex": np.array([cap_id(k // 2, k // 2)] if k % 2 == 0 else [], dtype=np.int64),
+            **({} if insertion == "regular" else {"rv_insertion": insertion_nodes}),
         },
         face_sets=face_sets,
         element_sets=element_sets,
         cavities={"lv": "lv_endocardium", "rv": "rv_endocardium"},
+        crease_edges=crease,
         metadata=meta,
     ).validated()
 
@@ -354,11 +573,14 @@ def biventricular(
     lv_epi: tuple[float, float] = LV_EPI,
     base_z: float = BASE_Z,
     rv_half_angle: float = 65.0,
-    rv_depth: float = 30.0,
+    rv_depth: float | None = None,
     rv_wall: float = 4.0,
     k: int = 4,
     rows: int = 6,
-    cap_angle: float = 34.0,
+    cap_angle: float | None = None,
+    insertion: str = "junction",
+    insertion_depth: float = 0.7,
+    horn_angle: float = 8.0,
 ) -> MeshDocument:
     """The tricubic-Hermite biventricular mesh: :func:`biventricular_control` derived (§4.6).
 
@@ -368,7 +590,18 @@ def biventricular(
     from ..subdivision.derive import derive
 
     control = biventricular_control(
-        lv_endo, lv_epi, base_z, rv_half_angle, rv_depth, rv_wall, k, rows, cap_angle
+        lv_endo,
+        lv_epi,
+        base_z,
+        rv_half_angle,
+        rv_depth,
+        rv_wall,
+        k,
+        rows,
+        cap_angle,
+        insertion,
+        insertion_depth,
+        horn_angle,
     )
     doc, report = derive(control)
     if not report.ok:

@@ -36,8 +36,13 @@ from .infarct import TARGET_FRACTION, grow_infarct
 from .protocol import jafari_request, with_element_set, with_fibres
 
 INFARCT_SET = "infarct"
-# Template resolutions (biventricular k, rows): coarse (the default and --quick) and its refinement.
-RESOLUTIONS = {"coarse": {"k": 2, "rows": 3}, "refined": {"k": 3, "rows": 4}}
+# Template resolutions (biventricular k, rows): coarse (the default and --quick) and its refinement;
+# both below the k >= 4 that the extraordinary (junction) RV insertion needs, so the regular one
+# (whose rv_depth the geometries below are sized for).
+RESOLUTIONS = {
+    "coarse": {"k": 2, "rows": 3, "insertion": "regular"},
+    "refined": {"k": 3, "rows": 4, "insertion": "regular"},
+}
 REFINEMENT = {"coarse": "refined"}
 # Biventricular template geometries (mm; shared.templates.biventricular parameters):
 # - "unloaded" (default): the zero-pressure reference itself, sized to the paper's unloaded volumes

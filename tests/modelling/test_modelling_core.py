@@ -372,7 +372,7 @@ def test_biventricular_control_mesh_fitted_to_another_noisy_biventricular_surfac
     from shared.topology import face_xi
 
     control = biventricular_control()
-    target_mesh, _ = derive(biventricular_control(lv_epi=(LV_EPI[0] + 2.0, LV_EPI[1] + 3.0), rv_depth=34.0))
+    target_mesh, _ = derive(biventricular_control(lv_epi=(LV_EPI[0] + 2.0, LV_EPI[1] + 3.0), rv_depth=14.0))
     n = 10
     g = np.linspace(0, 1, n + 1)
     st = np.stack([a.ravel() for a in np.meshgrid(g, g, indexing="ij")], 1)

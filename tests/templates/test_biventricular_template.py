@@ -15,7 +15,7 @@ from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
 from shared.templates import TEMPLATES
 from shared.templates.biventricular import biventricular_control
-from shared.topology import exterior_faces
+from shared.topology import FACE_LOCAL_NODES, exterior_faces
 
 
 @pytest.fixture(scope="module")
@@ -28,25 +28,51 @@ def derived():
 def test_derives_without_inverted_or_skewed_elements(derived):
     control, doc, report = derived
     assert report.ok
-    # the issue's bar: min scaled Jacobian >= 0.2 at the 4x4x4 Gauss points (measured 0.376)
+    # the issue's bar: min scaled Jacobian >= 0.2 at the 4x4x4 Gauss points (measured 0.230)
     assert report.min_scaled_jacobian.min() >= 0.2
     assert doc.n_elements == control.n_elements == 152
     # G1 between ordinary nodes is exact by construction (§4.4): round-off only
     assert report.g1_ordinary_max_deg < 1e-6
-    # the cap corners (LV apex) and the RV apex corners are the extraordinary nodes
-    assert report.n_extraordinary == 12
+    # the grid-cap corners, the RV apex corners, the two insertion lines and the groove (measured)
+    assert report.n_extraordinary == 44
+
+
+def test_the_rv_insertion_lines_are_lines_of_extraordinary_nodes(derived):
+    """Issue 11: the septum / free-wall junctions are Y junctions of the LV free wall, the septal
+    region and the RV free wall: each insertion node is interior, in 6 hexes (3 in the short-axis
+    section, where an ordinary interior node has 4) and extraordinary in the derived mesh."""
+    control, doc, _ = derived
+    line = control.node_sets["rv_insertion"]
+    k, rows = 4, 6
+    assert line.size == 2 * (rows + 1) + (k - 1)  # two lines base to apex, joined round the RV apex
+    exterior_nodes = np.unique(
+        control.hexes[
+            exterior_faces(control.hexes)[:, 0][:, None],
+            FACE_LOCAL_NODES[exterior_faces(control.hexes)[:, 1]],
+        ]
+    )
+    base = set(control.node_sets["base"].tolist())
+    inside = [n for n in line.tolist() if n not in base]  # the lines' top nodes lie on the base
+    assert not np.isin(inside, exterior_nodes).any()
+    valence = np.bincount(control.hexes.ravel(), minlength=control.n_nodes)
+    assert set(valence[inside].tolist()) == {6}
+    assert np.isin(line, doc.extraordinary_nodes).all()
+    # the same construction with the earlier, regular insertion: ordinary insertion nodes
+    _, report = derive(biventricular_control(insertion="regular"))
+    assert report.ok and report.n_extraordinary == 12 and report.min_scaled_jacobian.min() >= 0.2
 
 
 def test_cavity_and_wall_volumes_are_adult_end_diastolic(derived):
     _, doc, _ = derived
     s = mesh_summary(doc)
     lv, rv = s["cavities_mm3"]["lv"], s["cavities_mm3"]["rv"]
-    # adult ED: LV ~ 120 mL, RV ~ 130 mL (physiology.md); the defaults give 115.6 / 128.7 mL
+    # adult ED: LV ~ 120 mL, RV ~ 130 mL (physiology.md); the defaults give 115.6 / 128.8 mL
     assert 100e3 < lv < 135e3
     assert 110e3 < rv < 150e3
     walls = s["element_set_volumes_mm3"]
     assert 100e3 < walls["LV"] < 160e3  # LV myocardium ~ 130 mL (~ 140 g)
-    assert 25e3 < walls["RV"] < 70e3
+    # the RV set includes the junction hexes over two LV columns each side (79.4 mL measured)
+    assert 25e3 < walls["RV"] < 90e3
     assert walls["LV"] + walls["RV"] == pytest.approx(s["wall_volume_mm3"], rel=1e-12)
     assert s["min_jacobian"] > 0
 
@@ -116,8 +142,25 @@ def test_cli_template_and_info(tmp_path):
     assert info["min_jacobian"] > 0
 
 
-@pytest.mark.parametrize("opts", [{"k": 6, "rows": 8}, {"rv_depth": 20.0}, {"k": 3, "rows": 4}])
+@pytest.mark.parametrize(
+    "opts",
+    [
+        {"k": 6, "rows": 8},
+        {"k": 5, "rows": 6},
+        {"rv_depth": 20.0},
+        {"k": 3, "rows": 4, "insertion": "regular"},
+    ],
+)
 def test_other_resolutions_and_shapes_derive_cleanly(opts):
-    # measured min scaled Jacobian 0.398 / 0.262 / 0.325
+    # measured min scaled Jacobian 0.207 / 0.210 / 0.230 / 0.325
     _, report = derive(biventricular_control(**opts))
     assert report.ok and report.min_scaled_jacobian.min() >= 0.2
+
+
+def test_the_junction_needs_four_columns_per_sector():
+    with pytest.raises(DocumentError, match="insertion='regular'") as e:
+        biventricular_control(k=3)
+    assert e.value.path == "template.k"
+    with pytest.raises(DocumentError) as e:
+        biventricular_control(insertion="y")
+    assert e.value.path == "template.insertion"
