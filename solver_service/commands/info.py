@@ -14,15 +14,34 @@ from shared.geometry import jacobian_determinants
 from shared.mesh_document import MeshDocument
 from shared.mesh_summary import mesh_summary
 from shared.quadrature import gauss_tensor
+from shared.subdivision.control_mesh import CONTROL_FORMAT
+from shared.subdivision.control_mesh import ControlMesh
+from shared.subdivision.derive import derive
 
 
 def run(args: argparse.Namespace) -> int:
     ex_report = None
+    control_info = None
     if str(args.path).lower().endswith((".exf", ".ex")):  # zinc / scaffoldmaker EX (shared.ex_reader)
         doc, ex_report = import_ex(Path(args.path).read_text(), source=f"EX file {Path(args.path).name}")
     else:
-        doc = MeshDocument.from_dict(document_files.load(args.path))
+        data = document_files.load(args.path)
+        if isinstance(data, dict) and data.get("format") == CONTROL_FORMAT:
+            # a control mesh (what `template --control`, `model ...` and the add-on write): report the
+            # Hermite mesh it derives to, the thing that gets simulated, and the derive quality
+            control = ControlMesh.from_dict(data)
+            doc, quality = derive(control)
+            control_info = {
+                "hexahedra": control.n_elements,
+                "nodes": control.n_nodes,
+                "min_scaled_jacobian": float(np.min(quality.min_scaled_jacobian)),
+                "inverted": [int(e) for e in quality.inverted],
+            }
+        else:
+            doc = MeshDocument.from_dict(data)
     s = mesh_summary(doc)
+    if control_info is not None:
+        s["control_mesh"] = control_info
     # elements with det(dx/dxi) <= 0 at a 4x4x4 Gauss point: reported, never refused
     det = jacobian_determinants(doc.element_values(), gauss_tensor(4))
     s["inverted_elements"] = np.flatnonzero(det.min(axis=1) <= 0).tolist()
@@ -34,6 +53,12 @@ def run(args: argparse.Namespace) -> int:
     if ex_report is not None:
         print(ex_report.format_text())
     print(f"{args.path}")
+    if control_info is not None:
+        print(
+            f"  control mesh         {control_info['hexahedra']} hexahedra, {control_info['nodes']} nodes; "
+            f"derived here (min scaled Jacobian {control_info['min_scaled_jacobian']:.3g}, "
+            f"{len(control_info['inverted'])} inverted); the figures below are the derived mesh's"
+        )
     print(f"  nodes                {s['nodes']}")
     print(f"  elements             {s['elements']}")
     print(f"  global parameters    {s['parameters']}")
@@ -47,13 +72,15 @@ def run(args: argparse.Namespace) -> int:
     print(f"  min det(dx/dxi)      {s['min_jacobian']:.6g} (element {s['min_jacobian_element']})")
     if s["min_jacobian"] <= 0:
         inv = s["inverted_elements"]
-        print(f"  WARNING: {len(inv)} inverted element(s): det(dx/dxi) <= 0 at a Gauss point "
-              f"(element indices {inv[:20]}{' ...' if len(inv) > 20 else ''})")
+        print(
+            f"  WARNING: {len(inv)} inverted element(s): det(dx/dxi) <= 0 at a Gauss point "
+            f"(element indices {inv[:20]}{' ...' if len(inv) > 20 else ''})"
+        )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("info", help="print counts, wall/cavity volumes and the minimum Jacobian of a mesh")
-    p.add_argument("path", help="heart-mesh document (.json or .npz) or EX file (.exf/.ex)")
+    p.add_argument("path", help="heart-mesh or control-mesh document (.json or .npz) or EX file (.exf/.ex)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)

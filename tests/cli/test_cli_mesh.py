@@ -39,6 +39,18 @@ def test_template_info_reports_lv_cavity_within_0p1_percent(tmp_path, suffix):
     assert info["min_jacobian"] > 0
 
 
+def test_info_on_a_control_mesh_reports_the_mesh_it_derives_to(tmp_path):
+    # what `template --control` and `model ...` write: info derives it instead of refusing the format
+    control, derived = tmp_path / "c.json", tmp_path / "d.json"
+    cli("template", "lv-ellipsoid", "--control", "--out", str(control))
+    cli("derive", str(control), "--out", str(derived))
+    a = json.loads(cli("info", str(control), "--json").stdout)
+    b = json.loads(cli("info", str(derived), "--json").stdout)
+    assert a["control_mesh"]["hexahedra"] == b["elements"] and a["control_mesh"]["inverted"] == []
+    assert a["cavity_volumes_mm3"] == pytest.approx(b["cavity_volumes_mm3"], rel=1e-12)
+    assert "derived here" in cli("info", str(control)).stdout
+
+
 def test_template_options_and_export(tmp_path):
     out = tmp_path / "s.npz"
     cli(
