@@ -14,6 +14,7 @@ constrained dof go to a sink slot — and each assembly is then one gather and o
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -57,6 +58,21 @@ class DofMap:
     mpc_rows: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_masters: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    @cached_property
+    def mirror(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """CSR positions (k,) of the strictly lower entries of the (structurally symmetric)
+        pattern and of their transposes: the compiled kernels scatter the upper triangle of
+        symmetric element matrices and copy it down (computed once per plan)."""
+        n, nnz = self.n_free, self.nnz
+        A = sp.csr_matrix((np.arange(nnz, dtype=np.float64), self.indices, self.indptr), shape=(n, n))
+        At = A.T.tocsr()
+        At.sort_indices()
+        if not (np.array_equal(At.indptr, self.indptr) and np.array_equal(At.indices, self.indices)):
+            raise ValueError("the tangent pattern is not structurally symmetric")
+        rows = np.repeat(np.arange(n), np.diff(self.indptr))
+        lower = np.flatnonzero(rows > self.indices)
+        return lower.astype(np.int64), At.data[lower].astype(np.int64)
 
     @property
     def count_groups(self) -> list[NDArray[np.int64]]:
@@ -190,7 +206,9 @@ def build_dofmap(
     if mpc is not None and mpc.slaves.size:
         slave[mpc.slaves] = True
         t_el, t_loc, t_glob, t_w = _compose(t_el, t_loc, t_glob, t_w, slave, mpc, n_u + n_p)
-    order = np.argsort(t_el, kind="stable")
+    # triplets of an element in increasing global dof: the scatter then walks each CSR row of
+    # the element forwards (prefetch-friendly; the 64 MB data array of the LV does not fit in L2)
+    order = np.lexsort((t_glob, t_el))
     t_el, t_loc, t_glob, t_w = t_el[order], t_loc[order], t_glob[order], t_w[order]
     counts = np.bincount(t_el, minlength=E)
     m = int(counts.max())

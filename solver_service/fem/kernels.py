@@ -149,8 +149,8 @@ class Buffers:
     """One element's work arrays per thread (leading axis: thread).
 
     Re (n_loc,), Ke (n_loc, n_loc), Y (4, 3q, 144), Gt (4, 16, 3q), GT (3q, 64),
-    Kb (4, 4, 16, 144), HGt (192, q), Kup (192, n_pl); the face kernel's Kuu (64, 576),
-    Zf (q_f, 576) and Wf (64, q_f). Exact shapes: numba's
+    Kb (4, 4, 16, 144), HGt (192, q), Kup (192, n_pl) (the face kernel makes its own small
+    compact buffers per call). Exact shapes: numba's
     ``np.dot(a, b, out)`` needs contiguous operands.
     """
 
@@ -160,14 +160,11 @@ class Buffers:
     Gt: NDArray[np.float64]
     GT: NDArray[np.float64]
     Kb: NDArray[np.float64]
-    Kuu: NDArray[np.float64]
     HGt: NDArray[np.float64]
     Kup: NDArray[np.float64]
-    Zf: NDArray[np.float64]
-    Wf: NDArray[np.float64]
 
 
-def buffers(n_threads: int, nq: int, n_pl: int, nq_face: int = 0) -> Buffers:
+def buffers(n_threads: int, nq: int, n_pl: int) -> Buffers:
     n_loc = U_DOFS + n_pl
     return Buffers(
         Re=np.zeros((n_threads, n_loc)),
@@ -176,11 +173,8 @@ def buffers(n_threads: int, nq: int, n_pl: int, nq_face: int = 0) -> Buffers:
         Gt=np.zeros((n_threads, 4, 16, 3 * nq)),
         GT=np.zeros((n_threads, 3 * nq, 64)),
         Kb=np.zeros((n_threads, 4, 4, 16, 144)),
-        Kuu=np.zeros((1, 64, 576)),
         HGt=np.zeros((n_threads, U_DOFS, nq)),
         Kup=np.zeros((n_threads, U_DOFS, n_pl)),
-        Zf=np.zeros((nq_face, 576)),
-        Wf=np.zeros((64, nq_face)),
     )
 
 
@@ -419,22 +413,33 @@ def _element(
 
 
 @njit(cache=True)
-def _scatter(e, Re, Ke, tangent, u_only, local, glob, weight, slot, counts, R, data):  # pragma: no cover
-    """R[glob] += w Re[local]; data[slot] += w w' Ke[local, local'] (the sink slot = len(data) - 1)."""
+def _scatter(e, Re, Ke, tangent, half, local, glob, weight, slot, counts, R, data):  # pragma: no cover
+    """R[glob] += w Re[local]; data[slot] += w w' Ke[local, local'] (the sink slot = len(data) - 1).
+
+    ``half`` (Ke symmetric): only the pairs with glob' ≥ glob, the upper triangle of the
+    reduced matrix (the plan sorts an element's triplets by global dof, so these are the t2
+    from the first triplet of t1's dof on); :func:`mirror` copies it to the lower one.
+    """
     m = counts[e]
+    t1s = 0
     for t1 in range(m):
         l1 = local[e, t1]
         g1 = glob[e, t1]
-        if g1 < 0 or (u_only and l1 >= U_DOFS):
+        if g1 < 0:
             continue
+        if t1 == 0 or glob[e, t1 - 1] != g1:
+            t1s = t1  # first triplet of this global dof (ties are adjacent)
         w1 = weight[e, t1]
         R[g1] += w1 * Re[l1]
         if tangent:
-            for t2 in range(m):
-                l2 = local[e, t2]
-                if u_only and l2 >= U_DOFS:
-                    continue
-                data[slot[e, t1, t2]] += w1 * weight[e, t2] * Ke[l1, l2]
+            for t2 in range(t1s if half else 0, m):
+                data[slot[e, t1, t2]] += w1 * weight[e, t2] * Ke[l1, local[e, t2]]
+
+
+@njit(cache=True)
+def _mirror(lower, upper, data):  # pragma: no cover - compiled
+    for j in range(lower.shape[0]):
+        data[lower[j]] = data[upper[j]]
 
 
 @njit(cache=True)
@@ -500,7 +505,7 @@ def _volume_serial(
             HGt[0],
             Kup[0],
         )
-        _scatter(e, Re[0], Ke[0], tangent, False, local, glob, weight, slot, counts, R, data)
+        _scatter(e, Re[0], Ke[0], tangent, sym, local, glob, weight, slot, counts, R, data)
 
 
 @njit(cache=True, parallel=True)
@@ -571,7 +576,7 @@ def _volume_parallel(
                     HGt[t],
                     Kup[t],
                 )
-                _scatter(e, Re[t], Ke[t], tangent, False, local, glob, weight, slot, counts, R, data)
+                _scatter(e, Re[t], Ke[t], tangent, sym, local, glob, weight, slot, counts, R, data)
 
 
 def colour_elements(
@@ -631,7 +636,9 @@ def volume(
     reference pressure cancelled in penalty form; ``order``/``cstart`` the element order
     and colour boundaries (serial: any order, one colour). ``bufs`` has one row per thread.
     ``symmetric``: D is major-symmetric at every point (no active slope), so K_uu is built
-    from its upper block triangle (10 of 16 block products).
+    from its upper block triangle (10 of 16 block products) and only the upper triangle of
+    the reduced matrix is scattered, then mirrored (:attr:`DofMap.mirror`): call this before
+    adding any non-symmetric part (the follower pressure) to ``data``.
     """
     run = _volume_parallel if bufs.Re.shape[0] > 1 else _volume_serial
     with blas_single_thread():
@@ -669,6 +676,9 @@ def volume(
             bufs.HGt,
             bufs.Kup,
         )
+    if tangent and symmetric:
+        lower, upper = plan.mirror
+        _mirror(lower, upper, data)
 
 
 # --------------------------------------------------------------------------- follower pressure
@@ -683,6 +693,7 @@ def _follower(
     phi,
     dps,
     dqs,
+    fb,
     sign,
     pressure,
     tangent,
@@ -700,39 +711,51 @@ def _follower(
     Z,
     Wt,
     Kuu,
-):  # pragma: no cover
+):  # pragma: no cover - compiled
+    """Follower pressure on the faces of one group, over the face's basis functions ``fb``
+    (nf,) only: the others (and their derivatives along the face) vanish on it exactly, so
+    their rows and columns of the face tangent are zero. Re (3 nf,), Ke (3 nf, 3 nf) and
+    the scatter are in the compact numbering 3 j + i of basis fb[j]; Z (q_f, 9 nf),
+    Wt (nf, q_f), Kuu (nf, 9 nf)."""
     nqf = wts.shape[0]
-    xe = np.empty((64, 3))
+    nf = fb.shape[0]
+    xe = np.empty((nf, 3))
     xs = np.empty(3)
     xt = np.empty(3)
     nda = np.empty(3)
     Ms = np.empty((3, 3))
     Mt = np.empty((3, 3))
+    compact = np.full(U_DOFS, -1, dtype=np.int64)  # element u dof -> compact dof (or -1)
+    for j in range(nf):
+        for i in range(3):
+            compact[3 * fb[j] + i] = 3 * j + i
+    tl = np.empty(local.shape[1], dtype=np.int64)  # the element's face triplets
     for idx in range(elements.shape[0]):
         e = elements[idx]
-        for a in range(64):
+        for j in range(nf):
+            a = fb[j]
             for i in range(3):
-                xe[a, i] = X[e, a, i] + ue[e, a, i]
-        for l in range(U_DOFS):
+                xe[j, i] = X[e, a, i] + ue[e, a, i]
+        for l in range(3 * nf):
             Re[l] = 0.0
         for q in range(nqf):
             for i in range(3):
                 s0 = 0.0
                 s1 = 0.0
-                for a in range(64):
-                    s0 += dps[q, a] * xe[a, i]
-                    s1 += dqs[q, a] * xe[a, i]
+                for j in range(nf):
+                    s0 += dps[q, fb[j]] * xe[j, i]
+                    s1 += dqs[q, fb[j]] * xe[j, i]
                 xs[i] = s0
                 xt[i] = s1
             nda[0] = sign * (xs[1] * xt[2] - xs[2] * xt[1])
             nda[1] = sign * (xs[2] * xt[0] - xs[0] * xt[2])
             nda[2] = sign * (xs[0] * xt[1] - xs[1] * xt[0])
-            for a in range(64):
-                c = wts[q] * phi[q, a]
+            for j in range(nf):
+                c = wts[q] * phi[q, fb[j]]
                 for i in range(3):
-                    Re[3 * a + i] += c * nda[i]  # unit pressure
+                    Re[3 * j + i] += c * nda[i]  # unit pressure
             if tangent:
-                # Ms = −[x_,t]×, Mt = [x_,s]× (see faces.py); Z[q, (3i + k) 64 + b]
+                # Ms = −[x_,t]×, Mt = [x_,s]× (see faces.py); Z[q, (3i + k) nf + j]
                 Ms[0, 0], Ms[0, 1], Ms[0, 2] = 0.0, xt[2], -xt[1]
                 Ms[1, 0], Ms[1, 1], Ms[1, 2] = -xt[2], 0.0, xt[0]
                 Ms[2, 0], Ms[2, 1], Ms[2, 2] = xt[1], -xt[0], 0.0
@@ -741,48 +764,46 @@ def _follower(
                 Mt[2, 0], Mt[2, 1], Mt[2, 2] = -xs[1], xs[0], 0.0
                 for i in range(3):
                     for k in range(3):
-                        base = (3 * i + k) * 64
+                        base = (3 * i + k) * nf
                         ms, mt = Ms[i, k], Mt[i, k]
-                        for b in range(64):
-                            Z[q, base + b] = ms * dps[q, b] + mt * dqs[q, b]
+                        for j in range(nf):
+                            b = fb[j]
+                            Z[q, base + j] = ms * dps[q, b] + mt * dqs[q, b]
                 c = pressure * sign * wts[q]
-                for a in range(64):
-                    Wt[a, q] = c * phi[q, a]
-        if want_unit:
-            _scatter_vector(e, Re, local, glob, weight, counts, unit, 1.0)
-        _scatter_vector(e, Re, local, glob, weight, counts, R, pressure)
+                for j in range(nf):
+                    Wt[j, q] = c * phi[q, fb[j]]
+        nt = 0
+        for t in range(counts[e]):
+            l = local[e, t]
+            if l < U_DOFS and compact[l] >= 0:
+                tl[nt] = t
+                nt += 1
+        for a1 in range(nt):
+            t1 = tl[a1]
+            g1 = glob[e, t1]
+            if g1 < 0:
+                continue
+            v = weight[e, t1] * Re[compact[local[e, t1]]]
+            R[g1] += pressure * v
+            if want_unit:
+                unit[g1] += v
         if tangent:
             np.dot(Wt, Z, Kuu)
-            for a in range(64):
+            for j in range(nf):
                 for i in range(3):
-                    r = 3 * a + i
-                    for b in range(64):
+                    r = 3 * j + i
+                    for jb in range(nf):
                         for k in range(3):
-                            Ke[r, 3 * b + k] = Kuu[a, (3 * i + k) * 64 + b]
-            _scatter_matrix_u(e, Ke, local, glob, weight, slot, counts, data)
-
-
-@njit(cache=True)
-def _scatter_vector(e, Re, local, glob, weight, counts, R, factor):  # pragma: no cover
-    for t in range(counts[e]):
-        l1 = local[e, t]
-        g1 = glob[e, t]
-        if g1 >= 0 and l1 < U_DOFS:
-            R[g1] += factor * weight[e, t] * Re[l1]
-
-
-@njit(cache=True)
-def _scatter_matrix_u(e, Ke, local, glob, weight, slot, counts, data):  # pragma: no cover
-    m = counts[e]
-    for t1 in range(m):
-        l1 = local[e, t1]
-        if l1 >= U_DOFS or glob[e, t1] < 0:
-            continue
-        w1 = weight[e, t1]
-        for t2 in range(m):
-            l2 = local[e, t2]
-            if l2 < U_DOFS:
-                data[slot[e, t1, t2]] += w1 * weight[e, t2] * Ke[l1, l2]
+                            Ke[r, 3 * jb + k] = Kuu[j, (3 * i + k) * nf + jb]
+            for a1 in range(nt):
+                t1 = tl[a1]
+                if glob[e, t1] < 0:
+                    continue
+                w1 = weight[e, t1]
+                r = compact[local[e, t1]]
+                for a2 in range(nt):
+                    t2 = tl[a2]
+                    data[slot[e, t1, t2]] += w1 * weight[e, t2] * Ke[r, compact[local[e, t2]]]
 
 
 def follower(
@@ -801,15 +822,16 @@ def follower(
 
     ``X``, ``ue`` (E, 64, 3): reference positions and displacements (mm). ``unit`` (n_dofs,)
     or None: receives the unit-pressure load ∂R/∂P (mm²). Serial (faces of one group share
-    dofs and are few).
+    dofs and are few). Only the basis functions that are nonzero on the face (32 of 64 for
+    tricubic Hermite: :func:`face_basis`) enter, a quarter of the scatter of the full element.
     """
     from shared.topology import FACE_AXES, FACE_NORMAL_SIGN
 
     p, q = FACE_AXES[group.face]
-    nqf = group.weights.shape[0]
-    Zf, Wf = bufs.Zf, bufs.Wf
-    if Zf.shape[0] != nqf:  # a group with another face rule than the buffers were made for
-        Zf, Wf = np.zeros((nqf, 576)), np.zeros((64, nqf))
+    dps = np.ascontiguousarray(group.dphi[:, :, p])
+    dqs = np.ascontiguousarray(group.dphi[:, :, q])
+    fb = face_basis(group.phi, dps, dqs)
+    nqf, nf = group.weights.shape[0], fb.size
     want_unit = unit is not None
     with blas_single_thread():
         _follower(
@@ -818,8 +840,9 @@ def follower(
             ue,
             group.weights,
             group.phi,
-            np.ascontiguousarray(group.dphi[:, :, p]),
-            np.ascontiguousarray(group.dphi[:, :, q]),
+            dps,
+            dqs,
+            fb,
             float(FACE_NORMAL_SIGN[group.face]),
             float(pressure),
             tangent,
@@ -832,9 +855,16 @@ def follower(
             R,
             data,
             unit if want_unit else np.zeros(1),
-            bufs.Re[0],
-            bufs.Ke[0],
-            Zf,
-            Wf,
-            bufs.Kuu[0],
+            np.zeros(3 * nf),
+            np.zeros((3 * nf, 3 * nf)),
+            np.zeros((nqf, 9 * nf)),
+            np.zeros((nf, nqf)),
+            np.zeros((nf, 9 * nf)),
         )
+
+
+def face_basis(phi, dps, dqs) -> NDArray[np.int64]:
+    """Basis functions (nf,) with a nonzero value or face-tangential derivative at some face
+    point: phi, dps, dqs (q_f, 64). The rest contribute exact zeros to the follower load."""
+    nz = (phi != 0.0) | (dps != 0.0) | (dqs != 0.0)
+    return np.flatnonzero(nz.any(axis=0)).astype(np.int64)

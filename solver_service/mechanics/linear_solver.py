@@ -69,6 +69,7 @@ Example (a bordered system, one factor for three right-hand sides)::
 
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -84,15 +85,23 @@ DENSE_LIMIT_MUMPS = 1500  # between n = 1082 (dense faster when quiet) and 1917 
 BACKENDS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
 
 
+@functools.cache
+def _importable(module: str) -> bool:
+    """Whether ``module`` imports here (tried once per process: pypardiso's import alone
+    searches the environment for MKL, ~0.4 s)."""
+    try:
+        __import__(module)
+    except Exception:  # pragma: no cover - optional wheel
+        return False
+    return True
+
+
 def available_backends() -> list[str]:
     """Backends whose library imports here (dense and superlu always)."""
     out = ["dense", "superlu"]
     for name, module in (("pardiso", "pypardiso"), ("mumps", "mumps"), ("umfpack", "kvxopt.umfpack")):
-        try:
-            __import__(module)
+        if _importable(module):
             out.append(name)
-        except Exception:  # pragma: no cover - optional wheel
-            pass
     return out
 
 
@@ -156,6 +165,10 @@ class LinearSolver:
     def _pick(self, n: int) -> str:
         if self.backend != "auto":
             return self.backend
+        if n <= min(DENSE_LIMIT_MUMPS, DENSE_LIMIT):
+            # dense with or without MUMPS: import no optional library for it (the Land
+            # problems' whole solve took 1.0 s; probing pypardiso cost 0.4 s of it)
+            return "dense"
         have = available_backends()
         if "mumps" in have:
             return "dense" if n <= DENSE_LIMIT_MUMPS else "mumps"

@@ -235,8 +235,7 @@ def _kernel_state(problem: Problem, n_threads: int, n_pl: int):
 
     dm = problem.dofmap
     nq = problem.space.n_points
-    nq_face = max((g.weights.shape[0] for ld in problem.pressures for g in ld.groups), default=0)
-    key = (id(dm), n_threads, n_pl, nq, nq_face)
+    key = (id(dm), n_threads, n_pl, nq)
     state = problem._cache.get("kernel")
     if state is None or state[0] != key:
         E = problem.space.n_elements
@@ -244,9 +243,34 @@ def _kernel_state(problem: Problem, n_threads: int, n_pl: int):
             order, cstart = kernels.colour_elements(dm.glob, dm.counts)
         else:
             order, cstart = np.arange(E, dtype=np.int64), np.array([0, E], dtype=np.int64)
-        state = (key, order, cstart, kernels.buffers(n_threads, nq, n_pl, nq_face))
+        state = (key, order, cstart, kernels.buffers(n_threads, nq, n_pl))
         problem._cache["kernel"] = state
     return state[1:]
+
+
+def _compiled_law(problem: Problem, region: MaterialRegion, C, S, D) -> None:
+    """S (E, q, 3, 3) and D (E, q, 6, 6) or None of ``region`` by its material's numba law."""
+    E, nq = C.shape[:2]
+    els = region.elements
+    whole = els.size == E and np.array_equal(els, np.arange(E))
+    fr = problem.frames
+    if whole:
+        region.material.compiled(
+            C.reshape(-1, 3, 3),
+            None if fr is None else fr.reshape(-1, 3, 3),
+            S.reshape(-1, 3, 3),
+            None if D is None else D.reshape(-1, 6, 6),
+        )
+        return
+    n = els.size * nq
+    Sr = np.empty((n, 3, 3))
+    Dr = None if D is None else np.empty((n, 6, 6))
+    region.material.compiled(
+        C[els].reshape(-1, 3, 3), None if fr is None else fr[els].reshape(-1, 3, 3), Sr, Dr
+    )
+    S[els] = Sr.reshape(-1, nq, 3, 3)
+    if D is not None:
+        D[els] = Dr.reshape(-1, nq, 6, 6)
 
 
 def _evaluate_compiled(problem, x, lam, with_tangent, pressures, want_vectors):
@@ -273,6 +297,10 @@ def _evaluate_compiled(problem, x, lam, with_tangent, pressures, want_vectors):
     s0 = np.zeros(E)
     for region in problem.regions:
         s0[region.elements] = region.reference_pressure
+        if hasattr(region.material, "compiled"):
+            # numba point law (materials/compiled.py): in place when the region is the mesh
+            _compiled_law(problem, region, C, S, D if with_tangent else None)
+            continue
         for start in range(0, region.elements.size, MATERIAL_CHUNK):
             els = region.elements[start : start + MATERIAL_CHUNK]
             fr = None if problem.frames is None else problem.frames[els].reshape(-1, 3, 3)

@@ -274,6 +274,8 @@ def test_kernel_is_generic_in_the_number_of_pressure_functions(n_pl):
         weight=np.ones((1, n_loc)),
         slot=np.arange(n_loc * n_loc, dtype=np.int64).reshape(1, n_loc, n_loc),
         counts=np.array([n_loc]),
+        # the dense row-major "pattern": strictly lower (r, c) and its transpose (c, r)
+        mirror=(lambda r, c: (r * n_loc + c, c * n_loc + r))(*np.tril_indices(n_loc, -1)),
     )
     F, J, C = kernels.deformation(G, ue)
     S, D = mat.stress_tangent(C.reshape(-1, 3, 3), frames.reshape(-1, 3, 3))
@@ -299,3 +301,27 @@ def test_stress_only_law_is_the_stress_of_stress_tangent(name):
     C = F.transpose(0, 2, 1) @ F
     frames, _ = np.linalg.qr(rng.normal(size=(20, 3, 3)))
     np.testing.assert_array_equal(mat.stress(C, frames), mat.stress_tangent(C, frames)[0])
+
+
+@pytest.mark.parametrize("name", ["guccione_iso", "guccione_aniso", "holzapfel_ogden"])
+def test_compiled_point_law_is_the_numpy_law(name):
+    """The numba point laws (materials/compiled.py) against each material's numpy
+    stress_tangent on random stretches (I4 both sides of 1, one point past the exp clip), and
+    their stress-only call against the stress of the same call."""
+    m = MATERIALS[name]
+    mat = MATERIAL_LAWS[m["model"]](**m["parameters"])
+    rng = np.random.default_rng(3)
+    F = np.eye(3) + 0.25 * rng.normal(size=(200, 3, 3))
+    F[0] = 4.0 * np.eye(3)  # Q, b (I1 - 3) far beyond the clip at 200
+    C = F.transpose(0, 2, 1) @ F
+    frames, _ = np.linalg.qr(rng.normal(size=(200, 3, 3)))
+    S0, D0 = mat.stress_tangent(C, frames)
+    S, D, S_only = np.empty((200, 3, 3)), np.empty((200, 6, 6)), np.empty((200, 3, 3))
+    mat.compiled(C, frames, S, D)
+    mat.compiled(C, frames, S_only, None)
+    # per point (the clipped point is ~e^200 larger than the rest), at least 1 kPa: a stress of
+    # 3e-4 kPa (I1 far below 3) carries the round-off of I4 ~ 1 in absolute terms
+    for got, want in ((S, S0), (D, D0)):
+        scale = np.maximum(np.abs(want).reshape(200, -1).max(axis=1), 1.0)
+        assert np.all(np.abs(got - want).reshape(200, -1).max(axis=1) <= 1e-13 * scale)
+    assert np.array_equal(S_only, S)

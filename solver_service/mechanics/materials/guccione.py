@@ -4,6 +4,11 @@ W = (C/2)(exp Q − 1), Q = b_f E_ff² + b_t (E_ss² + E_nn² + 2E_sn²) + b_fs 
 with E = ½(C − I) taken in the local (f, s, n) frame. Written as Q = Σ_IJ B_IJ E'_IJ², so
 S' = C e^Q (B∘E') and D' = C e^Q [2 (B∘E')⊗(B∘E') + diag(B)] in engineering Voigt form
 (shear diagonal entries ½ B_IJ), then rotated back with :func:`~..voigt.frame_transform`.
+
+Two implementations of the same formulas: the numpy methods (the reference, vectorised over
+points) and :meth:`Guccione.compiled`, a numba loop over points that the compiled
+element path calls (no (n, 6, 6) einsum temporaries; the frame rotation ``Tᵀ D' T`` written
+as Σ_w d_w t_w t_wᵀ + 2 (Tᵀ s')(Tᵀ s')ᵀ, with D' = 2 s' s'ᵀ + diag(d)).
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..voigt import frame_transform, strain_to_voigt, stress_to_voigt, voigt_to_tensor
+from ..voigt import PAIRS, frame_transform, strain_to_voigt, stress_to_voigt, voigt_to_tensor
 
 # Q beyond this is a wild Newton iterate, not physiology; clip so exp() stays finite
 # (physiology.md §1.6 "exponential overflow"); the line search then rejects the step.
@@ -32,6 +37,34 @@ class Guccione:
     def _coefficients(self) -> NDArray[np.float64]:
         """B in Voigt order (11, 22, 33, 23, 13, 12) = (ff, ss, nn, sn, fn, fs)."""
         return np.array([self.bf, self.bt, self.bt, self.bt, self.bfs, self.bfs])
+
+    def compiled(
+        self,
+        C: NDArray[np.float64],
+        frame: NDArray[np.float64] | None,
+        S: NDArray[np.float64],
+        D: NDArray[np.float64] | None,
+    ) -> None:
+        """S (n, 3, 3) and, unless ``D`` is None, D (n, 6, 6) written in place (numba);
+        the same values as :meth:`stress_tangent` to round-off. ``C``, ``frame`` (n, 3, 3)."""
+        if frame is None:
+            if not self.isotropic:
+                raise ValueError("an anisotropic Guccione material needs a fibre frame")
+            frame = np.broadcast_to(np.eye(3), C.shape)
+        from .compiled import guccione_points
+
+        guccione_points(
+            np.ascontiguousarray(C),
+            np.ascontiguousarray(frame),
+            float(self.C),
+            float(self.bf),
+            float(self.bt),
+            float(self.bfs),
+            D is not None,
+            PAIRS,
+            S,
+            np.zeros((1, 6, 6)) if D is None else D,
+        )
 
     @property
     def isotropic(self) -> bool:
@@ -82,3 +115,4 @@ class Guccione:
         s = np.einsum("nba,nb->na", T, s_local)
         D = np.einsum("nba,nbc,ncd->nad", T, D_local, T, optimize=True)
         return voigt_to_tensor(s), D
+

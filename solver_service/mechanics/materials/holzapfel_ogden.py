@@ -4,6 +4,8 @@ W = a/(2b)[exp(b(I1−3)) − 1] + af/(2bf)[exp(bf(I4f−1)²) − 1] H(I4f − 
 (the fibre term is never split, §1.6). The fibre term acts only in tension; its tangent
 jumps at I4f = 1, evaluated per point from the current iterate (§1.6 "fibre switch").
 Per-region parameters come from one instance per element set (atria: a, af doubled, §1.2).
+:meth:`HolzapfelOgden.compiled` is the same law as a numba point loop (the compiled element
+path); the numpy :meth:`HolzapfelOgden.stress_tangent` is the reference.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..voigt import ONE, stress_to_voigt
+from ..voigt import ONE, PAIRS, stress_to_voigt
 
 _EXP_MAX = 200.0  # guard for wild Newton iterates (§1.6)
 
@@ -34,6 +36,32 @@ class HolzapfelOgden:
         i1 = np.trace(C, axis1=-2, axis2=-1)
         i4 = np.einsum("ni,nij,nj->n", f, C, f)
         return i1, i4, f
+
+    def compiled(
+        self,
+        C: NDArray[np.float64],
+        frame: NDArray[np.float64] | None,
+        S: NDArray[np.float64],
+        D: NDArray[np.float64] | None,
+    ) -> None:
+        """S (n, 3, 3) and, unless ``D`` is None, D (n, 6, 6) written in place (numba);
+        the same values as :meth:`stress_tangent` to round-off."""
+        if frame is None:
+            raise ValueError("the Holzapfel–Ogden material needs a fibre frame")
+        from .compiled import ho_points
+
+        ho_points(
+            np.ascontiguousarray(C),
+            np.ascontiguousarray(frame),
+            float(self.a),
+            float(self.b),
+            float(self.af),
+            float(self.bf),
+            D is not None,
+            PAIRS,
+            S,
+            np.zeros((1, 6, 6)) if D is None else D,
+        )
 
     def energy(self, C: NDArray[np.float64], frame: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         i1, i4, _ = self._invariants(C, frame)
@@ -60,3 +88,4 @@ class HolzapfelOgden:
             + 4.0 * psi44[:, None, None] * m[:, :, None] * m[:, None, :]
         )
         return S, D
+
