@@ -225,14 +225,7 @@ def build_dofmap(
     reduced[free] = np.arange(int(free.sum()))
     n_free = int(free.sum())
     r = np.where(glob >= 0, reduced[np.maximum(glob, 0)], -1)
-    valid = (r[:, :, None] >= 0) & (r[:, None, :] >= 0)
-    key = r[:, :, None] * n_free + r[:, None, :]
-    uniq, inverse = np.unique(key[valid], return_inverse=True)
-    slot = np.full(key.shape, uniq.size, dtype=np.int32 if uniq.size < 2**31 - 1 else np.int64)
-    slot[valid] = inverse.reshape(-1)
-    rows = (uniq // n_free).astype(np.int64)
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n_free))]).astype(np.int32)
-    indices = (uniq % n_free).astype(np.int32)
+    indptr, indices, slot = _pattern_and_slots(r, counts, n_free)
     return DofMap(
         n_u=n_u,
         n_p=n_p,
@@ -251,6 +244,46 @@ def build_dofmap(
         mpc_masters=np.zeros(0, dtype=np.int64) if mpc is None else mpc.masters,
         mpc_coef=np.zeros(0) if mpc is None else mpc.coef,
     )
+
+
+def _pattern_and_slots(r: NDArray[np.int64], counts: NDArray[np.int64], n_free: int, compiled: bool = True):
+    """Reduced CSR pattern (sorted indices) and the slot (E, m, m) of every triplet pair.
+
+    ``r`` (E, m): reduced dof of each triplet (-1: constrained or padding), increasing along
+    each element's real triplets where >= 0 (the triplets are sorted by global dof). The
+    pattern is the union of the elements' dof cliques: Incᵀ Inc of the element–dof incidence
+    (sparse product); the slots then come from merging each element's sorted dofs with each
+    of its rows (numba, :func:`.kernels.element_slots`), or, without numba, from one
+    ``np.unique`` over every pair's key (the same numbers; ~15x slower on the LV 8×6×2;
+    ``compiled=False`` forces it, for the test that holds the two equal).
+    """
+    E, m = r.shape
+    ok = (r >= 0) & (np.arange(m)[None, :] < counts[:, None])
+    rows = np.repeat(np.arange(E), m)[ok.reshape(-1)]
+    inc = sp.csr_matrix((np.ones(rows.size), (rows, r[ok])), shape=(E, n_free))
+    inc.data[:] = 1.0  # duplicates (two triplets, one dof) summed: only the structure matters
+    pattern = (inc.T @ inc).tocsr()
+    pattern.sort_indices()
+    indptr = pattern.indptr.astype(np.int32)
+    indices = pattern.indices.astype(np.int32)
+    nnz = indices.size
+    dtype = np.int32 if nnz < 2**31 - 1 else np.int64
+    element_slots = None
+    if compiled:
+        try:
+            from .kernels import element_slots
+        except ImportError:  # pragma: no cover - numba missing: the reference path still runs
+            pass
+    if element_slots is not None:
+        slot = np.empty((E, m, m), dtype=dtype)
+        element_slots(r, counts, indptr.astype(np.int64), indices.astype(np.int64), nnz, slot)
+        return indptr, indices, slot
+    valid = (r[:, :, None] >= 0) & (r[:, None, :] >= 0)
+    key = r[:, :, None] * n_free + r[:, None, :]
+    uniq, inverse = np.unique(key[valid], return_inverse=True)
+    slot = np.full(key.shape, uniq.size, dtype=dtype)
+    slot[valid] = inverse.reshape(-1)
+    return indptr, indices, slot
 
 
 def _compose(t_el, t_loc, t_glob, t_w, slave, mpc, master0):  # type: ignore[no-untyped-def]

@@ -141,6 +141,32 @@ def deformation(G: NDArray[np.float64], ue: NDArray[np.float64]):
     return F, J, C
 
 
+@njit(cache=True)
+def element_slots(r, counts, indptr, indices, sink, slot):  # pragma: no cover - compiled
+    """slot[e, t1, t2] = CSR position of (r[e, t1], r[e, t2]), ``sink`` where either is < 0
+    or t1/t2 is padding (setup of :func:`.dofmap.build_dofmap`). r's valid entries increase
+    along each element (ties adjacent), so each row is one forward merge with the row's
+    sorted indices."""
+    E, m = r.shape
+    for e in range(E):
+        n = counts[e]
+        for t1 in range(m):
+            r1 = r[e, t1] if t1 < n else -1
+            if r1 < 0:
+                for t2 in range(m):
+                    slot[e, t1, t2] = sink
+                continue
+            k = indptr[r1]
+            for t2 in range(m):
+                r2 = r[e, t2] if t2 < n else -1
+                if r2 < 0:
+                    slot[e, t1, t2] = sink
+                    continue
+                while indices[k] < r2:
+                    k += 1
+                slot[e, t1, t2] = k
+
+
 # --------------------------------------------------------------------------- buffers
 
 

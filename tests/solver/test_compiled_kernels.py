@@ -325,3 +325,17 @@ def test_compiled_point_law_is_the_numpy_law(name):
         scale = np.maximum(np.abs(want).reshape(200, -1).max(axis=1), 1.0)
         assert np.all(np.abs(got - want).reshape(200, -1).max(axis=1) <= 1e-13 * scale)
     assert np.array_equal(S_only, S)
+
+
+def test_compiled_slot_plan_equals_the_unique_one():
+    """build_dofmap's numba merge (kernels.element_slots) against the np.unique construction it
+    replaced, on the LV with its collapsed apex (tied and constrained dofs in one element)."""
+    from solver_service.fem.dofmap import _pattern_and_slots
+
+    dm = build(land.problem2(4, 3, 1)).problem.dofmap
+    r = np.where(dm.glob >= 0, dm.reduced[np.maximum(dm.glob, 0)], -1)
+    new = _pattern_and_slots(r, dm.counts, dm.n_free)
+    old = _pattern_and_slots(r, dm.counts, dm.n_free, compiled=False)
+    assert len(np.unique(dm.counts)) > 1 and np.any(r < 0)
+    for a, b in zip(new, old, strict=True):
+        assert np.array_equal(a, b)
