@@ -301,13 +301,18 @@ class LinearSolver:
     ) -> KrylovResult:
         """GMRES on the true ``K x = b``, right-preconditioned by the current factor P.
 
-        scipy's GMRES applies ``M`` on the left, so its stopping test measures ‖P⁻¹(b − K x)‖
-        (for cond K ~ 1e6 that stopped at a true residual 50× above the request); here GMRES
-        runs on ``K P⁻¹ y = b`` without ``M``, whose residual *is* the true one, and
-        ``x = P⁻¹ y`` (one more back-solve). One cycle of at most ``maxiter`` iterations (no
-        restart: a factor that poor is cheaper to replace). ``converged`` is then checked on
-        ‖K x − b‖ ≤ rtol ‖b‖ computed here. ``x0`` is not supported by the right-preconditioned
-        form cheaply and the Newton corrections start from zero anyway.
+        Flexible GMRES (Saad 1993): the Arnoldi basis V of ``K P⁻¹`` and the preconditioned
+        vectors Z = P⁻¹ V are kept, so ``x = Z y`` needs no back-solve beyond one per
+        iteration (scipy's GMRES on the operator ``K P⁻¹`` needs one more for ``x = P⁻¹ y``,
+        ~1.2 s per 16k-unknown solve: a MUMPS back-solve costs 0.08 s; and its left-
+        preconditioned form measures ‖P⁻¹(b − K x)‖, which for cond K ~ 1e6 stopped at a true
+        residual 50× above the request). The residual of the Hessenberg least-squares
+        problem *is* the true one of right preconditioning (up to round-off); the Arnoldi
+        vectors are orthogonalised twice (classical Gram–Schmidt with one reorthogonalisation,
+        as BLAS-2 products). One cycle of at most ``maxiter`` iterations (no restart: a
+        factor that poor is cheaper to replace). ``converged`` is then checked on
+        ‖K x − b‖ ≤ rtol ‖b‖ computed here, with a little slack (2 rtol) for the round-off
+        of order cond(K P⁻¹)·eps in forming x.
         """
         if self.factor_size != K.shape[0]:
             raise RuntimeError("no factorisation of this size: call factorise(K) first")
@@ -317,24 +322,50 @@ class LinearSolver:
             return KrylovResult(np.zeros_like(b), 0, 0.0, True)
         t0 = time.perf_counter()
         solve_before = self.solve_s
-        count = [0]
-
-        def tick(_res: float) -> None:
-            count[0] += 1
-
         n = K.shape[0]
-        KPinv = spla.LinearOperator((n, n), matvec=lambda v: K @ self.back_solve(v), dtype=np.float64)
-        y, _info = spla.gmres(
-            KPinv, b, rtol=rtol, atol=0.0, restart=maxiter, maxiter=1, callback=tick, callback_type="pr_norm"
-        )
-        x = self.back_solve(y)
+        m = max(1, int(maxiter))
+        V = np.empty((m + 1, n))
+        Z = np.empty((m, n))
+        H = np.zeros((m + 1, m))
+        cs, sn = np.zeros(m), np.zeros(m)
+        g = np.zeros(m + 1)
+        g[0] = bn
+        V[0] = b / bn
+        k = 0
+        for j in range(m):
+            Z[j] = self.back_solve(V[j])
+            w = K @ Z[j]
+            h = V[: j + 1] @ w
+            w -= h @ V[: j + 1]
+            h2 = V[: j + 1] @ w
+            w -= h2 @ V[: j + 1]
+            h += h2
+            hn = float(np.linalg.norm(w))
+            H[: j + 1, j] = h
+            H[j + 1, j] = hn
+            # apply the previous Givens rotations to the new column, then make this one
+            for i in range(j):
+                t = cs[i] * H[i, j] + sn[i] * H[i + 1, j]
+                H[i + 1, j] = -sn[i] * H[i, j] + cs[i] * H[i + 1, j]
+                H[i, j] = t
+            d = float(np.hypot(H[j, j], H[j + 1, j]))
+            cs[j], sn[j] = (1.0, 0.0) if d == 0.0 else (H[j, j] / d, H[j + 1, j] / d)
+            H[j, j] = d
+            H[j + 1, j] = 0.0
+            g[j + 1] = -sn[j] * g[j]
+            g[j] = cs[j] * g[j]
+            k = j + 1
+            if abs(g[j + 1]) <= rtol * bn or hn == 0.0 or not np.isfinite(g[j + 1]):
+                break
+            V[j + 1] = w / hn
+        y = sla.solve_triangular(H[:k, :k], g[:k], check_finite=False) if k else np.zeros(0)
+        x = y @ Z[:k]
         rel = float(np.linalg.norm(K @ x - b)) / bn
-        self.krylov_iterations += count[0]
+        self.krylov_iterations += k
         # the back-solves inside are counted in solve_s already; krylov_s is the rest
         self.krylov_s += time.perf_counter() - t0 - (self.solve_s - solve_before)
-        # a little slack over rtol: x = P^-1 y adds round-off of order cond(P^-1 K)·eps
         ok = bool(np.all(np.isfinite(x))) and rel <= 2.0 * rtol
-        return KrylovResult(np.asarray(x), count[0], rel, ok)
+        return KrylovResult(np.asarray(x), k, rel, ok)
 
     def _mumps_factor(self, K: sp.csr_matrix):
         import mumps

@@ -5,9 +5,9 @@ The line search rejects any trial state with det F ≤ 0 at a quadrature point
 norm. Failure never raises: it returns the iteration history, the worst element and its
 smallest det F, so the caller can cut the load step or report.
 
-Three ways to get each correction (``NewtonOptions.strategy``, or ``auto``: full Newton, see
-``AUTO_LARGE`` for why not Newton–Krylov on large systems yet); the convergence
-criterion ‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
+Three ways to get each correction (``NewtonOptions.strategy``, or ``auto``: Newton–Krylov
+with a fixed GMRES tolerance, see :data:`AUTO`); the convergence criterion
+‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
 
 ``newton``
     Factorise the true tangent every iteration (quadratic convergence, one factorisation
@@ -47,23 +47,28 @@ from .linear_solver import LinearSolver
 from .problem import Evaluation, Problem, evaluate
 
 STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton")
-# "auto": full Newton up to this many free unknowns (a dense LU there costs about what the
-# Krylov iterations cost: LV 6x4x1, n = 1082, Newton-Krylov 0.97-1.06x of full Newton in
-# benchmarks/sequence.py), Newton-Krylov above (8x6x2, n = 3351: see the README table).
-AUTO_DIRECT_LIMIT = 1500
-# Above the limit "auto" also stays full Newton for now: with the adaptive GMRES forcing,
-# Newton-Krylov did not converge on the neo-Hookean exact sphere at n = 6 (the benchmark
-# test_sphere case: 2.2e-2 error after 60 iterations, against 1.5e-4 in 11 iterations with full
-# Newton), so it is opt-in (strategy: newton-krylov, 2.2x faster on the 60-step LV sequence)
-# until it is robust there. Correct first.
-AUTO_LARGE = "newton"
+# "auto" is Newton-Krylov with the *fixed* GMRES tolerance krylov_rtol (every correction as
+# accurate as a direct one): on every exact sphere (neo-Hookean n = 2 / 4 / 6, Mooney-Rivlin and
+# isotropic Guccione n = 2 / 4) and on Land P1-P3 it takes the same Newton iterations per load
+# step as full Newton and reaches the same errors (1.543e-4 at n = 6; the apex z of P2/P3
+# equal to 1e-8 mm) with 3-10x fewer factorisations. The adaptive (Eisenstat-Walker) forcing
+# stays opt-in (strategy newton-krylov, krylov_adaptive true, the request default for it):
+# it did not converge on the neo-Hookean sphere at n = 6 (2.2e-2 error after 60 iterations).
+AUTO = "newton-krylov"
 
 
 def resolve_strategy(strategy: str, n_free: int) -> str:
-    """The concrete strategy ``auto`` stands for at ``n_free`` unknowns (others unchanged)."""
-    if strategy != "auto":
-        return strategy
-    return "newton" if n_free <= AUTO_DIRECT_LIMIT else AUTO_LARGE
+    """The concrete strategy ``auto`` stands for (others unchanged); ``n_free`` is kept for
+    callers that pick by size (none does today: dense LU sizes gain from reuse too, Land
+    P2/P3 with n = 1082)."""
+    return AUTO if strategy == "auto" else strategy
+
+
+def resolve_options(options: "NewtonOptions") -> "NewtonOptions":
+    """``options`` with ``auto`` replaced by :data:`AUTO` and its fixed GMRES forcing."""
+    if options.strategy != "auto":
+        return options
+    return replace(options, strategy=AUTO, krylov_adaptive=False)
 
 
 # A residual this many machine epsilons of the load scale is round-off: summing element
@@ -212,7 +217,7 @@ def solve(
     Krylov iterations.
     """
     free = problem.dofmap.free
-    options = replace(options, strategy=resolve_strategy(options.strategy, int(np.count_nonzero(free))))
+    options = resolve_options(options)
     x = x0.copy()
     corr = _Corrections(problem, solver, options, lam)
     counts0 = (solver.factorisations, solver.back_solves, solver.krylov_iterations)

@@ -184,6 +184,11 @@ def _newton_options(sv: dict) -> NewtonOptions:
         for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
         if k in sv
     }
+    if extra.get("strategy", "auto") == "auto":
+        # full Newton in a beat: no linear-solver state carried between time steps, so a run
+        # stopped and resumed repeats the uninterrupted one's iterations (tests/solver/
+        # test_beat_resume.py); Newton-Krylov is the request's explicit choice there
+        extra["strategy"] = "newton"
     return NewtonOptions(
         max_iterations=sv["max_iterations"], rtol=sv["rtol"], line_search=sv["line_search"], **extra
     )

@@ -54,10 +54,13 @@ def test_line_search_failure_at_round_off_of_the_load_scale_is_convergence(monke
     assert res.converged and res.residuals[-1] > 1e-16
 
 
-def test_auto_is_full_newton_on_small_systems_and_krylov_on_large():
-    assert newton.resolve_strategy("auto", newton.AUTO_DIRECT_LIMIT) == "newton"
-    assert newton.resolve_strategy("auto", newton.AUTO_DIRECT_LIMIT + 1) == newton.AUTO_LARGE
+def test_auto_is_newton_krylov_with_the_fixed_forcing():
+    assert newton.resolve_strategy("auto", 10) == "newton-krylov"
     assert newton.resolve_strategy("modified-newton", 10) == "modified-newton"
+    o = newton.resolve_options(newton.NewtonOptions(strategy="auto", krylov_adaptive=True))
+    assert (o.strategy, o.krylov_adaptive) == ("newton-krylov", False)
+    explicit = newton.NewtonOptions(strategy="newton-krylov")
+    assert newton.resolve_options(explicit) is explicit  # explicit choices keep their forcing
 
 
 def test_unknown_strategy_is_refused():
