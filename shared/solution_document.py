@@ -48,6 +48,19 @@ states (every ``beat.output.state_every_ms``) and ``load_fraction`` is t / (beat
                                                (``cancelled``) run's ``resume`` block (below)
 =========================  ==================  ===============================================
 
+``gauss_order``            int                 n of the n³ Gauss points of ``gauss_fields`` (0: none)
+``gauss_fields``           {name: (S, E, n³)}  beat runs: fields at the solver's Gauss points
+                                               (:func:`shared.quadrature.gauss_tensor` order,
+                                               ξ₁ fastest; evaluate anywhere with
+                                               :func:`shared.gauss_fields.evaluate`):
+                                               ``active_tension`` T_a (kPa), the Lumens fibre
+                                               stress σ_f of S_act = σ_f((1 − η) f₀⊗f₀ + η I);
+                                               ``fibre_stress`` f·σ·f (kPa), the Cauchy stress
+                                               (passive + active + hydrostatic) along the
+                                               current fibre f = F f₀/|F f₀|. Optional (added
+                                               in version 2 without a bump; older documents
+                                               have none)
+
 ``beat.resume`` (version 1) is what a beat run stopped between time steps needs to go on
 exactly as if it had not stopped (``run_beat(..., resume_from=partial)``): the time loop's
 scalars ``t``, ``step``, ``dt_prev``, ``dt_last`` (null before the first step), ``cut`` (null
@@ -104,6 +117,8 @@ class SolutionDocument:
     time: NDArray[np.float64] | None = None
     series: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     beat: dict[str, Any] | None = None
+    gauss_order: int = 0
+    gauss_fields: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
     @property
     def converged(self) -> bool:
@@ -141,6 +156,8 @@ class SolutionDocument:
             "time": np.zeros(0) if self.time is None else self.time,
             "series": dict(self.series),
             "beat": self.beat,
+            "gauss_order": int(self.gauss_order),
+            "gauss_fields": dict(self.gauss_fields),
         }
 
     @classmethod
@@ -222,6 +239,7 @@ def _parse(data: Any) -> SolutionDocument:
             raise DocumentError("beat.beats", "must be a list of per-beat metrics")
         if beat.get("resume") is not None:
             beat = {**beat, "resume": check_resume(beat, int(n_dofs))}
+    gauss_order, gauss = _gauss_fields(d, S)
     return SolutionDocument(
         mesh_digest=d["mesh_digest"],
         outcome=d["outcome"],
@@ -245,7 +263,36 @@ def _parse(data: Any) -> SolutionDocument:
         time=times if times.size else None,
         series=series,
         beat=beat,
+        gauss_order=gauss_order,
+        gauss_fields=gauss,
     )
+
+
+GAUSS_FIELDS = {"active_tension": "kPa", "fibre_stress": "kPa"}
+
+
+def _gauss_fields(d: dict[str, Any], n_steps: int) -> tuple[int, dict[str, NDArray[np.float64]]]:
+    """``gauss_order`` and ``gauss_fields``: known names, (S, E, n³) each, one E for all."""
+    raw = require_mapping(d.get("gauss_fields", {}) or {}, "gauss_fields")
+    order = d.get("gauss_order", 0)
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
+        raise DocumentError("gauss_order", f"must be a non-negative integer, got {order!r}")
+    order = int(order)
+    if raw and order < 1:
+        raise DocumentError("gauss_order", "must be at least 1 when gauss_fields are given")
+    out, n_el = {}, None
+    for name, arr in raw.items():
+        path = f"gauss_fields.{name}"
+        if name not in GAUSS_FIELDS:
+            raise DocumentError(path, f"unknown field; known: {sorted(GAUSS_FIELDS)}")
+        a = float_array(arr, path)
+        if a.ndim != 3 or a.shape[0] != n_steps or a.shape[2] != order**3:
+            raise DocumentError(path, f"must have shape ({n_steps}, E, {order**3}), got {a.shape}")
+        if n_el is not None and a.shape[1] != n_el:
+            raise DocumentError(path, f"has {a.shape[1]} elements, the other Gauss fields {n_el}")
+        n_el = a.shape[1]
+        out[name] = a
+    return order, out
 
 
 RESUME_VERSION = 1

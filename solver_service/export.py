@@ -105,6 +105,22 @@ def fibre_strain_point_data(
     return {"fibre_strain": E}
 
 
+def gauss_point_data(solution, sampling: VolumeSampling, index) -> dict[str, NDArray[np.float64]]:
+    """A beat's Gauss-point fields at the samples: ``active_tension`` and ``fibre_stress`` (kPa).
+
+    ``solution``: a :class:`shared.solution_document.SolutionDocument` of the sampled mesh;
+    ``index`` an int (arrays (V,)) or a sequence of state indices (arrays (k, V)). Each sample
+    gets its element's Gauss-point interpolant (:mod:`shared.gauss_fields`); empty when the
+    solution has no Gauss fields (static runs, documents written before them).
+    """
+    from shared.gauss_fields import evaluate
+
+    return {
+        name: evaluate(arr[index], solution.gauss_order, sampling.element, sampling.xi)
+        for name, arr in solution.gauss_fields.items()
+    }
+
+
 def _mesh(
     doc: MeshDocument,
     sampling: VolumeSampling,
@@ -126,13 +142,25 @@ def _mesh(
 
 
 def export_mesh(
-    doc: MeshDocument, path: str | Path, *, resolution: int = 2, parameters: NDArray[np.float64] | None = None
+    doc: MeshDocument,
+    path: str | Path,
+    *,
+    resolution: int = 2,
+    parameters: NDArray[np.float64] | None = None,
+    solution=None,
+    state: int = -1,
 ) -> Path:
-    """Write one state (default: the reference) as .vtu or .xdmf (by suffix)."""
+    """Write one state (default: the reference) as .vtu or .xdmf (by suffix).
+
+    With ``solution`` (a beat's SolutionDocument) and its ``state`` index, the Gauss-point fields
+    (:func:`gauss_point_data`) are written too.
+    """
     p = Path(path)
     if p.suffix not in (".vtu", ".xdmf"):
         raise ValueError(f"unsupported export suffix {p.suffix!r}; use .vtu or .xdmf")
-    meshio.write(p, _mesh(doc, sample_volume(doc, resolution), parameters))
+    sampling = sample_volume(doc, resolution)
+    extra = {} if solution is None else gauss_point_data(solution, sampling, state)
+    meshio.write(p, _mesh(doc, sampling, parameters, extra))
     return p
 
 
@@ -143,16 +171,26 @@ def export_series(
     *,
     times: Sequence[float] | None = None,
     resolution: int = 2,
+    solution=None,
+    indices: Sequence[int] | None = None,
 ) -> list[Path]:
     """Write a sequence of states for ParaView.
 
     ``path`` ending in ``.xdmf`` gives one XDMF time series (plus its .h5); ending in
     ``.pvd`` gives one VTU per state beside a PVD collection. ``times`` are the states' times
     (seconds for a heartbeat; default: the step numbers). Point data: displacement, and with
-    nodal fibres the fibre/sheet/normal vectors and the fibre strain E_ff. Returns the files.
+    nodal fibres the fibre/sheet/normal vectors and the fibre strain E_ff; with ``solution`` (a
+    beat's SolutionDocument) and ``indices`` (its state index of each of ``states``) also the
+    active tension and the fibre stress (kPa, :func:`gauss_point_data`). Returns the files.
     """
     p = Path(path)
     sampling = sample_volume(doc, resolution)
+    extra = [{} for _ in states]
+    if solution is not None and solution.gauss_fields:
+        if indices is None or len(indices) != len(states):
+            raise ValueError("export_series with a solution needs the state index of each state (indices)")
+        per = gauss_point_data(solution, sampling, np.asarray(indices, dtype=np.int64))
+        extra = [{name: arr[i] for name, arr in per.items()} for i in range(len(states))]
     t = list(times) if times is not None else list(range(len(states)))
     ref = sampling.positions(doc.element_values())
     if p.suffix == ".xdmf":
@@ -162,9 +200,9 @@ def export_series(
         p = p.resolve()
         with contextlib.chdir(p.parent), meshio.xdmf.TimeSeriesWriter(p.name) as writer:
             writer.write_points_cells(ref, [("hexahedron", sampling.hexes)])
-            for ti, par in zip(t, states, strict=True):
+            for ti, par, more in zip(t, states, extra, strict=True):
                 writer.write_data(
-                    ti, point_data={"displacement": sampling.positions(doc.element_values(par)) - ref}
+                    ti, point_data={"displacement": sampling.positions(doc.element_values(par)) - ref, **more}
                 )
         return [p, p.with_suffix(".h5")]
     if p.suffix == ".pvd":
@@ -172,7 +210,7 @@ def export_series(
         entries = []
         for i, (ti, par) in enumerate(zip(t, states, strict=True)):
             f = p.with_name(f"{p.stem}_{i:04d}.vtu")
-            meshio.write(f, _mesh(doc, sampling, par))
+            meshio.write(f, _mesh(doc, sampling, par, extra[i]))
             files.append(f)
             entries.append(f'    <DataSet timestep="{float(ti)!r}" part="0" file={quoteattr(f.name)}/>')
         p.write_text(

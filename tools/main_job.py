@@ -8,7 +8,7 @@
    wait;
 4. key the last beat as shape keys with fibre-strain colours and the PV marker, save
    ``out/heart.blend``; write the last beat as a VTU series for ParaView (times in seconds,
-   fibres and E_ff), the PV loops ``out/pv.png`` and the cycle table ``out/cycle.csv``;
+   fibres, E_ff, active tension and fibre stress), the PV loops ``out/pv.png`` and the cycle table ``out/cycle.csv``;
 5. print EF, peak pressure and work per beat and where everything is, and stop the service.
 
 Usage: ``python tools/main_job.py [--out out] [--beats 2] [--dt-ms 2] [--protocol inflation]``
@@ -180,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
             list(sol.parameters[sel]),
             out / "heart_series.pvd",
             times=[float(t) for t in sol.time[sel]],
+            solution=sol,
+            indices=[int(i) for i in sel],
         )
         png = write_pv_png(sol, out / "pv.png")
         csv = write_cycle_csv(sol, out / "cycle.csv")

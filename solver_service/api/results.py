@@ -56,7 +56,8 @@ def _documents(store: JobStore, job: Job) -> tuple[MeshDocument, SolutionDocumen
 def vtu(store: JobStore, job: Job, resolution: int, t: float | None = None) -> bytes:
     """One converged state, sampled ``resolution`` times per element edge: the last, or for a
     beat the state nearest to time ``t`` (s). Point data: displacement, and with nodal fibres
-    the fibre frame and fibre strain E_ff (:func:`solver_service.export.export_mesh`)."""
+    the fibre frame and fibre strain E_ff, and for a beat the active tension and fibre stress (kPa)
+    (:func:`solver_service.export.export_mesh`)."""
     from ..export import export_mesh
 
     mesh, solution = _documents(store, job)
@@ -67,7 +68,9 @@ def vtu(store: JobStore, job: Job, resolution: int, t: float | None = None) -> b
         k = int(np.argmin(np.abs(solution.time - t)))
     with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:
         path = Path(tmp) / "result.vtu"
-        export_mesh(mesh, path, resolution=resolution, parameters=solution.parameters[k])
+        export_mesh(
+            mesh, path, resolution=resolution, parameters=solution.parameters[k], solution=solution, state=k
+        )
         return path.read_bytes()
 
 
@@ -105,11 +108,12 @@ def xdmf(store: JobStore, job: Job, resolution: int) -> bytes:
 
     Time values: seconds for a beat, else the load fraction. Point data: displacement, and
     with nodal fibres the fibre/sheet/normal directions and the fibre strain E_ff per state
-    (:mod:`solver_service.export`; only then is the basis gradient evaluated per state).
+    (:mod:`solver_service.export`; only then is the basis gradient evaluated per state), and for
+    a beat the active tension and fibre stress (kPa).
     """
     import meshio
 
-    from ..export import fibre_point_data, fibre_strain_point_data, sample_volume
+    from ..export import fibre_point_data, fibre_strain_point_data, gauss_point_data, sample_volume
 
     mesh, solution = _documents(store, job)
     sampling = sample_volume(mesh, resolution)
@@ -120,9 +124,10 @@ def xdmf(store: JobStore, job: Job, resolution: int) -> bytes:
         path = Path(tmp) / "result.xdmf"
         with meshio.xdmf.TimeSeriesWriter(path, data_format="XML") as writer:
             writer.write_points_cells(reference, [("hexahedron", sampling.hexes)])
-            for t, par in zip(times_of(solution), solution.parameters, strict=False):
+            for k, (t, par) in enumerate(zip(times_of(solution), solution.parameters, strict=False)):
                 current = positions(mesh.element_values(par))
                 data = {"displacement": current - reference, **frames}
+                data.update(gauss_point_data(solution, sampling, k))
                 if frames:
                     data.update(fibre_strain_point_data(mesh, sampling, par))
                 writer.write_data(float(t), point_data=data)
@@ -141,12 +146,13 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
     working directory, which a server must not do). One copy of the points and hexahedra;
     one ``displacement/<k>`` dataset (N, 3) float64 per step; ``Time`` = load fraction (seconds
     for a beat). With nodal fibres also ``fibre``, ``sheet``, ``sheet_normal`` (N, 3) once and
-    ``fibre_strain/<k>`` (N,) per step. The zip is stored uncompressed: float data barely
+    ``fibre_strain/<k>`` (N,) per step; for a beat ``active_tension/<k>`` and ``fibre_stress/<k>``
+    (N,) kPa per step. The zip is stored uncompressed: float data barely
     deflates and the time goes into zlib.
     """
     import h5py
 
-    from ..export import fibre_point_data, fibre_strain_point_data, sample_volume
+    from ..export import fibre_point_data, fibre_strain_point_data, gauss_point_data, sample_volume
 
     mesh, solution = _documents(store, job)
     sampling = sample_volume(mesh, resolution)
@@ -182,6 +188,9 @@ def xdmf_hdf5(store: JobStore, job: Job, resolution: int) -> bytes:
                     e_ff = fibre_strain_point_data(mesh, sampling, par)["fibre_strain"]
                     h5.create_dataset(f"fibre_strain/{k}", data=e_ff)
                     extra += attribute("fibre_strain", f"fibre_strain/{k}", False)
+                for name, arr in gauss_point_data(solution, sampling, k).items():
+                    h5.create_dataset(f"{name}/{k}", data=arr)
+                    extra += attribute(name, f"{name}/{k}", False)
                 grids.append(
                     f'<Grid Name="step {k + 1}" GridType="Uniform"><Time Value="{float(fraction)!r}"/>'
                     f'<Topology TopologyType="Hexahedron" NumberOfElements="{m}">'

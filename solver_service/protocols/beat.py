@@ -411,9 +411,10 @@ def run_beat(
             series[f"{ch}.v_ml"].append(float(v_[j] / ML_TO_MM3))
             series[f"{ch}.v0d_ml"].append(float(v0d_[j] / ML_TO_MM3))
 
-    def sample(t, x_, res):
+    def sample(t, x_, res, sigma_f):
         samples.append(
             {
+                **_gauss_sample(problem, x_, sigma_f),
                 "t": t,
                 # valve-plane slaves from their masters; pressures only (masters follow them)
                 "par": mesh.parameters + dm.expand(x_)[: dm.n_u].reshape(-1, 3),
@@ -426,7 +427,7 @@ def run_beat(
 
     if resume is None:
         record(0.0, 0.0, None, state, x, P, v_fe, v_fe)
-        sample(0.0, x, None)
+        sample(0.0, x, None, None if lp is None else rest_law(lp, model.contractility)(i4)[0])
     every = beat["output"]["state_every_ms"] * 1e-3
     next_sample = every
     t, dt_prev, step = 0.0, beat["dt_s"], 0
@@ -443,6 +444,7 @@ def run_beat(
     phase = {ch: "filling" for ch in chambers}
     t_loop = time.perf_counter()
     scale = None
+    sigma_f = None  # the Lumens fibre stress (E, q) kPa of the last committed step
     if resume is not None:
         _restore_record(resume_from, model, series, samples, beats_out)
         r = resume
@@ -535,9 +537,9 @@ def run_beat(
         new_state = zd.last.state
         if lp is not None:
             i4 = fibre_stretch_invariant(problem, res.x)
-            hist = lm.active_fibre_stress(i4, hist, np.mod(t - model.onset, T), dt, lp, model.contractility)[
-                0
-            ]
+            hist, sigma_f = lm.active_fibre_stress(
+                i4, hist, np.mod(t - model.onset, T), dt, lp, model.contractility
+            )[:2]
         valve_changed = bool(np.any(new_state.valves != state.valves))
         cut, cuts = None, 0
         x_prev, P_prev, dt_last = x, P, dt
@@ -548,7 +550,7 @@ def run_beat(
         beat_start["steps"] += 1
         beat_start["its"] += res.iterations
         if t >= next_sample - 1e-9 or t >= t_end - 1e-9:
-            sample(t, x, res)
+            sample(t, x, res, sigma_f)
             while next_sample <= t + 1e-9:
                 next_sample += every
         if progress is not None:
@@ -676,9 +678,23 @@ def _restore_record(doc: SolutionDocument, model: BeatModel, series, samples, be
                 "its": its,
                 "res": list(doc.residuals[s]),
                 "vol": {cav: float(doc.cavity_volumes[cav][s]) for cav in model.cavities.values()},
+                **{k: doc.gauss_fields[name][s] for k, name in _GAUSS.items() if name in doc.gauss_fields},
             }
         )
     beats_out.extend(doc.beat.get("beats", []))
+
+
+_GAUSS = {"ta": "active_tension", "sff": "fibre_stress"}  # sample key -> gauss_fields name
+
+
+def _gauss_sample(problem, x, sigma_f) -> dict:
+    """A state's Gauss-point fields (E, q) kPa: T_a = σ_f (0 without Lumens) and f·σ·f (needs fibres)."""
+    if problem.frames is None:
+        return {}
+    from ..mechanics.stress_fields import fibre_cauchy_stress
+
+    ta = np.zeros(problem.space.dV.shape) if sigma_f is None else np.array(sigma_f, dtype=float)
+    return {"ta": ta, "sff": fibre_cauchy_stress(problem, x, sigma_f)}
 
 
 def _residual_scale(body: FEBody, x, P) -> float:
@@ -716,6 +732,9 @@ def _document(
     arrays = {}
     for key, vals in series.items():
         arrays[key] = np.asarray(vals, dtype=float)
+    gauss = {}
+    if S and all(key in s for s in samples for key in _GAUSS):
+        gauss = {name: np.asarray([s[key] for s in samples], dtype=float) for key, name in _GAUSS.items()}
     beat_info = {
         "version": 1,
         "cycle_length_s": model.cycle,
@@ -764,4 +783,6 @@ def _document(
         time=times,
         series=arrays,
         beat=beat_info,
+        gauss_order=request.quadrature["order"] if gauss else 0,
+        gauss_fields=gauss,
     )

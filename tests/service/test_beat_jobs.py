@@ -283,12 +283,35 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
             mesh = MeshDocument.from_dict(base["mesh"])
             corner = mesh.element_values(sol.parameters[k])[:, 0, :] - mesh.element_values()[:, 0, :]
             assert min(np.abs(u_mid - u).sum(axis=1).min() for u in corner) < 1e-9
+            # the beat's Gauss-point fields ride along (kPa), each sample its element's interpolant
+            from solver_service.export import sample_volume
+
+            sampling = sample_volume(mesh, 1)
+            for name in ("active_tension", "fibre_stress"):
+                want = _polynomial_through_gauss_points(sol.gauss_fields[name][k], sol.gauss_order, sampling)
+                np.testing.assert_allclose(vtus["mid"].point_data[name], want, rtol=1e-9, atol=1e-9)
+                assert f'Name="{name}"' in xdmf
+            assert vtus["mid"].point_data["active_tension"].max() > 1.0  # systole at t = 0.2 s
             summary = c.http.get(f"/v1/sweeps/{sweep['id']}/summary.csv").text.strip().splitlines()
             head = summary[0].split(",")
             rows = [dict(zip(head, r.split(","), strict=True)) for r in summary[1:]]
             assert [float(r["lv.ef"]) for r in rows] == [ef, ef_sick]
     finally:
         svc.stop()
+
+
+def _polynomial_through_gauss_points(values, order, sampling):
+    """The tensor polynomial of degree order − 1 through each element's Gauss values, at the
+    samples: monomial coefficients by a Vandermonde solve (not shared.gauss_fields' Lagrange form)."""
+    from shared.quadrature import gauss_tensor
+
+    def monomials(xi):
+        p = [np.asarray(xi)[:, d, None] ** np.arange(order) for d in range(3)]
+        return np.einsum("vi,vj,vk->vkji", *p).reshape(len(xi), -1)
+
+    coef = np.linalg.solve(monomials(gauss_tensor(order).points), np.asarray(values).T)  # (q, E)
+    m = monomials(sampling.xi)
+    return np.einsum("vq,qv->v", m, coef[:, sampling.element])
 
 
 def _wait_for_mid_beat_checkpoint(checkpoint: Path, min_step: int = 5, timeout_s: float = 120) -> int:

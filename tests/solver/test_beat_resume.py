@@ -75,7 +75,9 @@ def max_difference(a: SolutionDocument, b: SolutionDocument, effort: bool = True
         assert x.shape == y.shape, name
         diffs.append(float(np.max(np.abs(x - y), initial=0.0)))
     assert set(a.series) == set(b.series) and set(a.cavity_volumes) == set(b.cavity_volumes)
-    for d_a, d_b in ((a.series, b.series), (a.cavity_volumes, b.cavity_volumes)):
+    assert set(a.gauss_fields) == set(b.gauss_fields) == {"active_tension", "fibre_stress"}
+    pairs = ((a.series, b.series), (a.cavity_volumes, b.cavity_volumes), (a.gauss_fields, b.gauss_fields))
+    for d_a, d_b in pairs:
         for key in d_a:
             assert d_a[key].shape == d_b[key].shape, key
             if not effort and key in EFFORT:

@@ -1,0 +1,72 @@
+"""Stress along the fibres at the Gauss points of a state, for playback and export.
+
+The total second Piola–Kirchhoff stress is formed exactly as the volume kernel
+(:func:`solver_service.fem.assembly.volume_chunk`) forms it at a quadrature point: the region's
+material S(C), plus the active S = σ_f A (A = (1 − η) f₀⊗f₀ + η I, :mod:`.active_stress`), plus
+the volumetric part (mixed: −p J C⁻¹ with the trilinear pressure p, and the optional
+stabilising κ J (J − 1) C⁻¹; penalty: (κ J (J − 1) − s₀) C⁻¹). Its component along the current
+fibre f = F f₀/|F f₀| in the Cauchy stress σ = F S Fᵀ/J is
+
+    f·σ·f = (F f₀)·F S Fᵀ (F f₀) / (J |F f₀|²) = (C f₀)·S (C f₀) / (J I₄),   I₄ = f₀·C f₀,
+
+the wall stress the fibres carry (kPa), what cardiac mechanics reports as fibre stress and the
+quantity the active tension adds to; the hydrostatic pressure is included (it is part of the
+true stress of the incompressible wall). No tangent is formed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..fem.dofmap import U_DOFS
+from ..fem.kinematics import deformation_gradient
+
+
+def fibre_cauchy_stress(
+    problem, x: NDArray[np.float64], sigma_f: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
+    """f·σ·f (E, q) in kPa at unknowns ``x`` (n_dofs,) with active fibre stress ``sigma_f`` (E, q) kPa.
+
+    ``problem``: a :class:`solver_service.mechanics.problem.Problem` with fibre ``frames``
+    (E, q, 3, 3); ``sigma_f`` None: no active stress. A static ``active_unit`` counts at λ = 1.
+    """
+    if problem.frames is None:
+        raise ValueError("the fibre stress needs fibre frames (Problem.frames is None)")
+    sp_, dm = problem.space, problem.dofmap
+    E, q = sp_.dV.shape
+    loc = dm.gather(x)
+    F = deformation_gradient(sp_.G, loc[:, :U_DOFS].reshape(E, 64, 3))  # (E, q, 3, 3)
+    C = np.einsum("eqkI,eqkJ->eqIJ", F, F)
+    J = np.linalg.det(F)
+    S = np.zeros((E, q, 3, 3))
+    for region in problem.regions:
+        els = region.elements
+        Sm, _ = region.material.stress_tangent(
+            C[els].reshape(-1, 3, 3), problem.frames[els].reshape(-1, 3, 3)
+        )
+        S[els] = Sm.reshape(els.size, q, 3, 3)
+    if problem.active_unit is not None:
+        S += problem.active_unit
+    f0 = problem.frames[..., 0]
+    if sigma_f is not None:
+        eta = np.broadcast_to(np.asarray(problem.active_eta, dtype=float), (E, q))
+        M = f0[..., :, None] * f0[..., None, :]
+        S += np.asarray(sigma_f)[..., None, None] * (
+            (1.0 - eta)[..., None, None] * M + eta[..., None, None] * np.eye(3)
+        )
+    kind, kappa = problem.volumetric
+    if kind != "none":
+        Ci = np.linalg.inv(C)
+        if kind == "mixed":
+            p = loc[:, U_DOFS:] @ sp_.psi.T  # (E, q)
+            hyd = -p * J + (kappa * J * (J - 1.0) if kappa else 0.0)
+            S += hyd[..., None, None] * Ci
+        else:
+            for region in problem.regions:
+                els = region.elements
+                hyd = kappa * J[els] * (J[els] - 1.0) - region.reference_pressure
+                S[els] += hyd[..., None, None] * Ci[els]
+    Cf = np.einsum("eqij,eqj->eqi", C, f0)
+    i4 = np.einsum("eqi,eqi->eq", f0, Cf)
+    return np.einsum("eqi,eqij,eqj->eq", Cf, S, Cf) / (J * i4)
