@@ -4,7 +4,7 @@ Run with the bpy wheel: ``python benchmarks/beat_playback_bench.py [--beats 10] 
 The solution document is synthetic but complete (solution document v2 with a beat block and
 per-step series; states are exact Hermite states of the LV template: a breathing affine map), so
 what is timed is exactly the add-on's path: :func:`beat_playback.load_beat` (beat selection,
-shape keys, fibre strain and displacement fields per state as attributes, legends, PV base
+shape keys, fibre strain, displacement, active tension and fibre stress per state as attributes, legends, PV base
 image) and then the frame-change handler per frame (colours + PV marker). Prints each stage.
 """
 
@@ -23,6 +23,19 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
 import build_extension  # noqa: E402
+
+
+def _gauss_fields(doc, times, cycle: float) -> dict:
+    """Active tension and fibre stress (S, E, 64) kPa at the order-4 Gauss points: smooth in space
+    and time (a twitch), the size and layout the solver writes."""
+    from hermite_heart.shared.quadrature import gauss_tensor
+
+    pts = gauss_tensor(4).points  # (64, 3)
+    E = doc.n_elements
+    space = 1.0 + 0.3 * pts[None, :, 2] + 0.1 * np.sin(np.arange(E))[:, None]  # (E, 64)
+    twitch = np.maximum(np.sin(2 * np.pi * times / cycle), 0.0) ** 2  # (S,)
+    ta = 60.0 * twitch[:, None, None] * space[None]
+    return {"active_tension": ta, "fibre_stress": ta + 5.0 * space[None]}
 
 
 def synthetic_solution(doc, beats: int, states: int, cycle: float = 0.8) -> dict:
@@ -75,6 +88,8 @@ def synthetic_solution(doc, beats: int, states: int, cycle: float = 0.8) -> dict
         time=t[1:],
         series={"t": ts, "lv.v_ml": v, "lv.p_kpa": p},
         beat={"version": 1, "cycle_length_s": cycle, "chambers": {"lv": "lv"}, "beats": beat_list},
+        gauss_order=4,
+        gauss_fields=_gauss_fields(doc, t[1:], cycle),
     )
     return sol.to_dict()
 
@@ -107,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: {platform.processor() or platform.machine()}, {args.beats} beats x {args.states} states, "
         f"{len(obj.data.vertices)} preview vertices"
     )
-    print(f"load the last beat ({bs.times.size} states, shape keys + 2 fields + PV): {t1 - t0:.2f} s")
+    print(f"load the last beat ({bs.times.size} states, shape keys + 4 fields + PV): {t1 - t0:.2f} s")
     print(f"frame change (colours + PV marker): {1000 * (t2 - t1) / len(frames):.1f} ms per frame")
     return 0
 

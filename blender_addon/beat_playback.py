@@ -23,7 +23,7 @@ from .solution_series import BeatSeries, beat_series
 BEAT_PROP = "hermite_beat"
 FIELD_PREFIX = "hermite_field:"
 COLOUR_ATTR = "hermite_field_colour"
-FIELDS = ("displacement", "fibre_strain")
+FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress")
 
 
 def pv_name(preview: bpy.types.Object) -> str:
@@ -84,15 +84,21 @@ def load_beat(
     for attr in [a.name for a in mesh.attributes if a.name.startswith(FIELD_PREFIX)]:
         mesh.attributes.remove(mesh.attributes[attr])
     ranges = {}
-    computed = (
+    computed = [
         ("displacement", fs.displacement(bs.states, positions)),
         ("fibre_strain", fs.fibre_strain(bs.states)),
-    )
+    ]
+    # T_a and f·σ·f (kPa) from the solver's Gauss-point values (absent in older solutions)
+    computed += [
+        (name, fields.gauss_field(bs.gauss[name], bs.gauss_order, tess.element, tess.xi))
+        for name in ("active_tension", "fibre_stress")
+        if name in bs.gauss
+    ]
     for name, values in computed:
         for i in range(values.shape[0]):
             a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")
             a.data.foreach_set("value", values[i].astype(np.float32))
-        lo, hi = fields.symmetric_range(values, signed=(name == "fibre_strain"))
+        lo, hi = fields.symmetric_range(values, signed=fields.SIGNED[name])
         ranges[name] = [lo, hi]
         playback.pv_image(legend_name(preview, name), fields.legend(name, lo, hi))
     if mesh.color_attributes.get(COLOUR_ATTR) is None:
@@ -147,6 +153,19 @@ def load_beat(
     scene.frame_end = 1 + step * (bs.times.size - 1)
     update(preview, scene.frame_current)
     return bs
+
+
+def set_field(scene: bpy.types.Scene, field: str) -> None:
+    """Show ``field`` (one of :data:`FIELDS`, or "none") on every beat preview of the scene."""
+    for obj in scene.objects:
+        meta = obj.get(BEAT_PROP) if obj.type == "MESH" else None
+        if meta is not None:
+            meta["field"] = field
+            col = obj.data.color_attributes.get(COLOUR_ATTR)
+            if col is not None and field not in FIELDS:  # "none": plain white (material colour)
+                col.data.foreach_set("color", np.ones(4 * len(obj.data.vertices), dtype=np.float32))
+                obj.data.update()
+            update(obj, scene.frame_current)
 
 
 def _field_values(mesh, field: str, i: int) -> np.ndarray | None:

@@ -20,8 +20,29 @@ from .bitmap_font import stamp
 from .shared.mesh_document import MeshDocument
 from .state_sampler import StateSampler
 
-UNITS = {"displacement": "mm", "fibre_strain": "-"}
-TITLES = {"displacement": "Displacement", "fibre_strain": "Fibre strain E_ff"}
+UNITS = {"displacement": "mm", "fibre_strain": "-", "active_tension": "kPa", "fibre_stress": "kPa"}
+TITLES = {
+    "displacement": "Displacement",
+    "fibre_strain": "Fibre strain E_ff",
+    "active_tension": "Active tension T_a",
+    "fibre_stress": "Fibre stress f.sigma.f",
+}
+SIGNED = {"displacement": False, "fibre_strain": True, "active_tension": False, "fibre_stress": True}
+
+
+def gauss_field(
+    values: NDArray[np.float64], order: int, element: NDArray[np.int64], xi: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """A solver Gauss-point field (S, E, order³) at the preview vertices (element, ξ): (S, V).
+
+    The active tension T_a and the Cauchy fibre stress f·σ·f exist at the solver's Gauss points
+    only (the Lumens history and the constitutive law live there); each vertex gets its element's
+    tensor-product interpolant through them (:mod:`shared.gauss_fields`), exact at the Gauss
+    points and extrapolated to the surface, where the preview vertices lie.
+    """
+    from .shared.gauss_fields import evaluate
+
+    return evaluate(values, order, element, xi)
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,21 @@ FIELD_ITEMS = [
     ("none", "None", "Myocardium colour only"),
     ("displacement", "Displacement (mm)", "Displacement magnitude from the reference state"),
     ("fibre_strain", "Fibre strain E_ff", "Green-Lagrange strain along the fibres"),
+    ("active_tension", "Active tension T_a (kPa)", "Lumens active fibre stress (second Piola-Kirchhoff)"),
+    (
+        "fibre_stress",
+        "Fibre stress (kPa)",
+        "Cauchy stress along the current fibre, f.sigma.f (passive + active + hydrostatic)",
+    ),
 ]
+
+
+def _field_changed(self, context) -> None:
+    # the playback panel's choice recolours a loaded beat at once (no reload of the result)
+    from .beat_playback import set_field
+
+    set_field(context.scene, self.field)
+
 
 
 class HEART_PG_settings(bpy.types.PropertyGroup):
@@ -99,7 +113,7 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     playback_speed: FloatProperty(
         name="Playback speed", default=0.25, min=0.01, max=4.0, description="Fraction of real time"
     )
-    field: EnumProperty(name="Field", items=FIELD_ITEMS, default="fibre_strain")
+    field: EnumProperty(name="Field", items=FIELD_ITEMS, default="fibre_strain", update=_field_changed)
 
 
 CLASSES = (HEART_PG_settings,)

@@ -6,6 +6,7 @@ per converged load step. Volumes are reported in mL (1 mL = 1000 mm³), pressure
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,6 +72,9 @@ class BeatSeries:
         Every accepted time step of the beat, for the PV loops and the frame marker.
     metrics : {chamber: {edv, esv, ef, peak_pressure, work_kpa_ml, ...}}
         The solver's per-beat metrics of this beat.
+    gauss : {name: (S, E, gauss_order³)} kPa
+        The solution's Gauss-point fields (``active_tension``, ``fibre_stress``) at the beat's
+        states; empty for a solution without them.
     """
 
     states: NDArray[np.float64]
@@ -80,6 +84,8 @@ class BeatSeries:
     t_end: float
     loops: dict[str, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]
     metrics: dict[str, dict[str, float]]
+    gauss: dict[str, NDArray[np.float64]] = dataclasses.field(default_factory=dict)
+    gauss_order: int = 0
 
     def at(self, chamber: str, t: float) -> tuple[float, float]:
         """(V mL, p kPa) of a chamber at time ``t`` (linear between time steps)."""
@@ -130,4 +136,6 @@ def beat_series(
         t_end=t1,
         loops=loops,
         metrics={k: dict(v) for k, v in info.get("chambers", {}).items()},
+        gauss={name: arr[sel] for name, arr in sol.gauss_fields.items()},
+        gauss_order=sol.gauss_order,
     )

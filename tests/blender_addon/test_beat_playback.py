@@ -24,6 +24,9 @@ bpy = pytest.importorskip("bpy")
 pytestmark = pytest.mark.slow
 
 
+_JOB: dict[str, str] = {}
+
+
 @pytest.fixture(scope="module")
 def beat_scene(addon, service, tmp_path_factory):  # noqa: F811
     bpy.ops.wm.read_homefile(use_empty=True)  # a fresh scene (no conftest import: several exist)
@@ -49,6 +52,7 @@ def beat_scene(addon, service, tmp_path_factory):  # noqa: F811
     preview = bpy.data.objects[f"{cage.name}.preview"]
     path = tmp_path_factory.mktemp("beat") / "heart.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    _JOB.update(url=service, id=s.job_id)  # for the client test (the scene is reloaded per test)
     yield cage.name, preview.name, path
     # The tests leave heart.blend open: its scene carries this module's settings (human size,
     # heartbeat protocol, ...). Start the next module from a fresh scene with default settings.
@@ -124,6 +128,89 @@ def test_field_colour_at_a_frame_is_the_fibre_strain_of_the_solution(beat_scene)
     got = np.empty(len(preview.data.vertices) * 4, dtype=np.float32)
     col.data.foreach_get("color", got)
     np.testing.assert_allclose(got.reshape(-1, 4), want, atol=1.5 / 255)  # byte colours
+
+
+def _polynomial_through_gauss_points(values, order, element, xi):
+    """Each element's tensor polynomial of degree order − 1 through its Gauss values (..., E, q) at
+    (element, xi): monomial coefficients by a Vandermonde solve, not the add-on's Lagrange form."""
+    from hermite_heart.shared.quadrature import gauss_tensor
+
+    def monomials(x):
+        p = [np.asarray(x)[:, d, None] ** np.arange(order) for d in range(3)]
+        return np.einsum("vi,vj,vk->vkji", *p).reshape(len(x), -1)
+
+    V = monomials(gauss_tensor(order).points)  # (q, q): V[g, m] = monomial m at Gauss point g
+    coef = np.linalg.solve(V, np.moveaxis(values, -1, 0).reshape(V.shape[0], -1))
+    coef = coef.reshape(V.shape[0], *values.shape[:-1])  # (q, ..., E)
+    return np.einsum("vq,q...v->...v", monomials(xi), coef[..., element])
+
+
+@pytest.mark.parametrize("field", ["active_tension", "fibre_stress"])
+def test_field_colour_at_a_frame_is_the_solvers_active_tension_and_fibre_stress(beat_scene, field):
+    from hermite_heart import beat_playback, display, fields
+    from hermite_heart.shared.quadrature import gauss_tensor
+    from hermite_heart.shared.solution_document import SolutionDocument
+
+    preview = _open(beat_scene)
+    meta = preview["hermite_beat"]
+    sol = SolutionDocument.from_dict(_solution(preview))
+    order, gauss = sol.gauss_order, sol.gauss_fields[field]
+    doc = display.preview_document(preview)
+    tess = display.tessellation_of(doc, int(preview["hermite_resolution"]))
+    # at the Gauss points the add-on's interpolant gives the solver's own values
+    pts = gauss_tensor(order).points
+    el = np.repeat(np.arange(doc.n_elements), pts.shape[0])
+    at_gauss = fields.gauss_field(gauss, order, el, np.tile(pts, (doc.n_elements, 1)))
+    np.testing.assert_allclose(at_gauss, gauss.reshape(gauss.shape[0], -1), atol=1e-9 * np.abs(gauss).max())
+    # the panel's choice recolours the beat; the colour at a frame between two states is the
+    # interpolated field of the solution at that time
+    bpy.context.scene.hermite_heart.field = field
+    assert preview["hermite_beat"]["field"] == field
+    times = np.asarray(meta["times"])
+    k = int(np.argmax([np.abs(gauss[np.isclose(sol.time, t)]).max() for t in times]))  # peak systole
+    k = min(k, times.size - 2)
+    frame = meta["frame_start"] + k * meta["frame_step"] + meta["frame_step"] // 2
+    _, i, w = beat_playback.time_at_frame(meta, frame)
+    s = [int(np.flatnonzero(np.isclose(sol.time, times[j]))[0]) for j in (i, i + 1)]
+    want_field = _polynomial_through_gauss_points(gauss[s], order, tess.element, tess.xi)  # (2, V) kPa
+    if field == "active_tension":
+        assert want_field.max() > 5.0  # systole: several kPa of active tension
+    stored = np.empty(len(preview.data.vertices), dtype=np.float32)
+    preview.data.attributes[f"hermite_field:{field}:{i:04d}"].data.foreach_get("value", stored)
+    np.testing.assert_allclose(stored, want_field[0], rtol=1e-6, atol=1e-6 * np.abs(want_field).max())
+    lo, hi = meta["ranges"][field]
+    want = fields.colour_map((1 - w) * want_field[0] + w * want_field[1], lo, hi)
+    bpy.context.scene.frame_set(frame)
+    col = preview.data.color_attributes["hermite_field_colour"]
+    got = np.empty(len(preview.data.vertices) * 4, dtype=np.float32)
+    col.data.foreach_get("color", got)
+    np.testing.assert_allclose(got.reshape(-1, 4), want, atol=1.5 / 255)  # byte colours
+    assert bpy.data.images.get(f"Legend {field} {preview.name}") is not None
+    assert fields.UNITS[field] == "kPa"
+
+
+def test_the_client_reads_partial_results_and_the_cycle_table_through_the_links(beat_scene):
+    from hermite_heart import service_client
+    from hermite_heart.shared.solution_document import SolutionDocument
+
+    preview = _open(beat_scene)
+    url, job = _JOB["url"], _JOB["id"]
+    client = service_client.ServiceClient(url)
+    status = client.status(job)
+    assert status["links"]["partial"] == f"/v1/simulations/{job}/partial"
+    assert status["links"]["cycle_csv"] == f"/v1/simulations/{job}/cycle.csv"
+    sol = SolutionDocument.from_dict(_solution(preview))
+    part = client.partial(job)
+    assert part["source"] == "result" and part["t"] == sol.series["t"].tolist()
+    np.testing.assert_allclose(part["chambers"]["lv"]["V_mL"], sol.series["lv.v_ml"], rtol=0)
+    assert [b["chambers"]["lv"]["ef"] for b in part["beats"]] == [
+        b["chambers"]["lv"]["ef"] for b in sol.beat["beats"]
+    ]
+    rows = client.cycle_csv(job).strip().splitlines()
+    head = rows[0].split(",")
+    assert len(rows) == sol.series["t"].size + 1 and "lv_V_mL" in head
+    last = dict(zip(head, rows[-1].split(","), strict=True))
+    assert float(last["lv_V_mL"]) == sol.series["lv.v_ml"][-1]
 
 
 def test_the_pv_marker_follows_the_frame(beat_scene):
