@@ -2,8 +2,10 @@
 
 Blender ships no HTTP library beyond :mod:`urllib`, and the add-on needs nothing else. API v1
 (issue 5): ``POST /v1/simulations`` (simulation request document) → 202 ``{id}``;
-``GET /v1/simulations/{id}`` → state, progress, failure; ``GET .../result`` → the solution
-document; ``DELETE /v1/simulations/{id}`` cancels.
+``GET /v1/simulations/{id}`` → state, progress, failure, ``links``; ``GET .../result`` → the
+solution document; ``GET .../partial`` → results so far (a beat's PV series and finished beats'
+metrics, also while it runs); ``GET .../cycle.csv`` → a beat's table per time step;
+``DELETE /v1/simulations/{id}`` cancels.
 
 Network use honours Blender's "Allow Online Access" (``bpy.app.online_access``): the caller
 passes the flag, and a non-loopback URL is refused while it is off
@@ -113,6 +115,18 @@ class ServiceClient:
     def result(self, job_id: str) -> dict[str, Any]:
         """The solution document of a finished job, as a plain mapping."""
         return self._json("GET", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}/result")
+
+    def partial(self, job_id: str) -> dict[str, Any]:
+        """Results so far, also while the job runs: ``source`` (result | checkpoint | none), a beat's
+        ``t`` (s) and per FE chamber ``p_mmHg`` / ``V_mL`` per accepted step, ``beats`` (metrics of
+        the finished beats), ``progress``."""
+        return self._json("GET", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}/partial")
+
+    def cycle_csv(self, job_id: str) -> str:
+        """A finished beat's cycle table (CSV text: t, p, V per chamber, every compartment, flows,
+        valves); HTTP 409 (ServiceError) for a static run."""
+        path = f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}/cycle.csv"
+        return self.request("GET", path)[1].decode()
 
     def cancel(self, job_id: str) -> None:
         self.request("DELETE", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}")

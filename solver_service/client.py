@@ -27,6 +27,7 @@ DOWNLOADS = {
     "vtu": "result.vtu",
     "xdmf": "result.xdmf",
     "csv": "series.csv",
+    "cycle_csv": "cycle.csv",
 }
 
 
@@ -152,8 +153,12 @@ class ServiceClient:
         r = self._check(self.http.get(f"/v1/simulations/{job_id}/result", headers={"Accept": accept}))
         return loads_npz(r.content) if npz else r.json()
 
+    def partial(self, job_id: str) -> dict[str, Any]:
+        """Results so far, also while the job runs (``GET …/partial``: source, a beat's PV series, beats)."""
+        return self._check(self.http.get(f"/v1/simulations/{job_id}/partial")).json()
+
     def download(self, job_id: str, kind: str, path: str | Path | None = None) -> bytes:
-        """Raw bytes of ``kind`` (json, npz, vtu, xdmf, csv); also written to ``path`` if given."""
+        """Raw bytes of ``kind`` (json, npz, vtu, xdmf, csv, cycle_csv); also written to ``path`` if given."""
         if kind not in DOWNLOADS:
             raise ValueError(f"kind must be one of {sorted(DOWNLOADS)}, got {kind!r}")
         headers = {"Accept": "application/x-npz"} if kind == "npz" else {}

@@ -42,6 +42,8 @@ class Links(BaseModel):
     result_vtu: str
     result_xdmf: str
     series_csv: str
+    cycle_csv: str = Field(description="a beat's table per time step (409 for a static run)")
+    partial: str = Field(description="results so far, also while the job runs")
 
 
 class SimulationStatus(BaseModel):
@@ -101,6 +103,8 @@ def links(job_id: str) -> Links:
         result_vtu=f"{base}/result.vtu",
         result_xdmf=f"{base}/result.xdmf",
         series_csv=f"{base}/series.csv",
+        cycle_csv=f"{base}/cycle.csv",
+        partial=f"{base}/partial",
     )
 
 
