@@ -100,7 +100,8 @@ def load_beat(
             a.data.foreach_set("value", values[i].astype(np.float32))
         lo, hi = fields.symmetric_range(values, signed=fields.SIGNED[name])
         ranges[name] = [lo, hi]
-        playback.pv_image(legend_name(preview, name), fields.legend(name, lo, hi))
+        # the panel shows an image through its preview icon, which exists only once ensured
+        playback.pv_image(legend_name(preview, name), fields.legend(name, lo, hi)).preview_ensure()
     if mesh.color_attributes.get(COLOUR_ATTR) is None:
         mesh.color_attributes.new(COLOUR_ATTR, "BYTE_COLOR", "POINT")
     mesh.color_attributes.active_color = mesh.color_attributes[COLOUR_ATTR]

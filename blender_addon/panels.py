@@ -124,7 +124,9 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
                 col.label(text=f"{text} {100 * s.job_progress:.0f} %")
         if s.job_message:
             col.label(text=s.job_message)
-        obj = context.active_object
+        # the 3-D view's context has no active object while that object is hidden, and playing a
+        # result hides the cage (the active object after Simulate): fall back to the view layer's
+        obj = context.active_object or context.view_layer.objects.active
         preview = None if obj is None else bpy.data.objects.get(f"{obj.name}.preview", obj)
         image = None if preview is None else bpy.data.images.get(f"PV {preview.name}")
         meta = None if preview is None else preview.get("hermite_beat")

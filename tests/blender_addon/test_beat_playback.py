@@ -16,6 +16,8 @@ the default suite; the physiology of full beats is tested in tests/solver.
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pytest
 from test_service_e2e import service  # noqa: F401 (the real service fixture)
@@ -213,6 +215,43 @@ def test_the_client_reads_partial_results_and_the_cycle_table_through_the_links(
     assert float(last["lv_V_mL"]) == sol.series["lv.v_ml"][-1]
 
 
+class _Layout:
+    """Records what a panel draws (headless Blender has no UI to draw into)."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def __getattr__(self, name):  # column, row, box, prop, operator, separator, ...
+        def record(*args, **kw):
+            self.log.append((name, kw.get("text", kw.get("icon_value"))))
+            return self if name in ("column", "row", "box") else types.SimpleNamespace()
+
+        return record
+
+
+def test_the_panel_shows_the_beat_while_the_hidden_cage_is_active(beat_scene):
+    # After Simulate the cage is the active object and is hidden for playback; the 3-D view's
+    # context then has no active object (Blender's view3d context returns None for a hidden one,
+    # seen in a desktop Blender by tools/panel_screenshot.py): the panel still shows the beat.
+    from hermite_heart import panels
+
+    preview = _open(beat_scene)
+    cage = bpy.data.objects[beat_scene[0]]
+    assert not cage.visible_get()
+    bpy.context.view_layer.objects.active = cage
+    scene = bpy.context.scene
+    scene.hermite_heart.field = "active_tension"
+    context = types.SimpleNamespace(scene=scene, view_layer=bpy.context.view_layer, active_object=None)
+    log = []
+    panels.HEART_PT_simulate.draw(types.SimpleNamespace(layout=_Layout(log)), context)
+    labels = [t for kind, t in log if kind == "label"]
+    assert any(t and t.startswith(f"frame {scene.frame_current} = t ") for t in labels), labels
+    icons = [v for kind, v in log if kind == "template_icon"]
+    pv = bpy.data.images[f"PV {preview.name}"]
+    legend = bpy.data.images[f"Legend active_tension {preview.name}"]
+    assert icons == [pv.preview.icon_id, legend.preview.icon_id]
+
+
 def test_the_pv_marker_follows_the_frame(beat_scene):
     from hermite_heart import pv_image
 
@@ -245,7 +284,8 @@ def test_heart_blend_reloads_and_renders_a_frame(beat_scene, tmp_path):
     prev = _open(beat_scene)
     name = prev.name
     assert "hermite_beat" in prev and bpy.data.images.get(f"PV {name}") is not None
-    assert bpy.data.images.get(f"Legend fibre_strain {name}") is not None
+    for field in ("fibre_strain", "active_tension", "fibre_stress"):  # shown in the panel as icons
+        assert bpy.data.images[f"Legend {field} {name}"].preview is not None
     scene = bpy.context.scene
     assert scene.camera is not None and scene.unit_settings.length_unit == "MILLIMETERS"
     col = prev.data.color_attributes["hermite_field_colour"]
