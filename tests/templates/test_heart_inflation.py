@@ -1,7 +1,10 @@
-"""Passive inflation of the heart templates converges (benchmark: minutes on 2 cores, not in the default run).
+"""Passive inflation of the heart templates with valve-plane constraints (examples/passive_inflation.py).
 
-Reduced Holzapfel–Ogden (Jafari 2019), nodal helix/atrial fibres, LV 1 kPa, RV/LA/RA 0.5 kPa, base
-(BiV) or AV plane (four-chamber) fixed; the requests are those of benchmarks/heart_inflation.py.
+Reduced Holzapfel–Ogden (Jafari 2019), atria twice as stiff, nodal helix/atrial fibres, LV 1 kPa,
+RV/LA/RA 0.5 kPa; four-chamber annuli rigid and vein orifices in plane, the BiV's base plane in
+plane and apex clamped. The full-size
+runs take minutes on 2 cores (benchmark-marked); the coarse BiV (42 elements) runs in the default
+suite (slow-marked).
 """
 
 from __future__ import annotations
@@ -9,25 +12,76 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-pytestmark = pytest.mark.benchmark
+from shared.mesh_document import LABEL_CODE
 
 _SPEC = importlib.util.spec_from_file_location(
-    "heart_inflation", Path(__file__).resolve().parents[2] / "benchmarks" / "heart_inflation.py"
+    "passive_inflation", Path(__file__).resolve().parents[2] / "examples" / "passive_inflation.py"
 )
-bench = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(bench)
+example = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(example)
 
 
+def _skew(w):
+    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+
+
+@pytest.mark.slow
+def test_coarse_biventricular_inflation_with_valve_planes_converges_and_the_base_ring_moves_rigidly():
+    from solver_service.simulate import run_simulation
+
+    mesh, loads, constraints, materials = example.heart("biventricular", k=2, rows=3, insertion="regular")
+    assert {c["node_set"]: c.get("motion") for c in constraints} == {
+        "base": "in_plane",
+        "lv_apex": None,
+    }
+    sol = run_simulation(example.request(mesh, loads, constraints, materials, steps=2))
+    assert sol.converged
+    for cav, v0 in sol.reference_cavity_volumes.items():
+        assert v0 < sol.cavity_volumes[cav][-1] < 2.5 * v0, cav
+    u = np.asarray(sol.parameters[-1]) - mesh.parameters  # (P, 3)
+    is_x = mesh.parameter_label == LABEL_CODE["x"]
+    for name in ("base",):
+        nodes = np.unique(mesh.node_sets[name])
+        on = np.isin(mesh.parameter_node, nodes)
+        X = mesh.node_positions[nodes]
+        c = X.mean(axis=0)
+        # fit u_p = a + w x (X_p - c) at the positions; the MPC makes it exact (linear in a, w)
+        A = np.concatenate(
+            [np.tile(np.eye(3), (nodes.size, 1)), -np.concatenate([_skew(x) for x in X - c])], 1
+        )
+        ux = u[on & is_x]
+        Xon = mesh.parameters[on & is_x]
+        order = np.argsort(mesh.parameter_node[on & is_x])
+        z, *_ = np.linalg.lstsq(A, ux[order].reshape(-1), rcond=None)
+        a, w = z[:3], z[3:]
+        assert np.abs(A @ z - ux[order].reshape(-1)).max() < 1e-9 * max(1.0, np.abs(ux).max())
+        # derivative parameters rotate with the ring: u_d = w x d
+        d = mesh.parameters[on & ~is_x]
+        assert np.abs(u[on & ~is_x] - d @ _skew(w).T).max() < 1e-9 * max(1.0, np.abs(d).max())
+        # in its plane (z = base_z): no normal translation, rotation about the normal only ...
+        assert abs(a[2]) < 1e-9 and np.abs(w[:2]).max() < 1e-12, (a, w)
+        # ... and it really moves (the constraint is not a clamp) ...
+        assert np.linalg.norm(a) > 0.1 and abs(w[2]) > 1e-3, name
+        # ... and its node distances are kept to the linearisation's O(|w|^2) (the MPC tolerance)
+        x1 = Xon + ux
+        d0 = np.linalg.norm(Xon[:, None] - Xon[None], axis=-1)
+        d1 = np.linalg.norm(x1[:, None] - x1[None], axis=-1)
+        assert np.abs(d1 - d0).max() <= np.dot(w, w) * d0.max() + 1e-9, name
+
+
+@pytest.mark.benchmark
 @pytest.mark.parametrize("name", ["lv-human", "biventricular", "four-chamber"])
 def test_passive_inflation_converges(name):
     from solver_service.simulate import run_simulation
 
-    mesh, loads, fixed, materials = bench.heart(name)
-    sol = run_simulation(bench.request(mesh, loads, fixed, materials, steps=4))
+    mesh, loads, constraints, materials = example.heart(name)
+    sol = run_simulation(example.request(mesh, loads, constraints, materials, steps=4))
     assert sol.converged
     for cav, v0 in sol.reference_cavity_volumes.items():
-        # every cavity fills under its pressure (measured: LV 115.6 -> 170.7 mL, RV 128.7 -> 199.7 mL
-        # for the BiV; human LV 50.2 -> 76.4 mL), and by less than a factor 2.5 at <= 1 kPa
+        # every cavity fills under its pressure, by less than a factor 2.5 at <= 1 kPa
         assert v0 < sol.cavity_volumes[cav][-1] < 2.5 * v0, cav
+    for ring, change in example.ring_distortion(mesh, sol, constraints).items():
+        assert change < 0.5, ring  # mm: rigid to the linearisation (measured in the README table)
