@@ -407,7 +407,8 @@ class Chamber:
     orifices: tuple[str, ...] = ()
 
 
-# per template (metadata.template.name): chambers in order; a later chamber's frames win at shared nodes
+# per template (metadata.template.name): chambers in order; a later chamber's frames win at shared
+# nodes (see heart_frames)
 TEMPLATE_CHAMBERS: dict[str, tuple[Chamber, ...]] = {
     "lv-ellipsoid": (Chamber("ventricle", "LV", ("endocardium",), ("epicardium",)),),
     "biventricular": (
@@ -426,7 +427,18 @@ TEMPLATE_CHAMBERS: dict[str, tuple[Chamber, ...]] = {
 
 
 def heart_frames(doc: MeshDocument, chambers: Sequence[Chamber], rule: HelixRule = HelixRule()) -> FloatArray:
-    """Nodal frames (N, 3, 3) of every chamber's nodes (nodes in no chamber: the identity)."""
+    """Nodal frames (N, 3, 3) of every chamber's nodes (nodes in no chamber: the identity).
+
+    One frame per node: where chambers share nodes, the frame of the chamber listed last wins
+    (:data:`TEMPLATE_CHAMBERS` lists atria before ventricles and the RV before the LV). So the
+    nodes where the RV sheet stands on the LV (51 of the biventricular template's 295 nodes: the
+    insertion lines, the septum's RV side, the junction's glued rings) carry the LV's helix frame,
+    and in the four-chamber template the AV-ring nodes the ventricles share with the atria
+    (LV & LA 40, RV & RA 16, LV & RA 4, RV & LA 4 of 844) carry the ventricles' frames and the 36
+    LA & RA nodes the RA's. The log-Euclidean interpolation then blends the two chambers' frames
+    across the elements next to such a line instead of keeping each chamber's own frame up to
+    it; a per-element (versioned) frame field would be needed for a discontinuous fibre field.
+    """
     out = np.broadcast_to(np.eye(3), (doc.n_nodes, 3, 3)).copy()
     for i, ch in enumerate(chambers):
         if ch.element_set not in doc.element_sets:

@@ -8,7 +8,8 @@ same Li–Kobbelt pipeline (``../shared/docs/hermite-subdivision.md`` §3–§4)
   ``rows_a`` atrial rows above it and a ``k x k`` grid cap as the LA roof; one hex through the
   wall. Below the AV plane the surfaces are the LV prolate ellipsoids of the biventricular
   template; above it the LA ellipsoids (semi-axes ``la_axes`` for the endocardium, plus
-  ``la_wall``), centred on the long axis so that the LA endocardium meets the LV's endocardial
+  ``la_wall`` away from the RA insertion, ``la_wall_insertion`` where the RA sheet stands on it),
+  centred on the long axis so that the LA endocardium meets the LV's endocardial
   ring in the AV plane. The first atrial row tapers from the LV wall to the LA wall (the AV groove).
 * **RV + RA** are one sheet of hexes standing on the ring of epicardial quads round sector A
   (the septum) of the capsule, from the LV apex cap to the LA roof cap: the RV below the AV
@@ -70,6 +71,7 @@ def four_chamber_control(
     base_z: float = BASE_Z,
     la_axes: tuple[float, float] = (29.0, 27.0),
     la_wall: float = 5.5,
+    la_wall_insertion: float | None = None,
     rv_half_angle: float = 65.0,
     rv_depth: float = 30.0,
     rv_wall: float = 4.0,
@@ -91,7 +93,12 @@ def four_chamber_control(
         Radial and vertical semi-axes of the LA endocardial ellipsoid; the radial one must exceed
         the LV endocardium's radius in the AV plane.
     la_wall, ra_wall : float
-        Atrial wall thicknesses.
+        Atrial wall thicknesses (mm): the LA's away from the RA insertion, the RA free wall's.
+    la_wall_insertion : float, optional
+        LA wall (mm) where the RA sheet stands on it (the atrial septum and one column beyond);
+        default ``la_wall``. The default 5.5 mm all round is what the inflation and heartbeat
+        figures were measured on; ``la_wall=2.5, la_wall_insertion=5.5`` gives a 2.5 mm free
+        wall (30 % of the LA hexes at most 3 mm thick, median 5.0 mm) with min scaled Jacobian 0.258.
     ra_depth : float
         Largest gap between the atrial septum and the RA free-wall endocardium.
     k, rows_v, rows_a : int
@@ -99,6 +106,10 @@ def four_chamber_control(
     """
     if k < 4 or rows_v < 5 or rows_a < 4:
         raise DocumentError("template.k", "need k >= 4, rows_v >= 5 and rows_a >= 4 (room for the orifices)")
+    if la_insertion_default := la_wall_insertion is None:
+        la_wall_insertion = la_wall
+    if la_wall <= 0 or la_wall_insertion <= 0:
+        raise DocumentError("template.la_wall", "la_wall and la_wall_insertion must be positive")
     rs0, rl0 = lv_endo
     if not (-rl0 < base_z < rl0):
         raise DocumentError("template.base_z", f"base_z must lie in (-{rl0}, {rl0})")
@@ -147,20 +158,38 @@ def four_chamber_control(
 
     lv_wall_base = float(_surface(0.0, np.arccos(-base_z / lv_epi[1]), *lv_epi)[0]) - ring_r
 
-    def la_thickness(u):
-        """LA wall (mm) at atrial height u in [0, 1]: the LV's at the AV ring, la_wall from halfway [E].
+    def la_free(phi, radial=1.0):
+        """LA wall (mm) above the taper, at azimuth phi (``radial``: sin of the polar angle, < 1 on
+        the roof): la_wall_insertion where the RA sheet stands (sector A and one column beyond),
+        la_wall from 30 degrees further round, a smoothstep of cos(phi) * radial between [E].
+
+        Next to the RA insertion the interpolatory scheme's overshoot turns a thin wall inside out
+        (hermite-subdivision.md §7 item 5: 4.5 mm all round gives min scaled Jacobian 0.09, 4 mm
+        inverts 12 elements there); away from it the wall can be as thin as the atria are
+        (2.5 mm: min scaled Jacobian 0.258). The weight is continuous over the roof.
+        """
+        gap = (2 * np.pi - 2 * half) / (3 * k)  # a column of the other sectors
+        full = half + gap
+        c = np.cos(np.asarray(phi)) * radial
+        x = np.clip((np.cos(full) - c) / (np.cos(full) - np.cos(min(full + np.radians(30.0), np.pi))), 0, 1)
+        w = x * x * (3 - 2 * x)
+        return la_wall_insertion + (la_wall - la_wall_insertion) * w
+
+    def la_thickness(u, phi, radial):
+        """LA wall (mm) at atrial height u in [0, 1]: the LV's at the AV ring, la_free from halfway [E].
 
         An interpolatory scheme overshoots at a sudden taper (no convex hull,
         hermite-subdivision.md §7 item 5), which turns a thin wall inside out; a gradual one does not.
         """
-        return la_wall + (lv_wall_base - la_wall) * np.clip(1 - 2 * u, 0, 1) ** 2
+        t = la_free(phi, radial)
+        return t + (lv_wall_base - t) * np.clip(1 - 2 * u, 0, 1) ** 2
 
     def la_side(phi, psi_r, u, layer):
         th = psi_r + (theta_b - psi_r) * (1 - u)
         p = _ellipsoid(phi, th, A, B, cz)
         if layer == 0:
             return p
-        return p + la_thickness(u)[..., None] * _ellipsoid_normal(phi, th, A, B, cz)
+        return p + la_thickness(u, phi, np.sin(th))[..., None] * _ellipsoid_normal(phi, th, A, B, cz)
 
     layers = []
     for layer, (rs, rl) in enumerate((lv_endo, lv_epi)):
@@ -173,8 +202,8 @@ def four_chamber_control(
                     phi_ring, psi_ring, np.full(nc, (j - rows_v) / rows_a), layer
                 )
         pts[n_side : n_side + n_cap] = _surface(phi_cap, psi_cap, rs, rl)
-        pts[n_side + n_cap :] = _ellipsoid(phi_cap, psi_cap, A, B, cz) + layer * la_wall * _ellipsoid_normal(
-            phi_cap, psi_cap, A, B, cz
+        pts[n_side + n_cap :] = _ellipsoid(phi_cap, psi_cap, A, B, cz) + (
+            layer * la_free(phi_cap, np.sin(psi_cap))[:, None] * _ellipsoid_normal(phi_cap, psi_cap, A, B, cz)
         )
         layers.append(pts)
     epi = n_layer
@@ -393,6 +422,7 @@ def four_chamber_control(
             "base_z": base_z,
             "la_axes": list(la_axes),
             "la_wall": la_wall,
+            **({} if la_insertion_default else {"la_wall_insertion": la_wall_insertion}),
             "rv_half_angle": rv_half_angle,
             "rv_depth": rv_depth,
             "rv_wall": rv_wall,

@@ -95,3 +95,15 @@ def test_finer_mesh_derives_cleanly():
     _, report = derive(control)
     assert control.n_elements == 588
     assert report.ok and report.min_scaled_jacobian.min() >= 0.2  # measured 0.333
+
+
+def test_thin_atrial_free_wall_option_derives_cleanly():
+    """``la_wall=2.5, la_wall_insertion=5.5``: a 2.5 mm LA free wall, 5.5 mm where the RA sheet
+    stands (uniform 4.5 mm there drops the min scaled Jacobian to 0.09); measured 0.258."""
+    thin = four_chamber_control(la_wall=2.5, la_wall_insertion=5.5)
+    doc, report = derive(thin)
+    assert report.ok and report.min_scaled_jacobian.min() >= 0.2
+    P, H, la = thin.nodes, thin.hexes, thin.element_sets["LA"]
+    t = np.linalg.norm(P[H[la][:, 4:]] - P[H[la][:, :4]], axis=2).mean(axis=1)  # per hex, mm
+    assert t.min() == pytest.approx(2.5, abs=0.05) and (t <= 3.01).mean() > 0.25
+    assert mesh_summary(doc)["element_set_volumes_mm3"]["LA"] < 0.8 * 52.2e3  # default: 52.2 mL
