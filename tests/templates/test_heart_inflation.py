@@ -65,11 +65,15 @@ def test_coarse_biventricular_inflation_with_valve_planes_converges_and_the_base
         assert abs(a[2]) < 1e-9 and np.abs(w[:2]).max() < 1e-12, (a, w)
         # ... and it really moves (the constraint is not a clamp) ...
         assert np.linalg.norm(a) > 0.1 and abs(w[2]) > 1e-3, name
-        # ... and its node distances are kept to the linearisation's O(|w|^2) (the MPC tolerance)
+        # ... and its node distances are kept to the linearised constraint's tolerance: with
+        # u = a + w x (X - c), |x_p - x_q|^2 = |d|^2 + |w x d|^2, so every pair stretches by
+        # 0 <= change <= |d| (sqrt(1 + |w|^2) - 1) (measured: 12.1 deg, 2.30 mm on 103.6 mm)
         x1 = Xon + ux
         d0 = np.linalg.norm(Xon[:, None] - Xon[None], axis=-1)
         d1 = np.linalg.norm(x1[:, None] - x1[None], axis=-1)
-        assert np.abs(d1 - d0).max() <= np.dot(w, w) * d0.max() + 1e-9, name
+        change = d1 - d0
+        assert change.min() > -1e-9, name
+        assert (change <= d0 * (np.sqrt(1 + np.dot(w, w)) - 1) + 1e-9).all(), name
 
 
 @pytest.mark.benchmark
