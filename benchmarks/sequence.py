@@ -207,6 +207,7 @@ def main() -> None:
     ap.add_argument("--refactor-rate", type=float, default=NewtonOptions.refactor_rate)
     ap.add_argument("--krylov-rtol", type=float, default=NewtonOptions.krylov_rtol)
     ap.add_argument("--max-iterations", type=int, default=NewtonOptions.max_iterations)
+    ap.add_argument("--fixed-forcing", action="store_true", help="Newton-Krylov at krylov_rtol, not adaptive")
     ap.add_argument("--per-step", action="store_true", help="print every step, not only the phases")
     ap.add_argument("--json", help="also write the table to this file")
     args = ap.parse_args()
@@ -228,6 +229,7 @@ def main() -> None:
                 "refactor_rate": args.refactor_rate,
                 "krylov_rtol": args.krylov_rtol,
                 "max_iterations": args.max_iterations,
+                "krylov_adaptive": not args.fixed_forcing,
             }
             results[strategy] = run(setup, loads, strategy, args.linear_solver, args.rtol, tuning)
             results[strategy]["total_s"] = time.perf_counter() - t0
