@@ -12,7 +12,8 @@ it is cheapest:
   stabilised mixed form), ``R_u``, ``R_p``, ``K_uu = Gᵀ Y`` as BLAS products of 4 × 4
   blocks (16 × 3q) @ (3q × 144) (the upper 10 when the tangent is symmetric), ``K_up``,
   then the scatter ``Tᵀ K_e T`` through the plan's
-  (local, glob, weight, slot) triplets into the reduced CSR data and the full residual;
+  (local, glob, weight, slot) triplets into the reduced CSR data and the full residual
+  (symmetric: the upper triangle only, then copied down by the plan's mirror map);
 * :func:`follower` (numba): pressure on deformed faces, its non-symmetric tangent, the
   unit-pressure load vector ∂R/∂P, scattered the same way.
 
@@ -25,11 +26,13 @@ Threads: ``HERMITE_HEART_THREADS`` > 1 runs the element loop with ``numba.prange
 element colours (:func:`colour_elements`: elements of one colour share no global dof, so
 their scatters never touch the same entry); the default (1) is the serial loop.
 
-Where the time goes (LV 16×10×3, Land P3 loads, 4³ points, process CPU per element on the
-shared 2-core machine; ``benchmarks/assembly.py``): :func:`volume` with the tangent 0.54 ms,
-of which the block products 0.21, the scatter 0.17 (memory-bound: it streams the plan's
-(E, m, m) slot array and the 8M-entry CSR data), building Y 0.07, copying blocks 0.03; the
-materials and kinematics in numpy/numba most of the rest of the ~0.85 ms of one evaluation.
+Where the time goes (LV 16×10×3, Land P3 loads, Guccione, 4³ points, process CPU per element on
+the shared 2-core machine at load 7.5; ``benchmarks/assembly.py``): :func:`volume` with the tangent
+0.46 ms — the 10 block products ≈ 0.17 (BLAS at ~52 GFLOP/s), the upper-triangle scatter (memory-
+bound: it streams the plan's (E, m, m) slot array into the 8M-entry CSR data; the full one cost
+0.09 ms more) and its mirror copy 0.04, building Y ≈ 0.07 (the previous split) — then
+:func:`deformation` 0.019, the numba point law 0.012, :func:`follower` 0.009, of ~0.55–0.62 ms per
+evaluation.
 """
 
 from __future__ import annotations

@@ -64,7 +64,7 @@ def resolve_strategy(strategy: str, n_free: int) -> str:
     return AUTO if strategy == "auto" else strategy
 
 
-def resolve_options(options: "NewtonOptions") -> "NewtonOptions":
+def resolve_options(options: NewtonOptions) -> NewtonOptions:
     """``options`` with ``auto`` replaced by :data:`AUTO` and its fixed GMRES forcing."""
     if options.strategy != "auto":
         return options

@@ -73,7 +73,6 @@ def guccione_points(C, R, c, bf, bt, bfs, tangent, pairs, S, D):  # pragma: no c
                 D[n, x, v] = sc * acc
 
 
-
 @njit(cache=True)
 def ho_points(C, R, a, b, af, bf, tangent, pairs, S, D):  # pragma: no cover - compiled
     """Point loop of :meth:`HolzapfelOgden.compiled`; the fibre is R[:, :, 0]."""

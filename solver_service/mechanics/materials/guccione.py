@@ -115,4 +115,3 @@ class Guccione:
         s = np.einsum("nba,nb->na", T, s_local)
         D = np.einsum("nba,nbc,ncd->nad", T, D_local, T, optimize=True)
         return voigt_to_tensor(s), D
-

@@ -88,4 +88,3 @@ class HolzapfelOgden:
             + 4.0 * psi44[:, None, None] * m[:, :, None] * m[:, None, :]
         )
         return S, D
-
