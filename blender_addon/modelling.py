@@ -31,7 +31,7 @@ from .shared.modelling.hex_recovery import (
 )
 from .shared.modelling.loop_cut import propagate_loop_cut
 from .shared.modelling.regularise_control import Regularised, regularise_control
-from .shared.modelling.surface_fit import FitResult, fit_to_surface
+from .shared.modelling.surface_fit import FitResult, fit_to_surfaces
 from .shared.modelling.surface_projection import triangulate
 from .shared.subdivision.control_mesh import ControlMesh
 from .shared.subdivision.regularise import cell_quality
@@ -318,13 +318,17 @@ def fit(
     iterations: int,
     smoothing: float,
     progress=None,
+    more: tuple[tuple[bpy.types.Object, str], ...] = (),
 ) -> FitResult:
-    """Fit the object's control mesh so its derived Hermite surface on ``face_set`` meets ``target``."""
+    """Fit the object's control mesh so its derived Hermite surface on ``face_set`` meets ``target``.
+
+    ``more`` adds (target, face set) pairs fitted in the same least-squares updates (a
+    segmentation's epicardium beside its endocardium: fitted one after the other, the second fit
+    would drag the first surface off its target; :func:`shared.modelling.surface_fit.fit_to_surfaces`).
+    """
     control = ControlMesh.from_dict(mesh_bridge.document_from_object(obj))
-    V, T = target_triangles(target, obj)
-    return fit_to_surface(
-        control, face_set, V, T, iterations=iterations, smoothing=smoothing, progress=progress
-    )
+    targets = [(fs, *target_triangles(t, obj)) for t, fs in ((target, face_set), *more)]
+    return fit_to_surfaces(control, targets, iterations=iterations, smoothing=smoothing, progress=progress)
 
 
 def regularise(obj: bpy.types.Object, selected_only: bool, **options: Any) -> Regularised:

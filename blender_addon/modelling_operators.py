@@ -166,6 +166,9 @@ class HEART_OT_fit_surface(bpy.types.Operator):
 
     target: StringProperty(name="Target object", default="")
     face_set: StringProperty(name="Face set", default="endocardium")
+    # a segmentation usually gives both wall surfaces: fit them in the same updates
+    target_2: StringProperty(name="Second target (optional)", default="")
+    face_set_2: StringProperty(name="Second face set", default="epicardium")
     iterations: IntProperty(name="Iterations", default=6, min=1, max=50)
     smoothing: FloatProperty(name="Smoothing", default=0.1, min=0.0, max=10.0)
 
@@ -188,6 +191,13 @@ class HEART_OT_fit_surface(bpy.types.Operator):
         if target is None or target.type != "MESH":
             self.report({"ERROR"}, f"target {self.target!r}: no such mesh object")
             return {"CANCELLED"}
+        more = ()
+        if self.target_2:
+            target_2 = bpy.data.objects.get(self.target_2)
+            if target_2 is None or target_2.type != "MESH":
+                self.report({"ERROR"}, f"second target {self.target_2!r}: no such mesh object")
+                return {"CANCELLED"}
+            more = ((target_2, self.face_set_2),)
         lines = []
 
         def progress(it, rms, mx):
@@ -199,7 +209,9 @@ class HEART_OT_fit_surface(bpy.types.Operator):
 
         with object_mode(obj):
             try:
-                result = modelling.fit(obj, target, self.face_set, self.iterations, self.smoothing, progress)
+                result = modelling.fit(
+                    obj, target, self.face_set, self.iterations, self.smoothing, progress, more
+                )
             except DocumentError as exc:
                 self.report({"ERROR"}, str(exc))
                 return {"CANCELLED"}

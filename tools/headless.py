@@ -206,7 +206,11 @@ def cmd_model(args) -> int:
         elif args.command == "fit":
             _check(
                 bpy.ops.heart.fit_surface(
-                    target=args.target, face_set=args.face_set, iterations=args.iterations
+                    target=args.target,
+                    face_set=args.face_set,
+                    target_2=args.target_2 or "",
+                    face_set_2=args.face_set_2,
+                    iterations=args.iterations,
                 ),
                 "fit",
             )
@@ -274,6 +278,8 @@ def parser() -> argparse.ArgumentParser:
         if name == "fit":
             m.add_argument("--target", required=True, help="name of the target mesh object")
             m.add_argument("--face-set", default="endocardium")
+            m.add_argument("--target-2", help="a second target object, fitted together (e.g. the epicardium)")
+            m.add_argument("--face-set-2", default="epicardium")
             m.add_argument("--iterations", type=int, default=6)
         if name == "regularise":
             m.add_argument("--sweeps", type=int, default=10)

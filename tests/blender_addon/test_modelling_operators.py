@@ -185,6 +185,33 @@ def test_fit_to_a_target_object_moves_the_hermite_surface_onto_it(addon):
     assert np.abs(level - 1).max() < 0.02
 
 
+def test_fit_two_target_objects_at_once_each_surface_meets_its_own(addon):
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    targets = {}
+    for name, (rs, rl) in (("endo", (8.0, 18.0)), ("epi", (11.0, 21.0))):
+        bpy.ops.mesh.primitive_uv_sphere_add(segments=64, ring_count=32, radius=1.0)
+        targets[name] = bpy.context.active_object
+        targets[name].scale = (rs, rs, rl)
+    bpy.context.view_layer.objects.active = obj
+    ok = bpy.ops.heart.fit_surface(
+        target=targets["endo"].name,
+        face_set="endocardium",
+        target_2=targets["epi"].name,
+        face_set_2="epicardium",
+        iterations=3,
+    )
+    assert ok == {"FINISHED"}
+    from hermite_heart.shared.modelling.surface_fit import surface_samples
+
+    mesh, _ = derive(_control(obj))
+    for face_set, (rs, rl) in (("endocardium", (8.0, 18.0)), ("epicardium", (11.0, 21.0))):
+        p = surface_samples(mesh, face_set, 4)
+        level = np.sqrt((np.hypot(p[:, 0], p[:, 1]) / rs) ** 2 + (p[:, 2] / rl) ** 2)
+        assert np.abs(level - 1).max() < 0.02, face_set  # the UV spheres' chordal error, as above
+    with pytest.raises(RuntimeError, match="second target 'nope'"):
+        bpy.ops.heart.fit_surface(target=targets["endo"].name, target_2="nope")
+
+
 def test_grow_layer_on_the_epicardium(addon):
     obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
     n0 = _control(obj).hexes.shape[0]
