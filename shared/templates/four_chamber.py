@@ -70,8 +70,8 @@ def four_chamber_control(
     lv_epi: tuple[float, float] = LV_EPI,
     base_z: float = BASE_Z,
     la_axes: tuple[float, float] = (29.0, 27.0),
-    la_wall: float = 5.5,
-    la_wall_insertion: float | None = None,
+    la_wall: float = 2.5,
+    la_wall_insertion: float | None = 5.5,
     rv_half_angle: float = 65.0,
     rv_depth: float = 30.0,
     rv_wall: float = 4.0,
@@ -96,9 +96,9 @@ def four_chamber_control(
         Atrial wall thicknesses (mm): the LA's away from the RA insertion, the RA free wall's.
     la_wall_insertion : float, optional
         LA wall (mm) where the RA sheet stands on it (the atrial septum and one column beyond);
-        default ``la_wall``. The default 5.5 mm all round is what the inflation and heartbeat
-        figures were measured on; ``la_wall=2.5, la_wall_insertion=5.5`` gives a 2.5 mm free
-        wall (30 % of the LA hexes at most 3 mm thick, median 5.0 mm) with min scaled Jacobian 0.258.
+        None: ``la_wall`` all round. Next to the RA insertion a thin wall is turned inside out
+        (uniform 4.5 mm: min scaled Jacobian 0.09); the defaults (2.5 mm free wall and roof, 5.5
+        mm there) give 0.258 with 30 % of the LA hexes at most 3 mm thick.
     ra_depth : float
         Largest gap between the atrial septum and the RA free-wall endocardium.
     k, rows_v, rows_a : int

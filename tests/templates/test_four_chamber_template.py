@@ -28,7 +28,7 @@ def test_derives_cleanly_with_400_to_600_elements(derived):
     control, _, report = derived
     assert 400 <= control.n_elements <= 600  # 430
     assert report.ok
-    assert report.min_scaled_jacobian.min() >= 0.2  # measured 0.291
+    assert report.min_scaled_jacobian.min() >= 0.2  # measured 0.258
     assert report.g1_ordinary_max_deg < 1e-6
 
 
@@ -97,13 +97,17 @@ def test_finer_mesh_derives_cleanly():
     assert report.ok and report.min_scaled_jacobian.min() >= 0.2  # measured 0.333
 
 
-def test_thin_atrial_free_wall_option_derives_cleanly():
-    """``la_wall=2.5, la_wall_insertion=5.5``: a 2.5 mm LA free wall, 5.5 mm where the RA sheet
-    stands (uniform 4.5 mm there drops the min scaled Jacobian to 0.09); measured 0.258."""
-    thin = four_chamber_control(la_wall=2.5, la_wall_insertion=5.5)
+def test_thin_atrial_free_wall_derives_cleanly():
+    """The default LA wall: 2.5 mm free wall and roof, 5.5 mm where the RA sheet stands
+    (``la_wall_insertion``; uniform 4.5 mm there drops the min scaled Jacobian to 0.09)."""
+    thin = four_chamber_control()
+    assert thin.metadata["template"]["la_wall"] == 2.5
     doc, report = derive(thin)
-    assert report.ok and report.min_scaled_jacobian.min() >= 0.2
+    assert report.ok and report.min_scaled_jacobian.min() >= 0.2  # measured 0.258
     P, H, la = thin.nodes, thin.hexes, thin.element_sets["LA"]
     t = np.linalg.norm(P[H[la][:, 4:]] - P[H[la][:, :4]], axis=2).mean(axis=1)  # per hex, mm
-    assert t.min() == pytest.approx(2.5, abs=0.05) and (t <= 3.01).mean() > 0.25
-    assert mesh_summary(doc)["element_set_volumes_mm3"]["LA"] < 0.8 * 52.2e3  # default: 52.2 mL
+    assert t.min() == pytest.approx(2.5, abs=0.05) and (t <= 3.01).mean() > 0.25  # measured 30 %
+    # against the earlier uniform 5.5 mm wall: 41.3 vs 52.2 mL of LA myocardium
+    thick, _ = derive(four_chamber_control(la_wall=5.5, la_wall_insertion=None))
+    la_thin = mesh_summary(doc)["element_set_volumes_mm3"]["LA"]
+    assert la_thin < 0.85 * mesh_summary(thick)["element_set_volumes_mm3"]["LA"]
