@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from shared import document_files
 from shared.fibres import FIELD, Chamber, heart_frames, with_frames
 from shared.mesh_document import MeshDocument
+from shared.simulation_request import BEAT_STABILISATION_KPA
 from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
 
 HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}
@@ -45,6 +46,7 @@ def beat_request(
     strategy: str | None = STRATEGY,
     rtol: float = RTOL,
     mesh_doc: MeshDocument | None = None,
+    stabilisation: float = BEAT_STABILISATION_KPA,
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -79,7 +81,13 @@ def beat_request(
         "version": 1,
         "mesh": json.loads(json.dumps(doc.to_dict(), default=lambda a: a.tolist())),
         "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_JAFARI}],
-        "incompressibility": {"method": "mixed", "pressure": "continuous", "stabilisation": 0.0},
+        # κ/2 (J − 1)² on the mixed form (the beat default, 30 kPa): without it the 12x6x1 LV's
+        # volumetric modes went unstable in ejection (shared/simulation_request.py)
+        "incompressibility": {
+            "method": "mixed",
+            "pressure": "continuous",
+            "stabilisation": stabilisation,
+        },
         "fibres": fibres,
         "constraints": [{"face_set": "base", "components": [0, 1, 2], "labels": "face"}],
         "load_steps": {"count": 4, "max_cuts": 6},

@@ -9,7 +9,8 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``materials``       list of ``{element_set (null = all), model, parameters}``; models and
                     their parameters in :data:`MATERIAL_PARAMETERS`; later entries override
 ``incompressibility`` ``{method: mixed | penalty, pressure: continuous | discontinuous (mixed),
-                    stabilisation (kPa, mixed: extra κ/2 (J−1)², zero at J = 1),
+                    stabilisation (kPa, mixed: extra κ/2 (J−1)², zero at J = 1; default 0,
+                    :data:`BEAT_STABILISATION_KPA` with ``protocol: beat``),
                     bulk_modulus (kPa, penalty only)}``
 ``fibres``          ``{rule: none}``, ``{rule: uniform, fibre, sheet}`` or
                     ``{rule: land-helix, endo_deg, epi_deg, endo: [rs, rl], epi: [rs, rl]}`` or
@@ -55,6 +56,13 @@ MATERIAL_PARAMETERS: dict[str, tuple[str, ...]] = {
     "holzapfel_ogden": ("a", "b", "af", "bf"),
 }
 FIBRE_RULES = ("none", "uniform", "land-helix", "nodal")
+# Default mixed-form stabilisation κ (kPa) of a heartbeat: in ejection the wall's hydrostatic
+# pressure (up to ~30 kPa) and the stiff Lumens tangent make the volumetric modes that the
+# trilinear pressure cannot see unstable (negative stiffness on the discrete divergence-free
+# space): on the 12x6x1 human LV Newton stalled at t = 0.195 s at every step cut. κ/2 (J − 1)²
+# is zero at J = 1 (the continuum solution is unchanged) and gives those modes κ ∫ δJ².
+# 30 kPa ~ the peak wall pressure; README "Heartbeat" has the measurements.
+BEAT_STABILISATION_KPA = 30.0
 # backends of solver_service.mechanics.linear_solver (a named one must be installed where the
 # request is solved: solver_service.simulate.build checks it; only 'auto' chooses among them)
 VALVE_MOTIONS = ("rigid", "in_plane", "fixed")
@@ -345,6 +353,7 @@ def _parse(data: Any) -> SimulationRequest:
         raise DocumentError("materials", "at least one material is needed")
     inc = require_mapping(d.get("incompressibility", {"method": "mixed"}), "incompressibility")
     method = inc.get("method", "mixed")
+    stab_default = BEAT_STABILISATION_KPA if d.get("protocol") == "beat" else 0.0
     if method == "mixed":
         interp = inc.get("pressure", "continuous")
         if interp not in ("continuous", "discontinuous"):
@@ -355,7 +364,7 @@ def _parse(data: Any) -> SimulationRequest:
             "method": "mixed",
             "pressure": interp,
             "stabilisation": _number(
-                inc.get("stabilisation", 0.0), "incompressibility.stabilisation", minimum=0.0
+                inc.get("stabilisation", stab_default), "incompressibility.stabilisation", minimum=0.0
             ),
         }
     elif method == "penalty":
