@@ -97,25 +97,46 @@ def simulation_status(job: JobDep) -> SimulationStatus:
 async def simulation_events(
     job_id: IdPath, store: StoreDep, settings: SettingsDep, request: Request
 ) -> StreamingResponse:
-    """Server-sent events: a ``status`` event at each change (same body as GET), until a final state."""
+    """Server-sent events: a ``status`` event at each change (same body as GET), until a final state.
+
+    Changes come from the store's journal, so none is lost between two polls: a fresh stream
+    replays the job's state transitions so far (queued, running, ... with the latest progress),
+    then every later change. A reconnecting client sends ``Last-Event-ID`` (the last ``id`` it saw)
+    and gets every change after it that is still kept.
+    """
     if await run_in_threadpool(store.get, job_id) is None:
         raise HTTPException(404, f"no simulation with id {job_id}")
+    last_id = request.headers.get("last-event-id", "")
+    resume = int(last_id) if last_id.strip().isdigit() else None
+
+    def first_batch() -> list:
+        changes = store.changes(job_id, -1 if resume is None else resume)
+        if resume is not None or not changes:
+            return changes
+        # a new subscriber: each state's first record plus the newest, not every progress report
+        keep = [c for i, c in enumerate(changes) if i == 0 or c.state != changes[i - 1].state]
+        if keep[-1].seq != changes[-1].seq:
+            keep.append(changes[-1])
+        return keep
 
     async def stream() -> AsyncIterator[str]:
         seen = -1
         last_sent = time.monotonic()
         yield "retry: 1000\n\n"
+        batch = await run_in_threadpool(first_batch)
         while True:
             job = await run_in_threadpool(store.get, job_id)
             if job is None:
                 yield "event: deleted\ndata: {}\n\n"
                 return
-            if job.seq != seen:
-                seen = job.seq
+            if not batch and job.seq > seen:  # a change the journal no longer keeps: the record
+                batch = [job]
+            for change in batch:
+                seen = change.seq
                 last_sent = time.monotonic()
-                body = SimulationStatus.of(job).model_dump_json()
-                yield f"id: {job.seq}\nevent: status\ndata: {body}\n\n"
-            if job.state not in ACTIVE:
+                body = SimulationStatus.of(change).model_dump_json()
+                yield f"id: {change.seq}\nevent: status\ndata: {body}\n\n"
+            if job.state not in ACTIVE and seen >= job.seq:
                 yield f"event: end\ndata: {json.dumps({'state': job.state})}\n\n"
                 return
             if time.monotonic() - last_sent > settings.heartbeat_s:
@@ -124,6 +145,7 @@ async def simulation_events(
             if await request.is_disconnected():
                 return
             await asyncio.sleep(settings.event_poll_s)
+            batch = await run_in_threadpool(store.changes, job_id, seen)
 
     return StreamingResponse(
         stream(),

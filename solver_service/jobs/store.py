@@ -2,7 +2,7 @@
 
 Layout of ``data_dir``::
 
-    jobs.sqlite3              job / mesh / sweep records
+    jobs.sqlite3              job / mesh / sweep records, and each job's recent changes
     requests/<id>.json        the validated request of a job, canonical JSON
     results/<id>.npz          the solution document (shared.document_files NPZ encoding)
     meshes/<id>.npz           uploaded mesh documents
@@ -22,7 +22,7 @@ import os
 import sqlite3
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -43,7 +43,28 @@ CREATE INDEX IF NOT EXISTS jobs_hash ON jobs (request_hash, state);
 CREATE INDEX IF NOT EXISTS jobs_group ON jobs (group_id);
 CREATE TABLE IF NOT EXISTS meshes (id TEXT PRIMARY KEY, digest TEXT UNIQUE NOT NULL, created REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS sweeps (id TEXT PRIMARY KEY, created REAL NOT NULL, grid TEXT NOT NULL);
+-- Every change of a job record (each seq), so that an event stream polling the database misses no
+-- state: a job that runs in less than a poll interval still shows queued -> running -> succeeded.
+-- Written by triggers (no update path can forget it); the last JOURNAL_KEEP changes per job kept.
+CREATE TABLE IF NOT EXISTS job_changes (
+    job_id TEXT NOT NULL, seq INTEGER NOT NULL, state TEXT NOT NULL, started REAL, finished REAL,
+    progress TEXT, failure TEXT, attempts INTEGER NOT NULL, note TEXT, cancel_requested INTEGER NOT NULL,
+    PRIMARY KEY (job_id, seq));
+CREATE TRIGGER IF NOT EXISTS job_changes_insert AFTER INSERT ON jobs BEGIN
+    INSERT OR REPLACE INTO job_changes VALUES (new.id, new.seq, new.state, new.started, new.finished,
+        new.progress, new.failure, new.attempts, new.note, new.cancel_requested);
+END;
+CREATE TRIGGER IF NOT EXISTS job_changes_update AFTER UPDATE OF seq ON jobs WHEN new.seq != old.seq BEGIN
+    INSERT OR REPLACE INTO job_changes VALUES (new.id, new.seq, new.state, new.started, new.finished,
+        new.progress, new.failure, new.attempts, new.note, new.cancel_requested);
+    DELETE FROM job_changes WHERE job_id = new.id AND seq <= new.seq - 256;
+END;
+CREATE TRIGGER IF NOT EXISTS job_changes_delete AFTER DELETE ON jobs BEGIN
+    DELETE FROM job_changes WHERE job_id = old.id;
+END;
 """
+
+JOURNAL_KEEP = 256  # changes kept per job in job_changes (the trigger's "seq - 256")
 
 
 @dataclass(frozen=True)
@@ -202,6 +223,37 @@ class JobStore:
     def get(self, job_id: str) -> Job | None:
         row = self._read("SELECT * FROM jobs WHERE id=?", (check_id(job_id),)).fetchone()
         return None if row is None else _job(row)
+
+    def changes(self, job_id: str, after_seq: int) -> list[Job]:
+        """The job's recorded states after ``after_seq`` (oldest first), as :class:`Job` records.
+
+        Fields that the journal does not keep (request hash, parameters, ...) are the current
+        record's; at most the last :data:`JOURNAL_KEEP` changes are kept.
+        """
+        current = self.get(job_id)
+        if current is None:
+            return []
+        rows = self._read(
+            "SELECT * FROM job_changes WHERE job_id=? AND seq>? ORDER BY seq", (job_id, int(after_seq))
+        ).fetchall()
+        out = []
+        for r in rows:
+            d = dict(r)
+            out.append(
+                replace(
+                    current,
+                    seq=d["seq"],
+                    state=d["state"],
+                    started=d["started"],
+                    finished=d["finished"],
+                    progress=None if d["progress"] is None else json.loads(d["progress"]),
+                    failure=None if d["failure"] is None else json.loads(d["failure"]),
+                    attempts=d["attempts"],
+                    note=d["note"],
+                    cancel_requested=bool(d["cancel_requested"]),
+                )
+            )
+        return out
 
     def jobs(self, *, states: tuple[str, ...] = STATES, group_id: str | None = None) -> list[Job]:
         marks = ",".join("?" * len(states))

@@ -38,6 +38,22 @@ def test_events_follow_the_solve_to_the_end(inflated):
     )
 
 
+def test_a_stream_opened_after_the_end_replays_the_transitions(client, inflated):
+    """A job faster than the stream's poll interval must still show every state it passed
+    (the journal): opened after the job finished, the stream gives queued -> running ->
+    succeeded with the final progress, and Last-Event-ID resumes after an id."""
+    job, _ = inflated
+    events = list(client.events(job))
+    states = [e["state"] for e in events]
+    assert states[0] == "queued" and "running" in states and states[-1] == "succeeded", states
+    assert events[-1]["progress"]["load_fraction"] == pytest.approx(1.0)
+    with client.http.stream(
+        "GET", f"/v1/simulations/{job}/events", headers={"Last-Event-ID": "1"}, timeout=30
+    ) as r:
+        ids = [int(line[3:]) for line in r.iter_lines() if line.startswith("id:")]
+    assert ids and ids[0] == 2 and ids == sorted(ids)
+
+
 def test_result_in_every_format(client, inflated, tmp_path):
     job, _ = inflated
     as_json = SolutionDocument.from_dict(client.result(job))

@@ -45,6 +45,45 @@ def test_lifecycle_and_wal(store, tmp_path):
     assert mode == "wal"
 
 
+def test_every_change_is_journaled_and_old_ones_pruned(store):
+    job = store.create_job(b"{}", "h1")
+    store.mark_running(job.id)
+    for k in range(3):
+        store.set_progress(job.id, {"step": k})
+    store.finish(job.id, "succeeded", result=b"R")
+    store.set_progress(job.id, {"step": 9})  # refused by the final record: no change, no journal row
+    changes = store.changes(job.id, -1)
+    assert [c.state for c in changes] == ["queued", "running"] + ["running"] * 3 + ["succeeded"]
+    assert [c.seq for c in changes] == list(range(6))
+    assert [c.progress["step"] for c in changes[2:5]] == [0, 1, 2] and changes[-1].finished is not None
+    assert [c.seq for c in store.changes(job.id, 3)] == [4, 5]
+    # long jobs: only the newest changes are kept
+    other = store.create_job(b"{}", "h2")
+    for k in range(300):
+        store.set_progress(other.id, {"step": k})
+    kept = store.changes(other.id, -1)
+    assert len(kept) == 256 and kept[-1].progress["step"] == 299
+    store.delete(job.id)
+    assert store.changes(job.id, -1) == []
+
+
+def test_a_database_written_before_the_journal_gains_it(tmp_path):
+    root = tmp_path / "data"
+    s = JobStore(root)
+    job = s.create_job(b"{}", "h1")
+    s.close()
+    db = sqlite3.connect(root / "jobs.sqlite3")
+    db.executescript(
+        "DROP TRIGGER job_changes_insert; DROP TRIGGER job_changes_update; DROP TABLE job_changes"
+    )
+    db.close()
+    s = JobStore(root)  # reopened: the journal is created, the old record is intact
+    assert s.get(job.id).state == "queued" and s.changes(job.id, -1) == []
+    s.mark_running(job.id)
+    assert [c.state for c in s.changes(job.id, -1)] == ["running"]
+    s.close()
+
+
 def test_recover_after_crash(tmp_path):
     s = JobStore(tmp_path / "d")
     running = s.create_job(b"{}", "a")
