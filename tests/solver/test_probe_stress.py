@@ -138,7 +138,11 @@ def test_holzapfel_ogden_uniaxial_simulation(lam, fibre, table):
             3,
         )
         np.testing.assert_allclose(sol.probe_stress["inside"], iso.probe_stress["inside"], atol=1e-9)
-        np.testing.assert_allclose(sol.parameters, iso.parameters, atol=1e-10)
+        # the same equations, but not the same iterates: auto = Newton-Krylov, and the first
+        # tangent (at I4 = 1, the switch) differs, so the preconditioners differ; both states are
+        # converged to rtol 1e-11 and agree to ~1e-9 mm (the probe stresses above, to 1e-9 kPa,
+        # are what catches a fibre term wrongly on: its stress would be ~0.05 kPa here)
+        np.testing.assert_allclose(sol.parameters, iso.parameters, atol=5e-9)
     else:
         # and on in tension: the fibre part is most of the stress at λ = 1.1 (0.79 vs 0.27 kPa)
         assert sigma > 2.5 * ho_uniaxial(lam, along_fibre=False)
