@@ -27,7 +27,7 @@ from beat_lv import SIGMA_SCALE, beat_request  # noqa: E402
 from shared.simulation_request import SimulationRequest  # noqa: E402
 
 
-def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict:
+def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False, fit="first-beat") -> dict:
     from solver_service.simulate import run_simulation
 
     req = SimulationRequest.from_dict(
@@ -37,6 +37,7 @@ def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict
             dt=dt,
             sigma_scale=sigma_scale,
             prerun_beats=prerun,
+            fit=fit,
             **({} if strategy is None else {"strategy": strategy}),
         )
     )
@@ -68,6 +69,7 @@ def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False) -> dict
         "cpu_s": cpu,
         "inflation": sol.beat["inflation"],
         "prerun_edp_mmHg": sol.beat["prerun"]["edp_mmHg"],
+        "fit": sol.beat.get("fit"),
         "beats": sol.beat["beats"],
         "max_volume_error": float(sol.series["volume_error"].max()),
         "timings": sol.timings,
@@ -84,16 +86,21 @@ def print_run(r: dict) -> None:
     )
     print(
         "  beat  wall_s  steps  newton  factor.  mem_MB   EDV_mL  ESV_mL  EF_%  peak_mmHg  EDP_mmHg  "
-        "W_kPa.mL  W_mmHg.mL"
+        "W_kPa.mL  W_mmHg.mL  dEDV_mL"
     )
+    prev = None
     for b in r["beats"]:
         c = b["chambers"]["lv"]
+        dedv = "" if prev is None else f"{c['edv'] - prev:+8.2f}"
+        prev = c["edv"]
         print(
             f"  {b['beat']:4d}  {b['wall_s']:6.1f}  {b['steps']:5d}  {b['newton_iterations']:6d}  "
             f"{b['factorisations']:7d}  {b['peak_memory_mb']:6.0f}   {c['edv']:6.2f}  {c['esv']:6.2f}  "
             f"{100 * c['ef']:4.1f}  {c['peak_pressure']:9.1f}  {c['edp']:8.2f}  {c['work_kpa_ml']:8.1f}  "
-            f"{c['work_mmhg_ml']:9.0f}"
+            f"{c['work_mmhg_ml']:9.0f}  {dedv}"
         )
+    if r.get("fit"):
+        print(f"  circulation refitted after beat {r['fit']['after_beat']}: {r['fit']['chambers']}")
     if r["failure"]:
         print(f"  failure: {r['failure']}")
 
@@ -111,6 +118,12 @@ def main(argv=None) -> int:
         help="default: the example's (newton-krylov)",
     )
     ap.add_argument("--prerun", type=int, default=10, help="0D pre-run beats")
+    ap.add_argument(
+        "--fit",
+        default="first-beat",
+        choices=["none", "first-beat", "every-beat"],
+        help="beat.circulation.fit (default: the example's first-beat)",
+    )
     ap.add_argument("--refine", action="store_true", help="also run the 2x circumferential/longitudinal mesh")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", help="write the figures to this JSON file")
@@ -122,7 +135,7 @@ def main(argv=None) -> int:
     meshes = [a.mesh] + ([[2 * a.mesh[0], 2 * a.mesh[1], a.mesh[2]]] if a.refine else [])
     with threadpool_limits(limits=1):
         for mesh in meshes:
-            r = run_one(mesh, a.beats, a.dt, a.sigma_scale, a.strategy, a.prerun, a.quiet)
+            r = run_one(mesh, a.beats, a.dt, a.sigma_scale, a.strategy, a.prerun, a.quiet, a.fit)
             print_run(r)
             runs.append(r)
     if a.refine and all(r["beats"] for r in runs):

@@ -1,14 +1,15 @@
 """Write a heartbeat request for the human-size LV template: ``python examples/beat_lv.py [OUT.json]``.
 
-The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL), reduced
-Holzapfel–Ogden with the Jafari 2019 parameters (a 0.684, b 9.726, af 0.51, bf 15.779 kPa;
-``../shared/docs/physiology.md`` §1.2), helix fibres +60° (endocardium) to −60° (epicardium),
-the Lumens active stress (§2) with the calibrated ``sigma_scale``, the R1 closed loop with 0D
-atria and RV (§3.1), base fixed. Options: ``--mesh C L T`` element counts, ``--beats N``,
-``--dt S``, ``--sigma-scale S``; ``--mesh-file LV.json`` beats a derived LV of your own instead (e.g.
-one fitted to a segmentation, README "Modelling control meshes"): it needs the face sets
-``endocardium``, ``epicardium`` and ``base`` and the cavity ``lv``, and gets nodal helix fibres
-(+60° → −60°, ``shared.fibres``) unless it carries its own ``fibre_frame``.
+The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL), reduced Holzapfel–Ogden with
+the Jafari 2019 parameters (a 0.684, b 9.726, af 0.51, bf 15.779 kPa; ``../shared/docs/physiology.md``
+§1.2), helix fibres +60° (endocardium) to −60° (epicardium), the Lumens active stress (§2) with the
+calibrated ``sigma_scale``, the R1 closed loop with 0D atria and RV (§3.1), base fixed. Options: ``--mesh C
+L T`` element counts, ``--beats N``, ``--dt S``, ``--sigma-scale S``, ``--fit none|first-beat|every-beat``
+(``beat.circulation.fit``: the 0D LV refitted to the FE beat, ``solver_service/protocols/beat.py``);
+``--mesh-file LV.json`` beats a derived LV of your own instead (e.g. one fitted to a segmentation, README
+"Modelling control meshes"): it needs the face sets ``endocardium``, ``epicardium`` and ``base`` and the
+cavity ``lv``, and gets nodal helix fibres (+60° → −60°, ``shared.fibres``) unless it carries its own
+``fibre_frame``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ def beat_request(
     rtol: float = RTOL,
     mesh_doc: MeshDocument | None = None,
     stabilisation: float = BEAT_STABILISATION_KPA,
+    fit: str = "first-beat",
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -102,7 +104,8 @@ def beat_request(
             "dt_max_s": dt_max,
             "activation": [{"element_set": None, "onset_s": 0.0}],
             "active": {"model": "lumens", "sigma_scale": sigma_scale, "transverse_fraction": 0.3},
-            "circulation": {"model": "R1", "prerun_beats": prerun_beats},
+            # fit: the 0D LV refitted to the FE beat 1, circulation re-seeded (periodic from beat 2)
+            "circulation": {"model": "R1", "prerun_beats": prerun_beats, "fit": fit},
             "fe_chambers": {"lv": "lv"},
             "output": {"state_every_ms": state_every_ms},
         },
@@ -117,12 +120,13 @@ def main(argv=None) -> int:
     ap.add_argument("--beats", type=int, default=3)
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
+    ap.add_argument("--fit", default="first-beat", choices=["none", "first-beat", "every-beat"])
     ap.add_argument(
         "--mesh-file", help="a derived LV heart-mesh document (.json/.npz) instead of the template"
     )
     a = ap.parse_args(argv)
     doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
-    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc)
+    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit)
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0

@@ -498,9 +498,15 @@ def _beat(b: Any) -> dict[str, Any]:
                            −0.120 s); later entries override
     ``active``             ``{model: lumens | none, parameters: {LUMENS_PARAMETERS},
                            sigma_scale (1), transverse_fraction (0.3),
-                           contractility: [{element_set, scale}]}`` (scale 0.1 = infarct)
+                           contractility: [{element_set, scale}], c_update: euler | exact}``
+                           (scale 0.1 = infarct; c_update: the Lumens C step,
+                           solver_service/mechanics/lumens.py, default euler as §2.3)
     ``circulation``        ``{model: R1, parameters: {overrides}, initial_state: {overrides},
-                           prerun_beats (10)}``
+                           prerun_beats (10), fit: none | first-beat}``; ``first-beat``: after
+                           beat 1 each FE chamber's 0D law is fitted to its FE beat and the
+                           circulation re-run to periodicity with it (protocols/beat.py
+                           ``fit_elastance``, ``reseed``), so later beats start near the
+                           periodic state
     ``fe_chambers``        ``{chamber (lv|rv|la|ra): mesh cavity name}`` (at least one); the
                            other chambers stay 0D elastances
     ``inflation_steps``    load steps of the passive inflation to the pre-run's EDP (4)
@@ -542,8 +548,11 @@ def _beat(b: Any) -> dict[str, Any]:
              "onset_s": onset}
         )
     act = require_mapping(b.get("active", {}), "beat.active")
-    _unknown_keys(act, {"model", "parameters", "sigma_scale", "transverse_fraction", "contractility"},
-                  "beat.active")
+    _unknown_keys(act, {"model", "parameters", "sigma_scale", "transverse_fraction", "contractility",
+                        "c_update"}, "beat.active")
+    c_update = act.get("c_update", "euler")
+    if c_update not in ("euler", "exact"):
+        raise DocumentError("beat.active.c_update", f"must be 'euler' or 'exact', got {c_update!r}")
     model = act.get("model", "lumens")
     if model not in ACTIVE_MODELS:
         raise DocumentError("beat.active.model", f"must be one of {', '.join(ACTIVE_MODELS)}, got {model!r}")
@@ -567,7 +576,12 @@ def _beat(b: Any) -> dict[str, Any]:
              "scale": _number(c.get("scale"), f"beat.active.contractility[{i}].scale", minimum=0.0)}
         )
     circ = require_mapping(b.get("circulation", {}), "beat.circulation")
-    _unknown_keys(circ, {"model", "parameters", "initial_state", "prerun_beats"}, "beat.circulation")
+    _unknown_keys(circ, {"model", "parameters", "initial_state", "prerun_beats", "fit"}, "beat.circulation")
+    fit = circ.get("fit", "none")
+    if fit not in ("none", "first-beat", "every-beat"):
+        raise DocumentError(
+            "beat.circulation.fit", f"must be 'none', 'first-beat' or 'every-beat', got {fit!r}"
+        )
     cmodel = circ.get("model", "R1")
     if cmodel not in CIRCULATION_MODELS:
         raise DocumentError(
@@ -597,12 +611,14 @@ def _beat(b: Any) -> dict[str, Any]:
             "sigma_scale": _number(act.get("sigma_scale", 1.0), "beat.active.sigma_scale", minimum=0.0),
             "transverse_fraction": eta,
             "contractility": contractility,
+            "c_update": c_update,
         },
         "circulation": {
             "model": cmodel,
             "parameters": _numbers(circ.get("parameters", {}), "beat.circulation.parameters"),
             "initial_state": _numbers(circ.get("initial_state", {}), "beat.circulation.initial_state"),
             "prerun_beats": _integer(circ.get("prerun_beats", 10), "beat.circulation.prerun_beats", 0),
+            "fit": fit,
         },
         "fe_chambers": dict(fe),
         "inflation_steps": _integer(b.get("inflation_steps", 4), "beat.inflation_steps", 1),

@@ -42,6 +42,13 @@ class LumensParameters:
     ``"exact"`` (our option, see :func:`update`): same lagging of C_L and T on Lsc_n, but F_rise and
     the decay weight integrated exactly over the step; it removes the Δt/2 lag of the rise and the
     explicit-decay error (twitch samples within 0.04 % at Δt = 5 ms instead of −12 %).
+
+    The default stays ``"euler"``: it is the scheme physiology.md §2.3 specifies and verifies
+    (the §2.7 twitch table within 0.5 % at 1 and 5 ms), and where it is used the difference does
+    not show: the heartbeat keeps Δt = 1 ms until every activation is 0.55 s old (C back near
+    C_rest), and one beat of the 4x2x1 human LV gave EDV 77.938 / 77.935 mL, ESV 43.196 /
+    43.200 mL and W 337.56 / 337.54 kPa·mL with euler / exact (≤ 0.01 %). ``"exact"``
+    (``beat.active.c_update``) is for larger systolic steps, where Euler's lag grows with Δt.
     """
 
     sigma_act: float = 120.0

@@ -22,6 +22,13 @@ Sequence (``../shared/docs/physiology.md`` §2–§3, §5.1):
 4. **Beats**: metrics per beat and chamber (EDV, ESV, SV, EF, peak p, EDP, W = −∮ p dV);
    the run stops after ``beats`` or when every FE chamber's EDV changed by less than
    ``steady_state_ml`` from the previous beat.
+5. **Fit** (``circulation.fit: first-beat``): the pre-run's elastance LV is not the FE heart
+   (R1's LV fills to 129 mL and ejects 71 mL; the human FE LV 79 and 35), so the 0D RV
+   out-pumps the FE LV and EDV drifts beat after beat. After beat 1 each FE chamber's
+   §3.1 law (emin through its ED point, eact over φ > 0.5, v0 kept) is fitted to its FE beat
+   (:func:`fit_elastance`) and R1 is re-run ``prerun_beats`` beats from the current
+   volumes with the fitted chambers (:func:`reseed`); its end state, with the FE volumes
+   and pressures put back (blood volume conserved), starts beat 2.
 
 Progress dicts (between Newton iterations and after every accepted step): ``beat``, ``t``,
 ``cycle_time``, ``phase``, ``step``, ``newton_iteration``, ``residual``, ``volume_error``,
@@ -61,6 +68,7 @@ from .zero_d import ML_TO_MM3, CirculationStep
 
 Progress = Callable[[dict], None]
 IN_VALVE = {"lv": "mv", "rv": "tv"}
+RESEED_BEATS = 30  # R1 alone with fitted chambers: within 0.01 mL of periodic after 20 beats
 OUT_VALVE = {"lv": "av", "rv": "pvv"}
 
 
@@ -137,7 +145,9 @@ def build_beat(request: SimulationRequest) -> BeatModel:
             raise DocumentError("fibres.rule", "the Lumens active stress acts along fibres; set fibres.rule")
         try:
             lp = lm.LumensParameters(
-                **beat["active"]["parameters"], sigma_scale=beat["active"]["sigma_scale"]
+                **beat["active"]["parameters"],
+                sigma_scale=beat["active"]["sigma_scale"],
+                c_update=beat["active"].get("c_update", "euler"),
             )
         except ValueError as exc:
             raise DocumentError("beat.active.parameters", str(exc)) from None
@@ -212,6 +222,60 @@ def _prerun(params: R1Parameters, beats: int, cycle: float) -> tuple[r1.R1State,
         last = loop_summary(tr, beats - 1)
         info["last_beat"] = {k: float(v) for k, v in last.items() if k.startswith(("lv_", "rv_"))}
     return state, info
+
+
+def fit_elastance(t, v_ml, p_mmhg, block, cycle: float) -> dict[str, float]:
+    """The §3.1 chamber law p = (emin + eact·φ(t))·(V − v0) fitted to one FE beat (mmHg, mL).
+
+    ``v0`` stays the block's (R1's 10 mL for the LV): the FE heart's end-systolic volume lies
+    below its unloaded cavity volume, so a line through the FE EDPVR's own intercept would put
+    end systole at V < v0. ``emin`` is the secant through the FE end-diastolic point (the
+    beat's last sample, t = kT: the next beat's ventricular onset): EDP/(EDV − v0), so the fitted
+    chamber fills to the FE EDV at the FE EDP. ``eact``: least squares of
+    p − emin·(V − v0) = eact·φ(t)·(V − v0) over the samples with φ > 0.5 (the ESPVR side), φ
+    the block's own activation pulse. Arrays (n,) of one beat; ``block`` an
+    :class:`~solver_service.circulation.parameters.Elastance`.
+    """
+    from ..circulation.activation import activation
+
+    t, v, p = (np.asarray(a, dtype=float) for a in (t, v_ml, p_mmhg))
+    v0 = float(block.v0)
+    if not (v[-1] > v0 and p[-1] > 0):
+        raise ValueError(f"the end-diastolic point ({v[-1]!r} mL, {p[-1]!r} mmHg) is not above v0 = {v0} mL")
+    emin = float(p[-1] / (v[-1] - v0))
+    phi = activation(t, block.onset, block.contraction, block.relaxation, cycle)
+    act = phi > 0.5
+    a = phi[act] * (v[act] - v0)
+    eact = float(np.dot(a, p[act] - emin * (v[act] - v0)) / np.dot(a, a))
+    if not eact > 0:
+        raise ValueError(f"the fitted active elastance is not positive ({eact!r} mmHg/mL)")
+    return {"emin": emin, "eact": eact, "v0": v0}
+
+
+def reseed(
+    state: r1.R1State, params: R1Parameters, fits: dict, beats: int, cycle: float, chambers, v_ml, p_mmhg
+):
+    """The circulation re-initialised for the fitted FE chambers (the ``fit: first-beat`` rule).
+
+    R1 runs ``beats`` beats from the current compartment volumes with each FE chamber replaced
+    by its fitted elastance law (:func:`fit_elastance`); its end state (a beat boundary) gets
+    the FE chamber volumes and pressures back, the volume difference taken from the systemic
+    veins, so the total blood volume is unchanged (:func:`_with_fe_chambers`).
+    """
+    over = params.to_dict()
+    for ch, f in fits.items():
+        over[ch] = {**over[ch], **f}
+    fitted = R1Parameters.from_dict(over, path="beat.circulation.fit")
+    n = max(1, round(cycle / 1e-3))
+    tr = r1.run(
+        fitted,
+        beats=beats,
+        dt=cycle / n,
+        scheme="be",
+        state0=r1.state_from_volumes(state.volumes, 0.0, fitted),
+    )
+    seeded = r1.state_from_volumes(tr.volumes[-1], state.t, params)
+    return _with_fe_chambers(seeded, params, chambers, v_ml, p_mmhg)
 
 
 def _with_fe_chambers(state: r1.R1State, params, chambers, v_ml, p_mmhg) -> r1.R1State:
@@ -445,6 +509,7 @@ def run_beat(
     t_loop = time.perf_counter()
     scale = None
     sigma_f = None  # the Lumens fibre stress (E, q) kPa of the last committed step
+    fit_info = None
     if resume is not None:
         _restore_record(resume_from, model, series, samples, beats_out)
         r = resume
@@ -457,6 +522,7 @@ def run_beat(
         )
         x_prev, P_prev, dt_last = r["x_prev"], r["P_prev"], r["dt_last"]
         phase = dict(r["phase"])
+        fit_info = resume_from.beat.get("fit")
         beat_start = {
             "wall": time.perf_counter() - r["beat_wall_s"],
             "steps": r["beat_steps"],
@@ -583,6 +649,30 @@ def run_beat(
                 / 1024.0,  # process peak RSS
             )
             beats_out.append(m)
+            rule = beat["circulation"].get("fit", "none")
+            more = len(beats_out) < beat["beats"]  # no refit after the last beat
+            if more and ((rule == "first-beat" and beat_index == 0) or rule == "every-beat"):
+                fits = {
+                    ch: fit_elastance(
+                        np.asarray(series["t"])[-m["steps"] - 1 :],
+                        np.asarray(series[f"{ch}.v_ml"])[-m["steps"] - 1 :],
+                        np.asarray(series[f"{ch}.p_kpa"])[-m["steps"] - 1 :] / MMHG_TO_KPA,
+                        getattr(model.params, ch),
+                        T,
+                    )
+                    for ch in chambers
+                }
+                state = reseed(
+                    state,
+                    model.params,
+                    fits,
+                    RESEED_BEATS,
+                    T,
+                    chambers,
+                    res.V / ML_TO_MM3,
+                    P / MMHG_TO_KPA,
+                )
+                fit_info = {"after_beat": beat_index + 1, "chambers": fits}
             beat_index += 1
             beat_start = {"wall": time.perf_counter(), "steps": 0, "its": 0, "fact": solver.factorisations}
             if len(beats_out) >= 2 and all(
@@ -593,6 +683,7 @@ def run_beat(
                 break
     extra = {
         "prerun": prerun,
+        "fit": fit_info,
         "inflation": inflation_info,
         "loop_wall_s": time.perf_counter() - t_loop,
         "steady_state": len(beats_out) < beat["beats"] and outcome == "converged",

@@ -229,3 +229,53 @@ def test_step_size_rule():
     assert 0.79 + _next_dt(model, b, 0.79, 0.005, False, None) <= 0.8 + 1e-12
     assert 0.797 + _next_dt(model, b, 0.797, 0.005, False, None) == pytest.approx(0.8)
     assert _next_dt(model, b, 0.1, 0.001, False, 0.00025) == pytest.approx(0.00025)
+
+
+def test_fit_elastance_recovers_the_0d_lv_from_its_own_beat():
+    # Known answer: a beat of R1 alone is exactly p = (emin + eact·φ)(V − v0) in its LV, so the
+    # fit rule of circulation.fit (secant through the end-diastolic point, least-squares eact
+    # over φ > 0.5) must return the parameters it ran with.
+    from solver_service.circulation import r1
+    from solver_service.circulation.parameters import R1Parameters
+    from solver_service.protocols.beat import fit_elastance
+
+    over = R1Parameters.from_dict({"heart_rate": 75}).to_dict()
+    over["lv"] = {**over["lv"], "emin": 0.19, "eact": 2.7}
+    params = R1Parameters.from_dict(over)
+    tr = r1.run(params, beats=2, dt=1e-3, scheme="be")
+    s = tr.beat(1)
+    v, p = tr.compartment("lv")
+    fit = fit_elastance(tr.t[s], v[s], p[s], params.lv, params.cycle_length)
+    assert fit == pytest.approx({"emin": 0.19, "eact": 2.7, "v0": params.lv.v0}, rel=1e-9)
+
+
+def test_reseed_conserves_blood_and_puts_the_fe_chamber_back():
+    from solver_service.circulation import r1
+    from solver_service.circulation.parameters import R1Parameters
+    from solver_service.protocols.beat import reseed
+
+    params = R1Parameters.from_dict({"heart_rate": 75})
+    state = r1.initial_state(params)
+    state = r1.R1State(1.6, state.volumes, state.pressures, state.flows, state.valves)  # at t = 2T
+    fits = {"lv": {"emin": 0.19, "eact": 2.7, "v0": 10.0}}
+    new = reseed(state, params, fits, 3, params.cycle_length, ("lv",), [78.0], [12.5])
+    assert new.t == 1.6
+    assert new.volumes.sum() == pytest.approx(params.total_volume, rel=1e-12)
+    k = r1.COMPARTMENTS.index("lv")
+    assert new.volumes[k] == 78.0 and new.pressures[k] == 12.5
+    with pytest.raises(DocumentError, match="fit"):
+        SimulationRequest.from_dict(
+            beat_request((4, 2, 1), beats=1)
+            | {"beat": {**beat_request((4, 2, 1))["beat"], "circulation": {"fit": "always"}}}
+        )
+
+
+def test_c_update_option_is_parsed_and_checked(coarse):
+    d = copy.deepcopy(coarse)
+    assert SimulationRequest.from_dict(d).beat["active"]["c_update"] == "euler"  # §2.3 default
+    d["beat"]["active"]["c_update"] = "exact"
+    assert SimulationRequest.from_dict(d).beat["active"]["c_update"] == "exact"
+    d["beat"]["active"]["c_update"] = "rk4"
+    with pytest.raises(DocumentError) as exc:
+        SimulationRequest.from_dict(d)
+    assert exc.value.path == "beat.active.c_update"
