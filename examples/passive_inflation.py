@@ -28,8 +28,8 @@ DOF map; :mod:`solver_service.mechanics.constraints`):
   free.
 
 The ring constraints are linearised (small rotations): a ring that rotates by an angle θ is
-stretched by O(θ² r) — ``ring_distance_change_mm`` in the output reports it (the BiV base twists
-by ~10° under these loads).
+stretched by O(θ² r) — ``ring_distance_change_mm`` in the output reports it (the rings turn by
+10-20° under these loads: 5-6 mm on the BiV base and the four-chamber AV rings).
 
 Run from the repository root::
 
