@@ -107,7 +107,7 @@ def print_run(r: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mesh", nargs=3, type=int, default=[6, 4, 1], metavar=("C", "L", "T"))
+    ap.add_argument("--mesh", nargs=3, type=int, default=[6, 3, 1], metavar=("C", "L", "T"))
     ap.add_argument("--beats", type=int, default=3)
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)

@@ -37,7 +37,7 @@ STRATEGY, RTOL = "newton-krylov", 1e-6
 
 
 def beat_request(
-    mesh=(6, 4, 1),
+    mesh=(6, 3, 1),
     beats: int = 3,
     dt: float = 0.001,
     dt_max: float = 0.005,
@@ -116,7 +116,7 @@ def beat_request(
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", nargs="?", default="beat_lv.json")
-    ap.add_argument("--mesh", nargs=3, type=int, default=[6, 4, 1], metavar=("C", "L", "T"))
+    ap.add_argument("--mesh", nargs=3, type=int, default=[6, 3, 1], metavar=("C", "L", "T"))
     ap.add_argument("--beats", type=int, default=3)
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
