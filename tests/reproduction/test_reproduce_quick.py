@@ -1,6 +1,6 @@
 """``hermite-heart reproduce jafari2019 --quick``: one beat of the coarse biventricular heart, healthy
-and infarct side by side, end to end (benchmark: ~25 min on the loaded 2-core machine, several
-minutes on a quiet one).
+and infarct side by side, end to end, with the unloading check alongside (benchmark: one coarse beat is
+~120 s of CPU per case, ~11 min wall at load 10; several minutes on a quiet machine).
 
 Checks what must hold for any correct run, not the paper's numbers (those are the README's
 measured table): every output is written, the loops are counter-clockwise (positive work), the
