@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         dt_s=args.dt,
         prerun_beats=args.prerun_beats,
+        fit=args.fit,
         sigma_scale=args.sigma_scale,
         reference=None if args.reference is None else Path(args.reference),
     )
@@ -141,5 +142,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
     p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")
     p.add_argument("--prerun-beats", type=int, default=10, help="0D pre-run beats (default 10)")
+    p.add_argument(
+        "--fit",
+        choices=["none", "first-beat", "every-beat"],
+        default="none",
+        help="refit the 0D laws of the FE ventricles to their FE beat and re-run R1 to periodicity "
+        "(beat.circulation.fit; default none)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
     p.set_defaults(func=run)

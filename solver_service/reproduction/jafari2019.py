@@ -79,6 +79,7 @@ class Options:
     workers: int = 2
     dt_s: float = 0.002
     prerun_beats: int = 10
+    fit: str = "none"  # beat.circulation.fit of both cases (none | first-beat | every-beat)
     sigma_scale: float | None = None  # Lumens sigma_act scale (None: protocol.SIGMA_SCALE)
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     convergence: bool = False  # also run the refined mesh (same settings) and compare
@@ -247,7 +248,12 @@ def run_cases(
     deadline = None if limit_min is None else time.time() + 60.0 * limit_min
     from shared.solution_document import SolutionDocument
 
-    common: dict[str, Any] = {"beats": beats, "dt_s": opts.dt_s, "prerun_beats": opts.prerun_beats}
+    common: dict[str, Any] = {
+        "beats": beats,
+        "dt_s": opts.dt_s,
+        "prerun_beats": opts.prerun_beats,
+        "fit": opts.fit,
+    }
     if opts.sigma_scale is not None:
         common["sigma_scale"] = opts.sigma_scale
     requests = {

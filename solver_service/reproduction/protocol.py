@@ -57,6 +57,7 @@ def jafari_request(
     heart_rate_bpm: float = 75.0,
     sigma_scale: float = SIGMA_SCALE,
     prerun_beats: int = 10,
+    fit: str = "none",
     state_every_ms: float = 10.0,
     fixed_face_set: str = "base",
     label: str = "",
@@ -72,6 +73,10 @@ def jafari_request(
         Element set whose contractility is scaled by :data:`INFARCT_SCALE`.
     dt_s, dt_max_s : float
         Time step (s) where activations rise or valves move, and the diastolic step.
+    fit : str
+        ``beat.circulation.fit``: ``none``, ``first-beat`` or ``every-beat`` — refit the FE
+        chambers' 0D laws to the FE beat and re-run R1 to periodicity from the current volumes
+        (protocols/beat.py), so that later beats start near the coupled periodic state.
     """
     chambers = {k: k for k in mesh.cavities if k in ("lv", "rv", "la", "ra")}
     if not chambers:
@@ -117,7 +122,7 @@ def jafari_request(
             "dt_max_s": float(max(dt_max_s, dt_s)),
             "activation": activation,
             "active": active,
-            "circulation": {"model": "R1", "prerun_beats": int(prerun_beats)},
+            "circulation": {"model": "R1", "prerun_beats": int(prerun_beats), "fit": str(fit)},
             "fe_chambers": chambers,
             "output": {"state_every_ms": float(state_every_ms)},
         },

@@ -79,6 +79,11 @@ def test_request_is_the_paper_setup(biv):
     assert req.fibres["rule"] == "nodal"
     healthy = SimulationRequest.from_dict(jafari_request(mesh, beats=2))
     assert healthy.beat["active"]["contractility"] == []
+    assert healthy.beat["circulation"]["fit"] == "none"
+    refit = SimulationRequest.from_dict(jafari_request(mesh, beats=2, fit="first-beat"))
+    assert refit.beat["circulation"]["fit"] == "first-beat"
+    with pytest.raises(DocumentError, match="beat.circulation.fit"):
+        jafari_request(mesh, beats=2, fit="sometimes")
     # atria (element sets LA/RA) twice as stiff and activated 120 ms earlier
     la = with_element_set(mesh, "LA", mesh.element_sets["RV"][:2])
     r4 = SimulationRequest.from_dict(jafari_request(la, beats=1))
