@@ -145,9 +145,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument(
         "--fit",
         choices=["none", "first-beat", "every-beat"],
-        default="none",
+        default="first-beat",
         help="refit the 0D laws of the FE ventricles to their FE beat and re-run R1 to periodicity "
-        "(beat.circulation.fit; default none)",
+        "(beat.circulation.fit; default first-beat: periodic by beat 4 on the coarse BiV)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
     p.set_defaults(func=run)

@@ -79,7 +79,9 @@ class Options:
     workers: int = 2
     dt_s: float = 0.002
     prerun_beats: int = 10
-    fit: str = "none"  # beat.circulation.fit of both cases (none | first-beat | every-beat)
+    # beat.circulation.fit of both cases (none | first-beat | every-beat): first-beat reaches the
+    # periodic criterion by beat 4 (README "Reproducing the paper"); none keeps R1's own elastances
+    fit: str = "first-beat"
     sigma_scale: float | None = None  # Lumens sigma_act scale (None: protocol.SIGMA_SCALE)
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     convergence: bool = False  # also run the refined mesh (same settings) and compare
