@@ -258,25 +258,41 @@ def biventricular_control(
     def glued(a: int, j: int) -> bool:
         return a in (-1, k + 1) or j == -1
 
-    if insertion == "regular":
-        nodes = [*layers[0], *layers[1]]
-        c_img: dict[tuple[int, int], int] = {}
-        d_img: dict[tuple[int, int], int] = {}
-        rv_free: list[tuple[int, int]] = []
-        chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
-        for a, j in chart:
-            if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
-                continue
-            if glued(a, j):
-                if a == -1:
-                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
-                elif a == k + 1:
-                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
-                else:
-                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
-            else:
-                rv_free.append((a, j))
+    junction = insertion != "regular"
 
+    def second_ring(a: int, j: int) -> int:
+        """The LV node of the epicardium's second ring round sector A under inner-loop node (a, j)."""
+        if a == 0:
+            return epi + side_id(-2, j)
+        if a == k:
+            return epi + side_id(k + 2, j)
+        return epi + cap_id(a, 2)
+
+    # the RV sheet's chart nodes: glued onto the LV epicardium's first ring (c endocardial, d
+    # epicardial images), standing on its second ring (junction: the inner loop, d glued), or free
+    nodes = [*layers[0], *layers[1]]
+    c_img: dict[tuple[int, int], int] = {}
+    d_img: dict[tuple[int, int], int] = {}
+    rv_free: list[tuple[int, int]] = []
+    rv_inner: list[tuple[int, int]] = []
+    chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
+    for a, j in chart:
+        if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
+            continue
+        if glued(a, j):
+            if a == -1:
+                c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
+            elif a == k + 1:
+                c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
+            else:
+                c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
+        elif junction and (a in (0, k) or j == 0):
+            d_img[(a, j)] = second_ring(a, j)
+            rv_inner.append((a, j))
+        else:
+            rv_free.append((a, j))
+
+    if not junction:
         # free nodes: R shrunk onto sector A (chart box [-1, k+1] x [-1, rows] -> [0, k] x [0, rows])
         fa = np.array([(a + 1) * k / (k + 2) for a, _ in rv_free])
         fj = np.array([(j + 1) * rows / (rows + 1) for _, j in rv_free])
@@ -312,13 +328,6 @@ def biventricular_control(
         # extraordinary nodes, a Y junction of the three walls as at a real insertion. The second
         # ring is the interventricular groove on the epicardium; the sheet's inner-loop endocardial
         # nodes c, free, are the RV cavity's horns (tagged creases).
-        def second_ring(a: int, j: int) -> int:
-            if a == 0:
-                return epi + side_id(-2, j)
-            if a == k:
-                return epi + side_id(k + 2, j)
-            return epi + cap_id(a, 2)
-
         def first_ring(a: int, j: int) -> int:
             """The LV node the horn at inner-loop node (a, j) leans towards (the Y's interior node)."""
             if (a, j) == (0, 0):
@@ -330,28 +339,6 @@ def biventricular_control(
             if a == k:
                 return epi + side_id(k + 1, j)
             return epi + cap_id(a, 1)
-
-        nodes = [*layers[0], *layers[1]]
-        c_img: dict[tuple[int, int], int] = {}
-        d_img: dict[tuple[int, int], int] = {}
-        rv_free: list[tuple[int, int]] = []
-        rv_inner: list[tuple[int, int]] = []
-        chart = [(a, j) for j in range(-1, rows + 1) for a in range(-1, k + 2)]
-        for a, j in chart:
-            if (a, j) != canon(a, j) or (j == -1 and a in (-1, k + 1)):
-                continue
-            if glued(a, j):
-                if a == -1:
-                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(0, j), epi + side_id(-1, j)
-                elif a == k + 1:
-                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(k, j), epi + side_id(k + 1, j)
-                else:
-                    c_img[(a, j)], d_img[(a, j)] = epi + side_id(a, 0), epi + cap_id(a, 1)
-            elif a in (0, k) or j == 0:
-                d_img[(a, j)] = second_ring(a, j)
-                rv_inner.append((a, j))
-            else:
-                rv_free.append((a, j))
 
         rs1, rl1 = lv_epi
         P0 = np.array(nodes)
