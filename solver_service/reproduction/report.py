@@ -169,19 +169,24 @@ def convergence_rows(coarse: dict[str, list[dict]], fine: dict[str, list[dict]],
     return rows
 
 
-def write_convergence(
-    rows: list[dict], out_dir: Path, chosen: str, finer: str, beat: int, region: dict
-) -> None:
-    """DIR/convergence.csv (full precision) and DIR/convergence.md."""
-    out_dir = Path(out_dir)
+def _write_rows_csv(rows: list[dict], path: Path) -> None:
+    """One CSV row per dict (the first dict's keys as the header): floats at full precision, None empty."""
     keys = list(rows[0])
-    with (out_dir / "convergence.csv").open("w", newline="") as fh:
+    with Path(path).open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(keys)
         for r in rows:
             w.writerow(
                 ["" if r[k] is None else (repr(r[k]) if isinstance(r[k], float) else r[k]) for k in keys]
             )
+
+
+def write_convergence(
+    rows: list[dict], out_dir: Path, chosen: str, finer: str, beat: int, region: dict
+) -> None:
+    """DIR/convergence.csv (full precision) and DIR/convergence.md."""
+    out_dir = Path(out_dir)
+    _write_rows_csv(rows, out_dir / "convergence.csv")
     lines = [
         f"Mesh convergence at beat {beat}: the chosen mesh ({chosen}) against one refinement ({finer}, "
         f"infarct {100 * region['fraction']:.1f} % of the LV wall); same settings, same beat.",
@@ -265,14 +270,7 @@ def write_table(rows: list[dict], out_dir: Path, caption: str) -> tuple[Path, Pa
     """DIR/table3.csv (full precision) and DIR/table3.md (rounded, with ``caption``)."""
     out_dir = Path(out_dir)
     csv_path, md_path = out_dir / "table3.csv", out_dir / "table3.md"
-    keys = list(rows[0])
-    with csv_path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(keys)
-        for r in rows:
-            w.writerow(
-                ["" if r[k] is None else (repr(r[k]) if isinstance(r[k], float) else r[k]) for k in keys]
-            )
+    _write_rows_csv(rows, csv_path)
     lines = [
         caption,
         "",
