@@ -219,20 +219,21 @@ def fit_to_surfaces(
     current = control
     mesh, quality = derive(current)
     for it in range(int(iterations) + 1):
-        pts_all, res_all, W_rows = [], [], []
+        dist_all, res_all, W_rows = [], [], []
+        values = mesh.element_values()  # once per derivation, shared by every fitted face set
         for name, V, T in surfaces:
             faces = mesh.face_sets[name]
             el, xi, w = _samples(faces, samples)
-            pts, _ = at_points(mesh.element_values(), el, xi)
+            pts, _ = at_points(values, el, xi)
             proj, dist = project_to_mesh(pts, V, T)
             per_target[name].append((float(np.sqrt(np.mean(dist**2))), float(dist.max())))
             corners = mesh.elements[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(samples * samples)]]
             W = np.zeros((pts.shape[0], N))
             np.add.at(W, (np.repeat(np.arange(pts.shape[0]), 4), corners.ravel()), w.ravel())
-            pts_all.append(dist)
+            dist_all.append(dist)
             res_all.append(proj - pts)
             W_rows.append(W)
-        dist = np.concatenate(pts_all)
+        dist = np.concatenate(dist_all)
         rms_hist.append(float(np.sqrt(np.mean(dist**2))))
         max_hist.append(float(dist.max()))
         if progress is not None:
