@@ -26,7 +26,9 @@ def test_head_healthz(service):
 
 
 def test_five_identical_requests_at_once_share_one_solve(service):
-    body = inflation_request(pressure=0.3337, steps=2)  # a value no other test submits
+    # a value no other test submits; 200 steps keep the job active until all five have arrived
+    # (with 2 steps it could finish first, and a late one then reused its result under a new id)
+    body = inflation_request(pressure=0.3337, steps=200)
     out: list[dict] = []
 
     def submit() -> None:
