@@ -26,8 +26,9 @@ same Li–Kobbelt pipeline (``../shared/docs/hermite-subdivision.md`` §3–§4)
 Sets: face sets ``lv_endocardium``, ``rv_endocardium``, ``la_endocardium``,
 ``ra_endocardium``, ``epicardium``, one per orifice (``aortic_orifice``, ``pulmonary_orifice``,
 ``pv_1..4``, ``svc``, ``ivc``: the hole's walls), ``septum_rv`` / ``atrial_septum_ra`` (the
-septa's right sides) and ``mitral_annulus`` / ``tricuspid_annulus``
-(the interior faces in the AV plane); node sets of the same names (the rim nodes on the
+septa's right sides), ``mitral_annulus`` / ``tricuspid_annulus`` (the interior faces in the AV
+plane of the capsule and of the sheet) and ``av_plane`` (both: the whole AV plane, the valve plane
+the Jafari reproduction holds fixed); node sets of the same names (the rim nodes on the
 endocardial side; for the AV rings the endocardial ring) and ``av_plane`` (every node in the AV
 plane); element sets ``LV``, ``RV``, ``LA``, ``RA``, ``septum``, ``atrial_septum``, ``apex``,
 the AHA-like LV regions ``{basal,mid,apical}_{anterior,lateral,inferior,septal}`` and
@@ -385,6 +386,8 @@ def four_chamber_control(
     top_rv = sel(lambda t: t[0] == "sheet" and t[2] == rows_v - 1)
     face_sets["mitral_annulus"] = faces(top_v, 3)
     face_sets["tricuspid_annulus"] = faces(top_rv, 3)
+    # the whole AV plane (the fibrous skeleton's cross-section: every interior face in z = base_z)
+    face_sets["av_plane"] = np.vstack([face_sets["mitral_annulus"], face_sets["tricuspid_annulus"]])
     node_sets["mitral_annulus"] = np.array([side_id(i, rows_v) for i in range(nc)], dtype=np.int64)
     node_sets["tricuspid_annulus"] = np.unique(
         np.array(

@@ -36,6 +36,7 @@ from .infarct import TARGET_FRACTION, grow_infarct
 from .protocol import jafari_request, with_element_set, with_fibres
 
 INFARCT_SET = "infarct"
+CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's names
 # Template resolutions (biventricular k, rows): coarse (the default and --quick) and its refinement;
 # both below the k >= 4 that the extraordinary (junction) RV insertion needs, so the regular one
 # (whose rv_depth the geometries below are sized for).
@@ -63,6 +64,46 @@ GEOMETRIES: dict[str, dict[str, Any]] = {
     },
     "ed": {},
 }
+# Four-chamber template (shared.templates.four_chamber): k elements across a sector, rows_v
+# ventricular and rows_a atrial rows (k >= 4, rows_v >= 5, rows_a >= 4 leave room for the
+# orifices). Coarse: the smallest (230 elements, min scaled Jacobian 0.244 on the unloaded
+# geometry); refined: 376 elements (0.239). The template's default k 5, rows 8/6 (430 elements)
+# inverts an element on the unloaded geometry (min scaled Jacobian -0.11), so it is not used.
+FOUR_CHAMBER_RESOLUTIONS = {
+    "coarse": {"k": 4, "rows_v": 5, "rows_a": 4},
+    "refined": {"k": 5, "rows_v": 7, "rows_a": 5},
+}
+# Four-chamber geometries: "unloaded" the ventricles of the unloaded biventricular geometry
+# (cavities LV 49.8 / RV 46.3 mL, paper 49 / 47) with the atria scaled with the mitral ring
+# (LA endocardium 21 x 20 mm: LA 31.0 / RA 25.0 mL at zero pressure; R1's atria hold 70 mL at
+# ~4-8 mmHg); "ed" the template's own end-diastolic size (LV 115 / RV 128 / LA 79 / RA 74 mL).
+FOUR_CHAMBER_GEOMETRIES: dict[str, dict[str, Any]] = {
+    "unloaded": {
+        "lv_endo": (19.0, 46.0),
+        "lv_epi": (33.5, 56.0),
+        "base_z": 14.0,
+        "la_axes": (21.0, 20.0),
+        "rv_depth": 15.0,
+        "ra_depth": 10.0,
+    },
+    "ed": {},
+}
+
+
+def template_options(name: str, resolution: str = "coarse", geometry: str = "ed") -> dict[str, Any]:
+    """Template keyword arguments of a mesh name, resolution and geometry (DocumentError if unknown)."""
+    if name not in ("biventricular", "four-chamber"):
+        raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
+    resolutions, geometries = (
+        (RESOLUTIONS, GEOMETRIES)
+        if name == "biventricular"
+        else (FOUR_CHAMBER_RESOLUTIONS, FOUR_CHAMBER_GEOMETRIES)
+    )
+    if resolution not in resolutions:
+        raise DocumentError("resolution", f"must be one of {sorted(resolutions)}, got {resolution!r}")
+    if geometry not in geometries:
+        raise DocumentError("geometry", f"must be one of {sorted(geometries)}, got {geometry!r}")
+    return {**resolutions[resolution], **geometries[geometry]}
 
 
 @dataclass(frozen=True)
@@ -95,19 +136,13 @@ class Options:
 def heart_mesh(name: str, resolution: str = "coarse", geometry: str = "ed") -> MeshDocument:
     """The template mesh of the reproduction, with nodal fibres (template rule).
 
-    ``geometry`` picks the biventricular size (:data:`GEOMETRIES`); the four-chamber template has
-    one size.
+    ``resolution`` and ``geometry`` pick the template options (:func:`template_options`:
+    :data:`RESOLUTIONS` / :data:`GEOMETRIES` for the biventricular mesh,
+    :data:`FOUR_CHAMBER_RESOLUTIONS` / :data:`FOUR_CHAMBER_GEOMETRIES` for the four-chamber one).
     """
     from shared.templates import TEMPLATES
 
-    if name not in ("biventricular", "four-chamber"):
-        raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
-    if resolution not in RESOLUTIONS:
-        raise DocumentError("resolution", f"must be one of {sorted(RESOLUTIONS)}, got {resolution!r}")
-    if geometry not in GEOMETRIES:
-        raise DocumentError("geometry", f"must be one of {sorted(GEOMETRIES)}, got {geometry!r}")
-    opts = {**RESOLUTIONS[resolution], **GEOMETRIES[geometry]} if name == "biventricular" else {}
-    return with_fibres(TEMPLATES[name](**opts))
+    return with_fibres(TEMPLATES[name](**template_options(name, resolution, geometry)))
 
 
 def geometry_of(opts: Options) -> str:
@@ -214,7 +249,7 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
         mesh = with_fibres(MeshDocument.from_dict(document_files.load(opts.reference)))
         unload_info = dict(mesh.metadata.get("unloading", {}))
         vols = cavity_volumes_ml(mesh)
-        unload_info["volumes_ml"] = {f"{c}_unloaded_ml": vols[c] for c in ("lv", "rv") if c in vols}
+        unload_info["volumes_ml"] = {f"{c}_unloaded_ml": vols[c] for c in CHAMBERS if c in vols}
         unload_info["reference"] = str(opts.reference)
     else:
         mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts))
@@ -229,7 +264,7 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
         vols = cavity_volumes_ml(mesh)
         unload_info = {
             "method": "template sized as the zero-pressure reference",
-            "volumes_ml": {f"{c}_unloaded_ml": vols[c] for c in ("lv", "rv") if c in vols},
+            "volumes_ml": {f"{c}_unloaded_ml": vols[c] for c in CHAMBERS if c in vols},
         }
     region = grow_infarct(mesh, TARGET_FRACTION)
     mesh = with_element_set(mesh, INFARCT_SET, region.elements)
@@ -337,6 +372,8 @@ def reproduce(opts: Options) -> dict:
     report.write_table(rows, out, caption)
     report.write_beats_csv(per_beat, out / "beats.csv")
     report.write_pv_loops(sols, out / "pv_loops.png", caption[: caption.index(";")], beat=n_beats - 1)
+    if all(c in sols["healthy"].beat["chambers"] for c in ("la", "ra")):  # FE atria: their traces
+        report.write_atrial_traces(sols, out / "atria.png", caption[: caption.index(";")], beat=n_beats - 1)
     from .metrics import ed_es_metrics
 
     metrics = {c: ed_es_metrics(mesh, s, n_beats - 1) for c, s in sols.items()}
@@ -406,7 +443,7 @@ def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
     state, _ = _prerun(
         circulation_parameters(beat), beat["circulation"]["prerun_beats"], beat["cycle_length_s"]
     )
-    edp = {c: float(state.pressure(c)) for c in ("lv", "rv") if c in mesh.cavities}
+    edp = {c: float(state.pressure(c)) for c in CHAMBERS if c in mesh.cavities}
     try:
         return unloading_check(mesh, edp, log=_log)
     except RuntimeError as exc:  # a failed passive solve is reported, not fatal to the table
@@ -417,7 +454,7 @@ def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
 def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
     """The same run on the next finer resolution, compared beat by beat (``convergence.md|csv``)."""
     finer = REFINEMENT.get(opts.resolution)
-    if finer is None or opts.reference is not None or opts.mesh != "biventricular":
+    if finer is None or opts.reference is not None:
         raise RuntimeError(f"no refinement of {opts.mesh} {opts.resolution} to compare with")
     mesh_f, region_f, _ = prepare(opts, finer)
     n = max(1, min(opts.convergence_beats, min(len(v) for v in per_beat.values())))
@@ -454,7 +491,8 @@ def _reference_words(opts: Options, info: dict) -> str:
     if opts.unload:
         return f"the ED-sized template unloaded by {opts.unload}"
     if geometry_of(opts) == "unloaded":
-        return "the template sized as the zero-pressure state (LV 49.7 / RV 48.2 mL), inflated by the beat"
+        vols = ", ".join(f"{k.split('_')[0].upper()} {v:.1f}" for k, v in info.get("volumes_ml", {}).items())
+        return f"the template sized as the zero-pressure state ({vols} mL), inflated by the beat"
     return "the ED-sized template geometry (not unloaded)"
 
 

@@ -9,9 +9,12 @@ Materials and activation as in the paper (``../shared/docs/physiology.md`` §0�
 - ventricles activated at t = 0, atria 120 ms earlier;
 - valve planes: ``{type: valve_plane, motion: fixed}`` on the annulus node sets when the mesh has
   a base face set shared by all annuli is *not* what we do: the annuli of the templates are
-  rims of one flat base, whose other nodes would then float. We fix the ``base`` face set (the
-  whole valve plane, positions and derivatives), which is the "fixed" valve-plane motion of the
-  paper's rigid base, and record that in the request metadata.
+  rims of one flat base, whose other nodes would then float. We fix the valve-plane face set
+  (:func:`valve_plane_face_set`: the biventricular ``base``, the four-chamber ``av_plane``) by
+  its face trace (positions and in-plane derivatives), which is the "fixed" valve-plane motion of
+  the paper's rigid base, and record that in the request metadata. On the four-chamber mesh the
+  AV plane is interior: the ventricles hang below it and the atria stand on it, both free to
+  turn about it (the derivatives across it are free).
 
 Nodal fibre frames (``fibres: {rule: nodal}``) come from the template rule of
 :mod:`shared.fibres` (helix +60° → −60°) unless the mesh carries its own.
@@ -40,6 +43,21 @@ INFARCT_SCALE = 0.1  # 10x lower contractility (§2.6)
 SIGMA_SCALE = 0.8
 
 
+VALVE_PLANE_FACE_SETS = ("base", "av_plane")  # biventricular flat base, four-chamber AV plane
+
+
+def valve_plane_face_set(mesh: MeshDocument) -> str:
+    """The face set held fixed as the valve plane: the first of :data:`VALVE_PLANE_FACE_SETS` present."""
+    for name in VALVE_PLANE_FACE_SETS:
+        if name in mesh.face_sets:
+            return name
+    raise DocumentError(
+        "constraints",
+        f"no valve-plane face set ({' or '.join(VALVE_PLANE_FACE_SETS)}); "
+        f"the mesh has {sorted(mesh.face_sets)}",
+    )
+
+
 def with_fibres(mesh: MeshDocument) -> MeshDocument:
     """The mesh with nodal fibre frames: its own, else its template's rule (helix +60/-60 deg)."""
     if fibres.FIELD in mesh.node_fields:
@@ -59,7 +77,7 @@ def jafari_request(
     prerun_beats: int = 10,
     fit: str = "none",
     state_every_ms: float = 10.0,
-    fixed_face_set: str = "base",
+    fixed_face_set: str | None = None,
     label: str = "",
 ) -> dict[str, Any]:
     """A validated ``protocol: beat`` request mapping (see the module docstring).
@@ -68,7 +86,7 @@ def jafari_request(
     ----------
     mesh : MeshDocument
         Cavities ``lv`` and/or ``rv`` (``la``/``ra`` too) become FE chambers; needs the face set
-        ``fixed_face_set``.
+        ``fixed_face_set`` (default :func:`valve_plane_face_set`).
     infarct_set : str, optional
         Element set whose contractility is scaled by :data:`INFARCT_SCALE`.
     dt_s, dt_max_s : float
@@ -81,6 +99,8 @@ def jafari_request(
     chambers = {k: k for k in mesh.cavities if k in ("lv", "rv", "la", "ra")}
     if not chambers:
         raise DocumentError("mesh.cavities", f"no cavity lv/rv/la/ra; the mesh has {sorted(mesh.cavities)}")
+    if fixed_face_set is None:
+        fixed_face_set = valve_plane_face_set(mesh)
     if fixed_face_set not in mesh.face_sets:
         raise DocumentError(
             "constraints", f"face set {fixed_face_set!r} missing; the mesh has {sorted(mesh.face_sets)}"
@@ -129,7 +149,7 @@ def jafari_request(
         "metadata": {
             "reproduction": "jafari2019",
             "case": label or ("infarct" if infarct_set else "healthy"),
-            "valve_planes": f"face set {fixed_face_set!r} fixed (positions and derivatives)",
+            "valve_planes": f"face set {fixed_face_set!r} fixed (positions and in-plane derivatives)",
         },
     }
     return SimulationRequest.from_dict(data).to_dict()

@@ -43,6 +43,19 @@ ROWS = (
     ("lv_unloaded_ml", "LV unloaded volume", "mL"),
     ("rv_unloaded_ml", "RV unloaded volume", "mL"),
 )
+# rows of the FE atria (four-chamber mesh), shown when the healthy case has them
+ATRIAL_ROWS = (
+    ("la_max_volume_ml", "LA max volume", "mL"),
+    ("la_min_volume_ml", "LA min volume", "mL"),
+    ("la_peak_pressure_mmhg", "LA peak pressure", "mmHg"),
+    ("la_before_ventricle_ms", "LA pressure peak before the ventricular onset", "ms"),
+    ("ra_max_volume_ml", "RA max volume", "mL"),
+    ("ra_min_volume_ml", "RA min volume", "mL"),
+    ("ra_peak_pressure_mmhg", "RA peak pressure", "mmHg"),
+    ("ra_before_ventricle_ms", "RA pressure peak before the ventricular onset", "ms"),
+    ("la_unloaded_ml", "LA unloaded volume", "mL"),
+    ("ra_unloaded_ml", "RA unloaded volume", "mL"),
+)
 
 
 def last_beat_summary(solution, beat: int = -1) -> dict[str, float]:
@@ -67,11 +80,42 @@ def last_beat_summary(solution, beat: int = -1) -> dict[str, float]:
     out["lv_peak_pressure_mmhg"] = out.get("lv_peak_pressure_mmhg", float("nan"))
     t = np.asarray(solution.series["t"])
     sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
+    for c in ("la", "ra"):  # FE atria (four-chamber mesh): volume range, peak pressure and its time
+        if c in ch and ch[c].get("fe"):
+            m = ch[c]
+            out[f"{c}_max_volume_ml"] = float(m["edv"])
+            out[f"{c}_min_volume_ml"] = float(m["esv"])
+            out[f"{c}_peak_pressure_mmhg"] = float(m["peak_pressure"])
+            out[f"{c}_work_kpa_ml"] = float(m["work_kpa_ml"])
+            out.update(_atrial_timing(solution, c, sel, last))
     j = list(b["compartments"]).index("sa")
     out["min_aortic_pressure_mmhg"] = float(np.asarray(solution.series["pressures_mmhg"])[sel, j].min())
     out["beat"] = int(last.get("beat", len(b["beats"]) if beat == -1 else beat + 1))
     out["beats_run"] = len(b["beats"])
     return out
+
+
+def _atrial_timing(solution, c: str, sel, last: dict) -> dict[str, float]:
+    """When an FE atrium contracts within a beat (s from the beat's ventricular onset t_start):
+    its peak pressure and its minimum volume in the late part of the cycle (cycle time > T/2,
+    where the atrial activation, 120 ms before the next ventricular onset, lies).
+    ``…_before_ventricle_ms``: how long the atrial
+    pressure peak precedes the next ventricular onset t_end (ms; > 0: atria first)."""
+    t = np.asarray(solution.series["t"])[sel] - last["t_start"]
+    T = last["t_end"] - last["t_start"]
+    p = np.asarray(solution.series[f"{c}.p_kpa"])[sel] / MMHG_TO_KPA
+    v = np.asarray(solution.series[f"{c}.v_ml"])[sel]
+    late = t > 0.5 * T
+    if not late.any():
+        return {}
+    i_p = np.flatnonzero(late)[np.argmax(p[late])]
+    i_v = np.flatnonzero(late)[np.argmin(v[late])]
+    return {
+        f"{c}_peak_pressure_late_mmhg": float(p[i_p]),
+        f"{c}_peak_pressure_time_s": float(t[i_p]),
+        f"{c}_min_volume_late_time_s": float(t[i_v]),
+        f"{c}_before_ventricle_ms": 1e3 * float(T - t[i_p]),
+    }
 
 
 def beat_summaries(solution) -> list[dict[str, float]]:
@@ -119,16 +163,24 @@ BEAT_COLUMNS = (
     "total_work_kpa_ml",
     "min_aortic_pressure_mmhg",
 )
+# FE atria (four-chamber mesh), appended to beats.csv when a case has them
+ATRIAL_COLUMNS = tuple(
+    f"{c}_{k}"
+    for c in ("la", "ra")
+    for k in ("max_volume_ml", "min_volume_ml", "peak_pressure_mmhg", "work_kpa_ml", "before_ventricle_ms")
+)
 
 
 def write_beats_csv(per_beat: dict[str, list[dict]], path: Path) -> Path:
     """DIR/beats.csv: one row per case and beat (:data:`BEAT_COLUMNS`)."""
     with Path(path).open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["case", "beat", *BEAT_COLUMNS])
+        atria = any("la_max_volume_ml" in s for beats in per_beat.values() for s in beats)
+        cols = BEAT_COLUMNS + (ATRIAL_COLUMNS if atria else ())
+        w.writerow(["case", "beat", *cols])
         for case, beats in per_beat.items():
             for i, s in enumerate(beats):
-                w.writerow([case, i + 1, *(repr(float(s.get(k, float("nan")))) for k in BEAT_COLUMNS)])
+                w.writerow([case, i + 1, *(repr(float(s.get(k, float("nan")))) for k in cols)])
     return Path(path)
 
 
@@ -238,7 +290,8 @@ def _rel(a, b):
 def table_rows(healthy: dict, infarct: dict, unloaded: dict | None = None) -> list[dict]:
     """One dict per Table-3 row: ours (healthy, infarct, change %) and the paper's."""
     rows = []
-    for key, name, unit in ROWS:
+    atria = ATRIAL_ROWS if "la_max_volume_ml" in healthy else ()
+    for key, name, unit in ROWS + atria:
         h = healthy.get(key)
         i = infarct.get(key)
         if key.endswith("_unloaded_ml") and unloaded:
@@ -331,6 +384,48 @@ def write_pv_loops(solutions: dict, path: Path, title: str, beat: int = -1) -> P
     fig.suptitle(textwrap.fill(title, 120), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def write_atrial_traces(solutions: dict, path: Path, title: str, beat: int = -1) -> Path:
+    """Pressure and volume of the FE atria beside their ventricles over one beat (t from its
+    ventricular onset): left heart (LA, LV) and right heart (RA, RV), one line style per case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    styles = {"healthy": "-", "infarct": "--"}
+    colours = {"la": "tab:orange", "lv": "tab:blue", "ra": "tab:green", "rv": "tab:purple"}
+    for col, pair in enumerate((("la", "lv"), ("ra", "rv"))):
+        for case, sol in solutions.items():
+            b = sol.beat
+            last = b["beats"][beat]
+            t = np.asarray(sol.series["t"])
+            sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
+            for ch in pair:
+                v, p = _last_beat_loop(sol, ch, beat)
+                tt = t[sel] - last["t_start"]
+                kw = {"color": colours[ch], "ls": styles.get(case, "-")}
+                axes[0, col].plot(tt, p, label=f"{ch.upper()} {case}", **kw)
+                axes[1, col].plot(tt, v, label=f"{ch.upper()} {case}", **kw)
+        T = last["t_end"] - last["t_start"]
+        for row in (0, 1):
+            ax = axes[row, col]
+            ax.axvline(T - 0.12, color="0.5", lw=0.8, ls=":")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7)
+        axes[0, col].set_ylabel("pressure p (mmHg)")
+        axes[1, col].set_ylabel("cavity volume V (mL)")
+        axes[1, col].set_xlabel("time from the ventricular onset t (s); dotted: atrial onset")
+        axes[0, col].set_title(f"{pair[0].upper()} and {pair[1].upper()}", fontsize=10)
+    import textwrap
+
+    fig.suptitle(textwrap.fill(title, 120), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
 

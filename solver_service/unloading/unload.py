@@ -87,11 +87,16 @@ def passive_model(
     mesh: MeshDocument,
     chambers: tuple[str, ...] | None = None,
     *,
-    fixed_face_set: str = "base",
+    fixed_face_set: str | None = None,
     materials: dict | None = None,
 ) -> PassiveModel:
-    """Assemble the passive model (HO of Jafari 2019, mixed, nodal fibres, ``fixed_face_set`` fixed)."""
+    """Assemble the passive model (HO of Jafari 2019, mixed, nodal fibres, ``fixed_face_set`` fixed;
+    default the mesh's valve plane, :func:`~solver_service.reproduction.protocol.valve_plane_face_set`)."""
+    from ..reproduction.protocol import valve_plane_face_set
     from ..simulate import build
+
+    if fixed_face_set is None:
+        fixed_face_set = valve_plane_face_set(mesh)
 
     chambers = tuple(chambers or [c for c in mesh.cavities if c in ("lv", "rv", "la", "ra")])
     for c in chambers:
