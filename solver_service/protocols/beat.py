@@ -24,7 +24,7 @@ Sequence (``../shared/docs/physiology.md`` §2–§3, §5.1):
    ``steady_state_ml`` from the previous beat.
 5. **Fit** (``circulation.fit: first-beat``): the pre-run's elastance LV is not the FE heart
    (R1's LV fills to 129 mL and ejects 71 mL; the human FE LV 79 and 35), so the 0D RV
-   out-pumps the FE LV and EDV drifts beat after beat. After beat 1 each FE chamber's
+   out-pumps the FE LV and EDV drifts beat after beat. After beat 1 each FE ventricle's
    §3.1 law (emin through its ED point, eact over φ > 0.5, v0 kept) is fitted to its FE beat
    (:func:`fit_elastance`) and R1 is re-run ``prerun_beats`` beats from the current
    volumes with the fitted chambers (:func:`reseed`); its end state, with the FE volumes
@@ -652,6 +652,9 @@ def run_beat(
             rule = beat["circulation"].get("fit", "none")
             more = len(beats_out) < beat["beats"]  # no refit after the last beat
             if more and ((rule == "first-beat" and beat_index == 0) or rule == "every-beat"):
+                # ventricles only: an FE atrium (four-chamber mesh) keeps R1's law in the reseed,
+                # since the fit's end-diastolic point (the ventricular onset) ends its atrial
+                # contraction instead of resting it; its FE volume and pressure are put back
                 fits = {
                     ch: fit_elastance(
                         np.asarray(series["t"])[-m["steps"] - 1 :],
@@ -661,6 +664,7 @@ def run_beat(
                         T,
                     )
                     for ch in chambers
+                    if ch in IN_VALVE
                 }
                 state = reseed(
                     state,

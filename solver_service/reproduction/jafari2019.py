@@ -383,6 +383,8 @@ def reproduce(opts: Options) -> dict:
 
         h = summaries["healthy"]
         for c, r in check["chambers"].items():  # Klotz from the healthy beat's own ED point
+            if f"{c}_edv_ml" not in h:  # an atrium: no end-diastolic point (Klotz is a ventricle's law)
+                continue
             r["beat_edv_ml"], r["beat_edp_mmhg"] = h[f"{c}_edv_ml"], h[f"{c}_edp_mmhg"]
             r["klotz_beat_ml"] = klotz_edpvr(r["beat_edv_ml"], r["beat_edp_mmhg"]).v0
         report.write_unloading_md(check, out / "unloading.md")
