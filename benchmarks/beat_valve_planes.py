@@ -8,11 +8,11 @@ reduced Holzapfel–Ogden, Lumens active stress, R1 closed loop, nodal fibres) o
 (coarse by default: ``k = 2, rows = 3``, 42 elements, with the regular insertion that k < 4
 needs), with the valve planes of
 ``examples/passive_inflation.py`` instead of the fixed base face set: the base plane moves in
-its plane (``{type: valve_plane, node_set: base, motion: in_plane}``, a linear multi-point
+its plane (``{type: valve_plane, node_set: base, motion: in_plane}``, a multi-point
 constraint in the DOF map) and the LV apex node is clamped. Prints whether the beat converged,
 per chamber EDV, ESV, EF and peak pressure, the base ring's largest in-plane translation and
-rotation over the beat and the largest change of a distance between two ring nodes (the
-linearised ring constraint's O(θ²) error), wall time and the load average.
+rotation over the beat and the largest change of a distance between two ring nodes (round-off:
+the ring constraint is exact for finite rotations), wall time and the load average.
 """
 
 from __future__ import annotations
@@ -57,26 +57,27 @@ def beat_request(
 
 
 def ring_motion(mesh, parameters) -> dict[str, float]:
-    """Largest in-plane translation (mm), rotation (deg) and node-distance change (mm) of the base."""
+    """Largest in-plane translation (mm), rotation (deg) and node-distance change (mm) of the base
+    over the stored states (translation and angle: the ring's exact in-plane state fitted to its
+    nodes, :meth:`~solver_service.mechanics.constraints.MultiPointConstraints.fit`)."""
+    from solver_service.mechanics.constraints import ValvePlane, valve_planes
+
+    mpc, _ = valve_planes(mesh, [(0, ValvePlane("base", "in_plane"))])
+    ring = mpc.kinematics[0]
     nodes = np.unique(mesh.node_sets["base"])
     X = mesh.node_positions[nodes]
-    c = X.mean(axis=0)
     is_x = mesh.parameter_label == LABEL_CODE["x"]
     pos = np.empty(mesh.n_nodes, dtype=np.int64)
     pos[mesh.parameter_node[is_x]] = np.flatnonzero(is_x)
     d0 = np.linalg.norm(X[:, None] - X[None], axis=-1)
     trans = rot = stretch = 0.0
     for par in parameters:
-        u = np.asarray(par)[pos[nodes]] - X
-        a = u.mean(axis=0)
-        r = X - c
-        # in-plane rotation about z: least squares of u - a = theta (-r_y, r_x)
-        t = np.stack([-r[:, 1], r[:, 0]], 1)
-        theta = float(np.sum(t * (u - a)[:, :2]) / np.sum(t * t))
-        x = X + u
+        par = np.asarray(par)
+        z = mpc.fit((par - mesh.parameters).reshape(-1))
+        x = par[pos[nodes]]
         d1 = np.linalg.norm(x[:, None] - x[None], axis=-1)
-        trans = max(trans, float(np.linalg.norm(a)))
-        rot = max(rot, abs(np.degrees(theta)))
+        trans = max(trans, float(np.linalg.norm(ring.rotation(z)[0])))
+        rot = max(rot, abs(float(np.degrees(z[2]))))
         stretch = max(stretch, float(np.abs(d1 - d0).max()))
     return {"translation_mm": trans, "rotation_deg": rot, "distance_change_mm": stretch}
 

@@ -6,7 +6,7 @@ kPa; physiology.md §1), atria twice as stiff (a and af doubled); fibres from th
 log-Euclidean interpolation; mixed u-p incompressibility; follower pressure LV 1 kPa, RV, LA and
 RA 0.5 kPa.
 
-Valve planes (``{type: valve_plane, node_set, motion}``, linear multi-point constraints in the
+Valve planes (``{type: valve_plane, node_set, motion}``, multi-point constraints in the
 DOF map; :mod:`solver_service.mechanics.constraints`):
 
 * four-chamber: every valve annulus (mitral, tricuspid, aortic, pulmonary) moves **rigidly**:
@@ -20,16 +20,17 @@ DOF map; :mod:`solver_service.mechanics.constraints`):
   and tricuspid rings and the wall between them) *is* the fibrous skeleton; it moves **in its
   plane** as one ring. Two separate rigid annuli leave the epicardial base rim free and its edge
   folds (the coarse BiV stalls at 70 % of the load); a rigid base lets the heart tip over about
-  the apex (the coarse BiV's base then swings 30 mm, so far that the linearised ring constraint
-  stretches the ring by 8 mm). Both annuli lie in that plane and the mesh has no veins, so the
+  the apex (the coarse BiV's base then swung 30 mm, and the former small-rotation ring
+  constraint stretched the ring by 8 mm). Both annuli lie in that plane and the mesh has no veins, so the
   base alone leaves the in-plane motions free; the LV apex node (``lv_apex``, position and
   derivatives) is clamped as well, the apex being the point of the heart that moves least in
   vivo. The request check (:mod:`solver_service.jobs.checks`) confirms that no rigid mode is
   free.
 
-The ring constraints are linearised (small rotations): a ring that rotates by an angle θ is
-stretched by O(θ² r) — ``ring_distance_change_mm`` in the output reports it (the rings turn by
-10-20° under these loads: 5-6 mm on the BiV base and the four-chamber AV rings).
+The ring constraints are exact for finite rotations (each ring's state is a translation and a
+rotation; its nodes and their derivatives follow it rigidly at any angle):
+``ring_distance_change_mm`` in the output stays at round-off although the rings turn and
+``ring_rotation_deg`` reports by how much.
 
 Run from the repository root::
 
@@ -40,7 +41,8 @@ Run from the repository root::
 
 (the last writes the request document instead, for ``hermite-heart solve``). Prints one JSON
 object: converged, steps, Newton iterations, wall time, cavity volumes before and after (mL), and
-for every valve ring the largest change of a distance between two of its nodes (mm).
+for every valve ring the largest change of a distance between two of its nodes (mm), its rotation
+angle (deg) and translation (mm), and the residual history of every load step.
 """
 
 from __future__ import annotations
@@ -148,6 +150,24 @@ def ring_distortion(mesh, sol, constraints) -> dict[str, float]:
     return out
 
 
+def ring_motions(mesh, sol, constraints) -> dict[str, dict[str, float]]:
+    """Per rigid / in-plane valve ring: rotation angle (deg) and translation (mm) of its state."""
+    from solver_service.mechanics.constraints import request_constraints
+
+    _, _, mpc = request_constraints(mesh, constraints)
+    z = mpc.fit((sol.parameters[-1] - mesh.parameters).reshape(-1))
+    out = {}
+    for ring in mpc.kinematics:
+        zr = z[ring.m0 : ring.m0 + ring.m]
+        a, _ = ring.rotation(zr)
+        angle = np.linalg.norm(zr[3:]) if ring.motion == "rigid" else abs(zr[2])
+        out[ring.node_set] = {
+            "rotation_deg": round(float(np.degrees(angle)), 2),
+            "translation_mm": round(float(np.linalg.norm(a)), 2),
+        }
+    return out
+
+
 def displacement_at_nodes(mesh, parameters) -> np.ndarray:
     """Nodal position displacement (N, 3) of the deformed parameters (P, 3)."""
     from shared.mesh_document import LABEL_CODE
@@ -158,8 +178,9 @@ def displacement_at_nodes(mesh, parameters) -> np.ndarray:
     return u
 
 
-def picture(mesh, sol, path: Path) -> None:
-    """Reference (grey wireframe) and inflated (coloured by displacement) surfaces, matplotlib."""
+def picture(mesh, sol, path: Path, constraints=()) -> None:
+    """Reference (grey) and inflated (coloured by displacement) surfaces, matplotlib; the nodes of
+    every valve ring in ``constraints`` drawn as black dots (rigid rings: closed polygons)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -192,6 +213,11 @@ def picture(mesh, sol, path: Path) -> None:
         col = Poly3DCollection(t, linewidths=0.0)
         col.set_facecolor(np.clip(base * shade[:, None], 0, 1))
         ax.add_collection3d(col)
+        par = mesh.parameters if k == 0 else np.asarray(sol.parameters[-1])
+        for ring in (c for c in constraints if c.get("type") == "valve_plane"):
+            nodes = np.unique(mesh.node_sets[ring["node_set"]])
+            xr = mesh.node_positions[nodes] + (displacement_at_nodes(mesh, par)[nodes] if k else 0.0)
+            ax.scatter(xr[:, 0], xr[:, 1], xr[:, 2], color="k", s=4, depthshade=False)
         lo, hi = p1.min(axis=0), p1.max(axis=0)
         c, r = (lo + hi) / 2, (hi - lo).max() / 2
         ax.set_xlim(c[0] - r, c[0] + r)
@@ -238,11 +264,13 @@ def main() -> int:
         "ring_distance_change_mm": {
             k: float(f"{v:.3g}") for k, v in ring_distortion(mesh, sol, constraints).items()
         },
+        "ring_motion": ring_motions(mesh, sol, constraints),
+        "residuals": [[float(f"{r:.2g}") for r in h] for h in sol.residuals],
         "load_average": round(os.getloadavg()[0], 1),
     }
     print(json.dumps(out))
     if args.png:
-        picture(mesh, sol, args.png)
+        picture(mesh, sol, args.png, constraints)
     return 0 if sol.converged else 1
 
 

@@ -9,6 +9,15 @@ Every element row is a short list of (global dof, weight) triplets, so each entr
 ``K_e`` lands on a few global entries. The plan pads every element to the same number of
 triplets, precomputes the CSR slot of every (triplet, triplet) pair once — pairs touching a
 constrained dof go to a sink slot — and each assembly is then one gather and one bincount.
+
+Multi-point constraints (valve rings, :mod:`solver_service.mechanics.constraints`) are
+nonlinear: the slave dofs are functions ``u_s(z)`` of master unknowns ``z`` (a ring's exact
+rigid motion), linearised per state as ``δu_s = T(z) δz``. The plan keeps two kinds of triplet
+for a slave: its own (element value, slave dof, weight) — read by :meth:`DofMap.gather` with
+the exact slave values and scattering the slave's residual (not free, like a Dirichlet dof) —
+and the composed ones (element value, master, weight · T), whose weights
+:meth:`DofMap.set_state` recomposes for the current state: the Newton tangent and the masters'
+residual ``T(z)ᵀ r_s``. Their pattern is structural, so the CSR pattern never changes.
 """
 
 from __future__ import annotations
@@ -34,7 +43,9 @@ class DofMap:
     ----------
     n_u, n_p : numbers of displacement and pressure dofs (n_p = 0 without a pressure field).
     local : (E, m) element dof of each padded triplet; ``glob`` (E, m) its global dof (-1 pad);
-    weight : (E, m); ``free`` (n,) bool; ``reduced`` (n,) index among free dofs or -1.
+    weight : (E, m) — the composed multi-point triplets' entries change with the state
+        (:meth:`set_state`, called by :meth:`gather` and the problem's evaluation); ``free``
+        (n,) bool; ``reduced`` (n,) index among free dofs or -1.
     slot : (E, m, m) int CSR slot (sink = nnz); ``indptr``, ``indices`` the reduced pattern.
     Elements are padded to the largest triplet count m; ``counts`` lets a chunk of elements
     with fewer triplets (ordinary ones) skip the padding of the collapsed-apex ones.
@@ -52,12 +63,25 @@ class DofMap:
     indices: NDArray[np.int32]
     counts: NDArray[np.int64]  # (E,) real triplets per element (the rest is padding)
     #: master unknowns of multi-point constraints (valve planes), dofs n_u + n_p + j; the slave
-    #: dofs (not free, referenced by no triplet) are recovered by :meth:`expand`
+    #: dofs (not free) are recovered by :meth:`expand`; ``mpc_rows/masters/coef`` is T at z = 0
     n_m: int = 0
     mpc_slaves: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_rows: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_masters: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     mpc_coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    #: the constraints object (state-dependent T, exact slaves, retraction, geometric term)
+    mpc: Any = None
+    #: flat positions (n_c,) in ``weight`` of the composed (master) triplets, and their
+    #: contributions: composed triplet (k,), element-map weight (k,), entry of the mpc's T (k,)
+    mpc_pos: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mpc_contrib: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    mpc_weight: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    mpc_entry: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: ``weight`` with the composed triplets zeroed: what :meth:`gather` reads
+    gather_weight: NDArray[np.float64] | None = None
+    #: CSR positions (h,) of the geometric term's entries (mpc.geometric_entries)
+    geometric_slots: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    _state: dict = field(default_factory=dict, repr=False, compare=False)
 
     @cached_property
     def mirror(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -83,31 +107,73 @@ class DofMap:
     def n_dofs(self) -> int:
         return self.n_u + self.n_p + self.n_m
 
-    def expand(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``x`` (n_dofs,) with the multi-point slave dofs set to ``T z`` from the masters ``z``.
+    def masters(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The master values (n_m,) of ``x`` (a view)."""
+        return x[self.n_u + self.n_p :]
 
-        The nodal displacement parameters are ``expand(x)[:n_u]`` (Newton's x has zeros, or
-        anything, at the slaves: no element reads them).
+    def expand(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``x`` (n_dofs,) with the multi-point slave dofs set exactly from the masters ``z``
+        (a ring's rigid motion at any angle; :meth:`MultiPointConstraints.displacements`).
+
+        The nodal displacement parameters are ``expand(x)[:n_u]`` (Newton's x may hold anything
+        at the slaves: :meth:`gather` expands it first).
         """
         if not self.mpc_slaves.size:
             return x
         out = np.array(x, dtype=np.float64, copy=True)
-        z = out[self.n_u + self.n_p :]
-        u = np.bincount(self.mpc_rows, weights=self.mpc_coef * z[self.mpc_masters], minlength=self.n_u)
+        u = self.mpc.displacements(self.masters(out), self.n_u)
         out[self.mpc_slaves] = u[self.mpc_slaves]  # every slave, those with no T entry at zero
         return out
 
     def restrict(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``x`` with the masters set to the least-squares fit ``z = argmin |T z − u_slaves|``
-        of its slave displacements (to resume from stored nodal parameters)."""
+        """``x`` with the masters fitted to its slave displacements (the nearest rigid motion
+        of each ring, exact for a rigid one; to resume from stored nodal parameters), the slaves
+        then expanded from them."""
         if not self.n_m:
             return x
         out = np.array(x, dtype=np.float64, copy=True)
-        slaves = self.mpc_slaves
-        T = np.zeros((slaves.size, self.n_m))
-        T[np.searchsorted(slaves, self.mpc_rows), self.mpc_masters] = self.mpc_coef
-        out[self.n_u + self.n_p :] = np.linalg.lstsq(T, out[slaves], rcond=None)[0]
-        return out
+        out[self.n_u + self.n_p :] = self.mpc.fit(out[: self.n_u])
+        return self.expand(out)
+
+    def step(
+        self, x: NDArray[np.float64], dx: NDArray[np.float64], alpha: float = 1.0
+    ) -> NDArray[np.float64]:
+        """The state after the correction ``alpha dx`` (dx on the free dofs, (n_free,)) from
+        ``x``: added to every free dof except the masters, which are retracted (a ring's
+        rotation composed, :meth:`MultiPointConstraints.retract`); slaves recomputed."""
+        out = np.array(x, dtype=np.float64, copy=True)
+        out[self.free] += alpha * dx
+        if not self.n_m:
+            return out
+        z = self.masters(x)
+        out[self.n_u + self.n_p :] = self.mpc.retract(z, self.masters(out) - z)
+        return self.expand(out)
+
+    def set_state(self, x: NDArray[np.float64]) -> None:
+        """Recompose the masters' triplet weights for the ring states of ``x`` (a no-op when
+        they are those of the last call): ``T(z)`` of the spin linearisation."""
+        if not self.n_m:
+            return
+        z = np.array(self.masters(x), dtype=np.float64)
+        last = self._state.get("z")
+        if last is not None and np.array_equal(last, z):
+            return
+        coef = self.mpc.coef_at(z)
+        w = np.bincount(
+            self.mpc_contrib, weights=self.mpc_weight * coef[self.mpc_entry], minlength=self.mpc_pos.size
+        )
+        self.weight.reshape(-1)[self.mpc_pos] = w
+        self._state["z"] = z
+
+    def add_geometric(
+        self, x: NDArray[np.float64], residual: NDArray[np.float64], data: NDArray[np.float64]
+    ) -> None:
+        """Add the rings' geometric tangent (∂T/∂δz contracted with the slaves' residual, from
+        the full ``residual`` (n_dofs,)) to CSR ``data`` (nnz + 1,) in place."""
+        if not self.n_m:
+            return
+        vals = self.mpc.geometric(np.array(self.masters(x), dtype=np.float64), residual[: self.n_u])
+        np.add.at(data, self.geometric_slots, vals)
 
     @property
     def n_free(self) -> int:
@@ -141,11 +207,17 @@ class DofMap:
         return np.bincount(g[ok], weights=vals[ok], minlength=self.n_dofs)
 
     def gather(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Element dof values (E, n_local) of a full global vector (the map T itself)."""
+        """Element dof values (E, n_local) of a full global vector (the map T itself; with
+        multi-point constraints the slaves are first set from the masters, :meth:`expand`)."""
         E = self.local.shape[0]
         n_local = U_DOFS + (8 if self.n_p else 0)
         out = np.zeros((E, n_local))
-        vals = np.where(self.glob >= 0, x[np.maximum(self.glob, 0)], 0.0) * self.weight
+        weight = self.weight
+        if self.n_m:  # exact slaves through their own triplets; the composed ones only scatter
+            self.set_state(x)
+            x = self.expand(x)
+            weight = self.gather_weight
+        vals = np.where(self.glob >= 0, x[np.maximum(self.glob, 0)], 0.0) * weight
         rows = np.repeat(np.arange(E), self.local.shape[1])
         np.add.at(out, (rows, self.local.reshape(-1)), vals.reshape(-1))
         return out
@@ -168,13 +240,16 @@ def build_dofmap(
         Mixed u–p (``../shared/docs/physiology.md`` §1.5) with a trilinear pressure:
         ``"continuous"`` (or True): one per mesh node, shared by the elements around it;
         ``"discontinuous"``: eight per element (its corners), not shared. False: no pressure.
-    mpc : optional, duck-typed (``slaves, rows, masters, coef, n_masters``; built by
-        :class:`solver_service.mechanics.constraints.MultiPointConstraints`, which fem may not import)
-        ``u[slaves] = T z`` (valve planes, :mod:`solver_service.mechanics.constraints`): every
-        triplet (local, slave, w) becomes the triplets (local, master j, w T_sj), merged per
-        (element, local, global) — the element map composed with T, so the assembly's single
-        (local, glob, weight, slot) scatter is unchanged. Masters are dofs n_u + n_p + j, free;
-        slaves leave the free set.
+    mpc : optional, duck-typed (``slaves, rows, masters, coef, n_masters`` and the methods
+        ``displacements, coef_at, retract, geometric, geometric_entries, fit``; built by
+        :class:`solver_service.mechanics.constraints.MultiPointConstraints`, which fem may not
+        import). Slaves ``u_s(z)`` of master unknowns z (valve rings): every triplet (local,
+        slave, w) is kept (gathered with the exact slave value, scattering the slave's residual;
+        the slave is not free) and also becomes the triplets (local, master j, w T_sj) over T's
+        structural entries, merged per (element, local, global) — the element map composed with
+        T, so the assembly's single (local, glob, weight, slot) scatter is unchanged. T depends
+        on the state: :meth:`DofMap.set_state` recomposes those weights. Masters are dofs
+        n_u + n_p + j, free.
     """
     emap = mesh.element_map
     E, P = mesh.n_elements, mesh.n_parameters
@@ -203,13 +278,15 @@ def build_dofmap(
         t_w = np.concatenate([t_w, np.ones(8 * E)])
     n_m = 0 if mpc is None else int(mpc.n_masters)
     slave = np.zeros(n_u, dtype=bool)
+    t_tag = np.full(t_el.size, -1, dtype=np.int64)  # composed triplet index, -1 for the others
+    contrib = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64))
     if mpc is not None and mpc.slaves.size:
         slave[mpc.slaves] = True
-        t_el, t_loc, t_glob, t_w = _compose(t_el, t_loc, t_glob, t_w, slave, mpc, n_u + n_p)
+        t_el, t_loc, t_glob, t_w, t_tag, contrib = _compose(t_el, t_loc, t_glob, t_w, slave, mpc, n_u + n_p)
     # triplets of an element in increasing global dof: the scatter then walks each CSR row of
     # the element forwards (prefetch-friendly; the 64 MB data array of the LV does not fit in L2)
     order = np.lexsort((t_glob, t_el))
-    t_el, t_loc, t_glob, t_w = t_el[order], t_loc[order], t_glob[order], t_w[order]
+    t_el, t_loc, t_glob, t_w, t_tag = t_el[order], t_loc[order], t_glob[order], t_w[order], t_tag[order]
     counts = np.bincount(t_el, minlength=E)
     m = int(counts.max())
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -218,6 +295,13 @@ def build_dofmap(
     glob = np.full((E, m), -1, dtype=np.int64)
     weight = np.zeros((E, m))
     local[t_el, pos], glob[t_el, pos], weight[t_el, pos] = t_loc, t_glob, t_w
+    composed = t_tag >= 0
+    mpc_pos = np.zeros(int(composed.sum()), dtype=np.int64)
+    mpc_pos[t_tag[composed]] = (t_el * m + pos)[composed]
+    gather_weight = None
+    if n_m:
+        gather_weight = weight.copy()
+        gather_weight.reshape(-1)[mpc_pos] = 0.0
 
     free = np.ones(n_u + n_p + n_m, dtype=bool)
     free[:n_u] = ~np.asarray(fixed, dtype=bool) & ~slave
@@ -226,6 +310,10 @@ def build_dofmap(
     n_free = int(free.sum())
     r = np.where(glob >= 0, reduced[np.maximum(glob, 0)], -1)
     indptr, indices, slot = _pattern_and_slots(r, counts, n_free)
+    geometric_slots = np.zeros(0, dtype=np.int64)
+    if n_m:
+        hr, hc = mpc.geometric_entries()
+        geometric_slots = _csr_positions(indptr, indices, reduced[n_u + n_p + hr], reduced[n_u + n_p + hc])
     return DofMap(
         n_u=n_u,
         n_p=n_p,
@@ -243,7 +331,27 @@ def build_dofmap(
         mpc_rows=np.zeros(0, dtype=np.int64) if mpc is None else mpc.rows,
         mpc_masters=np.zeros(0, dtype=np.int64) if mpc is None else mpc.masters,
         mpc_coef=np.zeros(0) if mpc is None else mpc.coef,
+        mpc=mpc,
+        mpc_pos=mpc_pos,
+        mpc_contrib=contrib[0],
+        mpc_weight=contrib[1],
+        mpc_entry=contrib[2],
+        gather_weight=gather_weight,
+        geometric_slots=geometric_slots,
     )
+
+
+def _csr_positions(indptr, indices, rows, cols) -> NDArray[np.int64]:  # type: ignore[no-untyped-def]
+    """Positions (k,) of entries (rows, cols) in a CSR pattern with sorted indices; ValueError if
+    one is missing."""
+    out = np.empty(rows.size, dtype=np.int64)
+    for k, (i, j) in enumerate(zip(rows, cols, strict=True)):
+        a, b = int(indptr[i]), int(indptr[i + 1])
+        p = a + int(np.searchsorted(indices[a:b], j))
+        if p >= b or indices[p] != j:
+            raise ValueError(f"entry ({i}, {j}) of the rings' geometric tangent is not in the pattern")
+        out[k] = p
+    return out
 
 
 def _pattern_and_slots(r: NDArray[np.int64], counts: NDArray[np.int64], n_free: int, compiled: bool = True):
@@ -287,10 +395,20 @@ def _pattern_and_slots(r: NDArray[np.int64], counts: NDArray[np.int64], n_free: 
 
 
 def _compose(t_el, t_loc, t_glob, t_w, slave, mpc, master0):  # type: ignore[no-untyped-def]
-    """Triplets with every slave global dof replaced by its masters (weights multiplied)."""
+    """Triplets plus, for every slave triplet, its composition with the masters.
+
+    The slave triplets stay (gathered with the exact slave values; their residual is the
+    slave's). Each (local, slave s, w) also gives (local, master j, w T_sj) for every
+    structural entry of T, merged per (element, local, global) — several slaves of one element
+    value (a collapsed or extraordinary node's ensemble map) reach the same master — and kept
+    when the sum is zero at the reference (another state need not cancel). Returns the
+    triplets, the composed index of each (-1 for the element map's own) and the contributions
+    (composed index, element-map weight, T entry) from which :meth:`DofMap.set_state`
+    recomposes the weights.
+    """
     hit = (t_glob < slave.size) & slave[np.minimum(t_glob, slave.size - 1)]
     order = np.argsort(mpc.rows, kind="stable")
-    rows, masters, coef = mpc.rows[order], mpc.masters[order], mpc.coef[order]
+    rows, masters = mpc.rows[order], mpc.masters[order]
     count = np.bincount(rows, minlength=slave.size)
     start = np.concatenate([[0], np.cumsum(count)[:-1]])
     g = t_glob[hit]
@@ -298,14 +416,21 @@ def _compose(t_el, t_loc, t_glob, t_w, slave, mpc, master0):  # type: ignore[no-
     first = np.repeat(start[g], k)
     offset = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
     idx = first + offset
-    el = np.concatenate([t_el[~hit], np.repeat(t_el[hit], k)])
-    loc = np.concatenate([t_loc[~hit], np.repeat(t_loc[hit], k)])
-    glob = np.concatenate([t_glob[~hit], master0 + masters[idx]])
-    w = np.concatenate([t_w[~hit], np.repeat(t_w[hit], k) * coef[idx]])
-    # one triplet per (element, local, global): several slaves of one element value (a collapsed or
-    # extraordinary node's ensemble map) reach the same master
+    el = np.repeat(t_el[hit], k)
+    loc = np.repeat(t_loc[hit], k)
+    glob = master0 + masters[idx]
     key = np.stack([el, loc, glob], axis=1)
     uniq, inv = np.unique(key, axis=0, return_inverse=True)
-    wsum = np.bincount(inv.reshape(-1), weights=w, minlength=uniq.shape[0])
-    keep = wsum != 0.0
-    return uniq[keep, 0], uniq[keep, 1], uniq[keep, 2], wsum[keep]
+    inv = inv.reshape(-1)
+    contrib = (inv.astype(np.int64), np.repeat(t_w[hit], k), order[idx].astype(np.int64))
+    wsum = np.bincount(inv, weights=contrib[1] * mpc.coef[contrib[2]], minlength=uniq.shape[0])
+    n_own = t_el.size
+    tag = np.concatenate([np.full(n_own, -1, dtype=np.int64), np.arange(uniq.shape[0], dtype=np.int64)])
+    return (
+        np.concatenate([t_el, uniq[:, 0]]),
+        np.concatenate([t_loc, uniq[:, 1]]),
+        np.concatenate([t_glob, uniq[:, 2]]),
+        np.concatenate([t_w, wsum]),
+        tag,
+        contrib,
+    )

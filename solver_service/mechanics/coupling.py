@@ -71,6 +71,10 @@ class Body(Protocol):
         """Residual, tangent, load vectors, volumes and their gradients at full unknowns x, pressures P."""
         ...
 
+    def step(self, x: NDArray[np.float64], dy: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+        """The state after the correction ``alpha dy`` (free dofs) from ``x``."""
+        ...
+
 
 @dataclass
 class FEBody:
@@ -90,6 +94,10 @@ class FEBody:
     @property
     def free(self) -> NDArray[np.bool_]:
         return self.problem.dofmap.free
+
+    def step(self, x: NDArray[np.float64], dy: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+        """x + α dy with the valve rings' masters retracted (:meth:`~..fem.dofmap.DofMap.step`)."""
+        return self.problem.dofmap.step(x, dy, alpha)
 
     def volumes(self, x: NDArray[np.float64], gradient: bool = False):
         """Cavity volumes (k,) in mm³ at full unknowns x; with ``gradient`` also G (n_dofs, k)."""
@@ -143,6 +151,9 @@ class ElastanceBody:
     @property
     def free(self) -> NDArray[np.bool_]:
         return np.ones(self.v0.size, dtype=bool)
+
+    def step(self, x: NDArray[np.float64], dy: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+        return x + alpha * dy
 
     def evaluate(self, x, P, with_tangent=True) -> BodyEvaluation:
         k = self.v0.size
@@ -228,7 +239,6 @@ def solve_step(
     """
     t0 = time.perf_counter()
     f0, k0 = solver.factorisations, solver.krylov_iterations
-    free = body.free
     x = x0.copy()
     P = np.array(P0, dtype=float)
     ev = body.evaluate(x, P, True)
@@ -292,8 +302,7 @@ def solve_step(
         m0 = merit(norm, gerr)
         alpha, accepted = 1.0, None
         for k in range(options.max_backtracks + 1):
-            xt = x.copy()
-            xt[free] += alpha * dy
+            xt = body.step(x, dy, alpha)
             Pt = P + alpha * dP
             ev_t = body.evaluate(xt, Pt, True)
             if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):

@@ -69,8 +69,11 @@ def run(
             # pressure-volume curve the previous state is a poor Newton start
             lam_prev, x_prev = history[-1]
             if lam - lam_prev > 0:
+                # on the masters of valve rings too (translation, rotation vector): the slaves
+                # are then re-derived from them, so the predicted rings stay exactly rigid
                 trial[free] += (lam_try - lam) / (lam - lam_prev) * (x[free] - x_prev[free])
         trial[fixed] = lam_try * prescribed[fixed]
+        trial = problem.dofmap.expand(trial)
         step += 1
 
         def report(it: int, res: float, _s=step, _l=lam_try) -> None:

@@ -218,7 +218,7 @@ def solve(
     """
     free = problem.dofmap.free
     options = resolve_options(options)
-    x = x0.copy()
+    x = problem.dofmap.expand(x0)  # valve-ring slaves exactly from their masters
     corr = _Corrections(problem, solver, options, lam)
     counts0 = (solver.factorisations, solver.back_solves, solver.krylov_iterations)
     t_asm = 0.0
@@ -272,8 +272,8 @@ def solve(
         s0 = float(r @ dx)
         alpha, accepted = 1.0, None
         for k in range(options.max_backtracks + 1):
-            trial = x.copy()
-            trial[free] += alpha * dx
+            # x + α dx, valve-ring masters retracted (rotation composed), slaves recomputed
+            trial = problem.dofmap.step(x, dx, alpha)
             # residual only: a trial that converges needs no tangent (the last one of every
             # solve used to be assembled and thrown away); an accepted, unconverged trial
             # gets its tangent below (one extra residual evaluation, ~1/9 of a tangent)

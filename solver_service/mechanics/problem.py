@@ -132,10 +132,15 @@ def evaluate(
     if problem.kernel not in KERNELS:
         raise ValueError(f"Problem.kernel must be one of {KERNELS}, got {problem.kernel!r}")
     pressures = _pressure_values(problem, lam, pressure_values)
+    # valve rings: the masters' triplet weights of this state (their linearisation T(z))
+    problem.dofmap.set_state(x)
     if problem.kernel == "compiled":
         R, data, min_J, vectors = _evaluate_compiled(problem, x, lam, with_tangent, pressures, load_vectors)
     else:
         R, data, min_J, vectors = _evaluate_reference(problem, x, lam, with_tangent, pressures, load_vectors)
+    if with_tangent:
+        # the rings' geometric term ∂T/∂z · r_slaves on the masters' block (constraints.py)
+        problem.dofmap.add_geometric(x, R, data)
     K = problem.dofmap.matrix(data) if with_tangent else None
     dt = time.perf_counter() - t0
     problem.assembly_s += dt

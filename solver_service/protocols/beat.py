@@ -549,7 +549,8 @@ def run_beat(
         x0, P0 = x, P
         if x_prev is not None and dt_last:
             r = dt / dt_last
-            x0 = x + r * (x - x_prev)
+            # secant on the masters of valve rings too; their slaves re-derived exactly rigid
+            x0 = dm.expand(x + r * (x - x_prev))
             P0 = P + r * (P - P_prev)
         cycle_t = float(np.mod(t_next, T))
 

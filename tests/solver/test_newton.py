@@ -33,7 +33,11 @@ def _stalled(monkeypatch, level: float):
         return Evaluation(np.full(n, level), K, np.ones(1), 0.0)
 
     monkeypatch.setattr(newton, "evaluate", evaluate)
-    return SimpleNamespace(dofmap=SimpleNamespace(free=np.ones(n, dtype=bool)))
+    # a DOF map with every dof free and no valve rings: expand is the identity, a step adds
+    dofmap = SimpleNamespace(
+        free=np.ones(n, dtype=bool), expand=lambda x: x, step=lambda x, dx, alpha=1.0: x + alpha * dx
+    )
+    return SimpleNamespace(dofmap=dofmap)
 
 
 @pytest.mark.parametrize("strategy", newton.STRATEGIES)

@@ -1,6 +1,7 @@
 """Valve-plane constraints: a ring (node set) moves rigidly, in its plane, or not at all, its
-derivative parameters rotating with it — linear multi-point constraints composed into the DOF map
-(solver_service/mechanics/constraints.py, solver_service/fem/dofmap.py)."""
+derivative parameters rotating with it — exactly, at finite rotations: multi-point constraints
+whose state (translation, rotation) is among the unknowns, linearised per Newton iteration and
+composed into the DOF map (solver_service/mechanics/constraints.py, solver_service/fem/dofmap.py)."""
 
 from __future__ import annotations
 
@@ -47,8 +48,36 @@ def _ring_motion(mesh, nodes, a, w, strain=0.0):
     return u
 
 
+def _rotation(axis, angle):
+    K = _skew(np.asarray(axis, dtype=float) / np.linalg.norm(axis))
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def _rigid_field(mesh, c, a, R):
+    """Displacement (P, 3) of the whole mesh moved rigidly: X -> c + a + R (X - c), D -> R D."""
+    is_x = mesh.parameter_label == LABEL_CODE["x"]
+    v = mesh.parameters - np.where(is_x[:, None], c, 0.0)
+    return v @ (R - np.eye(3)).T + np.where(is_x[:, None], a, 0.0)
+
+
+def _rotvec(R):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+def _ring_vectors(mesh, ring, u):
+    """Current vectors (r, 3) of a ring's parameters under displacement u (P, 3): positions
+    relative to their mean, derivatives as they are."""
+    y = mesh.parameters[ring.params] + u[ring.params]
+    y[ring.is_x] -= y[ring.is_x].mean(axis=0)
+    return y
+
+
 @pytest.mark.parametrize("motion,n_masters", [("rigid", 6), ("in_plane", 3)])
 def test_a_rigid_motion_of_the_ring_is_admissible_and_a_deformation_is_not(motion, n_masters):
+    """At the reference, T spans the ring's infinitesimal rigid (in-plane) motions: its tangent
+    space, what Newton's first correction moves in."""
     mesh = _mesh()
     nodes = mesh.node_sets["base"]
     mpc, fixed = valve_planes(mesh, [(0, ValvePlane("base", motion))])
@@ -76,9 +105,11 @@ def test_a_rigid_motion_of_the_ring_is_admissible_and_a_deformation_is_not(motio
         assert np.abs((T @ z).reshape(-1, 3)[:, 2]).max() <= 1e-15
 
 
-def test_the_composed_dof_map_is_the_element_map_times_T():
-    """gather(x) = T_elem expand(x); vector(R) = the plain scatter restricted by Tᵀ; the tangent
-    of the constrained problem matches central differences of its residual."""
+@pytest.fixture(scope="module")
+def land_rigid_ring():
+    """Land problem 2 (ellipsoid, Guccione, mixed u-p, 10 kPa endocardial pressure) with a rigid
+    base ring and the apex clamped, at a non-trivial state: the whole mesh turned by 35 deg about a
+    tilted axis and translated (the ring's masters hold that motion), plus noise on the free dofs."""
     from solver_service import land
 
     request = land.problem2(circumferential=4, longitudinal=2, transmural=1)
@@ -91,37 +122,126 @@ def test_the_composed_dof_map_is_the_element_map_times_T():
     pr = build(SimulationRequest.from_dict(d)).problem
     dm = pr.dofmap
     fixed, _, mpc = request_constraints(mesh, d["constraints"])
+    ring = mpc.kinematics[0]
+    R = _rotation([1.0, -2.0, 2.0], np.radians(35.0))
+    a = np.array([0.8, -0.5, 1.5])
+    x = np.zeros(dm.n_dofs)
+    x[: dm.n_u] = _rigid_field(mesh, ring.c, a, R).reshape(-1)
+    rng = np.random.default_rng(2)
+    x[dm.free] += 1e-2 * rng.normal(size=dm.n_free)
+    x[dm.n_u + dm.n_p :] = np.concatenate([a, _rotvec(R)])
+    return mesh, pr, dm, fixed, mpc, x, R, a
+
+
+@pytest.mark.parametrize("motion", ["rigid", "in_plane"])
+def test_a_finite_rigid_motion_of_the_ring_is_exact_and_a_stretch_is_not_representable(motion):
+    """35 deg about a tilted axis and a translation (rigid), 40 deg about the normal and an in-plane
+    shift (in plane): every distance between the ring's nodes and every length and angle of its
+    derivative vectors (cross derivatives too) stay those of the reference, and the state is
+    recovered from the displacements; a stretch of the ring is not of that form. The small-rotation
+    map T z of the same masters stretches the ring by O(θ² r)."""
+    mesh = _mesh()
+    mpc, _ = valve_planes(mesh, [(0, ValvePlane("base", motion))])
+    ring = mpc.kinematics[0]
+    n_u = 3 * mesh.n_parameters
+    if motion == "rigid":
+        R = _rotation([1.0, 2.0, -2.0], np.radians(35.0))
+        a = np.array([1.5, -0.7, 2.0])
+        z = np.concatenate([a, _rotvec(R)])
+    else:
+        R = _rotation(ring.frame[2], np.radians(40.0))
+        a = 1.2 * ring.frame[0] - 0.4 * ring.frame[1]
+        z = np.array([1.2, -0.4, np.radians(40.0)])
+    u = mpc.displacements(z, n_u).reshape(-1, 3)
+    # the closed form c + a + R (X − c), R D; |u| ~ 5 mm, so round-off ~1e-15 mm
+    assert np.abs(u[ring.params] - _rigid_field(mesh, ring.c, a, R)[ring.params]).max() <= 1e-13
+    ref = _ring_vectors(mesh, ring, np.zeros_like(u))
+    cur = _ring_vectors(mesh, ring, u)
+    # all pairwise dot products: node distances (via the centred positions), the derivative
+    # vectors' lengths and mutual angles, and their angles to the ring (mm²; entries ~ 10-100)
+    assert np.abs(cur @ cur.T - ref @ ref.T).max() <= 1e-10
+    pos = ring.params[ring.is_x]
+    dist = lambda w: np.linalg.norm(w[:, None] - w[None, :], axis=-1)  # noqa: E731
+    X = mesh.parameters[pos]
+    assert np.abs(dist(X + u[pos]) - dist(X)).max() <= 1e-10
+    if motion == "in_plane":  # the base plane's normal is z: the normal part exactly zero
+        assert np.abs(u[ring.params, 2]).max() == 0.0
+    assert np.abs(mpc.fit(u.reshape(-1)) - z).max() <= 1e-12  # the state back from the displacements
+    # the small-rotation map of the same masters: a 35-40 deg turn stretches a 10 mm ring by mm
+    slaves, T = _dense_T(mpc, n_u)
+    u_lin = np.zeros(n_u)
+    u_lin[slaves] = T @ z
+    u_lin = u_lin.reshape(-1, 3)
+    assert np.abs(dist(X + u_lin[pos]) - dist(X)).max() > 0.5
+    # a 5 % stretch of the ring in its plane (and of its derivatives): the nearest admissible
+    # motion misses it by about the stretch itself, so it is not representable
+    stretch = 0.05 * ref * np.array([1.0, 1.0, 0.0])
+    u_s = np.zeros_like(u)
+    u_s[ring.params] = stretch
+    near = mpc.displacements(mpc.fit(u_s.reshape(-1)), n_u).reshape(-1, 3)
+    miss = np.linalg.norm(near[ring.params] - u_s[ring.params]) / np.linalg.norm(stretch)
+    assert miss > 0.5
+
+
+def test_the_composed_dof_map_is_the_element_map_times_T(land_rigid_ring):
+    """gather(x) = T_elem expand(x) with the exact rigid slaves; vector(R) = the plain scatter
+    restricted by T(z)ᵀ, T linearised at the ring's state (35 deg turned); the reference and
+    compiled kernels agree."""
+    mesh, pr, dm, fixed, mpc, x, R, a = land_rigid_ring
     plain = build_dofmap(mesh, fixed, pressure="continuous")
     assert dm.n_m == 6 and dm.n_dofs == plain.n_dofs + 6
-    rng = np.random.default_rng(2)
-    x = np.zeros(dm.n_dofs)
-    x[dm.free] = 1e-2 * rng.normal(size=dm.n_free)
+    rng = np.random.default_rng(3)
     full = dm.expand(x)
-    noisy = x.copy()  # whatever Newton's x holds at the slaves: no element reads it, expand overwrites it
+    ring = mpc.kinematics[0]
+    exact = _rigid_field(mesh, ring.c, a, R).reshape(-1)
+    # the slaves are the rigid motion itself, to round-off (|u| ~ 10 mm, eps ~ 1e-15 mm)
+    assert np.abs(full[mpc.slaves] - exact[mpc.slaves]).max() <= 1e-13
+    noisy = x.copy()  # whatever Newton's x holds at the slaves: gather and expand overwrite it
     noisy[mpc.slaves] = rng.normal(size=mpc.slaves.size)
     assert np.array_equal(dm.gather(noisy), dm.gather(x)) and np.array_equal(dm.expand(noisy), full)
-    assert np.allclose(dm.gather(x), plain.gather(full[: plain.n_dofs]), rtol=0, atol=1e-15)
+    assert np.allclose(dm.gather(x), plain.gather(full[: plain.n_dofs]), rtol=0, atol=1e-13)
     Re = rng.normal(size=(mesh.n_elements, dm.gather(x).shape[1]))
     r_plain = plain.vector(Re, np.arange(mesh.n_elements))
     r_mpc = dm.vector(Re, np.arange(mesh.n_elements))
-    slaves, T = _dense_T(mpc, plain.n_u)
+    slaves, T = _dense_T(replace(mpc, coef=mpc.coef_at(dm.masters(x))), plain.n_u)
     assert np.allclose(r_mpc[plain.n_dofs :], T.T @ r_plain[slaves], rtol=1e-13, atol=1e-12)
+    assert np.allclose(r_mpc[slaves], r_plain[slaves], rtol=0, atol=1e-12)  # the slaves' own residual
     free_plain = np.flatnonzero(dm.free[: plain.n_dofs])
     assert np.allclose(r_mpc[free_plain], r_plain[free_plain], rtol=0, atol=1e-12)
     ev = evaluate(pr, x, 1.0)
-    K = ev.tangent
-    # the compiled kernels and the numpy reference scatter through the same composed triplets
     other = evaluate(replace(pr, kernel="reference" if pr.kernel == "compiled" else "compiled"), x, 1.0)
-    assert np.abs(other.residual - ev.residual).max() <= 1e-12 * np.abs(ev.residual).max()  # measured 9e-16
-    assert abs(other.tangent - K).max() <= 1e-12 * abs(K).max()
-    v = rng.normal(size=dm.n_free)
-    h = 1e-6
-    xp, xm = x.copy(), x.copy()
-    xp[dm.free] += h * v
-    xm[dm.free] -= h * v
-    fd = (evaluate(pr, xp, 1.0, False).residual - evaluate(pr, xm, 1.0, False).residual)[dm.free] / (2 * h)
-    # central differences: truncation ~h² R''' ≈ 1e-12 relative, round-off ~1e-16 |R| / h ≈ 1e-10
-    assert np.abs(K @ v - fd).max() <= 1e-7 * np.abs(fd).max()
+    assert np.abs(other.residual - ev.residual).max() <= 1e-12 * np.abs(ev.residual).max()
+    assert abs(other.tangent - ev.tangent).max() <= 1e-12 * abs(ev.tangent).max()
+
+
+def _fd(pr, dm, x, v, h=1e-6):
+    rp = evaluate(pr, dm.step(x, v, h), 1.0, False).residual
+    rm = evaluate(pr, dm.step(x, v, -h), 1.0, False).residual
+    return (rp - rm)[dm.free] / (2 * h)
+
+
+def test_the_reduced_tangent_with_the_geometric_term_matches_central_differences(land_rigid_ring):
+    """K v = (R(x ⊕ h v) − R(x ⊖ h v)) / 2h, ⊕ the step Newton takes (the spin composes the ring's
+    rotation, the slaves follow), at the 35-deg state; without the geometric term the masters'
+    spin rows miss it."""
+    _, pr, dm, _, mpc, x, _, _ = land_rigid_ring
+    rng = np.random.default_rng(4)
+    ev = evaluate(pr, x, 1.0)
+    K = ev.tangent
+    spins = np.arange(dm.n_free - 3, dm.n_free)
+    eye = np.eye(dm.n_free)
+    for v in (rng.normal(size=dm.n_free), eye[spins[0]], eye[spins[2]]):
+        fd = _fd(pr, dm, x, v)
+        # central differences: truncation ~h² R''' ≈ 1e-12 relative, round-off ~1e-16 |R| / h ≈ 1e-10
+        assert np.abs(K @ v - fd).max() <= 1e-7 * np.abs(fd).max()
+    data = np.zeros(dm.nnz + 1)
+    dm.add_geometric(x, ev.residual, data)
+    G = dm.matrix(data)
+    fd = _fd(pr, dm, x, eye[spins[1]])
+    # measured 4e-1 of |fd| off without it (1e-10 with it)
+    assert np.abs((K - G) @ eye[spins[1]] - fd).max() > 1e-1 * np.abs(fd).max()
+    # it is the slaves' residual that drives it: far from zero at this state
+    assert np.abs(ev.residual[mpc.slaves]).max() > 1.0
 
 
 def _lv_request(mesh, motion="rigid", pressure=1.0, steps=2):
@@ -187,6 +307,158 @@ def test_a_rotated_reference_gives_the_rotated_solution(rigid_solution):
     assert np.abs(sol.parameters[-1] - expect).max() <= 1e-8 * scale
     for name, vol in rigid_solution.cavity_volumes.items():  # volumes are frame invariant
         assert np.allclose(sol.cavity_volumes[name], vol, rtol=1e-9)
+
+
+def test_a_rigidly_rotated_solution_is_a_solution_the_ring_turned_by_40_degrees(rigid_solution):
+    """Objectivity through the rings: the LV equilibrium (follower pressure, rigid base ring)
+    turned as a whole by 40 deg about a tilted axis — the ring's state then holds a 40-deg
+    rotation — is again in equilibrium. The small-rotation constraint cannot even represent that
+    state (its nearest admissible ring is stretched by mm)."""
+    mesh = _mesh()
+    setup = build(_lv_request(mesh))
+    pr, dm = setup.problem, setup.problem.dofmap
+
+    def state(params, pressure):
+        x = np.zeros(dm.n_dofs)
+        x[: dm.n_u] = (params - mesh.parameters).reshape(-1)
+        x = dm.restrict(x)  # the ring's masters fitted: exact, the stored ring is rigid
+        x[dm.n_u : dm.n_u + dm.n_p] = pressure
+        return x
+
+    par, pf = rigid_solution.parameters[-1], rigid_solution.pressure_field[-1]
+    x = state(par, pf)
+    Q = _rotation([1.0, 2.0, 2.0], np.radians(40.0))
+    is_x = mesh.parameter_label == LABEL_CODE["x"]
+    shift = np.array([3.0, -1.0, 2.0])
+    turned = par @ Q.T + np.where(is_x[:, None], shift, 0.0)  # positions and derivatives turned
+    y = state(turned, pf)
+    # the turned ring is admissible: the fitted state reproduces it (measured 2e-15 mm of ~20 mm)
+    assert np.abs(y[: dm.n_u] - (turned - mesh.parameters).reshape(-1)).max() <= 1e-12
+    ring = setup.problem.dofmap.mpc.kinematics[0]
+    # the solution's ring only translates (along the axis), so the turned one holds the 40 deg
+    assert abs(np.degrees(np.linalg.norm(dm.masters(y)[3:])) - 40.0) < 1e-9
+    r_x = evaluate(pr, x, 1.0, False).residual
+    r_y = evaluate(pr, y, 1.0, False).residual
+    load = np.linalg.norm(evaluate(pr, np.zeros(dm.n_dofs), 1.0, False).residual[dm.free])
+    # the turned state's residual is the turned residual of the equilibrium: as small as that
+    # (Newton stopped at 1.6e-15 of the load; the turned one measured 1.0e-15)
+    assert np.linalg.norm(r_x[dm.free]) <= 1e-9 * load
+    assert np.linalg.norm(r_y[dm.free]) <= 10 * np.linalg.norm(r_x[dm.free]) + 1e-13 * load
+    # the small-rotation map T z cannot hold it: its nearest ring misses by 2.0 mm (measured)
+    mpc = dm.mpc
+    slaves, T = _dense_T(mpc, dm.n_u)
+    u_lin = T @ np.linalg.lstsq(T, y[slaves], rcond=None)[0]
+    assert np.abs(u_lin - y[slaves]).max() > 1.0
+    assert ring.motion == "rigid"
+
+
+#: the fibre frames' sign-alignment axis, 10 deg off the LV axis (see _twist_mesh)
+_ALIGN = np.array([np.sin(np.radians(10.0)), 0.0, np.cos(np.radians(10.0))])
+
+
+def _twist_mesh(Q=None):
+    """The coarse LV (4 x 2 x 1) with nodal fibres at a uniform +60 deg helix (their active tension
+    twists the cavity about its axis); ``Q`` turns the mesh, its fibre frames and their alignment
+    axis.
+
+    The alignment axis is tilted off the LV axis: along it, ``axis x n`` vanishes at the apex node
+    and round-off picks the sign of the apex fibres (shared.fibres.align_to_axis), so the
+    interpolated apex frames of a turned mesh were not the turned frames (measured 1.8 apart).
+    """
+    from shared.fibres import HelixRule, with_frames, with_template_fibres
+
+    mesh = with_template_fibres(
+        lv_ellipsoid(circumferential=4, longitudinal=2, transmural=1), HelixRule(60.0, 60.0)
+    )
+    frames = mesh.node_fields["fibre_frame"]
+    if Q is None:
+        return with_frames(mesh, frames, _ALIGN)
+    return with_frames(replace(mesh, parameters=mesh.parameters @ Q.T), Q @ frames, Q @ _ALIGN)
+
+
+def _twist_request(mesh, **solver):
+    return SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": mesh.to_dict(),
+            "materials": [{"element_set": None, "model": "neo_hookean", "parameters": {"mu": 10.0}}],
+            "incompressibility": {"method": "mixed", "pressure": "continuous"},
+            "fibres": {"rule": "nodal"},
+            "loads": [
+                {"type": "pressure", "face_set": "endocardium", "value": 1.0},
+                {"type": "active_tension", "element_set": None, "value": 20.0},
+            ],
+            "constraints": [
+                {"type": "valve_plane", "node_set": "base", "motion": "rigid"},
+                {"node_set": "apex", "components": [0, 1, 2], "labels": "all"},
+            ],
+            "load_steps": {"count": 4, "max_cuts": 4},
+            **({"solver": solver} if solver else {}),
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def twist_solution():
+    sol = run_simulation(_twist_request(_twist_mesh()))
+    assert sol.converged
+    return sol
+
+
+def _ring_state(mesh, sol):
+    mpc, _ = valve_planes(mesh, [(0, ValvePlane("base", "rigid"))])
+    u = sol.parameters[-1] - mesh.parameters
+    return mpc, mpc.kinematics[0], mpc.fit(u.reshape(-1)), u
+
+
+def test_an_active_twist_turns_the_rigid_ring_by_30_degrees_and_it_stays_rigid(twist_solution):
+    """Active tension along +60 deg fibres with the apex clamped twists the base ring by 30 deg
+    (measured 30.2; the small-rotation constraint, at the same load, stretched it by 0.56 mm):
+    its nodes and derivatives are the exact rigid motion of the ring state, node distances kept
+    to round-off, and Newton is quadratic to the end of every load step."""
+    mesh = _twist_mesh()
+    mpc, ring, z, u = _ring_state(mesh, twist_solution)
+    assert np.degrees(np.linalg.norm(z[3:])) > 25.0
+    assert np.abs(mpc.displacements(z, u.size).reshape(-1, 3)[ring.params] - u[ring.params]).max() <= 1e-12
+    ref = _ring_vectors(mesh, ring, np.zeros_like(u))
+    cur = _ring_vectors(mesh, ring, u)
+    assert np.abs(cur @ cur.T - ref @ ref.T).max() <= 1e-10  # mm², entries ~ 10-100
+    for h in twist_solution.residuals:  # last contraction quadratic: r_k+1 <= C r_k², C ~ 1e-3..1e-2
+        assert h[-1] <= 0.1 * h[-2] ** 2, h
+
+
+def test_a_rotated_reference_gives_the_rotated_twist(twist_solution):
+    """The twisting LV, its mesh and fibre frames turned by 40 deg about a tilted axis: the
+    solution is the turned one, the ring's 30-deg rotation included (its state is Q R Qᵀ). Frame
+    covariance holds step by step, so the two agree to round-off amplified by the Newton
+    iterations (measured 1e-12 of the 10 mm displacement); 1e-8 allows Newton stopping one
+    iteration apart at rtol 1e-9."""
+    mesh = _twist_mesh()
+    Q = _rotation([1.0, 2.0, 2.0], np.radians(40.0))
+    turned = _twist_mesh(Q)
+    sol = run_simulation(_twist_request(turned))
+    assert sol.converged
+    scale = np.abs(twist_solution.parameters[-1] - mesh.parameters).max()
+    assert np.abs(sol.parameters[-1] - twist_solution.parameters[-1] @ Q.T).max() <= 1e-8 * scale
+    _, _, z, _ = _ring_state(mesh, twist_solution)
+    _, _, zq, _ = _ring_state(turned, sol)
+    R = _rotation(z[3:], np.linalg.norm(z[3:]))
+    Rq = _rotation(zq[3:], np.linalg.norm(zq[3:]))
+    assert np.abs(Rq - Q @ R @ Q.T).max() <= 1e-8
+
+
+@pytest.mark.parametrize("strategy", ["newton", "modified-newton"])
+def test_every_newton_strategy_gives_the_same_twisted_ring(twist_solution, strategy):
+    """Full Newton and Anderson-accelerated modified Newton reach the auto (Newton–Krylov)
+    solution: the ring's rotation is retracted the same way whichever correction is taken."""
+    mesh = _twist_mesh()
+    extra = {"anderson": 5} if strategy == "modified-newton" else {}
+    sol = run_simulation(_twist_request(mesh, strategy=strategy, **extra))
+    assert sol.converged
+    scale = np.abs(twist_solution.parameters[-1] - mesh.parameters).max()
+    # all stop at rtol 1e-9 of the load: the states agree to ~1e-9 of the displacement
+    assert np.abs(sol.parameters[-1] - twist_solution.parameters[-1]).max() <= 1e-7 * scale
 
 
 def test_in_plane_keeps_the_normal_displacement_zero_and_fixed_equals_dirichlet(rigid_solution):

@@ -2,7 +2,7 @@
 
 Reduced Holzapfel–Ogden (Jafari 2019), atria twice as stiff, nodal helix/atrial fibres, LV 1 kPa,
 RV/LA/RA 0.5 kPa; four-chamber annuli rigid and vein orifices in plane, the BiV's base plane in
-plane and apex clamped. The full-size
+plane and apex clamped; every ring moves exactly rigidly (in plane). The full-size
 runs take minutes on 2 cores (benchmark-marked); the coarse BiV (42 elements) runs in the default
 suite (slow-marked).
 """
@@ -15,8 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.mesh_document import LABEL_CODE
-
 _SPEC = importlib.util.spec_from_file_location(
     "passive_inflation", Path(__file__).resolve().parents[2] / "examples" / "passive_inflation.py"
 )
@@ -24,37 +22,29 @@ example = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(example)
 
 
-def _skew(w):
-    return np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+def _check_ring(mesh, u, constraints, name, motion):
+    """The ring's parameters move exactly rigidly (in plane): they are the motion of the ring state
+    fitted to them, every distance between its nodes and every length and angle of its derivative
+    vectors are those of the reference (to round-off, at any angle); returns (translation (3,) mm,
+    rotation angle rad)."""
+    from solver_service.mechanics.constraints import request_constraints
 
-
-def _check_ring(mesh, u, name, motion):
-    """The ring's parameters move as the linearised rigid (or in-plane) motion of its MPC; returns
-    (a, w). Its node distances then change by 0 <= change <= |d| (sqrt(1 + |w|^2) - 1): with
-    u = a + w x (X - c), |x_p - x_q|^2 = |d|^2 + |w x d|^2 (the constraint's exact tolerance)."""
-    is_x = mesh.parameter_label == LABEL_CODE["x"]
-    nodes = np.unique(mesh.node_sets[name])
-    on = np.isin(mesh.parameter_node, nodes)
-    X = mesh.node_positions[nodes]
-    c = X.mean(axis=0)
-    # fit u_p = a + w x (X_p - c) at the positions; the MPC makes it exact (linear in a, w)
-    A = np.concatenate([np.tile(np.eye(3), (nodes.size, 1)), -np.concatenate([_skew(x) for x in X - c])], 1)
-    ux = u[on & is_x][np.argsort(mesh.parameter_node[on & is_x])]  # node order, as X
-    z, *_ = np.linalg.lstsq(A, ux.reshape(-1), rcond=None)
-    a, w = z[:3], z[3:]
-    assert np.abs(A @ z - ux.reshape(-1)).max() < 1e-9 * max(1.0, np.abs(ux).max()), name
-    # derivative parameters rotate with the ring: u_d = w x d
-    d = mesh.parameters[on & ~is_x]
-    assert np.abs(u[on & ~is_x] - d @ _skew(w).T).max() < 1e-9 * max(1.0, np.abs(d).max()), name
-    if motion == "in_plane":  # no normal translation, rotation about the normal only
-        _, _, vt = np.linalg.svd(X - c)
-        assert abs(a @ vt[2]) < 1e-9 and np.linalg.norm(np.cross(w, vt[2])) < 1e-12, (name, a, w)
-    x1 = X + ux
-    d0 = np.linalg.norm(X[:, None] - X[None], axis=-1)
-    change = np.linalg.norm(x1[:, None] - x1[None], axis=-1) - d0
-    assert change.min() > -1e-9, name
-    assert (change <= d0 * (np.sqrt(1 + np.dot(w, w)) - 1) + 1e-9).all(), name
-    return a, w
+    _, _, mpc = request_constraints(mesh, constraints)
+    ring = next(r for r in mpc.kinematics if r.node_set == name)
+    z = mpc.fit(u.reshape(-1))
+    assert np.abs(mpc.displacements(z, u.size).reshape(-1, 3)[ring.params] - u[ring.params]).max() < 1e-9, (
+        name
+    )
+    y = mesh.parameters[ring.params] + u[ring.params]
+    y[ring.is_x] -= y[ring.is_x].mean(axis=0)
+    ref = ring.ref - np.where(ring.is_x[:, None], ring.ref[ring.is_x].mean(axis=0), 0.0)
+    # all pairwise dot products (mm², entries up to ~1e3): distances, lengths, angles
+    assert np.abs(y @ y.T - ref @ ref.T).max() < 1e-8, name
+    zr = z[ring.m0 : ring.m0 + ring.m]
+    a, _ = ring.rotation(zr)
+    if motion == "in_plane":  # no normal motion at all
+        assert np.abs(u[ring.params] @ ring.frame[2]).max() < 1e-9, name
+    return a, float(np.linalg.norm(zr[3:]) if motion == "rigid" else abs(zr[2]))
 
 
 @pytest.mark.slow
@@ -71,10 +61,17 @@ def test_coarse_biventricular_inflation_with_valve_planes_converges_and_the_base
     for cav, v0 in sol.reference_cavity_volumes.items():
         assert v0 < sol.cavity_volumes[cav][-1] < 2.5 * v0, cav
     u = np.asarray(sol.parameters[-1]) - mesh.parameters  # (P, 3)
-    a, w = _check_ring(mesh, u, "base", "in_plane")
-    # it really moves, slides and twists (the constraint is not a clamp): measured 2.6 mm, 12.1
-    # deg, which stretches the 103.6 mm ring by 2.30 mm (the bound: the linearisation)
-    assert np.linalg.norm(a) > 0.1 and abs(w[2]) > 1e-3
+    a, angle = _check_ring(mesh, u, constraints, "base", "in_plane")
+    # the largest change of a node distance: measured 2.8e-14 mm (the small-rotation constraint
+    # stretched this 103.6 mm ring by 2.30 mm, turning it by a spurious 12 deg)
+    assert example.ring_distortion(mesh, sol, constraints)["base"] < 1e-8
+    # it really moves, slides and twists (the constraint is not a clamp): measured 1.06 mm, 2.0 deg
+    assert np.linalg.norm(a) > 0.1 and angle > np.radians(0.5)
+    # Newton as before (measured 15, 17 iterations; the small-rotation constraint took 12, 16),
+    # quadratic to the end: r_k+1 <= C r_k² with C ~ 1e-2 in the last iteration
+    assert np.ravel(sol.newton_iterations).sum() <= 40
+    for h in sol.residuals:
+        assert h[-1] <= 0.1 * h[-2] ** 2, h
 
 
 @pytest.mark.benchmark
@@ -91,4 +88,5 @@ def test_passive_inflation_converges(name):
     u = np.asarray(sol.parameters[-1]) - mesh.parameters
     for c in constraints:
         if c.get("type") == "valve_plane":
-            _check_ring(mesh, u, c["node_set"], c["motion"])
+            _check_ring(mesh, u, constraints, c["node_set"], c["motion"])
+            assert example.ring_distortion(mesh, sol, constraints)[c["node_set"]] < 1e-8
