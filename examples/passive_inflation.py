@@ -178,9 +178,8 @@ def displacement_at_nodes(mesh, parameters) -> np.ndarray:
     return u
 
 
-def picture(mesh, sol, path: Path, constraints=()) -> None:
-    """Reference (grey) and inflated (coloured by displacement) surfaces, matplotlib; the nodes of
-    every valve ring in ``constraints`` drawn as black dots (rigid rings: closed polygons)."""
+def picture(mesh, sol, path: Path) -> None:
+    """Reference (grey wireframe) and inflated (coloured by displacement) surfaces, matplotlib."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -213,11 +212,6 @@ def picture(mesh, sol, path: Path, constraints=()) -> None:
         col = Poly3DCollection(t, linewidths=0.0)
         col.set_facecolor(np.clip(base * shade[:, None], 0, 1))
         ax.add_collection3d(col)
-        par = mesh.parameters if k == 0 else np.asarray(sol.parameters[-1])
-        for ring in (c for c in constraints if c.get("type") == "valve_plane"):
-            nodes = np.unique(mesh.node_sets[ring["node_set"]])
-            xr = mesh.node_positions[nodes] + (displacement_at_nodes(mesh, par)[nodes] if k else 0.0)
-            ax.scatter(xr[:, 0], xr[:, 1], xr[:, 2], color="k", s=4, depthshade=False)
         lo, hi = p1.min(axis=0), p1.max(axis=0)
         c, r = (lo + hi) / 2, (hi - lo).max() / 2
         ax.set_xlim(c[0] - r, c[0] + r)
@@ -270,7 +264,7 @@ def main() -> int:
     }
     print(json.dumps(out))
     if args.png:
-        picture(mesh, sol, args.png, constraints)
+        picture(mesh, sol, args.png)
     return 0 if sol.converged else 1
 
 
