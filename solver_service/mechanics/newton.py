@@ -218,7 +218,7 @@ def solve(
     """
     free = problem.dofmap.free
     options = resolve_options(options)
-    x = problem.dofmap.expand(x0)  # valve-ring slaves exactly from their masters
+    x = problem.dofmap.expand(x0.copy())  # valve-ring slaves exactly from their masters
     corr = _Corrections(problem, solver, options, lam)
     counts0 = (solver.factorisations, solver.back_solves, solver.krylov_iterations)
     t_asm = 0.0
