@@ -138,3 +138,62 @@ def test_atrial_timing_finds_the_late_atrial_peak():
     assert out["la_before_ventricle_ms"] == pytest.approx(50.0)
     assert out["la_min_volume_late_time_s"] == pytest.approx(0.77)
     assert out["la_peak_pressure_late_mmhg"] == pytest.approx(10.0, abs=1e-3)
+
+
+def _four_chamber_solution(T=0.8, n=400):
+    """A synthetic four-FE-chamber beat: ventricular ellipse loops, atria peaking at 0.74 s."""
+    t = np.linspace(0.0, T, n + 1)
+    ph = 2 * np.pi * t / T
+    v, p = 100 + 30 * np.cos(ph), 40 + 40 * np.sin(ph)
+    pa = 8.0 + 4.0 * np.exp(-(((t - 0.74) / 0.03) ** 2))
+    va = 40.0 - 10.0 * np.exp(-(((t - 0.76) / 0.03) ** 2))
+    pr = np.zeros((t.size, 8))
+    pr[:, 2] = 70 + 10 * np.sin(ph)
+    w = np.pi * 30 * 40 * report.MMHG_TO_KPA
+    ch = {"edv": 130.0, "esv": 70.0, "ef": 60 / 130, "peak_pressure": 80.0, "work_kpa_ml": w, "fe": True}
+    at = {"edv": 40.0, "esv": 30.0, "ef": 0.25, "peak_pressure": 12.0, "work_kpa_ml": 0.1, "fe": True}
+    series = {"t": t, "pressures_mmhg": pr}
+    for c, (vv, pp) in {"lv": (v, p), "rv": (v, p / 4), "la": (va, pa), "ra": (va, pa / 2)}.items():
+        series[f"{c}.v_ml"], series[f"{c}.p_kpa"] = vv, pp * report.MMHG_TO_KPA
+    return SimpleNamespace(
+        beat={
+            "beats": [
+                {
+                    "t_start": 0.0,
+                    "t_end": T,
+                    "chambers": {"lv": dict(ch), "rv": dict(ch, work_kpa_ml=w / 4), "la": at, "ra": dict(at)},
+                }
+            ],
+            "compartments": ["la", "lv", "sa", "sv", "ra", "rv", "pa", "pv"],
+            "chambers": {c: c for c in ("lv", "rv", "la", "ra")},
+        },
+        series=series,
+    )
+
+
+def test_four_chamber_tables_and_figures_carry_the_atria(tmp_path):
+    sol = _four_chamber_solution()
+    s = report.last_beat_summary(sol)
+    assert s["la_max_volume_ml"] == 40.0 and s["la_min_volume_ml"] == 30.0
+    assert s["la_before_ventricle_ms"] == pytest.approx(60.0)  # peak at 0.74 s, next onset 0.8 s
+    assert s["ra_peak_pressure_late_mmhg"] == pytest.approx(6.0, abs=1e-3)
+    # total work stays the ventricles' (the paper's Table 3)
+    assert s["total_work_kpa_ml"] == pytest.approx(1.25 * np.pi * 1200 * report.MMHG_TO_KPA)
+    rows = report.table_rows(s, s, {"lv_unloaded_ml": 49.8, "la_unloaded_ml": 31.0})
+    by = {r["quantity"]: r for r in rows}
+    assert by["LA max volume"]["ours_healthy"] == 40.0
+    assert by["LA unloaded volume"]["ours_healthy"] == 31.0
+    assert by["RA pressure peak before the ventricular onset"]["unit"] == "ms"
+    _, md = report.write_table(rows, tmp_path, "caption")
+    assert "| LA min volume | mL | 30.0 |" in md.read_text()
+    per_beat = {"healthy": [s], "infarct": [s]}
+    report.write_beats_csv(per_beat, tmp_path / "beats.csv")
+    header = (tmp_path / "beats.csv").read_text().splitlines()[0].split(",")
+    assert "la_max_volume_ml" in header and "ra_before_ventricle_ms" in header
+    png = report.write_atrial_traces({"healthy": sol, "infarct": sol}, tmp_path / "atria.png", "t")
+    assert png.stat().st_size > 1000
+    # a biventricular summary has no atrial rows or columns
+    biv = dict(s)
+    for k in [k for k in biv if k.startswith(("la_", "ra_"))]:
+        del biv[k]
+    assert "LA max volume" not in {r["quantity"] for r in report.table_rows(biv, biv)}
