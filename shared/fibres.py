@@ -17,14 +17,18 @@ Hermite basis: frames are nodal values only),
   diag(1, -1, -1) (s and n), diag(-1, -1, 1) (f and s)}, closest to the reference (largest
   ``tr(R_ref^T R_a D_a)``). The four traces sum to 0, so the chosen relative rotation turns by
   at most 120 deg and the logarithm never meets its branch cut at 180 deg;
-* logarithms are taken relative to ``R_ref``, the frame of the element's local node 0: with
+* logarithms are taken relative to ``R_ref``, the frame of the element's local node 0 (with an
+  axis, see the ties below): with
   ``R_ref = I`` this is the textbook log-Euclidean interpolation; relative to a frame of the
   element it does not depend on the global axes, and flipping the sign of any nodal fibre (the
   reference's included) only right-multiplies the result by a sign variant, i.e. leaves the fibre,
   sheet and normal *axes* unchanged (tested);
-* ties (two variants equally near, e.g. a frame exactly 90 deg from the reference; or, with an
-  axis, a fibre exactly normal to ``axis x n``) are broken by the stored sign, so only there does
-  the result depend on it (the helix rule's stand-in frame at an apex on the axis is such a case);
+* ties (two variants equally near, e.g. a frame exactly 90 deg from the reference) are broken by
+  the stored sign, so only there does the result depend on it. With an axis, a corner whose
+  fibre sign the axis cannot decide (``|f . (axis x n)| <= TIE``: the helix rule's stand-in frame
+  at an apex on the axis) takes the variant nearer to the reference, and the reference is the
+  first corner the axis does decide: both choices are independent of the global axes, so a
+  rigidly rotated mesh (axis rotated with it) gets its fibres rotated, apex fans included;
 * the result is orthonormal to round-off (the exponential of a skew matrix), reproduces the
   nodal axes at the corners, and is exact (a linear rotation angle) when the corner frames turn
   about one common axis, as a helix angle does about the wall normal.
@@ -68,6 +72,9 @@ IntArray = NDArray[np.int64]
 FIELD = "fibre_frame"
 # right-handed sign variants of a frame whose columns are axes (diagonal of D)
 SIGN_VARIANTS = np.array([[1, 1, 1], [-1, 1, -1], [1, -1, -1], [-1, -1, 1]], dtype=float)
+# |cosines| of unit vectors below this are ties in the sign alignment (round-off of a product of
+# unit vectors is ~1e-16; 1e-9 is far above it and far below any cosine a rule means)
+TIE = 1e-9
 CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], dtype=float)
 
 
@@ -129,19 +136,33 @@ def align(frames: FloatArray, reference: FloatArray) -> FloatArray:
     return frames * SIGN_VARIANTS[best][..., None, :]
 
 
-def align_to_axis(frames: FloatArray, ref_normal: FloatArray, axis: FloatArray) -> FloatArray:
+def align_to_axis(
+    frames: FloatArray, ref_normal: FloatArray, axis: FloatArray, reference: FloatArray | None = None
+) -> FloatArray:
     """Sign variants of frames (..., 3, 3) with ``n . ref_normal >= 0`` and ``f . (axis x n) >= 0``.
 
     For helical fibres ``f = cos(alpha) e_c + sin(alpha) e_l`` with ``|alpha| < 90 deg`` the second
     condition recovers the rule's orientation whatever the stored signs (``e_c = axis x (-n)`` up to
-    the sign fixed by the first). Where ``f`` is normal to ``axis x n`` (fibres along the axis) the
-    nearer sign to ``ref_normal``'s frame is irrelevant: both variants are the same axes.
+    the sign fixed by the first). Where a test is a tie (``|cosine| <= TIE``: at an apex on the
+    axis ``axis x n`` vanishes) the variant nearer to ``reference`` (frames broadcastable to
+    ``frames``) is taken, else the stored sign: deciding a tie by the sign of a ~1e-17 product
+    would follow the global axes (a rigidly rotated mesh would get other apex fibres), and the
+    nearer variant keeps the relative rotation away from the 180 deg at which the logarithm of
+    the interpolation is not unique.
     """
     f, n = frames[..., 0], frames[..., 2]
-    sn = np.where(np.einsum("...i,...i->...", n, ref_normal) < 0, -1.0, 1.0)
-    n = n * sn[..., None]
+    dn = np.einsum("...i,...i->...", n, ref_normal)
+    n = n * np.where(dn < -TIE, -1.0, 1.0)[..., None]
     c = np.cross(np.broadcast_to(axis, n.shape), n)
-    sf = np.where(np.einsum("...i,...i->...", f, c) < 0, -1.0, 1.0)
+    df = np.einsum("...i,...i->...", f, c)
+    sf = np.where(df < -TIE, -1.0, 1.0)
+    if reference is not None:
+        # tie: (f, n x f, n) or (-f, -(n x f), n), whichever has the larger trace with reference
+        ref = np.broadcast_to(reference, frames.shape)
+        near = np.einsum("...i,...i->...", f, ref[..., 0]) + np.einsum(
+            "...i,...i->...", np.cross(n, f), ref[..., 1]
+        )
+        sf = np.where((np.abs(df) <= TIE) & (near < -TIE), -1.0, sf)
     f = f * sf[..., None]
     return np.stack([f, np.cross(n, f), n], axis=-1)
 
@@ -152,8 +173,16 @@ def _aligned(Ra: FloatArray, ref: FloatArray, axis: FloatArray | None) -> tuple[
         return ref, align(Ra, ref[:, None])
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
+    # The reference is the first corner whose fibre sign the axis decides (not an apex on the
+    # axis): a tied reference keeps its stored sign, which may sit 180 deg from its decided
+    # neighbours, where the logarithm is not unique. Which corner is chosen does not depend on
+    # the global axes, so the interpolation stays objective.
+    decided = np.abs(np.einsum("kai,kai->ka", Ra[..., 0], np.cross(a, Ra[..., 2]))) > TIE
+    first = np.where(decided.any(axis=1), np.argmax(decided, axis=1), 0)
+    ref = Ra[np.arange(Ra.shape[0]), first]
     ref_n = ref[:, None, :, 2]
-    return align_to_axis(ref[:, None], ref_n, a)[:, 0], align_to_axis(Ra, ref_n, a)
+    ref_a = align_to_axis(ref[:, None], ref_n, a)
+    return ref_a[:, 0], align_to_axis(Ra, ref_n, a, ref_a)
 
 
 def trilinear_weights(xi: ArrayLike) -> FloatArray:

@@ -77,6 +77,23 @@ def test_invariant_to_the_sign_of_nodal_fibres(lv, axis):
     assert np.abs(_axes(a) - _axes(b)).max() < 1e-10  # relative rotations up to pi in axis mode
 
 
+@pytest.mark.parametrize("axis", [None, (0.0, 0.0, 1.0)])
+def test_interpolation_is_objective_at_the_apex_too(lv, axis):
+    """Rotating the nodal frames and the alignment axis rotates the interpolated axes, in every
+    element: at the apex ``axis x n`` vanishes, and the sign test used to follow the round-off
+    of ~1e-17 products (12 of the 72 apex-fan elements turned by up to 90 deg under a rotation).
+    Tolerance 1e-12: products of unit vectors and one exp/log, all at round-off."""
+    R = lv.node_fields["fibre_frame"]
+    rng = np.random.default_rng(4)
+    xi = gauss_tensor(3).points
+    a = F.interpolate_frames(R, lv.elements, xi, axis)
+    for Q in _random_rotations(rng, 5, np.pi)[0]:
+        b = F.interpolate_frames(
+            np.einsum("ij,njk->nik", Q, R), lv.elements, xi, None if axis is None else Q @ np.asarray(axis)
+        )
+        assert np.abs(_axes(np.einsum("ij,eqjk->eqik", Q, a)) - _axes(b)).max() < 1e-12
+
+
 def test_helix_angle_is_monotonic_across_the_wall(lv):
     R = lv.node_fields["fibre_frame"]
     t = np.linspace(0, 1, 21)
