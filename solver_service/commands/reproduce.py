@@ -39,6 +39,23 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{name.replace('_', '-')} must be > 0 minutes, got {v}")
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
+    circulation = None
+    if args.circulation is not None:
+        try:
+            circulation = json.loads(args.circulation)
+        except json.JSONDecodeError as exc:
+            raise UserError(f"--circulation is not JSON: {exc}") from None
+        if not isinstance(circulation, dict):
+            example = '{"resistances": {"sys": 1.05}}'
+            raise UserError(f"--circulation must be a JSON object of R1 overrides, e.g. {example}")
+        from shared.errors import DocumentError
+
+        from ..circulation.parameters import R1Parameters
+
+        try:
+            R1Parameters.from_dict(circulation, path="--circulation")
+        except DocumentError as exc:
+            raise UserError(str(exc)) from None
     opts = Options(
         out=Path(args.out),
         mesh=args.mesh,
@@ -57,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         prerun_beats=args.prerun_beats,
         fit=args.fit,
         sigma_scale=args.sigma_scale,
+        circulation=circulation,
         reference=None if args.reference is None else Path(args.reference),
     )
     try:
@@ -140,6 +158,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         type=float,
         default=None,
         help="Lumens sigma_act scale (contractility calibration; default protocol.SIGMA_SCALE)",
+    )
+    p.add_argument(
+        "--circulation",
+        default=None,
+        help="R1 overrides as JSON (beat.circulation.parameters; default protocol.CIRCULATION, the "
+        "arterial windkessel scaled to this heart; '{}' for R1's own parameters)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
     p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")

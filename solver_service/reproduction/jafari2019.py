@@ -124,6 +124,7 @@ class Options:
     # periodic criterion by beat 4 (README "Reproducing the paper"); none keeps R1's own elastances
     fit: str = "first-beat"
     sigma_scale: float | None = None  # Lumens sigma_act scale (None: protocol.SIGMA_SCALE)
+    circulation: dict[str, Any] | None = None  # R1 overrides (None: protocol.CIRCULATION; {}: R1's own)
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     convergence: bool = False  # also run the refined mesh (same settings) and compare
     convergence_beats: int = 1  # beats of the refined run (compared beat by beat with the chosen mesh)
@@ -293,6 +294,8 @@ def run_cases(
     }
     if opts.sigma_scale is not None:
         common["sigma_scale"] = opts.sigma_scale
+    if opts.circulation is not None:
+        common["circulation"] = opts.circulation
     requests = {
         "healthy": jafari_request(mesh, label="healthy", **common),
         "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
@@ -315,6 +318,7 @@ def run_cases(
     sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
     for c, r in results.items():
         r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
+        r["circulation"] = requests[c]["beat"]["circulation"]["parameters"]
     failed = {c: r["failure"] for c, r in results.items() if not sols[c].beat["beats"]}
     if failed:
         report.write_json({"results": results}, out / "provenance.json")
@@ -364,7 +368,8 @@ def reproduce(opts: Options) -> dict:
     caption = (
         f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
-        f"Lumens sigma_scale {sigma:g}{state_words}"
+        f"Lumens sigma_scale {sigma:g}, R1 overrides {_circulation_words(results['healthy']['circulation'])}"
+        f"{state_words}"
         f"{f' (stopped by the {opts.time_limit_min:g}-min time limit)' if stopped else ''}; reference "
         f"{_reference_words(opts, unload_info)}; "
         f"infarct {100 * region['fraction']:.1f} % of the LV wall volume."
@@ -484,6 +489,16 @@ def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
         "rows": rows,
         "results": results,
     }
+
+
+def _circulation_words(over: dict) -> str:
+    """``sa.compliance 0.71, resistances.sys 1.85`` (flattened field paths), or "none"."""
+
+    def flat(d, prefix=""):
+        for k, v in sorted(d.items()):
+            yield from flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k} {v:g}"]
+
+    return ", ".join(flat(over)) or "none"
 
 
 def _reference_words(opts: Options, info: dict) -> str:

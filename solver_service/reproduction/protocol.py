@@ -33,14 +33,25 @@ from shared.errors import DocumentError
 from shared.mesh_document import MeshDocument
 from shared.simulation_request import FORMAT, SimulationRequest
 
+from ..circulation.parameters import R1Parameters
+
 HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # kPa, -, kPa, - (physiology.md §1.2)
 ATRIAL_STIFFENING = 2.0  # Jafari 2019: atria twice as stiff
 ATRIAL_ONSET_S = -0.120  # atria activated 120 ms before the ventricles
 TRANSVERSE_FRACTION = 0.3  # 30 % of the active stress across the fibres (§2.4)
 INFARCT_SCALE = 0.1  # 10x lower contractility (§2.6)
 # Lumens sigma_act scale, calibrated on the unloaded biventricular template (jafari2019.GEOMETRIES,
-# coarse, first beat: EF 40 % at 0.6, 43 % at 0.8; README "Reproducing the paper").
-SIGMA_SCALE = 0.8
+# coarse, --fit first-beat) together with CIRCULATION: healthy LV EF 50.6 %, peak 118 mmHg at 1.3
+# (beat 4); 48.7 %, 107 mmHg at 1.0 (R_sys 1.8, beat 3); with R1's own circulation 50.9 %, 73 mmHg at
+# 0.8; README "Reproducing the paper".
+SIGMA_SCALE = 1.3
+# R1 overrides (beat.circulation.parameters) for this heart. R1's arterial windkessel is tuned for its
+# elastance LV ejecting 70.6 mL (5.3 L/min at 75 bpm, aortic 78-119 mmHg); the FE heart ejects ~40 mL,
+# so with R1's R_sys 1.05 its peak LV pressure settles at 73 mmHg. The systemic arterial resistance and
+# compliance are scaled by the stroke-volume ratio s = 40/70.6 (R / s, C * s: the same RC time constant
+# 1.3 s, the same pressures at this heart's flow), which puts the peak LV pressure at ~110-120 mmHg.
+# Everything else (veins, pulmonary side, blood volume) is R1's.
+CIRCULATION: dict[str, Any] = {"resistances": {"sys": 1.85}, "sa": {"compliance": 0.71}}
 
 
 VALVE_PLANE_FACE_SETS = ("base", "av_plane")  # biventricular flat base, four-chamber AV plane
@@ -78,6 +89,7 @@ def jafari_request(
     fit: str = "none",
     state_every_ms: float = 10.0,
     fixed_face_set: str | None = None,
+    circulation: dict[str, Any] | None = None,
     label: str = "",
 ) -> dict[str, Any]:
     """A validated ``protocol: beat`` request mapping (see the module docstring).
@@ -95,6 +107,10 @@ def jafari_request(
         ``beat.circulation.fit``: ``none``, ``first-beat`` or ``every-beat`` — refit the FE
         chambers' 0D laws to the FE beat and re-run R1 to periodicity from the current volumes
         (protocols/beat.py), so that later beats start near the coupled periodic state.
+    circulation : dict, optional
+        R1 overrides (``beat.circulation.parameters``, nested field names of
+        :class:`~solver_service.circulation.parameters.R1Parameters`); default :data:`CIRCULATION`,
+        ``{}`` for R1's own parameters.
     """
     chambers = {k: k for k in mesh.cavities if k in ("lv", "rv", "la", "ra")}
     if not chambers:
@@ -107,6 +123,8 @@ def jafari_request(
         )
     if infarct_set is not None and infarct_set not in mesh.element_sets:
         raise DocumentError("infarct_set", f"unknown element set {infarct_set!r}")
+    circ = json.loads(json.dumps(CIRCULATION if circulation is None else circulation))
+    R1Parameters.from_dict(circ, path="beat.circulation.parameters")  # bad field -> DocumentError now
     fibred = with_fibres(mesh)
     mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": dict(HO_JAFARI)}]
     activation = [{"element_set": None, "onset_s": 0.0}]
@@ -142,7 +160,12 @@ def jafari_request(
             "dt_max_s": float(max(dt_max_s, dt_s)),
             "activation": activation,
             "active": active,
-            "circulation": {"model": "R1", "prerun_beats": int(prerun_beats), "fit": str(fit)},
+            "circulation": {
+                "model": "R1",
+                "prerun_beats": int(prerun_beats),
+                "fit": str(fit),
+                "parameters": circ,
+            },
             "fe_chambers": chambers,
             "output": {"state_every_ms": float(state_every_ms)},
         },

@@ -10,11 +10,13 @@ import pytest
 from shared.errors import DocumentError
 from shared.geometry import element_volumes
 from shared.simulation_request import SimulationRequest
+from solver_service.circulation.parameters import R1Parameters
+from solver_service.protocols.beat import circulation_parameters
 from solver_service.reproduction import report
 from solver_service.reproduction.infarct import face_neighbours, grow_infarct
 from solver_service.reproduction.jafari2019 import heart_mesh
 from solver_service.reproduction.metrics import distances, material_points
-from solver_service.reproduction.protocol import HO_JAFARI, jafari_request, with_element_set
+from solver_service.reproduction.protocol import CIRCULATION, HO_JAFARI, jafari_request, with_element_set
 
 
 @pytest.fixture(scope="module")
@@ -84,6 +86,15 @@ def test_request_is_the_paper_setup(biv):
     assert refit.beat["circulation"]["fit"] == "first-beat"
     with pytest.raises(DocumentError, match="beat.circulation.fit"):
         jafari_request(mesh, beats=2, fit="sometimes")
+    # the circulation: protocol.CIRCULATION by default (the arterial windkessel scaled to this
+    # heart), R1's own with {}, a bad field named before any solve
+    assert healthy.beat["circulation"]["parameters"] == CIRCULATION
+    assert circulation_parameters(healthy.beat).resistances.sys == CIRCULATION["resistances"]["sys"]
+    assert circulation_parameters(healthy.beat).sa.compliance == CIRCULATION["sa"]["compliance"]
+    own = SimulationRequest.from_dict(jafari_request(mesh, beats=2, circulation={}))
+    assert circulation_parameters(own.beat) == R1Parameters(heart_rate=75.0)
+    with pytest.raises(DocumentError, match=r"beat.circulation.parameters.sa.complience"):
+        jafari_request(mesh, beats=2, circulation={"sa": {"complience": 1.0}})
     # atria (element sets LA/RA) twice as stiff and activated 120 ms earlier
     la = with_element_set(mesh, "LA", mesh.element_sets["RV"][:2])
     r4 = SimulationRequest.from_dict(jafari_request(la, beats=1))
@@ -216,3 +227,10 @@ def test_convergence_rows_compare_the_same_beat(tmp_path):
     report.write_beats_csv(coarse, tmp_path / "beats.csv")
     lines = (tmp_path / "beats.csv").read_text().splitlines()
     assert len(lines) == 5 and lines[2].startswith("healthy,2,")
+
+
+def test_caption_names_the_circulation_overrides():
+    from solver_service.reproduction.jafari2019 import _circulation_words
+
+    assert _circulation_words(CIRCULATION) == "resistances.sys 1.85, sa.compliance 0.71"
+    assert _circulation_words({}) == "none"

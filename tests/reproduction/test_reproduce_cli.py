@@ -16,6 +16,9 @@ from solver_service.cli import main
         (["jafari2019", "--reference", "x.json", "--unload", "klotz"], "drop --unload"),
         (["jafari2019", "--geometry", "unloaded", "--unload", "klotz"], "already the zero-pressure state"),
         (["jafari2019", "--convergence-beats", "0"], "--convergence-beats must be >= 1"),
+        (["jafari2019", "--circulation", "{sys: 1}"], "--circulation is not JSON"),
+        (["jafari2019", "--circulation", "[1]"], "--circulation must be a JSON object"),
+        (["jafari2019", "--circulation", '{"resistances": {"syss": 1}}'], "--circulation.resistances.syss"),
     ],
 )
 def test_reproduce_argument_errors(tmp_path, capsys, args, message):
