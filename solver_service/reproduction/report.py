@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .protocol import ATRIAL_ONSET_S
+
 MMHG_TO_KPA = 0.133322
 
 # physiology.md §0 (Jafari 2019 Table 3): (healthy, infarct); pressures in mmHg, work kPa·mL.
@@ -49,10 +51,12 @@ ATRIAL_ROWS = (
     ("la_min_volume_ml", "LA min volume", "mL"),
     ("la_peak_pressure_mmhg", "LA peak pressure", "mmHg"),
     ("la_before_ventricle_ms", "LA pressure peak before the ventricular onset", "ms"),
+    ("la_kick_ml", "LA volume expelled from its onset to the ventricles'", "mL"),
     ("ra_max_volume_ml", "RA max volume", "mL"),
     ("ra_min_volume_ml", "RA min volume", "mL"),
     ("ra_peak_pressure_mmhg", "RA peak pressure", "mmHg"),
     ("ra_before_ventricle_ms", "RA pressure peak before the ventricular onset", "ms"),
+    ("ra_kick_ml", "RA volume expelled from its onset to the ventricles'", "mL"),
     ("la_unloaded_ml", "LA unloaded volume", "mL"),
     ("ra_unloaded_ml", "RA unloaded volume", "mL"),
 )
@@ -99,7 +103,8 @@ def _atrial_timing(solution, c: str, sel, last: dict) -> dict[str, float]:
     """When an FE atrium contracts within a beat (s from the beat's ventricular onset t_start):
     its peak pressure and its minimum volume in the late part of the cycle (cycle time > T/2,
     where the atrial activation, 120 ms before the next ventricular onset, lies).
-    ``…_before_ventricle_ms``: how long the atrial
+    ``…_kick_ml``: the volume it expels between its onset (:data:`~.protocol.ATRIAL_ONSET_S`
+    before the next ventricular onset) and that onset. ``…_before_ventricle_ms``: how long the atrial
     pressure peak precedes the next ventricular onset t_end (ms; > 0: atria first)."""
     t = np.asarray(solution.series["t"])[sel] - last["t_start"]
     T = last["t_end"] - last["t_start"]
@@ -115,6 +120,8 @@ def _atrial_timing(solution, c: str, sel, last: dict) -> dict[str, float]:
         f"{c}_peak_pressure_time_s": float(t[i_p]),
         f"{c}_min_volume_late_time_s": float(t[i_v]),
         f"{c}_before_ventricle_ms": 1e3 * float(T - t[i_p]),
+        # the atrial kick: what the atrium expels between its onset and the ventricles'
+        f"{c}_kick_ml": float(np.interp(T + ATRIAL_ONSET_S, t, v) - v[-1]),
     }
 
 
@@ -167,7 +174,14 @@ BEAT_COLUMNS = (
 ATRIAL_COLUMNS = tuple(
     f"{c}_{k}"
     for c in ("la", "ra")
-    for k in ("max_volume_ml", "min_volume_ml", "peak_pressure_mmhg", "work_kpa_ml", "before_ventricle_ms")
+    for k in (
+        "max_volume_ml",
+        "min_volume_ml",
+        "peak_pressure_mmhg",
+        "work_kpa_ml",
+        "before_ventricle_ms",
+        "kick_ml",
+    )
 )
 
 

@@ -138,6 +138,8 @@ def test_atrial_timing_finds_the_late_atrial_peak():
     assert out["la_before_ventricle_ms"] == pytest.approx(50.0)
     assert out["la_min_volume_late_time_s"] == pytest.approx(0.77)
     assert out["la_peak_pressure_late_mmhg"] == pytest.approx(10.0, abs=1e-3)
+    # the kick: V(0.68 s) - V(0.8 s) = 5 (exp(-(0.03/0.02)^2) - exp(-(0.09/0.02)^2))
+    assert out["la_kick_ml"] == pytest.approx(5.0 * (np.exp(-2.25) - np.exp(-20.25)), rel=1e-6)
 
 
 def _four_chamber_solution(T=0.8, n=400):
@@ -177,6 +179,8 @@ def test_four_chamber_tables_and_figures_carry_the_atria(tmp_path):
     assert s["la_max_volume_ml"] == 40.0 and s["la_min_volume_ml"] == 30.0
     assert s["la_before_ventricle_ms"] == pytest.approx(60.0)  # peak at 0.74 s, next onset 0.8 s
     assert s["ra_peak_pressure_late_mmhg"] == pytest.approx(6.0, abs=1e-3)
+    kick = 10.0 * (np.exp(-((0.04 / 0.03) ** 2)) - np.exp(-((0.08 / 0.03) ** 2)))
+    assert s["la_kick_ml"] == pytest.approx(kick, rel=1e-3)
     # total work stays the ventricles' (the paper's Table 3)
     assert s["total_work_kpa_ml"] == pytest.approx(1.25 * np.pi * 1200 * report.MMHG_TO_KPA)
     rows = report.table_rows(s, s, {"lv_unloaded_ml": 49.8, "la_unloaded_ml": 31.0})
