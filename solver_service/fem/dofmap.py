@@ -63,12 +63,9 @@ class DofMap:
     indices: NDArray[np.int32]
     counts: NDArray[np.int64]  # (E,) real triplets per element (the rest is padding)
     #: master unknowns of multi-point constraints (valve planes), dofs n_u + n_p + j; the slave
-    #: dofs (not free) are recovered by :meth:`expand`; ``mpc_rows/masters/coef`` is T at z = 0
+    #: dofs (not free) are recovered by :meth:`expand`
     n_m: int = 0
     mpc_slaves: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    mpc_rows: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    mpc_masters: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    mpc_coef: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     #: the constraints object (state-dependent T, exact slaves, retraction, geometric term)
     mpc: Any = None
     #: flat positions (n_c,) in ``weight`` of the composed (master) triplets, and their
@@ -328,9 +325,6 @@ def build_dofmap(
         counts=counts,
         n_m=n_m,
         mpc_slaves=np.zeros(0, dtype=np.int64) if mpc is None else mpc.slaves,
-        mpc_rows=np.zeros(0, dtype=np.int64) if mpc is None else mpc.rows,
-        mpc_masters=np.zeros(0, dtype=np.int64) if mpc is None else mpc.masters,
-        mpc_coef=np.zeros(0) if mpc is None else mpc.coef,
         mpc=mpc,
         mpc_pos=mpc_pos,
         mpc_contrib=contrib[0],

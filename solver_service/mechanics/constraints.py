@@ -260,10 +260,6 @@ class MultiPointConstraints:
             u[ring.dofs] = ring.current(z[ring.m0 : ring.m0 + ring.m])[0].reshape(-1)
         return u
 
-    def expand(self, z: NDArray[np.float64], n_u: int) -> NDArray[np.float64]:
-        """Alias of :meth:`displacements` (the slave part of the global displacement)."""
-        return self.displacements(z, n_u)
-
     def coef_at(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
         """Weights (k,) of T's entries linearised at state ``z``: the spin form
         ``δx = δa + δω × (x − c − a)``, ``δd = δω × d``."""

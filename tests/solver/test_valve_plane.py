@@ -244,7 +244,9 @@ def test_the_reduced_tangent_with_the_geometric_term_matches_central_differences
     assert np.abs(ev.residual[mpc.slaves]).max() > 1.0
 
 
-def _lv_request(mesh, motion="rigid", pressure=1.0, steps=2):
+def _lv_request(mesh, motion="rigid", pressure=1.0, steps=2, **extra):
+    """Neo-Hookean LV inflation, base ring ``motion``, apex fixed; ``extra`` top-level entries
+    (fibres, further loads, solver) replace or extend the request's."""
     return SimulationRequest.from_dict(
         {
             "format": "hermite-heart-simulation-request",
@@ -259,6 +261,7 @@ def _lv_request(mesh, motion="rigid", pressure=1.0, steps=2):
                 {"node_set": "apex", "components": [0, 1, 2], "labels": "all"},
             ],
             "load_steps": {"count": steps, "max_cuts": 4},
+            **extra,
         }
     )
 
@@ -377,25 +380,15 @@ def _twist_mesh(Q=None):
 
 
 def _twist_request(mesh, **solver):
-    return SimulationRequest.from_dict(
-        {
-            "format": "hermite-heart-simulation-request",
-            "version": 1,
-            "mesh": mesh.to_dict(),
-            "materials": [{"element_set": None, "model": "neo_hookean", "parameters": {"mu": 10.0}}],
-            "incompressibility": {"method": "mixed", "pressure": "continuous"},
-            "fibres": {"rule": "nodal"},
-            "loads": [
-                {"type": "pressure", "face_set": "endocardium", "value": 1.0},
-                {"type": "active_tension", "element_set": None, "value": 20.0},
-            ],
-            "constraints": [
-                {"type": "valve_plane", "node_set": "base", "motion": "rigid"},
-                {"node_set": "apex", "components": [0, 1, 2], "labels": "all"},
-            ],
-            "load_steps": {"count": 4, "max_cuts": 4},
-            **({"solver": solver} if solver else {}),
-        }
+    return _lv_request(
+        mesh,
+        steps=4,
+        fibres={"rule": "nodal"},
+        loads=[
+            {"type": "pressure", "face_set": "endocardium", "value": 1.0},
+            {"type": "active_tension", "element_set": None, "value": 20.0},
+        ],
+        **({"solver": solver} if solver else {}),
     )
 
 
