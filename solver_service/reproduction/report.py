@@ -419,16 +419,16 @@ def write_atrial_traces(solutions: dict, path: Path, title: str, beat: int = -1)
             last = b["beats"][beat]
             t = np.asarray(sol.series["t"])
             sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
+            tt = t[sel] - last["t_start"]
             for ch in pair:
                 v, p = _last_beat_loop(sol, ch, beat)
-                tt = t[sel] - last["t_start"]
                 kw = {"color": colours[ch], "ls": styles.get(case, "-")}
                 axes[0, col].plot(tt, p, label=f"{ch.upper()} {case}", **kw)
                 axes[1, col].plot(tt, v, label=f"{ch.upper()} {case}", **kw)
         T = last["t_end"] - last["t_start"]
         for row in (0, 1):
             ax = axes[row, col]
-            ax.axvline(T - 0.12, color="0.5", lw=0.8, ls=":")
+            ax.axvline(T + ATRIAL_ONSET_S, color="0.5", lw=0.8, ls=":")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
         axes[0, col].set_ylabel("pressure p (mmHg)")
