@@ -207,7 +207,9 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
     base["mesh"]["element_sets"]["infarct"] = [0]  # one of the four elements
     base["beat"]["active"]["contractility"] = [{"element_set": "infarct", "scale": 1.0}]
     grid = {"beat.active.sigma_scale": [0.6], "beat.active.contractility[0].scale": [1.0, 0.1]}
-    svc = ServiceProcess(tmp_path / "data", env={"HERMITE_HEART_CHECKPOINT_S": "1"}).start()
+    # Checkpoints every 0.2 s, polled every 0.05 s: the whole beat takes 1-3 s here (it took
+    # ~10 s before the compiled kernels), so a 1 s interval could let it finish unseen.
+    svc = ServiceProcess(tmp_path / "data", env={"HERMITE_HEART_CHECKPOINT_S": "0.2"}).start()
     try:
         with svc.client() as c, svc.client() as c2:
             sweep = c.sweep(base, grid, reuse=False)
@@ -226,7 +228,7 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
                 body = c.http.get(f"/v1/simulations/{healthy}/partial").json()
                 if body["source"] == "checkpoint":
                     partials.append(body)
-                time.sleep(0.3)
+                time.sleep(0.05)
             follower.join(timeout=300)
             status = c.sweep_status(sweep["id"])
             assert status["state"] == "succeeded", status
