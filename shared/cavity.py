@@ -208,10 +208,13 @@ def volume(plan: CavityPlan, X: NDArray[np.float64], gradient: bool = False):
     -------
     float, or (float, ndarray (E, 64, 3)) with ``gradient``: ``dV/dX[e, a, i]`` (mm^2).
     """
+    # batched matmul, not einsum: numpy's einsum does these contractions without BLAS, ~30x
+    # slower (1.4 ms vs 0.05 ms per call on a 60-face cavity); a coupled beat evaluates every
+    # cavity's volume and gradient at every Newton iterate
     Xf = X[plan.face_el]  # (k, 64, 3)
-    x = np.einsum("kqa,kac->kqc", plan.phi, Xf)
-    xs = np.einsum("kqa,kac->kqc", plan.dphi_s, Xf)
-    xt = np.einsum("kqa,kac->kqc", plan.dphi_t, Xf)
+    x = plan.phi @ Xf  # (k, q, 3)
+    xs = plan.dphi_s @ Xf
+    xt = plan.dphi_t @ Xf
     nu = plan.sign[:, None, None] * np.cross(xs, xt)  # nu dA per unit (s, t)
     c = _centroids(plan, X)
     o = c[0] if plan.n_loops else np.zeros(3)
@@ -219,8 +222,8 @@ def volume(plan: CavityPlan, X: NDArray[np.float64], gradient: bool = False):
     V = float(np.einsum("kqc,kqc,q->", r, nu, plan.w)) / 3.0
     if plan.n_loops:
         Xe = X[plan.edge_el]
-        xe = np.einsum("mga,mac->mgc", plan.edge_phi, Xe)
-        dxe = np.einsum("mga,mac->mgc", plan.edge_dphi, Xe)
+        xe = plan.edge_phi @ Xe  # (m, g, 3)
+        dxe = plan.edge_dphi @ Xe
         cross = np.cross(xe, dxe)  # (m, g, 3)
         A = np.zeros((plan.n_loops, 3))
         np.add.at(A, plan.edge_loop, np.einsum("mg,mgc->mc", plan.edge_w, cross))
@@ -234,9 +237,9 @@ def volume(plan: CavityPlan, X: NDArray[np.float64], gradient: bool = False):
     t_s = plan.sign[:, None, None] * np.cross(xt, r) * ws
     t_t = plan.sign[:, None, None] * np.cross(r, xs) * ws
     gF = (
-        np.einsum("kqa,kqc->kac", plan.phi, t_x)
-        + np.einsum("kqa,kqc->kac", plan.dphi_s, t_s)
-        + np.einsum("kqa,kqc->kac", plan.dphi_t, t_t)
+        np.swapaxes(plan.phi, 1, 2) @ t_x
+        + np.swapaxes(plan.dphi_s, 1, 2) @ t_s
+        + np.swapaxes(plan.dphi_t, 1, 2) @ t_t
     ) / 3.0
     grad = np.zeros_like(X, dtype=float)
     np.add.at(grad, plan.face_el, gF)
@@ -244,9 +247,9 @@ def volume(plan: CavityPlan, X: NDArray[np.float64], gradient: bool = False):
         # lids: 1/3 (c_k - o) . A_k; dA_k = sum w (dx x x' + x x dx'), dc_k = mean of sample dx
         d = (c - o)[plan.edge_loop][:, None, :]  # (m, 1, 3)
         wl = plan.edge_w[..., None]
-        gE = np.einsum("mga,mgc->mac", plan.edge_phi, np.cross(dxe, d) * wl) + np.einsum(
-            "mga,mgc->mac", plan.edge_dphi, np.cross(d, xe) * wl
-        )
+        gE = np.swapaxes(plan.edge_phi, 1, 2) @ (np.cross(dxe, d) * wl) + np.swapaxes(
+            plan.edge_dphi, 1, 2
+        ) @ (np.cross(d, xe) * wl)
         np.add.at(grad, plan.edge_el, gE / 3.0)
         cnt = np.bincount(plan.sample_loop, minlength=plan.n_loops).astype(float)
         coef = (A / cnt[:, None])[plan.sample_loop] / 3.0  # (n, 3)
