@@ -166,7 +166,7 @@ def run_case(case: str, request: dict, out_dir: str, deadline: float | None = No
     from shared.simulation_request import SimulationRequest
 
     from ..mechanics.linear_solver import LinearSolver  # noqa: F401  (imports numba kernels early)
-    from ..protocols.beat import run_beat
+    from ..simulate import run_simulation
 
     t0 = time.perf_counter()
     c0 = time.process_time()
@@ -186,7 +186,11 @@ def run_case(case: str, request: dict, out_dir: str, deadline: float | None = No
     def should_stop() -> bool:
         return deadline is not None and time.time() > deadline
 
-    sol = run_beat(req, progress=progress, should_stop=should_stop)
+    # through run_simulation, which holds BLAS to HERMITE_HEART_BLAS_THREADS (default 1) threads:
+    # two cases on two cores with OpenBLAS's own 2 threads each made a four-chamber MUMPS
+    # back-solve (5 right-hand sides) 3.6x the CPU and 4.7x the wall of one thread (89 vs 25 ms
+    # CPU, 228 vs 48 ms wall at load 12)
+    sol = run_simulation(req, progress=progress, should_stop=should_stop)
     path = Path(out_dir) / f"{case}.npz"
     document_files.save(sol.to_dict(), path)
     wall = time.perf_counter() - t0
