@@ -162,6 +162,9 @@ class ElastanceBody:
         return BodyEvaluation(R, K, -np.eye(k), x.copy(), np.eye(k), np.ones(1))
 
 
+STRATEGIES = ("newton", "newton-krylov", "modified-newton")
+
+
 @dataclass(frozen=True)
 class CouplingOptions:
     """Tolerances of the bordered Newton.
@@ -171,7 +174,12 @@ class CouplingOptions:
     that criterion holds at every accepted step with margin. ``strategy`` "newton" factorises
     every iteration; "newton-krylov" first solves the k + 1 systems by GMRES preconditioned by
     the previous factor (the factor of an earlier iteration or time step) and refactorises
-    only when GMRES misses ``krylov_rtol`` within ``krylov_max`` iterations.
+    only when GMRES misses ``krylov_rtol`` within ``krylov_max`` iterations; "modified-newton"
+    uses the current factor (of an earlier iteration or time step) as K itself, with the
+    exact B, G and D of the iterate in the bordered elimination, and assembles and refactorises
+    the tangent only when the merit's square root contracts by less than ``refactor_rate`` in
+    an iteration, when the line search fails with an old factor, or when there is none
+    (:func:`solve_step`); ``anderson`` m > 0 accelerates its corrections over the last m.
     """
 
     max_iterations: int = 25
@@ -183,6 +191,12 @@ class CouplingOptions:
     strategy: str = "newton"
     krylov_max: int = 30
     krylov_rtol: float = 1e-10
+    refactor_rate: float = 0.25
+    anderson: int = 0
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"unknown coupling strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}")
 
 
 @dataclass
@@ -236,12 +250,32 @@ def solve_step(
 
     ``scale``: the residual norm ``rtol`` refers to (default: ‖B‖ times max(|P|, 1 kPa) at the
     start, the size of the pressure load). ``on_iteration(it, ‖R‖, volume error)``.
+
+    With ``options.strategy`` "modified-newton" the factor in ``solver`` (any earlier
+    iteration's or time step's, of the same size) is K of the elimination while the merit's
+    square root contracts by at least ``refactor_rate`` per iteration; only the residual, B,
+    V and G are evaluated then (no tangent assembly). With ``options.anderson`` m > 0 the
+    corrections f = (dy, dP) are Anderson-accelerated (Walker & Ni 2011, type II, as
+    newton.py's): d = f − (ΔU + ΔF) γ, γ = argmin ‖f − ΔF γ‖ over the last m applied
+    increments ΔU and correction differences ΔF, the history restarting with every new factor
+    and after an accelerated step the line search rejects. The converged state meets the same
+    tolerances as full Newton's; it differs from it within them.
     """
     t0 = time.perf_counter()
     f0, k0 = solver.factorisations, solver.krylov_iterations
     x = x0.copy()
     P = np.array(P0, dtype=float)
-    ev = body.evaluate(x, P, True)
+    modified = options.strategy == "modified-newton"
+    # modified Newton assembles a tangent only to refactorise: none while the old factor serves
+    refactor = not modified or solver.stale
+    ev = body.evaluate(x, P, not modified)
+    if modified and solver.factor_size != ev.residual.size:
+        refactor = True
+    # Anderson acceleration of modified Newton (options.anderson > 0): the last applied
+    # increments dU and correction differences dF (columns over (y, P)), f_prev the last correction
+    dU: list[NDArray[np.float64]] = []
+    dF: list[NDArray[np.float64]] = []
+    f_prev = s_prev = None
     V0, D = zero_d(P)
     if scale is None:
         scale = float(np.linalg.norm(ev.B, axis=0).max() * max(np.abs(P).max(), 1.0))
@@ -286,8 +320,18 @@ def solve_step(
         if norm <= target and gerr <= options.vtol:
             return result(True, it - 1)
         g = ev.V - V0
+        rhs = np.column_stack([-ev.residual, -ev.B])
+        fresh = True
         try:
-            Y = _directions(solver, ev.tangent, np.column_stack([-ev.residual, -ev.B]), options)
+            if not modified:
+                Y = _directions(solver, ev.tangent, rhs, options)
+            else:
+                if refactor:
+                    if ev.tangent is None:  # the same state again, now with its tangent
+                        ev = body.evaluate(x, P, True)
+                    solver.factorise(ev.tangent)
+                fresh = refactor
+                Y = solver.back_solve(rhs)
         except RuntimeError as exc:
             return result(False, it, f"singular tangent ({exc})", ev.min_J)
         a, Z = Y[:, 0], Y[:, 1:]
@@ -300,25 +344,58 @@ def solve_step(
         if not (np.all(np.isfinite(dy)) and np.all(np.isfinite(dP))):
             return result(False, it, "linear solve produced non-finite values", ev.min_J)
         m0 = merit(norm, gerr)
-        alpha, accepted = 1.0, None
-        for k in range(options.max_backtracks + 1):
-            xt = body.step(x, dy, alpha)
-            Pt = P + alpha * dP
-            ev_t = body.evaluate(xt, Pt, True)
-            if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
-                V0t, Dt = zero_d(Pt)
-                n_t, g_t = measures(ev_t, V0t)
-                m_t = merit(n_t, g_t)
-                if (
-                    m_t < m0
-                    or (n_t <= target and g_t <= options.vtol)
-                    or (k == 0 and it == 1 and m_t < options.growth * m0)
-                ):
-                    accepted = (xt, Pt, ev_t, V0t, Dt, n_t, g_t)
-                    break
-            alpha *= 0.5
+
+        def search(dy_, dP_, x_=x, P_=P, m0_=m0, first=it == 1):
+            """Backtracking on the merit from (x_, P_) along (dy_, dP_): (accepted, alpha) or (None, 0)."""
+            alpha = 1.0
+            for k in range(options.max_backtracks + 1):
+                xt = body.step(x_, dy_, alpha)
+                Pt = P_ + alpha * dP_
+                ev_t = body.evaluate(xt, Pt, not modified)
+                if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
+                    V0t, Dt = zero_d(Pt)
+                    n_t, g_t = measures(ev_t, V0t)
+                    m_t = merit(n_t, g_t)
+                    if (
+                        m_t < m0_
+                        or (n_t <= target and g_t <= options.vtol)
+                        or (k == 0 and first and m_t < options.growth * m0_)
+                    ):
+                        return (xt, Pt, ev_t, V0t, Dt, n_t, g_t), alpha
+                alpha *= 0.5
+            return None, 0.0
+
+        f = np.concatenate([dy, dP])
+        d = f
+        if modified and options.anderson > 0:
+            if refactor or f_prev is None:  # a new factor is a new fixed-point map: new history
+                dU.clear()
+                dF.clear()
+            else:
+                dF.append(f - f_prev)
+                dU.append(s_prev)
+                del dF[: -options.anderson], dU[: -options.anderson]
+            if dF:
+                Fm, Um = np.column_stack(dF), np.column_stack(dU)
+                gamma = np.linalg.lstsq(Fm, f, rcond=None)[0]
+                d = f - (Um + Fm) @ gamma
+        nf = dy.size
+        accepted, alpha = search(d[:nf], d[nf:])
+        if accepted is None and d is not f:  # the accelerated step failed: the plain one, new history
+            dU.clear()
+            dF.clear()
+            d = f
+            accepted, alpha = search(dy, dP)
+        f_prev, s_prev = f, alpha * d
         if accepted is None:
+            if not fresh:  # an old factor's direction: retry from here with the tangent of here
+                refactor = True
+                f_prev = None
+                continue
             return result(False, it, "line search failed (no decrease with det F > 0)", ev.min_J)
+        if modified:
+            m_new = merit(accepted[5], accepted[6])
+            refactor = not (m_new <= options.refactor_rate**2 * m0)
         x, P, ev, V0, D, norm, gerr = accepted
         history.append(norm)
         verr.append(gerr)

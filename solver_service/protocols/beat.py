@@ -205,8 +205,11 @@ def _newton_options(sv: dict) -> NewtonOptions:
 
 
 def _coupling_options(sv: dict) -> CouplingOptions:
-    strategy = "newton-krylov" if sv.get("strategy", "newton") == "newton-krylov" else "newton"
-    return CouplingOptions(max_iterations=sv["max_iterations"], rtol=sv["rtol"], strategy=strategy)
+    strategy = sv.get("strategy", "newton")
+    if strategy not in ("newton-krylov", "modified-newton"):
+        strategy = "newton"  # auto: full Newton, as the static parts of a beat (see _newton_options)
+    extra = {k: sv[k] for k in ("refactor_rate", "anderson") if k in sv}
+    return CouplingOptions(max_iterations=sv["max_iterations"], rtol=sv["rtol"], strategy=strategy, **extra)
 
 
 def _prerun(params: R1Parameters, beats: int, cycle: float) -> tuple[r1.R1State, dict]:
