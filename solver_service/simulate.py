@@ -241,6 +241,12 @@ def run_simulation(
     """
     from threadpoolctl import threadpool_limits
 
+    from .mechanics.linear_solver import preload_mumps
+
+    # the limit covers only the libraries loaded when it is set: MUMPS brings its own OpenBLAS,
+    # which the first factorisation would load unlimited (2 threads per case on 2 cores: a
+    # four-chamber 5-rhs back-solve 89 vs 25 ms CPU, 228 vs 48 ms wall at load 12)
+    preload_mumps()
     threads = int(os.environ.get("HERMITE_HEART_BLAS_THREADS", "1"))
     with threadpool_limits(limits=threads):
         if request.protocol == "beat":

@@ -96,6 +96,12 @@ def _importable(module: str) -> bool:
     return True
 
 
+def preload_mumps() -> bool:
+    """Import python-mumps now if it is installed (whether it is): its wheel brings its own
+    OpenBLAS, which a ``threadpool_limits`` set before that library is loaded does not limit."""
+    return _importable("mumps")
+
+
 def available_backends() -> list[str]:
     """Backends whose library imports here (dense and superlu always)."""
     out = ["dense", "superlu"]

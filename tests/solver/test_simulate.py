@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -181,3 +183,34 @@ def test_follower_pressure_total_force_on_closed_surface_vanishes():
             # the value slots of the basis sum to one (partition of unity), so Σ_a R[a] = ∫ n da
             total += R.reshape(-1, 64, 3)[:, [8 * n for n in range(8)], :].sum(axis=(0, 1))
     assert np.allclose(total, 0.0, atol=1e-12)
+
+
+def test_run_simulation_holds_the_mumps_openblas_to_one_thread():
+    # threadpool_limits covers only libraries loaded when it is set; python-mumps brings its own
+    # OpenBLAS, loaded by the first MUMPS factorisation inside the solve. A fresh process (here
+    # MUMPS may be loaded already) records that library's threads during a solve.
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("mumps")
+    code = (
+        "import json\n"
+        "from threadpoolctl import threadpool_info\n"
+        "from solver_service import land\n"
+        "from solver_service.simulate import run_simulation\n"
+        "seen = []\n"
+        "def progress(p):\n"
+        "    seen.extend(i['num_threads'] for i in threadpool_info() if 'openblasp' in i['filepath'])\n"
+        "from shared.simulation_request import SimulationRequest\n"
+        "d = land.sphere({'model': 'neo_hookean', 'parameters': {'mu': 10.0}}, 2.0, n=2, steps=1).to_dict()\n"
+        "d['solver']['linear_solver'] = 'mumps'\n"
+        "run_simulation(SimulationRequest.from_dict(d), progress=progress)\n"
+        "print(json.dumps(seen))\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    env = {**__import__("os").environ, "PYTHONPATH": str(root), "HERMITE_HEART_BLAS_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    threads = json.loads(out.stdout.strip().splitlines()[-1])
+    assert threads and set(threads) == {1}, threads
