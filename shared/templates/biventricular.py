@@ -80,16 +80,25 @@ LV_EPI = (37.0, 58.0)
 BASE_Z = 18.0
 
 
-def _warp(theta: FloatArray, half: float) -> FloatArray:
+def _warp(theta: FloatArray, half: float, band: float | None = None, k: int | None = None) -> FloatArray:
     """Azimuth of a cube-grid angle ``theta`` (rad): sector A [-pi/4, pi/4] -> [-half, half].
 
     Piecewise linear, so sector A spans ``2 half`` and the other three share the rest equally.
+    With ``band`` (rad) and ``k``, the first grid column on either side of sector A (``pi / (2 k)``
+    of ``theta``) spans ``band`` of azimuth whatever ``k`` is, and the columns beyond share the
+    rest equally: the biventricular RV's insertion wedges stand on those two columns, so their
+    width (and the RV wall's volume) is a property of the geometry, not of the resolution.
     """
     th = np.mod(np.asarray(theta, dtype=float) + np.pi / 4, 2 * np.pi) - np.pi / 4  # [-pi/4, 7pi/4)
     a = np.pi / 4
-    inside = th <= a
-    out = np.where(inside, th * half / a, half + (th - a) * (2 * np.pi - 2 * half) / (1.5 * np.pi))
-    return out
+    if band is None or k is None:
+        knots_t = [-a, a, 7 * a]
+        knots_p = [-half, half, 2 * np.pi - half]
+    else:
+        c = np.pi / (2 * k)  # one grid column of theta
+        knots_t = [-a, a, a + c, 7 * a - c, 7 * a]
+        knots_p = [-half, half, half + band, 2 * np.pi - half - band, 2 * np.pi - half]
+    return np.interp(th, knots_t, knots_p)
 
 
 def _ring_psi(s: FloatArray, cap_scale: float) -> FloatArray:
@@ -121,6 +130,7 @@ def biventricular_control(
     insertion: str = "junction",
     insertion_depth: float = 0.7,
     horn_angle: float = 8.0,
+    insertion_band: float | None = None,
 ) -> ControlMesh:
     """Build the biventricular control mesh (see the module docstring).
 
@@ -154,6 +164,13 @@ def biventricular_control(
     horn_angle : float
         Junction only: angle (degrees) above the LV surface at which the RV cavity's horn leans
         from the groove towards the Y node.
+    insertion_band : float, optional
+        Azimuth (degrees) of the LV column on either side of the septal sector, on which the RV's
+        insertion wedges stand (regular insertion: the sheet's end columns). Default (None): one
+        uniform column of its sector, ``(360 - 2 rv_half_angle) / (3 k)``, so the wedges, and the
+        RV wall volume, shrink as ``k`` grows (40 mL at k 2, 37 at 3, 33 at 4 on the reproduction's
+        unloaded geometry); a fixed band keeps them the same at every ``k``, so that a finer ``k``
+        refines one geometry.
     """
     if insertion not in ("junction", "regular"):
         raise DocumentError("template.insertion", f"must be 'junction' or 'regular', got {insertion!r}")
@@ -177,7 +194,13 @@ def biventricular_control(
         raise DocumentError("template.rv_half_angle", "must lie in [20, 100] degrees")
     if rv_depth <= 0 or rv_wall <= 0:
         raise DocumentError("template.rv_depth", "rv_depth and rv_wall must be positive")
+    if insertion_band is not None and not 0.0 < insertion_band < (360.0 - 2.0 * rv_half_angle) / 3.0:
+        raise DocumentError(
+            "template.insertion_band",
+            f"must lie in (0, {(360.0 - 2.0 * rv_half_angle) / 3.0:g}) degrees (one sector), got {insertion_band}",
+        )
     half = np.radians(rv_half_angle)
+    ins_band = None if insertion_band is None else np.radians(insertion_band)
     cap_scale = np.radians(cap_angle) / (np.pi / 4)
     nc = 4 * k  # LV columns
     n_side = nc * (rows + 1)
@@ -189,7 +212,7 @@ def biventricular_control(
     pos = ring_i % k
     s_ring = 2.0 * pos / k - 1.0  # edge coordinate of ring node i on its cube edge
     theta_ring = -np.pi / 4 + np.pi / 2 * ring_i / k
-    phi_ring = _warp(theta_ring, half)
+    phi_ring = _warp(theta_ring, half, ins_band, k)
     psi_ring = _ring_psi(s_ring, cap_scale)
 
     def cap_id(a: int, b: int) -> int:
@@ -207,7 +230,7 @@ def biventricular_control(
     a_in, b_in = np.meshgrid(np.arange(1, k), np.arange(1, k), indexing="ij")
     X = np.tan(np.pi / 4 * (1 - 2 * b_in.ravel() / k))
     Y = np.tan(np.pi / 4 * (2 * a_in.ravel() / k - 1))
-    phi_cap = _warp(np.arctan2(Y, X), half)
+    phi_cap = _warp(np.arctan2(Y, X), half, ins_band, k)
     psi_cap = cap_scale * np.arctan(np.hypot(X, Y))
 
     layers = []
@@ -297,7 +320,7 @@ def biventricular_control(
         fa = np.array([(a + 1) * k / (k + 2) for a, _ in rv_free])
         fj = np.array([(j + 1) * rows / (rows + 1) for _, j in rv_free])
         s = 2 * fa / k - 1
-        phi = _warp(-np.pi / 4 + np.pi / 2 * fa / k, half)
+        phi = _warp(-np.pi / 4 + np.pi / 2 * fa / k, half, ins_band, k)
         psi0 = _ring_psi(s, cap_scale)
         psi = psi0 + (psi_base[1] - psi0) * fj / rows
         rs1, rl1 = lv_epi
@@ -354,7 +377,7 @@ def biventricular_control(
         # free nodes: a Coons patch of the glued loop (left, right, bottom) and the base ring (top),
         # projected onto the LV epicardium, lifted by the crescent's depth profile
         fa_top = -2.0 + np.arange(k + 1) * (k + 4) / k  # ring column positions along the base
-        phi_top = _warp(-np.pi / 4 + np.pi / 2 * fa_top / k, half)
+        phi_top = _warp(-np.pi / 4 + np.pi / 2 * fa_top / k, half, ins_band, k)
         top_pts = _surface(phi_top, np.full(k + 1, psi_base[1]), rs1, rl1)
         left = np.array([P0[second_ring(0, j)] for j in range(rows + 1)])
         right = np.array([P0[second_ring(k, j)] for j in range(rows + 1)])
@@ -535,6 +558,8 @@ def biventricular_control(
             "insertion": insertion,
             "insertion_depth": insertion_depth,
             "horn_angle": horn_angle,
+            # only when set, so that the meshes of the default (uniform) columns keep their digests
+            **({} if insertion_band is None else {"insertion_band": insertion_band}),
         },
     }
     return ControlMesh(
@@ -568,6 +593,7 @@ def biventricular(
     insertion: str = "junction",
     insertion_depth: float = 0.7,
     horn_angle: float = 8.0,
+    insertion_band: float | None = None,
 ) -> MeshDocument:
     """The tricubic-Hermite biventricular mesh: :func:`biventricular_control` derived (§4.6).
 
@@ -589,6 +615,7 @@ def biventricular(
         insertion,
         insertion_depth,
         horn_angle,
+        insertion_band,
     )
     doc, report = derive(control)
     if not report.ok:

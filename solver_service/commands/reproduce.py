@@ -112,14 +112,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--resolution",
         choices=["coarse", "refined"],
         default="coarse",
-        help="template resolution (coarse: biventricular k=2 rows=3, 42 elements; four-chamber k=4 "
+        help="template resolution (coarse: biventricular k=3 rows=3, 63 elements; refined k=4 rows=4, "
+        "108 elements; four-chamber k=4 "
         "rows 5/4, 230 elements)",
     )
     p.add_argument(
         "--geometry",
         choices=["unloaded", "ed"],
         default=None,
-        help="template size: 'unloaded' (zero-pressure; LV 49.7 / RV 48.2 mL biventricular, LV 49.8 / "
+        help="template size: 'unloaded' (zero-pressure; LV 49.8 / RV 47.0 mL biventricular, LV 49.8 / "
         "RV 46.3 / LA 31.0 / RA 25.0 mL four-chamber; default) or 'ed' (the template's own ED size, "
         "the default with --unload)",
     )
