@@ -91,13 +91,12 @@ def _warp(theta: FloatArray, half: float, band: float | None = None, k: int | No
     """
     th = np.mod(np.asarray(theta, dtype=float) + np.pi / 4, 2 * np.pi) - np.pi / 4  # [-pi/4, 7pi/4)
     a = np.pi / 4
-    if band is None or k is None:
-        knots_t = [-a, a, 7 * a]
-        knots_p = [-half, half, 2 * np.pi - half]
-    else:
-        c = np.pi / (2 * k)  # one grid column of theta
-        knots_t = [-a, a, a + c, 7 * a - c, 7 * a]
-        knots_p = [-half, half, half + band, 2 * np.pi - half - band, 2 * np.pi - half]
+    if band is None or k is None:  # the earlier formula, kept to the bit (meshes keep their digests)
+        inside = th <= a
+        return np.where(inside, th * half / a, half + (th - a) * (2 * np.pi - 2 * half) / (1.5 * np.pi))
+    c = np.pi / (2 * k)  # one grid column of theta
+    knots_t = [-a, a, a + c, 7 * a - c, 7 * a]
+    knots_p = [-half, half, half + band, 2 * np.pi - half - band, 2 * np.pi - half]
     return np.interp(th, knots_t, knots_p)
 
 
@@ -168,7 +167,7 @@ def biventricular_control(
         Azimuth (degrees) of the LV column on either side of the septal sector, on which the RV's
         insertion wedges stand (regular insertion: the sheet's end columns). Default (None): one
         uniform column of its sector, ``(360 - 2 rv_half_angle) / (3 k)``, so the wedges, and the
-        RV wall volume, shrink as ``k`` grows (40 mL at k 2, 37 at 3, 33 at 4 on the reproduction's
+        RV wall volume, shrink as ``k`` grows (about 40 mL at k 2, 36 at 3, 33 at 4 on the reproduction's
         unloaded geometry); a fixed band keeps them the same at every ``k``, so that a finer ``k``
         refines one geometry.
     """
@@ -194,10 +193,11 @@ def biventricular_control(
         raise DocumentError("template.rv_half_angle", "must lie in [20, 100] degrees")
     if rv_depth <= 0 or rv_wall <= 0:
         raise DocumentError("template.rv_depth", "rv_depth and rv_wall must be positive")
-    if insertion_band is not None and not 0.0 < insertion_band < (360.0 - 2.0 * rv_half_angle) / 3.0:
+    sector_deg = (360.0 - 2.0 * rv_half_angle) / 3.0  # degrees of each non-septal sector
+    if insertion_band is not None and not 0.0 < insertion_band < sector_deg:
         raise DocumentError(
             "template.insertion_band",
-            f"must lie in (0, {(360.0 - 2.0 * rv_half_angle) / 3.0:g}) degrees (one sector), got {insertion_band}",
+            f"must lie in (0, {sector_deg:g}) degrees (one sector), got {insertion_band}",
         )
     half = np.radians(rv_half_angle)
     ins_band = None if insertion_band is None else np.radians(insertion_band)

@@ -3,9 +3,9 @@
 Steps (issue 12, ``../shared/docs/physiology.md`` §0, §2.6, §4, §5):
 
 1. the mesh: the ``biventricular`` template at the chosen resolution (coarse by default:
-   ``k=3, rows=3``, 63 elements, :data:`RESOLUTIONS`) or ``four-chamber``; optionally unloaded (§4.2 Klotz or §4.3
-   fixed point, :mod:`solver_service.unloading`) so that the beat's passive inflation starts
-   from a zero-pressure reference;
+   ``k=3, rows=3``, 63 elements, :data:`RESOLUTIONS`) or ``four-chamber``; optionally unloaded
+   (§4.2 Klotz or §4.3 fixed point, :mod:`solver_service.unloading`) so that the beat's passive
+   inflation starts from a zero-pressure reference;
 2. the infarct element set grown on it (:mod:`.infarct`, ~15 % of the LV wall volume);
 3. two requests (:mod:`.protocol`), identical but for the infarct's contractility 0.1, run in
    parallel on a ``ProcessPoolExecutor`` with 2 workers (one per case: the machine's cores);

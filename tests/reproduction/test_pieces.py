@@ -61,6 +61,50 @@ def test_infarct_refinement_hits_fraction_closer():
     assert abs(r.fraction - 0.15) < 0.02
 
 
+@pytest.mark.parametrize(("resolution", "n_elements", "across"), [("coarse", 63, 5), ("refined", 108, 6)])
+def test_biventricular_resolutions_rv_wall_quality_and_infarct(resolution, n_elements, across):
+    """The reproduction's meshes (jafari2019.RESOLUTIONS): k 3 rows 3 and its refinement k 4 rows 4.
+
+    The RV free wall is one element through its thickness (cubic Hermite; the template's sheet) and
+    k + 2 elements across, insertion to insertion; the k 2 mesh (3 across, the earlier default) moved
+    RV work by 21 % under refinement and has a 0.02 min scaled Jacobian, so the floor is 0.2 here.
+    """
+    from shared.subdivision.quality import scaled_jacobians
+
+    m = heart_mesh("biventricular", resolution, "unloaded")  # the reproduction's default geometry
+    assert m.n_elements == n_elements
+    rv = set(m.element_sets["RV"].tolist())
+    endo = m.face_sets["rv_endocardium"]
+    epi = m.face_sets["epicardium"]
+    # one element through the wall: each RV element has its inner face on the RV endocardium and
+    # its outer face on the epicardium
+    assert {int(e) for e, f in endo if f == 4} == rv
+    assert {int(e) for e, f in epi if int(e) in rv and f == 5} == rv
+    # across the free wall: the RV elements of the base row
+    assert sum(1 for e, _ in m.face_sets["base"] if int(e) in rv) == across
+    smin, _ = scaled_jacobians(m.element_values())
+    assert smin.min() >= 0.2  # measured 0.231 coarse, 0.281 refined
+    r = grow_infarct(m, 0.15)
+    assert abs(r.fraction - 0.15) <= 0.01  # measured 15.2 % (10 elements), 14.8 % (18)
+
+
+def test_biventricular_refinement_keeps_the_rv_wall_and_cavities():
+    # the refinement refines one geometry (insertion band fixed): RV free wall 31.8 / 31.2 mL,
+    # cavities LV 49.76 / 50.06, RV 47.02 / 46.75 mL (coarse / refined)
+    from solver_service.unloading.unload import cavity_volumes_ml
+
+    coarse = heart_mesh("biventricular", "coarse", "unloaded")
+    fine = heart_mesh("biventricular", "refined", "unloaded")
+
+    def rv_wall(m):
+        return element_volumes(m.element_values())[m.element_sets["RV"]].sum()
+
+    assert rv_wall(fine) / rv_wall(coarse) == pytest.approx(1.0, abs=0.03)
+    vc, vf = cavity_volumes_ml(coarse), cavity_volumes_ml(fine)
+    for c in ("lv", "rv"):
+        assert vf[c] == pytest.approx(vc[c], rel=0.01)
+
+
 def test_infarct_bad_input(biv):
     with pytest.raises(DocumentError, match="fraction"):
         grow_infarct(biv, 1.5)

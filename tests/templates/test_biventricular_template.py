@@ -164,3 +164,53 @@ def test_the_junction_needs_four_columns_per_sector():
     with pytest.raises(DocumentError) as e:
         biventricular_control(insertion="y")
     assert e.value.path == "template.insertion"
+
+
+def _ring_azimuths_deg(control, k):
+    """Azimuths (deg, in [-180, 180)) of the LV endocardial ring nodes of row 0 (apical ring), (4k,)."""
+    p = control.nodes[: 4 * k]  # side nodes (i, j = 0) come first, i = 0 .. 4k - 1
+    return np.degrees(np.arctan2(p[:, 1], p[:, 0]))
+
+
+@pytest.mark.parametrize("k", [2, 3, 4, 5])
+def test_the_insertion_band_fixes_the_columns_beside_the_septum(k):
+    # the RV's insertion wedges stand on the LV column either side of the septal sector (ring nodes
+    # k .. k + 1 and 4k - 1 .. 0); with insertion_band they span that azimuth at every k, the septal
+    # sector keeps +-rv_half_angle and the other columns of the three sectors share the rest equally
+    control = biventricular_control(k=k, rows=3, insertion="regular", insertion_band=15.0)
+    phi = _ring_azimuths_deg(control, k)
+    assert phi[0] == pytest.approx(-65.0, abs=1e-9) and phi[k] == pytest.approx(65.0, abs=1e-9)
+    assert phi[k + 1] - phi[k] == pytest.approx(15.0, abs=1e-9)
+    assert phi[0] - phi[4 * k - 1] == pytest.approx(15.0, abs=1e-9)
+    rest = np.diff(np.unwrap(np.radians(phi[k + 1 : 4 * k])))
+    assert np.degrees(rest) == pytest.approx((360.0 - 130.0 - 30.0) / (3 * k - 2), abs=1e-9)
+    # without it, one uniform column of its sector (the template's earlier construction)
+    phi0 = _ring_azimuths_deg(biventricular_control(k=k, rows=3, insertion="regular"), k)
+    assert phi0[k + 1] - phi0[k] == pytest.approx(230.0 / (3 * k), abs=1e-9)
+
+
+def test_the_insertion_band_keeps_the_rv_wall_volume_under_refinement():
+    # the regular insertion's RV free wall (unloaded reproduction size) measured on the derived
+    # meshes: uniform columns 39.7 / 36.3 / 33.1 mL at k 2 / 3 / 4 (rows 3 / 3 / 4; the wedges shrink
+    # as 1/k, so a finer k is another geometry); with a 15-degree band 31.8 / 31.2 mL at k 3 / 4
+    # (1.9 %; the cap row's wedges still narrow with k: 5.3 -> 4.2 mL)
+    from shared.geometry import element_volumes
+
+    geo = {"lv_endo": (19.0, 46.0), "lv_epi": (33.5, 56.0), "base_z": 14.0, "rv_depth": 15.0}
+
+    def rv_wall_ml(**kw):
+        doc, report = derive(biventricular_control(insertion="regular", **geo, **kw))
+        assert report.ok and report.min_scaled_jacobian.min() >= 0.2
+        return element_volumes(doc.element_values())[doc.element_sets["RV"]].sum() / 1e3
+
+    coarse, fine = rv_wall_ml(k=3, rows=3, insertion_band=15.0), rv_wall_ml(k=4, rows=4, insertion_band=15.0)
+    assert abs(fine / coarse - 1) < 0.03
+    uniform3, uniform4 = rv_wall_ml(k=3, rows=3), rv_wall_ml(k=4, rows=4)
+    assert uniform4 / uniform3 - 1 < -0.06  # -8.8 %
+
+
+def test_the_insertion_band_must_fit_in_its_sector():
+    for bad in (0.0, -5.0, 80.0):
+        with pytest.raises(DocumentError, match="insertion_band") as e:
+            biventricular_control(k=3, insertion="regular", insertion_band=bad)
+        assert e.value.path == "template.insertion_band"
