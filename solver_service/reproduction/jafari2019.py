@@ -59,7 +59,7 @@ REFINEMENT = {"coarse": "refined"}
 #   33.5 x 56, base plane 14 mm; LV cavity 49.8 mL, LV wall 129.5 mL) with the RV 15 mm deep and a
 #   4 mm free wall (cavity 47.0 mL, free wall 31.8 mL, coarse mesh). The beat inflates it to the
 #   pre-run EDP.
-# - "ed": the template's own end-diastolic-sized defaults (LV 114.5 / RV 126.3 mL), to be unloaded
+# - "ed": the template's own end-diastolic-sized defaults (LV 114.8 / RV 128.5 mL coarse), to be unloaded
 #   first (--unload klotz|fixed-point). Deflating it by 45 % leaves a reference in which ED fibres
 #   are stretched only ~4 % (sarcomere 2.08 um instead of 2.2-2.3): the wall folds instead of
 #   shortening, the length-dependent Lumens activation stays weak and the healthy EF is ~23 %.
