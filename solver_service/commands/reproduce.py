@@ -167,7 +167,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "arterial windkessel scaled to this heart; '{}' for R1's own parameters)",
     )
     p.add_argument("--workers", type=int, default=2, help="worker processes (1 runs the cases in turn)")
-    p.add_argument("--dt", type=float, default=0.002, help="time step in s (default 0.002)")
+    p.add_argument(
+        "--dt",
+        type=float,
+        default=0.003,  # reproduction.protocol.DT_S (not imported here: the CLI starts without numpy)
+        help="time step in s (default 0.003; the diastolic one up to 2x)",
+    )
     p.add_argument("--prerun-beats", type=int, default=10, help="0D pre-run beats (default 10)")
     p.add_argument(
         "--fit",

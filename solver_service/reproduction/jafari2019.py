@@ -33,7 +33,7 @@ from shared.mesh_document import MeshDocument
 
 from . import report
 from .infarct import TARGET_FRACTION, grow_infarct
-from .protocol import jafari_request, with_element_set, with_fibres
+from .protocol import DT_S, jafari_request, with_element_set, with_fibres
 
 INFARCT_SET = "infarct"
 CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's names
@@ -127,7 +127,7 @@ class Options:
     geometry: str | None = None  # "unloaded" | "ed" (None: "ed" when unloading, else "unloaded")
     unload: str | None = None  # None | "klotz" | "fixed-point"
     workers: int = 2
-    dt_s: float = 0.002
+    dt_s: float = DT_S  # protocol.DT_S (its dt_max 2x, relaxed after 0.35 s)
     prerun_beats: int = 10
     # beat.circulation.fit of both cases (none | first-beat | every-beat): first-beat reaches the
     # periodic criterion by beat 4 (README "Reproducing the paper"); none keeps R1's own elastances
@@ -302,6 +302,7 @@ def run_cases(
     common: dict[str, Any] = {
         "beats": beats,
         "dt_s": opts.dt_s,
+        "dt_max_s": 2.0 * opts.dt_s,  # protocol.DT_MAX_S at the default step
         "prerun_beats": opts.prerun_beats,
         "fit": opts.fit,
     }
@@ -464,8 +465,16 @@ def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
         circulation_parameters(beat), beat["circulation"]["prerun_beats"], beat["cycle_length_s"]
     )
     edp = {c: float(state.pressure(c)) for c in CHAMBERS if c in mesh.cavities}
+    from threadpoolctl import threadpool_limits
+
+    from ..mechanics.linear_solver import preload_mumps
+
+    # beside the two case workers on two cores: one BLAS thread, MUMPS's OpenBLAS included (loaded
+    # first, or the limit misses it), as run_simulation holds the workers
+    preload_mumps()
     try:
-        return unloading_check(mesh, edp, log=_log)
+        with threadpool_limits(limits=1):
+            return unloading_check(mesh, edp, log=_log)
     except RuntimeError as exc:  # a failed passive solve is reported, not fatal to the table
         _log(f"unloading check failed: {exc}")
         return {"failed": str(exc)}

@@ -52,6 +52,14 @@ SIGMA_SCALE = 1.3
 # 1.3 s, the same pressures at this heart's flow), which puts the peak LV pressure at ~110-120 mmHg.
 # Everything else (veins, pulmonary side, blood volume) is R1's.
 CIRCULATION: dict[str, Any] = {"resistances": {"sys": 1.85}, "sa": {"compliance": 0.71}}
+# Step policy: dt 3 ms while an activation is younger than 0.35 s or a valve just moved, else up to
+# 6 ms (the beat's defaults are 2 ms / 5 ms / 0.55 s). Measured on the coarse biventricular healthy
+# beat 1 (modified Newton, 2026-12-15): 194 steps instead of 328, LV / RV work +0.11 / +0.64 %, LV / RV
+# peak pressure +0.16 / +0.38 %, LV EF 43.02 vs 43.07 %, EDVs within 0.08 %; dt 4 ms / 8 ms / 0.35 s
+# (147 steps) moved the RV work +1.04 %, so it is not used (README "On the four-chamber mesh").
+DT_S = 0.003
+DT_MAX_S = 0.006
+RELAXED_AFTER_S = 0.35
 
 
 VALVE_PLANE_FACE_SETS = ("base", "av_plane")  # biventricular flat base, four-chamber AV plane
@@ -81,8 +89,9 @@ def jafari_request(
     *,
     beats: int = 7,
     infarct_set: str | None = None,
-    dt_s: float = 0.002,
-    dt_max_s: float = 0.005,
+    dt_s: float = DT_S,
+    dt_max_s: float = DT_MAX_S,
+    relaxed_after_s: float = RELAXED_AFTER_S,
     heart_rate_bpm: float = 75.0,
     sigma_scale: float = SIGMA_SCALE,
     prerun_beats: int = 10,
@@ -103,6 +112,9 @@ def jafari_request(
         Element set whose contractility is scaled by :data:`INFARCT_SCALE`.
     dt_s, dt_max_s : float
         Time step (s) where activations rise or valves move, and the diastolic step.
+    relaxed_after_s : float
+        Age of an activation (s) after which it no longer holds the step at ``dt_s``
+        (``beat.relaxed_after_s``); see :data:`DT_S`.
     fit : str
         ``beat.circulation.fit``: ``none``, ``first-beat`` or ``every-beat`` — refit the FE
         chambers' 0D laws to the FE beat and re-run R1 to periodicity from the current volumes
@@ -150,7 +162,16 @@ def jafari_request(
         "fibres": {"rule": "nodal"},
         "constraints": [{"face_set": fixed_face_set, "components": [0, 1, 2], "labels": "face"}],
         "load_steps": {"count": 4, "max_cuts": 6},
-        "solver": {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto"},
+        # modified Newton in the coupled steps (coupling.py): the four-chamber factorisation is
+        # 16.7 GFlop (1.0 s), a residual-only iterate 0.03 s; 2.3-2.6x less CPU per step than
+        # full Newton in filling, isovolumic contraction and ejection windows, end states within
+        # 4e-8 mm / 2e-10 relative in P of full Newton's (README "On the four-chamber mesh")
+        "solver": {
+            "max_iterations": 20,
+            "rtol": 1e-8,
+            "linear_solver": "auto",
+            "strategy": "modified-newton",
+        },
         "protocol": "beat",
         "beat": {
             "version": 1,
@@ -158,6 +179,7 @@ def jafari_request(
             "beats": int(beats),
             "dt_s": float(dt_s),
             "dt_max_s": float(max(dt_max_s, dt_s)),
+            "relaxed_after_s": float(relaxed_after_s),
             "activation": activation,
             "active": active,
             "circulation": {
