@@ -120,8 +120,11 @@ def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: di
         a0, r0 = counts["tangent"], counts["residual"]
         t0 = time.perf_counter()
         res = solve(problem, trial, 1.0, solver, options, scale=scale)
+        reasons = list(res.refactor_reasons)
         if not res.converged and prev is not None:  # the predictor overshot: restart from x
+            reasons.append(f"(predictor failed: {res.reason})")
             res = solve(problem, x.copy(), 1.0, solver, options, scale=scale)
+            reasons += res.refactor_reasons
         wall = time.perf_counter() - t0
         if not res.converged:
             raise RuntimeError(f"{strategy}: step {k + 1} (p={p:.3g}, Ta={ta:.3g}) failed: {res.reason}")
@@ -136,6 +139,9 @@ def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: di
                 "krylov": solver.krylov_iterations - k0,
                 "tangents": counts["tangent"] - a0,
                 "residuals": counts["residual"] - r0,
+                "reasons": reasons,
+                "history": [float(v) for v in res.residuals],
+                "target": max(options.atol, options.rtol * scale),
             }
         )
     newton_module.evaluate = real_evaluate
@@ -207,9 +213,23 @@ def main() -> None:
     ap.add_argument("--refactor-rate", type=float, default=NewtonOptions.refactor_rate)
     ap.add_argument("--krylov-rtol", type=float, default=NewtonOptions.krylov_rtol)
     ap.add_argument("--max-iterations", type=int, default=NewtonOptions.max_iterations)
+    ap.add_argument("--secant-window", type=int, default=NewtonOptions.secant_window)
+    ap.add_argument("--secant-factor-cost", type=int, default=NewtonOptions.secant_factor_cost)
+    ap.add_argument("--secant-finish", type=float, default=NewtonOptions.secant_finish)
+    ap.add_argument("--secant-restart", action="store_true", help="secant pairs of each solve only")
+    ap.add_argument("--secant-plain-gmres", action="store_true", help="finishing GMRES with P, not H")
     ap.add_argument("--fixed-forcing", action="store_true", help="Newton-Krylov at krylov_rtol, not adaptive")
     ap.add_argument("--per-step", action="store_true", help="print every step, not only the phases")
     ap.add_argument("--json", help="also write the table to this file")
+    ap.add_argument(
+        "--save-reference",
+        help="write the first strategy's states and per-step counts to this .npz (a reference run)",
+    )
+    ap.add_argument(
+        "--reference",
+        help="compare with the first strategy of a --save-reference file of the same mesh and flags "
+        "instead of running it again (exploration only: its wall time is from another run)",
+    )
     args = ap.parse_args()
     mesh = tuple(int(v) for v in args.mesh.split(","))
     loads = schedule(args.steps, args.pressure, args.tension)
@@ -230,11 +250,42 @@ def main() -> None:
                 "krylov_rtol": args.krylov_rtol,
                 "max_iterations": args.max_iterations,
                 "krylov_adaptive": not args.fixed_forcing,
+                "secant_window": args.secant_window,
+                "secant_factor_cost": args.secant_factor_cost,
+                "secant_finish": args.secant_finish,
+                "secant_keep": not args.secant_restart,
+                "secant_precondition": not args.secant_plain_gmres,
             }
             results[strategy] = run(setup, loads, strategy, args.linear_solver, args.rtol, tuning)
             results[strategy]["total_s"] = time.perf_counter() - t0
             results[strategy]["n_free"] = int(setup.problem.dofmap.n_free)
             print(f"# {strategy}: {results[strategy]['total_s']:.1f} s", flush=True)
+    if args.reference:
+        with np.load(args.reference, allow_pickle=False) as ref_file:
+            meta = json.loads(str(ref_file["meta"]))
+            if meta["mesh"] != args.mesh or meta["steps"] != args.steps or meta["rtol"] != args.rtol:
+                raise SystemExit(f"--reference {args.reference}: made with {meta}, not these flags")
+            results = {
+                f"{meta['strategy']} (ref)": {
+                    "rows": meta["rows"],
+                    "states": ref_file["states"],
+                    "total_s": meta["total_s"],
+                    "n_free": meta["n_free"],
+                },
+                **results,
+            }
+    if args.save_reference:
+        name = next(iter(results))
+        meta = {
+            "mesh": args.mesh,
+            "steps": args.steps,
+            "rtol": args.rtol,
+            "strategy": name,
+            "rows": results[name]["rows"],
+            "total_s": results[name]["total_s"],
+            "n_free": results[name]["n_free"],
+        }
+        np.savez(args.save_reference, states=results[name]["states"], meta=json.dumps(meta))
     n_u = setup.problem.dofmap.n_u
     first = next(iter(results))
     ref = results[first]["states"]
@@ -250,6 +301,7 @@ def main() -> None:
                 print(
                     f"{s:20s} step {k + 1:3d} p={p:5.3f} Ta={ta:6.2f} {r['wall_s']:7.2f} s "
                     f"fact {r['factorisations']} newton {r['newton']} krylov {r['krylov']}"
+                    + (f" [{'; '.join(r['reasons'])}]" if r.get("reasons") and s != "newton" else "")
                 )
     header = (
         f"{'strategy':20s} {'total s':>8s} {'s/step':>7s} {'speed-up':>8s} {'fact/step':>9s} "
@@ -307,9 +359,25 @@ def main() -> None:
                 f"{sum(r['factorisations'] for r in rows) / len(rows):.2f} fact/step"
             )
         print(f"{s:20s} " + "; ".join(parts))
+    for s, res in results.items():  # why the reuse strategies factorised
+        tally: dict[str, int] = {}
+        for r in res["rows"]:
+            for why in r.get("reasons", []):
+                tally[why] = tally.get(why, 0) + 1
+        if s.split()[0] != "newton" and tally:
+            print(f"{s:20s} factorisations: " + ", ".join(f"{v} {k}" for k, v in sorted(tally.items())))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"mesh": args.mesh, "steps": args.steps, "unit_s": unit, "table": table}, fh, indent=1)
+            json.dump(
+                {
+                    "mesh": args.mesh,
+                    "steps": args.steps,
+                    "unit_s": unit,
+                    "table": table,
+                    "rows": {s: res["rows"] for s, res in results.items()},
+                },
+                fh,
+            )
 
 
 if __name__ == "__main__":

@@ -25,8 +25,9 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``probes``          ``{name, point [x, y, z]}`` in the reference configuration (mm)
 ``quadrature``      ``{order}`` Gauss points per direction (default 4)
 ``solver``          ``{max_iterations, rtol, linear_solver, line_search, strategy: auto | newton |
-                    newton-krylov | modified-newton, krylov_max, krylov_rtol, krylov_adaptive,
-                    refactor_after, refactor_rate, anderson}`` (solver_service/mechanics/newton.py)
+                    newton-krylov | modified-newton | secant, krylov_max, krylov_rtol, krylov_adaptive,
+                    refactor_after, refactor_rate, anderson, secant_window, secant_factor_cost,
+                    secant_finish}`` (solver_service/mechanics/newton.py)
 ``metadata``        free provenance
 ``protocol``        ``static`` (default: load stepping to the loads above) or ``beat`` (a
                     heartbeat coupled to a closed-loop circulation; needs ``beat``)
@@ -72,10 +73,11 @@ BODY_FIELDS = ("materials", "incompressibility", "fibres", "loads", "constraints
                "probes", "quadrature", "solver", "metadata")
 DEFAULT_SOLVER = {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "line_search": True,
                   "strategy": "auto", "krylov_max": 40, "krylov_rtol": 1e-8, "krylov_adaptive": True,
-                  "refactor_after": 12, "refactor_rate": 0.25, "anderson": 0}
+                  "refactor_after": 12, "refactor_rate": 0.25, "anderson": 0,
+                  "secant_window": 20, "secant_factor_cost": 36, "secant_finish": 1e3}
 # solver_service/mechanics/newton.py STRATEGIES (auto: Newton-Krylov with the fixed forcing krylov_rtol in
 # static load stepping, full Newton in a beat)
-NEWTON_STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton")
+NEWTON_STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
 PROTOCOLS = ("static", "beat")
 BEAT_VERSION = 1
 # Lumens 2009 sarcomere model parameters (../shared/docs/physiology.md §2.1 names)
@@ -418,7 +420,7 @@ def _parse(data: Any) -> SimulationRequest:
                 "solver.strategy", f"must be one of {', '.join(NEWTON_STRATEGIES)}, got {sv['strategy']!r}"
             )
         solver["strategy"] = sv["strategy"]
-    for key in ("krylov_max", "refactor_after"):
+    for key in ("krylov_max", "refactor_after", "secant_window", "secant_factor_cost"):
         if key in sv:
             solver[key] = _integer(sv[key], f"solver.{key}", 1)
     if "anderson" in sv:
@@ -436,6 +438,8 @@ def _parse(data: Any) -> SimulationRequest:
         if rate >= 1.0:
             raise DocumentError("solver.refactor_rate", f"must be in (0, 1), got {sv['refactor_rate']!r}")
         solver["refactor_rate"] = rate
+    if "secant_finish" in sv:  # 0: no finishing Newton-Krylov correction
+        solver["secant_finish"] = _number(sv["secant_finish"], "solver.secant_finish", minimum=0.0)
     meta = d.get("metadata", {})
     if not isinstance(meta, dict):
         raise DocumentError("metadata", "must be an object")

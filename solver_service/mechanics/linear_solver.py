@@ -72,6 +72,7 @@ from __future__ import annotations
 import functools
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,6 +160,9 @@ class LinearSolver:
     back_solves: int = 0
     krylov_iterations: int = 0
     stale: bool = False  # set by a caller (Newton) to ask for a refactorisation before the next use
+    # a caller's state that belongs with the current factor (newton.py: why it went stale, the
+    # secant memory built on it); the caller checks ``factorisations`` to know which factor
+    memory: dict = field(default_factory=dict, repr=False)
     _state: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -304,8 +308,12 @@ class LinearSolver:
         b: NDArray[np.float64],
         rtol: float = 1e-8,
         maxiter: int = 30,
+        precondition: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None,
     ) -> KrylovResult:
         """GMRES on the true ``K x = b``, right-preconditioned by the current factor P.
+
+        ``precondition`` replaces P⁻¹ by another approximate inverse v ↦ M v built on the
+        current factor (newton.py's secant-corrected inverse); its back-solves are counted.
 
         Flexible GMRES (Saad 1993): the Arnoldi basis V of ``K P⁻¹`` and the preconditioned
         vectors Z = P⁻¹ V are kept, so ``x = Z y`` needs no back-solve beyond one per
@@ -339,7 +347,7 @@ class LinearSolver:
         V[0] = b / bn
         k = 0
         for j in range(m):
-            Z[j] = self.back_solve(V[j])
+            Z[j] = self.back_solve(V[j]) if precondition is None else precondition(V[j])
             w = K @ Z[j]
             h = V[: j + 1] @ w
             w -= h @ V[: j + 1]

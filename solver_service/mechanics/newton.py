@@ -5,9 +5,9 @@ The line search rejects any trial state with det F ≤ 0 at a quadrature point
 norm. Failure never raises: it returns the iteration history, the worst element and its
 smallest det F, so the caller can cut the load step or report.
 
-Three ways to get each correction (``NewtonOptions.strategy``, or ``auto``: Newton–Krylov
+Four ways to get each correction (``NewtonOptions.strategy``, or ``auto``: Newton–Krylov
 with a fixed GMRES tolerance, see :data:`AUTO`); the convergence criterion
-‖R‖ ≤ max(atol, rtol · scale) is the same for all three:
+‖R‖ ≤ max(atol, rtol · scale) is the same for all:
 
 ``newton``
     Factorise the true tangent every iteration (quadratic convergence, one factorisation
@@ -32,6 +32,32 @@ with a fixed GMRES tolerance, see :data:`AUTO`); the convergence criterion
     linear problem this is GMRES on P⁻¹K built from residual differences, so it converges
     like Newton–Krylov with neither a tangent assembly nor a matrix product per iteration;
     the history restarts with every new factor (a new fixed-point map).
+``secant``
+    Modified Newton with a multisecant correction of the old factor's inverse that outlives
+    the load step (:class:`SecantMemory`: Anderson type II / Broyden type-II pairs of one
+    solve each, the last ``secant_window`` kept until the next factorisation), a finishing
+    Newton–Krylov correction and cost-based refactorisation:
+
+    * far from the solution each iteration is one residual and one back-solve (no tangent);
+    * once ‖R‖ ≤ ``secant_finish`` × target, one correction with the true tangent by GMRES
+      preconditioned by the corrected inverse, to 1e-3 of the target: the solve then ends as
+      far below the target as full Newton's quadratic last step does. (A linearly converging
+      iteration stops just under the target, and two states within the same tolerance differ
+      by up to 2‖K⁻¹‖·target: 2e-8 mm on the LV 16×10×3 at rtol 1e-9.) The criterion is the
+      same as for every strategy; only the last correction is more accurate;
+    * refactorise (with the tangent at the current state) when the contraction since the
+      factorisation predicts more than ``secant_factor_cost`` further corrections (a
+      factorisation plus a tangent costs about 36 iterations of residual + back-solve on the
+      LV meshes) or more than the iterations left, and before the next solve by the renewal
+      rule (:meth:`_Corrections.finish`): once a solve costs more than the average per solve
+      since the factorisation. A failed line search or a stall first retries without the
+      memory, then with a fresh factor.
+
+    Measured on ``benchmarks/sequence.py`` (README "Performance"): the pairs kept across
+    solves save ~8 % of the iterations against restarting them each solve, the window
+    (10–60) and preconditioning the finishing GMRES by the corrected inverse instead of the
+    factor change little; the refactorisation rules and the finishing correction are what
+    reach ≤ 0.2 factorisations per step and full Newton's end state.
 """
 
 from __future__ import annotations
@@ -46,7 +72,7 @@ from numpy.typing import NDArray
 from .linear_solver import LinearSolver
 from .problem import Evaluation, Problem, evaluate
 
-STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton")
+STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
 # "auto" is Newton-Krylov with the *fixed* GMRES tolerance krylov_rtol (every correction as
 # accurate as a direct one): on every exact sphere (neo-Hookean n = 2 / 4 / 6, Mooney-Rivlin and
 # isotropic Guccione n = 2 / 4) and on Land P1-P3 it takes the same Newton iterations per load
@@ -88,6 +114,12 @@ class NewtonOptions:
     ``refactor_after`` the Krylov count above which the next correction refactorises, and
     ``refactor_rate`` the residual contraction ‖R_k+1‖/‖R_k‖ above which modified Newton
     refactorises, ``anderson`` the depth of Anderson acceleration of modified Newton (0: plain).
+    Strategy ``secant`` (module docstring): ``secant_window`` pairs kept, ``secant_factor_cost``
+    the cost of a tangent + factorisation in iterations (the refactorisation rules),
+    ``secant_finish`` the ‖R‖/target below which the finishing Newton–Krylov correction is
+    taken (0: none); ``secant_keep`` false restarts the pairs every solve and
+    ``secant_precondition`` false preconditions that GMRES by the bare factor (both only to
+    measure what the memory brings).
     """
 
     max_iterations: int = 25
@@ -103,6 +135,11 @@ class NewtonOptions:
     refactor_rate: float = 0.25
     anderson: int = 0
     krylov_adaptive: bool = True
+    secant_window: int = 20
+    secant_factor_cost: int = 36
+    secant_finish: float = 1e3
+    secant_keep: bool = True
+    secant_precondition: bool = True
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -119,6 +156,7 @@ class NewtonResult:
     worst_element: int = -1
     worst_min_J: float = float("nan")
     timings: dict[str, float] = field(default_factory=dict)
+    refactor_reasons: list[str] = field(default_factory=list)  # why each factorisation of this call
 
 
 class _Corrections:
@@ -129,6 +167,20 @@ class _Corrections:
         self.problem, self.solver, self.options, self.lam = problem, solver, options, lam
         self.assembly_s = 0.0
         self.target = 0.0  # the Newton target, set by solve()
+        self.reasons: list[str] = []
+        self.plain = False  # secant: the next correction without the memory (a retry)
+        self.since_factor = 0  # corrections of this solve since its last factorisation
+        self.norms: list[float] = []  # ‖R‖ since the solve's start or its last factorisation
+        self.restarted = False  # the memory was cleared for a stall in this solve
+        self.memory: SecantMemory | None = None
+        if options.strategy == "secant":
+            mem = solver.memory.get("secant")
+            if not isinstance(mem, SecantMemory) or mem.window != options.secant_window:
+                mem = solver.memory["secant"] = SecantMemory(options.secant_window)
+            mem.begin_step(solver.factorisations)  # a new solve: R changed, no pair spans calls
+            if not options.secant_keep:  # restarted each solve (Anderson acceleration)
+                mem.clear()
+            self.memory = mem
         self._prev: tuple[float, float] | None = None  # (‖R‖, η) of the previous correction
 
     def forcing(self, norm: float) -> float:
@@ -158,9 +210,16 @@ class _Corrections:
     def _factor_ready(self, n: int) -> bool:
         return self.solver.factor_size == n and not self.solver.stale
 
-    def _refactorise(self, K) -> None:
-        self.solver.factorise(K)
-        self.solver.stale = False
+    def _refactorise(self, K, why: str = "") -> None:
+        s = self.solver
+        if not why:
+            why = s.memory.get("stale_reason", "stale") if s.stale else "no factor of this size"
+        self.reasons.append(why)
+        s.memory.pop("stale_reason", None)
+        s.factorise(K)
+        s.stale = False
+        if self.memory is not None:
+            self.memory.reset(s.factorisations)
 
     def direction(self, ev: Evaluation, x: NDArray[np.float64], r: NDArray[np.float64], fresh: bool = False):
         """Correction dx for residual r at x; returns (dx, ev, from_fresh_factor).
@@ -171,32 +230,126 @@ class _Corrections:
         o, s = self.options, self.solver
         n = r.shape[0]
         if o.strategy == "newton":
+            self.reasons.append("full Newton")
             return s.solve(ev.tangent, -r), ev, True
         if o.strategy == "newton-krylov":
             if fresh or not self._factor_ready(n):
-                self._refactorise(ev.tangent)
+                self._refactorise(ev.tangent, "line search failed with the old factor" if fresh else "")
                 return s.back_solve(-r), ev, True
             eta = self.forcing(float(np.linalg.norm(r)))
             res = s.krylov(ev.tangent, -r, rtol=eta, maxiter=o.krylov_max)
             if not res.converged:
-                self._refactorise(ev.tangent)
+                self._refactorise(ev.tangent, "GMRES missed its tolerance")
                 return s.back_solve(-r), ev, True
             if res.iterations > o.refactor_after:
-                s.stale = True  # the next correction gets a factor of a nearer tangent
+                mark_stale(s, "slow GMRES")  # the next correction gets a factor of a nearer tangent
             return res.x, ev, False
-        # modified Newton: the old factor is the Newton matrix
+        # modified Newton / secant: the old factor (secant: with its low-rank correction) is
+        # the Newton matrix
+        from_fresh = False
         if fresh or not self._factor_ready(n):
             if ev.tangent is None:
                 ev = evaluate(self.problem, x, self.lam)
                 self.assembly_s += ev.assembly_s
-            self._refactorise(ev.tangent)
-            return s.back_solve(-r), ev, True
-        return s.back_solve(-r), ev, False
+            self._refactorise(ev.tangent, "line search failed with the old factor" if fresh else "")
+            from_fresh = True
+            self.since_factor = 0
+            self.norms = [float(np.linalg.norm(r))]
+            if self.memory is not None:
+                self.memory.cycle_cost = float(o.secant_factor_cost)
+        norm = float(np.linalg.norm(r))
+        if self.memory is not None and not from_fresh and norm <= o.secant_finish * self.target:
+            # the finishing correction: a Newton-Krylov step with the true tangent, GMRES
+            # preconditioned by the old factor to land at 1e-3 of the target (as the adaptive
+            # forcing's floor), so the solve ends as far below the target as full Newton's
+            # quadratic last step does, not just under it as a linearly converging iteration
+            if ev.tangent is None:
+                ev = evaluate(self.problem, x, self.lam)
+                self.assembly_s += ev.assembly_s
+            eta = min(ETA_MAX, max(o.krylov_rtol, 1e-3 * self.target / max(norm, 1e-300)))
+            mem = self.memory
+            precondition = None
+            if o.secant_precondition and mem.size:
+                precondition = lambda v: mem.apply_inverse(v, s.back_solve)  # noqa: E731
+            res = s.krylov(ev.tangent, -r, rtol=eta, maxiter=o.krylov_max, precondition=precondition)
+            if res.converged:
+                # Krylov iterations age with the factor like secant iterations (the tangent's
+                # assembly is the same every solve and cancels in the renewal rule)
+                self.since_factor += res.iterations
+                return res.x, ev, False
+            self._refactorise(ev.tangent, "secant finish: GMRES missed its tolerance")
+            self.since_factor = 0
+            self.norms = [norm]
+            self.memory.cycle_cost = float(o.secant_factor_cost)
+            from_fresh = True
+        self.since_factor += 1
+        f = s.back_solve(-r)
+        if self.memory is None:
+            return f, ev, from_fresh
+        free = self.problem.dofmap.free
+        self.memory.add(x[free], f)
+        plain, self.plain = self.plain, False
+        return (f if plain else self.memory.correct(f)), ev, from_fresh
+
+    def secant_verdict(self, norm: float, it: int) -> str:
+        """Why the factor should be replaced now (empty: keep it), after a secant iteration
+        that reached ``norm`` at iteration ``it`` of this solve.
+
+        Refactorise once this solve has spent ``secant_factor_cost`` corrections on the
+        factor (a fresh one then converges in a few), or when the recent contraction since
+        the factorisation (or the solve's start), q per correction over the last three,
+        predicts more corrections to the finishing level (``secant_finish`` × target, or the
+        target) than ``max_iterations`` leaves (q ≥ 1: a stall). The first such verdict of a
+        solve clears the memory instead (pairs of earlier loads can stall the iteration; on
+        the 8×6×2 sequence this turned 4 of 5 such refactorisations into restarts).
+        Refactorising as soon as the prediction exceeded the factorisation's cost was measured
+        worse there: 0.28 against 0.22 factorisations per step for 10 % fewer iterations,
+        4.03× against 4.12× by counts (the first corrections after a load increment contract
+        slowly and then speed up).
+        """
+        o = self.options
+        k = self.since_factor
+        if k >= o.secant_factor_cost:
+            return "secant: a factorisation's cost of corrections in one solve"
+        level = max(self.target, o.secant_finish * self.target)
+        self.norms.append(norm)
+        if len(self.norms) < 4 or norm <= level:
+            return ""
+        q = (norm / self.norms[-4]) ** (1.0 / 3.0)  # the last three: it slows down as it goes
+        left = np.inf if q >= 1.0 else np.log(level / norm) / np.log(q)
+        if it + left > o.max_iterations:
+            if self.memory is not None and self.memory.size and not self.restarted:
+                # first restart the memory (pairs of earlier loads can stall the iteration);
+                # refactorise if it stalls again
+                self.memory.clear()
+                self.restarted = True
+                self.norms = [norm]
+                return ""
+            return "secant: contraction too slow for the iterations left"
+        return ""
+
+    def finish(self, x: NDArray[np.float64], r: NDArray[np.float64]) -> None:
+        """At convergence (secant): add the last pair, so the next load step starts with it
+        (one back-solve, 0.03 s on the LV 16x10x3, against a 1.7 s factorisation), and apply
+        the renewal rule: the factor is replaced before the next solve once this solve's
+        cost exceeds the average cost per solve since the factorisation (iterations, a
+        factorisation counted as ``secant_factor_cost`` of them). With iteration counts that
+        grow as the tangent drifts from the factor, that is the refactorisation interval of
+        least average cost (the classical replacement rule: renew when the marginal cost
+        passes the running average)."""
+        mem = self.memory
+        if mem is None or not self._factor_ready(r.shape[0]) or not mem.active(self.solver):
+            return
+        mem.add(x[self.problem.dofmap.free], self.solver.back_solve(-r))
+        mem.cycle_cost += self.since_factor
+        mem.cycle_solves += 1
+        if mem.cycle_solves >= 2 and self.since_factor > mem.cycle_cost / mem.cycle_solves:
+            mark_stale(self.solver, "secant: renewal (this solve cost more than the average)")
 
     @property
     def needs_tangent(self) -> bool:
         """Whether trial states need a tangent (modified Newton assembles one only to refactorise)."""
-        return self.options.strategy != "modified-newton"
+        return self.options.strategy not in ("modified-newton", "secant")
 
 
 def solve(
@@ -230,6 +383,7 @@ def solve(
     ref = norm if scale is None else scale
     target = max(options.atol, options.rtol * ref)
     corr.target = target
+    corr.norms = [norm]
 
     def timings() -> dict[str, float]:
         return {
@@ -240,16 +394,19 @@ def solve(
         }
 
     def done(it: int) -> NewtonResult:
-        return NewtonResult(True, x, it, history, "", timings=timings())
+        corr.finish(x, r)
+        return NewtonResult(True, x, it, history, "", timings=timings(), refactor_reasons=corr.reasons)
 
     def fail(reason: str, it: int, min_J: NDArray[np.float64]) -> NewtonResult:
-        solver.stale = True  # the factor may belong to a diverged state: the retry refactorises
+        mark_stale(solver, "previous solve failed")  # the factor may belong to a diverged state
         worst = int(np.argmin(min_J))
-        return NewtonResult(False, x, it, history, reason, worst, float(min_J[worst]), timings())
+        return NewtonResult(
+            False, x, it, history, reason, worst, float(min_J[worst]), timings(), corr.reasons
+        )
 
     if not np.all(ev.min_J > 0):
         return fail("inverted element (det F <= 0) in the starting state", 0, ev.min_J)
-    fresh = False
+    fresh = retried_plain = False
     aa: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []  # Anderson history (x, f)
     krylov = options.strategy == "newton-krylov"  # corrections as accurate as a direct solve
     for it in range(1, options.max_iterations + 1):
@@ -298,9 +455,16 @@ def solve(
             else:
                 alpha *= 0.5
         if accepted is None and not from_fresh:
+            if corr.memory is not None and corr.memory.size and not retried_plain:
+                # secant: the low-rank correction misled; retry with the old factor alone
+                # before paying for a factorisation
+                corr.memory.clear()
+                corr.plain = retried_plain = True
+                continue
             # the direction came from an old factor: retry this iteration with a fresh one
             fresh = True
             continue
+        retried_plain = False
         if accepted is None and float(np.linalg.norm(dx)) <= 1e-10 * max(1.0, float(np.linalg.norm(x[free]))):
             # The update is at round-off and the residual cannot decrease further. That is
             # convergence only if the residual itself is at round-off of the load scale;
@@ -321,7 +485,11 @@ def solve(
             t_asm += ev_full.assembly_s
             accepted = (accepted[0], ev_full, accepted[2])
         if options.strategy == "modified-newton" and accepted[2] > options.refactor_rate * norm:
-            solver.stale = True  # slow contraction: the factor is too far from the tangent
+            mark_stale(solver, "slow contraction")  # the factor is too far from the tangent
+        if options.strategy == "secant":
+            why = corr.secant_verdict(accepted[2], it)
+            if why:
+                mark_stale(solver, why)
         x, ev, norm = accepted
         r = ev.residual[free]
         history.append(norm)
@@ -349,6 +517,110 @@ def _anderson(hist: list, x: NDArray[np.float64], f: NDArray[np.float64], depth:
     dX, dF = np.diff(X, axis=0).T, np.diff(Fm, axis=0).T  # (n, m)
     gamma = np.linalg.lstsq(dF, f, rcond=1e-12)[0]
     return f - (dX + dF) @ gamma
+
+
+def mark_stale(solver: LinearSolver, why: str) -> None:
+    """Ask for a refactorisation before the factor's next use, saying why (NewtonResult.refactor_reasons)."""
+    solver.stale = True
+    solver.memory["stale_reason"] = why
+
+
+class SecantMemory:
+    """Multisecant (Anderson type II) correction of a fixed factor's inverse, kept across solves.
+
+    For the fixed-point map f(x) = −P⁻¹ R(x) (P: the current factor, so one back-solve per
+    iteration) the memory holds m column pairs (ΔX, ΔF) = (x_k+1 − x_k, f_k+1 − f_k), each of
+    two iterates of the *same* solve (the same load: R changes between load steps, its
+    Jacobian hardly), scaled to ‖ΔF_j‖ = 1, the oldest dropped beyond ``window``. The
+    correction is dx = f − (ΔX + ΔF) γ with γ = argmin ‖f − ΔF γ‖: the Newton step of the
+    approximate inverse Jacobian H = −(−I + (ΔX + ΔF) ΔF⁺) P⁻¹ of R, which satisfies the
+    secant equations H ΔR_j = ΔX_j exactly (ΔR_j = −P ΔF_j). Unlike Anderson acceleration
+    restarted each solve, the pairs outlive the load step they were made in, until the next
+    factorisation (:meth:`reset`): the factor's error — the change of the tangent since it
+    was made — is what they learn, and it changes slowly along a load path.
+
+    Shapes: x, f (n,) on the free dofs; columns (n, m) with m ≤ ``window``.
+    """
+
+    def __init__(self, window: int):
+        self.window = int(window)
+        self.factor_id = -1
+        self.dX: list[NDArray[np.float64]] = []
+        self.dF: list[NDArray[np.float64]] = []
+        self.last: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._op: tuple | None = None  # cached least-squares operator (_operator)
+        # the renewal rule's account since the factorisation (iterations; _Corrections.finish)
+        self.cycle_cost = 0.0
+        self.cycle_solves = 0
+
+    @property
+    def size(self) -> int:
+        return len(self.dX)
+
+    def active(self, solver: LinearSolver) -> bool:
+        """Whether the memory belongs to the solver's current factor."""
+        return self.factor_id == solver.factorisations
+
+    def reset(self, factor_id: int) -> None:
+        """Forget everything: a new factor ``factor_id`` (LinearSolver.factorisations)."""
+        self.factor_id = factor_id
+        self.cycle_cost, self.cycle_solves = 0.0, 0
+        self.clear()
+
+    def clear(self) -> None:
+        self.dX.clear()
+        self.dF.clear()
+        self.last = None
+        self._op = None
+
+    def begin_step(self, factor_id: int) -> None:
+        """A new solve (load): keep the pairs if the factor is the same, pair nothing across."""
+        if factor_id != self.factor_id:
+            self.reset(factor_id)
+        self.last = None
+
+    def add(self, x: NDArray[np.float64], f: NDArray[np.float64]) -> None:
+        """Record the iterate x with f = −P⁻¹R(x); pair it with the previous one of this solve."""
+        if self.last is not None and self.last[0].shape == x.shape:
+            dx, df = x - self.last[0], f - self.last[1]
+            nf = float(np.linalg.norm(df))
+            if nf > 0.0 and np.all(np.isfinite(df)):
+                self.dX.append(dx / nf)
+                self.dF.append(df / nf)
+                del self.dX[: max(0, len(self.dX) - self.window)]
+                del self.dF[: max(0, len(self.dF) - self.window)]
+                self._op = None
+        elif self.last is not None:  # another problem size: nothing carries over
+            self.clear()
+        self.last = (x.copy(), f.copy())
+
+    def _operator(self):
+        """(U, W, A): γ = W (Uᵀ f) is the truncated least-squares solution, A = ΔX + ΔF.
+
+        Made once per change of the memory (a thin SVD of the (n, m) ΔF, ~n m² flops), so
+        each application costs ~4 n m flops: a Krylov solve preconditioned by the corrected
+        inverse applies it once per iteration with the memory unchanged.
+        """
+        if self._op is None:
+            dF = np.array(self.dF).T  # (n, m), unit columns
+            U, sv, Vt = np.linalg.svd(dF, full_matrices=False)
+            # rcond 1e-10: nearly parallel pairs (two load steps teaching the same mode)
+            # are truncated, not amplified
+            keep = sv > 1e-10 * sv[0]
+            W = Vt[keep].T / sv[keep]
+            self._op = (U[:, keep], W, np.array(self.dX).T + dF)
+        return self._op
+
+    def correct(self, f: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The corrected step dx = f − (ΔX + ΔF) γ (f itself with an empty memory)."""
+        if not self.dX or self.dF[0].shape != f.shape:
+            return f
+        U, W, A = self._operator()
+        return f - A @ (W @ (U.T @ f))
+
+    def apply_inverse(self, r: NDArray[np.float64], back_solve) -> NDArray[np.float64]:
+        """H r (≈ K⁻¹ r): what a Newton step −H R uses; for tests of the secant equations."""
+        return -self.correct(-back_solve(r))
 
 
 def elapsed(t0: float) -> float:

@@ -191,7 +191,16 @@ def rest_law(lp: lm.LumensParameters, contractility: NDArray[np.float64]):
 def _newton_options(sv: dict) -> NewtonOptions:
     extra = {
         k: sv[k]
-        for k in ("strategy", "krylov_max", "krylov_rtol", "refactor_after", "refactor_rate")
+        for k in (
+            "strategy",
+            "krylov_max",
+            "krylov_rtol",
+            "refactor_after",
+            "refactor_rate",
+            "secant_window",
+            "secant_factor_cost",
+            "secant_finish",
+        )
         if k in sv
     }
     if extra.get("strategy", "auto") == "auto":

@@ -58,6 +58,9 @@ def run_static(
                 "refactor_after",
                 "refactor_rate",
                 "anderson",
+                "secant_window",
+                "secant_factor_cost",
+                "secant_finish",
             )
             if k in sv
         },
