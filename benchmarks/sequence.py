@@ -93,6 +93,9 @@ def run(setup, loads, strategy: str, linear_solver: str, rtol: float, tuning: di
     if strategy.startswith("modified-newton+aa"):  # Anderson-accelerated modified Newton
         tuning = {**tuning, "anderson": int(strategy.removeprefix("modified-newton+aa"))}
         strategy = "modified-newton"
+    if strategy.startswith("secant@"):  # secant with its own factorisation cost (iterations)
+        tuning = {**tuning, "secant_factor_cost": int(strategy.removeprefix("secant@"))}
+        strategy = "secant"
     options = NewtonOptions(rtol=rtol, strategy=strategy, **tuning)
     x = np.zeros(problem.n_dofs)
     # residual scale: the peak loads on the reference state (as load_stepping does)
@@ -206,7 +209,8 @@ def main() -> None:
     ap.add_argument(
         "--strategies",
         default="newton,newton-krylov,modified-newton,modified-newton+aa5",
-        help="comma-separated; modified-newton+aaM = Anderson acceleration of depth M",
+        help="comma-separated; modified-newton+aaM = Anderson acceleration of depth M; "
+        "secant@C = secant with secant_factor_cost C",
     )
     ap.add_argument("--krylov-max", type=int, default=NewtonOptions.krylov_max)
     ap.add_argument("--refactor-after", type=int, default=NewtonOptions.refactor_after)

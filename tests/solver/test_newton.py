@@ -105,6 +105,9 @@ def test_reuse_strategies_factorise_less(sphere_solutions):
     # modified Newton: back-solves only between refactorisations, more (cheaper) iterations
     assert t["modified-newton"]["factorisations"] < its["modified-newton"] / 2
     assert t["modified-newton"]["krylov_iterations"] == 0
+    # secant: back-solves between refactorisations and one finishing GMRES per load step
+    assert t["secant"]["factorisations"] < its["secant"] / 2
+    assert 0 < t["secant"]["krylov_iterations"]
 
 
 @pytest.mark.parametrize(
@@ -119,6 +122,10 @@ def test_reuse_strategies_factorise_less(sphere_solutions):
         ({"krylov": 3}, "solver.krylov"),
         ({"anderson": -1}, "solver.anderson"),
         ({"krylov_adaptive": 1}, "solver.krylov_adaptive"),
+        ({"secant_window": 0}, "solver.secant_window"),
+        ({"secant_factor_cost": 2.5}, "solver.secant_factor_cost"),
+        ({"secant_finish": -1.0}, "solver.secant_finish"),
+        ({"secant_finish": "high"}, "solver.secant_finish"),
     ],
 )
 def test_solver_block_validation_names_the_field(solver, path):
@@ -137,4 +144,8 @@ def test_solver_block_defaults_and_round_trip():
     req = SimulationRequest.from_dict(d)
     assert req.solver["strategy"] == "modified-newton" and req.solver["refactor_rate"] == 0.5
     assert SimulationRequest.from_dict(req.to_dict()).solver == req.solver
+    d["solver"] = {"strategy": "secant", "secant_window": 10, "secant_finish": 0}
+    req = SimulationRequest.from_dict(d)
+    assert (req.solver["secant_window"], req.solver["secant_finish"]) == (10, 0.0)
+    assert req.solver["secant_factor_cost"] == DEFAULT_SOLVER["secant_factor_cost"]
     assert SimulationRequest.from_dict({**d, "solver": {}}).solver["strategy"] == DEFAULT_SOLVER["strategy"]
