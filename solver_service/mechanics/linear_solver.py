@@ -99,8 +99,16 @@ def _importable(module: str) -> bool:
 
 def preload_mumps() -> bool:
     """Import python-mumps now if it is installed (whether it is): its wheel brings its own
-    OpenBLAS, which a ``threadpool_limits`` set before that library is loaded does not limit."""
-    return _importable("mumps")
+    OpenBLAS, which a ``threadpool_limits`` set before that library is loaded does not limit.
+
+    Quiet: a wheel built for numpy 1.x under numpy 2 fails to import after numpy prints a
+    traceback-like notice to stderr; the probe keeps that out of every solve's output.
+    """
+    import contextlib
+    import io
+
+    with contextlib.redirect_stderr(io.StringIO()):
+        return _importable("mumps")
 
 
 def available_backends() -> list[str]:

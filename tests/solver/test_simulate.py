@@ -193,7 +193,10 @@ def test_run_simulation_holds_the_mumps_openblas_to_one_thread():
     import sys
     from pathlib import Path
 
-    pytest.importorskip("mumps")
+    from solver_service.mechanics.linear_solver import preload_mumps
+
+    if not preload_mumps():  # not installed, or a wheel built for another numpy (ImportError)
+        pytest.skip("python-mumps does not import here")
     code = (
         "import json\n"
         "from threadpoolctl import threadpool_info\n"
