@@ -1,7 +1,8 @@
 """``hermite-heart reproduce jafari2019 --mesh four-chamber --quick``: one beat of the coarse four-chamber
 heart (230 elements, four FE chambers), healthy and infarct side by side, end to end, with the
-four-cavity unloading check alongside (benchmark: a four-chamber step is ~3 s of CPU, ~365 steps a
-beat, so ~20 min of CPU per case; about an hour of wall time at load 9 on the 2-core machine).
+four-cavity unloading check alongside (benchmark: with modified Newton and the 3 / 6 ms step a
+four-chamber beat is 213 steps, ~230 s of CPU per case; 30 min of wall time at load 11-14 on the 2-core
+machine, the last 6 min the unloading check alone; passed that way on 2026-12-15, f3cd404).
 
 Checks what must hold for any correct run, not the paper's numbers (README "Reproducing the paper
 on the four-chamber mesh" has the measured table): every output is written, the ventricular loops
@@ -36,8 +37,8 @@ def test_reproduce_four_chamber_quick(tmp_path, capsys):
         assert 0 < s["lv_ef_pct"] < 100 and 0 < s["rv_ef_pct"] < 100
         for a in ("la", "ra"):
             # the atria empty in the 120 ms between their onset and the ventricles' (the atrial
-            # kick; README: LA 11 mL, RA 7 mL; the RA pressure still rises at the ventricular
-            # onset, the LA's peaks 24 ms before it)
+            # kick; README: LA 13.3 mL, RA 8.5 mL; the RA pressure still rises at the ventricular
+            # onset, the LA's peaks 27 ms before it)
             assert s[f"{a}_kick_ml"] > 3.0, a
             assert s[f"{a}_min_volume_ml"] < s[f"{a}_max_volume_ml"], a
         assert 0 < s["la_before_ventricle_ms"] <= 120
