@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         prerun_beats=args.prerun_beats,
         fit=args.fit,
         sigma_scale=args.sigma_scale,
+        c_rest=args.c_rest,
         circulation=circulation,
         reference=None if args.reference is None else Path(args.reference),
     )
@@ -159,6 +160,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         type=float,
         default=None,
         help="Lumens sigma_act scale (contractility calibration; default protocol.SIGMA_SCALE)",
+    )
+    p.add_argument(
+        "--c-rest",
+        type=float,
+        default=None,
+        help="Lumens diastolic contractility C_rest (default protocol.C_REST = 0, KIT's choice: no "
+        "rest tension, so the infarct's diastole equals the healthy one's; Lumens' own value is 0.02)",
     )
     p.add_argument(
         "--circulation",

@@ -133,6 +133,7 @@ class Options:
     # periodic criterion by beat 4 (README "Reproducing the paper"); none keeps R1's own elastances
     fit: str = "first-beat"
     sigma_scale: float | None = None  # Lumens sigma_act scale (None: protocol.SIGMA_SCALE)
+    c_rest: float | None = None  # Lumens diastolic contractility (None: protocol.C_REST, 0)
     circulation: dict[str, Any] | None = None  # R1 overrides (None: protocol.CIRCULATION; {}: R1's own)
     reference: Path | None = None  # a heart-mesh document to run on instead (e.g. an unloaded one)
     convergence: bool = False  # also run the refined mesh (same settings) and compare
@@ -308,6 +309,8 @@ def run_cases(
     }
     if opts.sigma_scale is not None:
         common["sigma_scale"] = opts.sigma_scale
+    if opts.c_rest is not None:
+        common["c_rest"] = opts.c_rest
     if opts.circulation is not None:
         common["circulation"] = opts.circulation
     requests = {
@@ -332,6 +335,7 @@ def run_cases(
     sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
     for c, r in results.items():
         r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
+        r["c_rest"] = requests[c]["beat"]["active"]["parameters"]["c_rest"]
         r["circulation"] = requests[c]["beat"]["circulation"]["parameters"]
     failed = {c: r["failure"] for c, r in results.items() if not sols[c].beat["beats"]}
     if failed:
@@ -382,7 +386,8 @@ def reproduce(opts: Options) -> dict:
     caption = (
         f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
-        f"Lumens sigma_scale {sigma:g}, R1 overrides {_circulation_words(results['healthy']['circulation'])}"
+        f"Lumens sigma_scale {sigma:g}, C_rest {results['healthy']['c_rest']:g}, "
+        f"R1 overrides {_circulation_words(results['healthy']['circulation'])}"
         f"{state_words}"
         f"{f' (stopped by the {opts.time_limit_min:g}-min time limit)' if stopped else ''}; reference "
         f"{_reference_words(opts, unload_info)}; "

@@ -40,6 +40,16 @@ ATRIAL_STIFFENING = 2.0  # Jafari 2019: atria twice as stiff
 ATRIAL_ONSET_S = -0.120  # atria activated 120 ms before the ventricles
 TRANSVERSE_FRACTION = 0.3  # 30 % of the active stress across the fibres (§2.4)
 INFARCT_SCALE = 0.1  # 10x lower contractility (§2.6)
+# Lumens diastolic contractility C_rest (physiology.md §2.1 pitfalls): 0, as in KIT's implementation,
+# not Lumens' 0.02. Two reasons, both measured on the 63-element biventricular default:
+# - the paper's infarct keeps the passive properties, but C_rest enters the active stress
+#   sigma_act * C * ..., which the infarct's contractility scale multiplies too, so at 0.02 the
+#   infarct's diastolic wall is softer than the healthy one's (LV 70.3 vs 69.1 mL at the first step,
+#   same pressure); at 0 both cases fill identically (77.8 / 77.8 mL);
+# - 0.02 leaves 1-1.6 kPa of fibre tension in diastole (§2.7), about half of the end-diastolic wall
+#   stress, stiffening the filling that Klotz's EDPVR (§4) already finds too stiff in this heart.
+# Periodic default run: healthy LV EF 53.3 % (51.6 % at 0.02), peak 134 (123) mmHg; README.
+C_REST = 0.0
 # Lumens sigma_act scale, calibrated on the unloaded biventricular template (jafari2019.GEOMETRIES,
 # coarse, --fit first-beat) together with CIRCULATION: healthy LV EF 50.6 %, peak 118 mmHg at 1.3
 # (beat 4); 48.7 %, 107 mmHg at 1.0 (R_sys 1.8, beat 3); with R1's own circulation 50.9 %, 73 mmHg at
@@ -94,6 +104,7 @@ def jafari_request(
     relaxed_after_s: float = RELAXED_AFTER_S,
     heart_rate_bpm: float = 75.0,
     sigma_scale: float = SIGMA_SCALE,
+    c_rest: float = C_REST,
     prerun_beats: int = 10,
     fit: str = "none",
     state_every_ms: float = 10.0,
@@ -115,6 +126,9 @@ def jafari_request(
     relaxed_after_s : float
         Age of an activation (s) after which it no longer holds the step at ``dt_s``
         (``beat.relaxed_after_s``); see :data:`DT_S`.
+    c_rest : float
+        Lumens diastolic contractility (``beat.active.parameters.c_rest``); default
+        :data:`C_REST` (0: no rest tension, so the infarct's diastole equals the healthy one's).
     fit : str
         ``beat.circulation.fit``: ``none``, ``first-beat`` or ``every-beat`` — refit the FE
         chambers' 0D laws to the FE beat and re-run R1 to periodicity from the current volumes
@@ -147,6 +161,7 @@ def jafari_request(
             activation.append({"element_set": atrium, "onset_s": ATRIAL_ONSET_S})
     active: dict[str, Any] = {
         "model": "lumens",
+        "parameters": {"c_rest": float(c_rest)},
         "sigma_scale": float(sigma_scale),
         "transverse_fraction": TRANSVERSE_FRACTION,
     }

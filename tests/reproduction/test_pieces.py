@@ -149,6 +149,34 @@ def test_request_is_the_paper_setup(biv):
         jafari_request(mesh, infarct_set="nope")
 
 
+def test_the_infarct_keeps_the_passive_wall_only_without_rest_tension(biv):
+    """The paper's acute infarct changes contractility, not passive properties (physiology.md §2.6).
+
+    Lumens' rest tension sigma_act * C_rest * (Ls - Lse_iso - Lsc0) acts in diastole, and the
+    contractility scale multiplies it too, so with C_rest > 0 the infarct's diastolic wall would be
+    softer than the healthy one's. The default C_rest 0 (protocol.C_REST) gives both cases the
+    same diastolic stress at every Gauss point, exactly; Lumens' 0.02 would not.
+    """
+    from solver_service.protocols.beat import build_beat, rest_law
+
+    mesh = with_element_set(biv, "infarct", grow_infarct(biv).elements)
+    i4 = np.full((mesh.n_elements, 64), 1.15**2)  # an end-diastolic fibre stretch (Ls 2.3 um)
+    stress = {}
+    for c_rest in (None, 0.02):
+        extra = {} if c_rest is None else {"c_rest": c_rest}
+        for case, infarct in (("healthy", None), ("infarct", "infarct")):
+            doc = jafari_request(mesh, beats=1, infarct_set=infarct, **extra)
+            assert doc["beat"]["active"]["parameters"]["c_rest"] == (0.0 if c_rest is None else c_rest)
+            model = build_beat(SimulationRequest.from_dict(doc))
+            stress[c_rest, case] = rest_law(model.lumens, model.contractility)(i4)[0]
+    assert np.array_equal(stress[None, "healthy"], stress[None, "infarct"])
+    assert not stress[None, "healthy"].any()
+    inside = np.isin(np.arange(mesh.n_elements), mesh.element_sets["infarct"])
+    # Lumens' value: 0.02 * 120 kPa * 1.3 * (2.3 - 0.04 - 1.51) um = 2.3 kPa outside, a tenth inside
+    np.testing.assert_allclose(stress[0.02, "healthy"], 0.02 * 120 * 1.3 * 0.75, rtol=1e-12)
+    np.testing.assert_allclose(stress[0.02, "infarct"][inside], 0.1 * 0.02 * 120 * 1.3 * 0.75, rtol=1e-12)
+
+
 def test_metrics_scale_with_a_similarity(biv):
     """Distances between material points scale exactly by s under x -> s R x + c."""
     pts = material_points(biv)
