@@ -10,16 +10,20 @@ land-helix fibres (+90° endo → −90° epi, ``verification-benchmarks.md`` §
 
 The same sequence runs with each Newton strategy (``solver_service/mechanics/newton.py``:
 full Newton with a fresh factorisation per iteration, Newton–Krylov preconditioned by the
-last factor, modified Newton), every step through the real ``Problem`` / ``evaluate`` /
+last factor, modified Newton, secant), every step through the real ``Problem`` / ``evaluate`` /
 ``newton.solve`` built from a request by ``solver_service.simulate.build``. Printed: wall time
 per step, factorisations per step, Newton and Krylov iterations per step, the speed-up over
-full Newton measured in this run, and the largest difference of every strategy's states
+full Newton measured in this run, the largest difference of every strategy's states
 from full Newton's (displacement in mm, pressure in kPa; all converge to the same residual
-tolerance, so the differences are of the order cond · tolerance).
+tolerance, so the differences are of the order cond · tolerance), and why each strategy
+factorised (``NewtonResult.refactor_reasons``, tallied).
 
-Run: ``PYTHONPATH=. .venv/bin/python benchmarks/sequence.py [--mesh 16,10,3] [--steps 60]``
-(``--mesh 8,6,2`` by default: the 16×10×3 mesh takes ~25 min of full Newton on the 2-core
-machine until the compiled kernels land).
+Run: ``PYTHONPATH=. .venv/bin/python benchmarks/sequence.py [--mesh 16,10,3] [--steps 60]
+[--strategies newton,secant] [--max-iterations 100]`` (``--mesh 8,6,2`` by default: full
+Newton on 16×10×3 takes ~7.5 min on a quiet core, 36 min at load 13). ``--save-reference F``
+keeps the first strategy's states and counts; ``--reference F`` compares with them instead of
+running it again (exploration only: the issue's ratios are measured in one run). ``--json``
+writes every step's counts and residual history.
 """
 
 from __future__ import annotations

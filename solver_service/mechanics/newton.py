@@ -45,16 +45,20 @@ with a fixed GMRES tolerance, see :data:`AUTO`); the convergence criterion
       iteration stops just under the target, and two states within the same tolerance differ
       by up to 2‖K⁻¹‖·target: 2e-8 mm on the LV 16×10×3 at rtol 1e-9.) The criterion is the
       same as for every strategy; only the last correction is more accurate;
-    * refactorise (with the tangent at the current state) when the contraction since the
-      factorisation predicts more than ``secant_factor_cost`` further corrections (a
-      factorisation plus a tangent costs about 36 iterations of residual + back-solve on the
-      LV meshes) or more than the iterations left, and before the next solve by the renewal
-      rule (:meth:`_Corrections.finish`): once a solve costs more than the average per solve
-      since the factorisation. A failed line search or a stall first retries without the
-      memory, then with a fresh factor.
+    * refactorise (with the tangent at the current state) after ``secant_factor_cost``
+      corrections in one solve, or when the last three corrections' contraction predicts more
+      than the iterations left, and before the next solve by the renewal rule
+      (:meth:`_Corrections.finish`): once a solve costs more than the average per solve since
+      the factorisation, a factorisation counted as ``secant_factor_cost`` corrections. A
+      factorisation plus a tangent costs ~36 iterations of residual + back-solve on the LV
+      meshes; the default 48 was measured as cheap (LV 16×10×3 sequence: 1.796 against
+      1.800 s per step by counts × quiet unit costs, a flat optimum) with fewer
+      factorisations (0.18 against 0.23 per step), which gain more where the factorisation
+      dominates (the four-chamber beat). A failed line search or a stall first retries
+      without the memory, then with a fresh factor.
 
     Measured on ``benchmarks/sequence.py`` (README "Performance"): the pairs kept across
-    solves save ~8 % of the iterations against restarting them each solve, the window
+    solves save ~7 % of the iterations against restarting them each solve, the window
     (10–60) and preconditioning the finishing GMRES by the corrected inverse instead of the
     factor change little; the refactorisation rules and the finishing correction are what
     reach ≤ 0.2 factorisations per step and full Newton's end state.
@@ -136,7 +140,7 @@ class NewtonOptions:
     anderson: int = 0
     krylov_adaptive: bool = True
     secant_window: int = 20
-    secant_factor_cost: int = 36
+    secant_factor_cost: int = 48
     secant_finish: float = 1e3
     secant_keep: bool = True
     secant_precondition: bool = True
