@@ -111,10 +111,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--mesh", choices=["biventricular", "four-chamber"], default="biventricular")
     p.add_argument(
         "--resolution",
-        choices=["coarse", "refined"],
+        choices=["coarse", "refined", "fine"],
         default="coarse",
         help="template resolution (coarse: biventricular k=3 rows=3, 63 elements; refined k=4 rows=4, "
-        "108 elements; four-chamber k=4 "
+        "108 elements; fine (biventricular only) k=5 rows=5, 165 elements; four-chamber k=4 "
         "rows 5/4, 230 elements)",
     )
     p.add_argument(

@@ -51,8 +51,11 @@ INSERTION_BAND_DEG = 15.0
 RESOLUTIONS = {
     "coarse": {"k": 3, "rows": 3, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
     "refined": {"k": 4, "rows": 4, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
+    # the refined mesh's own refinement (165 elements, min scaled Jacobian 0.282, infarct 15.1 %):
+    # ``--resolution refined --convergence``
+    "fine": {"k": 5, "rows": 5, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
 }
-REFINEMENT = {"coarse": "refined"}
+REFINEMENT = {"coarse": "refined", "refined": "fine"}
 # Biventricular template geometries (mm; shared.templates.biventricular parameters):
 # - "unloaded" (default): the zero-pressure reference itself, sized to the paper's unloaded volumes
 #   (LV 49 / RV 47 mL): the LV of ``lv-ellipsoid --size human`` (endocardium 19 x 46, epicardium
@@ -350,6 +353,8 @@ def reproduce(opts: Options) -> dict:
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     beats = 1 if opts.quick else opts.beats
+    if opts.convergence:
+        finer_resolution(opts)  # fail before the chosen mesh's cases run, not after
     mesh, region, unload_info = prepare(opts)
     _log(
         f"mesh {opts.mesh} ({opts.resolution}, geometry {geometry_of(opts)}): {mesh.n_elements} "
@@ -485,11 +490,18 @@ def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
         return {"failed": str(exc)}
 
 
+def finer_resolution(opts: Options) -> str:
+    """The resolution ``--convergence`` compares with (RuntimeError, before any solve, if none)."""
+    finer = REFINEMENT.get(opts.resolution)
+    known = RESOLUTIONS if opts.mesh == "biventricular" else FOUR_CHAMBER_RESOLUTIONS
+    if finer is None or finer not in known or opts.reference is not None:
+        raise RuntimeError(f"no refinement of {opts.mesh} {opts.resolution} to compare with")
+    return finer
+
+
 def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
     """The same run on the next finer resolution, compared beat by beat (``convergence.md|csv``)."""
-    finer = REFINEMENT.get(opts.resolution)
-    if finer is None or opts.reference is not None:
-        raise RuntimeError(f"no refinement of {opts.mesh} {opts.resolution} to compare with")
+    finer = finer_resolution(opts)
     mesh_f, region_f, _ = prepare(opts, finer)
     n = max(1, min(opts.convergence_beats, min(len(v) for v in per_beat.values())))
     _log(
