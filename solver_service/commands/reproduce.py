@@ -111,17 +111,17 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--mesh", choices=["biventricular", "four-chamber"], default="biventricular")
     p.add_argument(
         "--resolution",
-        choices=["coarse", "refined", "fine"],
+        choices=["draft", "coarse", "refined"],
         default="coarse",
-        help="template resolution (coarse: biventricular k=3 rows=3, 63 elements; refined k=4 rows=4, "
-        "108 elements; fine (biventricular only) k=5 rows=5, 165 elements; four-chamber k=4 "
+        help="template resolution (coarse: biventricular k=4 rows=4, 108 elements; refined k=5 rows=5, "
+        "165 elements; draft (biventricular only) k=3 rows=3, 63 elements; four-chamber k=4 "
         "rows 5/4, 230 elements)",
     )
     p.add_argument(
         "--geometry",
         choices=["unloaded", "ed"],
         default=None,
-        help="template size: 'unloaded' (zero-pressure; LV 49.8 / RV 47.0 mL biventricular, LV 49.8 / "
+        help="template size: 'unloaded' (zero-pressure; LV 50.1 / RV 46.7 mL biventricular, LV 49.8 / "
         "RV 46.3 / LA 31.0 / RA 25.0 mL four-chamber; default) or 'ed' (the template's own ED size, "
         "the default with --unload)",
     )

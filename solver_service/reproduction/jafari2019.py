@@ -3,7 +3,7 @@
 Steps (issue 12, ``../shared/docs/physiology.md`` §0, §2.6, §4, §5):
 
 1. the mesh: the ``biventricular`` template at the chosen resolution (coarse by default:
-   ``k=3, rows=3``, 63 elements, :data:`RESOLUTIONS`) or ``four-chamber``; optionally unloaded
+   ``k=4, rows=4``, 108 elements, :data:`RESOLUTIONS`) or ``four-chamber``; optionally unloaded
    (§4.2 Klotz or §4.3 fixed point, :mod:`solver_service.unloading`) so that the beat's passive
    inflation starts from a zero-pressure reference;
 2. the infarct element set grown on it (:mod:`.infarct`, ~15 % of the LV wall volume);
@@ -37,32 +37,31 @@ from .protocol import DT_S, jafari_request, with_element_set, with_fibres
 
 INFARCT_SET = "infarct"
 CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's names
-# Template resolutions (biventricular k, rows): coarse (the default and --quick) and its refinement
-# (k and rows one higher); both below the k >= 4 that the extraordinary (junction) RV insertion
-# needs, so the regular one (whose rv_depth the geometries below are sized for). The RV's insertion
-# wedges stand on the LV column either side of the septum and on the cap row below it; with
-# uniform columns (the template's default) those are 77/k degrees wide, so the RV free wall was
-# 40 mL at k 2, 37 at k 3, 33 at k 4 and the "refinement" changed the geometry: RV work moved
-# 21 % from k 2 to k 3 (README "Mesh convergence"). INSERTION_BAND_DEG fixes the side columns'
-# width at every k (RV wall 31.8 / 31.2 mL at k 3 / 4). k 2 is not used: its RV cap-row wedges
-# span the half cap to the apex (min scaled Jacobian 0.02); k 3 rows 3 is the smallest mesh
-# with every element's min scaled Jacobian above 0.2 (0.231; refined 0.281).
+# Template resolutions (biventricular k, rows): coarse (the default and --quick), its refinement
+# (k and rows one higher: --convergence) and draft (one lower), all with the regular insertion
+# (whose rv_depth the geometries below are sized for). The RV's insertion wedges stand on the LV
+# column either side of the septum and on the cap row below it; with uniform columns (the
+# template's default) those are 77/k degrees wide, so the RV free wall was 40 mL at k 2, 37 at k 3,
+# 33 at k 4 and the "refinement" changed the geometry: RV work moved 21 % from k 2 to k 3 (README
+# "The mesh and its convergence"). INSERTION_BAND_DEG fixes the side columns' width at every k (RV
+# wall 31.8 / 31.2 / 30.8 mL at k 3 / 4 / 5). On the beat, RV work still moved 7.1 % from k 3 to
+# k 4 and MEASURED from k 4 to k 5 (the other headline numbers <= 2.9 %), hence coarse = k 4.
+# k 2 is not used: its RV cap-row wedges span the half cap to the apex (min scaled Jacobian 0.02).
+# Min scaled Jacobian 0.231 / 0.281 / 0.282, infarct 15.2 / 14.8 / 15.1 % (draft / coarse / refined).
 INSERTION_BAND_DEG = 15.0
 RESOLUTIONS = {
-    "coarse": {"k": 3, "rows": 3, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
-    "refined": {"k": 4, "rows": 4, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
-    # the refined mesh's own refinement (165 elements, min scaled Jacobian 0.282, infarct 15.1 %):
-    # ``--resolution refined --convergence``
-    "fine": {"k": 5, "rows": 5, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
+    "draft": {"k": 3, "rows": 3, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
+    "coarse": {"k": 4, "rows": 4, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
+    "refined": {"k": 5, "rows": 5, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
 }
-REFINEMENT = {"coarse": "refined", "refined": "fine"}
+REFINEMENT = {"draft": "coarse", "coarse": "refined"}
 # Biventricular template geometries (mm; shared.templates.biventricular parameters):
 # - "unloaded" (default): the zero-pressure reference itself, sized to the paper's unloaded volumes
 #   (LV 49 / RV 47 mL): the LV of ``lv-ellipsoid --size human`` (endocardium 19 x 46, epicardium
 #   33.5 x 56, base plane 14 mm; LV cavity 49.8 mL, LV wall 129.5 mL) with the RV 15 mm deep and a
-#   4 mm free wall (cavity 47.0 mL, free wall 31.8 mL, coarse mesh). The beat inflates it to the
+#   4 mm free wall (cavity 46.7 mL, free wall 31.2 mL, coarse mesh). The beat inflates it to the
 #   pre-run EDP.
-# - "ed": the template's own end-diastolic-sized defaults (LV 114.8 / RV 128.5 mL coarse), to be unloaded
+# - "ed": the template's own end-diastolic-sized defaults (LV 115.5 / RV 129.0 mL coarse), to be unloaded
 #   first (--unload klotz|fixed-point). Deflating it by 45 % leaves a reference in which ED fibres
 #   are stretched only ~4 % (sarcomere 2.08 um instead of 2.2-2.3): the wall folds instead of
 #   shortening, the length-dependent Lumens activation stays weak and the healthy EF is ~23 %.

@@ -62,10 +62,10 @@ def test_infarct_refinement_hits_fraction_closer():
 
 
 @pytest.mark.parametrize(
-    ("resolution", "n_elements", "across"), [("coarse", 63, 5), ("refined", 108, 6), ("fine", 165, 7)]
+    ("resolution", "n_elements", "across"), [("draft", 63, 5), ("coarse", 108, 6), ("refined", 165, 7)]
 )
 def test_biventricular_resolutions_rv_wall_quality_and_infarct(resolution, n_elements, across):
-    """The reproduction's meshes (jafari2019.RESOLUTIONS): k 3 rows 3, k 4 rows 4, k 5 rows 5.
+    """The reproduction's meshes (jafari2019.RESOLUTIONS): draft k 3, coarse k 4, refined k 5 (rows = k).
 
     The RV free wall is one element through its thickness (cubic Hermite; the template's sheet) and
     k + 2 elements across, insertion to insertion; the k 2 mesh (3 across, the earlier default) moved
@@ -85,14 +85,14 @@ def test_biventricular_resolutions_rv_wall_quality_and_infarct(resolution, n_ele
     # across the free wall: the RV elements of the base row
     assert sum(1 for e, _ in m.face_sets["base"] if int(e) in rv) == across
     smin, _ = scaled_jacobians(m.element_values())
-    assert smin.min() >= 0.2  # measured 0.231 coarse, 0.281 refined, 0.282 fine
+    assert smin.min() >= 0.2  # measured 0.231 draft, 0.281 coarse, 0.282 refined
     r = grow_infarct(m, 0.15)
     assert abs(r.fraction - 0.15) <= 0.01  # measured 15.2 % (10 elements), 14.8 % (18), 15.1 % (31)
 
 
 def test_biventricular_refinement_keeps_the_rv_wall_and_cavities():
-    # the refinement refines one geometry (insertion band fixed): RV free wall 31.8 / 31.2 mL,
-    # cavities LV 49.76 / 50.06, RV 47.02 / 46.75 mL (coarse / refined)
+    # the refinement refines one geometry (insertion band fixed): RV free wall 31.2 / 30.8 mL,
+    # cavities LV 50.06 / 50.13, RV 46.75 / 46.66 mL (coarse / refined; draft 31.8, 49.76 / 47.02)
     from solver_service.unloading.unload import cavity_volumes_ml
 
     coarse = heart_mesh("biventricular", "coarse", "unloaded")

@@ -19,10 +19,10 @@ from solver_service.cli import main
         (["jafari2019", "--circulation", "{sys: 1}"], "--circulation is not JSON"),
         (["jafari2019", "--circulation", "[1]"], "--circulation must be a JSON object"),
         (["jafari2019", "--circulation", '{"resistances": {"syss": 1}}'], "--circulation.resistances.syss"),
-        # the four-chamber mesh has no "fine" resolution: refused before any solve, with and without
-        # --convergence (which would otherwise fail only after the chosen mesh's cases had run)
+        # the four-chamber mesh has no "draft" resolution and its refined one no refinement: refused
+        # before any solve (--convergence would otherwise fail only after the chosen mesh's cases ran)
         (["jafari2019", "--mesh", "four-chamber", "--resolution", "refined", "--convergence"], "no refine"),
-        (["jafari2019", "--mesh", "four-chamber", "--resolution", "fine"], "resolution"),
+        (["jafari2019", "--mesh", "four-chamber", "--resolution", "draft"], "resolution"),
     ],
 )
 def test_reproduce_argument_errors(tmp_path, capsys, args, message):
