@@ -45,7 +45,7 @@ CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's 
 # 33 at k 4 and the "refinement" changed the geometry: RV work moved 21 % from k 2 to k 3 (README
 # "The mesh and its convergence"). INSERTION_BAND_DEG fixes the side columns' width at every k (RV
 # wall 31.8 / 31.2 / 30.8 mL at k 3 / 4 / 5). On the beat, RV work still moved 7.1 % from k 3 to
-# k 4 and MEASURED from k 4 to k 5 (the other headline numbers <= 2.9 %), hence coarse = k 4.
+# k 4 and 4.6 % from k 4 to k 5 (the other headline numbers <= 2.9 % and <= 1.4 %): coarse = k 4.
 # k 2 is not used: its RV cap-row wedges span the half cap to the apex (min scaled Jacobian 0.02).
 # Min scaled Jacobian 0.231 / 0.281 / 0.282, infarct 15.2 / 14.8 / 15.1 % (draft / coarse / refined).
 INSERTION_BAND_DEG = 15.0

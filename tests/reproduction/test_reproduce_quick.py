@@ -1,6 +1,6 @@
 """``hermite-heart reproduce jafari2019 --quick``: one beat of the coarse biventricular heart, healthy
-and infarct side by side, end to end, with the unloading check alongside (benchmark: one coarse beat is
-~120 s of CPU per case, ~11 min wall at load 10; several minutes on a quiet machine).
+and infarct side by side, end to end, with the unloading check alongside (benchmark: one beat of the
+108-element default is ~80 s of CPU per case, ~4 min wall at load 4-6).
 
 Checks what must hold for any correct run, not the paper's numbers (those are the README's
 measured table): every output is written, the loops are counter-clockwise (positive work), the
