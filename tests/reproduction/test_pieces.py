@@ -151,7 +151,7 @@ def test_request_is_the_paper_setup(biv):
         jafari_request(mesh, infarct_set="nope")
 
 
-def test_the_infarct_keeps_the_passive_wall_only_without_rest_tension(biv):
+def test_the_infarct_keeps_the_passive_wall_only_without_rest_tension():
     """The paper's acute infarct changes contractility, not passive properties (physiology.md §2.6).
 
     Lumens' rest tension sigma_act * C_rest * (Ls - Lse_iso - Lsc0) acts in diastole, and the
@@ -161,7 +161,10 @@ def test_the_infarct_keeps_the_passive_wall_only_without_rest_tension(biv):
     """
     from solver_service.protocols.beat import build_beat, rest_law
 
-    mesh = with_element_set(biv, "infarct", grow_infarct(biv).elements)
+    # the 63-element draft mesh: the property holds on any mesh, and four beat models of the
+    # 108-element default take ~80 s at load 6 (the draft 17-28 s)
+    draft = heart_mesh("biventricular", "draft", "unloaded")
+    mesh = with_element_set(draft, "infarct", grow_infarct(draft).elements)
     i4 = np.full((mesh.n_elements, 64), 1.15**2)  # an end-diastolic fibre stretch (Ls 2.3 um)
     stress = {}
     for c_rest in (None, 0.02):
