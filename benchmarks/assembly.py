@@ -9,7 +9,9 @@ and with anisotropic Guccione, in ONE run:
   (serial and with ``HERMITE_HEART_THREADS`` element threads, each with
   ``HERMITE_HEART_BLAS_THREADS`` BLAS threads inside the kernels) and reference, wall clock
   (min of ``--repeat``) and process CPU time (the honest figure on a machine shared with
-  other work; with threads CPU time sums over them);
+  other work; with threads CPU time sums over them), and the speed-up once more from compiled
+  and reference calls alternated ``--repeat`` times (the same conditions for both: the figure
+  to quote on a machine whose speed drifts);
 * peak memory of one evaluation: ``tracemalloc`` peak (numpy allocations: the kernels'
   work arrays are numpy-allocated too) and the sampled RSS growth above the resident set;
 * first-call JIT cost: a fresh process compiles with an empty numba cache (cold) and then
@@ -76,6 +78,21 @@ def _time(fn, repeat: int):
         walls.append(time.perf_counter() - w)
         cpus.append(time.process_time() - c)
     return min(walls), min(cpus)
+
+
+def _time_interleaved(fa, fb, repeat: int):
+    """Min wall and CPU of ``fa`` and of ``fb`` called alternately ``repeat`` times each.
+
+    On a shared machine the speed changes over seconds (another tenant, clock); timing the two
+    one after the other puts them in different conditions, alternating puts them in the same.
+    """
+    ta, tb = [], []
+    for _ in range(repeat):
+        for fn, acc in ((fa, ta), (fb, tb)):
+            w, c = time.perf_counter(), time.process_time()
+            fn()
+            acc.append((time.perf_counter() - w, time.process_time() - c))
+    return tuple(min(t[k] for t in acc) for acc in (ta, tb) for k in (0, 1))
 
 
 def _rss_peak(fn) -> tuple[float, float]:
@@ -207,6 +224,20 @@ def main() -> None:
                 dK = abs(new.tangent - ref.tangent).max() / abs(ref.tangent).max()
                 dR = np.abs(new.residual - ref.residual).max() / np.abs(ref.residual).max()
                 res["max_rel_diff"] = {"tangent": float(dK), "residual": float(dR)}
+                # the speed-up from alternating compiled and reference calls (same conditions)
+                both = {}
+                for part, kw in (("tangent", {}), ("residual", {"with_tangent": False})):
+
+                    def run(kernel, pr=pr, x=x, kw=kw):
+                        pr.kernel = kernel
+                        evaluate(pr, x, 1.0, **kw)
+
+                    cw, cc, rw, rc = _time_interleaved(
+                        lambda run=run: run("compiled"), lambda run=run: run("reference"), args.repeat
+                    )
+                    both[f"{part}_wall"], both[f"{part}_cpu"] = rw / cw, rc / cc
+                pr.kernel = "compiled"
+                res["interleaved_speedup"] = both
             results["materials"][name] = res
             _print(name, res, threads)
     if not args.no_jit:
@@ -236,6 +267,12 @@ def _print(name, res, threads) -> None:
             f"  speed-up compiled (1 thread) vs reference: tangent+residual {sp['tangent_wall']:.1f}x wall / "
             f"{sp['tangent_cpu']:.1f}x CPU, residual {sp['residual_wall']:.1f}x wall / "
             f"{sp['residual_cpu']:.1f}x CPU"
+        )
+        sp = res["interleaved_speedup"]
+        print(
+            "  same, compiled and reference calls alternated (the figure to quote): tangent+residual "
+            f"{sp['tangent_wall']:.1f}x wall / {sp['tangent_cpu']:.1f}x CPU, residual "
+            f"{sp['residual_wall']:.1f}x wall / {sp['residual_cpu']:.1f}x CPU"
         )
         d = res["max_rel_diff"]
         print(
