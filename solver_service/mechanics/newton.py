@@ -214,7 +214,10 @@ class _Corrections:
     def _factor_ready(self, n: int) -> bool:
         return self.solver.factor_size == n and not self.solver.stale
 
-    def _refactorise(self, K, why: str = "") -> None:
+    def _refactorise(self, K, why: str = "", norm: float | None = None) -> None:
+        """Factorise K and start a new factor cycle: no corrections on it yet, the contraction
+        history restarted at ``norm`` (‖R‖ now) when given, and the secant memory emptied with
+        the factorisation counted as ``secant_factor_cost`` corrections (the renewal rule)."""
         s = self.solver
         if not why:
             why = s.memory.get("stale_reason", "stale") if s.stale else "no factor of this size"
@@ -222,8 +225,12 @@ class _Corrections:
         s.memory.pop("stale_reason", None)
         s.factorise(K)
         s.stale = False
+        self.since_factor = 0
+        if norm is not None:
+            self.norms = [norm]
         if self.memory is not None:
             self.memory.reset(s.factorisations)
+            self.memory.cycle_cost = float(self.options.secant_factor_cost)
 
     def direction(self, ev: Evaluation, x: NDArray[np.float64], r: NDArray[np.float64], fresh: bool = False):
         """Correction dx for residual r at x; returns (dx, ev, from_fresh_factor).
@@ -255,12 +262,9 @@ class _Corrections:
             if ev.tangent is None:
                 ev = evaluate(self.problem, x, self.lam)
                 self.assembly_s += ev.assembly_s
-            self._refactorise(ev.tangent, "line search failed with the old factor" if fresh else "")
+            why = "line search failed with the old factor" if fresh else ""
+            self._refactorise(ev.tangent, why, float(np.linalg.norm(r)))
             from_fresh = True
-            self.since_factor = 0
-            self.norms = [float(np.linalg.norm(r))]
-            if self.memory is not None:
-                self.memory.cycle_cost = float(o.secant_factor_cost)
         norm = float(np.linalg.norm(r))
         if self.memory is not None and not from_fresh and norm <= o.secant_finish * self.target:
             # the finishing correction: a Newton-Krylov step with the true tangent, GMRES
@@ -281,10 +285,7 @@ class _Corrections:
                 # assembly is the same every solve and cancels in the renewal rule)
                 self.since_factor += res.iterations
                 return res.x, ev, False
-            self._refactorise(ev.tangent, "secant finish: GMRES missed its tolerance")
-            self.since_factor = 0
-            self.norms = [norm]
-            self.memory.cycle_cost = float(o.secant_factor_cost)
+            self._refactorise(ev.tangent, "secant finish: GMRES missed its tolerance", norm)
             from_fresh = True
         self.since_factor += 1
         f = s.back_solve(-r)
