@@ -1,0 +1,364 @@
+"""Regional analysis of a beat: strains relative to end-diastole, thickening and work per region.
+
+The kernels are :mod:`shared.strain` (frames, strains, thickening) and :mod:`shared.segments`
+(the LV axis, AHA segments, infarct / border zone / remote); this module applies them to a beat
+solution document at the solver's Gauss points (``solution.gauss_order``, 4 when the solution has
+no Gauss fields) and averages per region, weighted by the ED volume of each point
+(``det J_ED`` × Gauss weight).
+
+* **Beat and instants**: one completed beat (default the last, ``beat.beats``); ED is the state
+  nearest the mitral valve closure before the beat's aortic opening, ES the state nearest the
+  aortic closure (:func:`instants`; Voigt et al. 2015), with a volume rule for runs without
+  those valves.
+* **Curves**: the region mean of each strain at every state of the beat (ED gives 0).
+* **Peaks**: the most negative mean (circumferential, longitudinal, fibre) or the largest
+  (radial, thickening) over the beat, and its time after ED (s).
+* **Regional work** (kPa = kJ/m³): the area of the region's mean fibre stress – fibre strain
+  loop, ``W = −∮ σ̄_f dε̄_f`` over the beat (closed by the straight line from the last state to
+  the first), σ̄_f the mean Cauchy fibre stress f·σ·f (``gauss_fields.fibre_stress``, kPa) and
+  ε̄_f the mean natural fibre strain ln λ_f. For an incompressible wall σ_f dε_f is the work
+  per unit volume of a fibre under uniaxial stress; the loop area is the fibre stress–strain
+  area of Delhaas et al. 1994 (*Regional fiber stress-fiber strain area as an estimate of
+  regional blood flow and oxygen demand in the canine heart*, J Appl Physiol 77:1040-1046), the
+  regional analogue of the PV-loop work. Counter-clockwise loops (shortening under load) are
+  positive.
+
+Fibres are the request's rule (``land-helix``, ``uniform`` or the mesh's nodal frames), or the
+mesh's nodal frames when no request is given; without fibres there is no fibre strain and no work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shared.errors import DocumentError
+from shared.geometry import at_reference_points
+from shared.mesh_document import MeshDocument
+from shared.quadrature import gauss_tensor
+from shared.segments import SEGMENT_NAMES, aha_segments, element_regions, lv_axis, lv_elements
+from shared.solution_document import SolutionDocument
+from shared.strain import (
+    cardiac_frames,
+    engineering,
+    green_lagrange,
+    push_forward,
+    relative_deformation,
+    stretches,
+    thickening,
+    transmural_coordinates,
+)
+
+FloatArray = NDArray[np.float64]
+# engineering strains (dimensionless) per Gauss point; the sign a peak takes
+QUANTITIES = {
+    "circumferential": ("circumferential strain", -1),
+    "longitudinal": ("longitudinal strain", -1),
+    "radial": ("radial strain", 1),
+    "thickening": ("wall thickening", 1),
+    "fibre": ("fibre strain", -1),
+}
+
+
+@dataclass(frozen=True)
+class RegionalAnalysis:
+    """Region means of one beat.
+
+    ``time`` (S,) s of the beat's states; ``i_ed``/``i_es`` indices into it; ``regions`` the keys
+    (``"1"``..``"17"``, ``LV``, ``RV``, ``LA``, ``RA``, ``infarct``, ``border_zone``, ``remote``)
+    and ``labels`` their names; ``volume_ml`` (R,) ED wall volume; ``curves`` {quantity: (S, R)}
+    engineering strains; ``es_green_lagrange`` {quantity: (R,)} Green–Lagrange strains at ES;
+    ``fibre_stress`` (S, R) kPa and ``work_kpa`` (R,) kJ/m³ (NaN without fibres or stress);
+    ``segment`` (E, q) AHA segment of each Gauss point (0: not LV).
+    """
+
+    time: FloatArray
+    i_ed: int
+    i_es: int
+    regions: list[str]
+    labels: list[str]
+    volume_ml: FloatArray
+    curves: dict[str, FloatArray]
+    es_green_lagrange: dict[str, FloatArray]
+    fibre_stress: FloatArray | None
+    work_kpa: FloatArray
+    segment: NDArray[np.int64]
+    beat: int
+    notes: list[str] = field(default_factory=list)
+    events: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def t_ed(self) -> float:
+        return float(self.time[self.i_ed])
+
+    @property
+    def t_es(self) -> float:
+        return float(self.time[self.i_es])
+
+    def peak(self, quantity: str) -> tuple[FloatArray, FloatArray]:
+        """(value, time after ED in s) of each region's peak of ``quantity`` over the beat."""
+        c = self.curves[quantity]
+        sign = QUANTITIES[quantity][1]
+        k = np.argmax(sign * np.nan_to_num(c, nan=-np.inf * sign), axis=0)
+        r = np.arange(c.shape[1])
+        return c[k, r], self.time[k] - self.t_ed
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One dict per region: the ``segments.csv`` columns (strains in %, times in s)."""
+        out = []
+        for j, (key, label) in enumerate(zip(self.regions, self.labels, strict=True)):
+            row: dict[str, Any] = {"segment": key, "name": label, "ed_volume_ml": self.volume_ml[j]}
+            for q in self.curves:
+                row[f"es_{q}_pct"] = 100 * self.curves[q][self.i_es, j]
+            for q in self.es_green_lagrange:
+                row[f"es_{q}_green_lagrange_pct"] = 100 * self.es_green_lagrange[q][j]
+            for q in self.curves:
+                v, t = self.peak(q)
+                row[f"peak_{q}_pct"] = 100 * v[j]
+                row[f"time_to_peak_{q}_s"] = t[j]
+            row["work_kpa"] = self.work_kpa[j]
+            out.append(row)
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: instants, the table rows and the curves (NaN as null)."""
+
+        def clean(v):
+            if isinstance(v, (float, np.floating)):
+                return None if not np.isfinite(v) else float(v)
+            return v
+
+        return {
+            "beat": self.beat,
+            "t_ed_s": self.t_ed,
+            "t_es_s": self.t_es,
+            "valve_events_s": dict(self.events),
+            "units": {"strain": "% (engineering, relative to ED)", "work": "kPa (kJ/m^3)", "time": "s",
+                      "volume": "mL", "fibre_stress": "kPa"},
+            "segments": [{k: clean(v) for k, v in r.items()} for r in self.rows()],
+            "time_s": self.time.tolist(),
+            "curves_pct": {
+                q: {key: [clean(100 * v) for v in c[:, j]] for j, key in enumerate(self.regions)}
+                for q, c in self.curves.items()
+            },
+            "notes": list(self.notes),
+        }
+
+
+def reference_fibres(mesh: MeshDocument, fibres: dict[str, Any] | None, xi: FloatArray,
+                     Xq: FloatArray) -> FloatArray | None:
+    """Reference fibre f₀ (E, q, 3) at points ``xi`` (q, 3) (positions ``Xq`` (E, q, 3)), or None.
+
+    ``fibres``: a request's ``fibres`` block; None means the mesh's nodal frames if it has them.
+    """
+    from shared.fibres import FIELD
+
+    from .mechanics.fibres import land_helix_frames, nodal_frames, uniform_frames
+
+    if fibres is None:
+        fibres = {"rule": "nodal", "field": FIELD} if FIELD in mesh.node_fields else {"rule": "none"}
+    rule = fibres["rule"]
+    if rule == "none":
+        return None
+    if rule == "nodal":
+        R = nodal_frames(mesh, xi, fibres.get("field", FIELD), fibres.get("axis"))
+    elif rule == "uniform":
+        R = uniform_frames(Xq.shape[:2], fibres["fibre"], fibres["sheet"])
+    else:
+        R = land_helix_frames(Xq, tuple(fibres["endo"]), tuple(fibres["epi"]), fibres["endo_deg"],
+                              fibres["epi_deg"])
+    return R[..., 0]
+
+
+def beat_window(solution: SolutionDocument, beat: int = -1) -> tuple[NDArray[np.int64], int]:
+    """State indices of one completed beat and its number (1-based)."""
+    if solution.beat is None or solution.time is None:
+        raise DocumentError("beat", "regional analysis needs a beat solution (protocol: beat)")
+    beats = solution.beat.get("beats") or []
+    if not beats:
+        raise DocumentError("beat.beats", "the run completed no beat")
+    if not -len(beats) <= beat < len(beats):
+        raise DocumentError("beat", f"beat {beat} out of range: the run completed {len(beats)}")
+    b = beats[beat]
+    t = np.asarray(solution.time)
+    sel = np.flatnonzero((t >= b["t_start"] - 1e-9) & (t <= b["t_end"] + 1e-9))
+    if sel.size < 3:
+        raise DocumentError("time", f"beat {beat} has {sel.size} stored states; need at least 3")
+    return sel, int(b.get("beat", beat % len(beats) + 1))
+
+
+def _lv_cavity(solution: SolutionDocument) -> str:
+    chambers = solution.beat.get("chambers", {}) if solution.beat else {}
+    cav = (chambers.get("lv") or next(iter(chambers.values()), None)
+           or next(iter(solution.cavity_volumes), None))
+    if cav is None or cav not in solution.cavity_volumes:
+        raise DocumentError("cavity_volumes", "the solution has no LV cavity volume")
+    return cav
+
+
+VALVE_EVENTS = {"mv": ("mitral_closure", "mitral_opening"), "av": ("aortic_opening", "aortic_closure")}
+
+
+def valve_events(solution: SolutionDocument, t0: float, t1: float) -> dict[str, list[float]]:
+    """Times (s) in [t0, t1] at which the LV valves open and close: ``mitral_closure``,
+    ``mitral_opening``, ``aortic_opening``, ``aortic_closure`` (the first accepted time step with
+    the new state; empty lists for a valve the run does not have)."""
+    out: dict[str, list[float]] = {k: [] for pair in VALVE_EVENTS.values() for k in pair}
+    names = list((solution.beat or {}).get("valves", []))
+    if "t" not in solution.series or "valves" not in solution.series:
+        return out
+    t = np.asarray(solution.series["t"])
+    va = np.asarray(solution.series["valves"]) > 0.5
+    for valve in VALVE_EVENTS:
+        if valve not in names:
+            continue
+        x = va[:, names.index(valve)]
+        k = np.flatnonzero(x[1:] != x[:-1]) + 1
+        for i in k:
+            if t0 - 1e-9 <= t[i] <= t1 + 1e-9:
+                opened = bool(x[i])
+                if valve == "mv":
+                    out["mitral_opening" if opened else "mitral_closure"].append(float(t[i]))
+                else:
+                    out["aortic_opening" if opened else "aortic_closure"].append(float(t[i]))
+    return out
+
+
+def instants(solution: SolutionDocument, sel: NDArray[np.int64]) -> tuple[int, int, dict[str, float]]:
+    """ED and ES as indices into ``sel`` (the beat's states) and the LV valve events (s).
+
+    ED is the mitral closure that precedes the beat's first aortic opening and ES the aortic
+    closure after it (Voigt et al. 2015: ED at mitral valve closure, ES at aortic valve
+    closure), each the nearest stored state. A run without those valves falls back on volumes:
+    ES the state of least LV volume, ED the first state before it within 1 % of the stroke
+    volume of the largest (the volume is flat to round-off through isovolumic contraction, so
+    its argmax is arbitrary there).
+    """
+    t = np.asarray(solution.time)[sel]
+    ev = valve_events(solution, float(t[0]), float(t[-1]))
+    flat: dict[str, float] = {}
+    avo = ev["aortic_opening"][:1]
+    if avo:
+        flat["aortic_opening"] = avo[0]
+        mvc = [x for x in ev["mitral_closure"] if x <= avo[0]]
+        avc = [x for x in ev["aortic_closure"] if x > avo[0]]
+        mvo = [x for x in ev["mitral_opening"] if avc and x > avc[0]]
+        t_ed = mvc[-1] if mvc else float(t[0])
+        flat["mitral_closure"] = t_ed
+        if avc:
+            flat["aortic_closure"] = avc[0]
+            if mvo:
+                flat["mitral_opening"] = mvo[0]
+            i_ed = int(np.argmin(np.abs(t - t_ed)))
+            i_es = int(np.argmin(np.abs(t - avc[0])))
+            if i_es > i_ed:
+                return i_ed, i_es, flat
+    v = np.asarray(solution.cavity_volumes[_lv_cavity(solution)])[sel]
+    i_es = int(np.argmin(v))
+    top = v[: i_es + 1].max()
+    i_ed = int(np.flatnonzero(v[: i_es + 1] >= top - 0.01 * (top - v[i_es]))[0])
+    return i_ed, i_es, flat
+
+
+def region_weights(mesh: MeshDocument, segment: NDArray[np.int64], dV: FloatArray
+                   ) -> tuple[list[str], list[str], FloatArray]:
+    """Keys, labels and normalised weights (R, E·q) of every non-empty region."""
+    keys, labels, masks = [], [], []
+    for k in range(1, 18):
+        keys.append(str(k))
+        labels.append(SEGMENT_NAMES[k - 1])
+        masks.append(segment == k)
+    E, q = segment.shape
+    for name, els in element_regions(mesh).items():
+        m = np.zeros((E, q), dtype=bool)
+        m[els] = True
+        keys.append(name)
+        labels.append(name.replace("_", " "))
+        masks.append(m)
+    W = np.stack([(m * dV).reshape(-1) for m in masks])
+    return keys, labels, W
+
+
+def analyse(mesh: MeshDocument, solution: SolutionDocument, fibres: dict[str, Any] | None = None,
+            beat: int = -1) -> RegionalAnalysis:
+    """Regional strains, thickening and work of one beat (module docstring).
+
+    ``fibres`` is the request's ``fibres`` block (None: the mesh's nodal frames, if any).
+    Raises :class:`~shared.errors.DocumentError` when the solution is not of this mesh, not a
+    beat, or lacks what is needed.
+    """
+    if solution.mesh_digest and solution.mesh_digest != mesh.digest():
+        raise DocumentError("mesh_digest", "the solution was computed on another mesh than the one given")
+    sel, number = beat_window(solution, beat)
+    i_ed, i_es, events = instants(solution, sel)
+    return analyse_states(mesh, solution.parameters[sel], np.asarray(solution.time)[sel], i_ed, i_es,
+                          fibres=fibres, order=solution.gauss_order or 4,
+                          fibre_stress=solution.gauss_fields.get("fibre_stress"), stress_index=sel,
+                          beat=number, events=events)
+
+
+def analyse_states(mesh: MeshDocument, states: FloatArray, time: FloatArray, i_ed: int, i_es: int, *,
+                   fibres: dict[str, Any] | None = None, order: int = 4,
+                   fibre_stress: FloatArray | None = None,
+                   stress_index: NDArray[np.int64] | None = None, beat: int = 0,
+                   events: dict[str, float] | None = None) -> RegionalAnalysis:
+    """The analysis of given states (S, P, 3) at ``time`` (S,) with ED and ES indices.
+
+    ``fibre_stress`` (S_all, E, order³) kPa at ``stress_index`` (S,) of it gives the work.
+    """
+    quad = gauss_tensor(order)
+    X0 = mesh.element_values()
+    pos0, J0 = at_reference_points(X0, quad.points)  # (E, q, 3), (E, q, 3, 3)
+    J = np.stack([at_reference_points(mesh.element_values(p), quad.points)[1] for p in states])
+    J_ed = J[i_ed]
+    axis = lv_axis(mesh)
+    segment = np.zeros(pos0.shape[:2], dtype=np.int64)
+    lv = lv_elements(mesh)
+    segment[lv] = aha_segments(pos0[lv], axis)
+    frames = cardiac_frames(J_ed, transmural_coordinates(mesh), lv_axis(mesh, states[i_ed]).axis)
+    F = relative_deformation(J, J_ed)  # (S, E, q, 3, 3)
+    lam = stretches(F, frames)  # (S, E, q, 3): c, l, r
+    per = {
+        "circumferential": lam[..., 0],
+        "longitudinal": lam[..., 1],
+        "radial": lam[..., 2],
+    }
+    notes = []
+    f0 = reference_fibres(mesh, fibres, quad.points, pos0)
+    lam_f = None
+    if f0 is not None:
+        f_ed = push_forward(relative_deformation(J_ed, J0), f0)
+        lam_f = np.linalg.norm(np.einsum("seqij,eqj->seqi", F, f_ed), axis=-1)
+        per["fibre"] = lam_f
+    else:
+        notes.append("no fibres (request rule none, mesh without nodal frames): no fibre strain, no work")
+    dV = np.linalg.det(J_ed) * quad.weights  # (E, q) mm^3 at ED
+    keys, labels, W = region_weights(mesh, segment, dV)
+    vol = W.sum(axis=1)
+    Wn = W / np.where(vol > 0, vol, np.nan)[:, None]
+
+    def mean(a: FloatArray) -> FloatArray:  # (k, E, q) -> (k, R)
+        return a.reshape(a.shape[0], -1) @ Wn.T
+
+    curves = {q: mean(engineering(lam_q)) for q, lam_q in per.items()}
+    curves["thickening"] = mean(thickening(F, frames[..., 2]))
+    curves = {q: curves[q] for q in QUANTITIES if q in curves}
+    es_gl = {q: mean(green_lagrange(lam_q[i_es : i_es + 1]))[0] for q, lam_q in per.items()}
+    work = np.full(len(keys), np.nan)
+    sigma = None
+    if lam_f is not None and fibre_stress is not None and fibre_stress.shape[-1] == quad.weights.size:
+        idx = np.arange(J.shape[0]) if stress_index is None else np.asarray(stress_index)
+        sigma = mean(np.asarray(fibre_stress)[idx])  # (S, R) kPa
+        eps = mean(np.log(lam_f))
+        s_next, e_next = np.roll(sigma, -1, axis=0), np.roll(eps, -1, axis=0)
+        work = -np.sum(0.5 * (sigma + s_next) * (e_next - eps), axis=0)
+    elif lam_f is not None:
+        notes.append("the solution has no fibre_stress Gauss field: no regional work")
+    return RegionalAnalysis(
+        time=np.asarray(time, dtype=float), i_ed=int(i_ed), i_es=int(i_es), regions=keys, labels=labels,
+        volume_ml=vol / 1000.0, curves=curves, es_green_lagrange=es_gl, fibre_stress=sigma,
+        work_kpa=work, segment=segment, beat=beat, notes=notes, events=dict(events or {}),
+    )
