@@ -12,7 +12,7 @@ no Gauss fields) and averages per region, weighted by the ED volume of each poin
   those valves.
 * **Curves**: the region mean of each strain at every state of the beat (ED gives 0).
 * **Peaks**: the most negative mean (circumferential, longitudinal, fibre) or the largest
-  (radial, thickening) over the beat, and its time after ED (s).
+  (radial, thickening) from ED to the end of the beat, and its time after ED (s).
 * **Regional work** (kPa = kJ/m³): the area of the region's mean fibre stress – fibre strain
   loop, ``W = −∮ σ̄_f dε̄_f`` over the beat (closed by the straight line from the last state to
   the first), σ̄_f the mean Cauchy fibre stress f·σ·f (``gauss_fields.fibre_stress``, kPa) and
@@ -100,11 +100,11 @@ class RegionalAnalysis:
 
     def peak(self, quantity: str) -> tuple[FloatArray, FloatArray]:
         """(value, time after ED in s) of each region's peak of ``quantity`` over the beat."""
-        c = self.curves[quantity]
+        c = self.curves[quantity][self.i_ed :]  # from ED on
         sign = QUANTITIES[quantity][1]
         k = np.argmax(sign * np.nan_to_num(c, nan=-np.inf * sign), axis=0)
         r = np.arange(c.shape[1])
-        return c[k, r], self.time[k] - self.t_ed
+        return c[k, r], self.time[self.i_ed + k] - self.t_ed
 
     def rows(self) -> list[dict[str, Any]]:
         """One dict per region: the ``segments.csv`` columns (strains in %, times in s)."""

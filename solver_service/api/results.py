@@ -74,6 +74,25 @@ def vtu(store: JobStore, job: Job, resolution: int, t: float | None = None) -> b
         return path.read_bytes()
 
 
+def regional(store: JobStore, job: Job, beat: int = -1) -> dict[str, Any]:
+    """Regional strain, thickening and work of a beat result (:mod:`solver_service.regional`):
+    the ``segments`` rows, ED/ES and valve-event times and the per-region curves (JSON-ready).
+    409 for a static run or a beat without a completed beat."""
+    from shared.errors import DocumentError
+    from shared.simulation_request import SimulationRequest
+
+    from ..regional import analyse
+
+    mesh, solution = _documents(store, job)
+    if solution.beat is None:
+        raise HTTPException(409, f"simulation {job.id} is not a beat run; regional analysis needs one")
+    request = SimulationRequest.from_dict(json.loads(store.request_path(job.id).read_bytes()))
+    try:
+        return analyse(mesh, solution, request.fibres, beat=beat).to_dict()
+    except DocumentError as exc:
+        raise HTTPException(409, f"simulation {job.id}: {exc}") from exc
+
+
 def _sampler(sampling: Any, resolution: int) -> Callable[[np.ndarray], np.ndarray]:
     """``X (E, 64, 3) -> positions (N, 3)`` at the welded samples, the basis evaluated once.
 

@@ -259,6 +259,18 @@ def simulation_cycle(job: JobDep, store: StoreDep) -> Response:
     )
 
 
+@router.get("/{job_id}/regional", responses={**ERRORS, 409: {"model": ErrorBody}})
+def simulation_regional(
+    job: JobDep,
+    store: StoreDep,
+    beat: Annotated[int | None, Query(ge=1, description="completed beat, 1-based (default: last)")] = None,
+) -> dict[str, Any]:
+    """A beat's strains relative to ED, thickening and work per AHA segment and region
+    (``hermite-heart regional``; definitions in docs/regional.md); 409 for a static run."""
+    _finished(job)
+    return results.regional(store, job, -1 if beat is None else beat - 1)
+
+
 @router.get("/{job_id}/partial", responses=ERRORS)
 def simulation_partial(job: JobDep, store: StoreDep) -> dict[str, Any]:
     """Results so far, also while the job runs: a beat's PV series (t, p_mmHg, V_mL per FE
