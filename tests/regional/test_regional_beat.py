@@ -125,3 +125,36 @@ def test_the_service_serves_the_same_analysis(infarct_beat, analysis, tmp_path):
         for k, v in b.items():
             if isinstance(v, float):
                 assert a[k] == pytest.approx(v, rel=1e-6, abs=1e-9), (b["segment"], k)
+
+
+def test_export_writes_the_beat_as_lagrange_cells_with_times_in_seconds(infarct_beat, tmp_path, capsys):
+    import re
+
+    import meshio
+
+    req, sol = infarct_beat
+    rq = document_files.save(req, tmp_path / "req.json")
+    sp = document_files.save(sol.to_dict(), tmp_path / "sol.npz")
+    out = tmp_path / "beat.pvd"
+    assert main(["export", str(rq), "--solution", str(sp), "--cells", "lagrange", "--every", "5",
+                 "--out", str(out)]) == 0
+    times = [float(v) for v in re.findall(r'timestep="([^"]+)"', out.read_text())]
+    assert times == pytest.approx(sol.time[::5].tolist(), abs=1e-12) and times[-1] == pytest.approx(0.8)
+    m = meshio.read(tmp_path / "beat_0002.vtu")
+    assert list(m.cells_dict) == ["VTK_LAGRANGE_HEXAHEDRON"]
+    assert {"displacement", "active_tension", "fibre_stress"} <= set(m.point_data)
+    assert {"set_infarct", "aha_segment", "element"} <= set(m.cell_data)
+    # the points of file 2 are state 10 (every 5th) at the cells' nodes ξ = ijk/3
+    from shared.geometry import at_points
+    from solver_service.export import lagrange_ijk
+
+    mesh = MeshDocument.from_dict(req["mesh"])
+    cells = m.cells_dict["VTK_LAGRANGE_HEXAHEDRON"]
+    assert cells.shape == (mesh.n_elements, 64)
+    el = np.repeat(np.arange(mesh.n_elements), 64)
+    xi = np.tile(lagrange_ijk() / 3.0, (mesh.n_elements, 1))
+    want = at_points(mesh.element_values(sol.parameters[10]), el, xi)[0]
+    np.testing.assert_allclose(m.points[cells.reshape(-1)], want, atol=1e-9)
+    assert main(["export", str(rq), "--solution", str(sp), "--cells", "lagrange", "--out",
+                 str(tmp_path / "b.xdmf")]) == 2
+    assert "XDMF has no Lagrange cells" in capsys.readouterr().err
