@@ -1,7 +1,9 @@
 """A heartbeat on the timeline: shape keys for one beat, field colours and a PV marker that follow the frame.
 
 :func:`load_beat` keys the chosen beat's sampled states (the last by default) at a speed the user
-picks (a fraction of real time; frame ↔ time is stored on the preview and shown in the panel),
+picks (a fraction of real time; frame ↔ time is stored on the preview and shown in the panel) as
+shape keys named by their time (``t_0.123s``), marks the LV valve events on the timeline (ED at
+the mitral closure, aortic opening, ES at the aortic closure, mitral opening),
 stores each state's fields as point attributes (``hermite_field:<field>:<state>``), draws the
 cavities' PV loops once into a base image, and :func:`on_frame` (a frame-change handler) then
 interpolates the field between the two states around the frame into the colour attribute
@@ -17,13 +19,58 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from . import fields, playback, pv_image
+from .shared.cycle_events import instants, valve_events
+from .shared.errors import DocumentError
 from .shared.mesh_document import MeshDocument
+from .shared.solution_document import SolutionDocument
 from .solution_series import BeatSeries, beat_series
 
 BEAT_PROP = "hermite_beat"
 FIELD_PREFIX = "hermite_field:"
 COLOUR_ATTR = "hermite_field_colour"
 FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress")
+# timeline markers of the LV valve events (shared.cycle_events); ED and ES are the mitral and
+# aortic closures that bound the beat's ejection (Voigt et al. 2015)
+MARKER_LABELS = {
+    "mitral_closure": "MV closes",
+    "aortic_opening": "AV opens",
+    "aortic_closure": "AV closes",
+    "mitral_opening": "MV opens",
+}
+ED_LABEL, ES_LABEL = "ED · MV closes", "ES · AV closes"
+
+
+def cycle_events(sol: SolutionDocument, times: np.ndarray, t0: float, t1: float) -> list[tuple[str, float]]:
+    """(marker name, t s) of the beat's LV valve events, ED and ES named as such, in time order."""
+    sel = np.flatnonzero(np.isin(np.asarray(sol.time), times))
+    out = []
+    try:
+        _, _, flat = instants(sol, sel)
+    except DocumentError:  # no LV cavity volume: the valve events without ED/ES
+        flat = {}
+    for kind, ts in valve_events(sol, t0, t1).items():
+        for t in ts:
+            name = MARKER_LABELS[kind]
+            if kind == "mitral_closure" and flat.get("mitral_closure") == t:
+                name = ED_LABEL
+            elif kind == "aortic_closure" and flat.get("aortic_closure") == t:
+                name = ES_LABEL
+            out.append((name, float(t)))
+    return sorted(out, key=lambda e: e[1])
+
+
+def set_markers(scene: bpy.types.Scene, events: list[tuple[str, float]], times: np.ndarray,
+                frame_start: int, frame_step: int) -> list[str]:
+    """Replace the scene's valve-event markers by ``events`` at their frames (the state frames
+    interpolated in time); returns the marker names."""
+    ours = {*MARKER_LABELS.values(), ED_LABEL, ES_LABEL}
+    for m in [m for m in scene.timeline_markers if m.name in ours]:
+        scene.timeline_markers.remove(m)
+    index = np.arange(times.size, dtype=float)
+    for name, t in events:
+        frame = frame_start + frame_step * float(np.interp(t, times, index))
+        scene.timeline_markers.new(name, frame=round(frame))
+    return [name for name, _ in events]
 
 
 def pv_name(preview: bpy.types.Object) -> str:
@@ -59,7 +106,7 @@ def load_beat(
     context: bpy.types.Context,
     preview: bpy.types.Object,
     doc: MeshDocument,
-    solution: dict,
+    solution: dict | SolutionDocument,
     beat: int = -1,
     speed: float = 0.25,
     field: str = "fibre_strain",
@@ -68,7 +115,8 @@ def load_beat(
     from .display import tessellation_of
     from .state_sampler import StateSampler
 
-    bs = beat_series(doc, solution, beat)
+    sol = solution if isinstance(solution, SolutionDocument) else SolutionDocument.from_dict(solution)
+    bs = beat_series(doc, sol, beat)
     scene = context.scene
     fps = scene.render.fps / scene.render.fps_base
     step = frames_for(bs.times, fps, speed)
@@ -77,7 +125,10 @@ def load_beat(
         raise ValueError(f"preview {preview.name!r} does not match its document; rebuild the preview")
     sampler = StateSampler.build(doc.element_map, tess.element, tess.xi)
     positions = sampler.positions_of_states(bs.states)
-    playback.load_positions(preview, positions, frame_start=1, frame_step=step)
+    playback.load_positions(preview, positions, frame_start=1, frame_step=step,
+                            names=playback.time_names(bs.times))
+    events = cycle_events(sol, bs.times, bs.t_start, bs.t_end)
+    set_markers(scene, events, bs.times, 1, step)
     # fields per state, as point attributes (they survive save/reload with the mesh)
     fs = fields.FieldSamplers.build(doc, tess.element, tess.xi, position=sampler)
     mesh = preview.data
@@ -142,6 +193,7 @@ def load_beat(
             for c in chambers
         },
         "pv_frame": frame_box,
+        "events": [{"name": name, "t": t} for name, t in events],  # the timeline markers (s)
         "metrics": {
             c: {k: float(v) for k, v in m.items() if isinstance(v, (int, float))}
             for c, m in bs.metrics.items()

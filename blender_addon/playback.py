@@ -10,6 +10,9 @@ F-curves, found through the channelbag on Blender 4.4+ (slotted actions; 5.0 rem
 
 from __future__ import annotations
 
+import re
+from collections.abc import Sequence
+
 import bpy
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +20,18 @@ from numpy.typing import NDArray
 from .display import sampler_of
 
 PREFIX = "state_"
+# a beat's shape keys are named by their time, ``t_0.123s`` (:func:`time_names`)
+TIME_KEY = re.compile(r"^t_\d+\.\d+s$")
+
+
+def time_names(times: Sequence[float]) -> list[str]:
+    """Shape-key names ``t_<seconds>s`` for states at ``times`` (s): milliseconds, or more
+    decimals where states lie closer than that (names must be unique)."""
+    for digits in range(3, 10):
+        names = [f"t_{float(t):.{digits}f}s" for t in times]
+        if len(set(names)) == len(names):
+            return names
+    raise ValueError("two states share a time; shape keys need distinct times")
 
 
 def _fcurves(key: bpy.types.Key):
@@ -38,14 +53,18 @@ def clear_states(obj: bpy.types.Object) -> None:
     key = obj.data.shape_keys
     if key is None:
         return
-    for kb in [kb for kb in key.key_blocks if kb.name.startswith(PREFIX)]:
+    for kb in [kb for kb in key.key_blocks if kb.name.startswith(PREFIX) or TIME_KEY.match(kb.name)]:
         obj.shape_key_remove(kb)
     if key.animation_data is not None:
         key.animation_data_clear()
 
 
 def load_positions(
-    obj: bpy.types.Object, positions: NDArray[np.float64], frame_start: int = 1, frame_step: int = 1
+    obj: bpy.types.Object,
+    positions: NDArray[np.float64],
+    frame_start: int = 1,
+    frame_step: int = 1,
+    names: Sequence[str] | None = None,
 ) -> list[str]:
     """Add one keyframed shape key per state.
 
@@ -56,6 +75,8 @@ def load_positions(
         Vertex positions (mm) per state.
     frame_start, frame_step : int
         State ``i`` is shown at frame ``frame_start + i * frame_step``.
+    names : sequence of str, optional
+        The keys' names (default ``state_0000``, ...); a beat passes :func:`time_names`.
 
     Returns
     -------
@@ -69,9 +90,12 @@ def load_positions(
     clear_states(obj)
     if obj.data.shape_keys is None:
         obj.shape_key_add(name="Basis", from_mix=False)
+    wanted = [f"{PREFIX}{i:04d}" for i in range(pos.shape[0])] if names is None else list(names)
+    if len(wanted) != pos.shape[0] or len(set(wanted)) != len(wanted):
+        raise ValueError(f"need {pos.shape[0]} distinct shape-key names, got {len(set(wanted))}")
     names = []
     for i in range(pos.shape[0]):
-        kb = obj.shape_key_add(name=f"{PREFIX}{i:04d}", from_mix=False)
+        kb = obj.shape_key_add(name=wanted[i], from_mix=False)
         kb.data.foreach_set("co", pos[i].reshape(-1))
         names.append(kb.name)
     key = obj.data.shape_keys

@@ -3,7 +3,7 @@
     python tools/regional_images.py            # runs both beats (~5-15 min), writes docs/images/regional_*
 
 The healthy beat is ``examples/beat_lv.py``'s default request (6x3x1 human LV, 3 beats, 1 ms
-steps); the infarcted one the tiny 4x2x1 beat of ``tests/regional/conftest.py``. Each goes through
+steps); the infarcted one the tiny 4x2x1 beat of ``tests/regional/regional_beats.py``. Each goes through
 ``hermite-heart regional`` into a temporary folder, and the bull's-eyes and curves shown in the
 docs are copied to ``docs/images/regional_<case>_<name>.png``; ``segments.csv`` is copied too.
 ``--solution``/``--request`` reuse a healthy beat already solved.
@@ -39,7 +39,7 @@ def _solve(request: dict, folder: Path) -> tuple[Path, Path]:
 
 def main() -> int:
     from beat_lv import beat_request
-    from conftest import tiny_infarct_request
+    from regional_beats import tiny_infarct_request
 
     from solver_service.cli import main as cli
 

@@ -1,0 +1,77 @@
+"""Issue 24 in Blender: a beat's shape keys are named by their time and the timeline carries the
+LV valve events (ED at the mitral closure, AV opens, ES at the aortic closure, MV opens).
+
+The beat is the tiny infarcted LV of tests/regional (one 0.8 s beat of the 4x2x1 human LV, ~8 s);
+the expected event times are read from the solution's valve series here, independently of
+shared.cycle_events."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+bpy = pytest.importorskip("bpy")
+pytestmark = pytest.mark.slow
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "regional"))
+
+
+@pytest.fixture(scope="module")
+def beat():
+    from regional_beats import tiny_infarct_request  # tests/regional/regional_beats.py
+
+    from shared.simulation_request import SimulationRequest
+    from solver_service.simulate import run_simulation
+
+    req = SimulationRequest.from_dict(tiny_infarct_request())
+    with threadpool_limits(limits=1):
+        sol = run_simulation(req)
+    return req.mesh, sol
+
+
+def _flips(sol, valve, opening):
+    t = sol.series["t"]
+    x = sol.series["valves"][:, sol.beat["valves"].index(valve)] > 0.5
+    k = np.flatnonzero(x[1:] != x[:-1]) + 1
+    return [float(t[i]) for i in k if x[i] == opening]
+
+
+def test_shape_keys_by_time_and_valve_markers(addon, beat):
+    from hermite_heart import beat_playback, display
+    from hermite_heart.shared.mesh_document import MeshDocument
+    from hermite_heart.shared.solution_document import SolutionDocument
+
+    mesh, sol = beat
+    doc = MeshDocument.from_dict(mesh.to_dict())  # the add-on's own copy of shared
+    solution = SolutionDocument.from_dict(sol.to_dict())
+    preview = display.preview_object(doc, "heart.preview", resolution=2)
+    bs = beat_playback.load_beat(bpy.context, preview, doc, solution, speed=0.25)
+    keys = [kb.name for kb in preview.data.shape_keys.key_blocks][1:]
+    assert keys == [f"t_{t:.3f}s" for t in bs.times] and keys[0] == "t_0.000s" and keys[-1] == "t_0.800s"
+    markers = {m.name: m.frame for m in bpy.context.scene.timeline_markers}
+    meta = preview["hermite_beat"]
+
+    def frame_of(t):
+        k = np.interp(t, bs.times, np.arange(bs.times.size))
+        return round(meta["frame_start"] + meta["frame_step"] * k)
+
+    avo, avc = _flips(sol, "av", True), _flips(sol, "av", False)
+    mvo = _flips(sol, "mv", True)
+    mvc = [t for t in _flips(sol, "mv", False) if t <= avo[0]]
+    assert markers["ED · MV closes"] == frame_of(mvc[-1])
+    assert markers["AV opens"] == frame_of(avo[0])
+    assert markers["ES · AV closes"] == frame_of(avc[0])
+    assert markers["MV opens"] == frame_of(mvo[0])
+    assert markers["ED · MV closes"] < markers["AV opens"] < markers["ES · AV closes"] < markers["MV opens"]
+    # loading again replaces (not duplicates) the keys and the markers
+    beat_playback.load_beat(bpy.context, preview, doc, solution, speed=0.5)
+    assert len(preview.data.shape_keys.key_blocks) == 1 + bs.times.size
+    names = [m.name for m in bpy.context.scene.timeline_markers]
+    assert names.count("ES · AV closes") == 1
+    assert [e["name"] for e in preview["hermite_beat"]["events"]] == [
+        m.name for m in sorted(bpy.context.scene.timeline_markers, key=lambda m: m.frame)
+    ]
