@@ -28,7 +28,7 @@ from .solution_series import BeatSeries, beat_series
 BEAT_PROP = "hermite_beat"
 FIELD_PREFIX = "hermite_field:"
 COLOUR_ATTR = "hermite_field_colour"
-FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress")
+FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress", *fields.ED_FIELDS)
 # timeline markers of the LV valve events (shared.cycle_events); ED and ES are the mitral and
 # aortic closures that bound the beat's ejection (Voigt et al. 2015)
 MARKER_LABELS = {
@@ -57,6 +57,14 @@ def cycle_events(sol: SolutionDocument, times: np.ndarray, t0: float, t1: float)
                 name = ES_LABEL
             out.append((name, float(t)))
     return sorted(out, key=lambda e: e[1])
+
+
+def _ed_index(sol: SolutionDocument, times: np.ndarray) -> int | None:
+    sel = np.flatnonzero(np.isin(np.asarray(sol.time), times))
+    try:
+        return instants(sol, sel)[0]
+    except DocumentError:
+        return None
 
 
 def set_markers(scene: bpy.types.Scene, events: list[tuple[str, float]], times: np.ndarray,
@@ -145,6 +153,11 @@ def load_beat(
         for name in ("active_tension", "fibre_stress")
         if name in bs.gauss
     ]
+    # strains relative to end-diastole in the local cardiac frame (shared.strain), ED the state
+    # nearest the mitral closure before the beat's ejection (shared.cycle_events)
+    i_ed = _ed_index(sol, bs.times)
+    if i_ed is not None:
+        computed += list(fs.ed_strains(doc, bs.states, i_ed, tess.element).items())
     for name, values in computed:
         for i in range(values.shape[0]):
             a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")

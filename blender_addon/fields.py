@@ -1,4 +1,5 @@
-"""Fields on the preview surface for every playback state: displacement magnitude, fibre strain.
+"""Fields on the preview surface for every playback state: displacement magnitude, fibre strain,
+and for a beat the strains relative to end-diastole (:meth:`FieldSamplers.ed_strains`).
 
 Each preview vertex sits at a fixed (element, ξ) (:mod:`.state_sampler`), so a state's field at
 the vertices is a few sparse products: positions for the displacement, and ∂x/∂ξ_k (the
@@ -20,14 +21,20 @@ from .bitmap_font import stamp
 from .shared.mesh_document import MeshDocument
 from .state_sampler import StateSampler
 
-UNITS = {"displacement": "mm", "fibre_strain": "-", "active_tension": "kPa", "fibre_stress": "kPa"}
+UNITS = {"displacement": "mm", "fibre_strain": "-", "active_tension": "kPa", "fibre_stress": "kPa",
+         "circumferential_strain": "%", "longitudinal_strain": "%", "wall_thickening": "%"}
 TITLES = {
     "displacement": "Displacement",
     "fibre_strain": "Fibre strain E_ff",
     "active_tension": "Active tension T_a",
     "fibre_stress": "Fibre stress f.sigma.f",
+    "circumferential_strain": "Circumferential strain vs ED",
+    "longitudinal_strain": "Longitudinal strain vs ED",
+    "wall_thickening": "Wall thickening vs ED",
 }
-SIGNED = {"displacement": False, "fibre_strain": True, "active_tension": False, "fibre_stress": True}
+SIGNED = {"displacement": False, "fibre_strain": True, "active_tension": False, "fibre_stress": True,
+          "circumferential_strain": True, "longitudinal_strain": True, "wall_thickening": True}
+ED_FIELDS = ("circumferential_strain", "longitudinal_strain", "wall_thickening")
 
 
 def gauss_field(
@@ -105,6 +112,43 @@ class FieldSamplers:
         undefined = ~np.any(self.reference_inverse != 0, axis=(1, 2))
         E[:, undefined] = 0.0
         return E
+
+    def ed_strains(
+        self, doc: MeshDocument, states: NDArray[np.float64], i_ed: int, element: NDArray[np.int64]
+    ) -> dict[str, NDArray[np.float64]]:
+        """Engineering circumferential and longitudinal strain and wall thickening relative to
+        state ``i_ed`` (end-diastole), in %, at the vertices (S, V) (:mod:`shared.strain`: the
+        local cardiac frame at ED from the LV axis and the transmural ξ of each vertex's element
+        ``element`` (V,)); zero where the map is singular (a collapsed apex) and ``{}`` for a
+        mesh without an LV axis (no base face set or LV cavity)."""
+        from .shared.errors import DocumentError
+        from .shared.segments import lv_axis
+        from .shared.strain import (
+            cardiac_frames,
+            relative_deformation,
+            stretches,
+            thickening,
+            transmural_coordinates,
+        )
+
+        states = np.asarray(states, dtype=np.float64)
+        try:
+            axis = lv_axis(doc, states[i_ed]).axis
+        except DocumentError:
+            return {}
+        J = np.stack([g.positions_of_states(states).astype(np.float64) for g in self.gradient], axis=3)
+        J_ed = J[i_ed]  # (V, 3, 3)
+        scale = np.abs(np.linalg.det(J_ed)) ** (1 / 3)
+        ok = scale > 1e-6 * max(float(np.median(scale)), 1e-30)
+        ok &= np.any(self.reference_inverse != 0, axis=(1, 2))
+        R = cardiac_frames(J_ed[ok][:, None], transmural_coordinates(doc)[element[ok]], axis)[:, 0]
+        F = relative_deformation(J[:, ok], J_ed[ok])  # (S, k, 3, 3)
+        lam = stretches(F, R)
+        out = {name: np.zeros((states.shape[0], ok.size)) for name in ED_FIELDS}
+        out["circumferential_strain"][:, ok] = 100 * (lam[..., 0] - 1)
+        out["longitudinal_strain"][:, ok] = 100 * (lam[..., 1] - 1)
+        out["wall_thickening"][:, ok] = 100 * thickening(F, R[..., 2])
+        return out
 
 
 # Moreland's "cool to warm" end points and midpoint (sRGB) for signed fields; a white-yellow-red

@@ -39,6 +39,9 @@ FIELD_ITEMS = [
         "Fibre stress (kPa)",
         "Cauchy stress along the current fibre, f.sigma.f (passive + active + hydrostatic)",
     ),
+    ("circumferential_strain", "Circumferential strain vs ED (%)", "Engineering strain relative to ED"),
+    ("longitudinal_strain", "Longitudinal strain vs ED (%)", "Engineering strain relative to ED"),
+    ("wall_thickening", "Wall thickening vs ED (%)", "Thickness change of the wall layer since ED"),
 ]
 
 

@@ -75,3 +75,44 @@ def test_shape_keys_by_time_and_valve_markers(addon, beat):
     assert [e["name"] for e in preview["hermite_beat"]["events"]] == [
         m.name for m in sorted(bpy.context.scene.timeline_markers, key=lambda m: m.frame)
     ]
+
+
+def test_strains_relative_to_ed_on_the_surface(addon, beat):
+    # independently of the add-on's samplers: J from shared.geometry at each vertex's (element, ξ)
+    from hermite_heart import beat_playback, display
+    from hermite_heart.shared.mesh_document import MeshDocument
+    from hermite_heart.shared.solution_document import SolutionDocument
+
+    from shared.geometry import at_points
+    from shared.segments import lv_axis
+    from shared.strain import cardiac_frames, thickening, transmural_coordinates
+
+    mesh, sol = beat
+    doc = MeshDocument.from_dict(mesh.to_dict())
+    preview = display.preview_object(doc, "heart.preview", resolution=2)
+    bs = beat_playback.load_beat(bpy.context, preview, doc, SolutionDocument.from_dict(sol.to_dict()))
+    el = np.empty(len(preview.data.vertices), dtype=np.int32)
+    preview.data.attributes["hermite_element"].data.foreach_get("value", el)
+    xi = np.empty(3 * el.size, dtype=np.float32)
+    preview.data.attributes["hermite_xi"].data.foreach_get("vector", xi)
+    xi = xi.reshape(-1, 3).astype(np.float64)
+    ev = {e["name"]: e["t"] for e in preview["hermite_beat"]["events"]}
+    i_ed = int(np.argmin(np.abs(bs.times - ev["ED · MV closes"])))
+    i_es = int(np.argmin(np.abs(bs.times - ev["ES · AV closes"])))
+    _, J_ed = at_points(mesh.element_values(bs.states[i_ed]), el, xi)
+    _, J_es = at_points(mesh.element_values(bs.states[i_es]), el, xi)
+    ok = np.abs(np.linalg.det(J_ed)) > 1e-3 * np.median(np.abs(np.linalg.det(J_ed)))
+    axis = lv_axis(mesh, bs.states[i_ed]).axis
+    R = cardiac_frames(J_ed[ok][:, None], transmural_coordinates(mesh)[el[ok]], axis)[:, 0]
+    F = J_es[ok] @ np.linalg.inv(J_ed[ok])
+    want = {"circumferential_strain": 100 * (np.linalg.norm(F @ R[..., 0:1], axis=(1, 2)) - 1),
+            "wall_thickening": 100 * thickening(F, R[..., 2])}
+    for name, w in want.items():
+        got = np.empty(el.size, dtype=np.float32)
+        preview.data.attributes[f"hermite_field:{name}:{i_es:04d}"].data.foreach_get("value", got)
+        # float32 vertex positions in the samplers: 1e-3 % of a ~10 % strain
+        np.testing.assert_allclose(got[ok], w, atol=1e-3 * max(1.0, np.abs(w).max()))
+        ed = np.empty(el.size, dtype=np.float32)
+        preview.data.attributes[f"hermite_field:{name}:{i_ed:04d}"].data.foreach_get("value", ed)
+        assert np.abs(ed).max() < 1e-3  # zero at ED
+    assert np.abs(want["wall_thickening"]).max() > 1.0  # the beat deforms the wall
