@@ -28,7 +28,8 @@ from .solution_series import BeatSeries, beat_series
 BEAT_PROP = "hermite_beat"
 FIELD_PREFIX = "hermite_field:"
 COLOUR_ATTR = "hermite_field_colour"
-FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress", *fields.ED_FIELDS)
+FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress", *fields.ED_FIELDS,
+          *fields.REGION_FIELDS)
 # timeline markers of the LV valve events (shared.cycle_events); ED and ES are the mitral and
 # aortic closures that bound the beat's ejection (Voigt et al. 2015)
 MARKER_LABELS = {
@@ -158,11 +159,17 @@ def load_beat(
     i_ed = _ed_index(sol, bs.times)
     if i_ed is not None:
         computed += list(fs.ed_strains(doc, bs.states, i_ed, tess.element).items())
+    # region overlays (the same at every state): AHA segments, infarct / border zone / remote
+    n = bs.times.size
+    computed += [(name, np.broadcast_to(v, (n, v.size)))
+                 for name, v in fields.region_fields(doc, tess.element, tess.xi).items()]
     for name, values in computed:
         for i in range(values.shape[0]):
             a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")
             a.data.foreach_set("value", values[i].astype(np.float32))
         lo, hi = fields.symmetric_range(values, signed=fields.SIGNED[name])
+        if name in fields.REGION_FIELDS:  # categories: the whole scale, whatever is present
+            lo, hi = 0.0, 17.0 if name == "aha_segment" else 2.0
         ranges[name] = [lo, hi]
         # the panel shows an image through its preview icon, which exists only once ensured
         playback.pv_image(legend_name(preview, name), fields.legend(name, lo, hi)).preview_ensure()

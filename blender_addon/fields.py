@@ -22,7 +22,8 @@ from .shared.mesh_document import MeshDocument
 from .state_sampler import StateSampler
 
 UNITS = {"displacement": "mm", "fibre_strain": "-", "active_tension": "kPa", "fibre_stress": "kPa",
-         "circumferential_strain": "%", "longitudinal_strain": "%", "wall_thickening": "%"}
+         "circumferential_strain": "%", "longitudinal_strain": "%", "wall_thickening": "%",
+         "aha_segment": "1-17", "infarct_zone": "0 remote, 1 border, 2 infarct"}
 TITLES = {
     "displacement": "Displacement",
     "fibre_strain": "Fibre strain E_ff",
@@ -31,10 +32,41 @@ TITLES = {
     "circumferential_strain": "Circumferential strain vs ED",
     "longitudinal_strain": "Longitudinal strain vs ED",
     "wall_thickening": "Wall thickening vs ED",
+    "aha_segment": "AHA segment",
+    "infarct_zone": "Infarct zone",
 }
 SIGNED = {"displacement": False, "fibre_strain": True, "active_tension": False, "fibre_stress": True,
-          "circumferential_strain": True, "longitudinal_strain": True, "wall_thickening": True}
+          "circumferential_strain": True, "longitudinal_strain": True, "wall_thickening": True,
+          "aha_segment": False, "infarct_zone": False}
 ED_FIELDS = ("circumferential_strain", "longitudinal_strain", "wall_thickening")
+REGION_FIELDS = ("aha_segment", "infarct_zone")
+
+
+def region_fields(doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.float64]
+                  ) -> dict[str, NDArray[np.float64]]:
+    """Region overlays at points (element (V,), ξ (V, 3)) of the reference mesh (:mod:`shared.segments`):
+    ``aha_segment`` (1-17 on the LV, 0 elsewhere; absent without an LV axis) and, with an
+    ``infarct`` element set, ``infarct_zone`` (2 infarct, 1 border zone, 0 remote and non-LV)."""
+    from .shared.errors import DocumentError
+    from .shared.geometry import at_points
+    from .shared.segments import aha_segments, element_regions, lv_axis, lv_elements
+
+    out: dict[str, NDArray[np.float64]] = {}
+    try:
+        axis = lv_axis(doc)
+    except DocumentError:
+        return out
+    seg = np.zeros(element.size)
+    lv = np.isin(element, lv_elements(doc))
+    seg[lv] = aha_segments(at_points(doc.element_values(), element[lv], xi[lv])[0], axis)
+    out["aha_segment"] = seg
+    regions = element_regions(doc)
+    if "infarct" in regions:
+        zone = np.zeros(element.size)
+        zone[np.isin(element, regions["border_zone"])] = 1.0
+        zone[np.isin(element, regions["infarct"])] = 2.0
+        out["infarct_zone"] = zone
+    return out
 
 
 def gauss_field(

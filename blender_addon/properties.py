@@ -42,6 +42,8 @@ FIELD_ITEMS = [
     ("circumferential_strain", "Circumferential strain vs ED (%)", "Engineering strain relative to ED"),
     ("longitudinal_strain", "Longitudinal strain vs ED (%)", "Engineering strain relative to ED"),
     ("wall_thickening", "Wall thickening vs ED (%)", "Thickness change of the wall layer since ED"),
+    ("aha_segment", "AHA segments", "The LV's 17 AHA segments (Cerqueira 2002), 0 outside the LV"),
+    ("infarct_zone", "Infarct zone", "Infarct (2), border zone (1) and remote wall (0)"),
 ]
 
 

@@ -116,3 +116,36 @@ def test_strains_relative_to_ed_on_the_surface(addon, beat):
         preview.data.attributes[f"hermite_field:{name}:{i_ed:04d}"].data.foreach_get("value", ed)
         assert np.abs(ed).max() < 1e-3  # zero at ED
     assert np.abs(want["wall_thickening"]).max() > 1.0  # the beat deforms the wall
+
+
+def test_region_overlays(addon, beat):
+    from hermite_heart import beat_playback, display
+    from hermite_heart.shared.mesh_document import MeshDocument
+    from hermite_heart.shared.solution_document import SolutionDocument
+
+    from shared.geometry import at_points
+    from shared.segments import aha_segments, lv_axis
+
+    mesh, sol = beat
+    doc = MeshDocument.from_dict(mesh.to_dict())
+    preview = display.preview_object(doc, "heart.preview", resolution=3)
+    beat_playback.load_beat(bpy.context, preview, doc, SolutionDocument.from_dict(sol.to_dict()))
+    el = np.empty(len(preview.data.vertices), dtype=np.int32)
+    preview.data.attributes["hermite_element"].data.foreach_get("value", el)
+    xi = np.empty(3 * el.size, dtype=np.float32)
+    preview.data.attributes["hermite_xi"].data.foreach_get("vector", xi)
+
+    def attr(name, i=0):
+        out = np.empty(el.size, dtype=np.float32)
+        preview.data.attributes[f"hermite_field:{name}:{i:04d}"].data.foreach_get("value", out)
+        return out
+
+    zone = attr("infarct_zone")
+    assert np.array_equal(zone == 2, np.isin(el, mesh.element_sets["infarct"]))
+    assert set(np.unique(zone).tolist()) == {0.0, 1.0, 2.0}
+    seg = attr("aha_segment", 5)
+    pts = at_points(mesh.element_values(), el, xi.reshape(-1, 3).astype(np.float64))[0]
+    assert np.array_equal(seg, aha_segments(pts, lv_axis(mesh)))  # every vertex of this LV is LV
+    assert list(preview["hermite_beat"]["ranges"]["aha_segment"]) == [0.0, 17.0]
+    bpy.context.scene.hermite_heart.field = "infarct_zone"  # the panel's choice recolours
+    assert preview["hermite_beat"]["field"] == "infarct_zone"
