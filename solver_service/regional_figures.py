@@ -56,7 +56,10 @@ def bullseye(values: np.ndarray, path: Path, title: str, unit: str, *, diverging
     def text(k, r, deg):
         a = math.radians(deg)
         val = "–" if not np.isfinite(v[k - 1]) else f"{v[k - 1]:.1f}"
-        ax.text(r * math.cos(a), r * math.sin(a), f"{k}\n{val}", ha="center", va="center", fontsize=7.5)
+        rgb = np.asarray(colour(k)[:3])
+        ink = "white" if rgb @ [0.299, 0.587, 0.114] < 0.45 else "black"  # luma: legible on dark fills
+        ax.text(r * math.cos(a), r * math.sin(a), f"{k}\n{val}", ha="center", va="center", fontsize=7.5,
+                color=ink)
 
     for outer, inner, segs, width in _RINGS:
         for k in segs:
