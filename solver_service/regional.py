@@ -39,7 +39,7 @@ from shared.cycle_events import instants
 from shared.errors import DocumentError
 from shared.geometry import at_reference_points
 from shared.mesh_document import MeshDocument
-from shared.quadrature import gauss_tensor
+from shared.quadrature import Quadrature, gauss_tensor
 from shared.segments import SEGMENT_NAMES, aha_segments, element_regions, lv_axis, lv_elements
 from shared.solution_document import SolutionDocument
 from shared.strain import (
@@ -211,10 +211,16 @@ def region_weights(mesh: MeshDocument, segment: NDArray[np.int64], dV: FloatArra
 
 
 def analyse(mesh: MeshDocument, solution: SolutionDocument, fibres: dict[str, Any] | None = None,
-            beat: int = -1) -> RegionalAnalysis:
+            beat: int = -1, points: int | None = None) -> RegionalAnalysis:
     """Regional strains, thickening and work of one beat (module docstring).
 
     ``fibres`` is the request's ``fibres`` block (None: the mesh's nodal frames, if any).
+    ``points``: analyse at the centres of ``points``³ equal sub-cells of each element (the
+    midpoint rule) instead of the solver's Gauss points. A point's segment is all or nothing, so
+    on a coarse mesh the Gauss points (4 per element edge, clustered towards the element ends)
+    give segment volumes in uneven steps; n uniform sub-cells resolve a segment boundary to
+    1/n of an element. The fibre stress is then interpolated from the solver's Gauss points
+    (:mod:`shared.gauss_fields`).
     Raises :class:`~shared.errors.DocumentError` when the solution is not of this mesh, not a
     beat, or lacks what is needed.
     """
@@ -222,22 +228,34 @@ def analyse(mesh: MeshDocument, solution: SolutionDocument, fibres: dict[str, An
         raise DocumentError("mesh_digest", "the solution was computed on another mesh than the one given")
     sel, number = beat_window(solution, beat)
     i_ed, i_es, events = instants(solution, sel)
+    if points is not None and not 1 <= points <= 16:
+        raise DocumentError("points", f"sub-cells per element edge must be 1..16, got {points}")
     return analyse_states(mesh, solution.parameters[sel], np.asarray(solution.time)[sel], i_ed, i_es,
-                          fibres=fibres, order=solution.gauss_order or 4,
+                          fibres=fibres, order=solution.gauss_order or 4, subcells=points,
                           fibre_stress=solution.gauss_fields.get("fibre_stress"), stress_index=sel,
                           beat=number, events=events)
+
+
+def midpoint_rule(n: int) -> Quadrature:
+    """Centres of n³ equal sub-cells of the unit cube (ξ₁ fastest), weights 1/n³."""
+    c = (np.arange(n) + 0.5) / n
+    g3, g2, g1 = np.meshgrid(c, c, c, indexing="ij")
+    pts = np.stack([g1.reshape(-1), g2.reshape(-1), g3.reshape(-1)], axis=1)
+    return Quadrature(points=pts, weights=np.full(n**3, 1.0 / n**3))
 
 
 def analyse_states(mesh: MeshDocument, states: FloatArray, time: FloatArray, i_ed: int, i_es: int, *,
                    fibres: dict[str, Any] | None = None, order: int = 4,
                    fibre_stress: FloatArray | None = None,
-                   stress_index: NDArray[np.int64] | None = None, beat: int = 0,
-                   events: dict[str, float] | None = None) -> RegionalAnalysis:
-    """The analysis of given states (S, P, 3) at ``time`` (S,) with ED and ES indices.
+                   stress_index: NDArray[np.int64] | None = None, subcells: int | None = None,
+                   beat: int = 0, events: dict[str, float] | None = None) -> RegionalAnalysis:
+    """The analysis of given states (S, P, 3) at ``time`` (S,) with ED and ES indices, at the
+    ``order``³ Gauss points of each element or (``subcells`` n) the centres of n³ sub-cells.
 
-    ``fibre_stress`` (S_all, E, order³) kPa at ``stress_index`` (S,) of it gives the work.
+    ``fibre_stress`` (S_all, E, order³) kPa, the values at the Gauss points, at ``stress_index``
+    (S,) of it gives the work (interpolated to sub-cell centres).
     """
-    quad = gauss_tensor(order)
+    quad = gauss_tensor(order) if subcells is None else midpoint_rule(subcells)
     X0 = mesh.element_values()
     pos0, J0 = at_reference_points(X0, quad.points)  # (E, q, 3), (E, q, 3, 3)
     J = np.stack([at_reference_points(mesh.element_values(p), quad.points)[1] for p in states])
@@ -277,9 +295,16 @@ def analyse_states(mesh: MeshDocument, states: FloatArray, time: FloatArray, i_e
     es_gl = {q: mean(green_lagrange(lam_q[i_es : i_es + 1]))[0] for q, lam_q in per.items()}
     work = np.full(len(keys), np.nan)
     sigma = None
-    if lam_f is not None and fibre_stress is not None and fibre_stress.shape[-1] == quad.weights.size:
+    if lam_f is not None and fibre_stress is not None:
         idx = np.arange(J.shape[0]) if stress_index is None else np.asarray(stress_index)
-        sigma = mean(np.asarray(fibre_stress)[idx])  # (S, R) kPa
+        fs = np.asarray(fibre_stress)[idx]
+        if subcells is not None:
+            from shared.gauss_fields import evaluate
+
+            E, q = dV.shape
+            fs = evaluate(fs, order, np.repeat(np.arange(E), q), np.tile(quad.points, (E, 1)))
+            fs = fs.reshape(fs.shape[0], E, q)
+        sigma = mean(fs)  # (S, R) kPa
         eps = mean(np.log(lam_f))
         s_next, e_next = np.roll(sigma, -1, axis=0), np.roll(eps, -1, axis=0)
         work = -np.sum(0.5 * (sigma + s_next) * (e_next - eps), axis=0)

@@ -40,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
 
     mesh, fibres = _inputs(args)
     solution = SolutionDocument.from_dict(document_files.load(args.solution))
-    a = analyse(mesh, solution, fibres, beat=args.beat - 1 if args.beat > 0 else args.beat)
+    beat = args.beat - 1 if args.beat > 0 else args.beat
+    a = analyse(mesh, solution, fibres, beat=beat, points=args.points)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     files = [write_csv(a, out / "segments.csv")]
@@ -77,5 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--mesh", help="the mesh document instead of --request (fibres: its nodal frames)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--beat", type=int, default=-1, help="completed beat, 1-based (default: the last)")
+    p.add_argument("--points", type=int, help="analyse at the centres of N^3 sub-cells per element "
+                   "(default: the solver's Gauss points); resolves segment boundaries on coarse meshes")
     p.add_argument("--no-png", action="store_true", help="only segments.csv and regional.json")
     p.set_defaults(func=run)

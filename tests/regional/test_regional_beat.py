@@ -158,3 +158,23 @@ def test_export_writes_the_beat_as_lagrange_cells_with_times_in_seconds(infarct_
     assert main(["export", str(rq), "--solution", str(sp), "--cells", "lagrange", "--out",
                  str(tmp_path / "b.xdmf")]) == 2
     assert "XDMF has no Lagrange cells" in capsys.readouterr().err
+
+
+def test_regional_points_even_out_the_coarse_segments(infarct_beat, tmp_path, capsys):
+    req, sol = infarct_beat
+    rq = document_files.save(req, tmp_path / "req.json")
+    sp = document_files.save(sol.to_dict(), tmp_path / "sol.npz")
+    vols = {}
+    for pts in (None, 6):
+        out = tmp_path / f"r{pts}"
+        extra = [] if pts is None else ["--points", str(pts)]
+        assert main(["regional", str(sp), "--request", str(rq), "--out", str(out), "--no-png", *extra]) == 0
+        with open(out / "segments.csv") as fh:
+            vols[pts] = np.array([float(r["ed_volume_ml"]) for r in csv.DictReader(fh)][:6])
+        assert not list(out.glob("*.png"))
+    # 4 elements round: Gauss points give the basal sectors 2:1 volumes, 6 sub-cells 4 each
+    assert vols[None].max() / vols[None].min() > 1.9
+    assert vols[6].max() / vols[6].min() < 1.02
+    bad = ["regional", str(sp), "--request", str(rq), "--out", str(tmp_path / "x"), "--points", "0"]
+    assert main(bad) == 2
+    assert "points" in capsys.readouterr().err

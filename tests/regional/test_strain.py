@@ -220,3 +220,36 @@ def test_infarct_border_zone_and_remote_split_the_lv():
     # the rest of the apical ring touches the infarct only at the collapsed apex (2 nodes)
     assert r["border_zone"].tolist() == [2, 5, 7, 11, 12]
     assert sorted(np.concatenate([r["infarct"], r["border_zone"], r["remote"]]).tolist()) == list(range(18))
+
+
+def test_sub_cells_resolve_the_segment_volumes():
+    # 4 elements round: their 4 Gauss points each (clustered towards the element ends) put 16
+    # azimuths into six 60° sectors, 2 or 4 each, so two sectors of a ring weigh twice the others.
+    # The centres of 12³ sub-cells give 48 evenly spaced azimuths, 8 per sector: the six sectors
+    # then differ only by the 4-element Hermite circle's own departure from 60° symmetry (0.2 %,
+    # the same at 6, 12 and 24 sub-cells), and the midpoint rule's LV volume is the wall volume
+    # to O(h²) (measured 8e-5 at 12, 4x less at 24).
+    from shared.geometry import element_volumes
+
+    doc = lv_ellipsoid(4, 2, 1)
+    states = np.stack([doc.parameters, doc.parameters])
+    coarse = analyse_states(doc, states, np.array([0.0, 1.0]), 0, 1)
+    fine = analyse_states(doc, states, np.array([0.0, 1.0]), 0, 1, subcells=12)
+    v4, v12 = coarse.volume_ml[:6], fine.volume_ml[:6]
+    assert v4.max() / v4.min() > 1.9
+    assert v12.max() / v12.min() - 1 < 5e-3
+    wall = element_volumes(doc.element_values()).sum() / 1000
+    assert fine.volume_ml[fine.regions.index("LV")] == pytest.approx(wall, rel=3e-4)
+    assert fine.volume_ml[:17].sum() == pytest.approx(wall, rel=3e-4)
+
+
+def test_the_fibre_stress_is_interpolated_to_the_sub_cells(lv):
+    # the work loop of test_regional_work_is_the_area_of_the_mean_fibre_loop with the stress given
+    # at the 4³ Gauss points and the analysis at 6³ sub-cell centres: a uniform stress is
+    # interpolated exactly
+    S = 12
+    theta = 2 * np.pi * np.arange(S) / S
+    states = np.stack([affine(lv, np.exp(0.1 * np.cos(th)) * np.eye(3)) for th in theta])
+    sigma = np.broadcast_to((10 * np.sin(theta))[:, None, None], (S, lv.n_elements, 64))
+    a = analyse_states(lv, states, theta, 0, S // 2, fibres=LAND_FIBRES, fibre_stress=sigma, subcells=6)
+    assert a.work_kpa[:17] == pytest.approx(0.5 * S * np.sin(2 * np.pi / S), rel=1e-9)
