@@ -18,6 +18,7 @@ from . import (
     panels,
     preferences,
     properties,
+    render_operators,
     sim_operators,
 )
 
@@ -27,6 +28,7 @@ CLASSES = (
     *preferences.CLASSES,
     *operators.CLASSES,
     *sim_operators.CLASSES,
+    *render_operators.CLASSES,
     *modelling_operators.CLASSES,
     *index_overlay.CLASSES,
     *panels.CLASSES,

@@ -182,7 +182,8 @@ def load_beat(
     # PV loops of the FE cavities: one base image, the marker drawn per frame
     chambers = sorted(bs.loops)
     if chambers:
-        curves = [(bs.loops[c][1], bs.loops[c][2]) for c in chambers]
+        # pressures in mmHg in every picture (the solver's out/pv.png and the CLI too)
+        curves = [(bs.loops[c][1], bs.loops[c][2] / pv_image.KPA_PER_MMHG) for c in chambers]
         plural = "s" if len(chambers) > 1 else ""
         title = f"PV loop{plural}, beat {bs.beat + 1} ({bs.t_start:.2f}-{bs.t_end:.2f} s)"
         img, frame = pv_image.rasterise(
@@ -209,7 +210,8 @@ def load_beat(
         "ranges": ranges,
         "chambers": chambers,
         "loops": {
-            c: {"t": bs.loops[c][0].tolist(), "v": bs.loops[c][1].tolist(), "p": bs.loops[c][2].tolist()}
+            c: {"t": bs.loops[c][0].tolist(), "v": bs.loops[c][1].tolist(),
+                "p": (bs.loops[c][2] / pv_image.KPA_PER_MMHG).tolist()}  # mmHg, as drawn
             for c in chambers
         },
         "pv_frame": frame_box,
@@ -222,10 +224,18 @@ def load_beat(
     if field in FIELDS:
         # Workbench shows the active colour attribute with the "Attribute" (VERTEX) colour type
         scene.display.shading.color_type = "VERTEX"
+    _show_field_material(preview, field in FIELDS)
     scene.frame_start = 1
     scene.frame_end = 1 + step * (bs.times.size - 1)
     update(preview, scene.frame_current)
     return bs
+
+
+def _show_field_material(preview: bpy.types.Object, on: bool) -> None:
+    # EEVEE/Cycles read the field through a material (Base Color from the colour attribute)
+    from .beat_render import show_field
+
+    show_field(preview, on)
 
 
 def set_field(scene: bpy.types.Scene, field: str) -> None:
@@ -238,6 +248,7 @@ def set_field(scene: bpy.types.Scene, field: str) -> None:
             if col is not None and field not in FIELDS:  # "none": plain white (material colour)
                 col.data.foreach_set("color", np.ones(4 * len(obj.data.vertices), dtype=np.float32))
                 obj.data.update()
+            _show_field_material(obj, field in FIELDS)
             update(obj, scene.frame_current)
 
 
@@ -265,7 +276,8 @@ def update(preview: bpy.types.Object, frame: float) -> float:
         if a is not None and b is not None:
             lo, hi = meta["ranges"][field]
             rgba = fields.colour_map((1 - w) * a + w * b, lo, hi)
-            col.data.foreach_set("color", rgba.reshape(-1))
+            # the map's colours are sRGB, as the legend draws them: renders then match the legend
+            col.data.foreach_set("color_srgb", rgba.reshape(-1))
             mesh.update()
     base = bpy.data.images.get(pv_base_name(preview))
     shown = bpy.data.images.get(pv_name(preview))

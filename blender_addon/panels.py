@@ -116,6 +116,7 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         col.prop(s, "playback_speed")
         col.prop(s, "field")
         col.operator("heart.fibre_overlay")
+        col.operator("heart.render_beat")
         if s.job_state:
             text = f"{s.job_id[:12]} {s.job_state}"
             if hasattr(col, "progress"):  # Blender 4.0+: a read-only bar, not an editable slider
@@ -144,7 +145,7 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
                         f"mmHg, W {m['work_kpa_ml']:.0f} kPa·mL"
                     )
         if image is not None and image.preview is not None:
-            col.label(text="Pressure (kPa) vs cavity volume (mL)")
+            col.label(text="Pressure (mmHg) vs cavity volume (mL)")
             col.template_icon(icon_value=image.preview.icon_id, scale=10.0)
         legend = None if preview is None else bpy.data.images.get(f"Legend {s.field} {preview.name}")
         if legend is not None and legend.preview is not None:

@@ -22,6 +22,7 @@ from .bitmap_font import stamp
 
 # Plot area inside the image (fractions): room for the title, axis names and tick labels.
 _LEFT, _RIGHT, _TOP, _BOTTOM = 0.14, 0.96, 0.11, 0.85
+KPA_PER_MMHG = 0.133322  # kPa per mmHg (shared/docs physiology.md units line): pictures are in mmHg
 _CURVES = (
     np.array([0.80, 0.10, 0.10, 1.0]),  # LV red
     np.array([0.10, 0.30, 0.80, 1.0]),  # RV blue
@@ -121,7 +122,7 @@ def rasterise(
     *,
     title: str = "Pressure-volume loop",
     xlabel: str = "Cavity volume (mL)",
-    ylabel: str = "Pressure (kPa)",
+    ylabel: str = "Pressure (mmHg)",
     curves: list[tuple[NDArray[np.float64], NDArray[np.float64]]] | None = None,
     labels: list[str] | None = None,
     marker: tuple[float, float] | None = None,

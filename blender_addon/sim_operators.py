@@ -113,7 +113,7 @@ def apply_solution(context: bpy.types.Context, obj: bpy.types.Object, solution: 
         preview = _stage(context, obj, doc)
         playback.load_states(preview, list(series.states), frame_start=1, frame_step=s.frame_step)
         if series.cavity:
-            rgba = pv_image.rasterise(series.volumes_ml, series.pressures_kpa)
+            rgba = pv_image.rasterise(series.volumes_ml, series.pressures_kpa / pv_image.KPA_PER_MMHG)
             playback.pv_image(pv_image_name(preview), rgba).preview_ensure()
     preview[SOLUTION_PROP] = document_blob.encode(solution)
     context.scene.frame_set(context.scene.frame_start)

@@ -128,7 +128,7 @@ def test_field_colour_at_a_frame_is_the_fibre_strain_of_the_solution(beat_scene)
     bpy.context.scene.frame_set(frame)
     col = preview.data.color_attributes["hermite_field_colour"]
     got = np.empty(len(preview.data.vertices) * 4, dtype=np.float32)
-    col.data.foreach_get("color", got)
+    col.data.foreach_get("color_srgb", got)  # written as sRGB, like the legend
     np.testing.assert_allclose(got.reshape(-1, 4), want, atol=1.5 / 255)  # byte colours
 
 
@@ -185,7 +185,7 @@ def test_field_colour_at_a_frame_is_the_solvers_active_tension_and_fibre_stress(
     bpy.context.scene.frame_set(frame)
     col = preview.data.color_attributes["hermite_field_colour"]
     got = np.empty(len(preview.data.vertices) * 4, dtype=np.float32)
-    col.data.foreach_get("color", got)
+    col.data.foreach_get("color_srgb", got)
     np.testing.assert_allclose(got.reshape(-1, 4), want, atol=1.5 / 255)  # byte colours
     assert bpy.data.images.get(f"Legend {field} {preview.name}") is not None
     assert fields.UNITS[field] == "kPa"
