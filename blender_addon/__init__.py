@@ -18,6 +18,7 @@ from . import (
     panels,
     preferences,
     properties,
+    regional_panel,
     render_operators,
     sim_operators,
 )
@@ -32,6 +33,7 @@ CLASSES = (
     *modelling_operators.CLASSES,
     *index_overlay.CLASSES,
     *panels.CLASSES,
+    *regional_panel.CLASSES,  # a sub-panel of panels' Simulate
 )
 
 

@@ -68,6 +68,29 @@ def _ed_index(sol: SolutionDocument, times: np.ndarray) -> int | None:
         return None
 
 
+def regional_rows(doc: MeshDocument, sol: SolutionDocument, bs: BeatSeries) -> list[dict]:
+    """The beat's regional table at ES (:mod:`shared.regional`, the analysis of ``hermite-heart
+    regional`` at the solver's Gauss points, without fibres): per AHA segment and infarct / border
+    zone / remote region with wall volume, its key, name, ED wall volume (mL) and the ES
+    circumferential, longitudinal strain and wall thickening relative to ED (%). [] when the
+    beat has no LV axis or instants."""
+    from .shared.regional import analyse_states
+
+    sel = np.flatnonzero(np.isin(np.asarray(sol.time), bs.times))
+    try:
+        i_ed, i_es, _ = instants(sol, sel)
+        a = analyse_states(doc, bs.states, bs.times, i_ed, i_es, order=int(bs.gauss_order or 4))
+    except DocumentError:
+        return []
+    keys = ("circumferential", "longitudinal", "thickening")
+    return [
+        {"segment": r["segment"], "name": r["name"], "volume_ml": float(r["ed_volume_ml"]),
+         **{k: float(r[f"es_{k}_pct"]) for k in keys}, "t_es": a.t_es}
+        for r in a.rows()
+        if r["ed_volume_ml"] > 0 and all(np.isfinite(r[f"es_{k}_pct"]) for k in keys)
+    ]
+
+
 def set_markers(scene: bpy.types.Scene, events: list[tuple[str, float]], times: np.ndarray,
                 frame_start: int, frame_step: int) -> list[str]:
     """Replace the scene's valve-event markers by ``events`` at their frames (the state frames
@@ -216,6 +239,7 @@ def load_beat(
         },
         "pv_frame": frame_box,
         "events": [{"name": name, "t": t} for name, t in events],  # the timeline markers (s)
+        "regional": regional_rows(doc, sol, bs),  # the panel's table (% at ES vs ED)
         "metrics": {
             c: {k: float(v) for k, v in m.items() if isinstance(v, (int, float))}
             for c, m in bs.metrics.items()

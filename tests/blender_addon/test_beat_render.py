@@ -181,3 +181,47 @@ def test_pressure_is_mmhg_in_the_blender_pv_image(addon, beat):
     phi = meta["pv_frame"][7]
     assert phi >= max(meta["loops"]["lv"]["p"]) > 0.5 * phi  # the axis spans the mmHg values
     assert "Pressure (mmHg)" in pv_image.rasterise.__kwdefaults__["ylabel"]
+
+
+class _Layout:
+    """Records the labels a panel draws (headless Blender has no UI to draw into)."""
+
+    def __init__(self):
+        self.labels = []
+
+    def column(self, **_):
+        return self
+
+    def row(self, **_):
+        return self
+
+    def label(self, text="", **_):
+        self.labels.append(text)
+
+
+def test_the_regional_table_is_the_cli_analysis_and_the_panel_shows_it(addon, beat):
+    import types
+
+    from hermite_heart import regional_panel
+
+    from solver_service.regional import analyse
+
+    preview, _ = _loaded(beat, size=(160, 120))
+    rows = {r["segment"]: r for r in preview["hermite_beat"]["regional"]}
+    mesh, sol = beat
+    # the solver side's analysis (hermite-heart regional, original shared package), fibres off
+    want = {r["segment"]: r for r in analyse(mesh, sol, {"rule": "none"}).rows() if r["ed_volume_ml"] > 0}
+    assert set(rows) == set(want) and {"infarct", "border_zone", "remote"} <= set(rows)
+    for key, r in rows.items():
+        for q in ("circumferential", "longitudinal", "thickening"):
+            assert r[q] == pytest.approx(want[key][f"es_{q}_pct"], rel=1e-9, abs=1e-9)
+    # the infarct shortens and thickens less than the remote wall (tests/regional, issue 24)
+    assert rows["infarct"]["thickening"] < rows["remote"]["thickening"]
+    bpy.context.view_layer.objects.active = preview
+    layout = _Layout()
+    regional_panel.HEART_PT_regional.draw(types.SimpleNamespace(layout=layout), bpy.context)
+    assert layout.labels[1:5] == ["Region", "Circ.", "Long.", "Thick."]
+    r = rows["remote"]
+    i = layout.labels.index("remote")
+    assert layout.labels[i + 1 : i + 4] == [f"{r[q]:+.1f}" for q in ("circumferential", "longitudinal",
+                                                                     "thickening")]
