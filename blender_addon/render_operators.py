@@ -44,6 +44,10 @@ class HEART_OT_render_beat(bpy.types.Operator):
     def poll(cls, context):
         return beat_preview(context) is not None
 
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)  # choose the movie's path first
+        return {"RUNNING_MODAL"}
+
     def execute(self, context):
         preview = beat_preview(context)
         if preview is None:
