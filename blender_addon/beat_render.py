@@ -138,6 +138,27 @@ def prepare(scene: bpy.types.Scene, engine: str | None = None, samples: int = 16
     scene.view_settings.look = "None"
 
 
+_SETTINGS = (("render", "engine"), ("display.shading", "color_type"), ("view_settings", "view_transform"),
+             ("view_settings", "look"), ("render.image_settings", "file_format"),
+             ("render.image_settings", "color_mode"))
+
+
+def _owner(scene, path: str):
+    obj = scene
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _settings(scene: bpy.types.Scene) -> list:
+    return [(path, name, getattr(_owner(scene, path), name)) for path, name in _SETTINGS]
+
+
+def _restore(scene: bpy.types.Scene, saved: list) -> None:
+    for path, name, value in saved:
+        setattr(_owner(scene, path), name, value)
+
+
 def render_frame(
     scene: bpy.types.Scene, preview: bpy.types.Object, frame: int, path: str | os.PathLike
 ) -> annotation.Annotated:
@@ -224,6 +245,7 @@ def render_beat(
     frames_dir.mkdir(parents=True, exist_ok=True)
     for old in frames_dir.glob("frame_*.png"):
         old.unlink()
+    saved = _settings(scene)
     prepare(scene, engine)
     current = scene.frame_current
     numbers = list(range(scene.frame_start, scene.frame_end + 1, max(1, int(frame_step))))
@@ -234,6 +256,7 @@ def render_beat(
             render_frame(scene, preview, f, p)
             paths.append(p)
     finally:
+        _restore(scene, saved)  # the user's engine and colour management stay theirs
         scene.frame_set(current)
     fps = max(1, round(scene.render.fps / max(1, int(frame_step))))
     if not has_ffmpeg():

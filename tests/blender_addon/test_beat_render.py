@@ -156,7 +156,10 @@ def test_render_beat_writes_an_mp4(addon, beat, tmp_path):
     step = -(-(scene.frame_end - scene.frame_start) // 4)  # five frames or so
     assert beat_render.has_ffmpeg() == bpy.app.build_options.codec_ffmpeg
     movie = tmp_path / "beat.mp4"
+    scene.render.engine, scene.view_settings.view_transform = "BLENDER_EEVEE", "AgX"
     bpy.ops.heart.render_beat(filepath=str(movie), engine="BLENDER_WORKBENCH", frame_step=step)
+    # the user's engine and view transform come back after the render
+    assert (scene.render.engine, scene.view_settings.view_transform) == ("BLENDER_EEVEE", "AgX")
     frames = sorted((tmp_path / "beat_frames").glob("frame_*.png"))
     n = len(range(scene.frame_start, scene.frame_end + 1, step))
     assert len(frames) == n and 4 <= n <= 6
