@@ -4,8 +4,9 @@ The add-on is tested as it ships: ``tools/build_extension.py`` stages ``blender_
 ``shared/`` copied inside it, the stage is put on ``sys.path`` and enabled through
 ``addon_utils`` (so its preferences exist), as Blender would. Each test starts from an empty
 scene (house style habit 11). Test modules that need bpy import it with
-``pytest.importorskip`` and are marked ``blender``; ``test_core_modules.py`` loads the add-on's
-numpy-only modules without bpy (the ``core`` fixture), so it also runs on numpy 2.
+``pytest.importorskip`` and are marked ``blender``; ``test_core_modules.py`` and
+``test_annotation.py`` load the add-on's numpy-only modules without bpy (the ``core`` fixture),
+so they also run on numpy 2.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def pytest_collection_modifyitems(items):
     # This hook sees every collected item of the session: mark only this folder's bpy tests.
     here = Path(__file__).resolve().parent
     for item in items:
-        if here in Path(item.path).resolve().parents and "test_core_modules" not in item.nodeid:
+        numpy_only = ("test_core_modules", "test_annotation")
+        if here in Path(item.path).resolve().parents and not any(m in item.nodeid for m in numpy_only):
             item.add_marker(pytest.mark.blender)
 
 
