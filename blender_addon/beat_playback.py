@@ -113,7 +113,8 @@ def load_beat(
     if chambers:
         curves = [(bs.loops[c][1], bs.loops[c][2]) for c in chambers]
         plural = "s" if len(chambers) > 1 else ""
-        title = f"PV loop{plural}, beat {bs.beat + 1} ({bs.t_start:.2f}-{bs.t_end:.2f} s)"
+        unfinished = "" if bs.complete else ", stopped"
+        title = f"PV loop{plural}, beat {bs.beat + 1} ({bs.t_start:.2f}-{bs.t_end:.2f} s{unfinished})"
         img, frame = pv_image.rasterise(
             curves[0][0],
             curves[0][1],
@@ -129,6 +130,7 @@ def load_beat(
         frame_box = []
     preview[BEAT_PROP] = {
         "beat": bs.beat,
+        "complete": bs.complete,  # False: the converged part of a stopped beat (no metrics)
         "t_start": bs.t_start,
         "t_end": bs.t_end,
         "times": [float(t) for t in bs.times],

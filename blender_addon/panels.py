@@ -112,6 +112,7 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
         row.operator("heart.simulate")
         row.operator("heart.cancel_simulation", text="Cancel")
         col.operator("heart.load_result")
+        col.operator("heart.load_job")
         col.prop(s, "playback_beat")
         col.prop(s, "playback_speed")
         col.prop(s, "field")
@@ -135,7 +136,9 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
             s_ = (context.scene.frame_current - meta["frame_start"]) / meta["frame_step"]
             k = min(max(round(s_), 0), len(times) - 1)
             col.label(
-                text=f"frame {context.scene.frame_current} = t {times[k]:.3f} s (beat {meta['beat'] + 1})"
+                text=f"frame {context.scene.frame_current} = t {times[k]:.3f} s (beat {meta['beat'] + 1}"
+                + ("" if meta.get("complete", True) else ", stopped: its converged part")
+                + ")"
             )
             for chamber, m in dict(meta.get("metrics", {})).items():
                 if m.get("fe"):

@@ -132,12 +132,29 @@ class ServiceClient:
         self.request("DELETE", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}")
 
     def wait(
-        self, job_id: str, poll_s: float = 0.25, timeout_s: float = 600.0, on_status: Any = None
+        self,
+        job_id: str,
+        poll_s: float = 0.25,
+        timeout_s: float = 600.0,
+        on_status: Any = None,
+        reconnect_s: float = 0.0,
     ) -> dict[str, Any]:
-        """Poll until the job reaches a final state; returns its last status."""
+        """Poll until the job reaches a final state; returns its last status.
+
+        ``reconnect_s`` > 0: a service that stops answering (a restart) is asked again for that
+        long since its last answer; meanwhile ``on_status`` gets ``{"state": "reconnecting"}``
+        (the job itself resumes from its checkpoint on the restarted service).
+        """
         deadline = time.monotonic() + timeout_s
+        last_answer = time.monotonic()
         while True:
-            st = self.status(job_id)
+            try:
+                st = self.status(job_id)
+                last_answer = time.monotonic()
+            except ServiceError as exc:
+                if exc.status != 0 or time.monotonic() - last_answer > reconnect_s:
+                    raise
+                st = {"id": job_id, "state": "reconnecting", "note": str(exc)}
             if on_status is not None:
                 on_status(st)
             if st.get("state") in FINAL_STATES:
@@ -147,6 +164,30 @@ class ServiceClient:
                     0, f"job {job_id} did not finish within {timeout_s:.0f} s (state {st.get('state')})"
                 )
             time.sleep(poll_s)
+
+    def converged_part(self, job_id: str) -> dict[str, Any] | None:
+        """The solution document of a stopped (cancelled or failed) job, or None when it kept
+        no converged state (no result, or a result without states)."""
+        try:
+            solution = self.result(job_id)
+        except ServiceError as exc:
+            if exc.status in (404, 409):
+                return None
+            raise
+        params = solution.get("parameters") if isinstance(solution, dict) else None
+        return solution if params is not None and len(params) > 0 else None
+
+
+ACTIVE_STATES = ("queued", "running")
+
+
+def shown_state(status: dict[str, Any]) -> str:
+    """The state the panel shows: ``resuming`` for an active job the service re-queued after a
+    restart (``attempts`` > 0), else the service's own state (or ``reconnecting``)."""
+    state = str(status.get("state", ""))
+    if state in ACTIVE_STATES and int(status.get("attempts") or 0) > 0:
+        return "resuming"
+    return state
 
 
 def progress_fraction(status: dict[str, Any], total_s: float | None = None) -> float:
@@ -164,7 +205,11 @@ def progress_fraction(status: dict[str, Any], total_s: float | None = None) -> f
 def progress_text(status: dict[str, Any]) -> str:
     """One line for the panel: phase, beat, time in cycle, Newton iteration, cavity p/V."""
     prog = status.get("progress") or {}
-    state = status.get("state", "")
+    state = shown_state(status)
+    if state == "reconnecting":
+        return "the service does not answer; asking again (a restarted service resumes the job)"
+    if state == "resuming" and status.get("state") == "queued":
+        return f"resuming: {status.get('note') or 're-queued after a service restart'}"
     if "beat" in prog:
         parts = [f"beat {prog['beat']}"]
         if isinstance(prog.get("cycle_time"), (int, float)):
@@ -227,16 +272,19 @@ def describe_outcome(job_id: str, status: dict[str, Any]) -> str:
 
 @dataclass
 class JobFollower:
-    """Submit one request and follow it on a worker thread.
+    """Submit one request (or follow the job ``job_id`` already running) on a worker thread.
 
-    Messages on ``messages`` are ``("status", dict)``, ``("result", solution mapping)`` or
-    ``("error", str)``; the last one is always ``result`` or ``error``. ``cancel()`` asks the
-    service to stop the job.
+    Messages on ``messages`` are ``("status", dict)``, then exactly one final message:
+    ``("result", solution)`` (succeeded), ``("partial", (solution, outcome text))`` (cancelled or
+    failed with converged states kept: they load like a result) or ``("error", str)``.
+    ``cancel()`` asks the service to stop the job. A service that stops answering is asked again
+    for ``reconnect_s`` (a restart: the job resumes there), with ``reconnecting`` statuses.
     """
 
     client: ServiceClient
-    request_document: dict[str, Any]
+    request_document: dict[str, Any] | None
     poll_s: float = 0.25
+    reconnect_s: float = 120.0
     messages: queue.Queue = field(default_factory=queue.Queue)
     job_id: str = ""
     _cancel: threading.Event = field(default_factory=threading.Event)
@@ -255,20 +303,33 @@ class JobFollower:
 
     def _run(self) -> None:
         try:
-            self.job_id = self.client.submit(self.request_document)
-            cancel_sent = False
-            while True:
-                if self._cancel.is_set() and not cancel_sent:
+            if not self.job_id:
+                self.job_id = self.client.submit(self.request_document or {})
+            cancel_sent = [False]
+
+            def note(st: dict[str, Any]) -> None:
+                if self._cancel.is_set() and not cancel_sent[0] and st.get("state") != "reconnecting":
                     self.client.cancel(self.job_id)
-                    cancel_sent = True
-                st = self.client.status(self.job_id)
+                    cancel_sent[0] = True
                 self.messages.put(("status", st))
-                if st.get("state") in FINAL_STATES:
-                    break
-                time.sleep(self.poll_s)
-            if st["state"] == "succeeded":
-                self.messages.put(("result", self.client.result(self.job_id)))
-            else:
-                self.messages.put(("error", describe_outcome(self.job_id, st)))
+
+            st = self.client.wait(
+                self.job_id,
+                poll_s=self.poll_s,
+                timeout_s=float("inf"),
+                on_status=note,
+                reconnect_s=self.reconnect_s,
+            )
+            self.messages.put(final_message(self.client, self.job_id, st))
         except ServiceError as exc:
             self.messages.put(("error", str(exc)))
+
+
+def final_message(client: ServiceClient, job_id: str, status: dict[str, Any]) -> tuple[str, Any]:
+    """``("result", solution)``, ``("partial", (solution, text))`` or ``("error", text)`` for a
+    job in a final state (see :class:`JobFollower`)."""
+    if status["state"] == "succeeded":
+        return "result", client.result(job_id)
+    text = describe_outcome(job_id, status)
+    part = client.converged_part(job_id)
+    return ("error", text) if part is None else ("partial", (part, text))

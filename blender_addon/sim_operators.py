@@ -10,7 +10,7 @@ preview and a PV image (``../shared/docs/ecosystem.md`` §(c) "Don't block the U
 from __future__ import annotations
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import (
@@ -25,12 +25,14 @@ from . import (
 )
 from .operators import mesh_document_of, settings
 from .service_client import (
+    FINAL_STATES,
     JobFollower,
     ServiceClient,
     ServiceError,
-    describe_outcome,
+    final_message,
     progress_fraction,
     progress_text,
+    shown_state,
 )
 from .shared import document_files
 from .shared.errors import DocumentError
@@ -139,13 +141,73 @@ def _heart(context) -> bool:
     return obj is not None and "hermite_kind" in obj
 
 
+JOB_PROP = "hermite_job"
+"""Custom property of the simulated object: the id of its last submitted job (Simulate follows
+that job again while it is queued or running, instead of submitting another)."""
+
+FOLLOWED_STATES = ("submitting", "queued", "running", "resuming", "reconnecting")
+RECONNECT_S = 300.0  # how long a silent service (a restart) is asked again before giving up
+
+
+def submit_or_reattach(
+    context: bpy.types.Context, client: ServiceClient, obj: bpy.types.Object, request: dict
+) -> tuple[str, bool]:
+    """(job id, reattached): the object's job if the service still runs it, else a new job."""
+    job = str(obj.get(JOB_PROP, ""))
+    if job:
+        try:
+            state = client.status(job).get("state")
+        except ServiceError as exc:
+            if exc.status != 404:  # 404: the service forgot it (deleted): submit again
+                raise
+            state = None
+        if state in ("queued", "running"):
+            return job, True
+    job = client.submit(request)
+    obj[JOB_PROP] = job
+    return job, False
+
+
+def conclude(operator, context, obj: bpy.types.Object, kind: str, payload) -> set[str]:
+    """Finish a followed job from its :func:`.service_client.final_message`: load a result, or the
+    converged part of a stopped job (reported as a warning), or fail with the reason."""
+    s = settings(context)
+    if kind == "error":
+        s.job_message = payload
+        operator.report({"ERROR"}, payload)
+        if s.job_state in FOLLOWED_STATES:
+            s.job_state = "failed"
+        return {"CANCELLED"}
+    solution, text = (payload, "") if kind == "result" else payload
+    try:
+        apply_solution(context, obj, solution)
+    except (DocumentError, ValueError) as exc:
+        s.job_message = f"{text + '; ' if text else ''}cannot load it: {exc}"
+        operator.report({"ERROR"}, s.job_message)
+        return {"CANCELLED"}
+    if kind == "partial":
+        s.job_message = f"{text}; loaded its converged part"
+        operator.report({"WARNING"}, s.job_message)
+    else:
+        s.job_message = "loaded"
+    return {"FINISHED"}
+
+
 class HEART_OT_simulate(bpy.types.Operator):
-    """Send the mesh and the simulation request to the solver service and play the result back"""
+    """Send the mesh and the simulation request to the solver service and play the result back
+    (or follow the object's job again while the service still runs it)"""
 
     bl_idname = "heart.simulate"
     bl_label = "Simulate"
     # UNDO: loading the result adds shape keys, an image and hides the cage (one undo step)
     bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (Blender reads a class-level set)
+
+    wait: BoolProperty(  # type: ignore[valid-type]
+        name="Wait",
+        default=True,
+        options={"SKIP_SAVE", "HIDDEN"},
+        description="Scripts: off submits (or reattaches) and returns; heart.load_job loads it later",
+    )
 
     _follower: JobFollower | None = None
     _timer = None
@@ -167,38 +229,48 @@ class HEART_OT_simulate(bpy.types.Operator):
             client = client_from_preferences(context)
             request = request_for(context, obj)
             total = _total_time(request)
-            job = client.submit(request)
+            job, again = submit_or_reattach(context, client, obj, request)
             s.job_id, s.job_state = job, "queued"
+            s.job_message = "following the job already running" if again else ""
+            if not self.wait:
+                return {"FINISHED"}
 
             def note(st: dict) -> None:
-                s.job_state, s.job_progress = st.get("state", ""), progress_fraction(st, total)
+                s.job_state, s.job_progress = shown_state(st), progress_fraction(st, total)
                 s.job_message = progress_text(st)
 
             job_timeout = 60.0 * preferences.get(context).job_timeout_min
-            status = client.wait(job, on_status=note, timeout_s=job_timeout)
+            status = client.wait(job, on_status=note, timeout_s=job_timeout, reconnect_s=RECONNECT_S)
             s.job_state, s.job_progress = status["state"], 1.0
-            if status["state"] != "succeeded":
-                return self._fail(context, describe_outcome(job, status))
-            apply_solution(context, obj, client.result(job))
+            kind, payload = final_message(client, job, status)
         except (ServiceError, DocumentError) as exc:
             return self._fail(context, str(exc))
-        s.job_message = "loaded"
-        return {"FINISHED"}
+        return conclude(self, context, obj, kind, payload)
 
     def invoke(self, context, event):
         if context.window is None:  # --background: no event loop for a modal timer
             return self.execute(context)
         s = settings(context)
+        obj = context.active_object
         try:
             client = client_from_preferences(context)
-            request = request_for(context, context.active_object)
-        except (ServiceError, DocumentError) as exc:
+            request = request_for(context, obj)
+            job = str(obj.get(JOB_PROP, ""))
+            again = bool(job) and client.status(job).get("state") in ("queued", "running")
+        except ServiceError as exc:
+            if exc.status != 404:
+                return self._fail(context, str(exc))
+            again = False
+        except DocumentError as exc:
             return self._fail(context, str(exc))
-        self._source = context.active_object.name
+        self._source = obj.name
         self._total = _total_time(request)
-        self._follower = JobFollower(client, request)
+        self._follower = JobFollower(client, None if again else request, reconnect_s=RECONNECT_S)
+        if again:
+            self._follower.job_id = job
         self._follower.start()
-        s.job_state, s.job_progress, s.job_message, s.job_cancel = "submitting", 0.0, "", False
+        s.job_state, s.job_progress, s.job_cancel = "submitting", 0.0, False
+        s.job_message = "following the job already running" if again else ""
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.2, window=context.window)
         wm.progress_begin(0.0, 1.0)
@@ -213,23 +285,21 @@ class HEART_OT_simulate(bpy.types.Operator):
             s.job_message = "cancel requested"
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
+        source = bpy.data.objects.get(self._source)
+        if source is not None and self._follower.job_id and not source.get(JOB_PROP) == self._follower.job_id:
+            source[JOB_PROP] = self._follower.job_id
         while not self._follower.messages.empty():
             kind, payload = self._follower.messages.get()
             if kind == "status":
-                s.job_id, s.job_state = payload.get("id", s.job_id), payload.get("state", "")
+                s.job_id, s.job_state = payload.get("id", s.job_id), shown_state(payload)
                 s.job_progress = progress_fraction(payload, self._total)
                 s.job_message = progress_text(payload)
                 context.window_manager.progress_update(s.job_progress)
                 continue
             self._finish(context)
-            if kind == "error":
-                return self._fail(context, payload)
-            try:
-                apply_solution(context, bpy.data.objects[self._source], payload)
-            except (DocumentError, KeyError) as exc:
-                return self._fail(context, str(exc))
-            s.job_message = "loaded"
-            return {"FINISHED"}
+            if source is None:
+                return self._fail(context, f"the object {self._source!r} is gone; load the job with Load Job")
+            return conclude(self, context, source, kind, payload)
         return {"PASS_THROUGH"}
 
     def _finish(self, context):
@@ -243,15 +313,50 @@ class HEART_OT_simulate(bpy.types.Operator):
         self._finish(context)
 
 
+class HEART_OT_load_job(bpy.types.Operator):
+    """Load the result of the active object's last job (or the given one): a finished job's
+    result, or the converged part of a cancelled or failed one"""
+
+    bl_idname = "heart.load_job"
+    bl_label = "Load Job Result"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (Blender reads a class-level set)
+
+    job_id: StringProperty(name="Job", default="", description="default: the active object's last job")  # type: ignore[valid-type]
+
+    @classmethod
+    def poll(cls, context):
+        return _heart(context)
+
+    def execute(self, context):
+        s = settings(context)
+        obj = context.active_object
+        job = self.job_id or str(obj.get(JOB_PROP, "")) or s.job_id
+        if not job:
+            self.report({"ERROR"}, "no job to load: Simulate first")
+            return {"CANCELLED"}
+        try:
+            client = client_from_preferences(context)
+            status = client.status(job)
+            if status.get("state") not in FINAL_STATES:
+                self.report({"ERROR"}, f"job {job[:12]} is {shown_state(status)}: wait for it or cancel it")
+                return {"CANCELLED"}
+            kind, payload = final_message(client, job, status)
+        except ServiceError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        s.job_id, s.job_state, s.job_progress = job, status["state"], 1.0
+        return conclude(self, context, obj, kind, payload)
+
+
 class HEART_OT_cancel_simulation(bpy.types.Operator):
-    """Ask the service to stop the running simulation"""
+    """Ask the service to stop the running simulation (its converged part is kept and loaded)"""
 
     bl_idname = "heart.cancel_simulation"
     bl_label = "Cancel Simulation"
 
     @classmethod
     def poll(cls, context):
-        return settings(context).job_state in ("submitting", "queued", "running")
+        return settings(context).job_state in FOLLOWED_STATES
 
     def execute(self, context):
         settings(context).job_cancel = True
@@ -308,4 +413,10 @@ class HEART_OT_fibre_overlay(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (HEART_OT_simulate, HEART_OT_cancel_simulation, HEART_OT_load_result, HEART_OT_fibre_overlay)
+CLASSES = (
+    HEART_OT_simulate,
+    HEART_OT_load_job,
+    HEART_OT_cancel_simulation,
+    HEART_OT_load_result,
+    HEART_OT_fibre_overlay,
+)

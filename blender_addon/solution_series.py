@@ -75,6 +75,10 @@ class BeatSeries:
     gauss : {name: (S, E, gauss_order³)} kPa
         The solution's Gauss-point fields (``active_tension``, ``fibre_stress``) at the beat's
         states; empty for a solution without them.
+    complete : bool
+        False for the unfinished beat of a stopped run (cancelled, failed or out of time): its
+        states run from the beat's start to the last converged state, and it has no metrics
+        (the solver computes them at the end of a beat).
     """
 
     states: NDArray[np.float64]
@@ -86,6 +90,7 @@ class BeatSeries:
     metrics: dict[str, dict[str, float]]
     gauss: dict[str, NDArray[np.float64]] = dataclasses.field(default_factory=dict)
     gauss_order: int = 0
+    complete: bool = True
 
     def at(self, chamber: str, t: float) -> tuple[float, float]:
         """(V mL, p kPa) of a chamber at time ``t`` (linear between time steps)."""
@@ -108,12 +113,14 @@ def beat_series(
     if sol.mesh_digest != mesh.digest():
         raise DocumentError("mesh_digest", "the solution was computed on another mesh than this object's")
     beats = sol.beat.get("beats", [])
-    if not beats:
-        raise DocumentError("beat.beats", "the run finished no beat")
-    index = beat if beat >= 0 else len(beats) + beat
-    if not 0 <= index < len(beats):
-        raise DocumentError("beat", f"beat {beat} out of range: the run has {len(beats)} beats")
-    info = beats[index]
+    info = _unfinished_beat(sol, beats) if not beats or beat == len(beats) else None
+    if info is None:
+        index = beat if beat >= 0 else len(beats) + beat
+        if not 0 <= index < len(beats):
+            raise DocumentError("beat", f"beat {beat} out of range: the run has {len(beats)} beats")
+        info = beats[index]
+    else:
+        index = len(beats)
     t0, t1 = float(info["t_start"]), float(info["t_end"])
     # states sampled within the beat, and the one at its end (the loop closes on it)
     eps = 1e-9
@@ -138,4 +145,17 @@ def beat_series(
         metrics={k: dict(v) for k, v in info.get("chambers", {}).items()},
         gauss={name: arr[sel] for name, arr in sol.gauss_fields.items()},
         gauss_order=sol.gauss_order,
+        complete=index < len(beats),
     )
+
+
+def _unfinished_beat(sol: SolutionDocument, beats: list[dict[str, Any]]) -> dict[str, float] | None:
+    """The span of the beat a stopped run was in: from the end of its last finished beat (or its
+    first state) to its last converged state; None when nothing converged after that beat."""
+    t_start = float(beats[-1]["t_end"]) if beats else float(sol.time[0])
+    t_last = float(sol.time[-1])
+    if t_last <= t_start + 1e-9:
+        if not beats:
+            raise DocumentError("beat.beats", "the run converged no time step after its start")
+        return None
+    return {"t_start": t_start, "t_end": t_last}

@@ -1,10 +1,12 @@
 """``hermite-heart solve REQUEST --out SOLUTION [--json] [--csv] [--png]``: run a request locally.
 
-Static requests: a tqdm bar over the load fraction on stderr; ``--json`` prints one object
-(converged, steps, newton_iterations, wall_s, dofs, probes, cavity_volumes_mm3) on stdout.
+Progress on stderr (:mod:`solver_service.progress`): on a terminal a tqdm bar over the load
+fraction (static) or the run's simulated time (beat: beat, time in the cycle, phase, Newton
+iteration, cavity p/V, ETA); in a log one line per beat. Ctrl-C stops after the current step,
+writes the converged part (outcome ``cancelled``) and exits 130 (:mod:`solver_service.interrupt`).
 
-Beat requests (``protocol: beat``): a tqdm bar over the run's cycle time (ms) with the beat,
-phase and cavity p/V; ``--json`` adds ``beats`` (per-beat metrics per chamber) to the object.
+``--json`` prints one object (converged, steps, newton_iterations, wall_s, dofs, probes,
+cavity_volumes_mm3; for a beat also ``beats``, per-beat metrics per chamber) on stdout.
 ``--csv`` writes the cycle-resolved series next to the output (``<out>.cycle.csv``: t, dt,
 each FE cavity's p and V, every 0D compartment's V and p, every flow and valve state) and
 ``--png`` the PV loops (``<out>.pv.png``: one curve per beat and FE chamber, mL vs mmHg).
@@ -110,79 +112,31 @@ def write_pv_png(sol, path: Path) -> Path:
     return path
 
 
-def _run_beat(request, args):
-    from tqdm import tqdm
-
-    from ..simulate import run_simulation
-
-    b = request.beat
-    total_ms = round(1000 * b["beats"] * b["cycle_length_s"])
-    bar = tqdm(total=total_ms, file=sys.stderr, unit="ms", desc="beat", disable=args.quiet)
-    done = [0]
-
-    def progress(p: dict) -> None:
-        cav = ", ".join(
-            f"{c} {v['p_mmHg']:.0f} mmHg" + (f" {v['V_mL']:.1f} mL" if "V_mL" in v else "")
-            for c, v in p["cavities"].items()
-        )
-        bar.set_description(f"beat {p['beat']}/{b['beats']}")
-        bar.set_postfix_str(
-            f"t={1000 * p['cycle_time']:.0f} ms {p['phase']}, it {p['newton_iteration']}, {cav}"
-        )
-        now = round(1000 * p["t"])
-        if p["accepted"] and now > done[0]:
-            bar.update(now - done[0])
-            done[0] = now
-
-    sol = run_simulation(request, progress=progress)
-    bar.close()
-    return sol
-
-
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from ..interrupt import EXIT_INTERRUPTED, StopOnInterrupt
+    from ..progress import RunProgress
     from ..simulate import run_simulation
 
     request = SimulationRequest.from_dict(document_files.load(args.request))
     t0 = time.perf_counter()
     out = Path(args.out)
-    if request.protocol == "beat":
-        sol = _run_beat(request, args)
-    else:
-        if args.csv or args.png:
-            print("--csv and --png need a beat request (protocol: beat)", file=sys.stderr)
-            return 2
-        bar = tqdm(
-            total=1000,
-            file=sys.stderr,
-            unit="‰",
-            desc="load",
-            disable=args.quiet,
-            bar_format="{l_bar}{bar}| {postfix}",
-        )
-        done = [0]
-
-        def progress(p: dict) -> None:
-            now = (
-                round(1000 * p["load_fraction"])
-                if p["newton_iteration"] == 0 or p["residual"] == 0
-                else done[0]
+    beat = request.beat if request.protocol == "beat" else None
+    if beat is None and (args.csv or args.png):
+        print("--csv and --png need a beat request (protocol: beat)", file=sys.stderr)
+        return 2
+    shown = None
+    if not args.quiet:
+        shown = RunProgress(beats=beat["beats"], cycle_s=beat["cycle_length_s"]) if beat else RunProgress()
+    # Ctrl-C: the solve stops after its current step and its converged part is written (exit 130)
+    try:
+        with StopOnInterrupt() as stop:
+            sol = run_simulation(
+                request, progress=None if shown is None else shown.update, should_stop=stop.requested
             )
-            bar.set_postfix_str(
-                f"step {p['step']} λ={p['load_fraction']:.3f} it {p['newton_iteration']} "
-                f"|R|={p['residual']:.2e}"
-            )
-            if now > done[0]:
-                bar.update(now - done[0])
-                done[0] = now
-
-        sol = run_simulation(request, progress=progress)
-        if sol.n_steps:
-            final = round(1000 * sol.load_fraction[-1])
-            if final > done[0]:
-                bar.update(final - done[0])
-        bar.close()
+    finally:
+        if shown is not None:
+            shown.close()
+    code = EXIT_INTERRUPTED if stop.requested() else 0 if sol.converged else 1
     wall = time.perf_counter() - t0
     document_files.save(sol.to_dict(), out)
     extra = []
@@ -193,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
             extra.append(write_pv_png(sol, _sidecar(out, ".pv.png")))
     if args.json:
         print(json.dumps(summary(sol, wall)))
-        return 0 if sol.converged else 1
+        return code
     if sol.beat is not None:
         print(
             f"{sol.outcome}: {len(sol.series.get('t', []))} time steps, "
@@ -230,7 +184,9 @@ def run(args: argparse.Namespace) -> int:
             f"  failure: {f['reason']} at {where} "
             f"(worst element {f['worst_element']}, min det F {f['worst_min_J']:.3g})"
         )
-    return 0 if sol.converged else 1
+    if code == EXIT_INTERRUPTED:
+        print(f"interrupted: the converged part ({sol.outcome}) is in {out}", file=sys.stderr)
+    return code
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -238,7 +194,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("request", help="simulation-request document (.json or .npz)")
     p.add_argument("--out", required=True, help="solution document to write (.json or .npz)")
     p.add_argument("--json", action="store_true", help="print one JSON summary object")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress (a bar on a terminal, one line per beat in logs)"
+    )
     p.add_argument("--csv", action="store_true", help="beat runs: write <out>.cycle.csv (every time step)")
     p.add_argument("--png", action="store_true", help="beat runs: write <out>.pv.png (PV loops)")
     p.set_defaults(func=run)
