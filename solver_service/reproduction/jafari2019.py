@@ -30,6 +30,7 @@ from typing import Any
 from shared import document_files
 from shared.errors import DocumentError
 from shared.mesh_document import MeshDocument
+from shared.templates import resolution as template_resolution
 
 from . import report
 from .infarct import SEEDS, TARGET_FRACTION, grow_infarct, region_of_set
@@ -37,92 +38,34 @@ from .protocol import DT_S, jafari_request, with_element_set, with_fibres
 
 INFARCT_SET = "infarct"
 CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's names
-# Template resolutions (biventricular k, rows): coarse (the default and --quick), its refinement
-# (k and rows one higher: --convergence) and draft (one lower), all with the regular insertion
-# (whose rv_depth the geometries below are sized for). The RV's insertion wedges stand on the LV
-# column either side of the septum and on the cap row below it; with uniform columns (the
-# template's default) those are 77/k degrees wide, so the RV free wall was 40 mL at k 2, 37 at k 3,
-# 33 at k 4 and the "refinement" changed the geometry: RV work moved 21 % from k 2 to k 3
-# (docs/reproduction-record.md "The mesh and its convergence"). INSERTION_BAND_DEG fixes the side
-# columns' width at every k (RV wall 31.8 / 31.2 / 30.8 mL at k 3 / 4 / 5). On the beat, RV work
-# still moved 7.1 % from k 3 to k 4 and 4.6 % from k 4 to k 5 (the other headline numbers <= 2.9 %
-# and <= 1.4 %): coarse = k 4.
-# k 2 is not used: its RV cap-row wedges span the half cap to the apex (min scaled Jacobian 0.02).
-# Min scaled Jacobian 0.231 / 0.281 / 0.282, infarct 15.2 / 14.8 / 15.1 % (draft / coarse / refined).
-INSERTION_BAND_DEG = 15.0
+# The reproduction's resolution names on the one table of template resolutions
+# (shared.templates.resolution, where the choice of each mesh is argued): the biventricular
+# coarse (the default and --quick, k 4) is the table's "default", its refinement (--convergence)
+# "fine" and draft (k 3) "coarse"; the four-chamber coarse is the table's smallest mesh.
+LEVEL_OF = {
+    "biventricular": {"draft": "coarse", "coarse": "default", "refined": "fine"},
+    "four-chamber": {"coarse": "coarse", "refined": "fine"},
+}
 RESOLUTIONS = {
-    "draft": {"k": 3, "rows": 3, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
-    "coarse": {"k": 4, "rows": 4, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
-    "refined": {"k": 5, "rows": 5, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
+    name: template_resolution.RESOLUTIONS["biventricular"][level]
+    for name, level in LEVEL_OF["biventricular"].items()
+}
+FOUR_CHAMBER_RESOLUTIONS = {
+    name: template_resolution.RESOLUTIONS["four-chamber"][level]
+    for name, level in LEVEL_OF["four-chamber"].items()
 }
 REFINEMENT = {"draft": "coarse", "coarse": "refined"}
-# Biventricular template geometries (mm; shared.templates.biventricular parameters):
-# - "unloaded" (default): the zero-pressure reference itself, sized to the paper's unloaded volumes
-#   (LV 49 / RV 47 mL): the LV of ``lv-ellipsoid --size human`` (endocardium 19 x 46, epicardium
-#   33.5 x 56, base plane 14 mm; LV cavity 49.8 mL, LV wall 129.5 mL) with the RV 15 mm deep and a
-#   4 mm free wall (cavity 46.7 mL, free wall 31.2 mL, coarse mesh). The beat inflates it to the
-#   pre-run EDP.
-# - "ed": the template's own end-diastolic-sized defaults (LV 115.5 / RV 129.0 mL coarse), to be unloaded
-#   first (--unload klotz|fixed-point). Deflating it by 45 % leaves a reference in which ED fibres
-#   are stretched only ~4 % (sarcomere 2.08 um instead of 2.2-2.3): the wall folds instead of
-#   shortening, the length-dependent Lumens activation stays weak and the healthy EF is ~23 %.
-GEOMETRIES: dict[str, dict[str, Any]] = {
-    "unloaded": {
-        "lv_endo": (19.0, 46.0),
-        "lv_epi": (33.5, 56.0),
-        "base_z": 14.0,
-        "rv_depth": 15.0,
-        "rv_wall": 4.0,
-    },
-    "ed": {},
-}
-# Four-chamber template (shared.templates.four_chamber): k elements across a sector, rows_v
-# ventricular and rows_a atrial rows (k >= 4, rows_v >= 5, rows_a >= 4 leave room for the
-# orifices). Coarse: the smallest (230 elements, min scaled Jacobian 0.284 on the unloaded
-# geometry with the insertion band below, 0.244 without); refined: 376 elements (0.240). The
-# template's default k 5, rows 8/6 (430 elements) inverts an element on the unloaded geometry
-# (min scaled Jacobian -0.11), so it is not used.
-# The insertion band as on the biventricular mesh (INSERTION_BAND_DEG): with uniform columns the
-# RV/RA sheet's wedges thinned with k (RV free wall 31.8 -> 30.1 mL, RA 12.0 -> 11.1 mL from k 4
-# to k 5) and the refinement's RV work moved 6.5 % (beat 1, 2026-12-15); with the band the RV
-# wall is 30.0 / 30.0 mL and the RA 11.3 / 11.0 mL, and the RV work still moves 6.2 %: the work
-# of a low-pressure loop compounds its stroke volume's +3.0 % and peak's +2.2 % (README "Mesh
-# convergence").
-FOUR_CHAMBER_RESOLUTIONS = {
-    "coarse": {"k": 4, "rows_v": 5, "rows_a": 4, "insertion_band": INSERTION_BAND_DEG},
-    "refined": {"k": 5, "rows_v": 7, "rows_a": 5, "insertion_band": INSERTION_BAND_DEG},
-}
-# Four-chamber geometries: "unloaded" the ventricles of the unloaded biventricular geometry
-# (cavities LV 49.8 / RV 46.3 mL, paper 49 / 47) with the atria scaled with the mitral ring
-# (LA endocardium 21 x 20 mm: LA 31.0 / RA 25.0 mL at zero pressure; R1's atria hold 70 mL at
-# ~4-8 mmHg); "ed" the template's own end-diastolic size (LV 115 / RV 128 / LA 79 / RA 74 mL).
-FOUR_CHAMBER_GEOMETRIES: dict[str, dict[str, Any]] = {
-    "unloaded": {
-        "lv_endo": (19.0, 46.0),
-        "lv_epi": (33.5, 56.0),
-        "base_z": 14.0,
-        "la_axes": (21.0, 20.0),
-        "rv_depth": 15.0,
-        "ra_depth": 10.0,
-    },
-    "ed": {},
-}
+GEOMETRIES = template_resolution.GEOMETRIES["biventricular"]
+FOUR_CHAMBER_GEOMETRIES = template_resolution.GEOMETRIES["four-chamber"]
 
 
 def template_options(name: str, resolution: str = "coarse", geometry: str = "ed") -> dict[str, Any]:
     """Template keyword arguments of a mesh name, resolution and geometry (DocumentError if unknown)."""
-    if name not in ("biventricular", "four-chamber"):
+    if name not in LEVEL_OF:
         raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
-    resolutions, geometries = (
-        (RESOLUTIONS, GEOMETRIES)
-        if name == "biventricular"
-        else (FOUR_CHAMBER_RESOLUTIONS, FOUR_CHAMBER_GEOMETRIES)
-    )
-    if resolution not in resolutions:
-        raise DocumentError("resolution", f"must be one of {sorted(resolutions)}, got {resolution!r}")
-    if geometry not in geometries:
-        raise DocumentError("geometry", f"must be one of {sorted(geometries)}, got {geometry!r}")
-    return {**resolutions[resolution], **geometries[geometry]}
+    if resolution not in LEVEL_OF[name]:
+        raise DocumentError("resolution", f"must be one of {sorted(LEVEL_OF[name])}, got {resolution!r}")
+    return template_resolution.resolution_options(name, LEVEL_OF[name][resolution], geometry)
 
 
 @dataclass(frozen=True)
