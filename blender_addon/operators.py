@@ -18,6 +18,7 @@ from .properties import SET_KIND_ITEMS, TEMPLATE_ITEMS
 from .shared import document_files
 from .shared.errors import DocumentError
 from .shared.mesh_document import MeshDocument
+from .shared.templates.resolution import RESOLUTIONS, resolution_options
 
 
 @contextmanager
@@ -80,11 +81,29 @@ class HEART_OT_new_template(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (Blender reads a class-level set)
 
     template: EnumProperty(name="Template", items=TEMPLATE_ITEMS, default="lv-ellipsoid")
+    resolution: EnumProperty(  # type: ignore[valid-type]
+        name="Resolution",
+        items=[
+            ("panel", "Panel", "lv-ellipsoid: the panel's element counts; other templates: their own"),
+            ("coarse", "Coarse", "shared.templates.resolution: the smallest mesh that beats"),
+            ("default", "Default", "shared.templates.resolution: the default mesh"),
+            ("fine", "Fine", "shared.templates.resolution: the finest offered mesh"),
+        ],
+        default="panel",
+        options={"SKIP_SAVE"},
+    )
 
     def execute(self, context):
         s = settings(context)
         opts = {}
-        if self.template == "lv-ellipsoid":
+        if self.resolution != "panel" and self.template in RESOLUTIONS:
+            geometry = s.template_size if self.template == "lv-ellipsoid" else None
+            try:
+                opts = resolution_options(self.template, self.resolution, geometry)
+            except DocumentError as exc:
+                self.report({"ERROR"}, f"template {self.template}: {exc}")
+                return {"CANCELLED"}
+        elif self.template == "lv-ellipsoid":
             opts = {
                 "circumferential": s.circumferential,
                 "longitudinal": s.longitudinal,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from types import FrameType
 from typing import Any, TextIO
 
@@ -27,6 +28,7 @@ class StopOnInterrupt:
         self._event = threading.Event()
         self._previous: Any = None
         self._installed = False
+        self._callbacks: list[Callable[[], None]] = []
 
     def requested(self) -> bool:
         """True once Ctrl-C was pressed (the ``should_stop`` of a solver)."""
@@ -35,12 +37,20 @@ class StopOnInterrupt:
     def request(self) -> None:
         """Ask to stop, as a Ctrl-C would (for callers that stop for another reason)."""
         self._event.set()
+        for callback in self._callbacks:
+            callback()
+
+    def on_request(self, callback: Callable[[], None]) -> None:
+        """Also call ``callback()`` when a stop is asked (e.g. to set a worker processes' event)."""
+        self._callbacks.append(callback)
+        if self._event.is_set():
+            callback()
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self._event.is_set():
             raise KeyboardInterrupt
-        self._event.set()
         print(f"\n{self.message}", file=self.stream or sys.stderr, flush=True)
+        self.request()
 
     def __enter__(self) -> StopOnInterrupt:
         if threading.current_thread() is threading.main_thread():

@@ -9,8 +9,9 @@ they come. A beat event carries ``beat`` (1-based), ``t`` and ``cycle_time`` (s)
 
 On a TTY the bar counts simulated milliseconds (a beat) or per-mille of the load (a ramp), so
 tqdm's ETA is the remaining simulated time at the rate so far. In a log (no TTY) a beat run
-writes one line when each beat ends (its wall time, the ETA and the cavities' p and V), a ramp
-nothing until :meth:`RunProgress.close`, which writes the outcome line in both cases.
+writes a line when its time loop starts and one when each beat ends (wall time, ETA, the
+cavities' p and V), a ramp nothing until :meth:`RunProgress.close`, which writes the outcome
+line in both cases.
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ def _clock(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
 
 
+def _utf8(stream: TextIO) -> bool:
+    return "utf" in str(getattr(stream, "encoding", "") or "").lower()
+
+
 @dataclass
 class RunProgress:
     """One run's progress display.
@@ -55,6 +60,8 @@ class RunProgress:
         Where the bar or the lines go (stderr by default, so stdout stays for results).
     tty : bool or None
         Bar (True) or lines (False); None asks ``stream.isatty()``.
+    position : int
+        Line of the bar when several show at once (tqdm's ``position``).
     """
 
     beats: int = 0
@@ -62,10 +69,12 @@ class RunProgress:
     label: str = ""
     stream: TextIO = field(default_factory=lambda: sys.stderr)
     tty: bool | None = None
+    position: int = 0
     _bar: Any = None
     _done: int = 0
     _beats_done: int = 0
     _t: float = 0.0
+    _started: bool = False
     _start: float = field(default_factory=time.monotonic)
     _last: dict[str, Any] = field(default_factory=dict)
 
@@ -82,9 +91,11 @@ class RunProgress:
                 file=self.stream,
                 unit="ms" if beat else "‰",
                 desc=self._prefix() + ("beat" if beat else "load"),
+                ascii=not _utf8(self.stream),
                 dynamic_ncols=True,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {unit} "
-                "[{elapsed}<{remaining}] {postfix}",
+                position=self.position,
+                bar_format="{desc}{percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {unit} "
+                "[{elapsed}<{remaining}{postfix}]",
             )
 
     @property
@@ -118,9 +129,12 @@ class RunProgress:
 
     def _beat_event(self, event: dict[str, Any]) -> None:
         t = event.get("t")
-        if isinstance(t, (int, float)) and (event.get("accepted", True) or t > self._t):
+        if isinstance(t, (int, float)):  # the step being solved (a job's status samples few events)
             self._t = max(self._t, float(t))
         beat = int(event["beat"])
+        if not self._started:
+            self._started = True
+            self._line(f"beat {beat}/{self.beats} started at t {self._t:.3f} s", event)
         if self._bar is not None:
             now = round(1000 * self._t)
             if now > self._done:

@@ -15,9 +15,20 @@ Commands (each opens/saves .blend files; lengths mm, pressures kPa):
 ``simulate F.blend --url URL [--out G.blend]``  submit a passive inflation, wait, load the states as
                                                 shape keys and the PV image, save
 ``load-result F.blend SOL.json [--out G.blend]``  shape keys from a solution document file
-``run F.blend --url URL [--out G.blend]``       derive + simulate + save
+``run F.blend --url URL [--out G.blend]``       derive + simulate + save (the panel's protocol:
+                                                a passive inflation unless the scene says heartbeat)
+``beat --template T --resolution R --beats N --out F.blend [--url URL]``
+                                                a heartbeat the way the panel runs it: template at a
+                                                resolution, Derive, Simulate (heartbeat, the panel's
+                                                defaults), load; EF and work per chamber as custom
+                                                properties and in ``F.metrics.json`` / ``.csv``; without
+                                                --url a local service is started (data kept beside F)
 ``update-hexes | fit --target OBJ | regularise | quality F.blend``  the modelling operators (issue 15)
 ``extrude-wall F.blend --object OBJ --thickness T``  a control mesh from a quad surface object
+
+Long commands (``simulate``, ``run``, ``beat``) show the job's progress on stderr: a tqdm bar on a
+terminal (beat, time in the cycle, phase, Newton iteration, cavity p/V, ETA), one line per beat
+in a log. Ctrl-C cancels the job on the service, loads its converged part, saves and exits 130.
 
 The add-on is used as it ships: ``tools/build_extension.py`` stages it (with ``shared/`` inside)
 in a temporary folder, which is put on ``sys.path`` and enabled through ``addon_utils``.
@@ -26,16 +37,29 @@ in a temporary folder, which is put on ``sys.path`` and enabled through ``addon_
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
+import os
+import socket
+import subprocess
 import sys
 import tempfile
+import time
+import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 import bpy
 
 TOOLS = Path(__file__).resolve().parent
-if str(TOOLS) not in sys.path:
-    sys.path.insert(0, str(TOOLS))
+ROOT = TOOLS.parent
+for _path in (TOOLS, ROOT):  # build_extension, and solver_service's progress display
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
 import build_extension  # noqa: E402
+
+from solver_service.interrupt import EXIT_INTERRUPTED, StopOnInterrupt  # noqa: E402
+from solver_service.progress import RunProgress  # noqa: E402
 
 
 def enable_addon():
@@ -141,27 +165,145 @@ def cmd_derive(args) -> int:
     return 0
 
 
-def _simulate(args) -> None:
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+@contextlib.contextmanager
+def local_service(data_dir: Path, log_path: Path | None = None) -> Iterator[str]:
+    """``hermite-heart serve`` on a free loopback port for the block; yields its URL.
+
+    Its own session, so a Ctrl-C at the terminal reaches this process only (which then cancels
+    the job through the service) and not the service. Jobs and results stay in ``data_dir``.
+    """
+    data_dir.mkdir(parents=True, exist_ok=True)
+    log_path = log_path or data_dir / "service.log"
+    port = _free_port()
+    with log_path.open("a") as log:
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "solver_service",
+                "serve",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--data-dir",
+                str(data_dir),
+                "--workers",
+                "1",
+                "--log-level",
+                "warning",
+            ],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60.0
+        while True:
+            try:
+                urllib.request.urlopen(f"{url}/healthz", timeout=1.0).read()
+                break
+            except OSError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise SystemExit(f"error: the service did not start; see {log_path}") from None
+                time.sleep(0.2)
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _set_preferences(url: str, token: str = "", timeout_s: float = 60.0):
     module = enable_addon()
     prefs = module.preferences.get(bpy.context)
-    prefs.service_url, prefs.token, prefs.timeout_s = args.url, args.token or "", args.timeout
+    prefs.service_url, prefs.token, prefs.timeout_s = url, token or "", timeout_s
+    return prefs
+
+
+def follow(stream=None) -> int:
+    """Submit the panel's request for the active object (or follow its running job) through
+    ``heart.simulate``, show the job's progress until it ends, load it with ``heart.load_job``.
+
+    Ctrl-C cancels the job on the service; its converged part is loaded all the same. Returns 0,
+    or :data:`EXIT_INTERRUPTED` (130) after a Ctrl-C.
+    """
+    from hermite_heart.service_client import shown_state
+    from hermite_heart.sim_operators import client_from_preferences
+
+    s = bpy.context.scene.hermite_heart
+    _check(bpy.ops.heart.simulate(wait=False), "simulate")
+    job = s.job_id
+    heartbeat = s.protocol == "heartbeat"
+    print(f"job {job}{': ' + s.job_message if s.job_message else ''}", file=stream or sys.stderr)
+    bar = RunProgress(
+        beats=s.beats if heartbeat else 0,
+        cycle_s=60.0 / s.heart_rate if heartbeat else 0.0,
+        label=job[:8],
+        stream=stream or sys.stderr,
+    )
+    client = client_from_preferences(bpy.context)
+    shown = [""]
+    cancel_sent = [False]
+    with StopOnInterrupt("cancelling the job; its converged part will be loaded") as stop:
+
+        def note(st: dict) -> None:
+            state = shown_state(st)
+            if stop.requested() and not cancel_sent[0] and state != "reconnecting":
+                client.cancel(job)
+                cancel_sent[0] = True
+            if state != shown[0] and state in ("resuming", "reconnecting"):
+                bar.note(f"{state}: {st.get('note') or ''}".rstrip(": "))
+            shown[0] = state
+            bar.update(st.get("progress"))
+
+        try:
+            final = client.wait(job, poll_s=0.5, timeout_s=float("inf"), on_status=note, reconnect_s=300.0)
+        finally:
+            bar.close()
+    print(f"job {job[:12]}: {final['state']}", file=stream or sys.stderr)
+    try:
+        _check(bpy.ops.heart.load_job(job_id=job), "load")
+    except SystemExit:
+        if stop.requested():
+            print("interrupted before a state converged: nothing to load", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        raise
+    return EXIT_INTERRUPTED if stop.requested() else 0
+
+
+def _simulate(args) -> int:
+    _set_preferences(args.url, args.token, args.timeout)
     s = bpy.context.scene.hermite_heart
     s.pressure_kpa, s.steps, s.frame_step = args.pressure, args.steps, args.frame_step
     s.fixed_face_set = args.fixed_face_set
     heart_object(args.object)
-    _check(bpy.ops.heart.simulate(), "simulate")
+    code = follow()
     print(
         f"job {s.job_id}: {s.job_state}; states keyed from frame {bpy.context.scene.frame_start} "
         f"to {bpy.context.scene.frame_end}"
     )
+    return code
 
 
 def cmd_simulate(args) -> int:
     enable_addon()
     _open(args.blend)
-    _simulate(args)
+    code = _simulate(args)
     _save(args.out or args.blend)
-    return 0
+    return code
 
 
 def cmd_load_result(args) -> int:
@@ -179,9 +321,125 @@ def cmd_run(args) -> int:
     bpy.context.scene.hermite_heart.resolution = args.resolution
     heart_object(args.object)
     _derive(args.object)
-    _simulate(args)
+    code = _simulate(args)
     _save(args.out or args.blend)
-    return 0
+    return code
+
+
+METRIC_KEYS = ("ef", "edv", "esv", "peak_pressure", "edp", "work_kpa_ml", "work_mmhg_ml")
+
+
+def beat_metrics(solution: dict) -> list[dict]:
+    """One row per finished beat and chamber: beat (1-based), chamber, fe (an FE cavity, else
+    0D), EF (fraction), EDV/ESV (mL), peak pressure and EDP (mmHg), work (kPa·mL, mmHg·mL)."""
+    rows = []
+    for i, b in enumerate((solution.get("beat") or {}).get("beats", [])):
+        for chamber, m in b.get("chambers", {}).items():
+            row = {"beat": i + 1, "chamber": chamber, "fe": bool(m.get("fe", False))}
+            row.update({k: float(m[k]) for k in METRIC_KEYS if isinstance(m.get(k), (int, float))})
+            rows.append(row)
+    return rows
+
+
+def write_metrics(preview, out: Path) -> tuple[Path, Path]:
+    """EF and work of the played beat as custom properties of ``preview`` (``hermite_<chamber>_ef``,
+    ``hermite_<chamber>_work_kpa_ml``) and every beat's metrics in ``<out>.metrics.json`` and
+    ``.csv``; returns the two files."""
+    import csv
+
+    from hermite_heart import document_blob
+
+    solution = document_blob.decode(preview["hermite_solution"])
+    rows = beat_metrics(solution)
+    meta = preview.get("hermite_beat")
+    played = None if meta is None else int(meta["beat"]) + 1
+    for row in rows:
+        if row["beat"] == played:
+            for key in ("ef", "work_kpa_ml", "edv", "esv", "peak_pressure"):
+                if key in row:
+                    preview[f"hermite_{row['chamber']}_{key}"] = row[key]
+    stem = out.with_suffix("")
+    js, cs = stem.with_name(stem.name + ".metrics.json"), stem.with_name(stem.name + ".metrics.csv")
+    js.write_text(
+        json.dumps(
+            {
+                "outcome": solution.get("outcome"),
+                "played_beat": played,
+                "played_complete": None if meta is None else bool(meta.get("complete", True)),
+                "units": {
+                    "ef": "1",
+                    "edv": "mL",
+                    "esv": "mL",
+                    "peak_pressure": "mmHg",
+                    "edp": "mmHg",
+                    "work_kpa_ml": "kPa mL",
+                    "work_mmhg_ml": "mmHg mL",
+                },
+                "beats": rows,
+            },
+            indent=1,
+        )
+    )
+    with cs.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["beat", "chamber", "fe", *METRIC_KEYS])
+        w.writeheader()
+        w.writerows(rows)
+    return js, cs
+
+
+def cmd_beat(args) -> int:
+    """A heartbeat as the panel runs it (see the module docstring)."""
+    enable_addon()
+    _new_scene()
+    s = bpy.context.scene.hermite_heart
+    if hasattr(s, "template"):
+        s.template = args.template
+    s.template_size = args.size  # lv-ellipsoid only: the adult LV unless asked for Land's
+    _check(bpy.ops.heart.new_template(template=args.template, resolution=args.resolution), "template")
+    obj = heart_object(args.object)
+    _derive(obj.name)
+    s.protocol, s.beats = "heartbeat", args.beats
+    for name in ("heart_rate", "dt_ms", "prerun_beats", "state_every_ms"):
+        if getattr(args, name) is not None:
+            setattr(s, name, getattr(args, name))
+    if args.fixed_face_set is not None:
+        s.fixed_face_set = args.fixed_face_set
+    elif s.fixed_face_set not in (sets := face_sets(obj)) and "av_plane" in sets:
+        # the four-chamber heart has no "base": hold its AV plane (the valve plane) instead
+        print(f"note: no face set {s.fixed_face_set!r} on {args.template}; holding 'av_plane'")
+        s.fixed_face_set = "av_plane"
+    heart_object(obj.name)
+    out = args.out.resolve()
+    data_dir = args.data_dir or out.with_name(out.stem + "-service")
+    with contextlib.ExitStack() as stack:
+        url = args.url or stack.enter_context(local_service(data_dir))
+        _set_preferences(url, args.token, args.timeout)
+        print(
+            f"{args.template} at {args.resolution} resolution, {args.beats} beat(s) at {s.heart_rate:g} bpm "
+            f"(dt {s.dt_ms:g} ms, fixed {s.fixed_face_set!r}) on {url}"
+        )
+        code = follow()
+    preview = next(o for o in bpy.data.objects if o.get("hermite_kind") == "preview")
+    keys = preview.data.shape_keys
+    js, cs = write_metrics(preview, out)
+    _save(out)
+    print(f"  {0 if keys is None else len(keys.key_blocks) - 1} shape keys on {preview.name}")
+    for key in sorted(k for k in preview.keys() if k.endswith(("_ef", "_work_kpa_ml"))):
+        value = preview[key]
+        print(
+            f"  {key.removeprefix('hermite_')}: {100 * value:.1f} %"
+            if key.endswith("_ef")
+            else f"  {key.removeprefix('hermite_')}: {value:.1f} kPa·mL"
+        )
+    print(f"  metrics: {js}, {cs}")
+    return code
+
+
+def face_sets(obj) -> list[str]:
+    """Face-set names of a heart object's mesh document."""
+    from hermite_heart.operators import mesh_document_of
+
+    return sorted(mesh_document_of(obj).face_sets)
 
 
 def cmd_model(args) -> int:
@@ -256,6 +514,22 @@ def parser() -> argparse.ArgumentParser:
             c.add_argument("--frame-step", type=int, default=5)
             c.add_argument("--fixed-face-set", default="base", help="face set held fixed (default base)")
         c.set_defaults(func=func)
+    b = sub.add_parser("beat", help="a heartbeat as the panel runs it, saved with its metrics")
+    b.add_argument("--template", choices=["lv-ellipsoid", "biventricular", "four-chamber"], required=True)
+    b.add_argument("--resolution", choices=["coarse", "default", "fine"], default="coarse")
+    b.add_argument("--beats", type=int, default=1, help="heartbeats (the last one is keyed)")
+    b.add_argument("--size", choices=["human", "land"], default="human", help="lv-ellipsoid's size")
+    b.add_argument("--out", type=Path, required=True, help="the .blend to write")
+    b.add_argument("--url", help="service base URL (default: start one on loopback for the run)")
+    b.add_argument("--data-dir", type=Path, help="local service's data (default: beside --out)")
+    b.add_argument("--token", default="")
+    b.add_argument("--timeout", type=float, default=120.0, help="per-request timeout (s)")
+    b.add_argument("--heart-rate", dest="heart_rate", type=float, help="bpm (default: the panel's)")
+    b.add_argument("--dt-ms", dest="dt_ms", type=float, help="time step (ms; default: the panel's)")
+    b.add_argument("--prerun-beats", dest="prerun_beats", type=int, help="0D beats first (panel's)")
+    b.add_argument("--state-every-ms", dest="state_every_ms", type=float, help="state sampling (ms)")
+    b.add_argument("--fixed-face-set", help="face set held fixed (default: the panel's)")
+    b.set_defaults(func=cmd_beat)
     r = sub.add_parser("load-result", help="shape keys from a solution document file")
     r.add_argument("blend", type=Path)
     r.add_argument("solution", type=Path)

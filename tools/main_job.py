@@ -1,29 +1,30 @@
 """The main job (README command 1): a heartbeat end to end on the embedded defaults, in one command.
 
 1. start the solver service on a free loopback port (SQLite job store under ``out/service-data``);
-2. build the human-size LV template's control mesh in a headless Blender scene (the bpy wheel)
-   and derive its cubic-Hermite mesh and smooth preview;
+2. build the template heart (``--heart``: the human-size LV by default, or the biventricular or
+   four-chamber heart, at ``--mesh-resolution``) in a headless Blender scene (the bpy wheel) and
+   derive its cubic-Hermite mesh and smooth preview;
 3. submit a heartbeat from the Simulate panel's properties (reduced Holzapfel–Ogden of Jafari
-   2019, helix fibres +60° → −60°, Lumens active stress, R1 closed loop with 0D atria and RV) and
-   wait;
+   2019, helix fibres +60° → −60°, Lumens active stress, R1 closed loop with the chambers the mesh
+   lacks in 0D) and follow it with a progress bar (one line per beat in a log; Ctrl-C cancels the
+   job, keeps its converged part and exits 130);
 4. key the last beat as shape keys with fibre-strain colours and the PV marker, save
    ``out/heart.blend``; write the last beat as a VTU series for ParaView (times in seconds,
-   fibres, E_ff, active tension and fibre stress), the PV loops ``out/pv.png`` and the cycle table ``out/cycle.csv``;
-5. print EF, peak pressure and work per beat and where everything is, and stop the service.
+   fibres, E_ff, active tension and fibre stress), the PV loops ``out/pv.png`` and the cycle
+   table ``out/cycle.csv``;
+5. print EF, peak pressure and work per beat and FE chamber and where everything is, and stop
+   the service.
 
-Usage: ``python tools/main_job.py [--out out] [--beats 2] [--dt-ms 2] [--protocol inflation]``
+Usage: ``python tools/main_job.py [--out out] [--heart four-chamber] [--beats 2] [--dt-ms 2]
+[--protocol inflation]``
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import signal
-import socket
-import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,49 +34,6 @@ sys.path.insert(0, str(ROOT / "tools"))
 import bpy  # noqa: E402
 import headless  # noqa: E402
 import numpy as np  # noqa: E402
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def start_service(data_dir: Path, log_path: Path) -> tuple[subprocess.Popen, str]:
-    """``hermite-heart serve`` on 127.0.0.1 (a subprocess); returns it and its URL once healthy."""
-    port = _free_port()
-    log = log_path.open("w")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "solver_service",
-            "serve",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--data-dir",
-            str(data_dir),
-            "--workers",
-            "1",
-        ],
-        cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60.0
-    while True:
-        try:
-            urllib.request.urlopen(f"{url}/healthz", timeout=1.0).read()
-            return proc, url
-        except OSError:
-            if proc.poll() is not None or time.monotonic() > deadline:
-                proc.kill()
-                raise SystemExit(f"error: the service did not start; see {log_path}") from None
-            time.sleep(0.2)
 
 
 def save_pv_plot(volumes_ml, pressures_kpa, path: Path, title: str) -> Path:
@@ -106,26 +64,48 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--prerun-beats", type=int, default=5, help="0D beats before the FE beat starts")
     p.add_argument("--pressure", type=float, default=2.0, help="inflation: end cavity pressure (kPa)")
     p.add_argument("--steps", type=int, default=4, help="inflation: load steps")
-    p.add_argument("--circumferential", type=int, default=8)
-    p.add_argument("--longitudinal", type=int, default=4)
+    p.add_argument(
+        "--heart",
+        choices=("lv-ellipsoid", "biventricular", "four-chamber"),
+        default="lv-ellipsoid",
+        help="the template heart (heartbeat; default lv-ellipsoid)",
+    )
+    p.add_argument(
+        "--mesh-resolution",
+        choices=("coarse", "default", "fine"),
+        default="coarse",
+        help="the template's resolution (shared/templates/resolution.py; default coarse)",
+    )
+    p.add_argument("--circumferential", type=int, help="lv-ellipsoid: elements around (instead)")
+    p.add_argument("--longitudinal", type=int, help="lv-ellipsoid: elements along (instead)")
     p.add_argument("--resolution", type=int, default=6, help="preview samples per face edge")
     args = p.parse_args(argv)
-    # SIGTERM runs the finally clause below too, so the service never outlives the job.
+    # SIGTERM runs local_service's finally clause too, so the service never outlives the job;
+    # Ctrl-C cancels the job, keeps its converged part and exits 130 (headless.follow).
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     beat = args.protocol == "heartbeat"
 
-    proc, url = start_service(out / "service-data", out / "service.log")
-    try:
+    if not beat and args.heart != "lv-ellipsoid":
+        raise SystemExit("error: --protocol inflation runs the lv-ellipsoid only")
+    code = 0
+    with headless.local_service(out / "service-data", out / "service.log") as url:
         module = headless.enable_addon()
         bpy.ops.wm.read_homefile(use_empty=True)
         s = bpy.context.scene.hermite_heart
-        s.circumferential, s.longitudinal, s.transmural = args.circumferential, args.longitudinal, 1
         s.template_size = "human" if beat else "land"
         s.resolution, s.pressure_kpa, s.steps, s.frame_step = args.resolution, args.pressure, args.steps, 10
-        headless._check(bpy.ops.heart.new_template(template="lv-ellipsoid"), "template")
+        level = args.mesh_resolution
+        if args.heart == "lv-ellipsoid" and (args.circumferential or args.longitudinal or not beat):
+            s.circumferential, s.longitudinal, s.transmural = (
+                args.circumferential or 8,
+                args.longitudinal or 4,
+                1,
+            )
+            level = "panel"
+        headless._check(bpy.ops.heart.new_template(template=args.heart, resolution=level), "template")
         obj = bpy.context.active_object
         if obj.get("hermite_kind") == "control":
             headless._check(bpy.ops.heart.derive(), "derive")
@@ -140,19 +120,20 @@ def main(argv: list[str] | None = None) -> int:
                 args.prerun_beats,
             )
             s.state_every_ms, s.field, s.playback_speed = 10.0, "fibre_strain", 0.25
+            sets = headless.face_sets(obj)
+            if s.fixed_face_set not in sets and "av_plane" in sets:
+                s.fixed_face_set = "av_plane"  # the four-chamber heart: its AV (valve) plane held
             print(
-                f"submitting {args.beats} heartbeats of the human LV to {url} (R1 circulation, Lumens, "
-                f"HO; dt {args.dt_ms} ms) ..."
+                f"submitting {args.beats} heartbeats of the {args.heart} ({level}) to {url} (R1 circulation, "
+                f"Lumens, HO; dt {args.dt_ms} ms, fixed {s.fixed_face_set!r}) ..."
             )
         else:
             print(f"submitting a passive inflation to {url} ({args.pressure} kPa in {args.steps} steps) ...")
-        headless._check(bpy.ops.heart.simulate(), "simulate")
-        print(f"job {s.job_id}: {s.job_state}")
+        headless.heart_object(obj.name)
+        code = headless.follow()
+        print(f"job {s.job_id}: {s.job_state}{'; ' + s.job_message if s.job_message != 'loaded' else ''}")
         blend = out / "heart.blend"
         bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    finally:
-        proc.terminate()
-        proc.wait(30)
 
     from hermite_heart import display, document_blob
     from hermite_heart.solution_series import playback_series
@@ -194,13 +175,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  PV loops: {png}")
         print(f"  cycle table (t, p, V, flows): {csv}")
         for i, b in enumerate(sol.beat["beats"]):
-            lv = b["chambers"]["lv"]
-            print(
-                f"  beat {i + 1}: LV EDV {lv['edv']:.1f} mL, ESV {lv['esv']:.1f} mL, "
-                f"EF {100 * lv['ef']:.1f} %, peak {lv['peak_pressure']:.1f} mmHg, "
-                f"work {lv['work_kpa_ml']:.1f} kPa·mL ({b['wall_s']:.0f} s)"
-            )
-        return 0
+            for name, c in b["chambers"].items():
+                if c.get("fe"):
+                    print(
+                        f"  beat {i + 1} {name.upper()}: EDV {c['edv']:.1f} mL, ESV {c['esv']:.1f} mL, "
+                        f"EF {100 * c['ef']:.1f} %, peak {c['peak_pressure']:.1f} mmHg, "
+                        f"work {c['work_kpa_ml']:.1f} kPa·mL ({b['wall_s']:.0f} s)"
+                    )
+        if not meta.get("complete", True):
+            print(f"  stopped: the scene plays the converged part of beat {meta['beat'] + 1}")
+        return code
     series = playback_series(doc, solution)
     vtu = export_series(
         doc, list(series.states), out / "heart_series.pvd", times=list(range(series.states.shape[0]))
@@ -217,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  pressure-volume curve: {png}")
     print("  volumes (mL): " + ", ".join(f"{v:.2f}" for v in series.volumes_ml))
     print("  pressures (kPa): " + ", ".join(f"{v:.2f}" for v in series.pressures_kpa))
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -6,13 +6,17 @@ processes) and writes ``DIR/table3.csv``, ``DIR/table3.md``, ``DIR/pv_loops.png`
 (:mod:`solver_service.reproduction.jafari2019`). Prints the headline relative effects, the wall
 time and the peak memory. The default mesh is the paper's four-chamber heart; ``--mesh
 biventricular`` runs the ventricles alone (about a fifth of the time). ``--quick``: one beat on
-the coarse mesh (the tests' variant).
+the coarse mesh (the tests' variant). Progress on stderr: a bar per case on a terminal (beat, time
+in the cycle, phase, Newton iteration, ETA), a line per beat in a log; Ctrl-C stops both cases
+after their current step, writes the tables of the beats they completed and exits 130.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import sys
 from pathlib import Path
 
 from ..cli import UserError
@@ -88,15 +92,25 @@ def run(args: argparse.Namespace) -> int:
         reference=None if args.reference is None else Path(args.reference),
         infarct_set=args.infarct_set,
         infarct_seed=args.infarct_seed,
+        progress=not args.quiet,
     )
-    try:
-        prov = reproduce(opts)
-    except RuntimeError as exc:
-        raise UserError(str(exc)) from None
+    from ..interrupt import EXIT_INTERRUPTED, StopOnInterrupt
+
+    # Ctrl-C: both cases stop after their current time step; the tables use the beats both
+    # completed (as with --time-limit) and the command exits 130
+    with StopOnInterrupt("stopping the cases after their current step (Ctrl-C again: at once)") as stop:
+        try:
+            prov = reproduce(dataclasses.replace(opts, interrupt=stop))
+        except RuntimeError as exc:
+            if stop.requested():
+                print(f"interrupted: {exc}", file=sys.stderr)
+                return EXIT_INTERRUPTED
+            raise UserError(str(exc)) from None
+    code = EXIT_INTERRUPTED if stop.requested() else 0
     h = headline(prov)
     if args.json:
         print(json.dumps({"headline": h, "wall_s": prov["wall_s"], "peak_rss_mb": prov["peak_rss_mb"]}))
-        return 0
+        return code
     print((Path(args.out) / "table3.md").read_text())
     for extra in ("convergence.md", "unloading.md"):
         if (Path(args.out) / extra).exists():
@@ -110,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         f"wall time {prov['wall_s']:.0f} s, peak memory {prov['peak_rss_mb']['together']:.0f} MB "
         f"(the two case workers' and the main process's peak RSS added), outputs in {args.out}"
     )
-    return 0
+    return code
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -222,4 +236,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "(beat.circulation.fit; default first-beat: periodic by beat 4 on the coarse BiV)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress (a bar per case on a terminal, a line per beat in logs)",
+    )
     p.set_defaults(func=run)

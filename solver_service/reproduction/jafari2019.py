@@ -20,10 +20,13 @@ from __future__ import annotations
 import os
 import platform
 import resource
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing.managers import SyncManager
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +102,10 @@ class Options:
     infarct_set: str | None = None
     infarct_seed: str = "apical-anterior"
     extra: dict[str, Any] = field(default_factory=dict)
+    progress: bool = True  # a bar per case on a terminal, a line per beat in a log (stderr)
+    # Ctrl-C (a solver_service.interrupt.StopOnInterrupt): the cases stop between time steps and
+    # the tables use the beats both completed, as with a time limit
+    interrupt: Any = None
 
 
 def heart_mesh(name: str, resolution: str = "coarse", geometry: str = "ed") -> MeshDocument:
@@ -124,11 +131,26 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def run_case(case: str, request: dict, out_dir: str, deadline: float | None = None) -> dict:
+def _ignore_sigint() -> None:
+    # Ctrl-C at the terminal reaches the whole process group: the main process asks the cases to
+    # stop (``stop``), so the workers and the manager serving the queue must not die of it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_case(
+    case: str,
+    request: dict,
+    out_dir: str,
+    deadline: float | None = None,
+    events: Any = None,
+    stop: Any = None,
+) -> dict:
     """Worker: run one beat request, save its solution document, return a small summary.
 
-    ``deadline`` (``time.time()`` seconds): the run stops between time steps once it passes and
-    keeps the beats completed by then (``outcome: cancelled``).
+    ``deadline`` (``time.time()`` seconds) or ``stop`` (an event, set on Ctrl-C): the run stops
+    between time steps and keeps the beats completed by then (``outcome: cancelled``).
+    ``events`` (a queue, or anything with ``put``) gets ``(case, progress event)``: every
+    accepted time step, and Newton iterations at most every 0.5 s.
     """
     from shared.simulation_request import SimulationRequest
 
@@ -142,16 +164,12 @@ def run_case(case: str, request: dict, out_dir: str, deadline: float | None = No
 
     def progress(p: dict) -> None:
         now = time.perf_counter()
-        if p.get("accepted") and now - last[0] > 30.0:
+        if events is not None and (p.get("accepted") or now - last[0] > 0.5):
             last[0] = now
-            cav = ", ".join(
-                f"{c.upper()} {v['p_mmHg']:.1f} mmHg {v.get('V_mL', float('nan')):.1f} mL"
-                for c, v in p["cavities"].items()
-            )
-            _log(f"[{case}] {now - t0:6.0f} s  beat {p['beat']}  t = {p['t']:.3f} s  {p['phase']:<22} {cav}")
+            events.put((case, p))
 
     def should_stop() -> bool:
-        return deadline is not None and time.time() > deadline
+        return (deadline is not None and time.time() > deadline) or (stop is not None and stop.is_set())
 
     # through run_simulation, which holds BLAS to HERMITE_HEART_BLAS_THREADS (default 1) threads:
     # two cases on two cores with OpenBLAS's own 2 threads each made a four-chamber MUMPS
@@ -292,18 +310,38 @@ def run_cases(
     names = {c: f"{c}{tag}" for c in requests}
     results: dict[str, dict] = {}
     side = None
+    shown = _displays(requests, names, beats, opts.progress)
     if opts.workers > 1:
-        with ProcessPoolExecutor(max_workers=min(opts.workers, 2)) as pool:
-            futs = {c: pool.submit(run_case, names[c], r, str(out), deadline) for c, r in requests.items()}
-            if while_running is not None:
-                side = while_running(requests["healthy"])
-            for c, f in futs.items():
-                results[c] = f.result()
+        manager = SyncManager()  # the progress queue and the stop event shared with the workers
+        manager.start(_ignore_sigint)
+        try:
+            events, stop = manager.Queue(), manager.Event()
+            if opts.interrupt is not None:
+                opts.interrupt.on_request(stop.set)
+            drain = threading.Thread(target=_drain, args=(events, shown), daemon=True)
+            drain.start()
+            with ProcessPoolExecutor(max_workers=min(opts.workers, 2), initializer=_ignore_sigint) as pool:
+                futs = {
+                    c: pool.submit(run_case, names[c], r, str(out), deadline, events, stop)
+                    for c, r in requests.items()
+                }
+                if while_running is not None:
+                    side = while_running(requests["healthy"])
+                for c, f in futs.items():
+                    results[c] = f.result()
+            events.put(None)
+            drain.join()
+        finally:
+            manager.shutdown()
     else:
         if while_running is not None:
             side = while_running(requests["healthy"])
+        direct = _Direct(shown)
+        stop = None if opts.interrupt is None else _Requested(opts.interrupt)
         for c, r in requests.items():
-            results[c] = run_case(names[c], r, str(out), deadline)
+            results[c] = run_case(names[c], r, str(out), deadline, direct, stop)
+    for d in shown.values():
+        d.close()
     sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
     for c, r in results.items():
         r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
@@ -314,6 +352,49 @@ def run_cases(
         report.write_json({"results": results}, out / "provenance.json")
         raise RuntimeError(f"no completed beat in {sorted(failed)}{tag}: {failed}")
     return results, sols, side
+
+
+def _displays(requests: dict, names: dict, beats: int, on: bool) -> dict:
+    """A progress display per case (bars stacked on a terminal, lines per beat in a log)."""
+    from ..progress import RunProgress
+
+    if not on:
+        return {}
+    out = {}
+    for i, (c, r) in enumerate(requests.items()):
+        b = r["beat"]
+        cycle = b.get("cycle_length_s") or 60.0 / float(b["heart_rate_bpm"])
+        out[names[c]] = RunProgress(beats=beats, cycle_s=float(cycle), label=f"[{names[c]}]", position=i)
+    return out
+
+
+def _drain(events: Any, shown: dict) -> None:
+    while (item := events.get()) is not None:
+        case, event = item
+        if case in shown:
+            shown[case].update(event)
+
+
+@dataclass
+class _Direct:
+    """``events`` of a case run in this process: straight to its display."""
+
+    shown: dict
+
+    def put(self, item: tuple[str, dict]) -> None:
+        case, event = item
+        if case in self.shown:
+            self.shown[case].update(event)
+
+
+@dataclass
+class _Requested:
+    """``stop`` of a case run in this process: the interrupt's flag."""
+
+    interrupt: Any
+
+    def is_set(self) -> bool:
+        return bool(self.interrupt.requested())
 
 
 def reproduce(opts: Options) -> dict:

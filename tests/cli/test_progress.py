@@ -1,0 +1,134 @@
+"""Progress display and Ctrl-C of long commands (issue 22): solver_service.progress and .interrupt.
+
+The display is fed the solver's own event dicts (the keys ``protocols/beat.py`` reports); the
+Ctrl-C test runs ``hermite-heart solve`` on a real beat in a subprocess and interrupts it.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from shared import document_files
+from shared.solution_document import SolutionDocument
+from solver_service.progress import RunProgress
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "examples"))
+
+
+def beat_events(beats: int, cycle_s: float, dt: float):
+    """The event stream of a beat run: per time step two Newton iterations, then the accepted step."""
+    n = round(beats * cycle_s / dt)
+    for k in range(1, n + 1):
+        t = k * dt
+        beat = min(int((t - 1e-9) // cycle_s) + 1, beats)
+        common = {"beat": beat, "t": t, "cycle_time": t - (beat - 1) * cycle_s, "phase": "ejection"}
+        cav = {"lv": {"p_mmHg": 80.0 + k}}
+        for it in (0, 1):
+            yield {**common, "newton_iteration": it, "accepted": False, "cavities": cav}
+        yield {
+            **common,
+            "newton_iteration": 2,
+            "accepted": True,
+            "cavities": {"lv": {"p_mmHg": 80.0 + k, "V_mL": 100.0 - k / 10}},
+        }
+
+
+def test_a_log_gets_a_start_line_and_one_line_per_beat():
+    out = io.StringIO()  # not a TTY: lines, no bar
+    shown = RunProgress(beats=3, cycle_s=0.5, label="job1", stream=out)
+    for event in beat_events(3, 0.5, 0.01):
+        shown.update(event)
+    shown.close("succeeded")
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("job1 beat 1/3 started")
+    done = [line for line in lines if " done at t " in line]
+    assert [d.split(" done")[0] for d in done] == ["job1 beat 1/3", "job1 beat 2/3", "job1 beat 3/3"]
+    assert "t 0.500 s" in done[0] and "t 1.500 s" in done[2]
+    # the ETA is given while beats remain, and the cavities at the end of each beat
+    assert "ETA" in done[0] and "ETA" not in done[2] and "LV 130 mmHg 95.0 mL" in done[0]
+    assert lines[-1].startswith("job1 succeeded at t 1.500 s after ")
+    assert len(lines) == 5
+
+
+def test_sampled_events_from_a_service_still_give_each_beat_once():
+    # A client following a job sees only some events (the status at each poll): a beat's end is
+    # seen once a later beat reports, even when no accepted event at its last step was sampled.
+    out = io.StringIO()
+    shown = RunProgress(beats=2, cycle_s=0.5, stream=out)
+    events = list(beat_events(2, 0.5, 0.01))
+    for event in events[::7]:
+        shown.update(event)
+    shown.update(events[-1])
+    shown.update(events[-1])
+    done = [line for line in out.getvalue().splitlines() if " done at t " in line]
+    assert [d.split(" done")[0] for d in done] == ["beat 1/2", "beat 2/2"]
+
+
+def test_on_a_terminal_a_bar_shows_beat_time_phase_newton_and_eta():
+    out = io.StringIO()
+    shown = RunProgress(beats=2, cycle_s=0.5, stream=out, tty=True)
+    events = list(beat_events(2, 0.5, 0.01))
+    for event in events[: len(events) * 3 // 4]:  # up to the accepted step at t = 0.75 s
+        shown.update(event)
+    time.sleep(0.05)
+    shown.update(events[len(events) * 3 // 4 - 1])
+    text = out.getvalue()
+    shown.close()
+    last = text.replace("\r", "\n").strip().splitlines()[-1]
+    assert "beat 2/2" in last and "ejection" in last and "Newton" in last and "LV" in last
+    # counts simulated ms (750 of 1000) and tqdm's remaining time [elapsed<remaining]
+    assert "750/1000 ms" in last and "<" in last.split("[")[1] and "t=250 ms" in last
+    assert " done at t " not in text  # no log lines on a terminal
+
+
+def test_a_load_ramp_counts_its_load_fraction():
+    out = io.StringIO()
+    shown = RunProgress(stream=out, tty=True)
+    for step, lam in enumerate((0.25, 0.5), start=1):
+        shown.update({"step": step, "load_fraction": lam, "newton_iteration": 3, "residual": 1e-3})
+        shown.update({"step": step, "load_fraction": lam, "newton_iteration": 0, "residual": 1e-12})
+    text = out.getvalue()
+    shown.close()
+    assert "500/1000" in text.replace("\r", "\n").strip().splitlines()[-1]
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_solve_keeps_the_converged_part_and_exits_130(tmp_path):
+    from beat_lv import beat_request
+
+    doc = beat_request((4, 1, 1), beats=2, dt=0.01, dt_max=0.02, prerun_beats=1, state_every_ms=20.0)
+    doc["beat"].pop("heart_rate_bpm")
+    doc["beat"].update(cycle_length_s=0.5, relaxed_after_s=0.0)
+    request = tmp_path / "beat.json"
+    document_files.save(doc, request)
+    out = tmp_path / "sol.npz"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "solver_service", "solve", str(request), "--out", str(out)],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # stderr is a pipe (a log): the time loop's start line says the beat has begun
+    started = proc.stderr.readline()
+    assert "beat 1/2 started" in started, started
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "interrupted: the converged part" in stderr
+    sol = SolutionDocument.from_dict(document_files.load(out))
+    assert sol.outcome == "cancelled" and sol.series["t"].size >= 2
+    # what was kept is the run up to its stop: no beat finished (or fewer than asked)
+    assert len(sol.beat["beats"]) < 2 and sol.time.size >= 1
+    assert stdout.startswith("cancelled: ")
