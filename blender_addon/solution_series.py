@@ -156,6 +156,8 @@ def _unfinished_beat(sol: SolutionDocument, beats: list[dict[str, Any]]) -> dict
     t_last = float(sol.time[-1])
     if t_last <= t_start + 1e-9:
         if not beats:
-            raise DocumentError("beat.beats", "the run converged no time step after its start")
+            raise DocumentError(
+                "beat.beats", f"the run stopped before a state was sampled after t = {t_start:g} s"
+            )
         return None
     return {"t_start": t_start, "t_end": t_last}

@@ -75,6 +75,7 @@ class RunProgress:
     _beats_done: int = 0
     _t: float = 0.0
     _started: bool = False
+    _first: tuple[float, float] | None = None  # (wall clock, simulated progress) of the first event
     _start: float = field(default_factory=time.monotonic)
     _last: dict[str, Any] = field(default_factory=dict)
 
@@ -83,8 +84,11 @@ class RunProgress:
             isatty = getattr(self.stream, "isatty", None)
             self.tty = bool(isatty and isatty())
         if self.tty:
-            from tqdm import tqdm
-
+            try:
+                from tqdm import tqdm
+            except ImportError:  # e.g. Blender's own Python running tools/headless.py: lines
+                self.tty = False
+                return
             beat = self.beats > 0
             self._bar = tqdm(
                 total=round(1000 * self.beats * self.cycle_s) if beat else 1000,
@@ -107,15 +111,19 @@ class RunProgress:
         return f"{self.label} " if self.label else ""
 
     def eta_s(self) -> float | None:
-        """Wall seconds left at the rate so far (simulated time per wall second); None before any."""
-        elapsed = time.monotonic() - self._start
+        """Wall seconds left at the rate so far (simulated time per wall second since the first
+        event: a beat's pre-run and inflation do not count); None before a rate is known."""
+        if self._first is None:
+            return None
+        wall0, done0 = self._first
+        elapsed = time.monotonic() - wall0
         if self.beats > 0:
             done, total = self._t, self.total_s
         else:
             done, total = self._done / 1000.0, 1.0
-        if done <= 0 or elapsed <= 0:
+        if done <= done0 or elapsed <= 0:
             return None
-        return max(0.0, elapsed * (total - done) / done)
+        return max(0.0, elapsed * (total - done) / (done - done0))
 
     def update(self, event: dict[str, Any] | None) -> None:
         """Show one progress event (a beat's or a ramp's, see the module docstring)."""
@@ -131,6 +139,8 @@ class RunProgress:
         t = event.get("t")
         if isinstance(t, (int, float)):  # the step being solved (a job's status samples few events)
             self._t = max(self._t, float(t))
+            if self._first is None:
+                self._first = (time.monotonic(), self._t)
         beat = int(event["beat"])
         if not self._started:
             self._started = True
@@ -164,6 +174,8 @@ class RunProgress:
             if self._bar is not None and now > self._done:
                 self._bar.update(now - self._done)
             self._done = max(self._done, now)
+            if self._first is None:
+                self._first = (time.monotonic(), self._done / 1000.0)
         if self._bar is not None:
             self._bar.set_postfix_str(
                 f"step {event.get('step', '?')} λ={float(event['load_fraction']):.3f} "

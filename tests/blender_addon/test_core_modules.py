@@ -254,3 +254,19 @@ def test_beat_progress_reads_as_beat_time_phase_and_pressure(core):
     assert sc.progress_text(st) == "beat 2, t 0.400 s, ejection, Newton 3, LV 101 mmHg, 88 mL"
     assert sc.progress_fraction(st, total_s=2.4) == 0.5
     assert sc.progress_fraction({"state": "running", "progress": {"load_fraction": 0.3}}) == 0.3
+
+
+def test_a_requeued_job_shows_as_resuming_and_a_silent_service_as_reconnecting(core):
+    sc = _mod(core, "service_client")
+    note = "re-queued after a server restart (it was running at step 40); it resumes from its last checkpoint"
+    queued = {"state": "queued", "attempts": 1, "note": note}
+    assert sc.shown_state(queued) == "resuming"
+    assert sc.progress_text(queued) == f"resuming: {note}"
+    running = {"state": "running", "attempts": 1, "progress": {"beat": 1, "t": 0.3, "cycle_time": 0.3}}
+    assert sc.shown_state(running) == "resuming" and sc.progress_text(running) == "beat 1, t 0.300 s"
+    # a first attempt is what the service says; final states are never shown as resuming
+    assert sc.shown_state({"state": "running", "attempts": 0}) == "running"
+    assert sc.shown_state({"state": "succeeded", "attempts": 2}) == "succeeded"
+    silent = {"state": "reconnecting", "note": "cannot reach http://127.0.0.1:1"}
+    assert sc.shown_state(silent) == "reconnecting" and "does not answer" in sc.progress_text(silent)
+    assert sc.progress_fraction(silent) == 0.0

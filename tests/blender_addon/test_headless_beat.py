@@ -37,7 +37,7 @@ def _command(*args: str) -> list[str]:
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT)}
+    return {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
 
 
 def _check_scene(blend: Path, chambers=("lv", "rv")) -> dict:
@@ -101,6 +101,7 @@ def test_headless_beat_writes_shape_keys_and_lv_rv_metrics(addon, tmp_path):
 
 def test_ctrl_c_cancels_the_job_loads_its_converged_part_and_exits_130(addon, tmp_path):
     from hermite_heart import document_blob
+    from hermite_heart.service_client import ServiceClient
 
     blend = tmp_path / "stopped.blend"
     proc = subprocess.Popen(
@@ -122,15 +123,20 @@ def test_ctrl_c_cancels_the_job_loads_its_converged_part_and_exits_130(addon, tm
         text=True,
     )
     try:
-        deadline = time.monotonic() + 600
-        seen = []
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
+        url = ""
+        while not url and (line := proc.stdout.readline()):  # "... on http://127.0.0.1:PORT"
+            url = line.rsplit(" on ", 1)[-1].strip() if " on http://" in line else ""
+        job, seen = "", []
+        while not job and (line := proc.stderr.readline()):  # "job <id>"
             seen.append(line)
-            if "beat 1/2 started" in line or not line:
-                break
-        assert "beat 1/2 started" in seen[-1], "".join(seen)[-3000:]
-        time.sleep(2.0)  # some more time steps converge
+            job = line.split()[1] if line.startswith("job ") else ""
+        assert url and job, "".join(seen)[-3000:]
+        client = ServiceClient(url)
+        # Ctrl-C once a few states are sampled (every 20 ms): there is a converged part to load
+        deadline = time.monotonic() + 600
+        while (client.status(job).get("progress") or {}).get("t", 0.0) < 0.1:
+            assert time.monotonic() < deadline and proc.poll() is None, "".join(seen)[-3000:]
+            time.sleep(0.2)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=600)
     finally:
