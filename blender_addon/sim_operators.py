@@ -3,8 +3,14 @@
 ``heart.simulate`` has two paths: ``invoke`` (the UI) submits on a worker thread
 (:class:`.service_client.JobFollower`) and follows the job from a modal timer, so Blender stays
 responsive, shows progress and can cancel (Esc, or the Cancel button); ``execute`` (scripts,
-``--background``) submits and waits. Both finish in :func:`apply_solution`: shape keys on the
-preview and a PV image (``../shared/docs/ecosystem.md`` §(c) "Don't block the UI").
+``--background``) submits and waits (``wait=False``: submits and returns; ``heart.load_job``
+loads later). Both finish in :func:`apply_solution`: shape keys on the preview and a PV image
+(``../shared/docs/ecosystem.md`` §(c) "Don't block the UI").
+
+Work is never lost (issue 22): a cancelled or failed job's converged part loads like a result
+(a beat: the unfinished beat, marked stopped); a service that stops answering is asked again
+(``reconnecting``) and a job it re-queued after a restart shows as ``resuming``; Simulate on an
+object whose job (:data:`JOB_PROP`) is still queued or running follows that job.
 """
 
 from __future__ import annotations
@@ -149,20 +155,25 @@ FOLLOWED_STATES = ("submitting", "queued", "running", "resuming", "reconnecting"
 RECONNECT_S = 300.0  # how long a silent service (a restart) is asked again before giving up
 
 
-def submit_or_reattach(
-    context: bpy.types.Context, client: ServiceClient, obj: bpy.types.Object, request: dict
-) -> tuple[str, bool]:
-    """(job id, reattached): the object's job if the service still runs it, else a new job."""
+def running_job(client: ServiceClient, obj: bpy.types.Object) -> str:
+    """The id of ``obj``'s last job if the service still has it queued or running, else ""."""
     job = str(obj.get(JOB_PROP, ""))
+    if not job:
+        return ""
+    try:
+        state = client.status(job).get("state")
+    except ServiceError as exc:
+        if exc.status != 404:  # 404: the service no longer has it (deleted): submit again
+            raise
+        return ""
+    return job if state in ("queued", "running") else ""
+
+
+def submit_or_reattach(client: ServiceClient, obj: bpy.types.Object, request: dict) -> tuple[str, bool]:
+    """(job id, reattached): ``obj``'s job if the service still runs it, else a new job."""
+    job = running_job(client, obj)
     if job:
-        try:
-            state = client.status(job).get("state")
-        except ServiceError as exc:
-            if exc.status != 404:  # 404: the service forgot it (deleted): submit again
-                raise
-            state = None
-        if state in ("queued", "running"):
-            return job, True
+        return job, True
     job = client.submit(request)
     obj[JOB_PROP] = job
     return job, False
@@ -229,7 +240,7 @@ class HEART_OT_simulate(bpy.types.Operator):
             client = client_from_preferences(context)
             request = request_for(context, obj)
             total = _total_time(request)
-            job, again = submit_or_reattach(context, client, obj, request)
+            job, again = submit_or_reattach(client, obj, request)
             s.job_id, s.job_state = job, "queued"
             s.job_message = "following the job already running" if again else ""
             if not self.wait:
@@ -255,14 +266,10 @@ class HEART_OT_simulate(bpy.types.Operator):
         try:
             client = client_from_preferences(context)
             request = request_for(context, obj)
-            job = str(obj.get(JOB_PROP, ""))
-            again = bool(job) and client.status(job).get("state") in ("queued", "running")
-        except ServiceError as exc:
-            if exc.status != 404:
-                return self._fail(context, str(exc))
-            again = False
-        except DocumentError as exc:
+            job = running_job(client, obj)
+        except (ServiceError, DocumentError) as exc:
             return self._fail(context, str(exc))
+        again = bool(job)
         self._source = obj.name
         self._total = _total_time(request)
         self._follower = JobFollower(client, None if again else request, reconnect_s=RECONNECT_S)

@@ -419,7 +419,10 @@ def cmd_beat(args) -> int:
             f"(dt {s.dt_ms:g} ms, fixed {s.fixed_face_set!r}) on {url}"
         )
         code = follow()
-    preview = next(o for o in bpy.data.objects if o.get("hermite_kind") == "preview")
+    preview = next((o for o in bpy.data.objects if o.get("hermite_kind") == "preview"), None)
+    if preview is None or "hermite_solution" not in preview:  # interrupted before anything converged
+        _save(out)
+        return code
     keys = preview.data.shape_keys
     js, cs = write_metrics(preview, out)
     _save(out)

@@ -142,7 +142,10 @@ def main(argv: list[str] | None = None) -> int:
     from shared.solution_document import SolutionDocument
     from solver_service.export import export_series
 
-    preview = next(o for o in bpy.data.objects if o.get("hermite_kind") == "preview")
+    preview = next((o for o in bpy.data.objects if o.get("hermite_kind") == "preview"), None)
+    if preview is None or "hermite_solution" not in preview:  # interrupted before anything converged
+        print(f"nothing to export; the scene is saved in {blend}")
+        return code
     solution = document_blob.decode(preview["hermite_solution"])
     doc = MeshDocument.from_dict(display.preview_document(preview).to_dict())
     scene = bpy.context.scene
