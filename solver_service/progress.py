@@ -17,6 +17,7 @@ line in both cases.
 from __future__ import annotations
 
 import math
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -90,13 +91,17 @@ class RunProgress:
                 self.tty = False
                 return
             beat = self.beats > 0
+            size = shutil.get_terminal_size((100, 24))
             self._bar = tqdm(
                 total=round(1000 * self.beats * self.cycle_s) if beat else 1000,
                 file=self.stream,
                 unit="ms" if beat else "‰",
                 desc=self._prefix() + ("beat" if beat else "load"),
                 ascii=not _utf8(self.stream),
-                dynamic_ncols=True,
+                # the terminal's size, or COLUMNS/LINES, or 100 x 24: a pseudo-terminal without a
+                # size (e.g. under `script`) reports 0 x 0, where tqdm would draw nothing
+                ncols=size.columns,
+                nrows=size.lines,
                 position=self.position,
                 bar_format="{desc}{percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {unit} "
                 "[{elapsed}<{remaining}{postfix}]",

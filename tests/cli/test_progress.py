@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -88,6 +89,52 @@ def test_on_a_terminal_a_bar_shows_beat_time_phase_newton_and_eta():
     # counts simulated ms (750 of 1000) and tqdm's remaining time [elapsed<remaining]
     assert "750/1000 ms" in last and "<" in last.split("[")[1] and "t=250 ms" in last
     assert " done at t " not in text  # no log lines on a terminal
+
+
+def test_a_real_terminal_gets_the_bar_even_one_without_a_size():
+    # stderr on a pseudo-terminal (as `script`, CI runners and ssh without a size give): isatty()
+    # is true and the size 0 x 0, where tqdm on its own draws nothing
+    import pty
+
+    code = (
+        "import sys; sys.path.insert(0, 'tests/cli')\n"
+        "from test_progress import beat_events\n"
+        "from solver_service.progress import RunProgress\n"
+        "shown = RunProgress(beats=2, cycle_s=0.5, label='job1')\n"
+        "assert shown.tty\n"
+        "for e in beat_events(2, 0.5, 0.01): shown.update(e)\n"
+        "shown.close('succeeded')\n"
+    )
+    master, slave = pty.openpty()
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        env={**env, "PYTHONPATH": str(ROOT)},
+        stderr=slave,
+        stdout=subprocess.DEVNULL,
+    )
+    os.close(slave)
+    chunks = []
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # read as it writes: a full pty buffer would block it
+        ready, _, _ = select.select([master], [], [], 0.5)
+        if ready:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:  # the child closed its end and all was read
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+        elif proc.poll() is not None:
+            break
+    os.close(master)
+    proc.wait(10)
+    text = b"".join(chunks).decode("utf-8", "replace")
+    assert proc.returncode == 0, text
+    assert "job1 beat 2/2" in text and "1000/1000 ms" in text and "Newton 2" in text
+    assert "job1 succeeded at t 1.000 s" in text and " done at t " not in text
 
 
 def test_a_load_ramp_counts_its_load_fraction():
