@@ -208,7 +208,14 @@ def test_follower_thread_reports_and_cancels(addon, service):
     last = None
     while not follower.messages.empty():
         last = follower.messages.get()
-    assert last is not None and last[0] == "error" and "cancelled" in last[1]
+    # the steps converged before the cancel are kept: they come back to load ("partial"), or,
+    # when none had converged, the reason alone ("error")
+    assert last is not None and last[0] in ("partial", "error")
+    if last[0] == "partial":
+        solution, text = last[1]
+        assert solution["outcome"] == "cancelled" and len(solution["parameters"]) >= 1 and "cancelled" in text
+    else:
+        assert "cancelled" in last[1]
 
 
 def test_remote_url_needs_online_access(addon):
