@@ -158,7 +158,10 @@ class RunProgress:
             self._bar.set_description(f"{self._prefix()}beat {beat}/{self.beats}", refresh=False)
             post = []
             if isinstance(event.get("cycle_time"), (int, float)):
-                post.append(f"t={1000 * event['cycle_time']:.0f} ms")
+                c = float(event["cycle_time"])
+                if c < 1e-9 and self._t > 0:  # the end of a beat, not the start of the next
+                    c = self.cycle_s
+                post.append(f"t={1000 * c:.0f} ms")
             if event.get("phase"):
                 post.append(str(event["phase"]))
             if isinstance(event.get("newton_iteration"), int):

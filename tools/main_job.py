@@ -131,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"submitting a passive inflation to {url} ({args.pressure} kPa in {args.steps} steps) ...")
         headless.heart_object(obj.name)
         code = headless.follow()
-        print(f"job {s.job_id}: {s.job_state}{'; ' + s.job_message if s.job_message != 'loaded' else ''}")
+        if s.job_message != "loaded":  # a stopped job: what was loaded of it
+            print(s.job_message)
         blend = out / "heart.blend"
         bpy.ops.wm.save_as_mainfile(filepath=str(blend))
 
