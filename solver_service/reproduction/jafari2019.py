@@ -102,10 +102,15 @@ class Options:
     infarct_set: str | None = None
     infarct_seed: str = "apical-anterior"
     extra: dict[str, Any] = field(default_factory=dict)
-    progress: bool = True  # a bar per case on a terminal, a line per beat in a log (stderr)
+    # how the run is shown and stopped, not what it computes (UNRECORDED_OPTIONS: not in the
+    # provenance): a bar per case on a terminal, a line per beat in a log (stderr)
+    progress: bool = True
     # Ctrl-C (a solver_service.interrupt.StopOnInterrupt): the cases stop between time steps and
     # the tables use the beats both completed, as with a time limit
     interrupt: Any = None
+
+
+UNRECORDED_OPTIONS = ("progress", "interrupt")
 
 
 def heart_mesh(name: str, resolution: str = "coarse", geometry: str = "ed") -> MeshDocument:
@@ -478,7 +483,11 @@ def reproduce(opts: Options) -> dict:
         peaks.append(float(sum(r["peak_rss_mb"] for r in conv["results"].values())))
     prov = {
         "reproduction": "jafari2019",
-        "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in opts.__dict__.items()},
+        "options": {
+            k: (str(v) if isinstance(v, Path) else v)
+            for k, v in opts.__dict__.items()
+            if k not in UNRECORDED_OPTIONS
+        },
         "versions": versions(),
         "mesh": {
             "name": opts.mesh,
