@@ -20,16 +20,20 @@ from __future__ import annotations
 import os
 import platform
 import resource
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from multiprocessing.managers import SyncManager
 from pathlib import Path
 from typing import Any
 
 from shared import document_files
 from shared.errors import DocumentError
 from shared.mesh_document import MeshDocument
+from shared.templates import resolution as template_resolution
 
 from . import report
 from .infarct import SEEDS, TARGET_FRACTION, grow_infarct, region_of_set
@@ -37,92 +41,34 @@ from .protocol import DT_S, jafari_request, with_element_set, with_fibres
 
 INFARCT_SET = "infarct"
 CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's names
-# Template resolutions (biventricular k, rows): coarse (the default and --quick), its refinement
-# (k and rows one higher: --convergence) and draft (one lower), all with the regular insertion
-# (whose rv_depth the geometries below are sized for). The RV's insertion wedges stand on the LV
-# column either side of the septum and on the cap row below it; with uniform columns (the
-# template's default) those are 77/k degrees wide, so the RV free wall was 40 mL at k 2, 37 at k 3,
-# 33 at k 4 and the "refinement" changed the geometry: RV work moved 21 % from k 2 to k 3
-# (docs/reproduction-record.md "The mesh and its convergence"). INSERTION_BAND_DEG fixes the side
-# columns' width at every k (RV wall 31.8 / 31.2 / 30.8 mL at k 3 / 4 / 5). On the beat, RV work
-# still moved 7.1 % from k 3 to k 4 and 4.6 % from k 4 to k 5 (the other headline numbers <= 2.9 %
-# and <= 1.4 %): coarse = k 4.
-# k 2 is not used: its RV cap-row wedges span the half cap to the apex (min scaled Jacobian 0.02).
-# Min scaled Jacobian 0.231 / 0.281 / 0.282, infarct 15.2 / 14.8 / 15.1 % (draft / coarse / refined).
-INSERTION_BAND_DEG = 15.0
+# The reproduction's resolution names on the one table of template resolutions
+# (shared.templates.resolution, where the choice of each mesh is argued): the biventricular
+# coarse (the default and --quick, k 4) is the table's "default", its refinement (--convergence)
+# "fine" and draft (k 3) "coarse"; the four-chamber coarse is the table's smallest mesh.
+LEVEL_OF = {
+    "biventricular": {"draft": "coarse", "coarse": "default", "refined": "fine"},
+    "four-chamber": {"coarse": "coarse", "refined": "fine"},
+}
 RESOLUTIONS = {
-    "draft": {"k": 3, "rows": 3, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
-    "coarse": {"k": 4, "rows": 4, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
-    "refined": {"k": 5, "rows": 5, "insertion": "regular", "insertion_band": INSERTION_BAND_DEG},
+    name: template_resolution.RESOLUTIONS["biventricular"][level]
+    for name, level in LEVEL_OF["biventricular"].items()
+}
+FOUR_CHAMBER_RESOLUTIONS = {
+    name: template_resolution.RESOLUTIONS["four-chamber"][level]
+    for name, level in LEVEL_OF["four-chamber"].items()
 }
 REFINEMENT = {"draft": "coarse", "coarse": "refined"}
-# Biventricular template geometries (mm; shared.templates.biventricular parameters):
-# - "unloaded" (default): the zero-pressure reference itself, sized to the paper's unloaded volumes
-#   (LV 49 / RV 47 mL): the LV of ``lv-ellipsoid --size human`` (endocardium 19 x 46, epicardium
-#   33.5 x 56, base plane 14 mm; LV cavity 49.8 mL, LV wall 129.5 mL) with the RV 15 mm deep and a
-#   4 mm free wall (cavity 46.7 mL, free wall 31.2 mL, coarse mesh). The beat inflates it to the
-#   pre-run EDP.
-# - "ed": the template's own end-diastolic-sized defaults (LV 115.5 / RV 129.0 mL coarse), to be unloaded
-#   first (--unload klotz|fixed-point). Deflating it by 45 % leaves a reference in which ED fibres
-#   are stretched only ~4 % (sarcomere 2.08 um instead of 2.2-2.3): the wall folds instead of
-#   shortening, the length-dependent Lumens activation stays weak and the healthy EF is ~23 %.
-GEOMETRIES: dict[str, dict[str, Any]] = {
-    "unloaded": {
-        "lv_endo": (19.0, 46.0),
-        "lv_epi": (33.5, 56.0),
-        "base_z": 14.0,
-        "rv_depth": 15.0,
-        "rv_wall": 4.0,
-    },
-    "ed": {},
-}
-# Four-chamber template (shared.templates.four_chamber): k elements across a sector, rows_v
-# ventricular and rows_a atrial rows (k >= 4, rows_v >= 5, rows_a >= 4 leave room for the
-# orifices). Coarse: the smallest (230 elements, min scaled Jacobian 0.284 on the unloaded
-# geometry with the insertion band below, 0.244 without); refined: 376 elements (0.240). The
-# template's default k 5, rows 8/6 (430 elements) inverts an element on the unloaded geometry
-# (min scaled Jacobian -0.11), so it is not used.
-# The insertion band as on the biventricular mesh (INSERTION_BAND_DEG): with uniform columns the
-# RV/RA sheet's wedges thinned with k (RV free wall 31.8 -> 30.1 mL, RA 12.0 -> 11.1 mL from k 4
-# to k 5) and the refinement's RV work moved 6.5 % (beat 1, 2026-12-15); with the band the RV
-# wall is 30.0 / 30.0 mL and the RA 11.3 / 11.0 mL, and the RV work still moves 6.2 %: the work
-# of a low-pressure loop compounds its stroke volume's +3.0 % and peak's +2.2 % (README "Mesh
-# convergence").
-FOUR_CHAMBER_RESOLUTIONS = {
-    "coarse": {"k": 4, "rows_v": 5, "rows_a": 4, "insertion_band": INSERTION_BAND_DEG},
-    "refined": {"k": 5, "rows_v": 7, "rows_a": 5, "insertion_band": INSERTION_BAND_DEG},
-}
-# Four-chamber geometries: "unloaded" the ventricles of the unloaded biventricular geometry
-# (cavities LV 49.8 / RV 46.3 mL, paper 49 / 47) with the atria scaled with the mitral ring
-# (LA endocardium 21 x 20 mm: LA 31.0 / RA 25.0 mL at zero pressure; R1's atria hold 70 mL at
-# ~4-8 mmHg); "ed" the template's own end-diastolic size (LV 115 / RV 128 / LA 79 / RA 74 mL).
-FOUR_CHAMBER_GEOMETRIES: dict[str, dict[str, Any]] = {
-    "unloaded": {
-        "lv_endo": (19.0, 46.0),
-        "lv_epi": (33.5, 56.0),
-        "base_z": 14.0,
-        "la_axes": (21.0, 20.0),
-        "rv_depth": 15.0,
-        "ra_depth": 10.0,
-    },
-    "ed": {},
-}
+GEOMETRIES = template_resolution.GEOMETRIES["biventricular"]
+FOUR_CHAMBER_GEOMETRIES = template_resolution.GEOMETRIES["four-chamber"]
 
 
 def template_options(name: str, resolution: str = "coarse", geometry: str = "ed") -> dict[str, Any]:
     """Template keyword arguments of a mesh name, resolution and geometry (DocumentError if unknown)."""
-    if name not in ("biventricular", "four-chamber"):
+    if name not in LEVEL_OF:
         raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
-    resolutions, geometries = (
-        (RESOLUTIONS, GEOMETRIES)
-        if name == "biventricular"
-        else (FOUR_CHAMBER_RESOLUTIONS, FOUR_CHAMBER_GEOMETRIES)
-    )
-    if resolution not in resolutions:
-        raise DocumentError("resolution", f"must be one of {sorted(resolutions)}, got {resolution!r}")
-    if geometry not in geometries:
-        raise DocumentError("geometry", f"must be one of {sorted(geometries)}, got {geometry!r}")
-    return {**resolutions[resolution], **geometries[geometry]}
+    if resolution not in LEVEL_OF[name]:
+        raise DocumentError("resolution", f"must be one of {sorted(LEVEL_OF[name])}, got {resolution!r}")
+    return template_resolution.resolution_options(name, LEVEL_OF[name][resolution], geometry)
 
 
 @dataclass(frozen=True)
@@ -156,6 +102,15 @@ class Options:
     infarct_set: str | None = None
     infarct_seed: str = "apical-anterior"
     extra: dict[str, Any] = field(default_factory=dict)
+    # how the run is shown and stopped, not what it computes (UNRECORDED_OPTIONS: not in the
+    # provenance): a bar per case on a terminal, a line per beat in a log (stderr)
+    progress: bool = True
+    # Ctrl-C (a solver_service.interrupt.StopOnInterrupt): the cases stop between time steps and
+    # the tables use the beats both completed, as with a time limit
+    interrupt: Any = None
+
+
+UNRECORDED_OPTIONS = ("progress", "interrupt")
 
 
 def heart_mesh(name: str, resolution: str = "coarse", geometry: str = "ed") -> MeshDocument:
@@ -181,11 +136,26 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def run_case(case: str, request: dict, out_dir: str, deadline: float | None = None) -> dict:
+def _ignore_sigint() -> None:
+    # Ctrl-C at the terminal reaches the whole process group: the main process asks the cases to
+    # stop (``stop``), so the workers and the manager serving the queue must not die of it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_case(
+    case: str,
+    request: dict,
+    out_dir: str,
+    deadline: float | None = None,
+    events: Any = None,
+    stop: Any = None,
+) -> dict:
     """Worker: run one beat request, save its solution document, return a small summary.
 
-    ``deadline`` (``time.time()`` seconds): the run stops between time steps once it passes and
-    keeps the beats completed by then (``outcome: cancelled``).
+    ``deadline`` (``time.time()`` seconds) or ``stop`` (an event, set on Ctrl-C): the run stops
+    between time steps and keeps the beats completed by then (``outcome: cancelled``).
+    ``events`` (a queue, or anything with ``put``) gets ``(case, progress event)``: every
+    accepted time step, and Newton iterations at most every 0.5 s.
     """
     from shared.simulation_request import SimulationRequest
 
@@ -199,16 +169,12 @@ def run_case(case: str, request: dict, out_dir: str, deadline: float | None = No
 
     def progress(p: dict) -> None:
         now = time.perf_counter()
-        if p.get("accepted") and now - last[0] > 30.0:
+        if events is not None and (p.get("accepted") or now - last[0] > 0.5):
             last[0] = now
-            cav = ", ".join(
-                f"{c.upper()} {v['p_mmHg']:.1f} mmHg {v.get('V_mL', float('nan')):.1f} mL"
-                for c, v in p["cavities"].items()
-            )
-            _log(f"[{case}] {now - t0:6.0f} s  beat {p['beat']}  t = {p['t']:.3f} s  {p['phase']:<22} {cav}")
+            events.put((case, p))
 
     def should_stop() -> bool:
-        return deadline is not None and time.time() > deadline
+        return (deadline is not None and time.time() > deadline) or (stop is not None and stop.is_set())
 
     # through run_simulation, which holds BLAS to HERMITE_HEART_BLAS_THREADS (default 1) threads:
     # two cases on two cores with OpenBLAS's own 2 threads each made a four-chamber MUMPS
@@ -349,18 +315,38 @@ def run_cases(
     names = {c: f"{c}{tag}" for c in requests}
     results: dict[str, dict] = {}
     side = None
+    shown = _displays(requests, names, beats, opts.progress)
     if opts.workers > 1:
-        with ProcessPoolExecutor(max_workers=min(opts.workers, 2)) as pool:
-            futs = {c: pool.submit(run_case, names[c], r, str(out), deadline) for c, r in requests.items()}
-            if while_running is not None:
-                side = while_running(requests["healthy"])
-            for c, f in futs.items():
-                results[c] = f.result()
+        manager = SyncManager()  # the progress queue and the stop event shared with the workers
+        manager.start(_ignore_sigint)
+        try:
+            events, stop = manager.Queue(), manager.Event()
+            if opts.interrupt is not None:
+                opts.interrupt.on_request(stop.set)
+            drain = threading.Thread(target=_drain, args=(events, shown), daemon=True)
+            drain.start()
+            with ProcessPoolExecutor(max_workers=min(opts.workers, 2), initializer=_ignore_sigint) as pool:
+                futs = {
+                    c: pool.submit(run_case, names[c], r, str(out), deadline, events, stop)
+                    for c, r in requests.items()
+                }
+                if while_running is not None:
+                    side = while_running(requests["healthy"])
+                for c, f in futs.items():
+                    results[c] = f.result()
+            events.put(None)
+            drain.join()
+        finally:
+            manager.shutdown()
     else:
         if while_running is not None:
             side = while_running(requests["healthy"])
+        direct = _Direct(shown)
+        stop = None if opts.interrupt is None else _Requested(opts.interrupt)
         for c, r in requests.items():
-            results[c] = run_case(names[c], r, str(out), deadline)
+            results[c] = run_case(names[c], r, str(out), deadline, direct, stop)
+    for d in shown.values():
+        d.close()
     sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
     for c, r in results.items():
         r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
@@ -371,6 +357,49 @@ def run_cases(
         report.write_json({"results": results}, out / "provenance.json")
         raise RuntimeError(f"no completed beat in {sorted(failed)}{tag}: {failed}")
     return results, sols, side
+
+
+def _displays(requests: dict, names: dict, beats: int, on: bool) -> dict:
+    """A progress display per case (bars stacked on a terminal, lines per beat in a log)."""
+    from ..progress import RunProgress
+
+    if not on:
+        return {}
+    out = {}
+    for i, (c, r) in enumerate(requests.items()):
+        b = r["beat"]
+        cycle = b.get("cycle_length_s") or 60.0 / float(b["heart_rate_bpm"])
+        out[names[c]] = RunProgress(beats=beats, cycle_s=float(cycle), label=f"[{names[c]}]", position=i)
+    return out
+
+
+def _drain(events: Any, shown: dict) -> None:
+    while (item := events.get()) is not None:
+        case, event = item
+        if case in shown:
+            shown[case].update(event)
+
+
+@dataclass
+class _Direct:
+    """``events`` of a case run in this process: straight to its display."""
+
+    shown: dict
+
+    def put(self, item: tuple[str, dict]) -> None:
+        case, event = item
+        if case in self.shown:
+            self.shown[case].update(event)
+
+
+@dataclass
+class _Requested:
+    """``stop`` of a case run in this process: the interrupt's flag."""
+
+    interrupt: Any
+
+    def is_set(self) -> bool:
+        return bool(self.interrupt.requested())
 
 
 def reproduce(opts: Options) -> dict:
@@ -454,7 +483,11 @@ def reproduce(opts: Options) -> dict:
         peaks.append(float(sum(r["peak_rss_mb"] for r in conv["results"].values())))
     prov = {
         "reproduction": "jafari2019",
-        "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in opts.__dict__.items()},
+        "options": {
+            k: (str(v) if isinstance(v, Path) else v)
+            for k, v in opts.__dict__.items()
+            if k not in UNRECORDED_OPTIONS
+        },
         "versions": versions(),
         "mesh": {
             "name": opts.mesh,
