@@ -41,7 +41,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-HO = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # physiology.md §1.2 ventricle
+from shared.physiology.defaults import HO_JAFARI  # noqa: E402
+
+HO = HO_JAFARI.parameters()  # physiology.md §1.2 ventricle
 
 
 def _problem(circ: int, long: int, trans: int):

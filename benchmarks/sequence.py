@@ -35,6 +35,7 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from shared.physiology.defaults import HO_JAFARI
 from shared.simulation_request import SimulationRequest
 from shared.templates import lv_ellipsoid
 from solver_service.mechanics import newton as newton_module
@@ -43,7 +44,7 @@ from solver_service.mechanics.newton import NewtonOptions, solve
 from solver_service.mechanics.problem import PressureLoad, evaluate
 from solver_service.simulate import build
 
-HO_VENTRICLE = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # physiology.md §1.2 (kPa, -)
+HO_VENTRICLE = HO_JAFARI.parameters()  # physiology.md §1.2 (kPa, -)
 
 
 def request(
@@ -59,7 +60,11 @@ def request(
             "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_VENTRICLE}],
             # the stabilising penalty of the Land LV requests (solver_service/land.py: 3 x the
             # stiffness), with HO's a as the stiffness
-            "incompressibility": {"method": "mixed", "pressure": "continuous", "stabilisation": 3 * 0.684},
+            "incompressibility": {
+                "method": "mixed",
+                "pressure": "continuous",
+                "stabilisation": 3 * HO_JAFARI.a,
+            },
             "fibres": {
                 "rule": "land-helix",
                 "endo_deg": 90.0,

@@ -1,9 +1,10 @@
 """Write a heartbeat request for the human-size LV template: ``python examples/beat_lv.py [OUT.json]``.
 
-The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL), reduced Holzapfel–Ogden with
-the Jafari 2019 parameters (a 0.684, b 9.726, af 0.51, bf 15.779 kPa; ``../shared/docs/physiology.md``
-§1.2), helix fibres +60° (endocardium) to −60° (epicardium), the Lumens active stress (§2) with the
-calibrated ``sigma_scale``, the R1 closed loop with 0D atria and RV (§3.1), base fixed. Options: ``--mesh C
+The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL) beating on the one
+beat-request builder (:func:`shared.beat_request.build_beat_request`): reduced Holzapfel–Ogden of
+Jafari 2019, nodal helix fibres +60° (endocardium) to −60° (epicardium), the Lumens active stress
+with the calibrated ``sigma_scale``, the R1 closed loop with 0D atria and RV, base fixed (all from
+:mod:`shared.physiology.defaults`). Options: ``--mesh C
 L T`` element counts, ``--beats N``, ``--dt S``, ``--sigma-scale S``, ``--fit none|first-beat|every-beat``
 (``beat.circulation.fit``: the 0D LV refitted to the FE beat, ``solver_service/protocols/beat.py``);
 ``--mesh-file LV.json`` beats a derived LV of your own instead (e.g. one fitted to a segmentation, README
@@ -22,15 +23,15 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from shared import document_files
-from shared.fibres import FIELD, Chamber, heart_frames, with_frames
+from shared.beat_request import BeatChoices, build_beat_request
+from shared.fibres import FIELD
 from shared.mesh_document import MeshDocument
-from shared.simulation_request import BEAT_STABILISATION_KPA
-from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
+from shared.physiology import defaults
+from shared.simulation_request import BEAT_STABILISATION_KPA, SimulationRequest
+from shared.templates.lv_ellipsoid import lv_ellipsoid
 
-HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}
-# Lumens sigma_act scale calibrated on the 4x2x1 human LV (README "Heartbeat"): 0.5 gave EF 41.3 %
-# in beat 1, 0.6 gives 45.0 / 48.8 / 50.6 % in beats 1-3 (EF 40-70 % asked by issue 10).
-SIGMA_SCALE = 0.6
+HO_JAFARI = defaults.HO_JAFARI.parameters()  # kPa, -, kPa, - (shared.physiology.defaults)
+SIGMA_SCALE = defaults.ACTIVE.sigma_scale
 # Newton-Krylov (GMRES on the old factor) with rtol 1e-6: on the 8x4x1 LV, 30 systolic steps took
 # 45.8 s against 100.2 s for full Newton at 1e-8 (same script; p and V identical to 4 and 5 digits).
 STRATEGY, RTOL = "newton-krylov", 1e-6
@@ -39,10 +40,10 @@ STRATEGY, RTOL = "newton-krylov", 1e-6
 def beat_request(
     mesh=(6, 3, 1),
     beats: int = 3,
-    dt: float = 0.001,
-    dt_max: float = 0.005,
+    dt: float = defaults.REQUEST_DT_S,
+    dt_max: float = defaults.REQUEST_DT_MAX_S,
     sigma_scale: float = SIGMA_SCALE,
-    prerun_beats: int = 10,
+    prerun_beats: int = defaults.PRERUN_BEATS,
     state_every_ms: float = 10.0,
     strategy: str | None = STRATEGY,
     rtol: float = RTOL,
@@ -52,20 +53,13 @@ def beat_request(
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
-    ``mesh_doc`` replaces the template (then ``mesh`` is ignored): its fibres are nodal frames, its
-    own or the helix rule's, because the analytic ``land-helix`` rule assumes the template's
-    ellipsoids.
+    :func:`shared.beat_request.build_beat_request` (the physics and defaults of every beat) with
+    this example's steps (``dt`` 1 ms / ``dt_max`` 5 ms, relaxed after 0.55 s: a fine reference),
+    solver (``strategy``, ``rtol``) and ``stabilisation``. ``mesh_doc`` replaces the template (then
+    ``mesh`` is ignored): its fibres are its own nodal frames, or the helix rule's.
     """
-    endo, epi, _ = SIZES["human"]
     if mesh_doc is None:
         doc = lv_ellipsoid(*mesh, size="human")
-        fibres = {
-            "rule": "land-helix",
-            "endo_deg": 60.0,
-            "epi_deg": -60.0,
-            "endo": list(endo),
-            "epi": list(epi),
-        }
     else:
         missing = [
             f"face set {n!r}" for n in ("endocardium", "epicardium", "base") if n not in mesh_doc.face_sets
@@ -74,43 +68,33 @@ def beat_request(
         if missing:
             raise SystemExit(f"--mesh-file: the mesh has no {', '.join(missing)} (an LV needs them)")
         doc = mesh_doc
-        if FIELD not in doc.node_fields:
-            R = heart_frames(doc, [Chamber("ventricle", "LV", ("endocardium",), ("epicardium",))])
-            doc = with_frames(doc, R, rule={"rule": "helix", "endo_deg": 60.0, "epi_deg": -60.0})
-        fibres = {"rule": "nodal"}
-    return {
-        "format": "hermite-heart-simulation-request",
-        "version": 1,
-        "mesh": json.loads(json.dumps(doc.to_dict(), default=lambda a: a.tolist())),
-        "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_JAFARI}],
-        # κ/2 (J − 1)² on the mixed form (the beat default, 30 kPa): without it the 12x6x1 LV's
-        # volumetric modes went unstable in ejection (shared/simulation_request.py)
-        "incompressibility": {
-            "method": "mixed",
-            "pressure": "continuous",
-            "stabilisation": stabilisation,
+    choices = BeatChoices(
+        beats=beats,
+        dt_s=dt,
+        dt_max_s=dt_max,
+        relaxed_after_s=defaults.REQUEST_RELAXED_AFTER_S,
+        sigma_scale=sigma_scale,
+        prerun_beats=prerun_beats,
+        fit=fit,
+        fixed_face_set="base",
+        fe_chambers={"lv": "lv"},
+        state_every_ms=state_every_ms,
+        metadata={
+            "example": "examples/beat_lv.py",
+            "mesh": list(mesh) if mesh_doc is None else "file",
+            "fibres": "own" if FIELD in doc.node_fields else "helix rule",
         },
-        "fibres": fibres,
-        "constraints": [{"face_set": "base", "components": [0, 1, 2], "labels": "face"}],
-        "load_steps": {"count": 4, "max_cuts": 6},
-        "solver": {"max_iterations": 20, "rtol": rtol, "linear_solver": "auto"}
-        | ({} if strategy is None else {"strategy": strategy}),
-        "protocol": "beat",
-        "beat": {
-            "version": 1,
-            "heart_rate_bpm": 75,
-            "beats": beats,
-            "dt_s": dt,
-            "dt_max_s": dt_max,
-            "activation": [{"element_set": None, "onset_s": 0.0}],
-            "active": {"model": "lumens", "sigma_scale": sigma_scale, "transverse_fraction": 0.3},
-            # fit: the 0D LV refitted to the FE beat 1, circulation re-seeded (periodic from beat 2)
-            "circulation": {"model": "R1", "prerun_beats": prerun_beats, "fit": fit},
-            "fe_chambers": {"lv": "lv"},
-            "output": {"state_every_ms": state_every_ms},
-        },
-        "metadata": {"example": "examples/beat_lv.py", "mesh": list(mesh) if mesh_doc is None else "file"},
-    }
+    )
+    req = build_beat_request(doc, choices)
+    req["incompressibility"] = {**req["incompressibility"], "stabilisation": stabilisation}
+    req["solver"] = {"max_iterations": 20, "rtol": rtol, "linear_solver": "auto"} | (
+        {} if strategy is None else {"strategy": strategy}
+    )
+    return json.loads(json.dumps(SimulationRequest.from_dict(req).to_dict(), default=_plain))
+
+
+def _plain(a):
+    return a.tolist() if hasattr(a, "tolist") else a
 
 
 def main(argv=None) -> int:

@@ -59,13 +59,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from shared.fibres import with_template_fibres
+from shared.physiology.defaults import ATRIAL_STIFFENING, HO_JAFARI
 from shared.simulation_request import SimulationRequest
 from shared.templates import biventricular, four_chamber, lv_ellipsoid
 
-HO = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # kPa (Jafari 2019, reduced HO)
-
-
-ATRIAL_HO = {**HO, "a": 2 * HO["a"], "af": 2 * HO["af"]}  # atria twice as stiff (stress scales a, af)
+HO = HO_JAFARI.parameters()  # kPa (Jafari 2019, reduced HO; shared.physiology.defaults)
+ATRIAL_HO = HO_JAFARI.stiffened(ATRIAL_STIFFENING).parameters()  # atria twice as stiff (a, af)
 
 
 ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmonary_orifice")

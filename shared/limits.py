@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DocumentError
+from .physiology.defaults import HEART_RATE, REQUEST_DT_S, cycle_length_s
 
 #: Mesh fields that hold arrays (checked by length here, converted by ``from_dict``).
 MESH_ARRAYS = (
@@ -422,9 +423,9 @@ def protocol_steps(d: dict[str, Any]) -> tuple[int, list[str]]:
     cycle = _num(b.get("cycle_length_s"))
     if cycle is None:
         rate = _num(b.get("heart_rate_bpm"))
-        cycle = 60.0 / rate if rate and rate > 0 else 0.8
+        cycle = cycle_length_s(rate if rate and rate > 0 else HEART_RATE.default_bpm)
     dt = _num(b.get("dt_s"))
-    dt = 0.001 if dt is None or dt <= 0 else dt
+    dt = REQUEST_DT_S if dt is None or dt <= 0 else dt
     inflation = _int(b.get("inflation_steps"))
     inflation = 4 if inflation is None or inflation < 0 else inflation
     per_beat = math.ceil(min(abs(cycle) / dt, 1e15))

@@ -48,6 +48,16 @@ from typing import Any
 from .document_files import to_jsonable
 from .errors import DocumentError
 from .mesh_document import MeshDocument, check_header, require_mapping
+from .physiology.defaults import (
+    ACTIVE,
+    HEART_RATE,
+    PRERUN_BEATS,
+    REQUEST_DT_MAX_S,
+    REQUEST_DT_S,
+    REQUEST_RELAXED_AFTER_S,
+    TIME_STEPS,
+    cycle_length_s,
+)
 
 FORMAT = "hermite-heart-simulation-request"
 SUPPORTED_VERSIONS = (1,)
@@ -532,16 +542,18 @@ def _beat(b: Any) -> dict[str, Any]:
         cycle = _number(b["cycle_length_s"], "beat.cycle_length_s", positive=True)
         where = "beat.cycle_length_s"
     else:
-        cycle = 60.0 / _number(b.get("heart_rate_bpm", 75.0), "beat.heart_rate_bpm", positive=True)
+        rate = _number(b.get("heart_rate_bpm", HEART_RATE.default_bpm), "beat.heart_rate_bpm", positive=True)
+        cycle = cycle_length_s(rate)
         where = "beat.heart_rate_bpm"
-    if cycle < 0.384:
-        raise DocumentError(where, f"cycle length {cycle:.4g} s is below 8 tau_r = 0.384 s (Lumens rise)")
-    dt = _number(b.get("dt_s", 0.001), "beat.dt_s", positive=True)
-    if dt > 0.01:
-        raise DocumentError("beat.dt_s", f"must be <= 0.01 s, got {dt!r}")
-    dt_max = _number(b.get("dt_max_s", 0.005), "beat.dt_max_s", positive=True)
-    if dt_max < dt or dt_max > 0.02:
-        raise DocumentError("beat.dt_max_s", f"must be in [dt_s, 0.02] s, got {dt_max!r}")
+    if cycle < HEART_RATE.min_cycle_s:
+        raise DocumentError(
+            where, f"cycle length {cycle:.4g} s is below 8 tau_r = {HEART_RATE.min_cycle_s:g} s (Lumens rise)"
+        )
+    dt = _number(b.get("dt_s", REQUEST_DT_S), "beat.dt_s", positive=True)
+    dt_max = _number(b.get("dt_max_s", REQUEST_DT_MAX_S), "beat.dt_max_s", positive=True)
+    problem = TIME_STEPS.problem(dt, dt_max)  # the one rule, also the panel's and the builder's
+    if problem is not None:
+        raise DocumentError(*problem)
     activation = []
     for i, a in enumerate(b.get("activation", [{"element_set": None, "onset_s": 0.0}])):
         a = require_mapping(a, f"beat.activation[{i}]")
@@ -570,7 +582,11 @@ def _beat(b: Any) -> dict[str, Any]:
             )
     params = {k: _number(v, f"beat.active.parameters.{k}", positive=k != "c_rest", minimum=0.0)
               for k, v in params.items()}
-    eta = _number(act.get("transverse_fraction", 0.3), "beat.active.transverse_fraction", minimum=0.0)
+    eta = _number(
+        act.get("transverse_fraction", ACTIVE.transverse_fraction),
+        "beat.active.transverse_fraction",
+        minimum=0.0,
+    )
     if eta > 1.0:
         raise DocumentError("beat.active.transverse_fraction", f"must be in [0, 1], got {eta!r}")
     contractility = []
@@ -608,7 +624,9 @@ def _beat(b: Any) -> dict[str, Any]:
         "beats": _integer(b.get("beats", 1), "beat.beats", 1),
         "dt_s": dt,
         "dt_max_s": dt_max,
-        "relaxed_after_s": _number(b.get("relaxed_after_s", 0.55), "beat.relaxed_after_s", minimum=0.0),
+        "relaxed_after_s": _number(
+            b.get("relaxed_after_s", REQUEST_RELAXED_AFTER_S), "beat.relaxed_after_s", minimum=0.0
+        ),
         "max_cuts": _integer(b.get("max_cuts", 4), "beat.max_cuts", 0),
         "activation": activation,
         "active": {
@@ -623,7 +641,9 @@ def _beat(b: Any) -> dict[str, Any]:
             "model": cmodel,
             "parameters": _numbers(circ.get("parameters", {}), "beat.circulation.parameters"),
             "initial_state": _numbers(circ.get("initial_state", {}), "beat.circulation.initial_state"),
-            "prerun_beats": _integer(circ.get("prerun_beats", 10), "beat.circulation.prerun_beats", 0),
+            "prerun_beats": _integer(
+                circ.get("prerun_beats", PRERUN_BEATS), "beat.circulation.prerun_beats", 0
+            ),
             "fit": fit,
         },
         "fe_chambers": dict(fe),

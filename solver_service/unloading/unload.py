@@ -47,10 +47,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shared import fibres
+from shared.beat_request import valve_plane_face_set
 from shared.cavity import cavity_plan, volume
 from shared.errors import DocumentError
 from shared.geometry import element_volumes
 from shared.mesh_document import MeshDocument
+from shared.physiology.defaults import HO_JAFARI
 from shared.simulation_request import FORMAT, SimulationRequest
 
 from ..circulation.metrics import MMHG_TO_KPA
@@ -60,7 +62,6 @@ from ..mechanics.linear_solver import LinearSolver
 from ..mechanics.newton import NewtonOptions
 from .klotz import klotz_edpvr
 
-HO_JAFARI = {"a": 0.684, "b": 9.726, "af": 0.51, "bf": 15.779}  # kPa (physiology.md §1.2)
 ML = 1000.0  # mm^3 per mL
 
 
@@ -91,8 +92,7 @@ def passive_model(
     materials: dict | None = None,
 ) -> PassiveModel:
     """Assemble the passive model (HO of Jafari 2019, mixed, nodal fibres, ``fixed_face_set`` fixed;
-    default the mesh's valve plane, :func:`~solver_service.reproduction.protocol.valve_plane_face_set`)."""
-    from ..reproduction.protocol import valve_plane_face_set
+    default the mesh's valve plane, :func:`shared.beat_request.valve_plane_face_set`)."""
     from ..simulate import build
 
     if fixed_face_set is None:
@@ -115,7 +115,11 @@ def passive_model(
         "version": 1,
         "mesh": mesh.to_dict(),
         "materials": [
-            {"element_set": None, "model": "holzapfel_ogden", "parameters": dict(materials or HO_JAFARI)}
+            {
+                "element_set": None,
+                "model": "holzapfel_ogden",
+                "parameters": dict(materials or HO_JAFARI.parameters()),
+            }
         ],
         "incompressibility": {"method": "mixed", "pressure": "continuous"},
         "fibres": {"rule": "nodal"},

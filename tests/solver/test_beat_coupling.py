@@ -108,8 +108,8 @@ def test_fe_body_volume_gradient_and_load_vectors_match_differences():
     from shared.simulation_request import SimulationRequest
     from solver_service.protocols.beat import build_beat
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
-    from beat_lv import beat_request
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
+    from lv_beat_fixture import beat_request
 
     model = build_beat(SimulationRequest.from_dict(beat_request((4, 2, 1), beats=1, prerun_beats=0)))
     body = model.body

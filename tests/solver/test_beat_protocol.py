@@ -15,8 +15,8 @@ from shared.errors import DocumentError
 from shared.simulation_request import SimulationRequest
 from shared.solution_document import SolutionDocument
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
-from beat_lv import beat_request
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
+from lv_beat_fixture import beat_request
 
 
 @pytest.fixture(scope="module")

@@ -24,8 +24,8 @@ from shared.simulation_request import SimulationRequest
 from shared.solution_document import SolutionDocument
 from solver_service.simulate import run_simulation
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
-from beat_lv import beat_request
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
+from lv_beat_fixture import beat_request
 
 TIMING_KEYS = {"wall_s", "peak_memory_mb"}  # per-beat metrics that measure the machine
 # solver effort: with Newton-Krylov the resumed run's first step factorises (a fresh process has

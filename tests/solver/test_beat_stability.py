@@ -25,8 +25,8 @@ from solver_service.fem.kinematics import deformation_gradient
 from solver_service.mechanics.problem import evaluate
 from solver_service.simulate import build
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
-from beat_lv import HO_JAFARI, beat_request
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
+from lv_beat_fixture import HO_JAFARI, beat_request
 
 HEX = beam(length=10.0, width=10.0, height=10.0, nx=1, ny=1, nz=1)  # one 10 mm element (mm)
 

@@ -27,8 +27,8 @@ from solver_service.mechanics.materials.holzapfel_ogden import HolzapfelOgden
 from solver_service.mechanics.probes import deformation_at
 from solver_service.simulate import build, run_simulation
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
-from beat_lv import HO_JAFARI, beat_request
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
+from lv_beat_fixture import HO_JAFARI, beat_request
 
 T_STOP = 0.024  # 12 steps of 2 ms into isovolumic contraction: the active tension is rising
 

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from shared.physiology.defaults import HO_JAFARI
+
 from ..voigt import ONE, PAIRS, stress_to_voigt
 
 _EXP_MAX = 200.0  # guard for wild Newton iterates (§1.6)
@@ -24,10 +26,10 @@ _EXP_MAX = 200.0  # guard for wild Newton iterates (§1.6)
 class HolzapfelOgden:
     """``a``, ``af`` (kPa), ``b``, ``bf`` dimensionless; defaults are the ventricular row of §1.2."""
 
-    a: float = 0.684
-    b: float = 9.726
-    af: float = 0.51
-    bf: float = 15.779
+    a: float = HO_JAFARI.a
+    b: float = HO_JAFARI.b
+    af: float = HO_JAFARI.af
+    bf: float = HO_JAFARI.bf
 
     def _invariants(self, C: NDArray[np.float64], frame: NDArray[np.float64] | None):
         if frame is None:

@@ -1,0 +1,355 @@
+"""The heartbeat request: the user's choices (:class:`BeatChoices`) and the one builder of its document.
+
+:func:`build_beat_request` turns a heart mesh and the choices into the versioned
+``protocol: beat`` simulation request (validated by
+:class:`shared.simulation_request.SimulationRequest`). The add-on's Simulate panel
+(``blender_addon/request_builder.py``), the CLI (``hermite-heart beat-request``),
+``examples/beat_lv.py``, ``tools/main_job.py`` and the reproduction
+(``solver_service/reproduction/protocol.py``) all build their beats here, so the same heart with
+the same choices gives the same request (same :meth:`SimulationRequest.digest`), and every
+physiological default comes from :mod:`shared.physiology.defaults`.
+
+The physics (``../shared/docs/physiology.md`` §0–§3, ``docs/physiology-defaults.md``):
+
+- reduced Holzapfel–Ogden everywhere (:data:`~shared.physiology.defaults.HO_JAFARI`), atria
+  (element sets ``LA``/``RA``) stiffer by ``ATRIAL_STIFFENING`` and activated ``ATRIAL_ONSET_S``
+  before the ventricles; optional per-region laws on top;
+- Lumens active stress (:data:`~shared.physiology.defaults.ACTIVE`), the contractility of an
+  infarct's element set scaled by ``INFARCT_SCALE``;
+- nodal fibre frames (:func:`with_beat_fibres`: the mesh's own, else the helix rule of its
+  chambers, +60° → −60°);
+- the valve plane held: the face set :func:`valve_plane_face_set` (the lv-ellipsoid and
+  biventricular ``base``, the four-chamber ``av_plane``, on which the ``mitral_annulus``,
+  ``tricuspid_annulus``, ``aortic_orifice`` and ``pulmonary_orifice`` node sets lie) fixed by
+  its face trace (positions and in-plane derivatives: the paper's rigid base; on the
+  four-chamber heart the ventricles hang below it and the atria stand on it, both free to turn
+  about it). Not ``{type: valve_plane}`` on the annulus node sets: the templates' annuli are
+  rims of one flat plane, whose other nodes would then float;
+- the R1 closed loop with the FE heart's overrides
+  (:data:`~shared.physiology.defaults.R1_OVERRIDES`), every cavity named lv/rv/la/ra an FE chamber;
+- the step policy of :data:`~shared.physiology.defaults.TIME_STEPS` and modified Newton in the
+  coupled steps (its factorisation reused: 2.3–2.6x less CPU per step than full Newton on the
+  four-chamber heart, end states within 4e-8 mm of full Newton's).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from . import fibres
+from .errors import DocumentError
+from .mesh_document import MeshDocument
+from .physiology import defaults
+from .simulation_request import FORMAT, SimulationRequest
+
+FE_CHAMBER_NAMES = ("lv", "rv", "la", "ra")
+# Face sets held as the valve plane, the first present: the lv-ellipsoid's and biventricular
+# flat base, the four-chamber AV plane.
+VALVE_PLANE_FACE_SETS = ("base", "av_plane")
+# The orifices on each valve plane (node sets of the templates), for the panel and the docs.
+VALVE_ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmonary_orifice")
+# CPU seconds per element per time step of a beat (one core, modified Newton, one BLAS thread):
+# one-beat CPU time over elements x steps of the reproduction's beats on these defaults
+# (docs/reproduction-record.md): biventricular 63 / 108 / 165 elements 3.4 / 3.7 / 4.1 ms,
+# four-chamber 230 elements 4.7 ms (the sparse factorisation grows faster than the mesh). The
+# estimate uses 4 ms: within about 30 % of each; wall time on a loaded machine is longer.
+CPU_S_PER_ELEMENT_STEP = 0.004
+# Coupled-step solver: modified Newton (see the module docstring), relative residual 1e-8.
+SOLVER = {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto", "strategy": "modified-newton"}
+
+
+@dataclass(frozen=True)
+class BeatChoices:
+    """What a user chooses for a heartbeat; every default is :mod:`shared.physiology.defaults`'.
+
+    Attributes
+    ----------
+    beats : int
+        Beats to run (the run stops earlier at a periodic steady state).
+    heart_rate_bpm : float
+        Heart rate (beats/min), within ``HEART_RATE.min_bpm`` .. ``max_bpm``.
+    dt_s, dt_max_s, relaxed_after_s : float
+        Time-step policy (s), see :class:`~shared.physiology.defaults.TimeSteps`.
+    sigma_scale, c_rest : float
+        Lumens σ_act scale and diastolic contractility (dimensionless).
+    infarct_set : str or None
+        Element set whose contractility is scaled by ``infarct_scale`` (None: a healthy heart).
+    infarct_scale : float
+        Contractility scale in the infarct (dimensionless, 0.1: the paper's acute infarct).
+    fixed_face_set : str or None
+        Face set held fixed; None: the mesh's valve plane (:func:`valve_plane_face_set`).
+    fe_chambers : dict or None
+        ``{chamber: cavity}``; None: every cavity named lv, rv, la or ra.
+    prerun_beats : int
+        0D beats of R1 before the FE beat.
+    fit : str
+        ``beat.circulation.fit``: ``none``, ``first-beat`` or ``every-beat``.
+    circulation : dict or None
+        R1 overrides (nested field names); None: ``R1_OVERRIDES``; ``{}``: R1's own parameters.
+    state_every_ms : float
+        Playback states every so many ms.
+    materials : tuple of (element set, parameters)
+        Per-region Holzapfel–Ogden laws on top of the defaults (kPa and exponents).
+    helix_deg : (float, float)
+        Fibre helix angle (degrees) at the endocardium and the epicardium.
+    metadata : dict
+        Provenance written into the request (not part of its digest).
+    """
+
+    beats: int = 1
+    heart_rate_bpm: float = defaults.HEART_RATE.default_bpm
+    dt_s: float = defaults.TIME_STEPS.dt_s
+    dt_max_s: float = defaults.TIME_STEPS.dt_max_s
+    relaxed_after_s: float = defaults.TIME_STEPS.relaxed_after_s
+    sigma_scale: float = defaults.ACTIVE.sigma_scale
+    c_rest: float = defaults.ACTIVE.c_rest
+    infarct_set: str | None = None
+    infarct_scale: float = defaults.INFARCT_SCALE
+    fixed_face_set: str | None = None
+    fe_chambers: dict[str, str] | None = None
+    prerun_beats: int = defaults.PRERUN_BEATS
+    fit: str = "first-beat"
+    circulation: dict[str, Any] | None = None
+    state_every_ms: float = 10.0
+    materials: tuple[tuple[str, dict[str, float]], ...] = ()
+    helix_deg: tuple[float, float] = (60.0, -60.0)
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def with_(self, **changes: Any) -> BeatChoices:
+        """A copy with some choices changed."""
+        return replace(self, **changes)
+
+
+def valve_plane_face_set(mesh: MeshDocument) -> str:
+    """The face set held as the valve plane: the first of :data:`VALVE_PLANE_FACE_SETS` present.
+
+    Raises
+    ------
+    DocumentError
+        ``constraints``, naming the face sets the mesh has, when it has none of them.
+    """
+    for name in VALVE_PLANE_FACE_SETS:
+        if name in mesh.face_sets:
+            return name
+    raise DocumentError(
+        "constraints",
+        f"no valve-plane face set ({' or '.join(VALVE_PLANE_FACE_SETS)}); "
+        f"the mesh has {sorted(mesh.face_sets)}",
+    )
+
+
+def with_beat_fibres(mesh: MeshDocument, helix_deg: tuple[float, float] = (60.0, -60.0)) -> MeshDocument:
+    """The mesh with nodal fibre frames: its own if it has them, else the helix rule of its chambers.
+
+    The chambers are those of its template (``metadata.template.name``), else recognised by their
+    element and face sets (:data:`shared.fibres.TEMPLATE_CHAMBERS`: an LV with
+    ``endocardium``/``epicardium``, a biventricular or four-chamber heart by its ``lv_``/``rv_``/
+    ``la_``/``ra_endocardium``); an LV-only mesh without an ``LV`` element set gets one (all its
+    elements). Deterministic: the same mesh and angles give the same frames.
+    """
+    if fibres.FIELD in mesh.node_fields:
+        return mesh
+    rule = fibres.HelixRule(endo_deg=float(helix_deg[0]), epi_deg=float(helix_deg[1]))
+    template = mesh.metadata.get("template")
+    if isinstance(template, dict) and template.get("name") in fibres.TEMPLATE_CHAMBERS:
+        return fibres.with_template_fibres(mesh, rule)
+    if "LV" not in mesh.element_sets and all(f in mesh.face_sets for f in ("endocardium", "epicardium")):
+        # an LV-only mesh whose element set is not named: every element is the LV
+        mesh = replace(mesh, element_sets={**mesh.element_sets, "LV": np.arange(mesh.n_elements)})
+    for chambers in fibres.TEMPLATE_CHAMBERS.values():
+        if all(
+            ch.element_set in mesh.element_sets and all(f in mesh.face_sets for f in (*ch.endo, *ch.epi))
+            for ch in chambers
+        ):
+            frames = fibres.heart_frames(mesh, chambers, rule)
+            meta = {
+                "helix_endo_deg": rule.endo_deg,
+                "helix_epi_deg": rule.epi_deg,
+                "chambers": [c.element_set for c in chambers],
+            }
+            return fibres.with_frames(mesh, frames, rule.long_axis, meta)
+    raise DocumentError(
+        "fibres",
+        "no fibre rule for this mesh: give it face sets endocardium/epicardium (LV) or "
+        "lv_endocardium/rv_endocardium/epicardium (biventricular), or nodal fibre frames",
+    )
+
+
+def steps_per_beat(choices: BeatChoices, atria: bool = False) -> int:
+    """Time steps of one beat under the step policy (an estimate: valve events add a few).
+
+    The step is ``dt_s`` while an activation is younger than ``relaxed_after_s`` (the atria's,
+    ``atria``, starts ``-ATRIAL_ONSET_S`` earlier) and ``dt_max_s`` for the rest of the cycle.
+    Measured: 194 steps per beat on the LV and biventricular hearts at 75 bpm (formula 192).
+    """
+    cycle = defaults.cycle_length_s(choices.heart_rate_bpm)
+    held = min(cycle, choices.relaxed_after_s + (-defaults.ATRIAL_ONSET_S if atria else 0.0))
+    # ceil, less a round-off's worth: 0.45 s / 6 ms is 75.00000000000001 in floating point
+    return int(np.ceil(held / choices.dt_s - 1e-9) + np.ceil((cycle - held) / choices.dt_max_s - 1e-9))
+
+
+def estimated_cpu_s(n_elements: int, choices: BeatChoices, atria: bool = False) -> float:
+    """Estimated CPU seconds of the FE beats (:data:`CPU_S_PER_ELEMENT_STEP` x elements x steps)."""
+    return CPU_S_PER_ELEMENT_STEP * n_elements * steps_per_beat(choices, atria) * choices.beats
+
+
+def _chambers(mesh: MeshDocument, choices: BeatChoices) -> dict[str, str]:
+    if not mesh.cavities:
+        raise DocumentError("cavities", "the mesh has no cavity to couple (mark its endocardial face set)")
+    given = choices.fe_chambers
+    chambers = dict(given) if given else {k: k for k in mesh.cavities if k in FE_CHAMBER_NAMES}
+    if not chambers:
+        raise DocumentError(
+            "fe_chambers", f"no cavity named lv, rv, la or ra; the mesh has {sorted(mesh.cavities)}"
+        )
+    for chamber, cavity in chambers.items():
+        if cavity not in mesh.cavities:
+            raise DocumentError(
+                f"fe_chambers.{chamber}", f"unknown cavity {cavity!r}; the mesh has {sorted(mesh.cavities)}"
+            )
+    return chambers
+
+
+def _check_choices(mesh: MeshDocument, choices: BeatChoices) -> str:
+    """The face set to fix; DocumentError naming the first bad choice."""
+    rate = defaults.HEART_RATE
+    if (
+        not rate.min_bpm <= choices.heart_rate_bpm
+        or defaults.cycle_length_s(choices.heart_rate_bpm) < rate.min_cycle_s
+    ):
+        raise DocumentError(
+            "beat.heart_rate_bpm",
+            f"must be in [{rate.min_bpm:g}, {rate.max_bpm:g}] bpm, got {choices.heart_rate_bpm!r}",
+        )
+    problem = defaults.TIME_STEPS.problem(choices.dt_s, choices.dt_max_s)
+    if problem is not None:
+        raise DocumentError(*problem)
+    fixed = valve_plane_face_set(mesh) if choices.fixed_face_set is None else choices.fixed_face_set
+    if fixed not in mesh.face_sets:
+        raise DocumentError(
+            "constraints", f"face set {fixed!r} to fix is missing; the mesh has {sorted(mesh.face_sets)}"
+        )
+    if choices.infarct_set is not None and choices.infarct_set not in mesh.element_sets:
+        raise DocumentError(
+            "infarct_set",
+            f"unknown region {choices.infarct_set!r}; the mesh has {sorted(mesh.element_sets)} "
+            "(mark one from a selection)",
+        )
+    for region, _ in choices.materials:
+        if region not in mesh.element_sets:
+            raise DocumentError(
+                "materials", f"unknown region {region!r}; the mesh has {sorted(mesh.element_sets)}"
+            )
+    return fixed
+
+
+def _plain(a: Any) -> Any:
+    if isinstance(a, np.ndarray):
+        return a.tolist()
+    if isinstance(a, np.generic):
+        return a.item()
+    raise TypeError(type(a))
+
+
+def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -> dict[str, Any]:
+    """The validated ``protocol: beat`` request mapping of a heart mesh and the user's choices.
+
+    Parameters
+    ----------
+    mesh : MeshDocument
+        With cavities (lv/rv/la/ra become FE chambers unless ``choices.fe_chambers`` says
+        otherwise), the face set to fix (default its valve plane) and the element sets named in
+        the choices.
+    choices : BeatChoices, optional
+        Default :class:`BeatChoices()`: one healthy beat on the defaults.
+
+    Returns
+    -------
+    dict
+        ``SimulationRequest.from_dict(...).to_dict()``: JSON-ready apart from numpy arrays.
+
+    Raises
+    ------
+    DocumentError
+        Naming the field (``beat.dt_max_s``, ``infarct_set``, ``constraints``, …) of a bad choice.
+    """
+    choices = BeatChoices() if choices is None else choices
+    fixed = _check_choices(mesh, choices)
+    chambers = _chambers(mesh, choices)
+    circ = json.loads(
+        json.dumps(defaults.r1_overrides() if choices.circulation is None else choices.circulation)
+    )
+    fibred = with_beat_fibres(mesh, choices.helix_deg)
+    ho = defaults.HO_JAFARI
+    mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho.parameters()}]
+    activation = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
+    for atrium in ("LA", "RA"):
+        if atrium in mesh.element_sets:
+            stiff = ho.stiffened(defaults.ATRIAL_STIFFENING).parameters()
+            mats.append({"element_set": atrium, "model": "holzapfel_ogden", "parameters": stiff})
+            activation.append({"element_set": atrium, "onset_s": defaults.ATRIAL_ONSET_S})
+    for region, params in choices.materials:
+        mats.append({"element_set": region, "model": "holzapfel_ogden", "parameters": dict(params)})
+    active: dict[str, Any] = {
+        "model": "lumens",
+        "parameters": {"c_rest": float(choices.c_rest)},
+        "sigma_scale": float(choices.sigma_scale),
+        "transverse_fraction": defaults.ACTIVE.transverse_fraction,
+    }
+    if choices.infarct_set is not None:
+        active["contractility"] = [
+            {"element_set": choices.infarct_set, "scale": float(choices.infarct_scale)}
+        ]
+    data = {
+        "format": FORMAT,
+        "version": 1,
+        "mesh": json.loads(json.dumps(fibred.to_dict(), default=_plain)),
+        "materials": mats,
+        "incompressibility": {"method": "mixed", "pressure": "continuous"},
+        "fibres": {"rule": "nodal"},
+        "constraints": [{"face_set": fixed, "components": [0, 1, 2], "labels": "face"}],
+        "load_steps": {"count": 4, "max_cuts": 6},
+        "solver": dict(SOLVER),
+        "protocol": "beat",
+        "beat": {
+            "version": 1,
+            "heart_rate_bpm": float(choices.heart_rate_bpm),
+            "beats": int(choices.beats),
+            "dt_s": float(choices.dt_s),
+            "dt_max_s": float(choices.dt_max_s),
+            "relaxed_after_s": float(choices.relaxed_after_s),
+            "activation": activation,
+            "active": active,
+            "circulation": {
+                "model": "R1",
+                "prerun_beats": int(choices.prerun_beats),
+                "fit": str(choices.fit),
+                "parameters": circ,
+            },
+            "fe_chambers": chambers,
+            "output": {"state_every_ms": float(choices.state_every_ms)},
+        },
+        "metadata": {
+            **choices.metadata,
+            "valve_planes": f"face set {fixed!r} fixed (positions and in-plane derivatives)",
+        },
+    }
+    return SimulationRequest.from_dict(data).to_dict()
+
+
+__all__ = [
+    "CPU_S_PER_ELEMENT_STEP",
+    "SOLVER",
+    "VALVE_ANNULI",
+    "VALVE_PLANE_FACE_SETS",
+    "BeatChoices",
+    "build_beat_request",
+    "estimated_cpu_s",
+    "steps_per_beat",
+    "valve_plane_face_set",
+    "with_beat_fibres",
+]
