@@ -18,6 +18,7 @@ from .properties import SET_KIND_ITEMS, TEMPLATE_ITEMS
 from .shared import document_files
 from .shared.errors import DocumentError
 from .shared.mesh_document import MeshDocument
+from .shared.templates.resolution import RESOLUTIONS, resolution_options
 
 
 @contextmanager
@@ -39,6 +40,25 @@ def object_mode(obj: bpy.types.Object):
 
 def settings(context: bpy.types.Context):
     return context.scene.hermite_heart
+
+
+def template_options(s, template: str) -> dict:
+    """The template builder's options from the Mesh panel (``s``: ``scene.hermite_heart``).
+
+    The LV: its element counts (set by the resolution, editable) and size; the biventricular and
+    four-chamber hearts: the resolution's options on the unloaded geometry
+    (:func:`shared.templates.resolution.resolution_options`); other templates: their defaults.
+    """
+    if template == "lv-ellipsoid":
+        return {
+            "circumferential": s.circumferential,
+            "longitudinal": s.longitudinal,
+            "transmural": s.transmural,
+            "size": s.template_size,
+        }
+    if template in RESOLUTIONS:
+        return resolution_options(template, s.mesh_resolution)
+    return {}
 
 
 def _activate(context: bpy.types.Context, obj: bpy.types.Object) -> None:
@@ -82,16 +102,9 @@ class HEART_OT_new_template(bpy.types.Operator):
     template: EnumProperty(name="Template", items=TEMPLATE_ITEMS, default="lv-ellipsoid")
 
     def execute(self, context):
-        s = settings(context)
-        opts = {}
-        if self.template == "lv-ellipsoid":
-            opts = {
-                "circumferential": s.circumferential,
-                "longitudinal": s.longitudinal,
-                "transmural": s.transmural,
-                "size": s.template_size,
-            }
         from . import derive_step
+
+        opts = template_options(settings(context), self.template)
 
         try:
             data = derive_step.template_document(self.template, opts)

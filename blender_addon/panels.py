@@ -4,6 +4,59 @@ from __future__ import annotations
 
 import bpy
 
+from .shared.beat_request import VALVE_ANNULI, VALVE_PLANE_FACE_SETS, BeatChoices, estimated_cpu_s
+from .shared.physiology.defaults import HEART_RATE, TIME_STEPS
+from .shared.templates.resolution import ELEMENT_COUNTS, RESOLUTIONS
+
+
+def resolution_line(s) -> str:
+    """"230 elements, beat ~3.3 min CPU" for the chosen template and resolution ("" if none).
+
+    The LV's count is the resolution's only while its element counts are the resolution's
+    (edited counts: a custom mesh, no estimate). The time: :func:`shared.beat_request.estimated_cpu_s`
+    of one beat at the Simulate panel's heart rate and steps.
+    """
+    if s.template not in RESOLUTIONS:
+        return ""
+    if s.template == "lv-ellipsoid":
+        lv = RESOLUTIONS["lv-ellipsoid"][s.mesh_resolution]
+        if (s.circumferential, s.longitudinal, s.transmural) != (
+            lv["circumferential"],
+            lv["longitudinal"],
+            lv["transmural"],
+        ):
+            return "custom element counts"
+    n = ELEMENT_COUNTS[s.template][s.mesh_resolution]
+    if beat_problem(s):
+        return f"{n} elements"
+    choices = BeatChoices(heart_rate_bpm=s.heart_rate, dt_s=s.dt_ms / 1e3, dt_max_s=s.dt_max_ms / 1e3)
+    cpu = estimated_cpu_s(n, choices, atria=s.template == "four-chamber")
+    return f"{n} elements, one beat ~{cpu / 60:.1f} min CPU"
+
+
+def beat_problem(s) -> str:
+    """The service's refusal of the panel's heart rate or time steps, in words ("" if none)."""
+    rate = HEART_RATE
+    if not rate.min_bpm <= s.heart_rate <= rate.max_bpm:
+        return f"heart rate must be in [{rate.min_bpm:g}, {rate.max_bpm:g}] bpm"
+    problem = TIME_STEPS.problem(s.dt_ms / 1e3, s.dt_max_ms / 1e3)  # the service's own rule
+    if problem is None:
+        return ""
+    if problem[0] == "beat.dt_s":
+        return f"time step must be at most {1e3 * TIME_STEPS.dt_limit_s:g} ms"
+    return f"diastolic step must be in [time step, {1e3 * TIME_STEPS.dt_max_limit_s:g} ms]"
+
+
+def valve_plane_line(s, face_sets: list[str], node_sets: list[str] = ()) -> str:
+    """What the beat holds fixed: the chosen face set, or the mesh's valve plane and its annuli."""
+    if s.fixed_face_set:
+        return f"Fixed: face set {s.fixed_face_set!r}"
+    plane = next((f for f in VALVE_PLANE_FACE_SETS if f in face_sets), None)
+    if plane is None:
+        return "Valve plane: none marked (mark a face set 'base' or 'av_plane', or name one)"
+    on = [a for a in VALVE_ANNULI if a in face_sets or a in node_sets]
+    return f"Valve plane: {plane!r} fixed" + (f" ({', '.join(on)} on it)" if on else "")
+
 
 class _HeartPanel:
     bl_space_type = "VIEW_3D"
@@ -19,11 +72,17 @@ class HEART_PT_mesh(_HeartPanel, bpy.types.Panel):
         s = context.scene.hermite_heart
         col = self.layout.column()
         col.prop(s, "template")
+        if s.template in RESOLUTIONS:
+            col.prop(s, "mesh_resolution")
         if s.template == "lv-ellipsoid":
             col.prop(s, "template_size")
-        col.prop(s, "circumferential")
-        col.prop(s, "longitudinal")
-        col.prop(s, "transmural")
+        if s.template in ("lv-ellipsoid", "sphere-shell", "beam"):
+            col.prop(s, "circumferential")
+            col.prop(s, "longitudinal")
+            col.prop(s, "transmural")
+        line = resolution_line(s)
+        if line:
+            col.label(text=line)
         col.operator("heart.new_template").template = s.template
         row = col.row()
         row.operator("heart.import_document", text="Import")
@@ -96,17 +155,26 @@ class HEART_PT_simulate(_HeartPanel, bpy.types.Panel):
                 "helix_endo",
                 "helix_epi",
                 "infarct_set",
+                "c_rest",
                 "infarct_scale",
                 "dt_ms",
+                "dt_max_ms",
                 "state_every_ms",
                 "prerun_beats",
+                "fit",
             ):
                 col.prop(s, name)
+            problem = beat_problem(s)
+            if problem:
+                col.label(text=problem, icon="ERROR")
             col.label(text="Circulation: R1 closed loop; FE chambers: the mesh's lv/rv/la/ra cavities")
         else:
             col.prop(s, "pressure_kpa")
             col.prop(s, "steps")
         col.prop(s, "fixed_face_set")
+        obj = context.active_object
+        sets = {} if obj is None or "hermite_kind" not in obj else dict(marked_sets(obj))
+        col.label(text=valve_plane_line(s, sets.get("Face sets", []), sets.get("Node sets", [])))
         col.prop(s, "frame_step")
         row = col.row()
         row.operator("heart.simulate")

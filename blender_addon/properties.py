@@ -9,12 +9,26 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
+from .shared.beat_request import BeatChoices
+from .shared.physiology.defaults import HEART_RATE, TIME_STEPS
+from .shared.templates.resolution import RESOLUTIONS
+
 TEMPLATE_ITEMS = [
     ("lv-ellipsoid", "LV ellipsoid", "Land et al. (2015) truncated-ellipsoid left ventricle"),
     ("biventricular", "Biventricular", "LV and RV sharing the septum, base cut in a plane (adult size)"),
     ("four-chamber", "Four-chamber", "LV, RV, LA and RA with valve and vein orifices (adult size)"),
     ("sphere-shell", "Sphere shell", "Thick-walled spherical shell"),
     ("beam", "Beam", "Rectangular beam (Land 2015 problem 1)"),
+]
+RESOLUTION_ITEMS = [
+    ("coarse", "Coarse", "The smallest mesh that beats well: the quickest beat"),
+    ("default", "Default", "One refinement: the calibrated biventricular mesh"),
+    ("fine", "Fine", "Two refinements: for mesh-convergence checks"),
+]
+FIT_ITEMS = [
+    ("none", "None", "R1's own 0D laws for the FE chambers' pre-run"),
+    ("first-beat", "First beat", "Refit the FE chambers' 0D laws to beat 1 and re-run R1 to periodicity"),
+    ("every-beat", "Every beat", "Refit after every beat"),
 ]
 SET_KIND_ITEMS = [
     ("node", "Node set", "Selected vertices become a node set (vertex group)"),
@@ -42,6 +56,18 @@ FIELD_ITEMS = [
 ]
 
 
+def _resolution_changed(self, context) -> None:
+    # the LV template's element counts are the resolution's (still editable: a custom mesh)
+    counts = RESOLUTIONS["lv-ellipsoid"][self.mesh_resolution]
+    self.circumferential = counts["circumferential"]
+    self.longitudinal = counts["longitudinal"]
+    self.transmural = counts["transmural"]
+
+
+_BEAT = BeatChoices()  # the panel's beat defaults are the builder's (shared.physiology.defaults)
+_LV = RESOLUTIONS["lv-ellipsoid"]["coarse"]  # the LV's counts start at the default resolution
+
+
 def _field_changed(self, context) -> None:
     # the playback panel's choice recolours a loaded beat at once (no reload of the result)
     from .beat_playback import set_field
@@ -52,9 +78,16 @@ def _field_changed(self, context) -> None:
 
 class HEART_PG_settings(bpy.types.PropertyGroup):
     template: EnumProperty(name="Template", items=TEMPLATE_ITEMS, default="lv-ellipsoid")
-    circumferential: IntProperty(name="Circumferential", default=8, min=3, max=64)
-    longitudinal: IntProperty(name="Longitudinal", default=4, min=1, max=64)
-    transmural: IntProperty(name="Transmural", default=1, min=1, max=8)
+    mesh_resolution: EnumProperty(
+        name="Resolution",
+        items=RESOLUTION_ITEMS,
+        default="coarse",
+        update=_resolution_changed,
+        description="Template mesh (shared.templates.resolution): element count and beat time shown below",
+    )
+    circumferential: IntProperty(name="Circumferential", default=_LV["circumferential"], min=3, max=64)
+    longitudinal: IntProperty(name="Longitudinal", default=_LV["longitudinal"], min=1, max=64)
+    transmural: IntProperty(name="Transmural", default=_LV["transmural"], min=1, max=8)
     levels: IntProperty(
         name="Subdivision levels",
         default=2,
@@ -76,8 +109,8 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     steps: IntProperty(name="Load steps", default=5, min=1, max=200)
     fixed_face_set: StringProperty(
         name="Fixed face set",
-        default="base",
-        description="Face set held fixed (e.g. the base or a valve plane)",
+        default="",
+        description="Face set held fixed; empty: the mesh's valve plane (base, or the four-chamber AV plane)",
     )
     frame_step: IntProperty(name="Frames per state", default=5, min=1, max=100)
     job_id: StringProperty(name="Job", default="")
@@ -88,25 +121,54 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     quality: StringProperty(
         name="Quality", default="", description="Summary of the last derive's quality report"
     )
-    template_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="land")
-    heart_rate: FloatProperty(name="Heart rate (bpm)", default=75.0, min=30.0, max=156.0)
-    beats: IntProperty(name="Beats", default=3, min=1, max=50)
+    template_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="human")
+    heart_rate: FloatProperty(
+        name="Heart rate (bpm)",
+        default=_BEAT.heart_rate_bpm,
+        min=HEART_RATE.min_bpm,
+        max=HEART_RATE.max_bpm,
+        description="Beats per minute (the cycle must last at least 8 Lumens rise times, 0.384 s)",
+    )
+    beats: IntProperty(name="Beats", default=_BEAT.beats, min=1, max=50)
     sigma_scale: FloatProperty(
         name="Contractility (σ_act scale)",
-        default=0.6,
+        default=_BEAT.sigma_scale,
         min=0.0,
         max=5.0,
         description="Scale of the Lumens active stress scale σ_act = 120 kPa",
     )
+    c_rest: FloatProperty(
+        name="Rest contractility C_rest",
+        default=_BEAT.c_rest,
+        min=0.0,
+        max=1.0,
+        description="Lumens diastolic contractility (0: no diastolic tension; infarct fills as healthy)",
+    )
     infarct_set: StringProperty(
         name="Infarct region", default="", description="Element set (region) with reduced contractility"
     )
-    infarct_scale: FloatProperty(name="Infarct contractility", default=0.1, min=0.0, max=1.0)
-    helix_endo: FloatProperty(name="Helix endocardium (°)", default=60.0, min=-90.0, max=90.0)
-    helix_epi: FloatProperty(name="Helix epicardium (°)", default=-60.0, min=-90.0, max=90.0)
-    state_every_ms: FloatProperty(name="State every (ms)", default=10.0, min=1.0, max=100.0)
-    dt_ms: FloatProperty(name="Time step (ms)", default=1.0, min=0.1, max=10.0)
-    prerun_beats: IntProperty(name="0D pre-run beats", default=10, min=0, max=100)
+    infarct_scale: FloatProperty(
+        name="Infarct contractility", default=_BEAT.infarct_scale, min=0.0, max=1.0
+    )
+    helix_endo: FloatProperty(name="Helix endocardium (°)", default=_BEAT.helix_deg[0], min=-90.0, max=90.0)
+    helix_epi: FloatProperty(name="Helix epicardium (°)", default=_BEAT.helix_deg[1], min=-90.0, max=90.0)
+    state_every_ms: FloatProperty(name="State every (ms)", default=_BEAT.state_every_ms, min=1.0, max=100.0)
+    dt_ms: FloatProperty(
+        name="Time step (ms)",
+        default=1000.0 * _BEAT.dt_s,
+        min=0.1,
+        max=1000.0 * TIME_STEPS.dt_limit_s,
+        description="Step while an activation rises or a valve moves (at most the diastolic step)",
+    )
+    dt_max_ms: FloatProperty(
+        name="Diastolic step (ms)",
+        default=1000.0 * _BEAT.dt_max_s,
+        min=0.1,
+        max=1000.0 * TIME_STEPS.dt_max_limit_s,
+        description="Largest step, in quiet diastole (at least the time step)",
+    )
+    prerun_beats: IntProperty(name="0D pre-run beats", default=_BEAT.prerun_beats, min=0, max=100)
+    fit: EnumProperty(name="0D refit", items=FIT_ITEMS, default=_BEAT.fit)
     playback_beat: IntProperty(
         name="Beat to play", default=-1, min=-50, max=49, description="-1 = the last beat, 0 = the first"
     )

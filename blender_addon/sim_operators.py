@@ -34,6 +34,7 @@ from .service_client import (
 )
 from .shared import document_files
 from .shared.errors import DocumentError
+from .shared.physiology.defaults import HEART_RATE, cycle_length_s
 from .solution_series import is_beat, playback_series
 
 SOLUTION_PROP = "hermite_solution"
@@ -52,19 +53,7 @@ def client_from_preferences(context: bpy.types.Context) -> ServiceClient:
 def request_for(context: bpy.types.Context, obj: bpy.types.Object) -> dict:
     s = settings(context)
     if s.protocol == "heartbeat":
-        return request_builder.heartbeat(
-            mesh_document_of(obj),
-            heart_rate_bpm=s.heart_rate,
-            beats=s.beats,
-            sigma_scale=s.sigma_scale,
-            fixed_face_set=s.fixed_face_set,
-            infarct_set=s.infarct_set,
-            infarct_scale=s.infarct_scale,
-            helix_deg=(s.helix_endo, s.helix_epi),
-            state_every_ms=s.state_every_ms,
-            dt_s=s.dt_ms / 1000.0,
-            prerun_beats=s.prerun_beats,
-        )
+        return request_builder.heartbeat(mesh_document_of(obj), request_builder.choices_from_settings(s))
     return request_builder.passive_inflation(
         mesh_document_of(obj), s.pressure_kpa, s.steps, fixed_face_set=s.fixed_face_set
     )
@@ -130,7 +119,7 @@ def _total_time(request: dict) -> float | None:
     beat = request.get("beat")
     if not beat:
         return None
-    cycle = beat.get("cycle_length_s") or 60.0 / float(beat.get("heart_rate_bpm", 75.0))
+    cycle = beat.get("cycle_length_s") or cycle_length_s(beat.get("heart_rate_bpm", HEART_RATE.default_bpm))
     return float(beat.get("beats", 1)) * float(cycle)
 
 

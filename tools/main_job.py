@@ -34,6 +34,10 @@ import bpy  # noqa: E402
 import headless  # noqa: E402
 import numpy as np  # noqa: E402
 
+from shared.beat_request import BeatChoices  # noqa: E402
+
+_BEAT = BeatChoices()
+
 
 def _free_port() -> int:
     with socket.socket() as s:
@@ -102,8 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "out")
     p.add_argument("--protocol", choices=("heartbeat", "inflation"), default="heartbeat")
     p.add_argument("--beats", type=int, default=2, help="heartbeats (the last one is keyed)")
-    p.add_argument("--dt-ms", type=float, default=2.0, help="time step in systole (ms)")
-    p.add_argument("--prerun-beats", type=int, default=5, help="0D beats before the FE beat starts")
+    # the beat's defaults are the builder's (shared.beat_request.BeatChoices), as on the panel
+    p.add_argument("--dt-ms", type=float, default=1e3 * _BEAT.dt_s, help="time step in systole (ms)")
+    p.add_argument(
+        "--prerun-beats", type=int, default=_BEAT.prerun_beats, help="0D beats before the FE beat starts"
+    )
     p.add_argument("--pressure", type=float, default=2.0, help="inflation: end cavity pressure (kPa)")
     p.add_argument("--steps", type=int, default=4, help="inflation: load steps")
     p.add_argument("--circumferential", type=int, default=8)

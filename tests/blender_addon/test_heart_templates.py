@@ -6,6 +6,7 @@ import pytest
 
 from shared.subdivision.control_mesh import ControlMesh, template_control_mesh
 from shared.subdivision.derive import derive
+from shared.templates.resolution import resolution_options
 
 bpy = pytest.importorskip("bpy")
 
@@ -17,7 +18,8 @@ def test_heart_template_is_its_control_mesh(addon, name):
     assert bpy.ops.heart.new_template(template=name) == {"FINISHED"}
     obj = bpy.context.active_object
     got = ControlMesh.from_dict(mesh_bridge.document_from_object(obj))
-    want = template_control_mesh(name)
+    # the panel's default resolution (coarse) on the unloaded geometry
+    want = template_control_mesh(name, **resolution_options(name, "coarse"))
     assert got.n_nodes == want.n_nodes and got.n_elements == want.n_elements
     assert set(got.face_sets) >= {"lv_endocardium", "rv_endocardium", "epicardium"}
     assert set(got.cavities) == set(want.cavities)

@@ -17,6 +17,8 @@ bpy = pytest.importorskip("bpy")
 
 def _template(name, **settings):
     s = bpy.context.scene.hermite_heart
+    if name == "lv-ellipsoid":  # these edits were sized on the Land LV (the panel's default is human)
+        settings.setdefault("template_size", "land")
     for k, v in settings.items():
         setattr(s, k, v)
     assert bpy.ops.heart.new_template(template=name) == {"FINISHED"}

@@ -12,6 +12,7 @@ bpy = pytest.importorskip("bpy")
 def derived(addon):
     s = bpy.context.scene.hermite_heart
     s.circumferential, s.longitudinal, s.transmural, s.resolution = 8, 4, 1, 3
+    s.template_size = "land"  # the Land benchmark LV (the panel's default is the human LV)
     assert bpy.ops.heart.new_template(template="lv-ellipsoid") == {"FINISHED"}
     cage = bpy.context.active_object
     assert bpy.ops.heart.derive() == {"FINISHED"}
