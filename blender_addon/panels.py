@@ -74,9 +74,8 @@ class HEART_PT_mesh(_HeartPanel, bpy.types.Panel):
         col.prop(s, "template")
         if s.template in RESOLUTIONS:
             col.prop(s, "mesh_resolution")
-        if s.template == "lv-ellipsoid":
+        if s.template == "lv-ellipsoid":  # the other templates are built at their resolution
             col.prop(s, "template_size")
-        if s.template in ("lv-ellipsoid", "sphere-shell", "beam"):
             col.prop(s, "circumferential")
             col.prop(s, "longitudinal")
             col.prop(s, "transmural")

@@ -3,12 +3,13 @@
 1. start the solver service on a free loopback port (SQLite job store under ``out/service-data``);
 2. build the human-size LV template's control mesh in a headless Blender scene (the bpy wheel)
    and derive its cubic-Hermite mesh and smooth preview;
-3. submit a heartbeat from the Simulate panel's properties (reduced Holzapfel–Ogden of Jafari
-   2019, helix fibres +60° → −60°, Lumens active stress, R1 closed loop with 0D atria and RV) and
-   wait;
+3. submit a heartbeat from the Simulate panel's properties (the one beat-request builder's
+   defaults, ``docs/physiology-defaults.md``: reduced Holzapfel–Ogden of Jafari 2019, helix
+   fibres +60° → −60°, Lumens active stress, R1 closed loop with 0D atria and RV) and wait;
 4. key the last beat as shape keys with fibre-strain colours and the PV marker, save
    ``out/heart.blend``; write the last beat as a VTU series for ParaView (times in seconds,
-   fibres, E_ff, active tension and fibre stress), the PV loops ``out/pv.png`` and the cycle table ``out/cycle.csv``;
+   fibres, E_ff, active tension and fibre stress), the PV loops ``out/pv.png`` and the cycle
+   table ``out/cycle.csv``;
 5. print EF, peak pressure and work per beat and where everything is, and stop the service.
 
 Usage: ``python tools/main_job.py [--out out] [--beats 2] [--dt-ms 2] [--protocol inflation]``
