@@ -42,6 +42,25 @@ def settings(context: bpy.types.Context):
     return context.scene.hermite_heart
 
 
+def template_options(s, template: str) -> dict:
+    """The template builder's options from the Mesh panel (``s``: ``scene.hermite_heart``).
+
+    The LV: its element counts (set by the resolution, editable) and size; the biventricular and
+    four-chamber hearts: the resolution's options on the unloaded geometry
+    (:func:`shared.templates.resolution.resolution_options`); other templates: their defaults.
+    """
+    if template == "lv-ellipsoid":
+        return {
+            "circumferential": s.circumferential,
+            "longitudinal": s.longitudinal,
+            "transmural": s.transmural,
+            "size": s.template_size,
+        }
+    if template in RESOLUTIONS:
+        return resolution_options(template, s.mesh_resolution)
+    return {}
+
+
 def _activate(context: bpy.types.Context, obj: bpy.types.Object) -> None:
     for other in context.view_layer.objects:
         other.select_set(False)
@@ -84,7 +103,7 @@ class HEART_OT_new_template(bpy.types.Operator):
     resolution: EnumProperty(  # type: ignore[valid-type]
         name="Resolution",
         items=[
-            ("panel", "Panel", "lv-ellipsoid: the panel's element counts; other templates: their own"),
+            ("panel", "Panel", "the Mesh panel's resolution (lv-ellipsoid: its element counts)"),
             ("coarse", "Coarse", "shared.templates.resolution: the smallest mesh that beats"),
             ("default", "Default", "shared.templates.resolution: the default mesh"),
             ("fine", "Fine", "shared.templates.resolution: the finest offered mesh"),
@@ -95,21 +114,15 @@ class HEART_OT_new_template(bpy.types.Operator):
 
     def execute(self, context):
         s = settings(context)
-        opts = {}
+        opts = template_options(s, self.template)
         if self.resolution != "panel" and self.template in RESOLUTIONS:
+            # a script's explicit resolution (tools/headless.py beat) wins over the panel's
             geometry = s.template_size if self.template == "lv-ellipsoid" else None
             try:
                 opts = resolution_options(self.template, self.resolution, geometry)
             except DocumentError as exc:
                 self.report({"ERROR"}, f"template {self.template}: {exc}")
                 return {"CANCELLED"}
-        elif self.template == "lv-ellipsoid":
-            opts = {
-                "circumferential": s.circumferential,
-                "longitudinal": s.longitudinal,
-                "transmural": s.transmural,
-                "size": s.template_size,
-            }
         from . import derive_step
 
         try:

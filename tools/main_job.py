@@ -4,10 +4,11 @@
 2. build the template heart (``--heart``: the human-size LV by default, or the biventricular or
    four-chamber heart, at ``--mesh-resolution``) in a headless Blender scene (the bpy wheel) and
    derive its cubic-Hermite mesh and smooth preview;
-3. submit a heartbeat from the Simulate panel's properties (reduced Holzapfel–Ogden of Jafari
-   2019, helix fibres +60° → −60°, Lumens active stress, R1 closed loop with the chambers the mesh
-   lacks in 0D) and follow it with a progress bar (one line per beat in a log; Ctrl-C cancels the
-   job, keeps its converged part and exits 130);
+3. submit a heartbeat from the Simulate panel's properties (the one beat-request builder's
+   defaults, ``docs/physiology-defaults.md``: reduced Holzapfel–Ogden of Jafari 2019, helix
+   fibres +60° → −60°, Lumens active stress, R1 closed loop with the chambers the mesh lacks in
+   0D) and follow it with a progress bar (one line per beat in a log; Ctrl-C cancels the job,
+   keeps its converged part and exits 130);
 4. key the last beat as shape keys with fibre-strain colours and the PV marker, save
    ``out/heart.blend``; write the last beat as a VTU series for ParaView (times in seconds,
    fibres, E_ff, active tension and fibre stress), the PV loops ``out/pv.png`` and the cycle
@@ -35,6 +36,10 @@ import bpy  # noqa: E402
 import headless  # noqa: E402
 import numpy as np  # noqa: E402
 
+from shared.beat_request import BeatChoices  # noqa: E402
+
+_BEAT = BeatChoices()
+
 
 def save_pv_plot(volumes_ml, pressures_kpa, path: Path, title: str) -> Path:
     """Labelled pressure–volume plot (matplotlib; the add-on's own image is unlabelled numpy raster)."""
@@ -60,8 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "out")
     p.add_argument("--protocol", choices=("heartbeat", "inflation"), default="heartbeat")
     p.add_argument("--beats", type=int, default=2, help="heartbeats (the last one is keyed)")
-    p.add_argument("--dt-ms", type=float, default=2.0, help="time step in systole (ms)")
-    p.add_argument("--prerun-beats", type=int, default=5, help="0D beats before the FE beat starts")
+    # the beat's defaults are the builder's (shared.beat_request.BeatChoices), as on the panel
+    p.add_argument("--dt-ms", type=float, default=1e3 * _BEAT.dt_s, help="time step in systole (ms)")
+    p.add_argument(
+        "--prerun-beats", type=int, default=_BEAT.prerun_beats, help="0D beats before the FE beat starts"
+    )
     p.add_argument("--pressure", type=float, default=2.0, help="inflation: end cavity pressure (kPa)")
     p.add_argument("--steps", type=int, default=4, help="inflation: load steps")
     p.add_argument(
