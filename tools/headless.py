@@ -403,11 +403,7 @@ def cmd_beat(args) -> int:
         if getattr(args, name) is not None:
             setattr(s, name, getattr(args, name))
     if args.fixed_face_set is not None:
-        s.fixed_face_set = args.fixed_face_set
-    elif s.fixed_face_set not in (sets := face_sets(obj)) and "av_plane" in sets:
-        # the four-chamber heart has no "base": hold its AV plane (the valve plane) instead
-        print(f"note: no face set {s.fixed_face_set!r} on {args.template}; holding 'av_plane'")
-        s.fixed_face_set = "av_plane"
+        s.fixed_face_set = args.fixed_face_set  # else the panel's default: the mesh's valve plane
     heart_object(obj.name)
     out = args.out.resolve()
     data_dir = args.data_dir or out.with_name(out.stem + "-service")
@@ -515,7 +511,11 @@ def parser() -> argparse.ArgumentParser:
             c.add_argument("--pressure", type=float, default=2.0, help="end pressure (kPa)")
             c.add_argument("--steps", type=int, default=4)
             c.add_argument("--frame-step", type=int, default=5)
-            c.add_argument("--fixed-face-set", default="base", help="face set held fixed (default base)")
+            c.add_argument(
+                "--fixed-face-set",
+                default="",
+                help="face set held fixed (default: the mesh's valve plane, base or av_plane)",
+            )
         c.set_defaults(func=func)
     b = sub.add_parser("beat", help="a heartbeat as the panel runs it, saved with its metrics")
     b.add_argument("--template", choices=["lv-ellipsoid", "biventricular", "four-chamber"], required=True)

@@ -128,12 +128,9 @@ def main(argv: list[str] | None = None) -> int:
                 args.prerun_beats,
             )
             s.state_every_ms, s.field, s.playback_speed = 10.0, "fibre_strain", 0.25
-            sets = headless.face_sets(obj)
-            if s.fixed_face_set not in sets and "av_plane" in sets:
-                s.fixed_face_set = "av_plane"  # the four-chamber heart: its AV (valve) plane held
             print(
                 f"submitting {args.beats} heartbeats of the {args.heart} ({level}) to {url} (R1 circulation, "
-                f"Lumens, HO; dt {args.dt_ms} ms, fixed {s.fixed_face_set!r}) ..."
+                f"Lumens, HO; dt {args.dt_ms} ms, fixed {s.fixed_face_set or 'the valve plane'!r}) ..."
             )
         else:
             print(f"submitting a passive inflation to {url} ({args.pressure} kPa in {args.steps} steps) ...")
