@@ -434,7 +434,8 @@ def reproduce(opts: Options) -> dict:
     from .metrics import ed_es_metrics
 
     metrics = {c: ed_es_metrics(mesh, s, n_beats - 1) for c, s in sols.items()}
-    report.write_metrics_csv(metrics, out / "metrics.csv")
+    validation = _validation(mesh, sols, n_beats, out, caption[: caption.index(";")])
+    report.write_metrics_csv(metrics, out / "metrics.csv", validation)
     if check is not None and "chambers" in check:
         from ..unloading.klotz import klotz_edpvr
 
@@ -474,6 +475,7 @@ def reproduce(opts: Options) -> dict:
         "beats_compared": n_beats,
         "stopped_by_time_limit": stopped,
         "metrics": metrics,
+        "validation_metrics": validation,
         "wall_s": wall,
         "peak_rss_mb": {
             "main": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -485,6 +487,18 @@ def reproduce(opts: Options) -> dict:
     }
     report.write_json(prov, out / "provenance.json")
     return prov
+
+
+def _validation(mesh: MeshDocument, sols: dict, n_beats: int, out: Path, title: str) -> dict:
+    """The paper's validation metrics of beat ``n_beats`` of each case (:mod:`.validation_metrics`):
+    ``validation.md``, ``metric_histories.csv``, ``validation_metrics.png``; returns case → summary."""
+    from .validation_metrics import beat_histories, summary
+
+    hist = {c: beat_histories(mesh, s, n_beats - 1) for c, s in sols.items()}
+    report.write_validation(
+        hist, out / "validation.md", out / "metric_histories.csv", out / "validation_metrics.png", title
+    )
+    return {c: summary(h) for c, h in hist.items()}
 
 
 def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
