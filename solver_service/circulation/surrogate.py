@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .activation import elastance
 from .parameters import R1Parameters
@@ -59,3 +60,119 @@ def run_surrogate(
         return res.state
 
     return run(params, beats=beats, dt=dt, step=step), count[0]
+
+
+# --------------------------------------------------------------------------- fast periodic beats
+# The calibration and the envelope run R1 (an FE heart's 0D surrogate: chambers replaced by their
+# fitted elastance laws) to its periodic beat thousands of times; compiled, an RK4 beat is ~40x
+# faster than r1.run's Python-float RK4 (1.5 vs 62 ms for 3 beats at 1 ms)
+
+
+def _rk4_kernel():
+    from numba import njit
+
+    @njit(cache=True)
+    def beat(v, t0, dt, n, T, g, v0, av, emin, eact, onset, tc, tr, out_v, out_p):  # pragma: no cover
+        chamber = (0, 1, 4, 5)
+        vessel = (2, 3, 6, 7)
+        valve = (True, True, False, False, True, True, False, False)
+        a = np.empty(8)
+        p = np.empty(8)
+        q = np.empty(8)
+        k = np.empty((4, 8))
+        x = np.empty(8)
+
+        def rhs(t, y, dy):
+            for c in range(4):
+                s = (t - onset[c]) % T
+                if s < tc[c]:
+                    phi = 0.5 * (1.0 - np.cos(np.pi * s / tc[c]))
+                elif s < tc[c] + tr[c]:
+                    phi = 0.5 * (1.0 + np.cos(np.pi * (s - tc[c]) / tr[c]))
+                else:
+                    phi = 0.0
+                a[chamber[c]] = emin[c] + eact[c] * phi
+                a[vessel[c]] = av[c]
+            for j in range(8):
+                p[j] = a[j] * (y[j] - v0[j])
+            for j in range(8):
+                f = g[j] * (p[j] - p[(j + 1) % 8])
+                q[j] = f if (f > 0.0 or not valve[j]) else 0.0
+            for j in range(8):
+                dy[j] = q[j - 1] - q[j]
+
+        y = v.copy()
+        out_v[0] = y
+        for i in range(1, n + 1):
+            t = t0 + (i - 1) * dt
+            rhs(t, y, k[0])
+            for j in range(8):
+                x[j] = y[j] + 0.5 * dt * k[0, j]
+            rhs(t + 0.5 * dt, x, k[1])
+            for j in range(8):
+                x[j] = y[j] + 0.5 * dt * k[1, j]
+            rhs(t + 0.5 * dt, x, k[2])
+            for j in range(8):
+                x[j] = y[j] + dt * k[2, j]
+            rhs(t + dt, x, k[3])
+            for j in range(8):
+                y[j] += dt / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+            out_v[i] = y
+        for i in range(n + 1):  # the laws at the stored volumes (pressures for the metrics)
+            rhs(t0 + i * dt, out_v[i], x)
+            out_p[i] = p
+        return y
+
+    return beat
+
+
+_KERNELS: dict[str, object] = {}
+
+
+def rk4_beats(
+    params: R1Parameters, volumes0: NDArray[np.float64], beats: int = 1, dt: float = 1e-3
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Volumes and pressures ((beats·n + 1, 8), mL and mmHg) of classical RK4 from ``volumes0`` (8,)
+    at t = 0, n = T/dt steps per beat: the same scheme as ``r1.run(scheme="rk4")``, compiled."""
+    if "beat" not in _KERNELS:
+        _KERNELS["beat"] = _rk4_kernel()
+    kernel = _KERNELS["beat"]
+    from .r1 import _network
+
+    T = params.cycle_length
+    n = round(T / dt)
+    if n < 1 or abs(n * dt - T) > 1e-9 * T:
+        raise ValueError(f"dt = {dt} s must divide the cycle length {T} s")
+    net = _network(params)
+    out_v = np.empty((beats * n + 1, 8))
+    out_p = np.empty((beats * n + 1, 8))
+    v = np.asarray(volumes0, dtype=float).copy()
+    for b in range(beats):
+        s = slice(b * n, (b + 1) * n + 1)
+        v = kernel(
+            v, b * T, dt, n, T, net.g, net.v0, net.a_vessel, net.emin, net.eact,
+            net.onset, net.contraction, net.relaxation, out_v[s], out_p[s],
+        )  # fmt: skip
+    return out_v, out_p
+
+
+def periodic_beat(
+    params: R1Parameters,
+    volumes0: NDArray[np.float64] | None = None,
+    tol_ml: float = 1e-7,
+    max_beats: int = 400,
+    dt: float = 1e-3,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
+    """The periodic beat of R1 by RK4 (:func:`rk4_beats`), beat after beat from ``volumes0``
+    (default the §3.1 initial state) until every compartment volume at the beat boundary changes
+    by less than ``tol_ml`` (mL); returns (volumes, pressures) of that beat ((n + 1, 8)) and the
+    beats run. RuntimeError if ``max_beats`` pass."""
+    from .r1 import initial_state
+
+    v = initial_state(params).volumes if volumes0 is None else np.asarray(volumes0, dtype=float)
+    for k in range(1, max_beats + 1):
+        vol, pres = rk4_beats(params, v, 1, dt)
+        if np.max(np.abs(vol[-1] - v)) < tol_ml:
+            return vol, pres, k
+        v = vol[-1]
+    raise RuntimeError(f"R1 reached no periodic beat (boundary change < {tol_ml} mL) in {max_beats} beats")

@@ -89,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         infarct_set=args.infarct_set,
         infarct_seed=args.infarct_seed,
     )
+    if args.calibrate is not None:
+        return _calibrate(args, opts)
     try:
         prov = reproduce(opts)
     except RuntimeError as exc:
@@ -110,6 +112,28 @@ def run(args: argparse.Namespace) -> int:
         f"wall time {prov['wall_s']:.0f} s, peak memory {prov['peak_rss_mb']['together']:.0f} MB "
         f"(the two case workers' and the main process's peak RSS added), outputs in {args.out}"
     )
+    return 0
+
+
+def _calibrate(args: argparse.Namespace, opts) -> int:
+    """``--calibrate paper``: FE runs and 0D calibrations in rounds (reproduction.calibrate)."""
+    from ..reproduction.calibrate import calibrate_reproduction
+
+    if args.calibrate_rounds < 1:
+        raise UserError(f"--calibrate-rounds must be >= 1, got {args.calibrate_rounds}")
+    try:
+        summary = calibrate_reproduction(opts, args.calibrate, args.calibrate_rounds)
+    except RuntimeError as exc:
+        raise UserError(str(exc)) from None
+    last = summary["stages"][-1]
+    if args.json:
+        print(json.dumps({"calibration": last, "rounds": len(summary["stages"]) - 1}, default=float))
+        return 0
+    print((Path(args.out) / "calibration.md").read_text())
+    validation = Path(last["run"]) / "validation.md"
+    if validation.exists():
+        print(validation.read_text())
+    print(f"outputs in {args.out} (calibration.md|json; each FE run in its own folder)")
     return 0
 
 
@@ -220,6 +244,21 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="first-beat",
         help="refit the 0D laws of the FE ventricles to their FE beat and re-run R1 to periodicity "
         "(beat.circulation.fit; default first-beat: periodic by beat 4 on the coarse BiV)",
+    )
+    p.add_argument(
+        "--calibrate",
+        choices=["paper"],
+        default=None,
+        help="fit R_sys, C_sa, the stressed blood volume and R_pul so that the healthy FE heart's beat "
+        "matches the paper's Table 3 healthy row (0D fits on FE-fitted surrogates, FE runs confirming), "
+        "then predict the infarct row (calibration.md)",
+    )
+    p.add_argument(
+        "--calibrate-rounds",
+        type=int,
+        default=2,
+        help="calibrate-and-confirm rounds after the first FE run (default 2: the fitted laws move with "
+        "the load, so the second refits the surrogates to the calibrated FE beat)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
     p.set_defaults(func=run)

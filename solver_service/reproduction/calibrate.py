@@ -1,0 +1,420 @@
+"""Calibration to the paper's healthy row (``reproduce jafari2019 --calibrate paper``).
+
+The paper's Table 3 healthy row fixes four numbers: LV and RV work (557, 345 kPa·mL), the LV
+peak pressure (11.04 kPa) and the lowest (minimum systemic arterial) pressure (5.58 kPa). Four
+circulation parameters are fitted to them, one per number it mostly sets:
+
+- ``r_sys`` (R_SYS, mmHg·s/mL): the mean arterial pressure, with C_SA the LV peak and the
+  aortic minimum together (afterload);
+- ``c_sa`` (C_SA, mL/mmHg): the arterial pulse pressure, i.e. peak vs minimum;
+- ``stressed_volume`` (mL; R1's total volume minus the sum of unstressed volumes): the preload,
+  hence the stroke volume and both works;
+- ``r_pul`` (R_PUL, mmHg·s/mL): the RV's afterload, hence the RV work at a given stroke volume.
+
+The other free quantities (C_SV, C_PV, the ventricles' strength) are not fitted: the row does not
+determine them (``../shared/docs/jafari-identifiability.md``: fits are exact over a wide range of
+them); they are the envelope's axes.
+
+The fit loop is 0D: each FE case is replaced by its surrogate (:func:`fe_surrogate`: R1 with the
+FE ventricles' elastance laws fitted to their FE beat by the beat protocol's own rule,
+:func:`~solver_service.protocols.beat.fit_elastance`), run to its periodic beat by compiled RK4
+(:func:`~solver_service.circulation.surrogate.periodic_beat`), and the four parameters are found
+by Levenberg–Marquardt (``scipy.optimize.least_squares``) on their logarithms (positive, and the
+four numbers respond to relative changes). The calibrated circulation is then run on the FE
+heart to confirm (:func:`calibrate_reproduction`); since the fitted laws depend on the load,
+each further round refits the surrogate to the last calibrated FE beat and recalibrates.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..circulation.metrics import loop_work
+from ..circulation.parameters import R1Parameters
+from ..circulation.surrogate import periodic_beat
+
+MMHG_TO_KPA = 0.133322
+ROW = ("lv_work_kpa_ml", "rv_work_kpa_ml", "lv_peak_pressure_mmhg", "min_aortic_pressure_mmhg")
+# Jafari 2019 Table 3 (physiology.md §0), pressures converted to mmHg
+PAPER_HEALTHY = {
+    "lv_work_kpa_ml": 557.0,
+    "rv_work_kpa_ml": 345.0,
+    "lv_peak_pressure_mmhg": 11.04 / MMHG_TO_KPA,
+    "min_aortic_pressure_mmhg": 5.58 / MMHG_TO_KPA,
+}
+PAPER_INFARCT = {
+    "lv_work_kpa_ml": 414.0,
+    "rv_work_kpa_ml": 309.0,
+    "lv_peak_pressure_mmhg": 9.59 / MMHG_TO_KPA,
+    "min_aortic_pressure_mmhg": 5.47 / MMHG_TO_KPA,
+}
+TARGETS = {"paper": PAPER_HEALTHY}
+FITTED = ("r_sys", "c_sa", "stressed_volume", "r_pul")
+_COMPARTMENTS = ("la", "lv", "sa", "sv", "ra", "rv", "pa", "pv")
+
+
+def unstressed_volume(params: R1Parameters) -> float:
+    """Sum of the eight compartments' unstressed volumes v0 (mL)."""
+    return float(sum(getattr(params, c).v0 for c in _COMPARTMENTS))
+
+
+def fitted_values(params: R1Parameters) -> dict[str, float]:
+    """The four fitted quantities of a circulation (:data:`FITTED`)."""
+    return {
+        "r_sys": params.resistances.sys,
+        "c_sa": params.sa.compliance,
+        "stressed_volume": params.total_volume - unstressed_volume(params),
+        "r_pul": params.resistances.pul,
+    }
+
+
+def with_fitted(params: R1Parameters, values: dict[str, float]) -> R1Parameters:
+    """``params`` with the four :data:`FITTED` quantities set (the total volume from the stressed one)."""
+    v = {**fitted_values(params), **values}
+    return replace(
+        params,
+        resistances=replace(params.resistances, sys=float(v["r_sys"]), pul=float(v["r_pul"])),
+        sa=replace(params.sa, compliance=float(v["c_sa"])),
+        total_volume=float(v["stressed_volume"]) + unstressed_volume(params),
+    )
+
+
+def overrides(params: R1Parameters, base: dict[str, Any] | None = None) -> dict[str, Any]:
+    """R1 overrides (``beat.circulation.parameters``) of ``base`` with ``params``' fitted quantities."""
+    base = json.loads(json.dumps(base or {}))
+    base.setdefault("resistances", {}).update(sys=params.resistances.sys, pul=params.resistances.pul)
+    base.setdefault("sa", {})["compliance"] = params.sa.compliance
+    base["total_volume"] = params.total_volume
+    return base
+
+
+def row_of_beat(volumes: NDArray[np.float64], pressures: NDArray[np.float64]) -> dict[str, float]:
+    """Table-3 quantities of one 0D beat ((n + 1, 8) volumes in mL and pressures in mmHg)."""
+    lv, rv, sa = (_COMPARTMENTS.index(c) for c in ("lv", "rv", "sa"))
+    out = {
+        "lv_work_kpa_ml": MMHG_TO_KPA * loop_work(volumes[:, lv], pressures[:, lv]),
+        "rv_work_kpa_ml": MMHG_TO_KPA * loop_work(volumes[:, rv], pressures[:, rv]),
+        "lv_peak_pressure_mmhg": float(pressures[:, lv].max()),
+        "min_aortic_pressure_mmhg": float(pressures[:, sa].min()),
+    }
+    for c, k in (("lv", lv), ("rv", rv)):
+        edv, esv = float(volumes[:, k].max()), float(volumes[:, k].min())
+        out.update({f"{c}_edv_ml": edv, f"{c}_esv_ml": esv, f"{c}_ef_pct": 100.0 * (edv - esv) / edv})
+    out["total_work_kpa_ml"] = out["lv_work_kpa_ml"] + out["rv_work_kpa_ml"]
+    return out
+
+
+def periodic_row(params: R1Parameters, volumes0=None, tol_ml: float = 1e-9) -> tuple[dict, NDArray]:
+    """(:func:`row_of_beat` of the periodic beat, its end volumes (8,)) of a 0D circulation."""
+    vol, pres, _ = periodic_beat(params, volumes0, tol_ml=tol_ml, max_beats=2000)
+    return row_of_beat(vol, pres), vol[-1]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A 0D calibration: the fitted quantities, the row they give and its residuals.
+
+    ``residuals_pct``: 100·(ours − target)/target per :data:`ROW` entry; ``condition``: the
+    condition number of the log-log sensitivity matrix ∂log(row)/∂log(x) at the solution (how
+    much a relative error in the row can be amplified in the parameters).
+    """
+
+    values: dict[str, float]
+    row: dict[str, float]
+    target: dict[str, float]
+    residuals_pct: dict[str, float]
+    success: bool
+    evaluations: int
+    condition: float
+    message: str = ""
+    volumes: list[float] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def calibrate(
+    params: R1Parameters,
+    target: dict[str, float] | None = None,
+    start: dict[str, float] | None = None,
+    tol: float = 1e-10,
+    max_evaluations: int = 400,
+) -> Calibration:
+    """Fit the :data:`FITTED` quantities of ``params`` so that its periodic beat gives ``target``.
+
+    ``params`` is a 0D heart (e.g. :func:`fe_surrogate`); ``start`` the first guess (default the
+    values of ``params``). Levenberg–Marquardt on log(x) with forward-difference Jacobians (step
+    1e-5 relative: the periodic beat is converged to 1e-9 mL, so each residual carries ~1e-11 of
+    noise, well below the step's truncation error ~1e-5·|f''|). ``success`` is False, with the
+    residuals reported, when the solver stops above 1e-6 relative (or after ``max_evaluations``
+    residual evaluations; the fits in the tests take ~170, a few seconds).
+    """
+    from scipy.optimize import least_squares
+
+    target = dict(PAPER_HEALTHY if target is None else target)
+    x0 = {**fitted_values(params), **(start or {})}
+    names = FITTED
+    state = {"v": None, "n": 0}
+
+    def evaluate(z):
+        p = with_fitted(params, dict(zip(names, np.exp(z), strict=True)))
+        v0 = state["v"]
+        if v0 is not None:  # warm start; the systemic veins take the total-volume change
+            v0 = v0.copy()
+            v0[_COMPARTMENTS.index("sv")] += p.total_volume - v0.sum()
+        row, v = periodic_row(p, v0)
+        state["v"], state["n"] = v, state["n"] + 1
+        return row
+
+    best = {"z": None, "norm": math.inf}
+
+    def residual(z):
+        if state["n"] >= max_evaluations:
+            raise _Budget
+        r = np.array([math.log(evaluate(z)[k] / target[k]) for k in ROW])
+        if np.linalg.norm(r) < best["norm"]:
+            best["z"], best["norm"] = np.array(z), float(np.linalg.norm(r))
+        return r
+
+    z0 = np.log([x0[k] for k in names])
+    cond = float("nan")
+    try:
+        sol = least_squares(residual, z0, method="lm", diff_step=1e-5, xtol=tol, ftol=tol, gtol=tol)
+        z, msg = sol.x, str(sol.message)
+        cond = float(np.linalg.cond(sol.jac))
+    except _Budget:
+        z, msg = best["z"], f"stopped after {max_evaluations} evaluations (best point kept)"
+    except (RuntimeError, FloatingPointError, ValueError) as exc:  # no periodic beat on the way
+        z, msg = (z0 if best["z"] is None else best["z"]), f"failed: {exc} (best point kept)"
+    row = evaluate(z)
+    res = {k: 100.0 * (row[k] - target[k]) / target[k] for k in ROW}
+    return Calibration(
+        values=dict(zip(names, (float(x) for x in np.exp(z)), strict=True)),
+        row=row,
+        target=target,
+        residuals_pct=res,
+        success=max(abs(r) for r in res.values()) < 1e-4,
+        evaluations=state["n"],
+        condition=cond,
+        message=msg,
+        volumes=[float(x) for x in state["v"]],
+    )
+
+
+class _Budget(Exception):
+    """The calibration's evaluation budget is spent."""
+
+
+def fe_surrogate(solution, circulation: dict[str, Any] | None, beat: int = -1) -> R1Parameters:
+    """The 0D surrogate of one FE case: R1 with ``circulation`` overrides (the case's own
+    ``beat.circulation.parameters``) and each FE ventricle's law fitted to beat ``beat`` of its FE
+    run (:func:`~solver_service.protocols.beat.fit_elastance`: emin through the FE end-diastolic
+    point, eact over φ > 0.5, v0 R1's). FE atria (four-chamber mesh) keep R1's laws, as in the
+    beat protocol's own reseed."""
+    from ..protocols.beat import fit_elastance
+
+    params = R1Parameters.from_dict(circulation or {}, path="circulation")
+    b = solution.beat["beats"][beat]
+    t = np.asarray(solution.series["t"])
+    sel = (t >= b["t_start"] - 1e-9) & (t <= b["t_end"] + 1e-9)
+    fits = {}
+    for ch in ("lv", "rv"):
+        if ch in solution.beat["chambers"]:
+            v = np.asarray(solution.series[f"{ch}.v_ml"])[sel]
+            p = np.asarray(solution.series[f"{ch}.p_kpa"])[sel] / MMHG_TO_KPA
+            fits[ch] = fit_elastance(t[sel] - b["t_start"], v, p, getattr(params, ch), params.cycle_length)
+    over = params.to_dict()
+    for ch, f in fits.items():
+        over[ch] = {**over[ch], **f}
+    return R1Parameters.from_dict(over, path="surrogate")
+
+
+def effects(healthy: dict[str, float], infarct: dict[str, float]) -> dict[str, float]:
+    """Relative infarct effects (%) on total work, LV peak pressure, RV work, LV work, lowest pressure."""
+
+    def rel(k):
+        return 100.0 * (infarct[k] - healthy[k]) / healthy[k]
+
+    return {
+        "total_work_pct": rel("total_work_kpa_ml"),
+        "lv_peak_pressure_pct": rel("lv_peak_pressure_mmhg"),
+        "rv_work_pct": rel("rv_work_kpa_ml"),
+        "lv_work_pct": rel("lv_work_kpa_ml"),
+        "min_aortic_pressure_pct": rel("min_aortic_pressure_mmhg"),
+    }
+
+
+PAPER_EFFECTS = {
+    "total_work_pct": -19.8,
+    "lv_peak_pressure_pct": -13.1,
+    "rv_work_pct": -10.4,
+    "lv_work_pct": -25.7,
+    "min_aortic_pressure_pct": -2.0,
+}
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict:
+    """``reproduce jafari2019 --calibrate paper``: FE run, 0D calibration on its surrogates, FE
+    confirmation; ``rounds`` calibrate–confirm rounds (each refits the surrogates to the last FE
+    beats). Writes ``DIR/calibration.md|json`` beside each round's reproduction outputs
+    (``DIR/uncalibrated/``, ``DIR/round1/``, …) and returns the summary dict.
+    """
+    from shared import document_files
+    from shared.solution_document import SolutionDocument
+
+    from . import jafari2019
+    from .protocol import CIRCULATION
+
+    if target not in TARGETS:
+        raise ValueError(f"unknown calibration target {target!r}; known: {', '.join(TARGETS)}")
+    goal = TARGETS[target]
+    out = Path(opts.out)
+    out.mkdir(parents=True, exist_ok=True)
+    circ = dict(CIRCULATION if opts.circulation is None else opts.circulation)
+    stages: list[dict] = []
+    run_opts = replace(opts, out=out / "uncalibrated", circulation=circ)
+    for k in range(rounds + 1):
+        _log(f"calibration: FE run {k} of {rounds} ({run_opts.out}) with R1 overrides {json.dumps(circ)}")
+        prov = jafari2019.reproduce(run_opts)
+        fe = {c: _table_row(prov["summaries"][c]) for c in ("healthy", "infarct")}
+        sols = {
+            c: SolutionDocument.from_dict(document_files.load(prov["results"][c]["solution"]))
+            for c in ("healthy", "infarct")
+        }
+        sur = {c: fe_surrogate(sols[c], circ) for c in sols}
+        sur_rows = {c: periodic_row(sur[c])[0] for c in sur}
+        stage = {
+            "run": str(run_opts.out),
+            "circulation": circ,
+            "fe": fe,
+            "fe_effects": effects(fe["healthy"], fe["infarct"]),
+            "fe_residuals_pct": {kk: 100.0 * (fe["healthy"][kk] - goal[kk]) / goal[kk] for kk in ROW},
+            "surrogate": {c: _laws(sur[c]) for c in sur},
+            "surrogate_rows": sur_rows,
+            "surrogate_vs_fe_pct": {
+                c: {kk: 100.0 * (sur_rows[c][kk] - fe[c][kk]) / fe[c][kk] for kk in ROW} for c in sur
+            },
+        }
+        stages.append(stage)
+        if k == rounds:
+            break
+        cal = calibrate(sur["healthy"], goal)
+        pred = periodic_row(with_fitted(sur["infarct"], cal.values))[0]
+        stage["calibration"] = cal.to_dict()
+        stage["predicted_infarct"] = pred
+        stage["predicted_effects"] = effects(cal.row, pred)
+        _log(
+            "calibration (0D): "
+            + ", ".join(f"{n} {v:.4g}" for n, v in cal.values.items())
+            + f"; residuals {max(abs(r) for r in cal.residuals_pct.values()):.1e} %; {cal.message}"
+        )
+        if not cal.success:
+            break
+        circ = overrides(with_fitted(R1Parameters.from_dict(circ), cal.values), circ)
+        run_opts = replace(opts, out=out / f"round{k + 1}", circulation=circ)
+    summary = {"target": target, "goal": goal, "paper_infarct": PAPER_INFARCT, "stages": stages}
+    (out / "calibration.json").write_text(json.dumps(summary, indent=1, default=float))
+    (out / "calibration.md").write_text(calibration_md(summary))
+    return summary
+
+
+def _table_row(s: dict) -> dict[str, float]:
+    keys = (*ROW, "total_work_kpa_ml", "lv_edv_ml", "lv_esv_ml", "lv_ef_pct", "rv_edv_ml", "rv_esv_ml")
+    return {k: float(s[k]) for k in keys if k in s}
+
+
+def _laws(p: R1Parameters) -> dict[str, dict[str, float]]:
+    return {c: {k: getattr(getattr(p, c), k) for k in ("emin", "eact", "v0")} for c in ("lv", "rv")}
+
+
+def calibration_md(summary: dict) -> str:
+    """The calibration report: per FE run its healthy row against the paper's (residuals), the
+    infarct row and effects beside the paper's, the 0D calibration and its prediction."""
+    goal, inf = summary["goal"], summary["paper_infarct"]
+    names = {
+        "lv_work_kpa_ml": "LV work (kPa·mL)",
+        "rv_work_kpa_ml": "RV work (kPa·mL)",
+        "lv_peak_pressure_mmhg": "LV peak (kPa)",
+        "min_aortic_pressure_mmhg": "lowest aortic (kPa)",
+    }
+
+    def kpa(k, v):
+        return f"{v * MMHG_TO_KPA:.2f}" if k.endswith("_mmhg") else f"{v:.1f}"
+
+    lines = [f"# Calibration to the {summary['target']} healthy row (Jafari 2019 Table 3)", ""]
+    for i, st in enumerate(summary["stages"]):
+        title = "uncalibrated (the reproduction's own circulation)" if i == 0 else f"calibrated, round {i}"
+        lines += [f"## FE run {i}: {title}", "", f"R1 overrides: `{json.dumps(st['circulation'])}`", ""]
+        lines += [
+            "| quantity | FE healthy | paper | residual | FE infarct | paper infarct | 0D surrogate h / i |"
+        ]
+        lines += ["|---|---|---|---|---|---|---|"]
+        sur = st["surrogate_vs_fe_pct"]
+        for k in ROW:
+            lines.append(
+                f"| {names[k]} | {kpa(k, st['fe']['healthy'][k])} | {kpa(k, goal[k])} | "
+                f"{st['fe_residuals_pct'][k]:+.2f} % | {kpa(k, st['fe']['infarct'][k])} | {kpa(k, inf[k])} | "
+                f"{sur['healthy'][k]:+.2f} / {sur['infarct'][k]:+.2f} % |"
+            )
+        ef = st["fe_effects"]
+        lines += [
+            "",
+            "FE infarct effects: "
+            + ", ".join(
+                f"{k[:-4].replace('_', ' ')} {v:+.1f} % (paper {PAPER_EFFECTS[k]:+.1f})"
+                for k, v in ef.items()
+            ),
+            "",
+        ]
+        if "calibration" in st:
+            cal = st["calibration"]
+            v = cal["values"]
+            lines += [
+                f"0D calibration on this run's surrogate ({cal['evaluations']} periodic 0D beats solved, "
+                f"{'converged' if cal['success'] else 'NOT converged'}: {cal['message']}): "
+                f"R_sys {v['r_sys']:.4g} mmHg·s/mL, C_sa {v['c_sa']:.4g} mL/mmHg, "
+                f"stressed volume {v['stressed_volume']:.5g} mL, "
+                f"R_pul {v['r_pul']:.4g} mmHg·s/mL; 0D residuals "
+                + ", ".join(f"{r:+.1e} %" for r in cal["residuals_pct"].values())
+                + f"; sensitivity condition number {cal['condition']:.3g}.",
+                "",
+                "0D predicted infarct row: "
+                + ", ".join(f"{names[k]} {kpa(k, st['predicted_infarct'][k])}" for k in ROW)
+                + "; effects "
+                + ", ".join(
+                    f"{k[:-4].replace('_', ' ')} {x:+.1f} %" for k, x in st["predicted_effects"].items()
+                ),
+                "",
+            ]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = [
+    "FITTED",
+    "PAPER_EFFECTS",
+    "PAPER_HEALTHY",
+    "PAPER_INFARCT",
+    "ROW",
+    "Calibration",
+    "calibrate",
+    "calibrate_reproduction",
+    "effects",
+    "fe_surrogate",
+    "fitted_values",
+    "overrides",
+    "periodic_row",
+    "row_of_beat",
+    "with_fitted",
+]
