@@ -21,8 +21,12 @@ FE ventricles' elastance laws fitted to their FE beat by the beat protocol's own
 (:func:`~solver_service.circulation.surrogate.periodic_beat`), and the four parameters are found
 by Levenberg–Marquardt (``scipy.optimize.least_squares``) on their logarithms (positive, and the
 four numbers respond to relative changes). The calibrated circulation is then run on the FE
-heart to confirm (:func:`calibrate_reproduction`); since the fitted laws depend on the load,
-each further round refits the surrogate to the last calibrated FE beat and recalibrates.
+heart to confirm (:func:`calibrate_reproduction`). The surrogate misses the FE row by a few
+per cent (its laws are a two-parameter fit of the FE beat), so the 0D fit aims at the goal times
+the measured surrogate/FE ratio of each quantity (output space mapping); each further round
+refits the surrogate to the last calibrated FE beat, re-measures the ratios and recalibrates.
+The infarct row is predicted the same way: the infarct surrogate under the calibrated
+circulation, times its own surrogate/FE ratios.
 """
 
 from __future__ import annotations
@@ -310,11 +314,19 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict
         stages.append(stage)
         if k == rounds:
             break
-        cal = calibrate(sur["healthy"], goal)
-        pred = periodic_row(with_fitted(sur["infarct"], cal.values))[0]
+        # output space mapping: the surrogate misses the FE row by a factor per quantity (its laws
+        # are a fit); aim the 0D fit at goal x surrogate/FE, so the FE heart, missing by the same
+        # factor, lands on the goal. The factors are re-measured after every FE run.
+        aim = {kk: goal[kk] * sur_rows["healthy"][kk] / fe["healthy"][kk] for kk in ROW}
+        cal = calibrate(sur["healthy"], aim)
+        pred0 = periodic_row(with_fitted(sur["infarct"], cal.values))[0]
+        pred = {kk: v * fe["infarct"][kk] / sur_rows["infarct"][kk] for kk, v in pred0.items() if kk in ROW}
+        pred["total_work_kpa_ml"] = pred["lv_work_kpa_ml"] + pred["rv_work_kpa_ml"]
+        stage["aim"] = aim
         stage["calibration"] = cal.to_dict()
+        stage["predicted_infarct_0d"] = pred0
         stage["predicted_infarct"] = pred
-        stage["predicted_effects"] = effects(cal.row, pred)
+        stage["predicted_effects"] = effects(goal, pred)
         _log(
             "calibration (0D): "
             + ", ".join(f"{n} {v:.4g}" for n, v in cal.values.items())
@@ -368,6 +380,16 @@ def calibration_md(summary: dict) -> str:
                 f"{st['fe_residuals_pct'][k]:+.2f} % | {kpa(k, st['fe']['infarct'][k])} | {kpa(k, inf[k])} | "
                 f"{sur['healthy'][k]:+.2f} / {sur['infarct'][k]:+.2f} % |"
             )
+        prev = summary["stages"][i - 1] if i else {}
+        if "predicted_infarct" in prev:  # the last round's prediction against this FE infarct
+            lines += [
+                "",
+                "FE infarct vs the previous round's prediction: "
+                + ", ".join(
+                    f"{names[k]} {100 * (st['fe']['infarct'][k] / prev['predicted_infarct'][k] - 1):+.2f} %"
+                    for k in ROW
+                ),
+            ]
         ef = st["fe_effects"]
         lines += [
             "",
@@ -386,11 +408,13 @@ def calibration_md(summary: dict) -> str:
                 f"{'converged' if cal['success'] else 'NOT converged'}: {cal['message']}): "
                 f"R_sys {v['r_sys']:.4g} mmHg·s/mL, C_sa {v['c_sa']:.4g} mL/mmHg, "
                 f"stressed volume {v['stressed_volume']:.5g} mL, "
-                f"R_pul {v['r_pul']:.4g} mmHg·s/mL; 0D residuals "
+                f"R_pul {v['r_pul']:.4g} mmHg·s/mL; 0D residuals against the aimed row (the goal x "
+                "this run's surrogate/FE ratios) "
                 + ", ".join(f"{r:+.1e} %" for r in cal["residuals_pct"].values())
                 + f"; sensitivity condition number {cal['condition']:.3g}.",
                 "",
-                "0D predicted infarct row: "
+                "Predicted infarct row (the infarct surrogate under this circulation, x its surrogate/FE "
+                "ratios): "
                 + ", ".join(f"{names[k]} {kpa(k, st['predicted_infarct'][k])}" for k in ROW)
                 + "; effects "
                 + ", ".join(
