@@ -91,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.calibrate is not None:
         return _calibrate(args, opts)
+    if args.envelope:
+        return _envelope(args, opts)
     try:
         prov = reproduce(opts)
     except RuntimeError as exc:
@@ -134,6 +136,25 @@ def _calibrate(args: argparse.Namespace, opts) -> int:
     if validation.exists():
         print(validation.read_text())
     print(f"outputs in {args.out} (calibration.md|json; each FE run in its own folder)")
+    return 0
+
+
+def _envelope(args: argparse.Namespace, opts) -> int:
+    """``--envelope``: the 0D sweep with the healthy row held, on Dask (reproduction.envelope)."""
+    from ..reproduction.envelope import envelope_reproduction
+
+    if args.envelope_workers < 1:
+        raise UserError(f"--envelope-workers must be >= 1, got {args.envelope_workers}")
+    source = None if args.envelope_from is None else Path(args.envelope_from)
+    try:
+        res = envelope_reproduction(opts, source, args.scheduler, args.envelope_workers)
+    except (RuntimeError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    if args.json:
+        print(json.dumps({"points": len(res["outcomes"]), "wall_s": res["wall_s"]}))
+        return 0
+    print(res["text"])
+    print(f"outputs in {args.out} (envelope.csv, envelope.md, envelope.png)")
     return 0
 
 
@@ -259,6 +280,22 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default=2,
         help="calibrate-and-confirm rounds after the first FE run (default 2: the fitted laws move with "
         "the load, so the second refits the surrogates to the calibrated FE beat)",
+    )
+    p.add_argument(
+        "--envelope",
+        action="store_true",
+        help="sweep C_sv, C_pv, the LV strength and the infarct law on the FE heart's 0D surrogates with the "
+        "healthy row held by calibration at every point (envelope.csv|md|png; Dask)",
+    )
+    p.add_argument(
+        "--envelope-from",
+        default=None,
+        help="a previous reproduction's output folder whose FE cases give the surrogates (default: run the "
+        "reproduction first)",
+    )
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (default: a LocalCluster)")
+    p.add_argument(
+        "--envelope-workers", type=int, default=2, help="LocalCluster worker processes (default 2)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
     p.set_defaults(func=run)

@@ -1,0 +1,82 @@
+"""The envelope (:mod:`solver_service.reproduction.envelope`) on the 0D path: its points hold the
+healthy row, its infarct laws act as stated, and a 2-worker ``dask.distributed`` cluster gives the
+same outcomes as the points run here."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from solver_service.circulation.parameters import R1Parameters
+from solver_service.reproduction import envelope as env
+from solver_service.reproduction.calibrate import PAPER_HEALTHY, ROW, calibrate
+from solver_service.reproduction.protocol import CIRCULATION
+
+FE_LAWS = {"lv": {"emin": 0.214, "eact": 4.85, "v0": 10.0}, "rv": {"emin": 0.122, "eact": 0.699, "v0": 20.0}}
+GRID = {"c_sv": (5.0, 15.0), "c_pv": (40.0,), "lv_scale": (1.0,)}  # stiff veins: fast periodic beats
+LAWS = {"Emax x0.75": (0.75, 1.0)}
+
+
+@pytest.fixture(scope="module")
+def base():
+    return R1Parameters.from_dict({**CIRCULATION, **FE_LAWS})
+
+
+@pytest.fixture(scope="module")
+def start(base):
+    return calibrate(base).values
+
+
+def test_points_are_the_full_factorial():
+    pts = env.points({"c_sv": (5.0, 15.0), "c_pv": (40.0,), "lv_scale": (1.0, 0.5)}, LAWS)
+    assert len(pts) == 4 and {(p.c_sv, p.lv_scale) for p in pts} == {(5, 1), (5, 0.5), (15, 1), (15, 0.5)}
+    assert len(env.points()) == 4 * 3 * 3 * len(env.LAWS)
+
+
+def test_a_point_holds_the_row_and_sets_its_free_quantities(base, start):
+    p = env.points(GRID, LAWS)[0]
+    heart = env.heart_at(base, p)
+    assert (heart.sv.compliance, heart.pv.compliance, heart.lv.eact) == (5.0, 40.0, base.lv.eact)
+    o = env.run_point(base, p, start=start)
+    assert o.success
+    for k in ROW:
+        assert o.healthy[k] == pytest.approx(PAPER_HEALTHY[k], rel=1e-7)
+    # a weaker LV lowers LV work and peak pressure, in both readings
+    for e in (o.acute, o.periodic):
+        assert e["lv_work_pct"] < 0 and e["lv_peak_pressure_pct"] < 0 and e["total_work_pct"] < 0
+    no_change = env.run_point(base, replace(p, law="none", eact_factor=1.0), start=start)
+    for e in (no_change.acute, no_change.periodic):  # the healthy heart against itself
+        assert max(abs(v) for v in e.values()) < 1e-5
+
+
+def test_two_worker_dask_cluster_gives_the_local_outcomes(base, start, tmp_path):
+    pytest.importorskip("dask.distributed")
+    from dask.distributed import LocalCluster
+
+    pts = env.points(GRID, LAWS)
+    local = [env.run_point(base, p, start=start) for p in pts]
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert len(cluster.workers) == 2
+        remote = env.sweep(base, pts, scheduler=cluster.scheduler_address, start=start)
+    for a, b in zip(local, remote, strict=True):
+        assert a.point == b.point and a.success and b.success
+        for k in a.acute:
+            assert b.acute[k] == pytest.approx(a.acute[k], rel=1e-12, abs=1e-12)
+            assert b.periodic[k] == pytest.approx(a.periodic[k], rel=1e-12, abs=1e-12)
+    text = env.write_envelope(remote, tmp_path, "two points")
+    rows = list(csv.DictReader((tmp_path / "envelope.csv").open()))
+    assert len(rows) == 2 and float(rows[0]["c_sv"]) == 5.0
+    assert float(rows[1]["healthy_lv_work_kpa_ml"]) == pytest.approx(557.0, rel=1e-7)
+    assert (tmp_path / "envelope.png").stat().st_size > 0
+    assert "| Emax x0.75 | 2 |" in text
+    json.dumps([o.flat() for o in remote])  # plain values
+
+
+def test_fe_law_is_the_surrogate_ratio(base):
+    inf = replace(base, lv=replace(base.lv, eact=base.lv.eact * 0.8, emin=base.lv.emin * 1.1))
+    assert env.fe_law(base, inf) == pytest.approx((0.8, 1.1), rel=1e-14)
+    assert np.isfinite(env.MATCH_FRACTION)
