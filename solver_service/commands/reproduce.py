@@ -39,6 +39,14 @@ def run(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if v is not None and not v > 0:
             raise UserError(f"--{name.replace('_', '-')} must be > 0 minutes, got {v}")
+    if args.calibrate is not None and args.envelope:
+        raise UserError(
+            "choose one of --calibrate or --envelope (the envelope calibrates every point itself)"
+        )
+    if args.calibrate is not None and args.calibrate_rounds < 1:
+        raise UserError(f"--calibrate-rounds must be >= 1, got {args.calibrate_rounds}")
+    if args.envelope and args.envelope_workers < 1:
+        raise UserError(f"--envelope-workers must be >= 1, got {args.envelope_workers}")
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
     circulation = None
@@ -121,8 +129,6 @@ def _calibrate(args: argparse.Namespace, opts) -> int:
     """``--calibrate paper``: FE runs and 0D calibrations in rounds (reproduction.calibrate)."""
     from ..reproduction.calibrate import calibrate_reproduction
 
-    if args.calibrate_rounds < 1:
-        raise UserError(f"--calibrate-rounds must be >= 1, got {args.calibrate_rounds}")
     try:
         summary = calibrate_reproduction(opts, args.calibrate, args.calibrate_rounds)
     except RuntimeError as exc:
@@ -143,8 +149,6 @@ def _envelope(args: argparse.Namespace, opts) -> int:
     """``--envelope``: the 0D sweep with the healthy row held, on Dask (reproduction.envelope)."""
     from ..reproduction.envelope import envelope_reproduction
 
-    if args.envelope_workers < 1:
-        raise UserError(f"--envelope-workers must be >= 1, got {args.envelope_workers}")
     source = None if args.envelope_from is None else Path(args.envelope_from)
     try:
         res = envelope_reproduction(opts, source, args.scheduler, args.envelope_workers)

@@ -26,6 +26,13 @@ from solver_service.cli import main
         # an infarct given by name must exist and lie in the LV wall: refused before any solve
         (["jafari2019", "--mesh", "biventricular", "--infarct-set", "nope"], "unknown element set 'nope'"),
         (["jafari2019", "--mesh", "biventricular", "--infarct-set", "RV"], "is not in the LV wall"),
+        (
+            ["jafari2019", "--calibrate", "paper", "--calibrate-rounds", "0"],
+            "--calibrate-rounds must be >= 1",
+        ),
+        (["jafari2019", "--calibrate", "paper", "--envelope"], "--calibrate or --envelope"),
+        (["jafari2019", "--envelope", "--envelope-workers", "0"], "--envelope-workers must be >= 1"),
+        (["jafari2019", "--envelope", "--envelope-from", "no/such/run"], "holds no reproduction outputs"),
     ],
 )
 def test_reproduce_argument_errors(tmp_path, capsys, args, message):
