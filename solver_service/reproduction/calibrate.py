@@ -269,11 +269,71 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def calibration_stage(
+    fe: dict[str, dict], solutions: dict, circulation: dict, goal: dict[str, float], recalibrate: bool = True
+) -> tuple[dict, Calibration | None]:
+    """One FE run's part of the calibration: its surrogates, their error against the FE rows, and
+    (``recalibrate``) the 0D calibration aimed by output space mapping and its infarct prediction.
+
+    ``fe``: case → Table-3 row of the FE run (``healthy``, ``infarct``); ``solutions``: case → its
+    solution document; ``circulation``: the R1 overrides the run used. Returns (the stage's
+    record, the calibration or None).
+    """
+    sur = {c: fe_surrogate(solutions[c], circulation) for c in solutions}
+    sur_rows = {c: periodic_row(sur[c])[0] for c in sur}
+    stage: dict[str, Any] = {
+        "circulation": circulation,
+        "fe": fe,
+        "fe_effects": effects(fe["healthy"], fe["infarct"]),
+        "fe_residuals_pct": {k: 100.0 * (fe["healthy"][k] - goal[k]) / goal[k] for k in ROW},
+        "surrogate": {c: _laws(sur[c]) for c in sur},
+        "surrogate_rows": sur_rows,
+        "surrogate_vs_fe_pct": {c: {k: 100.0 * (sur_rows[c][k] / fe[c][k] - 1.0) for k in ROW} for c in sur},
+    }
+    if not recalibrate:
+        return stage, None
+    # output space mapping: the surrogate misses the FE row by a factor per quantity (its laws are a
+    # fit); aim the 0D fit at goal x surrogate/FE, so the FE heart, missing by the same factor, lands
+    # on the goal. The factors are re-measured after every FE run.
+    aim = {k: goal[k] * sur_rows["healthy"][k] / fe["healthy"][k] for k in ROW}
+    cal = calibrate(sur["healthy"], aim)
+    pred0 = periodic_row(with_fitted(sur["infarct"], cal.values))[0]
+    pred = {k: pred0[k] * fe["infarct"][k] / sur_rows["infarct"][k] for k in ROW}
+    pred["total_work_kpa_ml"] = pred["lv_work_kpa_ml"] + pred["rv_work_kpa_ml"]
+    healthy_goal = {**goal, "total_work_kpa_ml": goal["lv_work_kpa_ml"] + goal["rv_work_kpa_ml"]}
+    stage.update(
+        aim=aim,
+        calibration=cal.to_dict(),
+        predicted_infarct_0d=pred0,
+        predicted_infarct=pred,
+        predicted_effects=effects(healthy_goal, pred),
+        next_circulation=overrides(with_fitted(R1Parameters.from_dict(circulation), cal.values), circulation),
+    )
+    return stage, cal
+
+
+def _reusable(run_opts) -> dict | None:
+    """The provenance of a finished reproduction in ``run_opts.out`` run with the same options
+    (an interrupted calibration goes on from its last complete FE run), else None."""
+    path = Path(run_opts.out) / "provenance.json"
+    try:
+        prov = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    same = {k: (str(v) if isinstance(v, Path) else v) for k, v in run_opts.__dict__.items()}
+    if json.loads(json.dumps(same)) != prov.get("options") or "summaries" not in prov:
+        return None
+    if not all(Path(prov["results"][c]["solution"]).exists() for c in ("healthy", "infarct")):
+        return None
+    return prov
+
+
 def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict:
     """``reproduce jafari2019 --calibrate paper``: FE run, 0D calibration on its surrogates, FE
     confirmation; ``rounds`` calibrate–confirm rounds (each refits the surrogates to the last FE
     beats). Writes ``DIR/calibration.md|json`` beside each round's reproduction outputs
-    (``DIR/uncalibrated/``, ``DIR/round1/``, …) and returns the summary dict.
+    (``DIR/uncalibrated/``, ``DIR/round1/``, …) and returns the summary dict. An FE run whose
+    folder already holds a finished reproduction with the same options is not run again.
     """
     from shared import document_files
     from shared.solution_document import SolutionDocument
@@ -290,43 +350,22 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict
     stages: list[dict] = []
     run_opts = replace(opts, out=out / "uncalibrated", circulation=circ)
     for k in range(rounds + 1):
-        _log(f"calibration: FE run {k} of {rounds} ({run_opts.out}) with R1 overrides {json.dumps(circ)}")
-        prov = jafari2019.reproduce(run_opts)
+        prov = _reusable(run_opts)
+        if prov is None:
+            _log(f"calibration: FE run {k} of {rounds} ({run_opts.out}), R1 overrides {json.dumps(circ)}")
+            prov = jafari2019.reproduce(run_opts)
+        else:
+            _log(f"calibration: FE run {k} of {rounds}: reusing the finished run in {run_opts.out}")
         fe = {c: _table_row(prov["summaries"][c]) for c in ("healthy", "infarct")}
         sols = {
             c: SolutionDocument.from_dict(document_files.load(prov["results"][c]["solution"]))
             for c in ("healthy", "infarct")
         }
-        sur = {c: fe_surrogate(sols[c], circ) for c in sols}
-        sur_rows = {c: periodic_row(sur[c])[0] for c in sur}
-        stage = {
-            "run": str(run_opts.out),
-            "circulation": circ,
-            "fe": fe,
-            "fe_effects": effects(fe["healthy"], fe["infarct"]),
-            "fe_residuals_pct": {kk: 100.0 * (fe["healthy"][kk] - goal[kk]) / goal[kk] for kk in ROW},
-            "surrogate": {c: _laws(sur[c]) for c in sur},
-            "surrogate_rows": sur_rows,
-            "surrogate_vs_fe_pct": {
-                c: {kk: 100.0 * (sur_rows[c][kk] - fe[c][kk]) / fe[c][kk] for kk in ROW} for c in sur
-            },
-        }
+        stage, cal = calibration_stage(fe, sols, circ, goal, recalibrate=k < rounds)
+        stage["run"] = str(run_opts.out)
         stages.append(stage)
-        if k == rounds:
+        if cal is None:
             break
-        # output space mapping: the surrogate misses the FE row by a factor per quantity (its laws
-        # are a fit); aim the 0D fit at goal x surrogate/FE, so the FE heart, missing by the same
-        # factor, lands on the goal. The factors are re-measured after every FE run.
-        aim = {kk: goal[kk] * sur_rows["healthy"][kk] / fe["healthy"][kk] for kk in ROW}
-        cal = calibrate(sur["healthy"], aim)
-        pred0 = periodic_row(with_fitted(sur["infarct"], cal.values))[0]
-        pred = {kk: v * fe["infarct"][kk] / sur_rows["infarct"][kk] for kk, v in pred0.items() if kk in ROW}
-        pred["total_work_kpa_ml"] = pred["lv_work_kpa_ml"] + pred["rv_work_kpa_ml"]
-        stage["aim"] = aim
-        stage["calibration"] = cal.to_dict()
-        stage["predicted_infarct_0d"] = pred0
-        stage["predicted_infarct"] = pred
-        stage["predicted_effects"] = effects(goal, pred)
         _log(
             "calibration (0D): "
             + ", ".join(f"{n} {v:.4g}" for n, v in cal.values.items())
@@ -334,7 +373,7 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict
         )
         if not cal.success:
             break
-        circ = overrides(with_fitted(R1Parameters.from_dict(circ), cal.values), circ)
+        circ = stage["next_circulation"]
         run_opts = replace(opts, out=out / f"round{k + 1}", circulation=circ)
     summary = {"target": target, "goal": goal, "paper_infarct": PAPER_INFARCT, "stages": stages}
     (out / "calibration.json").write_text(json.dumps(summary, indent=1, default=float))
@@ -434,6 +473,7 @@ __all__ = [
     "Calibration",
     "calibrate",
     "calibrate_reproduction",
+    "calibration_stage",
     "effects",
     "fe_surrogate",
     "fitted_values",
