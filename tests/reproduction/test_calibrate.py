@@ -127,3 +127,55 @@ def test_calibration_md_names_residuals_and_paper():
     )
     assert "| LV peak (kPa) | 11.04 | 11.04 | +0.00 % |" in text
     assert "(paper -19.8)" in text
+
+
+def _beat_solution(params):
+    """A periodic 0D beat of ``params`` dressed as a beat-protocol solution (the "FE" case)."""
+    vol, pres, _ = periodic_beat(params)
+    T, n = params.cycle_length, vol.shape[0] - 1
+    series = {"t": np.linspace(0.0, T, n + 1)}
+    for ch, k in (("lv", 1), ("rv", 5)):
+        series[f"{ch}.v_ml"], series[f"{ch}.p_kpa"] = vol[:, k], pres[:, k] * 0.133322
+    from solver_service.reproduction.calibrate import row_of_beat
+
+    sol = SimpleNamespace(
+        beat={"beats": [{"t_start": 0.0, "t_end": T}], "chambers": {"lv": "lv", "rv": "rv"}}, series=series
+    )
+    return sol, row_of_beat(vol, pres)
+
+
+def test_a_calibration_stage_on_exact_surrogates_lands_on_the_goal(heart):
+    """When the "FE" cases are 0D beats of elastance hearts, their surrogates are exact (ratios 1), so
+    the stage's calibrated circulation gives the goal row on the healthy heart and its prediction is
+    the infarct heart's own row under that circulation."""
+    from solver_service.reproduction.calibrate import calibration_stage
+
+    infarct_heart = R1Parameters.from_dict(
+        {**CIRCULATION, **FE_LAWS, "lv": {**FE_LAWS["lv"], "eact": 4.85 * 0.75}}
+    )
+    (sh, fh), (si, fi) = _beat_solution(heart), _beat_solution(infarct_heart)
+    stage, cal = calibration_stage(
+        {"healthy": fh, "infarct": fi}, {"healthy": sh, "infarct": si}, CIRCULATION, PAPER_HEALTHY
+    )
+    assert cal is not None and cal.success
+    for c in ("healthy", "infarct"):
+        assert max(abs(v) for v in stage["surrogate_vs_fe_pct"][c].values()) < 1e-5
+    nxt = R1Parameters.from_dict({**stage["next_circulation"], **FE_LAWS})
+    row, _ = periodic_row(nxt)
+    for k in ROW:
+        assert row[k] == pytest.approx(PAPER_HEALTHY[k], rel=1e-6)
+    inf_row, _ = periodic_row(
+        R1Parameters.from_dict(
+            {**stage["next_circulation"], **FE_LAWS, "lv": {**FE_LAWS["lv"], "eact": 4.85 * 0.75}}
+        )
+    )
+    for k in ROW:
+        assert stage["predicted_infarct"][k] == pytest.approx(inf_row[k], rel=1e-6)
+    assert stage["predicted_effects"]["lv_work_pct"] < 0
+    summary = {
+        "target": "paper",
+        "goal": PAPER_HEALTHY,
+        "paper_infarct": PAPER_HEALTHY,
+        "stages": [{**stage, "run": "x"}],
+    }
+    assert "Predicted infarct row" in calibration_md(summary)
