@@ -134,15 +134,22 @@ def rk4_beats(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Volumes and pressures ((beats·n + 1, 8), mL and mmHg) of classical RK4 from ``volumes0`` (8,)
     at t = 0, n = T/dt steps per beat: the same scheme as ``r1.run(scheme="rk4")``, compiled."""
-    if "beat" not in _KERNELS:
-        _KERNELS["beat"] = _rk4_kernel()
-    kernel = _KERNELS["beat"]
-    from .r1 import _network
+    from .r1 import _laws_batch, _network, _rk4_volumes
 
     T = params.cycle_length
     n = round(T / dt)
     if n < 1 or abs(n * dt - T) > 1e-9 * T:
         raise ValueError(f"dt = {dt} s must divide the cycle length {T} s")
+    if "beat" not in _KERNELS:
+        try:
+            _KERNELS["beat"] = _rk4_kernel()
+        except ImportError:  # no numba: r1's Python-float RK4, the same scheme (~40x slower)
+            _KERNELS["beat"] = None
+    kernel = _KERNELS["beat"]
+    if kernel is None:
+        v = _rk4_volumes(np.asarray(volumes0, dtype=float).tolist(), 0.0, dt, beats * n, params)
+        p, _, _ = _laws_batch(v, np.arange(beats * n + 1) * dt, params)
+        return v, p
     net = _network(params)
     out_v = np.empty((beats * n + 1, 8))
     out_p = np.empty((beats * n + 1, 8))

@@ -44,3 +44,15 @@ def test_periodic_beat_reports_no_convergence():
         periodic_beat(R1Parameters(), max_beats=2)
     with pytest.raises(ValueError, match="must divide"):
         rk4_beats(R1Parameters(), np.zeros(8), 1, dt=0.0007)
+
+
+def test_without_numba_the_same_beats(monkeypatch):
+    """The fallback (r1's Python-float RK4) when numba is missing gives the compiled beats."""
+    from solver_service.circulation import surrogate
+
+    p = R1Parameters()
+    v0 = r1.initial_state(p).volumes
+    fast = rk4_beats(p, v0, 2)
+    monkeypatch.setattr(surrogate, "_KERNELS", {"beat": None})
+    slow = rk4_beats(p, v0, 2)
+    assert np.abs(fast[0] - slow[0]).max() < 1e-10 and np.abs(fast[1] - slow[1]).max() < 1e-10
