@@ -43,6 +43,14 @@ def run(args: argparse.Namespace) -> int:
         v = getattr(args, name)
         if v is not None and not v > 0:
             raise UserError(f"--{name.replace('_', '-')} must be > 0 minutes, got {v}")
+    if args.calibrate is not None and args.envelope:
+        raise UserError(
+            "choose one of --calibrate or --envelope (the envelope calibrates every point itself)"
+        )
+    if args.calibrate is not None and args.calibrate_rounds < 1:
+        raise UserError(f"--calibrate-rounds must be >= 1, got {args.calibrate_rounds}")
+    if args.envelope and args.envelope_workers < 1:
+        raise UserError(f"--envelope-workers must be >= 1, got {args.envelope_workers}")
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
     circulation = None
@@ -94,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
         infarct_seed=args.infarct_seed,
         progress=not args.quiet,
     )
+    if args.calibrate is not None:
+        return _calibrate(args, opts)
+    if args.envelope:
+        return _envelope(args, opts)
     from ..interrupt import EXIT_INTERRUPTED, StopOnInterrupt
 
     # Ctrl-C: both cases stop after their current time step; the tables use the beats both
@@ -112,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"headline": h, "wall_s": prov["wall_s"], "peak_rss_mb": prov["peak_rss_mb"]}))
         return code
     print((Path(args.out) / "table3.md").read_text())
-    for extra in ("convergence.md", "unloading.md"):
+    for extra in ("validation.md", "convergence.md", "unloading.md"):
         if (Path(args.out) / extra).exists():
             print((Path(args.out) / extra).read_text())
     print(
@@ -125,6 +137,43 @@ def run(args: argparse.Namespace) -> int:
         f"(the two case workers' and the main process's peak RSS added), outputs in {args.out}"
     )
     return code
+
+
+def _calibrate(args: argparse.Namespace, opts) -> int:
+    """``--calibrate paper``: FE runs and 0D calibrations in rounds (reproduction.calibrate)."""
+    from ..reproduction.calibrate import calibrate_reproduction
+
+    try:
+        summary = calibrate_reproduction(opts, args.calibrate, args.calibrate_rounds)
+    except RuntimeError as exc:
+        raise UserError(str(exc)) from None
+    last = summary["stages"][-1]
+    if args.json:
+        print(json.dumps({"calibration": last, "rounds": len(summary["stages"]) - 1}, default=float))
+        return 0
+    print((Path(args.out) / "calibration.md").read_text())
+    validation = Path(last["run"]) / "validation.md"
+    if validation.exists():
+        print(validation.read_text())
+    print(f"outputs in {args.out} (calibration.md|json; each FE run in its own folder)")
+    return 0
+
+
+def _envelope(args: argparse.Namespace, opts) -> int:
+    """``--envelope``: the 0D sweep with the healthy row held, on Dask (reproduction.envelope)."""
+    from ..reproduction.envelope import envelope_reproduction
+
+    source = None if args.envelope_from is None else Path(args.envelope_from)
+    try:
+        res = envelope_reproduction(opts, source, args.scheduler, args.envelope_workers)
+    except (RuntimeError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    if args.json:
+        print(json.dumps({"points": len(res["outcomes"]), "wall_s": res["wall_s"]}))
+        return 0
+    print(res["text"])
+    print(f"outputs in {args.out} (envelope.csv, envelope.md, envelope.png)")
+    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -234,6 +283,37 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="first-beat",
         help="refit the 0D laws of the FE ventricles to their FE beat and re-run R1 to periodicity "
         "(beat.circulation.fit; default first-beat: periodic by beat 4 on the coarse BiV)",
+    )
+    p.add_argument(
+        "--calibrate",
+        choices=["paper"],
+        default=None,
+        help="fit R_sys, C_sa, the stressed blood volume and R_pul so that the healthy FE heart's beat "
+        "matches the paper's Table 3 healthy row (0D fits on FE-fitted surrogates, FE runs confirming), "
+        "then predict the infarct row (calibration.md)",
+    )
+    p.add_argument(
+        "--calibrate-rounds",
+        type=int,
+        default=2,
+        help="calibrate-and-confirm rounds after the first FE run (default 2: the fitted laws move with "
+        "the load, so the second refits the surrogates to the calibrated FE beat)",
+    )
+    p.add_argument(
+        "--envelope",
+        action="store_true",
+        help="sweep C_sv, C_pv, the LV strength and the infarct law on the FE heart's 0D surrogates with the "
+        "healthy row held by calibration at every point (envelope.csv|md|png; Dask)",
+    )
+    p.add_argument(
+        "--envelope-from",
+        default=None,
+        help="a previous reproduction's output folder whose FE cases give the surrogates (default: run the "
+        "reproduction first)",
+    )
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (default: a LocalCluster)")
+    p.add_argument(
+        "--envelope-workers", type=int, default=2, help="LocalCluster worker processes (default 2)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object (headline, wall, memory)")
     p.add_argument(
