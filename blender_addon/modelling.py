@@ -26,6 +26,7 @@ from .shared.modelling.hex_recovery import (
     Recovery,
     carry_sets,
     copied_cells,
+    extrusion_edges,
     face_sets_from_quads,
     recover_hexes,
 )
@@ -139,14 +140,22 @@ def recover(obj: bpy.types.Object) -> tuple[Recovery, ControlMesh | None, list[s
     polys = _polygons(mesh)
     pieces = [cut.polygons([p]) for p in polys]
     origin = np.repeat(np.arange(len(polys)), np.asarray([len(x) for x in pieces], dtype=np.int64))
-    r = recover_hexes(X, cut.graph_edges(mesh_edges), [q for x in pieces for q in x])
+    graph = cut.graph_edges(mesh_edges)
+    drawn = [q for x in pieces for q in x]
+    r = recover_hexes(X, graph, drawn)
+    source = np.concatenate([_node_ids(mesh), np.full(cut.n_added, -1, dtype=np.int64)])
+    source[(source < 0) | (source >= stored.n_nodes)] = -1
+    if r.stray_vertices.size:
+        # Extrude of a face region leaves the new layer's inner vertices unjoined to the
+        # vertices they came from (hex_recovery.extrusion_edges): join them and look again.
+        joined = extrusion_edges(X, source, r.stray_vertices, node_map)
+        if joined.size:
+            r = recover_hexes(X, np.vstack([graph, joined]), drawn)
     r = replace(r, stray_polygons=np.unique(origin[r.stray_polygons]))  # back to mesh polygons
     if not r.complete or r.hexes.shape[0] == 0:
         return r, None, []
     faces, elements, notes = carry_sets(cut.hexes, r.hexes, cut.face_sets, cut.element_sets)
     # cells Duplicate / Mirror / Symmetrize copied from a member join its element sets
-    source = np.concatenate([_node_ids(mesh), np.full(cut.n_added, -1, dtype=np.int64)])
-    source[(source < 0) | (source >= stored.n_nodes)] = -1
     for name, cells in copied_cells(stored.hexes, r.hexes, source, stored.element_sets).items():
         elements[name] = np.union1d(elements.get(name, np.zeros(0, dtype=np.int64)), cells)
         if elements[name].size >= stored.element_sets[name].size:  # copies took the lost members' place

@@ -24,7 +24,7 @@ purpose: a vectorised triple enumeration would allocate O(N·deg³) candidates f
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from itertools import combinations
+from itertools import combinations, pairwise
 
 import numpy as np
 from numpy.typing import NDArray
@@ -196,6 +196,55 @@ def recover_hexes(
 _CUBE_EDGES = [(c, c ^ bit) for c in range(8) for bit in (1, 2, 4) if not c & bit]
 
 
+def extrusion_edges(nodes: FloatArray, source: IntArray, stray: IntArray, home: IntArray) -> IntArray:
+    """The transmural edges Blender's Extrude of a face region does not draw.
+
+    Extrude (E) on a region of faces makes a copy of every vertex of the region and joins copy and
+    original by an edge only along the region's boundary; inside the region the new layer hangs
+    free, so its vertices are in no hexahedron. Blender copies a vertex's attributes to the
+    vertices it makes from it, so the add-on's ``hermite_node`` attribute (``source``) names the
+    node each copy came from: every stray copy is joined to the vertex it was extruded from.
+    Repeated extrusions without an Update Hexes between them make chains (original, first copy,
+    second copy, …), all with one source; they are joined in order of distance from the original,
+    the order in which an extrusion along the normal lays them.
+
+    Parameters
+    ----------
+    nodes : (N, 3) float
+        Vertex positions (mm).
+    source : (N,) int
+        Node id each vertex was made from (-1: none).
+    stray : (k,) int
+        Vertices in no recovered hexahedron: the only ones given new edges, so that copies that
+        already close into cells (Duplicate, Mirror) are never joined to their originals.
+    home : (n_nodes,) int
+        ``home[node id]`` = the vertex that still is that node (at its stored position), -1 if none.
+
+    Returns
+    -------
+    (k, 2) int
+        New edges, sorted vertex pairs.
+    """
+    nodes = np.asarray(nodes, dtype=np.float64)
+    source = np.asarray(source, dtype=np.int64)
+    home = np.asarray(home, dtype=np.int64)
+    stray = np.asarray(stray, dtype=np.int64)
+    stray = stray[(source[stray] >= 0) & (source[stray] < home.size)]
+    stray_set = set(stray.tolist())
+    out = []
+    for s in np.unique(source[stray]).tolist():
+        anchor = int(home[s])
+        if anchor < 0 or anchor in stray_set:
+            continue  # no original left in a cell to grow from
+        copies = stray[(source[stray] == s) & (stray != anchor)]
+        order = copies[np.argsort(np.linalg.norm(nodes[copies] - nodes[anchor], axis=1), kind="stable")]
+        chain = [anchor, *order.tolist()]
+        out.extend(pairwise(chain))
+    if not out:
+        return np.zeros((0, 2), dtype=np.int64)
+    return np.sort(np.asarray(out, dtype=np.int64), axis=1)
+
+
 def carry_sets(
     old_hexes: IntArray,
     new_hexes: IntArray,
@@ -313,6 +362,7 @@ __all__ = [
     "carry_sets",
     "copied_cells",
     "edges_of_polygons",
+    "extrusion_edges",
     "face_sets_from_quads",
     "recover_hexes",
 ]

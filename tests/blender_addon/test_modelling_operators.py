@@ -86,6 +86,34 @@ def test_extruding_the_base_ring_with_blenders_extrude_adds_a_ring_of_hexes(addo
     assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.2
 
 
+def test_extruding_the_epicardial_region_with_blenders_extrude_adds_a_layer_of_hexes(addon):
+    # Issue 23: E on a region of faces joins new and old vertices only along the region's
+    # boundary (here the base ring), so the new layer's inner vertices were in no hexahedron
+    # ("33 vertices in no hexahedron"). They are joined to the vertices they were extruded from.
+    obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
+    before = _control(obj)
+    _edit(obj)
+    n_epi = _select_faces_of_set(obj, "epicardium")
+    bpy.ops.mesh.extrude_region_shrink_fatten(TRANSFORM_OT_shrink_fatten={"value": 2.0})
+    assert bpy.ops.heart.update_hexes() == {"FINISHED"}
+    bpy.ops.object.mode_set(mode="OBJECT")
+    after = _control(obj)
+    assert after.hexes.shape[0] == before.hexes.shape[0] + n_epi
+    # every old epicardial node now has exactly one new neighbour 2 mm out along its normal
+    old_epi = np.unique(before.hexes[before.face_sets["epicardium"][:, 0]][:, 4:])
+    new_epi = np.unique(after.hexes[after.face_sets["epicardium"][:, 0]][:, 4:])
+    assert new_epi.size == old_epi.size and not np.intersect1d(new_epi, old_epi).size
+    d = np.linalg.norm(after.nodes[new_epi][:, None] - before.nodes[old_epi][None], axis=2).min(axis=1)
+    assert d == pytest.approx(np.full(d.size, 2.0), abs=0.15)  # shrink/fatten keeps the shell's thickness
+    # the epicardium face set (an attribute Extrude copies) moved onto the new outer faces, the
+    # endocardium and the cavity are untouched, and the thicker wall derives with good Jacobians
+    assert after.face_sets["epicardium"].shape[0] == n_epi
+    assert after.face_sets["endocardium"].shape[0] == before.face_sets["endocardium"].shape[0]
+    assert set(after.cavities) == set(before.cavities)
+    _, report = derive(after)
+    assert report.ok and float(np.min(report.min_scaled_jacobian)) > 0.2
+
+
 def test_deleting_a_column_of_nodes_leaves_valid_hexes_around_the_hole(addon):
     obj = _template("lv-ellipsoid", circumferential=8, longitudinal=4, transmural=1)
     before = _control(obj)

@@ -11,7 +11,7 @@ import pytest
 
 from shared.errors import DocumentError
 from shared.modelling.extrusion import extrude_surface, vertex_normals, wall_between
-from shared.modelling.hex_recovery import carry_sets, edges_of_polygons, recover_hexes
+from shared.modelling.hex_recovery import carry_sets, edges_of_polygons, extrusion_edges, recover_hexes
 from shared.modelling.surface_fit import fit_to_surface, fit_to_surfaces, surface_samples
 from shared.modelling.surface_projection import closest_on_triangles, project_to_mesh
 from shared.subdivision.classify import element_lines
@@ -104,6 +104,43 @@ def test_extruding_a_face_loop_adds_a_ring_of_hexes_and_sets_are_carried():
     new = replace(c, nodes=nodes, hexes=r.hexes, face_sets=faces, element_sets=els).validated()
     _, q = derive(new)
     assert q.ok and float(np.min(q.min_scaled_jacobian)) > 0.2
+
+
+def test_a_region_extruded_twice_hangs_free_until_joined_to_its_sources():
+    # Blender's Extrude of a face region twice (no Update Hexes between): two new layers whose
+    # vertices carry their original's node id and are joined to nothing inside the region.
+    c = template_control_mesh("lv-ellipsoid")
+    epi = c.face_sets["epicardium"]
+    quads = np.array([c.hexes[e][FACE_LOCAL_NODES[f]] for e, f in epi.tolist()])
+    ring = np.unique(quads)
+    normal = vertex_normals(c.nodes, quads[:, CYCLE])[ring]
+    nodes, source = c.nodes.copy(), np.arange(c.n_nodes)
+    edges = element_lines(c.hexes, c.n_nodes).edges.tolist()
+    for layer in (1, 2):
+        first = nodes.shape[0]
+        ids = {v: first + i for i, v in enumerate(ring.tolist())}
+        nodes = np.vstack([nodes, c.nodes[ring] + 1.5 * layer * normal])
+        source = np.concatenate([source, ring])
+        for q in quads.tolist():
+            cyc = [ids[q[k]] for k in CYCLE]
+            edges += [[cyc[k], cyc[(k + 1) % 4]] for k in range(4)]
+    r = recover_hexes(nodes, np.array(edges))
+    assert r.hexes.shape[0] == c.hexes.shape[0] and r.stray_vertices.size == 2 * ring.size
+    home = np.arange(c.n_nodes)
+    joined = extrusion_edges(nodes, source, r.stray_vertices, home)
+    # each chain original -> first copy -> second copy, in order of distance
+    assert joined.shape == (2 * ring.size, 2)
+    pairs = {tuple(e) for e in joined.tolist()}
+    for i, v in enumerate(ring.tolist()):
+        assert (v, c.n_nodes + i) in pairs and (c.n_nodes + i, c.n_nodes + ring.size + i) in pairs
+    r2 = recover_hexes(nodes, np.vstack([np.array(edges), joined]))
+    assert r2.complete and r2.hexes.shape[0] == c.hexes.shape[0] + 2 * epi.shape[0]
+    # a copy that already closes into cells (Duplicate) is never joined: only strays are
+    assert extrusion_edges(nodes, source, np.zeros(0, dtype=np.int64), home).shape == (0, 2)
+    # a stray whose original is gone (home -1) or itself stray is left alone, not guessed
+    gone = home.copy()
+    gone[ring] = -1
+    assert extrusion_edges(nodes, source, r.stray_vertices, gone).shape == (0, 2)
 
 
 def test_deleting_a_column_drops_its_members_and_reports_it():
