@@ -177,6 +177,8 @@ def fit_to_surfaces(
     samples: int = 4,
     tol: float = 1e-3,
     fixed_nodes: ArrayLike | None = None,
+    fixed_dofs: ArrayLike | None = None,
+    min_scaled_jacobian: float = 0.0,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -187,7 +189,11 @@ def fit_to_surfaces(
     of every ``(face_set, vertices, triangles)`` are summed in one least-squares update, so each
     surface is pulled onto its own target and the wall between them follows both. Parameters as
     :func:`fit_to_surface`; ``rms``/``max`` in the result are over all samples, ``per_target``
-    gives each face set's history.
+    gives each face set's history. ``fixed_dofs`` (k, 2) int: (node, axis) pairs that must not
+    move along that axis, e.g. ``(n, 2)`` for every base node keeps a base plane z = const planar
+    (what the valve planes need) while the rim slides in it. ``min_scaled_jacobian``: an update
+    is shortened (halved, at most four times) until the derived mesh's minimum scaled Jacobian is
+    at least this or the current one, whichever is less; 0 only refuses inverted elements.
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -213,6 +219,12 @@ def fit_to_surfaces(
     fixed = np.zeros(N, dtype=bool)
     if fixed_nodes is not None:
         fixed[np.asarray(fixed_nodes, dtype=np.int64)] = True
+    fixed_c = np.repeat(fixed[:, None], 3, axis=1)
+    if fixed_dofs is not None:
+        fd = np.asarray(fixed_dofs, dtype=np.int64).reshape(-1, 2)
+        if fd.size and (fd.min() < 0 or fd[:, 0].max() >= N or fd[:, 1].max() > 2):
+            raise DocumentError("fixed_dofs", f"expected (node < {N}, axis 0..2) pairs")
+        fixed_c[fd[:, 0], fd[:, 1]] = True
     rms_hist: list[float] = []
     max_hist: list[float] = []
     per_target: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
@@ -247,18 +259,25 @@ def fit_to_surfaces(
         mu = smoothing * float(np.mean(np.diag(A)[np.diag(A) > 0]))
         A = A + mu * LtL + 1e-9 * mu * np.eye(N)
         rhs = W.T @ np.vstack(res_all)
-        free = ~fixed
         delta = np.zeros((N, 3))
-        delta[free] = np.linalg.solve(A[np.ix_(free, free)], rhs[free])
+        for c in range(3):
+            free = ~fixed_c[:, c]
+            delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
         trial = replace(current, nodes=current.nodes + delta)
         t_mesh, t_quality = derive(trial)
+        floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
+
+        def bad(q: QualityReport, floor: float = floor) -> bool:
+            return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
+
         step = 1.0
-        while t_quality.inverted and step > 1.0 / 16:
-            # keep every element valid: shorten the update until no element inverts
+        while bad(t_quality) and step > 1.0 / 16:
+            # keep every element valid: shorten the update until no element inverts (or drops
+            # below the quality floor)
             step *= 0.5
             trial = replace(current, nodes=current.nodes + step * delta)
             t_mesh, t_quality = derive(trial)
-        if t_quality.inverted:
+        if bad(t_quality):
             break
         current, mesh, quality = trial, t_mesh, t_quality
     return FitResult(

@@ -1,0 +1,62 @@
+"""Anatomical templates: control meshes fitted to human geometry, stored as data.
+
+``biventricular`` / ``human``: our biventricular control mesh (regular insertion, k = 4, 6 rows:
+152 hexahedra, 312 nodes) fitted to scaffoldmaker's "3D Heart Ventricles 1" scaffold, parameter
+set "Human 1" (Apache-2.0), scaled so its LV cavity holds 146 mL (the mean normal adult LV EDV
+of Kawel-Boehm et al. 2015, J Cardiovasc Magn Reson 17:29), by
+``hermite-heart anatomy fit`` (:mod:`solver_service.anatomy.biventricular_fit`). The fit moved
+nodes only, so the control mesh keeps the idealised template's topology and every set: face sets
+``lv_endocardium``, ``rv_endocardium``, ``septum_rv``, ``epicardium``, ``base``; node sets
+``mitral_annulus``, ``tricuspid_annulus``, ``base`` (all in the base plane z = 0, which the fit
+held planar), ``lv_apex``; element sets ``LV``, ``RV``, ``septum``, ``apex`` and the AHA-like
+regions; cavities ``lv`` and ``rv``; and ``metadata.template.name`` "biventricular", so
+:func:`shared.fibres.with_template_fibres` gives it the same rule-based nodal fibres. The fit's
+distances to the target and the target's provenance are in ``metadata.anatomy``.
+
+Frame (mm): z from the apex (about -91) to the base plane z = 0, x from the LV axis towards the
+septum and the RV.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..errors import DocumentError
+from ..mesh_document import MeshDocument
+from ..subdivision.control_mesh import ControlMesh
+
+DATA = Path(__file__).resolve().parent / "data"
+ANATOMIES: dict[str, dict[str, str]] = {"biventricular": {"human": "biventricular_human.json"}}
+
+
+def anatomical_control(template: str, anatomy: str) -> ControlMesh:
+    """The stored control mesh of ``template`` fitted to ``anatomy`` (see the module docstring)."""
+    if template not in ANATOMIES:
+        raise DocumentError(
+            "template.anatomy",
+            f"template {template!r} has no anatomical variant; those with one: {sorted(ANATOMIES)}",
+        )
+    files = ANATOMIES[template]
+    if anatomy not in files:
+        raise DocumentError(
+            "template.anatomy", f"unknown anatomy {anatomy!r} for {template}; choose from {sorted(files)}"
+        )
+    path = DATA / files[anatomy]
+    return ControlMesh.from_dict(json.loads(path.read_text()))
+
+
+def anatomical(template: str, anatomy: str) -> MeshDocument:
+    """The tricubic-Hermite mesh derived from :func:`anatomical_control`; DocumentError if inverted."""
+    from dataclasses import replace
+
+    from ..subdivision.derive import derive
+
+    control = anatomical_control(template, anatomy)
+    doc, report = derive(control)
+    if not report.ok:
+        raise DocumentError(
+            "template", f"{template} ({anatomy}): derived elements {report.inverted} are inverted"
+        )
+    # derive keeps the template's name; the fit's provenance and distances travel too
+    return replace(doc, metadata={**doc.metadata, "anatomy": control.metadata["anatomy"]})

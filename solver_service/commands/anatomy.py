@@ -1,0 +1,98 @@
+"""``hermite-heart anatomy …``: the human targets and the fit behind the anatomical templates.
+
+``anatomy target --out TARGET.npz [--lv-edv ML] [--stl-dir DIR]``
+    scaffoldmaker's human biventricular scaffold as target surfaces (mm), LV cavity scaled to a
+    normal adult EDV; ``--stl-dir`` also writes each surface as an STL file (for ``model fit``)
+``anatomy fit [--target TARGET.npz] --out CONTROL.json``
+    the biventricular control mesh fitted to it (what ``shared/templates/data/`` stores)
+
+Needs ``scaffoldmaker`` (installed with the service); the numerics are in
+:mod:`solver_service.anatomy` and :mod:`shared.modelling`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from shared import document_files
+from shared.modelling.surface_target import SurfaceTarget
+from shared.subdivision.derive import derive
+
+from ..cli import UserError
+
+
+def _target(path: str | None, lv_edv: float = 146.0) -> SurfaceTarget:
+    if path is None:
+        from ..anatomy.scaffold_target import biventricular_target
+
+        return biventricular_target(lv_edv_ml=lv_edv)
+    if not Path(path).is_file():
+        raise UserError(f"{path}: no such file")
+    return SurfaceTarget.from_dict(document_files.load(path))
+
+
+def run_target(args: argparse.Namespace) -> int:
+    if not 20.0 <= args.lv_edv <= 400.0:
+        raise UserError(f"--lv-edv: {args.lv_edv} mL is not an adult LV (20..400)")
+    target = _target(None, args.lv_edv)
+    path = document_files.save(target.to_dict(), args.out)
+    m = target.metadata
+    print(
+        f"wrote {path}: {', '.join(f'{n} {target.triangles[n].shape[0]} triangles' for n in target.names)}; "
+        f"scale {m['scale_mm']:.4g} mm per scaffold unit; LV cavity {m['lv_cavity_ml']:.1f} mL, "
+        f"RV cavity {m['rv_cavity_ml']:.1f} mL, wall {m['wall_ml']:.1f} mL"
+    )
+    if args.stl_dir:
+        import meshio
+
+        out = Path(args.stl_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        for n in target.names:
+            meshio.write(
+                out / f"{n}.stl", meshio.Mesh(target.vertices[n], [("triangle", target.triangles[n])])
+            )
+        print(f"wrote {len(target.names)} STL surfaces to {out}")
+    return 0
+
+
+def run_fit(args: argparse.Namespace) -> int:
+    from ..anatomy.biventricular_fit import fit_biventricular
+
+    target = _target(args.target)
+    result = fit_biventricular(
+        target,
+        iterations=args.iterations,
+        progress=lambda it, rms, mx: print(f"iteration {it}: RMS {rms:.4g} mm, max {mx:.4g} mm", flush=True),
+    )
+    print(result.summary())
+    for name, d in result.control.metadata["anatomy"]["distances_mm"].items():
+        print(
+            f"  {name:15s} to target RMS {d['rms']:.3g} max {d['max']:.3g} mm; "
+            f"target to it RMS {d['rms_back']:.3g} max {d['max_back']:.3g} mm"
+        )
+    path = document_files.save(result.control.to_dict(), args.out)
+    _, q = derive(result.control)
+    print(f"wrote {path}: min scaled Jacobian {float(np.min(q.min_scaled_jacobian)):.3g}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "anatomy",
+        help="human target surfaces (scaffoldmaker) and the fit behind the anatomical templates",
+        description=__doc__.split("\n\n")[0],
+    )
+    a = p.add_subparsers(dest="anatomy_command", required=True, metavar="ACTION")
+    t = a.add_parser("target", help="write the human biventricular target surfaces (mm)")
+    t.add_argument("--out", required=True, help="target document, .npz or .json")
+    t.add_argument("--lv-edv", type=float, default=146.0, help="LV cavity volume to scale to (mL)")
+    t.add_argument("--stl-dir", help="also write each surface as DIR/NAME.stl")
+    t.set_defaults(func=run_target)
+    f = a.add_parser("fit", help="fit the biventricular control mesh to a target")
+    f.add_argument("--target", help="target document (default: generate the human one now)")
+    f.add_argument("--iterations", type=int, default=40)
+    f.add_argument("--out", required=True, help="control-mesh document, .json or .npz")
+    f.set_defaults(func=run_fit)
