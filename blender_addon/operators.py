@@ -106,6 +106,32 @@ class HEART_OT_new_template(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class HEART_OT_new_anatomical(bpy.types.Operator):
+    """Add a template fitted to a human geometry (its control mesh, stored as data)"""
+
+    bl_idname = "heart.new_anatomical"
+    bl_label = "Hermite Heart Anatomical Template"
+    bl_options = {"REGISTER", "UNDO"}  # noqa: RUF012 (Blender reads a class-level set)
+
+    template: StringProperty(name="Template", default="biventricular")
+    anatomy: StringProperty(name="Anatomy", default="human")
+
+    def execute(self, context):
+        from .shared.templates.anatomical import anatomical_control
+
+        try:
+            data = anatomical_control(self.template, self.anatomy).to_dict()
+        except DocumentError as exc:
+            self.report({"ERROR"}, f"template {self.template} ({self.anatomy}): {exc}")
+            return {"CANCELLED"}
+        obj = mesh_bridge.object_from_document(data, f"{self.template}-{self.anatomy}")
+        scene_setup.set_millimetres(context.scene)
+        scene_setup.dress_cage(obj)
+        _activate(context, obj)
+        self.report({"INFO"}, f"added {self.template} ({self.anatomy} anatomy, control mesh)")
+        return {"FINISHED"}
+
+
 class HEART_OT_import_document(bpy.types.Operator, ImportHelper):
     """Import a heart-mesh or control-mesh document (.json or .npz)"""
 
@@ -249,6 +275,8 @@ class HEART_OT_derive(bpy.types.Operator):
 
 def _menu_add(self, context):
     self.layout.operator_menu_enum(HEART_OT_new_template.bl_idname, "template", text="Hermite Heart")
+    op = self.layout.operator(HEART_OT_new_anatomical.bl_idname, text="Hermite Heart: Human Biventricular")
+    op.template, op.anatomy = "biventricular", "human"
 
 
 def _menu_import(self, context):
@@ -273,6 +301,7 @@ def remove_menus() -> None:
 
 CLASSES = (
     HEART_OT_new_template,
+    HEART_OT_new_anatomical,
     HEART_OT_import_document,
     HEART_OT_export_document,
     HEART_OT_mark_set,

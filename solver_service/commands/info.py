@@ -1,4 +1,7 @@
-"""``hermite-heart info PATH [--json]``: counts, volumes and the worst Jacobian of a mesh."""
+"""``hermite-heart info PATH [--json] [--against TARGET]``: counts, volumes and the worst Jacobian
+of a mesh; with ``--against``, the distances from its surfaces to a target's of the same names
+(:func:`shared.modelling.surface_target.surface_distances`, e.g. a target written by
+``hermite-heart anatomy target``)."""
 
 from __future__ import annotations
 
@@ -46,6 +49,17 @@ def run(args: argparse.Namespace) -> int:
     s["inverted_elements"] = np.flatnonzero(det.min(axis=1) <= 0).tolist()
     if ex_report is not None:
         s["ex_import"] = ex_report.to_dict()
+    against = None
+    if args.against:
+        from shared.modelling.surface_target import SurfaceTarget, surface_distances
+
+        target = SurfaceTarget.from_dict(document_files.load(args.against))
+        against = {
+            "target": args.against,
+            "metadata": {k: v for k, v in target.metadata.items() if isinstance(v, (str, int, float))},
+            "surfaces": surface_distances(doc, target),
+        }
+        s["against"] = against
     if args.json:
         print(json.dumps(s))
         return 0
@@ -75,6 +89,16 @@ def run(args: argparse.Namespace) -> int:
             f"  WARNING: {len(inv)} inverted element(s): det(dx/dxi) <= 0 at a Gauss point "
             f"(element indices {inv[:20]}{' ...' if len(inv) > 20 else ''})"
         )
+    if against is not None:
+        print(f"  against {args.against} ({against['metadata'].get('source', 'no source recorded')}):")
+        for name, d in against["surfaces"].items():
+            print(
+                f"    {name:18s} surface to target RMS {d['rms']:.3f} mm, max {d['max']:.3f} mm; "
+                f"target to surface RMS {d['rms_back']:.3f} mm, max {d['max_back']:.3f} mm"
+            )
+        for key in ("lv_cavity_ml", "rv_cavity_ml", "wall_ml"):
+            if key in against["metadata"]:
+                print(f"    target {key[:-3].replace('_', ' ')} {against['metadata'][key]:.1f} mL")
     return 0
 
 
@@ -82,4 +106,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("info", help="print counts, wall/cavity volumes and the minimum Jacobian of a mesh")
     p.add_argument("path", help="heart-mesh or control-mesh document (.json or .npz) or EX file (.exf/.ex)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--against",
+        metavar="TARGET",
+        help="surface-target document (.npz/.json, e.g. from `anatomy target`): distances per surface",
+    )
     p.set_defaults(func=run)

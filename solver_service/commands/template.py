@@ -35,9 +35,32 @@ def _options(text: list[str], strings: frozenset[str] = frozenset()) -> dict[str
     return out
 
 
+def _run_anatomical(args: argparse.Namespace) -> int:
+    """``--anatomy``: the stored fitted control mesh (its resolution is fixed by the fit)."""
+    from shared.templates.anatomical import ANATOMIES, anatomical, anatomical_control
+
+    if args.name not in ANATOMIES:
+        raise UserError(f"--anatomy: template {args.name!r} has none; those with one: {sorted(ANATOMIES)}")
+    given = [
+        k for k in ("circumferential", "longitudinal", "transmural", "size") if getattr(args, k) is not None
+    ]
+    if given or args.option:
+        raise UserError(
+            f"--anatomy {args.anatomy}: the fitted mesh has a fixed resolution and shape; drop "
+            + ", ".join([f"--{k}" for k in given] + (["-o/--option"] if args.option else []))
+        )
+    doc = anatomical_control(args.name, args.anatomy) if args.control else anatomical(args.name, args.anatomy)
+    path = document_files.save(doc.to_dict(), args.out)
+    kind = "control mesh" if args.control else "mesh"
+    print(f"wrote {args.name} ({args.anatomy} anatomy) {kind} to {path}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if args.name not in TEMPLATES:
         raise UserError(f"unknown template {args.name!r}; choose from {sorted(TEMPLATES)}")
+    if args.anatomy is not None:
+        return _run_anatomical(args)
     builder = TEMPLATES[args.name]
     params = inspect.signature(builder).parameters
     opts = _options(args.option or [], frozenset(k for k, p in params.items() if isinstance(p.default, str)))
@@ -83,4 +106,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         help="any other builder option, e.g. -o inner=5 -o octant=true",
     )
     p.add_argument("--control", action="store_true", help="write the template's control mesh instead")
+    p.add_argument(
+        "--anatomy",
+        choices=("human",),
+        help="the template fitted to a human geometry (biventricular: scaffoldmaker's Human 1 ventricles)",
+    )
     p.set_defaults(func=run)

@@ -23,3 +23,21 @@ def test_heart_template_is_its_control_mesh(addon, name):
     assert set(got.cavities) == set(want.cavities)
     _, report = derive(got)
     assert report.ok and report.min_scaled_jacobian.min() >= 0.2
+
+
+def test_human_biventricular_is_its_stored_control_mesh(addon):
+    """Add > Mesh > Hermite Heart: Human Biventricular gives the fitted control mesh."""
+    from hermite_heart import mesh_bridge
+
+    from shared.templates.anatomical import anatomical_control
+
+    assert bpy.ops.heart.new_anatomical(template="biventricular", anatomy="human") == {"FINISHED"}
+    got = ControlMesh.from_dict(mesh_bridge.document_from_object(bpy.context.active_object))
+    want = anatomical_control("biventricular", "human")
+    assert got.n_nodes == want.n_nodes and got.n_elements == want.n_elements
+    assert abs(got.nodes - want.nodes).max() < 1e-3  # through Blender's float32 vertices
+    assert set(got.cavities) == set(want.cavities)
+    _, report = derive(got)
+    assert report.ok and report.min_scaled_jacobian.min() >= 0.2
+    with pytest.raises(RuntimeError, match="unknown anatomy 'pig'"):  # the ERROR report, headless
+        bpy.ops.heart.new_anatomical(template="biventricular", anatomy="pig")
