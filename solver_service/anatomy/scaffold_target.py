@@ -45,6 +45,14 @@ BIVENTRICULAR_GROUPS = {
     "epicardium": "epicardium",
 }
 SCAFFOLD = ("meshtype_3d_heartventricles1", "MeshType_3d_heartventricles1", "Human 1")
+FOUR_CHAMBER_GROUPS = {
+    **BIVENTRICULAR_GROUPS,
+    "la_endocardium": "left atrium endocardium",
+    "ra_endocardium": "right atrium endocardium",
+}
+FOUR_CHAMBER_SCAFFOLD = ("meshtype_3d_heart1", "MeshType_3d_heart1", "Human 1")
+# Maximal LA volume by SSFP, Hudsmith et al. 2005: men and women (mean, SD), mL.
+LA_MAX_RANGE_ML = {"men": (103.0, 30.0), "women": (89.0, 21.0)}
 
 
 def scaffold_ex_text(module: str, cls: str, parameter_set: str) -> str:
@@ -131,6 +139,82 @@ def biventricular_target(
             "wall_ml": wall,
             "base_z_mm": base_z,
             "groups": dict(BIVENTRICULAR_GROUPS),
+        },
+    )
+
+
+def _rim_vertices(V: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Vertices on the open rim of a triangle surface (on an edge used by one triangle)."""
+    e = np.sort(np.vstack([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    return V[np.unique(uniq[counts == 1])]
+
+
+def _rotation_to(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) taking unit vector a to unit vector b (Rodrigues; a != -b)."""
+    v, c = np.cross(a, b), float(a @ b)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def four_chamber_target(lv_edv_ml: float = LV_EDV_ML, resolution: int = 4) -> SurfaceTarget:
+    """scaffoldmaker's human four-chamber heart ("3D Heart 1", "Human 1") as target surfaces (mm).
+
+    The endocardium of each chamber and the epicardium (groups in :data:`FOUR_CHAMBER_GROUPS`),
+    scaled like :func:`biventricular_target` (the LV cavity, lidded at its mitral and aortic rims,
+    holds ``lv_edv_ml``) and turned into our frame: the LV's long axis (from the endocardial point
+    farthest from the LV rims' centroid to that centroid) along +z, the RV cavity's centroid
+    towards +x, the LV rims' centroid at the origin (so the AV region lies about z = 0 and the
+    atria above it). The scaffold's veins and auricles are left out (their own groups); its 9 of
+    392 elements that our importer finds inverted near the vein junctions still give triangles.
+    """
+    import scaffoldmaker
+
+    doc, _ = import_ex(
+        scaffold_ex_text(*FOUR_CHAMBER_SCAFFOLD), source=f"scaffoldmaker {FOUR_CHAMBER_SCAFFOLD[1]}"
+    )
+    X = doc.element_values()
+    groups = {ours: doc.face_sets[theirs] for ours, theirs in FOUR_CHAMBER_GROUPS.items()}
+    volumes = {name: cavity_volume(doc.elements, X, f) for name, f in groups.items() if name != "epicardium"}
+    scale = (lv_edv_ml * 1000.0 / volumes["lv_endocardium"]) ** (1.0 / 3.0)
+    surfaces = {}
+    for name, faces in groups.items():
+        t = tessellate(X, doc.elements, faces, resolution)
+        p, _ = at_points(X, t.element, t.xi)
+        polys = t.polygons
+        quad = polys[:, 3] >= 0
+        surfaces[name] = (
+            p,
+            np.vstack([polys[~quad, :3], polys[quad][:, [0, 1, 2]], polys[quad][:, [0, 2, 3]]]),
+        )
+    V_lv, T_lv = surfaces["lv_endocardium"]
+    rim_c = _rim_vertices(V_lv, T_lv).mean(axis=0)
+    apex = V_lv[np.argmax(np.linalg.norm(V_lv - rim_c, axis=1))]
+    axis = (rim_c - apex) / np.linalg.norm(rim_c - apex)
+    R = _rotation_to(axis, np.array([0.0, 0.0, 1.0]))
+    rv_c = R @ (surfaces["rv_endocardium"][0].mean(axis=0) - rim_c)
+    a = -np.arctan2(rv_c[1], rv_c[0])  # turn about z: the RV towards +x
+    Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    M = Rz @ R
+    vertices = {n: ((p - rim_c) @ M.T) * scale for n, (p, _) in surfaces.items()}
+    return SurfaceTarget(
+        vertices=vertices,
+        triangles={n: t for n, (_, t) in surfaces.items()},
+        metadata={
+            "source": (
+                f"scaffoldmaker {scaffoldmaker.__version__} {FOUR_CHAMBER_SCAFFOLD[1]} "
+                f"parameter set {FOUR_CHAMBER_SCAFFOLD[2]!r}"
+            ),
+            "licence": "scaffoldmaker is Apache-2.0 (ABI, University of Auckland); generated geometry",
+            "scale_mm": scale,
+            "reference": (
+                f"LV cavity scaled to {lv_edv_ml:g} mL: mean of the normal adult LV EDV by CMR SSFP, "
+                "160 +- 27 mL (men) and 132 +- 23 mL (women), Kawel-Boehm et al. 2015 JCMR 17:29"
+            ),
+            **{f"{n.split('_')[0]}_cavity_ml": v * scale**3 / 1000.0 for n, v in volumes.items()},
+            "wall_ml": float(np.sum(_volumes(doc))) * scale**3 / 1000.0,
+            "rotation": M.tolist(),
+            "groups": dict(FOUR_CHAMBER_GROUPS),
         },
     )
 

@@ -1,8 +1,9 @@
 """``hermite-heart anatomy …``: the human targets and the fit behind the anatomical templates.
 
-``anatomy target --out TARGET.npz [--lv-edv ML] [--stl-dir DIR]``
-    scaffoldmaker's human biventricular scaffold as target surfaces (mm), LV cavity scaled to a
-    normal adult EDV; ``--stl-dir`` also writes each surface as an STL file (for ``model fit``)
+``anatomy target --out TARGET.npz [--heart biventricular|four-chamber] [--lv-edv ML] [--stl-dir DIR]``
+    scaffoldmaker's human biventricular (or four-chamber) scaffold as target surfaces (mm), LV
+    cavity scaled to a normal adult EDV; ``--stl-dir`` also writes each surface as an STL file
+    (for ``model fit``)
 ``anatomy fit [--target TARGET.npz] --out CONTROL.json``
     the biventricular control mesh fitted to it (what ``shared/templates/data/`` stores)
 
@@ -24,11 +25,12 @@ from shared.subdivision.derive import derive
 from ..cli import UserError
 
 
-def _target(path: str | None, lv_edv: float = 146.0) -> SurfaceTarget:
+def _target(path: str | None, lv_edv: float = 146.0, heart: str = "biventricular") -> SurfaceTarget:
     if path is None:
-        from ..anatomy.scaffold_target import biventricular_target
+        from ..anatomy.scaffold_target import biventricular_target, four_chamber_target
 
-        return biventricular_target(lv_edv_ml=lv_edv)
+        build = four_chamber_target if heart == "four-chamber" else biventricular_target
+        return build(lv_edv_ml=lv_edv)
     if not Path(path).is_file():
         raise UserError(f"{path}: no such file")
     return SurfaceTarget.from_dict(document_files.load(path))
@@ -37,13 +39,17 @@ def _target(path: str | None, lv_edv: float = 146.0) -> SurfaceTarget:
 def run_target(args: argparse.Namespace) -> int:
     if not 20.0 <= args.lv_edv <= 400.0:
         raise UserError(f"--lv-edv: {args.lv_edv} mL is not an adult LV (20..400)")
-    target = _target(None, args.lv_edv)
+    target = _target(None, args.lv_edv, args.heart)
     path = document_files.save(target.to_dict(), args.out)
     m = target.metadata
+    cavities = ", ".join(
+        f"{c.upper()} cavity {m[f'{c}_cavity_ml']:.1f} mL"
+        for c in ("lv", "rv", "la", "ra")
+        if f"{c}_cavity_ml" in m
+    )
     print(
         f"wrote {path}: {', '.join(f'{n} {target.triangles[n].shape[0]} triangles' for n in target.names)}; "
-        f"scale {m['scale_mm']:.4g} mm per scaffold unit; LV cavity {m['lv_cavity_ml']:.1f} mL, "
-        f"RV cavity {m['rv_cavity_ml']:.1f} mL, wall {m['wall_ml']:.1f} mL"
+        f"scale {m['scale_mm']:.4g} mm per scaffold unit; {cavities}, wall {m['wall_ml']:.1f} mL"
     )
     if args.stl_dir:
         import meshio
@@ -89,6 +95,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     t = a.add_parser("target", help="write the human biventricular target surfaces (mm)")
     t.add_argument("--out", required=True, help="target document, .npz or .json")
     t.add_argument("--lv-edv", type=float, default=146.0, help="LV cavity volume to scale to (mL)")
+    t.add_argument(
+        "--heart",
+        choices=("biventricular", "four-chamber"),
+        default="biventricular",
+        help="scaffold: '3D Heart Ventricles 1' or '3D Heart 1' (both 'Human 1')",
+    )
     t.add_argument("--stl-dir", help="also write each surface as DIR/NAME.stl")
     t.set_defaults(func=run_target)
     f = a.add_parser("fit", help="fit the biventricular control mesh to a target")
