@@ -118,3 +118,19 @@ def test_stored_provenance():
     assert meta["template"]["name"] == "biventricular" and meta["template"]["anatomy"] == "human"
     assert "scaffoldmaker" in meta["anatomy"]["target"]["source"]
     json.dumps(meta)
+
+
+@pytest.mark.slow
+def test_stored_template_is_what_the_fit_recipe_makes(target):
+    """`hermite-heart anatomy fit` from a freshly generated target reproduces the stored control
+    mesh (nodes rounded to 1e-4 mm there; 1e-3 mm allowed for BLAS round-off over 40 updates), so
+    the data cannot drift from the code that claims to make it (about 50 s at load ~15)."""
+    from solver_service.anatomy.biventricular_fit import fit_biventricular
+
+    result = fit_biventricular(target)
+    stored = anatomical_control("biventricular", "human")
+    np.testing.assert_array_equal(result.control.hexes, stored.hexes)
+    assert np.abs(result.control.nodes - stored.nodes).max() < 1e-3
+    got, want = result.control.metadata["anatomy"]["distances_mm"], stored.metadata["anatomy"]["distances_mm"]
+    for name, d in want.items():  # stored rounded to 1e-3 mm
+        assert all(abs(got[name][k] - v) <= 1.5e-3 for k, v in d.items()), name
