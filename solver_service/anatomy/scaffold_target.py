@@ -26,7 +26,7 @@ import numpy as np
 
 from shared.cavity import cavity_volume
 from shared.ex_reader import import_ex
-from shared.geometry import at_points
+from shared.geometry import at_points, element_volumes
 from shared.mesh_document import MeshDocument
 from shared.modelling.surface_target import SurfaceTarget
 from shared.tessellation import tessellate
@@ -113,14 +113,9 @@ def biventricular_target(
     )
     vertices, triangles = {}, {}
     for name, faces in groups.items():
-        t = tessellate(X, doc.elements, faces, resolution)
-        p, _ = at_points(X, t.element, t.xi)
-        polys = t.polygons
-        quad = polys[:, 3] >= 0
-        tri = np.vstack([polys[~quad, :3], polys[quad][:, [0, 1, 2]], polys[quad][:, [0, 2, 3]]])
+        p, triangles[name] = _triangles(doc, faces, resolution)
         vertices[name] = (p + shift) * scale + np.array([0.0, 0.0, base_z])
-        triangles[name] = tri
-    wall = float(np.sum(np.abs(_volumes(doc)))) * scale**3 / 1000.0
+    wall = _wall_ml(doc, scale)
     return SurfaceTarget(
         vertices=vertices,
         triangles=triangles,
@@ -177,16 +172,7 @@ def four_chamber_target(lv_edv_ml: float = LV_EDV_ML, resolution: int = 4) -> Su
     groups = {ours: doc.face_sets[theirs] for ours, theirs in FOUR_CHAMBER_GROUPS.items()}
     volumes = {name: cavity_volume(doc.elements, X, f) for name, f in groups.items() if name != "epicardium"}
     scale = (lv_edv_ml * 1000.0 / volumes["lv_endocardium"]) ** (1.0 / 3.0)
-    surfaces = {}
-    for name, faces in groups.items():
-        t = tessellate(X, doc.elements, faces, resolution)
-        p, _ = at_points(X, t.element, t.xi)
-        polys = t.polygons
-        quad = polys[:, 3] >= 0
-        surfaces[name] = (
-            p,
-            np.vstack([polys[~quad, :3], polys[quad][:, [0, 1, 2]], polys[quad][:, [0, 2, 3]]]),
-        )
+    surfaces = {name: _triangles(doc, faces, resolution) for name, faces in groups.items()}
     V_lv, T_lv = surfaces["lv_endocardium"]
     rim_c = _rim_vertices(V_lv, T_lv).mean(axis=0)
     apex = V_lv[np.argmax(np.linalg.norm(V_lv - rim_c, axis=1))]
@@ -212,14 +198,21 @@ def four_chamber_target(lv_edv_ml: float = LV_EDV_ML, resolution: int = 4) -> Su
                 "160 +- 27 mL (men) and 132 +- 23 mL (women), Kawel-Boehm et al. 2015 JCMR 17:29"
             ),
             **{f"{n.split('_')[0]}_cavity_ml": v * scale**3 / 1000.0 for n, v in volumes.items()},
-            "wall_ml": float(np.sum(_volumes(doc))) * scale**3 / 1000.0,
+            "wall_ml": _wall_ml(doc, scale),
             "rotation": M.tolist(),
             "groups": dict(FOUR_CHAMBER_GROUPS),
         },
     )
 
 
-def _volumes(doc: MeshDocument) -> np.ndarray:
-    from shared.geometry import element_volumes
+def _triangles(doc: MeshDocument, faces: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """Welded vertices (scaffold units) and triangles of a face set, ``resolution`` per edge."""
+    X = doc.element_values()
+    t = tessellate(X, doc.elements, faces, resolution)
+    p, _ = at_points(X, t.element, t.xi)
+    return p, t.triangles()
 
-    return element_volumes(doc.element_values())
+
+def _wall_ml(doc: MeshDocument, scale: float) -> float:
+    """Myocardial volume (mL) at ``scale`` mm per scaffold unit (element volumes, unsigned)."""
+    return float(np.sum(np.abs(element_volumes(doc.element_values())))) * scale**3 / 1000.0
