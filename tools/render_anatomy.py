@@ -88,7 +88,8 @@ def _camera(scene, target: Vector, direction: Vector, distance: float) -> None:
 
 def _setup(scene) -> None:
     scene.render.engine = "BLENDER_WORKBENCH"
-    scene.render.resolution_x, scene.render.resolution_y = 1200, 720
+    scene.render.resolution_x, scene.render.resolution_y = 1000, 600
+    scene.render.image_settings.compression = 90  # smaller PNGs for the docs
     shading = scene.display.shading
     shading.light, shading.color_type = "STUDIO", "OBJECT"
     shading.show_cavity = True
