@@ -3,7 +3,7 @@
 The setup of examples/passive_inflation.py's biventricular case (reduced Holzapfel–Ogden of
 Jafari 2019, nodal helix fibres, LV 1 kPa / RV 0.5 kPa, the base plane moving in plane, the apex
 clamped) on the fitted mesh (152 elements, 2 load steps). It takes minutes on 2 cores (measured
-223 s at load 14), so it is benchmark-marked like the full-size idealised inflations.
+134-225 s at load 18-25), so it is benchmark-marked like the full-size idealised inflations.
 """
 
 from __future__ import annotations
