@@ -30,19 +30,19 @@ def _sphere(radius: float, n: int = 64):
 
 def test_distances_to_a_concentric_sphere_are_the_radial_gap():
     """Exact solution: from a sphere of radius r (the Hermite shell's inner surface, itself within
-    its own interpolation error of r = 7) the distance to a concentric sphere of radius 8 is
-    |8 - |p||. Both directions must agree with that to the target's chordal error (0.03 mm) plus
-    the Hermite surface's radial error (measured per point, so it cancels exactly forward)."""
+    its own interpolation error of r = 7) the distance to a concentric sphere of radius 9 is
+    |9 - |p||. Both directions must agree with that to the target's chordal error (0.04 mm at
+    r 9) plus the Hermite surface's radial error (measured per point, so it cancels forward)."""
     mesh = sphere_shell(inner=7.0, outer=10.0, circumferential=8, meridional=4)
-    V, T = _sphere(8.0)
+    V, T = _sphere(9.0)
     target = SurfaceTarget(vertices={"inner": V}, triangles={"inner": T})
     d = surface_distances(mesh, target)["inner"]
     p = face_grid_points(mesh, mesh.face_sets["inner"], 6)
-    exact = np.abs(8.0 - np.linalg.norm(p, axis=1))
-    assert abs(d["rms"] - np.sqrt(np.mean(exact**2))) < 0.035
-    assert abs(d["max"] - exact.max()) < 0.035
-    # back: every target vertex to the (tessellated) shell, about 1 mm
-    assert 0.9 < d["rms_back"] < 1.1 and d["max_back"] < 1.2
+    exact = np.abs(9.0 - np.linalg.norm(p, axis=1))
+    assert abs(d["rms"] - np.sqrt(np.mean(exact**2))) < 0.045
+    assert abs(d["max"] - exact.max()) < 0.045
+    # back: every target vertex to the (tessellated) shell, about 2 mm
+    assert 1.9 < d["rms_back"] < 2.1 and d["max_back"] < 2.2
     assert d["points"] == p.shape[0]
 
 
