@@ -46,17 +46,30 @@ def anatomical_control(template: str, anatomy: str) -> ControlMesh:
     return ControlMesh.from_dict(json.loads(path.read_text()))
 
 
-def anatomical(template: str, anatomy: str) -> MeshDocument:
-    """The tricubic-Hermite mesh derived from :func:`anatomical_control`; DocumentError if inverted."""
+def anatomical(template: str, anatomy: str, scale: float = 1.0) -> MeshDocument:
+    """The tricubic-Hermite mesh derived from :func:`anatomical_control`; DocumentError if inverted.
+
+    ``scale`` (-) multiplies the control nodes about the origin before deriving, so the base
+    plane z = 0 stays put, the shape is kept, lengths scale by ``scale`` and volumes by
+    ``scale**3`` (the subdivision is linear in the node positions). It makes e.g. a
+    zero-pressure-sized heart of the end-diastolic fit (``reproduce jafari2019 --anatomy human``).
+    """
     from dataclasses import replace
 
     from ..subdivision.derive import derive
 
+    if not scale > 0:
+        raise DocumentError("template.scale", f"must be > 0, got {scale}")
     control = anatomical_control(template, anatomy)
+    if scale != 1.0:
+        control = replace(control, nodes=control.nodes * float(scale))
     doc, report = derive(control)
     if not report.ok:
         raise DocumentError(
             "template", f"{template} ({anatomy}): derived elements {report.inverted} are inverted"
         )
     # derive keeps the template's name; the fit's provenance and distances travel too
-    return replace(doc, metadata={**doc.metadata, "anatomy": control.metadata["anatomy"]})
+    info = dict(control.metadata["anatomy"])
+    if scale != 1.0:  # the stored distances are at the fit's size
+        info["scale"] = float(scale)
+    return replace(doc, metadata={**doc.metadata, "anatomy": info})

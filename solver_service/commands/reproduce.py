@@ -1,4 +1,5 @@
-"""``hermite-heart reproduce jafari2019 --out DIR [--mesh four-chamber|biventricular] [--beats 7] [--quick]``.
+"""``hermite-heart reproduce jafari2019 --out DIR [--mesh four-chamber|biventricular]
+[--anatomy idealised|human] [--beats 7] [--quick]``.
 
 Runs the healthy and the acute-infarct heart of Jafari et al. 2019 side by side (two worker
 processes) and writes ``DIR/table3.csv``, ``DIR/table3.md``, ``DIR/pv_loops.png``,
@@ -41,6 +42,16 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{name.replace('_', '-')} must be > 0 minutes, got {v}")
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
+    if args.anatomy == "human" and args.mesh != "biventricular":
+        raise UserError(
+            f"--anatomy human: there is no human {args.mesh} template yet (its fit is not done, "
+            "docs/anatomy.md); use --mesh biventricular --anatomy human, or --anatomy idealised"
+        )
+    if args.anatomy == "human" and (args.resolution != "coarse" or args.convergence):
+        raise UserError(
+            "--anatomy human: the human biventricular template has one resolution (152 elements, the "
+            "fit's): drop --resolution and --convergence"
+        )
     circulation = None
     if args.circulation is not None:
         text, where = args.circulation, ""
@@ -68,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     opts = Options(
         out=Path(args.out),
         mesh=args.mesh,
+        anatomy=args.anatomy,
         beats=args.beats,
         quick=args.quick,
         resolution=args.resolution,
@@ -125,6 +137,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="four-chamber",
         help="four-chamber (default: the paper's heart, four FE chambers) or biventricular (the "
         "ventricles alone, the atria 0D; about a fifth of the time)",
+    )
+    p.add_argument(
+        "--anatomy",
+        choices=["idealised", "human"],
+        default="idealised",
+        help="idealised (default: the parametric template) or human (the biventricular template "
+        "fitted to scaffoldmaker's Human 1 ventricles, docs/anatomy.md; --mesh biventricular only, "
+        "152 elements; --geometry unloaded scales it to a 49.8 mL LV cavity, ed keeps its 145.5 mL)",
     )
     p.add_argument(
         "--resolution",

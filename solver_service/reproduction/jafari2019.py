@@ -109,6 +109,50 @@ FOUR_CHAMBER_GEOMETRIES: dict[str, dict[str, Any]] = {
 }
 
 
+# The human biventricular template (shared.templates.anatomical, docs/anatomy.md): one stored
+# resolution (152 elements, the fit's) at the fitted end-diastolic size (LV 145.5 / RV 113.0 mL).
+# "unloaded" scales it uniformly about the base plane until its LV cavity holds the idealised
+# unloaded template's 49.8 mL (the shape kept, so the two differ in shape alone; RV 38.7 mL,
+# wall 84 mL: an ED shape scaled down keeps the ED wall-to-cavity ratio, thinner than a true
+# zero-pressure state's); "ed" is the stored size.
+ANATOMIES = ("idealised", "human")
+HUMAN_UNLOADED_LV_ML = 49.8
+HUMAN_RESOLUTIONS = ("coarse",)
+
+
+def check_anatomy(name: str, anatomy: str, resolution: str = "coarse") -> None:
+    """DocumentError unless ``anatomy`` exists for the mesh ``name`` at ``resolution``."""
+    if anatomy not in ANATOMIES:
+        raise DocumentError("anatomy", f"must be one of {list(ANATOMIES)}, got {anatomy!r}")
+    if anatomy == "human" and name != "biventricular":
+        raise DocumentError(
+            "anatomy",
+            f"there is no human {name} template yet (its fit is not done, docs/anatomy.md); "
+            "use --mesh biventricular with --anatomy human, or --anatomy idealised",
+        )
+    if anatomy == "human" and resolution not in HUMAN_RESOLUTIONS:
+        raise DocumentError(
+            "resolution",
+            f"the human biventricular template has one resolution, {HUMAN_RESOLUTIONS[0]!r} (152 "
+            f"elements, the fit's), got {resolution!r}",
+        )
+
+
+def human_heart(geometry: str = "unloaded") -> MeshDocument:
+    """The human biventricular template at ``geometry`` ("unloaded" or "ed"; see :data:`ANATOMIES`)."""
+    from shared.templates.anatomical import anatomical
+
+    from ..unloading.unload import cavity_volumes_ml
+
+    if geometry not in ("unloaded", "ed"):
+        raise DocumentError("geometry", f"must be one of ['ed', 'unloaded'], got {geometry!r}")
+    mesh = anatomical("biventricular", "human")
+    if geometry == "ed":
+        return mesh
+    scale = (HUMAN_UNLOADED_LV_ML / cavity_volumes_ml(mesh)["lv"]) ** (1.0 / 3.0)
+    return anatomical("biventricular", "human", scale=scale)
+
+
 def template_options(name: str, resolution: str = "coarse", geometry: str = "ed") -> dict[str, Any]:
     """Template keyword arguments of a mesh name, resolution and geometry (DocumentError if unknown)."""
     if name not in ("biventricular", "four-chamber"):
@@ -131,6 +175,7 @@ class Options:
 
     out: Path
     mesh: str = "four-chamber"  # the paper's heart; "biventricular": the ventricles alone
+    anatomy: str = "idealised"  # "human": the fitted human template (biventricular only, ANATOMIES)
     beats: int = 7
     quick: bool = False
     resolution: str = "coarse"
@@ -158,15 +203,21 @@ class Options:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def heart_mesh(name: str, resolution: str = "coarse", geometry: str = "ed") -> MeshDocument:
+def heart_mesh(
+    name: str, resolution: str = "coarse", geometry: str = "ed", anatomy: str = "idealised"
+) -> MeshDocument:
     """The template mesh of the reproduction, with nodal fibres (template rule).
 
     ``resolution`` and ``geometry`` pick the template options (:func:`template_options`:
     :data:`RESOLUTIONS` / :data:`GEOMETRIES` for the biventricular mesh,
-    :data:`FOUR_CHAMBER_RESOLUTIONS` / :data:`FOUR_CHAMBER_GEOMETRIES` for the four-chamber one).
+    :data:`FOUR_CHAMBER_RESOLUTIONS` / :data:`FOUR_CHAMBER_GEOMETRIES` for the four-chamber one);
+    ``anatomy`` "human" takes the fitted human biventricular template (:func:`human_heart`).
     """
     from shared.templates import TEMPLATES
 
+    check_anatomy(name, anatomy, resolution)
+    if anatomy == "human":
+        return with_fibres(human_heart(geometry))
     return with_fibres(TEMPLATES[name](**template_options(name, resolution, geometry)))
 
 
@@ -281,7 +332,7 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
         unload_info["volumes_ml"] = {f"{c}_unloaded_ml": vols[c] for c in CHAMBERS if c in vols}
         unload_info["reference"] = str(opts.reference)
     else:
-        mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts))
+        mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts), opts.anatomy)
     if opts.unload and opts.reference is None:
         from ..unloading.unload import unload_for_reproduction
 
@@ -382,10 +433,12 @@ def reproduce(opts: Options) -> dict:
     if opts.convergence:
         finer = finer_resolution(opts)  # fail before the chosen mesh's cases run, not after
         if opts.infarct_set is not None:  # the refined template must carry the set too
-            infarct_region(heart_mesh(opts.mesh, finer, geometry_of(opts)), opts)
+            infarct_region(heart_mesh(opts.mesh, finer, geometry_of(opts), opts.anatomy), opts)
+    check_anatomy(opts.mesh, opts.anatomy, opts.resolution)
     mesh, region, unload_info = prepare(opts)
     _log(
-        f"mesh {opts.mesh} ({opts.resolution}, geometry {geometry_of(opts)}): {mesh.n_elements} "
+        f"mesh {opts.mesh} ({_anatomy_words(opts)}{opts.resolution}, geometry {geometry_of(opts)}): "
+        f"{mesh.n_elements} "
         f"elements; infarct {len(region['elements'])} elements = {100 * region['fraction']:.1f} % of "
         "the LV wall volume"
     )
@@ -417,7 +470,8 @@ def reproduce(opts: Options) -> dict:
         f"up to {change:.1f} %"
     )
     caption = (
-        f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({opts.resolution}, "
+        f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({_anatomy_words(opts)}"
+        f"{opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
         f"Lumens sigma_scale {sigma:g}, C_rest {results['healthy']['c_rest']:g}, "
         f"R1 overrides {_circulation_words(results['healthy']['circulation'])}"
@@ -458,6 +512,7 @@ def reproduce(opts: Options) -> dict:
         "versions": versions(),
         "mesh": {
             "name": opts.mesh,
+            "anatomy": opts.anatomy,
             "resolution": opts.resolution,
             "geometry": geometry_of(opts),
             "elements": mesh.n_elements,
@@ -522,6 +577,8 @@ def finer_resolution(opts: Options) -> str:
     """The resolution ``--convergence`` compares with (RuntimeError, before any solve, if none)."""
     finer = REFINEMENT.get(opts.resolution)
     known = RESOLUTIONS if opts.mesh == "biventricular" else FOUR_CHAMBER_RESOLUTIONS
+    if opts.anatomy == "human":  # one stored resolution (HUMAN_RESOLUTIONS)
+        known = {}
     if finer is None or finer not in known or opts.reference is not None:
         raise RuntimeError(f"no refinement of {opts.mesh} {opts.resolution} to compare with")
     return finer
@@ -566,6 +623,10 @@ def _circulation_words(over: dict) -> str:
             yield from flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k} {v:g}"]
 
     return ", ".join(flat(over)) or "none"
+
+
+def _anatomy_words(opts: Options) -> str:
+    return "human anatomy, " if opts.anatomy == "human" else ""
 
 
 def _reference_words(opts: Options, info: dict) -> str:
