@@ -48,6 +48,7 @@ from typing import Any
 from .document_files import to_jsonable
 from .errors import DocumentError
 from .mesh_document import MeshDocument, check_header, require_mapping
+from .physiology.bounds import check_beat
 
 FORMAT = "hermite-heart-simulation-request"
 SUPPORTED_VERSIONS = (1,)
@@ -602,7 +603,7 @@ def _beat(b: Any) -> dict[str, Any]:
         _name(v, f"beat.fe_chambers.{k}")
     out = require_mapping(b.get("output", {}), "beat.output")
     _unknown_keys(out, {"state_every_ms"}, "beat.output")
-    return {
+    block = {
         "version": BEAT_VERSION,
         "cycle_length_s": cycle,
         "beats": _integer(b.get("beats", 1), "beat.beats", 1),
@@ -632,3 +633,5 @@ def _beat(b: Any) -> dict[str, Any]:
         "output": {"state_every_ms": _number(out.get("state_every_ms", 10.0), "beat.output.state_every_ms",
                                              positive=True)},
     }
+    check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
+    return block

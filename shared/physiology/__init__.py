@@ -1,0 +1,1 @@
+"""Physiology: the beat's default parameters and their physical bounds."""
