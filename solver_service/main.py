@@ -15,7 +15,8 @@ from fastapi import FastAPI
 
 from . import __version__
 from .api import errors, health, meshes, simulations, sweeps
-from .api.middleware import BearerToken, BodyLimit
+from .api.body import BodyDecoder
+from .api.middleware import BearerToken, BodyLimit, HeaderLimit
 from .jobs.runner.executor import make_executor
 from .jobs.runner.runner import JobRunner
 from .jobs.store import JobStore
@@ -40,6 +41,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 runner.on_event,
                 checkpoint_s=settings.checkpoint_s,
                 nice=settings.worker_nice,
+                min_free_bytes=settings.min_free_bytes,
             )
         )
         validator = Validator(
@@ -50,6 +52,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.settings, app.state.store, app.state.runner = settings, store, runner
         app.state.validator = validator
+        app.state.decoder = BodyDecoder(settings.decoder_workers, settings.inline_decode_bytes)
         app.state.limits = settings.limits_value
         resumed = runner.start()
         log.info(
@@ -62,6 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             validator.shutdown()
+            app.state.decoder.shutdown()
             runner.shutdown()
             store.close()
 
@@ -74,8 +78,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     for module in (health, meshes, simulations, sweeps):
         app.include_router(module.router)
-    # Outermost first: the token is checked before a byte of the body is read.
+    # Added innermost first: header limits, then the token, are checked before the body is read.
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     if settings.token_value:
         app.add_middleware(BearerToken, token=settings.token_value)
+    app.add_middleware(HeaderLimit, max_count=settings.max_headers, max_bytes=settings.max_header_bytes)
     return app

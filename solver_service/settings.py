@@ -45,6 +45,26 @@ class Settings(BaseSettings):
     dask_scheduler: str | None = Field(default=None, description="tcp://HOST:PORT of a Dask scheduler")
     token: SecretStr | None = Field(default=None, description="bearer token; required off loopback")
     max_body_bytes: int = Field(default=64 * 1024 * 1024, ge=1024, description="request body limit (bytes)")
+    max_header_bytes: int = Field(
+        default=64 * 1024,
+        ge=4096,
+        description="request header block limit (bytes); larger is refused by the server (400) or 431",
+    )
+    max_headers: int = Field(default=100, ge=8, description="request header fields beyond which 431")
+    min_free_bytes: int = Field(
+        default=64 * 1024 * 1024,
+        ge=0,
+        description="free space the data directory must keep: below it submissions get 507 and a "
+        "running job's checkpoint is not written (the job fails, keeping its converged steps)",
+    )
+    decoder_workers: int = Field(
+        default=1, ge=1, le=64, description="processes that decode request bodies over inline_decode_bytes"
+    )
+    inline_decode_bytes: int = Field(
+        default=1024 * 1024,
+        ge=0,
+        description="bodies up to this size decode in a thread; larger ones in a decoder process",
+    )
     max_sweep_jobs: int = Field(default=256, ge=1, description="largest parameter grid accepted")
     max_queued: int = Field(default=1000, ge=1, description="queued jobs beyond which submissions get 429")
     reuse_results: bool = Field(default=True, description="identical requests reuse a finished result")

@@ -31,7 +31,8 @@ The OpenAPI document is served at ``/openapi.json`` (interactive at ``/docs``). 
     curl -s localhost:8000/v1/sweeps/<id>                 # counts per state, jobs with their values
     curl -s localhost:8000/v1/sweeps/<id>/summary.csv     # one row per job
 
-An identical request already queued or running answers with that job (``"shared": true``).
+An identical request already queued or running gets its own job sharing that solve
+(``"shared": true``, ``follows`` in its status); its DELETE withdraws only itself.
 Every document limit (shared/limits.py) and the cost budget are checked first; refusals are
 422 ``{"detail": [{"path", "message"}, …]}``, unexpected errors a 500 with an ``incident`` id.
 

@@ -1,6 +1,8 @@
 """Decode a request body into a plain document dict: JSON, or NPZ by ``Content-Type``.
 
-The size limit is enforced before this runs (:class:`.middleware.BodyLimit`). Then, before
+The size limit is enforced while the body is read (:class:`.middleware.BodyLimit`: by
+``Content-Length`` before a byte is read, else chunk by chunk), and the decoding runs off the
+event loop (:class:`BodyDecoder`, issue 26). Then, before
 any dict is built (issue 14): JSON must be UTF-8, nest at most ``max_depth`` levels and hold
 no integer over ``max_integer_digits`` digits (:func:`shared.limits.parse_json`); an NPZ
 archive is checked entry by entry from its directory and ``.npy`` headers (count, total
@@ -21,9 +23,10 @@ from typing import Any
 
 import numpy as np
 from fastapi import HTTPException, Request
+from starlette.concurrency import run_in_threadpool
 
 from shared.errors import DocumentError
-from shared.limits import DEFAULT_LIMITS, LimitError, Limits, parse_json
+from shared.limits import DEFAULT_LIMITS, LimitError, Limits, check_mesh, check_request, parse_json
 
 from ..jobs.intake import find_non_finite
 
@@ -146,10 +149,17 @@ def read_npz(raw: bytes, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
     return data
 
 
-async def read_document(request: Request, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
-    """The body as a dict; 415 for an unknown content type, 422 (with a path) for bad content."""
-    raw = await request.body()
-    ctype = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+class UnsupportedMedia(Exception):
+    """A body of a content type the service does not read (the API answers 415)."""
+
+
+def decode(
+    raw: bytes, ctype: str, limits: Limits = DEFAULT_LIMITS, check: str | None = None
+) -> dict[str, Any]:
+    """The document dict of a body; ``check`` ("request", "mesh") also bounds its sizes.
+
+    Raises ``DocumentError`` (422, with a path) or :class:`UnsupportedMedia` (415).
+    """
     if ctype in NPZ_TYPES:
         data: Any = read_npz(raw, limits)
         bad = find_non_finite({k: v for k, v in data.items() if not isinstance(v, np.ndarray)})
@@ -165,9 +175,113 @@ async def read_document(request: Request, limits: Limits = DEFAULT_LIMITS) -> di
             bad = find_non_finite(data)  # slow path, only to name the field
             raise DocumentError(bad or "$", "is not finite (NaN or infinity)") from None
     else:
-        raise HTTPException(
-            415, f"unsupported content type {ctype[:80]!r}; send application/json or application/x-npz"
+        raise UnsupportedMedia(
+            f"unsupported content type {ctype[:80]!r}; send application/json or application/x-npz"
         )
     if not isinstance(data, dict):
         raise DocumentError("$", f"expected a JSON object, got {type(data).__name__}")
+    if check == "request":
+        check_request(data, limits)
+    elif check == "mesh":
+        check_mesh(data, limits)
     return data
+
+
+def _decode_tagged(raw: bytes, ctype: str, limits: Limits, check: str | None) -> tuple[Any, ...]:
+    """:func:`decode` in a helper process: ``("ok", dict)``, ``("error", items)``, ``("media", text)``.
+
+    ``DocumentError`` does not survive pickling (two-argument ``__init__``), hence the tags.
+    """
+    try:
+        return ("ok", decode(raw, ctype, limits, check))
+    except LimitError as exc:
+        return ("error", exc.items)
+    except DocumentError as exc:
+        return ("error", [(exc.path, exc.message)])
+    except UnsupportedMedia as exc:
+        return ("media", str(exc))
+    except Exception as exc:  # a bug: the traceback stays in the helper's log
+        from ..jobs.incidents import record
+
+        return ("internal", record("body decoding", exc))
+
+
+def _untag(out: tuple[Any, ...]) -> dict[str, Any]:
+    if out[0] == "error":
+        items = [(str(p), str(m)) for p, m in out[1]]
+        if len(items) == 1:
+            raise DocumentError(*items[0])
+        raise LimitError(items[0][0], items[0][1], items)
+    if out[0] == "media":
+        raise UnsupportedMedia(out[1])
+    if out[0] == "internal":
+        raise RuntimeError(f"body decoding failed (incident {out[1]})")
+    return out[1]  # type: ignore[no-any-return]
+
+
+class BodyDecoder:
+    """Decodes large bodies in ``workers`` helper processes, never on the event loop.
+
+    Issue 26: a 64 MB JSON body took 80–122 s to refuse on the event loop and stalled every
+    other request (``/healthz`` up to 21 s); a 0.2 MB NPZ inflating to 200 MB stalled it 4 s.
+    ``json.loads``, ``json.dumps`` and zlib hold the GIL throughout, so a thread does not help:
+    bodies over ``inline_bytes`` go to a process (the bytes travel through a pipe; only a
+    document that passed its checks comes back). Smaller ones, milliseconds of work, decode in
+    a worker thread.
+    """
+
+    def __init__(self, workers: int = 1, inline_bytes: int = 1 << 20) -> None:
+        import multiprocessing
+
+        self.workers = workers
+        self.inline_bytes = inline_bytes
+        self._ctx = multiprocessing.get_context("spawn")
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> Any:
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
+        from ..jobs.runner.task import init_helper
+
+        return ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=self._ctx, initializer=init_helper, initargs=(os.getpid(),)
+        )
+
+    async def decode(
+        self, raw: bytes, ctype: str, limits: Limits, check: str | None = None
+    ) -> dict[str, Any]:
+        import asyncio
+        from concurrent.futures.process import BrokenProcessPool
+
+        if len(raw) <= self.inline_bytes:
+            return await run_in_threadpool(decode, raw, ctype, limits, check)
+        try:
+            fut = self._pool.submit(_decode_tagged, raw, ctype, limits, check)
+            out = await asyncio.wrap_future(fut)
+        except BrokenProcessPool:  # the helper died under this body (out of memory): refuse it
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = self._new_pool()
+            raise DocumentError("$", "the body could not be decoded within the service's memory") from None
+        return _untag(out)
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+async def read_document(
+    request: Request, limits: Limits = DEFAULT_LIMITS, check: str | None = None
+) -> dict[str, Any]:
+    """The body as a dict; 415 for an unknown content type, 422 (with a path) for bad content.
+
+    Decoded off the event loop (:class:`BodyDecoder` on ``app.state.decoder``, else a thread).
+    """
+    raw = await request.body()
+    ctype = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+    decoder = getattr(request.app.state, "decoder", None)
+    try:
+        if decoder is None:
+            return await run_in_threadpool(decode, raw, ctype, limits, check)
+        return await decoder.decode(raw, ctype, limits, check)
+    except UnsupportedMedia as exc:
+        raise HTTPException(415, str(exc)) from None

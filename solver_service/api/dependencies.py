@@ -12,6 +12,7 @@ from fastapi import Depends, HTTPException, Path, Request
 
 from shared.limits import Limits
 
+from ..jobs import storage
 from ..jobs.runner.runner import JobRunner
 from ..jobs.store import Job, JobStore
 from ..jobs.validator import Validator
@@ -46,6 +47,16 @@ RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 ValidatorDep = Annotated[Validator, Depends(get_validator)]
 LimitsDep = Annotated[Limits, Depends(get_limits)]
+
+
+def writable_store(store: StoreDep, settings: SettingsDep) -> JobStore:
+    """The store, once its directory is writable with room to spare (else 507 or 503)."""
+    storage.check(store.root, settings.min_free_bytes)
+    return store
+
+
+# For the routes that store something (uploads, submissions): refused before the body is read.
+WritableStoreDep = Annotated[JobStore, Depends(writable_store)]
 IdPath = Annotated[str, Path(pattern=ID_PATTERN, description=ID_DOC, min_length=32, max_length=32)]
 
 

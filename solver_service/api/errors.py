@@ -11,16 +11,19 @@ the same id (:mod:`solver_service.jobs.incidents`); no traceback or path reaches
 from __future__ import annotations
 
 import logging
+import sqlite3
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.requests import ClientDisconnect
 
 from shared.errors import DocumentError
 from shared.limits import LimitError
 
 from ..jobs.incidents import record, scrub
 from ..jobs.intake import QueueFull
+from ..jobs.storage import StorageFault, classify
 from ..jobs.validator import ValidationIncident
 
 log = logging.getLogger("hermite_heart.api")
@@ -63,6 +66,39 @@ def install(app: FastAPI) -> None:
         return JSONResponse(
             {"detail": items or [{"path": "$", "message": "invalid request"}]}, status_code=422
         )
+
+    def storage(fault: StorageFault) -> JSONResponse:
+        return JSONResponse(
+            {"detail": fault.message, "reason": fault.reason},
+            status_code=fault.status,
+            headers={"Retry-After": "60"},
+        )
+
+    @app.exception_handler(StorageFault)
+    async def storage_fault(_: Request, exc: StorageFault) -> JSONResponse:
+        return storage(exc)
+
+    # OSError and SQLite errors get their own handlers (not the catch-all below): a full or
+    # read-only disk is a 507/503 with a sentence, and Starlette re-raises what reaches the
+    # catch-all, after which uvicorn drops the connection, resetting a client's next pooled
+    # request (issue 26).
+    @app.exception_handler(OSError)
+    @app.exception_handler(sqlite3.Error)
+    async def os_error(request: Request, exc: Exception) -> JSONResponse:
+        fault = classify(exc)
+        if fault is not None:
+            log.warning("%s %s: %s (%s)", request.method, request.url.path, fault.reason, exc)
+            return storage(fault)
+        incident = record(f"{request.method} {request.url.path}", exc)
+        return JSONResponse(
+            {"detail": f"internal error (incident {incident})", "incident": incident}, status_code=500
+        )
+
+    @app.exception_handler(ClientDisconnect)
+    async def client_gone(request: Request, _: ClientDisconnect) -> Response:
+        # The client left mid-upload: nobody reads the answer, and it is no incident.
+        log.info("%s %s: the client disconnected before its body was read", request.method, request.url.path)
+        return Response(status_code=400)
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:

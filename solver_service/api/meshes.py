@@ -13,7 +13,7 @@ from shared.mesh_document import MeshDocument
 
 from ..jobs.store import JobStore
 from .body import JSON_BODY, read_document
-from .dependencies import IdPath, LimitsDep, StoreDep
+from .dependencies import IdPath, LimitsDep, StoreDep, WritableStoreDep
 from .schemas import ErrorBody, MeshAccepted
 
 router = APIRouter(prefix="/v1/meshes", tags=["meshes"])
@@ -41,10 +41,10 @@ def _store_mesh(data: dict[str, Any], store: JobStore, limits: Limits) -> MeshAc
     openapi_extra={"requestBody": JSON_BODY},
 )
 async def upload_mesh(
-    request: Request, response: Response, store: StoreDep, limits: LimitsDep
+    request: Request, response: Response, store: WritableStoreDep, limits: LimitsDep
 ) -> MeshAccepted:
     """Validate and store a mesh document (JSON or NPZ); an identical mesh keeps its id (200)."""
-    data = await read_document(request, limits)
+    data = await read_document(request, limits, check="mesh")
     accepted = await run_in_threadpool(_store_mesh, data, store, limits)
     if not accepted.created:
         response.status_code = 200

@@ -1,7 +1,10 @@
-"""Two pure-ASGI guards that run before any route: the bearer token and the body-size limit.
+"""Pure-ASGI guards that run before any route: header limits, the bearer token, the body-size limit.
 
 They are ASGI middleware rather than dependencies so they cover every path, including the
 OpenAPI document, the docs page and unknown URLs (issue 5: a token is checked on *all* routes).
+The server bounds the header block itself (uvicorn's h11 ``max_incomplete_event_size``, set by
+``hermite-heart serve``); :class:`HeaderLimit` adds the count, which no parser setting bounds
+(issue 26: 10 000 headers were answered 200).
 """
 
 from __future__ import annotations
@@ -52,7 +55,11 @@ class BearerToken:
 
     async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
         if scope["type"] == "http":
-            given = dict(scope["headers"]).get(b"authorization", b"")
+            values = [v for k, v in scope["headers"] if k == b"authorization"]
+            if len(values) > 1:  # which one counts would depend on the proxy in front (RFC 9110 §5.3)
+                await _reply(send, 400, f"{len(values)} Authorization headers; send exactly one")
+                return
+            given = values[0] if values else b""
             if not self._authorised(given):
                 await _reply(
                     send,
@@ -60,6 +67,29 @@ class BearerToken:
                     "missing or wrong bearer token",
                     [(b"www-authenticate", b'Bearer realm="hermite-heart"')],
                 )
+                return
+        await self.app(scope, receive, send)
+
+
+class HeaderLimit:
+    """Refuse requests of more than ``max_count`` header fields or ``max_bytes`` of them (431)."""
+
+    def __init__(self, app: Any, max_count: int, max_bytes: int) -> None:
+        self.app = app
+        self.max_count = max_count
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
+        if scope["type"] == "http":
+            headers = scope["headers"]
+            if len(headers) > self.max_count:
+                await _reply(
+                    send, 431, f"{len(headers)} request header fields; the limit is {self.max_count}"
+                )
+                return
+            size = sum(len(k) + len(v) + 4 for k, v in headers)  # "name: value\r\n"
+            if size > self.max_bytes:
+                await _reply(send, 431, f"request headers of {size} bytes; the limit is {self.max_bytes}")
                 return
         await self.app(scope, receive, send)
 

@@ -7,6 +7,23 @@ never gets NPZ. Among acceptable offers the highest q wins, ties going to the se
 
 from __future__ import annotations
 
+import re
+
+_QVALUE = re.compile(r"0(?:\.[0-9]{0,3})?|1(?:\.0{0,3})?")
+
+
+def _qvalue(text: str, media: str) -> float:
+    """A weight by RFC 9110 §12.4.2 (``0`` to ``1``, three decimals at most); else ``ValueError``.
+
+    A malformed weight used to count as ``q=0`` and gave a 406 that blamed the offers
+    (issue 26); it is the header that is wrong, so the client gets a 400 saying so.
+    """
+    if not _QVALUE.fullmatch(text):
+        raise ValueError(
+            f"malformed Accept header: q={text[:40]!r} for {media[:80]!r} is not a weight from 0 to 1"
+        )
+    return float(text)
+
 
 def _ranges(accept: str) -> list[tuple[str, float]]:
     out = []
@@ -19,16 +36,15 @@ def _ranges(accept: str) -> list[tuple[str, float]]:
         for p in params:
             key, _, value = p.partition("=")
             if key.strip().lower() == "q":
-                try:
-                    q = min(max(float(value.strip()), 0.0), 1.0)
-                except ValueError:
-                    q = 0.0  # a malformed weight is no preference for this range
+                q = _qvalue(value.strip(), media)
         out.append((media, q))
     return out
 
 
 def choose(accept: str | None, offers: list[str]) -> str | None:
     """The offer to send for ``accept``, or None when none is acceptable (406).
+
+    Raises ``ValueError`` for a malformed q-value (the route answers 400).
 
     >>> choose("application/x-npz;q=0, */*;q=0.1", ["application/json", "application/x-npz"])
     'application/json'

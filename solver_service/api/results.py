@@ -311,7 +311,7 @@ def partial(store: JobStore, job: Job) -> dict[str, object]:
     from ..jobs.store import ACTIVE
 
     body: dict[str, object] = {"id": job.id, "state": job.state, "progress": job.progress, "source": "none"}
-    result, checkpoint = store.result_path(job.id), store.checkpoint_path(job.id)
+    result, checkpoint = store.result_path(job.id), store.checkpoint_path(job.computation)
     source = "result" if job.state not in ACTIVE and result.exists() else "checkpoint"
     path = result if source == "result" else checkpoint
     try:

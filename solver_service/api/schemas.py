@@ -54,10 +54,15 @@ class SimulationStatus(BaseModel):
     finished: float | None = None
     progress: Progress | None = None
     failure: dict[str, Any] | None = Field(None, description="the solver's structured reason when failed")
-    attempts: int = Field(0, description="restarts after a server crash")
+    attempts: int = Field(0, description="restarts after a server crash or a lost worker")
     note: str | None = None
     cancel_requested: bool = False
     reused_from: str | None = Field(None, description="job whose identical result was reused")
+    follows: str | None = Field(
+        None,
+        description="an identical submission's job whose solve this one shares (its own record, "
+        "cancelled on its own; the solve stops when no submission follows it)",
+    )
     sweep_id: str | None = None
     parameters: dict[str, Any] | None = Field(None, description="sweep grid values of this job")
     links: Links
@@ -76,6 +81,7 @@ class SimulationStatus(BaseModel):
             note=job.note,
             cancel_requested=job.cancel_requested,
             reused_from=job.reused_from,
+            follows=None if job.compute_id in (None, job.id) else job.compute_id,
             sweep_id=job.group_id,
             parameters=job.parameters,
             links=links(job.id),
@@ -114,7 +120,8 @@ class SimulationAccepted(BaseModel):
     state: State
     reused_from: str | None = None
     shared: bool = Field(
-        False, description="an identical request was already queued or running: this is its job"
+        False,
+        description="an identical request was already queued or running: this job shares its solve",
     )
     links: Links
 

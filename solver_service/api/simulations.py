@@ -12,13 +12,20 @@ from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from shared.limits import check_request
-
 from ..jobs import intake
 from ..jobs.store import ACTIVE, STATES
 from . import results
 from .body import SIMULATION_BODY, read_document
-from .dependencies import IdPath, JobDep, LimitsDep, RunnerDep, SettingsDep, StoreDep, ValidatorDep
+from .dependencies import (
+    IdPath,
+    JobDep,
+    LimitsDep,
+    RunnerDep,
+    SettingsDep,
+    StoreDep,
+    ValidatorDep,
+    WritableStoreDep,
+)
 from .negotiation import choose
 from .schemas import ErrorBody, SimulationAccepted, SimulationStatus, State, links
 
@@ -37,7 +44,7 @@ RESULT_TYPES = ("application/json", "application/x-npz", "application/npz", "app
 async def submit_simulation(
     request: Request,
     response: Response,
-    store: StoreDep,
+    store: WritableStoreDep,
     runner: RunnerDep,
     settings: SettingsDep,
     validator: ValidatorDep,
@@ -52,12 +59,14 @@ async def submit_simulation(
 ) -> SimulationAccepted:
     """Validate a simulation request (mesh inline, or ``mesh_id``) and queue it; 202 with its id and URL.
 
-    An identical request that is queued or running is answered with *that* job (same id,
-    ``shared: true``): one solve for every identical submission. Limits and the cost budget
-    are checked before anything else (shared/limits.py; a 422 names the fields).
+    An identical request that is queued or running gets its own job that shares that solve
+    (``shared: true``, status ``follows``): one solve for every identical submission, and each
+    submitter's DELETE withdraws only its own job. Limits and the cost budget are checked
+    before anything else (shared/limits.py; a 422 names the fields); a full data directory is
+    a 507, a read-only one a 503.
     """
-    data = await read_document(request, limits)
-    await run_in_threadpool(check_request, data, limits)  # cheap; before a validator is taken
+    # decoded and bounded (check_request) off the event loop, before a validator is taken
+    data = await read_document(request, limits, check="request")
     await run_in_threadpool(intake.check_capacity, store, 1, settings.max_queued)
     resolved = await run_in_threadpool(intake.resolve_mesh, data, store)
     prepared = await validator.prepare(resolved)
@@ -93,6 +102,24 @@ def simulation_status(job: JobDep) -> SimulationStatus:
     return SimulationStatus.of(job)
 
 
+def _last_event_id(value: str | None) -> int | None:
+    """The ``Last-Event-ID`` this stream sent (an event ``id`` is a job's change counter).
+
+    Only ASCII digits of at most 18 (an SQLite integer): ``²`` or ``٣`` pass ``str.isdigit`` but
+    are no id, and a value beyond int64 broke the stream after its 200 (issue 26).
+    """
+    if value is None or not value.strip():
+        return None
+    text = value.strip()
+    if not (text.isascii() and text.isdigit() and len(text) <= 18):
+        raise HTTPException(
+            400,
+            f"Last-Event-ID {text[:40]!r} is not an id this stream sent (a non-negative integer "
+            "of at most 18 digits); reconnect without it to replay the job's states",
+        )
+    return int(text)
+
+
 @router.get("/{job_id}/events", responses={**ERRORS, 200: {"content": {"text/event-stream": {}}}})
 async def simulation_events(
     job_id: IdPath, store: StoreDep, settings: SettingsDep, request: Request
@@ -104,10 +131,9 @@ async def simulation_events(
     then every later change. A reconnecting client sends ``Last-Event-ID`` (the last ``id`` it saw)
     and gets every change after it that is still kept.
     """
+    resume = _last_event_id(request.headers.get("last-event-id"))
     if await run_in_threadpool(store.get, job_id) is None:
         raise HTTPException(404, f"no simulation with id {job_id}")
-    last_id = request.headers.get("last-event-id", "")
-    resume = int(last_id) if last_id.strip().isdigit() else None
 
     def first_batch() -> list:
         changes = store.changes(job_id, -1 if resume is None else resume)
@@ -176,7 +202,10 @@ def simulation_result(
     when neither JSON nor NPZ is acceptable.
     """
     _finished(job)
-    media = choose(accept, list(RESULT_TYPES))
+    try:
+        media = choose(accept, list(RESULT_TYPES))
+    except ValueError as exc:
+        raise HTTPException(400, str(exc)) from None
     if media is None:
         raise HTTPException(406, f"the result is available as {', '.join(RESULT_TYPES)}")
     blob = results.solution_bytes(store, job)
@@ -194,7 +223,10 @@ def simulation_vtu(
     job: JobDep,
     store: StoreDep,
     resolution: Annotated[int, Query(ge=1, le=8, description="samples per element edge")] = 2,
-    t: Annotated[float | None, Query(ge=0, description="beat runs: the state nearest this time (s)")] = None,
+    t: Annotated[
+        float | None,
+        Query(ge=0, allow_inf_nan=False, description="beat runs: the state nearest this time (s)"),
+    ] = None,
 ) -> Response:
     """The final deformed state (or a beat's state nearest ``t`` s) as a VTK unstructured grid
     (displacement, and with nodal fibres the fibre frame and E_ff, as point data)."""
@@ -274,7 +306,10 @@ def simulation_partial(job: JobDep, store: StoreDep) -> dict[str, Any]:
     responses={**ERRORS, 204: {"description": "a finished job was deleted"}},
 )
 def delete_simulation(job: JobDep, store: StoreDep, runner: RunnerDep) -> Response | SimulationStatus:
-    """Cancel an active job (a running solve stops at its next load step), or delete a finished one."""
+    """Cancel an active job (a running solve stops at its next load step), or delete a finished one.
+
+    A job sharing its solve with identical submissions is cancelled at once, alone; the solve
+    goes on for the others and stops when the last of them is cancelled."""
     if job.state in ACTIVE:
         runner.cancel(job.id)
         return SimulationStatus.of(store.get(job.id) or job)

@@ -18,7 +18,7 @@ from ..jobs.store import ACTIVE, JobStore
 from ..jobs.validator import Validator
 from . import results
 from .body import EXAMPLE_REQUEST, read_document
-from .dependencies import IdPath, LimitsDep, RunnerDep, SettingsDep, StoreDep, ValidatorDep
+from .dependencies import IdPath, LimitsDep, RunnerDep, SettingsDep, StoreDep, ValidatorDep, WritableStoreDep
 from .schemas import ErrorBody, SweepJob, SweepStatus
 
 router = APIRouter(prefix="/v1/sweeps", tags=["sweeps"])
@@ -132,7 +132,7 @@ def status(store: JobStore, sweep_id: str) -> SweepStatus:
 async def create_sweep(
     request: Request,
     response: Response,
-    store: StoreDep,
+    store: WritableStoreDep,
     runner: RunnerDep,
     settings: SettingsDep,
     validator: ValidatorDep,

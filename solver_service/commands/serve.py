@@ -58,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
         log_level=args.log_level,
         timeout_graceful_shutdown=5,
         proxy_headers=False,
+        # h11 bounds the header block (httptools reads any size: a 50 MB header was answered 200).
+        http="h11",
+        h11_max_incomplete_event_size=settings.max_header_bytes,
     )
     server = uvicorn.Server(config)
     server.run()

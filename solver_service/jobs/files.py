@@ -27,13 +27,24 @@ def check_id(value: str) -> str:
 
 
 def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file, fsync and rename (all-or-nothing)."""
+    """Write ``data`` to ``path`` via a temporary file, fsync and rename (all-or-nothing).
+
+    On any failure the temporary file is removed and the error raised again.
+    """
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        # A full disk fails mid-write: no half-written temporary file is left behind (issue 26).
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # a read-only directory cannot lose it either; nothing more to do
+            pass
+        raise
     # The rename itself is durable only once the directory is synced (power loss, not SIGKILL).
     fd = os.open(path.parent, os.O_RDONLY)
     try:

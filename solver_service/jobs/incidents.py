@@ -15,7 +15,8 @@ import traceback
 log = logging.getLogger("hermite_heart.incident")
 
 # An absolute POSIX path of two or more parts, a Windows drive path, or a "File "…"" frame.
-_PATH = re.compile(r"""(?:[A-Za-z]:\\|(?<![\w.])/)(?:[^\s'"():,]+[/\\])+[^\s'"():,]*|File "[^"]*\"""")
+# The service's own URLs (/v1/..., /healthz) are not file paths and stay readable (issue 26).
+_PATH = re.compile(r"""(?:[A-Za-z]:\\|(?<![\w.])/(?!v1/))(?:[^\s'"():,]+[/\\])+[^\s'"():,]*|File "[^"]*\"""")
 
 
 def new_incident() -> str:
@@ -28,6 +29,8 @@ def scrub(text: str, limit: int = 300) -> str:
 
     >>> scrub("No such file: '/srv/data/results/x.npz' (see /tmp/a/b)")
     "No such file: '<path>' (see <path>)"
+    >>> scrub("no mesh with that id; use the id POST /v1/meshes returned")
+    'no mesh with that id; use the id POST /v1/meshes returned'
     """
     out = _PATH.sub("<path>", text)
     return out if len(out) <= limit else out[: limit - 1] + "…"

@@ -11,8 +11,9 @@ solver (degenerate fibre frames, empty cavities, free rigid-body motions). Each 
 Identical requests are recognised by a SHA-256 of the canonical request (sorted-key JSON of
 ``to_dict()`` with the mesh inline) and the solver version (ecosystem.md §d: key results by a
 hash of mesh + parameters + code version). An identical request that is still queued or
-running is *shared*: the submission gets that job's id (one solve, one record; see
-:func:`submit`); one that already succeeded is reused as a new record sharing its result.
+running is *shared*: the submission gets its own record following that job's solve (one
+solve, a record per submitter, each cancelled on its own; see :func:`submit`); one that already
+succeeded is reused as a new record sharing its result.
 """
 
 from __future__ import annotations
@@ -129,10 +130,11 @@ def submit(
     """Create the job record; returns (job, needs_running).
 
     With ``reuse``: a finished twin (same hash, succeeded) is reused as a new record sharing
-    its result file; an active twin (queued or running) *is* the answer for a plain
-    submission (``group_id`` None): its id comes back and no second solve is queued. The
-    look-up and the insert happen under one lock, so five identical requests at once make
-    one job. Sweep points always get their own record (a sweep lists its own jobs).
+    its result file; an active twin (queued or running) is joined by a plain submission
+    (``group_id`` None): a new record follows the twin's solve and no second solve is queued
+    (:meth:`JobStore.join_job`). The look-up and the insert happen under one lock, so five
+    identical requests at once make one solve. Sweep points always get their own record (a
+    sweep lists its own jobs).
     """
     with store.submit_lock:
         if reuse:
@@ -144,7 +146,7 @@ def submit(
             if group_id is None:
                 active = store.find_active(prepared.request_hash)
                 if active is not None:
-                    return active, False
+                    return store.join_job(active, prepared.request_json, parameters=parameters), False
         return store.create_job(
             prepared.request_json, prepared.request_hash, group_id=group_id, parameters=parameters
         ), True

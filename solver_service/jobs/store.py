@@ -38,7 +38,7 @@ CREATE TABLE IF NOT EXISTS jobs (
     id TEXT PRIMARY KEY, group_id TEXT, state TEXT NOT NULL, request_hash TEXT NOT NULL,
     created REAL NOT NULL, started REAL, finished REAL, progress TEXT, failure TEXT,
     attempts INTEGER NOT NULL DEFAULT 0, note TEXT, cancel_requested INTEGER NOT NULL DEFAULT 0,
-    reused_from TEXT, parameters TEXT, seq INTEGER NOT NULL DEFAULT 0);
+    reused_from TEXT, parameters TEXT, seq INTEGER NOT NULL DEFAULT 0, compute_id TEXT);
 CREATE INDEX IF NOT EXISTS jobs_hash ON jobs (request_hash, state);
 CREATE INDEX IF NOT EXISTS jobs_group ON jobs (group_id);
 CREATE TABLE IF NOT EXISTS meshes (id TEXT PRIMARY KEY, digest TEXT UNIQUE NOT NULL, created REAL NOT NULL);
@@ -86,6 +86,13 @@ class Job:
     reused_from: str | None
     parameters: dict[str, Any] | None
     seq: int
+    # The job whose solve this record follows (an identical submission shares it); None: its own.
+    compute_id: str | None = None
+
+    @property
+    def computation(self) -> str:
+        """The id the solve runs under (files, executor): ``compute_id``, else the job's own."""
+        return self.compute_id or self.id
 
 
 def _job(row: sqlite3.Row) -> Job:
@@ -118,6 +125,11 @@ class JobStore:
         self._db = self._connect()
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.executescript(_SCHEMA)
+        columns = {r["name"] for r in self._db.execute("PRAGMA table_info(jobs)")}
+        if "compute_id" not in columns:  # a database made before issue 26
+            self._db.execute("ALTER TABLE jobs ADD COLUMN compute_id TEXT")
+        # the solve a record follows, as every "coalesce(compute_id, id)=?" query spells it
+        self._db.execute("CREATE INDEX IF NOT EXISTS jobs_solve ON jobs (coalesce(compute_id, id))")
 
     def _connect(self) -> sqlite3.Connection:
         db = sqlite3.connect(self.root / "jobs.sqlite3", check_same_thread=False, isolation_level=None)
@@ -220,6 +232,42 @@ class JobStore:
         )
         return self.get(job_id)  # type: ignore[return-value]
 
+    def join_job(self, source: Job, request_json: bytes, *, parameters: dict[str, Any] | None = None) -> Job:
+        """A new record following ``source``'s active solve: its own id, request and metadata.
+
+        Issue 26: an identical submission used to get the first one's id, so either client's
+        DELETE cancelled both. Now each submission is a subscription to one computation
+        (:attr:`Job.computation`); progress and the outcome reach every subscriber.
+        """
+        job_id = new_id()
+        write_atomic(self.request_path(job_id), request_json)
+        self._exec(
+            "INSERT INTO jobs (id, state, request_hash, created, started, progress, attempts, parameters,"
+            " note, compute_id) VALUES (?,?,?,?,?,?,?,?,?,?)",
+            (
+                job_id,
+                source.state,
+                source.request_hash,
+                time.time(),
+                source.started,
+                None if source.progress is None else json.dumps(source.progress),
+                source.attempts,
+                None if parameters is None else json.dumps(parameters),
+                f"identical request: shares the solve of job {source.computation}",
+                source.computation,
+            ),
+        )
+        return self.get(job_id)  # type: ignore[return-value]
+
+    def sharers(self, computation: str) -> list[Job]:
+        """The active records following the solve ``computation`` (oldest first)."""
+        rows = self._read(
+            "SELECT * FROM jobs WHERE coalesce(compute_id, id)=? AND state IN ('queued','running')"
+            " ORDER BY created, id",
+            (check_id(computation),),
+        ).fetchall()
+        return [_job(r) for r in rows]
+
     def get(self, job_id: str) -> Job | None:
         row = self._read("SELECT * FROM jobs WHERE id=?", (check_id(job_id),)).fetchone()
         return None if row is None else _job(row)
@@ -296,7 +344,7 @@ class JobStore:
     def mark_running(self, job_id: str) -> None:
         self._exec(
             "UPDATE jobs SET state='running', started=coalesce(started, ?), seq=seq+1 "
-            "WHERE id=? AND state='queued'",
+            "WHERE coalesce(compute_id, id)=? AND state='queued'",
             (time.time(), job_id),
         )
 
@@ -313,7 +361,7 @@ class JobStore:
             try:
                 self._db.executemany(
                     "UPDATE jobs SET progress=?, state='running', started=coalesce(started, ?), "
-                    "seq=seq+1 WHERE id=? AND state IN ('queued','running')",
+                    "seq=seq+1 WHERE coalesce(compute_id, id)=? AND state IN ('queued','running')",
                     rows,
                 )
             finally:
@@ -328,46 +376,97 @@ class JobStore:
         failure: dict[str, Any] | None = None,
         progress: dict[str, Any] | None = None,
     ) -> None:
-        """Write the result file (if any) atomically, then the terminal state (and last progress)."""
+        """End the solve ``job_id``: every record following it gets the terminal state.
+
+        The result file (if any) is written atomically for the first active record and hard
+        linked for the others, then the states are set in one transaction; a record already
+        final (a subscriber that cancelled) keeps its state. Without ``result``, a
+        ``succeeded`` solve links the result file a record already has (after a crash).
+        """
         if state not in ("succeeded", "failed", "cancelled"):
             raise ValueError(f"not a terminal state: {state!r}")
-        if result is not None:
-            write_atomic(self.result_path(job_id), result)
-        self._exec(
-            "UPDATE jobs SET state=?, failure=?, finished=?, progress=coalesce(?, progress), seq=seq+1"
-            " WHERE id=? AND state IN ('queued','running')",
-            (
-                state,
-                None if failure is None else json.dumps(failure),
-                time.time(),
-                None if progress is None else json.dumps(progress),
-                job_id,
-            ),
-        )
+        sharers = self.sharers(job_id)
+        if result is None and state == "succeeded":
+            have = [j for j in sharers if self.result_path(j.id).exists()]
+            source = self.result_path(have[0].id) if have else None
+        else:
+            source = None
+        for job in sharers:
+            target = self.result_path(job.id)
+            if result is not None and source is None:
+                write_atomic(target, result)
+                source = target
+            elif source is not None and source != target:
+                self._link(source, target)
+        with self._lock:
+            self._db.execute("BEGIN")
+            try:
+                self._db.execute(
+                    "UPDATE jobs SET state=?, failure=?, finished=?, progress=coalesce(?, progress),"
+                    " seq=seq+1 WHERE coalesce(compute_id, id)=? AND state IN ('queued','running')",
+                    (
+                        state,
+                        None if failure is None else json.dumps(failure),
+                        time.time(),
+                        None if progress is None else json.dumps(progress),
+                        job_id,
+                    ),
+                )
+            finally:
+                self._db.execute("COMMIT")
         self.cancel_path(job_id).unlink(missing_ok=True)
         self.checkpoint_path(job_id).unlink(missing_ok=True)
+        if self.get(job_id) is None:  # the first subscriber's record was deleted meanwhile
+            self.request_path(job_id).unlink(missing_ok=True)
+
+    def leave(self, job_id: str, message: str) -> None:
+        """Cancel one subscriber's record (others still follow its solve, which goes on)."""
+        self._exec(
+            "UPDATE jobs SET state='cancelled', cancel_requested=1, failure=?, finished=?, seq=seq+1"
+            " WHERE id=? AND state IN ('queued','running')",
+            (json.dumps({"reason": "cancelled", "message": message}), time.time(), job_id),
+        )
+
+    def _link(self, source: Path, target: Path) -> None:
+        try:
+            os.link(source, target)
+        except FileExistsError:
+            pass
+        except OSError:
+            write_atomic(target, source.read_bytes())
 
     def requeue(self, job_id: str, note: str) -> None:
         """Put an active job back to ``queued`` for another attempt (its checkpoint is kept)."""
         self._exec(
             "UPDATE jobs SET state='queued', attempts=attempts+1, note=?, seq=seq+1"
-            " WHERE id=? AND state IN ('queued','running')",
+            " WHERE coalesce(compute_id, id)=? AND state IN ('queued','running')",
+            (note, job_id),
+        )
+
+    def note_attempt(self, job_id: str, note: str) -> None:
+        """Count another attempt of the active solve ``job_id`` (the cluster re-ran it)."""
+        self._exec(
+            "UPDATE jobs SET attempts=attempts+1, note=?, seq=seq+1"
+            " WHERE coalesce(compute_id, id)=? AND state IN ('queued','running')",
             (note, job_id),
         )
 
     def request_cancel(self, job_id: str) -> None:
+        """Flag every record of the solve ``job_id`` and raise its cancel flag for the worker."""
         self.cancel_path(job_id).touch()
-        self._exec("UPDATE jobs SET cancel_requested=1, seq=seq+1 WHERE id=?", (job_id,))
+        self._exec(
+            "UPDATE jobs SET cancel_requested=1, seq=seq+1 WHERE coalesce(compute_id, id)=?"
+            " AND (state IN ('queued','running') OR id=?)",
+            (job_id, job_id),
+        )
 
     def delete(self, job_id: str) -> None:
-        """Remove a finished job's record and files."""
+        """Remove a finished job's record and files (a solve others still follow keeps its own)."""
         self._exec("DELETE FROM jobs WHERE id=?", (job_id,))
-        for path in (
-            self.result_path(job_id),
-            self.request_path(job_id),
-            self.cancel_path(job_id),
-            self.checkpoint_path(job_id),
-        ):
+        paths = [self.result_path(job_id)]
+        if not self.sharers(job_id):
+            paths += [self.request_path(job_id), self.cancel_path(job_id), self.checkpoint_path(job_id)]
+        for path in paths:
             path.unlink(missing_ok=True)
 
     def recover(self) -> list[Job]:
@@ -376,29 +475,41 @@ class JobStore:
         A job whose result file exists but whose record is still active finished just before
         the crash; it becomes ``succeeded``. A cancel requested before the crash is honoured.
         """
+        solves: dict[str, list[Job]] = {}
         for job in self.jobs(states=ACTIVE):
-            if job.cancel_requested:
+            solves.setdefault(job.computation, []).append(job)
+        for solve, jobs in solves.items():
+            if all(j.cancel_requested for j in jobs):
                 self.finish(
-                    job.id, "cancelled", failure={"reason": "cancelled", "message": "cancelled by request"}
+                    solve, "cancelled", failure={"reason": "cancelled", "message": "cancelled by request"}
                 )
-            elif self.result_path(job.id).exists():
-                self.finish(job.id, "succeeded")
-            elif job.state == "running":
-                step = (job.progress or {}).get("step")
+            elif any(self.result_path(j.id).exists() for j in jobs):
+                self.finish(solve, "succeeded")
+            elif any(j.state == "running" for j in jobs):
+                steps = [(j.progress or {}).get("step") for j in jobs]
+                step = max((k for k in steps if k is not None), default=None)
                 how = (
                     "; it resumes from its last checkpoint"
-                    if self.checkpoint_path(job.id).exists()
+                    if self.checkpoint_path(solve).exists()
                     else "; it starts again from the beginning"
                 )
-                self._exec(
-                    "UPDATE jobs SET state='queued', attempts=attempts+1, note=?, seq=seq+1 WHERE id=?",
-                    (
-                        f"re-queued after a server restart (it was running"
-                        f"{'' if step is None else f' at step {step}'}){how}",
-                        job.id,
-                    ),
+                self.requeue(
+                    solve,
+                    f"re-queued after a server restart (it was running"
+                    f"{'' if step is None else f' at step {step}'}){how}",
                 )
         return self.jobs(states=ACTIVE)
+
+    def solves(self) -> list[str]:
+        """The ids of the active solves (one per computation, oldest first)."""
+        out: dict[str, None] = {}
+        for job in self.jobs(states=ACTIVE):
+            out.setdefault(job.computation, None)
+        return list(out)
+
+    def runs_itself(self, job: Job) -> bool:
+        """True for a job that is its own solve (not a subscriber to another's)."""
+        return job.compute_id is None or job.compute_id == job.id
 
     # ------------------------------------------------------------------ meshes and sweeps
     def add_mesh(self, digest: str, npz: bytes) -> tuple[str, bool]:

@@ -73,3 +73,38 @@ def test_sigkill_mid_solve_then_restart(tmp_path):
             assert c.status(finished)["state"] == "succeeded"
     finally:
         svc.stop()
+
+
+def test_an_active_job_no_worker_runs_is_adopted_within_seconds(tmp_path):
+    # Issue 26: a job whose hand-over was lost (its outcome unrecorded, a failed enqueue) stayed
+    # "running" with no worker until the next restart (640 s in the fault run). Here such a
+    # record is made the way a lost hand-over leaves it: written to the live database behind
+    # the service's back, with its request file; the watchdog finds it and runs it.
+    import json
+    import sqlite3
+
+    from solver_service.jobs.store import new_id
+
+    svc = ServiceProcess(tmp_path / "data").start()
+    try:
+        with svc.client() as c:
+            job = new_id()
+            body = json.loads(json.dumps(inflation_request(pressure=0.302, steps=1)))
+            # the stored form of a request is the validated one: validate it through the service
+            ok = c.submit(body, reuse=False)
+            assert c.wait(ok, timeout_s=60)["state"] == "succeeded"
+            request = (tmp_path / "data" / "requests" / f"{ok}.json").read_bytes()
+            (tmp_path / "data" / "requests" / f"{job}.json").write_bytes(request)
+            db = sqlite3.connect(tmp_path / "data" / "jobs.sqlite3", isolation_level=None)
+            db.execute(
+                "INSERT INTO jobs (id, state, request_hash, created, started) VALUES (?, 'running', ?, ?, ?)",
+                (job, "orphan", time.time() - 60, time.time() - 60),
+            )
+            db.close()
+            t0 = time.monotonic()
+            final = c.wait(job, timeout_s=60)
+            assert final["state"] == "succeeded", final
+            assert "no worker was running it" in final["note"] and final["attempts"] == 1
+            assert time.monotonic() - t0 < 30
+    finally:
+        svc.stop()

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 
 import pytest
 from service_process import ServiceProcess, inflation_request
 
+from shared.document_files import loads_npz
 from shared.solution_document import SolutionDocument
 from solver_service.jobs.runner.task import PROGRESS_TOPIC
 
@@ -79,3 +82,47 @@ def test_cancel_reaches_a_dask_worker(dask_service):
         assert final["state"] == "cancelled"
         partial = SolutionDocument.from_dict(c.result(job))
         assert partial.outcome == "cancelled" and 2 <= partial.n_steps < 600
+
+
+def test_a_dask_job_resumes_from_its_checkpoint_after_its_worker_is_killed(tmp_path):
+    # Issue 26: Dask re-ran a task whose worker died with its original arguments, i.e. from
+    # step 0, and the job's status showed no attempt. Worker *processes* here, so that one can
+    # be SIGKILLed; the scheduler then re-runs the task on the other worker.
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        protocol="tcp://",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as lc:
+        svc = ServiceProcess(
+            tmp_path / "data",
+            dask_scheduler=lc.scheduler_address,
+            env={"HERMITE_HEART_CHECKPOINT_S": "0.3"},
+        ).start()
+        try:
+            with svc.client() as c:
+                job = c.submit(inflation_request(pressure=0.362, steps=300), reuse=False)
+                checkpoint = svc.data_dir / "checkpoints" / f"{job}.npz"
+                deadline = time.monotonic() + 120
+                steps_at_kill = 0
+                while time.monotonic() < deadline:
+                    status = c.status(job)
+                    worker = (status["progress"] or {}).get("worker")
+                    if worker and checkpoint.exists():
+                        steps_at_kill = SolutionDocument.from_dict(loads_npz(checkpoint.read_bytes())).n_steps
+                        if steps_at_kill >= 3:
+                            break
+                    time.sleep(0.1)
+                assert steps_at_kill >= 3, "no checkpoint of the running job within 120 s"
+                (nanny,) = [n for n in lc.workers.values() if n.worker_address == worker]
+                os.kill(nanny.pid, signal.SIGKILL)
+                final = c.wait(job, timeout_s=300)
+                assert final["state"] == "succeeded", final
+                assert final["attempts"] == 1, final
+                assert "Dask worker was lost" in final["note"] and "from its last checkpoint" in final["note"]
+                result = SolutionDocument.from_dict(c.result(job))
+                assert result.converged and result.load_fraction[-1] == pytest.approx(1.0)
+        finally:
+            svc.stop()

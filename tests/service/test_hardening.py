@@ -41,22 +41,53 @@ def test_five_identical_requests_at_once_share_one_solve(service):
     for t in threads:
         t.join()
     assert [o["status"] for o in out] == [202] * 5, out
-    ids = {o["id"] for o in out}
-    assert len(ids) == 1, out  # one job, one solve
+    # Issue 26: five submitters, five jobs of their own, one solve (the first one's).
+    ids = [o["id"] for o in out]
+    assert len(set(ids)) == 5, out
     assert sorted(o["shared"] for o in out) == [False, True, True, True, True]
-    job = ids.pop()
+    (job,) = [o["id"] for o in out if not o["shared"]]
     with service.client() as c:
-        final = c.wait(job, timeout_s=180)
-        assert final["state"] == "succeeded" and final["attempts"] == 0
-        listed = [j for j in c.http.get("/v1/simulations", params={"limit": 1000}).json() if j["id"] == job]
-        assert len(listed) == 1
+        finals = {i: c.wait(i, timeout_s=180) for i in ids}
+        assert {f["state"] for f in finals.values()} == {"succeeded"}
+        assert {f["follows"] for i, f in finals.items() if i != job} == {job}
+        assert finals[job]["follows"] is None and finals[job]["attempts"] == 0
+        # the one solve's result reaches every submitter
+        results = {i: c.http.get(f"/v1/simulations/{i}/result").content for i in ids}
+        assert len(set(results.values())) == 1
         # Once finished, an identical request is a new record reusing the result (no solve).
         again = c.http.post("/v1/simulations", json=body).json()
-        assert again["id"] != job and again["reused_from"] == job and again["shared"] is False
+        assert again["id"] not in ids and again["reused_from"] in ids and again["shared"] is False
         # reuse=false always solves again.
         fresh = c.http.post("/v1/simulations", json=body, params={"reuse": "false"}).json()
-        assert fresh["id"] not in (job, again["id"]) and fresh["reused_from"] is None
+        assert fresh["id"] not in (*ids, again["id"]) and fresh["reused_from"] is None
         c.http.delete(f"/v1/simulations/{fresh['id']}")
+
+
+def test_a_shared_solve_is_cancelled_only_when_no_submitter_is_left(service):
+    # Issue 26: the first submitter's DELETE cancelled the second's job (they had one id), and
+    # the second's metadata was never stored.
+    body = inflation_request(pressure=0.3341, steps=400)
+    with service.client() as c:
+        first = c.http.post("/v1/simulations", json={**body, "metadata": {"who": "first"}}).json()
+        second = c.http.post("/v1/simulations", json={**body, "metadata": {"who": "second"}}).json()
+        assert second["shared"] and second["id"] != first["id"]
+        stored = json.loads((service.data_dir / "requests" / f"{second['id']}.json").read_text())
+        assert stored["metadata"] == {"who": "second"}
+        gone = c.http.delete(f"/v1/simulations/{first['id']}").json()
+        assert gone["state"] == "cancelled" and "goes on" in gone["failure"]["message"]
+        status = c.status(second["id"])
+        assert status["state"] in ("queued", "running") and not status["cancel_requested"]
+        # A third identical submission joins the solve the second one still follows.
+        third = c.http.post("/v1/simulations", json=body).json()
+        assert third["shared"] and c.status(third["id"])["follows"] == first["id"]
+        c.http.delete(f"/v1/simulations/{second['id']}")
+        assert c.status(third["id"])["state"] in ("queued", "running")
+        c.http.delete(f"/v1/simulations/{third['id']}")  # the last one: the solve stops
+        final = c.wait(third["id"], timeout_s=120)
+        assert final["state"] == "cancelled"
+        partial = c.http.get(f"/v1/simulations/{third['id']}/result")
+        assert partial.status_code == 200  # the steps done before the stop
+        assert c.status(second["id"])["state"] == "cancelled"
 
 
 @pytest.fixture(scope="module")

@@ -190,13 +190,29 @@ def test_fibre_frames_and_cavities():
         ("application/json;q=0.2, application/x-npz;q=0.8", "application/x-npz"),
         ("application/json;q=0, application/*", "application/x-npz"),
         ("text/html, application/xhtml+xml, */*;q=0.8", "application/json"),
-        ("application/x-npz;q=oops, application/json", "application/json"),
         ("text/csv", None),
     ],
 )
 def test_accept_q_values(accept, chosen):
     offers = ["application/json", "application/x-npz", "application/npz", "application/octet-stream"]
     assert choose(accept, offers) == chosen
+
+
+@pytest.mark.parametrize(
+    "accept",
+    [
+        "application/json;q=abc",
+        "application/x-npz;q=oops, application/json",
+        "*/*;q=1.5",
+        "application/json;q=-0",
+        "application/json;q=0.1234",
+    ],
+)
+def test_a_malformed_q_value_is_an_error_not_a_406(accept):
+    # Issue 26: q=abc counted as q=0, so "application/json;q=abc" got a 406 blaming the offers.
+    offers = ["application/json", "application/x-npz"]
+    with pytest.raises(ValueError, match="malformed Accept header"):
+        choose(accept, offers)
 
 
 def test_scrub_removes_paths():

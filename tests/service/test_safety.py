@@ -45,6 +45,15 @@ def test_every_route_checks_the_token(guarded, path):
     assert ok.status_code != 401
 
 
+def test_two_authorization_headers_are_a_400(guarded):
+    # Issue 26: the last one won; which one counts would depend on any proxy in front.
+    good = f"Bearer {TOKEN}"
+    for pair in ([good, good], ["Bearer wrong-token-0123456789", good], [good, "Bearer x"]):
+        r = httpx.get(guarded.url + "/healthz", headers=[("Authorization", v) for v in pair])
+        assert r.status_code == 400 and "Authorization" in r.json()["detail"], pair
+    assert httpx.get(guarded.url + "/healthz", headers={"Authorization": good}).status_code == 200
+
+
 def test_body_limit_by_header_and_by_stream(guarded):
     auth = {"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"}
     big = b'{"pad": "' + b"x" * 70000 + b'"}'

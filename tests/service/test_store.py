@@ -140,3 +140,48 @@ def test_meshes_keep_their_id_when_identical(store):
     m2, created2 = store.add_mesh("d" * 64, b"M")
     assert created1 and not created2 and m1 == m2 and store.mesh_bytes(m1) == b"M"
     assert store.mesh_bytes(new_id()) is None
+
+
+def test_subscribers_of_one_solve_share_its_outcome_and_leave_alone(store):
+    # Issue 26: identical submissions are subscriptions to one solve, each its own record.
+    first = store.create_job(b'{"m": 1}', "same")
+    second = store.join_job(first, b'{"m": 2}', parameters=None)
+    third = store.join_job(second, b'{"m": 3}')
+    assert second.computation == third.computation == first.id and first.computation == first.id
+    assert store.request_path(second.id).read_bytes() == b'{"m": 2}'
+    store.mark_running(first.id)
+    store.set_progress(first.id, {"step": 3})
+    assert {j.state for j in store.sharers(first.id)} == {"running"}
+    assert store.get(third.id).progress == {"step": 3}
+    store.leave(first.id, "cancelled by request")
+    assert store.get(first.id).state == "cancelled"
+    store.delete(first.id)  # its record goes; the solve's request stays for the others
+    assert store.request_path(first.id).exists() and store.solves() == [first.id]
+    store.finish(first.id, "succeeded", result=b"R")
+    for job in (second, third):
+        assert store.get(job.id).state == "succeeded"
+        assert store.result_path(job.id).read_bytes() == b"R"
+    assert not store.request_path(first.id).exists()  # the last record of the solve is done
+
+
+def test_a_database_made_before_issue_26_gains_the_solve_column(tmp_path):
+    root = tmp_path / "data"
+    root.mkdir()
+    db = sqlite3.connect(root / "jobs.sqlite3")
+    db.execute(
+        "CREATE TABLE jobs (id TEXT PRIMARY KEY, group_id TEXT, state TEXT NOT NULL, request_hash TEXT "
+        "NOT NULL, created REAL NOT NULL, started REAL, finished REAL, progress TEXT, failure TEXT, "
+        "attempts INTEGER NOT NULL DEFAULT 0, note TEXT, cancel_requested INTEGER NOT NULL DEFAULT 0, "
+        "reused_from TEXT, parameters TEXT, seq INTEGER NOT NULL DEFAULT 0)"
+    )
+    db.execute(
+        "INSERT INTO jobs (id, state, request_hash, created) VALUES (?, 'queued', 'h', 0)", ("a" * 32,)
+    )
+    db.commit()
+    db.close()
+    s = JobStore(root)
+    try:
+        job = s.get("a" * 32)
+        assert job.compute_id is None and job.computation == job.id and s.solves() == [job.id]
+    finally:
+        s.close()

@@ -9,9 +9,12 @@ Checkpoints (every ``checkpoint_s``, static and beat jobs alike, see :func:`.tas
 the task puts the partial solution into a named scheduler ``Variable`` and logs a
 ``checkpoint`` event; a thread here fetches the Variable and writes it atomically into the
 service's checkpoint folder, from where a restarted service resumes the job exactly as on the
-local pool. The Variable is deleted when the job ends. (A task orphaned by a killed service
-runs on in its worker thread, which Dask cannot interrupt; its result is dropped, and any
-checkpoint it still sends is a state of the same deterministic run, so equally valid.)
+local pool. A task that Dask re-runs after losing its worker reads the Variable first and
+resumes from it (an ``Event`` says whether one was set); the service sees its second
+``started`` event and counts the attempt in the job's status. The Variable is deleted when the
+job ends. (A task orphaned by a killed service runs on in its worker thread, which Dask cannot
+interrupt; its result is dropped, and any checkpoint it still sends is a state of the same
+deterministic run, so equally valid.)
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ class DaskExecutor:
             try:
                 var = Variable(task.checkpoint_variable_name(job_id), client=self._client)  # type: ignore[no-untyped-call]
                 if op == "delete":
+                    Event(task.checkpoint_event_name(job_id), client=self._client).clear()  # type: ignore[no-untyped-call]
                     var.delete()  # type: ignore[no-untyped-call]
                     continue
                 with self._lock:
@@ -84,7 +88,10 @@ class DaskExecutor:
             event = {k: v for k, v in msg.items() if k != "job"}
             if event.get("event") == "started":
                 with self._lock:
+                    again = msg["job"] in self._started and msg["job"] in self._futures
                     self._started.add(msg["job"])
+                if again:  # Dask re-ran the task after losing its worker (issue 26: show it)
+                    event = {**event, "event": "retried"}
             elif event.get("event") == "checkpoint":
                 self._io.put(("fetch", msg["job"]))
             try:

@@ -57,8 +57,10 @@ class LocalExecutor:
         *,
         checkpoint_s: float | None = None,
         nice: int = 10,
+        min_free_bytes: int = 0,
     ) -> None:
         self.description = f"local process pool ({workers} workers)"
+        self._min_free_bytes = min_free_bytes
         self._workers = workers
         self._data_dir = str(data_dir)
         self._checkpoint_s = checkpoint_s
@@ -79,7 +81,14 @@ class LocalExecutor:
             max_workers=self._workers,
             mp_context=self._ctx,
             initializer=task.init_local_worker,
-            initargs=(self._queue, self._data_dir, os.getpid(), self._checkpoint_s, self._nice),
+            initargs=(
+                self._queue,
+                self._data_dir,
+                os.getpid(),
+                self._checkpoint_s,
+                self._nice,
+                self._min_free_bytes,
+            ),
         )
 
     def _listen(self) -> None:
@@ -160,6 +169,7 @@ def make_executor(
     *,
     checkpoint_s: float | None = None,
     nice: int = 10,
+    min_free_bytes: int = 0,
 ) -> SolveExecutor:
     """The executor the settings ask for: Dask if a scheduler address is given, else local."""
     if dask_scheduler:
@@ -168,4 +178,6 @@ def make_executor(
         return DaskExecutor(
             dask_scheduler, on_event, checkpoint_dir=Path(data_dir) / "checkpoints", checkpoint_s=checkpoint_s
         )
-    return LocalExecutor(workers, data_dir, on_event, checkpoint_s=checkpoint_s, nice=nice)
+    return LocalExecutor(
+        workers, data_dir, on_event, checkpoint_s=checkpoint_s, nice=nice, min_free_bytes=min_free_bytes
+    )

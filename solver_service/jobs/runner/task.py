@@ -133,13 +133,54 @@ def _segments(
                 _loop[0] = True
             progress({**event, "step": event.get("step", 0) + _n} if "step" in event else event)
 
-        solution = run_simulation(request, progress=offset, should_stop=should_stop, resume_from=resume)
+        try:
+            solution = run_simulation(request, progress=offset, should_stop=should_stop, resume_from=resume)
+        except Exception as exc:
+            if done(resume) > 0:  # the steps converged before this segment are kept
+                raise FailedAfter(exc, resume) from exc
+            raise
         if solution.outcome != "cancelled" or cancelled:
             return solution
         allow = done(solution) > done_before
         if allow:
-            checkpoint(solution)  # type: ignore[misc]
+            try:
+                checkpoint(solution)  # type: ignore[misc]
+            except OSError as exc:
+                return _storage_failed(solution, exc)
         resume = solution
+
+
+class FailedAfter(Exception):
+    """A segment raised after earlier ones converged: ``partial`` holds their steps."""
+
+    def __init__(self, error: Exception, partial: Any) -> None:
+        super().__init__(str(error))
+        self.error = error
+        self.partial = partial
+
+
+def _storage_failed(partial: Any, exc: OSError) -> Any:
+    """The partial solution as a failed one: its checkpoint could not be written (issue 26).
+
+    The job stops here rather than run on without a checkpoint: its steps so far are its
+    result, kept in memory until the service can store them.
+    """
+    from dataclasses import replace
+
+    from ..storage import classify
+
+    fault = classify(exc)
+    reason = "storage" if fault is None else fault.reason
+    steps = len(partial.series.get("t", ())) if partial.beat is not None else int(partial.n_steps)
+    return replace(
+        partial,
+        outcome="failed",
+        failure={
+            "reason": reason,
+            "message": f"the job's checkpoint could not be written ({reason}: "
+            f"{exc.strerror or exc}); stopped after {steps} converged steps, which are in the result",
+        },
+    )
 
 
 def solve(
@@ -152,7 +193,7 @@ def solve(
     """Run one job; every exception becomes a ``failed`` outcome carrying its reason."""
     start = time.monotonic()
     last: dict[str, Any] = {}
-    channel.report(job_id, {"event": "started", "pid": os.getpid()})
+    channel.report(job_id, {"event": "started", "pid": os.getpid(), "resumed": resume_npz is not None})
 
     def progress(event: dict[str, Any]) -> None:
         last.clear()
@@ -179,6 +220,9 @@ def solve(
         from ..incidents import new_incident, scrub
 
         state, result = "failed", None
+        partial = None
+        if isinstance(exc, FailedAfter):
+            exc, partial = exc.error, exc.partial
         incident = new_incident()
         # The traceback goes to the server log (the workers share its stderr) under an id the
         # job's failure carries; the failure itself holds no traceback and no paths (issue 14).
@@ -194,6 +238,14 @@ def solve(
         }
         if hasattr(exc, "path"):
             failure["path"] = str(exc.path)
+        if partial is not None:
+            # A numerical failure after a checkpoint: the converged steps are the result.
+            from dataclasses import replace
+
+            from shared.document_files import dumps_npz
+
+            failure["message"] += "; the steps converged before it are in the result"
+            result = dumps_npz(replace(partial, outcome="failed", failure=failure).to_dict())
     return {
         "state": state,
         "failure": failure,
@@ -212,9 +264,10 @@ class _LocalChannel:
     service at any moment.
     """
 
-    def __init__(self, queue: Any, data_dir: str) -> None:
+    def __init__(self, queue: Any, data_dir: str, min_free_bytes: int = 0) -> None:
         self.queue = queue
         self.data_dir = data_dir
+        self.min_free_bytes = min_free_bytes
 
     def report(self, job_id: str, event: dict[str, Any]) -> None:
         self.queue.put((job_id, event))
@@ -223,7 +276,14 @@ class _LocalChannel:
         return os.path.exists(os.path.join(self.data_dir, "cancel", check_id(job_id)))
 
     def checkpoint(self, job_id: str, blob: bytes) -> None:
-        write_atomic(Path(self.data_dir) / "checkpoints" / f"{check_id(job_id)}.npz", blob)
+        from ..storage import StorageFault, as_os_error, check
+
+        folder = Path(self.data_dir) / "checkpoints"
+        try:  # the space the service keeps free is not the checkpoints' to fill
+            check(folder, self.min_free_bytes + len(blob))
+        except StorageFault as fault:
+            raise as_os_error(fault) from None
+        write_atomic(folder / f"{check_id(job_id)}.npz", blob)
         self.queue.put((job_id, {"event": "checkpoint", "bytes": len(blob)}))
 
 
@@ -250,13 +310,18 @@ def init_helper(parent_pid: int) -> None:
 
 
 def init_local_worker(
-    queue: Any, data_dir: str, parent_pid: int, checkpoint_s: float | None, nice: int = 0
+    queue: Any,
+    data_dir: str,
+    parent_pid: int,
+    checkpoint_s: float | None,
+    nice: int = 0,
+    min_free_bytes: int = 0,
 ) -> None:
     limit_threads()
     if nice > 0:
         # Solves are batch work: on a small machine the API must stay responsive while they run.
         os.nice(nice)
-    _local["channel"] = _LocalChannel(queue, data_dir)
+    _local["channel"] = _LocalChannel(queue, data_dir, min_free_bytes)
     _local["checkpoint_s"] = checkpoint_s
     watch_parent(parent_pid)
 
@@ -276,6 +341,11 @@ def cancel_event_name(job_id: str) -> str:
 def checkpoint_variable_name(job_id: str) -> str:
     """The scheduler ``Variable`` holding a Dask job's latest checkpoint (see :class:`_DaskChannel`)."""
     return f"hermite-heart-checkpoint-{job_id}"
+
+
+def checkpoint_event_name(job_id: str) -> str:
+    """The Dask ``Event`` set once the job's checkpoint Variable holds one (cheap to ask)."""
+    return f"hermite-heart-has-checkpoint-{job_id}"
 
 
 class _DaskChannel:
@@ -309,14 +379,33 @@ class _DaskChannel:
         checkpoint per running job, not a history as a pub-sub topic's event log would) and a
         ``checkpoint`` event tells the service to fetch it (dask_executor.py).
         """
-        from distributed import Variable
+        from distributed import Event, Variable
 
         Variable(checkpoint_variable_name(job_id)).set(blob)  # type: ignore[no-untyped-call]
+        Event(checkpoint_event_name(job_id)).set()  # type: ignore[no-untyped-call]
         self.report(job_id, {"event": "checkpoint", "bytes": len(blob)})
+
+    def latest_checkpoint(self, job_id: str) -> bytes | None:
+        """The checkpoint an earlier attempt of this job left on the scheduler, if any.
+
+        Dask re-runs a task whose worker was lost with its original arguments, i.e. from the
+        start (issue 26); the attempt reads the checkpoint its predecessor left instead.
+        """
+        from distributed import Event, Variable
+
+        if not Event(checkpoint_event_name(job_id)).is_set():  # type: ignore[no-untyped-call]
+            return None
+        try:
+            blob = Variable(checkpoint_variable_name(job_id)).get(timeout=10)  # type: ignore[no-untyped-call]
+        except Exception:  # gone meanwhile: run from the given state
+            return None
+        return blob if isinstance(blob, bytes) else None
 
 
 def run_dask(
     job_id: str, request_json: bytes, resume_npz: bytes | None = None, checkpoint_s: float | None = None
 ) -> dict[str, Any]:
     limit_threads()
-    return solve(job_id, request_json, resume_npz, _DaskChannel(), checkpoint_s)
+    channel = _DaskChannel()
+    resume_npz = channel.latest_checkpoint(job_id) or resume_npz
+    return solve(job_id, request_json, resume_npz, channel, checkpoint_s)
