@@ -224,10 +224,10 @@ class BodyDecoder:
 
     Issue 26: a 64 MB JSON body took 80–122 s to refuse on the event loop and stalled every
     other request (``/healthz`` up to 21 s); a 0.2 MB NPZ inflating to 200 MB stalled it 4 s.
-    ``json.loads``, ``json.dumps`` and zlib hold the GIL throughout, so a thread does not help:
-    bodies over ``inline_bytes`` go to a process (the bytes travel through a pipe; only a
-    document that passed its checks comes back). Smaller ones, milliseconds of work, decode in
-    a worker thread.
+    ``json.loads`` and ``json.dumps`` hold the GIL throughout, and an NPZ is read entry by
+    entry in Python, so a thread does not help: JSON bodies over ``inline_bytes`` and every NPZ
+    body go to a process (the bytes travel through a pipe; only a document that passed its
+    checks comes back). Smaller JSON bodies, milliseconds of work, decode in a worker thread.
     """
 
     def __init__(self, workers: int = 1, inline_bytes: int = 1 << 20) -> None:
@@ -254,7 +254,9 @@ class BodyDecoder:
         import asyncio
         from concurrent.futures.process import BrokenProcessPool
 
-        if len(raw) <= self.inline_bytes:
+        # An NPZ body's size says nothing of what it inflates to (a 0.2 MB zip bomb held the
+        # loop 4 s): every NPZ goes to the helper.
+        if len(raw) <= self.inline_bytes and ctype not in NPZ_TYPES:
             return await run_in_threadpool(decode, raw, ctype, limits, check)
         try:
             fut = self._pool.submit(_decode_tagged, raw, ctype, limits, check)

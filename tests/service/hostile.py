@@ -79,3 +79,129 @@ def measure(url: str, valid: int = 8, *, hostile: bool = True, pressure0: float 
         for job in ids:  # cancel the solves they queued; the measurement is the submission
             http.delete(f"/v1/simulations/{job}")
     return out
+
+
+# ---------------------------------------------------------------------- issue 26: the flood
+def big_json(size: int) -> bytes:
+    """A JSON body of about ``size`` bytes: a request whose ``metadata`` list is huge (422)."""
+    head = b'{"format": "hermite-heart-simulation-request", "version": 1, "metadata": {"pad": ['
+    item = b"0.123456789,"
+    body = head + item * max(1, (size - len(head) - 3) // len(item))
+    return body[:-1] + b"]}}"
+
+
+def npz_bomb(inflated: int) -> bytes:
+    """A small NPZ body (deflated zeros) declaring ``inflated`` bytes of array data."""
+    import io
+    import zipfile
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        doc = io.BytesIO()
+        np.save(doc, np.asarray("{}"))
+        zf.writestr("__document__.npy", doc.getvalue())
+        with zf.open("zeros.npy", "w", force_zip64=True) as fh:
+            header = io.BytesIO()
+            np.lib.format.write_array_header_1_0(
+                header, {"descr": "<f8", "fortran_order": False, "shape": (inflated // 8,)}
+            )
+            fh.write(header.getvalue())
+            chunk = b"\0" * (1 << 20)
+            left = inflated // 8 * 8
+            while left > 0:
+                fh.write(chunk[: min(left, len(chunk))])
+                left -= len(chunk)
+    return buf.getvalue()
+
+
+@dataclass
+class Flood:
+    healthz_s: list[float] = field(default_factory=list)
+    valid_s: list[float] = field(default_factory=list)
+    valid_status: list[int] = field(default_factory=list)
+    hostile: dict[str, list[tuple[int, float]]] = field(default_factory=dict)
+
+
+def p99(values: list[float]) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
+
+
+def flood(
+    url: str,
+    *,
+    valid: int = 10,
+    big_bytes: int = 64 * 1024 * 1024,
+    bomb_bytes: int = 200 * 1024 * 1024,
+    clients: int = 30,
+    pressure0: float = 0.7,
+) -> Flood:
+    """``valid`` distinct valid submissions and a ``/healthz`` probe every 20 ms while a client
+    posts a ``big_bytes`` JSON body, another a zip-bomb NPZ inflating to ``bomb_bytes``, and
+    ``clients`` more cycle through the hostile documents above and status requests."""
+    out = Flood()
+    stop = threading.Event()
+    bodies = {}  # a size of 0 leaves that attacker out (a baseline)
+    if big_bytes:
+        bodies["big JSON"] = (big_json(big_bytes), "application/json")
+    if bomb_bytes:
+        bodies["zip bomb"] = (npz_bomb(bomb_bytes), "application/x-npz")
+    small = [(b, "application/json") for b in hostile_bodies().values()]
+
+    def post_loop(name: str, body: bytes, ctype: str) -> None:
+        answers = out.hostile.setdefault(name, [])
+        with httpx.Client(base_url=url, timeout=300) as http:
+            while not stop.is_set():
+                t0 = time.perf_counter()
+                r = http.post("/v1/simulations", content=body, headers={"Content-Type": ctype})
+                answers.append((r.status_code, time.perf_counter() - t0))
+
+    def crowd(k: int) -> None:
+        answers = out.hostile.setdefault(f"client {k}", [])
+        with httpx.Client(base_url=url, timeout=300) as http:
+            i = k
+            while not stop.is_set():
+                t0 = time.perf_counter()
+                if i % 2:
+                    r = http.get("/v1/simulations", params={"limit": 20})
+                else:
+                    body, ctype = small[i % len(small)]
+                    r = http.post("/v1/simulations", content=body, headers={"Content-Type": ctype})
+                answers.append((r.status_code, time.perf_counter() - t0))
+                i += 1
+
+    def probe() -> None:
+        with httpx.Client(base_url=url, timeout=300) as http:
+            while not stop.is_set():
+                t0 = time.perf_counter()
+                http.get("/healthz")
+                out.healthz_s.append(time.perf_counter() - t0)
+                time.sleep(0.02)
+
+    threads = [
+        threading.Thread(target=post_loop, args=(n, b, c), daemon=True) for n, (b, c) in bodies.items()
+    ]
+    threads += [threading.Thread(target=crowd, args=(k,), daemon=True) for k in range(clients)]
+    threads.append(threading.Thread(target=probe, daemon=True))
+    for t in threads:
+        t.start()
+    time.sleep(1.0)  # the big bodies are on their way before the first valid submission
+    ids = []
+    with httpx.Client(base_url=url, timeout=300) as http:
+        for k in range(valid):
+            body = inflation_request(pressure=pressure0 + 0.001 * k, steps=1)
+            t0 = time.perf_counter()
+            r = http.post("/v1/simulations", json=body, params={"reuse": "false"})
+            out.valid_s.append(time.perf_counter() - t0)
+            out.valid_status.append(r.status_code)
+            if r.status_code == 202:
+                ids.append(r.json()["id"])
+            time.sleep(0.2)
+        stop.set()
+        for t in threads:
+            t.join(timeout=300)
+        for job in ids:
+            http.delete(f"/v1/simulations/{job}")
+    return out

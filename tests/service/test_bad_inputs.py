@@ -791,6 +791,81 @@ CASES += [
     ("unknown id series", "GET", f"{SIM}/{ID}/series.csv", None, {}, 404, None),
 ]
 
+
+# ---------------------------------------------------------------------- issue 26
+def _beat_with(path, value):
+    import copy
+    import sys
+
+    sys.path.insert(0, str(ROOT / "examples"))
+    from beat_lv import beat_request
+
+    doc = copy.deepcopy(beat_request((4, 1, 1), beats=1, prerun_beats=1))
+    node = doc
+    *parents, last = path.split(".")
+    for part in parents:
+        node = node.setdefault(part, {})
+    node[last] = value
+    return _body(doc)
+
+
+def _beat_one_cavity():
+    import sys
+
+    sys.path.insert(0, str(ROOT / "examples"))
+    from beat_lv import beat_request
+
+    doc = beat_request((4, 1, 1), beats=1, prerun_beats=1)
+    doc["beat"]["fe_chambers"] = {"lv": "lv", "rv": "lv"}
+    return _body(doc)
+
+
+def _big_json():
+    from hostile import big_json
+
+    return big_json(7 * 1024 * 1024)  # over the 1 MiB inline size: decoded in a helper process
+
+
+CASES += [
+    # finding 5: extreme but finite beat values, accepted before and died in the worker
+    *[
+        (
+            f"beat {path} = {value:g}",
+            "POST",
+            SIM,
+            _beat_with(f"beat.{path}", value),
+            JSON,
+            422,
+            f"beat.{path}",
+        )
+        for path, value in [
+            ("circulation.initial_state.p_sa", -1e6),
+            ("circulation.parameters.resistances.sys", 1e-300),
+            ("circulation.parameters.total_volume", 1e300),
+            ("active.sigma_scale", 1e300),
+            ("circulation.parameters.lv.eact", 1e300),
+            ("circulation.parameters.heart_rate", 1e4),
+        ]
+    ],
+    ("beat lv and rv on one cavity", "POST", SIM, _beat_one_cavity(), JSON, 422, "beat.fe_chambers.rv"),
+    # finding 3: a big body is refused from a helper process (the event loop stays free)
+    ("7 MB JSON body", "POST", SIM, _big_json(), JSON, 422, None),
+    # finding 4: Last-Event-ID values that are no event id
+    (
+        "Last-Event-ID superscript",
+        "GET",
+        f"{SIM}/{ID}/events",
+        None,
+        {"Last-Event-ID": "²".encode()},
+        400,
+        None,
+    ),
+    ("Last-Event-ID beyond int64", "GET", f"{SIM}/{ID}/events", None, {"Last-Event-ID": "9" * 30}, 400, None),
+    # finding 8: header fields
+    ("200 header fields", "GET", "/healthz", None, {f"x-h{i}": "v" for i in range(200)}, 431, None),
+    # (a 1 MB header is refused by the h11 parser with a plain-text 400: test_request_edges.py)
+]
+
 LEAKS = ("Traceback", 'File "', str(ROOT), "site-packages", "/tmp/", '.py"', ".py'")
 
 
