@@ -102,7 +102,10 @@ def test_an_active_job_no_worker_runs_is_adopted_within_seconds(tmp_path):
             )
             db.close()
             t0 = time.monotonic()
-            final = c.wait(job, timeout_s=60)
+            final = c.status(job)
+            while final["state"] in ("queued", "running") and time.monotonic() - t0 < 60:
+                time.sleep(0.2)
+                final = c.status(job)
             assert final["state"] == "succeeded", final
             assert "no worker was running it" in final["note"] and final["attempts"] == 1
             assert time.monotonic() - t0 < 30
