@@ -98,13 +98,21 @@ class ServiceClient:
 
     def events(self, job_id: str) -> Iterator[dict[str, Any]]:
         """Status dicts from the server-sent event stream, until the job is final."""
+        for status in self._stream(job_id):
+            if status is not None:
+                yield status
+
+    def _stream(self, job_id: str) -> Iterator[dict[str, Any] | None]:
+        """:meth:`events`, with None for each keep-alive comment (so a wait can see its deadline)."""
         with self.http.stream("GET", f"/v1/simulations/{job_id}/events", timeout=None) as r:
             if r.status_code >= 400:
                 r.read()
                 self._check(r)
             event, data = "message", []
             for line in r.iter_lines():
-                if line.startswith("event:"):
+                if line.startswith(":"):
+                    yield None
+                elif line.startswith("event:"):
                     event = line[6:].strip()
                 elif line.startswith("data:"):
                     data.append(line[5:].strip())
@@ -126,12 +134,15 @@ class ServiceClient:
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         last: dict[str, Any] = {}
         try:
-            for status in self.events(job_id):
-                last = status
-                if progress is not None:
-                    progress(status)
-                if status["state"] in FINAL or (deadline is not None and time.monotonic() > deadline):
-                    break
+            for status in self._stream(job_id):
+                if status is not None:
+                    last = status
+                    if progress is not None:
+                        progress(status)
+                    if status["state"] in FINAL:
+                        break
+                if deadline is not None and time.monotonic() > deadline:
+                    break  # a job that never changes sends only keep-alives: the deadline still holds
         except httpx.TransportError:
             pass  # the stream broke (server restart): poll instead
         while not last or last["state"] not in FINAL:

@@ -102,3 +102,22 @@ def test_messages_keep_the_services_own_urls(service):
     assert r.status_code == 422
     (item,) = r.json()["detail"]
     assert item["path"] == "mesh_id" and "POST /v1/meshes" in item["message"], item
+
+
+def test_a_wait_on_a_job_that_never_changes_keeps_its_deadline(service):
+    # Found with issue 26's orphan test: ServiceClient.wait checked its deadline only when a
+    # status event came, so a job without changes (its stream sends keep-alives only) hung it.
+    with service.client() as c:
+        busy = [
+            c.submit(inflation_request(pressure=0.4301 + 0.001 * k, steps=400), reuse=False) for k in range(2)
+        ]
+        queued = c.submit(inflation_request(pressure=0.4311, steps=1), reuse=False)
+        try:
+            assert c.status(queued)["state"] == "queued"  # both workers are busy
+            t0 = time.monotonic()
+            with pytest.raises(TimeoutError):
+                c.wait(queued, timeout_s=1.0)
+            assert time.monotonic() - t0 < 1.0 + 15.0 + 5.0  # one keep-alive interval (15 s) at most
+        finally:
+            for job in (*busy, queued):
+                c.cancel(job)
