@@ -116,6 +116,16 @@ def npz_bomb(inflated: int) -> bytes:
     return buf.getvalue()
 
 
+def _status(http: httpx.Client, method: str, body: bytes | None, ctype: str | None) -> int:
+    """The status of one hostile or crowd request; 0 when the connection broke."""
+    try:
+        if method == "GET":
+            return http.get("/v1/simulations", params={"limit": 20}).status_code
+        return http.post("/v1/simulations", content=body, headers={"Content-Type": ctype or ""}).status_code
+    except httpx.HTTPError:
+        return 0
+
+
 @dataclass
 class Flood:
     healthz_s: list[float] = field(default_factory=list)
@@ -155,8 +165,7 @@ def flood(
         with httpx.Client(base_url=url, timeout=300) as http:
             while not stop.is_set():
                 t0 = time.perf_counter()
-                r = http.post("/v1/simulations", content=body, headers={"Content-Type": ctype})
-                answers.append((r.status_code, time.perf_counter() - t0))
+                answers.append((_status(http, "POST", body, ctype), time.perf_counter() - t0))
 
     def crowd(k: int) -> None:
         answers = out.hostile.setdefault(f"client {k}", [])
@@ -165,18 +174,20 @@ def flood(
             while not stop.is_set():
                 t0 = time.perf_counter()
                 if i % 2:
-                    r = http.get("/v1/simulations", params={"limit": 20})
+                    status = _status(http, "GET", None, None)
                 else:
-                    body, ctype = small[i % len(small)]
-                    r = http.post("/v1/simulations", content=body, headers={"Content-Type": ctype})
-                answers.append((r.status_code, time.perf_counter() - t0))
+                    status = _status(http, "POST", *small[i % len(small)])
+                answers.append((status, time.perf_counter() - t0))
                 i += 1
 
     def probe() -> None:
         with httpx.Client(base_url=url, timeout=300) as http:
             while not stop.is_set():
                 t0 = time.perf_counter()
-                http.get("/healthz")
+                try:
+                    http.get("/healthz")
+                except httpx.HTTPError:  # a reset or a timeout counts as the time it took
+                    pass
                 out.healthz_s.append(time.perf_counter() - t0)
                 time.sleep(0.02)
 
@@ -193,7 +204,12 @@ def flood(
         for k in range(valid):
             body = inflation_request(pressure=pressure0 + 0.001 * k, steps=1)
             t0 = time.perf_counter()
-            r = http.post("/v1/simulations", json=body, params={"reuse": "false"})
+            try:
+                r = http.post("/v1/simulations", json=body, params={"reuse": "false"})
+            except httpx.HTTPError:  # a reset connection: status 0
+                out.valid_s.append(time.perf_counter() - t0)
+                out.valid_status.append(0)
+                continue
             out.valid_s.append(time.perf_counter() - t0)
             out.valid_status.append(r.status_code)
             if r.status_code == 202:
