@@ -84,7 +84,9 @@ def test_cancel_reaches_a_dask_worker(dask_service):
         assert partial.outcome == "cancelled" and 2 <= partial.n_steps < 600
 
 
-def test_a_dask_job_resumes_from_its_checkpoint_after_its_worker_is_killed(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize("steps", [40, pytest.param(300, marks=pytest.mark.benchmark)], ids=["short", "long"])
+def test_a_dask_job_resumes_from_its_checkpoint_after_its_worker_is_killed(tmp_path, steps):
     # Issue 26: Dask re-ran a task whose worker died with its original arguments, i.e. from
     # step 0, and the job's status showed no attempt. Worker *processes* here, so that one can
     # be SIGKILLed; the scheduler then re-runs the task on the other worker.
@@ -103,7 +105,7 @@ def test_a_dask_job_resumes_from_its_checkpoint_after_its_worker_is_killed(tmp_p
         ).start()
         try:
             with svc.client() as c:
-                job = c.submit(inflation_request(pressure=0.362, steps=300), reuse=False)
+                job = c.submit(inflation_request(pressure=0.362, steps=steps), reuse=False)
                 checkpoint = svc.data_dir / "checkpoints" / f"{job}.npz"
                 deadline = time.monotonic() + 120
                 steps_at_kill = 0
