@@ -51,12 +51,13 @@ def test_numerics_do_not_import_the_web_layer(package):
 
 
 def test_circulation_imports_only_numpy_scipy_stdlib_and_shared_errors():
-    # The 0D circulation (issue 10) is its own package: no FE code, no web layer.
+    # The 0D circulation (issue 10) is its own package: no FE code, no web layer. numba compiles
+    # the surrogate's periodic beats (a kernel, as in fem/), with a pure-Python fallback.
     bad = []
     for f in _files("solver_service/circulation"):
         for line, name, level in _imports(f):
             top = name.split(".")[0]
-            if level > 0 or top in STDLIB or top in {"numpy", "scipy"} or name == "shared.errors":
+            if level > 0 or top in STDLIB or top in {"numpy", "scipy", "numba"} or name == "shared.errors":
                 continue
             bad.append(f"{f.relative_to(ROOT)}:{line}: imports {name}")
     assert _files("solver_service/circulation"), "solver_service/circulation is missing"
