@@ -24,7 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.subdivision import derive_hermite, quality_report, template_control_mesh
+from shared.subdivision import derive_hermite, quality_report
+from shared.templates import template_control_mesh
 from shared.templates.control_meshes import cube_ball
 
 

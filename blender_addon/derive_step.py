@@ -14,8 +14,8 @@ from . import document_blob
 from .shared.errors import DocumentError
 from .shared.mesh_document import FORMAT as MESH_FORMAT
 from .shared.mesh_document import MeshDocument
-from .shared.subdivision.control_mesh import CONTROL_FORMAT, ControlMesh, template_control_mesh
-from .shared.templates import TEMPLATES
+from .shared.subdivision.control_mesh import CONTROL_FORMAT, ControlMesh
+from .shared.templates import TEMPLATES, template_control_mesh
 
 DERIVED_PROP = "hermite_derived"
 

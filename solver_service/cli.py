@@ -17,10 +17,7 @@ from collections.abc import Sequence
 from shared.errors import DocumentError
 
 from . import __version__, commands
-
-
-class UserError(Exception):
-    """A problem with the user's input that is reported as one line, exit code 2."""
+from .commands import UserError
 
 
 def build_parser() -> argparse.ArgumentParser:

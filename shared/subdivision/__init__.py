@@ -3,7 +3,8 @@
 ``../shared/docs/hermite-subdivision.md`` §2–§5. The public entry points:
 
 * :class:`ControlMesh` — the versioned control-mesh document (``hermite-heart-control-mesh`` v1);
-  :func:`control_mesh_from_heart_mesh` and :func:`template_control_mesh` make one;
+  :func:`control_mesh_from_heart_mesh` makes one (and :func:`shared.templates.template_control_mesh`
+  one of a built-in template);
 * :func:`derive` — hex control mesh → (:class:`~shared.mesh_document.MeshDocument`,
   :class:`QualityReport`); :func:`derive_surface` does the same for a quad surface;
 * :func:`subdivide` / :func:`subdivided_control_mesh` — any number of levels, for inspection.
@@ -20,7 +21,6 @@ from .control_mesh import (
     CONTROL_FORMAT,
     ControlMesh,
     control_mesh_from_heart_mesh,
-    template_control_mesh,
 )
 from .derive import derive, derive_hermite, derive_surface, quality_report
 from .hermite_surface import HermiteSurface
@@ -40,5 +40,4 @@ __all__ = [
     "quality_report",
     "subdivide",
     "subdivided_control_mesh",
-    "template_control_mesh",
 ]

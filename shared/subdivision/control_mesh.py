@@ -205,33 +205,3 @@ def control_mesh_from_heart_mesh(doc: MeshDocument, *, pole_caps: bool = True) -
         meta["pole_caps"] = True
     return ControlMesh(nodes=nodes, hexes=hexes, node_sets=node_sets, face_sets=face_sets,
                        element_sets=element_sets, cavities=dict(doc.cavities), metadata=meta).validated()
-
-
-# Control meshes are for shaping, not solving: where a template's solver default is too coarse for
-# the derived surface to follow the analytic one, the control mesh defaults finer. LV: with 6
-# elements apex to base the grid-capped apex (normal turning ~38 deg across one cap row) leaves the
-# derived surface up to 0.086 mm (2.9 % of the 3 mm wall) off the ellipsoids; with 12 it is 0.022 mm
-# (0.74 %), inside the 1 % the issue asks for. Explicit options always win.
-CONTROL_DEFAULTS: dict[str, dict[str, Any]] = {"lv-ellipsoid": {"longitudinal": 12}}
-
-
-def template_control_mesh(name: str, **options: Any) -> ControlMesh:
-    """The control mesh of a built-in template (``lv-ellipsoid``, ``sphere-shell``, ``beam``).
-
-    Options are those of the template function (e.g. ``circumferential=12``), on top of
-    :data:`CONTROL_DEFAULTS`. Poles become grid caps, so ``circumferential`` must be a multiple
-    of 4 for the LV and the full sphere shell.
-    """
-    from dataclasses import replace
-
-    from ..templates import CONTROL_TEMPLATES, TEMPLATES
-
-    if name not in TEMPLATES:
-        raise DocumentError("template", f"unknown template {name!r}; known: {sorted(TEMPLATES)}")
-    if name in CONTROL_TEMPLATES:  # built as a control mesh in the first place (e.g. biventricular)
-        return CONTROL_TEMPLATES[name](**options)
-    opts = {**CONTROL_DEFAULTS.get(name, {}), **options}
-    control = control_mesh_from_heart_mesh(TEMPLATES[name](**opts))
-    meta = dict(control.metadata)
-    meta["generator"] = f"hermite-heart template {name} --control"
-    return replace(control, metadata=meta)

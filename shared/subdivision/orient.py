@@ -12,12 +12,15 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .control_mesh import ControlMesh
 from .keys import CYCLIC, quad_sides, sorted_rows, unique_rows
+
+if TYPE_CHECKING:  # annotations only: control_mesh imports this module (through poles) at run time
+    from .control_mesh import ControlMesh
 
 IntArray = NDArray[np.int64]
 REFLECT_HEX = np.array([1, 0, 3, 2, 5, 4, 7, 6])

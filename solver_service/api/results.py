@@ -287,8 +287,8 @@ def _beat_solution(blob: bytes, job: Job) -> SolutionDocument:
 
 def cycle_csv(blob: bytes, job: Job) -> str:
     """Every accepted time step of a beat result: t, p and V per FE chamber, every compartment's
-    p and V, flows and valve states (:func:`solver_service.commands.solve.write_cycle_csv`)."""
-    from ..commands.solve import write_cycle_csv
+    p and V, flows and valve states (:func:`solver_service.cycle_files.write_cycle_csv`)."""
+    from ..cycle_files import write_cycle_csv
 
     s = _beat_solution(blob, job)
     with tempfile.TemporaryDirectory(prefix="hermite-heart-") as tmp:

@@ -15,7 +15,7 @@ import sys
 import time
 
 from .. import land
-from ..cli import UserError
+from . import UserError
 
 
 def meshes(refine: int) -> dict[int, dict]:

@@ -19,7 +19,7 @@ import numpy as np
 from ..circulation.metrics import chamber_metrics, loop_summary
 from ..circulation.parameters import R1Parameters
 from ..circulation.r1 import COMPARTMENTS, FLOWS, VALVES, Trace, run
-from ..cli import UserError
+from . import UserError
 
 
 def _params(args: argparse.Namespace) -> R1Parameters:

@@ -14,7 +14,7 @@ import json
 from shared import document_files
 from shared.subdivision import ControlMesh, derive
 
-from ..cli import UserError
+from . import UserError
 
 
 def run(args: argparse.Namespace) -> int:

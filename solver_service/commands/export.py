@@ -7,7 +7,7 @@ import argparse
 from shared import document_files
 from shared.mesh_document import MeshDocument
 
-from ..cli import UserError
+from . import UserError
 
 
 def run(args: argparse.Namespace) -> int:

@@ -29,7 +29,7 @@ from shared.modelling.surface_fit import fit_to_surfaces
 from shared.subdivision import ControlMesh
 from shared.subdivision.derive import derive
 
-from ..cli import UserError
+from . import UserError
 
 
 def _read_surface(path: str, quads_only: bool) -> tuple[np.ndarray, np.ndarray]:

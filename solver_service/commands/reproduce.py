@@ -15,7 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..cli import UserError
+from . import UserError
 
 PAPERS = ("jafari2019",)
 

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..cli import UserError
+from . import UserError
 
 
 def settings_from(args: argparse.Namespace) -> Any:

@@ -11,7 +11,7 @@ import argparse
 from shared import document_files
 from shared.subdivision import ControlMesh, subdivided_control_mesh
 
-from ..cli import UserError
+from . import UserError
 
 
 def run(args: argparse.Namespace) -> int:

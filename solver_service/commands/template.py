@@ -8,7 +8,7 @@ import inspect
 from shared import document_files
 from shared.templates import TEMPLATES
 
-from ..cli import UserError
+from . import UserError
 
 
 def _options(text: list[str], strings: frozenset[str] = frozenset()) -> dict[str, object]:
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"template {args.name!r} has no option(s) {unknown}; it takes {sorted(allowed)}")
     try:
         if args.control:
-            from shared.subdivision.control_mesh import template_control_mesh
+            from shared.templates import template_control_mesh
 
             doc = template_control_mesh(args.name, **opts)
         else:

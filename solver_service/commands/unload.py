@@ -17,7 +17,7 @@ import json
 from shared import document_files, fibres
 from shared.mesh_document import MeshDocument
 
-from ..cli import UserError
+from . import UserError
 
 
 def _pairs(text: str | None, flag: str) -> dict[str, float]:

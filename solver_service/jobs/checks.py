@@ -71,7 +71,7 @@ def check_frames(request: SimulationRequest, mesh: MeshDocument) -> None:
     """The frames of the request's rule at every element centre are finite orthonormal triads."""
     if request.fibres.get("rule", "none") == "none":
         return
-    from solver_service.simulate import _frames_at
+    from solver_service.mechanics.setup import _frames_at
 
     with np.errstate(all="ignore"):
         E = mesh.n_elements

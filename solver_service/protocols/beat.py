@@ -77,7 +77,7 @@ OUT_VALVE = {"lv": "av", "rv": "pvv"}
 class BeatModel:
     """Everything fixed of a beat run (built once from the request; see :func:`build_beat`)."""
 
-    setup: object  # solver_service.simulate.Setup
+    setup: object  # solver_service.mechanics.setup.Setup
     body: FEBody
     chambers: tuple[str, ...]  # FE chambers, R1 names, request order
     cavities: dict[str, str]  # chamber -> mesh cavity name
@@ -116,7 +116,7 @@ def circulation_parameters(beat: dict) -> R1Parameters:
 
 def build_beat(request: SimulationRequest) -> BeatModel:
     """Validate and assemble a beat request (raises DocumentError with the field path)."""
-    from ..simulate import build
+    from ..mechanics.setup import build
 
     setup = build(request)
     mesh, problem = setup.mesh, setup.problem

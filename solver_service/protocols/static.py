@@ -36,7 +36,7 @@ def run_static(
     should_stop: Callable[[], bool] | None,
     resume_from: SolutionDocument | None,
 ) -> SolutionDocument:
-    from ..simulate import build
+    from ..mechanics.setup import build
 
     t0 = time.perf_counter()
     setup = build(request)

@@ -13,7 +13,7 @@ regions), else the LV element maximising ``y − z`` of its centre relative to t
 (templates: z apex → base, y anterior). ``anterior-groove`` is the most apical ``apical_anterior``
 element that shares a face with the ``septum`` set: the anterior interventricular groove, where
 the LAD runs, so the patch takes in the anterior septum (3 septal elements instead of 1 on the
-coarse biventricular mesh; docs/reproduction-record.md, 2026-12-15 fourth session).
+coarse biventricular mesh; docs/records/reproduction-record.md, 2026-12-15 fourth session).
 
 A region can also be given as an element set of the mesh (marked in the add-on, or by hand):
 :func:`region_of_set` measures it the same way.

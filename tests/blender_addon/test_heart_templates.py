@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from shared.subdivision.control_mesh import ControlMesh, template_control_mesh
+from shared.subdivision.control_mesh import ControlMesh
 from shared.subdivision.derive import derive
+from shared.templates import template_control_mesh
 
 bpy = pytest.importorskip("bpy")
 

@@ -115,7 +115,8 @@ def test_export_operator_writes_a_valid_file(addon, lv_object, tmp_path):
 
 def test_control_mesh_round_trip_with_crease_and_corner_tags(addon):
     from hermite_heart import mesh_bridge
-    from hermite_heart.shared.subdivision.control_mesh import ControlMesh, template_control_mesh
+    from hermite_heart.shared.subdivision.control_mesh import ControlMesh
+    from hermite_heart.shared.templates import template_control_mesh
 
     base = template_control_mesh("lv-ellipsoid", circumferential=8, longitudinal=4)
     ring = base.node_sets["base"]

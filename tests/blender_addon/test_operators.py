@@ -7,8 +7,9 @@ import pytest
 
 from shared import document_files
 from shared.mesh_document import MeshDocument
-from shared.subdivision.control_mesh import ControlMesh, template_control_mesh
+from shared.subdivision.control_mesh import ControlMesh
 from shared.subdivision.derive import derive
+from shared.templates import template_control_mesh
 
 bpy = pytest.importorskip("bpy")
 

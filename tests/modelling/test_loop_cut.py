@@ -20,9 +20,9 @@ from shared.errors import DocumentError
 from shared.modelling.hex_recovery import carry_sets, recover_hexes
 from shared.modelling.loop_cut import propagate_loop_cut, split_edges
 from shared.subdivision.classify import element_lines
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
 from shared.subdivision.orient import hex_centre_det
+from shared.templates import template_control_mesh
 from shared.topology import FACE_LOCAL_NODES
 
 CYCLE = [0, 1, 3, 2]

@@ -10,9 +10,9 @@ from test_modelling_core import _ellipsoid_distance, _ellipsoid_mesh
 from shared import document_files
 from shared.modelling.surface_fit import surface_samples
 from shared.subdivision import ControlMesh
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
 from shared.templates import control_meshes as cm
+from shared.templates import template_control_mesh
 from solver_service.cli import main
 
 

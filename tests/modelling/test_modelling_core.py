@@ -15,10 +15,10 @@ from shared.modelling.hex_recovery import carry_sets, edges_of_polygons, recover
 from shared.modelling.surface_fit import fit_to_surface, fit_to_surfaces, surface_samples
 from shared.modelling.surface_projection import closest_on_triangles, project_to_mesh
 from shared.subdivision.classify import element_lines
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
 from shared.subdivision.orient import hex_centre_det
 from shared.templates import control_meshes as cm
+from shared.templates import template_control_mesh
 from shared.topology import FACE_LOCAL_NODES, exterior_faces
 
 CYCLE = [0, 1, 3, 2]  # tensor (c00, c10, c01, c11) -> vertex cycle

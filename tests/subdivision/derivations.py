@@ -7,9 +7,10 @@ from functools import cache
 import numpy as np
 
 from shared.geometry import at_points
-from shared.subdivision import derive_hermite, template_control_mesh
+from shared.subdivision import derive_hermite
 from shared.subdivision.quality import g1_summary, surface_points
 from shared.templates import control_meshes as cm
+from shared.templates import template_control_mesh
 from shared.topology import FACE_LOCAL_NODES, face_xi
 
 

@@ -13,10 +13,9 @@ from shared.subdivision import (
     CONTROL_FORMAT,
     ControlMesh,
     control_mesh_from_heart_mesh,
-    template_control_mesh,
 )
 from shared.subdivision.classify import element_lines
-from shared.templates import beam, lv_ellipsoid, sphere_shell
+from shared.templates import beam, lv_ellipsoid, sphere_shell, template_control_mesh
 from shared.templates import control_meshes as cm
 
 

@@ -12,8 +12,8 @@ from shared import document_files
 from shared.errors import DocumentError
 from shared.ex_format import LABELS, ZINC_OF, read_ex, write_ex
 from shared.mesh_document import LABEL_CODE, PARAMETER_LABELS, MeshDocument
-from shared.subdivision import control_mesh_from_heart_mesh, derive, template_control_mesh
-from shared.templates import beam
+from shared.subdivision import control_mesh_from_heart_mesh, derive
+from shared.templates import beam, template_control_mesh
 
 ROTATE = (1, 2, 0)  # a cube rotation of the local numbering: xi1 <- xi2 <- xi3 <- xi1
 

@@ -12,9 +12,10 @@ from shared import document_files
 from shared.cavity import cavity_volume
 from shared.geometry import at_points
 from shared.mesh_document import PARAMETER_LABELS, MeshDocument
-from shared.subdivision import derive, derive_hermite, template_control_mesh
+from shared.subdivision import derive, derive_hermite
 from shared.subdivision.quality import surface_points
 from shared.templates import control_meshes as cm
+from shared.templates import template_control_mesh
 from shared.templates.lv_ellipsoid import ENDO_RL, ENDO_RS, EPI_RL, EPI_RS, exact_cavity_volume, lv_ellipsoid
 
 WALL = 3.0  # mm, LV wall thickness (10 - 7 and 20 - 17)

@@ -13,12 +13,13 @@ import pytest
 from derivations import face_gap
 from numpy.testing import assert_array_equal
 
-from shared.subdivision import ControlMesh, derive, derive_hermite, subdivide, template_control_mesh
+from shared.subdivision import ControlMesh, derive, derive_hermite, subdivide
 from shared.subdivision.blocks import layered_blocks
 from shared.subdivision.classify import exterior
 from shared.subdivision.lattice import lattice_cells
 from shared.subdivision.orient import orient
 from shared.templates import control_meshes as cm
+from shared.templates import template_control_mesh
 
 
 def _ball(N, layers=3):

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from shared.subdivision import subdivide, subdivided_control_mesh, template_control_mesh
+from shared.subdivision import subdivide, subdivided_control_mesh
 from shared.subdivision.classify import element_lines, exterior
 from shared.subdivision.lattice import lattice_cells
 from shared.subdivision.volume import find_columns
 from shared.templates import control_meshes as cm
+from shared.templates import template_control_mesh
 
 
 def _surface_ev_count(cells, n_points):

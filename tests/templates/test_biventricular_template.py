@@ -11,9 +11,8 @@ import pytest
 
 from shared.errors import DocumentError
 from shared.mesh_summary import mesh_summary
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
-from shared.templates import TEMPLATES
+from shared.templates import TEMPLATES, template_control_mesh
 from shared.templates.biventricular import biventricular_control
 from shared.topology import FACE_LOCAL_NODES, exterior_faces
 

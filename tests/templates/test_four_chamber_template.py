@@ -8,9 +8,8 @@ import pytest
 from shared.cavity import rim_edges
 from shared.fibres import with_template_fibres
 from shared.mesh_summary import mesh_summary
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
-from shared.templates import TEMPLATES
+from shared.templates import TEMPLATES, template_control_mesh
 from shared.templates.four_chamber import four_chamber_control
 from shared.topology import exterior_faces
 

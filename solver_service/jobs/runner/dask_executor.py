@@ -20,13 +20,15 @@ import queue
 import threading
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from distributed import Client, Event, Variable
 
 from ..store import check_id, write_atomic
 from . import task
-from .executor import OnEvent
+
+if TYPE_CHECKING:  # an annotation only: executor.make_executor imports this module
+    from .executor import OnEvent
 
 
 class DaskExecutor:

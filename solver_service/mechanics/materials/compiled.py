@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .guccione import _Q_MAX as Q_MAX
-from .holzapfel_ogden import _EXP_MAX as EXP_MAX
+from .exponent_caps import GUCCIONE_Q_MAX as Q_MAX
+from .exponent_caps import HO_EXP_MAX as EXP_MAX
 
 
 @njit(cache=True)

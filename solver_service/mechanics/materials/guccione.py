@@ -19,10 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..voigt import PAIRS, frame_transform, strain_to_voigt, stress_to_voigt, voigt_to_tensor
-
-# Q beyond this is a wild Newton iterate, not physiology; clip so exp() stays finite
-# (physiology.md §1.6 "exponential overflow"); the line search then rejects the step.
-_Q_MAX = 200.0
+from .exponent_caps import GUCCIONE_Q_MAX as _Q_MAX
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..voigt import ONE, PAIRS, stress_to_voigt
-
-_EXP_MAX = 200.0  # guard for wild Newton iterates (§1.6)
+from .exponent_caps import HO_EXP_MAX as _EXP_MAX
 
 
 @dataclass(frozen=True)
