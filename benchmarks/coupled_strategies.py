@@ -3,7 +3,7 @@
 From checkpoints of the healthy ``reproduce jafari2019`` beat (reached with modified Newton),
 each variant runs the same ``W`` steps; printed per variant: CPU and wall per step, Newton
 iterations, factorisations, and the end state's difference from the first variant's (max |dx| in
-mm, max relative difference of the cavity pressures). docs/reproduction-record.md "On the
+mm, max relative difference of the cavity pressures). docs/records/reproduction-record.md "On the
 four-chamber mesh" has the measured table.
 
 Run: ``PYTHONPATH=. python benchmarks/coupled_strategies.py [four-chamber|biventricular] [W]

@@ -6,7 +6,7 @@ every Newton matrix of the beat; at this state it is nearly symmetric and ill-co
 GMRES counts are not the beat's), factorised by python-mumps with each ordering, as LDLᵀ of its
 symmetric part (MUMPS sym = 2) with GMRES on the true matrix, with block low-rank (ICNTL 35) and
 with 1 vs 2 BLAS threads for the back-solves. Prints CPU seconds (best of 2), the factor's entries,
-MUMPS's flop count (RINFOG 3) and the relative residual. docs/reproduction-record.md "On the
+MUMPS's flop count (RINFOG 3) and the relative residual. docs/records/reproduction-record.md "On the
 four-chamber mesh" has the measured numbers (taken on the beat's own tangents).
 
 Run: ``PYTHONPATH=. python benchmarks/four_chamber_factorisation.py`` (~1 min).

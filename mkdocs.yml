@@ -1,0 +1,75 @@
+site_name: Hermite Heart
+site_description: Cubic-Hermite cardiac meshes shaped in Blender, simulated by a REST solver service
+docs_dir: docs
+site_dir: site
+strict: true
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    absolute_links: warn
+    unrecognized_links: warn
+    anchors: warn
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_if_no_docstring: false
+            members_order: source
+            heading_level: 2
+
+nav:
+  - Home: index.md
+  - How data flows: overview.md
+  - Tutorials:
+      - Blender: tutorials/blender.md
+      - Headless (command line): tutorials/headless.md
+      - REST service: tutorials/rest.md
+      - Reproducing the paper: tutorials/reproduction.md
+  - Reference:
+      - Templates: reference/templates.md
+      - The heart-mesh document: reference/heart-mesh.md
+      - Importing EX meshes: reference/ex-import.md
+      - The simulation request: reference/simulation-request.md
+      - Command line: reference/cli.md
+      - Service limits and refusals: reference/service-api.md
+      - Unloading: reference/unloading.md
+      - Performance settings: reference/performance.md
+      - Verification figures: reference/verification.md
+      - Development and tests: development.md
+  - API (from docstrings):
+      - shared: api/shared.md
+      - solver_service: api/solver_service.md
+  - Records:
+      - Heartbeat on the human LV: records/heartbeat-lv.md
+      - Solver performance: records/solver-performance.md
+      - Jafari 2019 on the defaults: records/jafari2019.md
+      - Reproduction record: records/reproduction-record.md
