@@ -193,7 +193,10 @@ def control_mesh_from_heart_mesh(doc: MeshDocument, *, pole_caps: bool = True) -
 
     nodes = doc.node_positions
     hexes = doc.elements
-    meta = {"generator": "hermite-heart control_mesh_from_heart_mesh", "source_digest": doc.digest()}
+    meta: dict[str, Any] = {
+        "generator": "hermite-heart control_mesh_from_heart_mesh",
+        "source_digest": doc.digest(),
+    }
     if "template" in doc.metadata:
         meta["template"] = doc.metadata["template"]
     collapsed = np.any(np.diff(np.sort(hexes, axis=1), axis=1) == 0, axis=1)

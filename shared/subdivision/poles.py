@@ -181,13 +181,13 @@ def cap_poles(doc: MeshDocument) -> tuple[NDArray[np.float64], IntArray, dict, d
                 center_of[pole] = [int(g[c, c]), int(g[c + 1, c]), int(g[c, c + 1]), int(g[c + 1, c + 1])]
             grids[pole] = g
         g0, g1 = grids[pole0], grids[pole1]
-        hexes = []
+        cap_rows = []
         for j in range(k):
             for i in range(k):
                 lo = [g0[i, j], g0[i + 1, j], g0[i, j + 1], g0[i + 1, j + 1]]
                 hi = [g1[i, j], g1[i + 1, j], g1[i, j + 1], g1[i + 1, j + 1]]
-                hexes.append(lo + hi)
-        hx = np.array(hexes, dtype=np.int64)
+                cap_rows.append(lo + hi)
+        hx = np.array(cap_rows, dtype=np.int64)
         P = np.array(pos)
         if hex_centre_det(P, hx[:1])[0] < 0:
             hx = hx[:, [0, 2, 1, 3, 4, 6, 5, 7]]
@@ -210,30 +210,30 @@ def cap_poles(doc: MeshDocument) -> tuple[NDArray[np.float64], IntArray, dict, d
 
     node_sets = {}
     for name, ids in doc.node_sets.items():
-        s = set(int(i) for i in ids)
-        out = set(s)
+        members = set(int(i) for i in ids)
+        grown = set(members)
         for pole, g in grids.items():
-            if pole in s:
-                out.update(center_of[pole])
-            if all(r in s for r in rings[pole]):
-                out.update(int(v) for v in g.reshape(-1))
-        out = {int(new_id[i]) for i in out if alive[i]}
-        node_sets[name] = np.array(sorted(out), dtype=np.int64)
+            if pole in members:
+                grown.update(center_of[pole])
+            if all(r in members for r in rings[pole]):
+                grown.update(int(v) for v in g.reshape(-1))
+        renumbered = {int(new_id[i]) for i in grown if alive[i]}
+        node_sets[name] = np.array(sorted(renumbered), dtype=np.int64)
     element_sets = {}
     for name, ids in doc.element_sets.items():
-        s = set(int(i) for i in ids)
-        out = [int(el_map[i]) for i in ids if el_map[i] >= 0]
+        element_members = set(int(i) for i in ids)
+        kept = [int(el_map[i]) for i in ids if el_map[i] >= 0]
         for fan, first, count in cap_of_segment:
-            if all(e in s for e in fan):
-                out.extend(range(n_keep + first, n_keep + first + count))
-        element_sets[name] = np.array(sorted(out), dtype=np.int64)
+            if all(e in element_members for e in fan):
+                kept.extend(range(n_keep + first, n_keep + first + count))
+        element_sets[name] = np.array(sorted(kept), dtype=np.int64)
     face_sets = {}
     for name, pairs in doc.face_sets.items():
-        s = {(int(a), int(b)) for a, b in pairs}
-        out = [(int(el_map[a]), int(b)) for a, b in pairs if el_map[a] >= 0]
+        face_members = {(int(a), int(b)) for a, b in pairs}
+        faces = [(int(el_map[a]), int(b)) for a, b in pairs if el_map[a] >= 0]
         for fan, first, count in cap_of_segment:
             for side in (0, 1):
-                if all((e, 2 * info[e][3] + side) in s for e in fan):
-                    out.extend((h, 4 + side) for h in range(n_keep + first, n_keep + first + count))
-        face_sets[name] = np.array(out, dtype=np.int64).reshape(-1, 2)
+                if all((e, 2 * info[e][3] + side) in face_members for e in fan):
+                    faces.extend((h, 4 + side) for h in range(n_keep + first, n_keep + first + count))
+        face_sets[name] = np.array(faces, dtype=np.int64).reshape(-1, 2)
     return P[alive], hexes, node_sets, face_sets, element_sets

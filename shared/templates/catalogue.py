@@ -9,10 +9,12 @@ maps the templates that are built as control meshes (and derived by
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
 from ..errors import DocumentError
+from ..mesh_document import MeshDocument
 from ..subdivision.control_mesh import ControlMesh, control_mesh_from_heart_mesh
 from .beam import beam
 from .biventricular import biventricular, biventricular_control
@@ -20,14 +22,17 @@ from .four_chamber import four_chamber, four_chamber_control
 from .lv_ellipsoid import lv_ellipsoid
 from .sphere_shell import sphere_shell
 
-TEMPLATES = {
+TEMPLATES: dict[str, Callable[..., MeshDocument]] = {
     "lv-ellipsoid": lv_ellipsoid,
     "sphere-shell": sphere_shell,
     "beam": beam,
     "biventricular": biventricular,
     "four-chamber": four_chamber,
 }
-CONTROL_TEMPLATES = {"biventricular": biventricular_control, "four-chamber": four_chamber_control}
+CONTROL_TEMPLATES: dict[str, Callable[..., ControlMesh]] = {
+    "biventricular": biventricular_control,
+    "four-chamber": four_chamber_control,
+}
 
 
 # Control meshes are for shaping, not solving: where a template's solver default is too coarse for
