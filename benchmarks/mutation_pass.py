@@ -14,8 +14,15 @@ imports the project modules fresh from the mutated file. Run it on a *copy* of t
 A mutant is *killed* when its test selection fails (or errors, or times out) and *survives*
 when it passes. Prints the catch rate per module and every survivor as a diff line.
 ``--every k`` runs a fixed sample (every k-th mutant in mutmut's order) when the CPU budget
-does not allow all; ``--survivors-of earlier.json`` re-runs only an earlier pass's survivors
-(to show that the tests added for them kill them).
+does not allow all (``--every 4,coupling.py=12``: a coarser sample for one module);
+``--survivors-of earlier.json`` re-runs only an earlier pass's survivors (to show that the tests
+added for them kill them); ``--rescore earlier.json`` prints an earlier pass's scores again.
+The score is the share killed among the *non-equivalent* mutants: survivors judged equivalent
+(the program behaves the same, so no test can kill them) are listed in :data:`EQUIVALENT`, each
+with its reason, and printed apart. The beat core (``--modules beat-core``):
+
+    nice .venv/bin/python benchmarks/mutation_pass.py --modules beat-core --kernel compiled
+        --every 4,r1.py=8,constraints.py=12,unload.py=8,coupling.py=12 --timeout 240  (one line)
 """
 
 from __future__ import annotations
@@ -47,7 +54,54 @@ PLAN = {
     ],
     "shared/cavity.py": ["tests/shared/test_cavity_quadrature.py", "tests/shared/test_cavity_gradient.py"],
     "solver_service/fem/assembly.py": ["tests/solver/test_reference_kernel.py"],
+    # the beat core (issue 27): each module with the fast default tests that are about it
+    "solver_service/mechanics/lumens.py": [
+        "tests/solver/test_lumens.py",
+        "tests/solver/test_lumens_gate.py",
+    ],
+    "solver_service/circulation/r1.py": [
+        "tests/circulation/test_r1.py",
+        "tests/circulation/test_r1_diodes.py",
+    ],
+    "solver_service/mechanics/coupling.py": ["tests/solver/test_beat_coupling.py"],
+    "solver_service/mechanics/fibres.py": ["tests/solver/test_fibres.py"],
+    "solver_service/mechanics/constraints.py": [
+        "tests/solver/test_constraints.py",
+        "tests/solver/test_valve_plane.py",
+    ],
+    "solver_service/unloading/unload.py": [
+        "tests/unloading/test_fixed_point_contracts.py",
+        "tests/unloading/test_unload_cli.py",
+    ],
+    "solver_service/reproduction/infarct.py": [
+        "tests/reproduction/test_pieces.py",
+        "-k",
+        "infarct or groove",
+    ],
 }
+BEAT_CORE = list(PLAN)[-7:]  # the seven modules above
+
+# Survivors judged equivalent (no test can tell them from the original, because the program's
+# behaviour is the same): (module, original line, mutated line) -> why. Stripped source lines, so
+# the entries survive edits elsewhere in the module. The score counts killed mutants among the
+# non-equivalent ones; an entry that no longer matches a survivor simply stops applying.
+EQUIVALENT: dict[tuple[str, str, str], str] = {
+    (
+        "solver_service/mechanics/lumens.py",
+        "FloatArray = NDArray[np.float64]",
+        "FloatArray = None",
+    ): "a type alias used in annotations only (from __future__ import annotations: never evaluated)",
+}
+
+
+def equivalent_reason(path: str, old: str, new: str) -> str | None:
+    """Why a surviving mutant is equivalent, or None. Besides :data:`EQUIVALENT`, one class:
+    mutmut's "XX" around the text of a ``raise`` line's message (the error still names the field
+    and the value; only its wording changed)."""
+    why = EQUIVALENT.get((path, old, new))
+    if why is None and old.startswith("raise ") and "XX" in new and new.replace("XX", "") == old:
+        why = "the message of a raise: wording only"
+    return why
 
 
 def run_child(tests: list[str], timeout: float) -> str:
@@ -75,15 +129,31 @@ def run_child(tests: list[str], timeout: float) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--modules", default=",".join(PLAN))
+    ap.add_argument("--modules", default=",".join(PLAN), help="comma-separated paths, or 'beat-core'")
     ap.add_argument("--timeout", type=float, default=60.0)
     ap.add_argument("--out", default="mutants.json")
-    ap.add_argument("--every", type=int, default=1, help="run every k-th mutant only (a fixed sample)")
+    ap.add_argument(
+        "--every",
+        default="1",
+        help="run every k-th mutant only (a fixed sample): 'k', or 'k,NAME=k2,...' with a per-module k2 "
+        "for the modules whose path ends in NAME (e.g. '4,coupling.py=12')",
+    )
+    ap.add_argument(
+        "--kernel",
+        default="reference",
+        choices=["reference", "compiled"],
+        help="element kernels in the children (compiled loads numba's cache; faster for FE tests)",
+    )
     ap.add_argument("--survivors-of", help="re-run only the survivors listed in this earlier --out file")
+    ap.add_argument("--rescore", help="print the scores of an earlier --out file (today's EQUIVALENT table)")
     args = ap.parse_args()
+    if args.rescore:
+        with open(args.rescore) as fh:
+            print_scores(json.load(fh))
+        return
     os.environ.update(
         PYTEST_DISABLE_PLUGIN_AUTOLOAD="1",
-        HERMITE_HEART_KERNEL="reference",  # pin the numpy reference, not the compiled kernels
+        HERMITE_HEART_KERNEL=args.kernel,  # default: the numpy reference, not the compiled kernels
         PYTHONDONTWRITEBYTECODE="1",
         OMP_NUM_THREADS="1",
         OPENBLAS_NUM_THREADS="1",
@@ -111,12 +181,20 @@ def main() -> None:
             for p, v in earlier.items()
         }
         args.modules = ",".join(only)
+    every_default, *every_rules = args.every.split(",")
+    every_for = dict(rule.split("=", 1) for rule in every_rules)
+
+    def every(path: str) -> int:
+        return int(next((k for name, k in every_for.items() if path.endswith(name)), every_default))
+
+    if args.modules == "beat-core":
+        args.modules = ",".join(BEAT_CORE)
     for path in args.modules.split(","):
         tests = PLAN[path]
         with open(path) as fh:
             original = fh.read()
         assert run_child(tests, args.timeout) == "survived", f"{path}: tests fail without mutation"
-        ids = list_mutations(Context(source=original, filename=path))[:: args.every]
+        ids = list_mutations(Context(source=original, filename=path))[:: every(path)]
         rows = []
         t0 = time.perf_counter()
         try:
@@ -148,22 +226,42 @@ def main() -> None:
         finally:
             with open(path, "w") as fh:
                 fh.write(original)
-        killed = sum(r["verdict"].startswith("killed") for r in rows)
         report[path] = {
-            "mutants": len(rows),
-            "killed": killed,
-            "seconds": time.perf_counter() - t0,
+            "every": every(path),
             "rows": rows,
+            "seconds": time.perf_counter() - t0,
         }
-        print(f"{path}: {killed}/{len(rows)} killed ({time.perf_counter() - t0:.0f} s)", flush=True)
-        for r in rows:
-            if r["verdict"] == "survived":
-                print(f"  SURVIVED line {r['line']}: {r['old']!r} -> {r['new']!r}", flush=True)
+        print_scores({path: report[path]}, total=False)
         with open(args.out, "w") as fh:
             json.dump(report, fh, indent=1)
-    total = sum(v["mutants"] for v in report.values())
-    killed = sum(v["killed"] for v in report.values())
-    print(f"TOTAL: {killed}/{total} killed ({100 * killed / max(total, 1):.1f} %)")
+    print_scores(report, modules=False)
+
+
+def print_scores(report: dict, modules: bool = True, total: bool = True) -> None:
+    """Per module: killed among the non-equivalent mutants, every survivor and every equivalent one."""
+    n_all = n_killed = 0
+    for path, v in report.items():
+        rows = v["rows"]
+        killed = sum(r["verdict"].startswith("killed") for r in rows)
+        survivors = [r for r in rows if r["verdict"] == "survived"]
+        equivalent = [(r, why) for r in survivors if (why := equivalent_reason(path, r["old"], r["new"]))]
+        n_all += len(rows) - len(equivalent)
+        n_killed += killed
+        if not modules:
+            continue
+        print(
+            f"{path}: {killed}/{len(rows) - len(equivalent)} non-equivalent mutants killed"
+            f" (every {v.get('every', 1)}th of mutmut's; {len(equivalent)} equivalent; {v['seconds']:.0f} s)",
+            flush=True,
+        )
+        for r, why in equivalent:
+            print(f"  equivalent line {r['line']}: {r['old']!r} -> {r['new']!r}: {why}", flush=True)
+        for r in survivors:
+            if not equivalent_reason(path, r["old"], r["new"]):
+                print(f"  SURVIVED line {r['line']}: {r['old']!r} -> {r['new']!r}", flush=True)
+    if total:
+        share = 100 * n_killed / max(n_all, 1)
+        print(f"TOTAL: {n_killed}/{n_all} non-equivalent mutants killed ({share:.1f} %)")
 
 
 if __name__ == "__main__":
