@@ -46,6 +46,9 @@ plugins:
             members_order: source
             heading_level: 2
 
+# Every page must be in the nav (validation.nav.omitted_files: warn, and the build is strict). Pages
+# that other branches add (docs/service-hardening.md, physiology-defaults.md, headless.md,
+# regional.md, performance.md, reproduction-metrics.md) go in here when they are merged.
 nav:
   - Home: index.md
   - How data flows: overview.md
