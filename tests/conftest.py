@@ -25,3 +25,15 @@ def octant_mesh():
 @pytest.fixture(scope="session")
 def beam_mesh():
     return beam(nx=4, ny=2, nz=1)
+
+
+# The per-test limit (pyproject.toml, pytest-timeout) is sized for the default suite; a benchmark
+# (a full reproduction, a mesh-refinement study) may run for an hour on the shared machine, so it
+# gets three hours unless it sets its own @pytest.mark.timeout.
+BENCHMARK_TIMEOUT_S = 3 * 3600
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if item.get_closest_marker("benchmark") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(BENCHMARK_TIMEOUT_S))
