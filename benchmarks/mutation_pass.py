@@ -64,7 +64,10 @@ PLAN = {
         "tests/circulation/test_r1_diodes.py",
     ],
     "solver_service/mechanics/coupling.py": ["tests/solver/test_beat_coupling.py"],
-    "solver_service/mechanics/fibres.py": ["tests/solver/test_fibres.py"],
+    "solver_service/mechanics/fibres.py": [
+        "tests/solver/test_fibres.py",
+        "tests/shared/test_fibres_log_euclidean.py",  # nodal_frames_at with its defaults
+    ],
     "solver_service/mechanics/constraints.py": [
         "tests/solver/test_constraints.py",
         "tests/solver/test_valve_plane.py",
@@ -91,6 +94,11 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "FloatArray = NDArray[np.float64]",
         "FloatArray = None",
     ): "a type alias used in annotations only (from __future__ import annotations: never evaluated)",
+    (
+        "solver_service/mechanics/fibres.py",
+        "deg = np.linalg.norm(e_v, axis=1) < 1e-12",
+        "deg = np.linalg.norm(e_v, axis=1) <= 1e-12",
+    ): "differs only where |e_v| is exactly 1e-12, which no point meets (on the apex axis it is 0)",
 }
 
 
