@@ -62,6 +62,7 @@ PLAN = {
     "solver_service/circulation/r1.py": [
         "tests/circulation/test_r1.py",
         "tests/circulation/test_r1_diodes.py",
+        "tests/circulation/test_r1_trace.py",
     ],
     "solver_service/mechanics/coupling.py": ["tests/solver/test_beat_coupling.py"],
     "solver_service/mechanics/fibres.py": [
@@ -74,6 +75,7 @@ PLAN = {
     ],
     "solver_service/unloading/unload.py": [
         "tests/unloading/test_fixed_point_contracts.py",
+        "tests/unloading/test_klotz_contracts.py",
         "tests/unloading/test_unload_cli.py",
     ],
     "solver_service/reproduction/infarct.py": [
@@ -99,6 +101,42 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "deg = np.linalg.norm(e_v, axis=1) < 1e-12",
         "deg = np.linalg.norm(e_v, axis=1) <= 1e-12",
     ): "differs only where |e_v| is exactly 1e-12, which no point meets (on the apex axis it is 0)",
+    (
+        "solver_service/circulation/r1.py",
+        "if hit is not None and hit[0] is params:",
+        "if hit is not None and hit[0] is not params:",
+    ): "the cache holds its params object, so its id is never reused: a hit is always the same "
+    "object, and the mutant just rebuilds the network each call (speed only)",
+    (
+        "solver_service/circulation/r1.py",
+        "if len(_NETWORKS) > 64:",
+        "if len(_NETWORKS) > 65:",
+    ): "the cache's size bound: memory only",
+    (
+        "solver_service/circulation/r1.py",
+        "@dataclass(frozen=True, eq=False)",
+        "@dataclass(frozen=True, eq=True)",
+    ): "Trace objects are never compared or hashed",
+    (
+        "solver_service/circulation/r1.py",
+        "Stepper = Callable[[R1State, float, float, R1Parameters], R1State]",
+        "Stepper = None",
+    ): "a type alias used in annotations only",
+    (
+        "solver_service/circulation/r1.py",
+        '"valves": dict(zip(VALVES, self.valves.tolist(), strict=True)),',
+        '"valves": dict(zip(VALVES, self.valves.tolist(), strict=False)),',
+    ): "zip's strict only raises on unequal lengths, which the arrays' fixed shapes exclude",
+    (
+        "solver_service/circulation/r1.py",
+        "k4 = f(t + dt, [x + dt * k for x, k in zip(v, k3, strict=True)])",
+        "k4 = f(t + dt, [x + dt * k for x, k in zip(v, k3, strict=False)])",
+    ): "zip's strict only raises on unequal lengths (both are the 8 volumes)",
+    (
+        "solver_service/circulation/r1.py",
+        "if previous is not None and np.all(np.abs(edv - previous) < tol_ml):",
+        "if previous is not None and np.all(np.abs(edv - previous) <= tol_ml):",
+    ): "differs only when a change equals the tolerance exactly",
 }
 
 

@@ -33,7 +33,9 @@ def test_fixed_point_contracts_and_its_reference_reinflates_onto_the_target(lv, 
     with threadpool_limits(limits=1):
         ref, note = fixed_point_unload(lv, EDP, tol=1e-12, max_iterations=2, steps=2, aitken=aitken)
         errors = note["errors"]
-        assert len(errors) == 3 and not note["converged"]
+        assert len(errors) == 3 and not note["converged"] and note["iterations"] == 2
+        assert note["method"] == "fixed-point" and note["aitken"] is aitken and note["wall_s"] > 0.0
+        assert ref.metadata["unloading"]["method"] == "fixed-point"  # the report travels with the mesh
         assert errors[0] > 0.02  # the loaded LV is far from its reference: the test has teeth
         assert errors[1] < errors[0] / 3 and errors[2] < errors[1] / 3, errors
         # the reference is smaller than the loaded target (unloading deflates)
