@@ -33,7 +33,9 @@ def beam_mesh():
 BENCHMARK_TIMEOUT_S = 3 * 3600
 
 
-def pytest_collection_modifyitems(items):
+def pytest_collection_modifyitems(config, items):
+    if not config.pluginmanager.hasplugin("timeout"):  # pytest-timeout absent or disabled
+        return
     for item in items:
         if item.get_closest_marker("benchmark") and not item.get_closest_marker("timeout"):
             item.add_marker(pytest.mark.timeout(BENCHMARK_TIMEOUT_S))
