@@ -79,6 +79,7 @@ PLAN = {
         "tests/unloading/test_unload_cli.py",
     ],
     "solver_service/reproduction/infarct.py": [
+        "tests/reproduction/test_infarct_seeds.py",
         "tests/reproduction/test_pieces.py",
         "-k",
         "infarct or groove",
@@ -142,11 +143,14 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
 
 def equivalent_reason(path: str, old: str, new: str) -> str | None:
     """Why a surviving mutant is equivalent, or None. Besides :data:`EQUIVALENT`, one class:
-    mutmut's "XX" around the text of a ``raise`` line's message (the error still names the field
-    and the value; only its wording changed)."""
+    mutmut's "XX" around a string literal of prose (text with a space: an error or log message,
+    not a key, a name or a format), whose wording only changes."""
     why = EQUIVALENT.get((path, old, new))
-    if why is None and old.startswith("raise ") and "XX" in new and new.replace("XX", "") == old:
-        why = "the message of a raise: wording only"
+    i, j = new.find("XX"), new.rfind("XX")
+    if why is None and 0 <= i < j:
+        inner = new[i + 2 : j]
+        if new[:i] + inner + new[j + 2 :] == old and " " in inner:
+            why = "the wording of a message (prose in a string literal)"
     return why
 
 
