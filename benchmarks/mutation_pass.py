@@ -138,6 +138,16 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "if previous is not None and np.all(np.abs(edv - previous) < tol_ml):",
         "if previous is not None and np.all(np.abs(edv - previous) <= tol_ml):",
     ): "differs only when a change equals the tolerance exactly",
+    (
+        "solver_service/mechanics/coupling.py",
+        "ZeroD = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]",
+        "ZeroD = None",
+    ): "a type alias used in annotations only",
+    (
+        "solver_service/mechanics/coupling.py",
+        'forced = ""  # secant: why this iteration must refactorise (a failed line search)',
+        "forced = None  # secant: why this iteration must refactorise (a failed line search)",
+    ): "only read as `forced or ...`: None and the empty string are both false",
 }
 
 
