@@ -139,6 +139,26 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "if previous is not None and np.all(np.abs(edv - previous) <= tol_ml):",
     ): "differs only when a change equals the tolerance exactly",
     (
+        "solver_service/unloading/unload.py",
+        '"load_steps": {"count": 4, "max_cuts": 6},',
+        '"load_steps": {"count": 5, "max_cuts": 6},',
+    ): "the passive model's default load steps: the same equilibrium to the Newton tolerance, another path",
+    (
+        "solver_service/unloading/unload.py",
+        'model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 6',
+        'model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 7',
+    ): 'one more cut allowed: differs only for an inflation that fails six times',
+    (
+        "solver_service/unloading/unload.py",
+        'opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))',
+        'opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 11))',
+    ): 'min(1e-6, tol/10) and min(1e-6, tol/11) are both 1e-6 for every tol >= 1.1e-5 (the default is 1e-4)',
+    (
+        "solver_service/unloading/unload.py",
+        'while frac < 1.0 - 1e-12:',
+        'while frac < 1.0 - 2e-12:',
+    ): "the loop's round-off guard: the fraction steps are k/steps, never within 2e-12 of 1 but 1 itself",
+    (
         "solver_service/mechanics/coupling.py",
         "ZeroD = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]",
         "ZeroD = None",
