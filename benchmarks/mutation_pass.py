@@ -159,6 +159,17 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         'while frac < 1.0 - 2e-12:',
     ): "the loop's round-off guard: the fraction steps are k/steps, never within 2e-12 of 1 but 1 itself",
     (
+        "solver_service/mechanics/constraints.py",
+        "@dataclass(frozen=True)",
+        "@dataclass(frozen=False)",
+    ): "the ring kinematics are never assigned to or hashed after construction",
+    (
+        "solver_service/mechanics/constraints.py",
+        "z[ring.m0 : ring.m0 + 3] = Q.mean(axis=0) - R @ P.mean(axis=0)",
+        "z[ring.m0 : ring.m0 + 3] = Q.mean(axis=0) + R @ P.mean(axis=0)",
+    ): "P is the ring's positions about their own centroid (ref = X - X.mean()), so R @ P.mean() is "
+    "round-off (~1e-15 mm) and its sign does not matter",
+    (
         "solver_service/mechanics/coupling.py",
         "ZeroD = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]",
         "ZeroD = None",
