@@ -162,7 +162,7 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         "solver_service/mechanics/constraints.py",
         "@dataclass(frozen=True)",
         "@dataclass(frozen=False)",
-    ): "the ring kinematics are never assigned to or hashed after construction",
+    ): "Constraint objects are built once from the request and only read (never assigned to or hashed)",
     (
         "solver_service/mechanics/constraints.py",
         "z[ring.m0 : ring.m0 + 3] = Q.mean(axis=0) - R @ P.mean(axis=0)",
