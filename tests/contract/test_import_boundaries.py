@@ -288,9 +288,13 @@ def _layer(module: str) -> int:
     return rank
 
 
-def test_the_graph_sees_function_level_and_relative_imports():
+@pytest.fixture(scope="module")
+def graph() -> dict[str, list[tuple[int, str]]]:
+    return _graph(_modules())
+
+
+def test_the_graph_sees_function_level_and_relative_imports(graph):
     # the checks below are only as good as the graph: it must see the arrows that matter
-    graph = _graph(_modules())
     beat = {t for _, t in graph["solver_service.protocols.beat"]}
     assert {"solver_service.mechanics.setup", "solver_service.circulation.r1"} <= beat  # one in a function
     assert "shared.simulation_request" in {t for _, t in graph["blender_addon.request_builder"]}  # vendored
@@ -299,14 +303,12 @@ def test_the_graph_sees_function_level_and_relative_imports():
     assert _chain(circle, ["a", "b", "c"]) == "a:3 -> b:5 -> c:7 -> a"
 
 
-def test_no_import_cycles():
-    graph = _graph(_modules())
+def test_no_import_cycles(graph):
     chains = [_chain(graph, c) for c in _cycles(graph)]
     assert not chains, "import cycles:\n" + "\n".join(chains)
 
 
-def test_no_upward_imports():
-    graph = _graph(_modules())
+def test_no_upward_imports(graph):
     bad = []
     for m, edges in sorted(graph.items()):
         for line, t in edges:
