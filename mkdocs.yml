@@ -76,3 +76,4 @@ nav:
       - Solver performance: records/solver-performance.md
       - Jafari 2019 on the defaults: records/jafari2019.md
       - Reproduction record: records/reproduction-record.md
+      - Mutation pass over the beat core: records/mutation-pass.md

@@ -159,6 +159,11 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
         'while frac < 1.0 - 2e-12:',
     ): "the loop's round-off guard: the fraction steps are k/steps, never within 2e-12 of 1 but 1 itself",
     (
+        "solver_service/unloading/unload.py",
+        'ref = _new_reference(mesh, X, {"method": "fixed-point", "iteration": k})',
+        'ref = _new_reference(mesh, X, {"XXmethodXX": "fixed-point", "iteration": k})',
+    ): "an iterate's own note: the returned reference's metadata is replaced by the final report",
+    (
         "solver_service/mechanics/constraints.py",
         "@dataclass(frozen=True)",
         "@dataclass(frozen=False)",
