@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     if beat:
         from hermite_heart.request_builder import with_beat_fibres
 
-        from solver_service.commands.solve import write_cycle_csv, write_pv_png
+        from solver_service.cycle_files import write_cycle_csv, write_pv_png
 
         sol = SolutionDocument.from_dict(solution)
         fibred = with_beat_fibres(doc, s.helix_endo, s.helix_epi)

@@ -22,7 +22,7 @@ from shared import document_files
 from shared.modelling.surface_target import SurfaceTarget
 from shared.subdivision.derive import derive
 
-from ..cli import UserError
+from . import UserError
 
 
 def _target(path: str | None, lv_edv: float = 146.0, heart: str = "biventricular") -> SurfaceTarget:

@@ -16,7 +16,7 @@ import argparse
 from shared import document_files
 from shared.mesh_document import MeshDocument
 
-from ..cli import UserError
+from . import UserError
 
 
 def _mesh(path: str) -> MeshDocument:

@@ -18,7 +18,7 @@ from shared import document_files
 from shared.mesh_document import MeshDocument
 from shared.solution_document import SolutionDocument
 
-from ..cli import UserError
+from . import UserError
 
 
 def _inputs(args: argparse.Namespace):

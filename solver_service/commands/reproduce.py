@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..cli import UserError
+from . import UserError
 
 PAPERS = ("jafari2019",)
 

@@ -7,8 +7,8 @@ import pytest
 
 from shared.errors import DocumentError
 from shared.modelling.surface_fit import fit_to_surfaces
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
+from shared.templates import template_control_mesh
 
 
 def _ellipsoid(rs, rl, nu=40, nv=80):

@@ -5,9 +5,8 @@ from __future__ import annotations
 import pytest
 
 from shared.errors import DocumentError
-from shared.subdivision.control_mesh import template_control_mesh
 from shared.subdivision.derive import derive
-from shared.templates import TEMPLATES
+from shared.templates import TEMPLATES, template_control_mesh
 from shared.templates.resolution import (
     ELEMENT_COUNTS,
     GEOMETRIES,

@@ -18,8 +18,7 @@ from numpy.typing import NDArray
 from shared.physiology.defaults import HO_JAFARI
 
 from ..voigt import ONE, PAIRS, stress_to_voigt
-
-_EXP_MAX = 200.0  # guard for wild Newton iterates (§1.6)
+from .exponent_caps import HO_EXP_MAX as _EXP_MAX
 
 
 @dataclass(frozen=True)
