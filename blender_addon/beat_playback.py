@@ -259,9 +259,9 @@ def load_beat(
 
 def _show_field_material(preview: bpy.types.Object, on: bool) -> None:
     # EEVEE/Cycles read the field through a material (Base Color from the colour attribute)
-    from .beat_render import show_field
+    from .field_material import show_field
 
-    show_field(preview, on)
+    show_field(preview, on, COLOUR_ATTR)
 
 
 def set_field(scene: bpy.types.Scene, field: str) -> None:

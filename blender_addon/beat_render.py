@@ -25,42 +25,21 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from . import annotation, pv_image, scene_setup
+from . import annotation, pv_image
+from . import field_material as _field_material
 from .beat_playback import BEAT_PROP, COLOUR_ATTR, FIELDS, time_at_frame
 
-FIELD_MATERIAL = "Heart Field Colour"
+FIELD_MATERIAL = _field_material.FIELD_MATERIAL
 
 
 def field_material() -> bpy.types.Material:
-    """The node material "Heart Field Colour": Color Attribute (``hermite_field_colour``) → Base Color."""
-    mat = bpy.data.materials.get(FIELD_MATERIAL)
-    if mat is None:
-        mat = bpy.data.materials.new(FIELD_MATERIAL)
-        if bpy.app.version < (5, 0, 0):  # 5.0 materials always have a node tree
-            mat.use_nodes = True
-        mat.diffuse_color = (1.0, 1.0, 1.0, 1.0)
-    nodes, links = mat.node_tree.nodes, mat.node_tree.links
-    bsdf = next((n for n in nodes if n.type == "BSDF_PRINCIPLED"), None)
-    if bsdf is None:
-        bsdf = nodes.new("ShaderNodeBsdfPrincipled")
-        out = next((n for n in nodes if n.type == "OUTPUT_MATERIAL"), None)
-        out = out or nodes.new("ShaderNodeOutputMaterial")
-        links.new(bsdf.outputs["BSDF"], out.inputs["Surface"])
-    attr = next((n for n in nodes if n.type == "VERTEX_COLOR"), None) or nodes.new("ShaderNodeVertexColor")
-    attr.layer_name = COLOUR_ATTR
-    links.new(attr.outputs["Color"], bsdf.inputs["Base Color"])
-    bsdf.inputs["Roughness"].default_value = 0.6
-    return mat
+    """The field material (:mod:`.field_material`) reading the beat's colour attribute."""
+    return _field_material.field_material(COLOUR_ATTR)
 
 
 def show_field(preview: bpy.types.Object, on: bool) -> None:
     """Material slot 0 of ``preview``: the field material when ``on``, else the myocardium one."""
-    mat = field_material() if on else scene_setup.myocardium_material()
-    mats = preview.data.materials
-    if len(mats) == 0:
-        mats.append(mat)
-    else:
-        mats[0] = mat
+    _field_material.show_field(preview, on, COLOUR_ATTR)
 
 
 def overlay_spec(preview: bpy.types.Object, frame: float) -> annotation.OverlaySpec:

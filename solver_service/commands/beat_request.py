@@ -18,7 +18,7 @@ from shared.beat_request import BeatChoices, build_beat_request
 from shared.mesh_document import MeshDocument
 from shared.templates.resolution import LEVELS, RESOLUTIONS, resolution_options
 
-from ..cli import UserError
+from . import UserError
 
 _D = BeatChoices()
 

@@ -31,9 +31,13 @@ def test_export_derived_before_derive_and_a_missing_fixed_face_set(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     err = res.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: export:") and "derive" in err[0].lower()
-    # a sphere shell has no 'base': run names the missing face set in one line (the service is
-    # never reached: the request is validated in the add-on before sending)
+    # a sphere shell has no valve plane (the default fixed set) and no 'base': run names what is
+    # missing in one line (the service is never reached: the request is validated in the add-on)
     res = _headless("run", str(blend), "--url", "http://127.0.0.1:9")
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert "no valve-plane face set (base or av_plane)" in last and last.startswith("error: run:")
+    res = _headless("run", str(blend), "--url", "http://127.0.0.1:9", "--fixed-face-set", "base")
     assert res.returncode == 2 and "Traceback" not in res.stderr
     last = res.stderr.strip().splitlines()[-1]
     assert "face set 'base' to fix is missing" in last and last.startswith("error: run:")

@@ -41,7 +41,11 @@ def test_round_trip_leaves_nothing_behind(addon):
     assert names <= _heart_types()
     assert all(cls.is_registered for cls in addon.CLASSES)
     assert [len(_menu_funcs(m)) for m in menus] == before
-    assert bpy.context.scene.hermite_heart.template == "lv-ellipsoid"
+    # the scene's settings are usable again (Blender keeps their stored values across the round
+    # trip, so earlier tests' choices may show: any of the offered templates)
+    s = bpy.context.scene.hermite_heart
+    items = {i.identifier for i in s.bl_rna.properties["template"].enum_items}
+    assert s.template in items and "lv-ellipsoid" in items
 
 
 def test_preferences_exist_when_enabled(addon):

@@ -153,7 +153,7 @@ def test_ctrl_c_stops_solve_keeps_the_converged_part_and_exits_130(tmp_path):
     from beat_lv import beat_request
 
     doc = beat_request((4, 1, 1), beats=2, dt=0.01, dt_max=0.02, prerun_beats=1, state_every_ms=20.0)
-    doc["beat"].pop("heart_rate_bpm")
+    doc["beat"].pop("heart_rate_bpm", None)  # the builder states the cycle length
     doc["beat"].update(cycle_length_s=0.5, relaxed_after_s=0.0)
     request = tmp_path / "beat.json"
     document_files.save(doc, request)

@@ -129,11 +129,14 @@ LAYERS: list[tuple[str, ...]] = [
         "solver_service.land",  # the Land 2015 benchmark requests
         "solver_service.exact_sphere",  # the exact inflated sphere (verification)
         "solver_service.cycle_files",  # the beat's CSV table and PV figure
+        "solver_service.progress",  # the progress display of long runs (issue 22; stdlib + tqdm)
+        "solver_service.interrupt",  # Ctrl-C: stop after the step (issue 22; stdlib)
     ),
     ("solver_service.mechanics",),
     (
         "solver_service.protocols",
         "solver_service.regional",  # regional strain of a solution (issue 24)
+        "solver_service.regional_figures",  # its CSV and pictures
         "solver_service.anatomy",  # scaffold targets for the modelling tools
     ),
     ("solver_service.simulate",),
@@ -142,22 +145,14 @@ LAYERS: list[tuple[str, ...]] = [
     ("solver_service.jobs",),
     ("solver_service.api",),
     ("solver_service.main",),
-    (
-        "solver_service.commands",
-        "solver_service.progress",  # the CLI's progress display (issue 22)
-        "solver_service.interrupt",  # the CLI's Ctrl-C handling (issue 22)
-    ),
+    ("solver_service.commands",),
     ("solver_service.cli",),
     ("solver_service.__main__",),
     ("blender_addon",),  # imports only shared (test above); nothing imports it
 ]
 
 # Known upward arrows, each with the issue that removes it. Nothing else may be added here.
-ALLOWED_UPWARD = {
-    # issue 27, "builder": unloading's default fixed face set comes from the reproduction protocol
-    # until the physiological defaults move to shared/physiology; remove when that branch lands
-    ("solver_service.unloading.unload", "solver_service.reproduction.protocol"),
-}
+ALLOWED_UPWARD: set[tuple[str, str]] = set()
 
 
 def _module_name(path: Path) -> str:

@@ -6,14 +6,16 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "examples"))
+# the solver tests' LV request (tests/solver/lv_beat_fixture.py: the former examples/beat_lv.py
+# request, kept byte for byte): this tiny beat's regional figures were measured on it
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "solver"))
 
 
 def tiny_infarct_request() -> dict:
     """One 0.8 s beat of the 4x2x1 human LV with a 16 % anterior-apical infarct (contractility
     0.1, :mod:`solver_service.reproduction.infarct`), steps of 10-20 ms, full Newton, states every
     20 ms: coarse on purpose, the cheapest beat where the infarct's shortening differs."""
-    from beat_lv import beat_request
+    from lv_beat_fixture import beat_request
 
     from shared.templates.lv_ellipsoid import lv_ellipsoid
     from solver_service.reproduction.infarct import grow_infarct
