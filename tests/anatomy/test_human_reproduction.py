@@ -55,6 +55,10 @@ def test_human_unloaded_mesh_is_the_fit_scaled():
     ed = anatomical("biventricular", "human")
     mesh = jafari2019.heart_mesh("biventricular", "coarse", "unloaded", "human")
     s = mesh.metadata["anatomy"]["scale"]
+    # --geometry ed: the stored fit itself
+    ed_run = jafari2019.heart_mesh("biventricular", "coarse", "ed", "human")
+    np.testing.assert_array_equal(ed_run.parameters, ed.parameters)
+    assert "scale" not in ed_run.metadata["anatomy"]
     assert mesh.n_elements == ed.n_elements == 152
     # the subdivision is linear in the control nodes, so the derived mesh is the ED one times s
     # (element values: positions and scaled derivatives; the stored derivatives are per-arc-length
