@@ -71,7 +71,9 @@ or the halved step after a failed attempt), ``cuts``, ``valve_changed``, ``next_
 ``beat_index``, ``beat_steps``, ``beat_newton_iterations``, ``beat_factorisations``,
 ``beat_wall_s``, ``phase`` {chamber: phase}; arrays ``x`` (n_dofs,) and ``P`` (k,) kPa (the
 unknowns and cavity pressures), ``x_prev``/``P_prev`` (the previous step's, for the
-predictor; null before the first step), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
+predictor; null before the first step), optionally ``x_prev2``/``P_prev2``/``dt_last2`` (the
+state before those, for the quadratic predictor; null or absent when it does not apply) and
+``smooth`` (steps since the last valve event), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
 null without Lumens) and ``circulation`` {``t``, ``volumes``, ``pressures``, ``flows``
 (len(compartments) / len(flows)), ``valves`` (len(valves), bools)}. The series, states and
 per-beat metrics so far are the document's own fields.
@@ -337,6 +339,18 @@ def check_resume(beat: dict[str, Any], n_dofs: int) -> dict[str, Any]:
     given = {out["x_prev"] is None, out["P_prev"] is None, out["dt_last"] is None}
     if len(given) > 1:
         raise DocumentError(f"{path}.x_prev", "x_prev, P_prev and dt_last are all null or all given")
+    # optional (added without a version bump): the quadratic predictor's third state
+    for key, n in (("x_prev2", n_dofs), ("P_prev2", k)):
+        v = r.get(key)
+        out[key] = None if v is None else float_array(v, f"{path}.{key}", (n,))
+    v = r.get("dt_last2")
+    out["dt_last2"] = None if v is None else float(float_array(v, f"{path}.dt_last2", ()))
+    if len({out["x_prev2"] is None, out["P_prev2"] is None, out["dt_last2"] is None}) > 1:
+        raise DocumentError(f"{path}.x_prev2", "x_prev2, P_prev2 and dt_last2 are all null or all given")
+    v = r.get("smooth", 0)
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+        raise DocumentError(f"{path}.smooth", f"must be a non-negative integer, got {v!r}")
+    out["smooth"] = int(v)
     lum = r.get("lumens")
     if lum is not None:
         lum = require_mapping(lum, f"{path}.lumens")

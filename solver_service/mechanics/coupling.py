@@ -29,6 +29,7 @@ cavities, and :class:`ElastanceBody`, the §3.1 elastance law as a surrogate "FE
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -92,6 +93,8 @@ class FEBody:
     loads: Sequence[str]
     plans: Sequence[CavityPlan]
     evaluations: int = 0
+    # per cavity: (its elements (m,) ascending, its plan renumbered to them), built on first use
+    _local: list | None = field(default=None, init=False, repr=False)
 
     @property
     def free(self) -> NDArray[np.bool_]:
@@ -108,17 +111,39 @@ class FEBody:
         E = loc.shape[0]
         xe = self.problem.space.X + loc[:, :192].reshape(E, 64, 3)
         V = np.empty(len(self.plans))
+        local = self._local_plans()
         if not gradient:
-            for k, plan in enumerate(self.plans):
-                V[k] = volume(plan, xe)
+            for k, (els, plan) in enumerate(local):
+                V[k] = volume(plan, xe[els])
             return V
         G = np.empty((dm.n_dofs, len(self.plans)))
-        Re = np.zeros_like(loc)
-        for k, plan in enumerate(self.plans):
-            V[k], gX = volume(plan, xe, gradient=True)
-            Re[:, :192] = gX.reshape(E, 192)
-            G[:, k] = dm.vector(Re, np.arange(E))  # Tᵀ dV/dX: the element map's transpose
+        for k, (els, plan) in enumerate(local):
+            V[k], gX = volume(plan, xe[els], gradient=True)
+            Re = np.zeros((els.size, loc.shape[1]))
+            Re[:, :192] = gX.reshape(els.size, 192)
+            G[:, k] = dm.vector(Re, els)  # Tᵀ dV/dX: the element map's transpose
         return V, G
+
+    def _local_plans(self) -> list:
+        """Each cavity's elements and its plan on them alone: the volume, its gradient and the
+        scatter then touch the cavity's wall elements instead of every element (a four-chamber
+        evaluation spent 3/4 of its time in the four volume gradients over all 230 elements).
+        The same sums in the same order (the other elements only added zeros)."""
+        if self._local is None:
+            out = []
+            for plan in self.plans:
+                els = np.unique(np.concatenate([plan.face_el, plan.edge_el, plan.sample_el]))
+                renum = {int(e): i for i, e in enumerate(els)}
+
+                def idx(a, _r=renum):
+                    return np.array([_r[int(e)] for e in a], dtype=np.int64)
+
+                sub = dataclasses.replace(
+                    plan, face_el=idx(plan.face_el), edge_el=idx(plan.edge_el), sample_el=idx(plan.sample_el)
+                )
+                out.append((els, sub))
+            self._local = out
+        return self._local
 
     def evaluate(self, x, P, with_tangent=True) -> BodyEvaluation:
         from .problem import evaluate

@@ -187,12 +187,13 @@ class LinearSolver:
             # dense with or without MUMPS: import no optional library for it (the Land
             # problems' whole solve took 1.0 s; probing pypardiso cost 0.4 s of it)
             return "dense"
-        have = available_backends()
-        if "mumps" in have:
+        # MUMPS probed alone first: listing every backend imports pypardiso too, whose import
+        # searches the environment for MKL (3 s of a four-chamber beat under load)
+        if _importable("mumps"):
             return "dense" if n <= DENSE_LIMIT_MUMPS else "mumps"
         if n <= DENSE_LIMIT:
             return "dense"
-        return "pardiso" if "pardiso" in have else "superlu"
+        return "pardiso" if _importable("pypardiso") else "superlu"
 
     def _same_pattern(self, K: sp.csr_matrix) -> bool:
         old = self._state.get("pattern")

@@ -223,6 +223,20 @@ def _newton_options(sv: dict) -> NewtonOptions:
     )
 
 
+def _inflation_options(sv: dict) -> NewtonOptions:
+    """The passive inflation's Newton options: the request's (:func:`_newton_options`), except
+    that ``modified-newton`` runs as ``secant``, its static form with the multisecant memory
+    and cost-based refactorisation (newton.py). Modified Newton's per-iteration contraction
+    test refactorised the inflating four-chamber heart 22 times in 4 load steps (50
+    iterations); secant reached the same state (cavity volumes equal to 1e-6 mL) with 5
+    factorisations and 62 iterations, 8.8 s of CPU instead of 22.4 s. The inflation runs once
+    per run, before the time loop (a resumed run skips it), so no state carries over."""
+    opts = _newton_options(sv)
+    if opts.strategy == "modified-newton":
+        opts = dataclasses.replace(opts, strategy="secant")
+    return opts
+
+
 def _coupling_options(sv: dict) -> CouplingOptions:
     """The coupled steps' options of the request's ``solver`` block: its strategy, each the
     bordered analogue of newton.py's (secant: :mod:`~..mechanics.coupled_secant`); auto is full
@@ -409,6 +423,28 @@ def _next_dt(model, beat, t, dt_prev, valve_changed, cut) -> float:
     return dt
 
 
+def _predictor_weights(dt: float, dt1: float, dt2: float | None) -> NDArray[np.float64]:
+    """Weights of the extrapolated start of a step of ``dt`` (s) from the last states.
+
+    (w0, w1) on (x_n, x_{n-1}) with ``dt1`` = t_n − t_{n-1}: the secant (linear) predictor;
+    with ``dt2`` = t_{n-1} − t_{n-2} also given, (w0, w1, w2) on (x_n, x_{n-1}, x_{n-2}): the
+    quadratic through the three states (Lagrange weights at t_n + dt), whose start error is
+    O(dt³) instead of O(dt²), so the (linearly converging) modified Newton needs fewer
+    iterations to the same tolerance.
+    """
+    if dt2 is None:
+        r = dt / dt1
+        return np.array([1.0 + r, -r])
+    t0, t1, t2, s = 0.0, -dt1, -dt1 - dt2, dt
+    return np.array(
+        [
+            (s - t1) * (s - t2) / ((t0 - t1) * (t0 - t2)),
+            (s - t0) * (s - t2) / ((t1 - t0) * (t1 - t2)),
+            (s - t0) * (s - t1) / ((t2 - t0) * (t2 - t1)),
+        ]
+    )
+
+
 def run_beat(
     request: SimulationRequest,
     *,
@@ -463,7 +499,7 @@ def run_beat(
             beat["inflation_steps"],
             request.load_steps["max_cuts"],
             solver,
-            _newton_options(sv),
+            _inflation_options(sv),
             lambda lam, res: None,
             None,
             should_stop,
@@ -572,6 +608,9 @@ def run_beat(
     cut, cuts, valve_changed = None, 0, False
     x_prev = P_prev = None
     dt_last = None
+    # the state before x_prev (quadratic predictor); None until two steps of one valve regime
+    x_prev2 = P_prev2 = dt_last2 = None
+    smooth = 0  # accepted steps since the last valve event
     beats_out: list[dict] = []
     beat_index, beat_start = (
         0,
@@ -596,6 +635,7 @@ def run_beat(
             r["beat_index"],
         )
         x_prev, P_prev, dt_last = r["x_prev"], r["P_prev"], r["dt_last"]
+        x_prev2, P_prev2, dt_last2, smooth = r["x_prev2"], r["P_prev2"], r["dt_last2"], r["smooth"]
         phase = dict(r["phase"])
         ejected = {ch: _last_ejection(series, ch) for ch in chambers}
         fit_info = resume_from.beat.get("fit")
@@ -624,10 +664,14 @@ def run_beat(
         zd = CirculationStep(state, t_next, dt, model.params, chambers)
         x0, P0 = x, P
         if x_prev is not None and dt_last:
-            r = dt / dt_last
-            # secant on the masters of valve rings too; their slaves re-derived exactly rigid
-            x0 = dm.expand(x + r * (x - x_prev))
-            P0 = P + r * (P - P_prev)
+            w = _predictor_weights(dt, dt_last, dt_last2)
+            # on the masters of valve rings too; their slaves re-derived exactly rigid
+            if w.size == 3:
+                x0 = dm.expand(w[0] * x + w[1] * x_prev + w[2] * x_prev2)
+                P0 = w[0] * P + w[1] * P_prev + w[2] * P_prev2
+            else:
+                x0 = dm.expand(w[0] * x + w[1] * x_prev)
+                P0 = w[0] * P + w[1] * P_prev
         cycle_t = float(np.mod(t_next, T))
 
         def on_it(it, rn, ge, _s=step, _t=t_next, _c=cycle_t, _b=beat_index, _P=P):
@@ -685,6 +729,10 @@ def run_beat(
             )[:2]
         valve_changed = bool(np.any(new_state.valves != state.valves))
         cut, cuts = None, 0
+        # the quadratic needs three states on one side of a valve event (a kink in the
+        # trajectory): the last two steps moved no valve
+        smooth = 0 if valve_changed else smooth + 1
+        x_prev2, P_prev2, dt_last2 = (x_prev, P_prev, dt_last) if smooth >= 2 else (None, None, None)
         x_prev, P_prev, dt_last = x, P, dt
         x, P, state, t, dt_prev = res.x, res.P, new_state, t_next, dt
         for ch in chambers:
@@ -768,7 +816,7 @@ def run_beat(
         "prerun": prerun,
         "fit": fit_info,
         # what ran: the static parts' (inflation) and the coupled steps' Newton strategies
-        "strategies": {"static": _newton_options(sv).strategy, "coupled": copts.strategy},
+        "strategies": {"static": _inflation_options(sv).strategy, "coupled": copts.strategy},
         "inflation": inflation_info,
         "loop_wall_s": time.perf_counter() - t_loop,
         "steady_state": len(beats_out) < beat["beats"] and outcome == "converged",
@@ -799,6 +847,10 @@ def run_beat(
             "P": P,
             "x_prev": x_prev,
             "P_prev": P_prev,
+            "x_prev2": x_prev2,
+            "P_prev2": P_prev2,
+            "dt_last2": dt_last2,
+            "smooth": smooth,
             "lumens": None if hist is None else {"lsc": hist.lsc, "c": hist.c},
             "circulation": {
                 "t": state.t,

@@ -132,3 +132,34 @@ def test_fe_body_volume_gradient_and_load_vectors_match_differences():
     # R is linear in the cavity pressure: the difference quotient is B to round-off of |R|
     assert np.abs((rp - rm) / 1.0 - ev.B[:, 0]).max() <= 1e-12 * max(np.abs(rp).max(), np.abs(ev.B).max())
     assert np.abs(ev.B).max() > 1.0
+
+
+def test_fe_body_volumes_on_the_cavity_elements_equal_the_whole_mesh_sums():
+    # FEBody restricts each cavity's volume, gradient and scatter to the cavity's own elements
+    # (a biventricular mesh: the RV cavity touches a third of them); the other elements only
+    # added zeros, so V and G must equal the sums over the whole mesh bit for bit.
+    from shared.cavity import volume
+    from shared.simulation_request import SimulationRequest
+    from solver_service.protocols.beat import build_beat
+    from solver_service.reproduction.jafari2019 import heart_mesh
+    from solver_service.reproduction.protocol import jafari_request
+
+    mesh = heart_mesh("biventricular", "draft", "unloaded")
+    model = build_beat(SimulationRequest.from_dict(jafari_request(mesh, beats=1, prerun_beats=0)))
+    body = model.body
+    dm = body.problem.dofmap
+    rng = np.random.default_rng(5)
+    x = np.zeros(dm.n_dofs)
+    x[: dm.n_u][dm.free[: dm.n_u]] = 0.05 * rng.standard_normal(int(dm.free[: dm.n_u].sum()))
+    V, G = body.volumes(x, gradient=True)
+    loc = dm.gather(x)
+    E = loc.shape[0]
+    xe = body.problem.space.X + loc[:, :192].reshape(E, 64, 3)
+    assert len(body.plans) == 2
+    for k, plan in enumerate(body.plans):
+        v, g = volume(plan, xe, gradient=True)
+        Re = np.zeros_like(loc)
+        Re[:, :192] = g.reshape(E, 192)
+        assert V[k] == v and body.volumes(x)[k] == v
+        assert np.array_equal(G[:, k], dm.vector(Re, np.arange(E)))
+        assert body._local[k][0].size < E  # the restriction is real on this mesh

@@ -260,6 +260,28 @@ def test_step_size_rule():
     assert _next_dt(model, b, 0.1, 0.001, False, 0.00025) == pytest.approx(0.00025)
 
 
+@pytest.mark.parametrize("steps", [(0.003, 0.003, 0.003), (0.006, 0.003, 0.0015), (0.002, 0.005, 0.004)])
+def test_step_predictor_is_exact_on_quadratics_and_the_secant_on_lines(steps):
+    # the quadratic start x_{n+1} = w0 x_n + w1 x_{n-1} + w2 x_{n-2} reproduces every
+    # polynomial of degree <= 2 in t exactly, for unequal steps too (Lagrange weights), and the
+    # two-state rule is the secant extrapolation x_n + dt/dt1 (x_n - x_{n-1}); round-off of a
+    # few ulps of the values (1e-12 relative) is all that separates them from exact
+    from solver_service.protocols.beat import _predictor_weights
+
+    dt, dt1, dt2 = steps
+    t = np.array([0.0, -dt1, -dt1 - dt2])
+    for coef in ([1.0, 0.0, 0.0], [0.3, -2.0, 0.0], [0.5, 1.5, -40.0]):
+        f = np.polyval(coef[::-1], np.append(t, dt))
+        w = _predictor_weights(dt, dt1, dt2)
+        assert w @ f[:3] == pytest.approx(f[3], rel=1e-12, abs=1e-12)
+        if coef[2] == 0.0:
+            w1 = _predictor_weights(dt, dt1, None)
+            assert w1.size == 2 and w1 @ f[:2] == pytest.approx(f[3], rel=1e-12, abs=1e-12)
+    # a quadratic is not reproduced by the secant rule (so the test can fail)
+    f = np.polyval([-40.0, 1.5, 0.5], np.append(t, dt))
+    assert abs(_predictor_weights(dt, dt1, None) @ f[:2] - f[3]) > 1e-6
+
+
 def test_fit_elastance_recovers_the_0d_lv_from_its_own_beat():
     # Known answer: a beat of R1 alone is exactly p = (emin + eact·φ)(V − v0) in its LV, so the
     # fit rule of circulation.fit (secant through the end-diastolic point, least-squares eact

@@ -1,0 +1,212 @@
+"""Beat speed: 9d2aa3b's solver beside this tree's on the same beat requests, in one process tree.
+
+``PYTHONPATH=. python benchmarks/beat_speed.py [--quick] [--cases lv,biv,4ch] [--base DIR]
+[--rounds N] [--t-end S] [--json OUT]``
+
+Cases (one beat each; the requests are built once, by this tree's builders, and both solvers run
+the same JSON):
+
+- ``lv``: the human LV of ``examples/beat_lv.py`` (6x3x1, its defaults, 1 beat);
+- ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
+  --quick``'s healthy request);
+- ``4ch``: the four-chamber reproduction default (``reproduce jafari2019 --quick``'s healthy request).
+
+Every run is a fresh child process (``PYTHONPATH`` = the tree it measures), old and new
+alternating (round 0 old first, round 1 new first, ...), so the two see the same machine. Per
+run it prints wall and CPU seconds (the child's), time steps, Newton and Krylov iterations,
+factorisations, back-solves, peak RSS and per FE chamber EDV, ESV, peak pressure and work; then
+per case the ratio old/new (minimum wall and CPU over the rounds) and the differences of the
+metrics (new − old). ``--quick``: the LV only. ``--t-end S``: stop each run at simulated time S
+(a fraction of the beat; the metrics are then the last state's volumes and pressures).
+``--base DIR``: the old tree (default ``/work/wt/base9d2``, a ``git worktree`` of 9d2aa3b).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ("lv", "biv", "4ch")
+
+
+def build_request(case: str) -> dict:
+    """The beat request (a plain dict) of ``case``, by this tree's builders."""
+    if case == "lv":
+        sys.path.insert(0, str(ROOT / "examples"))
+        from beat_lv import beat_request
+
+        return beat_request((6, 3, 1), beats=1)
+    from solver_service.reproduction import jafari2019 as jf
+
+    opts = jf.Options(
+        out=Path(tempfile.gettempdir()), mesh="biventricular" if case == "biv" else "four-chamber", quick=True
+    )
+    mesh, _, _ = jf.prepare(opts)
+    return jf.jafari_request(
+        mesh,
+        beats=1,
+        dt_s=opts.dt_s,
+        dt_max_s=2.0 * opts.dt_s,
+        prerun_beats=opts.prerun_beats,
+        fit=opts.fit,
+        label="healthy",
+    )
+
+
+def worker(request_path: str, out_path: str, t_end: float | None) -> None:
+    """Child: run one request with the solver on ``PYTHONPATH``; write the figures as JSON."""
+    import resource
+
+    from shared import document_files
+    from shared.simulation_request import SimulationRequest
+    from solver_service.simulate import run_simulation
+
+    req = SimulationRequest.from_dict(document_files.load(request_path))
+    last = {"t": 0.0}
+
+    def progress(p):
+        if p.get("accepted"):
+            last["t"] = p["t"]
+            last["cavities"] = p["cavities"]
+
+    def stop():
+        return t_end is not None and last["t"] >= t_end - 1e-9
+
+    w0, c0 = time.perf_counter(), time.process_time()
+    sol = run_simulation(req, progress=progress, should_stop=stop)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    series = sol.series
+    n_steps = len(series["t"]) - 1
+    chambers = {}
+    for b in sol.beat["beats"][:1]:
+        for ch, m in b["chambers"].items():
+            if m.get("fe"):
+                chambers[ch] = {k: m[k] for k in ("edv", "esv", "peak_pressure", "work_kpa_ml") if k in m}
+    if not chambers and "cavities" in last:  # a fraction of a beat: the last state
+        for ch, c in last["cavities"].items():
+            chambers[ch] = {"V_end": c["V_mL"], "p_end": c["p_mmHg"]}
+    out = {
+        "outcome": sol.outcome,
+        "failure": None if sol.failure is None else str(sol.failure)[:300],
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "steps": n_steps,
+        "newton": int(sum(series["newton_iterations"])),
+        "krylov": int(sol.timings.get("krylov_iterations", 0)),
+        "factorisations": int(sol.timings.get("factorisations", 0)),
+        "back_solves": int(sol.timings.get("back_solves", 0)),
+        "factor_s": float(sol.timings.get("factorisation_s", 0.0)),
+        "solve_s": float(sol.timings.get("solve_s", 0.0)),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "t_end": float(series["t"][-1]),
+        "chambers": chambers,
+        "n_dofs": sol.n_dofs,
+        "inflation": {k: v for k, v in sol.beat["inflation"].items() if k in ("wall_s", "factorisations")},
+        "series": {k: [float(v) for v in series[k]] for k in ("t", "newton_iterations", "factorisations")},
+    }
+    Path(out_path).write_text(json.dumps(out))
+
+
+def run_child(tree: Path, request_path: Path, t_end: float | None, timeout: float) -> dict:
+    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as f:
+        out = f.name
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(request_path), "--out", out]
+    if t_end is not None:
+        cmd += ["--t-end", str(t_end)]
+    proc = subprocess.run(cmd, env=env, cwd=str(tree), capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{tree}: run failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+    res = json.loads(Path(out).read_text())
+    os.unlink(out)
+    return res
+
+
+def _line(tag: str, r: dict) -> str:
+    ch = "  ".join(
+        f"{c.upper()} " + " ".join(f"{k} {v:.4g}" for k, v in m.items()) for c, m in r["chambers"].items()
+    )
+    return (
+        f"  {tag:<4} wall {r['wall_s']:7.1f} s  CPU {r['cpu_s']:7.1f} s  steps {r['steps']:4d}  "
+        f"Newton {r['newton']:5d}  Krylov {r['krylov']:5d}  fact {r['factorisations']:4d}  "
+        f"solves {r['back_solves']:5d}  peak {r['peak_rss_mb']:6.0f} MB  [{r['outcome']}]\n       {ch}"
+    )
+
+
+def compare(old: dict, new: dict) -> dict:
+    """Differences new − old of every chamber metric: absolute and relative (%)."""
+    out = {}
+    for c, m in old["chambers"].items():
+        for k, v in m.items():
+            w = new["chambers"].get(c, {}).get(k)
+            if w is not None:
+                out[f"{c}.{k}"] = (w - v, 100.0 * (w - v) / abs(v) if v else float("nan"))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true", help="the human LV only")
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated from lv, biv, 4ch")
+    ap.add_argument("--base", default="/work/wt/base9d2", help="the old tree (9d2aa3b worktree)")
+    ap.add_argument("--rounds", type=int, default=1, help="old/new pairs per case (alternating order)")
+    ap.add_argument("--t-end", type=float, default=None, help="stop each run at this simulated time (s)")
+    ap.add_argument("--timeout", type=float, default=3600.0, help="per run (s)")
+    ap.add_argument("--only", choices=("old", "new"), help="run one tree only")
+    ap.add_argument("--json", help="write all runs here")
+    a = ap.parse_args()
+    if a.worker:
+        worker(a.worker, a.out, a.t_end)
+        return
+    sys.path.insert(0, str(ROOT))
+    cases = ["lv"] if a.quick else [c.strip() for c in a.cases.split(",") if c.strip()]
+    bad = [c for c in cases if c not in CASES]
+    if bad:
+        raise SystemExit(f"--cases: unknown {bad}; choose from {CASES}")
+    trees = {"old": Path(a.base).resolve(), "new": ROOT}
+    if not (trees["old"] / "solver_service").is_dir():
+        raise SystemExit(f"--base {a.base}: no solver_service/ there (git -C REPO worktree add DIR 9d2aa3b)")
+    from shared import document_files
+
+    tmp = Path(tempfile.mkdtemp(prefix="beat_speed_"))
+    report: dict = {"load_start": os.getloadavg(), "cases": {}}
+    for case in cases:
+        req_path = tmp / f"{case}.json"
+        document_files.save(build_request(case), req_path)
+        print(f"{case}: request {req_path}  (load {os.getloadavg()[0]:.1f})", flush=True)
+        runs: dict[str, list] = {"old": [], "new": []}
+        for rnd in range(a.rounds):
+            order = ("old", "new") if rnd % 2 == 0 else ("new", "old")
+            for tag in order:
+                if a.only and tag != a.only:
+                    continue
+                r = run_child(trees[tag], req_path, a.t_end, a.timeout)
+                r["load"] = os.getloadavg()[0]
+                runs[tag].append(r)
+                print(_line(tag, r) + f"  (load {r['load']:.1f})", flush=True)
+        entry = {"runs": runs}
+        if runs["old"] and runs["new"]:
+            o, n = runs["old"], runs["new"]
+            wall = min(r["wall_s"] for r in o) / min(r["wall_s"] for r in n)
+            cpu = min(r["cpu_s"] for r in o) / min(r["cpu_s"] for r in n)
+            diff = compare(o[0], n[0])
+            entry.update(ratio_wall=wall, ratio_cpu=cpu, diff=diff)
+            print(f"  {case}: old/new wall {wall:.2f}x  CPU {cpu:.2f}x")
+            print("  new − old: " + ", ".join(f"{k} {d:+.4g} ({p:+.3f} %)" for k, (d, p) in diff.items()))
+        report["cases"][case] = entry
+    report["load_end"] = os.getloadavg()
+    if a.json:
+        Path(a.json).write_text(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()
