@@ -18,6 +18,8 @@ factorisations, back-solves, peak RSS and per FE chamber EDV, ESV, peak pressure
 per case the ratio old/new (minimum wall and CPU over the rounds) and the differences of the
 metrics (new − old). ``--quick``: the LV only. ``--t-end S``: stop each run at simulated time S
 (a fraction of the beat; the metrics are then the last state's volumes and pressures).
+Before timing, each tree runs the LV for 2 ms untimed (``--no-warm`` skips it) so that numba's
+kernel cache is compiled.
 ``--base DIR``: the old tree (default ``/work/wt/base9d2``, a ``git worktree`` of 9d2aa3b).
 """
 
@@ -108,6 +110,7 @@ def worker(request_path: str, out_path: str, t_end: float | None) -> None:
         "t_end": float(series["t"][-1]),
         "chambers": chambers,
         "n_dofs": sol.n_dofs,
+        "tree": str(Path(run_simulation.__code__.co_filename).parents[1]),
         "inflation": {k: v for k, v in sol.beat["inflation"].items() if k in ("wall_s", "factorisations")},
         "series": {k: [float(v) for v in series[k]] for k in ("t", "newton_iterations", "factorisations")},
     }
@@ -162,6 +165,7 @@ def main() -> None:
     ap.add_argument("--t-end", type=float, default=None, help="stop each run at this simulated time (s)")
     ap.add_argument("--timeout", type=float, default=3600.0, help="per run (s)")
     ap.add_argument("--only", choices=("old", "new"), help="run one tree only")
+    ap.add_argument("--no-warm", action="store_true", help="skip the untimed kernel-compiling run per tree")
     ap.add_argument("--json", help="write all runs here")
     a = ap.parse_args()
     if a.worker:
@@ -179,6 +183,15 @@ def main() -> None:
 
     tmp = Path(tempfile.mkdtemp(prefix="beat_speed_"))
     report: dict = {"load_start": os.getloadavg(), "cases": {}}
+    if not a.no_warm:
+        # numba compiles its kernels once per tree (cache=True, beside the sources): a first
+        # run in a fresh worktree spends 60-80 s of CPU compiling, which is no beat's cost
+        warm = tmp / "warm.json"
+        document_files.save(build_request("lv"), warm)
+        for tag, tree in trees.items():
+            if not a.only or tag == a.only:
+                run_child(tree, warm, 0.002, a.timeout)
+        print(f"warmed the kernels' cache of both trees (load {os.getloadavg()[0]:.1f})", flush=True)
     for case in cases:
         req_path = tmp / f"{case}.json"
         document_files.save(build_request(case), req_path)

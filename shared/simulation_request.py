@@ -9,7 +9,7 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``materials``       list of ``{element_set (null = all), model, parameters}``; models and
                     their parameters in :data:`MATERIAL_PARAMETERS`; later entries override
 ``incompressibility`` ``{method: mixed | penalty, pressure: continuous | discontinuous (mixed),
-                    stabilisation (kPa, mixed: extra κ/2 (J−1)², zero at J = 1; default 0,
+                    stabilisation (kPa, mixed: extra κ (J − 1 − ln J), zero at J = 1; default 0,
                     :data:`BEAT_STABILISATION_KPA` with ``protocol: beat``),
                     bulk_modulus (kPa, penalty only)}``
 ``fibres``          ``{rule: none}``, ``{rule: uniform, fibre, sheet}`` or

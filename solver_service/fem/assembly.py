@@ -98,13 +98,17 @@ def volume_chunk(
             D = D - (p * J)[..., None, None] * (cc - 2.0 * II)
             S = S - (p * J)[..., None, None] * Ci
             if kappa:
-                # stabilising penalty κ/2 (J − 1)² on top of the multiplier: zero at J = 1, so
-                # the continuum solution is unchanged; it controls the volumetric modes the
-                # trilinear pressure cannot see, where laws of E alone (Guccione) soften in
-                # compression and the tangent goes indefinite.
-                hyd = kappa * J * (J - 1.0)
+                # stabilising energy U = κ (J − 1 − ln J) on top of the multiplier: zero with
+                # zero slope at J = 1, so the continuum solution is unchanged; it controls the
+                # volumetric modes the trilinear pressure cannot see, where laws of E alone
+                # (Guccione) soften in compression and the tangent goes indefinite. Its
+                # curvature at J = 1 is κ, as the earlier κ/2 (J − 1)², but it grows without
+                # bound as J → 0: the quadratic's bounded energy let Gauss points of Land P3's
+                # collapsed apex (12x8x2) collapse to J ~ 6e-6 under the fibres' tension,
+                # where the line search (det F > 0) stalled. S_vol = J U' C⁻¹ = κ (J − 1) C⁻¹.
+                hyd = kappa * (J - 1.0)
                 S = S + hyd[..., None, None] * Ci
-                D = D + (kappa * J * (2.0 * J - 1.0))[..., None, None] * cc - 2.0 * hyd[..., None, None] * II
+                D = D + (kappa * J)[..., None, None] * cc - 2.0 * hyd[..., None, None] * II
         else:
             # penalty plus the -s0 ln J correction: S_vol = (J U' - s0) C^-1
             hyd = kappa * J * (J - 1.0) - reference_pressure

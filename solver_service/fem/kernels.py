@@ -329,9 +329,10 @@ def _element(
                 ac = -p * Jq
                 bi = 2.0 * p * Jq
                 if kappa != 0.0:
-                    hyd = kappa * Jq * (Jq - 1.0)
+                    # stabilisation κ (J − 1 − ln J): J U' = κ (J − 1), J (U' + J U'') = κ J
+                    hyd = kappa * (Jq - 1.0)
                     h += hyd
-                    ac += kappa * Jq * (2.0 * Jq - 1.0)
+                    ac += kappa * Jq
                     bi += -2.0 * hyd
             else:
                 hyd = kappa * Jq * (Jq - 1.0) - s0[e]

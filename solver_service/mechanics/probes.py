@@ -116,7 +116,7 @@ def stress_at(
     if kind == "mixed":
         S -= p * J * Ci
         if kappa:
-            S += kappa * J * (J - 1.0) * Ci
+            S += kappa * (J - 1.0) * Ci  # stabilisation κ (J − 1 − ln J): J U' = κ (J − 1)
     elif kind == "penalty":
         S += (kappa * J * (J - 1.0) - law.reference_pressure) * Ci
     return S, F @ S @ F.T / J

@@ -4,8 +4,8 @@ The total second Piola–Kirchhoff stress is formed exactly as the volume kernel
 (:func:`solver_service.fem.assembly.volume_chunk`) forms it at a quadrature point: the region's
 material S(C), plus the active S = σ_f A (A = (1 − η) f₀⊗f₀ + η I, :mod:`.active_stress`), plus
 the volumetric part (mixed: −p J C⁻¹ with the trilinear pressure p, and the optional
-stabilising κ J (J − 1) C⁻¹; penalty: (κ J (J − 1) − s₀) C⁻¹). Its component along the current
-fibre f = F f₀/|F f₀| in the Cauchy stress σ = F S Fᵀ/J is
+stabilising κ (J − 1) C⁻¹ of κ (J − 1 − ln J); penalty: (κ J (J − 1) − s₀) C⁻¹). Its component
+along the current fibre f = F f₀/|F f₀| in the Cauchy stress σ = F S Fᵀ/J is
 
     f·σ·f = (F f₀)·F S Fᵀ (F f₀) / (J |F f₀|²) = (C f₀)·S (C f₀) / (J I₄),   I₄ = f₀·C f₀,
 
@@ -60,7 +60,7 @@ def fibre_cauchy_stress(
         Ci = np.linalg.inv(C)
         if kind == "mixed":
             p = loc[:, U_DOFS:] @ sp_.psi.T  # (E, q)
-            hyd = -p * J + (kappa * J * (J - 1.0) if kappa else 0.0)
+            hyd = -p * J + (kappa * (J - 1.0) if kappa else 0.0)  # stabilisation κ (J − 1 − ln J)
             S += hyd[..., None, None] * Ci
         else:
             for region in problem.regions:

@@ -117,7 +117,7 @@ def test_fibre_stress_is_the_cauchy_stress_along_the_current_fibre(stopped):
     X = mesh.element_values()
     rng = np.random.default_rng(13)
     checked = 0
-    # the stabilised mixed form's volumetric stress κ J (J − 1) C⁻¹ (beats default to κ = 30 kPa)
+    # the stabilised mixed form's volumetric stress κ (J − 1) C⁻¹ of κ (J − 1 − ln J) (beats: κ = 30 kPa)
     kind, kappa = setup.problem.volumetric
     assert kind == "mixed" and kappa == doc["incompressibility"].get("stabilisation", 30.0)
     for s in (0, sol.n_steps - 1):
@@ -131,7 +131,7 @@ def test_fibre_stress_is_the_cauchy_stress_along_the_current_fibre(stopped):
             S = (
                 _fd_stress(material, C, frames[e, g])
                 + ta * ((1 - eta) * np.outer(f0, f0) + eta * np.eye(3))
-                + (kappa * J * (J - 1.0) - p * J) * np.linalg.inv(C)
+                + (kappa * (J - 1.0) - p * J) * np.linalg.inv(C)
             )
             sigma = F @ S @ F.T / J
             f = F @ f0 / np.linalg.norm(F @ f0)

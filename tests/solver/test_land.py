@@ -38,3 +38,16 @@ def test_problem3_reported_in_band():
     for name in ("endo_apex", "epi_apex"):
         ref, band = land.BANDS[3][f"{name}_z"]
         assert abs(sol.probes[name][-1, 2] - ref) <= band, name
+
+
+def test_problem3_converges_on_the_refined_mesh():
+    # 12x8x2 (bench land --refine 2): with the quadratic stabilisation κ/2 (J − 1)² the Gauss
+    # points of the collapsed apex's outer ring fell to J ~ 6e-6 under the fibres' tension and
+    # the line search (det F > 0) stalled at load 0.939; κ (J − 1 − ln J), the same curvature at
+    # J = 1 but unbounded as J → 0, converges in the 10 load steps without a cut (measured
+    # −12.028 / −15.576 mm; 6x4x1 −11.866 / −15.563)
+    sol = run_simulation(land.problem3(12, 8, 2))
+    assert sol.converged and sol.n_steps == 10
+    for name in ("endo_apex", "epi_apex"):
+        ref, band = land.BANDS[3][f"{name}_z"]
+        assert abs(sol.probes[name][-1, 2] - ref) <= band, name

@@ -103,7 +103,7 @@ def test_reference_kernel_on_a_homogeneous_state(model, params, inc):
     S = _S_closed(model, C)
     if mixed:
         kst = inc.get("stabilisation", 0.0)
-        hyd = -p0 * J + kst * J * (J - 1)  # multiplier plus the stabilising penalty κ/2 (J−1)²
+        hyd = -p0 * J + kst * (J - 1)  # multiplier plus the stabilisation κ (J − 1 − ln J): J U' = κ (J − 1)
     else:
         s0 = _S_closed(model, np.eye(3))[0, 0]  # reference pressure cancelled by −s0 ln J
         hyd = KAPPA * J * (J - 1) - s0
@@ -118,7 +118,7 @@ def test_reference_kernel_on_a_homogeneous_state(model, params, inc):
     dJ = J * np.trace(np.linalg.inv(F) @ W2)
     dCi = -Ci @ (W2.T @ F + F.T @ W2) @ Ci
     if mixed:
-        dhyd = -p0 * dJ + kst * (2 * J - 1) * dJ
+        dhyd = -p0 * dJ + kst * dJ
     else:
         dhyd = KAPPA * (2 * J - 1) * dJ
     dS = _dS_closed(model, F, W2) + dhyd * Ci + hyd * dCi
