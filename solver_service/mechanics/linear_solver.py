@@ -111,11 +111,13 @@ def preload_mumps() -> bool:
         return _importable("mumps")
 
 
-def available_backends() -> list[str]:
-    """Backends whose library imports here (dense and superlu always)."""
+def available_backends(only: tuple[str, ...] | None = None) -> list[str]:
+    """Backends whose library imports here (dense and superlu always); ``only`` probes just
+    those optional backends (each probe is an import: pypardiso's searches the environment for
+    MKL, 3 s of a four-chamber beat under load)."""
     out = ["dense", "superlu"]
     for name, module in (("pardiso", "pypardiso"), ("mumps", "mumps"), ("umfpack", "kvxopt.umfpack")):
-        if _importable(module):
+        if (only is None or name in only) and _importable(module):
             out.append(name)
     return out
 
@@ -187,13 +189,12 @@ class LinearSolver:
             # dense with or without MUMPS: import no optional library for it (the Land
             # problems' whole solve took 1.0 s; probing pypardiso cost 0.4 s of it)
             return "dense"
-        # MUMPS probed alone first: listing every backend imports pypardiso too, whose import
-        # searches the environment for MKL (3 s of a four-chamber beat under load)
-        if _importable("mumps"):
+        # MUMPS probed alone first: listing every backend would import pypardiso too
+        if "mumps" in available_backends(only=("mumps",)):
             return "dense" if n <= DENSE_LIMIT_MUMPS else "mumps"
         if n <= DENSE_LIMIT:
             return "dense"
-        return "pardiso" if _importable("pypardiso") else "superlu"
+        return "pardiso" if "pardiso" in available_backends(only=("pardiso",)) else "superlu"
 
     def _same_pattern(self, K: sp.csr_matrix) -> bool:
         old = self._state.get("pattern")

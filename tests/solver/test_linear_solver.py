@@ -119,7 +119,7 @@ def test_krylov_reports_failure_when_the_cycle_is_too_short(tangents):
 def test_named_backend_that_is_not_installed_is_an_error(monkeypatch):
     import solver_service.mechanics.linear_solver as ls
 
-    monkeypatch.setattr(ls, "available_backends", lambda: ["dense", "superlu"])
+    monkeypatch.setattr(ls, "available_backends", lambda only=None: ["dense", "superlu"])
     with pytest.raises(ls.BackendUnavailable, match=r"'mumps' is not installed here; installed: dense, s"):
         LinearSolver("mumps")
     assert LinearSolver("auto")._pick(5000) == "superlu"  # auto still falls back
