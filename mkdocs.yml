@@ -78,6 +78,7 @@ nav:
   - Records:
       - Heartbeat on the human LV: records/heartbeat-lv.md
       - Solver performance: records/solver-performance.md
+      - "Beat speed: the profile, old vs new, Land P1-P3": performance.md
       - Jafari 2019 on the defaults: records/jafari2019.md
       - Reproduction record: records/reproduction-record.md
       - Mutation pass over the beat core: records/mutation-pass.md
