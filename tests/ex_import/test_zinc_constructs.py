@@ -149,7 +149,7 @@ def test_hermite_serendipity_maps_exactly_into_the_tricubic_space(tmp_path, lagr
     """zinc's c.HermiteSerendipity (value and first derivatives per node, no cross derivatives) is
     NOT tricubic Hermite with zero cross derivatives (they differ by 5e-2 here), but its functions
     lie in the tricubic space: the import's corner cross derivatives (mixed differences, see
-    shared.ex_reader._tricubic_terms) reproduce zinc's field at random points of a random element."""
+    shared.ex_basis.tricubic_terms) reproduce zinc's field at random points of a random element."""
     from cmlibs.zinc.context import Context
     from cmlibs.zinc.element import Element, Elementbasis
     from cmlibs.zinc.field import Field
