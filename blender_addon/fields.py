@@ -113,9 +113,10 @@ class FieldSamplers:
         inv[ok] = np.linalg.inv(J[ok])
         fibre = None
         from .shared import fibres as fib
+        from .shared.frame_interpolation import interpolate_frames_at
 
         if fib.FIELD in doc.node_fields:
-            frames = fib.interpolate_frames_at(
+            frames = interpolate_frames_at(
                 np.asarray(doc.node_fields[fib.FIELD]), doc.elements, element, xi, fib.recorded_axis(doc)
             )
             fibre = frames[:, :, 0]

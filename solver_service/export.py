@@ -160,7 +160,8 @@ def fibre_point_data(doc: MeshDocument, sampling: VolumeSampling) -> dict[str, N
     Log-Euclidean interpolation of ``node_fields["fibre_frame"]`` (shared/fibres.py), with the sign
     alignment recorded in the mesh metadata; empty if the mesh has no frames.
     """
-    from shared.fibres import FIELD, interpolate_frames_at, recorded_axis
+    from shared.fibres import FIELD, recorded_axis
+    from shared.frame_interpolation import interpolate_frames_at
 
     if FIELD not in doc.node_fields:
         return {}

@@ -88,12 +88,13 @@ def nodal_frames(mesh, xi: NDArray[np.float64], field: str = "fibre_frame", axis
     """Frames (E, q, 3, 3) at reference xi (q, 3) of every element, from the mesh's nodal frames.
 
     Log-Euclidean interpolation of ``mesh.node_fields[field]`` (N, 3, 3) with the trilinear
-    corner weights (:func:`shared.fibres.interpolate_frames`; ``axis`` chooses the sign
+    corner weights (:func:`shared.frame_interpolation.interpolate_frames`; ``axis`` chooses the sign
     alignment; default: the axis recorded in the mesh metadata by shared.fibres.with_frames).
     Raises :class:`~shared.errors.DocumentError` at ``fibres.field`` if the mesh has no such
     field or it is not a field of frames.
     """
-    from shared.fibres import interpolate_frames, recorded_axis
+    from shared.fibres import recorded_axis
+    from shared.frame_interpolation import interpolate_frames
 
     axis = recorded_axis(mesh) if axis is None else axis
     return interpolate_frames(_nodal(mesh, field), mesh.elements, xi, axis)
@@ -101,7 +102,8 @@ def nodal_frames(mesh, xi: NDArray[np.float64], field: str = "fibre_frame", axis
 
 def nodal_frames_at(mesh, elements, xi, field: str = "fibre_frame", axis=None) -> NDArray[np.float64]:
     """Frames (k, 3, 3) at one reference point per entry: ``elements`` (k,), ``xi`` (k, 3)."""
-    from shared.fibres import interpolate_frames_at, recorded_axis
+    from shared.fibres import recorded_axis
+    from shared.frame_interpolation import interpolate_frames_at
 
     axis = recorded_axis(mesh) if axis is None else axis
     return interpolate_frames_at(_nodal(mesh, field), mesh.elements, elements, xi, axis)

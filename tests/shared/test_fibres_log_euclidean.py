@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from shared import fibres as F
+from shared import frame_interpolation as FI
 from shared.errors import DocumentError
 from shared.geometry import at_points, at_reference_points
 from shared.quadrature import gauss_tensor
@@ -19,7 +20,7 @@ def _random_rotations(rng, n, max_angle=np.pi * 0.95):
     K = np.zeros((n, 3, 3))
     K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
     K -= np.swapaxes(K, 1, 2)
-    return F.so3_exp(ang[:, None, None] * K), ang
+    return FI.so3_exp(ang[:, None, None] * K), ang
 
 
 def _axes(R):
@@ -36,11 +37,11 @@ def test_exp_log_round_trip():
     rng = np.random.default_rng(1)
     R, ang = _random_rotations(rng, 500, np.pi * 0.999)
     # exact to round-off up to pi (near pi the axis comes from the symmetric part)
-    assert np.abs(F.so3_exp(F.so3_log(R)) - R).max() < 1e-12
-    W = F.so3_log(R)
+    assert np.abs(FI.so3_exp(FI.so3_log(R)) - R).max() < 1e-12
+    W = FI.so3_log(R)
     assert np.allclose(np.linalg.norm(W, axis=(1, 2)) / np.sqrt(2), ang, atol=1e-12)
     tiny, _ = _random_rotations(rng, 50, 1e-8)  # the series branches
-    assert np.abs(F.so3_exp(F.so3_log(tiny)) - tiny).max() < 1e-15
+    assert np.abs(FI.so3_exp(FI.so3_log(tiny)) - tiny).max() < 1e-15
 
 
 @pytest.mark.parametrize("axis", [None, (0.0, 0.0, 1.0)])
@@ -48,10 +49,10 @@ def test_interpolated_frames_are_orthonormal_and_reproduce_the_nodes(lv, axis):
     rng = np.random.default_rng(2)
     nodal, _ = _random_rotations(rng, lv.n_nodes, np.pi)
     for R in (nodal, lv.node_fields["fibre_frame"]):
-        Rq = F.interpolate_frames(R, lv.elements, gauss_tensor(4).points, axis)
+        Rq = FI.interpolate_frames(R, lv.elements, gauss_tensor(4).points, axis)
         assert np.abs(np.einsum("eqji,eqjk->eqik", Rq, Rq) - np.eye(3)).max() < 1e-12
         assert np.linalg.det(Rq).min() > 1 - 1e-12
-        at_corners = F.interpolate_frames(R, lv.elements, F.CORNERS, axis)
+        at_corners = FI.interpolate_frames(R, lv.elements, FI.CORNERS, axis)
         # the nodal axes come back at each element's corners (sign variants allowed: axes)
         assert np.abs(_axes(at_corners) - _axes(R[lv.elements])).max() < 1e-12
 
@@ -60,20 +61,20 @@ def test_interpolated_frames_are_orthonormal_and_reproduce_the_nodes(lv, axis):
 def test_invariant_to_the_sign_of_nodal_fibres(lv, axis):
     R = lv.node_fields["fibre_frame"]
     rng = np.random.default_rng(3)
-    flipped = R * F.SIGN_VARIANTS[rng.integers(0, 4, lv.n_nodes)][:, None, :]
+    flipped = R * FI.SIGN_VARIANTS[rng.integers(0, 4, lv.n_nodes)][:, None, :]
     xi = gauss_tensor(3).points
     # the apex fan is left out: at the apex node the helix rule's circumferential direction is
     # undefined and its stand-in frame is exactly 90 deg from its neighbours, a tie between two
     # sign variants that only the stored sign breaks (documented in shared/fibres.py)
     els = lv.elements[~np.any(np.isin(lv.elements, lv.node_sets["apex"]), axis=1)]
-    a = F.interpolate_frames(R, els, xi, axis)
-    b = F.interpolate_frames(flipped, els, xi, axis)
+    a = FI.interpolate_frames(R, els, xi, axis)
+    b = FI.interpolate_frames(flipped, els, xi, axis)
     assert np.abs(_axes(a) - _axes(b)).max() < 1e-12
     # random frames: no ties, every element
     nodal, _ = _random_rotations(rng, lv.n_nodes, np.pi)
-    flipped = nodal * F.SIGN_VARIANTS[rng.integers(0, 4, lv.n_nodes)][:, None, :]
-    a = F.interpolate_frames(nodal, lv.elements, xi, axis)
-    b = F.interpolate_frames(flipped, lv.elements, xi, axis)
+    flipped = nodal * FI.SIGN_VARIANTS[rng.integers(0, 4, lv.n_nodes)][:, None, :]
+    a = FI.interpolate_frames(nodal, lv.elements, xi, axis)
+    b = FI.interpolate_frames(flipped, lv.elements, xi, axis)
     assert np.abs(_axes(a) - _axes(b)).max() < 1e-10  # relative rotations up to pi in axis mode
 
 
@@ -86,9 +87,9 @@ def test_interpolation_is_objective_at_the_apex_too(lv, axis):
     R = lv.node_fields["fibre_frame"]
     rng = np.random.default_rng(4)
     xi = gauss_tensor(3).points
-    a = F.interpolate_frames(R, lv.elements, xi, axis)
+    a = FI.interpolate_frames(R, lv.elements, xi, axis)
     for Q in _random_rotations(rng, 5, np.pi)[0]:
-        b = F.interpolate_frames(
+        b = FI.interpolate_frames(
             np.einsum("ij,njk->nik", Q, R), lv.elements, xi, None if axis is None else Q @ np.asarray(axis)
         )
         assert np.abs(_axes(np.einsum("ij,eqjk->eqik", Q, a)) - _axes(b)).max() < 1e-12
@@ -99,7 +100,7 @@ def test_helix_angle_is_monotonic_across_the_wall(lv):
     t = np.linspace(0, 1, 21)
     els = np.arange(12, lv.n_elements - 12)  # away from the apex fan and the base row
     xi = np.stack([np.full(t.size, 0.5), np.full(t.size, 0.5), t], 1)
-    Rq = F.interpolate_frames(R, lv.elements[els], xi, (0, 0, 1))
+    Rq = FI.interpolate_frames(R, lv.elements[els], xi, (0, 0, 1))
     _, G = at_reference_points(lv.element_values()[els], xi)
     # the wall's own tangent plane (xi1, xi2 of the Hermite geometry), independent of the rule
     n_w = np.cross(G[..., 0], G[..., 1])
@@ -122,7 +123,7 @@ def test_nodal_rule_matches_land_helix_at_gauss_points(lv):
     from solver_service.mechanics.fibres import land_helix_frames
 
     q = gauss_tensor(4)
-    Rq = F.interpolate_frames(lv.node_fields["fibre_frame"], lv.elements, q.points, F.recorded_axis(lv))
+    Rq = FI.interpolate_frames(lv.node_fields["fibre_frame"], lv.elements, q.points, F.recorded_axis(lv))
     Xq, _ = at_reference_points(lv.element_values(), q.points)
     L = land_helix_frames(Xq, endo_deg=60.0, epi_deg=-60.0)
     ang = np.degrees(np.arccos(np.clip(np.abs(np.einsum("eqi,eqi->eq", Rq[..., 0], L[..., 0])), 0, 1)))
@@ -157,7 +158,7 @@ def test_solver_nodal_rule_and_errors(lv):
 
     xi = gauss_tensor(2).points
     a = nodal_frames(lv, xi)
-    assert np.array_equal(a, F.interpolate_frames(lv.node_fields["fibre_frame"], lv.elements, xi, (0, 0, 1)))
+    assert np.array_equal(a, FI.interpolate_frames(lv.node_fields["fibre_frame"], lv.elements, xi, (0, 0, 1)))
     b = nodal_frames_at(lv, [3], xi[1:2])
     assert np.abs(b[0] - a[3, 1]).max() < 1e-14
     with pytest.raises(DocumentError, match=r"fibres\.field"):
@@ -189,7 +190,7 @@ def test_vtu_export_carries_fibres(lv, tmp_path):
     assert f.shape == (m.points.shape[0], 3)
     assert np.allclose(np.linalg.norm(f, axis=1), 1.0, atol=1e-12)
     s = sample_volume(lv, 1)
-    want = F.interpolate_frames_at(lv.node_fields["fibre_frame"], lv.elements, s.element, s.xi, (0, 0, 1))
+    want = FI.interpolate_frames_at(lv.node_fields["fibre_frame"], lv.elements, s.element, s.xi, (0, 0, 1))
     assert np.abs(f - want[:, :, 0]).max() < 1e-6  # VTU float precision as written
     pts, _ = at_points(lv.element_values(), s.element, s.xi)
     assert np.abs(m.points - pts).max() < 1e-6

@@ -365,7 +365,7 @@ def _twist_mesh(Q=None):
     axis.
 
     The alignment axis is tilted off the LV axis: along it, ``axis x n`` vanishes at the apex node
-    and round-off picks the sign of the apex fibres (shared.fibres.align_to_axis), so the
+    and round-off picks the sign of the apex fibres (shared.frame_interpolation.align_to_axis), so the
     interpolated apex frames of a turned mesh were not the turned frames (measured 1.8 apart).
     """
     from shared.fibres import HelixRule, with_frames, with_template_fibres
