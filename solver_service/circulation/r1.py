@@ -19,10 +19,8 @@ unique p, because the flow law is monotone; all 2⁴ sets are tried if the itera
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,21 +28,21 @@ from numpy.typing import NDArray
 from shared.errors import DocumentError
 
 from .activation import activation
+from .network import (
+    CHAMBER_IDX,
+    CHAMBERS,
+    COMPARTMENTS,
+    DOWN,
+    FLOWS,
+    INCIDENCE,
+    UP,
+    VALVE_IDX,
+    VALVES,
+    VESSEL_IDX,
+    network,
+)
 from .parameters import R1Parameters
-
-COMPARTMENTS = ("la", "lv", "sa", "sv", "ra", "rv", "pa", "pv")
-FLOWS = ("mv", "av", "sys", "sven", "tv", "pvv", "pul", "pven")
-VALVES = ("mv", "av", "tv", "pvv")
-CHAMBERS = ("la", "lv", "ra", "rv")
-_CHAMBER_IDX = np.array([0, 1, 4, 5])
-_VESSEL_IDX = np.array([2, 3, 6, 7])
-_VALVE_IDX = np.array([0, 1, 4, 5])
-_UP = np.arange(8)
-_DOWN = (np.arange(8) + 1) % 8
-# N[k, j] = +1 if flow j enters compartment k, −1 if it leaves it.
-_N = np.zeros((8, 8))
-_N[_DOWN, np.arange(8)] = 1.0
-_N[_UP, np.arange(8)] = -1.0
+from .r1_rk4 import laws_batch, rk4_volumes
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,79 +110,38 @@ class StepResult:
     valve_iterations: int
 
 
-class _Network(NamedTuple):
-    g: NDArray[np.float64]  # (8,) conductances 1/R (mL/(s·mmHg))
-    v0: NDArray[np.float64]  # (8,) unstressed volumes (mL)
-    a_vessel: NDArray[np.float64]  # (4,) 1/C of sa, sv, pa, pv (mmHg/mL)
-    emin: NDArray[np.float64]  # (4,) la, lv, ra, rv
-    eact: NDArray[np.float64]
-    onset: NDArray[np.float64]
-    contraction: NDArray[np.float64]
-    relaxation: NDArray[np.float64]
-
-
-_NETWORKS: dict[int, tuple[R1Parameters, _Network]] = {}
-
-
-def _network(params: R1Parameters) -> _Network:
-    """The loop's constant arrays, cached per parameter object (identity: hashing costs more)."""
-    hit = _NETWORKS.get(id(params))
-    if hit is not None and hit[0] is params:
-        return hit[1]
-    r = params.resistances
-    chambers = [getattr(params, c) for c in CHAMBERS]
-    vessels = [params.sa, params.sv, params.pa, params.pv]
-    v0 = np.empty(8)
-    v0[_CHAMBER_IDX] = [c.v0 for c in chambers]
-    v0[_VESSEL_IDX] = [v.v0 for v in vessels]
-    net = _Network(
-        g=1.0 / np.array([r.mv, r.av, r.sys, r.sven, r.tv, r.pvv, r.pul, r.pven]),
-        v0=v0,
-        a_vessel=1.0 / np.array([v.compliance for v in vessels]),
-        emin=np.array([c.emin for c in chambers]),
-        eact=np.array([c.eact for c in chambers]),
-        onset=np.array([c.onset for c in chambers]),
-        contraction=np.array([c.contraction for c in chambers]),
-        relaxation=np.array([c.relaxation for c in chambers]),
-    )
-    if len(_NETWORKS) > 64:
-        _NETWORKS.clear()
-    _NETWORKS[id(params)] = (params, net)
-    return net
-
-
 def stiffness(t: float, params: R1Parameters) -> NDArray[np.float64]:
     """a_k (8,) at time t (s): E(t) for the chambers, 1/C for the vessels (mmHg/mL)."""
-    net = _network(params)
+    net = network(params)
     a = np.empty(8)
     phi = activation(t, net.onset, net.contraction, net.relaxation, params.cycle_length)
-    a[_CHAMBER_IDX] = net.emin + net.eact * phi
-    a[_VESSEL_IDX] = net.a_vessel
+    a[CHAMBER_IDX] = net.emin + net.eact * phi
+    a[VESSEL_IDX] = net.a_vessel
     return a
 
 
 def pressures(volumes: NDArray[np.float64], t: float, params: R1Parameters) -> NDArray[np.float64]:
     """Compartment pressures (8,) in mmHg from volumes (8,) in mL at time t (s) by the linear laws."""
-    return stiffness(t, params) * (volumes - _network(params).v0)
+    return stiffness(t, params) * (volumes - network(params).v0)
 
 
 def flows(
     p: NDArray[np.float64], params: R1Parameters, valves: NDArray[np.bool_] | None = None
 ) -> NDArray[np.float64]:
     """Flows (8,) in mL/s from pressures (8,) in mmHg; diodes max(Δp, 0)/R unless ``valves`` is given."""
-    g = _network(params).g
-    dp = p[_UP] - p[_DOWN]
+    g = network(params).g
+    dp = p[UP] - p[DOWN]
     q = g * dp
     if valves is None:
-        q[_VALVE_IDX] = np.maximum(q[_VALVE_IDX], 0.0)
+        q[VALVE_IDX] = np.maximum(q[VALVE_IDX], 0.0)
     else:
-        q[_VALVE_IDX] = np.where(valves, q[_VALVE_IDX], 0.0)
+        q[VALVE_IDX] = np.where(valves, q[VALVE_IDX], 0.0)
     return q
 
 
 def balances(q: NDArray[np.float64]) -> NDArray[np.float64]:
     """dV/dt (8,) in mL/s = N·Q for flows (8,) (inflow − outflow per compartment)."""
-    return _N @ q
+    return INCIDENCE @ q
 
 
 def initial_state(params: R1Parameters, t: float = 0.0) -> R1State:
@@ -193,7 +150,7 @@ def initial_state(params: R1Parameters, t: float = 0.0) -> R1State:
     sv = params.total_volume - (la + lv + sa + ra + rv + pa + pv)
     v = np.array([la, lv, sa, sv, ra, rv, pa, pv])
     p = pressures(v, t, params)
-    valves = (p[_UP] - p[_DOWN])[_VALVE_IDX] > 0.0
+    valves = (p[UP] - p[DOWN])[VALVE_IDX] > 0.0
     return R1State(t, v, p, flows(p, params, valves), valves)
 
 
@@ -202,7 +159,7 @@ def state_from_volumes(volumes: NDArray[np.float64], t: float, params: R1Paramet
     v = np.array(volumes, dtype=float)
     p = pressures(v, t, params)
     q = flows(p, params)
-    return R1State(t, v, p, q, q[_VALVE_IDX] > 0.0)
+    return R1State(t, v, p, q, q[VALVE_IDX] > 0.0)
 
 
 def _fe_indices(
@@ -236,8 +193,8 @@ def _solve_linear(
     = V_b,U − V0_U − h·L_UF·p_F; FE compartments F: V_F = V_b,F − h·(L·p)_F.
     """
     ge = g.copy()
-    ge[_VALVE_IDX] = np.where(valves, ge[_VALVE_IDX], 0.0)
-    L = (_N * ge) @ _N.T
+    ge[VALVE_IDX] = np.where(valves, ge[VALVE_IDX], 0.0)
+    L = (INCIDENCE * ge) @ INCIDENCE.T
     p = np.empty(8)
     if fe_idx.size == 0:
         M = h * L
@@ -255,13 +212,13 @@ def _solve_linear(
         p[u] = np.linalg.solve(M, v_base[u] - v0[u] - h * (L_uf @ p_fe))
         # ∂V_F/∂p_F = −h·(L_FF − h·L_FU·M⁻¹·L_UF): the Schur complement of the bordered system.
         jac = -h * (L[np.ix_(fe_idx, fe_idx)] - h * (L_uf.T @ np.linalg.solve(M, L_uf)))
-    q = ge * (p[_UP] - p[_DOWN])
+    q = ge * (p[UP] - p[DOWN])
     return p, q, jac
 
 
 def _violations(p: NDArray[np.float64], valves: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """Valves whose state contradicts the solution: open with backflow, closed with forward Δp."""
-    dp = (p[_UP] - p[_DOWN])[_VALVE_IDX]
+    dp = (p[UP] - p[DOWN])[VALVE_IDX]
     return np.where(valves, dp < 0.0, dp > 0.0)
 
 
@@ -278,7 +235,7 @@ def implicit_solve(
 
     Backward Euler is ``v_base = V_n, h = Δt``.
     """
-    net = _network(params)
+    net = network(params)
     g, v0 = net.g, net.v0
     a = stiffness(t_next, params)
     names, fe_idx, p_fe = _fe_indices(fe_pressures)
@@ -304,7 +261,7 @@ def implicit_solve(
             except StopIteration:  # pragma: no cover - excluded by monotonicity of the flow law
                 raise RuntimeError(f"no consistent valve states at t = {t_next} s") from None
         valves = nxt
-    v_new = v_base + h * (_N @ q)
+    v_new = v_base + h * (INCIDENCE @ q)
     # FE chambers keep p_FE; their volume is V_0D (equal to V_FE once the coupling converged).
     state = R1State(float(t_next), v_new, p, q, valves)
     return StepResult(state, names, v_new[fe_idx].copy(), jac, iterations)
@@ -386,83 +343,6 @@ class Trace:
 Stepper = Callable[[R1State, float, float, R1Parameters], R1State]
 
 
-def _scalar_rhs(params: R1Parameters) -> Callable[[float, list[float]], list[float]]:
-    """dV/dt(t, V) on Python floats: the same laws as :func:`pressures`/:func:`flows`, ~10x faster
-    than 8-element numpy calls, which matters for the 4 evaluations per RK4 step."""
-    net = _network(params)
-    g = net.g.tolist()
-    v0 = net.v0.tolist()
-    av = net.a_vessel.tolist()
-    blocks = list(
-        zip(
-            net.emin.tolist(),
-            net.eact.tolist(),
-            net.onset.tolist(),
-            net.contraction.tolist(),
-            net.relaxation.tolist(),
-            strict=True,
-        )
-    )
-    T = params.cycle_length
-    pi = math.pi
-    valve = (True, True, False, False, True, True, False, False)
-
-    def e(t: float, b: tuple[float, float, float, float, float]) -> float:
-        emin, eact, onset, tc, tr = b
-        s = (t - onset) % T
-        if s < tc:
-            return emin + eact * 0.5 * (1.0 - math.cos(pi * s / tc))
-        if s < tc + tr:
-            return emin + eact * 0.5 * (1.0 + math.cos(pi * (s - tc) / tr))
-        return emin
-
-    def f(t: float, v: list[float]) -> list[float]:
-        ela, elv, era, erv = (e(t, b) for b in blocks)
-        a = (ela, elv, av[0], av[1], era, erv, av[2], av[3])
-        p = [a[k] * (v[k] - v0[k]) for k in range(8)]
-        q = []
-        for j in range(8):
-            x = g[j] * (p[j] - p[(j + 1) % 8])
-            q.append(x if (x > 0.0 or not valve[j]) else 0.0)
-        return [q[k - 1] - q[k] for k in range(8)]
-
-    return f
-
-
-def _rk4_volumes(
-    v: list[float], t0: float, dt: float, steps: int, params: R1Parameters
-) -> NDArray[np.float64]:
-    """Volumes (steps + 1, 8) of classical RK4 from volumes ``v`` at t0 (Python floats: fast)."""
-    f = _scalar_rhs(params)
-    out = np.empty((steps + 1, 8))
-    out[0] = v
-    h2, h6 = dt / 2.0, dt / 6.0
-    for i in range(1, steps + 1):
-        t = t0 + (i - 1) * dt
-        k1 = f(t, v)
-        k2 = f(t + h2, [x + h2 * k for x, k in zip(v, k1, strict=True)])
-        k3 = f(t + h2, [x + h2 * k for x, k in zip(v, k2, strict=True)])
-        k4 = f(t + dt, [x + dt * k for x, k in zip(v, k3, strict=True)])
-        v = [x + h6 * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(v, k1, k2, k3, k4, strict=True)]
-        out[i] = v
-    return out
-
-
-def _laws_batch(
-    volumes: NDArray[np.float64], t: NDArray[np.float64], params: R1Parameters
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Pressures (n, 8), diode flows (n, 8) and valve states (n, 4) for volumes (n, 8) at times (n,)."""
-    net = _network(params)
-    a = np.empty_like(volumes)
-    phi = activation(t[:, None], net.onset, net.contraction, net.relaxation, params.cycle_length)
-    a[:, _CHAMBER_IDX] = net.emin + net.eact * phi
-    a[:, _VESSEL_IDX] = net.a_vessel
-    p = a * (volumes - net.v0)
-    q = net.g * (p[:, _UP] - p[:, _DOWN])
-    q[:, _VALVE_IDX] = np.maximum(q[:, _VALVE_IDX], 0.0)
-    return p, q, q[:, _VALVE_IDX] > 0.0
-
-
 def _be_step(state: R1State, t_next: float, dt: float, params: R1Parameters) -> R1State:
     return implicit_step(state, t_next, dt, params).state
 
@@ -504,8 +384,8 @@ def run(
         out_v[i], out_p[i], out_q[i], out_valves[i] = s.volumes, s.pressures, s.flows, s.valves
 
     if scheme == "rk4" and step is None:
-        out_v[:] = _rk4_volumes(state.volumes.tolist(), t0, dt, total - 1, params)
-        out_p[:], out_q[:], out_valves[:] = _laws_batch(out_v, out_t, params)
+        out_v[:] = rk4_volumes(state.volumes.tolist(), t0, dt, total - 1, params)
+        out_p[:], out_q[:], out_valves[:] = laws_batch(out_v, out_t, params)
         out_p[0], out_q[0], out_valves[0] = state.pressures, state.flows, state.valves
         return Trace(out_t, out_v, out_p, out_q, out_valves, n, params)
     store(0, state)

@@ -134,7 +134,8 @@ def rk4_beats(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Volumes and pressures ((beats·n + 1, 8), mL and mmHg) of classical RK4 from ``volumes0`` (8,)
     at t = 0, n = T/dt steps per beat: the same scheme as ``r1.run(scheme="rk4")``, compiled."""
-    from .r1 import _laws_batch, _network, _rk4_volumes
+    from .network import network
+    from .r1_rk4 import laws_batch, rk4_volumes
 
     T = params.cycle_length
     n = round(T / dt)
@@ -147,10 +148,10 @@ def rk4_beats(
             _KERNELS["beat"] = None
     kernel = _KERNELS["beat"]
     if kernel is None:
-        v = _rk4_volumes(np.asarray(volumes0, dtype=float).tolist(), 0.0, dt, beats * n, params)
-        p, _, _ = _laws_batch(v, np.arange(beats * n + 1) * dt, params)
+        v = rk4_volumes(np.asarray(volumes0, dtype=float).tolist(), 0.0, dt, beats * n, params)
+        p, _, _ = laws_batch(v, np.arange(beats * n + 1) * dt, params)
         return v, p
-    net = _network(params)
+    net = network(params)
     out_v = np.empty((beats * n + 1, 8))
     out_p = np.empty((beats * n + 1, 8))
     v = np.asarray(volumes0, dtype=float).copy()
