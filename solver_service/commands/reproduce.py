@@ -26,7 +26,8 @@ PAPERS = ("jafari2019",)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..reproduction.jafari2019 import Options, headline, reproduce
+    from ..reproduction.jafari2019 import Options, reproduce
+    from ..reproduction.provenance import headline
 
     if args.paper not in PAPERS:
         raise UserError(f"unknown paper {args.paper!r}; known: {', '.join(PAPERS)}")

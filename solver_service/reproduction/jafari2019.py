@@ -12,21 +12,18 @@ Steps (issue 12, ``../shared/docs/physiology.md`` §0, §2.6, §4, §5):
    each worker writes its solution document (``DIR/healthy.npz``, ``DIR/infarct.npz``) and
    prints throttled progress lines to stderr;
 4. ``DIR/table3.csv|md``, ``DIR/pv_loops.png``, ``DIR/metrics.csv`` and
-   ``DIR/provenance.json`` (:mod:`.report`).
+   ``DIR/provenance.json`` (:mod:`.report`, :mod:`.report_figures`, :mod:`.validation_report`).
+
+The two cases run in :mod:`.jafari_cases`; the provenance's versions and words are
+:mod:`.provenance`.
 """
 
 from __future__ import annotations
 
 import os
-import platform
 import resource
-import signal
-import sys
-import threading
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing.managers import SyncManager
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +32,12 @@ from shared.errors import DocumentError
 from shared.mesh_document import MeshDocument
 from shared.templates import resolution as template_resolution
 
-from . import report
+from . import report, report_figures, validation_report
 from .infarct import SEEDS, TARGET_FRACTION, grow_infarct, region_of_set
-from .protocol import DT_S, jafari_request, with_element_set, with_fibres
+from .jafari_cases import log, run_cases
+from .protocol import DT_S, INFARCT_SET, with_element_set, with_fibres
+from .provenance import anatomy_words, circulation_words, versions
 
-INFARCT_SET = "infarct"
 CHAMBERS = ("lv", "rv", "la", "ra")  # FE cavities of the reproduction, in R1's names
 # The reproduction's resolution names on the one table of template resolutions
 # (shared.templates.resolution, where the choice of each mesh is argued): the biventricular
@@ -183,108 +181,6 @@ def geometry_of(opts: Options) -> str:
     return "ed" if opts.unload else "unloaded"
 
 
-def _log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
-def _ignore_sigint() -> None:
-    # Ctrl-C at the terminal reaches the whole process group: the main process asks the cases to
-    # stop (``stop``), so the workers and the manager serving the queue must not die of it
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def run_case(
-    case: str,
-    request: dict,
-    out_dir: str,
-    deadline: float | None = None,
-    events: Any = None,
-    stop: Any = None,
-) -> dict:
-    """Worker: run one beat request, save its solution document, return a small summary.
-
-    ``deadline`` (``time.time()`` seconds) or ``stop`` (an event, set on Ctrl-C): the run stops
-    between time steps and keeps the beats completed by then (``outcome: cancelled``).
-    ``events`` (a queue, or anything with ``put``) gets ``(case, progress event)``: every
-    accepted time step, and Newton iterations at most every 0.5 s.
-    """
-    from shared.simulation_request import SimulationRequest
-
-    from ..mechanics.linear_solver import LinearSolver  # noqa: F401  (imports numba kernels early)
-    from ..simulate import run_simulation
-
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    req = SimulationRequest.from_dict(request)
-    last = [0.0]
-
-    def progress(p: dict) -> None:
-        now = time.perf_counter()
-        if events is not None and (p.get("accepted") or now - last[0] > 0.5):
-            last[0] = now
-            events.put((case, p))
-
-    def should_stop() -> bool:
-        return (deadline is not None and time.time() > deadline) or (stop is not None and stop.is_set())
-
-    # through run_simulation, which holds BLAS to HERMITE_HEART_BLAS_THREADS (default 1) threads:
-    # two cases on two cores with OpenBLAS's own 2 threads each made a four-chamber MUMPS
-    # back-solve (5 right-hand sides) 3.6x the CPU and 4.7x the wall of one thread (89 vs 25 ms
-    # CPU, 228 vs 48 ms wall at load 12)
-    sol = run_simulation(req, progress=progress, should_stop=should_stop)
-    path = Path(out_dir) / f"{case}.npz"
-    document_files.save(sol.to_dict(), path)
-    wall = time.perf_counter() - t0
-    _log(f"[{case}] {sol.outcome} after {wall:.0f} s, {len(sol.beat['beats'])} beat(s)")
-    return {
-        "case": case,
-        "outcome": sol.outcome,
-        "failure": sol.failure,
-        "solution": str(path),
-        "request_digest": req.digest(),
-        "mesh_digest": sol.mesh_digest,
-        "wall_s": wall,
-        "cpu_s": time.process_time() - c0,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-        "beats": len(sol.beat["beats"]),
-        "n_dofs": sol.n_dofs,
-    }
-
-
-def versions() -> dict[str, str]:
-    import numpy
-    import scipy
-
-    from .. import __version__
-
-    out = {
-        "hermite-heart": __version__,
-        "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "scipy": scipy.__version__,
-        "platform": platform.platform(),
-    }
-    try:
-        import numba
-
-        out["numba"] = numba.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        import subprocess
-
-        out["git"] = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).parent,
-            timeout=10,
-        ).stdout.strip()
-    except Exception:  # pragma: no cover - not a checkout
-        pass
-    return out
-
-
 def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument, dict, dict]:
     """The reference mesh (unloaded if asked) with the infarct set, and the unloading report."""
     unload_info: dict = {}
@@ -302,7 +198,7 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
     if opts.unload and opts.reference is None:
         from ..unloading.unload import unload_for_reproduction
 
-        mesh, unload_info = unload_for_reproduction(mesh, opts.unload, log=_log)
+        mesh, unload_info = unload_for_reproduction(mesh, opts.unload, log=log)
         document_files.save(mesh.to_dict(), Path(opts.out) / f"unloaded_{opts.unload}_{resolution}.npz")
     elif opts.reference is None and geometry_of(opts) == "unloaded":
         from ..unloading.unload import cavity_volumes_ml
@@ -332,127 +228,6 @@ def infarct_region(mesh: MeshDocument, opts: Options):
     return grow_infarct(mesh, TARGET_FRACTION, seed=SEEDS[opts.infarct_seed](mesh))
 
 
-def run_cases(
-    mesh: MeshDocument,
-    opts: Options,
-    beats: int,
-    out: Path,
-    tag: str = "",
-    limit_min: float | None = None,
-    while_running=None,
-) -> tuple[dict, dict, Any]:
-    """Healthy and infarct on ``mesh`` in parallel; (results, solution documents, the value of
-    ``while_running()``, called in this process while the workers run)."""
-    deadline = None if limit_min is None else time.time() + 60.0 * limit_min
-    from shared.solution_document import SolutionDocument
-
-    common: dict[str, Any] = {
-        "beats": beats,
-        "dt_s": opts.dt_s,
-        "dt_max_s": 2.0 * opts.dt_s,  # protocol.DT_MAX_S at the default step
-        "prerun_beats": opts.prerun_beats,
-        "fit": opts.fit,
-    }
-    if opts.sigma_scale is not None:
-        common["sigma_scale"] = opts.sigma_scale
-    if opts.c_rest is not None:
-        common["c_rest"] = opts.c_rest
-    if opts.circulation is not None:
-        common["circulation"] = opts.circulation
-    requests = {
-        "healthy": jafari_request(mesh, label="healthy", **common),
-        "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
-    }
-    names = {c: f"{c}{tag}" for c in requests}
-    results: dict[str, dict] = {}
-    side = None
-    shown = _displays(requests, names, beats, opts.progress)
-    if opts.workers > 1:
-        manager = SyncManager()  # the progress queue and the stop event shared with the workers
-        manager.start(_ignore_sigint)
-        try:
-            events, stop = manager.Queue(), manager.Event()
-            if opts.interrupt is not None:
-                opts.interrupt.on_request(stop.set)
-            drain = threading.Thread(target=_drain, args=(events, shown), daemon=True)
-            drain.start()
-            with ProcessPoolExecutor(max_workers=min(opts.workers, 2), initializer=_ignore_sigint) as pool:
-                futs = {
-                    c: pool.submit(run_case, names[c], r, str(out), deadline, events, stop)
-                    for c, r in requests.items()
-                }
-                if while_running is not None:
-                    side = while_running(requests["healthy"])
-                for c, f in futs.items():
-                    results[c] = f.result()
-            events.put(None)
-            drain.join()
-        finally:
-            manager.shutdown()
-    else:
-        if while_running is not None:
-            side = while_running(requests["healthy"])
-        direct = _Direct(shown)
-        stop = None if opts.interrupt is None else _Requested(opts.interrupt)
-        for c, r in requests.items():
-            results[c] = run_case(names[c], r, str(out), deadline, direct, stop)
-    for d in shown.values():
-        d.close()
-    sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
-    for c, r in results.items():
-        r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
-        r["c_rest"] = requests[c]["beat"]["active"]["parameters"]["c_rest"]
-        r["circulation"] = requests[c]["beat"]["circulation"]["parameters"]
-    failed = {c: r["failure"] for c, r in results.items() if not sols[c].beat["beats"]}
-    if failed:
-        report.write_json({"results": results}, out / "provenance.json")
-        raise RuntimeError(f"no completed beat in {sorted(failed)}{tag}: {failed}")
-    return results, sols, side
-
-
-def _displays(requests: dict, names: dict, beats: int, on: bool) -> dict:
-    """A progress display per case (bars stacked on a terminal, lines per beat in a log)."""
-    from ..progress import RunProgress
-
-    if not on:
-        return {}
-    out = {}
-    for i, (c, r) in enumerate(requests.items()):
-        b = r["beat"]
-        cycle = b.get("cycle_length_s") or 60.0 / float(b["heart_rate_bpm"])
-        out[names[c]] = RunProgress(beats=beats, cycle_s=float(cycle), label=f"[{names[c]}]", position=i)
-    return out
-
-
-def _drain(events: Any, shown: dict) -> None:
-    while (item := events.get()) is not None:
-        case, event = item
-        if case in shown:
-            shown[case].update(event)
-
-
-@dataclass
-class _Direct:
-    """``events`` of a case run in this process: straight to its display."""
-
-    shown: dict
-
-    def put(self, item: tuple[str, dict]) -> None:
-        case, event = item
-        if case in self.shown:
-            self.shown[case].update(event)
-
-
-@dataclass
-class _Requested:
-    """``stop`` of a case run in this process: the interrupt's flag."""
-
-    interrupt: Any
-
-    def is_set(self) -> bool:
-        return bool(self.interrupt.requested())
-
-
 def reproduce(opts: Options) -> dict:
     """Run healthy and infarct, write the outputs, return the provenance dict."""
     t0 = time.perf_counter()
@@ -465,8 +240,8 @@ def reproduce(opts: Options) -> dict:
             infarct_region(heart_mesh(opts.mesh, finer, geometry_of(opts), opts.anatomy), opts)
     check_anatomy(opts.mesh, opts.anatomy, opts.resolution)
     mesh, region, unload_info = prepare(opts)
-    _log(
-        f"mesh {opts.mesh} ({_anatomy_words(opts)}{opts.resolution}, geometry {geometry_of(opts)}): "
+    log(
+        f"mesh {opts.mesh} ({anatomy_words(opts)}{opts.resolution}, geometry {geometry_of(opts)}): "
         f"{mesh.n_elements} "
         f"elements; infarct {len(region['elements'])} elements = {100 * region['fraction']:.1f} % of "
         "the LV wall volume"
@@ -499,11 +274,11 @@ def reproduce(opts: Options) -> dict:
         f"up to {change:.1f} %"
     )
     caption = (
-        f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({_anatomy_words(opts)}"
+        f"Jafari 2019 Table 3, ours vs the paper: {opts.mesh} template ({anatomy_words(opts)}"
         f"{opts.resolution}, "
         f"{mesh.n_elements} elements), last of {n_beats} beat(s) at dt {1e3 * opts.dt_s:g} ms, "
         f"Lumens sigma_scale {sigma:g}, C_rest {results['healthy']['c_rest']:g}, "
-        f"R1 overrides {_circulation_words(results['healthy']['circulation'])}"
+        f"R1 overrides {circulation_words(results['healthy']['circulation'])}"
         f"{state_words}"
         f"{f' (stopped by the {opts.time_limit_min:g}-min time limit)' if stopped else ''}; reference "
         f"{_reference_words(opts, unload_info)}; "
@@ -511,9 +286,11 @@ def reproduce(opts: Options) -> dict:
     )
     report.write_table(rows, out, caption)
     report.write_beats_csv(per_beat, out / "beats.csv")
-    report.write_pv_loops(sols, out / "pv_loops.png", caption[: caption.index(";")], beat=n_beats - 1)
+    report_figures.write_pv_loops(sols, out / "pv_loops.png", caption[: caption.index(";")], beat=n_beats - 1)
     if all(c in sols["healthy"].beat["chambers"] for c in ("la", "ra")):  # FE atria: their traces
-        report.write_atrial_traces(sols, out / "atria.png", caption[: caption.index(";")], beat=n_beats - 1)
+        report_figures.write_atrial_traces(
+            sols, out / "atria.png", caption[: caption.index(";")], beat=n_beats - 1
+        )
     from .metrics import ed_es_metrics
 
     metrics = {c: ed_es_metrics(mesh, s, n_beats - 1) for c, s in sols.items()}
@@ -583,7 +360,7 @@ def _validation(mesh: MeshDocument, sols: dict, n_beats: int, out: Path, title: 
     from .validation_metrics import beat_histories, summary
 
     hist = {c: beat_histories(mesh, s, n_beats - 1) for c, s in sols.items()}
-    report.write_validation(
+    validation_report.write_validation(
         hist, out / "validation.md", out / "metric_histories.csv", out / "validation_metrics.png", title
     )
     return {c: summary(h) for c, h in hist.items()}
@@ -614,9 +391,9 @@ def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
     preload_mumps()
     try:
         with threadpool_limits(limits=1):
-            return unloading_check(mesh, edp, log=_log)
+            return unloading_check(mesh, edp, log=log)
     except RuntimeError as exc:  # a failed passive solve is reported, not fatal to the table
-        _log(f"unloading check failed: {exc}")
+        log(f"unloading check failed: {exc}")
         return {"failed": str(exc)}
 
 
@@ -636,7 +413,7 @@ def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
     finer = finer_resolution(opts)
     mesh_f, region_f, _ = prepare(opts, finer)
     n = max(1, min(opts.convergence_beats, min(len(v) for v in per_beat.values())))
-    _log(
+    log(
         f"convergence: {opts.mesh} ({finer}): {mesh_f.n_elements} elements, infarct "
         f"{100 * region_f['fraction']:.1f} %, {n} beat(s)"
     )
@@ -645,7 +422,7 @@ def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
             mesh_f, opts, n, out, tag=f"_{finer}", limit_min=opts.convergence_time_limit_min
         )
     except RuntimeError as exc:  # e.g. no refined beat completed within its time limit
-        _log(f"convergence: {exc}")
+        log(f"convergence: {exc}")
         (out / "convergence.md").write_text(f"Mesh convergence not measured: {exc}\n")
         return {"resolution": finer, "elements": mesh_f.n_elements, "failed": str(exc), "results": {}}
     fine = {c: report.beat_summaries(s) for c, s in sols.items()}
@@ -662,20 +439,6 @@ def _convergence(opts: Options, per_beat: dict, out: Path) -> dict:
     }
 
 
-def _circulation_words(over: dict) -> str:
-    """``sa.compliance 0.71, resistances.sys 1.85`` (flattened field paths), or "none"."""
-
-    def flat(d, prefix=""):
-        for k, v in sorted(d.items()):
-            yield from flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k} {v:g}"]
-
-    return ", ".join(flat(over)) or "none"
-
-
-def _anatomy_words(opts: Options) -> str:
-    return "human anatomy, " if opts.anatomy == "human" else ""
-
-
 def _reference_words(opts: Options, info: dict) -> str:
     if opts.reference is not None:
         how = info.get("method")
@@ -688,21 +451,4 @@ def _reference_words(opts: Options, info: dict) -> str:
     return "the ED-sized template geometry (not unloaded)"
 
 
-def headline(prov: dict) -> dict[str, float]:
-    """Relative infarct effects (%) on total work, LV peak pressure, RV and LV work."""
-    h, i = prov["summaries"]["healthy"], prov["summaries"]["infarct"]
-
-    def rel(k):
-        return 100.0 * (i[k] - h[k]) / h[k]
-
-    return {
-        "total_work_pct": rel("total_work_kpa_ml"),
-        "lv_peak_pressure_pct": rel("lv_peak_pressure_mmhg"),
-        "rv_work_pct": rel("rv_work_kpa_ml"),
-        "lv_work_pct": rel("lv_work_kpa_ml"),
-        "healthy_lv_ef_pct": h["lv_ef_pct"],
-        "healthy_lv_peak_mmhg": h["lv_peak_pressure_mmhg"],
-    }
-
-
-__all__ = ["Options", "headline", "heart_mesh", "prepare", "reproduce", "run_case"]
+__all__ = ["Options", "heart_mesh", "prepare", "reproduce"]

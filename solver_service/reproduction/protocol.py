@@ -33,6 +33,8 @@ CIRCULATION: dict[str, Any] = defaults.r1_overrides()
 DT_S = defaults.TIME_STEPS.dt_s
 DT_MAX_S = defaults.TIME_STEPS.dt_max_s
 RELAXED_AFTER_S = defaults.TIME_STEPS.relaxed_after_s
+# the element set of the infarct on the reproduction's mesh (its contractility scaled by INFARCT_SCALE)
+INFARCT_SET = "infarct"
 
 __all__ = [
     "VALVE_PLANE_FACE_SETS",

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .protocol import ATRIAL_ONSET_S
+from .validation_report import validation_references
 
 MMHG_TO_KPA = 0.133322
 
@@ -357,99 +358,13 @@ def write_table(rows: list[dict], out_dir: Path, caption: str) -> tuple[Path, Pa
     return csv_path, md_path
 
 
-def _last_beat_loop(solution, chamber, beat=-1):
-    b = solution.beat
-    last = b["beats"][beat]
-    t = np.asarray(solution.series["t"])
-    sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
-    if chamber in b["chambers"]:
-        v = np.asarray(solution.series[f"{chamber}.v_ml"])[sel]
-        p = np.asarray(solution.series[f"{chamber}.p_kpa"])[sel] / MMHG_TO_KPA
-    else:  # a 0D chamber of R1
-        j = list(b["compartments"]).index(chamber)
-        v = np.asarray(solution.series["volumes_ml"])[sel, j]
-        p = np.asarray(solution.series["pressures_mmhg"])[sel, j]
-    return v, p
-
-
-def write_pv_loops(solutions: dict, path: Path, title: str, beat: int = -1) -> Path:
-    """LV and RV PV loops of one beat (default the last), one panel per ventricle, one curve per case."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.3))
-    styles = {"healthy": ("tab:blue", "-"), "infarct": ("tab:red", "--")}
-    for ax, ch in zip(axes, ("lv", "rv"), strict=True):
-        for case, sol in solutions.items():
-            v, p = _last_beat_loop(sol, ch, beat)
-            w = sol.beat["beats"][beat]["chambers"][ch]["work_kpa_ml"]
-            color, ls = styles.get(case, ("k", "-"))
-            ax.plot(v, p, ls, color=color, label=f"{case}: W = {w:.0f} kPa·mL")
-        ax.set_xlabel(f"{ch.upper()} cavity volume V (mL)")
-        ax.set_ylabel(f"{ch.upper()} pressure p (mmHg)")
-        n = len(next(iter(solutions.values())).beat["beats"]) if beat == -1 else beat + 1
-        ax.set_title(f"{ch.upper()}, beat {n}", fontsize=10)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    import textwrap
-
-    fig.suptitle(textwrap.fill(title, 120), fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return Path(path)
-
-
-def write_atrial_traces(solutions: dict, path: Path, title: str, beat: int = -1) -> Path:
-    """Pressure and volume of the FE atria beside their ventricles over one beat (t from its
-    ventricular onset): left heart (LA, LV) and right heart (RA, RV), one line style per case."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
-    styles = {"healthy": "-", "infarct": "--"}
-    colours = {"la": "tab:orange", "lv": "tab:blue", "ra": "tab:green", "rv": "tab:purple"}
-    for col, pair in enumerate((("la", "lv"), ("ra", "rv"))):
-        for case, sol in solutions.items():
-            b = sol.beat
-            last = b["beats"][beat]
-            t = np.asarray(sol.series["t"])
-            sel = (t >= last["t_start"] - 1e-9) & (t <= last["t_end"] + 1e-9)
-            tt = t[sel] - last["t_start"]
-            for ch in pair:
-                v, p = _last_beat_loop(sol, ch, beat)
-                kw = {"color": colours[ch], "ls": styles.get(case, "-")}
-                axes[0, col].plot(tt, p, label=f"{ch.upper()} {case}", **kw)
-                axes[1, col].plot(tt, v, label=f"{ch.upper()} {case}", **kw)
-        T = last["t_end"] - last["t_start"]
-        for row in (0, 1):
-            ax = axes[row, col]
-            ax.axvline(T + ATRIAL_ONSET_S, color="0.5", lw=0.8, ls=":")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=7)
-        axes[0, col].set_ylabel("pressure p (mmHg)")
-        axes[1, col].set_ylabel("cavity volume V (mL)")
-        axes[1, col].set_xlabel("time from the ventricular onset t (s); dotted: atrial onset")
-        axes[0, col].set_title(f"{pair[0].upper()} and {pair[1].upper()}", fontsize=10)
-    import textwrap
-
-    fig.suptitle(textwrap.fill(title, 120), fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
-
-
 def write_metrics_csv(metrics: dict[str, dict], path: Path, validation: dict | None = None) -> Path:
     """DIR/metrics.csv: case, metric, ED (mm), ES (mm), ratio and its kind, ED/ES sample times.
 
     ``validation`` (case → :func:`~.validation_metrics.summary`) adds the paper's metrics (rows of
     distances §5.2 lacks, e.g. ``atrium_apex``) and the columns ``min_normalised``,
-    ``rms_vs_reference_pct``, ``normal_adult`` and ``paper`` (:func:`validation_references`).
+    ``rms_vs_reference_pct``, ``normal_adult`` and ``paper``
+    (:func:`.validation_report.validation_references`).
     """
     validation = validation or {}
     refs = validation_references()
@@ -484,159 +399,6 @@ def write_metrics_csv(metrics: dict[str, dict], path: Path, validation: dict | N
                     ]
                 )
     return Path(path)
-
-
-def validation_references() -> dict[str, tuple[str, str]]:
-    """Per metric: (normal-adult value and source, the paper's figure), as printed."""
-    from .validation_metrics import NORMAL_APEX_BASE_ES_ED, NORMAL_RV_BASAL_ED_ES, PAPER
-
-    m, sd = NORMAL_RV_BASAL_ED_ES
-    return {
-        "apex_base": (
-            f"ES/ED {NORMAL_APEX_BASE_ES_ED:.3f} (Stoylen 2019, HUNT3)",
-            f"RMS {PAPER['apex_base_rms_pct']} % vs Kaggle MRI",
-        ),
-        "atrium_apex": ("not cited", f"RMS {PAPER['atrium_apex_rms_pct']} % vs Kaggle MRI"),
-        "rv_basal": (f"ED/ES {m} +- {sd} (Kou 2014)", f"ED/ES {PAPER['rv_basal_ed_es']}"),
-        "lv_septum_lateral": ("FS 25-40 % (physiology.md 5.2)", "Fig. 5b history"),
-        "rv_septum_freewall": ("", "Fig. 5b history"),
-    }
-
-
-def write_validation(histories: dict, path_md: Path, path_csv: Path, path_png: Path, title: str) -> str:
-    """The paper's validation metrics (:mod:`.validation_metrics`) of each case.
-
-    ``histories``: case → :class:`~.validation_metrics.Histories`. Writes ``validation.md`` (ours
-    beside the paper's and the normal-adult figures; returned as text), ``metric_histories.csv``
-    (case, t, LV volume, every distance and its normalised value per sample) and a figure: the
-    normalised apex–base curves with the normal-adult reference, the atrium–apex curves, and the
-    LV–septum and RV–septum distance histories, healthy vs infarct (the paper's Fig. 4–5b).
-    """
-    from .validation_metrics import (
-        NORMAL_APEX_BASE_ES_ED,
-        NORMAL_RV_BASAL_ED_ES,
-        PAPER,
-        reference_apex_base,
-        summary,
-    )
-
-    sums = {c: summary(h) for c, h in histories.items()}
-    lines = [
-        f"The paper's validation metrics (Jafari 2019 3.1, Fig. 4-5): {title}",
-        "",
-        "| metric | " + " | ".join(sums) + " | normal adult | paper |",
-        "|---|" + "---|" * len(sums) + "---|---|",
-    ]
-
-    def cell(c, k, f):
-        return f(sums[c][k]) if k in sums[c] else "n/a"
-
-    rv_m, rv_sd = NORMAL_RV_BASAL_ED_ES
-    rows = [
-        ("apex-base ES/ED", "apex_base", lambda r: f"{r['ratio']:.3f}", f"{NORMAL_APEX_BASE_ES_ED:.3f}", ""),
-        (
-            "apex-base RMS vs the normal-adult curve (%)",
-            "apex_base",
-            lambda r: f"{r['rms_vs_reference_pct']:.1f}",
-            "0",
-            f"{PAPER['apex_base_rms_pct']} (vs Kaggle MRI)",
-        ),
-        ("atrium-apex ES/ED", "atrium_apex", lambda r: f"{r['ratio']:.3f}", "not cited", ""),
-        (
-            "atrium-apex min / ED",
-            "atrium_apex",
-            lambda r: f"{r['min_normalised']:.3f}",
-            "not cited",
-            f"RMS {PAPER['atrium_apex_rms_pct']} % vs Kaggle MRI",
-        ),
-        (
-            "RV basal ED/ES",
-            "rv_basal",
-            lambda r: f"{r['ratio']:.2f}",
-            f"{rv_m} +- {rv_sd}",
-            f"{PAPER['rv_basal_ed_es']}",
-        ),
-        (
-            "LV-septum ED / ES (mm)",
-            "lv_septum_lateral",
-            lambda r: f"{r['ed_mm']:.1f} / {r['es_mm']:.1f}",
-            "",
-            "Fig. 5b",
-        ),
-        (
-            "LV fractional shortening (%)",
-            "lv_septum_lateral",
-            lambda r: f"{100 * (1 - r['ratio']):.1f}",
-            "25-40",
-            "",
-        ),
-        (
-            "RV-septum ED / ES (mm)",
-            "rv_septum_freewall",
-            lambda r: f"{r['ed_mm']:.1f} / {r['es_mm']:.1f}",
-            "",
-            "Fig. 5b",
-        ),
-    ]
-    for label, k, f, normal, paper in rows:
-        lines.append(f"| {label} | " + " | ".join(cell(c, k, f) for c in sums) + f" | {normal} | {paper} |")
-    lines += [
-        "",
-        "Normal adult: apex-base ES/ED from the HUNT3 longitudinal strain -16.3 % (Stoylen 2019), its curve "
-        "timed by our LV volume; RV basal from Kou 2014. The paper's RMS figures are against Kaggle MRI "
-        "curves we do not have (docs/reproduction-metrics.md).",
-    ]
-    text = "\n".join(lines) + "\n"
-    Path(path_md).write_text(text)
-    with Path(path_csv).open("w", newline="") as fh:
-        w = csv.writer(fh)
-        names = sorted({k for h in histories.values() for k in h.distances_mm})
-        w.writerow(
-            ["case", "t_s", "lv_volume_ml", *[f"{k}_mm" for k in names], *[f"{k}_norm" for k in names]]
-        )
-        for c, h in histories.items():
-            for i in range(len(h.t_s)):
-                d = [repr(float(h.distances_mm[k][i])) if k in h.distances_mm else "" for k in names]
-                n = [repr(float(h.normalised(k)[i])) if k in h.distances_mm else "" for k in names]
-                w.writerow([c, repr(float(h.t_s[i])), repr(float(h.lv_volume_ml[i])), *d, *n])
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
-    styles = {"healthy": ("tab:blue", "-"), "infarct": ("tab:red", "--")}
-    for c, h in histories.items():
-        color, ls = styles.get(c, ("k", "-"))
-        if "apex_base" in h.distances_mm:
-            axes[0].plot(h.t_s, h.normalised("apex_base"), ls, color=color, label=f"{c}: apex-base")
-        if "atrium_apex" in h.distances_mm:
-            axes[0].plot(
-                h.t_s, h.normalised("atrium_apex"), ls, color=color, alpha=0.5, label=f"{c}: atrium-apex"
-            )
-        for k, ax in (("lv_septum_lateral", axes[1]), ("rv_septum_freewall", axes[2])):
-            if k in h.distances_mm:
-                ax.plot(h.t_s, h.distances_mm[k], ls, color=color, label=c)
-    if "healthy" in histories and "apex_base" in histories["healthy"].distances_mm:
-        h = histories["healthy"]
-        axes[0].plot(h.t_s, reference_apex_base(h.lv_volume_ml), ":", color="k", label="normal adult (HUNT3)")
-    axes[0].set_ylabel("d(t) / d(ED)")
-    axes[0].set_title("normalised apex-base and atrium-apex", fontsize=10)
-    axes[1].set_ylabel("LV septum - lateral wall (mm)")
-    axes[1].set_title("LV-septum distance (mid level)", fontsize=10)
-    axes[2].set_ylabel("RV septum - free wall (mm)")
-    axes[2].set_title("RV-septum distance (mid level)", fontsize=10)
-    for ax in axes:
-        ax.set_xlabel("time from the ventricular onset (s)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    import textwrap
-
-    fig.suptitle(textwrap.fill(title, 140), fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path_png, dpi=110)
-    plt.close(fig)
-    return text
 
 
 def write_json(obj, path: Path) -> Path:

@@ -18,7 +18,7 @@ from shared.simulation_request import SimulationRequest
 from shared.templates.anatomical import anatomical
 from solver_service.cli import main
 from solver_service.reproduction import jafari2019
-from solver_service.reproduction.protocol import jafari_request
+from solver_service.reproduction.protocol import INFARCT_SET, jafari_request
 from solver_service.unloading.unload import cavity_volumes_ml, wall_volume_mm3
 
 
@@ -84,7 +84,7 @@ def test_human_request():
     mesh, region, info = jafari2019.prepare(opts)
     assert 0.10 < region["fraction"] < 0.20 and region["source"].startswith("grown")
     assert info["volumes_ml"]["lv_unloaded_ml"] == pytest.approx(49.8, rel=1e-9)
-    req = jafari_request(mesh, beats=1, infarct_set=jafari2019.INFARCT_SET, fit="first-beat")
+    req = jafari_request(mesh, beats=1, infarct_set=INFARCT_SET, fit="first-beat")
     SimulationRequest.from_dict(req)  # validated as the worker does
     (fixed,) = req["constraints"]
     assert fixed["face_set"] == "base" and fixed["components"] == [0, 1, 2]

@@ -17,7 +17,7 @@ from shared.mesh_document import LABEL_CODE
 from shared.simulation_request import SimulationRequest
 from shared.subdivision.quality import scaled_jacobians
 from shared.topology import FACE_LOCAL_NODES
-from solver_service.reproduction import report
+from solver_service.reproduction import report, report_figures
 from solver_service.reproduction.infarct import face_neighbours, grow_infarct
 from solver_service.reproduction.jafari2019 import heart_mesh, template_options
 from solver_service.reproduction.protocol import (
@@ -194,7 +194,7 @@ def test_four_chamber_tables_and_figures_carry_the_atria(tmp_path):
     report.write_beats_csv(per_beat, tmp_path / "beats.csv")
     header = (tmp_path / "beats.csv").read_text().splitlines()[0].split(",")
     assert "la_max_volume_ml" in header and "ra_before_ventricle_ms" in header
-    png = report.write_atrial_traces({"healthy": sol, "infarct": sol}, tmp_path / "atria.png", "t")
+    png = report_figures.write_atrial_traces({"healthy": sol, "infarct": sol}, tmp_path / "atria.png", "t")
     assert png.stat().st_size > 1000
     # a biventricular summary has no atrial rows or columns
     biv = dict(s)

@@ -12,7 +12,7 @@ from shared.geometry import element_volumes
 from shared.simulation_request import SimulationRequest
 from solver_service.circulation.parameters import R1Parameters
 from solver_service.protocols.beat import circulation_parameters
-from solver_service.reproduction import report
+from solver_service.reproduction import report, report_figures
 from solver_service.reproduction.infarct import face_neighbours, grow_infarct
 from solver_service.reproduction.jafari2019 import heart_mesh
 from solver_service.reproduction.metrics import distances, material_points
@@ -290,7 +290,7 @@ def test_table3_rows_and_files(tmp_path):
     csv_path, md_path = report.write_table(rows, tmp_path, "caption")
     assert "| total work | kPa·mL |" in md_path.read_text()
     assert len(csv_path.read_text().splitlines()) == len(rows) + 1
-    png = report.write_pv_loops({"healthy": sol, "infarct": sol}, tmp_path / "pv.png", "t")
+    png = report_figures.write_pv_loops({"healthy": sol, "infarct": sol}, tmp_path / "pv.png", "t")
     assert png.stat().st_size > 1000
 
 
@@ -351,7 +351,7 @@ def test_convergence_rows_compare_the_same_beat(tmp_path):
 
 
 def test_caption_names_the_circulation_overrides():
-    from solver_service.reproduction.jafari2019 import _circulation_words
+    from solver_service.reproduction.provenance import circulation_words
 
-    assert _circulation_words(CIRCULATION) == "resistances.sys 1.85, sa.compliance 0.71"
-    assert _circulation_words({}) == "none"
+    assert circulation_words(CIRCULATION) == "resistances.sys 1.85, sa.compliance 0.71"
+    assert circulation_words({}) == "none"

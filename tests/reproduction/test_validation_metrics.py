@@ -15,7 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from solver_service.reproduction import report
+from solver_service.reproduction import report, validation_report
 from solver_service.reproduction.jafari2019 import heart_mesh
 from solver_service.reproduction.validation_metrics import (
     NORMAL_APEX_BASE_ES_ED,
@@ -134,7 +134,7 @@ def test_validation_outputs_beside_the_paper(biv, tmp_path):
         "healthy": beat_histories(biv, _solution(biv, 1.0 - 0.15 * (90.0 - v) / 30.0, v), 0),
         "infarct": beat_histories(biv, _solution(biv, 1.0 - 0.10 * (90.0 - v) / 30.0, v), 0),
     }
-    text = report.write_validation(
+    text = validation_report.write_validation(
         hist, tmp_path / "v.md", tmp_path / "h.csv", tmp_path / "v.png", "prescribed states"
     )
     assert "1.62" in text and "1.45 +- 0.13" in text and "0.837" in text and "1.5 (vs Kaggle MRI)" in text

@@ -1,0 +1,215 @@
+"""The reproduction's two cases (healthy, infarct) run side by side: the worker, the pool, progress
+and Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import resource
+import signal
+import sys
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing.managers import SyncManager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from shared import document_files
+from shared.mesh_document import MeshDocument
+
+from . import report
+from .protocol import INFARCT_SET, jafari_request
+
+if TYPE_CHECKING:
+    from .jafari2019 import Options
+
+
+def log(msg: str) -> None:
+    """A progress line on stderr."""
+    print(msg, file=sys.stderr, flush=True)
+
+
+def ignore_sigint() -> None:
+    # Ctrl-C at the terminal reaches the whole process group: the main process asks the cases to
+    # stop (``stop``), so the workers and the manager serving the queue must not die of it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_case(
+    case: str,
+    request: dict,
+    out_dir: str,
+    deadline: float | None = None,
+    events: Any = None,
+    stop: Any = None,
+) -> dict:
+    """Worker: run one beat request, save its solution document, return a small summary.
+
+    ``deadline`` (``time.time()`` seconds) or ``stop`` (an event, set on Ctrl-C): the run stops
+    between time steps and keeps the beats completed by then (``outcome: cancelled``).
+    ``events`` (a queue, or anything with ``put``) gets ``(case, progress event)``: every
+    accepted time step, and Newton iterations at most every 0.5 s.
+    """
+    from shared.simulation_request import SimulationRequest
+
+    from ..mechanics.linear_solver import LinearSolver  # noqa: F401  (imports numba kernels early)
+    from ..simulate import run_simulation
+
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    req = SimulationRequest.from_dict(request)
+    last = [0.0]
+
+    def progress(p: dict) -> None:
+        now = time.perf_counter()
+        if events is not None and (p.get("accepted") or now - last[0] > 0.5):
+            last[0] = now
+            events.put((case, p))
+
+    def should_stop() -> bool:
+        return (deadline is not None and time.time() > deadline) or (stop is not None and stop.is_set())
+
+    # through run_simulation, which holds BLAS to HERMITE_HEART_BLAS_THREADS (default 1) threads:
+    # two cases on two cores with OpenBLAS's own 2 threads each made a four-chamber MUMPS
+    # back-solve (5 right-hand sides) 3.6x the CPU and 4.7x the wall of one thread (89 vs 25 ms
+    # CPU, 228 vs 48 ms wall at load 12)
+    sol = run_simulation(req, progress=progress, should_stop=should_stop)
+    path = Path(out_dir) / f"{case}.npz"
+    document_files.save(sol.to_dict(), path)
+    wall = time.perf_counter() - t0
+    log(f"[{case}] {sol.outcome} after {wall:.0f} s, {len(sol.beat['beats'])} beat(s)")
+    return {
+        "case": case,
+        "outcome": sol.outcome,
+        "failure": sol.failure,
+        "solution": str(path),
+        "request_digest": req.digest(),
+        "mesh_digest": sol.mesh_digest,
+        "wall_s": wall,
+        "cpu_s": time.process_time() - c0,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "beats": len(sol.beat["beats"]),
+        "n_dofs": sol.n_dofs,
+    }
+
+
+def run_cases(
+    mesh: MeshDocument,
+    opts: Options,
+    beats: int,
+    out: Path,
+    tag: str = "",
+    limit_min: float | None = None,
+    while_running=None,
+) -> tuple[dict, dict, Any]:
+    """Healthy and infarct on ``mesh`` in parallel; (results, solution documents, the value of
+    ``while_running()``, called in this process while the workers run)."""
+    deadline = None if limit_min is None else time.time() + 60.0 * limit_min
+    from shared.solution_document import SolutionDocument
+
+    common: dict[str, Any] = {
+        "beats": beats,
+        "dt_s": opts.dt_s,
+        "dt_max_s": 2.0 * opts.dt_s,  # protocol.DT_MAX_S at the default step
+        "prerun_beats": opts.prerun_beats,
+        "fit": opts.fit,
+    }
+    if opts.sigma_scale is not None:
+        common["sigma_scale"] = opts.sigma_scale
+    if opts.c_rest is not None:
+        common["c_rest"] = opts.c_rest
+    if opts.circulation is not None:
+        common["circulation"] = opts.circulation
+    requests = {
+        "healthy": jafari_request(mesh, label="healthy", **common),
+        "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
+    }
+    names = {c: f"{c}{tag}" for c in requests}
+    results: dict[str, dict] = {}
+    side = None
+    shown = _displays(requests, names, beats, opts.progress)
+    if opts.workers > 1:
+        manager = SyncManager()  # the progress queue and the stop event shared with the workers
+        manager.start(ignore_sigint)
+        try:
+            events, stop = manager.Queue(), manager.Event()
+            if opts.interrupt is not None:
+                opts.interrupt.on_request(stop.set)
+            drain = threading.Thread(target=_drain, args=(events, shown), daemon=True)
+            drain.start()
+            with ProcessPoolExecutor(max_workers=min(opts.workers, 2), initializer=ignore_sigint) as pool:
+                futs = {
+                    c: pool.submit(run_case, names[c], r, str(out), deadline, events, stop)
+                    for c, r in requests.items()
+                }
+                if while_running is not None:
+                    side = while_running(requests["healthy"])
+                for c, f in futs.items():
+                    results[c] = f.result()
+            events.put(None)
+            drain.join()
+        finally:
+            manager.shutdown()
+    else:
+        if while_running is not None:
+            side = while_running(requests["healthy"])
+        direct = _Direct(shown)
+        stop = None if opts.interrupt is None else _Requested(opts.interrupt)
+        for c, r in requests.items():
+            results[c] = run_case(names[c], r, str(out), deadline, direct, stop)
+    for d in shown.values():
+        d.close()
+    sols = {c: SolutionDocument.from_dict(document_files.load(r["solution"])) for c, r in results.items()}
+    for c, r in results.items():
+        r["sigma_scale"] = requests[c]["beat"]["active"]["sigma_scale"]
+        r["c_rest"] = requests[c]["beat"]["active"]["parameters"]["c_rest"]
+        r["circulation"] = requests[c]["beat"]["circulation"]["parameters"]
+    failed = {c: r["failure"] for c, r in results.items() if not sols[c].beat["beats"]}
+    if failed:
+        report.write_json({"results": results}, out / "provenance.json")
+        raise RuntimeError(f"no completed beat in {sorted(failed)}{tag}: {failed}")
+    return results, sols, side
+
+
+def _displays(requests: dict, names: dict, beats: int, on: bool) -> dict:
+    """A progress display per case (bars stacked on a terminal, lines per beat in a log)."""
+    from ..progress import RunProgress
+
+    if not on:
+        return {}
+    out = {}
+    for i, (c, r) in enumerate(requests.items()):
+        b = r["beat"]
+        cycle = b.get("cycle_length_s") or 60.0 / float(b["heart_rate_bpm"])
+        out[names[c]] = RunProgress(beats=beats, cycle_s=float(cycle), label=f"[{names[c]}]", position=i)
+    return out
+
+
+def _drain(events: Any, shown: dict) -> None:
+    while (item := events.get()) is not None:
+        case, event = item
+        if case in shown:
+            shown[case].update(event)
+
+
+@dataclass
+class _Direct:
+    """``events`` of a case run in this process: straight to its display."""
+
+    shown: dict
+
+    def put(self, item: tuple[str, dict]) -> None:
+        case, event = item
+        if case in self.shown:
+            self.shown[case].update(event)
+
+
+@dataclass
+class _Requested:
+    """``stop`` of a case run in this process: the interrupt's flag."""
+
+    interrupt: Any
+
+    def is_set(self) -> bool:
+        return bool(self.interrupt.requested())
