@@ -47,17 +47,9 @@ from ..errors import DocumentError
 from ..mesh_document import MeshDocument
 from ..subdivision.control_mesh import ControlMesh
 from ..topology import FACE_LOCAL_NODES
-from .biventricular import (
-    BASE_Z,
-    LV_ENDO,
-    LV_EPI,
-    _insertion_band_rad,
-    _normal,
-    _ring_psi,
-    _surface,
-    _warp,
-    wall_regions,
-)
+from .aha import aha_element_sets
+from .biventricular import BASE_Z, LV_ENDO, LV_EPI
+from .shell_geometry import insertion_band_rad, prolate_normal, prolate_point, ring_psi, warp
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -143,7 +135,7 @@ def four_chamber_control(
     cz = base_z + h0
     theta_b = np.arccos(-h0 / B)  # polar angle (from the LA roof) of the mitral ring
     half = np.radians(rv_half_angle)
-    ins_band = _insertion_band_rad(insertion_band, rv_half_angle)
+    ins_band = insertion_band_rad(insertion_band, rv_half_angle)
     cap_scale = np.radians(cap_angle) / (np.pi / 4)
     nc, J = 4 * k, rows_v + rows_a
     n_side = nc * (J + 1)
@@ -152,8 +144,8 @@ def four_chamber_control(
 
     ring_i = np.arange(nc)
     s_ring = 2.0 * (ring_i % k) / k - 1.0
-    phi_ring = _warp(-np.pi / 4 + np.pi / 2 * ring_i / k, half, ins_band, k)
-    psi_ring = _ring_psi(s_ring, cap_scale)
+    phi_ring = warp(-np.pi / 4 + np.pi / 2 * ring_i / k, half, ins_band, k)
+    psi_ring = ring_psi(s_ring, cap_scale)
 
     def cap_id(a: int, b: int, top: bool) -> int:
         j = J if top else 0
@@ -170,14 +162,14 @@ def four_chamber_control(
     a_in, b_in = np.meshgrid(np.arange(1, k), np.arange(1, k), indexing="ij")
     X = np.tan(np.pi / 4 * (1 - 2 * b_in.ravel() / k))
     Y = np.tan(np.pi / 4 * (2 * a_in.ravel() / k - 1))
-    phi_cap = _warp(np.arctan2(Y, X), half, ins_band, k)
+    phi_cap = warp(np.arctan2(Y, X), half, ins_band, k)
     psi_cap = cap_scale * np.arctan(np.hypot(X, Y))
 
     def lv_side(phi, psi_r, f, rs, rl):
         pb = np.arccos(-base_z / rl)
-        return _surface(phi, psi_r + (pb - psi_r) * f, rs, rl)
+        return prolate_point(phi, psi_r + (pb - psi_r) * f, rs, rl)
 
-    lv_wall_base = float(_surface(0.0, np.arccos(-base_z / lv_epi[1]), *lv_epi)[0]) - ring_r
+    lv_wall_base = float(prolate_point(0.0, np.arccos(-base_z / lv_epi[1]), *lv_epi)[0]) - ring_r
 
     def la_free(phi, radial=1.0):
         """LA wall (mm) above the taper, at azimuth phi (``radial``: sin of the polar angle, < 1 on
@@ -222,7 +214,7 @@ def four_chamber_control(
                 pts[j * nc : (j + 1) * nc] = la_side(
                     phi_ring, psi_ring, np.full(nc, (j - rows_v) / rows_a), layer
                 )
-        pts[n_side : n_side + n_cap] = _surface(phi_cap, psi_cap, rs, rl)
+        pts[n_side : n_side + n_cap] = prolate_point(phi_cap, psi_cap, rs, rl)
         pts[n_side + n_cap :] = _ellipsoid(phi_cap, psi_cap, A, B, cz) + (
             layer * la_free(phi_cap, np.sin(psi_cap))[:, None] * _ellipsoid_normal(phi_cap, psi_cap, A, B, cz)
         )
@@ -284,15 +276,15 @@ def four_chamber_control(
             for _, j in free
         ]
     )
-    phi = _warp(-np.pi / 4 + np.pi / 2 * fa / k, half, ins_band, k)
-    psi_r = _ring_psi(2 * fa / k - 1, cap_scale)
+    phi = warp(-np.pi / 4 + np.pi / 2 * fa / k, half, ins_band, k)
+    psi_r = ring_psi(2 * fa / k - 1, cap_scale)
     rs1, rl1 = lv_epi
     # lift base: the capsule's epicardium over sector A (LV below the AV plane, LA from the first
     # atrial row up, blended linearly in between) and its normal
     fv = np.minimum(fj, rows_v) / rows_v
     pv = lv_side(phi, psi_r, fv, rs1, rl1)
     pb = np.arccos(-base_z / rl1)
-    nv = _normal(phi, psi_r + (pb - psi_r) * fv, rs1, rl1)
+    nv = prolate_normal(phi, psi_r + (pb - psi_r) * fv, rs1, rl1)
     u = np.clip((fj - rows_v) / rows_a, 1.0 / rows_a, 1.0)
     pa = la_side(phi, psi_r, u, 1)
     na = _ellipsoid_normal(phi, psi_r + (theta_b - psi_r) * (1 - u), A, B, cz)
@@ -302,7 +294,7 @@ def four_chamber_control(
     # lift direction: the LV normal below the AV plane; above it the LA normal, turned back towards
     # the LV's normal at the ring near the AV plane (the LA normal there points down, and a lift
     # along it would put the first RA row below the tricuspid ring)
-    ring_n = _normal(phi, np.full_like(phi, pb), rs1, rl1)
+    ring_n = prolate_normal(phi, np.full_like(phi, pb), rs1, rl1)
     na = na + (1 - ua)[:, None] ** 2 * (ring_n - na)
     nrm = (1 - w) * nv + w * na
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
@@ -417,7 +409,6 @@ def four_chamber_control(
     )
     node_sets["av_plane"] = np.flatnonzero(np.abs(P[:, 2] - base_z) < 1e-9)
 
-    band, sector = wall_regions(P, H, lv_epi[1], base_z, rv_half_angle)
     element_sets: dict[str, IntArray] = {
         "LV": lv,
         "RV": rv,
@@ -428,14 +419,7 @@ def four_chamber_control(
         "apex": sel(lambda t: t[0] == "cap"),
     }
     lv_side_els = np.setdiff1d(lv, element_sets["apex"])
-    for b in ("basal", "mid", "apical"):
-        for sname in ("anterior", "lateral", "inferior", "septal"):
-            s = lv_side_els[(band[lv_side_els] == b) & (sector[lv_side_els] == sname)]
-            if s.size:
-                element_sets[f"{b}_{sname}"] = s
-        s = rv[band[rv] == b]
-        if s.size:
-            element_sets[f"rv_{b}"] = s
+    element_sets |= aha_element_sets(P, H, lv_side_els, rv, lv_epi[1], base_z, rv_half_angle)
     meta: dict[str, Any] = {
         "generator": "hermite-heart template four-chamber --control",
         "template": {
