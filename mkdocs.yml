@@ -72,6 +72,7 @@ nav:
       - Performance settings: reference/performance.md
       - Verification figures: reference/verification.md
       - Development and tests: development.md
+      - "Module map: the split modules (issue 27)": reference/module-map.md
   - API (from docstrings):
       - shared: api/shared.md
       - solver_service: api/solver_service.md
