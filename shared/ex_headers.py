@@ -145,12 +145,12 @@ def element_header(r: LineReader, dim: int, shape: str, template: str, start: in
         bases = []
         for _c in range(ncomp):
             line = r.next(f"a component of field {name!r}")
-            m = re.fullmatch(r"(.+?)\.\s+([^,]+),\s*([^,]+),\s*(.*?)\.?(?:\s*scale factor set=(\S+))?", line)
-            if m is None:
+            cm = re.fullmatch(r"(.+?)\.\s+([^,]+),\s*([^,]+),\s*(.*?)\.?(?:\s*scale factor set=(\S+))?", line)
+            if cm is None:
                 raise r.error(
                     f"element template {template}, field {name!r}: cannot read component line {line!r}"
                 )
-            basis, mode, sfset = m.group(2).strip(), m.group(4).strip().rstrip("."), m.group(5)
+            basis, mode, sfset = cm.group(2).strip(), cm.group(4).strip().rstrip("."), cm.group(5)
             bases.append(basis)
             if mode != "standard node based":
                 raise r.error(
@@ -158,9 +158,9 @@ def element_header(r: LineReader, dim: int, shape: str, template: str, start: in
                     "'standard node based' fields are imported (grid/element based and constant "
                     "fields are not)"
                 )
-            if m.group(3).strip() != "no modify":
+            if cm.group(3).strip() != "no modify":
                 raise r.error(
-                    f"element template {template}, field {name!r}: modify mode {m.group(3).strip()!r} "
+                    f"element template {template}, field {name!r}: modify mode {cm.group(3).strip()!r} "
                     "(for angular coordinates) is not imported; only 'no modify'"
                 )
             if sfset is not None and sfset not in offsets:

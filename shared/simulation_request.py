@@ -232,7 +232,7 @@ def _parse(data: Any) -> SimulationRequest:
         probes.append({"name": name, "point": vector(p.get("point"), f"probes[{i}].point")})
     quad = require_mapping(d.get("quadrature", {}), "quadrature")
     quad = {"order": integer_at_least(quad.get("order", 4), "quadrature.order", 2)}
-    solver = dict(DEFAULT_SOLVER)
+    solver: dict[str, Any] = dict(DEFAULT_SOLVER)
     sv = require_mapping(d.get("solver", {}), "solver")
     unknown_keys(sv, set(DEFAULT_SOLVER), "solver")
     if "max_iterations" in sv:

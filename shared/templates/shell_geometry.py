@@ -10,7 +10,7 @@ grid (a ``k x k`` cap and four sectors of ``k`` columns) on prolate ellipsoids (
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..errors import DocumentError
 
@@ -56,7 +56,7 @@ def ring_psi(s: FloatArray, cap_scale: float) -> FloatArray:
     return cap_scale * np.arctan(1.0 / np.cos(np.pi / 4 * s))
 
 
-def prolate_point(phi: FloatArray, psi: FloatArray, rs: float, rl: float) -> FloatArray:
+def prolate_point(phi: ArrayLike, psi: ArrayLike, rs: float, rl: float) -> FloatArray:
     """Points (..., 3) of the ellipsoid at azimuth ``phi`` and polar angle ``psi`` from the apex (rad)."""
     return np.stack([rs * np.sin(psi) * np.cos(phi), rs * np.sin(psi) * np.sin(phi), -rl * np.cos(psi)], -1)
 
