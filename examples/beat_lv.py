@@ -50,6 +50,7 @@ def beat_request(
     mesh_doc: MeshDocument | None = None,
     stabilisation: float = BEAT_STABILISATION_KPA,
     fit: str = "first-beat",
+    valve_plane: str = "fixed",
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -77,6 +78,7 @@ def beat_request(
         prerun_beats=prerun_beats,
         fit=fit,
         fixed_face_set="base",
+        valve_plane=valve_plane,
         fe_chambers={"lv": "lv"},
         state_every_ms=state_every_ms,
         metadata={
@@ -105,12 +107,15 @@ def main(argv=None) -> int:
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
     ap.add_argument("--fit", default="first-beat", choices=["none", "first-beat", "every-beat"])
+    ap.add_argument("--valve-plane", default="fixed", choices=["fixed", "sliding"],
+                    help="base held: fixed (face trace) or sliding (normal component only)")
     ap.add_argument(
         "--mesh-file", help="a derived LV heart-mesh document (.json/.npz) instead of the template"
     )
     a = ap.parse_args(argv)
     doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
-    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit)
+    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit,
+                       valve_plane=a.valve_plane)
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0

@@ -52,6 +52,14 @@ FE_CHAMBER_NAMES = ("lv", "rv", "la", "ra")
 VALVE_PLANE_FACE_SETS = ("base", "av_plane")
 # The orifices on each valve plane (node sets of the templates), for the panel and the docs.
 VALVE_ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmonary_orifice")
+# How the valve plane is held (:class:`BeatChoices` ``valve_plane``): ``fixed`` holds its face
+# trace (positions and in-plane derivatives, the paper's rigid base); ``sliding`` holds only its
+# normal component, so the plane stays a plane where it is while its ring may contract and twist
+# in it (:func:`valve_plane_constraints`).
+VALVE_PLANE_MOTIONS = ("fixed", "sliding")
+# A sliding plane's normal must be a coordinate axis to this tolerance: the constraint holds one
+# Cartesian component of every face-trace parameter (the templates' planes are z = const).
+AXIS_TOLERANCE = 1e-9
 # CPU seconds per element per time step of a beat (one core, modified Newton, one BLAS thread):
 # one-beat CPU time over elements x steps of the reproduction's beats on these defaults
 # (docs/reproduction-record.md): biventricular 63 / 108 / 165 elements 3.4 / 3.7 / 4.1 ms,
@@ -82,6 +90,8 @@ class BeatChoices:
         Contractility scale in the infarct (dimensionless, 0.1: the paper's acute infarct).
     fixed_face_set : str or None
         Face set held fixed; None: the mesh's valve plane (:func:`valve_plane_face_set`).
+    valve_plane : str
+        How that face set is held, one of :data:`VALVE_PLANE_MOTIONS` (:func:`valve_plane_constraints`).
     fe_chambers : dict or None
         ``{chamber: cavity}``; None: every cavity named lv, rv, la or ra.
     prerun_beats : int
@@ -110,6 +120,7 @@ class BeatChoices:
     infarct_set: str | None = None
     infarct_scale: float = defaults.INFARCT_SCALE
     fixed_face_set: str | None = None
+    valve_plane: str = "fixed"
     fe_chambers: dict[str, str] | None = None
     prerun_beats: int = defaults.PRERUN_BEATS
     fit: str = "first-beat"
@@ -140,6 +151,61 @@ def valve_plane_face_set(mesh: MeshDocument) -> str:
         f"no valve-plane face set ({' or '.join(VALVE_PLANE_FACE_SETS)}); "
         f"the mesh has {sorted(mesh.face_sets)}",
     )
+
+
+def valve_plane_constraints(
+    mesh: MeshDocument, face_set: str, motion: str = "fixed"
+) -> tuple[list[dict[str, Any]], dict[str, np.ndarray]]:
+    """The request's constraints that hold the valve plane ``face_set``, and the node sets they name.
+
+    ``fixed``: the face trace, all three components (one Dirichlet entry, no node sets).
+
+    ``sliding``: the normal component of the face trace (positions and in-plane derivatives), so
+    the plane stays flat and in place but its ring may contract, expand and twist within it. That
+    leaves the plane's three in-plane rigid motions, removed by a statically determinate support:
+    the apex (the node furthest from the plane) held in the two in-plane directions, and the
+    plane's node furthest along its first in-plane axis held along the second (tangential to the
+    ring where the ring is round about the apex). Three reactions for three modes: they carry only
+    the net in-plane load, which is zero for the cavity pressures, so they add no stress of their
+    own (on the symmetric LV the reactions vanish and the solution is that of any other choice of
+    pins, to round-off). Node sets ``valve_plane_apex`` and ``valve_plane_pin`` (one node each).
+
+    Raises
+    ------
+    DocumentError
+        ``beat.valve_plane`` for an unknown motion or a sliding plane whose normal is not a
+        coordinate axis (within :data:`AXIS_TOLERANCE`).
+    """
+    if motion not in VALVE_PLANE_MOTIONS:
+        raise DocumentError(
+            "beat.valve_plane", f"unknown motion {motion!r}; known: {list(VALVE_PLANE_MOTIONS)}"
+        )
+    if motion == "fixed":
+        return [{"face_set": face_set, "components": [0, 1, 2], "labels": "face"}], {}
+    from .topology import FACE_LOCAL_NODES
+
+    faces = np.asarray(mesh.face_sets[face_set], dtype=np.int64)
+    nodes = np.unique(mesh.elements[faces[:, 0][:, None], FACE_LOCAL_NODES[faces[:, 1]]])
+    X = mesh.node_positions[nodes]
+    c = X.mean(axis=0)
+    normal = np.linalg.svd(X - c)[2][2]
+    k = int(np.argmax(np.abs(normal)))
+    if abs(abs(normal[k]) - 1.0) > AXIS_TOLERANCE:
+        raise DocumentError(
+            "beat.valve_plane",
+            f"a sliding valve plane needs face set {face_set!r} in a coordinate plane; its normal is "
+            f"{np.round(normal, 6).tolist()} (use 'fixed')",
+        )
+    i, j = [a for a in range(3) if a != k]
+    height = (mesh.node_positions - c) @ normal
+    apex = int(np.argmax(np.abs(height)))
+    pin = int(nodes[np.argmax(X[:, i] - mesh.node_positions[apex, i])])
+    constraints = [
+        {"face_set": face_set, "components": [k], "labels": "face"},
+        {"node_set": "valve_plane_apex", "components": [i, j], "labels": ["x"]},
+        {"node_set": "valve_plane_pin", "components": [j], "labels": ["x"]},
+    ]
+    return constraints, {"valve_plane_apex": np.array([apex]), "valve_plane_pin": np.array([pin])}
 
 
 def with_beat_fibres(mesh: MeshDocument, helix_deg: tuple[float, float] = (60.0, -60.0)) -> MeshDocument:
@@ -284,6 +350,9 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
         json.dumps(defaults.r1_overrides() if choices.circulation is None else choices.circulation)
     )
     fibred = with_beat_fibres(mesh, choices.helix_deg)
+    constraints, pins = valve_plane_constraints(mesh, fixed, choices.valve_plane)
+    if pins:
+        fibred = replace(fibred, node_sets={**fibred.node_sets, **pins})
     ho = defaults.HO_JAFARI
     mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho.parameters()}]
     activation = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
@@ -311,7 +380,7 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
         "materials": mats,
         "incompressibility": {"method": "mixed", "pressure": "continuous"},
         "fibres": {"rule": "nodal"},
-        "constraints": [{"face_set": fixed, "components": [0, 1, 2], "labels": "face"}],
+        "constraints": constraints,
         "load_steps": {"count": 4, "max_cuts": 6},
         "solver": dict(SOLVER),
         "protocol": "beat",
@@ -335,7 +404,11 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
         },
         "metadata": {
             **choices.metadata,
-            "valve_planes": f"face set {fixed!r} fixed (positions and in-plane derivatives)",
+            "valve_planes": (
+                f"face set {fixed!r} fixed (positions and in-plane derivatives)"
+                if choices.valve_plane == "fixed"
+                else f"face set {fixed!r} sliding (normal component held; apex and one node pinned in plane)"
+            ),
         },
     }
     return SimulationRequest.from_dict(data).to_dict()
@@ -346,10 +419,12 @@ __all__ = [
     "SOLVER",
     "VALVE_ANNULI",
     "VALVE_PLANE_FACE_SETS",
+    "VALVE_PLANE_MOTIONS",
     "BeatChoices",
     "build_beat_request",
     "estimated_cpu_s",
     "steps_per_beat",
+    "valve_plane_constraints",
     "valve_plane_face_set",
     "with_beat_fibres",
 ]

@@ -14,7 +14,7 @@ import argparse
 import json
 
 from shared import document_files
-from shared.beat_request import BeatChoices, build_beat_request
+from shared.beat_request import VALVE_PLANE_MOTIONS, BeatChoices, build_beat_request
 from shared.mesh_document import MeshDocument
 from shared.templates.resolution import LEVELS, RESOLUTIONS, resolution_options
 
@@ -46,6 +46,7 @@ def choices(args: argparse.Namespace) -> BeatChoices:
         infarct_set=args.infarct_set,
         infarct_scale=args.infarct_scale,
         fixed_face_set=args.fixed_face_set,
+        valve_plane=args.valve_plane,
         prerun_beats=args.prerun_beats,
         fit=args.fit,
         state_every_ms=args.state_every_ms,
@@ -83,6 +84,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--infarct-set", help="element set of the infarct (none: a healthy heart)")
     p.add_argument("--infarct-scale", type=float, default=_D.infarct_scale, help="infarct contractility")
     p.add_argument("--fixed-face-set", help="face set held fixed (default: the valve plane)")
+    p.add_argument(
+        "--valve-plane",
+        choices=VALVE_PLANE_MOTIONS,
+        default=_D.valve_plane,
+        help="fixed: the face trace held; sliding: only its normal component (the ring may contract)",
+    )
     p.add_argument("--prerun-beats", type=int, default=_D.prerun_beats, help="0D pre-run beats")
     p.add_argument("--fit", choices=("none", "first-beat", "every-beat"), default=_D.fit)
     p.add_argument("--state-every-ms", type=float, default=_D.state_every_ms, help="playback states (ms)")
