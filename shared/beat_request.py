@@ -106,6 +106,9 @@ class BeatChoices:
         Per-region Holzapfel–Ogden laws on top of the defaults (kPa and exponents).
     helix_deg : (float, float)
         Fibre helix angle (degrees) at the endocardium and the epicardium.
+    transverse_directions : str
+        Cross-fibre directions of the active stress's transverse fraction: ``sheet_and_normal``
+        or ``sheet`` (the in-plane cross-fibre direction only; ``beat.active``).
     metadata : dict
         Provenance written into the request (not part of its digest).
     """
@@ -128,6 +131,7 @@ class BeatChoices:
     state_every_ms: float = 10.0
     materials: tuple[tuple[str, dict[str, float]], ...] = ()
     helix_deg: tuple[float, float] = (60.0, -60.0)
+    transverse_directions: str = defaults.ACTIVE.transverse_directions
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -369,6 +373,8 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
         "sigma_scale": float(choices.sigma_scale),
         "transverse_fraction": defaults.ACTIVE.transverse_fraction,
     }
+    if choices.transverse_directions != defaults.ACTIVE.transverse_directions:
+        active["transverse_directions"] = choices.transverse_directions
     if choices.infarct_set is not None:
         active["contractility"] = [
             {"element_set": choices.infarct_set, "scale": float(choices.infarct_scale)}

@@ -96,6 +96,8 @@ BEAT_VERSION = 1
 # Lumens 2009 sarcomere model parameters (../shared/docs/physiology.md §2.1 names)
 LUMENS_PARAMETERS = ("sigma_act", "lsc0", "lse_iso", "v_max", "tau_r", "tau_d", "tau_sc", "c_rest", "ls_ref")
 ACTIVE_MODELS = ("lumens", "none")
+# beat.active.transverse_directions (solver_service/mechanics/active_stress.py)
+TRANSVERSE_DIRECTIONS = ("sheet_and_normal", "sheet")
 CIRCULATION_MODELS = ("R1",)
 FE_CHAMBERS = ("lv", "rv", "la", "ra")
 
@@ -567,8 +569,12 @@ def _beat(b: Any) -> dict[str, Any]:
              "onset_s": onset}
         )
     act = require_mapping(b.get("active", {}), "beat.active")
-    _unknown_keys(act, {"model", "parameters", "sigma_scale", "transverse_fraction", "contractility",
-                        "c_update"}, "beat.active")
+    _unknown_keys(act, {"model", "parameters", "sigma_scale", "transverse_fraction",
+                        "transverse_directions", "contractility", "c_update"}, "beat.active")
+    directions = act.get("transverse_directions", ACTIVE.transverse_directions)
+    if directions not in TRANSVERSE_DIRECTIONS:
+        raise DocumentError("beat.active.transverse_directions",
+                            f"must be one of {list(TRANSVERSE_DIRECTIONS)}, got {directions!r}")
     c_update = act.get("c_update", "euler")
     if c_update not in ("euler", "exact"):
         raise DocumentError("beat.active.c_update", f"must be 'euler' or 'exact', got {c_update!r}")
@@ -637,6 +643,8 @@ def _beat(b: Any) -> dict[str, Any]:
             "transverse_fraction": eta,
             "contractility": contractility,
             "c_update": c_update,
+            # only when chosen: the requests written before the option keep their digest
+            **({} if directions == ACTIVE.transverse_directions else {"transverse_directions": directions}),
         },
         "circulation": {
             "model": cmodel,

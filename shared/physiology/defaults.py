@@ -70,11 +70,15 @@ class ActiveStress:
         77.8 / 77.8 mL at 0), and 0.02 leaves 1–1.6 kPa of diastolic fibre tension (§2.7).
     transverse_fraction : float
         Fraction of the active stress across the fibres (dimensionless; [J] §2.4: 30 %).
+    transverse_directions : str
+        Which cross-fibre directions carry it: ``sheet_and_normal`` (both, [J]) or ``sheet``
+        (the in-plane cross-fibre direction only; solver_service/mechanics/active_stress.py).
     """
 
     sigma_scale: float = 1.3
     c_rest: float = 0.0
     transverse_fraction: float = 0.3
+    transverse_directions: str = "sheet_and_normal"
 
 
 ACTIVE = ActiveStress()

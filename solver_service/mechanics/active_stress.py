@@ -12,6 +12,15 @@ model of the heartbeat) gives ``sigma(I4)`` and ``dsigma/dI4`` at the current fi
 ``(1 − η) f⊗f + η I = f⊗f + η (s⊗s + n⊗n)``, the same tensor), and
 ``ℂ_act = 2 dS_act/dC = 2 (dsigma/dI4) A ⊗ M``, ``M = f⊗f`` — not major-symmetric
 (physiology.md §2.5), so the assembled tangent is not symmetric.
+
+**Transverse directions** (``beat.active.transverse_directions``, :func:`transverse_tensor`):
+``sheet_and_normal`` (the default, above) puts η on both cross-fibre directions; ``sheet`` only
+on the sheet s, ``A = f⊗f + η s⊗s``. In this project's frames n is the wall normal and s the
+cross-fibre direction in the wall's plane (:mod:`shared.fibres`, the ``land-helix`` rule), so
+``sheet`` is the in-plane cross-fibre active stress measured in biaxial tests of active
+myocardium (Lin & Yin 1998, J Biomech Eng 120:504–517: 40–50 % of the fibre stress in the
+cross-fibre direction of the wall), with no active stress through the wall, which would oppose
+its thickening. A stays independent of the deformation, so the tangent keeps its form.
 """
 
 from __future__ import annotations
@@ -35,6 +44,28 @@ def active_stress_tensor(
     return np.asarray(tension)[..., None, None] * out if np.ndim(tension) else tension * out
 
 
+TRANSVERSE_DIRECTIONS = ("sheet_and_normal", "sheet")
+
+
+def transverse_tensor(
+    frames: NDArray[np.float64], eta: float | NDArray[np.float64], transverse: str = "sheet_and_normal"
+) -> NDArray[np.float64]:
+    """A (..., 3, 3), the direction tensor of the active stress ``S = sigma A`` (module docstring).
+
+    ``frames`` (..., 3, 3) columns f, s, n; ``eta`` scalar or (...) transverse fraction;
+    ``transverse`` one of :data:`TRANSVERSE_DIRECTIONS`.
+    """
+    if transverse not in TRANSVERSE_DIRECTIONS:
+        raise ValueError(f"transverse must be one of {TRANSVERSE_DIRECTIONS}, got {transverse!r}")
+    f = frames[..., 0]
+    eta = np.asarray(eta, dtype=float)
+    M = f[..., :, None] * f[..., None, :]
+    if transverse == "sheet":
+        s = frames[..., 1]
+        return M + eta[..., None, None] * (s[..., :, None] * s[..., None, :])
+    return (1.0 - eta)[..., None, None] * M + eta[..., None, None] * np.eye(3)
+
+
 def fibre_invariant(frames: NDArray[np.float64], C: NDArray[np.float64]) -> NDArray[np.float64]:
     """I4 = f·C f (...,) for frames (..., 3, 3) (fibre = column 0) and C (..., 3, 3)."""
     f = frames[..., 0]
@@ -47,17 +78,18 @@ def active_terms(
     dsigma_dI4: NDArray[np.float64],
     eta: float | NDArray[np.float64] = 0.0,
     with_tangent: bool = True,
+    transverse: str = "sheet_and_normal",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """Active S (..., 3, 3) and Voigt tangent dS/dE (..., 6, 6) (kPa); see the module docstring.
 
     ``frames`` (..., 3, 3) columns f, s, n; ``sigma``, ``dsigma_dI4`` (...) in kPa; ``eta``
-    scalar or (...) transverse fraction. The tangent row index is the stress component,
+    scalar or (...) transverse fraction on the ``transverse`` directions
+    (:func:`transverse_tensor`). The tangent row index is the stress component,
     the column the engineering strain: ``D[v, w] = 2 dsigma a_v m_w`` (M : dE = m · e).
     """
     f = frames[..., 0]
     M = f[..., :, None] * f[..., None, :]
-    eta = np.asarray(eta, dtype=float)
-    A = (1.0 - eta)[..., None, None] * M + eta[..., None, None] * np.eye(3)
+    A = transverse_tensor(frames, eta, transverse)
     S = np.asarray(sigma)[..., None, None] * A
     if not with_tangent:
         return S, None

@@ -69,7 +69,8 @@ class Problem:
     ``active_unit`` (E, q, 3, 3): static active S per unit load fraction (kPa), scaled by λ.
     ``active_law``: deformation-dependent active tension, ``active_law(I4) -> (sigma,
     dsigma_dI4)`` on (E, q) arrays (kPa), evaluated at the Gauss points of the current state
-    and not scaled by λ; ``active_eta`` (scalar or (E, q)) its transverse fraction. Both may
+    and not scaled by λ; ``active_eta`` (scalar or (E, q)) its transverse fraction, on the
+    ``active_transverse`` directions (:func:`.active_stress.transverse_tensor`). Both may
     be set; their stresses add. ``kernel``: "compiled" or "reference".
     """
 
@@ -85,6 +86,7 @@ class Problem:
     assembly_s: float = 0.0  # accumulated by evaluate()
     active_law: ActiveLaw | None = None
     active_eta: float | NDArray[np.float64] = 0.0
+    active_transverse: str = "sheet_and_normal"  # active_stress.TRANSVERSE_DIRECTIONS
     kernel: str = field(default_factory=_default_kernel)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -165,7 +167,9 @@ def _active(problem: Problem, C: NDArray[np.float64], lam: float, with_tangent: 
             raise ValueError("Problem.active_law acts along fibres: Problem.frames is None")
         I4 = fibre_invariant(problem.frames, C)
         sigma, dsigma = problem.active_law(I4)
-        S_law, D_act = active_terms(problem.frames, sigma, dsigma, problem.active_eta, with_tangent)
+        S_law, D_act = active_terms(
+            problem.frames, sigma, dsigma, problem.active_eta, with_tangent, problem.active_transverse
+        )
         S_act = S_law if S_act is None else S_act + S_law
     return S_act, D_act
 

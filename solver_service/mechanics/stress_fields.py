@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from ..fem.dofmap import U_DOFS
 from ..fem.kinematics import deformation_gradient
+from .active_stress import transverse_tensor
 
 
 def fibre_cauchy_stress(
@@ -51,10 +52,8 @@ def fibre_cauchy_stress(
     f0 = problem.frames[..., 0]
     if sigma_f is not None:
         eta = np.broadcast_to(np.asarray(problem.active_eta, dtype=float), (E, q))
-        M = f0[..., :, None] * f0[..., None, :]
-        S += np.asarray(sigma_f)[..., None, None] * (
-            (1.0 - eta)[..., None, None] * M + eta[..., None, None] * np.eye(3)
-        )
+        A = transverse_tensor(problem.frames, eta, getattr(problem, "active_transverse", "sheet_and_normal"))
+        S += np.asarray(sigma_f)[..., None, None] * A
     kind, kappa = problem.volumetric
     if kind != "none":
         Ci = np.linalg.inv(C)

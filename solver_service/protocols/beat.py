@@ -468,6 +468,7 @@ def run_beat(
     T = model.cycle
     lp = model.lumens
     problem.active_eta = model.eta
+    problem.active_transverse = beat["active"].get("transverse_directions", "sheet_and_normal")
 
     if resume is None:
         # 1. 0D pre-run
