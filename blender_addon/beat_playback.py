@@ -23,6 +23,7 @@ from .shared.cycle_events import instants, valve_events
 from .shared.errors import DocumentError
 from .shared.mesh_document import MeshDocument
 from .shared.solution_document import SolutionDocument
+from .shared.topology import exterior_faces
 from .solution_series import BeatSeries, beat_series
 
 BEAT_PROP = "hermite_beat"
@@ -70,22 +71,36 @@ def _ed_index(sol: SolutionDocument, times: np.ndarray) -> int | None:
 
 def regional_rows(doc: MeshDocument, sol: SolutionDocument, bs: BeatSeries) -> list[dict]:
     """The beat's regional table at ES (:mod:`shared.regional`, the analysis of ``hermite-heart
-    regional`` at the solver's Gauss points, without fibres): per AHA segment and infarct / border
-    zone / remote region with wall volume, its key, name, ED wall volume (mL) and the ES
-    circumferential, longitudinal strain and wall thickening relative to ED (%). [] when the
-    beat has no LV axis or instants."""
+    regional`` at the solver's Gauss points): per AHA segment and infarct / border zone / remote
+    region with wall volume, its key, name, ED wall volume (mL) and the ES circumferential,
+    longitudinal strain and wall thickening relative to ED (%). With the mesh's nodal fibre
+    frames also the ES fibre strain (%, key ``fibre``) and, with the beat's ``fibre_stress``
+    Gauss field, the regional fibre stress-strain work (kPa, key ``work_kpa``); a row lacks
+    those keys where they are undefined. [] when the beat has no LV axis or instants."""
+    from .shared import fibres as fib
     from .shared.regional import analyse_states
 
+    fibre = None
+    if fib.FIELD in doc.node_fields:
+        frames, axis = np.asarray(doc.node_fields[fib.FIELD]), fib.recorded_axis(doc)
+
+        def fibre(xi, _X):  # the reference fibre f0 (E, q, 3): the solver's nodal rule
+            return fib.interpolate_frames(frames, doc.elements, xi, axis)[..., 0]
+
+    stress = bs.gauss.get("fibre_stress") if fibre is not None else None
     sel = np.flatnonzero(np.isin(np.asarray(sol.time), bs.times))
     try:
         i_ed, i_es, _ = instants(sol, sel)
-        a = analyse_states(doc, bs.states, bs.times, i_ed, i_es, order=int(bs.gauss_order or 4))
+        a = analyse_states(doc, bs.states, bs.times, i_ed, i_es, order=int(bs.gauss_order or 4),
+                           fibres=fibre, fibre_stress=stress)
     except DocumentError:
         return []
     keys = ("circumferential", "longitudinal", "thickening")
+    extra = {"fibre": "es_fibre_pct", "work_kpa": "work_kpa"}
     return [
         {"segment": r["segment"], "name": r["name"], "volume_ml": float(r["ed_volume_ml"]),
-         **{k: float(r[f"es_{k}_pct"]) for k in keys}, "t_es": a.t_es}
+         **{k: float(r[f"es_{k}_pct"]) for k in keys}, "t_es": a.t_es,
+         **{k: float(r[c]) for k, c in extra.items() if c in r and np.isfinite(r[c])}}
         for r in a.rows()
         if r["ed_volume_ml"] > 0 and all(np.isfinite(r[f"es_{k}_pct"]) for k in keys)
     ]
@@ -185,7 +200,8 @@ def load_beat(
     # region overlays (the same at every state): AHA segments, infarct / border zone / remote
     n = bs.times.size
     computed += [(name, np.broadcast_to(v, (n, v.size)))
-                 for name, v in fields.region_fields(doc, tess.element, tess.xi).items()]
+                 for name, v in fields.region_fields(doc, tess.element, tess.xi, tess.polygons,
+                                                     exterior_faces(doc.elements)[tess.face, 0]).items()]
     for name, values in computed:
         for i in range(values.shape[0]):
             a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")
@@ -301,7 +317,7 @@ def update(preview: bpy.types.Object, frame: float) -> float:
         b = _field_values(mesh, field, min(i + 1, len(meta["times"]) - 1))
         if a is not None and b is not None:
             lo, hi = meta["ranges"][field]
-            rgba = fields.colour_map((1 - w) * a + w * b, lo, hi)
+            rgba = fields.colours(field, (1 - w) * a + w * b, lo, hi)
             # the map's colours are sRGB, as the legend draws them: renders then match the legend
             col.data.foreach_set("color_srgb", rgba.reshape(-1))
             mesh.update()

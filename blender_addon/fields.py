@@ -23,7 +23,7 @@ from .state_sampler import StateSampler
 
 UNITS = {"displacement": "mm", "fibre_strain": "-", "active_tension": "kPa", "fibre_stress": "kPa",
          "circumferential_strain": "%", "longitudinal_strain": "%", "wall_thickening": "%",
-         "aha_segment": "1-17", "infarct_zone": "0 remote, 1 border, 2 infarct"}
+         "aha_segment": "1-17", "infarct_zone": "0 remote, 1 border, 2 infarct, 3 outline"}
 TITLES = {
     "displacement": "Displacement",
     "fibre_strain": "Fibre strain E_ff",
@@ -40,13 +40,45 @@ SIGNED = {"displacement": False, "fibre_strain": True, "active_tension": False, 
           "aha_segment": False, "infarct_zone": False}
 ED_FIELDS = ("circumferential_strain", "longitudinal_strain", "wall_thickening")
 REGION_FIELDS = ("aha_segment", "infarct_zone")
+# ``infarct_zone`` value of the vertices on the infarct's edge, drawn in OUTLINE_RGB whatever the
+# colour map, so the scar's border reads in every engine and follows the beating surface
+OUTLINE = 3.0
+OUTLINE_RGB = (0.0, 0.0, 0.0)
 
 
-def region_fields(doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.float64]
-                  ) -> dict[str, NDArray[np.float64]]:
+def infarct_outline(polygons: NDArray[np.int64], polygon_element: NDArray[np.int64],
+                    infarct: NDArray[np.int64], n_vertices: int) -> NDArray[np.bool_]:
+    """(V,) True at the vertices on the infarct's edge on the surface: those of a polygon in an
+    infarct element and of one outside it.
+
+    ``polygons`` (F, 4) vertex indices (-1 pads a triangle), ``polygon_element`` (F,) the element
+    each polygon lies on, ``infarct`` the infarct's element ids. The tessellation shares a vertex
+    between the faces that meet at it, so the edge is one ring of vertices wide."""
+    inside = np.isin(polygon_element, infarct)
+    seen = np.zeros((2, n_vertices), dtype=bool)
+    for side, polys in ((1, polygons[inside]), (0, polygons[~inside])):
+        v = polys[polys >= 0]
+        seen[side, v] = True
+    return seen[0] & seen[1]
+
+
+def colours(field: str, values: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.float32]:
+    """RGBA (n, 4) of a field's values: :func:`colour_map`, with the infarct outline in
+    :data:`OUTLINE_RGB` on the ``infarct_zone`` overlay."""
+    rgba = colour_map(values, lo, hi)
+    if field == "infarct_zone":
+        rgba[np.asarray(values).reshape(-1) > OUTLINE - 0.5, :3] = OUTLINE_RGB
+    return rgba
+
+
+def region_fields(doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.float64],
+                  polygons: NDArray[np.int64] | None = None,
+                  polygon_element: NDArray[np.int64] | None = None) -> dict[str, NDArray[np.float64]]:
     """Region overlays at points (element (V,), ξ (V, 3)) of the reference mesh (:mod:`shared.segments`):
     ``aha_segment`` (1-17 on the LV, 0 elsewhere; absent without an LV axis) and, with an
-    ``infarct`` element set, ``infarct_zone`` (2 infarct, 1 border zone, 0 remote and non-LV)."""
+    ``infarct`` element set, ``infarct_zone`` (2 infarct, 1 border zone, 0 remote and non-LV;
+    :data:`OUTLINE` on the infarct's edge when the surface's ``polygons`` (F, 4) and the element
+    of each, ``polygon_element`` (F,), are given: :func:`infarct_outline`)."""
     from .shared.errors import DocumentError
     from .shared.geometry import at_points
     from .shared.segments import aha_segments, element_regions, lv_axis, lv_elements
@@ -65,6 +97,8 @@ def region_fields(doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.
         zone = np.zeros(element.size)
         zone[np.isin(element, regions["border_zone"])] = 1.0
         zone[np.isin(element, regions["infarct"])] = 2.0
+        if polygons is not None and polygon_element is not None:
+            zone[infarct_outline(polygons, polygon_element, regions["infarct"], element.size)] = OUTLINE
         out["infarct_zone"] = zone
     return out
 

@@ -141,8 +141,30 @@ def test_region_overlays(addon, beat):
         return out
 
     zone = attr("infarct_zone")
-    assert np.array_equal(zone == 2, np.isin(el, mesh.element_sets["infarct"]))
-    assert set(np.unique(zone).tolist()) == {0.0, 1.0, 2.0}
+    infarct = mesh.element_sets["infarct"]
+    # the outline (3): the vertices shared by a polygon on the infarct and one off it
+    from shared.tessellation import tessellate
+    from shared.topology import exterior_faces
+
+    tess = tessellate(mesh.element_values(), mesh.elements, resolution=3)
+    assert np.array_equal(tess.element, el)  # the preview's own vertices
+    on = np.isin(exterior_faces(mesh.elements)[tess.face, 0], infarct)
+    inside = np.zeros(el.size, bool)
+    outside = np.zeros(el.size, bool)
+    inside[tess.polygons[on][tess.polygons[on] >= 0]] = True
+    outside[tess.polygons[~on][tess.polygons[~on] >= 0]] = True
+    edge = inside & outside
+    assert edge.sum() > 10 and (inside & ~outside).any()  # a ring round the scar, not all of it
+    assert np.array_equal(zone == 3, edge)
+    assert np.array_equal(zone == 2, np.isin(el, infarct) & ~edge)
+    assert set(np.unique(zone).tolist()) == {0.0, 1.0, 2.0, 3.0}
+    # drawn black whatever the colour map; the rest of the scar in the map's colour
+    from hermite_heart import fields
+
+    rgba = fields.colours("infarct_zone", zone.astype(float), 0.0, 3.0)
+    assert np.all(rgba[edge, :3] == 0.0) and np.all(rgba[zone == 2, :3].max(axis=1) > 0.3)
+    assert np.array_equal(fields.colours("aha_segment", zone.astype(float), 0.0, 3.0),
+                          fields.colour_map(zone.astype(float), 0.0, 3.0))
     seg = attr("aha_segment", 5)
     pts = at_points(mesh.element_values(), el, xi.reshape(-1, 3).astype(np.float64))[0]
     assert np.array_equal(seg, aha_segments(pts, lv_axis(mesh)))  # every vertex of this LV is LV

@@ -212,19 +212,28 @@ def test_the_regional_table_is_the_cli_analysis_and_the_panel_shows_it(addon, be
     preview, _ = _loaded(beat, size=(160, 120))
     rows = {r["segment"]: r for r in preview["hermite_beat"]["regional"]}
     mesh, sol = beat
-    # the solver side's analysis (hermite-heart regional, original shared package), fibres off
-    want = {r["segment"]: r for r in analyse(mesh, sol, {"rule": "none"}).rows() if r["ed_volume_ml"] > 0}
+    # the solver side's analysis (hermite-heart regional, original shared package), with the
+    # mesh's nodal fibre frames (the request's rule) and the beat's fibre stress
+    want = {r["segment"]: r for r in analyse(mesh, sol, {"rule": "nodal"}).rows() if r["ed_volume_ml"] > 0}
     assert set(rows) == set(want) and {"infarct", "border_zone", "remote"} <= set(rows)
     for key, r in rows.items():
-        for q in ("circumferential", "longitudinal", "thickening"):
+        for q in ("circumferential", "longitudinal", "thickening", "fibre"):
             assert r[q] == pytest.approx(want[key][f"es_{q}_pct"], rel=1e-9, abs=1e-9)
+        assert r["work_kpa"] == pytest.approx(want[key]["work_kpa"], rel=1e-9, abs=1e-12)
+    # the infarct does less fibre work than the remote wall (docs/regional.md)
+    assert rows["infarct"]["work_kpa"] < rows["remote"]["work_kpa"]
     # the infarct shortens and thickens less than the remote wall (tests/regional, issue 24)
     assert rows["infarct"]["thickening"] < rows["remote"]["thickening"]
     bpy.context.view_layer.objects.active = preview
     layout = _Layout()
     regional_panel.HEART_PT_regional.draw(types.SimpleNamespace(layout=layout), bpy.context)
-    assert layout.labels[1:5] == ["Region", "Circ.", "Long.", "Thick."]
+    assert layout.labels[1:7] == ["Region", "Circ.", "Long.", "Thick.", "Fibre", "Work"]
     r = rows["remote"]
     i = layout.labels.index("remote")
-    assert layout.labels[i + 1 : i + 4] == [f"{r[q]:+.1f}" for q in ("circumferential", "longitudinal",
-                                                                     "thickening")]
+    assert layout.labels[i + 1 : i + 6] == [
+        *(f"{r[q]:+.1f}" for q in ("circumferential", "longitudinal", "thickening", "fibre")),
+        f"{r['work_kpa']:.2f}",
+    ]
+    # without fibres (a mesh with no nodal frames) the fibre and work columns show a dash
+    assert regional_panel.table_lines([{k: v for k, v in r.items() if k not in ("fibre", "work_kpa")}]
+                                      )[0][4:] == ("-", "-")
