@@ -3,7 +3,8 @@
 The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL) beating on the one
 beat-request builder (:func:`shared.beat_request.build_beat_request`): reduced Holzapfel–Ogden of
 Jafari 2019, nodal helix fibres +60° (endocardium) to −60° (epicardium), the Lumens active stress
-with the calibrated ``sigma_scale``, the R1 closed loop with 0D atria and RV, base fixed (all from
+with the calibrated ``sigma_scale`` and its transverse fraction in the wall's plane (``--transverse``),
+the R1 closed loop with 0D atria and RV, base fixed (all from
 :mod:`shared.physiology.defaults`). Options: ``--mesh C
 L T`` element counts, ``--beats N``, ``--dt S``, ``--sigma-scale S``, ``--fit none|first-beat|every-beat``
 (``beat.circulation.fit``: the 0D LV refitted to the FE beat, ``solver_service/protocols/beat.py``);
@@ -35,6 +36,11 @@ SIGMA_SCALE = defaults.ACTIVE.sigma_scale
 # Newton-Krylov (GMRES on the old factor) with rtol 1e-6: on the 8x4x1 LV, 30 systolic steps took
 # 45.8 s against 100.2 s for full Newton at 1e-8 (same script; p and V identical to 4 and 5 digits).
 STRATEGY, RTOL = "newton-krylov", 1e-6
+# The human LV's transverse active stress lies in the wall's plane (``sheet``, not also through
+# the wall; solver_service/mechanics/active_stress.py, docs/regional.md "On the human LV beat"):
+# with it the healthy segments reach the echo ranges of strain, with the through-wall fraction
+# ([J]'s ``sheet_and_normal``, the other templates' default) longitudinal strain was half of normal.
+TRANSVERSE = "sheet"
 
 
 def beat_request(
@@ -51,6 +57,7 @@ def beat_request(
     stabilisation: float = BEAT_STABILISATION_KPA,
     fit: str = "first-beat",
     valve_plane: str = "fixed",
+    transverse: str = TRANSVERSE,
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -79,6 +86,7 @@ def beat_request(
         fit=fit,
         fixed_face_set="base",
         valve_plane=valve_plane,
+        transverse_directions=transverse,
         fe_chambers={"lv": "lv"},
         state_every_ms=state_every_ms,
         metadata={
@@ -107,6 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
     ap.add_argument("--fit", default="first-beat", choices=["none", "first-beat", "every-beat"])
+    ap.add_argument("--transverse", default=TRANSVERSE, choices=["sheet", "sheet_and_normal"],
+                    help="cross-fibre directions of the active stress's transverse fraction")
     ap.add_argument("--valve-plane", default="fixed", choices=["fixed", "sliding"],
                     help="base held: fixed (face trace) or sliding (normal component only)")
     ap.add_argument(
@@ -115,7 +125,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
     req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit,
-                       valve_plane=a.valve_plane)
+                       valve_plane=a.valve_plane, transverse=a.transverse)
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0
