@@ -17,10 +17,9 @@ model of the heartbeat) gives ``sigma(I4)`` and ``dsigma/dI4`` at the current fi
 ``sheet_and_normal`` (the default, above) puts η on both cross-fibre directions; ``sheet`` only
 on the sheet s, ``A = f⊗f + η s⊗s``. In this project's frames n is the wall normal and s the
 cross-fibre direction in the wall's plane (:mod:`shared.fibres`, the ``land-helix`` rule), so
-``sheet`` is the in-plane cross-fibre active stress measured in biaxial tests of active
-myocardium (Lin & Yin 1998, J Biomech Eng 120:504–517: 40–50 % of the fibre stress in the
-cross-fibre direction of the wall), with no active stress through the wall, which would oppose
-its thickening. A stays independent of the deformation, so the tangent keeps its form.
+``sheet`` is the in-plane cross-fibre active stress found in biaxial tests of active
+myocardium (Lin & Yin 1998, J Biomech Eng 120:504–517), with no active stress through the wall,
+which would oppose its thickening (docs/regional.md "On the human LV beat"). A stays independent of the deformation, so the tangent keeps its form.
 """
 
 from __future__ import annotations
