@@ -19,7 +19,8 @@ on the sheet s, ``A = f⊗f + η s⊗s``. In this project's frames n is the wall
 cross-fibre direction in the wall's plane (:mod:`shared.fibres`, the ``land-helix`` rule), so
 ``sheet`` is the in-plane cross-fibre active stress found in biaxial tests of active
 myocardium (Lin & Yin 1998, J Biomech Eng 120:504–517), with no active stress through the wall,
-which would oppose its thickening (docs/regional.md "On the human LV beat"). A stays independent of the deformation, so the tangent keeps its form.
+which would oppose its thickening (docs/regional.md "On the human LV beat"). A stays
+independent of the deformation, so the tangent keeps its form.
 """
 
 from __future__ import annotations
