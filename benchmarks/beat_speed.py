@@ -6,7 +6,8 @@
 Cases (one beat each; the requests are built once, by this tree's builders, and both solvers run
 the same JSON):
 
-- ``lv``: the human LV of ``examples/beat_lv.py`` (6x3x1, its defaults, 1 beat);
+- ``lv``: the human LV of ``examples/beat_lv.py`` (6x3x1, its defaults but ``--transverse
+  sheet_and_normal``, 1 beat);
 - ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
   --quick``'s healthy request);
 - ``4ch``: the four-chamber reproduction default (``reproduce jafari2019 --quick``'s healthy request).
@@ -44,7 +45,9 @@ def build_request(case: str) -> dict:
         sys.path.insert(0, str(ROOT / "examples"))
         from beat_lv import beat_request
 
-        return beat_request((6, 3, 1), beats=1)
+        # the transverse active stress through the wall too (the LV's old default): the old tree's
+        # request parser does not know beat.active.transverse_directions
+        return beat_request((6, 3, 1), beats=1, transverse="sheet_and_normal")
     from solver_service.reproduction import jafari2019 as jf
 
     opts = jf.Options(
