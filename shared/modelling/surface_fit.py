@@ -39,6 +39,10 @@ from ..topology import FACE_LOCAL_NODES, face_xi
 from .surface_projection import project_to_mesh
 
 FloatArray = NDArray[np.float64]
+# how far (scaled Jacobian, -) an element already below the quality floor may fall in one update
+# of the local backtracking: its neighbours' motion still reaches it through the stencil
+LOCAL_SLACK = 0.02
+LOCAL_HALVINGS = 20  # the update near a bad element shrinks to about 1e-6 at most
 
 
 @dataclass(frozen=True)
@@ -168,6 +172,16 @@ def fit_to_surface(
     )
 
 
+def _nearest(queries: FloatArray, points: FloatArray, chunk: int = 512) -> NDArray[np.int64]:
+    """Index (Q,) of the nearest of ``points`` (P, 3) to each of ``queries`` (Q, 3), chunked."""
+    pp = np.einsum("ij,ij->i", points, points)
+    out = np.empty(queries.shape[0], dtype=np.int64)
+    for s in range(0, queries.shape[0], chunk):
+        q = queries[s : s + chunk]
+        out[s : s + chunk] = np.argmin(pp[None, :] - 2.0 * q @ points.T, axis=1)
+    return out
+
+
 def fit_to_surfaces(
     control: ControlMesh,
     targets: Sequence[tuple[str, ArrayLike, ArrayLike]],
@@ -179,6 +193,8 @@ def fit_to_surfaces(
     fixed_nodes: ArrayLike | None = None,
     fixed_dofs: ArrayLike | None = None,
     min_scaled_jacobian: float = 0.0,
+    backtrack: str = "global",
+    two_way: float = 0.0,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -194,6 +210,17 @@ def fit_to_surfaces(
     (what the valve planes need) while the rim slides in it. ``min_scaled_jacobian``: an update
     is shortened (halved, at most four times) until the derived mesh's minimum scaled Jacobian is
     at least this or the current one, whichever is less; 0 only refuses inverted elements.
+    ``backtrack``: ``"global"`` shortens the whole update as just said; ``"local"`` instead halves
+    the update only at the nodes of the elements that fall below the floor (and of two rings of
+    elements round them), up to twenty times, so that a few bad elements near a fold do not
+    stop the rest of the mesh from moving. An element already below the floor when the fit starts
+    may lose at most :data:`LOCAL_SLACK` of its scaled Jacobian over the whole fit.
+    ``two_way`` (>= 0): weight of a second data term, target -> surface: every target vertex pulls
+    the nearest surface sample towards it (``two_way`` times the samples-to-vertices ratio per row,
+    so 1 weighs both directions alike). The one-way term only pulls the surface onto the nearest
+    target; it never moves the surface towards a part of the target that it does not yet cover
+    (a chamber's far wall, an outflow tract), which the second term does. The reported RMS and
+    max stay the one-way surface -> target distances.
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -212,6 +239,10 @@ def fit_to_surfaces(
         raise DocumentError("iterations", f"must be in 1..100, got {iterations}")
     if not smoothing >= 0:
         raise DocumentError("smoothing", f"must be >= 0, got {smoothing}")
+    if not two_way >= 0:
+        raise DocumentError("two_way", f"must be >= 0, got {two_way}")
+    if backtrack not in ("global", "local"):
+        raise DocumentError("backtrack", f"must be 'global' or 'local', got {backtrack!r}")
     surfaces = [(name, np.asarray(V, dtype=np.float64), np.asarray(T)) for name, V, T in targets]
     N = control.n_nodes
     L = laplacian(control.hexes, N)
@@ -230,6 +261,7 @@ def fit_to_surfaces(
     per_target: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
     current = control
     mesh, quality = derive(current)
+    sj_start = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
     for it in range(int(iterations) + 1):
         dist_all, res_all, W_rows = [], [], []
         values = mesh.element_values()  # once per derivation, shared by every fitted face set
@@ -245,7 +277,12 @@ def fit_to_surfaces(
             dist_all.append(dist)
             res_all.append(proj - pts)
             W_rows.append(W)
-        dist = np.concatenate(dist_all)
+            if two_way > 0:
+                near = _nearest(V, pts)
+                wt = np.sqrt(two_way * pts.shape[0] / V.shape[0])
+                res_all.append(wt * (V - pts[near]))
+                W_rows.append(wt * W[near])
+        dist = np.concatenate(dist_all)  # the one-way distances only
         rms_hist.append(float(np.sqrt(np.mean(dist**2))))
         max_hist.append(float(dist.max()))
         if progress is not None:
@@ -270,6 +307,32 @@ def fit_to_surfaces(
         def bad(q: QualityReport, floor: float = floor) -> bool:
             return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
 
+        if backtrack == "local":
+            # per element: stay at or above the floor, or, if it started the fit below it,
+            # within LOCAL_SLACK of where it started (the subdivision stencil reaches two rings,
+            # so a still node's element still changes a little); and never inverted
+            allowed = np.minimum(float(min_scaled_jacobian), sj_start - LOCAL_SLACK)
+            allowed = np.maximum(allowed, 1e-3)
+            scale = np.ones(N)
+            ok = False
+            for _ in range(LOCAL_HALVINGS):
+                sj = np.asarray(t_quality.min_scaled_jacobian)
+                low = np.flatnonzero(sj < allowed)
+                if low.size == 0 and not t_quality.inverted:
+                    ok = True
+                    break
+                low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
+                nodes = np.unique(current.hexes[low])
+                for _ring in range(2):  # the subdivision stencil's reach: two rings of elements
+                    near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
+                    nodes = np.unique(current.hexes[near])
+                scale[nodes] *= 0.5
+                trial = replace(current, nodes=current.nodes + scale[:, None] * delta)
+                t_mesh, t_quality = derive(trial)
+            if not ok:
+                break
+            current, mesh, quality = trial, t_mesh, t_quality
+            continue
         step = 1.0
         while bad(t_quality) and step > 1.0 / 16:
             # keep every element valid: shorten the update until no element inverts (or drops

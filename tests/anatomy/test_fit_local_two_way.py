@@ -1,0 +1,97 @@
+"""fit_to_surfaces' local quality backtracking and its two-way (target -> surface) data term."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shared.errors import DocumentError
+from shared.modelling.surface_fit import LOCAL_SLACK, fit_to_surfaces
+from shared.modelling.surface_projection import project_to_mesh
+from shared.modelling.surface_target import face_grid_points
+from shared.subdivision.derive import derive
+from shared.templates import template_control_mesh
+
+
+def _ellipsoid(rs, rl, nu=40, nv=80):
+    """A triangulated ellipsoid (rs, rs, rl) about the origin (as in test_fit_constraints)."""
+    u = np.linspace(0, np.pi, nu + 1)[1:-1]
+    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
+    U, W = np.meshgrid(u, v, indexing="ij")
+    pts = np.stack([rs * np.sin(U) * np.cos(W), rs * np.sin(U) * np.sin(W), rl * np.cos(U)], -1).reshape(
+        -1, 3
+    )
+    n = nu - 1
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(nv), indexing="ij")
+    a, b = i * nv + j, i * nv + (j + 1) % nv
+    tris = np.concatenate(
+        [np.stack([a, a + nv, b], -1).reshape(-1, 3), np.stack([b, a + nv, b + nv], -1).reshape(-1, 3)]
+    )
+    pts = np.vstack([pts, [[0, 0, rl], [0, 0, -rl]]])
+    jj = np.arange(nv)
+    caps = [
+        np.stack([np.full(nv, n * nv), jj, (jj + 1) % nv], 1),
+        np.stack([np.full(nv, n * nv + 1), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1),
+    ]
+    return pts, np.vstack([tris, *caps])
+
+
+def _disc(centre_x: float, radius: float = 3.0, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A flat disc (two rings round a centre) in the plane x = centre_x."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    V = [[centre_x, 0.0, 0.0]]
+    for r in (radius / 2, radius):
+        V += [[centre_x, r * np.cos(t), r * np.sin(t)] for t in a]
+    i = np.arange(n)
+    j = (i + 1) % n
+    T = np.vstack(
+        [
+            np.stack([np.zeros(n, int), 1 + i, 1 + j], 1),
+            np.stack([1 + i, 1 + n + i, 1 + j], 1),
+            np.stack([1 + j, 1 + n + i, 1 + n + j], 1),
+        ]
+    )
+    return np.array(V), T
+
+
+def test_two_way_term_pulls_the_surface_towards_target_parts_it_does_not_cover():
+    """The target is the LV endocardium's ellipsoid plus a disc 7 mm beyond its equator. The
+    one-way fit projects every surface sample onto the nearer ellipsoid and leaves the disc 5.6 mm
+    away; with the two-way term the disc's vertices pull the nearest samples out to it. The bound
+    (mean disc distance under half the one-way one) is far from both measured values (5.64 and
+    1.38 mm), so it tests the term, not round-off."""
+    c = template_control_mesh("lv-ellipsoid")
+    V, T = _ellipsoid(8.5, 19.0)
+    D, TD = _disc(14.0)
+    VV, TT = np.vstack([V, D]), np.vstack([T, TD + len(V)])
+    gaps = {}
+    for tw in (0.0, 1.0):
+        r = fit_to_surfaces(c, [("endocardium", VV, TT)], iterations=6, two_way=tw)
+        P = face_grid_points(r.mesh, r.mesh.face_sets["endocardium"], 8)
+        gaps[tw] = float(np.min(np.linalg.norm(D[:, None] - P[None], axis=-1), axis=1).mean())
+        if tw == 0.0:  # without the term the fit is the plain ellipsoid fit (sub-0.01 mm)
+            _, d = project_to_mesh(P, V, T)
+            assert np.sqrt(np.mean(d**2)) < 0.01
+    assert gaps[0.0] > 5.0
+    assert gaps[1.0] < 0.5 * gaps[0.0], gaps
+    with pytest.raises(DocumentError) as e:
+        fit_to_surfaces(c, [("endocardium", V, T)], two_way=-1.0)
+    assert e.value.path == "two_way"
+
+
+def test_local_backtracking_bounds_every_element():
+    """With an unreachable floor (1.0) the local backtracking may not let any element fall more
+    than LOCAL_SLACK below where it started, and inverts none; the elements away from the bad ones
+    still move, so the fit still gets closer (the global backtracking's floor at 1.0 only lets
+    through updates that lower no element at all)."""
+    c = template_control_mesh("lv-ellipsoid")
+    _, q0 = derive(c)
+    V, T = _ellipsoid(9.5, 15.0)  # a squat target, which lowers the quality if left free
+    r = fit_to_surfaces(c, [("endocardium", V, T)], iterations=3, min_scaled_jacobian=1.0, backtrack="local")
+    sj0, sj = np.asarray(q0.min_scaled_jacobian), np.asarray(r.quality.min_scaled_jacobian)
+    assert not r.quality.inverted
+    assert np.all(sj >= np.minimum(1.0, sj0 - LOCAL_SLACK) - 1e-12), float(np.min(sj - sj0))
+    assert r.rms[-1] < 0.8 * r.rms[0], r.summary()
+    with pytest.raises(DocumentError) as e:
+        fit_to_surfaces(c, [("endocardium", V, T)], backtrack="sideways")
+    assert e.value.path == "backtrack"
