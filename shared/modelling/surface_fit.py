@@ -43,6 +43,9 @@ FloatArray = NDArray[np.float64]
 # of the local backtracking: its neighbours' motion still reaches it through the stencil
 LOCAL_SLACK = 0.02
 LOCAL_HALVINGS = 20  # the update near a bad element shrinks to about 1e-6 at most
+# rings of elements round a bad one whose nodes are slowed with it (three slowed too much of the
+# coarse four-chamber start: its fit stalled higher)
+LOCAL_RINGS = 2
 
 
 @dataclass(frozen=True)
@@ -323,7 +326,7 @@ def fit_to_surfaces(
                     break
                 low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
                 nodes = np.unique(current.hexes[low])
-                for _ring in range(2):  # the subdivision stencil's reach: two rings of elements
+                for _ring in range(LOCAL_RINGS):
                     near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
                     nodes = np.unique(current.hexes[near])
                 scale[nodes] *= 0.5

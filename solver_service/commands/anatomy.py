@@ -4,8 +4,10 @@
     scaffoldmaker's human biventricular (or four-chamber) scaffold as target surfaces (mm), LV
     cavity scaled to a normal adult EDV; ``--stl-dir`` also writes each surface as an STL file
     (for ``model fit``)
-``anatomy fit [--target TARGET.npz] --out CONTROL.json``
-    the biventricular control mesh fitted to it (what ``shared/templates/data/`` stores)
+``anatomy fit [--target TARGET.npz] [--heart biventricular|four-chamber] --out CONTROL.json``
+    the biventricular control mesh fitted to it (what ``shared/templates/data/`` stores); with
+    ``--heart four-chamber`` the four-chamber fit (:mod:`solver_service.anatomy.four_chamber_fit`),
+    which does not reach the template's bounds yet (docs/anatomy.md)
 
 Needs ``scaffoldmaker`` (installed with the service); the numerics are in
 :mod:`solver_service.anatomy` and :mod:`shared.modelling`.
@@ -66,9 +68,21 @@ def run_target(args: argparse.Namespace) -> int:
 
 def run_fit(args: argparse.Namespace) -> int:
     from ..anatomy.biventricular_fit import fit_biventricular
+    from ..anatomy.four_chamber_fit import fit_four_chamber
 
-    target = _target(args.target)
-    result = fit_biventricular(
+    if not 1 <= args.iterations <= 100:
+        raise UserError(f"--iterations: must be in 1..100, got {args.iterations}")
+    target = _target(args.target, heart=args.heart)
+    needed = {"four-chamber": ("la_endocardium", "ra_endocardium")}.get(args.heart, ())
+    missing = [
+        n for n in ("lv_endocardium", "rv_endocardium", "epicardium", *needed) if n not in target.names
+    ]
+    if missing:
+        raise UserError(
+            f"--target: the {args.heart} fit needs the surfaces {missing}; the target has {target.names}"
+        )
+    fit = fit_four_chamber if args.heart == "four-chamber" else fit_biventricular
+    result = fit(
         target,
         iterations=args.iterations,
         progress=lambda it, rms, mx: print(f"iteration {it}: RMS {rms:.4g} mm, max {mx:.4g} mm", flush=True),
@@ -103,8 +117,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     t.add_argument("--stl-dir", help="also write each surface as DIR/NAME.stl")
     t.set_defaults(func=run_target)
-    f = a.add_parser("fit", help="fit the biventricular control mesh to a target")
+    f = a.add_parser("fit", help="fit the biventricular (or four-chamber) control mesh to a target")
     f.add_argument("--target", help="target document (default: generate the human one now)")
+    f.add_argument(
+        "--heart",
+        choices=("biventricular", "four-chamber"),
+        default="biventricular",
+        help="which control mesh (and, without --target, which scaffold) to fit",
+    )
     f.add_argument("--iterations", type=int, default=40)
     f.add_argument("--out", required=True, help="control-mesh document, .json or .npz")
     f.set_defaults(func=run_fit)

@@ -1,0 +1,252 @@
+"""The human four-chamber fit: its target's orifices, a start placed on them, and the fit.
+
+Not yet a template: the fit does not reach the issue's bounds (docs/anatomy.md, "The
+four-chamber fit"). What is here:
+
+* :func:`orifice_rings`: every open rim of the target's surfaces (scaffoldmaker "3D Heart 1",
+  Human 1, :func:`~solver_service.anatomy.scaffold_target.four_chamber_target`) as a ring,
+  named by the rule in its docstring: the centre, mean radius and plane normal of the mitral,
+  aortic, tricuspid and pulmonary rings, the four pulmonary veins and the two venae cavae. These
+  are the sizes and places a four-chamber layout's rounded rings must have.
+* :func:`start_control`: our idealised four-chamber control mesh (the coarse one: k 4, rows
+  5/4, 230 hexahedra; RV half-angle 45 degrees, the target's RV span about the LV axis) sized to
+  the target's LV like the biventricular start, then warped by a thin-plate spline
+  (:func:`thin_plate_warp`) that puts its mitral ring on the target's (centre and radius), lifts
+  the atria's tops by the shift of the target's atrial centroids, and moves the RV free wall by
+  the RV centroid's shift across the axis. Its derived mesh has no inverted element.
+* :func:`fit_four_chamber`: :func:`shared.modelling.surface_fit.fit_to_surfaces` on all five
+  surfaces together (LV, RV, LA, RA endocardia and the epicardium), the AV plane's nodes held in
+  z = 0, with the local quality backtracking and the two-way data term.
+
+The capsule-and-sheet topology of :mod:`shared.templates.four_chamber` puts the aortic orifice
+in the LV's side wall two rows below the AV plane and the RA as a sheet over the LA's septal
+side; the target has its aortic ring at the top of the LV beside the mitral ring and an RA that
+reaches 45 mm to the side of the tricuspid ring (towards its IVC). The fit's largest misfits are
+exactly there, which is why this start is a measurement, not the template.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shared.modelling.surface_fit import FitResult, fit_to_surfaces
+from shared.modelling.surface_target import SurfaceTarget, surface_distances
+from shared.subdivision.control_mesh import ControlMesh
+from shared.templates.four_chamber import four_chamber_control
+from shared.topology import FACE_LOCAL_NODES
+
+FloatArray = NDArray[np.float64]
+SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium")
+QUALITY_FLOOR = 0.2  # the issue's bar for the derived mesh
+# the coarse idealised four-chamber resolution; the RV spans about +-45 degrees round the LV axis
+# in the target (tricuspid centre at -39, pulmonary at +60 degrees)
+START = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
+VEINS = ("pv_1", "pv_2", "pv_3", "pv_4")
+
+
+@dataclass(frozen=True)
+class Ring:
+    """An open rim of a target surface, as a ring.
+
+    Attributes
+    ----------
+    centre : (3,) float
+        Mean of the rim's vertices (mm).
+    radius : float
+        Their mean distance from the centre (mm).
+    normal : (3,) float
+        Unit normal of their least-squares plane (sign arbitrary).
+    points : (n, 3) float
+        The rim's vertices (mm).
+    """
+
+    centre: FloatArray
+    radius: float
+    normal: FloatArray
+    points: FloatArray
+
+
+def rim_loops(triangles: NDArray[np.int64]) -> list[NDArray[np.int64]]:
+    """The vertex ids of each open rim of a triangle surface: edges used by one triangle, grouped
+    into connected loops."""
+    T = np.asarray(triangles, dtype=np.int64)
+    e = np.sort(np.vstack([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    edges = uniq[counts == 1]
+    adjacency: dict[int, list[int]] = {}
+    for a, b in edges.tolist():
+        adjacency.setdefault(a, []).append(b)
+        adjacency.setdefault(b, []).append(a)
+    seen: set[int] = set()
+    loops = []
+    for start in sorted(adjacency):
+        if start in seen:
+            continue
+        stack, comp = [start], []
+        while stack:
+            v = stack.pop()
+            if v in seen:
+                continue
+            seen.add(v)
+            comp.append(v)
+            stack.extend(adjacency[v])
+        loops.append(np.array(sorted(comp), dtype=np.int64))
+    return loops
+
+
+def _ring(points: FloatArray) -> Ring:
+    c = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - c)
+    return Ring(c, float(np.linalg.norm(points - c, axis=1).mean()), vt[2], points)
+
+
+def orifice_rings(target: SurfaceTarget) -> dict[str, Ring]:
+    """The target's orifices, named: on the LV endocardium the larger rim is the mitral ring and
+    the other the aortic; on the RV the larger the tricuspid and the other the pulmonary; the RA's
+    rims other than the tricuspid (radius under 15 mm) are the venae cavae, the higher (z) the
+    SVC; the LA's four such rims are the pulmonary veins ``pv_1..4``, numbered by angle round the
+    LA's centroid seen from above (from the +x axis, anticlockwise). Raises ValueError when a
+    surface does not have the rims this needs."""
+
+    def rings(name: str) -> list[Ring]:
+        V, T = target.vertices[name], target.triangles[name]
+        return [_ring(V[loop]) for loop in rim_loops(T)]
+
+    out: dict[str, Ring] = {}
+    for surface, big, small in (
+        ("lv_endocardium", "mitral", "aortic"),
+        ("rv_endocardium", "tricuspid", "pulmonary"),
+    ):
+        r = sorted(rings(surface), key=lambda q: -q.radius)
+        if len(r) != 2:
+            raise ValueError(f"target {surface}: expected 2 rims (valve rings), found {len(r)}")
+        out[big], out[small] = r
+    ra = sorted((q for q in rings("ra_endocardium") if q.radius < 15.0), key=lambda q: -q.centre[2])
+    if len(ra) != 2:
+        raise ValueError(f"target ra_endocardium: expected 2 caval rims, found {len(ra)}")
+    out["svc"], out["ivc"] = ra
+    la = [q for q in rings("la_endocardium") if q.radius < 15.0]
+    if len(la) != 4:
+        raise ValueError(f"target la_endocardium: expected 4 pulmonary-vein rims, found {len(la)}")
+    c = target.vertices["la_endocardium"].mean(axis=0)
+    la.sort(key=lambda q: np.mod(np.arctan2(q.centre[1] - c[1], q.centre[0] - c[0]), 2 * np.pi))
+    out.update(zip(VEINS, la, strict=True))
+    return out
+
+
+def thin_plate_warp(sources: FloatArray, displacements: FloatArray, points: FloatArray) -> FloatArray:
+    """Displacement (P, 3) at ``points`` of the 3-D thin-plate spline (kernel r, plus an affine
+    part) that moves each of ``sources`` (n, 3) by its row of ``displacements`` (n, 3), exactly.
+
+    The kernel |x - y| is the biharmonic Green's function in 3-D, so the warp is the smoothest
+    (least bending energy) one through the landmarks; the affine part carries a global shift,
+    turn or stretch without bending.
+    """
+    S = np.asarray(sources, dtype=np.float64)
+    n = S.shape[0]
+    K = np.linalg.norm(S[:, None] - S[None], axis=-1)
+    P = np.hstack([np.ones((n, 1)), S])
+    A = np.block([[K, P], [P.T, np.zeros((4, 4))]])
+    w = np.linalg.solve(A, np.vstack([displacements, np.zeros((4, 3))]))
+    X = np.asarray(points, dtype=np.float64)
+    return (
+        np.linalg.norm(X[:, None] - S[None], axis=-1) @ w[:n] + np.hstack([np.ones((len(X), 1)), X]) @ w[n:]
+    )
+
+
+def _face_nodes(control: ControlMesh, face_set: str) -> NDArray[np.int64]:
+    f = control.face_sets[face_set]
+    return np.unique(control.hexes[f[:, 0][:, None], FACE_LOCAL_NODES[f[:, 1]]])
+
+
+def sized_control(target: SurfaceTarget) -> ControlMesh:
+    """The idealised coarse four-chamber control mesh with its LV sized to the target's (the AV
+    plane z = 0; semi-axes from the endo- and epicardial apex depths and the LV endocardium's
+    mean radius near the base, the epicardium's on the LV's free-wall side, x < 0)."""
+    axes = []
+    for name in ("lv_endocardium", "epicardium"):
+        V = target.vertices[name]
+        V = V[V[:, 2] < 0.0]  # the ventricles (the atria are above the AV plane)
+        depth = -float(V[:, 2].min())
+        near_base = V[V[:, 2] > -0.1 * depth]
+        if name == "epicardium":
+            near_base = near_base[near_base[:, 0] < 0]
+        axes.append((float(np.mean(np.hypot(near_base[:, 0], near_base[:, 1]))), depth))
+    return four_chamber_control(lv_endo=axes[0], lv_epi=axes[1], base_z=0.0, **START)
+
+
+def start_landmarks(control: ControlMesh, target: SurfaceTarget) -> tuple[FloatArray, FloatArray]:
+    """Landmarks (sources (n, 3), their displacements (n, 3)) of the start's warp (module docstring)."""
+    rings = orifice_rings(target)
+    src, dst = [], []
+    mitral = rings["mitral"]
+    Q = control.nodes[control.node_sets["mitral_annulus"]]
+    cq = Q.mean(axis=0)
+    rq = float(np.linalg.norm(Q - cq, axis=1).mean())
+    src.append(Q)
+    dst.append(mitral.centre + (mitral.radius / rq) * (Q - cq))
+    for name in ("la_endocardium", "ra_endocardium", "rv_endocardium"):
+        ids = _face_nodes(control, name)
+        Q = control.nodes[ids]
+        shift = target.vertices[name].mean(axis=0) - Q.mean(axis=0)
+        if name == "rv_endocardium":  # across the axis only: the RV's depth is the LV's
+            shift[2] = 0.0
+            pick = ids[np.argsort(-Q[:, 0])[:3]]  # the free wall's outermost nodes
+        else:
+            pick = ids[np.argsort(-Q[:, 2])[:3]]  # the atrium's top
+        src.append(control.nodes[pick])
+        dst.append(control.nodes[pick] + shift)
+    apex = int(np.argmin(control.nodes[:, 2]))  # the apex stays
+    src.append(control.nodes[[apex]])
+    dst.append(control.nodes[[apex]])
+    S = np.vstack(src)
+    return S, np.vstack(dst) - S
+
+
+def start_control(target: SurfaceTarget) -> ControlMesh:
+    """:func:`sized_control` warped onto the target's mitral ring and chamber centroids."""
+    control = sized_control(target)
+    S, D = start_landmarks(control, target)
+    return replace(control, nodes=control.nodes + thin_plate_warp(S, D, control.nodes)).validated()
+
+
+def fit_four_chamber(
+    target: SurfaceTarget,
+    iterations: int = 40,
+    smoothing: float = 0.1,
+    two_way: float = 1.0,
+    progress=None,
+) -> FitResult:
+    """Fit :func:`start_control` to the target's five surfaces together (module docstring)."""
+    start = start_control(target)
+    av = start.node_sets["av_plane"]
+    result = fit_to_surfaces(
+        start,
+        [(name, target.vertices[name], target.triangles[name]) for name in SURFACES],
+        iterations=iterations,
+        smoothing=smoothing,
+        tol=1e-4,
+        fixed_dofs=np.stack([av, np.full(av.size, 2)], axis=1),
+        min_scaled_jacobian=QUALITY_FLOOR,
+        backtrack="local",
+        two_way=two_way,
+        progress=progress,
+    )
+    distances = surface_distances(result.mesh, target, names=list(SURFACES))
+    meta = dict(result.control.metadata)
+    meta["generator"] = "hermite-heart anatomy fit --heart four-chamber"
+    meta["template"] = {"name": "four-chamber", "anatomy": "human", "fit_start": meta["template"]}
+    meta["anatomy"] = {
+        "target": {k: v for k, v in target.metadata.items() if k != "groups"},
+        "fit_iterations": len(result.rms) - 1,
+        "min_scaled_jacobian": float(np.min(result.quality.min_scaled_jacobian)),
+        "distances_mm": {
+            k: {m: round(v[m], 3) for m in ("rms", "max", "rms_back", "max_back")}
+            for k, v in distances.items()
+        },
+    }
+    control = replace(result.control, nodes=np.round(result.control.nodes, 4), metadata=meta).validated()
+    return replace(result, control=control)

@@ -1,0 +1,116 @@
+"""The human four-chamber fit's pieces: rims as rings, the thin-plate warp, the start, the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from solver_service.anatomy.four_chamber_fit import rim_loops, thin_plate_warp
+
+
+def _tube(n: int = 16, rows: int = 4) -> np.ndarray:
+    """Triangles of an open cylinder: n vertices round, rows + 1 rings, two open rims."""
+    i = np.arange(n)
+    tris = []
+    for r in range(rows):
+        a, b = r * n + i, r * n + (i + 1) % n
+        tris += [np.stack([a, b, a + n], 1), np.stack([b, b + n, a + n], 1)]
+    return np.vstack(tris)
+
+
+def test_rim_loops_of_an_open_tube_are_its_two_end_rings():
+    loops = rim_loops(_tube())
+    assert len(loops) == 2
+    np.testing.assert_array_equal(loops[0], np.arange(16))
+    np.testing.assert_array_equal(loops[1], np.arange(64, 80))
+
+
+def test_thin_plate_warp_is_exact_at_landmarks_and_for_affine_maps():
+    rng = np.random.default_rng(3)
+    S = rng.normal(size=(20, 3)) * 30.0
+    D = rng.normal(size=(20, 3)) * 5.0
+    np.testing.assert_allclose(thin_plate_warp(S, D, S), D, atol=1e-9)  # interpolates
+    # an affine displacement is reproduced everywhere (the spline's affine part), bending none
+    M = np.array([[0.1, -0.2, 0.05], [0.3, 0.0, 0.1], [-0.1, 0.2, -0.05]])
+    t = np.array([1.0, -2.0, 3.0])
+    X = rng.normal(size=(50, 3)) * 40.0
+    np.testing.assert_allclose(thin_plate_warp(S, S @ M.T + t, X), X @ M.T + t, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_orifices_and_the_start_on_the_human_target():
+    """The scaffold's rims, named by the rule, are the rings of its valves and veins: the LA's
+    mitral rim is the LV's (the same vertices, to round-off), and each ring's size is in the
+    adult range we state in docs/anatomy.md. The start's warp puts its mitral nodes on the
+    target's mitral ring (centre and mean radius exactly: the spline interpolates) and inverts no
+    element."""
+    pytest.importorskip("scaffoldmaker")
+    from shared.subdivision.derive import derive
+    from solver_service.anatomy.four_chamber_fit import orifice_rings, start_control
+    from solver_service.anatomy.scaffold_target import four_chamber_target
+
+    tg = four_chamber_target()
+    rings = orifice_rings(tg)
+    assert set(rings) == {
+        "mitral",
+        "aortic",
+        "tricuspid",
+        "pulmonary",
+        "svc",
+        "ivc",
+        "pv_1",
+        "pv_2",
+        "pv_3",
+        "pv_4",
+    }
+    la_rims = [tg.vertices["la_endocardium"][loop] for loop in rim_loops(tg.triangles["la_endocardium"])]
+    la_mitral = max(la_rims, key=len)
+    assert np.linalg.norm(la_mitral.mean(axis=0) - rings["mitral"].centre) < 1.0
+    assert 15.0 < rings["mitral"].radius < 22.0 and 15.0 < rings["tricuspid"].radius < 22.0
+    assert 9.0 < rings["aortic"].radius < 15.0 and 9.0 < rings["pulmonary"].radius < 15.0
+    assert all(3.0 < rings[f"pv_{i}"].radius < 8.0 for i in range(1, 5))
+    assert rings["svc"].centre[2] > rings["ivc"].centre[2]
+    start = start_control(tg)
+    _, q = derive(start)
+    assert q.ok
+    m = start.nodes[start.node_sets["mitral_annulus"]]
+    np.testing.assert_allclose(m.mean(axis=0), rings["mitral"].centre, atol=1e-6)
+    assert abs(np.linalg.norm(m - m.mean(axis=0), axis=1).mean() - rings["mitral"].radius) < 1e-6
+
+
+def test_fit_refuses_a_target_without_the_atria(tmp_path):
+    """`anatomy fit --heart four-chamber` on a biventricular-only target: one line, no traceback."""
+    u = np.linspace(0.2, 3.0, 6)
+    V = np.stack([np.cos(u), np.sin(u), u], 1)
+    doc = {
+        "format": "hermite-heart-surface-target",
+        "version": 1,
+        "vertices": {n: V.tolist() for n in ("lv_endocardium", "rv_endocardium", "epicardium")},
+        "triangles": {n: [[0, 1, 2], [2, 3, 4]] for n in ("lv_endocardium", "rv_endocardium", "epicardium")},
+    }
+    path = tmp_path / "bv_only.json"
+    path.write_text(json.dumps(doc))
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "solver_service",
+            "anatomy",
+            "fit",
+            "--heart",
+            "four-chamber",
+            "--target",
+            str(path),
+            "--out",
+            str(tmp_path / "x.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 2, p.stderr
+    assert "la_endocardium" in p.stderr and "Traceback" not in p.stderr
