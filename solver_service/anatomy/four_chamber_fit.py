@@ -11,12 +11,13 @@ four-chamber fit"). What is here:
 * :func:`start_control`: our idealised four-chamber control mesh (the coarse one: k 4, rows
   5/4, 230 hexahedra; RV half-angle 45 degrees, the target's RV span about the LV axis) sized to
   the target's LV like the biventricular start, then warped by a thin-plate spline
-  (:func:`thin_plate_warp`) that puts its mitral ring on the target's (centre and radius), lifts
-  the atria's tops by the shift of the target's atrial centroids, and moves the RV free wall by
-  the RV centroid's shift across the axis. Its derived mesh has no inverted element.
+  (:func:`thin_plate_warp`) that puts its mitral ring on the target's (centre and radius), moves
+  the atria's tops by the shift of the target's atrial centroids, and holds every node more
+  than 20 mm below the AV plane. Its derived mesh has no inverted element.
 * :func:`fit_four_chamber`: :func:`shared.modelling.surface_fit.fit_to_surfaces` on all five
   surfaces together (LV, RV, LA, RA endocardia and the epicardium), the AV plane's nodes held in
-  z = 0, with the local quality backtracking and the two-way data term.
+  z = 0, with the local quality backtracking (the two-way data term is there, weight 0 by
+  default: it did not help this fit).
 
 The capsule-and-sheet topology of :mod:`shared.templates.four_chamber` puts the aortic orifice
 in the LV's side wall two rows below the AV plane and the RA as a sheet over the LA's septal
@@ -45,6 +46,7 @@ QUALITY_FLOOR = 0.2  # the issue's bar for the derived mesh
 # in the target (tricuspid centre at -39, pulmonary at +60 degrees)
 START = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
 VEINS = ("pv_1", "pv_2", "pv_3", "pv_4")
+HELD_BELOW = 20.0  # mm below the AV plane: the start's warp leaves these nodes where they are
 
 
 @dataclass(frozen=True)
@@ -179,7 +181,14 @@ def sized_control(target: SurfaceTarget) -> ControlMesh:
 
 
 def start_landmarks(control: ControlMesh, target: SurfaceTarget) -> tuple[FloatArray, FloatArray]:
-    """Landmarks (sources (n, 3), their displacements (n, 3)) of the start's warp (module docstring)."""
+    """Landmarks (sources (n, 3), their displacements (n, 3)) of the start's warp (module docstring).
+
+    The mitral ring's nodes go onto the target's mitral ring (its centre, their mean radius made
+    the ring's); the three highest nodes of each atrium's endocardium move by the shift of the
+    target's atrial centroid; every node more than :data:`HELD_BELOW` mm below the AV plane stays
+    (the sized LV already fits the target's ventricles, and a warp reaching them lowered the
+    start's quality from 0.19 to 0.08 and the LV's fit from 5.8 to 6.8 mm RMS).
+    """
     rings = orifice_rings(target)
     src, dst = [], []
     mitral = rings["mitral"]
@@ -188,20 +197,16 @@ def start_landmarks(control: ControlMesh, target: SurfaceTarget) -> tuple[FloatA
     rq = float(np.linalg.norm(Q - cq, axis=1).mean())
     src.append(Q)
     dst.append(mitral.centre + (mitral.radius / rq) * (Q - cq))
-    for name in ("la_endocardium", "ra_endocardium", "rv_endocardium"):
+    for name in ("la_endocardium", "ra_endocardium"):
         ids = _face_nodes(control, name)
         Q = control.nodes[ids]
         shift = target.vertices[name].mean(axis=0) - Q.mean(axis=0)
-        if name == "rv_endocardium":  # across the axis only: the RV's depth is the LV's
-            shift[2] = 0.0
-            pick = ids[np.argsort(-Q[:, 0])[:3]]  # the free wall's outermost nodes
-        else:
-            pick = ids[np.argsort(-Q[:, 2])[:3]]  # the atrium's top
+        pick = ids[np.argsort(-Q[:, 2])[:3]]  # the atrium's top
         src.append(control.nodes[pick])
         dst.append(control.nodes[pick] + shift)
-    apex = int(np.argmin(control.nodes[:, 2]))  # the apex stays
-    src.append(control.nodes[[apex]])
-    dst.append(control.nodes[[apex]])
+    held = control.nodes[control.nodes[:, 2] < -HELD_BELOW]
+    src.append(held)
+    dst.append(held)
     S = np.vstack(src)
     return S, np.vstack(dst) - S
 
@@ -217,7 +222,7 @@ def fit_four_chamber(
     target: SurfaceTarget,
     iterations: int = 40,
     smoothing: float = 0.1,
-    two_way: float = 1.0,
+    two_way: float = 0.0,
     progress=None,
 ) -> FitResult:
     """Fit :func:`start_control` to the target's five surfaces together (module docstring)."""
