@@ -63,9 +63,9 @@ states (every ``beat.output.state_every_ms``) and ``load_fraction`` is t / (beat
                                                in version 2 without a bump; older documents
                                                have none)
 
-``beat.resume`` (version 1) is what a beat run stopped between time steps needs to go on
-exactly as if it had not stopped (``run_beat(..., resume_from=partial)``): the time loop's
-scalars ``t``, ``step``, ``dt_prev``, ``dt_last`` (null before the first step), ``cut`` (null
+``beat.resume`` (version 2; version 1 is read too) is what a beat run stopped between time
+steps needs to go on exactly as if it had not stopped (``run_beat(..., resume_from=partial)``):
+the time loop's scalars ``t``, ``step``, ``dt_prev``, ``dt_last`` (null before the first step), ``cut`` (null
 or the halved step after a failed attempt), ``cuts``, ``valve_changed``, ``next_sample``,
 ``scale`` (the residual scale of the coupled Newton), the current beat's accumulators
 ``beat_index``, ``beat_steps``, ``beat_newton_iterations``, ``beat_factorisations``,
@@ -75,8 +75,10 @@ predictor; null before the first step), optionally ``x_prev2``/``P_prev2``/``dt_
 state before those, for the quadratic predictor; null or absent when it does not apply) and
 ``smooth`` (steps since the last valve event), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
 null without Lumens) and ``circulation`` {``t``, ``volumes``, ``pressures``, ``flows``
-(len(compartments) / len(flows)), ``valves`` (len(valves), bools)}. The series, states and
-per-beat metrics so far are the document's own fields.
+(len(compartments) / len(flows)), ``valves`` (len(valves), bools)}; version 2 adds ``ejected``
+{chamber: s} (the last state with each chamber's outflow valve open; a version-1 reader rebuilds
+it from the valve series). The series, states and per-beat metrics so far are the document's own
+fields (solver_service/protocols/beat_state.py writes and reads the block).
 """
 
 from __future__ import annotations
@@ -299,7 +301,8 @@ def _gauss_fields(d: dict[str, Any], n_steps: int) -> tuple[int, dict[str, NDArr
     return order, out
 
 
-RESUME_VERSION = 1
+RESUME_VERSION = 2
+RESUME_VERSIONS = (1, 2)  # version 1: before issue 27 (no ``ejected``)
 _RESUME_INTS = ("step", "cuts", "beat_index", "beat_steps", "beat_newton_iterations", "beat_factorisations")
 _RESUME_FLOATS = ("t", "dt_prev", "next_sample", "beat_wall_s")
 _RESUME_OPTIONAL = ("dt_last", "cut", "scale")
@@ -309,11 +312,12 @@ def check_resume(beat: dict[str, Any], n_dofs: int) -> dict[str, Any]:
     """Validate ``beat.resume`` (see the module docstring) and return it with numpy arrays."""
     path = "beat.resume"
     r = require_mapping(beat["resume"], path)
-    if r.get("version") != RESUME_VERSION:
-        raise DocumentError(f"{path}.version", f"must be {RESUME_VERSION}, got {r.get('version')!r}")
+    version = r.get("version")
+    if isinstance(version, bool) or version not in RESUME_VERSIONS:
+        raise DocumentError(f"{path}.version", f"must be one of {list(RESUME_VERSIONS)}, got {version!r}")
     chambers = require_mapping(beat.get("chambers", {}), "beat.chambers")
     k = len(chambers)
-    out: dict[str, Any] = {"version": RESUME_VERSION}
+    out: dict[str, Any] = {"version": int(version)}
     for key in _RESUME_INTS:
         v = r.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -332,6 +336,11 @@ def check_resume(beat: dict[str, Any], n_dofs: int) -> dict[str, Any]:
     if set(phase) != set(chambers) or not all(isinstance(v, str) for v in phase.values()):
         raise DocumentError(f"{path}.phase", f"must map each FE chamber {sorted(chambers)} to a phase name")
     out["phase"] = dict(phase)
+    if version >= 2:
+        ejected = require_mapping(r.get("ejected"), f"{path}.ejected")
+        if set(ejected) != set(chambers):
+            raise DocumentError(f"{path}.ejected", f"must map each FE chamber {sorted(chambers)} to a time")
+        out["ejected"] = {ch: float(float_array(v, f"{path}.ejected.{ch}", ())) for ch, v in ejected.items()}
     for key, n in (("x", n_dofs), ("P", k)):
         out[key] = float_array(r.get(key), f"{path}.{key}", (n,))
         prev = r.get(f"{key}_prev")

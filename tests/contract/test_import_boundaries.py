@@ -291,8 +291,9 @@ def graph() -> dict[str, list[tuple[int, str]]]:
 
 def test_the_graph_sees_function_level_and_relative_imports(graph):
     # the checks below are only as good as the graph: it must see the arrows that matter
-    beat = {t for _, t in graph["solver_service.protocols.beat"]}
-    assert {"solver_service.mechanics.setup", "solver_service.circulation.r1"} <= beat  # one in a function
+    beat = {t for _, t in graph["solver_service.protocols.beat_model"]}
+    # mechanics.setup is imported in a function
+    assert {"solver_service.mechanics.setup", "solver_service.circulation.parameters"} <= beat
     assert "shared.simulation_request" in {t for _, t in graph["blender_addon.request_builder"]}  # vendored
     circle = {"a": [(3, "b")], "b": [(5, "c")], "c": [(7, "a")], "d": [(1, "a")]}
     assert _cycles(circle) == [["a", "b", "c"]]

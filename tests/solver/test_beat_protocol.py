@@ -213,9 +213,9 @@ def test_failed_steps_are_cut_and_then_reported(coarse, monkeypatch):
     # the last state (2 calls), then the step is halved. Calls 3-4 fail (step 3 is cut once and
     # converges at dt/2); from call 7 on everything fails: step 5 is tried at dt, dt/2, dt/4 and
     # the run fails after max_cuts = 2 cuts. Failed attempts leave no trace in the record.
-    import solver_service.protocols.beat as beat_mod
+    import solver_service.protocols.time_step as step_mod
 
-    real = beat_mod.solve_step
+    real = step_mod.solve_step
     calls = {"n": 0}
 
     def flaky(body, zd, x0, P0, solver, options, **kw):
@@ -226,7 +226,7 @@ def test_failed_steps_are_cut_and_then_reported(coarse, monkeypatch):
             res.converged, res.reason = False, "forced failure (test)"
         return res
 
-    monkeypatch.setattr(beat_mod, "solve_step", flaky)
+    monkeypatch.setattr(step_mod, "solve_step", flaky)
     doc = copy.deepcopy(coarse)
     doc["beat"]["max_cuts"] = 2
     sol, seen = _run(doc)

@@ -151,7 +151,7 @@ def test_resumed_newton_krylov_beat_equals_an_uninterrupted_one(coarse):
 def test_the_partial_document_carries_what_resuming_needs(runs):
     _, first, partial, _, _, _ = runs
     r = partial.beat["resume"]
-    assert r["version"] == 1 and r["x"].shape == (first.n_dofs,) and r["P"].shape == (1,)
+    assert r["version"] == 2 and r["x"].shape == (first.n_dofs,) and r["P"].shape == (1,)
     assert r["t"] == pytest.approx(first.series["t"][-1]) and r["x_prev"].shape == r["x"].shape
     assert r["lumens"]["lsc"].shape == r["lumens"]["c"].shape and r["lumens"]["c"].ndim == 2
     assert r["circulation"]["valves"].dtype == bool and r["circulation"]["volumes"].shape == (8,)
