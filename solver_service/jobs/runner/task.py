@@ -136,8 +136,13 @@ def _segments(
         try:
             solution = run_simulation(request, progress=offset, should_stop=should_stop, resume_from=resume)
         except Exception as exc:
-            if done(resume) > 0:  # the steps converged before this segment are kept
-                raise FailedAfter(exc, resume) from exc
+            # a beat raising in its time loop hands its converged steps (this segment's too) as
+            # the exception's partial_solution (protocols/beat.py); otherwise those before it
+            partial = getattr(exc, "partial_solution", None)
+            if partial is None and done(resume) > 0:
+                partial = resume
+            if partial is not None:
+                raise FailedAfter(exc, partial) from exc
             raise
         if solution.outcome != "cancelled" or cancelled:
             return solution
