@@ -159,6 +159,60 @@ def test_the_partial_document_carries_what_resuming_needs(runs):
     assert r["P"][0] == pytest.approx(first.series["lv.p_kpa"][-1], abs=0)
 
 
+def _as_version_1(sol: SolutionDocument) -> SolutionDocument:
+    """The document with its resume block in the layout written before issue 27 (version 1:
+    version 2 without ``ejected``), through the service's NPZ."""
+    data = loads_npz(dumps_npz(sol.to_dict()))
+    data["beat"]["resume"].pop("ejected")
+    data["beat"]["resume"]["version"] = 1
+    return SolutionDocument.from_dict(data)
+
+
+def test_a_version_1_resume_block_resumes_as_version_2_does(runs, coarse):
+    # the v1 reader rebuilds ``ejected`` from the recorded valves; everything else is the same
+    # field list, so the two resumed runs repeat the same operations: identical to the bit
+    direct, first, _, second, _, _ = runs
+    old = _as_version_1(first)
+    assert old.beat["resume"]["version"] == 1 and "ejected" not in old.beat["resume"]
+    again, seen = _run(coarse, until=0.016, resume=old)
+    assert [e["step"] for e in seen] == list(range(5, 9))
+    assert max_difference(second, again) == 0.0
+    assert max_difference(direct, again) <= 1e-8
+
+
+V1_CHECKPOINT = Path(__file__).resolve().parent / "data" / "beat_resume_v1.npz"
+
+
+def test_a_checkpoint_written_before_issue_27_still_resumes(coarse, runs):
+    # tests/solver/data/beat_resume_v1.npz: the coarse run stopped after step 4 (t = 0.008 s)
+    # by the code before the split (79d5c7e; its resume block is version 1), as the service
+    # stores a checkpoint. Resumed by this code it goes on at step 5 and equals the
+    # uninterrupted run to the resume tests' 1e-8 (measured 0: the same operations).
+    direct = runs[0]
+    old = SolutionDocument.from_dict(loads_npz(V1_CHECKPOINT.read_bytes()))
+    assert old.outcome == "cancelled" and old.beat["resume"]["version"] == 1
+    assert "ejected" not in old.beat["resume"] and old.beat["resume"]["step"] == 4
+    resumed, seen = _run(coarse, until=0.016, resume=old)
+    assert [e["step"] for e in seen] == list(range(5, 9))
+    assert resumed.beat["resume"]["version"] == 2 and resumed.beat["resumed_at_steps"] == [4]
+    diff = max_difference(direct, resumed)
+    print(f"old checkpoint resumed: max |resumed - uninterrupted| = {diff:.3e}")
+    assert diff <= 1e-8
+
+
+def test_the_resume_block_is_the_beat_states_resume_fields(runs):
+    # one field list writes and reads the block (protocols/beat_state.py): every field marked
+    # ``resume`` is in it, plus the version and the current beat's wall time and factorisations
+    from dataclasses import fields
+
+    from solver_service.protocols.beat_state import BeatState
+
+    marked = {f.name for f in fields(BeatState) if f.metadata.get("resume")}
+    r = runs[2].beat["resume"]
+    assert set(r) == marked | {"version", "beat_factorisations", "beat_wall_s"}
+    assert r["ejected"] == {"lv": 0.0}  # no ejection yet in early isovolumic contraction
+
+
 @pytest.mark.parametrize(
     ("edit", "path"),
     [
@@ -169,6 +223,8 @@ def test_the_partial_document_carries_what_resuming_needs(runs):
         (lambda r: r["lumens"].update(c=r["lumens"]["c"][:1]), "beat.resume.lumens.c"),
         (lambda r: r["circulation"].update(valves=[1, 0, 0, 1]), "beat.resume.circulation.valves"),
         (lambda r: r.update(phase={"rv": "filling"}), "beat.resume.phase"),
+        (lambda r: r.update(ejected={"rv": 0.0}), "beat.resume.ejected"),
+        (lambda r: r.update(version=True), "beat.resume.version"),
     ],
 )
 def test_a_bad_resume_block_names_its_field(runs, edit, path):
