@@ -68,6 +68,7 @@ nav:
       - Command line: reference/cli.md
       - Service limits and refusals: reference/service-api.md
       - "Service hardening: storage faults, shared jobs, bounds": service-hardening.md
+      - "The beat protocol in pieces: state, checkpoints, failures": beat-protocol.md
       - Unloading: reference/unloading.md
       - Performance settings: reference/performance.md
       - Verification figures: reference/verification.md

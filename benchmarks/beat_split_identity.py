@@ -101,15 +101,21 @@ def worker(request_path: str, out_path: str, t_end: float, resume_path: str | No
     Path(out_path).write_bytes(document_files.dumps_npz(sol.to_dict()))
 
 
-def run_child(tree: Path, request_path: Path, out: Path, t_end: float, resume: Path | None = None) -> float:
+def run_child(
+    tree: Path, request_path: Path, out: Path, t_end: float, resume: Path | None = None
+) -> tuple[float, float]:
+    """Run the worker in a child process on ``tree``: (wall, CPU) seconds of the child."""
+    import resource
+
     env = {**os.environ, "PYTHONPATH": str(tree)}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(request_path), "--out", str(out)]
     cmd += ["--t-end", str(t_end)] + ([] if resume is None else ["--resume", str(resume)])
-    t0 = time.perf_counter()
+    t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     proc = subprocess.run(cmd, env=env, cwd=str(tree), capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"{tree}: run failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
-    return time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter() - t0, (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
 
 
 def load(path: Path):
@@ -200,8 +206,8 @@ def main(argv=None) -> int:
         )
         for key, tree, t_end, resume in runs:
             if key.startswith("new") or not paths[key].exists():
-                wall = run_child(tree, req, paths[key], t_end, resume)
-                print(f"  {case} {key:<12} {wall:6.1f} s wall")
+                wall, cpu = run_child(tree, req, paths[key], t_end, resume)
+                print(f"  {case} {key:<12} {wall:6.1f} s wall {cpu:6.1f} s CPU")
         old, new, stopped, old_res, new_res = (load(paths[k]) for k in keys)
         r = stopped.beat.get("resume")
         if r is None or r["version"] != 1:
