@@ -127,7 +127,7 @@ def load(path: Path):
 
 def difference(a, b, effort: bool = True) -> tuple[float, str]:
     """(largest |a − b|, where) over states, series, cavity volumes, Gauss fields, beat metrics."""
-    worst = (0.0, "")
+    worst = (0.0, "every value equal")
 
     def put(name, x, y):
         nonlocal worst
@@ -135,8 +135,8 @@ def difference(a, b, effort: bool = True) -> tuple[float, str]:
         if x.shape != y.shape:
             raise AssertionError(f"{name}: shapes {x.shape} and {y.shape}")
         d = float(np.max(np.abs(x - y), initial=0.0))
-        if d > worst[0] or not worst[1]:
-            worst = max(worst, (d, name))
+        if d > worst[0]:
+            worst = (d, name)
 
     for name in ("time", "load_fraction", "parameters", "pressure_field"):
         put(name, getattr(a, name), getattr(b, name))

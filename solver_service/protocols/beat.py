@@ -83,29 +83,29 @@ def run_beat(
     resume = _resume_block(resume_from)
     t_wall = time.perf_counter()
     model = build_beat(request)
-    beat = request.beat
     solver = LinearSolver(request.solver["linear_solver"])
     options = coupling_options(request.solver)
     model.setup.problem.active_eta = model.eta
-    if resume is None:
-        state = inflate(request, model, solver, should_stop, t_wall)
-        if isinstance(state, SolutionDocument):  # the inflation failed: no time loop
-            return state
-    else:  # a stopped run goes on from its checkpoint (no pre-run, no inflation)
-        state = resumed_state(resume_from, resume, model, solver)
-    t_loop, t_end = time.perf_counter(), beat["beats"] * model.cycle
+    if resume is not None and resume_from is not None:  # a stopped run goes on from its checkpoint
+        state = resumed_state(resume_from, resume, model, solver)  # (no pre-run, no inflation)
+    else:
+        started = inflate(request, model, solver, should_stop, t_wall)
+        if isinstance(started, SolutionDocument):  # the inflation failed: no time loop
+            return started
+        state = started
+    t_loop, t_end = time.perf_counter(), model.beat["beats"] * model.cycle
     outcome, failure = "converged", None
     try:
         while state.t < t_end - 1e-9:
             if should_stop is not None and should_stop():
                 outcome = "cancelled"
                 break
-            accepted, failure = time_step(beat, model, state, solver, options, progress, t_wall)
+            accepted, failure = time_step(model, state, solver, options, progress, t_wall)
             if failure is not None:
                 outcome = "failed"
                 break
             if accepted and state.t >= (state.beat_index + 1) * model.cycle - 1e-9:
-                if end_of_beat(beat, model, state, solver):
+                if end_of_beat(model, state, solver):
                     break
     except Exception as exc:
         if len(state.series["t"]) > 1:  # converged steps to keep (state is the last accepted)

@@ -40,7 +40,7 @@ def beat_document(
     S = len(samples)
     P = mesh.n_parameters
     times = np.array([s["t"] for s in samples], dtype=float)
-    t_total = max(request.beat["beats"] * model.cycle, 1e-30)
+    t_total = max(model.beat["beats"] * model.cycle, 1e-30)
     arrays = {}
     for key, vals in series.items():
         arrays[key] = np.asarray(vals, dtype=float)

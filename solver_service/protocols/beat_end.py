@@ -53,10 +53,10 @@ def beat_metrics(series, chambers, beat_index, T) -> dict:
     return out
 
 
-def end_of_beat(beat: dict, model: BeatModel, state: BeatState, solver) -> bool:
+def end_of_beat(model: BeatModel, state: BeatState, solver) -> bool:
     """Close the beat that ``state`` (at its last step) ends: metrics, the fit and re-seed if the
     rule asks, the next beat's counters. True when the run reached a steady state (stop)."""
-    chambers, T, series = model.chambers, model.cycle, state.series
+    chambers, T, series, beat = model.chambers, model.cycle, state.series, model.beat
     m = beat_metrics(series, chambers, state.beat_index, T)
     m.update(
         wall_s=time.perf_counter() - state.beat_wall0,
@@ -117,7 +117,7 @@ def finish(
         "strategies": {"static": inflation_options(request.solver).strategy, "coupled": options.strategy},
         "inflation": state.inflation,
         "loop_wall_s": time.perf_counter() - t_loop,
-        "steady_state": len(state.beats) < request.beat["beats"] and outcome == "converged",
+        "steady_state": len(state.beats) < model.beat["beats"] and outcome == "converged",
         # provenance: the step each resumed segment went on from (empty for one segment)
         "resumed_at_steps": state.resumed_at_steps,
     }

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,12 +27,15 @@ from ..mechanics.coupling import CouplingOptions, FEBody
 from ..mechanics.newton import NewtonOptions
 from ..mechanics.problem import PressureLoad
 
+if TYPE_CHECKING:
+    from ..mechanics.setup import Setup
+
 
 @dataclass
 class BeatModel:
     """Everything fixed of a beat run (built once from the request; see :func:`build_beat`)."""
 
-    setup: object  # solver_service.mechanics.setup.Setup
+    setup: Setup
     body: FEBody
     chambers: tuple[str, ...]  # FE chambers, R1 names, request order
     cavities: dict[str, str]  # chamber -> mesh cavity name
@@ -44,6 +48,7 @@ class BeatModel:
     # chamber -> its activation onset within the cycle (s, [0, T)): the earliest of its wall
     # elements' (those of its cavity faces), so the ventricles' 0 under atria at T − 0.12 s
     chamber_onset: dict[str, float] = dataclasses.field(default_factory=dict)
+    beat: dict = dataclasses.field(default_factory=dict)  # the request's (parsed) beat block
 
 
 def _elements(mesh, name, path):
@@ -72,9 +77,11 @@ def build_beat(request: SimulationRequest) -> BeatModel:
     """Validate and assemble a beat request (raises DocumentError with the field path)."""
     from ..mechanics.setup import build
 
+    beat = request.beat
+    if beat is None:
+        raise DocumentError("beat", "a beat request needs its beat block (protocol: beat)")
     setup = build(request)
     mesh, problem = setup.mesh, setup.problem
-    beat = request.beat
     order = request.quadrature["order"]
     chambers, cavities, plans, loads = [], {}, [], []
     for ch, cav in beat["fe_chambers"].items():
@@ -127,6 +134,7 @@ def build_beat(request: SimulationRequest) -> BeatModel:
         beat["active"]["transverse_fraction"],
         cycle,
         chamber_onset,
+        beat,
     )
 
 

@@ -196,6 +196,9 @@ def _copied(value: Any) -> Any:
 def resumed_state(doc: SolutionDocument, r: dict[str, Any], model: BeatModel, solver) -> BeatState:
     """The state a stopped run goes on from: its resume block ``r`` (checked, version 1 or 2) and
     the record of its document ``doc``."""
+    beat = doc.beat
+    if beat is None or doc.time is None:
+        raise DocumentError("resume_from", "not a beat run's solution (it has no beat block or times)")
     values = {
         f.name: _copied(r[f.name]) for f in fields(BeatState) if f.metadata.get("resume") and f.name in r
     }
@@ -208,18 +211,19 @@ def resumed_state(doc: SolutionDocument, r: dict[str, Any], model: BeatModel, so
     state = BeatState(**values)
     state.beat_wall0 = time.perf_counter() - r["beat_wall_s"]
     state.beat_fact0 = solver.factorisations - r["beat_factorisations"]
-    restore_record(state, doc, model)
+    restore_record(state, doc, model, beat, doc.time)
     if r["version"] == 1:  # no ``ejected``: rebuilt from the recorded valves
         state.ejected = {ch: last_ejection(state.series, ch) for ch in model.chambers}
-    state.fit = doc.beat.get("fit")
-    state.prerun, state.inflation = doc.beat["prerun"], doc.beat["inflation"]
-    state.resumed_at_steps = [*doc.beat.get("resumed_at_steps", []), r["step"]]
+    state.fit = beat.get("fit")
+    state.prerun, state.inflation = beat["prerun"], beat["inflation"]
+    state.resumed_at_steps = [*beat.get("resumed_at_steps", []), r["step"]]
     state.timings_before = dict(doc.timings)
     return state
 
 
-def restore_record(state: BeatState, doc: SolutionDocument, model: BeatModel) -> None:
-    """Refill the series, sampled states and per-beat metrics from a stopped run's document."""
+def restore_record(state: BeatState, doc: SolutionDocument, model: BeatModel, beat: dict, times) -> None:
+    """Refill the series, sampled states and per-beat metrics from a stopped run's document
+    (``beat`` its beat block, ``times`` (S,) s its states' times)."""
     state.series = empty_series(model.chambers)
     missing = sorted(set(state.series) - set(doc.series))
     if missing:
@@ -229,7 +233,7 @@ def restore_record(state: BeatState, doc: SolutionDocument, model: BeatModel) ->
     for s in range(doc.n_steps):
         state.samples.append(
             {
-                "t": float(doc.time[s]),
+                "t": float(times[s]),
                 "par": doc.parameters[s],
                 "pf": doc.pressure_field[s],
                 "its": int(doc.newton_iterations[s]),
@@ -238,4 +242,4 @@ def restore_record(state: BeatState, doc: SolutionDocument, model: BeatModel) ->
                 **{k: doc.gauss_fields[name][s] for k, name in GAUSS.items() if name in doc.gauss_fields},
             }
         )
-    state.beats.extend(doc.beat.get("beats", []))
+    state.beats.extend(beat.get("beats", []))

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..circulation import r1
@@ -17,11 +19,14 @@ from ..circulation.parameters import R1Parameters
 RESEED_BEATS = 30  # R1 alone with fitted chambers: within 0.01 mL of periodic after 20 beats
 
 
-def prerun(params: R1Parameters, beats: int, cycle: float) -> tuple[r1.R1State, dict]:
+def prerun(params: R1Parameters, beats: int, cycle: float) -> tuple[r1.R1State, dict[str, Any]]:
+    """R1 alone for ``beats`` beats of ``cycle`` (s) from its initial state (backward Euler,
+    dt ≈ 1 ms dividing the cycle): its end state (a ventricular onset) and a summary (``beats``,
+    ``dt_s``, ``last_beat``: the last beat's LV/RV metrics)."""
     n = max(1, round(cycle / 1e-3))
     dt = cycle / n
     state = r1.initial_state(params)
-    info = {"beats": beats, "dt_s": dt}
+    info: dict[str, Any] = {"beats": beats, "dt_s": dt}
     if beats:
         tr = r1.run(params, beats=beats, dt=dt, scheme="be")
         state = r1.state_from_volumes(tr.volumes[-1], 0.0, params)

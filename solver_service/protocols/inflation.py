@@ -61,7 +61,7 @@ def inflate(
     request: SimulationRequest, model: BeatModel, solver, should_stop, t_wall: float
 ) -> BeatState | SolutionDocument:
     """Pre-run and inflate (module docstring): the state at t = 0, or the failed document."""
-    beat, problem, chambers, lp = request.beat, model.setup.problem, model.chambers, model.lumens
+    beat, problem, chambers, lp = model.beat, model.setup.problem, model.chambers, model.lumens
     dm = problem.dofmap
     circulation, info = prerun(model.params, beat["circulation"]["prerun_beats"], model.cycle)
     edp_mmhg = np.array([circulation.pressure(c) for c in chambers])

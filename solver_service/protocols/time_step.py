@@ -86,9 +86,9 @@ def predictor_weights(dt: float, dt1: float, dt2: float | None) -> NDArray[np.fl
     )
 
 
-def choose_dt(model: BeatModel, beat: dict, state: BeatState) -> float:
+def choose_dt(model: BeatModel, state: BeatState) -> float:
     """The size (s) of the next step from ``state`` (:func:`next_dt` on the state's step-size state)."""
-    return next_dt(model, beat, state.t, state.dt_prev, state.valve_changed, state.cut)
+    return next_dt(model, model.beat, state.t, state.dt_prev, state.valve_changed, state.cut)
 
 
 def predictor(model: BeatModel, state: BeatState, dt: float):
@@ -136,7 +136,6 @@ def _event(state: BeatState, model: BeatModel, t: float, it: int, rn, ge, P, V, 
 
 
 def time_step(
-    beat: dict,
     model: BeatModel,
     state: BeatState,
     solver,
@@ -148,10 +147,10 @@ def time_step(
 
     Returns (accepted, failure): (True, None) for a converged step; (False, None) for a failed
     attempt whose half step comes next (``state.cut``); (False, report) once ``max_cuts`` cuts
-    in a row failed. ``beat`` is the request's beat block, ``progress`` None or the callback.
+    in a row failed. ``progress``: None or the progress callback (protocols/beat.py).
     """
     problem, body, lp, T = model.setup.problem, model.body, model.lumens, model.cycle
-    dt = choose_dt(model, beat, state)
+    dt = choose_dt(model, state)
     t_next = state.t + dt
     state.step += 1
     if lp is not None:
@@ -176,7 +175,7 @@ def time_step(
         res = solve_step(body, zd, state.x, state.P, solver, options, scale=state.scale, on_iteration=on_it)
     if not res.converged:
         state.cuts += 1
-        if state.cuts > beat["max_cuts"]:
+        if state.cuts > model.beat["max_cuts"]:
             return False, {
                 "stage": "beat",
                 "step": state.step,
@@ -192,21 +191,23 @@ def time_step(
             }
         state.cut = 0.5 * dt
         return False, None
-    commit(beat, model, state, zd, res, dt)
+    commit(model, state, zd, res, dt)
     if progress is not None:
         rn, ge = res.residuals[-1], res.volume_errors[-1]
         progress(_event(state, model, state.t, res.iterations, rn, ge, state.P, res.V, t_wall))
     return True, None
 
 
-def commit(beat: dict, model: BeatModel, state: BeatState, zd: CirculationStep, res, dt: float) -> None:
+def commit(model: BeatModel, state: BeatState, zd: CirculationStep, res, dt: float) -> None:
     """Move ``state`` to the converged step ``res`` of ``dt`` (s): the 0D state of the converged
     pressures, the Lumens history at the converged state, the predictor's history, the phases,
     the record (and a stored state every ``output.state_every_ms``)."""
-    T, lp = model.cycle, model.lumens
+    T, lp, beat = model.cycle, model.lumens, model.beat
     zd(res.P)
+    assert zd.last is not None  # it has just run
     new_state = zd.last.state
     if lp is not None:
+        assert state.lumens is not None  # a Lumens model has its history
         i4 = fibre_stretch_invariant(model.setup.problem, res.x)
         state.lumens, state.sigma_f = lm.active_fibre_stress(
             i4, state.lumens, np.mod(state.t - model.onset, T), dt, lp, model.contractility
