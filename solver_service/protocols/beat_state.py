@@ -199,6 +199,21 @@ def resumed_state(doc: SolutionDocument, r: dict[str, Any], model: BeatModel, so
     beat = doc.beat
     if beat is None or doc.time is None:
         raise DocumentError("resume_from", "not a beat run's solution (it has no beat block or times)")
+    n_dofs = model.setup.problem.dofmap.n_dofs
+    if doc.n_dofs != n_dofs:
+        raise DocumentError(
+            "resume_from.n_dofs",
+            f"the stopped run has {doc.n_dofs} unknowns, this request {n_dofs}: another mesh",
+        )
+    if beat.get("chambers") != model.cavities:
+        raise DocumentError(
+            "resume_from.beat.chambers",
+            f"the stopped run's {beat.get('chambers')}, this request's {model.cavities}",
+        )
+    if (r["lumens"] is None) != (model.lumens is None):
+        raise DocumentError(
+            "resume_from.beat.resume.lumens", "the stopped run and this request differ in Lumens"
+        )
     values = {
         f.name: _copied(r[f.name]) for f in fields(BeatState) if f.metadata.get("resume") and f.name in r
     }

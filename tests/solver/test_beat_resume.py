@@ -236,6 +236,15 @@ def test_a_bad_resume_block_names_its_field(runs, edit, path):
     assert err.value.path == path
 
 
+def test_a_checkpoint_of_another_heart_is_refused_with_its_field(runs):
+    # the block is checked against its own document on parse; against the request on resume
+    partial = runs[2]
+    other = beat_request((4, 1, 1), beats=1, dt=0.002, prerun_beats=2, state_every_ms=4.0, strategy=None)
+    with pytest.raises(DocumentError) as err:
+        _run(other, resume=partial)
+    assert err.value.path == "resume_from.n_dofs"
+
+
 def test_a_static_solution_cannot_resume_a_beat(coarse, runs):
     _, first, _, _, _, _ = runs
     static = copy.copy(first)
