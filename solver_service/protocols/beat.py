@@ -112,7 +112,10 @@ def run_beat(
             report = {"stage": "beat", "step": state.step, "last_converged_t": state.t}
             report |= {"reason": type(exc).__name__, "message": str(exc)}
             args = (request, model, state, "failed", report, solver, options, t_wall, t_loop)
-            exc.partial_solution = finish(*args)  # type: ignore[attr-defined]
+            try:
+                exc.partial_solution = finish(*args)  # type: ignore[attr-defined]
+            except Exception:  # the error to report is the loop's, not this one
+                pass
         raise
     return finish(request, model, state, outcome, failure, solver, options, t_wall, t_loop)
 
