@@ -180,6 +180,21 @@ def test_a_version_1_resume_block_resumes_as_version_2_does(runs, coarse):
     assert max_difference(direct, again) <= 1e-8
 
 
+def test_the_stored_last_ejection_is_the_one_version_1_rebuilds():
+    # version 2 stores each chamber's last ejection; version 1 rebuilt it from the valve series
+    # (cardiac_phase.last_ejection). Stopped late in a beat, after its ejection, the two agree.
+    from solver_service.protocols.cardiac_phase import last_ejection
+
+    doc = beat_request((4, 1, 1), beats=1, dt=0.01, dt_max=0.02, prerun_beats=1, state_every_ms=20.0)
+    doc["solver"].pop("strategy")
+    doc["beat"].pop("heart_rate_bpm")
+    doc["beat"].update(cycle_length_s=0.5, relaxed_after_s=0.0)
+    stopped, _ = _run(doc, until=0.4)
+    r = _through_npz(stopped).beat["resume"]
+    assert 0.0 < r["ejected"]["lv"] < r["t"]  # it ejected, and has stopped ejecting
+    assert r["ejected"]["lv"] == last_ejection({k: list(v) for k, v in stopped.series.items()}, "lv")
+
+
 V1_CHECKPOINT = Path(__file__).resolve().parent / "data" / "beat_resume_v1.npz"
 
 
