@@ -9,7 +9,9 @@ case's request is built once by this tree's builders (both trees run the same JS
 - ``lv``: the solver tests' human LV (``tests/solver/lv_beat_fixture.py``, 6x3x1, Lumens,
   Newton-Krylov, the first-beat fit);
 - ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
-  --quick``'s healthy request).
+  --quick``'s healthy request);
+- ``4ch`` (not in the default ``--cases``): the four-chamber one (``reproduce jafari2019
+  --quick``), with FE atria activated 0.12 s before the ventricles.
 
 Per case, every run a fresh child process with ``PYTHONPATH`` = its tree, each stopped once an
 accepted step reaches ``--t-end`` (default 0.05 s):
@@ -46,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ("lv", "biv")
+CASES = ("lv", "biv")  # the default; "4ch" too on request
 BOUND = 1e-10
 EFFORT = {"newton_iterations", "factorisations", "krylov_iterations", "residual"}
 TIMING = {"wall_s", "peak_memory_mb"}
@@ -61,7 +63,8 @@ def build_request(case: str) -> dict:
         return beat_request()
     from solver_service.reproduction import jafari2019 as jf
 
-    opts = jf.Options(out=Path(tempfile.gettempdir()), mesh="biventricular", quick=True)
+    mesh_name = {"biv": "biventricular", "4ch": "four-chamber"}[case]
+    opts = jf.Options(out=Path(tempfile.gettempdir()), mesh=mesh_name, quick=True)
     mesh, _, _ = jf.prepare(opts)
     return jf.jafari_request(
         mesh,
@@ -174,7 +177,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", help=argparse.SUPPRESS)
     ap.add_argument("--resume", help=argparse.SUPPRESS)
     ap.add_argument("--base", required=False, help="the tree before the split")
-    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated from lv, biv")
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated from lv, biv, 4ch")
     ap.add_argument("--t-end", type=float, default=0.05, help="simulated time of each run (s)")
     ap.add_argument("--stop-at", type=float, default=None, help="the old checkpoint's time (s; t_end/2)")
     ap.add_argument("--keep", help="a folder for the requests and solutions (kept; reused if there)")
