@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from shared.limits import DEFAULT_LIMITS, Limits
+from solver_service.limits import DEFAULT_LIMITS, Limits
 
 LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
 
@@ -81,7 +81,7 @@ class Settings(BaseSettings):
     heartbeat_s: float = Field(default=15.0, gt=0, description="SSE keep-alive comment interval (s)")
     limits: dict[str, int] = Field(
         default_factory=dict,
-        description="raise or lower document limits (shared/limits.py), e.g. "
+        description="raise or lower document limits (solver_service/limits.py), e.g. "
         'HERMITE_HEART_LIMITS=\'{"max_elements": 200000, "max_cost": 2000000000}\'',
     )
     max_job_s: float | None = Field(

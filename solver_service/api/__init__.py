@@ -33,7 +33,7 @@ The OpenAPI document is served at ``/openapi.json`` (interactive at ``/docs``). 
 
 An identical request already queued or running gets its own job sharing that solve
 (``"shared": true``, ``follows`` in its status); its DELETE withdraws only itself.
-Every document limit (shared/limits.py) and the cost budget are checked first; refusals are
+Every document limit (solver_service/limits.py) and the cost budget are checked first; refusals are
 422 ``{"detail": [{"path", "message"}, …]}``, unexpected errors a 500 with an ``incident`` id.
 
 From Python, :class:`solver_service.client.ServiceClient` does the same (submit, wait with

@@ -4,7 +4,7 @@ The size limit is enforced while the body is read (:class:`.middleware.BodyLimit
 ``Content-Length`` before a byte is read, else chunk by chunk), and the decoding runs off the
 event loop (:class:`BodyDecoder`, issue 26). Then, before
 any dict is built (issue 14): JSON must be UTF-8, nest at most ``max_depth`` levels and hold
-no integer over ``max_integer_digits`` digits (:func:`shared.limits.parse_json`); an NPZ
+no integer over ``max_integer_digits`` digits (:func:`solver_service.json_text.parse_json`); an NPZ
 archive is checked entry by entry from its directory and ``.npy`` headers (count, total
 uncompressed size, dtypes: no objects, no structures, shapes against the stored bytes) before
 an array is read, and its ``__document__`` entry must be a JSON object read by the same
@@ -26,7 +26,8 @@ from fastapi import HTTPException, Request
 from starlette.concurrency import run_in_threadpool
 
 from shared.errors import DocumentError
-from shared.limits import DEFAULT_LIMITS, LimitError, Limits, check_mesh, check_request, parse_json
+from solver_service.json_text import parse_json
+from solver_service.limits import DEFAULT_LIMITS, LimitError, Limits, check_mesh, check_request
 
 from ..jobs.intake import find_non_finite
 

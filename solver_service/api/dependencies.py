@@ -10,7 +10,7 @@ from typing import Annotated, cast
 
 from fastapi import Depends, HTTPException, Path, Request
 
-from shared.limits import Limits
+from solver_service.limits import Limits
 
 from ..jobs import storage
 from ..jobs.runner.runner import JobRunner

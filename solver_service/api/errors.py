@@ -1,7 +1,7 @@
 """Exception handlers: every bad input is a 4xx with a field path and a plain message, never a 500.
 
 ``DocumentError`` (from shared/ and the solver's ``validate_request``) → 422
-``{"detail": [{"path", "message"}]}`` (a :class:`~shared.limits.LimitError` may name several
+``{"detail": [{"path", "message"}]}`` (a :class:`~solver_service.limits.LimitError` may name several
 fields, e.g. every factor of an over-budget cost estimate); FastAPI's own validation errors are
 reshaped the same way, so a client handles one error format. Anything else is a bug: a 500
 ``{"detail": "internal error", "incident": "<id>"}``, the traceback in the server log under
@@ -19,7 +19,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.requests import ClientDisconnect
 
 from shared.errors import DocumentError
-from shared.limits import LimitError
+from solver_service.limits import LimitError
 
 from ..jobs.incidents import record, scrub
 from ..jobs.intake import QueueFull

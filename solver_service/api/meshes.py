@@ -8,8 +8,8 @@ from fastapi import APIRouter, HTTPException, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from shared.document_files import dumps_npz
-from shared.limits import Limits, check_mesh
 from shared.mesh_document import MeshDocument
+from solver_service.limits import Limits, check_mesh
 
 from ..jobs.store import JobStore
 from .body import JSON_BODY, read_document

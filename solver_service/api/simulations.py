@@ -62,7 +62,7 @@ async def submit_simulation(
     An identical request that is queued or running gets its own job that shares that solve
     (``shared: true``, status ``follows``): one solve for every identical submission, and each
     submitter's DELETE withdraws only its own job. Limits and the cost budget are checked
-    before anything else (shared/limits.py; a 422 names the fields); a full data directory is
+    before anything else (solver_service/limits.py; a 422 names the fields); a full data directory is
     a 507, a read-only one a 503.
     """
     # decoded and bounded (check_request) off the event loop, before a validator is taken

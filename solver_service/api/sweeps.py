@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from shared.errors import DocumentError
-from shared.limits import Limits, check_request
+from solver_service.limits import Limits, check_request
 
 from ..jobs import intake
 from ..jobs.runner.runner import JobRunner

@@ -1,7 +1,7 @@
 """From a client's document to a stored job: resolve ``mesh_id``, validate, hash, dedup, queue.
 
 Validation happens here, before queuing (issue 5), cheapest first (issue 14):
-:func:`shared.limits.check_request` bounds every size, count and order of the raw dict and
+:func:`solver_service.limits.check_request` bounds every size, count and order of the raw dict and
 the estimated cost; :meth:`SimulationRequest.from_dict` checks the document;
 :func:`solver_service.simulate.validate_request` checks it against the mesh (unknown set
 names, inverted elements; no DOF map); :mod:`.checks` refuses what would fail in the
@@ -28,7 +28,7 @@ from typing import Any
 
 from shared.document_files import loads_npz, to_jsonable
 from shared.errors import DocumentError
-from shared.limits import DEFAULT_LIMITS, Limits, check_request
+from solver_service.limits import DEFAULT_LIMITS, Limits, check_request
 
 from .. import __version__
 from .store import Job, JobStore, check_id

@@ -16,7 +16,7 @@ one-process pool (a *slot*), so that:
   general slots delay it by one small validation at most.
 
 The cheap checks (limits, declared sizes, cost) run in the API process *before* a slot is
-taken (:func:`shared.limits.check_request`), so a hostile document never waits for a slot
+taken (:func:`solver_service.limits.check_request`), so a hostile document never waits for a slot
 and never delays a good one. ``DocumentError`` does not survive pickling (its ``__init__``
 takes two arguments), so a helper returns ``("error", [(path, message), …])`` and the error
 is raised again on this side; any other exception is an incident (logged with its
@@ -36,7 +36,7 @@ from typing import Any
 from starlette.concurrency import run_in_threadpool
 
 from shared.errors import DocumentError
-from shared.limits import DEFAULT_LIMITS, LimitError, Limits
+from solver_service.limits import DEFAULT_LIMITS, LimitError, Limits
 
 from . import intake
 from .incidents import record

@@ -123,6 +123,8 @@ LAYERS: list[tuple[str, ...]] = [
         "solver_service",  # the package root: __version__ only
         "solver_service.fem",
         "solver_service.circulation",
+        "solver_service.limits",  # the service's document limits (denial of service), read by settings
+        "solver_service.json_text",  # JSON text parsed within those limits
         "solver_service.settings",  # the service's settings (env), read by api, jobs and serve
         "solver_service.client",  # the stdlib HTTP client of the REST API
         "solver_service.export",  # meshio export of meshes and states

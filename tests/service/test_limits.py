@@ -11,18 +11,17 @@ import pytest
 from service_process import inflation_request
 
 from shared.errors import DocumentError
-from shared.limits import (
+from solver_service.api.negotiation import choose
+from solver_service.jobs import checks, intake
+from solver_service.jobs.incidents import scrub
+from solver_service.json_text import parse_json, scan_json
+from solver_service.limits import (
     DEFAULT_LIMITS,
     LimitError,
     Limits,
     check_request,
     estimate_cost,
-    parse_json,
-    scan_json,
 )
-from solver_service.api.negotiation import choose
-from solver_service.jobs import checks, intake
-from solver_service.jobs.incidents import scrub
 
 
 # ---------------------------------------------------------------------- parse time
