@@ -1,182 +1,33 @@
-"""Standard-library HTTP client for the solver service, and a worker thread that follows one job.
+"""Following one job of the solver service from Blender: a worker thread and the panel's texts.
 
-Blender ships no HTTP library beyond :mod:`urllib`, and the add-on needs nothing else. API v1
-(issue 5): ``POST /v1/simulations`` (simulation request document) → 202 ``{id}``;
-``GET /v1/simulations/{id}`` → state, progress, failure, ``links``; ``GET .../result`` → the
-solution document; ``GET .../partial`` → results so far (a beat's PV series and finished beats'
-metrics, also while it runs); ``GET .../cycle.csv`` → a beat's table per time step;
-``DELETE /v1/simulations/{id}`` cancels.
-
-Network use honours Blender's "Allow Online Access" (``bpy.app.online_access``): the caller
-passes the flag, and a non-loopback URL is refused while it is off
-(``../shared/docs/ecosystem.md`` §(c) "Network access"). A loopback solver is always allowed.
-No bpy here: :class:`JobFollower` runs requests on its own thread and only puts plain
-messages on a queue, which the modal operator drains on Blender's main thread.
+The HTTP client itself is :class:`shared.service_client.ServiceClient` (standard library only,
+the one client of the API, shared with ``tools/headless.py`` and scripts); it is re-exported
+here for the add-on's modules. No bpy here: :class:`JobFollower` runs requests on its own
+thread and only puts plain messages on a queue, which the modal operator drains on Blender's
+main thread.
 """
 
 from __future__ import annotations
 
-import ipaddress
-import json
 import queue
 import threading
-import time
-import urllib.error
-import urllib.parse
-import urllib.request
 from dataclasses import dataclass, field
 from typing import Any
 
-from .shared import document_files
+from .shared.service_client import FINAL_STATES, ServiceClient, ServiceError, is_loopback
 
-FINAL_STATES = ("succeeded", "failed", "cancelled")
-
-
-class ServiceError(RuntimeError):
-    """The service refused a request or could not be reached; ``status`` is the HTTP code (0: no reply)."""
-
-    def __init__(self, status: int, message: str) -> None:
-        super().__init__(f"HTTP {status}: {message}" if status else message)
-        self.status = status
-
-
-def is_loopback(url: str) -> bool:
-    """True for http(s) URLs on localhost / 127.0.0.0/8 / ::1."""
-    host = urllib.parse.urlsplit(url).hostname or ""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def _error_text(body: bytes) -> str:
-    try:
-        detail = json.loads(body).get("detail")
-    except (ValueError, AttributeError):
-        return body.decode("utf-8", "replace")[:500]
-    if isinstance(detail, list):
-        return "; ".join(
-            f"{d.get('path', '$')}: {d.get('message', d)}" if isinstance(d, dict) else str(d) for d in detail
-        )
-    return str(detail)
-
-
-@dataclass(frozen=True)
-class ServiceClient:
-    """Talks to one service. ``online_access`` is ``bpy.app.online_access`` (True outside Blender)."""
-
-    base_url: str
-    token: str = ""
-    timeout_s: float = 30.0
-    online_access: bool = True
-
-    def __post_init__(self) -> None:
-        scheme = urllib.parse.urlsplit(self.base_url).scheme
-        if scheme not in ("http", "https"):
-            raise ServiceError(0, f"service URL must start with http:// or https://, got {self.base_url!r}")
-        if not self.online_access and not is_loopback(self.base_url):
-            raise ServiceError(
-                0,
-                f"{self.base_url} is not a loopback address and online access is off "
-                "(Preferences > System > Network > Allow Online Access)",
-            )
-
-    def request(self, method: str, path: str, body: dict[str, Any] | None = None) -> tuple[int, bytes]:
-        data = None if body is None else document_files.dumps_json(body).encode()
-        req = urllib.request.Request(self.base_url.rstrip("/") + path, data=data, method=method)
-        if data is not None:
-            req.add_header("Content-Type", "application/json")
-        req.add_header("Accept", "application/json")
-        if self.token:
-            req.add_header("Authorization", f"Bearer {self.token}")
-        try:
-            with urllib.request.urlopen(req, timeout=self.timeout_s) as resp:
-                return resp.status, resp.read()
-        except urllib.error.HTTPError as exc:
-            raise ServiceError(exc.code, _error_text(exc.read())) from None
-        except (urllib.error.URLError, OSError) as exc:
-            raise ServiceError(0, f"cannot reach {self.base_url}: {getattr(exc, 'reason', exc)}") from None
-
-    def _json(self, method: str, path: str, body: dict[str, Any] | None = None) -> Any:
-        return json.loads(self.request(method, path, body)[1] or b"null")
-
-    def health(self) -> dict[str, Any]:
-        return self._json("GET", "/healthz")
-
-    def submit(self, request_document: dict[str, Any]) -> str:
-        """Queue a simulation request; returns the job id."""
-        return str(self._json("POST", "/v1/simulations", request_document)["id"])
-
-    def status(self, job_id: str) -> dict[str, Any]:
-        return self._json("GET", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}")
-
-    def result(self, job_id: str) -> dict[str, Any]:
-        """The solution document of a finished job, as a plain mapping."""
-        return self._json("GET", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}/result")
-
-    def partial(self, job_id: str) -> dict[str, Any]:
-        """Results so far, also while the job runs: ``source`` (result | checkpoint | none), a beat's
-        ``t`` (s) and per FE chamber ``p_mmHg`` / ``V_mL`` per accepted step, ``beats`` (metrics of
-        the finished beats), ``progress``."""
-        return self._json("GET", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}/partial")
-
-    def cycle_csv(self, job_id: str) -> str:
-        """A finished beat's cycle table (CSV text: t, p, V per chamber, every compartment, flows,
-        valves); HTTP 409 (ServiceError) for a static run."""
-        path = f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}/cycle.csv"
-        return self.request("GET", path)[1].decode()
-
-    def cancel(self, job_id: str) -> None:
-        self.request("DELETE", f"/v1/simulations/{urllib.parse.quote(job_id, safe='')}")
-
-    def wait(
-        self,
-        job_id: str,
-        poll_s: float = 0.25,
-        timeout_s: float = 600.0,
-        on_status: Any = None,
-        reconnect_s: float = 0.0,
-    ) -> dict[str, Any]:
-        """Poll until the job reaches a final state; returns its last status.
-
-        ``reconnect_s`` > 0: a service that stops answering (a restart) is asked again for that
-        long since its last answer; meanwhile ``on_status`` gets ``{"state": "reconnecting"}``
-        (the job itself resumes from its checkpoint on the restarted service).
-        """
-        deadline = time.monotonic() + timeout_s
-        last_answer = time.monotonic()
-        while True:
-            try:
-                st = self.status(job_id)
-                last_answer = time.monotonic()
-            except ServiceError as exc:
-                if exc.status != 0 or time.monotonic() - last_answer > reconnect_s:
-                    raise
-                st = {"id": job_id, "state": "reconnecting", "note": str(exc)}
-            if on_status is not None:
-                on_status(st)
-            if st.get("state") in FINAL_STATES:
-                return st
-            if time.monotonic() > deadline:
-                raise ServiceError(
-                    0, f"job {job_id} did not finish within {timeout_s:.0f} s (state {st.get('state')})"
-                )
-            time.sleep(poll_s)
-
-    def converged_part(self, job_id: str) -> dict[str, Any] | None:
-        """The solution document of a stopped (cancelled or failed) job, or None when it kept
-        no converged state (no result, or a result without states)."""
-        try:
-            solution = self.result(job_id)
-        except ServiceError as exc:
-            if exc.status in (404, 409):
-                return None
-            raise
-        params = solution.get("parameters") if isinstance(solution, dict) else None
-        return solution if params is not None and len(params) > 0 else None
-
+__all__ = [
+    "FINAL_STATES",
+    "JobFollower",
+    "ServiceClient",
+    "ServiceError",
+    "describe_outcome",
+    "final_message",
+    "is_loopback",
+    "progress_fraction",
+    "progress_text",
+    "shown_state",
+]
 
 ACTIVE_STATES = ("queued", "running")
 
@@ -314,11 +165,7 @@ class JobFollower:
                 self.messages.put(("status", st))
 
             st = self.client.wait(
-                self.job_id,
-                poll_s=self.poll_s,
-                timeout_s=float("inf"),
-                on_status=note,
-                reconnect_s=self.reconnect_s,
+                self.job_id, poll_s=self.poll_s, on_status=note, reconnect_s=self.reconnect_s
             )
             self.messages.put(final_message(self.client, self.job_id, st))
         except ServiceError as exc:

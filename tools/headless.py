@@ -270,7 +270,7 @@ def follow(stream=None) -> int:
             bar.update(st.get("progress"))
 
         try:
-            final = client.wait(job, poll_s=0.5, timeout_s=float("inf"), on_status=note, reconnect_s=300.0)
+            final = client.wait(job, poll_s=0.5, on_status=note, reconnect_s=300.0)
         finally:
             bar.close()
     print(f"job {job[:12]}: {final['state']}", file=stream or sys.stderr)

@@ -117,15 +117,6 @@ def _map_module(dotted: str) -> str:
     return ".".join(["shared", *MOVES[parts[1]].split("."), *parts[2:]])
 
 
-def _inverse_module(dotted: str) -> str:
-    """The old dotted name of a module at its new place (identity when it did not move)."""
-    for old, new in MOVES.items():
-        full = f"shared.{new}"
-        if dotted == full or dotted.startswith(full + "."):
-            return f"shared.{old}" + dotted[len(full) :]
-    return dotted
-
-
 def _module_of(path: Path, root: Path) -> str:
     parts = list(path.relative_to(root).with_suffix("").parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
@@ -173,7 +164,14 @@ def survey(root: Path, report: Report) -> list[tuple[Path, Path]]:
     return todo
 
 
-def move(root: Path, todo: list[tuple[Path, Path]], report: Report, dry: bool) -> None:
+def move(root: Path, todo: list[tuple[Path, Path]], report: Report, dry: bool) -> dict[Path, str]:
+    """Make the moves; returns each moved file's new path -> its module name before the move.
+
+    Only this run's moves are returned: a module moved by an earlier run has had its imports
+    rewritten already, so its imports resolve against where it is now (that is what makes a
+    second run a no-op).
+    """
+    before: dict[Path, str] = {}
     for group, doc in GROUPS.items():
         init = root / "shared" / group / "__init__.py"
         if any(dest.is_relative_to(init.parent) for _, dest in todo) and not init.exists():
@@ -183,9 +181,13 @@ def move(root: Path, todo: list[tuple[Path, Path]], report: Report, dry: bool) -
                 _git(root, "add", str(init.relative_to(root)))
     for src, dest in todo:
         report.moved.append(f"{src.relative_to(root)} -> {dest.relative_to(root)}")
+        files = [src] if src.is_file() else sorted(src.rglob("*.py"))
+        for f in files:
+            before[dest / f.relative_to(src) if src.is_dir() else dest] = _module_of(f, root)
         if not dry:
             dest.parent.mkdir(parents=True, exist_ok=True)
             _git(root, "mv", str(src.relative_to(root)), str(dest.relative_to(root)))
+    return before
 
 
 # --------------------------------------------------------------------------- rewriting Python
@@ -354,7 +356,7 @@ def _files(root: Path) -> list[Path]:
     return files
 
 
-def rewrite(root: Path, report: Report, dry: bool) -> None:
+def rewrite(root: Path, report: Report, dry: bool, before: dict[Path, str]) -> None:
     shared = root / "shared"
     changed_py: list[Path] = []
     for p in _files(root):
@@ -365,7 +367,7 @@ def rewrite(root: Path, report: Report, dry: bool) -> None:
         new = text
         if p.suffix == ".py":
             if p.is_relative_to(shared):
-                old_module = _inverse_module(_module_of(p, root))
+                old_module = before.get(p.resolve(), _module_of(p, root))
                 new = rewrite_python(new, p, root, old_module)
             else:
                 new = rewrite_python(new, p, root, None)
@@ -391,9 +393,9 @@ def main(argv: list[str] | None = None) -> int:
     root = args.root.resolve()
     report = Report()
     todo = survey(root, report)
-    move(root, todo, report, args.dry_run)
+    before = move(root, todo, report, args.dry_run)
     # after the moves, files are at their new places; the rewrite resolves each against its old one
-    rewrite(root, report, args.dry_run)
+    rewrite(root, report, args.dry_run, {k.resolve(): v for k, v in before.items()})
     verb = "would move" if args.dry_run else "moved"
     print(f"{verb} {len(report.moved)} modules:")
     for line in report.moved:

@@ -36,7 +36,7 @@ An identical request already queued or running gets its own job sharing that sol
 Every document limit (solver_service/limits.py) and the cost budget are checked first; refusals are
 422 ``{"detail": [{"path", "message"}, …]}``, unexpected errors a 500 with an ``incident`` id.
 
-From Python, :class:`solver_service.client.ServiceClient` does the same (submit, wait with
+From Python, :class:`shared.service_client.ServiceClient` does the same (submit, wait with
 progress, fetch results). Off loopback (``--host 0.0.0.0``) a token is required and every
 request must carry ``Authorization: Bearer <token>``.
 """

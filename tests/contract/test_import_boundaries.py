@@ -126,7 +126,6 @@ LAYERS: list[tuple[str, ...]] = [
         "solver_service.limits",  # the service's document limits (denial of service), read by settings
         "solver_service.json_text",  # JSON text parsed within those limits
         "solver_service.settings",  # the service's settings (env), read by api, jobs and serve
-        "solver_service.client",  # the stdlib HTTP client of the REST API
         "solver_service.export",  # meshio export of meshes and states
         "solver_service.land",  # the Land 2015 benchmark requests
         "solver_service.exact_sphere",  # the exact inflated sphere (verification)

@@ -6,6 +6,7 @@ solves run in the real process pool (or a Dask LocalCluster) with the real solve
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import socket
@@ -16,10 +17,24 @@ from pathlib import Path
 
 import httpx
 
-from solver_service.client import ServiceClient
+from shared.service_client import ServiceClient
 
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "test-token-0123456789abcdef"
+
+
+class Client(ServiceClient):
+    """The one client, plus ``http``: a raw httpx client on the same service for the tests that
+    check the wire itself (status codes, headers, query parameters the client never sends)."""
+
+    @functools.cached_property
+    def http(self) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
+        return httpx.Client(base_url=self.base_url, headers=headers, timeout=self.timeout_s)
+
+    def close(self) -> None:
+        if "http" in self.__dict__:
+            self.http.close()
 
 
 def free_port() -> int:
@@ -55,8 +70,8 @@ class ServiceProcess:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
-    def client(self, **kw: object) -> ServiceClient:
-        return ServiceClient(self.url, token=self.token, **kw)  # type: ignore[arg-type]
+    def client(self, *, timeout_s: float = 60.0) -> Client:
+        return Client(self.url, token=self.token, timeout_s=timeout_s)
 
     def start(self, timeout_s: float = 60.0) -> ServiceProcess:
         cmd = [

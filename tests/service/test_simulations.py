@@ -11,8 +11,8 @@ import pytest
 from service_process import inflation_request
 
 from shared.document_files import loads_npz
+from shared.service_client import ServiceError
 from shared.solution_document import SolutionDocument
-from solver_service.client import ServiceError
 
 
 @pytest.fixture(scope="module")
