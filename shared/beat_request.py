@@ -286,7 +286,7 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
     fibred = with_beat_fibres(mesh, choices.helix_deg)
     ho = defaults.HO_JAFARI
     mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho.parameters()}]
-    activation = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
+    activation: list[dict[str, Any]] = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
     for atrium in ("LA", "RA"):
         if atrium in mesh.element_sets:
             stiff = ho.stiffened(defaults.ATRIAL_STIFFENING).parameters()

@@ -353,11 +353,11 @@ def _element_header(r: _Reader, dim: int, shape: str, template: str, start: int)
     offsets: dict[str, int] = {}
     total = 0
     for _ in range(ns):
-        m = r.expect(
+        sf = r.expect(
             r"(.+?),\s*#Scale factors=(\d+).*", f"a scale factor set line in element template {template}"
         )
-        offsets[m.group(1).strip()] = total
-        total += int(m.group(2))
+        offsets[sf.group(1).strip()] = total
+        total += int(sf.group(2))
     n_nodes = int(r.expect(r"#Nodes=(\d+)", f"'#Nodes=' in element template {template}").group(1))
     nf = int(r.expect(r"#Fields=(\d+)", f"'#Fields=' in element template {template}").group(1))
     t = _ElementTemplate(dim, shape, n_nodes, total, start + 1)
@@ -663,9 +663,9 @@ def import_ex(text: str, source: str = "EX", field: str | None = None) -> tuple[
             if not got:
                 skipped_nodes += 1
         elif m := re.fullmatch(r"Define element template:\s*(\S+)", line):
-            sm = r.expect(r"Shape\.\s*Dimension=(\d+),\s*(\S+)", "'Shape. Dimension=d, shape'")
+            shape = r.expect(r"Shape\.\s*Dimension=(\d+),\s*(\S+)", "'Shape. Dimension=d, shape'")
             el_templates[(mesh_dim, m.group(1))] = cur_et = _element_header(
-                r, int(sm.group(1)), sm.group(2), m.group(1), start + 1
+                r, int(shape.group(1)), shape.group(2), m.group(1), start + 1
             )
         elif m := re.fullmatch(r"Element template:\s*(\S+)", line):
             if (mesh_dim, m.group(1)) not in el_templates:

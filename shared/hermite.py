@@ -41,6 +41,7 @@ def hermite_1d(xi: ArrayLike, derivative: int = 0) -> NDArray[np.float64]:
     x = np.asarray(xi, dtype=np.float64).reshape(-1)
     one = np.ones_like(x)
     zero = np.zeros_like(x)
+    rows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     if derivative == 0:
         rows = (1 - 3 * x**2 + 2 * x**3, x - 2 * x**2 + x**3, 3 * x**2 - 2 * x**3, x**3 - x**2)
     elif derivative == 1:

@@ -173,8 +173,9 @@ def element_regions(doc: MeshDocument) -> dict[str, IntArray]:
     """Element regions beside the AHA segments: ``LV``, ``RV``, ``LA``, ``RA`` (those the mesh
     has) and, with an ``infarct`` set, ``infarct``, ``border_zone`` and ``remote`` (module
     docstring)."""
-    out = {n: np.asarray(doc.element_sets[n], dtype=np.int64) for n in ("LV", "RV", "LA", "RA")
-           if n in doc.element_sets and len(doc.element_sets[n])}
+    out: dict[str, IntArray] = {
+        n: np.asarray(doc.element_sets[n], dtype=np.int64) for n in ("LV", "RV", "LA", "RA")
+        if n in doc.element_sets and len(doc.element_sets[n])}
     inf = doc.element_sets.get(INFARCT_SET)
     if inf is not None and len(inf):
         lv = lv_elements(doc)

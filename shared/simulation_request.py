@@ -84,10 +84,11 @@ LINEAR_SOLVERS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
 # The request's fields besides its header and mesh, in document order.
 BODY_FIELDS = ("materials", "incompressibility", "fibres", "loads", "constraints", "load_steps",
                "probes", "quadrature", "solver", "metadata")
-DEFAULT_SOLVER = {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "line_search": True,
-                  "strategy": "auto", "krylov_max": 40, "krylov_rtol": 1e-8, "krylov_adaptive": True,
-                  "refactor_after": 12, "refactor_rate": 0.25, "anderson": 0,
-                  "secant_window": 20, "secant_factor_cost": 48, "secant_finish": 1e3}
+DEFAULT_SOLVER: dict[str, Any] = {
+    "max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto", "line_search": True,
+    "strategy": "auto", "krylov_max": 40, "krylov_rtol": 1e-8, "krylov_adaptive": True,
+    "refactor_after": 12, "refactor_rate": 0.25, "anderson": 0,
+    "secant_window": 20, "secant_factor_cost": 48, "secant_finish": 1e3}
 # solver_service/mechanics/newton.py STRATEGIES (auto: Newton-Krylov with the fixed forcing krylov_rtol in
 # static load stepping, full Newton in a beat)
 NEWTON_STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")

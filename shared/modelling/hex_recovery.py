@@ -81,7 +81,7 @@ class Recovery:
 
 def edges_of_polygons(polygons: list[list[int]] | IntArray) -> IntArray:
     """Unique sorted edges (k, 2) of polygons given as vertex cycles."""
-    out = []
+    out: list[tuple[int, int]] = []
     for poly in polygons:
         p = list(poly)
         out.extend((p[i], p[(i + 1) % len(p)]) for i in range(len(p)))
@@ -231,7 +231,7 @@ def extrusion_edges(nodes: FloatArray, source: IntArray, stray: IntArray, home: 
     stray = np.asarray(stray, dtype=np.int64)
     stray = stray[(source[stray] >= 0) & (source[stray] < home.size)]
     stray_set = set(stray.tolist())
-    out = []
+    out: list[tuple[int, int]] = []
     for s in np.unique(source[stray]).tolist():
         anchor = int(home[s])
         if anchor < 0 or anchor in stray_set:
@@ -291,16 +291,16 @@ def carry_sets(
             out_el[name] = np.unique(np.asarray(keep, dtype=np.int64))
     out_faces: dict[str, IntArray] = {}
     for name, pairs in face_sets.items():
-        keep = []
+        kept: list[tuple[int, int]] = []
         p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         for e, lf in p.tolist():
             key = tuple(sorted(old[e][FACE_LOCAL_NODES[lf]].tolist()))
             if -1 not in key and key in face_index:
-                keep.append(face_index[key])
-        if len(keep) < p.shape[0]:
-            notes.append(f"face set {name!r}: {p.shape[0] - len(keep)} of {p.shape[0]} faces gone")
-        if keep:
-            arr = np.unique(np.asarray(keep, dtype=np.int64), axis=0)
+                kept.append(face_index[key])
+        if len(kept) < p.shape[0]:
+            notes.append(f"face set {name!r}: {p.shape[0] - len(kept)} of {p.shape[0]} faces gone")
+        if kept:
+            arr = np.unique(np.asarray(kept, dtype=np.int64), axis=0)
             out_faces[name] = arr
     return out_faces, out_el, notes
 

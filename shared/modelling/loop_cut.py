@@ -219,10 +219,11 @@ def propagate_loop_cut(
     }
     new_faces = {}
     for k, v in face_sets.items():
-        rows = []
+        rows: list[tuple[int, int]] = []
         for e, lf in v.tolist():
-            kids = face_children_of(child_range[e][2], lf).tolist() if e in child_range else [int(e_new[e])]
-            rows.extend((c, lf) for c in kids)
+            cut = e in child_range
+            children = face_children_of(child_range[e][2], lf).tolist() if cut else [int(e_new[e])]
+            rows.extend((c, lf) for c in children)
         new_faces[k] = np.unique(np.asarray(rows, dtype=np.int64).reshape(-1, 2), axis=0)
     X2 = np.vstack([X, np.asarray(builder.added, dtype=np.float64).reshape(-1, 3)])
     return LoopCut(

@@ -116,7 +116,7 @@ def layered_blocks(hexes: IntArray, n_nodes: int, exterior_faces: IntArray, min_
     aspect = None if points is None else _aspect(np.asarray(points, dtype=np.float64), h)
     blocks: list[Block] = []
     while True:  # one block per round: the best candidate among all seeds
-        best: tuple[tuple[int, int], Block] | None = None
+        best: tuple[tuple[float, float, int], Block] | None = None  # (score, block)
         tried: set[tuple[int, int]] = set()
         for seed, seed_axes in seeds.items():
             for seed_axis in seed_axes:

@@ -84,7 +84,8 @@ def lattice_links(P: FloatArray, lattice: IntArray) -> tuple[IntArray, FloatArra
         pairs.append(np.stack([lat[tuple(lo)].reshape(lat.shape[0], -1),
                                lat[tuple(hi)].reshape(lat.shape[0], -1)], axis=-1))
         # the control hex's four edges along axis a: corners at both ends of the lattice
-        c0, c1 = [slice(None)] * 4, [slice(None)] * 4
+        c0: list[slice | list[int]] = [slice(None)] * 4
+        c1: list[slice | list[int]] = [slice(None)] * 4
         for d in range(3):
             c0[d + 1] = c1[d + 1] = list(ends)
         c0[a + 1], c1[a + 1] = [0], [m - 1]

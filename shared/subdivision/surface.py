@@ -141,7 +141,8 @@ def quad_topology(quads: ArrayLike, n_vertices: int, curve_edges: ArrayLike | No
 
 
 def _rings(cyc: IntArray, face_edges: IntArray, edge_faces: IntArray, verts: IntArray,
-           nface: IntArray) -> tuple[dict[int, tuple[IntArray, ...]], NDArray[np.bool_]]:
+           nface: IntArray) -> tuple[dict[int, tuple[IntArray, IntArray, IntArray, IntArray, IntArray]],
+                                     NDArray[np.bool_]]:
     """Order the fans of interior vertices by walking across shared edges, per valence."""
     V = nface.shape[0]
     closed = np.ones(V, dtype=bool)
@@ -149,7 +150,7 @@ def _rings(cyc: IntArray, face_edges: IntArray, edge_faces: IntArray, verts: Int
     flat = cyc.reshape(-1)
     o = np.argsort(flat, kind="stable")
     firstpos = o[np.searchsorted(flat[o], verts)]
-    rings: dict[int, tuple[IntArray, ...]] = {}
+    rings: dict[int, tuple[IntArray, IntArray, IntArray, IntArray, IntArray]] = {}
     for n in np.unique(nface[verts]):
         n = int(n)
         v = verts[nface[verts] == n]

@@ -119,7 +119,7 @@ def _ring_psi(s: FloatArray, cap_scale: float) -> FloatArray:
     return cap_scale * np.arctan(1.0 / np.cos(np.pi / 4 * s))
 
 
-def _surface(phi: FloatArray, psi: FloatArray, rs: float, rl: float) -> FloatArray:
+def _surface(phi: FloatArray | float, psi: FloatArray | float, rs: float, rl: float) -> FloatArray:
     return np.stack([rs * np.sin(psi) * np.cos(phi), rs * np.sin(psi) * np.sin(phi), -rl * np.cos(psi)], -1)
 
 
@@ -542,14 +542,14 @@ def biventricular_control(
         "apex": np.array(sorted(lv_cap_hex.values()), dtype=np.int64),
     }
     side_lv = np.array(sorted(lv_side_hex.values()), dtype=np.int64)
-    for b in ("basal", "mid", "apical"):
+    for bname in ("basal", "mid", "apical"):
         for sname in ("anterior", "lateral", "inferior", "septal"):
-            sel = side_lv[(band[side_lv] == b) & (sector[side_lv] == sname)]
+            sel = side_lv[(band[side_lv] == bname) & (sector[side_lv] == sname)]
             if sel.size:
-                element_sets[f"{b}_{sname}"] = sel
-        sel = rv_hex[band[rv_hex] == b]
+                element_sets[f"{bname}_{sname}"] = sel
+        sel = rv_hex[band[rv_hex] == bname]
         if sel.size:
-            element_sets[f"rv_{b}"] = sel
+            element_sets[f"rv_{bname}"] = sel
     meta: dict[str, Any] = {
         "generator": "hermite-heart template biventricular --control",
         "template": {

@@ -428,14 +428,14 @@ def four_chamber_control(
         "apex": sel(lambda t: t[0] == "cap"),
     }
     lv_side_els = np.setdiff1d(lv, element_sets["apex"])
-    for b in ("basal", "mid", "apical"):
+    for bname in ("basal", "mid", "apical"):
         for sname in ("anterior", "lateral", "inferior", "septal"):
-            s = lv_side_els[(band[lv_side_els] == b) & (sector[lv_side_els] == sname)]
+            s = lv_side_els[(band[lv_side_els] == bname) & (sector[lv_side_els] == sname)]
             if s.size:
-                element_sets[f"{b}_{sname}"] = s
-        s = rv[band[rv] == b]
+                element_sets[f"{bname}_{sname}"] = s
+        s = rv[band[rv] == bname]
         if s.size:
-            element_sets[f"rv_{b}"] = s
+            element_sets[f"rv_{bname}"] = s
     meta: dict[str, Any] = {
         "generator": "hermite-heart template four-chamber --control",
         "template": {

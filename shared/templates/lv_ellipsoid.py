@@ -66,8 +66,8 @@ def lv_ellipsoid(
         raise ValueError("need at least 3 circumferential and 1 longitudinal/transmural element")
     if size not in SIZES:
         raise ValueError(f"size must be one of {sorted(SIZES)}, got {size!r}")
-    endo = SIZES[size][0] if endo is None else tuple(endo)
-    epi = SIZES[size][1] if epi is None else tuple(epi)
+    endo = SIZES[size][0] if endo is None else (endo[0], endo[1])
+    epi = SIZES[size][1] if epi is None else (epi[0], epi[1])
     base_z = SIZES[size][2] if base_z is None else float(base_z)
     (rs0, rl0), (rs1, rl1) = endo, epi
 
