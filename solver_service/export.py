@@ -28,6 +28,7 @@ import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from xml.sax.saxutils import quoteattr
 
 import meshio
@@ -282,7 +283,7 @@ def export_series(
     if cells == "lagrange" and p.suffix == ".xdmf":
         raise ValueError("XDMF has no Lagrange cells; write a .pvd series with cells='lagrange'")
     sampling = sampling_of(doc, cells, resolution)
-    extra = [{} for _ in states]
+    extra: list[dict[str, Any]] = [{} for _ in states]
     if solution is not None and solution.gauss_fields:
         if indices is None or len(indices) != len(states):
             raise ValueError("export_series with a solution needs the state index of each state (indices)")

@@ -358,10 +358,14 @@ def check_protocol(d: dict[str, Any], limits: Limits) -> None:
 def estimate_cost(d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> tuple[int, list[tuple[str, str]]]:
     """``unknowns x steps x Newton estimate`` of a raw request, with the fields behind each factor."""
     mesh = d.get("mesh")
-    n_par = _length(mesh.get("parameters")) if isinstance(mesh, dict) else None
-    n_nodes = _int(mesh.get("n_nodes")) if isinstance(mesh, dict) else None
-    n_el = _length(mesh.get("elements")) if isinstance(mesh, dict) else None
-    inc = d.get("incompressibility") if isinstance(d.get("incompressibility"), dict) else {}
+    if not isinstance(mesh, dict):
+        mesh = {}  # by reference (mesh_id) or missing: no size to count here
+    n_par = _length(mesh.get("parameters"))
+    n_nodes = _int(mesh.get("n_nodes"))
+    n_el = _length(mesh.get("elements"))
+    inc = d.get("incompressibility")
+    if not isinstance(inc, dict):
+        inc = {}
     method = inc.get("method", "mixed")
     n_p = 0
     if method == "mixed":
@@ -404,7 +408,8 @@ def check_request(d: Any, limits: Limits = DEFAULT_LIMITS) -> None:
         "max_iterations",
     )
     check_protocol(d, limits)
-    for i, p in enumerate(d.get("probes") if isinstance(d.get("probes"), list) else []):
+    probes = d.get("probes")
+    for i, p in enumerate(probes if isinstance(probes, list) else []):
         name = p.get("name") if isinstance(p, dict) else None
         if isinstance(name, str) and len(name) > limits.max_name_length:
             raise LimitError(

@@ -51,7 +51,7 @@ def reference_fibres(mesh: MeshDocument, fibres: dict[str, Any] | None, xi: Floa
     if rule == "nodal":
         R = nodal_frames(mesh, xi, fibres.get("field", FIELD), fibres.get("axis"))
     elif rule == "uniform":
-        R = uniform_frames(Xq.shape[:2], fibres["fibre"], fibres["sheet"])
+        R = uniform_frames((Xq.shape[0], Xq.shape[1]), fibres["fibre"], fibres["sheet"])
     else:
         R = land_helix_frames(Xq, tuple(fibres["endo"]), tuple(fibres["epi"]), fibres["endo_deg"],
                               fibres["epi_deg"])

@@ -10,7 +10,8 @@ monolithic backward-Euler run.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,7 +127,7 @@ def _rk4_kernel():
     return beat
 
 
-_KERNELS: dict[str, object] = {}
+_KERNELS: dict[str, Callable[..., Any] | None] = {}  # None: numba missing
 
 
 def rk4_beats(

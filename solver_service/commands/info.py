@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from shared.subdivision.derive import derive
 
 def run(args: argparse.Namespace) -> int:
     ex_report = None
-    control_info = None
+    control_info: dict[str, Any] | None = None
     if str(args.path).lower().endswith((".exf", ".ex")):  # zinc / scaffoldmaker EX (shared.ex_reader)
         doc, ex_report = import_ex(Path(args.path).read_text(), source=f"EX file {Path(args.path).name}")
     else:

@@ -22,6 +22,7 @@ residual ``T(z)ᵀ r_s``. Their pattern is structural, so the CSR pattern never 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -188,9 +189,10 @@ class DofMap:
         n = Ke.shape[1]
         flat = np.arange(loc.shape[0])[:, None, None] * (n * n) + loc[:, :, None] * n + loc[:, None, :]
         gathered = Ke.reshape(-1).take(flat) * (w[:, :, None] * w[:, None, :])
-        return np.bincount(
+        data = np.bincount(
             self.slot[elements, :m, :m].reshape(-1), weights=gathered.reshape(-1), minlength=self.nnz + 1
         )
+        return np.asarray(data, dtype=np.float64)  # float64 already (weighted): no copy
 
     def matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
         """The reduced CSR matrix of summed :meth:`matrix_data` (the sink entry dropped)."""
@@ -201,7 +203,7 @@ class DofMap:
         vals = np.take_along_axis(Re, self.local[elements], axis=1) * self.weight[elements]
         g = self.glob[elements]
         ok = g >= 0
-        return np.bincount(g[ok], weights=vals[ok], minlength=self.n_dofs)
+        return np.asarray(np.bincount(g[ok], weights=vals[ok], minlength=self.n_dofs), dtype=np.float64)
 
     def gather(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Element dof values (E, n_local) of a full global vector (the map T itself; with
@@ -370,7 +372,7 @@ def _pattern_and_slots(r: NDArray[np.int64], counts: NDArray[np.int64], n_free: 
     indices = pattern.indices.astype(np.int32)
     nnz = indices.size
     dtype = np.int32 if nnz < 2**31 - 1 else np.int64
-    element_slots = None
+    element_slots: Callable[..., Any] | None = None
     if compiled:
         try:
             from .kernels import element_slots

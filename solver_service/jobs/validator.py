@@ -119,7 +119,10 @@ class _Slot:
 def _elements(data: dict[str, Any]) -> int:
     mesh = data.get("mesh")
     elements = mesh.get("elements") if isinstance(mesh, dict) else None
-    return len(elements) if isinstance(elements, list) or hasattr(elements, "shape") else 0
+    if isinstance(elements, list):
+        return len(elements)
+    shape = getattr(elements, "shape", None)  # an NPZ document's array
+    return int(shape[0]) if shape else 0
 
 
 class Validator:

@@ -33,7 +33,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -44,6 +44,9 @@ from shared.cavity import CavityPlan, cavity_plan, volume
 from .coupled_secant import CoupledSecant
 from .linear_solver import LinearSolver
 from .newton import mark_stale
+
+if TYPE_CHECKING:  # problem.py is imported where it is used (evaluate): only its type here
+    from .problem import Problem
 
 # 0D step for given cavity pressures (kPa, (k,)): V0D (mm³, (k,)) and dV0D/dP (mm³/kPa, (k, k))
 ZeroD = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
@@ -68,7 +71,10 @@ class BodyEvaluation:
 class Body(Protocol):
     """What the bordered Newton needs of the 3D side."""
 
-    free: NDArray[np.bool_]
+    @property
+    def free(self) -> NDArray[np.bool_]:
+        """Mask (n_dofs,) of the unknowns the Newton solves for."""
+        ...
 
     def evaluate(self, x: NDArray[np.float64], P: NDArray[np.float64], with_tangent: bool) -> BodyEvaluation:
         """Residual, tangent, load vectors, volumes and their gradients at full unknowns x, pressures P."""
@@ -89,7 +95,7 @@ class FEBody:
     lids included, as the reported volumes, physiology.md §5.1).
     """
 
-    problem: object
+    problem: Problem
     loads: Sequence[str]
     plans: Sequence[CavityPlan]
     evaluations: int = 0
@@ -159,6 +165,7 @@ class FEBody:
         )
         free = self.free
         V, G = self.volumes(x, gradient=True)
+        assert ev.load_vectors is not None  # asked for above (load_vectors=True)
         B = np.column_stack([ev.load_vectors[name][free] for name in self.loads])
         return BodyEvaluation(ev.residual[free], ev.tangent, B, V, G[free], ev.min_J)
 

@@ -74,6 +74,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -180,7 +181,7 @@ class LinearSolver:
         # it into DocumentError("solver.linear_solver")); only "auto" chooses among the installed
         check_backend(self.backend)
         self.used: set[str] = set()
-        self._factor: tuple[str, object, sp.csr_matrix] | None = None
+        self._factor: tuple[str, Any, sp.csr_matrix] | None = None  # (backend, its factor object, K)
 
     def _pick(self, n: int) -> str:
         if self.backend != "auto":
@@ -297,6 +298,7 @@ class LinearSolver:
         self.calls += 1
         self.factorise(K)
         x = self.back_solve(b)
+        assert self._factor is not None  # set by factorise
         if self._factor[0] == "pardiso":
             # PARDISO perturbs tiny pivots instead of failing, so a singular K returns a
             # finite non-solution: check the residual (one product, cheap beside the factor)

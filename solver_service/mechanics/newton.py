@@ -104,7 +104,7 @@ def resolve_options(options: NewtonOptions) -> NewtonOptions:
 # A residual this many machine epsilons of the load scale is round-off: summing element
 # contributions of size ~scale cannot resolve it further (a 16k-dof LV sums ~27 elements
 # per row; 1e3 eps leaves a wide margin above that without accepting a real residual).
-ROUNDOFF = 1e3 * np.finfo(float).eps
+ROUNDOFF = 1e3 * float(np.finfo(float).eps)
 ETA_MAX = 1e-2  # loosest GMRES tolerance of the adaptive forcing (NewtonOptions.krylov_adaptive)
 
 

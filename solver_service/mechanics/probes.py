@@ -24,6 +24,8 @@ from shared.errors import DocumentError
 from shared.geometry import at_points
 from shared.mesh_document import MeshDocument
 
+from .materials import Material
+
 _CORNERS = np.array([[(n >> i) & 1 for i in range(3)] for n in range(8)], dtype=float)
 
 
@@ -82,14 +84,14 @@ def strain_at(
 class ProbeLaw:
     """The constitutive data at one probe point.
 
-    material : object with ``stress_tangent(C, frame)`` (the element's region).
+    material : a :class:`~.materials.Material` (``stress_tangent(C, frame)``; the element's region).
     frame : (3, 3) fibre, sheet, normal columns at the probe, or None.
     active_unit : (3, 3) active S (kPa) at load fraction 1, or None.
     volumetric : ("mixed", kappa_stab) | ("penalty", kappa) | ("none", None), kappa in kPa.
     reference_pressure : S(C = I)_11 of the material (kPa), cancelled in the penalty form.
     """
 
-    material: object
+    material: Material
     frame: NDArray[np.float64] | None
     active_unit: NDArray[np.float64] | None
     volumetric: tuple

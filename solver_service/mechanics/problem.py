@@ -274,7 +274,7 @@ def _compiled_law(problem: Problem, region: MaterialRegion, C, S, D) -> None:
         C[els].reshape(-1, 3, 3), None if fr is None else fr[els].reshape(-1, 3, 3), Sr, Dr
     )
     S[els] = Sr.reshape(-1, nq, 3, 3)
-    if D is not None:
+    if Dr is not None:  # exactly when D is given
         D[els] = Dr.reshape(-1, nq, 6, 6)
 
 

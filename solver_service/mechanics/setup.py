@@ -94,7 +94,7 @@ def _frames_at(Xq: np.ndarray, request: SimulationRequest, mesh=None, element=No
     The ``nodal`` rule reads the mesh's frames at ``element`` (k,) and ``xi`` (k, 3) instead (E = k, q = 1).
     """
     f = request.fibres
-    shape = Xq.shape[:2]
+    shape = (Xq.shape[0], Xq.shape[1])
     if f["rule"] == "none":
         return None
     if f["rule"] == "nodal":

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +68,8 @@ def run_static(
     )
     X = problem.space.X
     cavities = {name: mesh.face_sets[fs] for name, fs in mesh.cavities.items()}
-    record = {
+    # the per-step record: lists per step, and per cavity / probe / load a list per step
+    record: dict[str, Any] = {
         "lf": [],
         "par": [],
         "pf": [],

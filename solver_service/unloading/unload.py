@@ -376,7 +376,7 @@ def unload_for_reproduction(
 ) -> tuple[MeshDocument, dict]:
     """Unload a template heart taken as the ED geometry (EDV = its cavities, EDP :data:`DEFAULT_EDP_MMHG`)."""
     chambers = [c for c in ("lv", "rv") if c in mesh.cavities]
-    edp = {c: DEFAULT_EDP_MMHG[c] for c in chambers}
+    edp: dict[str, float] = {c: DEFAULT_EDP_MMHG[c] for c in chambers}
     vols = cavity_volumes_ml(mesh)
     if method == "klotz":
         ref, note = klotz_unload(mesh, {c: vols[c] for c in chambers}, edp, log=log)

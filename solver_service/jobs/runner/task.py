@@ -222,7 +222,7 @@ def solve(
         state, result = "failed", None
         partial = None
         if isinstance(exc, FailedAfter):
-            exc, partial = exc.error, exc.partial
+            partial, exc = exc.partial, exc.error
         incident = new_incident()
         # The traceback goes to the server log (the workers share its stderr) under an id the
         # job's failure carries; the failure itself holds no traceback and no paths (issue 14).

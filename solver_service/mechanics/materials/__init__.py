@@ -11,6 +11,11 @@ finite-difference checks. The volumetric part (pressure or penalty) is added by
 
 from __future__ import annotations
 
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
 from .guccione import Guccione
 from .holzapfel_ogden import HolzapfelOgden
 from .mooney_rivlin import MooneyRivlin
@@ -23,4 +28,16 @@ MATERIALS = {
     "holzapfel_ogden": HolzapfelOgden,
 }
 
-__all__ = ["MATERIALS", "Guccione", "HolzapfelOgden", "MooneyRivlin", "NeoHookean"]
+
+
+class Material(Protocol):
+    """What the assembly and the probes need of a material (the module docstring's contract)."""
+
+    def stress_tangent(
+        self, C: NDArray[np.float64], frame: NDArray[np.float64] | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """S (n, 3, 3) and the Voigt tangent D (n, 6, 6), kPa, at C (n, 3, 3)."""
+        ...
+
+
+__all__ = ["MATERIALS", "Guccione", "HolzapfelOgden", "Material", "MooneyRivlin", "NeoHookean"]
