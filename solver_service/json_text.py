@@ -114,5 +114,3 @@ def parse_json(raw: bytes, limits: Limits = DEFAULT_LIMITS, path: str = "$", all
         ) from None
     except (RecursionError, ValueError) as exc:  # unreachable within the limits; never a 500
         raise LimitError(path, f"not a JSON document this service reads ({type(exc).__name__})") from None
-
-

@@ -29,7 +29,6 @@ MATERIALS = {
 }
 
 
-
 class Material(Protocol):
     """What the assembly and the probes need of a material (the module docstring's contract)."""
 
