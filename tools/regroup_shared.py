@@ -96,6 +96,7 @@ GROUPS = {
 }
 
 TEXT_SUFFIXES = {".py", ".md", ".yml", ".yaml", ".toml", ".txt", ".cfg", ".ini", ".sh", ".json"}
+LINE_LENGTH = 110  # pyproject's [tool.ruff] line-length
 SKIP_DIRS = {".git", ".venv", ".venv-numpy2", "site", "node_modules", "__pycache__"}
 
 
@@ -106,6 +107,7 @@ class Report:
     absent: list[str] = field(default_factory=list)
     unmapped: list[str] = field(default_factory=list)
     rewritten: list[str] = field(default_factory=list)
+    long_lines: list[str] = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------- the table
@@ -374,6 +376,11 @@ def rewrite(root: Path, report: Report, dry: bool, before: dict[Path, str]) -> N
         new = rewrite_text(new, markdown=p.suffix == ".md")
         if new != text:
             report.rewritten.append(str(p.relative_to(root)))
+            if p.suffix == ".py":
+                was = set(text.splitlines())
+                for i, line in enumerate(new.splitlines(), 1):
+                    if len(line) > LINE_LENGTH and line not in was:
+                        report.long_lines.append(f"{p.relative_to(root)}:{i}")
             if not dry:
                 p.write_text(new, encoding="utf-8")
                 if p.suffix == ".py":
@@ -407,6 +414,13 @@ def main(argv: list[str] | None = None) -> int:
     for name in report.unmapped:
         print(f"NOT IN THE TABLE, left where it is: {name} (add it to MOVES or STAYS)")
     print(f"{'would rewrite' if args.dry_run else 'rewrote'} references in {len(report.rewritten)} files")
+    if report.long_lines:
+        print(
+            f"{len(report.long_lines)} rewritten lines are longer than {LINE_LENGTH} characters: "
+            "`ruff format .` wraps the code; wrap the docstrings and comments among them by hand:"
+        )
+        for where in report.long_lines:
+            print(f"  {where}")
     return 0
 
 
