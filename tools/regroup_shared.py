@@ -96,6 +96,8 @@ GROUPS = {
 }
 
 TEXT_SUFFIXES = {".py", ".md", ".yml", ".yaml", ".toml", ".txt", ".cfg", ".ini", ".sh", ".json"}
+#: files whose old names are data, not references: this script and its test's small repository
+SKIP_FILES = {"tools/regroup_shared.py", "tests/contract/test_regroup_shared.py"}
 LINE_LENGTH = 110  # pyproject's [tool.ruff] line-length
 SKIP_DIRS = {".git", ".venv", ".venv-numpy2", "site", "node_modules", "__pycache__"}
 
@@ -350,7 +352,7 @@ def _files(root: Path) -> list[Path]:
     ).stdout.split("\n")
     files = []
     for rel in out:
-        if not rel or any(part in SKIP_DIRS for part in Path(rel).parts):
+        if not rel or rel in SKIP_FILES or any(part in SKIP_DIRS for part in Path(rel).parts):
             continue
         p = root / rel
         if p.is_file() and (p.suffix in TEXT_SUFFIXES or p.name.startswith("Dockerfile")):
