@@ -51,9 +51,19 @@ MOVES: dict[str, str] = {
     "document_files": "documents.document_files",
     "validation": "documents.validation",
     "mesh_summary": "documents.mesh_summary",
+    # the simulation request's pieces (issue 27's split on branch files)
+    "request_beat": "documents.request_beat",
+    "request_fields": "documents.request_fields",
+    "request_sections": "documents.request_sections",
     # formats: other programs' file formats
     "ex_format": "formats.ex_format",
     "ex_reader": "formats.ex_reader",
+    # the EX reader's pieces (issue 27's split of ex_reader on branch files)
+    "ex_basis": "formats.ex_basis",
+    "ex_build": "formats.ex_build",
+    "ex_headers": "formats.ex_headers",
+    "ex_lines": "formats.ex_lines",
+    "ex_report": "formats.ex_report",
     # numerics: bases, quadrature, maps, geometry kernels
     "hermite": "numerics.hermite",
     "tricubic": "numerics.tricubic",
@@ -67,6 +77,7 @@ MOVES: dict[str, str] = {
     "cavity": "numerics.cavity",
     # physiology: fibres, the cardiac cycle, regional strain and the AHA segments
     "fibres": "physiology.fibres",
+    "frame_interpolation": "physiology.frame_interpolation",  # split from fibres on branch files
     "cycle_events": "physiology.cycle_events",
     "strain": "physiology.strain",
     "regional": "physiology.regional",
@@ -412,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     if report.already:
         print(f"already in place: {len(report.already)}")
     for name in report.absent:
-        print(f"in the table but absent (neither old nor new place): {name}")
+        print(f"in the table but absent (not in this tree, nothing to move): {name}")
     for name in report.unmapped:
         print(f"NOT IN THE TABLE, left where it is: {name} (add it to MOVES or STAYS)")
     print(f"{'would rewrite' if args.dry_run else 'rewrote'} references in {len(report.rewritten)} files")

@@ -142,10 +142,11 @@ def test_the_regrouped_package_imports(repo, capsys, monkeypatch):
 
 
 def test_the_real_table_covers_every_flat_module_of_shared():
-    # on this tree every top-level module of shared/ is in the table or stays: none is unmapped
+    # on this tree every top-level module of shared/ is in the table or stays: none is unmapped.
+    # (The table may name modules this tree lacks: other branches' new modules, "absent".)
     tool = _tool()
     report = tool.Report()
     todo = tool.survey(ROOT, report)
     assert not report.unmapped, report.unmapped
-    assert not report.absent, report.absent
-    assert len(todo) + len(report.already) == len(tool.MOVES)  # each still to move or moved already
+    assert len(todo) + len(report.already) + len(report.absent) == len(tool.MOVES)
+    assert len(todo) + len(report.already) >= 25  # the flat modules of this tree are all there
