@@ -75,12 +75,12 @@ def run(args: argparse.Namespace) -> int:
         if args.control:
             from shared.templates import template_control_mesh
 
-            doc = template_control_mesh(args.name, **opts)
+            written = template_control_mesh(args.name, **opts).to_dict()
         else:
-            doc = builder(**opts)
+            written = builder(**opts).to_dict()
     except (TypeError, ValueError) as exc:
         raise UserError(str(exc)) from None
-    path = document_files.save(doc.to_dict(), args.out)
+    path = document_files.save(written, args.out)
     kind = "control mesh" if args.control else "mesh"
     print(f"wrote {args.name} {kind} to {path}")
     return 0
