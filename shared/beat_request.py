@@ -359,7 +359,7 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
         fibred = replace(fibred, node_sets={**fibred.node_sets, **pins})
     ho = defaults.HO_JAFARI
     mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho.parameters()}]
-    activation = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
+    activation: list[dict[str, Any]] = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
     for atrium in ("LA", "RA"):
         if atrium in mesh.element_sets:
             stiff = ho.stiffened(defaults.ATRIAL_STIFFENING).parameters()

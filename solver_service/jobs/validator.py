@@ -16,7 +16,7 @@ one-process pool (a *slot*), so that:
   general slots delay it by one small validation at most.
 
 The cheap checks (limits, declared sizes, cost) run in the API process *before* a slot is
-taken (:func:`shared.limits.check_request`), so a hostile document never waits for a slot
+taken (:func:`solver_service.limits.check_request`), so a hostile document never waits for a slot
 and never delays a good one. ``DocumentError`` does not survive pickling (its ``__init__``
 takes two arguments), so a helper returns ``("error", [(path, message), …])`` and the error
 is raised again on this side; any other exception is an incident (logged with its
@@ -36,7 +36,7 @@ from typing import Any
 from starlette.concurrency import run_in_threadpool
 
 from shared.errors import DocumentError
-from shared.limits import DEFAULT_LIMITS, LimitError, Limits
+from solver_service.limits import DEFAULT_LIMITS, LimitError, Limits
 
 from . import intake
 from .incidents import record
@@ -119,7 +119,10 @@ class _Slot:
 def _elements(data: dict[str, Any]) -> int:
     mesh = data.get("mesh")
     elements = mesh.get("elements") if isinstance(mesh, dict) else None
-    return len(elements) if isinstance(elements, list) or hasattr(elements, "shape") else 0
+    if isinstance(elements, list):
+        return len(elements)
+    shape = getattr(elements, "shape", None)  # an NPZ document's array
+    return int(shape[0]) if shape else 0
 
 
 class Validator:
