@@ -29,6 +29,7 @@ exactly there, which is why this start is a measurement, not the template.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +45,7 @@ SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardiu
 QUALITY_FLOOR = 0.2  # the issue's bar for the derived mesh
 # the coarse idealised four-chamber resolution; the RV spans about +-45 degrees round the LV axis
 # in the target (tricuspid centre at -39, pulmonary at +60 degrees)
-START = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
+START: dict[str, Any] = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
 VEINS = ("pv_1", "pv_2", "pv_3", "pv_4")
 HELD_BELOW = 20.0  # mm below the AV plane: the start's warp leaves these nodes where they are
 
