@@ -125,14 +125,22 @@ def beat_block(b: Any) -> dict[str, Any]:
     act = require_mapping(b.get("active", {}), "beat.active")
     unknown_keys(
         act,
-        {"model", "parameters", "sigma_scale", "transverse_fraction", "transverse_directions", "contractility",
-         "c_update"},
+        {
+            "model",
+            "parameters",
+            "sigma_scale",
+            "transverse_fraction",
+            "transverse_directions",
+            "contractility",
+            "c_update",
+        },
         "beat.active",
     )
     directions = act.get("transverse_directions", ACTIVE.transverse_directions)
     if directions not in TRANSVERSE_DIRECTIONS:
         raise DocumentError(
-            "beat.active.transverse_directions", f"must be one of {list(TRANSVERSE_DIRECTIONS)}, got {directions!r}"
+            "beat.active.transverse_directions",
+            f"must be one of {list(TRANSVERSE_DIRECTIONS)}, got {directions!r}",
         )
     c_update = act.get("c_update", "euler")
     if c_update not in ("euler", "exact"):

@@ -86,7 +86,8 @@ def run_beat(
     solver = LinearSolver(request.solver["linear_solver"])
     options = coupling_options(request.solver)
     model.setup.problem.active_eta = model.eta
-    model.setup.problem.active_transverse = model.beat["active"].get("transverse_directions", "sheet_and_normal")
+    active = model.beat["active"]
+    model.setup.problem.active_transverse = active.get("transverse_directions", "sheet_and_normal")
     if resume is not None and resume_from is not None:  # a stopped run goes on from its checkpoint
         state = resumed_state(resume_from, resume, model, solver)  # (no pre-run, no inflation)
     else:
