@@ -13,10 +13,12 @@ valid submission behind it waited as long; the deep one was a 500 and the huge c
 
 Then (issue 26) the flood: while one client posts a 64 MB JSON body, another a zip-bomb NPZ
 (0.2 MB inflating to 200 MB) and ``--clients`` more (30) cycle through hostile documents and
-status requests, a probe requests ``/healthz`` every 20 ms and ``--valid`` valid requests are
-submitted; it prints the p50/p99/max of both (first for the crowd alone, the baseline) and
-fails unless ``/healthz`` p99 < 100 ms and the valid submissions' p99 < 1 s. Before issue 26
-the bodies were decoded on the event loop: ``/healthz`` stalled up to 21 s and a valid
+status requests, a probe requests ``/healthz`` every 20 ms and ``--valid`` (40) valid requests
+are submitted 0.2 s apart; it prints the p50/p99/max of both (first for the crowd alone, the
+baseline) and fails unless ``/healthz`` p99 < 100 ms and the valid submissions' p99 < 1 s.
+The attackers, the probe and the valid submitter are three processes: timed in the attackers'
+process, the probe also measured its own wait for that process's GIL. Before issue 26 the
+bodies were decoded on the event loop: ``/healthz`` stalled up to 21 s and a valid
 submission took up to 40 s.
 
     PYTHONPATH=. python benchmarks/hostile_latency.py --flood-only
@@ -81,7 +83,7 @@ def _flood(url: str, args: argparse.Namespace, big: bool = True) -> bool:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--valid", type=int, default=10, help="valid submissions per phase")
+    ap.add_argument("--valid", type=int, default=40, help="valid submissions per phase")
     ap.add_argument("--clients", type=int, default=30, help="crowd clients in the flood")
     ap.add_argument("--big-mb", type=int, default=64, help="size of the big JSON body (MB)")
     ap.add_argument("--flood-only", action="store_true", help="only the issue-26 flood")

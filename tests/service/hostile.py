@@ -18,6 +18,7 @@ import json
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import httpx
 from service_process import inflation_request
@@ -139,36 +140,30 @@ def p99(values: list[float]) -> float:
     return ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))]
 
 
-def flood(
-    url: str,
-    *,
-    valid: int = 10,
-    big_bytes: int = 64 * 1024 * 1024,
-    bomb_bytes: int = 200 * 1024 * 1024,
-    clients: int = 30,
-    pressure0: float = 0.7,
-) -> Flood:
-    """``valid`` distinct valid submissions and a ``/healthz`` probe every 20 ms while a client
-    posts a ``big_bytes`` JSON body, another a zip-bomb NPZ inflating to ``bomb_bytes``, and
-    ``clients`` more cycle through the hostile documents above and status requests."""
-    out = Flood()
-    stop = threading.Event()
+# Each role of the flood runs in its own process: a probe timed in the attackers' process
+# would also time its own wait for that process's GIL behind 32 busy client threads, which is
+# the benchmark's latency, not the service's.
+def _attackers(
+    url: str, big_bytes: int, bomb_bytes: int, clients: int, ready: Any, stop: Any, out: Any
+) -> None:
+    """The big bodies and the crowd, one thread each, until ``stop``; their answers into ``out``."""
     bodies = {}  # a size of 0 leaves that attacker out (a baseline)
     if big_bytes:
         bodies["big JSON"] = (big_json(big_bytes), "application/json")
     if bomb_bytes:
         bodies["zip bomb"] = (npz_bomb(bomb_bytes), "application/x-npz")
     small = [(b, "application/json") for b in hostile_bodies().values()]
+    hostile: dict[str, list[tuple[int, float]]] = {}
 
     def post_loop(name: str, body: bytes, ctype: str) -> None:
-        answers = out.hostile.setdefault(name, [])
+        answers = hostile.setdefault(name, [])
         with httpx.Client(base_url=url, timeout=300) as http:
             while not stop.is_set():
                 t0 = time.perf_counter()
                 answers.append((_status(http, "POST", body, ctype), time.perf_counter() - t0))
 
     def crowd(k: int) -> None:
-        answers = out.hostile.setdefault(f"client {k}", [])
+        answers = hostile.setdefault(f"client {k}", [])
         with httpx.Client(base_url=url, timeout=300) as http:
             i = k
             while not stop.is_set():
@@ -180,26 +175,34 @@ def flood(
                 answers.append((status, time.perf_counter() - t0))
                 i += 1
 
-    def probe() -> None:
-        with httpx.Client(base_url=url, timeout=300) as http:
-            while not stop.is_set():
-                t0 = time.perf_counter()
-                try:
-                    http.get("/healthz")
-                except httpx.HTTPError:  # a reset or a timeout counts as the time it took
-                    pass
-                out.healthz_s.append(time.perf_counter() - t0)
-                time.sleep(0.02)
-
-    threads = [
-        threading.Thread(target=post_loop, args=(n, b, c), daemon=True) for n, (b, c) in bodies.items()
-    ]
-    threads += [threading.Thread(target=crowd, args=(k,), daemon=True) for k in range(clients)]
-    threads.append(threading.Thread(target=probe, daemon=True))
+    threads = [threading.Thread(target=post_loop, args=(n, b, c)) for n, (b, c) in bodies.items()]
+    threads += [threading.Thread(target=crowd, args=(k,)) for k in range(clients)]
     for t in threads:
         t.start()
-    time.sleep(1.0)  # the big bodies are on their way before the first valid submission
-    ids = []
+    ready.set()
+    for t in threads:
+        t.join()
+    out.put(hostile)
+
+
+def _probe(url: str, stop: Any, out: Any) -> None:
+    """``GET /healthz`` every 20 ms until ``stop``; the latencies into ``out``."""
+    latencies = []
+    with httpx.Client(base_url=url, timeout=300) as http:
+        while not stop.is_set():
+            t0 = time.perf_counter()
+            try:
+                http.get("/healthz")
+            except httpx.HTTPError:  # a reset or a timeout counts as the time it took
+                pass
+            latencies.append(time.perf_counter() - t0)
+            time.sleep(0.02)
+    out.put(latencies)
+
+
+def _submitter(url: str, valid: int, pressure0: float, out: Any) -> None:
+    """``valid`` distinct valid submissions, 0.2 s apart; (latency, status, id) each into ``out``."""
+    answers = []
     with httpx.Client(base_url=url, timeout=300) as http:
         for k in range(valid):
             body = inflation_request(pressure=pressure0 + 0.001 * k, steps=1)
@@ -207,17 +210,56 @@ def flood(
             try:
                 r = http.post("/v1/simulations", json=body, params={"reuse": "false"})
             except httpx.HTTPError:  # a reset connection: status 0
-                out.valid_s.append(time.perf_counter() - t0)
-                out.valid_status.append(0)
+                answers.append((time.perf_counter() - t0, 0, None))
                 continue
-            out.valid_s.append(time.perf_counter() - t0)
-            out.valid_status.append(r.status_code)
-            if r.status_code == 202:
-                ids.append(r.json()["id"])
+            job = r.json()["id"] if r.status_code == 202 else None
+            answers.append((time.perf_counter() - t0, r.status_code, job))
             time.sleep(0.2)
-        stop.set()
-        for t in threads:
-            t.join(timeout=300)
-        for job in ids:
-            http.delete(f"/v1/simulations/{job}")
+    out.put(answers)
+
+
+def flood(
+    url: str,
+    *,
+    valid: int = 10,
+    big_bytes: int = 64 * 1024 * 1024,
+    bomb_bytes: int = 200 * 1024 * 1024,
+    clients: int = 30,
+    pressure0: float = 0.7,
+) -> Flood:
+    """``valid`` distinct valid submissions and a ``/healthz`` probe every 20 ms while a client
+    posts a ``big_bytes`` JSON body, another a zip-bomb NPZ inflating to ``bomb_bytes``, and
+    ``clients`` more cycle through the hostile documents above and status requests.
+
+    The attackers, the probe and the valid submissions run in three processes (spawned), so
+    that each latency is the service's and not a wait for the client's own GIL.
+    """
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    ready, stop = ctx.Event(), ctx.Event()
+    hostile_q, probe_q, valid_q = ctx.Queue(), ctx.Queue(), ctx.Queue()
+    attackers = ctx.Process(
+        target=_attackers, args=(url, big_bytes, bomb_bytes, clients, ready, stop, hostile_q)
+    )
+    attackers.start()
+    if not ready.wait(timeout=120):
+        raise RuntimeError("the attackers' process did not start")
+    probe = ctx.Process(target=_probe, args=(url, stop, probe_q))
+    probe.start()
+    time.sleep(1.0)  # the big bodies are on their way before the first valid submission
+    submitter = ctx.Process(target=_submitter, args=(url, valid, pressure0, valid_q))
+    submitter.start()
+    answers = valid_q.get(timeout=300 + 30 * valid)  # before join: a full pipe would block the child
+    submitter.join()
+    stop.set()
+    out = Flood(healthz_s=probe_q.get(timeout=330), hostile=hostile_q.get(timeout=330))
+    probe.join()
+    attackers.join()
+    out.valid_s = [t for t, _, _ in answers]
+    out.valid_status = [s for _, s, _ in answers]
+    with httpx.Client(base_url=url, timeout=300) as http:
+        for _, _, job in answers:  # cancel the solves they queued; the measurement is the submission
+            if job is not None:
+                http.delete(f"/v1/simulations/{job}")
     return out
