@@ -11,12 +11,14 @@ import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
+import anyio.to_thread
 from fastapi import FastAPI
 
 from . import __version__
 from .api import errors, health, meshes, simulations, sweeps
 from .api.body import BodyDecoder
 from .api.middleware import BearerToken, BodyLimit, HeaderLimit
+from .jobs.census import JobCensus
 from .jobs.runner.executor import make_executor
 from .jobs.runner.runner import JobRunner
 from .jobs.store import JobStore
@@ -31,6 +33,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # A few threads for the routes' short blocking work: each extra runnable thread takes
+        # the GIL from the event loop in turn (issue 26: 30 clients kept 30 busy); validation
+        # waits have their own threads (Validator.in_thread).
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.api_threads
         store = JobStore(settings.data_dir)
         runner = JobRunner(store, max_job_s=settings.max_job_s)
         runner.attach(
@@ -52,8 +58,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.settings, app.state.store, app.state.runner = settings, store, runner
         app.state.validator = validator
-        app.state.decoder = BodyDecoder(settings.decoder_workers, settings.inline_decode_bytes)
+        app.state.decoder = BodyDecoder(
+            settings.decoder_workers, settings.inline_decode_bytes, nice=settings.decoder_nice
+        )
         app.state.limits = settings.limits_value
+        app.state.census = JobCensus(store).start()
         resumed = runner.start()
         log.info(
             "hermite-heart service: %s, data in %s, %d job(s) re-queued",
@@ -64,6 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            app.state.census.stop()
             validator.shutdown()
             app.state.decoder.shutdown()
             runner.shutdown()

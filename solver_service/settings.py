@@ -65,6 +65,16 @@ class Settings(BaseSettings):
         ge=0,
         description="bodies up to this size decode in a thread; larger ones in a decoder process",
     )
+    api_threads: int = Field(
+        default=4,
+        ge=1,
+        le=256,
+        description="threads that run the API's short blocking work (database reads, small "
+        "decodes); more only contend for the GIL with the event loop",
+    )
+    decoder_nice: int = Field(
+        default=10, ge=0, le=19, description="niceness of the body-decoding processes (hostile bodies)"
+    )
     max_sweep_jobs: int = Field(default=256, ge=1, description="largest parameter grid accepted")
     max_queued: int = Field(default=1000, ge=1, description="queued jobs beyond which submissions get 429")
     reuse_results: bool = Field(default=True, description="identical requests reuse a finished result")

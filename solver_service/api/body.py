@@ -230,11 +230,12 @@ class BodyDecoder:
     checks comes back). Smaller JSON bodies, milliseconds of work, decode in a worker thread.
     """
 
-    def __init__(self, workers: int = 1, inline_bytes: int = 1 << 20) -> None:
+    def __init__(self, workers: int = 1, inline_bytes: int = 1 << 20, nice: int = 0) -> None:
         import multiprocessing
 
         self.workers = workers
         self.inline_bytes = inline_bytes
+        self.nice = nice
         self._ctx = multiprocessing.get_context("spawn")
         self._pool = self._new_pool()
 
@@ -244,8 +245,13 @@ class BodyDecoder:
 
         from ..jobs.runner.task import init_helper
 
+        # Niced (issue 26): a 64 MB hostile body keeps its helper busy for seconds, on a core
+        # the API's event loop needs for everyone else.
         return ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=self._ctx, initializer=init_helper, initargs=(os.getpid(),)
+            max_workers=self.workers,
+            mp_context=self._ctx,
+            initializer=init_helper,
+            initargs=(os.getpid(), self.nice),
         )
 
     async def decode(

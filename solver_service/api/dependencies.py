@@ -2,6 +2,10 @@
 
 Routes receive them as ``Annotated`` parameters (house-style.md habit 13), so tests can swap
 them with ``app.dependency_overrides`` and nothing is a module global.
+
+The getters are ``async def``: FastAPI runs a plain ``def`` dependency in the thread pool, and
+an attribute read is not worth a trip there and back (issue 26: under a crowd of 30 clients
+each trip waits for the event loop and the GIL twice; ``/healthz`` made four of them).
 """
 
 from __future__ import annotations
@@ -9,10 +13,12 @@ from __future__ import annotations
 from typing import Annotated, cast
 
 from fastapi import Depends, HTTPException, Path, Request
+from starlette.concurrency import run_in_threadpool
 
 from shared.limits import Limits
 
 from ..jobs import storage
+from ..jobs.census import JobCensus
 from ..jobs.runner.runner import JobRunner
 from ..jobs.store import Job, JobStore
 from ..jobs.validator import Validator
@@ -22,23 +28,27 @@ ID_PATTERN = r"^[0-9a-f]{32}$"
 ID_DOC = "a job, mesh or sweep id: 32 lowercase hex digits, as returned by the service"
 
 
-def get_store(request: Request) -> JobStore:
+async def get_store(request: Request) -> JobStore:
     return cast(JobStore, request.app.state.store)
 
 
-def get_runner(request: Request) -> JobRunner:
+async def get_runner(request: Request) -> JobRunner:
     return cast(JobRunner, request.app.state.runner)
 
 
-def get_validator(request: Request) -> Validator:
+async def get_validator(request: Request) -> Validator:
     return cast(Validator, request.app.state.validator)
 
 
-def get_limits(request: Request) -> Limits:
+async def get_census(request: Request) -> JobCensus:
+    return cast(JobCensus, request.app.state.census)
+
+
+async def get_limits(request: Request) -> Limits:
     return cast(Limits, request.app.state.limits)
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return cast(Settings, request.app.state.settings)
 
 
@@ -47,11 +57,12 @@ RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 ValidatorDep = Annotated[Validator, Depends(get_validator)]
 LimitsDep = Annotated[Limits, Depends(get_limits)]
+CensusDep = Annotated[JobCensus, Depends(get_census)]
 
 
-def writable_store(store: StoreDep, settings: SettingsDep) -> JobStore:
+async def writable_store(store: StoreDep, settings: SettingsDep) -> JobStore:
     """The store, once its directory is writable with room to spare (else 507 or 503)."""
-    storage.check(store.root, settings.min_free_bytes)
+    await run_in_threadpool(storage.check, store.root, settings.min_free_bytes)  # disk calls
     return store
 
 
@@ -60,8 +71,8 @@ WritableStoreDep = Annotated[JobStore, Depends(writable_store)]
 IdPath = Annotated[str, Path(pattern=ID_PATTERN, description=ID_DOC, min_length=32, max_length=32)]
 
 
-def existing_job(job_id: IdPath, store: StoreDep) -> Job:
-    job = store.get(job_id)
+async def existing_job(job_id: IdPath, store: StoreDep) -> Job:
+    job = await run_in_threadpool(store.get, job_id)
     if job is None:
         raise HTTPException(404, f"no simulation with id {job_id}")
     return job

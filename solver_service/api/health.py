@@ -4,23 +4,33 @@ from __future__ import annotations
 
 import platform
 
-from fastapi import APIRouter
+from fastapi import APIRouter, HTTPException
 
 from .. import __version__
-from .dependencies import RunnerDep, StoreDep
-from .schemas import Health, Version
+from .dependencies import CensusDep, RunnerDep
+from .schemas import ErrorBody, Health, Version
 
 router = APIRouter(tags=["service"])
 
 
-@router.api_route("/healthz", methods=["GET", "HEAD"], response_model=Health)
-def healthz(store: StoreDep, runner: RunnerDep) -> Health:
-    """Liveness: the database answers; counts of queued and running jobs."""
+@router.api_route(
+    "/healthz", methods=["GET", "HEAD"], response_model=Health, responses={503: {"model": ErrorBody}}
+)
+async def healthz(census: CensusDep, runner: RunnerDep) -> Health:
+    """Liveness: the database answered within the last seconds; counts of queued and running jobs.
+
+    Answered on the event loop from the latest census (counted every half second by its own
+    thread, :mod:`solver_service.jobs.census`): no trip through the thread pool, so a crowd of
+    clients keeping that pool busy does not delay it (issue 26). A census older than
+    ``stale_s`` (10 s) means the database does not answer: 503.
+    """
+    count = census.latest()
+    if count is None:
+        age = census.age_s()
+        since = "ever" if age is None else f"{age:.0f} s"
+        raise HTTPException(503, f"the job database has not answered for {since}")
     return Health(
-        status="ok",
-        executor=runner.executor.description,
-        queued=store.count("queued"),
-        running=store.count("running"),
+        status="ok", executor=runner.executor.description, queued=count.queued, running=count.running
     )
 
 

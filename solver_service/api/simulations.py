@@ -13,7 +13,8 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from ..jobs import intake
-from ..jobs.store import ACTIVE, STATES
+from ..jobs.runner.runner import JobRunner
+from ..jobs.store import ACTIVE, STATES, Job, JobStore
 from . import results
 from .body import SIMULATION_BODY, read_document
 from .dependencies import (
@@ -67,14 +68,10 @@ async def submit_simulation(
     """
     # decoded and bounded (check_request) off the event loop, before a validator is taken
     data = await read_document(request, limits, check="request")
-    await run_in_threadpool(intake.check_capacity, store, 1, settings.max_queued)
-    resolved = await run_in_threadpool(intake.resolve_mesh, data, store)
+    resolved = await run_in_threadpool(_admit, data, store, settings.max_queued)
     prepared = await validator.prepare(resolved)
-    job, needs_run = await run_in_threadpool(
-        intake.submit, prepared, store, reuse=reuse and settings.reuse_results
-    )
-    if needs_run:
-        await run_in_threadpool(runner.enqueue, job.id)
+    reusing = reuse and settings.reuse_results
+    job, needs_run = await run_in_threadpool(_queue, prepared, store, runner, reusing)
     response.headers["Location"] = f"/v1/simulations/{job.id}"
     return SimulationAccepted(
         id=job.id,
@@ -84,6 +81,20 @@ async def submit_simulation(
         shared=not needs_run and job.reused_from is None,
         links=links(job.id),
     )
+
+
+def _admit(data: dict[str, Any], store: JobStore, max_queued: int) -> dict[str, Any]:
+    """Room in the queue (else 429), and the request with its stored mesh: one thread trip."""
+    intake.check_capacity(store, 1, max_queued)
+    return intake.resolve_mesh(data, store)
+
+
+def _queue(prepared: intake.Prepared, store: JobStore, runner: JobRunner, reuse: bool) -> tuple[Job, bool]:
+    """The job record, and its solve handed to the executor if it needs one: one thread trip."""
+    job, needs_run = intake.submit(prepared, store, reuse=reuse)
+    if needs_run:
+        runner.enqueue(job.id)
+    return job, needs_run
 
 
 @router.get("", response_model=list[SimulationStatus], responses={422: {"model": ErrorBody}})

@@ -141,7 +141,7 @@ async def create_sweep(
 ) -> SweepStatus:
     """Validate every grid point, then queue them all as one group; 202 with the group status."""
     data = await read_document(request, limits)
-    sweep_id = await run_in_threadpool(
+    sweep_id = await validator.in_thread(  # validates every point: a long wait
         _create,
         data,
         store,

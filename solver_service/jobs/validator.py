@@ -33,7 +33,8 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from starlette.concurrency import run_in_threadpool
+import anyio.to_thread
+from anyio import CapacityLimiter
 
 from shared.errors import DocumentError
 from shared.limits import DEFAULT_LIMITS, LimitError, Limits
@@ -141,6 +142,7 @@ class Validator:
         self._free: queue.Queue[_Slot] = queue.Queue()
         self._fast: queue.Queue[_Slot] = queue.Queue()
         self._all: list[_Slot] = []
+        self._waiters: CapacityLimiter | None = None  # made on the event loop, at first use
         for lane, count in ((self._free, workers), (self._fast, 1 if fast_lane_elements > 0 else 0)):
             for _ in range(count):
                 slot = _Slot(self._ctx)
@@ -188,7 +190,18 @@ class Validator:
 
     async def prepare(self, data: dict[str, Any]) -> intake.Prepared:
         """Validate one resolved request without blocking the event loop."""
-        return await run_in_threadpool(self.run, data)
+        return await self.in_thread(self.run, data)
+
+    async def in_thread(self, fn: Any, *args: Any) -> Any:
+        """``fn(*args)``, which waits for validations, in a thread of the validator's own.
+
+        A thread waiting for a helper process holds no GIL but would hold one of the API's
+        few pool threads (``api_threads``) for the whole validation; these threads are apart
+        (up to 64 at once), so waiting submissions never delay the service's short work.
+        """
+        if self._waiters is None:
+            self._waiters = CapacityLimiter(64)
+        return await anyio.to_thread.run_sync(fn, *args, limiter=self._waiters)
 
     def prepare_many(self, items: list[dict[str, Any]]) -> list[intake.Prepared | DocumentError]:
         """Validate several (a sweep's grid points) across the slots; each a Prepared or its error."""

@@ -303,9 +303,11 @@ def watch_parent(parent_pid: int) -> None:
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
 
-def init_helper(parent_pid: int) -> None:
-    """Initializer of the service's helper processes (request validation)."""
+def init_helper(parent_pid: int, nice: int = 0) -> None:
+    """Initializer of the service's helper processes (request validation, body decoding)."""
     limit_threads()
+    if nice > 0:
+        os.nice(nice)
     watch_parent(parent_pid)
 
 
