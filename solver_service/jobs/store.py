@@ -22,85 +22,15 @@ import os
 import sqlite3
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from .files import check_id, new_id, write_atomic
+from .job import ACTIVE, STATES, Job, job_of
+from .schema import JOURNAL_KEEP, SCHEMA
 
-__all__ = ["ACTIVE", "STATES", "Job", "JobStore", "check_id", "new_id", "write_atomic"]
-
-STATES = ("queued", "running", "succeeded", "failed", "cancelled")
-ACTIVE = ("queued", "running")
-
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS jobs (
-    id TEXT PRIMARY KEY, group_id TEXT, state TEXT NOT NULL, request_hash TEXT NOT NULL,
-    created REAL NOT NULL, started REAL, finished REAL, progress TEXT, failure TEXT,
-    attempts INTEGER NOT NULL DEFAULT 0, note TEXT, cancel_requested INTEGER NOT NULL DEFAULT 0,
-    reused_from TEXT, parameters TEXT, seq INTEGER NOT NULL DEFAULT 0, compute_id TEXT);
-CREATE INDEX IF NOT EXISTS jobs_hash ON jobs (request_hash, state);
-CREATE INDEX IF NOT EXISTS jobs_group ON jobs (group_id);
-CREATE TABLE IF NOT EXISTS meshes (id TEXT PRIMARY KEY, digest TEXT UNIQUE NOT NULL, created REAL NOT NULL);
-CREATE TABLE IF NOT EXISTS sweeps (id TEXT PRIMARY KEY, created REAL NOT NULL, grid TEXT NOT NULL);
--- Every change of a job record (each seq), so that an event stream polling the database misses no
--- state: a job that runs in less than a poll interval still shows queued -> running -> succeeded.
--- Written by triggers (no update path can forget it); the last JOURNAL_KEEP changes per job kept.
-CREATE TABLE IF NOT EXISTS job_changes (
-    job_id TEXT NOT NULL, seq INTEGER NOT NULL, state TEXT NOT NULL, started REAL, finished REAL,
-    progress TEXT, failure TEXT, attempts INTEGER NOT NULL, note TEXT, cancel_requested INTEGER NOT NULL,
-    PRIMARY KEY (job_id, seq));
-CREATE TRIGGER IF NOT EXISTS job_changes_insert AFTER INSERT ON jobs BEGIN
-    INSERT OR REPLACE INTO job_changes VALUES (new.id, new.seq, new.state, new.started, new.finished,
-        new.progress, new.failure, new.attempts, new.note, new.cancel_requested);
-END;
-CREATE TRIGGER IF NOT EXISTS job_changes_update AFTER UPDATE OF seq ON jobs WHEN new.seq != old.seq BEGIN
-    INSERT OR REPLACE INTO job_changes VALUES (new.id, new.seq, new.state, new.started, new.finished,
-        new.progress, new.failure, new.attempts, new.note, new.cancel_requested);
-    DELETE FROM job_changes WHERE job_id = new.id AND seq <= new.seq - 256;
-END;
-CREATE TRIGGER IF NOT EXISTS job_changes_delete AFTER DELETE ON jobs BEGIN
-    DELETE FROM job_changes WHERE job_id = old.id;
-END;
-"""
-
-JOURNAL_KEEP = 256  # changes kept per job in job_changes (the trigger's "seq - 256")
-
-
-@dataclass(frozen=True)
-class Job:
-    """One job record as read from the database."""
-
-    id: str
-    group_id: str | None
-    state: str
-    request_hash: str
-    created: float
-    started: float | None
-    finished: float | None
-    progress: dict[str, Any] | None
-    failure: dict[str, Any] | None
-    attempts: int
-    note: str | None
-    cancel_requested: bool
-    reused_from: str | None
-    parameters: dict[str, Any] | None
-    seq: int
-    # The job whose solve this record follows (an identical submission shares it); None: its own.
-    compute_id: str | None = None
-
-    @property
-    def computation(self) -> str:
-        """The id the solve runs under (files, executor): ``compute_id``, else the job's own."""
-        return self.compute_id or self.id
-
-
-def _job(row: sqlite3.Row) -> Job:
-    d = dict(row)
-    for key in ("progress", "failure", "parameters"):
-        d[key] = None if d[key] is None else json.loads(d[key])
-    d["cancel_requested"] = bool(d["cancel_requested"])
-    return Job(**d)
+__all__ = ["ACTIVE", "JOURNAL_KEEP", "STATES", "Job", "JobStore", "check_id", "new_id", "write_atomic"]
 
 
 class JobStore:
@@ -124,7 +54,7 @@ class JobStore:
         self._all: list[sqlite3.Connection] = []
         self._db = self._connect()
         self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.executescript(_SCHEMA)
+        self._db.executescript(SCHEMA)
         columns = {r["name"] for r in self._db.execute("PRAGMA table_info(jobs)")}
         if "compute_id" not in columns:  # a database made before issue 26
             self._db.execute("ALTER TABLE jobs ADD COLUMN compute_id TEXT")
@@ -266,11 +196,11 @@ class JobStore:
             " ORDER BY created, id",
             (check_id(computation),),
         ).fetchall()
-        return [_job(r) for r in rows]
+        return [job_of(r) for r in rows]
 
     def get(self, job_id: str) -> Job | None:
         row = self._read("SELECT * FROM jobs WHERE id=?", (check_id(job_id),)).fetchone()
-        return None if row is None else _job(row)
+        return None if row is None else job_of(row)
 
     def changes(self, job_id: str, after_seq: int) -> list[Job]:
         """The job's recorded states after ``after_seq`` (oldest first), as :class:`Job` records.
@@ -310,7 +240,7 @@ class JobStore:
         if group_id is not None:
             sql += " AND group_id=?"
             args += (group_id,)
-        return [_job(r) for r in self._read(sql + " ORDER BY created, id", args).fetchall()]
+        return [job_of(r) for r in self._read(sql + " ORDER BY created, id", args).fetchall()]
 
     def recent(self, states: tuple[str, ...], limit: int) -> list[Job]:
         """The ``limit`` most recently created jobs in ``states``, newest first."""
@@ -318,7 +248,7 @@ class JobStore:
         rows = self._read(
             f"SELECT * FROM jobs WHERE state IN ({marks}) ORDER BY created DESC, id LIMIT ?", (*states, limit)
         ).fetchall()
-        return [_job(r) for r in rows]
+        return [job_of(r) for r in rows]
 
     def count(self, state: str) -> int:
         return int(self._read("SELECT count(*) FROM jobs WHERE state=?", (state,)).fetchone()[0])
@@ -330,7 +260,7 @@ class JobStore:
         ).fetchone()
         if row is None or not self.result_path(row["id"]).exists():
             return None
-        return _job(row)
+        return job_of(row)
 
     def find_active(self, request_hash: str) -> Job | None:
         """The oldest queued or running job with this request hash, not asked to cancel."""
@@ -339,7 +269,7 @@ class JobStore:
             "AND cancel_requested=0 AND group_id IS NULL ORDER BY created LIMIT 1",
             (request_hash,),
         ).fetchone()
-        return None if row is None else _job(row)
+        return None if row is None else job_of(row)
 
     def mark_running(self, job_id: str) -> None:
         self._exec(
