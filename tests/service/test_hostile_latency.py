@@ -39,3 +39,19 @@ def test_big_bodies_do_not_stall_the_event_loop(service):
     assert statistics.median(out.healthz_s) < 0.5, sorted(out.healthz_s)
     assert p99(out.healthz_s) < 1.5, sorted(out.healthz_s)[-5:]
     assert max(out.valid_s) < 3.0, out.valid_s
+
+
+def test_healthz_does_not_queue_behind_a_crowd(service):
+    # Issue 26: 30 clients cycling through hostile documents and job listings kept the API's
+    # thread pool busy, and /healthz made four trips through it (two sync dependencies, the
+    # sync route, its response check), each a wait for the GIL behind the crowd's threads.
+    # Measured with the probe in its own process, alternately against 79d5c7e, at load 15-19
+    # on the 2-core machine: 79d5c7e p50 199-242 ms, p99 469-876 ms; now (answered on the
+    # event loop from the job census) p50 11-18 ms, p99 73-88 ms. The bounds sit between the
+    # two with room for a busier machine; a thread-pool trip per /healthz fails the median.
+    out = flood(service.url, valid=4, big_bytes=0, bomb_bytes=0, clients=30, pressure0=0.91)
+    assert out.valid_status == [202] * 4
+    crowd = [s for name, answers in out.hostile.items() for s, _ in answers]
+    assert len(crowd) > 100 and {200, 422} >= set(crowd), sorted(set(crowd))  # under way, no 5xx
+    assert statistics.median(out.healthz_s) < 0.1, sorted(out.healthz_s)
+    assert p99(out.healthz_s) < 0.5, sorted(out.healthz_s)[-5:]
