@@ -495,6 +495,16 @@ def _numbers(value: Any, path: str) -> dict[str, float]:
     return out
 
 
+def _step_control(sc: Any) -> dict[str, float] | None:
+    """``beat.step_control``: None or {tolerance_ml, tolerance_mmhg} (both positive)."""
+    if sc is None:
+        return None
+    sc = require_mapping(sc, "beat.step_control")
+    _unknown_keys(sc, {"tolerance_ml", "tolerance_mmhg"}, "beat.step_control")
+    return {k: _number(sc.get(k, getattr(TIME_STEPS, k)), f"beat.step_control.{k}", positive=True)
+            for k in ("tolerance_ml", "tolerance_mmhg")}
+
+
 def _beat(b: Any) -> dict[str, Any]:
     """The ``beat`` block, version 1 (times s; lengths µm in ``active``; kPa; mmHg/mL in
     ``circulation``). Fields and defaults:
@@ -528,11 +538,14 @@ def _beat(b: Any) -> dict[str, Any]:
                            other chambers stay 0D elastances
     ``inflation_steps``    load steps of the passive inflation to the pre-run's EDP (4)
     ``output``             ``{state_every_ms (10): playback states}``; scalars every step
+    ``step_control``       null (the fixed rule above) or ``{tolerance_ml, tolerance_mmhg}``:
+                           adaptive steps in [dt_s, dt_max_s] from a local-error estimate on the
+                           FE cavity volumes and pressures (solver_service/mechanics/step_control.py)
     """
     b = require_mapping(b, "beat")
     allowed = {"version", "heart_rate_bpm", "cycle_length_s", "beats", "dt_s", "dt_max_s",
                "relaxed_after_s", "max_cuts", "activation", "active", "circulation", "fe_chambers",
-               "inflation_steps", "steady_state_ml", "output"}
+               "inflation_steps", "steady_state_ml", "output", "step_control"}
     _unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
     if version != BEAT_VERSION:
@@ -653,5 +666,7 @@ def _beat(b: Any) -> dict[str, Any]:
         "output": {"state_every_ms": _number(out.get("state_every_ms", 10.0), "beat.output.state_every_ms",
                                              positive=True)},
     }
+    if b.get("step_control") is not None:  # absent: the fixed rule (stored requests keep their digest)
+        block["step_control"] = _step_control(b["step_control"])
     check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
     return block

@@ -127,6 +127,9 @@ class TimeSteps:
         Diastolic step: the step doubles up to it after a quiet step.
     relaxed_after_s : float
         Age of an activation (s) after which it no longer holds the step at ``dt_s``.
+    tolerance_ml, tolerance_mmhg : float
+        Local error per step allowed on each FE cavity volume (mL) and pressure (mmHg) by the
+        adaptive steps (``beat.step_control``, solver_service/mechanics/step_control.py).
     dt_limit_s, dt_max_limit_s : float
         Largest ``dt_s`` (10 ms) and ``dt_max_s`` (20 ms) the service accepts; ``dt_max_s`` must
         also be >= ``dt_s``.
@@ -139,6 +142,8 @@ class TimeSteps:
     dt_s: float = 0.003
     dt_max_s: float = 0.006
     relaxed_after_s: float = 0.35
+    tolerance_ml: float = 0.05
+    tolerance_mmhg: float = 0.25
     dt_limit_s: float = 0.01
     dt_max_limit_s: float = 0.02
 

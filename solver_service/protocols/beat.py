@@ -58,7 +58,7 @@ from ..circulation.metrics import MMHG_TO_KPA, chamber_metrics
 from ..circulation.parameters import R1Parameters
 from ..fem.faces import face_groups
 from ..fem.kinematics import deformation_gradient
-from ..mechanics import load_stepping
+from ..mechanics import load_stepping, step_control
 from ..mechanics import lumens as lm
 from ..mechanics.active_stress import fibre_invariant
 from ..mechanics.coupling import CouplingOptions, FEBody, solve_step
@@ -403,12 +403,15 @@ def _onsets(model: BeatModel) -> NDArray[np.float64]:
     return np.unique(np.concatenate([fe, np.array(zd), [0.0]]))
 
 
-def _next_dt(model, beat, t, dt_prev, valve_changed, cut) -> float:
-    """The step size rule of the module docstring (never across an onset or a beat boundary)."""
+def _next_dt(model, beat, t, dt_prev, valve_changed, cut, proposal=None) -> float:
+    """The step size rule of the module docstring (never across an onset or a beat boundary);
+    ``proposal``: the adaptive step (``beat.step_control``, mechanics/step_control.py) instead."""
     T = model.cycle
     tloc = np.mod(t - model.onset, T)
     busy = bool(np.any(tloc < beat["relaxed_after_s"] - 1e-12)) or valve_changed
     dt = beat["dt_s"] if busy else min(beat["dt_max_s"], 2.0 * dt_prev)
+    if proposal is not None:
+        dt = proposal
     if cut is not None:
         dt = min(dt, cut)
     # stop at the next onset (incl. the next beat's t = kT)
@@ -621,6 +624,7 @@ def run_beat(
     phase = {ch: "filling" for ch in chambers}
     ejected = {ch: 0.0 for ch in chambers}  # the last state with the outflow valve open (s)
     t_loop = time.perf_counter()
+    control, onsets = step_control.control_of(beat), _onsets(model)
     scale = None
     sigma_f = None  # the Lumens fibre stress (E, q) kPa of the last committed step
     fit_info = None
@@ -649,7 +653,8 @@ def run_beat(
         if should_stop is not None and should_stop():
             outcome = "cancelled"
             break
-        dt = _next_dt(model, beat, t, dt_prev, valve_changed, cut)
+        proposal = step_control.propose_from_series(control, series, chambers, onsets, T)
+        dt = _next_dt(model, beat, t, dt_prev, valve_changed, cut, proposal)
         t_next = t + dt
         step += 1
         if lp is not None:
