@@ -39,8 +39,9 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from shared.cavity import CavityPlan, cavity_plan, volume
+from shared.cavity import CavityPlan, cavity_plan
 
+from ..fem.cavity_kernel import cavity_volume
 from .coupled_secant import CoupledSecant
 from .linear_solver import LinearSolver
 from .newton import mark_stale
@@ -114,11 +115,11 @@ class FEBody:
         local = self._local_plans()
         if not gradient:
             for k, (els, plan) in enumerate(local):
-                V[k] = volume(plan, xe[els])
+                V[k] = cavity_volume(plan, xe[els])
             return V
         G = np.empty((dm.n_dofs, len(self.plans)))
         for k, (els, plan) in enumerate(local):
-            V[k], gX = volume(plan, xe[els], gradient=True)
+            V[k], gX = cavity_volume(plan, xe[els], gradient=True)
             Re = np.zeros((els.size, loc.shape[1]))
             Re[:, :192] = gX.reshape(els.size, 192)
             G[:, k] = dm.vector(Re, els)  # Tᵀ dV/dX: the element map's transpose
