@@ -3,8 +3,9 @@
 ``PYTHONPATH=. python benchmarks/beat_speed.py [--quick] [--cases lv,biv,4ch] [--base DIR]
 [--rounds N] [--t-end S] [--json OUT]``
 
-Cases (one beat each; the requests are built once, by this tree's builders, and both solvers run
-the same JSON):
+Cases (one beat each; the requests are built once, by this tree's builders; the old tree runs the
+same request with the solver block and fixed time steps 9d2aa3b's builders gave it,
+:func:`base_request`, since it knows neither ``beat.step_control`` nor this tree's defaults):
 
 - ``lv``: the human LV of ``examples/beat_lv.py`` (6x3x1, its defaults, 1 beat);
 - ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
@@ -36,6 +37,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("lv", "biv", "4ch")
+# What 9d2aa3b's builders put in these requests where this tree's differ: its solver block
+# (examples/beat_lv.py: Newton-Krylov at 1e-6; the reproduction: modified Newton at 1e-8) and its
+# fixed step rule (no beat.step_control, which 9d2aa3b's parser rejects; dt_max_s 5 / 6 ms).
+BASE_SOLVER = {
+    "lv": {"max_iterations": 20, "rtol": 1e-6, "linear_solver": "auto", "strategy": "newton-krylov"},
+    "biv": {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto", "strategy": "modified-newton"},
+}
+BASE_SOLVER["4ch"] = BASE_SOLVER["biv"]
+BASE_STEPS = {"lv": (0.001, 0.005, 0.55), "biv": (0.003, 0.006, 0.35), "4ch": (0.003, 0.006, 0.35)}
 
 
 def build_request(case: str) -> dict:
@@ -60,6 +70,18 @@ def build_request(case: str) -> dict:
         fit=opts.fit,
         label="healthy",
     )
+
+
+def base_request(case: str, request: dict) -> dict:
+    """The request 9d2aa3b's builders made for ``case``: ``request`` (this tree's) with the old
+    solver block and fixed steps (:data:`BASE_SOLVER`, :data:`BASE_STEPS`); the physics and mesh
+    are the same."""
+    old = json.loads(json.dumps(request))
+    old["solver"] = dict(BASE_SOLVER[case])
+    beat = old["beat"]
+    beat.pop("step_control", None)
+    beat["dt_s"], beat["dt_max_s"], beat["relaxed_after_s"] = BASE_STEPS[case]
+    return old
 
 
 def worker(request_path: str, out_path: str, t_end: float | None) -> None:
@@ -186,23 +208,27 @@ def main() -> None:
     if not a.no_warm:
         # numba compiles its kernels once per tree (cache=True, beside the sources): a first
         # run in a fresh worktree spends 60-80 s of CPU compiling, which is no beat's cost
-        warm = tmp / "warm.json"
-        document_files.save(build_request("lv"), warm)
+        lv = build_request("lv")
+        warm = {"new": tmp / "warm.json", "old": tmp / "warm_base.json"}
+        document_files.save(lv, warm["new"])
+        document_files.save(base_request("lv", lv), warm["old"])
         for tag, tree in trees.items():
             if not a.only or tag == a.only:
-                run_child(tree, warm, 0.002, a.timeout)
+                run_child(tree, warm[tag], 0.002, a.timeout)
         print(f"warmed the kernels' cache of both trees (load {os.getloadavg()[0]:.1f})", flush=True)
     for case in cases:
-        req_path = tmp / f"{case}.json"
-        document_files.save(build_request(case), req_path)
-        print(f"{case}: request {req_path}  (load {os.getloadavg()[0]:.1f})", flush=True)
+        req = build_request(case)
+        paths = {"new": tmp / f"{case}.json", "old": tmp / f"{case}_base.json"}
+        document_files.save(req, paths["new"])
+        document_files.save(base_request(case, req), paths["old"])
+        print(f"{case}: requests {paths['old']} (old), {paths['new']} (new)  (load {os.getloadavg()[0]:.1f})")
         runs: dict[str, list] = {"old": [], "new": []}
         for rnd in range(a.rounds):
             order = ("old", "new") if rnd % 2 == 0 else ("new", "old")
             for tag in order:
                 if a.only and tag != a.only:
                     continue
-                r = run_child(trees[tag], req_path, a.t_end, a.timeout)
+                r = run_child(trees[tag], paths[tag], a.t_end, a.timeout)
                 r["load"] = os.getloadavg()[0]
                 runs[tag].append(r)
                 print(_line(tag, r) + f"  (load {r['load']:.1f})", flush=True)
