@@ -27,9 +27,12 @@ The physics (``../shared/docs/physiology.md`` §0–§3, ``docs/physiology-defau
   rims of one flat plane, whose other nodes would then float;
 - the R1 closed loop with the FE heart's overrides
   (:data:`~shared.physiology.defaults.R1_OVERRIDES`), every cavity named lv/rv/la/ra an FE chamber;
-- the step policy of :data:`~shared.physiology.defaults.TIME_STEPS` and modified Newton in the
-  coupled steps (its factorisation reused: 2.3–2.6x less CPU per step than full Newton on the
-  four-chamber heart, end states within 4e-8 mm of full Newton's).
+- the step policy of :data:`~shared.physiology.defaults.TIME_STEPS` and the coupled secant in
+  the coupled steps (modified Newton with a multisecant memory kept across steps and cost-based
+  refactorisation, solver_service/mechanics/coupled_secant.py) at a relative residual of 1e-6:
+  on the biventricular beat 16 instead of 74 factorisations and 1 120 instead of 1 186
+  iterations against modified Newton at 1e-8, EDV/ESV, peak pressures and work equal to 4
+  digits (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -58,8 +61,8 @@ VALVE_ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmon
 # four-chamber 230 elements 4.7 ms (the sparse factorisation grows faster than the mesh). The
 # estimate uses 4 ms: within about 30 % of each; wall time on a loaded machine is longer.
 CPU_S_PER_ELEMENT_STEP = 0.004
-# Coupled-step solver: modified Newton (see the module docstring), relative residual 1e-8.
-SOLVER = {"max_iterations": 20, "rtol": 1e-8, "linear_solver": "auto", "strategy": "modified-newton"}
+# Coupled-step solver: the coupled secant (see the module docstring), relative residual 1e-6.
+SOLVER = {"max_iterations": 20, "rtol": 1e-6, "linear_solver": "auto", "strategy": "secant"}
 
 
 @dataclass(frozen=True)
