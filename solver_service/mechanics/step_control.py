@@ -34,7 +34,12 @@ class StepControl:
     tolerance_ml : float
         Local error allowed per step on every FE cavity volume (mL).
     tolerance_mmhg : float
-        Local error allowed per step on every FE cavity pressure (mmHg).
+        Local error allowed per step on the FE cavity pressures (mmHg), for a chamber whose
+        largest pressure so far is ``reference_mmhg``; a chamber of lower pressures gets the
+        proportionally smaller tolerance (an RV at 22 mmHg peak the LV's 166 mmHg's times 22/166),
+        so that each chamber's peak and work are resolved to the same relative error.
+    reference_mmhg : float
+        The pressure of ``tolerance_mmhg`` (mmHg).
     dt_min_s, dt_max_s : float
         Bounds of the step (s); ``dt_min_s`` is also the step after a valve event or onset.
     safety : float
@@ -45,6 +50,7 @@ class StepControl:
 
     tolerance_ml: float = 0.05
     tolerance_mmhg: float = 0.25
+    reference_mmhg: float = 120.0
     dt_min_s: float = 0.003
     dt_max_s: float = 0.02
     safety: float = 0.8
@@ -52,7 +58,7 @@ class StepControl:
     shrink: float = 0.25
 
     def __post_init__(self) -> None:
-        if not (self.tolerance_ml > 0 and self.tolerance_mmhg > 0):
+        if not (self.tolerance_ml > 0 and self.tolerance_mmhg > 0 and self.reference_mmhg > 0):
             raise ValueError("step control tolerances must be positive")
         if not 0 < self.dt_min_s <= self.dt_max_s:
             raise ValueError(f"need 0 < dt_min_s <= dt_max_s, got {self.dt_min_s!r}, {self.dt_max_s!r}")
@@ -103,6 +109,7 @@ def propose(
     valves: NDArray[np.float64],
     onsets: NDArray[np.float64],
     cycle: float,
+    peak_mmhg: NDArray[np.float64] | None = None,
 ) -> float:
     """The next step (s) after the last of the accepted states given.
 
@@ -118,6 +125,9 @@ def propose(
         Activation onsets within the cycle (s, [0, cycle)), the cycle start 0 included.
     cycle : float
         Cycle length (s).
+    peak_mmhg : (k,) float, optional
+        Each chamber's largest pressure so far (mmHg): its pressure tolerance is
+        ``tolerance_mmhg · max(peak, 1 mmHg) / reference_mmhg`` (None: ``tolerance_mmhg``).
 
     Returns
     -------
@@ -143,10 +153,13 @@ def propose(
         return control.dt_min_s
     if n < 3 or event(n - 2):
         return float(min(control.dt_max_s, max(control.dt_min_s, dt_last)))
+    tol_p = control.tolerance_mmhg
+    if peak_mmhg is not None:
+        tol_p = tol_p * np.maximum(np.asarray(peak_mmhg, dtype=float), 1.0) / control.reference_mmhg
     y = np.concatenate(
         [
             np.asarray(volumes_ml, dtype=float)[-3:] / control.tolerance_ml,
-            np.asarray(pressures_mmhg, dtype=float)[-3:] / control.tolerance_mmhg,
+            np.asarray(pressures_mmhg, dtype=float)[-3:] / tol_p,
         ],
         axis=1,
     )
@@ -160,21 +173,27 @@ def control_of(beat: dict) -> StepControl | None:
     sc = beat.get("step_control")
     if sc is None:
         return None
-    return StepControl(sc["tolerance_ml"], sc["tolerance_mmhg"], beat["dt_s"], beat["dt_max_s"])
+    return StepControl(
+        tolerance_ml=sc["tolerance_ml"],
+        tolerance_mmhg=sc["tolerance_mmhg"],
+        dt_min_s=beat["dt_s"],
+        dt_max_s=beat["dt_max_s"],
+    )
 
 
 def propose_from_series(
     control: StepControl | None, series: dict, chambers, onsets: NDArray[np.float64], cycle: float
 ) -> float | None:
     """:func:`propose` on a beat run's recorded series (``t``, ``valves``, ``{ch}.v_ml``,
-    ``{ch}.p_kpa`` lists of the accepted states; pressures converted to mmHg); None without a
-    control (the fixed rule)."""
+    ``{ch}.p_kpa`` lists of the accepted states; pressures converted to mmHg; each chamber's
+    peak over the whole series); None without a control (the fixed rule)."""
     if control is None:
         return None
 
     last = slice(-3, None)
     v = np.array([series[f"{ch}.v_ml"][last] for ch in chambers], dtype=float).T
     p = np.array([series[f"{ch}.p_kpa"][last] for ch in chambers], dtype=float).T / MMHG_TO_KPA
+    peak = np.array([max(series[f"{ch}.p_kpa"]) for ch in chambers]) / MMHG_TO_KPA
     return propose(
-        control, np.array(series["t"][last]), v, p, np.array(series["valves"][last]), onsets, cycle
+        control, np.array(series["t"][last]), v, p, np.array(series["valves"][last]), onsets, cycle, peak
     )

@@ -405,13 +405,12 @@ def _onsets(model: BeatModel) -> NDArray[np.float64]:
 
 def _next_dt(model, beat, t, dt_prev, valve_changed, cut, proposal=None) -> float:
     """The step size rule of the module docstring (never across an onset or a beat boundary);
-    ``proposal``: the adaptive step (``beat.step_control``, mechanics/step_control.py) instead of
-    the doubling towards ``dt_max_s`` once every activation is older than ``relaxed_after_s``."""
+    ``proposal``: the adaptive step (``beat.step_control``, mechanics/step_control.py) instead."""
     T = model.cycle
     tloc = np.mod(t - model.onset, T)
     busy = bool(np.any(tloc < beat["relaxed_after_s"] - 1e-12)) or valve_changed
     dt = beat["dt_s"] if busy else min(beat["dt_max_s"], 2.0 * dt_prev)
-    if proposal is not None and not busy:  # adaptive where the fixed rule would relax
+    if proposal is not None:
         dt = proposal
     if cut is not None:
         dt = min(dt, cut)
