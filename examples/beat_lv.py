@@ -32,9 +32,11 @@ from shared.templates.lv_ellipsoid import lv_ellipsoid
 
 HO_JAFARI = defaults.HO_JAFARI.parameters()  # kPa, -, kPa, - (shared.physiology.defaults)
 SIGMA_SCALE = defaults.ACTIVE.sigma_scale
-# Newton-Krylov (GMRES on the old factor) with rtol 1e-6: on the 8x4x1 LV, 30 systolic steps took
-# 45.8 s against 100.2 s for full Newton at 1e-8 (same script; p and V identical to 4 and 5 digits).
-STRATEGY, RTOL = "newton-krylov", 1e-6
+# The coupled secant (modified Newton with a multisecant memory kept across steps, issue 21) at
+# rtol 1e-6: the 6x3x1 beat in 7.8 s of CPU instead of 29.6 s with Newton-Krylov (GMRES on the
+# old factor, which assembled a tangent every step), 21 factorisations, EDV/ESV/peak/work equal to
+# every printed digit (docs/performance.md).
+STRATEGY, RTOL = "secant", 1e-6
 
 
 def beat_request(
