@@ -27,6 +27,7 @@ kernel cache is compiled.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import subprocess
@@ -76,7 +77,7 @@ def base_request(case: str, request: dict) -> dict:
     """The request 9d2aa3b's builders made for ``case``: ``request`` (this tree's) with the old
     solver block and fixed steps (:data:`BASE_SOLVER`, :data:`BASE_STEPS`); the physics and mesh
     are the same."""
-    old = json.loads(json.dumps(request))
+    old = copy.deepcopy(request)
     old["solver"] = dict(BASE_SOLVER[case])
     beat = old["beat"]
     beat.pop("step_control", None)

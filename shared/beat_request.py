@@ -29,10 +29,10 @@ The physics (``../shared/docs/physiology.md`` §0–§3, ``docs/physiology-defau
   (:data:`~shared.physiology.defaults.R1_OVERRIDES`), every cavity named lv/rv/la/ra an FE chamber;
 - the step policy of :data:`~shared.physiology.defaults.TIME_STEPS` and the coupled secant in
   the coupled steps (modified Newton with a multisecant memory kept across steps and cost-based
-  refactorisation, solver_service/mechanics/coupled_secant.py) at a relative residual of 1e-6:
-  on the biventricular beat 16 instead of 74 factorisations and 1 120 instead of 1 186
-  iterations against modified Newton at 1e-8, EDV/ESV, peak pressures and work equal to 4
-  digits (docs/performance.md).
+  refactorisation, solver_service/mechanics/coupled_secant.py) at a relative residual of 1e-5
+  (the volume criterion stays 1e-6): on the four-chamber beat 21 instead of 110 factorisations
+  and 1 166 instead of 1 410 iterations against modified Newton at 1e-8, EDV/ESV, peak pressures
+  and work within 0.006 mL / 0.02 % (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -61,8 +61,8 @@ VALVE_ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmon
 # four-chamber 230 elements 4.7 ms (the sparse factorisation grows faster than the mesh). The
 # estimate uses 4 ms: within about 30 % of each; wall time on a loaded machine is longer.
 CPU_S_PER_ELEMENT_STEP = 0.004
-# Coupled-step solver: the coupled secant (see the module docstring), relative residual 1e-6.
-SOLVER = {"max_iterations": 20, "rtol": 1e-6, "linear_solver": "auto", "strategy": "secant"}
+# Coupled-step solver: the coupled secant (see the module docstring), relative residual 1e-5.
+SOLVER = {"max_iterations": 20, "rtol": 1e-5, "linear_solver": "auto", "strategy": "secant"}
 
 
 @dataclass(frozen=True)
