@@ -174,6 +174,9 @@ class LinearSolver:
     # secant memory built on it); the caller checks ``factorisations`` to know which factor
     memory: dict = field(default_factory=dict, repr=False)
     _state: dict = field(default_factory=dict, repr=False)
+    # the coupled Newton's K⁻¹B (n, k) with the factorisation count it was solved with
+    # (mechanics/coupling.py, CouplingOptions.reuse_load_solves): valid while that factor is
+    load_solves: tuple[int, NDArray[np.float64]] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         # an explicit backend that is not installed is an error (the request validation turns
