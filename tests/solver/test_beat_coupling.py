@@ -165,3 +165,49 @@ def test_fe_body_volumes_on_the_cavity_elements_equal_the_whole_mesh_sums():
         assert V[k] == v and body.volumes(x)[k] == v
         assert np.array_equal(G[:, k], dm.vector(Re, np.arange(E)))
         assert body._local[k][0].size < E  # the restriction is real on this mesh
+
+
+def test_reused_load_solves_reach_the_same_steps_with_fewer_back_solve_columns(monkeypatch):
+    # CouplingOptions.reuse_load_solves (on by default): on an old factor the coupled secant
+    # back-solves the residual alone and keeps Z = K⁻¹B of the factorising iteration. It changes
+    # the approximate Jacobian, not the equations: the accepted states agree with the run that
+    # back-solves every column to the Newton tolerance (rtol 1e-6 of the pressure load; measured
+    # 6e-9 mL and 7e-8 kPa over 15 steps, asserted 1e-6 mL / 1e-5 kPa), while the solves carry
+    # fewer columns (1 instead of k + 1 = 2 per iteration on an old factor; measured 191 vs 243
+    # here, where the first steps refactorise often).
+    import dataclasses
+    import sys
+    from pathlib import Path
+
+    from solver_service.protocols import beat as beat_protocol
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
+    from lv_beat_fixture import beat_request
+    from test_beat_resume import _run
+
+    doc = beat_request((4, 2, 1), beats=1, dt=0.002, prerun_beats=2, state_every_ms=4.0, strategy="secant")
+    columns = {}
+    runs = {}
+    original = beat_protocol.coupling_options
+    for reuse in (True, False):
+        monkeypatch.setattr(
+            beat_protocol,
+            "coupling_options",
+            lambda sv, _r=reuse: dataclasses.replace(original(sv), reuse_load_solves=_r),
+        )
+        counted = []
+        solve = beat_protocol.LinearSolver.back_solve
+
+        def back_solve(self, rhs, _c=counted, _s=solve):
+            _c.append(1 if rhs.ndim == 1 else rhs.shape[1])
+            return _s(self, rhs)
+
+        monkeypatch.setattr(beat_protocol.LinearSolver, "back_solve", back_solve)
+        runs[reuse], _ = _run(doc, until=0.03)
+        columns[reuse] = sum(counted)
+    a, b = runs[True], runs[False]
+    assert a.series["t"].shape == b.series["t"].shape
+    va, vb = a.series["lv.v_ml"], b.series["lv.v_ml"]
+    assert np.max(np.abs(va - vb)) <= 1e-6
+    assert np.max(np.abs(a.series["lv.p_kpa"] - b.series["lv.p_kpa"])) <= 1e-5
+    assert columns[True] < 0.9 * columns[False]
