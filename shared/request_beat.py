@@ -64,6 +64,9 @@ def beat_block(b: Any) -> dict[str, Any]:
                            other chambers stay 0D elastances
     ``inflation_steps``    load steps of the passive inflation to the pre-run's EDP (4)
     ``output``             ``{state_every_ms (10): playback states}``; scalars every step
+    ``step_control``       null (the fixed rule above) or ``{tolerance_ml, tolerance_mmhg}``:
+                           adaptive steps in [dt_s, dt_max_s] from a local-error estimate on the
+                           FE cavity volumes and pressures (solver_service/mechanics/step_control.py)
     """
     b = require_mapping(b, "beat")
     allowed = {
@@ -82,6 +85,7 @@ def beat_block(b: Any) -> dict[str, Any]:
         "inflation_steps",
         "steady_state_ml",
         "output",
+        "step_control",
     }
     unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
@@ -239,5 +243,19 @@ def beat_block(b: Any) -> dict[str, Any]:
             )
         },
     }
+    if b.get("step_control") is not None:  # absent: the fixed rule (stored requests keep their digest)
+        block["step_control"] = _step_control(b["step_control"])
     check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
     return block
+
+
+def _step_control(sc: Any) -> dict[str, float] | None:
+    """``beat.step_control``: None or {tolerance_ml, tolerance_mmhg} (both positive)."""
+    if sc is None:
+        return None
+    sc = require_mapping(sc, "beat.step_control")
+    unknown_keys(sc, {"tolerance_ml", "tolerance_mmhg"}, "beat.step_control")
+    return {
+        k: finite_number(sc.get(k, getattr(TIME_STEPS, k)), f"beat.step_control.{k}", positive=True)
+        for k in ("tolerance_ml", "tolerance_mmhg")
+    }

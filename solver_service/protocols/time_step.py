@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import lumens as lm
+from ..mechanics import step_control
 from ..mechanics.coupling import CouplingOptions, FEBody, solve_step
 from .beat_model import BeatModel
 from .beat_state import BeatState, record, sample
@@ -44,12 +45,15 @@ def onsets(model: BeatModel) -> NDArray[np.float64]:
     return np.unique(np.concatenate([fe, np.array(zd), [0.0]]))
 
 
-def next_dt(model, beat, t, dt_prev, valve_changed, cut) -> float:
-    """The step size rule of the module docstring (never across an onset or a beat boundary)."""
+def next_dt(model, beat, t, dt_prev, valve_changed, cut, proposal=None) -> float:
+    """The step size rule of the module docstring (never across an onset or a beat boundary);
+    ``proposal``: the adaptive step (``beat.step_control``, mechanics/step_control.py) instead."""
     T = model.cycle
     tloc = np.mod(t - model.onset, T)
     busy = bool(np.any(tloc < beat["relaxed_after_s"] - 1e-12)) or valve_changed
     dt = beat["dt_s"] if busy else min(beat["dt_max_s"], 2.0 * dt_prev)
+    if proposal is not None:
+        dt = proposal
     if cut is not None:
         dt = min(dt, cut)
     # stop at the next onset (incl. the next beat's t = kT)
@@ -87,8 +91,13 @@ def predictor_weights(dt: float, dt1: float, dt2: float | None) -> NDArray[np.fl
 
 
 def choose_dt(model: BeatModel, state: BeatState) -> float:
-    """The size (s) of the next step from ``state`` (:func:`next_dt` on the state's step-size state)."""
-    return next_dt(model, model.beat, state.t, state.dt_prev, state.valve_changed, state.cut)
+    """The size (s) of the next step from ``state`` (:func:`next_dt` on the state's step-size state;
+    with ``beat.step_control`` the adaptive proposal from the recorded series)."""
+    control = step_control.control_of(model.beat)
+    proposal = step_control.propose_from_series(
+        control, state.series, model.chambers, onsets(model), model.cycle
+    )
+    return next_dt(model, model.beat, state.t, state.dt_prev, state.valve_changed, state.cut, proposal)
 
 
 def predictor(model: BeatModel, state: BeatState, dt: float):
