@@ -58,6 +58,8 @@ def beat_request(
     fit: str = "first-beat",
     valve_plane: str = "fixed",
     transverse: str = TRANSVERSE,
+    pericardium: float = 0.0,
+    pericardium_taper: tuple[float, float] = (1.0, 1.0),
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -87,6 +89,8 @@ def beat_request(
         fixed_face_set="base",
         valve_plane=valve_plane,
         transverse_directions=transverse,
+        pericardium_kpa_per_mm=pericardium,
+        pericardium_taper=tuple(pericardium_taper),
         fe_chambers={"lv": "lv"},
         state_every_ms=state_every_ms,
         metadata={
@@ -117,15 +121,22 @@ def main(argv=None) -> int:
     ap.add_argument("--fit", default="first-beat", choices=["none", "first-beat", "every-beat"])
     ap.add_argument("--transverse", default=TRANSVERSE, choices=["sheet", "sheet_and_normal"],
                     help="cross-fibre directions of the active stress's transverse fraction")
-    ap.add_argument("--valve-plane", default="fixed", choices=["fixed", "sliding"],
-                    help="base held: fixed (face trace) or sliding (normal component only)")
+    ap.add_argument("--valve-plane", default="fixed", choices=["fixed", "sliding", "free"],
+                    help="base held: fixed (face trace), sliding (normal component only) or free "
+                    "(in-plane pins only; needs --pericardium)")
+    ap.add_argument("--pericardium", type=float, default=0.0, metavar="K",
+                    help="normal spring on the epicardium, kPa/mm (0: none)")
+    ap.add_argument("--pericardium-taper", type=float, nargs=2, default=[1.0, 1.0],
+                    metavar=("FULL_TO", "ZERO_FROM"),
+                    help="spring full up to this fraction of the apex-to-base height, zero from the second")
     ap.add_argument(
         "--mesh-file", help="a derived LV heart-mesh document (.json/.npz) instead of the template"
     )
     a = ap.parse_args(argv)
     doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
     req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit,
-                       valve_plane=a.valve_plane, transverse=a.transverse)
+                       valve_plane=a.valve_plane, transverse=a.transverse, pericardium=a.pericardium,
+                       pericardium_taper=tuple(a.pericardium_taper))
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0

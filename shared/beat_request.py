@@ -56,7 +56,9 @@ VALVE_ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmon
 # trace (positions and in-plane derivatives, the paper's rigid base); ``sliding`` holds only its
 # normal component, so the plane stays a plane where it is while its ring may contract and twist
 # in it (:func:`valve_plane_constraints`).
-VALVE_PLANE_MOTIONS = ("fixed", "sliding")
+# ``free`` holds nothing of the plane but the same in-plane pins: the base moves along the axis
+# as the wall pulls it, held only by the pericardium (it needs ``pericardium_kpa_per_mm`` > 0).
+VALVE_PLANE_MOTIONS = ("fixed", "sliding", "free")
 # A sliding plane's normal must be a coordinate axis to this tolerance: the constraint holds one
 # Cartesian component of every face-trace parameter (the templates' planes are z = const).
 AXIS_TOLERANCE = 1e-9
@@ -109,6 +111,12 @@ class BeatChoices:
     transverse_directions : str
         Cross-fibre directions of the active stress's transverse fraction: ``sheet_and_normal``
         or ``sheet`` (the in-plane cross-fibre direction only; ``beat.active``).
+    pericardium_kpa_per_mm : float
+        Stiffness (kPa/mm) of the pericardium's normal spring on the face set ``epicardium``
+        (``beat.pericardium``); 0: none.
+    pericardium_taper : (float, float)
+        ``(full_to, zero_from)``: the stiffness is full up to that fraction of the apex → base
+        height and zero from the second, linear between; ``(1, 1)``: uniform.
     metadata : dict
         Provenance written into the request (not part of its digest).
     """
@@ -132,6 +140,8 @@ class BeatChoices:
     materials: tuple[tuple[str, dict[str, float]], ...] = ()
     helix_deg: tuple[float, float] = (60.0, -60.0)
     transverse_directions: str = defaults.ACTIVE.transverse_directions
+    pericardium_kpa_per_mm: float = 0.0
+    pericardium_taper: tuple[float, float] = (1.0, 1.0)
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -174,6 +184,10 @@ def valve_plane_constraints(
     own (on the symmetric LV the reactions vanish and the solution is that of any other choice of
     pins, to round-off). Node sets ``valve_plane_apex`` and ``valve_plane_pin`` (one node each).
 
+    ``free``: the same two pins and nothing else: the plane moves along its normal and bends as
+    the wall pulls it. Its normal translation is then held only by a pericardium (the builder
+    refuses ``free`` without one).
+
     Raises
     ------
     DocumentError
@@ -205,7 +219,7 @@ def valve_plane_constraints(
     apex = int(np.argmax(np.abs(height)))
     pin = int(nodes[np.argmax(X[:, i] - mesh.node_positions[apex, i])])
     constraints = [
-        {"face_set": face_set, "components": [k], "labels": "face"},
+        *([{"face_set": face_set, "components": [k], "labels": "face"}] if motion == "sliding" else []),
         {"node_set": "valve_plane_apex", "components": [i, j], "labels": ["x"]},
         {"node_set": "valve_plane_pin", "components": [j], "labels": ["x"]},
     ]
@@ -309,6 +323,17 @@ def _check_choices(mesh: MeshDocument, choices: BeatChoices) -> str:
             f"unknown region {choices.infarct_set!r}; the mesh has {sorted(mesh.element_sets)} "
             "(mark one from a selection)",
         )
+    if choices.valve_plane == "free" and not choices.pericardium_kpa_per_mm > 0.0:
+        raise DocumentError(
+            "beat.valve_plane",
+            "a free valve plane needs a pericardium (pericardium_kpa_per_mm > 0) to hold the heart "
+            "along its axis",
+        )
+    if choices.pericardium_kpa_per_mm > 0.0 and "epicardium" not in mesh.face_sets:
+        raise DocumentError(
+            "beat.pericardium.face_set",
+            f"the pericardium acts on face set 'epicardium'; the mesh has {sorted(mesh.face_sets)}",
+        )
     for region, _ in choices.materials:
         if region not in mesh.element_sets:
             raise DocumentError(
@@ -407,6 +432,14 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
             },
             "fe_chambers": chambers,
             "output": {"state_every_ms": float(choices.state_every_ms)},
+            **(
+                {"pericardium": {"face_set": "epicardium",
+                                 "stiffness_kpa_per_mm": float(choices.pericardium_kpa_per_mm),
+                                 "full_to": float(choices.pericardium_taper[0]),
+                                 "zero_from": float(choices.pericardium_taper[1])}}
+                if choices.pericardium_kpa_per_mm > 0.0
+                else {}
+            ),
         },
         "metadata": {
             **choices.metadata,
@@ -414,6 +447,8 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 f"face set {fixed!r} fixed (positions and in-plane derivatives)"
                 if choices.valve_plane == "fixed"
                 else f"face set {fixed!r} sliding (normal component held; apex and one node pinned in plane)"
+                if choices.valve_plane == "sliding"
+                else f"face set {fixed!r} free (apex and one node pinned in plane)"
             ),
         },
     }

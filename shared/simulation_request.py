@@ -497,6 +497,30 @@ def _numbers(value: Any, path: str) -> dict[str, float]:
     return out
 
 
+def _pericardium(p: Any) -> dict[str, Any]:
+    """``beat.pericardium``: ``{face_set (epicardium), stiffness_kpa_per_mm}`` (kPa/mm; its
+    bounds in physiology/bounds.py)."""
+    p = require_mapping(p, "beat.pericardium")
+    _unknown_keys(p, {"face_set", "stiffness_kpa_per_mm", "full_to", "zero_from"}, "beat.pericardium")
+    if "stiffness_kpa_per_mm" not in p:
+        raise DocumentError("beat.pericardium.stiffness_kpa_per_mm", "missing (kPa/mm)")
+    out = {
+        "face_set": _name(p.get("face_set", "epicardium"), "beat.pericardium.face_set"),
+        "stiffness_kpa_per_mm": _number(
+            p["stiffness_kpa_per_mm"], "beat.pericardium.stiffness_kpa_per_mm", minimum=0.0
+        ),
+        "full_to": _number(p.get("full_to", 1.0), "beat.pericardium.full_to"),
+        "zero_from": _number(p.get("zero_from", 1.0), "beat.pericardium.zero_from"),
+    }
+    if out["full_to"] > out["zero_from"]:
+        raise DocumentError(
+            "beat.pericardium.full_to",
+            f"the full stiffness must end ({out['full_to']:g}) at or below where it reaches zero "
+            f"(zero_from {out['zero_from']:g})",
+        )
+    return out
+
+
 def _beat(b: Any) -> dict[str, Any]:
     """The ``beat`` block, version 1 (times s; lengths µm in ``active``; kPa; mmHg/mL in
     ``circulation``). Fields and defaults:
@@ -530,11 +554,16 @@ def _beat(b: Any) -> dict[str, Any]:
                            other chambers stay 0D elastances
     ``inflation_steps``    load steps of the passive inflation to the pre-run's EDP (4)
     ``output``             ``{state_every_ms (10): playback states}``; scalars every step
+    ``pericardium``        ``{face_set (epicardium), stiffness_kpa_per_mm, full_to (1),
+                           zero_from (1)}``: a normal spring ``t = −k s(ζ) (u·N) N`` on that
+                           face set, s = 1 up to the height fraction ``full_to`` (apex 0, base
+                           1), 0 from ``zero_from``, linear between (solver_service/mechanics/
+                           pericardium.py); absent: none
     """
     b = require_mapping(b, "beat")
     allowed = {"version", "heart_rate_bpm", "cycle_length_s", "beats", "dt_s", "dt_max_s",
                "relaxed_after_s", "max_cuts", "activation", "active", "circulation", "fe_chambers",
-               "inflation_steps", "steady_state_ml", "output"}
+               "inflation_steps", "steady_state_ml", "output", "pericardium"}
     _unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
     if version != BEAT_VERSION:
@@ -661,5 +690,7 @@ def _beat(b: Any) -> dict[str, Any]:
         "output": {"state_every_ms": _number(out.get("state_every_ms", 10.0), "beat.output.state_every_ms",
                                              positive=True)},
     }
+    if "pericardium" in b:  # only when given: the requests written before it keep their digest
+        block["pericardium"] = _pericardium(b["pericardium"])
     check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
     return block

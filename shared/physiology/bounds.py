@@ -60,6 +60,12 @@ BEAT_BOUNDS: dict[str, Bound] = {
     "active.parameters.ls_ref": Bound(1.0, 3.0, "µm", "reference sarcomere length ~2 µm"),
     "active.sigma_scale": Bound(0.0, 10.0, "", "a multiple of the Lumens peak stress"),
     "active.contractility[].scale": Bound(0.0, 10.0, "", "a regional multiple (0.1 = infarct)"),
+    # --- the pericardium's normal spring (solver_service/mechanics/pericardium.py): at
+    # 100 kPa/mm a cavity pressure of 20 kPa moves the epicardium well under 0.2 mm along its
+    # normal, a clamp; beyond it the spring only worsens the conditioning
+    "pericardium.stiffness_kpa_per_mm": Bound(0.0, 100.0, "kPa/mm", "a normal spring on the epicardium"),
+    "pericardium.full_to": Bound(0.0, 1.0, "", "a height fraction, apex 0 to base 1"),
+    "pericardium.zero_from": Bound(0.0, 1.0, "", "a height fraction, apex 0 to base 1"),
     # --- R1 circulation overrides (physiology.md §3.1; mmHg, mL, s)
     "circulation.parameters.heart_rate": Bound(
         HEART_RATE.min_bpm, HEART_RATE.max_bpm, "bpm", "the beat's own rate bounds (defaults.HEART_RATE)"

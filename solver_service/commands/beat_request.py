@@ -47,6 +47,7 @@ def choices(args: argparse.Namespace) -> BeatChoices:
         infarct_scale=args.infarct_scale,
         fixed_face_set=args.fixed_face_set,
         valve_plane=args.valve_plane,
+        pericardium_kpa_per_mm=args.pericardium,
         prerun_beats=args.prerun_beats,
         fit=args.fit,
         state_every_ms=args.state_every_ms,
@@ -88,7 +89,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--valve-plane",
         choices=VALVE_PLANE_MOTIONS,
         default=_D.valve_plane,
-        help="fixed: the face trace held; sliding: only its normal component (the ring may contract)",
+        help="fixed: the face trace held; sliding: only its normal component (the ring may contract); "
+        "free: in-plane pins only (needs --pericardium)",
+    )
+    p.add_argument(
+        "--pericardium",
+        type=float,
+        default=_D.pericardium_kpa_per_mm,
+        metavar="K",
+        help="normal spring on the face set epicardium (kPa/mm; 0: none)",
     )
     p.add_argument("--prerun-beats", type=int, default=_D.prerun_beats, help="0D pre-run beats")
     p.add_argument("--fit", choices=("none", "first-beat", "every-beat"), default=_D.fit)

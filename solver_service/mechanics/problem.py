@@ -30,6 +30,7 @@ from ..fem.faces import FaceGroup, follower_pressure
 from ..fem.kinematics import deformation_gradient
 from ..fem.space import Space
 from .active_stress import active_terms, fibre_invariant
+from .pericardium import NormalSpring, add_springs
 
 CHUNK = 16  # elements per batched reference-kernel call: bounds the (Ec, q, 6, 192) temporaries
 MATERIAL_CHUNK = 64  # elements per material call in the compiled path: bounds its temporaries
@@ -71,7 +72,8 @@ class Problem:
     dsigma_dI4)`` on (E, q) arrays (kPa), evaluated at the Gauss points of the current state
     and not scaled by λ; ``active_eta`` (scalar or (E, q)) its transverse fraction, on the
     ``active_transverse`` directions (:func:`.active_stress.transverse_tensor`). Both may
-    be set; their stresses add. ``kernel``: "compiled" or "reference".
+    be set; their stresses add. ``kernel``: "compiled" or "reference". ``springs``: normal
+    springs on faces (the pericardium, :mod:`.pericardium`), not scaled by λ.
     """
 
     space: Space
@@ -88,6 +90,7 @@ class Problem:
     active_eta: float | NDArray[np.float64] = 0.0
     active_transverse: str = "sheet_and_normal"  # active_stress.TRANSVERSE_DIRECTIONS
     kernel: str = field(default_factory=_default_kernel)
+    springs: list[NormalSpring] = field(default_factory=list)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -140,6 +143,7 @@ def evaluate(
         R, data, min_J, vectors = _evaluate_compiled(problem, x, lam, with_tangent, pressures, load_vectors)
     else:
         R, data, min_J, vectors = _evaluate_reference(problem, x, lam, with_tangent, pressures, load_vectors)
+    add_springs(problem.springs, problem.dofmap, x, R, data if with_tangent else None)
     if with_tangent:
         # the rings' geometric term ∂T/∂z · r_slaves on the masters' block (constraints.py)
         problem.dofmap.add_geometric(x, R, data)

@@ -17,6 +17,7 @@ import numpy as np
 from shared.errors import DocumentError
 from shared.geometry import at_points
 from shared.mesh_document import MeshDocument
+from shared.segments import lv_axis
 from shared.simulation_request import SimulationRequest
 
 from ..fem.dofmap import build_dofmap
@@ -27,6 +28,7 @@ from .constraints import request_constraints
 from .fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
 from .linear_solver import check_backend
 from .materials import MATERIALS
+from .pericardium import NormalSpring, apex_taper, normal_springs
 from .probes import ProbeLaw, locate
 from .problem import MaterialRegion, PressureLoad, Problem
 
@@ -123,6 +125,25 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
     return laws
 
 
+def _pericardium(mesh, space, request) -> list[NormalSpring]:
+    """The normal springs of ``beat.pericardium`` (none without it)."""
+    peri = (request.beat or {}).get("pericardium")
+    if not peri or peri["stiffness_kpa_per_mm"] == 0.0:
+        return []
+    if peri["face_set"] not in mesh.face_sets:
+        raise DocumentError(
+            "beat.pericardium.face_set",
+            f"unknown face set {peri['face_set']!r}; the mesh has {sorted(mesh.face_sets)}",
+        )
+    faces = mesh.face_sets[peri["face_set"]]
+    scale = None
+    if peri.get("full_to", 1.0) < 1.0:  # tapered towards the base: along the LV axis
+        axis = lv_axis(mesh)
+        h_apex = float(axis.height(mesh.node_positions).min())
+        scale = apex_taper(axis.origin, axis.axis, h_apex, peri["full_to"], peri["zero_from"])
+    return normal_springs(faces, space.X, peri["stiffness_kpa_per_mm"], request.quadrature["order"], scale)
+
+
 def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
     """Validate and assemble the fixed parts of a simulation (raises DocumentError).
 
@@ -177,6 +198,7 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
             tension[els] = ld["value"]
             term = active_stress_tensor(frames, tension, ld["transverse_fraction"])
             active = term if active is None else active + term
+    springs = _pericardium(mesh, space, request)  # checked in validation too: it names a face set
     probes = [
         (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
         for i, p in enumerate(request.probes)
@@ -202,5 +224,6 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
         pressures=pressures,
         prescribed=prescribed,
         n_parameters=mesh.n_parameters,
+        springs=springs,
     )
     return Setup(mesh, problem, probes, time.perf_counter() - t0, laws)
