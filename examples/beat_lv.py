@@ -60,6 +60,7 @@ def beat_request(
     transverse: str = TRANSVERSE,
     pericardium: float = 0.0,
     pericardium_taper: tuple[float, float] = (1.0, 1.0),
+    base_spring: float = 0.0,
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -91,6 +92,7 @@ def beat_request(
         transverse_directions=transverse,
         pericardium_kpa_per_mm=pericardium,
         pericardium_taper=tuple(pericardium_taper),
+        base_spring_kpa_per_mm=base_spring,
         fe_chambers={"lv": "lv"},
         state_every_ms=state_every_ms,
         metadata={
@@ -129,6 +131,8 @@ def main(argv=None) -> int:
     ap.add_argument("--pericardium-taper", type=float, nargs=2, default=[1.0, 1.0],
                     metavar=("FULL_TO", "ZERO_FROM"),
                     help="spring full up to this fraction of the apex-to-base height, zero from the second")
+    ap.add_argument("--base-spring", type=float, default=0.0, metavar="K",
+                    help="normal spring on the base, kPa/mm (with --valve-plane free: a spring-held base)")
     ap.add_argument(
         "--mesh-file", help="a derived LV heart-mesh document (.json/.npz) instead of the template"
     )
@@ -136,7 +140,7 @@ def main(argv=None) -> int:
     doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
     req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit,
                        valve_plane=a.valve_plane, transverse=a.transverse, pericardium=a.pericardium,
-                       pericardium_taper=tuple(a.pericardium_taper))
+                       pericardium_taper=tuple(a.pericardium_taper), base_spring=a.base_spring)
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0

@@ -114,6 +114,9 @@ class BeatChoices:
     pericardium_kpa_per_mm : float
         Stiffness (kPa/mm) of the pericardium's normal spring on the face set ``epicardium``
         (``beat.pericardium``); 0: none.
+    base_spring_kpa_per_mm : float
+        Stiffness (kPa/mm) of a normal spring on the valve plane (``beat.base_spring``), with
+        ``valve_plane`` ``free``: a spring-held base; 0: none.
     pericardium_taper : (float, float)
         ``(full_to, zero_from)``: the stiffness is full up to that fraction of the apex → base
         height and zero from the second, linear between; ``(1, 1)``: uniform.
@@ -142,6 +145,7 @@ class BeatChoices:
     transverse_directions: str = defaults.ACTIVE.transverse_directions
     pericardium_kpa_per_mm: float = 0.0
     pericardium_taper: tuple[float, float] = (1.0, 1.0)
+    base_spring_kpa_per_mm: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -185,8 +189,8 @@ def valve_plane_constraints(
     pins, to round-off). Node sets ``valve_plane_apex`` and ``valve_plane_pin`` (one node each).
 
     ``free``: the same two pins and nothing else: the plane moves along its normal and bends as
-    the wall pulls it. Its normal translation is then held only by a pericardium (the builder
-    refuses ``free`` without one).
+    the wall pulls it. Its normal translation is then held only by a pericardium or a base
+    spring (the builder refuses ``free`` without one).
 
     Raises
     ------
@@ -323,11 +327,13 @@ def _check_choices(mesh: MeshDocument, choices: BeatChoices) -> str:
             f"unknown region {choices.infarct_set!r}; the mesh has {sorted(mesh.element_sets)} "
             "(mark one from a selection)",
         )
-    if choices.valve_plane == "free" and not choices.pericardium_kpa_per_mm > 0.0:
+    if choices.valve_plane == "free" and not (
+        choices.pericardium_kpa_per_mm > 0.0 or choices.base_spring_kpa_per_mm > 0.0
+    ):
         raise DocumentError(
             "beat.valve_plane",
-            "a free valve plane needs a pericardium (pericardium_kpa_per_mm > 0) to hold the heart "
-            "along its axis",
+            "a free valve plane needs a pericardium or a base spring (pericardium_kpa_per_mm or "
+            "base_spring_kpa_per_mm > 0) to hold the heart along its axis",
         )
     if choices.pericardium_kpa_per_mm > 0.0 and "epicardium" not in mesh.face_sets:
         raise DocumentError(
@@ -438,6 +444,12 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                                  "full_to": float(choices.pericardium_taper[0]),
                                  "zero_from": float(choices.pericardium_taper[1])}}
                 if choices.pericardium_kpa_per_mm > 0.0
+                else {}
+            ),
+            **(
+                {"base_spring": {"face_set": fixed,
+                                 "stiffness_kpa_per_mm": float(choices.base_spring_kpa_per_mm)}}
+                if choices.base_spring_kpa_per_mm > 0.0
                 else {}
             ),
         },

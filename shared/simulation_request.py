@@ -521,6 +521,21 @@ def _pericardium(p: Any) -> dict[str, Any]:
     return out
 
 
+def _base_spring(p: Any) -> dict[str, Any]:
+    """``beat.base_spring``: ``{face_set (base), stiffness_kpa_per_mm}``, a normal spring on the
+    valve plane (kPa/mm; its bounds in physiology/bounds.py)."""
+    p = require_mapping(p, "beat.base_spring")
+    _unknown_keys(p, {"face_set", "stiffness_kpa_per_mm"}, "beat.base_spring")
+    if "stiffness_kpa_per_mm" not in p:
+        raise DocumentError("beat.base_spring.stiffness_kpa_per_mm", "missing (kPa/mm)")
+    return {
+        "face_set": _name(p.get("face_set", "base"), "beat.base_spring.face_set"),
+        "stiffness_kpa_per_mm": _number(
+            p["stiffness_kpa_per_mm"], "beat.base_spring.stiffness_kpa_per_mm", minimum=0.0
+        ),
+    }
+
+
 def _beat(b: Any) -> dict[str, Any]:
     """The ``beat`` block, version 1 (times s; lengths µm in ``active``; kPa; mmHg/mL in
     ``circulation``). Fields and defaults:
@@ -559,11 +574,13 @@ def _beat(b: Any) -> dict[str, Any]:
                            face set, s = 1 up to the height fraction ``full_to`` (apex 0, base
                            1), 0 from ``zero_from``, linear between (solver_service/mechanics/
                            pericardium.py); absent: none
+    ``base_spring``        ``{face_set (base), stiffness_kpa_per_mm}``: the same normal spring on
+                           the valve plane (a spring-held base); absent: none
     """
     b = require_mapping(b, "beat")
     allowed = {"version", "heart_rate_bpm", "cycle_length_s", "beats", "dt_s", "dt_max_s",
                "relaxed_after_s", "max_cuts", "activation", "active", "circulation", "fe_chambers",
-               "inflation_steps", "steady_state_ml", "output", "pericardium"}
+               "inflation_steps", "steady_state_ml", "output", "pericardium", "base_spring"}
     _unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
     if version != BEAT_VERSION:
@@ -692,5 +709,7 @@ def _beat(b: Any) -> dict[str, Any]:
     }
     if "pericardium" in b:  # only when given: the requests written before it keep their digest
         block["pericardium"] = _pericardium(b["pericardium"])
+    if "base_spring" in b:
+        block["base_spring"] = _base_spring(b["base_spring"])
     check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
     return block

@@ -64,6 +64,7 @@ BEAT_BOUNDS: dict[str, Bound] = {
     # 100 kPa/mm a cavity pressure of 20 kPa moves the epicardium well under 0.2 mm along its
     # normal, a clamp; beyond it the spring only worsens the conditioning
     "pericardium.stiffness_kpa_per_mm": Bound(0.0, 100.0, "kPa/mm", "a normal spring on the epicardium"),
+    "base_spring.stiffness_kpa_per_mm": Bound(0.0, 100.0, "kPa/mm", "a normal spring on the valve plane"),
     "pericardium.full_to": Bound(0.0, 1.0, "", "a height fraction, apex 0 to base 1"),
     "pericardium.zero_from": Bound(0.0, 1.0, "", "a height fraction, apex 0 to base 1"),
     # --- R1 circulation overrides (physiology.md §3.1; mmHg, mL, s)

@@ -126,22 +126,26 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
 
 
 def _pericardium(mesh, space, request) -> list[NormalSpring]:
-    """The normal springs of ``beat.pericardium`` (none without it)."""
-    peri = (request.beat or {}).get("pericardium")
-    if not peri or peri["stiffness_kpa_per_mm"] == 0.0:
-        return []
-    if peri["face_set"] not in mesh.face_sets:
-        raise DocumentError(
-            "beat.pericardium.face_set",
-            f"unknown face set {peri['face_set']!r}; the mesh has {sorted(mesh.face_sets)}",
-        )
-    faces = mesh.face_sets[peri["face_set"]]
-    scale = None
-    if peri.get("full_to", 1.0) < 1.0:  # tapered towards the base: along the LV axis
-        axis = lv_axis(mesh)
-        h_apex = float(axis.height(mesh.node_positions).min())
-        scale = apex_taper(axis.origin, axis.axis, h_apex, peri["full_to"], peri["zero_from"])
-    return normal_springs(faces, space.X, peri["stiffness_kpa_per_mm"], request.quadrature["order"], scale)
+    """The normal springs of ``beat.pericardium`` and ``beat.base_spring`` (none without them)."""
+    out: list[NormalSpring] = []
+    for key in ("pericardium", "base_spring"):
+        spec = (request.beat or {}).get(key)
+        if not spec or spec["stiffness_kpa_per_mm"] == 0.0:
+            continue
+        if spec["face_set"] not in mesh.face_sets:
+            raise DocumentError(
+                f"beat.{key}.face_set",
+                f"unknown face set {spec['face_set']!r}; the mesh has {sorted(mesh.face_sets)}",
+            )
+        faces = mesh.face_sets[spec["face_set"]]
+        scale = None
+        if spec.get("full_to", 1.0) < 1.0:  # tapered towards the base: along the LV axis
+            axis = lv_axis(mesh)
+            h_apex = float(axis.height(mesh.node_positions).min())
+            scale = apex_taper(axis.origin, axis.axis, h_apex, spec["full_to"], spec["zero_from"])
+        k = spec["stiffness_kpa_per_mm"]
+        out += normal_springs(faces, space.X, k, request.quadrature["order"], scale)
+    return out
 
 
 def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:

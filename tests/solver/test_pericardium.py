@@ -22,6 +22,8 @@ from shared.errors import DocumentError
 from shared.simulation_request import SimulationRequest
 from shared.templates.beam import beam
 from shared.templates.lv_ellipsoid import lv_ellipsoid
+from shared.topology import FACE_AXES
+from solver_service.fem.faces import face_groups
 from solver_service.fem.space import build_space
 from solver_service.mechanics.pericardium import (
     add_springs,
@@ -189,3 +191,30 @@ def test_a_free_base_needs_a_pericardium():
     req = build_beat_request(mesh, BeatChoices(valve_plane="free", pericardium_kpa_per_mm=0.5))
     held = [c.get("node_set") or c.get("face_set") for c in req["constraints"]]
     assert held == ["valve_plane_apex", "valve_plane_pin"]  # nothing on the base itself
+
+
+def test_a_spring_held_base():
+    mesh = lv_ellipsoid(4, 2, 1, size="human")
+    choices = BeatChoices(valve_plane="free", base_spring_kpa_per_mm=1.5)
+    req = build_beat_request(mesh, choices)
+    assert req["beat"]["base_spring"] == {"face_set": "base", "stiffness_kpa_per_mm": 1.5}
+    assert "pericardium" not in req["beat"]
+    springs = build(SimulationRequest.from_dict(req)).problem.springs
+    assert sum(s.elements.size for s in springs) == len(mesh.face_sets["base"])
+    # on the flat base (normal the z axis), a uniform axial displacement c costs ½ k c² A:
+    # u = A X with u_z = (c / z_b) z on the plane z = z_b
+    X = build_space(mesh, 4).X
+    z_b = float(mesh.node_positions[mesh.node_sets["base"], 2].mean())
+    ue = _linear(X, np.outer([0, 0, 1.0], [0, 0, 0.3 / z_b]))
+    area = sum(
+        float(np.einsum("q,eq->", g.weights, np.linalg.norm(np.cross(
+            np.einsum("qa,eai->eqi", g.dphi[:, :, FACE_AXES[g.face][0]], X[g.elements]),
+            np.einsum("qa,eai->eqi", g.dphi[:, :, FACE_AXES[g.face][1]], X[g.elements])), axis=-1)))
+        for g in face_groups(mesh.face_sets["base"])
+    )
+    assert abs(spring_energy(springs, ue) - 0.5 * 1.5 * 0.3**2 * area) <= 1e-12 * area
+    doc = build_beat_request(mesh, choices)
+    doc["beat"]["base_spring"]["stiffness_kpa_per_mm"] = 500.0
+    with pytest.raises(DocumentError) as e:
+        SimulationRequest.from_dict(doc)
+    assert e.value.path == "beat.base_spring.stiffness_kpa_per_mm"
