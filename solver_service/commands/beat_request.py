@@ -48,6 +48,7 @@ def choices(args: argparse.Namespace) -> BeatChoices:
         fixed_face_set=args.fixed_face_set,
         valve_plane=args.valve_plane,
         pericardium_kpa_per_mm=args.pericardium,
+        base_spring_kpa_per_mm=args.base_spring,
         prerun_beats=args.prerun_beats,
         fit=args.fit,
         state_every_ms=args.state_every_ms,
@@ -98,6 +99,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default=_D.pericardium_kpa_per_mm,
         metavar="K",
         help="normal spring on the face set epicardium (kPa/mm; 0: none)",
+    )
+    p.add_argument(
+        "--base-spring",
+        type=float,
+        default=_D.base_spring_kpa_per_mm,
+        metavar="K",
+        help="normal spring on the valve plane (kPa/mm; with --valve-plane free: a spring-held base)",
     )
     p.add_argument("--prerun-beats", type=int, default=_D.prerun_beats, help="0D pre-run beats")
     p.add_argument("--fit", choices=("none", "first-beat", "every-beat"), default=_D.fit)
