@@ -57,6 +57,7 @@ nav:
       - Reproducing the paper: tutorials/reproduction.md
       - "Headless beats: progress, Ctrl-C, partial results": headless.md
       - "Reading a beat: regional strain, bull's-eyes, renders": regional.md
+      - "The pericardium and the base: epicardial and valve-plane springs": pericardium.md
       - Anatomical templates fitted to a human heart: anatomy.md
       - "The paper's validation metrics, calibration, envelope": reproduction-metrics.md
   - Reference:
