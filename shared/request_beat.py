@@ -67,6 +67,13 @@ def beat_block(b: Any) -> dict[str, Any]:
     ``step_control``       null (the fixed rule above) or ``{tolerance_ml, tolerance_mmhg}``:
                            adaptive steps in [dt_s, dt_max_s] from a local-error estimate on the
                            FE cavity volumes and pressures (solver_service/mechanics/step_control.py)
+    ``pericardium``        ``{face_set (epicardium), stiffness_kpa_per_mm, full_to (1),
+                           zero_from (1)}``: a normal spring ``t = −k s(ζ) (u·N) N`` on that
+                           face set, s = 1 up to the height fraction ``full_to`` (apex 0, base
+                           1), 0 from ``zero_from``, linear between (solver_service/mechanics/
+                           pericardium.py); absent: none
+    ``base_spring``        ``{face_set (base), stiffness_kpa_per_mm}``: the same normal spring on
+                           the valve plane (a spring-held base); absent: none
     """
     b = require_mapping(b, "beat")
     allowed = {
@@ -86,6 +93,8 @@ def beat_block(b: Any) -> dict[str, Any]:
         "steady_state_ml",
         "output",
         "step_control",
+        "pericardium",
+        "base_spring",
     }
     unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
@@ -245,6 +254,10 @@ def beat_block(b: Any) -> dict[str, Any]:
     }
     if b.get("step_control") is not None:  # absent: the fixed rule (stored requests keep their digest)
         block["step_control"] = _step_control(b["step_control"])
+    if "pericardium" in b:  # only when given: the requests written before it keep their digest
+        block["pericardium"] = _pericardium(b["pericardium"])
+    if "base_spring" in b:
+        block["base_spring"] = _base_spring(b["base_spring"])
     check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
     return block
 
@@ -258,4 +271,43 @@ def _step_control(sc: Any) -> dict[str, float] | None:
     return {
         k: finite_number(sc.get(k, getattr(TIME_STEPS, k)), f"beat.step_control.{k}", positive=True)
         for k in ("tolerance_ml", "tolerance_mmhg")
+    }
+
+
+def _pericardium(p: Any) -> dict[str, Any]:
+    """``beat.pericardium``: ``{face_set (epicardium), stiffness_kpa_per_mm, full_to, zero_from}``
+    (kPa/mm; its bounds in physiology/bounds.py)."""
+    p = require_mapping(p, "beat.pericardium")
+    unknown_keys(p, {"face_set", "stiffness_kpa_per_mm", "full_to", "zero_from"}, "beat.pericardium")
+    if "stiffness_kpa_per_mm" not in p:
+        raise DocumentError("beat.pericardium.stiffness_kpa_per_mm", "missing (kPa/mm)")
+    out = {
+        "face_set": nonempty_name(p.get("face_set", "epicardium"), "beat.pericardium.face_set"),
+        "stiffness_kpa_per_mm": finite_number(
+            p["stiffness_kpa_per_mm"], "beat.pericardium.stiffness_kpa_per_mm", minimum=0.0
+        ),
+        "full_to": finite_number(p.get("full_to", 1.0), "beat.pericardium.full_to"),
+        "zero_from": finite_number(p.get("zero_from", 1.0), "beat.pericardium.zero_from"),
+    }
+    if out["full_to"] > out["zero_from"]:
+        raise DocumentError(
+            "beat.pericardium.full_to",
+            f"the full stiffness must end ({out['full_to']:g}) at or below where it reaches zero "
+            f"(zero_from {out['zero_from']:g})",
+        )
+    return out
+
+
+def _base_spring(p: Any) -> dict[str, Any]:
+    """``beat.base_spring``: ``{face_set (base), stiffness_kpa_per_mm}``, a normal spring on the
+    valve plane (kPa/mm; its bounds in physiology/bounds.py)."""
+    p = require_mapping(p, "beat.base_spring")
+    unknown_keys(p, {"face_set", "stiffness_kpa_per_mm"}, "beat.base_spring")
+    if "stiffness_kpa_per_mm" not in p:
+        raise DocumentError("beat.base_spring.stiffness_kpa_per_mm", "missing (kPa/mm)")
+    return {
+        "face_set": nonempty_name(p.get("face_set", "base"), "beat.base_spring.face_set"),
+        "stiffness_kpa_per_mm": finite_number(
+            p["stiffness_kpa_per_mm"], "beat.base_spring.stiffness_kpa_per_mm", minimum=0.0
+        ),
     }

@@ -17,6 +17,7 @@ import numpy as np
 from shared.errors import DocumentError
 from shared.geometry import at_points
 from shared.mesh_document import MeshDocument
+from shared.segments import lv_axis
 from shared.simulation_request import SimulationRequest
 
 from ..fem.dofmap import build_dofmap
@@ -27,6 +28,7 @@ from .constraints import request_constraints
 from .fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
 from .linear_solver import check_backend
 from .materials import MATERIALS
+from .pericardium import NormalSpring, apex_taper, normal_springs
 from .probes import ProbeLaw, locate
 from .problem import MaterialRegion, PressureLoad, Problem
 
@@ -123,6 +125,29 @@ def _probe_laws(mesh, space, request, regions, vol, probes) -> list[ProbeLaw]:
     return laws
 
 
+def _pericardium(mesh, space, request) -> list[NormalSpring]:
+    """The normal springs of ``beat.pericardium`` and ``beat.base_spring`` (none without them)."""
+    out: list[NormalSpring] = []
+    for key in ("pericardium", "base_spring"):
+        spec = (request.beat or {}).get(key)
+        if not spec or spec["stiffness_kpa_per_mm"] == 0.0:
+            continue
+        if spec["face_set"] not in mesh.face_sets:
+            raise DocumentError(
+                f"beat.{key}.face_set",
+                f"unknown face set {spec['face_set']!r}; the mesh has {sorted(mesh.face_sets)}",
+            )
+        faces = mesh.face_sets[spec["face_set"]]
+        scale = None
+        if spec.get("full_to", 1.0) < 1.0:  # tapered towards the base: along the LV axis
+            axis = lv_axis(mesh)
+            h_apex = float(axis.height(mesh.node_positions).min())
+            scale = apex_taper(axis.origin, axis.axis, h_apex, spec["full_to"], spec["zero_from"])
+        k = spec["stiffness_kpa_per_mm"]
+        out += normal_springs(faces, space.X, k, request.quadrature["order"], scale)
+    return out
+
+
 def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
     """Validate and assemble the fixed parts of a simulation (raises DocumentError).
 
@@ -177,6 +202,7 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
             tension[els] = ld["value"]
             term = active_stress_tensor(frames, tension, ld["transverse_fraction"])
             active = term if active is None else active + term
+    springs = _pericardium(mesh, space, request)  # checked in validation too: it names a face set
     probes = [
         (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
         for i, p in enumerate(request.probes)
@@ -202,5 +228,6 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
         pressures=pressures,
         prescribed=prescribed,
         n_parameters=mesh.n_parameters,
+        springs=springs,
     )
     return Setup(mesh, problem, probes, time.perf_counter() - t0, laws)
