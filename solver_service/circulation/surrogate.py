@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .activation import elastance
+from .chamber_law import CAP_ML, ChamberLaw, law_arrays
 from .parameters import R1Parameters
 from .r1 import COMPARTMENTS, R1State, StepResult, Trace, implicit_step, run
 
@@ -71,12 +72,15 @@ def run_surrogate(
 def _rk4_kernel():
     from numba import njit
 
+    cap = CAP_ML
+
     @njit(cache=True)
-    def beat(v, t0, dt, n, T, g, v0, av, emin, eact, onset, tc, tr, out_v, out_p):  # pragma: no cover
+    def beat(  # pragma: no cover
+        v, t0, dt, n, T, g, v0, av, emin, eact, pc, pk, pb, vref, ves, onset, tc, tr, out_v, out_p
+    ):
         chamber = (0, 1, 4, 5)
         vessel = (2, 3, 6, 7)
         valve = (True, True, False, False, True, True, False, False)
-        a = np.empty(8)
         p = np.empty(8)
         q = np.empty(8)
         k = np.empty((4, 8))
@@ -91,10 +95,16 @@ def _rk4_kernel():
                     phi = 0.5 * (1.0 + np.cos(np.pi * (s - tc[c]) / tr[c]))
                 else:
                     phi = 0.0
-                a[chamber[c]] = emin[c] + eact[c] * phi
-                a[vessel[c]] = av[c]
-            for j in range(8):
-                p[j] = a[j] * (y[j] - v0[j])
+                j = chamber[c]  # the chamber law (chamber_law.py; R1's when pc = pk = 0, ves = v0)
+                p[j] = emin[c] * (y[j] - v0[j]) + pc[c] + phi * eact[c] * (y[j] - ves[c])
+                if pk[c] != 0.0:  # C1 linear beyond vref + CAP_ML (outside every fitted beat)
+                    u = y[j] - vref[c]
+                    if u <= cap:
+                        p[j] += pk[c] * np.exp(pb[c] * u)
+                    else:
+                        p[j] += pk[c] * np.exp(pb[c] * cap) * (1.0 + pb[c] * (u - cap))
+                j = vessel[c]
+                p[j] = av[c] * (y[j] - v0[j])
             for j in range(8):
                 f = g[j] * (p[j] - p[(j + 1) % 8])
                 q[j] = f if (f > 0.0 or not valve[j]) else 0.0
@@ -130,10 +140,17 @@ _KERNELS: dict[str, object] = {}
 
 
 def rk4_beats(
-    params: R1Parameters, volumes0: NDArray[np.float64], beats: int = 1, dt: float = 1e-3
+    params: R1Parameters,
+    volumes0: NDArray[np.float64],
+    beats: int = 1,
+    dt: float = 1e-3,
+    laws: dict[str, ChamberLaw] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Volumes and pressures ((beats·n + 1, 8), mL and mmHg) of classical RK4 from ``volumes0`` (8,)
-    at t = 0, n = T/dt steps per beat: the same scheme as ``r1.run(scheme="rk4")``, compiled."""
+    at t = 0, n = T/dt steps per beat: the same scheme as ``r1.run(scheme="rk4")``, compiled.
+
+    ``laws``: chambers whose R1 law is replaced by a fitted :class:`~.chamber_law.ChamberLaw`
+    (the FE heart's surrogate); these need the compiled kernel (numba)."""
     from .network import network
     from .r1_rk4 import laws_batch, rk4_volumes
 
@@ -148,20 +165,43 @@ def rk4_beats(
             _KERNELS["beat"] = None
     kernel = _KERNELS["beat"]
     if kernel is None:
+        if laws:
+            raise RuntimeError("fitted chamber laws need numba (the compiled RK4 kernel)")
         v = rk4_volumes(np.asarray(volumes0, dtype=float).tolist(), 0.0, dt, beats * n, params)
         p, _, _ = laws_batch(v, np.arange(beats * n + 1) * dt, params)
         return v, p
     net = network(params)
+    emin, eact, pc, pk, pb, vref, ves = law_arrays(params, laws)
     out_v = np.empty((beats * n + 1, 8))
     out_p = np.empty((beats * n + 1, 8))
     v = np.asarray(volumes0, dtype=float).copy()
     for b in range(beats):
         s = slice(b * n, (b + 1) * n + 1)
         v = kernel(
-            v, b * T, dt, n, T, net.g, net.v0, net.a_vessel, net.emin, net.eact,
+            v, b * T, dt, n, T, net.g, net.v0, net.a_vessel, emin, eact, pc, pk, pb, vref, ves,
             net.onset, net.contraction, net.relaxation, out_v[s], out_p[s],
         )  # fmt: skip
     return out_v, out_p
+
+
+def stable_dt(params: R1Parameters, laws: dict[str, ChamberLaw] | None, dt: float = 1e-3) -> float:
+    """The largest step T/n ≤ ``dt`` (s) at which RK4 stays stable with the fitted ``laws``.
+
+    A chamber's stiffest eigenvalue is about (g_in + g_out)·∂p/∂V, ∂p/∂V of its EDPVR at
+    its largest (vref + CAP_ML, beyond which the law is linear) plus its ees; RK4's real-axis
+    limit is λΔt < 2.78, and 2 is asked. R1's own laws (no ``laws``) keep ``dt``.
+    """
+    from .network import CHAMBERS, network
+
+    T = params.cycle_length
+    g = network(params).g
+    lam = 0.0
+    for c, law in (laws or {}).items():
+        j = (0, 1, 4, 5)[CHAMBERS.index(c)]
+        dpdv = law.pk * law.pb * np.exp(law.pb * CAP_ML) + law.ees
+        lam = max(lam, (g[j - 1] + g[j]) * dpdv)
+    n = max(round(T / dt), int(np.ceil(T * lam / 2.0)))
+    return T / n
 
 
 def periodic_beat(
@@ -170,16 +210,17 @@ def periodic_beat(
     tol_ml: float = 1e-7,
     max_beats: int = 400,
     dt: float = 1e-3,
+    laws: dict[str, ChamberLaw] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """The periodic beat of R1 by RK4 (:func:`rk4_beats`), beat after beat from ``volumes0``
     (default the §3.1 initial state) until every compartment volume at the beat boundary changes
     by less than ``tol_ml`` (mL); returns (volumes, pressures) of that beat ((n + 1, 8)) and the
-    beats run. RuntimeError if ``max_beats`` pass."""
+    beats run. RuntimeError if ``max_beats`` pass. ``laws``: as in :func:`rk4_beats`."""
     from .r1 import initial_state
 
     v = initial_state(params).volumes if volumes0 is None else np.asarray(volumes0, dtype=float)
     for k in range(1, max_beats + 1):
-        vol, pres = rk4_beats(params, v, 1, dt)
+        vol, pres = rk4_beats(params, v, 1, dt, laws)
         if np.max(np.abs(vol[-1] - v)) < tol_ml:
             return vol, pres, k
         v = vol[-1]

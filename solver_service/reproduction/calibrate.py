@@ -41,25 +41,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..circulation.chamber_law import ChamberLaw
 from ..circulation.metrics import loop_work
 from ..circulation.parameters import R1Parameters
-from ..circulation.surrogate import periodic_beat
+from ..circulation.surrogate import periodic_beat, stable_dt
+from .fe_heart import fe_heart
+from .paper_rows import MMHG_TO_KPA, PAPER_EFFECTS, PAPER_HEALTHY, PAPER_INFARCT, ROW
+from .space_mapping import SpaceMapping
 
-MMHG_TO_KPA = 0.133322
-ROW = ("lv_work_kpa_ml", "rv_work_kpa_ml", "lv_peak_pressure_mmhg", "min_aortic_pressure_mmhg")
-# Jafari 2019 Table 3 (physiology.md §0), pressures converted to mmHg
-PAPER_HEALTHY = {
-    "lv_work_kpa_ml": 557.0,
-    "rv_work_kpa_ml": 345.0,
-    "lv_peak_pressure_mmhg": 11.04 / MMHG_TO_KPA,
-    "min_aortic_pressure_mmhg": 5.58 / MMHG_TO_KPA,
-}
-PAPER_INFARCT = {
-    "lv_work_kpa_ml": 414.0,
-    "rv_work_kpa_ml": 309.0,
-    "lv_peak_pressure_mmhg": 9.59 / MMHG_TO_KPA,
-    "min_aortic_pressure_mmhg": 5.47 / MMHG_TO_KPA,
-}
 TARGETS = {"paper": PAPER_HEALTHY}
 FITTED = ("r_sys", "c_sa", "stressed_volume", "r_pul")
 _COMPARTMENTS = ("la", "lv", "sa", "sv", "ra", "rv", "pa", "pv")
@@ -116,9 +105,16 @@ def row_of_beat(volumes: NDArray[np.float64], pressures: NDArray[np.float64]) ->
     return out
 
 
-def periodic_row(params: R1Parameters, volumes0=None, tol_ml: float = 1e-9) -> tuple[dict, NDArray]:
-    """(:func:`row_of_beat` of the periodic beat, its end volumes (8,)) of a 0D circulation."""
-    vol, pres, _ = periodic_beat(params, volumes0, tol_ml=tol_ml, max_beats=2000)
+def periodic_row(
+    params: R1Parameters, volumes0=None, tol_ml: float = 1e-9, laws: dict[str, ChamberLaw] | None = None
+) -> tuple[dict, NDArray]:
+    """(:func:`row_of_beat` of the periodic beat, its end volumes (8,)) of a 0D circulation
+    (``laws``: fitted chamber laws replacing R1's, :mod:`~solver_service.circulation.chamber_law`).
+
+    RK4 at Δt 1 ms, shorter with fitted laws where their exponential EDPVR is stiff
+    (:func:`~solver_service.circulation.surrogate.stable_dt`)."""
+    dt = stable_dt(params, laws)
+    vol, pres, _ = periodic_beat(params, volumes0, tol_ml=tol_ml, max_beats=2000, dt=dt, laws=laws)
     return row_of_beat(vol, pres), vol[-1]
 
 
@@ -151,6 +147,8 @@ def calibrate(
     start: dict[str, float] | None = None,
     tol: float = 1e-10,
     max_evaluations: int = 400,
+    laws: dict[str, ChamberLaw] | None = None,
+    shift=None,
 ) -> Calibration:
     """Fit the :data:`FITTED` quantities of ``params`` so that its periodic beat gives ``target``.
 
@@ -160,6 +158,11 @@ def calibrate(
     noise, well below the step's truncation error ~1e-5·|f''|). ``success`` is False, with the
     residuals reported, when the solver stops above 1e-6 relative (or after ``max_evaluations``
     residual evaluations; the fits in the tests take ~170, a few seconds).
+
+    ``laws``: fitted chamber laws of the 0D heart (:func:`periodic_row`). ``shift``: a
+    space-mapping correction z ↦ (4,) added to log(row) (:class:`~.space_mapping.Correction`, z
+    the log of the :data:`FITTED` values): the corrected surrogate is fitted, and its residuals
+    are reported.
     """
     from scipy.optimize import least_squares
 
@@ -174,16 +177,25 @@ def calibrate(
         if v0 is not None:  # warm start; the systemic veins take the total-volume change
             v0 = v0.copy()
             v0[_COMPARTMENTS.index("sv")] += p.total_volume - v0.sum()
-        row, v = periodic_row(p, v0)
+        row, v = periodic_row(p, v0, laws=laws)
         state["v"], state["n"] = v, state["n"] + 1
         return row
+
+    def offset(z):
+        return np.zeros(len(ROW)) if shift is None else np.asarray(shift(np.asarray(z)), dtype=float)
 
     best = {"z": None, "norm": math.inf}
 
     def residual(z):
         if state["n"] >= max_evaluations:
             raise _Budget
-        r = np.array([math.log(evaluate(z)[k] / target[k]) for k in ROW])
+        try:
+            r = np.array([math.log(evaluate(z)[k] / target[k]) for k in ROW]) + offset(z)
+        except (RuntimeError, FloatingPointError, ValueError):
+            # no periodic beat at this trial point (e.g. a chamber overfilled past its fitted EDPVR):
+            # a residual far above any reached one makes Levenberg–Marquardt shorten its step
+            state["v"], state["n"] = None, state["n"] + 1
+            return np.full(len(ROW), 10.0)
         if np.linalg.norm(r) < best["norm"]:
             best["z"], best["norm"] = np.array(z), float(np.linalg.norm(r))
         return r
@@ -199,7 +211,8 @@ def calibrate(
     except (RuntimeError, FloatingPointError, ValueError) as exc:  # no periodic beat on the way
         z, msg = (z0 if best["z"] is None else best["z"]), f"failed: {exc} (best point kept)"
     row = evaluate(z)
-    res = {k: 100.0 * (row[k] - target[k]) / target[k] for k in ROW}
+    corrected = {k: row[k] * math.exp(o) for k, o in zip(ROW, offset(z), strict=True)}
+    res = {k: 100.0 * (corrected[k] - target[k]) / target[k] for k in ROW}
     return Calibration(
         values=dict(zip(names, (float(x) for x in np.exp(z)), strict=True)),
         row=row,
@@ -256,53 +269,84 @@ def effects(healthy: dict[str, float], infarct: dict[str, float]) -> dict[str, f
     }
 
 
-PAPER_EFFECTS = {
-    "total_work_pct": -19.8,
-    "lv_peak_pressure_pct": -13.1,
-    "rv_work_pct": -10.4,
-    "lv_work_pct": -25.7,
-    "min_aortic_pressure_pct": -2.0,
-}
-
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def coarse_models(solutions: dict, circulation: dict, law: str = "klotz") -> dict[str, tuple]:
+    """case → (R1 parameters, fitted chamber laws or None): the 0D surrogate of each FE case.
+
+    ``law`` "klotz": :func:`~.fe_heart.fe_heart` (exponential EDPVR, ESPVR with its own
+    intercept: holds across loads); "elastance": :func:`fe_surrogate` (R1's law, the beat
+    protocol's fitting rule)."""
+    if law == "klotz":
+        hearts = {c: fe_heart(solutions[c], circulation) for c in solutions}
+        return {c: (h.params, h.laws) for c, h in hearts.items()}
+    if law == "elastance":
+        return {c: (fe_surrogate(solutions[c], circulation), None) for c in solutions}
+    raise ValueError(f"surrogate law {law!r}: known 'klotz', 'elastance'")
+
+
+def _log_row(row: dict[str, float]) -> NDArray[np.float64]:
+    return np.log([row[k] for k in ROW])
+
+
 def calibration_stage(
-    fe: dict[str, dict], solutions: dict, circulation: dict, goal: dict[str, float], recalibrate: bool = True
+    fe: dict[str, dict],
+    solutions: dict,
+    circulation: dict,
+    goal: dict[str, float],
+    recalibrate: bool = True,
+    law: str = "klotz",
+    coarse: dict[str, tuple] | None = None,
+    mapping: SpaceMapping | None = None,
 ) -> tuple[dict, Calibration | None]:
-    """One FE run's part of the calibration: its surrogates, their error against the FE rows, and
-    (``recalibrate``) the 0D calibration aimed by output space mapping and its infarct prediction.
+    """One FE run's part of the calibration: the surrogates' error against its FE rows, and
+    (``recalibrate``) the next circulation by space mapping and its infarct prediction.
 
     ``fe``: case → Table-3 row of the FE run (``healthy``, ``infarct``); ``solutions``: case → its
-    solution document; ``circulation``: the R1 overrides the run used. Returns (the stage's
-    record, the calibration or None).
+    solution document; ``circulation``: the R1 overrides the run used. ``coarse``: the surrogate
+    kept over the rounds (:func:`coarse_models` of the first FE run; default this run's own),
+    evaluated under this run's circulation; ``mapping``: the :class:`~.space_mapping.SpaceMapping`
+    carried over the rounds (each FE run adds its point: its correction's Broyden update is what
+    makes the rounds converge). Returns (the stage's record, the calibration or None).
     """
-    sur = {c: fe_surrogate(solutions[c], circulation) for c in solutions}
-    sur_rows = {c: periodic_row(sur[c])[0] for c in sur}
+    own = coarse_models(solutions, circulation, law)
+    coarse = coarse or own
+    x = fitted_values(R1Parameters.from_dict(circulation, path="circulation"))
+    here = {c: (with_fitted(p, x), laws) for c, (p, laws) in coarse.items()}
+    rows = {c: periodic_row(p, laws=laws)[0] for c, (p, laws) in here.items()}
+    own_rows = {c: periodic_row(p, laws=laws)[0] for c, (p, laws) in own.items()}
+
+    def vs_fe(r):
+        return {c: {k: 100.0 * (r[c][k] / fe[c][k] - 1.0) for k in ROW} for c in r}
+
     stage: dict[str, Any] = {
         "circulation": circulation,
         "fe": fe,
         "fe_effects": effects(fe["healthy"], fe["infarct"]),
         "fe_residuals_pct": {k: 100.0 * (fe["healthy"][k] - goal[k]) / goal[k] for k in ROW},
-        "surrogate": {c: _laws(sur[c]) for c in sur},
-        "surrogate_rows": sur_rows,
-        "surrogate_vs_fe_pct": {c: {k: 100.0 * (sur_rows[c][k] / fe[c][k] - 1.0) for k in ROW} for c in sur},
+        "surrogate_law": law,
+        "surrogate": {c: _laws(p, laws) for c, (p, laws) in here.items()},
+        "surrogate_rows": rows,
+        "surrogate_vs_fe_pct": vs_fe(rows),
+        "own_fit_vs_fe_pct": vs_fe(own_rows),
     }
     if not recalibrate:
         return stage, None
-    # output space mapping: the surrogate misses the FE row by a factor per quantity (its laws are a
-    # fit); aim the 0D fit at goal x surrogate/FE, so the FE heart, missing by the same factor, lands
-    # on the goal. The factors are re-measured after every FE run.
-    aim = {k: goal[k] * sur_rows["healthy"][k] / fe["healthy"][k] for k in ROW}
-    cal = calibrate(sur["healthy"], aim)
-    pred0 = periodic_row(with_fitted(sur["infarct"], cal.values))[0]
-    pred = {k: pred0[k] * fe["infarct"][k] / sur_rows["infarct"][k] for k in ROW}
+    mapping = SpaceMapping() if mapping is None else mapping
+    z = np.log([x[n] for n in FITTED])
+    corr = mapping.add(z, _log_row(fe["healthy"]), _log_row(rows["healthy"]))
+    p_h, laws_h = coarse["healthy"]
+    cal = calibrate(p_h, goal, start=x, laws=laws_h, shift=corr)
+    p_i, laws_i = coarse["infarct"]
+    pred0 = periodic_row(with_fitted(p_i, cal.values), laws=laws_i)[0]
+    pred = {k: pred0[k] * fe["infarct"][k] / rows["infarct"][k] for k in ROW}
     pred["total_work_kpa_ml"] = pred["lv_work_kpa_ml"] + pred["rv_work_kpa_ml"]
     healthy_goal = {**goal, "total_work_kpa_ml": goal["lv_work_kpa_ml"] + goal["rv_work_kpa_ml"]}
     stage.update(
-        aim=aim,
+        correction=corr.to_dict(),
         calibration=cal.to_dict(),
         predicted_infarct_0d=pred0,
         predicted_infarct=pred,
@@ -328,10 +372,12 @@ def _reusable(run_opts) -> dict | None:
     return prov
 
 
-def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict:
+def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2, law: str = "klotz") -> dict:
     """``reproduce jafari2019 --calibrate paper``: FE run, 0D calibration on its surrogates, FE
-    confirmation; ``rounds`` calibrate–confirm rounds (each refits the surrogates to the last FE
-    beats). Writes ``DIR/calibration.md|json`` beside each round's reproduction outputs
+    confirmation; ``rounds`` calibrate–confirm rounds. The surrogate is the first FE run's
+    (:func:`coarse_models`, ``law``), kept over the rounds; each FE run adds a point to one
+    :class:`~.space_mapping.SpaceMapping` (Broyden-updated correction). Writes
+    ``DIR/calibration.md|json`` beside each round's reproduction outputs
     (``DIR/uncalibrated/``, ``DIR/round1/``, …) and returns the summary dict. An FE run whose
     folder already holds a finished reproduction with the same options is not run again.
     """
@@ -339,6 +385,7 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict
     from shared.solution_document import SolutionDocument
 
     from . import jafari2019
+    from .calibration_report import calibration_md
     from .protocol import CIRCULATION
 
     if target not in TARGETS:
@@ -348,6 +395,7 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict
     out.mkdir(parents=True, exist_ok=True)
     circ = dict(CIRCULATION if opts.circulation is None else opts.circulation)
     stages: list[dict] = []
+    mapping, coarse = SpaceMapping(), None
     run_opts = replace(opts, out=out / "uncalibrated", circulation=circ)
     for k in range(rounds + 1):
         prov = _reusable(run_opts)
@@ -361,7 +409,9 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2) -> dict
             c: SolutionDocument.from_dict(document_files.load(prov["results"][c]["solution"]))
             for c in ("healthy", "infarct")
         }
-        stage, cal = calibration_stage(fe, sols, circ, goal, recalibrate=k < rounds)
+        if coarse is None:
+            coarse = coarse_models(sols, circ, law)
+        stage, cal = calibration_stage(fe, sols, circ, goal, k < rounds, law, coarse, mapping)
         stage["run"] = str(run_opts.out)
         stages.append(stage)
         if cal is None:
@@ -386,82 +436,9 @@ def _table_row(s: dict) -> dict[str, float]:
     return {k: float(s[k]) for k in keys if k in s}
 
 
-def _laws(p: R1Parameters) -> dict[str, dict[str, float]]:
-    return {c: {k: getattr(getattr(p, c), k) for k in ("emin", "eact", "v0")} for c in ("lv", "rv")}
-
-
-def calibration_md(summary: dict) -> str:
-    """The calibration report: per FE run its healthy row against the paper's (residuals), the
-    infarct row and effects beside the paper's, the 0D calibration and its prediction."""
-    goal, inf = summary["goal"], summary["paper_infarct"]
-    names = {
-        "lv_work_kpa_ml": "LV work (kPa·mL)",
-        "rv_work_kpa_ml": "RV work (kPa·mL)",
-        "lv_peak_pressure_mmhg": "LV peak (kPa)",
-        "min_aortic_pressure_mmhg": "lowest aortic (kPa)",
-    }
-
-    def kpa(k, v):
-        return f"{v * MMHG_TO_KPA:.2f}" if k.endswith("_mmhg") else f"{v:.1f}"
-
-    lines = [f"# Calibration to the {summary['target']} healthy row (Jafari 2019 Table 3)", ""]
-    for i, st in enumerate(summary["stages"]):
-        title = "uncalibrated (the reproduction's own circulation)" if i == 0 else f"calibrated, round {i}"
-        lines += [f"## FE run {i}: {title}", "", f"R1 overrides: `{json.dumps(st['circulation'])}`", ""]
-        lines += [
-            "| quantity | FE healthy | paper | residual | FE infarct | paper infarct | 0D surrogate h / i |"
-        ]
-        lines += ["|---|---|---|---|---|---|---|"]
-        sur = st["surrogate_vs_fe_pct"]
-        for k in ROW:
-            lines.append(
-                f"| {names[k]} | {kpa(k, st['fe']['healthy'][k])} | {kpa(k, goal[k])} | "
-                f"{st['fe_residuals_pct'][k]:+.2f} % | {kpa(k, st['fe']['infarct'][k])} | {kpa(k, inf[k])} | "
-                f"{sur['healthy'][k]:+.2f} / {sur['infarct'][k]:+.2f} % |"
-            )
-        prev = summary["stages"][i - 1] if i else {}
-        if "predicted_infarct" in prev:  # the last round's prediction against this FE infarct
-            lines += [
-                "",
-                "FE infarct vs the previous round's prediction: "
-                + ", ".join(
-                    f"{names[k]} {100 * (st['fe']['infarct'][k] / prev['predicted_infarct'][k] - 1):+.2f} %"
-                    for k in ROW
-                ),
-            ]
-        ef = st["fe_effects"]
-        lines += [
-            "",
-            "FE infarct effects: "
-            + ", ".join(
-                f"{k[:-4].replace('_', ' ')} {v:+.1f} % (paper {PAPER_EFFECTS[k]:+.1f})"
-                for k, v in ef.items()
-            ),
-            "",
-        ]
-        if "calibration" in st:
-            cal = st["calibration"]
-            v = cal["values"]
-            lines += [
-                f"0D calibration on this run's surrogate ({cal['evaluations']} periodic 0D beats solved, "
-                f"{'converged' if cal['success'] else 'NOT converged'}: {cal['message']}): "
-                f"R_sys {v['r_sys']:.4g} mmHg·s/mL, C_sa {v['c_sa']:.4g} mL/mmHg, "
-                f"stressed volume {v['stressed_volume']:.5g} mL, "
-                f"R_pul {v['r_pul']:.4g} mmHg·s/mL; 0D residuals against the aimed row (the goal x "
-                "this run's surrogate/FE ratios) "
-                + ", ".join(f"{r:+.1e} %" for r in cal["residuals_pct"].values())
-                + f"; sensitivity condition number {cal['condition']:.3g}.",
-                "",
-                "Predicted infarct row (the infarct surrogate under this circulation, x its surrogate/FE "
-                "ratios): "
-                + ", ".join(f"{names[k]} {kpa(k, st['predicted_infarct'][k])}" for k in ROW)
-                + "; effects "
-                + ", ".join(
-                    f"{k[:-4].replace('_', ' ')} {x:+.1f} %" for k, x in st["predicted_effects"].items()
-                ),
-                "",
-            ]
-    return "\n".join(lines) + "\n"
+def _laws(p: R1Parameters, laws: dict[str, ChamberLaw] | None = None) -> dict[str, dict[str, float]]:
+    out = {c: {k: getattr(getattr(p, c), k) for k in ("emin", "eact", "v0")} for c in ("lv", "rv")}
+    return {**out, **{c: law.to_dict() for c, law in (laws or {}).items()}}
 
 
 __all__ = [
@@ -474,6 +451,7 @@ __all__ = [
     "calibrate",
     "calibrate_reproduction",
     "calibration_stage",
+    "coarse_models",
     "effects",
     "fe_surrogate",
     "fitted_values",

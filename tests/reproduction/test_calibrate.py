@@ -19,13 +19,13 @@ from solver_service.reproduction.calibrate import (
     PAPER_HEALTHY,
     ROW,
     calibrate,
-    calibration_md,
     fe_surrogate,
     fitted_values,
     overrides,
     periodic_row,
     with_fitted,
 )
+from solver_service.reproduction.calibration_report import calibration_md
 from solver_service.reproduction.protocol import CIRCULATION
 
 # the project's FE ventricles as 0D laws (docs/jafari-identifiability.md: LV Emin 0.214, Eact 4.85,
@@ -155,7 +155,11 @@ def test_a_calibration_stage_on_exact_surrogates_lands_on_the_goal(heart):
     )
     (sh, fh), (si, fi) = _beat_solution(heart), _beat_solution(infarct_heart)
     stage, cal = calibration_stage(
-        {"healthy": fh, "infarct": fi}, {"healthy": sh, "infarct": si}, CIRCULATION, PAPER_HEALTHY
+        {"healthy": fh, "infarct": fi},
+        {"healthy": sh, "infarct": si},
+        CIRCULATION,
+        PAPER_HEALTHY,
+        law="elastance",
     )
     assert cal is not None and cal.success
     for c in ("healthy", "infarct"):

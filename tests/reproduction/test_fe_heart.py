@@ -1,0 +1,108 @@
+"""The envelope's and the calibration's surrogate against stored FE beats (issue 25).
+
+``data/fe_beats_draft.npz`` holds the last beat of three FE runs of the same draft biventricular
+heart under three circulations (``extract_fe_beats.py`` says how they were made): the
+uncalibrated run (R_sys 1.85, C_sa 0.71, stressed volume 1270 mL, R_pul 0.08) and the old
+calibration's rounds 1 and 2 (stressed volume 1845 and 2509 mL, R_sys 0.605 and 0.474). The
+surrogate is fitted on the uncalibrated run and predicts the other two.
+
+The tolerances are the measured errors (docs/reproduction-metrics.md §2) with a margin of about
+a quarter: they are the surrogate's accuracy as reported, and a law that moves with the load
+fails them (R1's elastance law, fitted the same way, misses round 2's LV work by +186 %).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solver_service.circulation.parameters import R1Parameters
+from solver_service.protocols.beat import fit_elastance
+from solver_service.reproduction.calibrate import periodic_row
+from solver_service.reproduction.fe_heart import fe_heart_of_beat
+
+DATA = Path(__file__).with_name("data") / "fe_beats_draft.npz"
+RUNS = ("uncalibrated", "round1", "round2")
+MMHG_TO_KPA = 0.133322
+# measured errors of the fit on the uncalibrated run (%): its own run, round 1, round 2
+#   LV work +8.1 +8.2 +9.5; RV work +17.6 +19.4 +39.1; LV peak +1.1 +4.5 +10.4;
+#   lowest +3.0 +0.6 +6.3; LV EDV +2.1 +4.8 +3.8; LV ESV +0.4 +6.0 +7.0
+TOLERANCE_PCT = {
+    "lv_work_kpa_ml": 12.0,
+    "rv_work_kpa_ml": 50.0,
+    "lv_peak_pressure_mmhg": 13.0,
+    "min_aortic_pressure_mmhg": 8.0,
+    "lv_edv_ml": 6.0,
+    "lv_esv_ml": 9.0,
+    "rv_edv_ml": 8.0,
+    "rv_esv_ml": 8.0,
+}
+
+
+@pytest.fixture(scope="module")
+def data():
+    d = np.load(DATA)
+    return d, json.loads(d["meta_json"].tobytes())
+
+
+def _beat(d, run, case="healthy"):
+    t = d[f"{run}/{case}/t"].astype(float)
+    return t, {c: (d[f"{run}/{case}/{c}_v_ml"].astype(float), d[f"{run}/{case}/{c}_p_kpa"].astype(float))
+               for c in ("lv", "rv")}  # fmt: skip
+
+
+def _errors(row, fe):
+    return {k: 100.0 * (row[k] / fe[k] - 1.0) for k in TOLERANCE_PCT}
+
+
+@pytest.fixture(scope="module")
+def predictions(data):
+    """Errors (%) of the surrogate fitted on the uncalibrated run, per run, and of R1's law."""
+    d, meta = data
+    t, ch = _beat(d, "uncalibrated")
+    heart = fe_heart_of_beat(t, ch, meta["runs"]["uncalibrated"]["circulation"])
+    p0 = heart.params
+    old = {
+        c: fit_elastance(t, v, p / MMHG_TO_KPA, getattr(p0, c), p0.cycle_length) for c, (v, p) in ch.items()
+    }
+    new_err, old_err = {}, {}
+    for run in RUNS:
+        params = R1Parameters.from_dict(meta["runs"][run]["circulation"])
+        fe = meta["runs"][run]["rows"]["healthy"]
+        new_err[run] = _errors(periodic_row(params, laws=heart.laws)[0], fe)
+        over = params.to_dict()
+        for c, f in old.items():
+            over[c] = {**over[c], **f}
+        old_err[run] = _errors(periodic_row(R1Parameters.from_dict(over))[0], fe)
+    return new_err, old_err
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_surrogate_fitted_on_one_fe_run_predicts_the_others(predictions, run):
+    new_err, _ = predictions
+    for k, tol in TOLERANCE_PCT.items():
+        assert abs(new_err[run][k]) < tol, (run, k, new_err[run][k])
+
+
+def test_surrogate_error_holds_across_loads(predictions):
+    """What the space mapping needs: the LV work's error is nearly the same under all three loads
+    (measured spread 1.4 points), where R1's elastance law's error moves by 198 points."""
+    new_err, old_err = predictions
+
+    def spread(err, k):
+        return max(e[k] for e in err.values()) - min(e[k] for e in err.values())
+
+    assert spread(new_err, "lv_work_kpa_ml") < 3.0
+    assert spread(old_err, "lv_work_kpa_ml") > 100.0
+    assert abs(old_err["round2"]["lv_work_kpa_ml"]) > 10 * abs(new_err["round2"]["lv_work_kpa_ml"])
+
+
+def test_fe_beat_with_no_late_filling_is_named(data):
+    d, meta = data
+    t, ch = _beat(d, "uncalibrated")
+    v, p = ch["lv"]
+    with pytest.raises(ValueError, match="FE chamber 'lv'"):
+        fe_heart_of_beat(t[:60], {"lv": (v[:60], p[:60])}, meta["runs"]["uncalibrated"]["circulation"])
