@@ -42,7 +42,9 @@ def main(runs: list[str]) -> dict:
             f"{run}: surrogate vs FE (healthy) "
             + ", ".join(f"{k} {v:+.1f} %" for k, v in stage["surrogate_vs_fe_pct"]["healthy"].items())
             + f"; FE vs paper {', '.join(f'{v:+.1f} %' for v in stage['fe_residuals_pct'].values())}"
-            + f"; next {json.dumps(stage['next_circulation'])} ({cal.message})",
+            + f"; next {json.dumps(stage['next_circulation'])} ({cal.message}); its 0D row vs the paper "
+            + ", ".join(f"{v:+.1f} %" for v in cal.residuals_pct.values())
+            + f"; LV EDV {cal.row['lv_edv_ml']:.1f} mL",
             file=sys.stderr,
         )
     print(json.dumps(stage["next_circulation"]))
