@@ -61,12 +61,13 @@ def calibration_md(summary: dict) -> str:
             cal = st["calibration"]
             v = cal["values"]
             lines += [
-                f"0D calibration on this run's surrogate ({cal['evaluations']} periodic 0D beats solved, "
+                f"0D calibration on the space-mapped surrogate (law {st.get('surrogate_law', 'elastance')}, "
+                f"{cal['evaluations']} periodic 0D beats solved, "
                 f"{'converged' if cal['success'] else 'NOT converged'}: {cal['message']}): "
                 f"R_sys {v['r_sys']:.4g} mmHg·s/mL, C_sa {v['c_sa']:.4g} mL/mmHg, "
                 f"stressed volume {v['stressed_volume']:.5g} mL, "
-                f"R_pul {v['r_pul']:.4g} mmHg·s/mL; 0D residuals against the aimed row (the goal x "
-                "this run's surrogate/FE ratios) "
+                f"R_pul {v['r_pul']:.4g} mmHg·s/mL; residuals of the corrected surrogate (the "
+                "first FE run's surrogate + the Broyden-updated correction of every FE run so far) "
                 + ", ".join(f"{r:+.1e} %" for r in cal["residuals_pct"].values())
                 + f"; sensitivity condition number {cal['condition']:.3g}.",
                 "",
