@@ -1,10 +1,12 @@
 """The envelope's and the calibration's surrogate against stored FE beats (issue 25).
 
-``data/fe_beats_draft.npz`` holds the last beat of three FE runs of the same draft biventricular
-heart under three circulations (``extract_fe_beats.py`` says how they were made): the
-uncalibrated run (R_sys 1.85, C_sa 0.71, stressed volume 1270 mL, R_pul 0.08) and the old
-calibration's rounds 1 and 2 (stressed volume 1845 and 2509 mL, R_sys 0.605 and 0.474). The
-surrogate is fitted on the uncalibrated run and predicts the other two.
+``data/fe_beats_draft.npz`` holds the last beat of four FE runs of the same draft biventricular
+heart under four circulations (``extract_fe_beats.py`` says how they were made): the
+uncalibrated run (R_sys 1.85, C_sa 0.71, stressed volume 1270 mL, R_pul 0.08), the old
+calibration's rounds 1 and 2 (stressed volume 1845 and 2509 mL, R_sys 0.605 and 0.474), and
+round 3, the circulation the Broyden space mapping proposed from those three (R_sys 0.895, C_sa
+0.744, stressed volume 1969 mL, R_pul 0.557). The surrogate is fitted on the uncalibrated run
+and predicts the other three.
 
 The tolerances are the measured errors (docs/reproduction-metrics.md §2) with a margin of about
 a quarter: they are the surrogate's accuracy as reported, and a law that moves with the load
@@ -25,20 +27,21 @@ from solver_service.reproduction.calibrate import periodic_row
 from solver_service.reproduction.fe_heart import fe_heart_of_beat
 
 DATA = Path(__file__).with_name("data") / "fe_beats_draft.npz"
-RUNS = ("uncalibrated", "round1", "round2")
+RUNS = ("uncalibrated", "round1", "round2", "round3")
 MMHG_TO_KPA = 0.133322
-# measured errors of the fit on the uncalibrated run (%): its own run, round 1, round 2
-#   LV work +8.1 +8.2 +9.5; RV work +17.6 +19.4 +39.1; LV peak +1.1 +4.5 +10.4;
-#   lowest +3.0 +0.6 +6.3; LV EDV +2.1 +4.8 +3.8; LV ESV +0.4 +6.0 +7.0
+# measured errors of the fit on the uncalibrated run (%): its own run, rounds 1, 2, 3
+#   LV work +8.1 +8.2 +9.5 +13.8; RV work +17.6 +19.4 +39.1 +10.7; LV peak +1.1 +4.5 +10.4 +1.6;
+#   lowest +3.0 +0.6 +6.3 +3.9; LV EDV +2.1 +4.8 +3.8 +5.5; LV ESV +0.4 +6.0 +7.0 +4.9;
+#   RV EDV -3.2 -5.9 -4.7 -5.9; RV ESV +2.3 -5.8 -4.5 -9.4
 TOLERANCE_PCT = {
-    "lv_work_kpa_ml": 12.0,
+    "lv_work_kpa_ml": 17.0,
     "rv_work_kpa_ml": 50.0,
     "lv_peak_pressure_mmhg": 13.0,
     "min_aortic_pressure_mmhg": 8.0,
-    "lv_edv_ml": 6.0,
+    "lv_edv_ml": 7.0,
     "lv_esv_ml": 9.0,
     "rv_edv_ml": 8.0,
-    "rv_esv_ml": 8.0,
+    "rv_esv_ml": 12.0,
 }
 
 
@@ -88,14 +91,14 @@ def test_surrogate_fitted_on_one_fe_run_predicts_the_others(predictions, run):
 
 
 def test_surrogate_error_holds_across_loads(predictions):
-    """What the space mapping needs: the LV work's error is nearly the same under all three loads
-    (measured spread 1.4 points), where R1's elastance law's error moves by 198 points."""
+    """What the space mapping needs: the LV work's error is nearly the same under all four loads
+    (measured spread 5.7 points: +8.1 … +13.8 %), where R1's elastance law's moves by 198 points."""
     new_err, old_err = predictions
 
     def spread(err, k):
         return max(e[k] for e in err.values()) - min(e[k] for e in err.values())
 
-    assert spread(new_err, "lv_work_kpa_ml") < 3.0
+    assert spread(new_err, "lv_work_kpa_ml") < 8.0
     assert spread(old_err, "lv_work_kpa_ml") > 100.0
     assert abs(old_err["round2"]["lv_work_kpa_ml"]) > 10 * abs(new_err["round2"]["lv_work_kpa_ml"])
 

@@ -1,13 +1,16 @@
-"""Writes ``fe_beats_draft.npz``: the last FE beat of the three stored FE runs of issue 25's calibration.
+"""Writes ``fe_beats_draft.npz``: the last FE beat of the four stored FE runs of issue 25's calibration.
 
 The runs are ``reproduce jafari2019 --mesh biventricular --resolution draft --beats 4
 --no-unloading-check --calibrate paper --calibrate-rounds 2`` (2026-12-24): the same draft heart
-under three circulations (``uncalibrated``, ``round1``, ``round2``). Their solution files are
-156 MB; the test of the FE-fitted surrogate needs only, per run and case, the last beat's time,
-LV/RV volume and pressure (float32: 7 digits, far below the surrogate's per-cent errors), the R1
-overrides the run used, and the FE Table-3 row (``rows_json``). Run once by hand::
+under three circulations (``uncalibrated``, ``round1``, ``round2``); ``round3`` is the FE run at
+the circulation the Broyden space mapping proposed from those three
+(examples/calibration_next_round.py), run with ``--circulation`` after its prediction was
+written. Their solution files are 208 MB; the test of the FE-fitted surrogate needs only, per
+run and case, the last beat's time, LV/RV volume and pressure (float32: 7 digits, far below the
+surrogate's per-cent errors), the R1 overrides the run used, and the FE Table-3 row
+(``meta_json``). Run once by hand::
 
-    PYTHONPATH=. python tests/reproduction/data/extract_fe_beats.py /tmp/reprod/cal_draft
+    PYTHONPATH=. python tests/reproduction/data/extract_fe_beats.py /tmp/reprod/cal_draft /tmp/reprod2_fe
 """
 
 from __future__ import annotations
@@ -18,16 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-RUNS = ("uncalibrated", "round1", "round2")
+RUNS = ("uncalibrated", "round1", "round2", "round3")
 CASES = ("healthy", "infarct")
 
 
-def main(root: str) -> None:
+def main(*roots: str) -> None:
     from shared import document_files
     from shared.solution_document import SolutionDocument
 
     arrays, meta = {}, {"runs": {}}
     for run in RUNS:
+        root = next(r for r in roots if (Path(r) / run / "provenance.json").exists())
         prov = json.loads((Path(root) / run / "provenance.json").read_text())
         meta["runs"][run] = {"circulation": prov["options"]["circulation"], "rows": {}}
         for case in CASES:
@@ -49,4 +53,4 @@ def main(root: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(*sys.argv[1:])
