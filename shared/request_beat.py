@@ -281,20 +281,22 @@ def _pericardium(p: Any) -> dict[str, Any]:
     unknown_keys(p, {"face_set", "stiffness_kpa_per_mm", "full_to", "zero_from"}, "beat.pericardium")
     if "stiffness_kpa_per_mm" not in p:
         raise DocumentError("beat.pericardium.stiffness_kpa_per_mm", "missing (kPa/mm)")
+    full_to = finite_number(p.get("full_to", 1.0), "beat.pericardium.full_to")
+    zero_from = finite_number(p.get("zero_from", 1.0), "beat.pericardium.zero_from")
+    if full_to > zero_from:
+        raise DocumentError(
+            "beat.pericardium.full_to",
+            f"the full stiffness must end ({full_to:g}) at or below where it reaches zero "
+            f"(zero_from {zero_from:g})",
+        )
     out = {
         "face_set": nonempty_name(p.get("face_set", "epicardium"), "beat.pericardium.face_set"),
         "stiffness_kpa_per_mm": finite_number(
             p["stiffness_kpa_per_mm"], "beat.pericardium.stiffness_kpa_per_mm", minimum=0.0
         ),
-        "full_to": finite_number(p.get("full_to", 1.0), "beat.pericardium.full_to"),
-        "zero_from": finite_number(p.get("zero_from", 1.0), "beat.pericardium.zero_from"),
+        "full_to": full_to,
+        "zero_from": zero_from,
     }
-    if out["full_to"] > out["zero_from"]:
-        raise DocumentError(
-            "beat.pericardium.full_to",
-            f"the full stiffness must end ({out['full_to']:g}) at or below where it reaches zero "
-            f"(zero_from {out['zero_from']:g})",
-        )
     return out
 
 
