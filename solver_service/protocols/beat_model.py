@@ -23,7 +23,8 @@ from shared.simulation_request import SimulationRequest
 from ..circulation.parameters import R1Parameters
 from ..fem.faces import face_groups
 from ..mechanics import lumens as lm
-from ..mechanics.coupling import CouplingOptions, FEBody
+from ..mechanics.coupled_body import FEBody
+from ..mechanics.coupling import CouplingOptions
 from ..mechanics.newton import NewtonOptions
 from ..mechanics.problem import PressureLoad
 

@@ -27,7 +27,8 @@ from numpy.typing import NDArray
 from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import lumens as lm
 from ..mechanics import step_control
-from ..mechanics.coupling import CouplingOptions, FEBody, solve_step
+from ..mechanics.coupled_body import FEBody
+from ..mechanics.coupling import CouplingOptions, solve_step
 from .beat_model import BeatModel
 from .beat_state import BeatState, record, sample
 from .cardiac_phase import advance_phase

@@ -57,7 +57,8 @@ from shared.simulation_request import FORMAT, SimulationRequest
 
 from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import load_stepping
-from ..mechanics.coupling import CouplingOptions, FEBody, solve_step
+from ..mechanics.coupled_body import FEBody
+from ..mechanics.coupling import CouplingOptions, solve_step
 from ..mechanics.linear_solver import LinearSolver
 from ..mechanics.newton import NewtonOptions
 from .klotz import klotz_edpvr

@@ -13,7 +13,8 @@ from solver_service.circulation.activation import elastance
 from solver_service.circulation.metrics import MMHG_TO_KPA, chamber_metrics
 from solver_service.circulation.parameters import R1Parameters
 from solver_service.circulation.r1 import COMPARTMENTS, run
-from solver_service.mechanics.coupling import CouplingOptions, ElastanceBody, solve_step
+from solver_service.mechanics.coupled_body import ElastanceBody
+from solver_service.mechanics.coupling import CouplingOptions, solve_step
 from solver_service.mechanics.linear_solver import LinearSolver
 from solver_service.protocols.zero_d import ML_TO_MM3, CirculationStep
 
