@@ -65,12 +65,13 @@ VALVE_PLANE_MOTIONS = ("fixed", "sliding", "free")
 # A sliding plane's normal must be a coordinate axis to this tolerance: the constraint holds one
 # Cartesian component of every face-trace parameter (the templates' planes are z = const).
 AXIS_TOLERANCE = 1e-9
-# CPU seconds per element per time step of a beat (one core, modified Newton, one BLAS thread):
-# one-beat CPU time over elements x steps of the reproduction's beats on these defaults
-# (docs/reproduction-record.md): biventricular 63 / 108 / 165 elements 3.4 / 3.7 / 4.1 ms,
-# four-chamber 230 elements 4.7 ms (the sparse factorisation grows faster than the mesh). The
-# estimate uses 4 ms: within about 30 % of each; wall time on a loaded machine is longer.
-CPU_S_PER_ELEMENT_STEP = 0.004
+# CPU seconds per element per time step of a beat (one core, the coupled secant, one BLAS
+# thread): one-beat CPU time over elements x steps of benchmarks/beat_speed.py's beats on these
+# defaults (docs/performance.md, "Second pass"): four-chamber coarse 62.7 s / (230 elements x
+# 214 steps) = 1.27 ms, biventricular coarse 22.2 s / (63 x 194) = 1.82 ms (a smaller mesh
+# carries the same per-step overhead). The estimate uses 1.5 ms: within about 20 % of both;
+# wall time on a loaded machine is longer.
+CPU_S_PER_ELEMENT_STEP = 0.0015
 # Coupled-step solver: the coupled secant (see the module docstring), relative residual 1e-5.
 SOLVER = {"max_iterations": 20, "rtol": 1e-5, "linear_solver": "auto", "strategy": "secant"}
 

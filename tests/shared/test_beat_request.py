@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 
 from shared.beat_request import (
+    CPU_S_PER_ELEMENT_STEP,
     BeatChoices,
     build_beat_request,
     estimated_cpu_s,
@@ -100,4 +101,5 @@ def test_steps_per_beat_counts_the_step_policy():
     # 194 steps (two more where valves moved); the atria hold the 3 ms step 120 ms longer
     assert steps_per_beat(BeatChoices()) == 117 + 75
     assert steps_per_beat(BeatChoices(), atria=True) == 157 + 55
-    assert estimated_cpu_s(230, BeatChoices(beats=2), atria=True) == pytest.approx(2 * 0.004 * 230 * 212)
+    expected = 2 * CPU_S_PER_ELEMENT_STEP * 230 * 212
+    assert estimated_cpu_s(230, BeatChoices(beats=2), atria=True) == pytest.approx(expected)
