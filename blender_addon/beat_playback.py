@@ -78,6 +78,7 @@ def regional_rows(doc: MeshDocument, sol: SolutionDocument, bs: BeatSeries) -> l
     Gauss field, the regional fibre stress-strain work (kPa, key ``work_kpa``); a row lacks
     those keys where they are undefined. [] when the beat has no LV axis or instants."""
     from .shared import fibres as fib
+    from .shared.frame_interpolation import interpolate_frames
     from .shared.regional import analyse_states
 
     fibre = None
@@ -85,7 +86,7 @@ def regional_rows(doc: MeshDocument, sol: SolutionDocument, bs: BeatSeries) -> l
         frames, axis = np.asarray(doc.node_fields[fib.FIELD]), fib.recorded_axis(doc)
 
         def fibre(xi, _X):  # the reference fibre f0 (E, q, 3): the solver's nodal rule
-            return fib.interpolate_frames(frames, doc.elements, xi, axis)[..., 0]
+            return interpolate_frames(frames, doc.elements, xi, axis)[..., 0]
 
     stress = bs.gauss.get("fibre_stress") if fibre is not None else None
     sel = np.flatnonzero(np.isin(np.asarray(sol.time), bs.times))
