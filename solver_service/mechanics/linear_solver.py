@@ -434,3 +434,9 @@ class LinearSolver:
         except ArithmeticError as exc:
             raise RuntimeError(f"UMFPACK: {exc}") from None
         return (A, numeric)
+
+
+def mark_stale(solver: LinearSolver, why: str) -> None:
+    """Ask for a refactorisation before the factor's next use, saying why (NewtonResult.refactor_reasons)."""
+    solver.stale = True
+    solver.memory["stale_reason"] = why

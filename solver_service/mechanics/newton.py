@@ -68,86 +68,28 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .linear_solver import LinearSolver
+
+# the options and the secant memory live in their own modules; importers use these names here
+from .linear_solver import mark_stale as mark_stale
+from .newton_options import AUTO as AUTO
+from .newton_options import STRATEGIES as STRATEGIES
+from .newton_options import NewtonOptions as NewtonOptions
+from .newton_options import resolve_options as resolve_options
+from .newton_options import resolve_strategy as resolve_strategy
 from .problem import Evaluation, Problem, evaluate
-
-STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
-# "auto" is Newton-Krylov with the *fixed* GMRES tolerance krylov_rtol (every correction as
-# accurate as a direct one): on every exact sphere (neo-Hookean n = 2 / 4 / 6, Mooney-Rivlin and
-# isotropic Guccione n = 2 / 4) and on Land P1-P3 it takes the same Newton iterations per load
-# step as full Newton and reaches the same errors (1.543e-4 at n = 6; the apex z of P2/P3
-# equal to 1e-8 mm) with 3-10x fewer factorisations. The adaptive (Eisenstat-Walker) forcing
-# stays opt-in (strategy newton-krylov, krylov_adaptive true, the request default for it):
-# it did not converge on the neo-Hookean sphere at n = 6 (2.2e-2 error after 60 iterations).
-AUTO = "newton-krylov"
-
-
-def resolve_strategy(strategy: str, n_free: int) -> str:
-    """The concrete strategy ``auto`` stands for (others unchanged); ``n_free`` is kept for
-    callers that pick by size (none does today: dense LU sizes gain from reuse too, Land
-    P2/P3 with n = 1082)."""
-    return AUTO if strategy == "auto" else strategy
-
-
-def resolve_options(options: NewtonOptions) -> NewtonOptions:
-    """``options`` with ``auto`` replaced by :data:`AUTO` and its fixed GMRES forcing."""
-    if options.strategy != "auto":
-        return options
-    return replace(options, strategy=AUTO, krylov_adaptive=False)
-
+from .secant_memory import SecantMemory as SecantMemory
 
 # A residual this many machine epsilons of the load scale is round-off: summing element
 # contributions of size ~scale cannot resolve it further (a 16k-dof LV sums ~27 elements
 # per row; 1e3 eps leaves a wide margin above that without accepting a real residual).
 ROUNDOFF = 1e3 * float(np.finfo(float).eps)
 ETA_MAX = 1e-2  # loosest GMRES tolerance of the adaptive forcing (NewtonOptions.krylov_adaptive)
-
-
-@dataclass(frozen=True)
-class NewtonOptions:
-    """Tolerances: converged when ‖R‖ ≤ max(atol, rtol ‖R₀‖) (kPa·mm² residual units).
-
-    ``strategy`` picks how corrections are solved (module docstring); ``krylov_max`` is the
-    longest GMRES cycle, ``krylov_rtol`` its relative true-residual target (the tightest
-    one when ``krylov_adaptive``: see ``_Corrections.forcing``),
-    ``refactor_after`` the Krylov count above which the next correction refactorises, and
-    ``refactor_rate`` the residual contraction ‖R_k+1‖/‖R_k‖ above which modified Newton
-    refactorises, ``anderson`` the depth of Anderson acceleration of modified Newton (0: plain).
-    Strategy ``secant`` (module docstring): ``secant_window`` pairs kept, ``secant_factor_cost``
-    the cost of a tangent + factorisation in iterations (the refactorisation rules),
-    ``secant_finish`` the ‖R‖/target below which the finishing Newton–Krylov correction is
-    taken (0: none); ``secant_keep`` false restarts the pairs every solve and
-    ``secant_precondition`` false preconditions that GMRES by the bare factor (both only to
-    measure what the memory brings).
-    """
-
-    max_iterations: int = 25
-    rtol: float = 1e-9
-    atol: float = 1e-10
-    line_search: bool = True
-    max_backtracks: int = 8
-    growth: float = 100.0  # largest residual growth a full step may cause
-    strategy: str = "newton"
-    krylov_max: int = 40
-    krylov_rtol: float = 1e-8
-    refactor_after: int = 12
-    refactor_rate: float = 0.25
-    anderson: int = 0
-    krylov_adaptive: bool = True
-    secant_window: int = 20
-    secant_factor_cost: int = 48
-    secant_finish: float = 1e3
-    secant_keep: bool = True
-    secant_precondition: bool = True
-
-    def __post_init__(self) -> None:
-        if self.strategy not in STRATEGIES:
-            raise ValueError(f"unknown Newton strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}")
 
 
 @dataclass
@@ -362,7 +304,7 @@ def solve(
     x0: NDArray[np.float64],
     lam: float,
     solver: LinearSolver,
-    options: NewtonOptions = NewtonOptions(),
+    options: NewtonOptions = NewtonOptions(),  # noqa: B008 (a frozen dataclass, shared safely)
     on_iteration: Callable[[int, float], None] | None = None,
     scale: float | None = None,
 ) -> NewtonResult:
@@ -522,110 +464,6 @@ def _anderson(hist: list, x: NDArray[np.float64], f: NDArray[np.float64], depth:
     dX, dF = np.diff(X, axis=0).T, np.diff(Fm, axis=0).T  # (n, m)
     gamma = np.linalg.lstsq(dF, f, rcond=1e-12)[0]
     return f - (dX + dF) @ gamma
-
-
-def mark_stale(solver: LinearSolver, why: str) -> None:
-    """Ask for a refactorisation before the factor's next use, saying why (NewtonResult.refactor_reasons)."""
-    solver.stale = True
-    solver.memory["stale_reason"] = why
-
-
-class SecantMemory:
-    """Multisecant (Anderson type II) correction of a fixed factor's inverse, kept across solves.
-
-    For the fixed-point map f(x) = −P⁻¹ R(x) (P: the current factor, so one back-solve per
-    iteration) the memory holds m column pairs (ΔX, ΔF) = (x_k+1 − x_k, f_k+1 − f_k), each of
-    two iterates of the *same* solve (the same load: R changes between load steps, its
-    Jacobian hardly), scaled to ‖ΔF_j‖ = 1, the oldest dropped beyond ``window``. The
-    correction is dx = f − (ΔX + ΔF) γ with γ = argmin ‖f − ΔF γ‖: the Newton step of the
-    approximate inverse Jacobian H = −(−I + (ΔX + ΔF) ΔF⁺) P⁻¹ of R, which satisfies the
-    secant equations H ΔR_j = ΔX_j exactly (ΔR_j = −P ΔF_j). Unlike Anderson acceleration
-    restarted each solve, the pairs outlive the load step they were made in, until the next
-    factorisation (:meth:`reset`): the factor's error — the change of the tangent since it
-    was made — is what they learn, and it changes slowly along a load path.
-
-    Shapes: x, f (n,) on the free dofs; columns (n, m) with m ≤ ``window``.
-    """
-
-    def __init__(self, window: int):
-        self.window = int(window)
-        self.factor_id = -1
-        self.dX: list[NDArray[np.float64]] = []
-        self.dF: list[NDArray[np.float64]] = []
-        self.last: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
-        self._op: tuple | None = None  # cached least-squares operator (_operator)
-        # the renewal rule's account since the factorisation (iterations; _Corrections.finish)
-        self.cycle_cost = 0.0
-        self.cycle_solves = 0
-
-    @property
-    def size(self) -> int:
-        return len(self.dX)
-
-    def active(self, solver: LinearSolver) -> bool:
-        """Whether the memory belongs to the solver's current factor."""
-        return self.factor_id == solver.factorisations
-
-    def reset(self, factor_id: int) -> None:
-        """Forget everything: a new factor ``factor_id`` (LinearSolver.factorisations)."""
-        self.factor_id = factor_id
-        self.cycle_cost, self.cycle_solves = 0.0, 0
-        self.clear()
-
-    def clear(self) -> None:
-        self.dX.clear()
-        self.dF.clear()
-        self.last = None
-        self._op = None
-
-    def begin_step(self, factor_id: int) -> None:
-        """A new solve (load): keep the pairs if the factor is the same, pair nothing across."""
-        if factor_id != self.factor_id:
-            self.reset(factor_id)
-        self.last = None
-
-    def add(self, x: NDArray[np.float64], f: NDArray[np.float64]) -> None:
-        """Record the iterate x with f = −P⁻¹R(x); pair it with the previous one of this solve."""
-        if self.last is not None and self.last[0].shape == x.shape:
-            dx, df = x - self.last[0], f - self.last[1]
-            nf = float(np.linalg.norm(df))
-            if nf > 0.0 and np.all(np.isfinite(df)):
-                self.dX.append(dx / nf)
-                self.dF.append(df / nf)
-                del self.dX[: max(0, len(self.dX) - self.window)]
-                del self.dF[: max(0, len(self.dF) - self.window)]
-                self._op = None
-        elif self.last is not None:  # another problem size: nothing carries over
-            self.clear()
-        self.last = (x.copy(), f.copy())
-
-    def _operator(self):
-        """(U, W, A): γ = W (Uᵀ f) is the truncated least-squares solution, A = ΔX + ΔF.
-
-        Made once per change of the memory (a thin SVD of the (n, m) ΔF, ~n m² flops), so
-        each application costs ~4 n m flops: a Krylov solve preconditioned by the corrected
-        inverse applies it once per iteration with the memory unchanged.
-        """
-        if self._op is None:
-            dF = np.array(self.dF).T  # (n, m), unit columns
-            U, sv, Vt = np.linalg.svd(dF, full_matrices=False)
-            # rcond 1e-10: nearly parallel pairs (two load steps teaching the same mode)
-            # are truncated, not amplified
-            keep = sv > 1e-10 * sv[0]
-            W = Vt[keep].T / sv[keep]
-            self._op = (U[:, keep], W, np.array(self.dX).T + dF)
-        return self._op
-
-    def correct(self, f: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The corrected step dx = f − (ΔX + ΔF) γ (f itself with an empty memory)."""
-        if not self.dX or self.dF[0].shape != f.shape:
-            return f
-        U, W, A = self._operator()
-        return f - A @ (W @ (U.T @ f))
-
-    def apply_inverse(self, r: NDArray[np.float64], back_solve) -> NDArray[np.float64]:
-        """H r (≈ K⁻¹ r): what a Newton step −H R uses; for tests of the secant equations."""
-        return -self.correct(-back_solve(r))
 
 
 def elapsed(t0: float) -> float:

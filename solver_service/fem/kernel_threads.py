@@ -1,0 +1,44 @@
+"""Thread counts of the compiled kernels: the element loop's (numba) and BLAS's while they run.
+
+``HERMITE_HEART_THREADS`` sets the element-loop threads (:func:`threads`),
+``HERMITE_HEART_BLAS_THREADS`` the BLAS threads inside the kernels (:func:`blas_single_thread`).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numba
+
+_CONTROLLER = None
+
+
+def blas_single_thread():
+    """Context: BLAS on ``HERMITE_HEART_BLAS_THREADS`` threads (default 1) while the kernels run.
+
+    Each element's products are small ((16 × 3q) @ (3q × 144)); with OpenBLAS's own threads
+    on this 2-core machine one assembly of the 32-element test ball took 0.25–0.9 s against
+    0.075 s single-threaded (benchmarks/assembly.py times both). Parallelism, if wanted, is
+    the element loop's (:func:`threads`). The controller is made once (``threadpool_limits``
+    re-scans the loaded libraries, ~2 ms a call).
+    """
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        import scipy.linalg.cython_blas  # noqa: F401  (the BLAS numba's np.dot calls)
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=_env_int("HERMITE_HEART_BLAS_THREADS", 1), user_api="blas")
+
+
+def _env_int(name: str, default: int) -> int:
+    raw = os.environ.get(name, str(default))
+    try:
+        return max(1, int(raw))
+    except ValueError as exc:
+        raise ValueError(f"{name} must be an integer, got {raw!r}") from exc
+
+
+def threads() -> int:
+    """Element-loop threads from ``HERMITE_HEART_THREADS`` (default 1 = serial loop)."""
+    return min(_env_int("HERMITE_HEART_THREADS", 1), numba.config.NUMBA_NUM_THREADS)

@@ -1,0 +1,72 @@
+"""Options of :func:`.newton.solve`: tolerances, the correction strategy and its settings
+(the strategies are described in :mod:`.newton`), and what ``auto`` stands for."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
+# "auto" is Newton-Krylov with the *fixed* GMRES tolerance krylov_rtol (every correction as
+# accurate as a direct one): on every exact sphere (neo-Hookean n = 2 / 4 / 6, Mooney-Rivlin and
+# isotropic Guccione n = 2 / 4) and on Land P1-P3 it takes the same Newton iterations per load
+# step as full Newton and reaches the same errors (1.543e-4 at n = 6; the apex z of P2/P3
+# equal to 1e-8 mm) with 3-10x fewer factorisations. The adaptive (Eisenstat-Walker) forcing
+# stays opt-in (strategy newton-krylov, krylov_adaptive true, the request default for it):
+# it did not converge on the neo-Hookean sphere at n = 6 (2.2e-2 error after 60 iterations).
+AUTO = "newton-krylov"
+
+
+def resolve_strategy(strategy: str, n_free: int) -> str:
+    """The concrete strategy ``auto`` stands for (others unchanged); ``n_free`` is kept for
+    callers that pick by size (none does today: dense LU sizes gain from reuse too, Land
+    P2/P3 with n = 1082)."""
+    return AUTO if strategy == "auto" else strategy
+
+
+def resolve_options(options: NewtonOptions) -> NewtonOptions:
+    """``options`` with ``auto`` replaced by :data:`AUTO` and its fixed GMRES forcing."""
+    if options.strategy != "auto":
+        return options
+    return replace(options, strategy=AUTO, krylov_adaptive=False)
+
+
+@dataclass(frozen=True)
+class NewtonOptions:
+    """Tolerances: converged when ‖R‖ ≤ max(atol, rtol ‖R₀‖) (kPa·mm² residual units).
+
+    ``strategy`` picks how corrections are solved (module docstring); ``krylov_max`` is the
+    longest GMRES cycle, ``krylov_rtol`` its relative true-residual target (the tightest
+    one when ``krylov_adaptive``: see ``_Corrections.forcing``),
+    ``refactor_after`` the Krylov count above which the next correction refactorises, and
+    ``refactor_rate`` the residual contraction ‖R_k+1‖/‖R_k‖ above which modified Newton
+    refactorises, ``anderson`` the depth of Anderson acceleration of modified Newton (0: plain).
+    Strategy ``secant`` (module docstring): ``secant_window`` pairs kept, ``secant_factor_cost``
+    the cost of a tangent + factorisation in iterations (the refactorisation rules),
+    ``secant_finish`` the ‖R‖/target below which the finishing Newton–Krylov correction is
+    taken (0: none); ``secant_keep`` false restarts the pairs every solve and
+    ``secant_precondition`` false preconditions that GMRES by the bare factor (both only to
+    measure what the memory brings).
+    """
+
+    max_iterations: int = 25
+    rtol: float = 1e-9
+    atol: float = 1e-10
+    line_search: bool = True
+    max_backtracks: int = 8
+    growth: float = 100.0  # largest residual growth a full step may cause
+    strategy: str = "newton"
+    krylov_max: int = 40
+    krylov_rtol: float = 1e-8
+    refactor_after: int = 12
+    refactor_rate: float = 0.25
+    anderson: int = 0
+    krylov_adaptive: bool = True
+    secant_window: int = 20
+    secant_factor_cost: int = 48
+    secant_finish: float = 1e3
+    secant_keep: bool = True
+    secant_precondition: bool = True
+
+    def __post_init__(self) -> None:
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"unknown Newton strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}")

@@ -1,0 +1,108 @@
+"""The multisecant memory of strategy ``secant`` (:mod:`.newton`): corrections of a fixed
+factor's inverse learned from residual differences, kept across solves until the next
+factorisation."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .linear_solver import LinearSolver
+
+
+class SecantMemory:
+    """Multisecant (Anderson type II) correction of a fixed factor's inverse, kept across solves.
+
+    For the fixed-point map f(x) = −P⁻¹ R(x) (P: the current factor, so one back-solve per
+    iteration) the memory holds m column pairs (ΔX, ΔF) = (x_k+1 − x_k, f_k+1 − f_k), each of
+    two iterates of the *same* solve (the same load: R changes between load steps, its
+    Jacobian hardly), scaled to ‖ΔF_j‖ = 1, the oldest dropped beyond ``window``. The
+    correction is dx = f − (ΔX + ΔF) γ with γ = argmin ‖f − ΔF γ‖: the Newton step of the
+    approximate inverse Jacobian H = −(−I + (ΔX + ΔF) ΔF⁺) P⁻¹ of R, which satisfies the
+    secant equations H ΔR_j = ΔX_j exactly (ΔR_j = −P ΔF_j). Unlike Anderson acceleration
+    restarted each solve, the pairs outlive the load step they were made in, until the next
+    factorisation (:meth:`reset`): the factor's error — the change of the tangent since it
+    was made — is what they learn, and it changes slowly along a load path.
+
+    Shapes: x, f (n,) on the free dofs; columns (n, m) with m ≤ ``window``.
+    """
+
+    def __init__(self, window: int):
+        self.window = int(window)
+        self.factor_id = -1
+        self.dX: list[NDArray[np.float64]] = []
+        self.dF: list[NDArray[np.float64]] = []
+        self.last: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._op: tuple | None = None  # cached least-squares operator (_operator)
+        # the renewal rule's account since the factorisation (iterations; _Corrections.finish)
+        self.cycle_cost = 0.0
+        self.cycle_solves = 0
+
+    @property
+    def size(self) -> int:
+        return len(self.dX)
+
+    def active(self, solver: LinearSolver) -> bool:
+        """Whether the memory belongs to the solver's current factor."""
+        return self.factor_id == solver.factorisations
+
+    def reset(self, factor_id: int) -> None:
+        """Forget everything: a new factor ``factor_id`` (LinearSolver.factorisations)."""
+        self.factor_id = factor_id
+        self.cycle_cost, self.cycle_solves = 0.0, 0
+        self.clear()
+
+    def clear(self) -> None:
+        self.dX.clear()
+        self.dF.clear()
+        self.last = None
+        self._op = None
+
+    def begin_step(self, factor_id: int) -> None:
+        """A new solve (load): keep the pairs if the factor is the same, pair nothing across."""
+        if factor_id != self.factor_id:
+            self.reset(factor_id)
+        self.last = None
+
+    def add(self, x: NDArray[np.float64], f: NDArray[np.float64]) -> None:
+        """Record the iterate x with f = −P⁻¹R(x); pair it with the previous one of this solve."""
+        if self.last is not None and self.last[0].shape == x.shape:
+            dx, df = x - self.last[0], f - self.last[1]
+            nf = float(np.linalg.norm(df))
+            if nf > 0.0 and np.all(np.isfinite(df)):
+                self.dX.append(dx / nf)
+                self.dF.append(df / nf)
+                del self.dX[: max(0, len(self.dX) - self.window)]
+                del self.dF[: max(0, len(self.dF) - self.window)]
+                self._op = None
+        elif self.last is not None:  # another problem size: nothing carries over
+            self.clear()
+        self.last = (x.copy(), f.copy())
+
+    def _operator(self):
+        """(U, W, A): γ = W (Uᵀ f) is the truncated least-squares solution, A = ΔX + ΔF.
+
+        Made once per change of the memory (a thin SVD of the (n, m) ΔF, ~n m² flops), so
+        each application costs ~4 n m flops: a Krylov solve preconditioned by the corrected
+        inverse applies it once per iteration with the memory unchanged.
+        """
+        if self._op is None:
+            dF = np.array(self.dF).T  # (n, m), unit columns
+            U, sv, Vt = np.linalg.svd(dF, full_matrices=False)
+            # rcond 1e-10: nearly parallel pairs (two load steps teaching the same mode)
+            # are truncated, not amplified
+            keep = sv > 1e-10 * sv[0]
+            W = Vt[keep].T / sv[keep]
+            self._op = (U[:, keep], W, np.array(self.dX).T + dF)
+        return self._op
+
+    def correct(self, f: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The corrected step dx = f − (ΔX + ΔF) γ (f itself with an empty memory)."""
+        if not self.dX or self.dF[0].shape != f.shape:
+            return f
+        U, W, A = self._operator()
+        return f - A @ (W @ (U.T @ f))
+
+    def apply_inverse(self, r: NDArray[np.float64], back_solve) -> NDArray[np.float64]:
+        """H r (≈ K⁻¹ r): what a Newton step −H R uses; for tests of the secant equations."""
+        return -self.correct(-back_solve(r))
