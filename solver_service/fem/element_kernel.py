@@ -25,18 +25,24 @@ VIDX[PAIRS[:, 1], PAIRS[:, 0]] = np.arange(6)
 
 MODES = {"none": 0, "mixed": 1, "penalty": 2}
 
+# elements per thread between two serial scatters of the parallel loop: enough to keep the
+# threads' barriers (one per batch) few, few enough that the batch's element matrices
+# (n_threads × BATCH × n_loc² doubles, ~0.3 MB each) stay small
+BATCH = 8
+
 
 # --------------------------------------------------------------------------- buffers
 
 
 @dataclass(frozen=True)
 class Buffers:
-    """One element's work arrays per thread (leading axis: thread).
+    """Work arrays of the element loop: results per batch slot, scratch per thread.
 
-    Re (n_loc,), Ke (n_loc, n_loc), Y (4, 3q, 144), Gt (4, 16, 3q), GT (3q, 64),
-    Kb (4, 4, 16, 144), HGt (192, q), Kup (192, n_pl) (the face kernel makes its own small
-    compact buffers per call). Exact shapes: numba's
-    ``np.dot(a, b, out)`` needs contiguous operands.
+    Results (leading axis: slot, ``n_threads × batch``; one when serial): Re (n_loc,),
+    Ke (n_loc, n_loc). Scratch (leading axis: thread): Y (4, 3q, 144), Gt (4, 16, 3q),
+    GT (3q, 64), Kb (4, 4, 16, 144), HGt (192, q), Kup (192, n_pl) (the face kernel makes its
+    own small compact buffers per call). Exact shapes: numba's ``np.dot(a, b, out)`` needs
+    contiguous operands.
     """
 
     Re: NDArray[np.float64]
@@ -49,11 +55,14 @@ class Buffers:
     Kup: NDArray[np.float64]
 
 
-def buffers(n_threads: int, nq: int, n_pl: int) -> Buffers:
+def buffers(n_threads: int, nq: int, n_pl: int, batch: int = 1) -> Buffers:
+    """Buffers for ``n_threads`` threads, each computing ``batch`` elements between two serial
+    scatters (:func:`.volume_kernel.volume`); ``n_threads = 1`` is the serial loop (one slot)."""
     n_loc = U_DOFS + n_pl
+    slots = 1 if n_threads == 1 else n_threads * batch
     return Buffers(
-        Re=np.zeros((n_threads, n_loc)),
-        Ke=np.zeros((n_threads, n_loc, n_loc)),
+        Re=np.zeros((slots, n_loc)),
+        Ke=np.zeros((slots, n_loc, n_loc)),
         Y=np.zeros((n_threads, 4, 3 * nq, 144)),
         Gt=np.zeros((n_threads, 4, 16, 3 * nq)),
         GT=np.zeros((n_threads, 3 * nq, 64)),

@@ -39,6 +39,25 @@ def _env_int(name: str, default: int) -> int:
         raise ValueError(f"{name} must be an integer, got {raw!r}") from exc
 
 
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where the OS reports one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # no sched_getaffinity (macOS, Windows)
+        return os.cpu_count() or 1
+
+
 def threads() -> int:
-    """Element-loop threads from ``HERMITE_HEART_THREADS`` (default 1 = serial loop)."""
-    return min(_env_int("HERMITE_HEART_THREADS", 1), numba.config.NUMBA_NUM_THREADS)
+    """Element-loop threads: ``HERMITE_HEART_THREADS``, default the process's :func:`cores`
+    (at most numba's ``NUMBA_NUM_THREADS``). 1 is the serial loop; any count gives the same
+    result bit for bit (:func:`.volume_kernel.volume`), so the setting is about speed only.
+
+    With more than one thread, OpenMP's idle workers are asked to sleep rather than spin
+    (``OMP_WAIT_POLICY=PASSIVE`` unless already set; read when numba first starts its OpenMP
+    pool): spinning workers took a core from the loop's own threads on a busy machine, and
+    the parallel loop then ran slower than the serial one (``benchmarks/threads.py``).
+    """
+    n = min(_env_int("HERMITE_HEART_THREADS", cores()), numba.config.NUMBA_NUM_THREADS)
+    if n > 1:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    return n

@@ -27,9 +27,9 @@ No (E, n_loc, n_loc) array exists: each thread owns one element's buffers
 Shapes: E elements, q points, 64 tricubic values (192 displacement dofs), ``n_pl`` pressure
 basis functions per element (``psi`` (q, n_pl), any number), m triplets per element.
 
-Threads: ``HERMITE_HEART_THREADS`` > 1 runs the element loop with ``numba.prange`` over
-element colours (:func:`colour_elements`: elements of one colour share no global dof, so
-their scatters never touch the same entry); the default (1) is the serial loop.
+Threads: with :func:`threads` > 1 the element blocks are computed in parallel
+(``numba.prange``), a batch at a time, and scattered serially in element order: the scatter
+needs no colouring or atomics and the sums are the serial loop's, bit for bit.
 
 Where the time goes (LV 16×10×3, Land P3 loads, Guccione, 4³ points, process CPU per element on
 the shared 2-core machine at load 7.5; ``benchmarks/assembly.py``): :func:`volume` with the tangent
@@ -47,6 +47,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 # the kernels' public names, each from the module of its noun
+from .element_kernel import BATCH as BATCH
 from .element_kernel import MODES as MODES
 from .element_kernel import U_DOFS as U_DOFS
 from .element_kernel import VIDX as VIDX
@@ -56,7 +57,6 @@ from .follower_kernel import face_basis as face_basis
 from .follower_kernel import follower as follower
 from .kernel_threads import blas_single_thread as blas_single_thread
 from .kernel_threads import threads as threads
-from .volume_kernel import colour_elements as colour_elements
 from .volume_kernel import volume as volume
 
 # --------------------------------------------------------------------------- kinematics

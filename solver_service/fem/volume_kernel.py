@@ -1,12 +1,10 @@
 """The volume element loop (numba): every element through :func:`.element_kernel._element`,
-scattered into the CSR data of a :class:`~.dofmap.DofMap` plan, serially or over element
-colours with ``numba.prange`` (:func:`colour_elements`)."""
+scattered into the CSR data of a :class:`~.dofmap.DofMap` plan, serially or with the element
+blocks of each batch computed in parallel (``numba.prange``) and scattered serially."""
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit, prange
-from numpy.typing import NDArray
 
 from .element_kernel import VIDX, Buffers, _element
 from .kernel_threads import blas_single_thread
@@ -46,7 +44,6 @@ def _mirror(lower, upper, data):  # pragma: no cover - compiled
 @njit(cache=True)
 def _volume_serial(
     order,
-    cstart,
     sym,
     GT,
     Kb,
@@ -112,7 +109,6 @@ def _volume_serial(
 @njit(cache=True, parallel=True)
 def _volume_parallel(
     order,
-    cstart,
     sym,
     GT,
     Kb,
@@ -144,15 +140,16 @@ def _volume_parallel(
     HGt,
     Kup,
 ):  # pragma: no cover
-    nt = Re.shape[0]
-    for c in range(cstart.shape[0] - 1):
-        lo, hi = cstart[c], cstart[c + 1]
-        # elements of one colour share no global dof: their scatters are disjoint
+    nt = Y.shape[0]
+    ns = Re.shape[0]
+    E = order.shape[0]
+    for start in range(0, E, ns):
+        n = min(ns, E - start)
+        # the element blocks of one batch in parallel (thread t: slots t, t + nt, ...) ...
         for t in prange(nt):
-            for k in range(lo + t, hi, nt):
-                e = order[k]
+            for i in range(t, n, nt):
                 _element(
-                    e,
+                    order[start + i],
                     G,
                     dV,
                     psi,
@@ -168,8 +165,8 @@ def _volume_parallel(
                     sym,
                     vidx,
                     pairs,
-                    Re[t],
-                    Ke[t],
+                    Re[i],
+                    Ke[i],
                     Y[t],
                     Gt[t],
                     GT[t],
@@ -177,34 +174,10 @@ def _volume_parallel(
                     HGt[t],
                     Kup[t],
                 )
-                _scatter(e, Re[t], Ke[t], tangent, sym, local, glob, weight, slot, counts, R, data)
-
-
-def colour_elements(
-    glob: NDArray[np.int64], counts: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Greedy colouring: elements of one colour share no global dof (setup, once per mesh).
-
-    Returns ``order`` (E,) elements sorted by colour and ``cstart`` (n_colours + 1,) the
-    colour boundaries in ``order``.
-    """
-    import scipy.sparse as sp
-
-    E, m = glob.shape
-    ok = (glob >= 0) & (np.arange(m)[None, :] < counts[:, None])
-    rows = np.repeat(np.arange(E), m)[ok.reshape(-1)]
-    B = sp.csr_matrix((np.ones(rows.size), (rows, glob[ok])), shape=(E, int(glob.max()) + 1))
-    adj = (B @ B.T).tocsr()
-    colour = np.full(E, -1, dtype=np.int64)
-    for e in range(E):  # setup only: once per mesh, never per Newton iteration
-        taken = set(colour[adj.indices[adj.indptr[e] : adj.indptr[e + 1]]].tolist())
-        c = 0
-        while c in taken:
-            c += 1
-        colour[e] = c
-    order = np.argsort(colour, kind="stable")
-    cstart = np.concatenate([[0], np.cumsum(np.bincount(colour))]).astype(np.int64)
-    return order.astype(np.int64), cstart
+        # ... then scattered serially in element order: the same additions in the same order
+        # as the serial loop, so the result is bitwise that of one thread
+        for i in range(n):
+            _scatter(order[start + i], Re[i], Ke[i], tangent, sym, local, glob, weight, slot, counts, R, data)
 
 
 def volume(
@@ -225,7 +198,6 @@ def volume(
     tangent: bool,
     bufs: Buffers,
     order,
-    cstart,
     symmetric: bool = False,
 ) -> None:
     """Add the volume residual to ``R`` (n_dofs,) and tangent to ``data`` (nnz + 1,) in place.
@@ -234,8 +206,11 @@ def volume(
     constitutive stress and tangent (kPa, active part included, volumetric part not);
     ``pe`` (E, n_pl) element pressures (kPa; (E, 0) without); ``mode`` :data:`MODES`;
     ``kappa`` (kPa) the penalty or the mixed form's stabilisation; ``s0`` (E,) the
-    reference pressure cancelled in penalty form; ``order``/``cstart`` the element order
-    and colour boundaries (serial: any order, one colour). ``bufs`` has one row per thread.
+    reference pressure cancelled in penalty form; ``order`` (E,) the elements in the order
+    their contributions are added. ``bufs`` (:func:`.element_kernel.buffers`): with more than
+    one thread the element blocks of each batch of ``bufs.Re.shape[0]`` elements are computed
+    in parallel, then scattered serially in ``order``, so any thread count gives the serial
+    loop's result bit for bit.
     ``symmetric``: D is major-symmetric at every point (no active slope), so K_uu is built
     from its upper block triangle (10 of 16 block products) and only the upper triangle of
     the reduced matrix is scattered, then mirrored (:attr:`DofMap.mirror`): call this before
@@ -245,7 +220,6 @@ def volume(
     with blas_single_thread():
         run(
             order,
-            cstart,
             bool(symmetric),
             bufs.GT,
             bufs.Kb,

@@ -239,7 +239,7 @@ def _evaluate_reference(problem, x, lam, with_tangent, pressures, want_vectors):
 
 
 def _kernel_state(problem: Problem, n_threads: int, n_pl: int):
-    """Element order, colour boundaries and per-thread buffers, cached per (dofmap, threads)."""
+    """Element order and the element loop's buffers, cached per (dofmap, threads)."""
     from ..fem import kernels
 
     dm = problem.dofmap
@@ -248,11 +248,8 @@ def _kernel_state(problem: Problem, n_threads: int, n_pl: int):
     state = problem._cache.get("kernel")
     if state is None or state[0] != key:
         E = problem.space.n_elements
-        if n_threads > 1:
-            order, cstart = kernels.colour_elements(dm.glob, dm.counts)
-        else:
-            order, cstart = np.arange(E, dtype=np.int64), np.array([0, E], dtype=np.int64)
-        state = (key, order, cstart, kernels.buffers(n_threads, nq, n_pl))
+        order = np.arange(E, dtype=np.int64)
+        state = (key, order, kernels.buffers(n_threads, nq, n_pl, kernels.BATCH))
         problem._cache["kernel"] = state
     return state[1:]
 
@@ -327,7 +324,7 @@ def _evaluate_compiled(problem, x, lam, with_tangent, pressures, want_vectors):
     if act_D is not None and with_tangent:
         D += act_D
     n_threads = kernels.threads()
-    order, cstart, bufs = _kernel_state(problem, n_threads, n_pl)
+    order, bufs = _kernel_state(problem, n_threads, n_pl)
     R = np.zeros(dm.n_dofs)
     data = np.zeros(dm.nnz + 1) if with_tangent else np.zeros(1)
     kernels.volume(
@@ -348,7 +345,6 @@ def _evaluate_compiled(problem, x, lam, with_tangent, pressures, want_vectors):
         with_tangent,
         bufs,
         order,
-        cstart,
         symmetric=act_D is None,  # the materials' and volumetric tangents are major-symmetric
     )
     vectors = {} if want_vectors else None

@@ -221,11 +221,23 @@ def test_parallel_element_loop_matches_serial(monkeypatch):
     pr = _ball_problem("holzapfel_ogden", "mixed_continuous")
     pr.active_law = lumens_like
     x = _state(pr, seed=9)
+    monkeypatch.setenv("HERMITE_HEART_THREADS", "1")
     serial = evaluate(pr, x, 1.0)
     monkeypatch.setenv("HERMITE_HEART_THREADS", "2")
     par = evaluate(pr, x, 1.0)
-    assert np.abs(par.residual - serial.residual).max() <= REL * np.abs(serial.residual).max()
-    assert abs(par.tangent - serial.tangent).max() <= REL * abs(serial.tangent).max()
+    # the blocks are computed in parallel but scattered serially in element order: the same
+    # floating-point additions in the same order, so equal bit for bit (not merely to round-off)
+    assert np.array_equal(par.residual, serial.residual)
+    assert np.array_equal(par.tangent.indptr, serial.tangent.indptr)
+    assert np.array_equal(par.tangent.data, serial.tangent.data)
+    # batches that do not divide the elements (E = 32 in slots of 2 x 3: the last one partial)
+    from solver_service.fem import kernels
+
+    monkeypatch.setattr(kernels, "BATCH", 3)
+    pr._cache.pop("kernel")
+    odd = evaluate(pr, x, 1.0, with_tangent=False)
+    assert pr.space.n_elements % (2 * 3) != 0
+    assert np.array_equal(odd.residual, serial.residual)
 
 
 def test_unknown_kernel_is_rejected():
@@ -284,7 +296,7 @@ def test_kernel_is_generic_in_the_number_of_pressure_functions(n_pl):
     one = np.zeros(1, dtype=np.int64)
     kernels.volume(
         plan, G, dV, psi, F, J, S.reshape(1, nq, 3, 3), D.reshape(1, nq, 6, 6), pe, 1, 7.0, np.zeros(1),
-        R, data, True, kernels.buffers(1, nq, n_pl), one, np.array([0, 1]), symmetric=True,
+        R, data, True, kernels.buffers(1, nq, n_pl), one, symmetric=True,
     )  # fmt: skip
     assert np.abs(R - ref.R[0]).max() <= REL * np.abs(ref.R).max()
     assert np.abs(data[:-1].reshape(n_loc, n_loc) - ref.K[0]).max() <= REL * np.abs(ref.K).max()
