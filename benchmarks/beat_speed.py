@@ -60,12 +60,13 @@ def build_request(case: str) -> dict:
         # request parser does not know beat.active.transverse_directions
         return beat_request((6, 3, 1), beats=1, transverse="sheet_and_normal")
     from solver_service.reproduction import jafari2019 as jf
+    from solver_service.reproduction.protocol import jafari_request
 
     opts = jf.Options(
         out=Path(tempfile.gettempdir()), mesh="biventricular" if case == "biv" else "four-chamber", quick=True
     )
     mesh, _, _ = jf.prepare(opts)
-    return jf.jafari_request(
+    return jafari_request(
         mesh,
         beats=1,
         dt_s=opts.dt_s,
