@@ -71,6 +71,7 @@ nav:
       - "The beat protocol in pieces: state, checkpoints, failures": beat-protocol.md
       - Unloading: reference/unloading.md
       - Performance settings: reference/performance.md
+      - "Both cores; the kernels and Newton splits (issues 21, 27)": threads.md
       - Verification figures: reference/verification.md
       - Development and tests: development.md
       - "Module map: the split modules (issue 27)": reference/module-map.md

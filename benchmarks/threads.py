@@ -10,6 +10,10 @@ at a random small displacement with the four cavity pressures at 1 kPa. In one p
 * the MUMPS factorisation (``LinearSolver``, numerical refactorisation on a reused analysis)
   and a 5-right-hand-side back-solve with MUMPS's OpenBLAS on 1 vs 2 threads.
 
+First, as a gauge of the cores this process really gets, a ``prange`` loop of two independent
+iterations (no BLAS, no shared data) on 1 and 2 threads: on a free 2-core machine the second
+takes half the wall time; on a shared one it may not.
+
 Prints wall and process-CPU seconds; the ratio 1-thread wall / 2-thread wall is the speed-up.
 
 Run: ``PYTHONPATH=. python benchmarks/threads.py [--repeat 3]`` (~1 min after compiling).
@@ -22,6 +26,7 @@ import os
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -31,6 +36,33 @@ from solver_service.mechanics.linear_solver import LinearSolver, preload_mumps
 from solver_service.protocols.beat import build_beat
 from solver_service.reproduction.jafari2019 import Options, prepare
 from solver_service.reproduction.protocol import jafari_request
+
+
+@numba.njit(parallel=True)
+def _gauge(A, C, reps):  # pragma: no cover - compiled
+    for t in numba.prange(C.shape[0]):
+        for _ in range(reps):
+            s = 0.0
+            for i in range(A.shape[1]):
+                for j in range(A.shape[2]):
+                    s += A[t, i, j] * 1.0000001
+            C[t] = s
+
+
+def gauge() -> None:
+    """Wall time of two independent iterations on 1 and on 2 threads."""
+    A, C = np.random.default_rng(2).random((2, 64, 192)), np.zeros(2)
+    for nt in (1, 2, 1, 2):
+        numba.set_num_threads(nt)
+        _gauge(A, C, 1)
+        w0, c0 = time.perf_counter(), time.process_time()
+        _gauge(A, C, 20000)
+        print(
+            f"gauge, {nt} thread(s): {time.perf_counter() - w0:.3f} s wall "
+            f"{time.process_time() - c0:.3f} s CPU",
+            flush=True,
+        )
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
 
 def timed(fn, repeat: int):
@@ -48,7 +80,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     preload_mumps()
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as kernels.threads() sets it
     print(f"load {os.getloadavg()[0]:.2f}, cores {os.cpu_count()}", flush=True)
+    gauge()
     mesh, _, _ = prepare(Options(out=Path("."), mesh="four-chamber", quick=True))
     model = build_beat(SimulationRequest.from_dict(jafari_request(mesh, beats=1)))
     body = model.body

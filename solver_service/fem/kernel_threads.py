@@ -14,7 +14,9 @@ _CONTROLLER = None
 
 
 def blas_single_thread():
-    """Context: BLAS on ``HERMITE_HEART_BLAS_THREADS`` threads (default 1) while the kernels run.
+    """Context: BLAS on ``HERMITE_HEART_BLAS_THREADS`` threads (default 1) while the kernels run,
+    on one whenever the element loop itself runs on several (:func:`threads`): BLAS threads
+    inside each loop thread would only oversubscribe the cores.
 
     Each element's products are small ((16 × 3q) @ (3q × 144)); with OpenBLAS's own threads
     on this 2-core machine one assembly of the 32-element test ball took 0.25–0.9 s against
@@ -28,7 +30,8 @@ def blas_single_thread():
         from threadpoolctl import ThreadpoolController
 
         _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=_env_int("HERMITE_HEART_BLAS_THREADS", 1), user_api="blas")
+    n = 1 if threads() > 1 else _env_int("HERMITE_HEART_BLAS_THREADS", 1)
+    return _CONTROLLER.limit(limits=n, user_api="blas")
 
 
 def _env_int(name: str, default: int) -> int:
@@ -48,16 +51,20 @@ def cores() -> int:
 
 
 def threads() -> int:
-    """Element-loop threads: ``HERMITE_HEART_THREADS``, default the process's :func:`cores`
-    (at most numba's ``NUMBA_NUM_THREADS``). 1 is the serial loop; any count gives the same
-    result bit for bit (:func:`.volume_kernel.volume`), so the setting is about speed only.
+    """Element-loop threads: ``HERMITE_HEART_THREADS`` (default 1, the serial loop), at most
+    numba's ``NUMBA_NUM_THREADS``; :func:`cores` is what a free machine could use. Any count
+    gives the serial result bit for bit (:func:`.volume_kernel.volume`), so the setting is
+    about speed only: two threads made a four-chamber tangent evaluation 1.2–1.5× faster when a
+    core was free, but a four-chamber beat no faster on the shared machine (its residual-only
+    iterations stay serial, and a busy core stalls the threads at every batch), so one is the
+    default (``docs/threads.md``).
 
     With more than one thread, OpenMP's idle workers are asked to sleep rather than spin
     (``OMP_WAIT_POLICY=PASSIVE`` unless already set; read when numba first starts its OpenMP
     pool): spinning workers took a core from the loop's own threads on a busy machine, and
     the parallel loop then ran slower than the serial one (``benchmarks/threads.py``).
     """
-    n = min(_env_int("HERMITE_HEART_THREADS", cores()), numba.config.NUMBA_NUM_THREADS)
+    n = min(_env_int("HERMITE_HEART_THREADS", 1), numba.config.NUMBA_NUM_THREADS)
     if n > 1:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     return n

@@ -210,13 +210,15 @@ def volume(
     their contributions are added. ``bufs`` (:func:`.element_kernel.buffers`): with more than
     one thread the element blocks of each batch of ``bufs.Re.shape[0]`` elements are computed
     in parallel, then scattered serially in ``order``, so any thread count gives the serial
-    loop's result bit for bit.
+    loop's result bit for bit; the residual alone (``tangent`` false) always runs serially.
     ``symmetric``: D is major-symmetric at every point (no active slope), so K_uu is built
     from its upper block triangle (10 of 16 block products) and only the upper triangle of
     the reduced matrix is scattered, then mirrored (:attr:`DofMap.mirror`): call this before
     adding any non-symmetric part (the follower pressure) to ``data``.
     """
-    run = _volume_parallel if bufs.Re.shape[0] > 1 else _volume_serial
+    # the residual alone (a line search, a secant iteration) is ~10x cheaper than with the
+    # tangent: too little work per batch to repay waking the threads (benchmarks/threads.py)
+    run = _volume_parallel if bufs.Re.shape[0] > 1 and tangent else _volume_serial
     with blas_single_thread():
         run(
             order,

@@ -235,9 +235,27 @@ def test_parallel_element_loop_matches_serial(monkeypatch):
 
     monkeypatch.setattr(kernels, "BATCH", 3)
     pr._cache.pop("kernel")
-    odd = evaluate(pr, x, 1.0, with_tangent=False)
+    odd = evaluate(pr, x, 1.0)
     assert pr.space.n_elements % (2 * 3) != 0
     assert np.array_equal(odd.residual, serial.residual)
+    assert np.array_equal(odd.tangent.data, serial.tangent.data)
+    # the residual alone runs the serial loop whatever the threads (too little work per batch)
+    assert np.array_equal(evaluate(pr, x, 1.0, with_tangent=False).residual, serial.residual)
+
+
+def test_element_threads_default_to_one_and_bad_counts_are_named(monkeypatch):
+    import numba
+
+    from solver_service.fem import kernel_threads
+
+    monkeypatch.delenv("HERMITE_HEART_THREADS", raising=False)
+    assert kernel_threads.threads() == 1
+    monkeypatch.setenv("HERMITE_HEART_THREADS", "64")
+    assert kernel_threads.threads() == min(64, numba.config.NUMBA_NUM_THREADS)
+    assert 1 <= kernel_threads.cores() <= (__import__("os").cpu_count() or 1)
+    monkeypatch.setenv("HERMITE_HEART_THREADS", "two")
+    with pytest.raises(ValueError, match="HERMITE_HEART_THREADS must be an integer, got 'two'"):
+        kernel_threads.threads()
 
 
 def test_unknown_kernel_is_rejected():
