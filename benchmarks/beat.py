@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT / "examples"))
 
 from beat_lv import SIGMA_SCALE, beat_request  # noqa: E402
 
-from shared.simulation_request import SimulationRequest  # noqa: E402
+from shared.documents.simulation_request import SimulationRequest  # noqa: E402
 
 
 def run_one(mesh, beats, dt, sigma_scale, strategy, prerun, quiet=False, fit="first-beat") -> dict:

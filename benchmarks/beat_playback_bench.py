@@ -28,7 +28,7 @@ import build_extension  # noqa: E402
 def _gauss_fields(doc, times, cycle: float) -> dict:
     """Active tension and fibre stress (S, E, 64) kPa at the order-4 Gauss points: smooth in space
     and time (a twitch), the size and layout the solver writes."""
-    from hermite_heart.shared.quadrature import gauss_tensor
+    from hermite_heart.shared.numerics.quadrature import gauss_tensor
 
     pts = gauss_tensor(4).points  # (64, 3)
     E = doc.n_elements
@@ -39,8 +39,8 @@ def _gauss_fields(doc, times, cycle: float) -> dict:
 
 
 def synthetic_solution(doc, beats: int, states: int, cycle: float = 0.8) -> dict:
-    from hermite_heart.shared.mesh_document import LABEL_CODE
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.mesh_document import LABEL_CODE
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
 
     is_x = doc.parameter_label == LABEL_CODE["x"]
     n = beats * states

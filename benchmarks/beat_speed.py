@@ -93,8 +93,8 @@ def worker(request_path: str, out_path: str, t_end: float | None) -> None:
     """Child: run one request with the solver on ``PYTHONPATH``; write the figures as JSON."""
     import resource
 
-    from shared import document_files
-    from shared.simulation_request import SimulationRequest
+    from shared.documents import document_files
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import run_simulation
 
     req = SimulationRequest.from_dict(document_files.load(request_path))
@@ -206,7 +206,7 @@ def main() -> None:
     trees = {"old": Path(a.base).resolve(), "new": ROOT}
     if not (trees["old"] / "solver_service").is_dir():
         raise SystemExit(f"--base {a.base}: no solver_service/ there (git -C REPO worktree add DIR 9d2aa3b)")
-    from shared import document_files
+    from shared.documents import document_files
 
     tmp = Path(tempfile.mkdtemp(prefix="beat_speed_"))
     report: dict = {"load_start": os.getloadavg(), "cases": {}}

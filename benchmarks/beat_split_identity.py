@@ -81,9 +81,9 @@ def worker(request_path: str, out_path: str, t_end: float, resume_path: str | No
     """Child: run one request with the solver on ``PYTHONPATH`` until ``t_end``; write its NPZ."""
     from threadpoolctl import threadpool_limits
 
-    from shared import document_files
-    from shared.simulation_request import SimulationRequest
-    from shared.solution_document import SolutionDocument
+    from shared.documents import document_files
+    from shared.documents.simulation_request import SimulationRequest
+    from shared.documents.solution_document import SolutionDocument
     from solver_service.simulate import run_simulation
 
     req = SimulationRequest.from_dict(document_files.load(request_path))
@@ -122,8 +122,8 @@ def run_child(
 
 
 def load(path: Path):
-    from shared.document_files import loads_npz
-    from shared.solution_document import SolutionDocument
+    from shared.documents.document_files import loads_npz
+    from shared.documents.solution_document import SolutionDocument
 
     return SolutionDocument.from_dict(loads_npz(path.read_bytes()))
 

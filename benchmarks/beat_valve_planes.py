@@ -30,8 +30,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from shared.mesh_document import LABEL_CODE  # noqa: E402
-from shared.simulation_request import SimulationRequest  # noqa: E402
+from shared.documents.mesh_document import LABEL_CODE  # noqa: E402
+from shared.documents.simulation_request import SimulationRequest  # noqa: E402
 from shared.templates import biventricular  # noqa: E402
 
 _SPEC = importlib.util.spec_from_file_location(

@@ -64,7 +64,7 @@ def guarded(fn, key, out):
 
 
 def templates(out):
-    from shared import fibres
+    from shared.physiology import fibres
     from shared.templates import CONTROL_TEMPLATES, TEMPLATES, template_control_mesh
     from shared.templates.resolution import GEOMETRIES, RESOLUTIONS, resolution_options
 
@@ -108,9 +108,9 @@ def templates(out):
 
 def fibre_kernels(out):
     try:
-        from shared import frame_interpolation as fibres
+        from shared.physiology import frame_interpolation as fibres
     except ImportError:
-        from shared import fibres
+        from shared.physiology import fibres
 
     rng = np.random.default_rng(7)
 
@@ -143,7 +143,7 @@ def fibre_kernels(out):
 
 
 def ex_import(out, ref):
-    from shared.ex_reader import import_ex
+    from shared.formats.ex_reader import import_ex
 
     inputs = pickle.loads((Path(ref) / "ex_inputs.pkl").read_bytes())
     for i, (text, source, field) in enumerate(inputs):
@@ -178,7 +178,7 @@ def r1(out):
 
 
 def requests(out):
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.reproduction import jafari2019
     from solver_service.reproduction.protocol import jafari_request
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
 from solver_service.mechanics.linear_solver import preload_mumps
 from solver_service.protocols.beat import run_beat
 from solver_service.reproduction.jafari2019 import Options, prepare

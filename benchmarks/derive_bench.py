@@ -35,16 +35,24 @@ def main() -> int:
     parser.add_argument("--circumferential", type=int, default=24)
     parser.add_argument("--longitudinal", type=int, default=20)
     parser.add_argument("--transmural", type=int, default=1)
-    parser.add_argument("--geometry", choices=("lv", "ball"), default="lv",
-                        help="lv: the LV control mesh (layered); ball: the hybrid-scheme ball")
+    parser.add_argument(
+        "--geometry",
+        choices=("lv", "ball"),
+        default="lv",
+        help="lv: the LV control mesh (layered); ball: the hybrid-scheme ball",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args()
     if args.geometry == "ball":
         control = cube_ball(5, shell_layers=3)
         name = "cube-ball 5 (3-layer wall)"
     else:
-        control = template_control_mesh("lv-ellipsoid", circumferential=args.circumferential,
-                                        longitudinal=args.longitudinal, transmural=args.transmural)
+        control = template_control_mesh(
+            "lv-ellipsoid",
+            circumferential=args.circumferential,
+            longitudinal=args.longitudinal,
+            transmural=args.transmural,
+        )
         name = f"lv-ellipsoid control {args.circumferential}x{args.longitudinal}x{args.transmural}"
     runs: list[dict[str, float]] = []
     for i in range(args.repeat + 1):
@@ -59,22 +67,30 @@ def main() -> int:
     best = {k: min(r[k] for r in runs) for k in stages}
     out = {
         "mesh": name,
-        "elements": control.n_elements, "nodes": control.n_nodes,
-        "extraordinary": report.n_extraordinary, "scheme": report.scheme,
-        "median_s": median, "min_s": best, "repeat": args.repeat,
+        "elements": control.n_elements,
+        "nodes": control.n_nodes,
+        "extraordinary": report.n_extraordinary,
+        "scheme": report.scheme,
+        "median_s": median,
+        "min_s": best,
+        "repeat": args.repeat,
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
-                   f"affinity {len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else '?'}",
+        f"affinity {len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else '?'}",
     }
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{out['mesh']}: {out['elements']} elements, {out['nodes']} nodes, "
-              f"{out['extraordinary']} extraordinary, scheme {out['scheme']} ({out['machine']})")
+        print(
+            f"{out['mesh']}: {out['elements']} elements, {out['nodes']} nodes, "
+            f"{out['extraordinary']} extraordinary, scheme {out['scheme']} ({out['machine']})"
+        )
         print(f"  {'stage':<10} {'median':>9} {'min':>9}")
         for k in stages:
             print(f"  {k:<10} {median[k] * 1e3:6.1f} ms {best[k] * 1e3:6.1f} ms")
-        print(f"{args.repeat} runs after a warm-up; goal: total < 1000 ms on one core. Stages are wall "
-              "clock; 'cpu' is the process's CPU time, the figure to trust on a shared machine.")
+        print(
+            f"{args.repeat} runs after a warm-up; goal: total < 1000 ms on one core. Stages are wall "
+            "clock; 'cpu' is the process's CPU time, the figure to trust on a shared machine."
+        )
     return 0
 
 

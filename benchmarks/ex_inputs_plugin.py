@@ -5,7 +5,7 @@ import os
 import pickle
 from pathlib import Path
 
-import shared.ex_reader as _m
+import shared.formats.ex_reader as _m
 
 CALLS = []
 _orig = _m.import_ex

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
 from solver_service.mechanics.linear_solver import LinearSolver
 from solver_service.protocols.beat import build_beat
 from solver_service.reproduction.jafari2019 import Options, prepare

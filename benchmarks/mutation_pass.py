@@ -35,7 +35,7 @@ import sys
 import time
 
 PLAN = {
-    "shared/hermite.py": ["tests/shared/test_hermite_basis.py", "tests/shared/test_hermite_pins.py"],
+    "shared/numerics/hermite.py": ["tests/shared/test_hermite_basis.py", "tests/shared/test_hermite_pins.py"],
     "solver_service/mechanics/materials/neo_hookean.py": [
         "tests/solver/test_material_closed_forms.py",
         "tests/solver/test_materials.py",
@@ -52,7 +52,10 @@ PLAN = {
         "tests/solver/test_material_closed_forms.py",
         "tests/solver/test_materials.py",
     ],
-    "shared/cavity.py": ["tests/shared/test_cavity_quadrature.py", "tests/shared/test_cavity_gradient.py"],
+    "shared/numerics/cavity.py": [
+        "tests/shared/test_cavity_quadrature.py",
+        "tests/shared/test_cavity_gradient.py",
+    ],
     "solver_service/fem/assembly.py": ["tests/solver/test_reference_kernel.py"],
     # the beat core (issue 27): each module with the fast default tests that are about it
     "solver_service/mechanics/lumens.py": [
@@ -145,18 +148,18 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
     ): "the passive model's default load steps: the same equilibrium to the Newton tolerance, another path",
     (
         "solver_service/unloading/unload.py",
-        'model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 6',
-        'model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 7',
-    ): 'one more cut allowed: differs only for an inflation that fails six times',
+        "model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 6",
+        "model: PassiveModel, pressures_mmhg: dict[str, float], steps: int = 4, max_cuts: int = 7",
+    ): "one more cut allowed: differs only for an inflation that fails six times",
     (
         "solver_service/unloading/unload.py",
-        'opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))',
-        'opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 11))',
-    ): 'min(1e-6, tol/10) and min(1e-6, tol/11) are both 1e-6 for every tol >= 1.1e-5 (the default is 1e-4)',
+        "opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))",
+        "opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 11))",
+    ): "min(1e-6, tol/10) and min(1e-6, tol/11) are both 1e-6 for every tol >= 1.1e-5 (the default is 1e-4)",
     (
         "solver_service/unloading/unload.py",
-        'while frac < 1.0 - 1e-12:',
-        'while frac < 1.0 - 2e-12:',
+        "while frac < 1.0 - 1e-12:",
+        "while frac < 1.0 - 2e-12:",
     ): "the loop's round-off guard: the fraction steps are k/steps, never within 2e-12 of 1 but 1 itself",
     (
         "solver_service/unloading/unload.py",

@@ -35,8 +35,8 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from shared.documents.simulation_request import SimulationRequest
 from shared.physiology.defaults import HO_JAFARI
-from shared.simulation_request import SimulationRequest
 from shared.templates import lv_ellipsoid
 from solver_service.mechanics import newton as newton_module
 from solver_service.mechanics.linear_solver import LinearSolver

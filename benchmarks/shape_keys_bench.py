@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     build_extension.stage(stage)
     sys.path.insert(0, str(stage))
     from hermite_heart import display, playback
-    from hermite_heart.shared.mesh_document import LABEL_CODE
+    from hermite_heart.shared.documents.mesh_document import LABEL_CODE
     from hermite_heart.shared.templates import lv_ellipsoid
     from hermite_heart.state_sampler import StateSampler
 

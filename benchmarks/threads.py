@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
 from solver_service.fem import kernels
 from solver_service.mechanics.linear_solver import LinearSolver, preload_mumps
 from solver_service.protocols.beat import build_beat

@@ -8,7 +8,7 @@ unit and range below, and the PV image (with the frame's marker) beside the hear
 runs headless with the bpy wheel and outside Blender alike. :class:`Annotated` records what was
 drawn where (strings and the colour bar's box), so a test can read back the labels without OCR.
 
-The phase at time t follows the LV valve events of the beat (:mod:`shared.cycle_events`, the
+The phase at time t follows the LV valve events of the beat (:mod:`shared.physiology.cycle_events`, the
 timeline markers of :mod:`.beat_playback`): mitral closure → isovolumic contraction, aortic
 opening → ejection, aortic closure → isovolumic relaxation, mitral opening → filling. numpy only.
 """

@@ -19,19 +19,25 @@ import numpy as np
 from bpy.app.handlers import persistent
 
 from . import fields, playback, pv_image
-from .shared.cycle_events import instants, valve_events
-from .shared.errors import DocumentError
-from .shared.mesh_document import MeshDocument
-from .shared.solution_document import SolutionDocument
-from .shared.topology import exterior_faces
+from .shared.documents.errors import DocumentError
+from .shared.documents.mesh_document import MeshDocument
+from .shared.documents.solution_document import SolutionDocument
+from .shared.numerics.topology import exterior_faces
+from .shared.physiology.cycle_events import instants, valve_events
 from .solution_series import BeatSeries, beat_series
 
 BEAT_PROP = "hermite_beat"
 FIELD_PREFIX = "hermite_field:"
 COLOUR_ATTR = "hermite_field_colour"
-FIELDS = ("displacement", "fibre_strain", "active_tension", "fibre_stress", *fields.ED_FIELDS,
-          *fields.REGION_FIELDS)
-# timeline markers of the LV valve events (shared.cycle_events); ED and ES are the mitral and
+FIELDS = (
+    "displacement",
+    "fibre_strain",
+    "active_tension",
+    "fibre_stress",
+    *fields.ED_FIELDS,
+    *fields.REGION_FIELDS,
+)
+# timeline markers of the LV valve events (shared.physiology.cycle_events); ED and ES are the mitral and
 # aortic closures that bound the beat's ejection (Voigt et al. 2015)
 MARKER_LABELS = {
     "mitral_closure": "MV closes",
@@ -70,16 +76,16 @@ def _ed_index(sol: SolutionDocument, times: np.ndarray) -> int | None:
 
 
 def regional_rows(doc: MeshDocument, sol: SolutionDocument, bs: BeatSeries) -> list[dict]:
-    """The beat's regional table at ES (:mod:`shared.regional`, the analysis of ``hermite-heart
+    """The beat's regional table at ES (:mod:`shared.physiology.regional`, the analysis of ``hermite-heart
     regional`` at the solver's Gauss points): per AHA segment and infarct / border zone / remote
     region with wall volume, its key, name, ED wall volume (mL) and the ES circumferential,
     longitudinal strain and wall thickening relative to ED (%). With the mesh's nodal fibre
     frames also the ES fibre strain (%, key ``fibre``) and, with the beat's ``fibre_stress``
     Gauss field, the regional fibre stress-strain work (kPa, key ``work_kpa``); a row lacks
     those keys where they are undefined. [] when the beat has no LV axis or instants."""
-    from .shared import fibres as fib
-    from .shared.frame_interpolation import interpolate_frames
-    from .shared.regional import analyse_states
+    from .shared.physiology import fibres as fib
+    from .shared.physiology.frame_interpolation import interpolate_frames
+    from .shared.physiology.regional import analyse_states
 
     fibre = None
     if fib.FIELD in doc.node_fields:
@@ -92,23 +98,41 @@ def regional_rows(doc: MeshDocument, sol: SolutionDocument, bs: BeatSeries) -> l
     sel = np.flatnonzero(np.isin(np.asarray(sol.time), bs.times))
     try:
         i_ed, i_es, _ = instants(sol, sel)
-        a = analyse_states(doc, bs.states, bs.times, i_ed, i_es, order=int(bs.gauss_order or 4),
-                           fibres=fibre, fibre_stress=stress)
+        a = analyse_states(
+            doc,
+            bs.states,
+            bs.times,
+            i_ed,
+            i_es,
+            order=int(bs.gauss_order or 4),
+            fibres=fibre,
+            fibre_stress=stress,
+        )
     except DocumentError:
         return []
     keys = ("circumferential", "longitudinal", "thickening")
     extra = {"fibre": "es_fibre_pct", "work_kpa": "work_kpa"}
     return [
-        {"segment": r["segment"], "name": r["name"], "volume_ml": float(r["ed_volume_ml"]),
-         **{k: float(r[f"es_{k}_pct"]) for k in keys}, "t_es": a.t_es,
-         **{k: float(r[c]) for k, c in extra.items() if c in r and np.isfinite(r[c])}}
+        {
+            "segment": r["segment"],
+            "name": r["name"],
+            "volume_ml": float(r["ed_volume_ml"]),
+            **{k: float(r[f"es_{k}_pct"]) for k in keys},
+            "t_es": a.t_es,
+            **{k: float(r[c]) for k, c in extra.items() if c in r and np.isfinite(r[c])},
+        }
         for r in a.rows()
         if r["ed_volume_ml"] > 0 and all(np.isfinite(r[f"es_{k}_pct"]) for k in keys)
     ]
 
 
-def set_markers(scene: bpy.types.Scene, events: list[tuple[str, float]], times: np.ndarray,
-                frame_start: int, frame_step: int) -> list[str]:
+def set_markers(
+    scene: bpy.types.Scene,
+    events: list[tuple[str, float]],
+    times: np.ndarray,
+    frame_start: int,
+    frame_step: int,
+) -> list[str]:
     """Replace the scene's valve-event markers by ``events`` at their frames (the state frames
     interpolated in time); returns the marker names."""
     ours = {*MARKER_LABELS.values(), ED_LABEL, ES_LABEL}
@@ -173,8 +197,9 @@ def load_beat(
         raise ValueError(f"preview {preview.name!r} does not match its document; rebuild the preview")
     sampler = StateSampler.build(doc.element_map, tess.element, tess.xi)
     positions = sampler.positions_of_states(bs.states)
-    playback.load_positions(preview, positions, frame_start=1, frame_step=step,
-                            names=playback.time_names(bs.times))
+    playback.load_positions(
+        preview, positions, frame_start=1, frame_step=step, names=playback.time_names(bs.times)
+    )
     events = cycle_events(sol, bs.times, bs.t_start, bs.t_end)
     set_markers(scene, events, bs.times, 1, step)
     # fields per state, as point attributes (they survive save/reload with the mesh)
@@ -193,16 +218,19 @@ def load_beat(
         for name in ("active_tension", "fibre_stress")
         if name in bs.gauss
     ]
-    # strains relative to end-diastole in the local cardiac frame (shared.strain), ED the state
-    # nearest the mitral closure before the beat's ejection (shared.cycle_events)
+    # strains relative to end-diastole in the local cardiac frame (shared.physiology.strain), ED the state
+    # nearest the mitral closure before the beat's ejection (shared.physiology.cycle_events)
     i_ed = _ed_index(sol, bs.times)
     if i_ed is not None:
         computed += list(fs.ed_strains(doc, bs.states, i_ed, tess.element).items())
     # region overlays (the same at every state): AHA segments, infarct / border zone / remote
     n = bs.times.size
-    computed += [(name, np.broadcast_to(v, (n, v.size)))
-                 for name, v in fields.region_fields(doc, tess.element, tess.xi, tess.polygons,
-                                                     exterior_faces(doc.elements)[tess.face, 0]).items()]
+    computed += [
+        (name, np.broadcast_to(v, (n, v.size)))
+        for name, v in fields.region_fields(
+            doc, tess.element, tess.xi, tess.polygons, exterior_faces(doc.elements)[tess.face, 0]
+        ).items()
+    ]
     for name, values in computed:
         for i in range(values.shape[0]):
             a = mesh.attributes.new(f"{FIELD_PREFIX}{name}:{i:04d}", "FLOAT", "POINT")
@@ -252,8 +280,11 @@ def load_beat(
         "ranges": ranges,
         "chambers": chambers,
         "loops": {
-            c: {"t": bs.loops[c][0].tolist(), "v": bs.loops[c][1].tolist(),
-                "p": (bs.loops[c][2] / pv_image.KPA_PER_MMHG).tolist()}  # mmHg, as drawn
+            c: {
+                "t": bs.loops[c][0].tolist(),
+                "v": bs.loops[c][1].tolist(),
+                "p": (bs.loops[c][2] / pv_image.KPA_PER_MMHG).tolist(),
+            }  # mmHg, as drawn
             for c in chambers
         },
         "pv_frame": frame_box,
@@ -387,7 +418,7 @@ def fibre_overlay(
     tess = tessellation_of(doc, int(preview["hermite_resolution"]))
     fs = fields.FieldSamplers.build(doc, tess.element, tess.xi)
     if fs.fibre is None:
-        from .shared.errors import DocumentError
+        from .shared.documents.errors import DocumentError
 
         raise DocumentError("fibres", "the mesh has no nodal fibre frames (simulate a heartbeat first)")
     sel = np.arange(0, fs.reference.shape[0], max(1, int(every)))

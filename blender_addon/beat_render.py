@@ -76,10 +76,16 @@ def pv_picture(preview: bpy.types.Object, frame: float, height: int) -> np.ndarr
     curves = [(np.asarray(lp["v"], dtype=float), np.asarray(lp["p"], dtype=float)) for lp in loops]
     plural = "s" if len(chambers) > 1 else ""
     img, box = pv_image.rasterise(
-        curves[0][0], curves[0][1], width=round(4 * height / 3), height=int(height),
-        thickness=max(1.5, height / 200), curves=curves[1:], labels=[c.upper() for c in chambers],
+        curves[0][0],
+        curves[0][1],
+        width=round(4 * height / 3),
+        height=int(height),
+        thickness=max(1.5, height / 200),
+        curves=curves[1:],
+        labels=[c.upper() for c in chambers],
         # the title's font is one size up: a short one below 200 px
-        title=f"PV loop{plural}, beat {int(meta['beat']) + 1}" if height >= 200 else "PV", with_frame=True,
+        title=f"PV loop{plural}, beat {int(meta['beat']) + 1}" if height >= 200 else "PV",
+        with_frame=True,
     )
     for lp in loops:
         v, p = float(np.interp(t, lp["t"], lp["v"])), float(np.interp(t, lp["t"], lp["p"]))
@@ -117,9 +123,14 @@ def prepare(scene: bpy.types.Scene, engine: str | None = None, samples: int = 16
     scene.view_settings.look = "None"
 
 
-_SETTINGS = (("render", "engine"), ("display.shading", "color_type"), ("view_settings", "view_transform"),
-             ("view_settings", "look"), ("render.image_settings", "file_format"),
-             ("render.image_settings", "color_mode"))
+_SETTINGS = (
+    ("render", "engine"),
+    ("display.shading", "color_type"),
+    ("view_settings", "view_transform"),
+    ("view_settings", "look"),
+    ("render.image_settings", "file_format"),
+    ("render.image_settings", "color_mode"),
+)
 
 
 def _owner(scene, path: str):
@@ -239,8 +250,12 @@ def render_beat(
         scene.frame_set(current)
     fps = max(1, round(scene.render.fps / max(1, int(frame_step))))
     if not has_ffmpeg():
-        return BeatRender(None, frames_dir, numbers,
-                          f"this Blender has no FFmpeg: wrote {len(paths)} PNG frames to {frames_dir}")
+        return BeatRender(
+            None,
+            frames_dir,
+            numbers,
+            f"this Blender has no FFmpeg: wrote {len(paths)} PNG frames to {frames_dir}",
+        )
     _encode_mp4(paths, movie, fps, scene.render.fps_base)
     if not movie.is_file() or movie.stat().st_size == 0:
         raise RuntimeError(f"FFmpeg wrote no movie at {movie}; the frames are in {frames_dir}")

@@ -11,9 +11,9 @@ import time
 from typing import Any
 
 from . import document_blob
-from .shared.errors import DocumentError
-from .shared.mesh_document import FORMAT as MESH_FORMAT
-from .shared.mesh_document import MeshDocument
+from .shared.documents.errors import DocumentError
+from .shared.documents.mesh_document import FORMAT as MESH_FORMAT
+from .shared.documents.mesh_document import MeshDocument
 from .shared.subdivision.control_mesh import CONTROL_FORMAT, ControlMesh
 from .shared.templates import TEMPLATES, template_control_mesh
 

@@ -1,6 +1,6 @@
 """The smooth preview: the tessellated Hermite surface of a heart-mesh document as a mesh object.
 
-The vertices are fixed (element, xi) samples (:func:`shared.tessellation.tessellate`), so every
+The vertices are fixed (element, xi) samples (:func:`shared.numerics.tessellation.tessellate`), so every
 state of the same mesh is drawn on the same vertices and can become a shape key
 (:mod:`.playback`; ``../shared/docs/ecosystem.md`` §(c) "Cubic-Hermite note"). The object keeps
 its document and resolution, so the samples are rebuilt exactly after a save/reload.
@@ -13,8 +13,8 @@ import numpy as np
 
 from . import document_blob
 from .mesh_bridge import DOCUMENT_PROP, KIND_PROP
-from .shared.mesh_document import MeshDocument
-from .shared.tessellation import Tessellation, tessellate
+from .shared.documents.mesh_document import MeshDocument
+from .shared.numerics.tessellation import Tessellation, tessellate
 from .state_sampler import StateSampler
 
 RESOLUTION_PROP = "hermite_resolution"

@@ -10,7 +10,7 @@ from __future__ import annotations
 import base64
 from typing import Any
 
-from .shared.document_files import dumps_npz, loads_npz
+from .shared.documents.document_files import dumps_npz, loads_npz
 
 
 def encode(data: dict[str, Any]) -> str:

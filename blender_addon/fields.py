@@ -5,7 +5,7 @@ Each preview vertex sits at a fixed (element, ξ) (:mod:`.state_sampler`), so a 
 the vertices is a few sparse products: positions for the displacement, and ∂x/∂ξ_k (the
 derivative samplers) for the deformation gradient F = (∂x/∂ξ)(∂X/∂ξ)⁻¹; with the reference
 fibre direction f₀ at the vertex (log-Euclidean interpolation of the nodal frames,
-:mod:`shared.fibres`), the Green–Lagrange fibre strain is E_ff = ½(|F f₀|² − 1). Where the
+:mod:`shared.physiology.fibres`), the Green–Lagrange fibre strain is E_ff = ½(|F f₀|² − 1). Where the
 reference map is singular (a collapsed apex, where ∂X/∂ξ₁ vanishes) the field is undefined and
 left at zero. numpy only; the colour map and its legend are here too.
 """
@@ -18,12 +18,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bitmap_font import stamp
-from .shared.mesh_document import MeshDocument
+from .shared.documents.mesh_document import MeshDocument
 from .state_sampler import StateSampler
 
-UNITS = {"displacement": "mm", "fibre_strain": "-", "active_tension": "kPa", "fibre_stress": "kPa",
-         "circumferential_strain": "%", "longitudinal_strain": "%", "wall_thickening": "%",
-         "aha_segment": "1-17", "infarct_zone": "0 remote, 1 border, 2 infarct, 3 outline"}
+UNITS = {
+    "displacement": "mm",
+    "fibre_strain": "-",
+    "active_tension": "kPa",
+    "fibre_stress": "kPa",
+    "circumferential_strain": "%",
+    "longitudinal_strain": "%",
+    "wall_thickening": "%",
+    "aha_segment": "1-17",
+    "infarct_zone": "0 remote, 1 border, 2 infarct, 3 outline",
+}
 TITLES = {
     "displacement": "Displacement",
     "fibre_strain": "Fibre strain E_ff",
@@ -35,9 +43,17 @@ TITLES = {
     "aha_segment": "AHA segment",
     "infarct_zone": "Infarct zone",
 }
-SIGNED = {"displacement": False, "fibre_strain": True, "active_tension": False, "fibre_stress": True,
-          "circumferential_strain": True, "longitudinal_strain": True, "wall_thickening": True,
-          "aha_segment": False, "infarct_zone": False}
+SIGNED = {
+    "displacement": False,
+    "fibre_strain": True,
+    "active_tension": False,
+    "fibre_stress": True,
+    "circumferential_strain": True,
+    "longitudinal_strain": True,
+    "wall_thickening": True,
+    "aha_segment": False,
+    "infarct_zone": False,
+}
 ED_FIELDS = ("circumferential_strain", "longitudinal_strain", "wall_thickening")
 REGION_FIELDS = ("aha_segment", "infarct_zone")
 # ``infarct_zone`` value of the vertices on the infarct's edge, drawn in OUTLINE_RGB whatever the
@@ -46,8 +62,12 @@ OUTLINE = 3.0
 OUTLINE_RGB = (0.0, 0.0, 0.0)
 
 
-def infarct_outline(polygons: NDArray[np.int64], polygon_element: NDArray[np.int64],
-                    infarct: NDArray[np.int64], n_vertices: int) -> NDArray[np.bool_]:
+def infarct_outline(
+    polygons: NDArray[np.int64],
+    polygon_element: NDArray[np.int64],
+    infarct: NDArray[np.int64],
+    n_vertices: int,
+) -> NDArray[np.bool_]:
     """(V,) True at the vertices on the infarct's edge on the surface: those of a polygon in an
     infarct element and of one outside it.
 
@@ -71,17 +91,22 @@ def colours(field: str, values: NDArray[np.float64], lo: float, hi: float) -> ND
     return rgba
 
 
-def region_fields(doc: MeshDocument, element: NDArray[np.int64], xi: NDArray[np.float64],
-                  polygons: NDArray[np.int64] | None = None,
-                  polygon_element: NDArray[np.int64] | None = None) -> dict[str, NDArray[np.float64]]:
-    """Region overlays at points (element (V,), ξ (V, 3)) of the reference mesh (:mod:`shared.segments`):
+def region_fields(
+    doc: MeshDocument,
+    element: NDArray[np.int64],
+    xi: NDArray[np.float64],
+    polygons: NDArray[np.int64] | None = None,
+    polygon_element: NDArray[np.int64] | None = None,
+) -> dict[str, NDArray[np.float64]]:
+    """Region overlays at points (element (V,), ξ (V, 3)) of the reference mesh
+    (:mod:`shared.physiology.segments`):
     ``aha_segment`` (1-17 on the LV, 0 elsewhere; absent without an LV axis) and, with an
     ``infarct`` element set, ``infarct_zone`` (2 infarct, 1 border zone, 0 remote and non-LV;
     :data:`OUTLINE` on the infarct's edge when the surface's ``polygons`` (F, 4) and the element
     of each, ``polygon_element`` (F,), are given: :func:`infarct_outline`)."""
-    from .shared.errors import DocumentError
-    from .shared.geometry import at_points
-    from .shared.segments import aha_segments, element_regions, lv_axis, lv_elements
+    from .shared.documents.errors import DocumentError
+    from .shared.numerics.geometry import at_points
+    from .shared.physiology.segments import aha_segments, element_regions, lv_axis, lv_elements
 
     out: dict[str, NDArray[np.float64]] = {}
     try:
@@ -110,10 +135,10 @@ def gauss_field(
 
     The active tension T_a and the Cauchy fibre stress f·σ·f exist at the solver's Gauss points
     only (the Lumens history and the constitutive law live there); each vertex gets its element's
-    tensor-product interpolant through them (:mod:`shared.gauss_fields`), exact at the Gauss
+    tensor-product interpolant through them (:mod:`shared.numerics.gauss_fields`), exact at the Gauss
     points and extrapolated to the surface, where the preview vertices lie.
     """
-    from .shared.gauss_fields import evaluate
+    from .shared.numerics.gauss_fields import evaluate
 
     return evaluate(values, order, element, xi)
 
@@ -146,8 +171,8 @@ class FieldSamplers:
         inv = np.zeros_like(J)
         inv[ok] = np.linalg.inv(J[ok])
         fibre = None
-        from .shared import fibres as fib
-        from .shared.frame_interpolation import interpolate_frames_at
+        from .shared.physiology import fibres as fib
+        from .shared.physiology.frame_interpolation import interpolate_frames_at
 
         if fib.FIELD in doc.node_fields:
             frames = interpolate_frames_at(
@@ -184,13 +209,13 @@ class FieldSamplers:
         self, doc: MeshDocument, states: NDArray[np.float64], i_ed: int, element: NDArray[np.int64]
     ) -> dict[str, NDArray[np.float64]]:
         """Engineering circumferential and longitudinal strain and wall thickening relative to
-        state ``i_ed`` (end-diastole), in %, at the vertices (S, V) (:mod:`shared.strain`: the
+        state ``i_ed`` (end-diastole), in %, at the vertices (S, V) (:mod:`shared.physiology.strain`: the
         local cardiac frame at ED from the LV axis and the transmural ξ of each vertex's element
         ``element`` (V,)); zero where the map is singular (a collapsed apex) and ``{}`` for a
         mesh without an LV axis (no base face set or LV cavity)."""
-        from .shared.errors import DocumentError
-        from .shared.segments import lv_axis
-        from .shared.strain import (
+        from .shared.documents.errors import DocumentError
+        from .shared.physiology.segments import lv_axis
+        from .shared.physiology.strain import (
             cardiac_frames,
             relative_deformation,
             stretches,

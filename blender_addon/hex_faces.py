@@ -3,7 +3,7 @@
 numpy only (no bpy), so it is tested with plain pytest. A Blender mesh has no hexahedron
 domain, so the add-on draws the faces users mark and keeps the hexahedra as object data
 (:mod:`.mesh_bridge`); each polygon records its (element, local face) pair so a face
-selection turns back into a face set. Local faces follow :mod:`shared.topology`
+selection turns back into a face set. Local faces follow :mod:`shared.numerics.topology`
 (``f = 2 * axis + side``).
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .shared.topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN, exterior_faces
+from .shared.numerics.topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN, exterior_faces
 
 # FACE_LOCAL_NODES lists a face's corners in (p fastest, q) grid order; 0, 1, 3, 2 walks
 # them counter-clockwise about x_p x x_q.

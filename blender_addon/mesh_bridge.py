@@ -32,9 +32,9 @@ import numpy as np
 from . import document_blob
 from .hex_faces import display_faces, hex_edges, same_pairs
 from .mesh_tags import edge_vertices, read_tags, write_tags
-from .shared.errors import DocumentError
-from .shared.mesh_document import FORMAT as MESH_FORMAT
-from .shared.mesh_document import MeshDocument
+from .shared.documents.errors import DocumentError
+from .shared.documents.mesh_document import FORMAT as MESH_FORMAT
+from .shared.documents.mesh_document import MeshDocument
 from .shared.subdivision.control_mesh import ControlMesh
 
 NODE_ATTR = "hermite_node"

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import mesh_bridge
 from .mesh_tags import edge_vertices
-from .shared.errors import DocumentError
+from .shared.documents.errors import DocumentError
 from .shared.modelling.extrusion import extrude_face_set, extrude_surface, wall_between
 from .shared.modelling.hex_recovery import (
     Recovery,

@@ -13,7 +13,7 @@ from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
 from . import index_overlay, mesh_bridge, modelling
 from .operators import _activate, _heart_object, object_mode
-from .shared.errors import DocumentError
+from .shared.documents.errors import DocumentError
 
 _UNDO = {"REGISTER", "UNDO"}
 

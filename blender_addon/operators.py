@@ -15,9 +15,9 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from . import display, mesh_bridge, scene_setup
 from .properties import SET_KIND_ITEMS, TEMPLATE_ITEMS
-from .shared import document_files
-from .shared.errors import DocumentError
-from .shared.mesh_document import MeshDocument
+from .shared.documents import document_files
+from .shared.documents.errors import DocumentError
+from .shared.documents.mesh_document import MeshDocument
 from .shared.templates.resolution import RESOLUTIONS, resolution_options
 
 

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import bpy
 
-from .shared.beat_request import VALVE_ANNULI, VALVE_PLANE_FACE_SETS, BeatChoices, estimated_cpu_s
+from .shared.documents.beat_request import VALVE_ANNULI, VALVE_PLANE_FACE_SETS, BeatChoices, estimated_cpu_s
 from .shared.physiology.defaults import HEART_RATE, TIME_STEPS
 from .shared.templates.resolution import ELEMENT_COUNTS, RESOLUTIONS
 
 
 def resolution_line(s) -> str:
-    """"230 elements, beat ~3.3 min CPU" for the chosen template and resolution ("" if none).
+    """ "230 elements, beat ~3.3 min CPU" for the chosen template and resolution ("" if none).
 
     The LV's count is the resolution's only while its element counts are the resolution's
-    (edited counts: a custom mesh, no estimate). The time: :func:`shared.beat_request.estimated_cpu_s`
+    (edited counts: a custom mesh, no estimate). The time:
+    :func:`shared.documents.beat_request.estimated_cpu_s`
     of one beat at the Simulate panel's heart rate and steps.
     """
     if s.template not in RESOLUTIONS:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from .shared.beat_request import BeatChoices
+from .shared.documents.beat_request import BeatChoices
 from .shared.physiology.defaults import HEART_RATE, TIME_STEPS
 from .shared.templates.resolution import RESOLUTIONS
 
@@ -78,7 +78,6 @@ def _field_changed(self, context) -> None:
     from .beat_playback import set_field
 
     set_field(context.scene, self.field)
-
 
 
 class HEART_PG_settings(bpy.types.PropertyGroup):
@@ -152,9 +151,7 @@ class HEART_PG_settings(bpy.types.PropertyGroup):
     infarct_set: StringProperty(
         name="Infarct region", default="", description="Element set (region) with reduced contractility"
     )
-    infarct_scale: FloatProperty(
-        name="Infarct contractility", default=_BEAT.infarct_scale, min=0.0, max=1.0
-    )
+    infarct_scale: FloatProperty(name="Infarct contractility", default=_BEAT.infarct_scale, min=0.0, max=1.0)
     helix_endo: FloatProperty(name="Helix endocardium (°)", default=_BEAT.helix_deg[0], min=-90.0, max=90.0)
     helix_epi: FloatProperty(name="Helix epicardium (°)", default=_BEAT.helix_deg[1], min=-90.0, max=90.0)
     state_every_ms: FloatProperty(name="State every (ms)", default=_BEAT.state_every_ms, min=1.0, max=100.0)

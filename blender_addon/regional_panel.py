@@ -27,9 +27,14 @@ def table_lines(rows: list) -> list[tuple[str, ...]]:
         return format(r[key], fmt) if key in r else MISSING
 
     return [
-        (f"{r['segment']} {r['name']}" if str(r["segment"]).isdigit() else str(r["name"]),
-         f"{r['circumferential']:+.1f}", f"{r['longitudinal']:+.1f}", f"{r['thickening']:+.1f}",
-         num(r, "fibre", "+.1f"), num(r, "work_kpa", ".2f"))
+        (
+            f"{r['segment']} {r['name']}" if str(r["segment"]).isdigit() else str(r["name"]),
+            f"{r['circumferential']:+.1f}",
+            f"{r['longitudinal']:+.1f}",
+            f"{r['thickening']:+.1f}",
+            num(r, "fibre", "+.1f"),
+            num(r, "work_kpa", ".2f"),
+        )
         for r in rows
     ]
 

@@ -1,12 +1,12 @@
 """Simulation requests from the panel's choices and a heart-mesh document.
 
-A heartbeat is :func:`shared.beat_request.build_beat_request` of the panel's
-:class:`~shared.beat_request.BeatChoices` (:func:`choices_from_settings`): the same builder and
+A heartbeat is :func:`shared.documents.beat_request.build_beat_request` of the panel's
+:class:`~shared.documents.beat_request.BeatChoices` (:func:`choices_from_settings`): the same builder and
 defaults as the CLI and the reproduction. Passive inflation is Land et al. (2015) Problem 2
 (``../shared/docs/verification-benchmarks.md`` §2): isotropic Guccione (C = 10 kPa, b_f = b_t =
 b_fs = 1), incompressible (mixed form), the valve plane fixed, a follower pressure on the
 cavity's face set ramped over equal load steps. The result is validated by
-:class:`shared.simulation_request.SimulationRequest`, so a bad choice (an unknown set) is
+:class:`shared.documents.simulation_request.SimulationRequest`, so a bad choice (an unknown set) is
 reported before anything is sent. No bpy.
 """
 
@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from .shared import beat_request
-from .shared.beat_request import BeatChoices, build_beat_request, valve_plane_face_set
-from .shared.errors import DocumentError
-from .shared.mesh_document import MeshDocument
-from .shared.simulation_request import FORMAT, SimulationRequest
+from .shared.documents import beat_request
+from .shared.documents.beat_request import BeatChoices, build_beat_request, valve_plane_face_set
+from .shared.documents.errors import DocumentError
+from .shared.documents.mesh_document import MeshDocument
+from .shared.documents.simulation_request import FORMAT, SimulationRequest
 
 GUCCIONE_ISOTROPIC = {"C": 10.0, "bf": 1.0, "bt": 1.0, "bfs": 1.0}  # kPa, -, -, - (Land 2015 Problem 2)
 
@@ -79,7 +79,8 @@ def valve_plane_or(mesh: MeshDocument, fixed_face_set: str) -> str:
 
 
 def with_beat_fibres(mesh: MeshDocument, endo_deg: float = 60.0, epi_deg: float = -60.0) -> MeshDocument:
-    """The mesh with the beat's nodal fibre frames (:func:`shared.beat_request.with_beat_fibres`)."""
+    """The mesh with the beat's nodal fibre frames
+    (:func:`shared.documents.beat_request.with_beat_fibres`)."""
     return beat_request.with_beat_fibres(mesh, (endo_deg, epi_deg))
 
 
@@ -115,8 +116,9 @@ def typed(value: float) -> float:
 def heartbeat(mesh: MeshDocument, choices: BeatChoices | None = None, **changes: Any) -> dict[str, Any]:
     """A validated heartbeat (``protocol: beat``) request mapping for ``mesh``.
 
-    :func:`shared.beat_request.build_beat_request` of ``choices`` (default: the panel's defaults,
-    :class:`~shared.beat_request.BeatChoices`) with ``changes`` (field names of BeatChoices) applied;
+    :func:`shared.documents.beat_request.build_beat_request` of ``choices`` (default: the panel's defaults,
+    :class:`~shared.documents.beat_request.BeatChoices`) with ``changes`` (field names of
+    BeatChoices) applied;
     the metadata records the add-on and the infarct region.
     """
     choices = BeatChoices() if choices is None else choices

@@ -40,8 +40,8 @@ from .service_client import (
     progress_text,
     shown_state,
 )
-from .shared import document_files
-from .shared.errors import DocumentError
+from .shared.documents import document_files
+from .shared.documents.errors import DocumentError
 from .shared.physiology.defaults import HEART_RATE, cycle_length_s
 from .solution_series import is_beat, playback_series
 

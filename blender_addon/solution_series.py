@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .shared.errors import DocumentError
-from .shared.mesh_document import MeshDocument
-from .shared.solution_document import SolutionDocument
+from .shared.documents.errors import DocumentError
+from .shared.documents.mesh_document import MeshDocument
+from .shared.documents.solution_document import SolutionDocument
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Positions of fixed preview vertices for any state, as one sparse map from global parameters.
 
-A preview vertex ``v`` sits at ``(element[v], xi[v])`` (:class:`shared.tessellation.Tessellation`).
+A preview vertex ``v`` sits at ``(element[v], xi[v])`` (:class:`shared.numerics.tessellation.Tessellation`).
 Its position is linear in the global parameters (hermite-subdivision.md §2.3)::
 
     x_v = sum_a phi_a(xi_v) X[e_v, a] = sum_a phi_a(xi_v) sum_t w_t p[param_t]    (rows_t = 64 e_v + a)
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .shared.local_to_global import VALUES_PER_ELEMENT, ElementMap
-from .shared.tricubic import tricubic_basis
+from .shared.numerics.local_to_global import VALUES_PER_ELEMENT, ElementMap
+from .shared.numerics.tricubic import tricubic_basis
 
 
 @dataclass(frozen=True)

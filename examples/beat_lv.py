@@ -1,7 +1,7 @@
 """Write a heartbeat request for the human-size LV template: ``python examples/beat_lv.py [OUT.json]``.
 
 The LV (``lv-ellipsoid --size human``: unloaded cavity 50.2 mL, wall 129.8 mL) beating on the one
-beat-request builder (:func:`shared.beat_request.build_beat_request`): reduced Holzapfel–Ogden of
+beat-request builder (:func:`shared.documents.beat_request.build_beat_request`): reduced Holzapfel–Ogden of
 Jafari 2019, nodal helix fibres +60° (endocardium) to −60° (epicardium), the Lumens active stress
 with the calibrated ``sigma_scale`` and its transverse fraction in the wall's plane (``--transverse``),
 the R1 closed loop with 0D atria and RV, base fixed (all from
@@ -10,7 +10,8 @@ L T`` element counts, ``--beats N``, ``--dt S``, ``--sigma-scale S``, ``--fit no
 (``beat.circulation.fit``: the 0D LV refitted to the FE beat, ``solver_service/protocols/beat.py``);
 ``--mesh-file LV.json`` beats a derived LV of your own instead (e.g. one fitted to a segmentation, README
 "Modelling control meshes"): it needs the face sets ``endocardium``, ``epicardium`` and ``base`` and the
-cavity ``lv``, and gets nodal helix fibres (+60° → −60°, ``shared.fibres``) unless it carries its own
+cavity ``lv``, and gets nodal helix fibres (+60° → −60°, ``shared.physiology.fibres``) unless it
+carries its own
 ``fibre_frame``.
 """
 
@@ -23,12 +24,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared import document_files
-from shared.beat_request import BeatChoices, build_beat_request
-from shared.fibres import FIELD
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.beat_request import BeatChoices, build_beat_request
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.simulation_request import BEAT_STABILISATION_KPA, SimulationRequest
 from shared.physiology import defaults
-from shared.simulation_request import BEAT_STABILISATION_KPA, SimulationRequest
+from shared.physiology.fibres import FIELD
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 
 HO_JAFARI = defaults.HO_JAFARI.parameters()  # kPa, -, kPa, - (shared.physiology.defaults)
@@ -66,7 +67,7 @@ def beat_request(
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
-    :func:`shared.beat_request.build_beat_request` (the physics and defaults of every beat) with
+    :func:`shared.documents.beat_request.build_beat_request` (the physics and defaults of every beat) with
     this example's steps (``dt`` 1 ms / ``dt_max`` 5 ms, relaxed after 0.55 s: a fine reference),
     solver (``strategy``, ``rtol``) and ``stabilisation``. ``mesh_doc`` replaces the template (then
     ``mesh`` is ignored): its fibres are its own nodal frames, or the helix rule's.
@@ -123,26 +124,59 @@ def main(argv=None) -> int:
     ap.add_argument("--dt", type=float, default=0.001)
     ap.add_argument("--sigma-scale", type=float, default=SIGMA_SCALE)
     ap.add_argument("--fit", default="first-beat", choices=["none", "first-beat", "every-beat"])
-    ap.add_argument("--transverse", default=TRANSVERSE, choices=["sheet", "sheet_and_normal"],
-                    help="cross-fibre directions of the active stress's transverse fraction")
-    ap.add_argument("--valve-plane", default="fixed", choices=["fixed", "sliding", "free"],
-                    help="base held: fixed (face trace), sliding (normal component only) or free "
-                    "(in-plane pins only; needs --pericardium)")
-    ap.add_argument("--pericardium", type=float, default=0.0, metavar="K",
-                    help="normal spring on the epicardium, kPa/mm (0: none)")
-    ap.add_argument("--pericardium-taper", type=float, nargs=2, default=[1.0, 1.0],
-                    metavar=("FULL_TO", "ZERO_FROM"),
-                    help="spring full up to this fraction of the apex-to-base height, zero from the second")
-    ap.add_argument("--base-spring", type=float, default=0.0, metavar="K",
-                    help="normal spring on the base, kPa/mm (with --valve-plane free: a spring-held base)")
+    ap.add_argument(
+        "--transverse",
+        default=TRANSVERSE,
+        choices=["sheet", "sheet_and_normal"],
+        help="cross-fibre directions of the active stress's transverse fraction",
+    )
+    ap.add_argument(
+        "--valve-plane",
+        default="fixed",
+        choices=["fixed", "sliding", "free"],
+        help="base held: fixed (face trace), sliding (normal component only) or free "
+        "(in-plane pins only; needs --pericardium)",
+    )
+    ap.add_argument(
+        "--pericardium",
+        type=float,
+        default=0.0,
+        metavar="K",
+        help="normal spring on the epicardium, kPa/mm (0: none)",
+    )
+    ap.add_argument(
+        "--pericardium-taper",
+        type=float,
+        nargs=2,
+        default=[1.0, 1.0],
+        metavar=("FULL_TO", "ZERO_FROM"),
+        help="spring full up to this fraction of the apex-to-base height, zero from the second",
+    )
+    ap.add_argument(
+        "--base-spring",
+        type=float,
+        default=0.0,
+        metavar="K",
+        help="normal spring on the base, kPa/mm (with --valve-plane free: a spring-held base)",
+    )
     ap.add_argument(
         "--mesh-file", help="a derived LV heart-mesh document (.json/.npz) instead of the template"
     )
     a = ap.parse_args(argv)
     doc = None if a.mesh_file is None else MeshDocument.from_dict(document_files.load(a.mesh_file))
-    req = beat_request(tuple(a.mesh), a.beats, a.dt, sigma_scale=a.sigma_scale, mesh_doc=doc, fit=a.fit,
-                       valve_plane=a.valve_plane, transverse=a.transverse, pericardium=a.pericardium,
-                       pericardium_taper=tuple(a.pericardium_taper), base_spring=a.base_spring)
+    req = beat_request(
+        tuple(a.mesh),
+        a.beats,
+        a.dt,
+        sigma_scale=a.sigma_scale,
+        mesh_doc=doc,
+        fit=a.fit,
+        valve_plane=a.valve_plane,
+        transverse=a.transverse,
+        pericardium=a.pericardium,
+        pericardium_taper=tuple(a.pericardium_taper),
+        base_spring=a.base_spring,
+    )
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")
     return 0

@@ -17,8 +17,8 @@ from pathlib import Path
 
 
 def main(runs: list[str]) -> dict:
-    from shared import document_files
-    from shared.solution_document import SolutionDocument
+    from shared.documents import document_files
+    from shared.documents.solution_document import SolutionDocument
     from solver_service.reproduction.calibrate import (
         PAPER_HEALTHY,
         _table_row,

@@ -2,7 +2,7 @@
 
 Material: the paper's reduced Holzapfel–Ogden parameters (a 0.684, b 9.726, af 0.51, bf 15.779
 kPa; physiology.md §1), atria twice as stiff (a and af doubled); fibres from the nodal rules
-(ventricles +60 -> -60 deg, atria circumferential round their orifices; :mod:`shared.fibres`) by
+(ventricles +60 -> -60 deg, atria circumferential round their orifices; :mod:`shared.physiology.fibres`) by
 log-Euclidean interpolation; mixed u-p incompressibility; follower pressure LV 1 kPa, RV, LA and
 RA 0.5 kPa.
 
@@ -58,9 +58,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.fibres import with_template_fibres
+from shared.documents.simulation_request import SimulationRequest
 from shared.physiology.defaults import ATRIAL_STIFFENING, HO_JAFARI
-from shared.simulation_request import SimulationRequest
+from shared.physiology.fibres import with_template_fibres
 from shared.templates import biventricular, four_chamber, lv_ellipsoid
 
 HO = HO_JAFARI.parameters()  # kPa (Jafari 2019, reduced HO; shared.physiology.defaults)
@@ -169,7 +169,7 @@ def ring_motions(mesh, sol, constraints) -> dict[str, dict[str, float]]:
 
 def displacement_at_nodes(mesh, parameters) -> np.ndarray:
     """Nodal position displacement (N, 3) of the deformed parameters (P, 3)."""
-    from shared.mesh_document import LABEL_CODE
+    from shared.documents.mesh_document import LABEL_CODE
 
     is_x = mesh.parameter_label == LABEL_CODE["x"]
     u = np.zeros((mesh.n_nodes, 3))
@@ -185,7 +185,7 @@ def picture(mesh, sol, path: Path) -> None:
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    from shared.tessellation import tessellate
+    from shared.numerics.tessellation import tessellate
 
     X0 = mesh.element_values()
     tess = tessellate(X0, mesh.elements, resolution=3)
@@ -236,7 +236,7 @@ def main() -> int:
     mesh, loads, constraints, materials = heart(args.heart)
     req = request(mesh, loads, constraints, materials, args.steps)
     if args.write_request:
-        from shared.document_files import save
+        from shared.documents.document_files import save
 
         save(req.to_dict(), args.write_request)
         print(f"wrote {args.write_request}")

@@ -5,7 +5,7 @@ Imports only numpy and the standard library (checked by
 package, so it can be copied into the add-on and run in Blender's bundled Python.
 """
 
-from .errors import DocumentError, UnsupportedVersion
-from .mesh_document import FORMAT, PARAMETER_LABELS, MeshDocument
+from .documents.errors import DocumentError, UnsupportedVersion
+from .documents.mesh_document import FORMAT, PARAMETER_LABELS, MeshDocument
 
 __all__ = ["FORMAT", "PARAMETER_LABELS", "DocumentError", "MeshDocument", "UnsupportedVersion"]

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
-from .document_files import dumps_json, loads_npz
+from .documents.document_files import dumps_json, loads_npz
 
 FINAL_STATES = ("succeeded", "failed", "cancelled")
 #: what :meth:`ServiceClient.download` fetches: kind -> the job's sub-resource

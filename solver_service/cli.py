@@ -14,7 +14,7 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 
 from . import __version__, commands
 from .commands import UserError

@@ -18,7 +18,7 @@ The sample points are fixed (element, xi) pairs, so every state of a series is w
 same points, with the displacement from the reference as point data ("Warp By Vector" then
 shows the deformation). Cell data: ``element`` (the Hermite element of each cell), one 0/1 array
 ``set_<name>`` per element set, and for a heart with a base face set and an LV cavity the AHA
-segment ``aha_segment`` (1-17, 0 outside the LV; :mod:`shared.segments`) of the cell's centre in
+segment ``aha_segment`` (1-17, 0 outside the LV; :mod:`shared.physiology.segments`) of the cell's centre in
 the reference mesh.
 """
 
@@ -35,8 +35,8 @@ import meshio
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.geometry import at_points
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
+from shared.numerics.geometry import at_points
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,10 @@ def sample_volume(doc: MeshDocument, resolution: int = 2) -> VolumeSampling:
     cells = (np.arange(E)[:, None, None] * m + local[None]).reshape(-1, 8)
     centres = (np.stack([i, j, k], -1).reshape(-1, 3) + 0.5) / n
     return VolumeSampling(
-        element=el[first], xi=xi[first], hexes=inverse[cells], cell_element=np.repeat(np.arange(E), n**3),
+        element=el[first],
+        xi=xi[first],
+        hexes=inverse[cells],
+        cell_element=np.repeat(np.arange(E), n**3),
         cell_xi=np.tile(centres, (E, 1)),
     )
 
@@ -116,8 +119,12 @@ def sample_lagrange(doc: MeshDocument) -> VolumeSampling:
         np.round(pts / tol).astype(np.int64), axis=0, return_index=True, return_inverse=True
     )
     return VolumeSampling(
-        element=el[first], xi=xi[first], hexes=inverse.reshape(E, 64), cell_element=np.arange(E),
-        cell_xi=np.full((E, 3), 0.5), cell_type="VTK_LAGRANGE_HEXAHEDRON",
+        element=el[first],
+        xi=xi[first],
+        hexes=inverse.reshape(E, 64),
+        cell_element=np.arange(E),
+        cell_xi=np.full((E, 3), 0.5),
+        cell_type="VTK_LAGRANGE_HEXAHEDRON",
     )
 
 
@@ -133,8 +140,8 @@ def sampling_of(doc: MeshDocument, cells: str = "linear", resolution: int = 2) -
 def cell_data(doc: MeshDocument, sampling: VolumeSampling) -> dict[str, list[NDArray]]:
     """``element``, ``set_<name>`` (0/1 per element set) and ``aha_segment`` per cell (module
     docstring; no ``aha_segment`` for a mesh without a base face set or LV cavity)."""
-    from shared.errors import DocumentError
-    from shared.segments import aha_segments, lv_axis, lv_elements
+    from shared.documents.errors import DocumentError
+    from shared.physiology.segments import aha_segments, lv_axis, lv_elements
 
     ce = sampling.cell_element
     out: dict[str, list[NDArray]] = {"element": [ce]}
@@ -158,16 +165,17 @@ def cell_data(doc: MeshDocument, sampling: VolumeSampling) -> dict[str, list[NDA
 def fibre_point_data(doc: MeshDocument, sampling: VolumeSampling) -> dict[str, NDArray[np.float64]]:
     """Reference fibre, sheet and sheet-normal vectors at the samples, if the mesh has nodal frames.
 
-    Log-Euclidean interpolation of ``node_fields["fibre_frame"]`` (shared/fibres.py), with the sign
+    Log-Euclidean interpolation of ``node_fields["fibre_frame"]`` (shared/physiology/fibres.py), with the sign
     alignment recorded in the mesh metadata; empty if the mesh has no frames.
     """
-    from shared.fibres import FIELD, recorded_axis
-    from shared.frame_interpolation import interpolate_frames_at
+    from shared.physiology.fibres import FIELD, recorded_axis
+    from shared.physiology.frame_interpolation import interpolate_frames_at
 
     if FIELD not in doc.node_fields:
         return {}
-    R = interpolate_frames_at(doc.node_fields[FIELD], doc.elements, sampling.element, sampling.xi,
-                              recorded_axis(doc))
+    R = interpolate_frames_at(
+        doc.node_fields[FIELD], doc.elements, sampling.element, sampling.xi, recorded_axis(doc)
+    )
     return {"fibre": R[:, :, 0], "sheet": R[:, :, 1], "sheet_normal": R[:, :, 2]}
 
 
@@ -179,8 +187,8 @@ def fibre_strain_point_data(
     F = (∂x/∂ξ)(∂X/∂ξ)⁻¹ from the Hermite geometry at each sample's (element, ξ); samples where the
     reference map is singular (a collapsed apex) get 0.
     """
-    from shared.fibres import FIELD
-    from shared.geometry import at_points
+    from shared.numerics.geometry import at_points
+    from shared.physiology.fibres import FIELD
 
     if FIELD not in doc.node_fields or parameters is None:
         return {}
@@ -199,12 +207,12 @@ def fibre_strain_point_data(
 def gauss_point_data(solution, sampling: VolumeSampling, index) -> dict[str, NDArray[np.float64]]:
     """A beat's Gauss-point fields at the samples: ``active_tension`` and ``fibre_stress`` (kPa).
 
-    ``solution``: a :class:`shared.solution_document.SolutionDocument` of the sampled mesh;
+    ``solution``: a :class:`shared.documents.solution_document.SolutionDocument` of the sampled mesh;
     ``index`` an int (arrays (V,)) or a sequence of state indices (arrays (k, V)). Each sample
-    gets its element's Gauss-point interpolant (:mod:`shared.gauss_fields`); empty when the
+    gets its element's Gauss-point interpolant (:mod:`shared.numerics.gauss_fields`); empty when the
     solution has no Gauss fields (static runs, documents written before them).
     """
-    from shared.gauss_fields import evaluate
+    from shared.numerics.gauss_fields import evaluate
 
     return {
         name: evaluate(arr[index], solution.gauss_order, sampling.element, sampling.xi)

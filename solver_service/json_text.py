@@ -3,7 +3,7 @@
 :func:`parse_json` refuses, before ``json.loads`` starts: a byte order mark, text that is not
 UTF-8, nesting deeper than ``max_depth`` and integers longer than ``max_integer_digits``
 (found by :func:`scan_json`, vectorised with numpy), and ``NaN``/``Infinity`` tokens. Every
-refusal is a :class:`~shared.errors.DocumentError` (a :class:`~solver_service.limits.LimitError`
+refusal is a :class:`~shared.documents.errors.DocumentError` (a :class:`~solver_service.limits.LimitError`
 for a bound) naming the path.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 
 from .limits import DEFAULT_LIMITS, LimitError, Limits
 

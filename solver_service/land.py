@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates import beam, lv_ellipsoid, sphere_shell
 
 # §6b acceptance bands: (reference, half-width) in mm.

@@ -6,7 +6,7 @@ digits, no NaN tokens),
 then the raw dict (:func:`check_request`, :func:`check_mesh`: counts, declared sizes against
 the actual array lengths, string lengths, metadata depth and size, and an estimated cost
 against a per-job budget). Only then does ``from_dict`` convert arrays and the solver build
-its setup. Every refusal is a :class:`~shared.errors.DocumentError` naming the field path.
+its setup. Every refusal is a :class:`~shared.documents.errors.DocumentError` naming the field path.
 
 The defaults fit the heart meshes of this project with a wide margin (the largest template,
 a subdivided biventricular mesh, has a few thousand elements); the solver service raises
@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from shared.physiology.defaults import HEART_RATE, REQUEST_DT_S, cycle_length_s
 
 #: Mesh fields that hold arrays (checked by length here, converted by ``from_dict``).

@@ -18,7 +18,7 @@ from .circulation.metrics import MMHG_TO_KPA
 from .regional import QUANTITIES, RegionalAnalysis
 
 # ring radii (outer edge) and the plot angle (deg, counter-clockwise from +x) of each segment's
-# centre: 180° − θ with θ from septal towards anterior (shared.segments), so septum is on the left
+# centre: 180° − θ with θ from septal towards anterior (shared.physiology.segments), so septum is on the left
 _RINGS = [(1.0, 0.75, range(1, 7), 60.0), (0.75, 0.5, range(7, 13), 60.0), (0.5, 0.25, range(13, 17), 90.0)]
 _CENTRE_DEG = {1: 90, 2: 150, 3: 210, 4: 270, 5: 330, 6: 30, 13: 90, 14: 180, 15: 270, 16: 0}
 _CENTRE_DEG.update({k + 6: v for k, v in _CENTRE_DEG.items() if k <= 6})
@@ -33,8 +33,9 @@ def _plt():
     return plt
 
 
-def bullseye(values: np.ndarray, path: Path, title: str, unit: str, *, diverging: bool = True,
-             footer: str = "") -> Path:
+def bullseye(
+    values: np.ndarray, path: Path, title: str, unit: str, *, diverging: bool = True, footer: str = ""
+) -> Path:
     """One bull's-eye PNG of 17 segment values (NaN: grey), with labels and a colourbar."""
     from matplotlib.colors import Normalize
     from matplotlib.patches import Circle, Wedge
@@ -58,19 +59,34 @@ def bullseye(values: np.ndarray, path: Path, title: str, unit: str, *, diverging
         val = "–" if not np.isfinite(v[k - 1]) else f"{v[k - 1]:.1f}"
         rgb = np.asarray(colour(k)[:3])
         ink = "white" if rgb @ [0.299, 0.587, 0.114] < 0.45 else "black"  # luma: legible on dark fills
-        ax.text(r * math.cos(a), r * math.sin(a), f"{k}\n{val}", ha="center", va="center", fontsize=7.5,
-                color=ink)
+        ax.text(
+            r * math.cos(a), r * math.sin(a), f"{k}\n{val}", ha="center", va="center", fontsize=7.5, color=ink
+        )
 
     for outer, inner, segs, width in _RINGS:
         for k in segs:
             c = _CENTRE_DEG[k]
-            ax.add_patch(Wedge((0, 0), outer, c - width / 2, c + width / 2, width=outer - inner,
-                               facecolor=colour(k), edgecolor="k", lw=0.8))
+            ax.add_patch(
+                Wedge(
+                    (0, 0),
+                    outer,
+                    c - width / 2,
+                    c + width / 2,
+                    width=outer - inner,
+                    facecolor=colour(k),
+                    edgecolor="k",
+                    lw=0.8,
+                )
+            )
             text(k, 0.5 * (outer + inner), c)
     ax.add_patch(Circle((0, 0), 0.25, facecolor=colour(17), edgecolor="k", lw=0.8))
     text(17, 0.0, 0.0)
-    for lab, (x, y) in {"anterior": (0, 1.08), "inferior": (0, -1.1), "septal": (-1.12, 0),
-                        "lateral": (1.12, 0)}.items():
+    for lab, (x, y) in {
+        "anterior": (0, 1.08),
+        "inferior": (0, -1.1),
+        "septal": (-1.12, 0),
+        "lateral": (1.12, 0),
+    }.items():
         ax.text(x, y, lab, ha="center", va="center", fontsize=8, rotation=90 if x else 0, color="0.3")
     ax.set_xlim(-1.25, 1.25)
     ax.set_ylim(-1.25, 1.25)
@@ -91,8 +107,11 @@ def _when(a: RegionalAnalysis) -> str:
 
 
 def _split(a: RegionalAnalysis, values: np.ndarray, fmt: str) -> str:
-    parts = [f"{a.labels[a.regions.index(k)]} {fmt.format(values[a.regions.index(k)])}"
-             for k in ("infarct", "border_zone", "remote", "LV") if k in a.regions]
+    parts = [
+        f"{a.labels[a.regions.index(k)]} {fmt.format(values[a.regions.index(k)])}"
+        for k in ("infarct", "border_zone", "remote", "LV")
+        if k in a.regions
+    ]
     return ", ".join(parts)
 
 
@@ -103,17 +122,37 @@ def bullseyes(a: RegionalAnalysis, out: Path) -> list[Path]:
         if q not in a.curves:
             continue
         es = 100 * a.curves[q][a.i_es]
-        files.append(bullseye(es[:17], out / f"bullseye_es_{q}.png", f"End-systolic {label}\n{_when(a)}",
-                              "%", footer=_split(a, es, "{:.1f} %")))
+        files.append(
+            bullseye(
+                es[:17],
+                out / f"bullseye_es_{q}.png",
+                f"End-systolic {label}\n{_when(a)}",
+                "%",
+                footer=_split(a, es, "{:.1f} %"),
+            )
+        )
         _, t = a.peak(q)
-        files.append(bullseye(1000 * t[:17], out / f"bullseye_time_to_peak_{q}.png",
-                              f"Time to peak {label} (ms after ED)\nbeat {a.beat}, ED t = {a.t_ed:.3f} s",
-                              "ms", diverging=False))
+        files.append(
+            bullseye(
+                1000 * t[:17],
+                out / f"bullseye_time_to_peak_{q}.png",
+                f"Time to peak {label} (ms after ED)\nbeat {a.beat}, ED t = {a.t_ed:.3f} s",
+                "ms",
+                diverging=False,
+            )
+        )
     if np.any(np.isfinite(a.work_kpa)):
-        files.append(bullseye(a.work_kpa[:17], out / "bullseye_work.png",
-                              f"Regional work: fibre stress–strain loop area\nbeat {a.beat} "
-                              f"({a.time[0]:.3f}–{a.time[-1]:.3f} s)", "kPa = kJ/m³", diverging=False,
-                              footer=_split(a, a.work_kpa, "{:.2f} kPa")))
+        files.append(
+            bullseye(
+                a.work_kpa[:17],
+                out / "bullseye_work.png",
+                f"Regional work: fibre stress–strain loop area\nbeat {a.beat} "
+                f"({a.time[0]:.3f}–{a.time[-1]:.3f} s)",
+                "kPa = kJ/m³",
+                diverging=False,
+                footer=_split(a, a.work_kpa, "{:.2f} kPa"),
+            )
+        )
     return files
 
 
@@ -124,8 +163,9 @@ def _ring(k: int) -> str:
     return "basal" if k <= 6 else "mid" if k <= 12 else "apical" if k <= 16 else "apex"
 
 
-def strain_curves(a: RegionalAnalysis, path: Path, pressure: tuple[np.ndarray, np.ndarray] | None = None
-                  ) -> Path:
+def strain_curves(
+    a: RegionalAnalysis, path: Path, pressure: tuple[np.ndarray, np.ndarray] | None = None
+) -> Path:
     """Strain–time curves per segment (one panel per quantity) and, if given, the LV pressure
     (``(t s, p kPa)``, drawn in mmHg) with ED, ES (aortic closure), AVO and MVO (aortic and mitral
     opening) marked."""
@@ -141,8 +181,14 @@ def strain_curves(a: RegionalAnalysis, path: Path, pressure: tuple[np.ndarray, n
         c = 100 * a.curves[q]
         for j in range(17):
             k = j + 1
-            ax.plot(a.time, c[:, j], color=_RING_COLOURS[_ring(k)], lw=0.8, alpha=0.8,
-                    label=_ring(k) if k in (1, 7, 13, 17) else None)
+            ax.plot(
+                a.time,
+                c[:, j],
+                color=_RING_COLOURS[_ring(k)],
+                lw=0.8,
+                alpha=0.8,
+                label=_ring(k) if k in (1, 7, 13, 17) else None,
+            )
         for key, style in (("LV", "k-"), ("infarct", "m--"), ("border_zone", "c--"), ("remote", "y--")):
             if key in a.regions:
                 ax.plot(a.time, c[:, a.regions.index(key)], style, lw=2, label=key.replace("_", " "))
@@ -162,8 +208,16 @@ def strain_curves(a: RegionalAnalysis, path: Path, pressure: tuple[np.ndarray, n
         ax.set_xlim(a.time[0], a.time[-1])
     label_ax = axes.flat[n - 1]
     for name, t_ev in events.items():
-        label_ax.text(t_ev, 0.98, f" {name}", transform=label_ax.get_xaxis_transform(), fontsize=7,
-                      va="top", ha="left", color="0.3")
+        label_ax.text(
+            t_ev,
+            0.98,
+            f" {name}",
+            transform=label_ax.get_xaxis_transform(),
+            fontsize=7,
+            va="top",
+            ha="left",
+            color="0.3",
+        )
     for ax in axes.flat[n:]:
         ax.axis("off")
     for ax in axes[-1]:
@@ -183,6 +237,14 @@ def write_csv(a: RegionalAnalysis, path: Path) -> Path:
         w = csv.writer(fh)
         w.writerow(list(rows[0]))
         for r in rows:
-            w.writerow([f"{v:.6g}" if isinstance(v, float) and np.isfinite(v) else
-                        "" if isinstance(v, float) else v for v in r.values()])
+            w.writerow(
+                [
+                    f"{v:.6g}"
+                    if isinstance(v, float) and np.isfinite(v)
+                    else ""
+                    if isinstance(v, float)
+                    else v
+                    for v in r.values()
+                ]
+            )
     return path

@@ -7,7 +7,7 @@ them from this module). This module dispatches by ``request.protocol``: ``static
 (:mod:`solver_service.protocols.beat`, the heartbeat coupled to the circulation).
 
 ``run_simulation`` never raises for a diverging solve (it returns ``outcome="failed"`` with a
-structured ``failure``); it raises :class:`~shared.errors.DocumentError` only for a request
+structured ``failure``); it raises :class:`~shared.documents.errors.DocumentError` only for a request
 that :func:`validate_request` rejects. Progress dicts: ``{"step", "load_fraction",
 "newton_iteration", "residual", "elapsed_s"}``; ``should_stop`` is polled between load steps.
 """
@@ -17,8 +17,8 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 
 from .mechanics.setup import Setup, build
 

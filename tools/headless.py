@@ -137,7 +137,7 @@ def cmd_export(args) -> int:
     obj = heart_object(args.object)
     if args.derived:  # the heart-mesh document of the last Derive (what the solver gets)
         from hermite_heart import derive_step, mesh_bridge
-        from hermite_heart.shared import document_files
+        from hermite_heart.shared.documents import document_files
 
         doc = derive_step.derived_document(obj, mesh_bridge.document_from_object(obj))
         document_files.save(doc.to_dict(), args.out)
@@ -583,7 +583,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {args.command}: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:
-        from hermite_heart.shared.errors import DocumentError
+        from hermite_heart.shared.documents.errors import DocumentError
 
         if isinstance(exc, DocumentError):
             print(f"error: {args.command}: {exc}", file=sys.stderr)

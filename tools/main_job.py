@@ -36,7 +36,7 @@ import bpy  # noqa: E402
 import headless  # noqa: E402
 import numpy as np  # noqa: E402
 
-from shared.beat_request import BeatChoices  # noqa: E402
+from shared.documents.beat_request import BeatChoices  # noqa: E402
 
 _BEAT = BeatChoices()
 
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=ROOT / "out")
     p.add_argument("--protocol", choices=("heartbeat", "inflation"), default="heartbeat")
     p.add_argument("--beats", type=int, default=2, help="heartbeats (the last one is keyed)")
-    # the beat's defaults are the builder's (shared.beat_request.BeatChoices), as on the panel
+    # the beat's defaults are the builder's (shared.documents.beat_request.BeatChoices), as on the panel
     p.add_argument("--dt-ms", type=float, default=1e3 * _BEAT.dt_s, help="time step in systole (ms)")
     p.add_argument(
         "--prerun-beats", type=int, default=_BEAT.prerun_beats, help="0D beats before the FE beat starts"
@@ -144,8 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     from hermite_heart import display, document_blob
     from hermite_heart.solution_series import playback_series
 
-    from shared.mesh_document import MeshDocument
-    from shared.solution_document import SolutionDocument
+    from shared.documents.mesh_document import MeshDocument
+    from shared.documents.solution_document import SolutionDocument
     from solver_service.export import export_series
 
     preview = next((o for o in bpy.data.objects if o.get("hermite_kind") == "preview"), None)

@@ -88,7 +88,7 @@ def export_scene(blend: Path, work: Path) -> None:
     from hermite_heart import display
     from hermite_heart.request_builder import with_beat_fibres
 
-    from shared.document_files import dumps_npz
+    from shared.documents.document_files import dumps_npz
 
     solved = with_beat_fibres(display.preview_document(preview), s.helix_endo, s.helix_epi)
     (work / "solved.npz").write_bytes(dumps_npz(solved.to_dict()))  # the mesh the solution belongs to
@@ -122,7 +122,7 @@ def inside(work: Path, field: str) -> None:
 
     hermite_heart.register()
     from hermite_heart import document_blob, sim_operators
-    from hermite_heart.shared.document_files import loads_npz
+    from hermite_heart.shared.documents.document_files import loads_npz
 
     settings = json.loads((work / "settings.json").read_text())
     solution = loads_npz((work / "solution.npz").read_bytes())
@@ -165,7 +165,7 @@ def inside(work: Path, field: str) -> None:
             # sim_operators.apply_solution, with the run's own fibred mesh (fibres made under another
             # numpy differ in the last digits too, so the add-on would not find the solution's mesh)
             from hermite_heart import beat_playback
-            from hermite_heart.shared.mesh_document import MeshDocument
+            from hermite_heart.shared.documents.mesh_document import MeshDocument
 
             solved = MeshDocument.from_dict(loads_npz((work / "solved.npz").read_bytes()))
             assert solved.digest() == solution["mesh_digest"]
@@ -177,7 +177,7 @@ def inside(work: Path, field: str) -> None:
             meta = preview["hermite_beat"]
             # the frame of the beat's largest active tension (peak systole)
             import numpy as np
-            from hermite_heart.shared.solution_document import SolutionDocument
+            from hermite_heart.shared.documents.solution_document import SolutionDocument
 
             sol = SolutionDocument.from_dict(solution)
             ta = sol.gauss_fields["active_tension"].max(axis=(1, 2))

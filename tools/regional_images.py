@@ -20,21 +20,29 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "examples"), str(ROOT / "tests" / "regional")]
 
-PICTURES = ("bullseye_es_circumferential", "bullseye_es_longitudinal", "bullseye_es_thickening",
-            "bullseye_es_fibre", "bullseye_work", "strain_curves")
+PICTURES = (
+    "bullseye_es_circumferential",
+    "bullseye_es_longitudinal",
+    "bullseye_es_thickening",
+    "bullseye_es_fibre",
+    "bullseye_work",
+    "strain_curves",
+)
 
 
 def _solve(request: dict, folder: Path) -> tuple[Path, Path]:
     from threadpoolctl import threadpool_limits
 
-    from shared import document_files
-    from shared.simulation_request import SimulationRequest
+    from shared.documents import document_files
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import run_simulation
 
     with threadpool_limits(limits=1):
         sol = run_simulation(SimulationRequest.from_dict(request))
-    return (document_files.save(request, folder / "request.json"),
-            document_files.save(sol.to_dict(), folder / "solution.npz"))
+    return (
+        document_files.save(request, folder / "request.json"),
+        document_files.save(sol.to_dict(), folder / "solution.npz"),
+    )
 
 
 def main() -> int:

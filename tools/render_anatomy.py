@@ -10,7 +10,7 @@ Usage: ``python tools/render_anatomy.py [--out docs/images]``. Writes
 * ``anatomy_target.png``: the human template (red) with the scaffoldmaker target's epicardium as
   a grey wireframe (needs scaffoldmaker; skipped without it).
 
-The Hermite surfaces are tessellated (:func:`shared.tessellation.tessellate`, 6 x 6 per face); the
+The Hermite surfaces are tessellated (:func:`shared.numerics.tessellation.tessellate`, 6 x 6 per face); the
 scaffold frame is mirror-symmetric about y = 0, so its front and back views mirror each other.
 """
 
@@ -27,11 +27,11 @@ from mathutils import Vector
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from shared.geometry import at_points  # noqa: E402
+from shared.numerics.geometry import at_points  # noqa: E402
+from shared.numerics.tessellation import tessellate  # noqa: E402
+from shared.numerics.topology import exterior_faces  # noqa: E402
 from shared.templates import biventricular  # noqa: E402
 from shared.templates.anatomical import anatomical  # noqa: E402
-from shared.tessellation import tessellate  # noqa: E402
-from shared.topology import exterior_faces  # noqa: E402
 
 GAP = 150.0  # mm between the two hearts
 

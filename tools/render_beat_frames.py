@@ -22,19 +22,22 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tools"), str(ROOT / "examples"), str(ROOT / "tests" / "regional")]
 import headless  # noqa: E402
 
-SHOTS = (("wall_thickening", "ES · AV closes", "es"), ("circumferential_strain", "ES · AV closes", "es"),
-         ("infarct_zone", "ED · MV closes", "ed"))
+SHOTS = (
+    ("wall_thickening", "ES · AV closes", "es"),
+    ("circumferential_strain", "ES · AV closes", "es"),
+    ("infarct_zone", "ED · MV closes", "ed"),
+)
 
 
 def _beat(args) -> tuple[dict, dict]:
-    from shared import document_files
+    from shared.documents import document_files
 
     if args.solution:
         return document_files.load(args.request), document_files.load(args.solution)
     from regional_beats import tiny_infarct_request
     from threadpoolctl import threadpool_limits
 
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import run_simulation
 
     request = tiny_infarct_request()
@@ -55,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     request, solution = _beat(args)
     headless.enable_addon()
     from hermite_heart import beat_playback, beat_render, display, scene_setup
-    from hermite_heart.shared.mesh_document import MeshDocument
+    from hermite_heart.shared.documents.mesh_document import MeshDocument
 
     bpy.ops.wm.read_homefile(use_empty=True)
     doc = MeshDocument.from_dict(request["mesh"])

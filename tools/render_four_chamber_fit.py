@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from render_anatomy import _camera, _clear, _object, _render, _setup, _surface  # noqa: E402
 
-from shared import document_files  # noqa: E402
+from shared.documents import document_files  # noqa: E402
 from shared.modelling.surface_target import SurfaceTarget  # noqa: E402
 from shared.subdivision.control_mesh import ControlMesh  # noqa: E402
 from shared.subdivision.derive import derive  # noqa: E402

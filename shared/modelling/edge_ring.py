@@ -20,7 +20,7 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
+from ..documents.errors import DocumentError
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]

@@ -19,7 +19,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import DocumentError
+from ..documents.errors import DocumentError
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.orient import REFLECT_HEX, hex_centre_det
 
@@ -240,7 +240,7 @@ def extrude_face_set(
         raise DocumentError(
             "face_set", f"unknown face set {face_set!r}; the mesh has {sorted(control.face_sets)}"
         )
-    from ..topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN
+    from ..numerics.topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN
 
     faces = control.face_sets[face_set]
     grid = control.hexes[faces[:, 0][:, None], FACE_LOCAL_NODES[faces[:, 1]]]  # (k, 4) tensor order

@@ -29,7 +29,7 @@ from itertools import combinations, pairwise
 import numpy as np
 from numpy.typing import NDArray
 
-from ..topology import FACE_LOCAL_NODES
+from ..numerics.topology import FACE_LOCAL_NODES
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]

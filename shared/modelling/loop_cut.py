@@ -39,7 +39,7 @@ from itertools import pairwise, product
 import numpy as np
 from numpy.typing import NDArray
 
-from ..topology import FACE_LOCAL_NODES
+from ..numerics.topology import FACE_LOCAL_NODES
 from .cell_grid import CellGrid, face_children_of
 from .edge_ring import cell_edges, chord_parameters, ring_parameters, split_edges
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
+from ..documents.errors import DocumentError
 from ..subdivision.classify import element_lines, exterior
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.keys import quad_sides, sorted_rows, unique_rows

@@ -28,14 +28,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import DocumentError
-from ..geometry import at_points
-from ..mesh_document import MeshDocument
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..numerics.geometry import at_points
+from ..numerics.topology import FACE_LOCAL_NODES, face_xi
 from ..subdivision.classify import element_lines
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.derive import derive
 from ..subdivision.quality import QualityReport
-from ..topology import FACE_LOCAL_NODES, face_xi
 from .surface_projection import project_to_mesh
 
 FloatArray = NDArray[np.float64]

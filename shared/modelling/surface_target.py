@@ -4,7 +4,7 @@ What :func:`shared.modelling.surface_fit.fit_to_surfaces` fits a control mesh to
 ``hermite-heart info --against TARGET`` measures a mesh against. Each surface is named after the
 mesh face set it belongs to (``lv_endocardium``, ``rv_endocardium``, ``epicardium``, ...), so a
 target pairs with any mesh that has those face sets. Stored as a document (``.npz`` or ``.json``
-through :mod:`shared.document_files`) with its provenance in ``metadata`` (source, licence,
+through :mod:`shared.documents.document_files`) with its provenance in ``metadata`` (source, licence,
 scale and the reference it was scaled to).
 
 :func:`surface_distances` is the figure of merit: for every surface the RMS and max distance
@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..geometry import at_points
-from ..mesh_document import MeshDocument
-from ..tessellation import tessellate
-from ..topology import face_xi
-from ..validation import check_header
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..documents.validation import check_header
+from ..numerics.geometry import at_points
+from ..numerics.tessellation import tessellate
+from ..numerics.topology import face_xi
 from .surface_projection import project_to_mesh
 
 FloatArray = NDArray[np.float64]

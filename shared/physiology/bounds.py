@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..errors import DocumentError
+from ..documents.errors import DocumentError
 from .defaults import HEART_RATE
 
 

@@ -1,7 +1,7 @@
 """Every physiological default of a heartbeat, declared once (``../shared/docs/physiology.md``).
 
-The beat-request builder (:mod:`shared.beat_request`), the add-on's panel, the service's request
-parser (:mod:`shared.simulation_request`), the reproduction and the examples read these; a
+The beat-request builder (:mod:`shared.documents.beat_request`), the add-on's panel, the service's request
+parser (:mod:`shared.documents.simulation_request`), the reproduction and the examples read these; a
 contract test (``tests/contract/test_declared_once.py``) finds each of them declared here only.
 Units are in the names (``_s``, ``_kpa``, ``_bpm``) or the docstrings. The heart rate is in beats
 per minute at the user's edge (panel, CLI, request field ``beat.heart_rate_bpm``) and a cycle

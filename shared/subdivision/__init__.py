@@ -5,14 +5,14 @@
 * :class:`ControlMesh` — the versioned control-mesh document (``hermite-heart-control-mesh`` v1);
   :func:`control_mesh_from_heart_mesh` makes one (and :func:`shared.templates.template_control_mesh`
   one of a built-in template);
-* :func:`derive` — hex control mesh → (:class:`~shared.mesh_document.MeshDocument`,
+* :func:`derive` — hex control mesh → (:class:`~shared.documents.mesh_document.MeshDocument`,
   :class:`QualityReport`); :func:`derive_surface` does the same for a quad surface;
 * :func:`subdivide` / :func:`subdivided_control_mesh` — any number of levels, for inspection.
 
 Hex meshes are refined by the layered scheme V2 where the whole mesh has transmural columns,
 else by the hybrid scheme (:mod:`.blocks` finds the layered sub-blocks, :mod:`.hybrid` refines
 them by V2 and the junctions by V1), else by V1; V1 points are regularised before the fit
-(:mod:`.regularise`). The zinc/cmgui EX exchange format is :mod:`shared.ex_format`.
+(:mod:`.regularise`). The zinc/cmgui EX exchange format is :mod:`shared.formats.ex_format`.
 
 Numpy only (it runs inside Blender); every kernel is vectorised over the mesh.
 """

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..topology import FACE_LOCAL_NODES
+from ..numerics.topology import FACE_LOCAL_NODES
 from .keys import sorted_rows, unique_rows
 from .volume import Columns, _build_columns, wanted_orientation
 
@@ -86,8 +86,13 @@ def face_partners(hexes: IntArray) -> IntArray:
     return partner
 
 
-def layered_blocks(hexes: IntArray, n_nodes: int, exterior_faces: IntArray, min_elements: int = 2,
-                   points: FloatArray | None = None) -> tuple[list[Block], IntArray]:
+def layered_blocks(
+    hexes: IntArray,
+    n_nodes: int,
+    exterior_faces: IntArray,
+    min_elements: int = 2,
+    points: FloatArray | None = None,
+) -> tuple[list[Block], IntArray]:
     """Partition into layered blocks and junction hexes (see the module docstring).
 
     Parameters
@@ -175,8 +180,16 @@ def _faces_of(exterior_faces: IntArray) -> dict[int, list[int]]:
     return out
 
 
-def _grow_block(h: IntArray, hl: list[list[int]], fln: list[list[int]], partner: list[int], state: list[int],
-                seed: int, seed_axis: int, min_elements: int) -> tuple[Block | None, dict[int, int]]:
+def _grow_block(
+    h: IntArray,
+    hl: list[list[int]],
+    fln: list[list[int]],
+    partner: list[int],
+    state: list[int],
+    seed: int,
+    seed_axis: int,
+    min_elements: int,
+) -> tuple[Block | None, dict[int, int]]:
     """The stack of sheets around ``seed`` (steps 2-4 of the module docstring) or None, and the
     column axis of every hex it reached."""
     axis: dict[int, int] = {}
@@ -190,8 +203,16 @@ def _grow_block(h: IntArray, hl: list[list[int]], fln: list[list[int]], partner:
     return (_as_block(h, els, axis, flip) if els.size >= min_elements else None), axis
 
 
-def _grow_sheet(hl: list[list[int]], fln: list[list[int]], partner: list[int], state: list[int],
-                axis: dict[int, int], flip: dict[int, int], seed: int, seed_axis: int) -> list[int]:
+def _grow_sheet(
+    hl: list[list[int]],
+    fln: list[list[int]],
+    partner: list[int],
+    state: list[int],
+    axis: dict[int, int],
+    flip: dict[int, int],
+    seed: int,
+    seed_axis: int,
+) -> list[int]:
     """One element layer: the seed and everything reached across side faces (faces along the
     column axis) consistently; entered into ``axis``/``flip``."""
     axis[seed], flip[seed] = seed_axis, 0
@@ -215,8 +236,16 @@ def _grow_sheet(hl: list[list[int]], fln: list[list[int]], partner: list[int], s
     return sheet
 
 
-def _next_sheet(hl: list[list[int]], fln: list[list[int]], partner: list[int], state: list[int],
-                axis: dict[int, int], flip: dict[int, int], sheet: list[int], direction: int) -> list[int]:
+def _next_sheet(
+    hl: list[list[int]],
+    fln: list[list[int]],
+    partner: list[int],
+    state: list[int],
+    axis: dict[int, int],
+    flip: dict[int, int],
+    sheet: list[int],
+    direction: int,
+) -> list[int]:
     """The element layer across the lower (0) or upper (1) layer faces of ``sheet``, or [] when
     those faces are not all shared with distinct free hexes that agree with the block: columns
     then end on this sheet (exterior, or a seam with a junction)."""
@@ -242,8 +271,15 @@ def _next_sheet(hl: list[list[int]], fln: list[list[int]], partner: list[int], s
     return list(nxt)
 
 
-def _agrees(hl: list[list[int]], fln: list[list[int]], partner: list[int], axis: dict[int, int],
-            flip: dict[int, int], e2: int, want: tuple[int, int]) -> bool:
+def _agrees(
+    hl: list[list[int]],
+    fln: list[list[int]],
+    partner: list[int],
+    axis: dict[int, int],
+    flip: dict[int, int],
+    e2: int,
+    want: tuple[int, int],
+) -> bool:
     """Whether ``want`` for ``e2`` is what every block neighbour of ``e2`` implies."""
     a2, f2 = want
     for lf2 in range(6):

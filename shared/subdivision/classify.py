@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN
+from ..numerics.topology import FACE_LOCAL_NODES, FACE_NORMAL_SIGN
 from .keys import lookup_rows, quad_sides, sorted_rows, unique_rows
 
 IntArray = NDArray[np.int64]
@@ -114,7 +114,7 @@ def element_lines(cells: IntArray, n_nodes: int) -> Lines:
     for i in range(dim):
         for j in range(i + 1, dim):
             distinct &= lab[:, :, i] != lab[:, :, j]
-    ok = (n_lines == dim)
+    ok = n_lines == dim
     big = np.flatnonzero(size > 2)
     ok[origin[np.isin(label, big) & used]] = False
     bad_el = ~distinct
@@ -188,8 +188,12 @@ def exterior(cells: IntArray, lines: Lines | None = None) -> Exterior:
     c = np.asarray(cells, dtype=np.int64)
     if c.shape[1] == 4:
         idx = np.tile(np.arange(4), (c.shape[0], 1))
-        return Exterior(faces=np.stack([np.arange(c.shape[0]), -np.ones(c.shape[0], np.int64)], 1),
-                        quads=c.copy(), corner_index=idx, ridges=np.zeros((0, 2), dtype=np.int64))
+        return Exterior(
+            faces=np.stack([np.arange(c.shape[0]), -np.ones(c.shape[0], np.int64)], 1),
+            quads=c.copy(),
+            corner_index=idx,
+            ridges=np.zeros((0, 2), dtype=np.int64),
+        )
     fn = c[:, FACE_LOCAL_NODES].reshape(-1, 4)
     _, inv, cnt = unique_rows(sorted_rows(fn))
     ext = np.flatnonzero(cnt[inv] == 1)
@@ -205,5 +209,6 @@ def exterior(cells: IntArray, lines: Lines | None = None) -> Exterior:
         ext_edges = sorted_rows(sides[f])
         hit = lookup_rows(lines.edges, ext_edges)
         ridges = ext_edges[lines.edge_cells[hit] != 2]
-    return Exterior(faces=np.stack([el, lf], axis=1).astype(np.int64), quads=quads, corner_index=local,
-                    ridges=ridges)
+    return Exterior(
+        faces=np.stack([el, lf], axis=1).astype(np.int64), quads=quads, corner_index=local, ridges=ridges
+    )

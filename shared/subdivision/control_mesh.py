@@ -1,9 +1,9 @@
 """The control-mesh document: the linear hex (or quad) cage the user edits.
 
 Format ``hermite-heart-control-mesh``, version 1. Like the heart-mesh document
-(:mod:`shared.mesh_document`), :meth:`ControlMesh.to_dict` feeds the JSON and NPZ encodings of
-:mod:`shared.document_files`, and :meth:`ControlMesh.from_dict` checks format and version first,
-then every field, raising :class:`~shared.errors.DocumentError` with the field path.
+(:mod:`shared.documents.mesh_document`), :meth:`ControlMesh.to_dict` feeds the JSON and NPZ encodings of
+:mod:`shared.documents.document_files`, and :meth:`ControlMesh.from_dict` checks format and version first,
+then every field, raising :class:`~shared.documents.errors.DocumentError` with the field path.
 
 ========================  =====================  ==========================================
 field                     type / shape           meaning
@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..mesh_document import (
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import (
     MeshDocument,
     check_header,
     check_range,
@@ -152,8 +152,9 @@ def _parse(data: Any) -> ControlMesh:
     srt = np.sort(cells, axis=1)
     dup = np.flatnonzero(np.any(np.diff(srt, axis=1) == 0, axis=1))
     if dup.size:
-        raise DocumentError(f"{key}[{int(dup[0])}]",
-                            "repeats a node (collapsed elements cannot be control cells)")
+        raise DocumentError(
+            f"{key}[{int(dup[0])}]", "repeats a node (collapsed elements cannot be control cells)"
+        )
     used = np.bincount(cells.reshape(-1), minlength=n)
     if np.any(used == 0):
         raise DocumentError("nodes", f"node {int(np.flatnonzero(used == 0)[0])} belongs to no element")
@@ -177,9 +178,18 @@ def _parse(data: Any) -> ControlMesh:
         raise DocumentError(f"face_sets.{face_set_names[0]}", "face sets need a hex mesh")
     node_sets, face_sets, element_sets, cavities = parse_sets(d, n, cells.shape[0])
     metadata = parse_metadata(d)
-    return ControlMesh(nodes=nodes, hexes=hexes, quads=quads, crease_edges=creases, corner_nodes=corners,
-                       node_sets=node_sets, face_sets=face_sets, element_sets=element_sets,
-                       cavities=cavities, metadata=dict(metadata))
+    return ControlMesh(
+        nodes=nodes,
+        hexes=hexes,
+        quads=quads,
+        crease_edges=creases,
+        corner_nodes=corners,
+        node_sets=node_sets,
+        face_sets=face_sets,
+        element_sets=element_sets,
+        cavities=cavities,
+        metadata=dict(metadata),
+    )
 
 
 def control_mesh_from_heart_mesh(doc: MeshDocument, *, pole_caps: bool = True) -> ControlMesh:
@@ -206,5 +216,12 @@ def control_mesh_from_heart_mesh(doc: MeshDocument, *, pole_caps: bool = True) -
             raise DocumentError("elements", "the mesh has collapsed elements; use pole_caps=True")
         nodes, hexes, node_sets, face_sets, element_sets = cap_poles(doc)
         meta["pole_caps"] = True
-    return ControlMesh(nodes=nodes, hexes=hexes, node_sets=node_sets, face_sets=face_sets,
-                       element_sets=element_sets, cavities=dict(doc.cavities), metadata=meta).validated()
+    return ControlMesh(
+        nodes=nodes,
+        hexes=hexes,
+        node_sets=node_sets,
+        face_sets=face_sets,
+        element_sets=element_sets,
+        cavities=dict(doc.cavities),
+        metadata=meta,
+    ).validated()

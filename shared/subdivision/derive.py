@@ -6,7 +6,7 @@ and, for V1 points, regularise (:mod:`.regularise`);
 (:mod:`.extraordinary`); 5. reconcile ordinary nodes (:mod:`.reconcile`); 6. ensemble maps at
 extraordinary nodes; 7. emit the global parameters and the local-to-global map; 8. quality.
 
-:func:`derive` gives a :class:`~shared.mesh_document.MeshDocument` (hex control meshes),
+:func:`derive` gives a :class:`~shared.documents.mesh_document.MeshDocument` (hex control meshes),
 :func:`derive_surface` a :class:`~.hermite_surface.HermiteSurface` (quad control meshes); both
 carry the control mesh's sets, which keep their meaning because the Hermite mesh has the same
 nodes and elements. :func:`derive_hermite` returns every intermediate, for tests and tools.
@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..local_to_global import ElementMap
-from ..mesh_document import LABEL_CODE, MeshDocument
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import LABEL_CODE, MeshDocument
+from ..numerics.local_to_global import ElementMap
 from .classify import Exterior, Lines, element_lines, exterior
 from .control_mesh import ControlMesh
 from .extraordinary import EnsembleFrames, ensemble_coefficients, project_extraordinary
@@ -74,14 +74,23 @@ class Derivation:
         flat = np.asarray(par, dtype=np.float64).reshape(par.shape[0], -1)
         out = np.empty((E * nv, flat.shape[1]))
         for c in range(flat.shape[1]):
-            out[:, c] = np.bincount(self.element_map.rows, weights=self.element_map.weights
-                                    * flat[self.element_map.params, c], minlength=E * nv)
+            out[:, c] = np.bincount(
+                self.element_map.rows,
+                weights=self.element_map.weights * flat[self.element_map.params, c],
+                minlength=E * nv,
+            )
         return out.reshape(E, nv, *np.shape(par)[1:])
 
 
-def derive_hermite(control: ControlMesh, *, levels: int = 2, cross_derivatives: str = "derived",
-                   scheme: str = "auto", min_block: int = 2, regularise_sweeps: int | None = None
-                   ) -> Derivation:
+def derive_hermite(
+    control: ControlMesh,
+    *,
+    levels: int = 2,
+    cross_derivatives: str = "derived",
+    scheme: str = "auto",
+    min_block: int = 2,
+    regularise_sweeps: int | None = None,
+) -> Derivation:
     """Run the pipeline; see :func:`derive` for the parameters."""
     if levels < 2:
         raise DocumentError("levels", f"deriving Hermite DOFs needs at least 2 levels, got {levels}")
@@ -101,15 +110,20 @@ def derive_hermite(control: ControlMesh, *, levels: int = 2, cross_derivatives: 
     ext = exterior(cells, lines)
     curves = feature_curves(control, ext)
     lap("classify")
-    sub = regularised(subdivide(control, levels, scheme, min_block),
-                      REGULARISE_SWEEPS if regularise_sweeps is None else regularise_sweeps)
+    sub = regularised(
+        subdivide(control, levels, scheme, min_block),
+        REGULARISE_SWEEPS if regularise_sweeps is None else regularise_sweeps,
+    )
     lap("subdivide")
     fitted = fit_elements(sub.points, sub.lattice, levels)
     lap("fit")
     X, frames = project_extraordinary(fitted, cells, control.nodes, lines, ext, curves)
     lap("project")
-    crease_ids = lookup_rows(lines.edges, sorted_rows(control.crease_edges)) if control.crease_edges.size \
+    crease_ids = (
+        lookup_rows(lines.edges, sorted_rows(control.crease_edges))
+        if control.crease_edges.size
         else np.zeros(0, dtype=np.int64)
+    )
     X, rec = reconcile(X, cells, control.nodes, lines, crease_versions(cells, lines, crease_ids))
     lap("reconcile")
     m, X = ensemble_coefficients(X, cells, frames, cross_derivatives)
@@ -119,20 +133,41 @@ def derive_hermite(control: ControlMesh, *, levels: int = 2, cross_derivatives: 
     if not finite.all() or not np.isfinite(emap.weights).all():
         # a zero scale factor (an element collapsed to a point) leaves 0/0 in the cross derivatives
         where = np.flatnonzero(~finite)
-        bad = int(pnode[where[0]]) if where.size else int(
-            cells.reshape(-1)[emap.rows[~np.isfinite(emap.weights)][0] // cells.shape[1]])
-        raise DocumentError(f"nodes[{bad}]", "degenerate control mesh near this node (coincident nodes or a "
-                                             "zero-length edge): its derivatives are undefined")
+        bad = (
+            int(pnode[where[0]])
+            if where.size
+            else int(cells.reshape(-1)[emap.rows[~np.isfinite(emap.weights)][0] // cells.shape[1]])
+        )
+        raise DocumentError(
+            f"nodes[{bad}]",
+            "degenerate control mesh near this node (coincident nodes or a "
+            "zero-length edge): its derivatives are undefined",
+        )
     lap("assemble")
-    return Derivation(control=control, subdivision=sub, lines=lines, exterior=ext, curves=curves,
-                      fitted=fitted, element_dofs=X, frames=frames, reconciled=rec, ensemble=m,
-                      parameters=params, parameter_node=pnode, parameter_label=plabel,
-                      parameter_version=pversion, element_map=emap,
-                      reoriented=reoriented, timings=t)
+    return Derivation(
+        control=control,
+        subdivision=sub,
+        lines=lines,
+        exterior=ext,
+        curves=curves,
+        fitted=fitted,
+        element_dofs=X,
+        frames=frames,
+        reconciled=rec,
+        ensemble=m,
+        parameters=params,
+        parameter_node=pnode,
+        parameter_label=plabel,
+        parameter_version=pversion,
+        element_map=emap,
+        reoriented=reoriented,
+        timings=t,
+    )
 
 
-def _assemble(control: ControlMesh, lines: Lines, rec: Reconciled, frames: EnsembleFrames,
-              m: FloatArray) -> tuple[FloatArray, IntArray, IntArray, IntArray, ElementMap]:
+def _assemble(
+    control: ControlMesh, lines: Lines, rec: Reconciled, frames: EnsembleFrames, m: FloatArray
+) -> tuple[FloatArray, IntArray, IntArray, IntArray, ElementMap]:
     """Global parameters (ordinary rows from ``rec``, then x, g1..g3 per EV) and the COO map."""
     cells = control.cells
     E, nc = cells.shape
@@ -169,8 +204,11 @@ def _assemble(control: ControlMesh, lines: Lines, rec: Reconciled, frames: Ensem
         rows.append(r[nz])
         cols.append(np.broadcast_to(f_x[:, None] + 1 + j, w.shape)[nz])
         wts.append(w[nz])
-    emap = ElementMap(rows=np.concatenate(rows).astype(np.int64),
-                      params=rank[np.concatenate(cols)].astype(np.int64), weights=np.concatenate(wts))
+    emap = ElementMap(
+        rows=np.concatenate(rows).astype(np.int64),
+        params=rank[np.concatenate(cols)].astype(np.int64),
+        weights=np.concatenate(wts),
+    )
     return params[order], pnode[order], plabel[order], pversion[order], emap
 
 
@@ -186,19 +224,37 @@ def quality_report(d: Derivation) -> QualityReport:
     timings = dict(d.timings)
     timings["quality"] = time.perf_counter() - clock
     return QualityReport(
-        n_nodes=d.control.n_nodes, n_elements=d.control.n_elements, n_extraordinary=int(d.frames.nodes.size),
-        scheme=d.subdivision.scheme, levels=d.subdivision.levels, min_scaled_jacobian=smin,
-        mean_scaled_jacobian=smean, inverted=[int(i) for i in np.flatnonzero(smin <= 0)],
+        n_nodes=d.control.n_nodes,
+        n_elements=d.control.n_elements,
+        n_extraordinary=int(d.frames.nodes.size),
+        scheme=d.subdivision.scheme,
+        levels=d.subdivision.levels,
+        min_scaled_jacobian=smin,
+        mean_scaled_jacobian=smean,
+        inverted=[int(i) for i in np.flatnonzero(smin <= 0)],
         skewed=[int(i) for i in np.flatnonzero((smin > 0) & (smin < 0.1))],
-        g1_ordinary_max_deg=g[0], g1_ordinary_mean_deg=g[1], n_ordinary_edges=g[2],
-        g1_extraordinary_max_deg=g[3], g1_extraordinary_mean_deg=g[4], n_extraordinary_edges=g[5],
-        arc_length_iterations=d.reconciled.iterations, timings_s=timings)
+        g1_ordinary_max_deg=g[0],
+        g1_ordinary_mean_deg=g[1],
+        n_ordinary_edges=g[2],
+        g1_extraordinary_max_deg=g[3],
+        g1_extraordinary_mean_deg=g[4],
+        n_extraordinary_edges=g[5],
+        arc_length_iterations=d.reconciled.iterations,
+        timings_s=timings,
+    )
 
 
 def _metadata(d: Derivation, cross: str) -> dict[str, Any]:
     meta = {k: v for k, v in d.control.metadata.items() if k in ("template", "source_digest")}
-    meta.update({"generator": "hermite-heart derive", "control_digest": d.control.digest(),
-                 "levels": d.subdivision.levels, "scheme": d.subdivision.scheme, "cross_derivatives": cross})
+    meta.update(
+        {
+            "generator": "hermite-heart derive",
+            "control_digest": d.control.digest(),
+            "levels": d.subdivision.levels,
+            "scheme": d.subdivision.scheme,
+            "cross_derivatives": cross,
+        }
+    )
     if d.reoriented.size:
         meta["reoriented_elements"] = d.reoriented.tolist()
     region = d.subdivision.region
@@ -208,9 +264,15 @@ def _metadata(d: Derivation, cross: str) -> dict[str, Any]:
     return meta
 
 
-def derive(control: ControlMesh, *, levels: int = 2, cross_derivatives: str = "derived",
-           scheme: str = "auto", min_block: int = 2, regularise_sweeps: int | None = None
-           ) -> tuple[MeshDocument, QualityReport]:
+def derive(
+    control: ControlMesh,
+    *,
+    levels: int = 2,
+    cross_derivatives: str = "derived",
+    scheme: str = "auto",
+    min_block: int = 2,
+    regularise_sweeps: int | None = None,
+) -> tuple[MeshDocument, QualityReport]:
     """Derive the tricubic-Hermite mesh of a hex control mesh.
 
     Parameters
@@ -235,32 +297,54 @@ def derive(control: ControlMesh, *, levels: int = 2, cross_derivatives: str = "d
     """
     if control.dim != 3:
         raise DocumentError("hexes", "derive needs a hex control mesh; use derive_surface for quads")
-    d = derive_hermite(control, levels=levels, cross_derivatives=cross_derivatives, scheme=scheme,
-                       min_block=min_block, regularise_sweeps=regularise_sweeps)
+    d = derive_hermite(
+        control,
+        levels=levels,
+        cross_derivatives=cross_derivatives,
+        scheme=scheme,
+        min_block=min_block,
+        regularise_sweeps=regularise_sweeps,
+    )
     report = quality_report(d)
     control = d.control  # oriented: reflected elements have their new local numbering
     doc = MeshDocument(
-        n_nodes=control.n_nodes, parameters=d.parameters, parameter_node=d.parameter_node,
-        parameter_label=d.parameter_label, parameter_version=d.parameter_version,
-        elements=control.hexes, element_map=d.element_map, node_sets=dict(control.node_sets),
-        face_sets=dict(control.face_sets), element_sets=dict(control.element_sets),
-        cavities=dict(control.cavities), metadata=_metadata(d, cross_derivatives))
+        n_nodes=control.n_nodes,
+        parameters=d.parameters,
+        parameter_node=d.parameter_node,
+        parameter_label=d.parameter_label,
+        parameter_version=d.parameter_version,
+        elements=control.hexes,
+        element_map=d.element_map,
+        node_sets=dict(control.node_sets),
+        face_sets=dict(control.face_sets),
+        element_sets=dict(control.element_sets),
+        cavities=dict(control.cavities),
+        metadata=_metadata(d, cross_derivatives),
+    )
     return doc, report
 
 
-def derive_surface(control: ControlMesh, *, levels: int = 2, cross_derivatives: str = "derived"
-                   ) -> tuple[HermiteSurface, QualityReport]:
+def derive_surface(
+    control: ControlMesh, *, levels: int = 2, cross_derivatives: str = "derived"
+) -> tuple[HermiteSurface, QualityReport]:
     """Derive the bicubic-Hermite surface of a quad control mesh (see :func:`derive`)."""
     if control.dim != 2:
         raise DocumentError("quads", "derive_surface needs a quad control mesh")
     d = derive_hermite(control, levels=levels, cross_derivatives=cross_derivatives)
     report = quality_report(d)
     control = d.control
-    surf = HermiteSurface(n_nodes=control.n_nodes, parameters=d.parameters, parameter_node=d.parameter_node,
-                          parameter_label=d.parameter_label, parameter_version=d.parameter_version,
-                          elements=control.quads,
-                          map_rows=d.element_map.rows, map_params=d.element_map.params,
-                          map_weights=d.element_map.weights,
-                          node_sets=dict(control.node_sets), element_sets=dict(control.element_sets),
-                          metadata=_metadata(d, cross_derivatives))
+    surf = HermiteSurface(
+        n_nodes=control.n_nodes,
+        parameters=d.parameters,
+        parameter_node=d.parameter_node,
+        parameter_label=d.parameter_label,
+        parameter_version=d.parameter_version,
+        elements=control.quads,
+        map_rows=d.element_map.rows,
+        map_params=d.element_map.params,
+        map_weights=d.element_map.weights,
+        node_sets=dict(control.node_sets),
+        element_sets=dict(control.element_sets),
+        metadata=_metadata(d, cross_derivatives),
+    )
     return surf, report

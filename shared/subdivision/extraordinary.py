@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..topology import FACE_AXES, FACE_NORMAL_SIGN
+from ..numerics.topology import FACE_AXES, FACE_NORMAL_SIGN
 from .classify import Exterior, Lines
 from .keys import CYCLIC, lookup_rows, sorted_rows, unit
 
@@ -53,8 +53,9 @@ class EnsembleFrames:
     patch_spokes: list[list[IntArray]]
 
 
-def project_extraordinary(X: FloatArray, cells: IntArray, positions: FloatArray, lines: Lines,
-                          ext: Exterior, curves: IntArray) -> tuple[FloatArray, EnsembleFrames]:
+def project_extraordinary(
+    X: FloatArray, cells: IntArray, positions: FloatArray, lines: Lines, ext: Exterior, curves: IntArray
+) -> tuple[FloatArray, EnsembleFrames]:
     """Tangent-plane projection at extraordinary nodes; returns new element DOFs and the frames."""
     dim = 2 if cells.shape[1] == 4 else 3
     Xn = X.copy()
@@ -138,8 +139,9 @@ def project_extraordinary(X: FloatArray, cells: IntArray, positions: FloatArray,
     return Xn, EnsembleFrames(nodes=ev, frames=frames, patch_normals=normals, patch_spokes=spokes_of)
 
 
-def ensemble_coefficients(X: FloatArray, cells: IntArray, frames: EnsembleFrames,
-                          cross: str = "derived") -> tuple[FloatArray, FloatArray]:
+def ensemble_coefficients(
+    X: FloatArray, cells: IntArray, frames: EnsembleFrames, cross: str = "derived"
+) -> tuple[FloatArray, FloatArray]:
     """Ensemble coefficients ``m`` (E, 2**D, 2**D, 3) at EV corners and the element DOFs they give.
 
     ``m[e, c, b, j] = q_j . X[e, c, b]`` for slots b != 0 (zero elsewhere); with ``cross="zero"`` the

@@ -27,13 +27,17 @@ def fit_matrix() -> FloatArray:
     """1D map from the samples at ``SAMPLE_XI`` to Hermite DOFs ``[c, b]`` (end c, order b), (2, 2, 4).
 
     The exact fractions of §4.2 (an inverse computed in floating point would add rounding);
-    :func:`shared.hermite.hermite_1d` at ``SAMPLE_XI`` times this is the identity.
+    :func:`shared.numerics.hermite.hermite_1d` at ``SAMPLE_XI`` times this is the identity.
 
     >>> np.round(fit_matrix()[0, 1] * 3).tolist()
     [-19.0, 24.0, -8.0, 3.0]
     """
-    return np.array([[[1.0, 0.0, 0.0, 0.0], [-19.0 / 3.0, 8.0, -8.0 / 3.0, 1.0]],
-                     [[0.0, 0.0, 0.0, 1.0], [-1.0, 8.0 / 3.0, -8.0, 19.0 / 3.0]]])
+    return np.array(
+        [
+            [[1.0, 0.0, 0.0, 0.0], [-19.0 / 3.0, 8.0, -8.0 / 3.0, 1.0]],
+            [[0.0, 0.0, 0.0, 1.0], [-1.0, 8.0 / 3.0, -8.0, 19.0 / 3.0]],
+        ]
+    )
 
 
 def sample_indices(levels: int) -> IntArray:
@@ -46,7 +50,7 @@ def fit_elements(points: FloatArray, lattice: IntArray, levels: int) -> FloatArr
     """Per-element Hermite DOFs, shape (E, 2**D nodes, 2**D slots, 3).
 
     Node ``n = c1 + 2 c2 (+ 4 c3)`` and slot ``k = b1 + 2 b2 (+ 4 b3)`` (binary order, as in
-    :mod:`shared.tricubic`).
+    :mod:`shared.numerics.tricubic`).
     """
     if levels < 2:
         raise ValueError(f"the derivative fit needs at least 2 levels of subdivision, got {levels}")

@@ -1,6 +1,6 @@
 """A bicubic-Hermite quad surface: what deriving a quad control mesh gives.
 
-The counterpart of :class:`shared.mesh_document.MeshDocument` for surfaces (16 element values
+The counterpart of :class:`shared.documents.mesh_document.MeshDocument` for surfaces (16 element values
 per element: local node ``n = c1 + 2 c2``, slot ``k = b1 + 2 b2``, value ``a = 4 n + k``), with the
 same parameter labels (``x, d1, d2, d12`` at ordinary nodes, ``x, g1, g2, g3`` at extraordinary
 ones) and the same COO local-to-global map. It has no file format of its own yet; it exists so
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..tricubic import tensor_basis
+from ..numerics.tricubic import tensor_basis
 
 VALUES_PER_QUAD = 16
 
@@ -48,13 +48,15 @@ class HermiteSurface:
         size = self.n_elements * VALUES_PER_QUAD
         out = np.empty((size, flat.shape[1]))
         for c in range(flat.shape[1]):
-            out[:, c] = np.bincount(self.map_rows, weights=self.map_weights * flat[self.map_params, c],
-                                    minlength=size)
+            out[:, c] = np.bincount(
+                self.map_rows, weights=self.map_weights * flat[self.map_params, c], minlength=size
+            )
         return out.reshape(self.n_elements, VALUES_PER_QUAD, *par.shape[1:])
 
 
-def evaluate_quads(X: NDArray[np.float64], elements: ArrayLike, st: ArrayLike
-                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def evaluate_quads(
+    X: NDArray[np.float64], elements: ArrayLike, st: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Position and in-surface derivatives at one point (s, t) per entry.
 
     Parameters

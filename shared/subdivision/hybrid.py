@@ -74,9 +74,15 @@ def initial_states(blocks: list[Block], lattice: IntArray) -> list[BlockState]:
     return out
 
 
-def hybrid_step(P: FloatArray, split: Split, states: list[BlockState], exterior_quads: IntArray,
-                curves: IntArray, corners: IntArray, sweeps: int = 8
-                ) -> tuple[FloatArray, list[BlockState], BoolArray]:
+def hybrid_step(
+    P: FloatArray,
+    split: Split,
+    states: list[BlockState],
+    exterior_quads: IntArray,
+    curves: IntArray,
+    corners: IntArray,
+    sweeps: int = 8,
+) -> tuple[FloatArray, list[BlockState], BoolArray]:
     """Positions of all points after one hybrid split (see the module docstring).
 
     Parameters
@@ -124,8 +130,9 @@ def hybrid_step(P: FloatArray, split: Split, states: list[BlockState], exterior_
         cor = cor[cor >= 0]
         known_g = np.flatnonzero(done | on_surface)
         known_g = known_g[g2l[known_g] >= 0]
-        vals, cols = layered_step(new[g[: st.points.size]], sp, st.columns, st.lattice, cb, cor,
-                                  known=(g2l[known_g], new[known_g]))
+        vals, cols = layered_step(
+            new[g[: st.points.size]], sp, st.columns, st.lattice, cb, cor, known=(g2l[known_g], new[known_g])
+        )
         write = ~(done[g] | on_surface[g])
         new[g[write]] = vals[write]
         done[g] = True

@@ -73,7 +73,7 @@ def lookup_rows(table: ArrayLike, query: ArrayLike) -> IntArray:
     if t.shape[0] == 0:
         return np.full(q.shape[0], -1, dtype=np.int64)
     code = row_codes(np.vstack([t, q]))
-    tc, qc = code[: t.shape[0]], code[t.shape[0]:]
+    tc, qc = code[: t.shape[0]], code[t.shape[0] :]
     order = np.argsort(tc, kind="stable")
     pos = np.searchsorted(tc[order], qc)
     pos = np.minimum(pos, order.size - 1)
@@ -135,8 +135,9 @@ class Stencil:
         flat = v.reshape(v.shape[0], -1)
         out = np.empty((self.n_rows, flat.shape[1]))
         for c in range(flat.shape[1]):
-            out[:, c] = np.bincount(self.rows, weights=self.weights * flat[self.cols, c],
-                                    minlength=self.n_rows)
+            out[:, c] = np.bincount(
+                self.rows, weights=self.weights * flat[self.cols, c], minlength=self.n_rows
+            )
         return out.reshape(self.n_rows, *v.shape[1:])
 
     @staticmethod
@@ -150,5 +151,9 @@ class Stencil:
             wts.append(w.reshape(-1))
         if not rows:
             return Stencil(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), n_rows)
-        return Stencil(np.concatenate(rows).astype(np.int64), np.concatenate(cols).astype(np.int64),
-                       np.concatenate(wts), n_rows)
+        return Stencil(
+            np.concatenate(rows).astype(np.int64),
+            np.concatenate(cols).astype(np.int64),
+            np.concatenate(wts),
+            n_rows,
+        )

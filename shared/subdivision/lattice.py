@@ -143,10 +143,15 @@ def split_lattice(lattice: IntArray, n_old: int) -> Split:
         for nodes, place in kinds[k]:
             count = nodes.shape[0]
             target_shape = new[place].shape
-            new[place] = ids[start:start + count].reshape(target_shape)
+            new[place] = ids[start : start + count].reshape(target_shape)
             start += count
-    return Split(lattice=new, n_old=n_old, edges=tables[1], faces=tables[2],
-                 cells=tables[3] if dim == 3 else np.zeros((0, 8), dtype=np.int64))
+    return Split(
+        lattice=new,
+        n_old=n_old,
+        edges=tables[1],
+        faces=tables[2],
+        cells=tables[3] if dim == 3 else np.zeros((0, 8), dtype=np.int64),
+    )
 
 
 def plane_quads(plane: IntArray) -> IntArray:

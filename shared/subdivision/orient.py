@@ -1,7 +1,7 @@
 """Consistent element orientation before subdivision (§4.6 step 1, HexBlender's ``harmonize_hex``).
 
 The pipeline needs right-handed hexes (outward face normals come from the local numbering,
-:mod:`shared.topology`) and, for quad surfaces, one orientation per connected piece with the
+:mod:`shared.numerics.topology`) and, for quad surfaces, one orientation per connected piece with the
 normal ``x_s x x_t`` pointing out of a closed piece. A hex whose trilinear Jacobian at its centre
 is negative is reflected in xi1 (local corner c -> c ^ 1; local faces 0 and 1 swap in face sets);
 a quad surface is made consistent by propagation across shared edges and a closed piece is
@@ -71,8 +71,10 @@ def _quad_flips(nodes: NDArray[np.float64], quads: IntArray) -> NDArray[np.bool_
         q = np.where(out[c][:, None], quads[c][:, REFLECT_QUAD], quads[c])
         p = nodes[q[:, CYCLIC]]
         if np.all(cnt[inv.reshape(F, 4)[c]] == 2):  # closed piece: make the enclosed volume positive
-            vol = (np.einsum("ki,ki->k", p[:, 0], np.cross(p[:, 1], p[:, 2]))
-                   + np.einsum("ki,ki->k", p[:, 0], np.cross(p[:, 2], p[:, 3]))).sum()
+            vol = (
+                np.einsum("ki,ki->k", p[:, 0], np.cross(p[:, 1], p[:, 2]))
+                + np.einsum("ki,ki->k", p[:, 0], np.cross(p[:, 2], p[:, 3]))
+            ).sum()
             if vol < 0:
                 out[c] = ~out[c]
     return out

@@ -24,10 +24,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..geometry import at_points
-from ..mesh_document import MeshDocument
-from ..topology import FACE_AXES, FACE_LOCAL_NODES
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..numerics.geometry import at_points
+from ..numerics.topology import FACE_AXES, FACE_LOCAL_NODES
 from .orient import hex_centre_det
 
 IntArray = NDArray[np.int64]
@@ -72,8 +72,12 @@ def _grid_polar(k: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     rho = np.hypot(u, v)
     phi = np.arctan2(v, u)
     # boundary nodes in ring order: (0,0) -> (k,0) -> (k,k) -> (0,k) -> back
-    path = ([(a, 0) for a in range(k)] + [(k, a) for a in range(k)]
-            + [(k - a, k) for a in range(k)] + [(0, k - a) for a in range(k)])
+    path = (
+        [(a, 0) for a in range(k)]
+        + [(k, a) for a in range(k)]
+        + [(k - a, k) for a in range(k)]
+        + [(0, k - a) for a in range(k)]
+    )
     ang = np.unwrap(np.array([phi[a, b] for a, b in path] + [phi[0, 0]]))
     pos = np.arange(4 * k + 1, dtype=float)
     if ang[-1] < ang[0]:
@@ -118,8 +122,11 @@ def cap_poles(doc: MeshDocument) -> tuple[NDArray[np.float64], IntArray, dict, d
     for (pole0, pole1), fan in segments.items():
         n = len(fan)
         if n < 4 or n % 4:
-            raise DocumentError("elements", f"the fan around pole node {pole0} has {n} elements; a grid cap "
-                                            "needs a multiple of 4 (and a closed fan)")
+            raise DocumentError(
+                "elements",
+                f"the fan around pole node {pole0} has {n} elements; a grid cap "
+                "needs a multiple of 4 (and a closed fan)",
+            )
         k = n // 4
         # walk the fan at the q = 0 layer, or follow the ring already fixed for pole0 / pole1
         by_node: dict[int, list[int]] = {}

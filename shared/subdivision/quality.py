@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..geometry import at_reference_points
-from ..quadrature import gauss_tensor
-from ..topology import FACE_AXES, FACE_NORMAL_SIGN, face_xi
-from ..tricubic import tensor_basis
+from ..numerics.geometry import at_reference_points
+from ..numerics.quadrature import gauss_tensor
+from ..numerics.topology import FACE_AXES, FACE_NORMAL_SIGN, face_xi
+from ..numerics.tricubic import tensor_basis
 from .classify import Exterior
 from .keys import lookup_rows, quad_sides, sorted_rows, unique_rows
 
@@ -58,19 +58,31 @@ class QualityReport:
     def to_dict(self) -> dict[str, Any]:
         sj = self.min_scaled_jacobian
         return {
-            "n_nodes": self.n_nodes, "n_elements": self.n_elements, "n_extraordinary": self.n_extraordinary,
-            "scheme": self.scheme, "levels": self.levels,
-            "scaled_jacobian": {"min": float(sj.min()) if sj.size else None,
-                                "mean": float(self.mean_scaled_jacobian.mean()) if sj.size else None,
-                                "per_element_min": sj.tolist(),
-                                "per_element_mean": self.mean_scaled_jacobian.tolist()},
-            "inverted": list(self.inverted), "skewed": list(self.skewed),
-            "g1_mismatch_deg": {"ordinary": {"max": self.g1_ordinary_max_deg,
-                                             "mean": self.g1_ordinary_mean_deg,
-                                             "edges": self.n_ordinary_edges},
-                                "extraordinary": {"max": self.g1_extraordinary_max_deg,
-                                                  "mean": self.g1_extraordinary_mean_deg,
-                                                  "edges": self.n_extraordinary_edges}},
+            "n_nodes": self.n_nodes,
+            "n_elements": self.n_elements,
+            "n_extraordinary": self.n_extraordinary,
+            "scheme": self.scheme,
+            "levels": self.levels,
+            "scaled_jacobian": {
+                "min": float(sj.min()) if sj.size else None,
+                "mean": float(self.mean_scaled_jacobian.mean()) if sj.size else None,
+                "per_element_min": sj.tolist(),
+                "per_element_mean": self.mean_scaled_jacobian.tolist(),
+            },
+            "inverted": list(self.inverted),
+            "skewed": list(self.skewed),
+            "g1_mismatch_deg": {
+                "ordinary": {
+                    "max": self.g1_ordinary_max_deg,
+                    "mean": self.g1_ordinary_mean_deg,
+                    "edges": self.n_ordinary_edges,
+                },
+                "extraordinary": {
+                    "max": self.g1_extraordinary_max_deg,
+                    "mean": self.g1_extraordinary_mean_deg,
+                    "edges": self.n_extraordinary_edges,
+                },
+            },
             "arc_length_iterations": self.arc_length_iterations,
             "timings_s": dict(self.timings_s),
         }
@@ -85,10 +97,14 @@ class QualityReport:
             lines.append(f"scaled Jacobian: min {sj.min():.4f}, mean {self.mean_scaled_jacobian.mean():.4f}")
             lines.append(f"inverted elements: {self.inverted or 'none'}")
             lines.append(f"skewed elements (min scaled Jacobian < {SKEWED_BELOW}): {self.skewed or 'none'}")
-        lines.append(f"G1 mismatch, ordinary edges: max {self.g1_ordinary_max_deg:.3g} deg, mean "
-                     f"{self.g1_ordinary_mean_deg:.3g} deg ({self.n_ordinary_edges} edges)")
-        lines.append(f"G1 mismatch, extraordinary edges: max {self.g1_extraordinary_max_deg:.3g} deg, mean "
-                     f"{self.g1_extraordinary_mean_deg:.3g} deg ({self.n_extraordinary_edges} edges)")
+        lines.append(
+            f"G1 mismatch, ordinary edges: max {self.g1_ordinary_max_deg:.3g} deg, mean "
+            f"{self.g1_ordinary_mean_deg:.3g} deg ({self.n_ordinary_edges} edges)"
+        )
+        lines.append(
+            f"G1 mismatch, extraordinary edges: max {self.g1_extraordinary_max_deg:.3g} deg, mean "
+            f"{self.g1_extraordinary_mean_deg:.3g} deg ({self.n_extraordinary_edges} edges)"
+        )
         if self.timings_s:
             lines.append("time: " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in self.timings_s.items()))
         return "\n".join(lines)
@@ -134,8 +150,9 @@ def _edge_gradients(X: FloatArray, el: IntArray, ca: IntArray, cb: IntArray, sam
     return out
 
 
-def edge_normal_angles(X: FloatArray, ext: Exterior, curves: IntArray, samples: int = 11
-                       ) -> tuple[IntArray, FloatArray]:
+def edge_normal_angles(
+    X: FloatArray, ext: Exterior, curves: IntArray, samples: int = 11
+) -> tuple[IntArray, FloatArray]:
     """Normal angle (degrees) along every exterior edge inside a patch.
 
     Returns
@@ -177,8 +194,9 @@ def edge_normal_angles(X: FloatArray, ext: Exterior, curves: IntArray, samples: 
     return edges[keep], ang
 
 
-def g1_summary(X: FloatArray, ext: Exterior, curves: IntArray, ordinary: NDArray[np.bool_]
-               ) -> tuple[float, float, int, float, float, int]:
+def g1_summary(
+    X: FloatArray, ext: Exterior, curves: IntArray, ordinary: NDArray[np.bool_]
+) -> tuple[float, float, int, float, float, int]:
     """(max, mean, count) of the per-edge max normal angle on ordinary, then extraordinary, edges."""
     edges, ang = edge_normal_angles(X, ext, curves)
     per_edge = ang.max(axis=1) if ang.size else np.zeros(0)

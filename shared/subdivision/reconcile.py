@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..hermite import hermite_1d
-from ..quadrature import gauss_1d
+from ..numerics.hermite import hermite_1d
+from ..numerics.quadrature import gauss_1d
 from .classify import Lines
 from .keys import scatter_add, unique_rows, unit
 
@@ -107,9 +107,15 @@ def crease_versions(cells: IntArray, lines: Lines, creases: IntArray) -> IntArra
     return version
 
 
-def reconcile(X: FloatArray, cells: IntArray, positions: FloatArray, lines: Lines,
-              version: IntArray | None = None, tol: float = 1e-12, max_iter: int = 200
-              ) -> tuple[FloatArray, Reconciled]:
+def reconcile(
+    X: FloatArray,
+    cells: IntArray,
+    positions: FloatArray,
+    lines: Lines,
+    version: IntArray | None = None,
+    tol: float = 1e-12,
+    max_iter: int = 200,
+) -> tuple[FloatArray, Reconciled]:
     """Reconcile element DOFs ``X`` (E, 2**D, 2**D, 3) at ordinary nodes; EV corners are untouched.
 
     ``version`` (E, 2**D, D) comes from :func:`crease_versions` (default: no creases). Returns the
@@ -152,8 +158,9 @@ def reconcile(X: FloatArray, cells: IntArray, positions: FloatArray, lines: Line
     counts = np.bincount(end_slot[end_ord], minlength=n_slot).astype(float)
 
     def mean_per_slot(length: FloatArray) -> FloatArray:
-        total = np.bincount(end_slot[end_ord], weights=np.repeat(length[:, None], 2, 1)[end_ord],
-                            minlength=n_slot)
+        total = np.bincount(
+            end_slot[end_ord], weights=np.repeat(length[:, None], 2, 1)[end_ord], minlength=n_slot
+        )
         return total / np.where(counts > 0, counts, 1.0)
 
     S = mean_per_slot(chord)
@@ -167,8 +174,12 @@ def reconcile(X: FloatArray, cells: IntArray, positions: FloatArray, lines: Line
         Sb = np.where(end_ord[sel, 1], S[np.maximum(end_slot[sel, 1], 0)], 1.0)
         da = np.where(end_ord[sel, 0, None], Sa[:, None] * tdir[sel, 0], fixed[sel, 0])
         db = -np.where(end_ord[sel, 1, None], Sb[:, None] * tdir[sel, 1], fixed[sel, 1])
-        dx = (phi[0][None, :, None] * xa[sel, None] + phi[1][None, :, None] * da[:, None]
-              + phi[2][None, :, None] * xb[sel, None] + phi[3][None, :, None] * db[:, None])
+        dx = (
+            phi[0][None, :, None] * xa[sel, None]
+            + phi[1][None, :, None] * da[:, None]
+            + phi[2][None, :, None] * xb[sel, None]
+            + phi[3][None, :, None] * db[:, None]
+        )
         L = np.zeros(n_e)
         L[sel] = np.linalg.norm(dx, axis=2) @ quad.weights
         S_new = mean_per_slot(L)
@@ -218,5 +229,13 @@ def reconcile(X: FloatArray, cells: IntArray, positions: FloatArray, lines: Line
     weight = np.zeros((E, nc, nc))
     index[e_i, c_i] = inv
     weight[e_i, c_i] = wgt
-    return Xn, Reconciled(param_node=p_node, param_label=p_label, param_version=p_version, values=values,
-                          index=index, weight=weight, scale=scale, iterations=iterations)
+    return Xn, Reconciled(
+        param_node=p_node,
+        param_label=p_label,
+        param_version=p_version,
+        values=values,
+        index=index,
+        weight=weight,
+        scale=scale,
+        iterations=iterations,
+    )

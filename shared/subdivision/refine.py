@@ -18,8 +18,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..topology import FACE_NORMAL_SIGN
+from ..documents.errors import DocumentError
+from ..numerics.topology import FACE_NORMAL_SIGN
 from .blocks import layered_blocks
 from .classify import Exterior, element_lines, exterior
 from .control_mesh import ControlMesh
@@ -176,8 +176,17 @@ def subdivide(control: ControlMesh, levels: int = 2, scheme: str = "auto", min_b
         curves = _refine_curves(curves, split)
         lattice, P = split.lattice, new
         splits.append(split)
-    return Subdivision(control=control, levels=levels, scheme=name, points=P, lattice=lattice, curves=curves,
-                       splits=tuple(splits), region=region, in_block=in_block)
+    return Subdivision(
+        control=control,
+        levels=levels,
+        scheme=name,
+        points=P,
+        lattice=lattice,
+        curves=curves,
+        splits=tuple(splits),
+        region=region,
+        in_block=in_block,
+    )
 
 
 def regularised(sub: Subdivision, sweeps: int = REGULARISE_SWEEPS) -> Subdivision:
@@ -216,8 +225,10 @@ def subdivided_control_mesh(control: ControlMesh, levels: int, scheme: str = "au
         for sp in sub.splits:
             member = np.concatenate([member] + [member[p].all(axis=1) for p in sp.parents() if p.size])
         node_sets[name] = np.flatnonzero(member)
-    element_sets = {name: (ids[:, None] * per + np.arange(per)[None, :]).reshape(-1)
-                    for name, ids in control.element_sets.items()}
+    element_sets = {
+        name: (ids[:, None] * per + np.arange(per)[None, :]).reshape(-1)
+        for name, ids in control.element_sets.items()
+    }
     face_sets = {}
     if dim == 3:
         blocks = np.arange(per).reshape(m - 1, m - 1, m - 1)  # [i3, i2, i1]
@@ -230,11 +241,25 @@ def subdivided_control_mesh(control: ControlMesh, levels: int, scheme: str = "au
             face_sets[name] = np.vstack(out) if out else np.zeros((0, 2), dtype=np.int64)
     cells = sub.cells
     meta = dict(control.metadata)
-    meta.update({"generator": "hermite-heart subdivide", "levels": levels, "scheme": sub.scheme,
-                 "parent_digest": control.digest()})
+    meta.update(
+        {
+            "generator": "hermite-heart subdivide",
+            "levels": levels,
+            "scheme": sub.scheme,
+            "parent_digest": control.digest(),
+        }
+    )
     creases = sorted_rows(control.crease_edges.reshape(-1, 2))
     for sp in sub.splits:  # the user's creases only, not the ridges subdivision found itself
         creases = _refine_curves(creases, sp)
-    return replace(control, nodes=sub.points, hexes=cells if dim == 3 else np.zeros((0, 8), np.int64),
-                   quads=cells if dim == 2 else np.zeros((0, 4), np.int64), crease_edges=creases,
-                   node_sets=node_sets, face_sets=face_sets, element_sets=element_sets, metadata=meta)
+    return replace(
+        control,
+        nodes=sub.points,
+        hexes=cells if dim == 3 else np.zeros((0, 8), np.int64),
+        quads=cells if dim == 2 else np.zeros((0, 4), np.int64),
+        crease_edges=creases,
+        node_sets=node_sets,
+        face_sets=face_sets,
+        element_sets=element_sets,
+        metadata=meta,
+    )

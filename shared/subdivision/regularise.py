@@ -81,8 +81,11 @@ def lattice_links(P: FloatArray, lattice: IntArray) -> tuple[IntArray, FloatArra
         lo = [slice(None)] * 4
         hi = [slice(None)] * 4
         lo[a + 1], hi[a + 1] = slice(0, -1), slice(1, None)
-        pairs.append(np.stack([lat[tuple(lo)].reshape(lat.shape[0], -1),
-                               lat[tuple(hi)].reshape(lat.shape[0], -1)], axis=-1))
+        pairs.append(
+            np.stack(
+                [lat[tuple(lo)].reshape(lat.shape[0], -1), lat[tuple(hi)].reshape(lat.shape[0], -1)], axis=-1
+            )
+        )
         # the control hex's four edges along axis a: corners at both ends of the lattice
         c0: list[slice | list[int]] = [slice(None)] * 4
         c1: list[slice | list[int]] = [slice(None)] * 4
@@ -119,9 +122,18 @@ def cell_quality(P: FloatArray, cells: IntArray) -> FloatArray:
     return q
 
 
-def regularise(P: FloatArray, lattice: IntArray, fixed: BoolArray, exterior_quads: IntArray, curves: IntArray,
-               sweeps: int = 50, relax: float = 0.5, threshold: float = 0.5, rings: int = 1,
-               slide_surface: bool = False) -> FloatArray:
+def regularise(
+    P: FloatArray,
+    lattice: IntArray,
+    fixed: BoolArray,
+    exterior_quads: IntArray,
+    curves: IntArray,
+    sweeps: int = 50,
+    relax: float = 0.5,
+    threshold: float = 0.5,
+    rings: int = 1,
+    slide_surface: bool = False,
+) -> FloatArray:
     """Regularised copy of the points (see the module docstring).
 
     Parameters
@@ -184,8 +196,9 @@ def regularise(P: FloatArray, lattice: IntArray, fixed: BoolArray, exterior_quad
     ok = move & (den > 0)
     s = on_surface & ok
     for _ in range(sweeps):
-        num = scatter_add(links[:, 0], w[:, None] * X[links[:, 1]], n) \
-            + scatter_add(links[:, 1], w[:, None] * X[links[:, 0]], n)
+        num = scatter_add(links[:, 0], w[:, None] * X[links[:, 1]], n) + scatter_add(
+            links[:, 1], w[:, None] * X[links[:, 0]], n
+        )
         step = np.zeros_like(X)
         step[ok] = relax * (num[ok] / den[ok, None] - X[ok])
         step[s] -= np.einsum("ij,ij->i", step[s], normal[s])[:, None] * normal[s]

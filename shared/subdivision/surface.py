@@ -75,8 +75,9 @@ class QuadTopology:
         return np.bincount(self.quads.reshape(-1), minlength=self.on_curve.shape[0])
 
 
-def quad_topology(quads: ArrayLike, n_vertices: int, curve_edges: ArrayLike | None = None,
-                  corners: ArrayLike | None = None) -> QuadTopology:
+def quad_topology(
+    quads: ArrayLike, n_vertices: int, curve_edges: ArrayLike | None = None, corners: ArrayLike | None = None
+) -> QuadTopology:
     """Analyse a quad mesh for the scheme.
 
     Parameters
@@ -135,14 +136,23 @@ def quad_topology(quads: ArrayLike, n_vertices: int, curve_edges: ArrayLike | No
     emitting = used & ~on_curve
     rings, closed = _rings(cyc, face_edges, edge_faces, np.flatnonzero(emitting), nface)
     emitting[~closed] = False  # a vertex whose faces do not close into one fan emits nothing
-    return QuadTopology(quads=q, edges=edges, face_edges=face_edges, edge_faces=edge_faces,
-                        is_curve=is_curve, on_curve=on_curve, breakpoint=breakpoint, emitting=emitting,
-                        curve_neighbours=nbr, rings=rings)
+    return QuadTopology(
+        quads=q,
+        edges=edges,
+        face_edges=face_edges,
+        edge_faces=edge_faces,
+        is_curve=is_curve,
+        on_curve=on_curve,
+        breakpoint=breakpoint,
+        emitting=emitting,
+        curve_neighbours=nbr,
+        rings=rings,
+    )
 
 
-def _rings(cyc: IntArray, face_edges: IntArray, edge_faces: IntArray, verts: IntArray,
-           nface: IntArray) -> tuple[dict[int, tuple[IntArray, IntArray, IntArray, IntArray, IntArray]],
-                                     NDArray[np.bool_]]:
+def _rings(
+    cyc: IntArray, face_edges: IntArray, edge_faces: IntArray, verts: IntArray, nface: IntArray
+) -> tuple[dict[int, tuple[IntArray, IntArray, IntArray, IntArray, IntArray]], NDArray[np.bool_]]:
     """Order the fans of interior vertices by walking across shared edges, per valence."""
     V = nface.shape[0]
     closed = np.ones(V, dtype=bool)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..topology import FACE_LOCAL_NODES
+from ..numerics.topology import FACE_LOCAL_NODES
 from .keys import lookup_rows, sorted_rows, unique_rows
 from .lattice import Split, plane_quads
 from .quad_rules import ALPHA
@@ -101,8 +101,9 @@ def find_columns(hexes: IntArray, n_nodes: int) -> Columns | None:
     return None
 
 
-def wanted_orientation(hl: list[list[int]], fln: list[list[int]], e: int, ae: int, fe: int, lf: int, e2: int,
-            lf2: int) -> tuple[int, int] | None:
+def wanted_orientation(
+    hl: list[list[int]], fln: list[list[int]], e: int, ae: int, fe: int, lf: int, e2: int, lf2: int
+) -> tuple[int, int] | None:
     """Column axis and flip that hex ``e2`` must have, seen from hex ``e`` (axis ``ae``, flip ``fe``)
     across its face ``lf`` (``e2``'s face ``lf2``); None when no consistent layering exists."""
     ax, side = divmod(lf, 2)
@@ -202,9 +203,15 @@ def _build_columns(h: IntArray, n_nodes: int, axis: IntArray, flip: IntArray) ->
     return Columns(column=column, layer=layer, axis=axis, n_columns=int(bottoms.size), n_layers=n_layers)
 
 
-def layered_step(P: FloatArray, split: Split, cols: Columns, lattice: IntArray, curves: IntArray,
-                 corners: IntArray, known: tuple[IntArray, FloatArray] | None = None
-                 ) -> tuple[FloatArray, Columns]:
+def layered_step(
+    P: FloatArray,
+    split: Split,
+    cols: Columns,
+    lattice: IntArray,
+    curves: IntArray,
+    corners: IntArray,
+    known: tuple[IntArray, FloatArray] | None = None,
+) -> tuple[FloatArray, Columns]:
     """Positions of all points after one V2 split, and the columns of the refined mesh.
 
     ``known`` (ids, positions) of new points on refined node layers (even new layer index) replace
@@ -259,8 +266,8 @@ def layered_step(P: FloatArray, split: Split, cols: Columns, lattice: IntArray, 
     quad = np.sort(np.where(lowc, ccols, -1), axis=1)[:, -4:]
     cell_c = nc + ne2 + lookup_rows(sorted_rows(layer_quads), quad)
     cell_l = 2 * clays.min(axis=1) + 1
-    new_col[split.n_old:] = np.concatenate([ec, fc, cell_c])
-    new_lay[split.n_old:] = np.concatenate([el, fl, cell_l])
+    new_col[split.n_old :] = np.concatenate([ec, fc, cell_c])
+    new_lay[split.n_old :] = np.concatenate([el, fl, cell_l])
     if np.any(new_col < 0):
         raise RuntimeError("layered refinement lost track of a column")
     if known is not None and len(known[0]):
@@ -269,18 +276,21 @@ def layered_step(P: FloatArray, split: Split, cols: Columns, lattice: IntArray, 
         Pall[new_col[ids[even]], new_lay[ids[even]] // 2] = vals[even]
     Pref = np.einsum("ml,clx->cmx", curve_matrix(L), Pall)
     P_new = Pref[new_col, new_lay]
-    return P_new, Columns(column=new_col, layer=new_lay, axis=cols.axis, n_columns=Pall.shape[0],
-                          n_layers=2 * L - 1)
+    return P_new, Columns(
+        column=new_col, layer=new_lay, axis=cols.axis, n_columns=Pall.shape[0], n_layers=2 * L - 1
+    )
 
 
 def linear_points(P: FloatArray, split: Split) -> FloatArray:
     """Every point of one split placed linearly (edge midpoints, face and cell centroids), (n, 3)."""
-    return np.concatenate([P, P[split.edges].mean(axis=1), P[split.faces].mean(axis=1),
-                           P[split.cells].mean(axis=1)], axis=0)
+    return np.concatenate(
+        [P, P[split.edges].mean(axis=1), P[split.faces].mean(axis=1), P[split.cells].mean(axis=1)], axis=0
+    )
 
 
-def surface_points(P: FloatArray, split: Split, exterior_quads: IntArray, curves: IntArray, corners: IntArray
-                   ) -> tuple[IntArray, FloatArray]:
+def surface_points(
+    P: FloatArray, split: Split, exterior_quads: IntArray, curves: IntArray, corners: IntArray
+) -> tuple[IntArray, FloatArray]:
     """Ids and positions of the new exterior points by the 2D scheme on the exterior surface."""
     rule = quad_rule(quad_topology(exterior_quads, P.shape[0], curves, corners))
     vals = rule.stencil.apply(P)  # the rule's edges first, then its faces (the quads)
@@ -289,8 +299,9 @@ def surface_points(P: FloatArray, split: Split, exterior_quads: IntArray, curves
     return np.concatenate([e_ids, split.n_old + len(split.edges) + f_ids]), vals
 
 
-def carry(new: FloatArray, linear: FloatArray, fixed: NDArray[np.bool_], lattice: IntArray,
-          sweeps: int = 8) -> FloatArray:
+def carry(
+    new: FloatArray, linear: FloatArray, fixed: NDArray[np.bool_], lattice: IntArray, sweeps: int = 8
+) -> FloatArray:
     """Carry the displacement ``new - linear`` of the ``fixed`` points into the free ones.
 
     A few Jacobi sweeps of the graph Laplacian of the lattice edges on the displacement (free
@@ -332,8 +343,14 @@ def carry(new: FloatArray, linear: FloatArray, fixed: NDArray[np.bool_], lattice
     return out
 
 
-def linear_step(P: FloatArray, split: Split, exterior_quads: IntArray, curves: IntArray, corners: IntArray,
-                sweeps: int = 8) -> FloatArray:
+def linear_step(
+    P: FloatArray,
+    split: Split,
+    exterior_quads: IntArray,
+    curves: IntArray,
+    corners: IntArray,
+    sweeps: int = 8,
+) -> FloatArray:
     """Positions of all points after one V1 split (see the module docstring)."""
     linear = linear_points(P, split)
     new = linear.copy()

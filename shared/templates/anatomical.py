@@ -10,7 +10,7 @@ nodes only, so the control mesh keeps the idealised template's topology and ever
 ``mitral_annulus``, ``tricuspid_annulus``, ``base`` (all in the base plane z = 0, which the fit
 held planar), ``lv_apex``; element sets ``LV``, ``RV``, ``septum``, ``apex`` and the AHA-like
 regions; cavities ``lv`` and ``rv``; and ``metadata.template.name`` "biventricular", so
-:func:`shared.fibres.with_template_fibres` gives it the same rule-based nodal fibres. The fit's
+:func:`shared.physiology.fibres.with_template_fibres` gives it the same rule-based nodal fibres. The fit's
 distances to the target and the target's provenance are in ``metadata.anatomy``.
 
 Frame (mm): z from the apex (about -91) to the base plane z = 0, x from the LV axis towards the
@@ -22,8 +22,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..errors import DocumentError
-from ..mesh_document import MeshDocument
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
 from ..subdivision.control_mesh import ControlMesh
 
 DATA = Path(__file__).resolve().parent / "data"

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..mesh_document import MeshDocument
+from ..documents.mesh_document import MeshDocument
 from .parametric import ParametricMesh
 
 

@@ -71,8 +71,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..mesh_document import MeshDocument
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
 from ..subdivision.control_mesh import ControlMesh
 from .aha import aha_element_sets
 from .lv_shell import CupChart, lv_blocks, lv_layout
@@ -329,7 +329,7 @@ def biventricular(
     """The tricubic-Hermite biventricular mesh: :func:`biventricular_control` derived (§4.6).
 
     Same parameters as :func:`biventricular_control`; raises
-    :class:`~shared.errors.DocumentError` if the derived mesh has an inverted element.
+    :class:`~shared.documents.errors.DocumentError` if the derived mesh has an inverted element.
     """
     from ..subdivision.derive import derive
 

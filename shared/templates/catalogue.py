@@ -13,8 +13,8 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
-from ..errors import DocumentError
-from ..mesh_document import MeshDocument
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
 from ..subdivision.control_mesh import ControlMesh, control_mesh_from_heart_mesh
 from .beam import beam
 from .biventricular import biventricular, biventricular_control

@@ -28,8 +28,14 @@ IntArray = NDArray[np.int64]
 
 
 def _grid_quads(ni: int, nj: int, index) -> IntArray:  # type: ignore[no-untyped-def]
-    return np.array([[index(i, j), index(i + 1, j), index(i, j + 1), index(i + 1, j + 1)]
-                     for j in range(nj) for i in range(ni)], dtype=np.int64)
+    return np.array(
+        [
+            [index(i, j), index(i + 1, j), index(i, j + 1), index(i + 1, j + 1)]
+            for j in range(nj)
+            for i in range(ni)
+        ],
+        dtype=np.int64,
+    )
 
 
 def plane_grid(n: int, m: int | None = None, height=None) -> ControlMesh:  # type: ignore[no-untyped-def]
@@ -116,11 +122,48 @@ def hemisphere(N: int) -> ControlMesh:
 
 def _icosahedron() -> tuple[FloatArray, IntArray]:
     t = (1 + 5**0.5) / 2
-    V = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=float)
-    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
-                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
-                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
+    V = np.array(
+        [
+            [-1, t, 0],
+            [1, t, 0],
+            [-1, -t, 0],
+            [1, -t, 0],
+            [0, -1, t],
+            [0, 1, t],
+            [0, -1, -t],
+            [0, 1, -t],
+            [t, 0, -1],
+            [t, 0, 1],
+            [-t, 0, -1],
+            [-t, 0, 1],
+        ],
+        dtype=float,
+    )
+    F = np.array(
+        [
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ],
+        dtype=np.int64,
+    )
     return V / np.linalg.norm(V, axis=1, keepdims=True), F
 
 
@@ -134,9 +177,14 @@ def _split_quads(P: FloatArray, q: IntArray) -> tuple[FloatArray, IntArray]:
     P2 = np.vstack([P, mids, P[q].mean(axis=1)])
     c00, c10, c01, c11 = q.T
     e_b, e_r, e_t, e_l = eid.T  # bottom (00-10), right (10-11), top (11-01), left (01-00)
-    quads = np.concatenate([
-        np.stack([c00, e_b, e_l, fid], 1), np.stack([e_b, c10, fid, e_r], 1),
-        np.stack([e_l, fid, c01, e_t], 1), np.stack([fid, e_r, e_t, c11], 1)])
+    quads = np.concatenate(
+        [
+            np.stack([c00, e_b, e_l, fid], 1),
+            np.stack([e_b, c10, fid, e_r], 1),
+            np.stack([e_l, fid, c01, e_t], 1),
+            np.stack([fid, e_r, e_t, c11], 1),
+        ]
+    )
     return P2, quads
 
 
@@ -151,16 +199,18 @@ def ico_quad_sphere(level: int = 0, axes: tuple[float, float, float] = (1.0, 1.0
     P = np.vstack([V, V[e[first]].mean(axis=1), V[F].mean(axis=1)])
     A, B, C = F.T
     ab, bc, ca = mid.T
-    cyc = np.concatenate([np.stack([A, ab, cen, ca], 1), np.stack([B, bc, cen, ab], 1),
-                          np.stack([C, ca, cen, bc], 1)])
+    cyc = np.concatenate(
+        [np.stack([A, ab, cen, ca], 1), np.stack([B, bc, cen, ab], 1), np.stack([C, ca, cen, bc], 1)]
+    )
     q = cyc[:, [0, 1, 3, 2]]
     P = P / np.linalg.norm(P, axis=1, keepdims=True)
     for _ in range(level):
         P, q = _split_quads(P, q)
         P = P / np.linalg.norm(P, axis=1, keepdims=True)
     P = P * np.asarray(axes, dtype=float)[None, :]
-    return ControlMesh(nodes=P, quads=q, metadata={"geometry": "ico-quad-sphere", "level": level,
-                                                   "axes": list(axes)}).validated()
+    return ControlMesh(
+        nodes=P, quads=q, metadata={"geometry": "ico-quad-sphere", "level": level, "axes": list(axes)}
+    ).validated()
 
 
 def thick_shell(N: int, layers: int = 2, inner: float = 0.8, outer: float = 1.0) -> ControlMesh:
@@ -178,9 +228,13 @@ def thick_shell(N: int, layers: int = 2, inner: float = 0.8, outer: float = 1.0)
     F = S.quads.shape[0]
     inner_f = np.stack([np.arange(F), np.full(F, 4)], 1)
     outer_f = np.stack([np.arange(F) + (layers - 2) * F, np.full(F, 5)], 1)
-    return ControlMesh(nodes=P, hexes=hexes, face_sets={"inner": inner_f, "outer": outer_f},
-                       cavities={"inner": "inner"},
-                       metadata={"geometry": "thick-shell", "N": N, "layers": layers}).validated()
+    return ControlMesh(
+        nodes=P,
+        hexes=hexes,
+        face_sets={"inner": inner_f, "outer": outer_f},
+        cavities={"inner": "inner"},
+        metadata={"geometry": "thick-shell", "N": N, "layers": layers},
+    ).validated()
 
 
 def cube_ball(N: int, inner: float = 0.45, shell_layers: int = 2) -> ControlMesh:
@@ -200,9 +254,18 @@ def cube_ball(N: int, inner: float = 0.45, shell_layers: int = 2) -> ControlMesh
     keys_in = 2 * grid - N
     P_in = inner * keys_in / N
     n1 = N + 1
-    cube_hexes = np.array([[i + n1 * j + n1 * n1 * k + o for o in
-                            (0, 1, n1, n1 + 1, n1 * n1, n1 * n1 + 1, n1 * n1 + n1, n1 * n1 + n1 + 1)]
-                           for k in range(N) for j in range(N) for i in range(N)], dtype=np.int64)
+    cube_hexes = np.array(
+        [
+            [
+                i + n1 * j + n1 * n1 * k + o
+                for o in (0, 1, n1, n1 + 1, n1 * n1, n1 * n1 + 1, n1 * n1 + n1, n1 * n1 + n1 + 1)
+            ]
+            for k in range(N)
+            for j in range(N)
+            for i in range(N)
+        ],
+        dtype=np.int64,
+    )
     _, qc, keys_c = _cube_faces(N)
     first, inv, _ = unique_rows(keys_c + N)
     keys_out = keys_c[first]
@@ -218,5 +281,9 @@ def cube_ball(N: int, inner: float = 0.45, shell_layers: int = 2) -> ControlMesh
     F = q_out.shape[0]
     hexes = np.vstack([cube_hexes, shell])
     outer_faces = np.stack([hexes.shape[0] - F + np.arange(F), np.full(F, 5)], 1)
-    return ControlMesh(nodes=np.vstack([P_in, *layers]), hexes=hexes, face_sets={"outer": outer_faces},
-                       metadata={"geometry": "cube-ball", "N": N, "shell_layers": shell_layers}).validated()
+    return ControlMesh(
+        nodes=np.vstack([P_in, *layers]),
+        hexes=hexes,
+        face_sets={"outer": outer_faces},
+        metadata={"geometry": "cube-ball", "N": N, "shell_layers": shell_layers},
+    ).validated()

@@ -17,7 +17,7 @@ same Li–Kobbelt pipeline (``../shared/docs/hermite-subdivision.md`` §3–§4)
   ``rv_wall`` / ``ra_wall``). The sheet's topology is that of sector A plus its neighbouring
   columns and cap rows, so it has four interior valence-3 nodes and no corner.
 * The valves are **open rims**: the wall runs through the AV plane, and each cavity is the
-  face set of its own endocardium, closed by one lid per rim (:mod:`shared.cavity`): LV by the
+  face set of its own endocardium, closed by one lid per rim (:mod:`shared.numerics.cavity`): LV by the
   mitral and aortic rims, LA by the mitral rim and four pulmonary-vein holes, RV by the
   tricuspid and pulmonary rims, RA by the tricuspid rim and the SVC and IVC holes. An orifice
   other than the AV rings is one hex taken out of the wall (two rows away from the AV plane
@@ -49,10 +49,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import DocumentError
-from ..mesh_document import MeshDocument
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..numerics.topology import FACE_LOCAL_NODES
 from ..subdivision.control_mesh import ControlMesh
-from ..topology import FACE_LOCAL_NODES
 from .aha import aha_element_sets
 from .biventricular import BASE_Z, LV_ENDO, LV_EPI
 from .capsule import CapsuleChart, CapsuleShape, capsule_blocks, capsule_layout
@@ -336,7 +336,7 @@ def four_chamber(**options: Any) -> MeshDocument:
     """The tricubic-Hermite four-chamber mesh: :func:`four_chamber_control` derived (§4.6).
 
     Takes the options of :func:`four_chamber_control`; raises
-    :class:`~shared.errors.DocumentError` if the derived mesh has an inverted element.
+    :class:`~shared.documents.errors.DocumentError` if the derived mesh has an inverted element.
     """
     from ..subdivision.derive import derive
 

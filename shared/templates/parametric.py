@@ -2,7 +2,7 @@
 
 A template is an analytic map from three parametric coordinates to space (for the LV:
 circumferential angle, apex-to-base position, endo-to-epi position). Evaluating it on
-:class:`shared.jets.Jet` numbers gives the exact value and the seven mixed derivatives of
+:class:`shared.numerics.jets.Jet` numbers gives the exact value and the seven mixed derivatives of
 every grid node, i.e. every tricubic-Hermite DOF, with no fitting error.
 
 Ordinary nodes store derivatives with respect to arc length (unit first derivatives) and
@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..jets import Jet
-from ..local_to_global import ElementMap
-from ..mesh_document import LABEL_CODE
+from ..documents.mesh_document import LABEL_CODE
+from ..numerics.jets import Jet
+from ..numerics.local_to_global import ElementMap
 
 Mapping = Callable[[Jet, Jet, Jet], tuple[Jet, Jet, Jet]]
 
@@ -43,7 +43,7 @@ class ParametricMesh:
     ----------
     n_nodes, parameters, parameter_node, parameter_label, parameter_version, elements,
     element_map :
-        As in :class:`shared.mesh_document.MeshDocument`.
+        As in :class:`shared.documents.mesh_document.MeshDocument`.
     element_grid : ndarray, shape (E, 3)
         Grid index (i, j, k) of each element's first corner.
     node_grid : ndarray, shape (n_v_nodes, n_eta_nodes, n_t_nodes)
@@ -83,7 +83,7 @@ def build_parametric_mesh(
     Parameters
     ----------
     mapping : callable
-        ``(v, eta, t) -> (x, y, z)`` written with jet arithmetic (:mod:`shared.jets`), mm.
+        ``(v, eta, t) -> (x, y, z)`` written with jet arithmetic (:mod:`shared.numerics.jets`), mm.
         Must be right-handed: ``det d(x,y,z)/d(v,eta,t) > 0``.
     v_nodes, eta_nodes, t_nodes : ndarray
         Increasing grid coordinates. For ``periodic_v`` the last v value is the first

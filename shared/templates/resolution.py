@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..errors import DocumentError
+from ..documents.errors import DocumentError
 
 LEVELS = ("coarse", "default", "fine")
 # Width (deg) of the biventricular and four-chamber columns either side of the septum, where the

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import DocumentError
+from ..documents.errors import DocumentError
 
 FloatArray = NDArray[np.float64]
 

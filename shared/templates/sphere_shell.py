@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import jets
-from ..mesh_document import MeshDocument
+from ..documents.mesh_document import MeshDocument
+from ..numerics import jets
 from .assemble import document_from_parametric, grid_faces
 from .parametric import build_parametric_mesh
 

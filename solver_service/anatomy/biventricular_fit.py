@@ -63,7 +63,7 @@ def fit_biventricular(target: SurfaceTarget, iterations: int = 40, progress=None
     distances = surface_distances(result.mesh, target, names=list(SURFACES))
     meta = dict(result.control.metadata)
     meta["generator"] = "hermite-heart anatomy fit"
-    # the name keeps the template's fibre rule (shared.fibres.TEMPLATE_CHAMBERS); the idealised
+    # the name keeps the template's fibre rule (shared.physiology.fibres.TEMPLATE_CHAMBERS); the idealised
     # parameters are only where the fit started
     meta["template"] = {"name": "biventricular", "anatomy": "human", "fit_start": meta["template"]}
     meta["anatomy"] = {

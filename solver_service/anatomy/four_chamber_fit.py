@@ -36,9 +36,9 @@ from numpy.typing import NDArray
 
 from shared.modelling.surface_fit import FitResult, fit_to_surfaces
 from shared.modelling.surface_target import SurfaceTarget, surface_distances
+from shared.numerics.topology import FACE_LOCAL_NODES
 from shared.subdivision.control_mesh import ControlMesh
 from shared.templates.four_chamber import four_chamber_control
-from shared.topology import FACE_LOCAL_NODES
 
 FloatArray = NDArray[np.float64]
 SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium")

@@ -3,7 +3,7 @@
 scaffoldmaker's "3D Heart Ventricles 1" with its parameter set "Human 1" is a cubic-Hermite
 biventricular scaffold in dimensionless units (apex at z = -1, the base in the plane z = 0, the
 RV towards +x), with annotation groups for each surface. :func:`scaffold_mesh` generates it
-with zinc and reads it with our own EX importer (:func:`shared.ex_reader.import_ex`, whose face
+with zinc and reads it with our own EX importer (:func:`shared.formats.ex_reader.import_ex`, whose face
 sets are the scaffold's 2-D groups); :func:`biventricular_target` tessellates the groups
 
     'endocardium of left ventricle'  -> lv_endocardium
@@ -11,7 +11,7 @@ sets are the scaffold's 2-D groups); :func:`biventricular_target` tessellates th
     'epicardium'                     -> epicardium
 
 into triangles and scales them so that the scaffold's LV cavity (closed by a cone lid at the
-base rim, :func:`shared.cavity.cavity_volume`, exact on the Hermite faces) holds a normal adult
+base rim, :func:`shared.numerics.cavity.cavity_volume`, exact on the Hermite faces) holds a normal adult
 LV end-diastolic volume, :data:`LV_EDV_ML`. The frame is ours: z from the apex to the base (the
 base plane at ``base_z``), x from the LV's centre towards the septum and the RV.
 """
@@ -24,12 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.cavity import cavity_volume
-from shared.ex_reader import import_ex
-from shared.geometry import at_points, element_volumes
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
+from shared.formats.ex_reader import import_ex
 from shared.modelling.surface_target import SurfaceTarget
-from shared.tessellation import tessellate
+from shared.numerics.cavity import cavity_volume
+from shared.numerics.geometry import at_points, element_volumes
+from shared.numerics.tessellation import tessellate
 
 # Normal adult LV end-diastolic volume by CMR (SSFP): 160 +- 27 mL in men and 132 +- 23 mL in
 # women (Kawel-Boehm et al. 2015, J Cardiovasc Magn Reson 17:29, doi:10.1186/s12968-015-0111-7,

@@ -25,7 +25,7 @@ import numpy as np
 from fastapi import HTTPException, Request
 from starlette.concurrency import run_in_threadpool
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.json_text import parse_json
 from solver_service.limits import DEFAULT_LIMITS, LimitError, Limits, check_mesh, check_request
 
@@ -40,7 +40,7 @@ JSON_BODY = {
     "required": True,
 }
 
-# An LV inflation by reference to a stored mesh (units mm, kPa; shared/simulation_request.py).
+# An LV inflation by reference to a stored mesh (units mm, kPa; shared/documents/simulation_request.py).
 EXAMPLE_REQUEST = {
     "format": "hermite-heart-simulation-request",
     "version": 1,
@@ -89,7 +89,7 @@ def _entry_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo) -> tuple[tuple[int
 
 
 def read_npz(raw: bytes, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
-    """The document dict of an NPZ body (shared.document_files layout), checked before reading."""
+    """The document dict of an NPZ body (shared.documents.document_files layout), checked before reading."""
     # The entry count from the end record first: opening reads the whole central directory.
     end = raw.rfind(b"PK\x05\x06", max(0, len(raw) - 65557))
     if end >= 0 and len(raw) >= end + 12:

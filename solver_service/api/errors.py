@@ -18,7 +18,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from starlette.requests import ClientDisconnect
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.limits import LimitError
 
 from ..jobs.incidents import record, scrub

@@ -37,10 +37,10 @@ async def healthz(census: CensusDep, runner: RunnerDep) -> Health:
 @router.get("/v1/version", response_model=Version)
 def version(runner: RunnerDep) -> Version:
     """Service and document format versions."""
-    from shared.mesh_document import FORMAT, SUPPORTED_VERSIONS
+    from shared.documents.mesh_document import FORMAT, SUPPORTED_VERSIONS
 
     formats = {FORMAT: list(SUPPORTED_VERSIONS)}
-    for module in ("shared.simulation_request", "shared.solution_document"):
+    for module in ("shared.documents.simulation_request", "shared.documents.solution_document"):
         try:
             mod = __import__(module, fromlist=["FORMAT"])
             formats[mod.FORMAT] = list(getattr(mod, "SUPPORTED_VERSIONS", (1,)))

@@ -7,8 +7,8 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from shared.document_files import dumps_npz
-from shared.mesh_document import MeshDocument
+from shared.documents.document_files import dumps_npz
+from shared.documents.mesh_document import MeshDocument
 from solver_service.limits import Limits, check_mesh
 
 from ..jobs.store import JobStore

@@ -1,6 +1,6 @@
 """A finished job's result in each format the API serves: JSON, NPZ, VTU, XDMF, CSV.
 
-The stored form is the solution document's NPZ encoding (shared.document_files); everything
+The stored form is the solution document's NPZ encoding (shared.documents.document_files); everything
 else is derived on request. VTU goes through the lead's :func:`solver_service.export.export_mesh`;
 the XDMF series is written here with meshio's XML data format, so one self-contained file can
 be downloaded, or (``heavy=hdf5``, :func:`xdmf_hdf5`) as a zip of ``<id>.xdmf`` and ``<id>.h5``:
@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 from fastapi import HTTPException
 
-from shared.document_files import dumps_json, loads_npz
-from shared.mesh_document import MeshDocument
-from shared.solution_document import SolutionDocument
+from shared.documents.document_files import dumps_json, loads_npz
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.solution_document import SolutionDocument
 
 from ..jobs.store import Job, JobStore
 
@@ -78,8 +78,8 @@ def regional(store: JobStore, job: Job, beat: int = -1) -> dict[str, Any]:
     """Regional strain, thickening and work of a beat result (:mod:`solver_service.regional`):
     the ``segments`` rows, ED/ES and valve-event times and the per-region curves (JSON-ready).
     409 for a static run or a beat without a completed beat."""
-    from shared.errors import DocumentError
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.errors import DocumentError
+    from shared.documents.simulation_request import SimulationRequest
 
     from ..regional import analyse
 
@@ -100,7 +100,7 @@ def _sampler(sampling: Any, resolution: int) -> Callable[[np.ndarray], np.ndarra
     from one table of (n+1)^3 rows instead of a basis (and gradient) evaluation per sample
     per step, which was 97 % of an export (0.5 M samples at resolution 8, 2.2 s per step).
     """
-    from shared.tricubic import tricubic_basis
+    from shared.numerics.tricubic import tricubic_basis
 
     n = resolution
     s = np.linspace(0.0, 1.0, n + 1)
@@ -324,7 +324,7 @@ def partial(store: JobStore, job: Job) -> dict[str, object]:
     accepted time step, plus the metrics of the beats completed; a static run its load
     fractions and cavity volumes (mm³).
     """
-    from shared.errors import DocumentError
+    from shared.documents.errors import DocumentError
 
     from ..circulation.metrics import MMHG_TO_KPA
     from ..jobs.store import ACTIVE

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.limits import Limits, check_request
 
 from ..jobs import intake

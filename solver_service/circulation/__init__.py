@@ -10,7 +10,7 @@
 - :mod:`.metrics`: per-beat EDV, ESV, SV, EF, peak p, EDP and work W = −∮ p dV (§5.1).
 - :mod:`.regazzoni`: our implementation of Regazzoni 2020 (§3.2), the cross-check.
 
-This package imports only numpy, scipy, the standard library and :mod:`shared.errors`
+This package imports only numpy, scipy, the standard library and :mod:`shared.documents.errors`
 (``tests/contract/test_import_boundaries.py``).
 """
 

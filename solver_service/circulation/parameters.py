@@ -2,7 +2,7 @@
 
 Frozen dataclasses whose defaults are the §3.1 table; :meth:`R1Parameters.from_dict` applies a
 nested override document (``{"heart_rate": 60, "lv": {"emin": 0.08}, "resistances": {"sys": 1.1}}``)
-and raises :class:`~shared.errors.DocumentError` naming the field path of an unknown key or an
+and raises :class:`~shared.documents.errors.DocumentError` naming the field path of an unknown key or an
 invalid value.
 """
 
@@ -12,7 +12,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from typing import Any
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 
 
 @dataclass(frozen=True)

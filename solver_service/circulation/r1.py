@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 
 from .activation import activation
 from .network import (

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shared import document_files
+from shared.documents import document_files
 from shared.modelling.surface_target import SurfaceTarget
 from shared.subdivision.derive import derive
 

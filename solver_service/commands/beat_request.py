@@ -1,6 +1,6 @@
 """``hermite-heart beat-request (MESH | --template NAME) --out REQUEST``: write a heartbeat request.
 
-The request of the one builder (:func:`shared.beat_request.build_beat_request`) that the
+The request of the one builder (:func:`shared.documents.beat_request.build_beat_request`) that the
 add-on's Simulate panel and the reproduction use, on the defaults of
 :mod:`shared.physiology.defaults`; run it with ``hermite-heart solve REQUEST --out SOLUTION`` or
 submit it to the service. The heart: a heart-mesh document (``.json``/``.npz``, e.g. exported
@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from shared import document_files
-from shared.beat_request import VALVE_PLANE_MOTIONS, BeatChoices, build_beat_request
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.beat_request import VALVE_PLANE_MOTIONS, BeatChoices, build_beat_request
+from shared.documents.mesh_document import MeshDocument
 from shared.templates.resolution import LEVELS, RESOLUTIONS, resolution_options
 
 from . import UserError

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from shared import document_files
+from shared.documents import document_files
 from shared.subdivision import ControlMesh, derive
 
 from . import UserError
@@ -21,8 +21,9 @@ def run(args: argparse.Namespace) -> int:
     control = ControlMesh.from_dict(document_files.load(args.control))
     if control.dim != 3:
         raise UserError("derive needs a hex control mesh (this one has quads only)")
-    mesh, report = derive(control, levels=args.levels, cross_derivatives=args.cross_derivatives,
-                          scheme=args.scheme)
+    mesh, report = derive(
+        control, levels=args.levels, cross_derivatives=args.cross_derivatives, scheme=args.scheme
+    )
     path = document_files.save(mesh.to_dict(), args.out)
     if args.json:
         out = report.to_dict()
@@ -35,17 +36,29 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("derive", help="derive the cubic-Hermite mesh of a hex control mesh",
-                       description="Subdivide a control mesh (Li–Kobbelt), fit Hermite derivatives and "
-                                   "write the heart-mesh document; prints the quality report.")
+    p = sub.add_parser(
+        "derive",
+        help="derive the cubic-Hermite mesh of a hex control mesh",
+        description="Subdivide a control mesh (Li–Kobbelt), fit Hermite derivatives and "
+        "write the heart-mesh document; prints the quality report.",
+    )
     p.add_argument("control", help="control-mesh document (.json or .npz)")
     p.add_argument("--out", required=True, help="output heart-mesh document (.json or .npz)")
-    p.add_argument("--levels", type=int, default=2,
-                   help="subdivision levels before the fit (>= 2, default 2)")
-    p.add_argument("--cross-derivatives", choices=("derived", "zero"), default="derived",
-                   help="cross derivatives at extraordinary nodes (default: derived)")
-    p.add_argument("--scheme", choices=("auto", "layered", "hybrid", "linear"), default="auto",
-                   help="volumetric scheme (default auto: layered V2 where the whole mesh has columns, "
-                        "else hybrid, V2 on layered blocks and V1 in the junctions, else linear V1)")
+    p.add_argument(
+        "--levels", type=int, default=2, help="subdivision levels before the fit (>= 2, default 2)"
+    )
+    p.add_argument(
+        "--cross-derivatives",
+        choices=("derived", "zero"),
+        default="derived",
+        help="cross derivatives at extraordinary nodes (default: derived)",
+    )
+    p.add_argument(
+        "--scheme",
+        choices=("auto", "layered", "hybrid", "linear"),
+        default="auto",
+        help="volumetric scheme (default auto: layered V2 where the whole mesh has columns, "
+        "else hybrid, V2 on layered blocks and V1 in the junctions, else linear V1)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=run)

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import argparse
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
 
 from . import UserError
 
@@ -22,7 +22,7 @@ from . import UserError
 def _mesh(path: str) -> MeshDocument:
     data = document_files.load(path)
     if isinstance(data, dict) and data.get("format") == "hermite-heart-simulation-request":
-        from shared.simulation_request import SimulationRequest
+        from shared.documents.simulation_request import SimulationRequest
 
         request = SimulationRequest.from_dict(data)
         if request.mesh is None:
@@ -35,8 +35,11 @@ def run(args: argparse.Namespace) -> int:
     from ..export import export_mesh, export_series
 
     doc = _mesh(args.path)
-    what = (f"{doc.n_elements} order-3 Lagrange hexes" if args.cells == "lagrange"
-            else f"{doc.n_elements} elements x {args.resolution}^3 linear hexes")
+    what = (
+        f"{doc.n_elements} order-3 Lagrange hexes"
+        if args.cells == "lagrange"
+        else f"{doc.n_elements} elements x {args.resolution}^3 linear hexes"
+    )
     if args.solution is None:
         if not args.out.endswith((".vtu", ".xdmf")):
             raise UserError(f"--out must end in .vtu or .xdmf, got {args.out!r}")
@@ -45,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         out = export_mesh(doc, args.out, resolution=args.resolution, cells=args.cells)
         print(f"wrote {out} ({what})")
         return 0
-    from shared.solution_document import SolutionDocument
+    from shared.documents.solution_document import SolutionDocument
 
     sol = SolutionDocument.from_dict(document_files.load(args.solution))
     if sol.mesh_digest and sol.mesh_digest != doc.digest():
@@ -58,9 +61,16 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.solution} has no converged state to export")
     idx = list(range(0, sol.n_steps, max(1, args.every)))
     times = sol.time if sol.time is not None else sol.load_fraction
-    files = export_series(doc, [sol.parameters[k] for k in idx], args.out,
-                          times=[float(times[k]) for k in idx], resolution=args.resolution, solution=sol,
-                          indices=idx, cells=args.cells)
+    files = export_series(
+        doc,
+        [sol.parameters[k] for k in idx],
+        args.out,
+        times=[float(times[k]) for k in idx],
+        resolution=args.resolution,
+        solution=sol,
+        indices=idx,
+        cells=args.cells,
+    )
     unit = "s" if sol.time is not None else "load fraction"
     print(f"wrote {files[0]} ({len(idx)} states, times in {unit}; {what}) and {len(files) - 1} more files")
     return 0
@@ -71,8 +81,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("path", help="heart-mesh document or simulation request (.json or .npz)")
     p.add_argument("--out", required=True, help="output .vtu or .xdmf; with --solution .pvd or .xdmf")
     p.add_argument("--resolution", type=int, default=3, help="linear sub-hexes per element edge (default 3)")
-    p.add_argument("--cells", choices=("linear", "lagrange"), default="linear",
-                   help="linear hexes (default) or one order-3 Lagrange hex per element (exact geometry)")
+    p.add_argument(
+        "--cells",
+        choices=("linear", "lagrange"),
+        default="linear",
+        help="linear hexes (default) or one order-3 Lagrange hex per element (exact geometry)",
+    )
     p.add_argument("--solution", help="solution document computed on this mesh: write its states as a series")
     p.add_argument("--every", type=int, default=1, help="with --solution: every k-th state (default 1)")
     p.set_defaults(func=run)

@@ -1,7 +1,7 @@
 """``hermite-heart import FILE.exf --out MESH [--scale S] [--json]``: an EX mesh → heart-mesh document.
 
 Reads EX Version 2/3 files as cmlibs-zinc 4.x and scaffoldmaker write them
-(:mod:`shared.ex_reader`: fewer value labels, ``zero`` terms, general scale factors, versions,
+(:mod:`shared.formats.ex_reader`: fewer value labels, ``zero`` terms, general scale factors, versions,
 mixed Hermite–Lagrange bases mapped exactly into the tricubic space, groups as sets) and prints
 the elements per basis, the sets, the notes on what was left out and the elements with a
 non-positive det(dx/dxi) (imported, flagged). Exit code 2 with a sentence naming the line and
@@ -15,8 +15,8 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from shared import document_files
-from shared.ex_reader import import_ex
+from shared.documents import document_files
+from shared.formats.ex_reader import import_ex
 
 
 def run(args: argparse.Namespace) -> int:

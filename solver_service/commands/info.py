@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from shared import document_files
-from shared.ex_reader import import_ex
-from shared.geometry import jacobian_determinants
-from shared.mesh_document import MeshDocument
-from shared.mesh_summary import mesh_summary
-from shared.quadrature import gauss_tensor
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.mesh_summary import mesh_summary
+from shared.formats.ex_reader import import_ex
+from shared.numerics.geometry import jacobian_determinants
+from shared.numerics.quadrature import gauss_tensor
 from shared.subdivision.control_mesh import CONTROL_FORMAT, ControlMesh
 from shared.subdivision.derive import derive
 
@@ -25,7 +25,7 @@ from shared.subdivision.derive import derive
 def run(args: argparse.Namespace) -> int:
     ex_report = None
     control_info: dict[str, Any] | None = None
-    if str(args.path).lower().endswith((".exf", ".ex")):  # zinc / scaffoldmaker EX (shared.ex_reader)
+    if str(args.path).lower().endswith((".exf", ".ex")):  # zinc / scaffoldmaker EX (shared.formats.ex_reader)
         doc, ex_report = import_ex(Path(args.path).read_text(), source=f"EX file {Path(args.path).name}")
     else:
         data = document_files.load(args.path)

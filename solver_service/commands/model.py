@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from shared import document_files
+from shared.documents import document_files
 from shared.modelling.extrusion import extrude_face_set, extrude_surface, wall_between
 from shared.modelling.regularise_control import regularise_control
 from shared.modelling.surface_fit import fit_to_surfaces

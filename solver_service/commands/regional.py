@@ -14,9 +14,9 @@ import argparse
 import json
 from pathlib import Path
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
-from shared.solution_document import SolutionDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.solution_document import SolutionDocument
 
 from . import UserError
 
@@ -25,7 +25,7 @@ def _inputs(args: argparse.Namespace):
     if (args.request is None) == (args.mesh is None):
         raise UserError("give the mesh the solution was computed on: --request REQUEST or --mesh MESH")
     if args.request is not None:
-        from shared.simulation_request import SimulationRequest
+        from shared.documents.simulation_request import SimulationRequest
 
         request = SimulationRequest.from_dict(document_files.load(args.request))
         if request.mesh is None:
@@ -61,8 +61,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"beat {a.beat}: ED t = {a.t_ed:.3f} s, ES t = {a.t_es:.3f} s")
     if lv is not None:
         es = {q: 100 * c[a.i_es, lv] for q, c in a.curves.items()}
-        print("  LV mean at ES: " + ", ".join(f"{q} {v:.1f} %" for q, v in es.items())
-              + (f", work {a.work_kpa[lv]:.2f} kPa" if a.work_kpa[lv] == a.work_kpa[lv] else ""))
+        print(
+            "  LV mean at ES: "
+            + ", ".join(f"{q} {v:.1f} %" for q, v in es.items())
+            + (f", work {a.work_kpa[lv]:.2f} kPa" if a.work_kpa[lv] == a.work_kpa[lv] else "")
+        )
     for note in a.notes:
         print(f"  note: {note}")
     print(f"wrote {len(files)} files to {out}")
@@ -70,15 +73,22 @@ def run(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("regional", help="regional strain, thickening and work of a beat (AHA segments)",
-                       description="Strains relative to end-diastole per AHA segment and region, "
-                                   "bull's-eye PNGs and strain-time curves of a beat solution.")
+    p = sub.add_parser(
+        "regional",
+        help="regional strain, thickening and work of a beat (AHA segments)",
+        description="Strains relative to end-diastole per AHA segment and region, "
+        "bull's-eye PNGs and strain-time curves of a beat solution.",
+    )
     p.add_argument("solution", help="beat solution document (.npz or .json)")
     p.add_argument("--request", help="the simulation request the solution was computed from")
     p.add_argument("--mesh", help="the mesh document instead of --request (fibres: its nodal frames)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--beat", type=int, default=-1, help="completed beat, 1-based (default: the last)")
-    p.add_argument("--points", type=int, help="analyse at the centres of N^3 sub-cells per element "
-                   "(default: the solver's Gauss points); resolves segment boundaries on coarse meshes")
+    p.add_argument(
+        "--points",
+        type=int,
+        help="analyse at the centres of N^3 sub-cells per element "
+        "(default: the solver's Gauss points); resolves segment boundaries on coarse meshes",
+    )
     p.add_argument("--no-png", action="store_true", help="only segments.csv and regional.json")
     p.set_defaults(func=run)

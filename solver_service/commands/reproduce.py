@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         if not isinstance(circulation, dict):
             example = '{"resistances": {"sys": 1.05}}'
             raise UserError(f"--circulation must be a JSON object of R1 overrides, e.g. {example}")
-        from shared.errors import DocumentError
+        from shared.documents.errors import DocumentError
 
         from ..circulation.parameters import R1Parameters
 

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shared import document_files
-from shared.simulation_request import SimulationRequest
+from shared.documents import document_files
+from shared.documents.simulation_request import SimulationRequest
 
 from ..cycle_files import write_cycle_csv, write_pv_png
 
@@ -52,8 +52,6 @@ def summary(sol, wall_s: float) -> dict:
 
 def _sidecar(out: Path, suffix: str) -> Path:
     return out.with_name(out.name.rsplit(".", 1)[0] + suffix)
-
-
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import inspect
 
-from shared import document_files
+from shared.documents import document_files
 from shared.templates import TEMPLATES
 
 from . import UserError

@@ -14,8 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from shared import document_files, fibres
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
+from shared.physiology import fibres
 
 from . import UserError
 

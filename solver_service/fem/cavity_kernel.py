@@ -1,6 +1,6 @@
-"""Compiled cavity volume and its exact gradient: :func:`shared.cavity.volume` as one numba pass.
+"""Compiled cavity volume and its exact gradient: :func:`shared.numerics.cavity.volume` as one numba pass.
 
-The same discrete formula as ``shared/cavity.py`` (face integral of (x − o)·ν/3 with the cone
+The same discrete formula as ``shared/numerics/cavity.py`` (face integral of (x − o)·ν/3 with the cone
 lids of the rim loops, o the first loop's centroid; its derivative with respect to the element
 values, the centroids' dependence included), evaluated face by face and edge by edge with the
 64-term basis sums written out, instead of numpy's batched products, crosses and ``np.add.at``
@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from shared.cavity import CavityPlan
+from shared.numerics.cavity import CavityPlan
 
 
 @njit(cache=True)
@@ -140,7 +140,7 @@ def _cavity(
 
 def cavity_volume(plan: CavityPlan, X: NDArray[np.float64], gradient: bool = False):
     """Cavity volume (mm³) of element values ``X`` (E, 64, 3) by ``plan``; with ``gradient`` also
-    dV/dX (E, 64, 3) in mm²: :func:`shared.cavity.volume`, compiled."""
+    dV/dX (E, 64, 3) in mm²: :func:`shared.numerics.cavity.volume`, compiled."""
     X = np.ascontiguousarray(X, dtype=np.float64)
     grad = np.zeros(X.shape if gradient else (1, 64, 3))
     V = _cavity(

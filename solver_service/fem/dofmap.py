@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
 
 U_DOFS = 192
 

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.quadrature import gauss_tensor
-from shared.topology import FACE_AXES, FACE_NORMAL_SIGN, face_xi
-from shared.tricubic import tricubic_basis
+from shared.numerics.quadrature import gauss_tensor
+from shared.numerics.topology import FACE_AXES, FACE_NORMAL_SIGN, face_xi
+from shared.numerics.tricubic import tricubic_basis
 
 
 def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -152,7 +152,7 @@ def follower(
     dofs and are few). Only the basis functions that are nonzero on the face (32 of 64 for
     tricubic Hermite: :func:`face_basis`) enter, a quarter of the scatter of the full element.
     """
-    from shared.topology import FACE_AXES, FACE_NORMAL_SIGN
+    from shared.numerics.topology import FACE_AXES, FACE_NORMAL_SIGN
 
     p, q = FACE_AXES[group.face]
     dps = np.ascontiguousarray(group.dphi[:, :, p])

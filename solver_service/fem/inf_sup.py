@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
 
 from .dofmap import U_DOFS, build_dofmap
 from .space import build_space

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.geometry import at_reference_points
-from shared.mesh_document import MeshDocument
-from shared.quadrature import gauss_tensor
-from shared.tricubic import tricubic_basis
+from shared.documents.mesh_document import MeshDocument
+from shared.numerics.geometry import at_reference_points
+from shared.numerics.quadrature import gauss_tensor
+from shared.numerics.tricubic import tricubic_basis
 
 
 def trilinear_basis(xi: NDArray[np.float64]) -> NDArray[np.float64]:

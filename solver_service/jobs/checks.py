@@ -1,6 +1,6 @@
 """Physical consistency of a parsed request: what would make a solve fail, refused at submission.
 
-Each check raises :class:`~shared.errors.DocumentError` naming the field (issue 14: "422 at
+Each check raises :class:`~shared.documents.errors.DocumentError` naming the field (issue 14: "422 at
 submission, not a failed job"). They run in the validator after
 :func:`solver_service.simulate.validate_request` (set names, inverted elements) and cost a
 few milliseconds for the heart meshes:
@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from shared.cavity import cavity_volume
-from shared.errors import DocumentError
-from shared.geometry import at_points
-from shared.mesh_document import LABEL_CODE, MeshDocument
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE, MeshDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.cavity import cavity_volume
+from shared.numerics.geometry import at_points
 
 # Constraint fields of a plain Dirichlet constraint; any other kind (springs, a valve plane
 # coupling, …) may remove rigid motions in ways this check does not model, so it then stays out.

@@ -26,8 +26,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from shared.document_files import loads_npz, to_jsonable
-from shared.errors import DocumentError
+from shared.documents.document_files import loads_npz, to_jsonable
+from shared.documents.errors import DocumentError
 from solver_service.limits import DEFAULT_LIMITS, Limits, check_request
 
 from .. import __version__
@@ -96,7 +96,7 @@ def prepare(data: dict[str, Any], store: JobStore, limits: Limits = DEFAULT_LIMI
 
 def prepare_resolved(data: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Prepared:
     """:func:`prepare` for a request whose ``mesh_id`` is already resolved (needs no store)."""
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import validate_request
 
     from .checks import check_fibre_rule, check_physics

@@ -4,7 +4,7 @@ Layout of ``data_dir``::
 
     jobs.sqlite3              job / mesh / sweep records, and each job's recent changes
     requests/<id>.json        the validated request of a job, canonical JSON
-    results/<id>.npz          the solution document (shared.document_files NPZ encoding)
+    results/<id>.npz          the solution document (shared.documents.document_files NPZ encoding)
     meshes/<id>.npz           uploaded mesh documents
     cancel/<id>               a cancel flag seen by local workers between load steps
     checkpoints/<id>.npz      the partial solution of a running job (resumed after a crash)

@@ -36,7 +36,7 @@ from typing import Any
 import anyio.to_thread
 from anyio import CapacityLimiter
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.limits import DEFAULT_LIMITS, LimitError, Limits
 
 from . import intake
@@ -65,7 +65,7 @@ def _check(data: dict[str, Any], limits: Limits) -> tuple[Any, ...]:
 
 def _warm() -> None:
     """Validate a one-element beam, so the first client request pays no imports or first calls."""
-    from shared.document_files import to_jsonable
+    from shared.documents.document_files import to_jsonable
     from shared.templates.beam import beam
 
     mesh = to_jsonable(beam(nx=1).to_dict())

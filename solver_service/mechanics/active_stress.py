@@ -16,7 +16,7 @@ model of the heartbeat) gives ``sigma(I4)`` and ``dsigma/dI4`` at the current fi
 **Transverse directions** (``beat.active.transverse_directions``, :func:`transverse_tensor`):
 ``sheet_and_normal`` (the default, above) puts η on both cross-fibre directions; ``sheet`` only
 on the sheet s, ``A = f⊗f + η s⊗s``. In this project's frames n is the wall normal and s the
-cross-fibre direction in the wall's plane (:mod:`shared.fibres`, the ``land-helix`` rule), so
+cross-fibre direction in the wall's plane (:mod:`shared.physiology.fibres`, the ``land-helix`` rule), so
 ``sheet`` is the in-plane cross-fibre active stress found in biaxial tests of active
 myocardium (Lin & Yin 1998, J Biomech Eng 120:504–517), with no active stress through the wall,
 which would oppose its thickening (docs/regional.md "On the human LV beat"). A stays

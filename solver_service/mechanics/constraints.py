@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.errors import DocumentError
-from shared.mesh_document import LABEL_CODE, MeshDocument
-from shared.topology import FACE_LOCAL_NODES
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE, MeshDocument
+from shared.numerics.topology import FACE_LOCAL_NODES
 
 from .valve_rings import (
     MultiPointConstraints,

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from shared.cavity import CavityPlan, cavity_plan
+from shared.numerics.cavity import CavityPlan, cavity_plan
 
 from ..fem.cavity_kernel import cavity_volume
 
@@ -62,7 +62,7 @@ class FEBody:
 
     ``problem`` must have one :class:`~.problem.PressureLoad` per cavity, named ``loads[k]``
     (its ``value`` is unused: the pressure comes from ``P``); ``plans[k]`` the
-    :class:`~shared.cavity.CavityPlan` of the cavity's face set (the same volume definition,
+    :class:`~shared.numerics.cavity.CavityPlan` of the cavity's face set (the same volume definition,
     lids included, as the reported volumes, physiology.md §5.1).
     """
 

@@ -4,7 +4,7 @@ Rules:
 
 * ``uniform``: the same orthonormal frame everywhere (Land Problem 1: f = x, s = y, n = z).
 * ``nodal``: nodal frames stored in the mesh document (``node_fields["fibre_frame"]``, from
-  :mod:`shared.fibres`), log-Euclidean interpolated to the points (Jafari 2019).
+  :mod:`shared.physiology.fibres`), log-Euclidean interpolated to the points (Jafari 2019).
 * ``land-helix``: the Land 2015 Problem 3 rule as the peer builds it
   (``../shared/docs/verification-benchmarks.md`` §2 Problem 3, steps 1–5): each reference
   point lies on the ellipsoid r_s(t) = rs_endo + (rs_epi − rs_endo) t, r_l(t) likewise; t is
@@ -88,13 +88,14 @@ def nodal_frames(mesh, xi: NDArray[np.float64], field: str = "fibre_frame", axis
     """Frames (E, q, 3, 3) at reference xi (q, 3) of every element, from the mesh's nodal frames.
 
     Log-Euclidean interpolation of ``mesh.node_fields[field]`` (N, 3, 3) with the trilinear
-    corner weights (:func:`shared.frame_interpolation.interpolate_frames`; ``axis`` chooses the sign
-    alignment; default: the axis recorded in the mesh metadata by shared.fibres.with_frames).
-    Raises :class:`~shared.errors.DocumentError` at ``fibres.field`` if the mesh has no such
+    corner weights (:func:`shared.physiology.frame_interpolation.interpolate_frames`; ``axis``
+    chooses the sign
+    alignment; default: the axis recorded in the mesh metadata by shared.physiology.fibres.with_frames).
+    Raises :class:`~shared.documents.errors.DocumentError` at ``fibres.field`` if the mesh has no such
     field or it is not a field of frames.
     """
-    from shared.fibres import recorded_axis
-    from shared.frame_interpolation import interpolate_frames
+    from shared.physiology.fibres import recorded_axis
+    from shared.physiology.frame_interpolation import interpolate_frames
 
     axis = recorded_axis(mesh) if axis is None else axis
     return interpolate_frames(_nodal(mesh, field), mesh.elements, xi, axis)
@@ -102,21 +103,21 @@ def nodal_frames(mesh, xi: NDArray[np.float64], field: str = "fibre_frame", axis
 
 def nodal_frames_at(mesh, elements, xi, field: str = "fibre_frame", axis=None) -> NDArray[np.float64]:
     """Frames (k, 3, 3) at one reference point per entry: ``elements`` (k,), ``xi`` (k, 3)."""
-    from shared.fibres import recorded_axis
-    from shared.frame_interpolation import interpolate_frames_at
+    from shared.physiology.fibres import recorded_axis
+    from shared.physiology.frame_interpolation import interpolate_frames_at
 
     axis = recorded_axis(mesh) if axis is None else axis
     return interpolate_frames_at(_nodal(mesh, field), mesh.elements, elements, xi, axis)
 
 
 def _nodal(mesh, field: str) -> NDArray[np.float64]:
-    from shared.errors import DocumentError
-    from shared.fibres import check_frames
+    from shared.documents.errors import DocumentError
+    from shared.physiology.fibres import check_frames
 
     if field not in mesh.node_fields:
         raise DocumentError(
             "fibres.field",
             f"the mesh has no node field {field!r} (known: {sorted(mesh.node_fields)}); generate one with "
-            "shared.fibres (e.g. hermite-heart fibres) or choose another fibre rule",
+            "shared.physiology.fibres (e.g. hermite-heart fibres) or choose another fibre rule",
         )
     return check_frames(mesh.node_fields[field], f"mesh.node_fields.{field}")

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.topology import FACE_AXES, FACE_NORMAL_SIGN
+from shared.numerics.topology import FACE_AXES, FACE_NORMAL_SIGN
 
 from ..fem.dofmap import U_DOFS, DofMap
 from ..fem.faces import FaceGroup, face_groups

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.errors import DocumentError
-from shared.geometry import at_points
-from shared.mesh_document import MeshDocument
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import MeshDocument
+from shared.numerics.geometry import at_points
 
 from .materials import Material
 

@@ -1,7 +1,7 @@
 """The fixed parts of a simulation built from its request: mesh, FE space, materials, fibres, loads.
 
 :func:`build` is shared by every protocol (:mod:`solver_service.protocols`) and by unloading: it
-checks the request against its mesh (raising :class:`~shared.errors.DocumentError` with the field
+checks the request against its mesh (raising :class:`~shared.documents.errors.DocumentError` with the field
 path) and returns a :class:`Setup` whose :class:`~.problem.Problem` the protocols drive. It sits
 below the protocols so that they and the dispatcher :mod:`solver_service.simulate` import it
 without importing each other.
@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.errors import DocumentError
-from shared.geometry import at_points
-from shared.mesh_document import MeshDocument
-from shared.segments import lv_axis
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.geometry import at_points
+from shared.physiology.segments import lv_axis
 
 from ..fem.dofmap import build_dofmap
 from ..fem.faces import face_groups

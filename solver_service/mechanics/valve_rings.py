@@ -37,8 +37,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.errors import DocumentError
-from shared.mesh_document import LABEL_CODE, MeshDocument
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE, MeshDocument
 
 VALVE_MOTIONS = ("rigid", "in_plane", "fixed")
 #: positions closer to a line than this fraction of the ring's size make the plane undefined

@@ -39,9 +39,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument, check_resume
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument, check_resume
 
 from ..mechanics.linear_solver import LinearSolver
 from .beat_end import end_of_beat, finish

@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from shared.cavity import volume
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
+from shared.numerics.cavity import volume
 
 from ..circulation import r1
 from .beat_model import BeatModel

@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 
 from ..circulation import r1
 from ..circulation.metrics import MMHG_TO_KPA, chamber_metrics

@@ -16,9 +16,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.cavity import cavity_plan
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.cavity import cavity_plan
 
 from ..circulation.parameters import R1Parameters
 from ..fem.faces import face_groups

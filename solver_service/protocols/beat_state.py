@@ -4,7 +4,7 @@
 cavity pressures, the 0D circulation, the Lumens history, the predictor's earlier states, the
 step-size state, each chamber's phase, the current beat's counters) and the record so far
 (series, sampled states, per-beat metrics). The fields marked ``resume`` are the ``beat.resume``
-block of a stopped run (shared/solution_document.py): :func:`resume_block` writes them and
+block of a stopped run (shared/documents/solution_document.py): :func:`resume_block` writes them and
 :func:`resumed_state` reads them back by the same field list, so that the two cannot drift
 apart; the record is the document's own fields (series, states, ``beat.beats``).
 
@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.errors import DocumentError
-from shared.solution_document import RESUME_VERSION, SolutionDocument
+from shared.documents.errors import DocumentError
+from shared.documents.solution_document import RESUME_VERSION, SolutionDocument
 
 from ..circulation import r1
 from ..mechanics import lumens as lm

@@ -20,8 +20,8 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 
 from ..circulation.metrics import MMHG_TO_KPA
 from ..fem.kinematics import deformation_gradient

@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from shared.cavity import cavity_volume
-from shared.errors import DocumentError
-from shared.geometry import at_points
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
+from shared.numerics.cavity import cavity_volume
+from shared.numerics.geometry import at_points
 
 from ..fem.space import trilinear_basis
 from ..mechanics import load_stepping

@@ -269,7 +269,6 @@ def effects(healthy: dict[str, float], infarct: dict[str, float]) -> dict[str, f
     }
 
 
-
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -381,8 +380,8 @@ def calibrate_reproduction(opts, target: str = "paper", rounds: int = 2, law: st
     (``DIR/uncalibrated/``, ``DIR/round1/``, …) and returns the summary dict. An FE run whose
     folder already holds a finished reproduction with the same options is not run again.
     """
-    from shared import document_files
-    from shared.solution_document import SolutionDocument
+    from shared.documents import document_files
+    from shared.documents.solution_document import SolutionDocument
 
     from . import jafari2019
     from .calibration_report import calibration_md

@@ -295,8 +295,8 @@ def envelope_reproduction(
     import json
     import time
 
-    from shared import document_files
-    from shared.solution_document import SolutionDocument
+    from shared.documents import document_files
+    from shared.documents.solution_document import SolutionDocument
 
     from . import jafari2019
     from .calibrate import _table_row, fe_surrogate

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.errors import DocumentError
-from shared.geometry import element_volumes
-from shared.mesh_document import MeshDocument
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import MeshDocument
+from shared.numerics.geometry import element_volumes
 
 TARGET_FRACTION = 0.15  # of the LV wall volume (Jafari 2019, physiology.md §2.6)
 

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from shared import document_files
-from shared.errors import DocumentError
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import MeshDocument
 from shared.templates import resolution as template_resolution
 
 from . import report, report_figures, validation_report
@@ -372,7 +372,7 @@ def _unloading_check(mesh: MeshDocument, request: dict) -> dict:
     Runs in the main process while the case workers beat; the Klotz V0 of the healthy beat's
     own ED point is added once it has run.
     """
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
 
     from ..protocols.beat import _prerun, circulation_parameters
     from ..unloading.unload import unloading_check

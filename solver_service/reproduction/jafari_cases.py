@@ -15,8 +15,8 @@ from multiprocessing.managers import SyncManager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
 
 from . import report
 from .protocol import INFARCT_SET, jafari_request
@@ -51,7 +51,7 @@ def run_case(
     ``events`` (a queue, or anything with ``put``) gets ``(case, progress event)``: every
     accepted time step, and Newton iterations at most every 0.5 s.
     """
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
 
     from ..mechanics.linear_solver import LinearSolver  # noqa: F401  (imports numba kernels early)
     from ..simulate import run_simulation
@@ -106,7 +106,7 @@ def run_cases(
     """Healthy and infarct on ``mesh`` in parallel; (results, solution documents, the value of
     ``while_running()``, called in this process while the workers run)."""
     deadline = None if limit_min is None else time.time() + 60.0 * limit_min
-    from shared.solution_document import SolutionDocument
+    from shared.documents.solution_document import SolutionDocument
 
     common: dict[str, Any] = {
         "beats": beats,

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.geometry import at_points
-from shared.mesh_document import MeshDocument
-from shared.topology import face_xi
+from shared.documents.mesh_document import MeshDocument
+from shared.numerics.geometry import at_points
+from shared.numerics.topology import face_xi
 
 SAMPLES = 13
 RV_BASAL_BELOW_MM = 10.0

@@ -1,7 +1,7 @@
 """The Jafari 2019 heartbeat request for a mesh with cavities ``lv`` (and ``rv``, ``la``, ``ra``).
 
 :func:`jafari_request` is the reproduction's entry to the one beat-request builder
-(:func:`shared.beat_request.build_beat_request`, whose docstring gives the physics: the paper's
+(:func:`shared.documents.beat_request.build_beat_request`, whose docstring gives the physics: the paper's
 reduced Holzapfel–Ogden, stiffer and earlier atria, Lumens active stress with the infarct's
 contractility scaled, nodal template fibres, the valve plane fixed by its face trace, R1 with the
 FE heart's overrides). The defaults are :mod:`shared.physiology.defaults`'; the names below
@@ -16,10 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from shared import fibres
-from shared.beat_request import VALVE_PLANE_FACE_SETS, BeatChoices, build_beat_request, valve_plane_face_set
-from shared.mesh_document import MeshDocument
-from shared.physiology import defaults
+from shared.documents.beat_request import (
+    VALVE_PLANE_FACE_SETS,
+    BeatChoices,
+    build_beat_request,
+    valve_plane_face_set,
+)
+from shared.documents.mesh_document import MeshDocument
+from shared.physiology import defaults, fibres
 
 from ..circulation.parameters import R1Parameters
 
@@ -70,7 +74,8 @@ def jafari_request(
     circulation: dict[str, Any] | None = None,
     label: str = "",
 ) -> dict[str, Any]:
-    """A validated ``protocol: beat`` request mapping: :func:`shared.beat_request.build_beat_request`.
+    """A validated ``protocol: beat`` request mapping:
+    :func:`shared.documents.beat_request.build_beat_request`.
 
     The reproduction's entry to the one builder: its metadata (``reproduction``, ``case``) and
     its own defaults (7 beats, ``fit: none``); every physiological default is

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from shared.geometry import at_points
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
+from shared.numerics.geometry import at_points
 
 from .metrics import MaterialPoint, _face_samples, _pick, material_points
 

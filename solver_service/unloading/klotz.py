@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 
 AN = 27.78  # mmHg
 BN = 2.76

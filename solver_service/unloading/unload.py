@@ -46,14 +46,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from shared import fibres
-from shared.beat_request import valve_plane_face_set
-from shared.cavity import cavity_plan, volume
-from shared.errors import DocumentError
-from shared.geometry import element_volumes
-from shared.mesh_document import MeshDocument
+from shared.documents.beat_request import valve_plane_face_set
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.simulation_request import FORMAT, SimulationRequest
+from shared.numerics.cavity import cavity_plan, volume
+from shared.numerics.geometry import element_volumes
+from shared.physiology import fibres
 from shared.physiology.defaults import HO_JAFARI
-from shared.simulation_request import FORMAT, SimulationRequest
 
 from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import load_stepping
@@ -93,7 +93,7 @@ def passive_model(
     materials: dict | None = None,
 ) -> PassiveModel:
     """Assemble the passive model (HO of Jafari 2019, mixed, nodal fibres, ``fixed_face_set`` fixed;
-    default the mesh's valve plane, :func:`shared.beat_request.valve_plane_face_set`)."""
+    default the mesh's valve plane, :func:`shared.documents.beat_request.valve_plane_face_set`)."""
     from ..simulate import build
 
     if fixed_face_set is None:
@@ -144,7 +144,7 @@ def passive_model(
 
 
 def cavity_volumes_ml(mesh: MeshDocument, parameters=None) -> dict[str, float]:
-    """Cavity volumes (mL) of ``mesh`` (at ``parameters``), lids included (shared.cavity)."""
+    """Cavity volumes (mL) of ``mesh`` (at ``parameters``), lids included (shared.numerics.cavity)."""
     X = mesh.element_values(parameters)
     return {
         c: volume(cavity_plan(mesh.elements, mesh.face_sets[f]), X) / ML for c, f in mesh.cavities.items()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from shared.modelling.surface_fit import fit_to_surfaces
 from shared.subdivision.derive import derive
 from shared.templates import template_control_mesh

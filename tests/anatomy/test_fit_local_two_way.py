@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from shared.modelling.surface_fit import LOCAL_SLACK, fit_to_surfaces
 from shared.modelling.surface_projection import project_to_mesh
 from shared.modelling.surface_target import face_grid_points

@@ -8,11 +8,11 @@ import time
 import numpy as np
 import pytest
 
-from shared.cavity import cavity_volume
-from shared.errors import DocumentError
-from shared.fibres import with_template_fibres
-from shared.mesh_summary import mesh_summary
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_summary import mesh_summary
 from shared.modelling.surface_target import surface_distances
+from shared.numerics.cavity import cavity_volume
+from shared.physiology.fibres import with_template_fibres
 from shared.subdivision.derive import derive
 from shared.templates import biventricular_control
 from shared.templates.anatomical import anatomical, anatomical_control

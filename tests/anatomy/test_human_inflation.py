@@ -23,7 +23,7 @@ _SPEC.loader.exec_module(example)
 
 @pytest.mark.benchmark
 def test_human_biventricular_inflation_with_valve_plane_converges():
-    from shared.fibres import with_template_fibres
+    from shared.physiology.fibres import with_template_fibres
     from shared.templates.anatomical import anatomical
     from solver_service.simulate import run_simulation
 

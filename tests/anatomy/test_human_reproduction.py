@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates.anatomical import anatomical
 from solver_service.cli import main
 from solver_service.reproduction import jafari2019

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import document_files
-from shared.errors import DocumentError
+from shared.documents import document_files
+from shared.documents.errors import DocumentError
 from shared.modelling.surface_target import SurfaceTarget, face_grid_points, surface_distances
 from shared.templates import sphere_shell
 

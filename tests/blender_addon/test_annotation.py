@@ -50,13 +50,15 @@ def test_annotate_draws_header_colour_bar_ticks_and_pv(core):
     assert (p1 - p0, q1 - q0) == (240, 320) and np.all(img[p0:p1, q0:q1, :3] == 0.25)  # scaled 4:3
     b0, b1, d0, d1 = out.colourbar_box
     want = fields.colour_map(np.linspace(-20, 20, d1 - d0), -20, 20)
-    np.testing.assert_allclose(img[b0 + 1 : b1 - 1, d0 + 1 : d1 - 1], np.broadcast_to(
-        want[1:-1], (b1 - b0 - 2, d1 - d0 - 2, 4)))
+    np.testing.assert_allclose(
+        img[b0 + 1 : b1 - 1, d0 + 1 : d1 - 1], np.broadcast_to(want[1:-1], (b1 - b0 - 2, d1 - d0 - 2, 4))
+    )
     dark = img[..., :3].max(axis=-1) == 0.0
     for text, x, y, s in out.texts:
         mask = font.text_mask(text, s)
-        np.testing.assert_array_equal(dark[round(y) : round(y) + mask.shape[0],
-                                           round(x) : round(x) + mask.shape[1]], mask, err_msg=text)
+        np.testing.assert_array_equal(
+            dark[round(y) : round(y) + mask.shape[0], round(x) : round(x) + mask.shape[1]], mask, err_msg=text
+        )
     # the 0 tick sits under the colour bar's middle
     x0 = next(x for t, x, _, s in out.texts if t == "0")
     assert abs(x0 + font.text_width("0", 1) / 2 - (d0 + d1) / 2) <= 1

@@ -3,7 +3,7 @@ LV valve events (ED at the mitral closure, AV opens, ES at the aortic closure, M
 
 The beat is the tiny infarcted LV of tests/regional (one 0.8 s beat of the 4x2x1 human LV, ~8 s);
 the expected event times are read from the solution's valve series here, independently of
-shared.cycle_events."""
+shared.physiology.cycle_events."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "regional"))
 def beat():
     from regional_beats import tiny_infarct_request  # tests/regional/regional_beats.py
 
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import run_simulation
 
     req = SimulationRequest.from_dict(tiny_infarct_request())
@@ -42,8 +42,8 @@ def _flips(sol, valve, opening):
 
 def test_shape_keys_by_time_and_valve_markers(addon, beat):
     from hermite_heart import beat_playback, display
-    from hermite_heart.shared.mesh_document import MeshDocument
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.mesh_document import MeshDocument
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
 
     mesh, sol = beat
     doc = MeshDocument.from_dict(mesh.to_dict())  # the add-on's own copy of shared
@@ -78,14 +78,14 @@ def test_shape_keys_by_time_and_valve_markers(addon, beat):
 
 
 def test_strains_relative_to_ed_on_the_surface(addon, beat):
-    # independently of the add-on's samplers: J from shared.geometry at each vertex's (element, ξ)
+    # independently of the add-on's samplers: J from shared.numerics.geometry at each vertex's (element, ξ)
     from hermite_heart import beat_playback, display
-    from hermite_heart.shared.mesh_document import MeshDocument
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.mesh_document import MeshDocument
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
 
-    from shared.geometry import at_points
-    from shared.segments import lv_axis
-    from shared.strain import cardiac_frames, thickening, transmural_coordinates
+    from shared.numerics.geometry import at_points
+    from shared.physiology.segments import lv_axis
+    from shared.physiology.strain import cardiac_frames, thickening, transmural_coordinates
 
     mesh, sol = beat
     doc = MeshDocument.from_dict(mesh.to_dict())
@@ -105,8 +105,10 @@ def test_strains_relative_to_ed_on_the_surface(addon, beat):
     axis = lv_axis(mesh, bs.states[i_ed]).axis
     R = cardiac_frames(J_ed[ok][:, None], transmural_coordinates(mesh)[el[ok]], axis)[:, 0]
     F = J_es[ok] @ np.linalg.inv(J_ed[ok])
-    want = {"circumferential_strain": 100 * (np.linalg.norm(F @ R[..., 0:1], axis=(1, 2)) - 1),
-            "wall_thickening": 100 * thickening(F, R[..., 2])}
+    want = {
+        "circumferential_strain": 100 * (np.linalg.norm(F @ R[..., 0:1], axis=(1, 2)) - 1),
+        "wall_thickening": 100 * thickening(F, R[..., 2]),
+    }
     for name, w in want.items():
         got = np.empty(el.size, dtype=np.float32)
         preview.data.attributes[f"hermite_field:{name}:{i_es:04d}"].data.foreach_get("value", got)
@@ -120,11 +122,11 @@ def test_strains_relative_to_ed_on_the_surface(addon, beat):
 
 def test_region_overlays(addon, beat):
     from hermite_heart import beat_playback, display
-    from hermite_heart.shared.mesh_document import MeshDocument
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.mesh_document import MeshDocument
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
 
-    from shared.geometry import at_points
-    from shared.segments import aha_segments, lv_axis
+    from shared.numerics.geometry import at_points
+    from shared.physiology.segments import aha_segments, lv_axis
 
     mesh, sol = beat
     doc = MeshDocument.from_dict(mesh.to_dict())
@@ -143,8 +145,8 @@ def test_region_overlays(addon, beat):
     zone = attr("infarct_zone")
     infarct = mesh.element_sets["infarct"]
     # the outline (3): the vertices shared by a polygon on the infarct and one off it
-    from shared.tessellation import tessellate
-    from shared.topology import exterior_faces
+    from shared.numerics.tessellation import tessellate
+    from shared.numerics.topology import exterior_faces
 
     tess = tessellate(mesh.element_values(), mesh.elements, resolution=3)
     assert np.array_equal(tess.element, el)  # the preview's own vertices
@@ -163,8 +165,10 @@ def test_region_overlays(addon, beat):
 
     rgba = fields.colours("infarct_zone", zone.astype(float), 0.0, 3.0)
     assert np.all(rgba[edge, :3] == 0.0) and np.all(rgba[zone == 2, :3].max(axis=1) > 0.3)
-    assert np.array_equal(fields.colours("aha_segment", zone.astype(float), 0.0, 3.0),
-                          fields.colour_map(zone.astype(float), 0.0, 3.0))
+    assert np.array_equal(
+        fields.colours("aha_segment", zone.astype(float), 0.0, 3.0),
+        fields.colour_map(zone.astype(float), 0.0, 3.0),
+    )
     seg = attr("aha_segment", 5)
     pts = at_points(mesh.element_values(), el, xi.reshape(-1, 3).astype(np.float64))[0]
     assert np.array_equal(seg, aha_segments(pts, lv_axis(mesh)))  # every vertex of this LV is LV

@@ -86,8 +86,8 @@ def _solution(preview):
 
 def test_shape_keys_hold_the_solver_states_at_their_times(beat_scene):
     from hermite_heart import display
-    from hermite_heart.shared.solution_document import SolutionDocument
-    from hermite_heart.shared.tessellation import tessellate
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
+    from hermite_heart.shared.numerics.tessellation import tessellate
 
     preview = _open(beat_scene)
     meta = preview["hermite_beat"]
@@ -106,8 +106,8 @@ def test_shape_keys_hold_the_solver_states_at_their_times(beat_scene):
 def test_field_colour_at_a_frame_is_the_fibre_strain_of_the_solution(beat_scene):
     from hermite_heart import beat_playback, display, fields
     from hermite_heart.request_builder import with_beat_fibres
-    from hermite_heart.shared.solution_document import SolutionDocument
-    from hermite_heart.shared.tessellation import tessellate
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
+    from hermite_heart.shared.numerics.tessellation import tessellate
 
     preview = _open(beat_scene)
     meta = preview["hermite_beat"]
@@ -135,7 +135,7 @@ def test_field_colour_at_a_frame_is_the_fibre_strain_of_the_solution(beat_scene)
 def _polynomial_through_gauss_points(values, order, element, xi):
     """Each element's tensor polynomial of degree order − 1 through its Gauss values (..., E, q) at
     (element, xi): monomial coefficients by a Vandermonde solve, not the add-on's Lagrange form."""
-    from hermite_heart.shared.quadrature import gauss_tensor
+    from hermite_heart.shared.numerics.quadrature import gauss_tensor
 
     def monomials(x):
         p = [np.asarray(x)[:, d, None] ** np.arange(order) for d in range(3)]
@@ -150,8 +150,8 @@ def _polynomial_through_gauss_points(values, order, element, xi):
 @pytest.mark.parametrize("field", ["active_tension", "fibre_stress"])
 def test_field_colour_at_a_frame_is_the_solvers_active_tension_and_fibre_stress(beat_scene, field):
     from hermite_heart import beat_playback, display, fields
-    from hermite_heart.shared.quadrature import gauss_tensor
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
+    from hermite_heart.shared.numerics.quadrature import gauss_tensor
 
     preview = _open(beat_scene)
     meta = preview["hermite_beat"]
@@ -193,7 +193,7 @@ def test_field_colour_at_a_frame_is_the_solvers_active_tension_and_fibre_stress(
 
 def test_the_client_reads_partial_results_and_the_cycle_table_through_the_links(beat_scene):
     from hermite_heart import service_client
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
 
     preview = _open(beat_scene)
     url, job = _JOB["url"], _JOB["id"]

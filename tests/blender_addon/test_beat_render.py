@@ -33,7 +33,7 @@ MMHG = 0.133322  # kPa per mmHg, independently of the add-on's constant
 def beat():
     from regional_beats import tiny_infarct_request  # tests/regional/regional_beats.py
 
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import run_simulation
 
     req = SimulationRequest.from_dict(tiny_infarct_request())
@@ -44,16 +44,17 @@ def beat():
 
 def _loaded(beat, field="circumferential_strain", size=(320, 240)):
     from hermite_heart import beat_playback, display, scene_setup
-    from hermite_heart.shared.mesh_document import MeshDocument
-    from hermite_heart.shared.solution_document import SolutionDocument
+    from hermite_heart.shared.documents.mesh_document import MeshDocument
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
 
     mesh, sol = beat
     doc = MeshDocument.from_dict(mesh.to_dict())
     preview = display.preview_object(doc, "heart.preview", resolution=3)
     scene = bpy.context.scene
     scene_setup.frame_heart(scene, [preview])
-    bs = beat_playback.load_beat(bpy.context, preview, doc, SolutionDocument.from_dict(sol.to_dict()),
-                                 speed=0.25, field=field)
+    bs = beat_playback.load_beat(
+        bpy.context, preview, doc, SolutionDocument.from_dict(sol.to_dict()), speed=0.25, field=field
+    )
     scene.render.resolution_x, scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     scene.world.color = (1.0, 1.0, 1.0)
@@ -88,8 +89,9 @@ def test_a_rendered_frame_carries_legend_unit_time_and_phase(addon, beat, tmp_pa
     es = next(m for m in scene.timeline_markers if m.name == "ES · AV closes")
     ann = beat_render.render_frame(scene, preview, es.frame, tmp_path / "es.png")
     meta = preview["hermite_beat"]
-    t = float(np.interp((es.frame - meta["frame_start"]) / meta["frame_step"], np.arange(bs.times.size),
-                        bs.times))
+    t = float(
+        np.interp((es.frame - meta["frame_start"]) / meta["frame_step"], np.arange(bs.times.size), bs.times)
+    )
     lo, hi = meta["ranges"]["circumferential_strain"]
     strings = ann.strings()
     assert strings[0] == f"t = {t:.3f} s   isovolumic relaxation, end-systole   beat {bs.beat + 1}"
@@ -235,5 +237,6 @@ def test_the_regional_table_is_the_cli_analysis_and_the_panel_shows_it(addon, be
         f"{r['work_kpa']:.2f}",
     ]
     # without fibres (a mesh with no nodal frames) the fibre and work columns show a dash
-    assert regional_panel.table_lines([{k: v for k, v in r.items() if k not in ("fibre", "work_kpa")}]
-                                      )[0][4:] == ("-", "-")
+    assert regional_panel.table_lines([{k: v for k, v in r.items() if k not in ("fibre", "work_kpa")}])[0][
+        4:
+    ] == ("-", "-")

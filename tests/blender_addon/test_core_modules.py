@@ -12,9 +12,9 @@ import zlib
 import numpy as np
 import pytest
 
-from shared.geometry import at_points
+from shared.numerics.geometry import at_points
+from shared.numerics.tessellation import tessellate
 from shared.templates import beam, lv_ellipsoid
-from shared.tessellation import tessellate
 
 
 def _mod(core, name):
@@ -95,15 +95,15 @@ def test_nice_ticks_cover_the_range(core):
 
 def test_request_builder_makes_a_valid_land_problem_2_request(core):
     rb = _mod(core, "request_builder")
-    from shared.errors import DocumentError as SharedError
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.errors import DocumentError as SharedError
+    from shared.documents.simulation_request import SimulationRequest
 
     doc = lv_ellipsoid(4, 2, 1)
     req = SimulationRequest.from_dict(rb.passive_inflation(doc, 10.0, 5))
     assert req.loads[0]["face_set"] == "endocardium" and req.loads[0]["value"] == 10.0
     assert req.constraints[0]["face_set"] == "base"
     assert req.materials[0]["parameters"] == {"C": 10.0, "bf": 1.0, "bt": 1.0, "bfs": 1.0}
-    err = _mod(core, "shared.errors").DocumentError
+    err = _mod(core, "shared.documents.errors").DocumentError
     with pytest.raises(err, match="face set 'valve' to fix is missing"):
         rb.passive_inflation(doc, 1.0, 2, fixed_face_set="valve")
     assert err is not SharedError  # the add-on carries its own copy of shared/

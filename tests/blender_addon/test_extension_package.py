@@ -23,7 +23,7 @@ def test_zip_holds_the_addon_and_shared(built_zip):
         "__init__.py",
         "mesh_bridge.py",
         "shared/__init__.py",
-        "shared/tessellation.py",
+        "shared/numerics/tessellation.py",
         "shared/templates/lv_ellipsoid.py",
     } <= names
     assert not any("__pycache__" in n for n in names)
@@ -61,7 +61,7 @@ def test_zip_installs_and_enables_as_extension(addon, built_zip, tmp_path):
         )
         assert result == {"FINISHED"}
         assert module in bpy.context.preferences.addons
-        assert (tmp_path / build_extension.PACKAGE / "shared" / "mesh_document.py").is_file()
+        assert (tmp_path / build_extension.PACKAGE / "shared" / "documents" / "mesh_document.py").is_file()
         assert sys.modules[module].preferences.HEART_AP_preferences.bl_idname == module
         assert bpy.ops.heart.new_template(template="beam") == {"FINISHED"}
         assert bpy.context.active_object.get("hermite_kind") == "control"

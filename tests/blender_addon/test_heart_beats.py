@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 from test_service_e2e import _free_port
 
-from shared import document_files
-from shared.mesh_document import LABEL_CODE, MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import LABEL_CODE, MeshDocument
+from shared.documents.simulation_request import SimulationRequest
 from shared.physiology import defaults
-from shared.simulation_request import SimulationRequest
 from shared.templates.resolution import ELEMENT_COUNTS
 
 bpy = pytest.importorskip("bpy")
@@ -236,7 +236,7 @@ def test_the_four_chamber_heart_beats_on_the_panel_defaults(addon, service):
     from hermite_heart import document_blob, sim_operators
     from hermite_heart.beat_playback import BEAT_PROP
 
-    from shared.solution_document import SolutionDocument
+    from shared.documents.solution_document import SolutionDocument
 
     cage = _heart("four-chamber")
     prefs = bpy.context.preferences.addons[addon.__name__].preferences

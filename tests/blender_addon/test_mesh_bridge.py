@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
 from shared.templates import lv_ellipsoid
 
 bpy = pytest.importorskip("bpy")
@@ -86,7 +86,7 @@ def test_selection_becomes_sets(addon, lv_object):
 def test_deleted_vertex_is_refused_by_name(addon, lv_object):
     import bmesh
     from hermite_heart import mesh_bridge
-    from hermite_heart.shared.errors import DocumentError
+    from hermite_heart.shared.documents.errors import DocumentError
 
     _, obj = lv_object
     bm = bmesh.new()

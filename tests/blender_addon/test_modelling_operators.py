@@ -65,7 +65,7 @@ def test_extruding_the_base_ring_with_blenders_extrude_adds_a_ring_of_hexes(addo
     bpy.ops.mesh.extrude_region_move(TRANSFORM_OT_translate={"value": (0.0, 0.0, 3.0)})
     # Export now refuses: the vertex count changed; the message says what to do.
     from hermite_heart import mesh_bridge
-    from hermite_heart.shared.errors import DocumentError
+    from hermite_heart.shared.documents.errors import DocumentError
 
     bpy.ops.object.mode_set(mode="OBJECT")
     with pytest.raises(DocumentError, match="Update Hexes"):

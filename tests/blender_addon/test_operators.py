@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
 from shared.subdivision.control_mesh import ControlMesh
 from shared.subdivision.derive import derive
 from shared.templates import template_control_mesh

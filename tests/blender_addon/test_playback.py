@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.mesh_document import LABEL_CODE
+from shared.documents.mesh_document import LABEL_CODE
 from shared.templates import lv_ellipsoid
 
 bpy = pytest.importorskip("bpy")

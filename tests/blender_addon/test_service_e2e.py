@@ -3,7 +3,7 @@
 The headless script runs as its own process (``python tools/headless.py ...``, the bpy-wheel
 path), submits a passive inflation and saves a .blend; the test reopens it and checks that each
 shape key holds the solver's state at its frame, evaluated independently of the add-on's
-sampler (``shared.tessellation``), to float32 precision.
+sampler (``shared.numerics.tessellation``), to float32 precision.
 """
 
 from __future__ import annotations
@@ -95,8 +95,8 @@ def _evaluated(obj, frame):
 
 def test_headless_script_runs_the_whole_path(addon, service, tmp_path):
     from hermite_heart import display, document_blob
-    from hermite_heart.shared.solution_document import SolutionDocument
-    from hermite_heart.shared.tessellation import tessellate
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
+    from hermite_heart.shared.numerics.tessellation import tessellate
 
     blend = tmp_path / "lv.blend"
     _headless("template", "lv-ellipsoid", "--out", str(blend), *(f"--{k}={v}" for k, v in MESH.items()))
@@ -119,8 +119,8 @@ def test_headless_script_runs_the_whole_path(addon, service, tmp_path):
     _headless("export", str(tmp_path / "beat.blend"), "--out", str(doc_path))
     derived_path = tmp_path / "derived.npz"
     _headless("export", str(tmp_path / "beat.blend"), "--derived", "--out", str(derived_path))
-    from shared import document_files
-    from shared.mesh_document import MeshDocument
+    from shared.documents import document_files
+    from shared.documents.mesh_document import MeshDocument
     from shared.subdivision.control_mesh import ControlMesh
 
     ControlMesh.from_dict(document_files.load(doc_path))

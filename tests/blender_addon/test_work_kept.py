@@ -3,7 +3,7 @@ process pool and the real solver; ``tests/service/service_process.py``):
 
 * a cancelled beat loads its converged part (the unfinished beat, marked stopped) and the shape
   key at its last frame holds the solver's last converged state (evaluated independently of the
-  add-on's sampler, with ``shared.tessellation``);
+  add-on's sampler, with ``shared.numerics.tessellation``);
 * Simulate on an object whose job still runs follows that job instead of submitting another;
 * after the service is killed and restarted mid-beat, the follower reports ``reconnecting``,
   then ``resuming`` (never ``failed``), and the blocking Simulate loads the finished beat.
@@ -76,8 +76,8 @@ def test_a_cancelled_beat_loads_its_converged_part_and_simulate_reattaches(addon
     import httpx
     from hermite_heart import display, document_blob
     from hermite_heart.service_client import ServiceClient
-    from hermite_heart.shared.solution_document import SolutionDocument
-    from hermite_heart.shared.tessellation import tessellate
+    from hermite_heart.shared.documents.solution_document import SolutionDocument
+    from hermite_heart.shared.numerics.tessellation import tessellate
     from hermite_heart.sim_operators import JOB_PROP
 
     svc = ServiceProcess(tmp_path / "data", workers=1).start()
@@ -130,8 +130,8 @@ def test_a_cancelled_beat_loads_its_converged_part_and_simulate_reattaches(addon
 
 def _kill_and_restart_mid_beat(svc, checkpoint_dir: Path, log: list) -> None:
     """Once a checkpoint of the time loop exists: SIGKILL the service, wait, start it again."""
-    from shared.document_files import loads_npz
-    from shared.solution_document import SolutionDocument
+    from shared.documents.document_files import loads_npz
+    from shared.documents.solution_document import SolutionDocument
 
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline:

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.circulation import R1Parameters, implicit_step, initial_state, run
 from solver_service.circulation.metrics import MMHG_TO_KPA, loop_summary
 from solver_service.circulation.r1 import COMPARTMENTS, VALVES, state_from_volumes

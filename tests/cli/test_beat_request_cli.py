@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from shared import document_files
-from shared.beat_request import BeatChoices, build_beat_request
-from shared.simulation_request import SimulationRequest
+from shared.documents import document_files
+from shared.documents.beat_request import BeatChoices, build_beat_request
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates import TEMPLATES
 from shared.templates.resolution import resolution_options
 from solver_service.cli import main

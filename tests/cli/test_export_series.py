@@ -4,7 +4,7 @@ import meshio
 import numpy as np
 from numpy.testing import assert_allclose
 
-from shared.mesh_document import LABEL_CODE
+from shared.documents.mesh_document import LABEL_CODE
 from shared.templates import beam
 from solver_service.export import export_series, sample_volume
 
@@ -54,7 +54,7 @@ def test_vtu_series_carries_fibres_and_the_fibre_strain_of_a_uniaxial_stretch(tm
     """A homogeneous stretch λ along x of a beam whose fibres run along x: E_ff = (λ² − 1)/2."""
     import meshio
 
-    from shared.fibres import with_frames
+    from shared.physiology.fibres import with_frames
     from shared.templates import beam
     from solver_service.export import export_series
 

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from shared import document_files
-from shared.solution_document import SolutionDocument
+from shared.documents import document_files
+from shared.documents.solution_document import SolutionDocument
 from solver_service.progress import RunProgress
 
 ROOT = Path(__file__).resolve().parents[2]

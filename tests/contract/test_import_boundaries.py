@@ -57,7 +57,12 @@ def test_circulation_imports_only_numpy_scipy_stdlib_and_shared_errors():
     for f in _files("solver_service/circulation"):
         for line, name, level in _imports(f):
             top = name.split(".")[0]
-            if level > 0 or top in STDLIB or top in {"numpy", "scipy", "numba"} or name == "shared.errors":
+            if (
+                level > 0
+                or top in STDLIB
+                or top in {"numpy", "scipy", "numba"}
+                or name == "shared.documents.errors"
+            ):
                 continue
             bad.append(f"{f.relative_to(ROOT)}:{line}: imports {name}")
     assert _files("solver_service/circulation"), "solver_service/circulation is missing"
@@ -295,7 +300,9 @@ def test_the_graph_sees_function_level_and_relative_imports(graph):
     beat = {t for _, t in graph["solver_service.protocols.beat_model"]}
     # mechanics.setup is imported in a function
     assert {"solver_service.mechanics.setup", "solver_service.circulation.parameters"} <= beat
-    assert "shared.simulation_request" in {t for _, t in graph["blender_addon.request_builder"]}  # vendored
+    assert "shared.documents.simulation_request" in {
+        t for _, t in graph["blender_addon.request_builder"]
+    }  # vendored
     circle = {"a": [(3, "b")], "b": [(5, "c")], "c": [(7, "a")], "d": [(1, "a")]}
     assert _cycles(circle) == [["a", "b", "c"]]
     assert _chain(circle, ["a", "b", "c"]) == "a:3 -> b:5 -> c:7 -> a"

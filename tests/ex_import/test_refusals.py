@@ -7,8 +7,8 @@ import re
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.ex_reader import import_ex
+from shared.documents.errors import DocumentError
+from shared.formats.ex_reader import import_ex
 
 CORNERS = np.array([[(c >> 0) & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], dtype=float)
 LAG = "l.Lagrange*l.Lagrange*l.Lagrange"
@@ -53,7 +53,7 @@ def test_the_base_snippet_is_valid_for_zinc_and_for_the_import(tmp_path):
     zinc = pytest.importorskip("cmlibs.zinc.context")
     from cmlibs.zinc.result import RESULT_OK
 
-    from shared.geometry import element_volumes
+    from shared.numerics.geometry import element_volumes
 
     path = tmp_path / "base.exf"
     path.write_text(base())

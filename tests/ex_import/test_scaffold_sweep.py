@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from ex_meshes import scaffold_text, zinc_region, zinc_volume
 
-from shared.errors import DocumentError
-from shared.ex_reader import import_ex
-from shared.geometry import jacobian_determinants
-from shared.quadrature import gauss_tensor
+from shared.documents.errors import DocumentError
+from shared.formats.ex_reader import import_ex
+from shared.numerics.geometry import jacobian_determinants
+from shared.numerics.quadrature import gauss_tensor
 
 REFUSED = {  # mesh type -> words of the refusal
     "meshtype_3d_boxnetwork1": "position is not exactly one node's value",

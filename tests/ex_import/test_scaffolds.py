@@ -1,14 +1,14 @@
 """EX import of real scaffoldmaker meshes (its heart scaffolds among them), generated inside the
 test, written by zinc and compared with zinc's own evaluation and integration
-(:mod:`shared.ex_reader`; ``../shared/docs/verification-benchmarks.md`` §5)."""
+(:mod:`shared.formats.ex_reader`; ``../shared/docs/verification-benchmarks.md`` §5)."""
 
 import numpy as np
 import pytest
 from ex_meshes import scaffold_text, zinc_region, zinc_volume
 
-from shared.ex_reader import import_ex
-from shared.geometry import at_points, jacobian_determinants
-from shared.quadrature import gauss_tensor
+from shared.formats.ex_reader import import_ex
+from shared.numerics.geometry import at_points, jacobian_determinants
+from shared.numerics.quadrature import gauss_tensor
 
 pytest.importorskip("cmlibs.zinc")
 
@@ -136,7 +136,7 @@ def test_an_imported_biventricular_scaffold_inflates_with_its_base_in_plane(tmp_
     converges, and every ring parameter's displacement stays in the ring's best-fit plane."""
     from dataclasses import replace
 
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import run_simulation
 
     text = scaffold_text(tmp_path, "meshtype_3d_heartventricles1", "MeshType_3d_heartventricles1", "Human 1")

@@ -6,9 +6,9 @@ compared with zinc's interpolation and its mesh integral."""
 import numpy as np
 import pytest
 
-from shared.ex_reader import import_ex
-from shared.geometry import at_points, element_volumes, jacobian_determinants
-from shared.quadrature import gauss_tensor
+from shared.formats.ex_reader import import_ex
+from shared.numerics.geometry import at_points, element_volumes, jacobian_determinants
+from shared.numerics.quadrature import gauss_tensor
 
 pytest.importorskip("cmlibs.zinc")
 
@@ -149,13 +149,13 @@ def test_hermite_serendipity_maps_exactly_into_the_tricubic_space(tmp_path, lagr
     """zinc's c.HermiteSerendipity (value and first derivatives per node, no cross derivatives) is
     NOT tricubic Hermite with zero cross derivatives (they differ by 5e-2 here), but its functions
     lie in the tricubic space: the import's corner cross derivatives (mixed differences, see
-    shared.ex_basis.tricubic_terms) reproduce zinc's field at random points of a random element."""
+    shared.formats.ex_basis.tricubic_terms) reproduce zinc's field at random points of a random element."""
     from cmlibs.zinc.context import Context
     from cmlibs.zinc.element import Element, Elementbasis
     from cmlibs.zinc.field import Field
     from cmlibs.zinc.node import Node
 
-    from shared.tricubic import tensor_basis
+    from shared.numerics.tricubic import tensor_basis
 
     context = Context("serendipity")
     region = context.getDefaultRegion()

@@ -16,14 +16,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from shared.modelling.hex_recovery import carry_sets, recover_hexes
 from shared.modelling.loop_cut import propagate_loop_cut, split_edges
+from shared.numerics.topology import FACE_LOCAL_NODES
 from shared.subdivision.classify import element_lines
 from shared.subdivision.derive import derive
 from shared.subdivision.orient import hex_centre_det
 from shared.templates import template_control_mesh
-from shared.topology import FACE_LOCAL_NODES
 
 CYCLE = [0, 1, 3, 2]
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_modelling_core import _ellipsoid_distance, _ellipsoid_mesh
 
-from shared import document_files
+from shared.documents import document_files
 from shared.modelling.surface_fit import surface_samples
 from shared.subdivision import ControlMesh
 from shared.subdivision.derive import derive

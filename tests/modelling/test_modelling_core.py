@@ -9,17 +9,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from shared.modelling.extrusion import extrude_surface, vertex_normals, wall_between
 from shared.modelling.hex_recovery import carry_sets, edges_of_polygons, extrusion_edges, recover_hexes
 from shared.modelling.surface_fit import fit_to_surface, fit_to_surfaces, surface_samples
 from shared.modelling.surface_projection import closest_on_triangles, project_to_mesh
+from shared.numerics.topology import FACE_LOCAL_NODES, exterior_faces
 from shared.subdivision.classify import element_lines
 from shared.subdivision.derive import derive
 from shared.subdivision.orient import hex_centre_det
 from shared.templates import control_meshes as cm
 from shared.templates import template_control_mesh
-from shared.topology import FACE_LOCAL_NODES, exterior_faces
 
 CYCLE = [0, 1, 3, 2]  # tensor (c00, c10, c01, c11) -> vertex cycle
 
@@ -170,7 +170,7 @@ def test_quad_sphere_extruded_into_two_layers_derives_with_good_jacobians():
     mesh, q = derive(wall)
     assert q.ok and float(np.min(q.min_scaled_jacobian)) >= 0.5
     # the wall volume is the shell between r = 10 and r = 12, up to the surface scheme's error
-    from shared.geometry import element_volumes
+    from shared.numerics.geometry import element_volumes
 
     vol = element_volumes(mesh.element_values()).sum()
     exact = 4 / 3 * np.pi * (12.0**3 - 10.0**3)
@@ -346,8 +346,8 @@ def test_edges_of_polygons_dedups():
 
 # ------------------------------------------------------------------ merged layers, regularisation
 def test_a_layer_grown_on_the_epicardium_is_merged_and_the_set_moves_outwards():
-    from shared.geometry import element_volumes
     from shared.modelling.extrusion import extrude_face_set
+    from shared.numerics.geometry import element_volumes
 
     c = template_control_mesh("lv-ellipsoid")
     e = extrude_face_set(c, "epicardium", 1.5, layers=2)
@@ -361,7 +361,7 @@ def test_a_layer_grown_on_the_epicardium_is_merged_and_the_set_moves_outwards():
     assert q.ok and float(np.min(q.min_scaled_jacobian)) > 0.4
     # A shell grown along the normals of a convex surface has a volume between (inner area) x t
     # and (outer area) x t (Steiner: V = ∫ t (1 + H t + K t²/3) dA with H, K > 0 here).
-    from shared.cavity import face_points_and_normals
+    from shared.numerics.cavity import face_points_and_normals
 
     def area(mesh):
         _, nda, w = face_points_and_normals(mesh.element_values(), mesh.face_sets["epicardium"])
@@ -404,9 +404,9 @@ def test_regularisation_improves_a_jittered_cage_and_keeps_ridges_and_evs():
 def test_biventricular_control_mesh_fitted_to_another_noisy_biventricular_surface():
     """Issue 15 done-when, biventricular: the epicardium of a BiV of other proportions (its derived
     Hermite surface, finely tessellated) with 0.1 mm noise; 0.2 mm RMS and 0.5 mm max required."""
-    from shared.geometry import at_points
+    from shared.numerics.geometry import at_points
+    from shared.numerics.topology import face_xi
     from shared.templates.biventricular import LV_EPI, biventricular_control
-    from shared.topology import face_xi
 
     control = biventricular_control()
     target_mesh, _ = derive(biventricular_control(lv_epi=(LV_EPI[0] + 2.0, LV_EPI[1] + 3.0), rv_depth=14.0))

@@ -15,9 +15,9 @@ from regional_beats import tiny_infarct_request
 @pytest.fixture(scope="session")
 def infarct_beat():
     """(request dict, SolutionDocument) of :func:`regional_beats.tiny_infarct_request`."""
-    from shared.document_files import dumps_npz, loads_npz
-    from shared.simulation_request import SimulationRequest
-    from shared.solution_document import SolutionDocument
+    from shared.documents.document_files import dumps_npz, loads_npz
+    from shared.documents.simulation_request import SimulationRequest
+    from shared.documents.solution_document import SolutionDocument
     from solver_service.simulate import run_simulation
 
     req = tiny_infarct_request()

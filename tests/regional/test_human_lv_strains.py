@@ -47,7 +47,7 @@ def check_human_lv(a, lv_metrics) -> None:
 def test_the_human_lv_reaches_the_normal_strains():
     from beat_lv import beat_request
 
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.regional import analyse
     from solver_service.simulate import run_simulation
 

@@ -15,8 +15,8 @@ import meshio
 import numpy as np
 import pytest
 
-from shared.gauss_fields import lagrange_1d
-from shared.geometry import at_points
+from shared.numerics.gauss_fields import lagrange_1d
+from shared.numerics.geometry import at_points
 from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
 from solver_service.export import export_mesh, lagrange_ijk
 
@@ -89,7 +89,7 @@ def test_vtk_reads_the_cells_as_the_hermite_geometry(heart, biv, tmp_path):
 
 
 def test_cells_carry_element_sets_and_aha_segments(heart, tmp_path):
-    from shared.segments import aha_segments, lv_axis
+    from shared.physiology.segments import aha_segments, lv_axis
 
     for cells in ("lagrange", "linear"):
         m = meshio.read(export_mesh(heart, tmp_path / f"{cells}.vtu", cells=cells, resolution=2))

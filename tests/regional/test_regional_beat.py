@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
-from shared.simulation_request import SimulationRequest
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.simulation_request import SimulationRequest
 from solver_service.cli import main
 from solver_service.regional import analyse
 
@@ -73,21 +73,32 @@ def test_regional_command_writes_the_table_and_pictures(infarct_beat, analysis, 
     assert [r["segment"] for r in rows] == analysis.regions
     assert rows[0]["name"] == "basal anterior" and len(rows) == 17 + 4  # LV, infarct, border, remote
     j = analysis.regions.index("remote")
-    assert float(rows[j]["es_fibre_pct"]) == pytest.approx(100 * analysis.curves["fibre"][analysis.i_es, j],
-                                                           rel=1e-5)
+    assert float(rows[j]["es_fibre_pct"]) == pytest.approx(
+        100 * analysis.curves["fibre"][analysis.i_es, j], rel=1e-5
+    )
     assert float(rows[j]["work_kpa"]) == pytest.approx(analysis.work_kpa[j], rel=1e-5)
     body = json.loads((out / "regional.json").read_text())
     assert body["t_es_s"] == pytest.approx(analysis.t_es)
-    for name in ("bullseye_es_circumferential", "bullseye_es_longitudinal", "bullseye_es_thickening",
-                 "bullseye_es_fibre", "bullseye_work", "bullseye_time_to_peak_circumferential",
-                 "strain_curves"):
+    for name in (
+        "bullseye_es_circumferential",
+        "bullseye_es_longitudinal",
+        "bullseye_es_thickening",
+        "bullseye_es_fibre",
+        "bullseye_work",
+        "bullseye_time_to_peak_circumferential",
+        "strain_curves",
+    ):
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000, name
     # bad input: one line, exit 2, naming what is wrong
     assert main(["regional", str(sp), "--out", str(out)]) == 2
     assert "--request REQUEST or --mesh MESH" in capsys.readouterr().err
-    other = document_files.save(MeshDocument.from_dict(req["mesh"]).with_parameters(
-        1.01 * MeshDocument.from_dict(req["mesh"]).parameters).to_dict(), tmp_path / "other.npz")
+    other = document_files.save(
+        MeshDocument.from_dict(req["mesh"])
+        .with_parameters(1.01 * MeshDocument.from_dict(req["mesh"]).parameters)
+        .to_dict(),
+        tmp_path / "other.npz",
+    )
     assert main(["regional", str(sp), "--mesh", str(other), "--out", str(out)]) == 2
     assert "mesh_digest" in capsys.readouterr().err
     assert main(["regional", str(sp), "--request", str(rq), "--out", str(out), "--beat", "3"]) == 2
@@ -136,8 +147,23 @@ def test_export_writes_the_beat_as_lagrange_cells_with_times_in_seconds(infarct_
     rq = document_files.save(req, tmp_path / "req.json")
     sp = document_files.save(sol.to_dict(), tmp_path / "sol.npz")
     out = tmp_path / "beat.pvd"
-    assert main(["export", str(rq), "--solution", str(sp), "--cells", "lagrange", "--every", "5",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "export",
+                str(rq),
+                "--solution",
+                str(sp),
+                "--cells",
+                "lagrange",
+                "--every",
+                "5",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     times = [float(v) for v in re.findall(r'timestep="([^"]+)"', out.read_text())]
     assert times == pytest.approx(sol.time[::5].tolist(), abs=1e-12) and times[-1] == pytest.approx(0.8)
     m = meshio.read(tmp_path / "beat_0002.vtu")
@@ -145,7 +171,7 @@ def test_export_writes_the_beat_as_lagrange_cells_with_times_in_seconds(infarct_
     assert {"displacement", "active_tension", "fibre_stress"} <= set(m.point_data)
     assert {"set_infarct", "aha_segment", "element"} <= set(m.cell_data)
     # the points of file 2 are state 10 (every 5th) at the cells' nodes ξ = ijk/3
-    from shared.geometry import at_points
+    from shared.numerics.geometry import at_points
     from solver_service.export import lagrange_ijk
 
     mesh = MeshDocument.from_dict(req["mesh"])
@@ -155,8 +181,21 @@ def test_export_writes_the_beat_as_lagrange_cells_with_times_in_seconds(infarct_
     xi = np.tile(lagrange_ijk() / 3.0, (mesh.n_elements, 1))
     want = at_points(mesh.element_values(sol.parameters[10]), el, xi)[0]
     np.testing.assert_allclose(m.points[cells.reshape(-1)], want, atol=1e-9)
-    assert main(["export", str(rq), "--solution", str(sp), "--cells", "lagrange", "--out",
-                 str(tmp_path / "b.xdmf")]) == 2
+    assert (
+        main(
+            [
+                "export",
+                str(rq),
+                "--solution",
+                str(sp),
+                "--cells",
+                "lagrange",
+                "--out",
+                str(tmp_path / "b.xdmf"),
+            ]
+        )
+        == 2
+    )
     assert "XDMF has no Lagrange cells" in capsys.readouterr().err
 
 

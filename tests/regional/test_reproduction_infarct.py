@@ -12,14 +12,15 @@ pytestmark = pytest.mark.benchmark
 
 
 def test_the_reproductions_infarct_shortens_less_than_the_remote_wall(tmp_path):
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.regional import analyse
     from solver_service.reproduction.jafari2019 import Options, prepare
     from solver_service.reproduction.protocol import jafari_request
     from solver_service.simulate import run_simulation
 
-    mesh, _, _ = prepare(Options(out=tmp_path, mesh="biventricular", resolution="coarse",
-                                    unloading_check=False))
+    mesh, _, _ = prepare(
+        Options(out=tmp_path, mesh="biventricular", resolution="coarse", unloading_check=False)
+    )
     req = jafari_request(mesh, beats=1, infarct_set="infarct", fit="first-beat")
     with threadpool_limits(limits=1):
         sol = run_simulation(SimulationRequest.from_dict(req))

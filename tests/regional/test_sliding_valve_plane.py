@@ -14,11 +14,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from shared.beat_request import BeatChoices, build_beat_request, valve_plane_constraints
-from shared.errors import DocumentError
-from shared.mesh_document import LABEL_CODE
+from shared.documents.beat_request import BeatChoices, build_beat_request, valve_plane_constraints
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE
+from shared.documents.simulation_request import SimulationRequest
 from shared.physiology import defaults
-from shared.simulation_request import SimulationRequest
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 
 
@@ -62,17 +62,21 @@ def _inflate(mesh, constraints):
     from solver_service.simulate import run_simulation
 
     ho = defaults.HO_JAFARI.parameters()
-    sol = run_simulation(SimulationRequest.from_dict({
-        "format": "hermite-heart-simulation-request",
-        "version": 1,
-        "mesh": mesh.to_dict(),
-        "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho}],
-        "incompressibility": {"method": "mixed"},
-        "fibres": {"rule": "nodal"},
-        "loads": [{"type": "pressure", "face_set": "endocardium", "value": 1.0}],
-        "constraints": constraints,
-        "load_steps": {"count": 2, "max_cuts": 4},
-    }))
+    sol = run_simulation(
+        SimulationRequest.from_dict(
+            {
+                "format": "hermite-heart-simulation-request",
+                "version": 1,
+                "mesh": mesh.to_dict(),
+                "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho}],
+                "incompressibility": {"method": "mixed"},
+                "fibres": {"rule": "nodal"},
+                "loads": [{"type": "pressure", "face_set": "endocardium", "value": 1.0}],
+                "constraints": constraints,
+                "load_steps": {"count": 2, "max_cuts": 4},
+            }
+        )
+    )
     assert sol.converged
     return np.asarray(sol.parameters[-1]) - mesh.parameters
 
@@ -85,8 +89,9 @@ def test_a_sliding_base_stays_in_its_plane_widens_and_does_not_depend_on_the_pin
 
     base = face_trace_parameters(mesh, mesh.face_sets["base"])
     assert np.abs(u[base, 2]).max() == 0.0  # the plane stays flat and in place
-    on = np.flatnonzero(np.isin(mesh.parameter_node, mesh.node_sets["base"])
-                        & (mesh.parameter_label == LABEL_CODE["x"]))
+    on = np.flatnonzero(
+        np.isin(mesh.parameter_node, mesh.node_sets["base"]) & (mesh.parameter_label == LABEL_CODE["x"])
+    )
     X = mesh.parameters[on]
     radial = np.sum(u[on, :2] * X[:, :2], axis=1) / np.linalg.norm(X[:, :2], axis=1)
     # the ring widens under the cavity pressure (a fixed base would hold it at exactly 0)

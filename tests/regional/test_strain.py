@@ -14,18 +14,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.geometry import at_reference_points
-from shared.mesh_document import LABEL_CODE
-from shared.quadrature import gauss_tensor
-from shared.segments import SEGMENT_NAMES, aha_segments, lv_axis
-from shared.strain import cardiac_frames, thickening, transmural_coordinates
+from shared.documents.mesh_document import LABEL_CODE
+from shared.numerics.geometry import at_reference_points
+from shared.numerics.quadrature import gauss_tensor
+from shared.physiology.segments import SEGMENT_NAMES, aha_segments, lv_axis
+from shared.physiology.strain import cardiac_frames, thickening, transmural_coordinates
 from shared.templates.lv_ellipsoid import ENDO_RL, ENDO_RS, EPI_RL, EPI_RS, lv_ellipsoid
 from solver_service.mechanics.fibres import ellipsoid_parameter
 from solver_service.regional import analyse_states
 
 EPS = np.finfo(float).eps
-LAND_FIBRES = {"rule": "land-helix", "endo_deg": 60.0, "epi_deg": -60.0,
-               "endo": [ENDO_RS, ENDO_RL], "epi": [EPI_RS, EPI_RL]}
+LAND_FIBRES = {
+    "rule": "land-helix",
+    "endo_deg": 60.0,
+    "epi_deg": -60.0,
+    "endo": [ENDO_RS, ENDO_RL],
+    "epi": [EPI_RS, EPI_RL],
+}
 
 
 def affine(doc, A, c=None, parameters=None):
@@ -81,8 +86,9 @@ def test_the_affine_map_is_exact_in_the_hermite_interpolant(lv):
 @pytest.mark.parametrize("kappa", [0.8, 1.15])
 def test_a_dilation_gives_kappa_minus_one_in_every_segment(lv, tolerance, kappa):
     B = 1.05 * rot([0, 0, 1], 20.0)
-    a = analyse_states(lv, _states(lv, kappa * np.eye(3), B), np.array([0.0, 0.1, 0.3]), 1, 2,
-                       fibres=LAND_FIBRES)
+    a = analyse_states(
+        lv, _states(lv, kappa * np.eye(3), B), np.array([0.0, 0.1, 0.3]), 1, 2, fibres=LAND_FIBRES
+    )
     assert a.regions[:17] == [str(k) for k in range(1, 18)] and a.labels[:17] == list(SEGMENT_NAMES)
     assert np.all(a.volume_ml[:17] > 0)
     for q in ("circumferential", "longitudinal", "radial", "fibre", "thickening"):
@@ -108,8 +114,9 @@ def test_a_transverse_stretch_gives_the_circumferential_strain_in_every_segment(
 
 def test_a_rigid_motion_gives_no_strain(lv, tolerance):
     A = rot([1.0, 2.0, 0.5], 50.0)
-    a = analyse_states(lv, _states(lv, A, 1.2 * rot([0, 0, 1], -15)), np.array([0.0, 0.1, 0.2]), 1, 2,
-                       fibres=LAND_FIBRES)
+    a = analyse_states(
+        lv, _states(lv, A, 1.2 * rot([0, 0, 1], -15)), np.array([0.0, 0.1, 0.2]), 1, 2, fibres=LAND_FIBRES
+    )
     for q, c in a.curves.items():
         assert np.abs(c[2]).max() < tolerance, q
 
@@ -197,7 +204,7 @@ def test_aha_segments_of_the_ellipsoid_follow_the_statement(lv):
     assert axis.h_endo == pytest.approx(-(ENDO_RL + 5.0), abs=1e-9)  # the collapsed endocardial apex
     rng = np.random.default_rng(1)
     el = rng.integers(0, lv.n_elements, 400)
-    from shared.geometry import at_points
+    from shared.numerics.geometry import at_points
 
     p = at_points(lv.element_values(), el, rng.random((400, 3)))[0]
     got = aha_segments(p, axis)
@@ -208,7 +215,7 @@ def test_aha_segments_of_the_ellipsoid_follow_the_statement(lv):
 
 
 def test_infarct_border_zone_and_remote_split_the_lv():
-    from shared.segments import element_regions
+    from shared.physiology.segments import element_regions
     from solver_service.reproduction.protocol import with_element_set
 
     doc = lv_ellipsoid(6, 3, 1)
@@ -229,7 +236,7 @@ def test_sub_cells_resolve_the_segment_volumes():
     # then differ only by the 4-element Hermite circle's own departure from 60° symmetry (0.2 %,
     # the same at 6, 12 and 24 sub-cells), and the midpoint rule's LV volume is the wall volume
     # to O(h²) (measured 8e-5 at 12, 4x less at 24).
-    from shared.geometry import element_volumes
+    from shared.numerics.geometry import element_volumes
 
     doc = lv_ellipsoid(4, 2, 1)
     states = np.stack([doc.parameters, doc.parameters])

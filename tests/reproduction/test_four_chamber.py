@@ -11,12 +11,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.geometry import element_volumes
-from shared.mesh_document import LABEL_CODE
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.geometry import element_volumes
+from shared.numerics.topology import FACE_LOCAL_NODES
 from shared.subdivision.quality import scaled_jacobians
-from shared.topology import FACE_LOCAL_NODES
 from solver_service.reproduction import report, report_figures
 from solver_service.reproduction.infarct import face_neighbours, grow_infarct
 from solver_service.reproduction.jafari2019 import heart_mesh, template_options

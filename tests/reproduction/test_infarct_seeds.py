@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import fibres
+from shared.physiology import fibres
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 from solver_service.reproduction.infarct import (
     default_seed,

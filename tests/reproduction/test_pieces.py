@@ -7,9 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.geometry import element_volumes
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.geometry import element_volumes
 from solver_service.circulation.parameters import R1Parameters
 from solver_service.protocols.beat import circulation_parameters
 from solver_service.reproduction import report, report_figures

@@ -136,7 +136,7 @@ def inflation_request(
     quadrature: int = 3,
 ) -> dict:
     """A small LV inflation (coarse Land ellipsoid, neo-Hookean, fixed base) as a plain dict."""
-    from shared.document_files import to_jsonable
+    from shared.documents.document_files import to_jsonable
     from shared.templates import lv_ellipsoid
 
     mesh = lv_ellipsoid(circumferential=circumferential, longitudinal=longitudinal)

@@ -66,7 +66,7 @@ def _npz_with_nan_metadata():
     # shared.dumps_npz refuses NaN, so patch the archive's JSON entry by hand.
     import io
 
-    from shared.document_files import dumps_npz
+    from shared.documents.document_files import dumps_npz
 
     d = inflation_request()
     d["metadata"] = {"x": "PLACEHOLDER"}
@@ -322,7 +322,7 @@ def _npz(entries, *, compress=True):
 
 def _npz_request(**replace):
     """The inflation request's NPZ encoding, with some entries replaced (None: removed)."""
-    from shared.document_files import dumps_npz
+    from shared.documents.document_files import dumps_npz
 
     with np.load(io.BytesIO(dumps_npz(inflation_request()))) as z:
         entries = {k: z[k] for k in z.files}
@@ -385,7 +385,7 @@ def _npz_bomb():
 
 
 def _big_mesh_request(**changes):
-    from shared.document_files import to_jsonable
+    from shared.documents.document_files import to_jsonable
     from shared.templates import lv_ellipsoid
 
     d = inflation_request()

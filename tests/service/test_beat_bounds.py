@@ -16,9 +16,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
 from shared.physiology.bounds import BEAT_BOUNDS, bound_of
-from shared.simulation_request import SimulationRequest
 from solver_service.circulation.parameters import R1Parameters
 from solver_service.mechanics.lumens import LumensParameters
 

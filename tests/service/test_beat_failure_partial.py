@@ -19,8 +19,8 @@ import pytest
 from service_process import ServiceProcess
 from threadpoolctl import threadpool_limits
 
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_beat_jobs import tiny_beat

@@ -15,9 +15,9 @@ import pytest
 from service_process import ServiceProcess
 from threadpoolctl import threadpool_limits
 
-from shared.document_files import loads_npz
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.document_files import loads_npz
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
 from lv_beat_fixture import beat_request
@@ -138,9 +138,9 @@ def test_static_job_partial_and_no_cycle_table(client, tmp_path):
     import meshio
     from service_process import inflation_request
 
-    from shared.document_files import to_jsonable
-    from shared.fibres import with_frames
-    from shared.mesh_document import MeshDocument
+    from shared.documents.document_files import to_jsonable
+    from shared.documents.mesh_document import MeshDocument
+    from shared.physiology.fibres import with_frames
     from solver_service.export import fibre_strain_point_data, sample_volume
 
     doc = inflation_request(pressure=0.3, steps=2)
@@ -280,7 +280,7 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
             u_mid = vtus["mid"].point_data["displacement"]
             assert np.abs(u_mid - vtus["last"].point_data["displacement"]).max() > 1e-3
             # displacement at the element corners (resolution 1) = the state's nodal positions - X
-            from shared.mesh_document import MeshDocument
+            from shared.documents.mesh_document import MeshDocument
 
             mesh = MeshDocument.from_dict(base["mesh"])
             corner = mesh.element_values(sol.parameters[k])[:, 0, :] - mesh.element_values()[:, 0, :]
@@ -304,8 +304,9 @@ def test_a_beat_sweep_over_contractility_with_partial_results_events_and_exports
 
 def _polynomial_through_gauss_points(values, order, sampling):
     """The tensor polynomial of degree order − 1 through each element's Gauss values, at the
-    samples: monomial coefficients by a Vandermonde solve (not shared.gauss_fields' Lagrange form)."""
-    from shared.quadrature import gauss_tensor
+    samples: monomial coefficients by a Vandermonde solve (not shared.numerics.gauss_fields'
+    Lagrange form)."""
+    from shared.numerics.quadrature import gauss_tensor
 
     def monomials(xi):
         p = [np.asarray(xi)[:, d, None] ** np.arange(order) for d in range(3)]

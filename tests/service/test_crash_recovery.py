@@ -9,7 +9,7 @@ import numpy as np
 import psutil
 from service_process import ServiceProcess, inflation_request
 
-from shared.solution_document import SolutionDocument
+from shared.documents.solution_document import SolutionDocument
 
 STEPS = 400
 
@@ -39,7 +39,7 @@ def test_sigkill_mid_solve_then_restart(tmp_path):
             assert not alive
             checkpoints = list((tmp_path / "data" / "checkpoints").glob("*.npz"))
             assert [p.stem for p in checkpoints] == [job]
-            from shared.document_files import loads_npz
+            from shared.documents.document_files import loads_npz
 
             saved = SolutionDocument.from_dict(loads_npz(checkpoints[0].read_bytes())).n_steps
             assert saved >= 1
@@ -63,7 +63,7 @@ def test_sigkill_mid_solve_then_restart(tmp_path):
             # Resuming continues on the same load grid from the same state. Hyperelastic
             # equilibrium at full load does not depend on the path, so an uninterrupted solve in
             # 4 steps must land on the same state, to the Newton tolerance (rtol 1e-9).
-            from shared.simulation_request import SimulationRequest
+            from shared.documents.simulation_request import SimulationRequest
             from solver_service.simulate import run_simulation
 
             direct = run_simulation(SimulationRequest.from_dict(inflation_request(pressure=0.5, steps=4)))

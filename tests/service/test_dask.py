@@ -9,8 +9,8 @@ import time
 import pytest
 from service_process import ServiceProcess, inflation_request
 
-from shared.document_files import loads_npz
-from shared.solution_document import SolutionDocument
+from shared.documents.document_files import loads_npz
+from shared.documents.solution_document import SolutionDocument
 from solver_service.jobs.runner.task import PROGRESS_TOPIC
 
 distributed = pytest.importorskip("distributed")

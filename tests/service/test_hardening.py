@@ -186,7 +186,7 @@ def test_a_failed_job_shows_a_reason_and_an_incident_not_a_traceback(capfd):
 
 
 def test_a_validation_past_its_time_limit_is_stopped_and_refused():
-    from shared.errors import DocumentError
+    from shared.documents.errors import DocumentError
     from solver_service.jobs.validator import Validator
 
     v = Validator(workers=1, timeout_s=0.05)  # below a validation of this mesh (0.1-0.5 s)
@@ -228,7 +228,7 @@ def test_xdmf_hdf5_against_xml_at_resolution_8(service):
 def test_a_small_request_overtakes_two_slow_ones_in_the_fast_lane():
     import time
 
-    from shared.document_files import to_jsonable
+    from shared.documents.document_files import to_jsonable
     from shared.templates import lv_ellipsoid
     from solver_service.jobs.validator import Validator
 
@@ -259,8 +259,8 @@ def test_a_small_request_overtakes_two_slow_ones_in_the_fast_lane():
 def test_a_job_past_its_time_limit_is_stopped_and_fails(tmp_path):
     from service_process import ServiceProcess
 
-    from shared.document_files import loads_npz
-    from shared.solution_document import SolutionDocument
+    from shared.documents.document_files import loads_npz
+    from shared.documents.solution_document import SolutionDocument
 
     svc = ServiceProcess(tmp_path / "data", workers=1, env={"HERMITE_HEART_MAX_JOB_S": "6"}).start()
     try:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from shared.fibres import with_template_fibres
+from shared.physiology.fibres import with_template_fibres
 from shared.templates import TEMPLATES
 
 

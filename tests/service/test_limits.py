@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from service_process import inflation_request
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.api.negotiation import choose
 from solver_service.jobs import checks, intake
 from solver_service.jobs.incidents import scrub
@@ -142,7 +142,7 @@ def test_constraints_that_leave_rigid_motions_are_refused(constraints, free):
 def test_rigid_modes_are_exact_motions_of_the_mesh():
     # A rigid motion of the parameters moves every element value rigidly: check the rotation
     # mode against the element map (derivatives rotate with the positions).
-    from shared.mesh_document import MeshDocument
+    from shared.documents.mesh_document import MeshDocument
 
     mesh = MeshDocument.from_dict(inflation_request()["mesh"])
     modes = checks.rigid_modes(mesh)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from service_process import inflation_request
 
-from shared.document_files import loads_npz
+from shared.documents.document_files import loads_npz
+from shared.documents.solution_document import SolutionDocument
 from shared.service_client import ServiceError
-from shared.solution_document import SolutionDocument
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ import httpx
 import pytest
 from service_process import ServiceProcess, inflation_request
 
-from shared.document_files import loads_npz
-from shared.solution_document import SolutionDocument
+from shared.documents.document_files import loads_npz
+from shared.documents.solution_document import SolutionDocument
 
 
 def _mount(target: Path, *options: str) -> None:

@@ -1,4 +1,5 @@
-"""The beat-request builder (shared/beat_request.py) on the defaults of shared/physiology/defaults.py."""
+"""The beat-request builder (shared/documents/beat_request.py) on the defaults of
+shared/physiology/defaults.py."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from shared.beat_request import (
+from shared.documents.beat_request import (
     CPU_S_PER_ELEMENT_STEP,
     BeatChoices,
     build_beat_request,
@@ -14,9 +15,9 @@ from shared.beat_request import (
     steps_per_beat,
     valve_plane_face_set,
 )
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
 from shared.physiology import defaults
-from shared.simulation_request import SimulationRequest
 from shared.templates import TEMPLATES
 from shared.templates.resolution import resolution_options
 

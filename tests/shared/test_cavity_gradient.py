@@ -1,9 +1,9 @@
-"""Cavity volume with several rim loops and its exact gradient (shared/cavity.py)."""
+"""Cavity volume with several rim loops and its exact gradient (shared/numerics/cavity.py)."""
 
 import numpy as np
 import pytest
 
-from shared.cavity import cavity_plan, cavity_volume, parameter_gradient, rim_edges, volume
+from shared.numerics.cavity import cavity_plan, cavity_volume, parameter_gradient, rim_edges, volume
 from shared.templates import beam, lv_ellipsoid
 
 
@@ -22,7 +22,7 @@ def _perturbed(mesh, amplitude=0.3, seed=0):
 def test_single_rim_is_the_face_set_integral_about_the_rim_centroid():
     # One loop: o = c_1, the lid term vanishes; the value is the pre-multi-rim definition
     # (face integral about the rim centroid), recomputed here independently.
-    from shared.cavity import face_points_and_normals, rim_points
+    from shared.numerics.cavity import face_points_and_normals, rim_points
 
     m = lv_ellipsoid(8, 4, 1)
     X = m.element_values(_perturbed(m, 0.2))

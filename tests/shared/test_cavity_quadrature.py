@@ -1,6 +1,6 @@
 """The cavity-volume quadrature is exact: checked at round-off on curved meshes.
 
-``shared/cavity.py`` claims its 5×5 face rule and 4-point rim rule integrate the discrete
+``shared/numerics/cavity.py`` claims its 5×5 face rule and 4-point rim rule integrate the discrete
 divergence-theorem volume exactly (the face integrand is a polynomial of degree ≤ 9 per
 direction on a tricubic geometry). Exactness means ``cavity_volume`` equals the same formula
 evaluated with a much higher rule to round-off, on any tricubic geometry — the LV template
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.cavity import cavity_plan, cavity_volume, volume
+from shared.numerics.cavity import cavity_plan, cavity_volume, volume
 from shared.templates import lv_ellipsoid
 
 TOL = 1e-12  # relative: round-off of sums of ~1e4 terms of size ~V (see the module docstring)
@@ -74,7 +74,7 @@ def test_tube_along_z_rims_on_t_edges_exact_volume():
     the faces' t = 0 / t = 1 edges (edge ids 0 and 1; the x-tube of test_cavity_gradient.py
     has its rims on s edges): flat lids, so V is the box volume exactly, also under an
     affine map (det A x box). Lateral normals point out of the box: minus sign."""
-    from shared.cavity import rim_edges
+    from shared.numerics.cavity import rim_edges
     from shared.templates import beam
 
     b = beam(length=3.0, width=2.0, height=1.5, nx=2, ny=2, nz=3)
@@ -93,7 +93,7 @@ def test_closed_surface_has_no_rim_and_zero_vector_area():
     """The full sphere's inner surface is closed: no rim edges or rim points (empty (0, 3)),
     no lid, a volume close to 4/3 π 7³ (the template's geometric error, 0.26 % measured), and
     a vector area ∮ ν dA that vanishes to round-off (the 5-point rule integrates it exactly)."""
-    from shared.cavity import face_points_and_normals, rim_edges, rim_points
+    from shared.numerics.cavity import face_points_and_normals, rim_edges, rim_points
     from shared.templates import sphere_shell
 
     m = sphere_shell()

@@ -1,15 +1,16 @@
-"""Nodal fibre frames and their log-Euclidean interpolation (shared/fibres.py; physiology.md §1.6)."""
+"""Nodal fibre frames and their log-Euclidean interpolation (shared/physiology/fibres.py;
+physiology.md §1.6)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from shared import fibres as F
-from shared import frame_interpolation as FI
-from shared.errors import DocumentError
-from shared.geometry import at_points, at_reference_points
-from shared.quadrature import gauss_tensor
+from shared.documents.errors import DocumentError
+from shared.numerics.geometry import at_points, at_reference_points
+from shared.numerics.quadrature import gauss_tensor
+from shared.physiology import fibres as F
+from shared.physiology import frame_interpolation as FI
 from shared.templates import lv_ellipsoid
 
 
@@ -65,7 +66,7 @@ def test_invariant_to_the_sign_of_nodal_fibres(lv, axis):
     xi = gauss_tensor(3).points
     # the apex fan is left out: at the apex node the helix rule's circumferential direction is
     # undefined and its stand-in frame is exactly 90 deg from its neighbours, a tie between two
-    # sign variants that only the stored sign breaks (documented in shared/fibres.py)
+    # sign variants that only the stored sign breaks (documented in shared/physiology/fibres.py)
     els = lv.elements[~np.any(np.isin(lv.elements, lv.node_sets["apex"]), axis=1)]
     a = FI.interpolate_frames(R, els, xi, axis)
     b = FI.interpolate_frames(flipped, els, xi, axis)
@@ -153,7 +154,7 @@ def test_atrial_rule_is_circumferential_round_the_orifice():
 
 
 def test_solver_nodal_rule_and_errors(lv):
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.mechanics.fibres import nodal_frames, nodal_frames_at
 
     xi = gauss_tensor(2).points

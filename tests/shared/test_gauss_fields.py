@@ -1,4 +1,4 @@
-"""shared.gauss_fields: the tensor Lagrange interpolant through the Gauss points of each element.
+"""shared.numerics.gauss_fields: the tensor Lagrange interpolant through the Gauss points of each element.
 
 Exact solution: a polynomial of degree ≤ n − 1 in each ξ_d is reproduced everywhere in the
 element (faces and corners included) from its n³ Gauss values; any field is reproduced at the
@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import gauss_fields
-from shared.quadrature import gauss_tensor
+from shared.numerics import gauss_fields
+from shared.numerics.quadrature import gauss_tensor
 
 
 @pytest.mark.parametrize("order", [2, 3, 4])

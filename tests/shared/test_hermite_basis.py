@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from shared.hermite import hermite_1d
-from shared.tricubic import tensor_basis, tricubic_basis
+from shared.numerics.hermite import hermite_1d
+from shared.numerics.tricubic import tensor_basis, tricubic_basis
 
 EPS = np.finfo(float).eps
 

@@ -1,4 +1,4 @@
-"""Pins found by the mutation pass (benchmarks/mutation_pass.py) on shared/hermite.py.
+"""Pins found by the mutation pass (benchmarks/mutation_pass.py) on shared/numerics/hermite.py.
 
 The default derivative order is the value basis (callers such as the docstring example
 rely on it), and a negative order is refused with a message that says what is allowed.
@@ -7,7 +7,7 @@ rely on it), and a negative order is refused with a message that says what is al
 import numpy as np
 import pytest
 
-from shared.hermite import hermite_1d
+from shared.numerics.hermite import hermite_1d
 
 
 def test_default_order_is_the_value_basis():

@@ -3,9 +3,9 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from shared.geometry import at_points
-from shared.local_to_global import ElementMap
-from shared.mesh_document import LABEL_CODE, MeshDocument
+from shared.documents.mesh_document import LABEL_CODE, MeshDocument
+from shared.numerics.geometry import at_points
+from shared.numerics.local_to_global import ElementMap
 from shared.templates import beam
 
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from shared import document_files
-from shared.errors import DocumentError, UnsupportedVersion
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.errors import DocumentError, UnsupportedVersion
+from shared.documents.mesh_document import MeshDocument
 
 
 def _assert_same(a: MeshDocument, b: MeshDocument):

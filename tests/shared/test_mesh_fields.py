@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from shared.geometry import at_points, at_reference_points
-from shared.jets import Jet
-from shared.mesh_document import LABEL_CODE
+from shared.documents.mesh_document import LABEL_CODE
+from shared.numerics.geometry import at_points, at_reference_points
+from shared.numerics.jets import Jet
 from shared.templates.parametric import build_parametric_mesh
 
 

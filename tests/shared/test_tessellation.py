@@ -3,10 +3,10 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from shared.cavity import cavity_volume
-from shared.mesh_document import LABEL_CODE
-from shared.tessellation import tessellate
-from shared.topology import exterior_faces
+from shared.documents.mesh_document import LABEL_CODE
+from shared.numerics.cavity import cavity_volume
+from shared.numerics.tessellation import tessellate
+from shared.numerics.topology import exterior_faces
 
 
 def _closed_surface_volume(P, tri):

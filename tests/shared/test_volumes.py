@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from shared.cavity import cavity_volume
-from shared.geometry import element_volumes, jacobian_determinants
+from shared.numerics.cavity import cavity_volume
+from shared.numerics.geometry import element_volumes, jacobian_determinants
 from shared.templates import beam, lv_ellipsoid, sphere_shell
 from shared.templates.lv_ellipsoid import exact_cavity_volume, exact_wall_volume
 

@@ -5,17 +5,17 @@ jobs) measured their tolerances, step counts and valve timings on this request: 
 ``land-helix`` fibres, Lumens with σ scale 0.6 and C_rest 0.02, R1's own circulation, full-step
 Newton–Krylov. It is kept here unchanged (byte for byte) so that those tests keep testing the
 solver; the product's beats (add-on, CLI, examples, reproduction) are built by
-:func:`shared.beat_request.build_beat_request` on :mod:`shared.physiology.defaults`.
+:func:`shared.documents.beat_request.build_beat_request` on :mod:`shared.physiology.defaults`.
 """
 
 from __future__ import annotations
 
 import json
 
-from shared.fibres import FIELD, Chamber, heart_frames, with_frames
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
+from shared.documents.simulation_request import BEAT_STABILISATION_KPA
 from shared.physiology import defaults
-from shared.simulation_request import BEAT_STABILISATION_KPA
+from shared.physiology.fibres import FIELD, Chamber, heart_frames, with_frames
 from shared.templates.lv_ellipsoid import SIZES, lv_ellipsoid
 
 HO_JAFARI = defaults.HO_JAFARI.parameters()
@@ -76,7 +76,7 @@ def beat_request(
         "mesh": json.loads(json.dumps(doc.to_dict(), default=lambda a: a.tolist())),
         "materials": [{"element_set": None, "model": "holzapfel_ogden", "parameters": HO_JAFARI}],
         # κ/2 (J − 1)² on the mixed form (the beat default, 30 kPa): without it the 12x6x1 LV's
-        # volumetric modes went unstable in ejection (shared/simulation_request.py)
+        # volumetric modes went unstable in ejection (shared/documents/simulation_request.py)
         "incompressibility": {
             "method": "mixed",
             "pressure": "continuous",

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.beat_request import BeatChoices, build_beat_request
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
+from shared.documents.beat_request import BeatChoices, build_beat_request
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 from solver_service.fem.voigt import stress_to_voigt
 from solver_service.mechanics.active_stress import active_terms, transverse_tensor

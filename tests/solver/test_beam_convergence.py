@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.geometry import at_reference_points
+from shared.numerics.geometry import at_reference_points
 from shared.templates import beam
 from shared.templates.beam import graded_nodes
 from solver_service import land

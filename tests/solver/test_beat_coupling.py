@@ -106,7 +106,7 @@ def test_fe_body_volume_gradient_and_load_vectors_match_differences():
     import sys
     from pathlib import Path
 
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.protocols.beat import build_beat
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
@@ -139,9 +139,9 @@ def test_fe_body_volumes_on_the_cavity_elements_equal_the_whole_mesh_sums():
     # FEBody restricts each cavity's volume, gradient and scatter to the cavity's own elements
     # (a biventricular mesh: the RV cavity touches a third of them); the other elements only
     # added zeros, so V and G must equal the sums over the whole mesh bit for bit. (The
-    # compiled kernel FEBody calls; its agreement with shared.cavity's numpy formula is
+    # compiled kernel FEBody calls; its agreement with shared.numerics.cavity's numpy formula is
     # tests/solver/test_cavity_kernel.py's.)
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.fem.cavity_kernel import cavity_volume as volume
     from solver_service.protocols.beat import build_beat
     from solver_service.reproduction.jafari2019 import heart_mesh

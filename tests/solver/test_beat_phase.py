@@ -77,7 +77,7 @@ def test_diastasis_becomes_isovolumic_contraction_at_the_onset():
 
 def test_chamber_onsets_of_the_four_chamber_beat():
     # each FE chamber's onset is its wall's: ventricles 0, atria 120 ms before (T − 0.12 s)
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.protocols.beat import build_beat
     from solver_service.reproduction.jafari2019 import heart_mesh
     from solver_service.reproduction.protocol import jafari_request

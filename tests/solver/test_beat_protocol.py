@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from shared import document_files
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents import document_files
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))
 from lv_beat_fixture import beat_request

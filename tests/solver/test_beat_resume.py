@@ -1,5 +1,5 @@
 """A beat run stopped between time steps and resumed from its partial solution equals an
-uninterrupted run (the ``beat.resume`` block of shared/solution_document.py).
+uninterrupted run (the ``beat.resume`` block of shared/documents/solution_document.py).
 
 The resumed run repeats the same floating-point operations from the same values (unknowns,
 predictor, Lumens history, circulation state, step-size state, residual scale), so with full
@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from shared.document_files import dumps_npz, loads_npz
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.document_files import dumps_npz, loads_npz
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 from solver_service.simulate import run_simulation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "solver"))

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from shared.simulation_request import BEAT_STABILISATION_KPA, SimulationRequest
+from shared.documents.simulation_request import BEAT_STABILISATION_KPA, SimulationRequest
 from shared.templates.beam import beam
 from solver_service.fem.kinematics import deformation_gradient
 from solver_service.mechanics.problem import evaluate

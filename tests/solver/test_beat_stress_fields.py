@@ -3,7 +3,7 @@
 Checked independently of the solver's code path: T_a against the Lumens closed form of
 physiology.md §2.1 from the stopped run's committed history (``beat.resume.lumens``) and the
 sarcomere length of the stored state; f·σ·f from the stored state alone — F from the Hermite
-geometry (shared.geometry, not the quadrature space's gradients), the passive S by central
+geometry (shared.numerics.geometry, not the quadrature space's gradients), the passive S by central
 differences of the material's strain energy (S = 2 ∂W/∂C), the hydrostatic pressure from the
 stored nodal pressure field, the push-forward σ = F S Fᵀ/J and f = F f₀/|F f₀| written out.
 """
@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from shared.document_files import dumps_npz, loads_npz
-from shared.errors import DocumentError
-from shared.quadrature import gauss_tensor
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents.document_files import dumps_npz, loads_npz
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
+from shared.numerics.quadrature import gauss_tensor
 from solver_service.mechanics import lumens as lm
 from solver_service.mechanics.materials.holzapfel_ogden import HolzapfelOgden
 from solver_service.mechanics.probes import deformation_at
@@ -85,7 +85,7 @@ def test_active_tension_is_the_lumens_stress_of_the_committed_history(stopped):
         lsc > lp.lsc0, lp.sigma_act * act["sigma_scale"] * c * (lsc - lp.lsc0) * (ls - lsc) / lp.lse_iso, 0.0
     )
     got = sol.gauss_fields["active_tension"][-1]
-    # the Gauss-point gradients of the solver and shared.geometry's differ by round-off only
+    # the Gauss-point gradients of the solver and shared.numerics.geometry's differ by round-off only
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
 
 

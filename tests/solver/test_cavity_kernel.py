@@ -1,5 +1,5 @@
 """The compiled cavity volume (solver_service/fem/cavity_kernel.py) against the numpy reference
-(shared/cavity.py, itself verified on exact spheres and by finite differences in
+(shared/numerics/cavity.py, itself verified on exact spheres and by finite differences in
 tests/shared): the four cavities of the four-chamber template (atria with up to five rim loops)
 and a closed cavity, at a randomly deformed state.
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.cavity import cavity_plan, volume
+from shared.numerics.cavity import cavity_plan, volume
 from shared.templates import TEMPLATES
 from shared.templates.resolution import resolution_options
 from solver_service.fem.cavity_kernel import cavity_volume

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 
-from shared import document_files
-from shared.solution_document import SolutionDocument
+from shared.documents import document_files
+from shared.documents.solution_document import SolutionDocument
 from solver_service import land
 from solver_service.cli import main
 

@@ -17,7 +17,7 @@ import functools
 import numpy as np
 import pytest
 
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
 from shared.subdivision import derive
 from shared.templates import control_meshes as cm
 from solver_service import land

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.mesh_document import LABEL_CODE
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE
 from shared.templates import beam, lv_ellipsoid
 from solver_service.mechanics.constraints import Constraint, dirichlet, face_trace_parameters
 

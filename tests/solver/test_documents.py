@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import document_files
-from shared.errors import DocumentError, UnsupportedVersion
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents import document_files
+from shared.documents.errors import DocumentError, UnsupportedVersion
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 from solver_service import land
 
 

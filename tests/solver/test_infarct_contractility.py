@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from shared.quadrature import gauss_tensor
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.quadrature import gauss_tensor
 from solver_service.mechanics import lumens as lm
 from solver_service.mechanics.probes import deformation_at
 from solver_service.protocols.beat import build_beat
@@ -81,8 +81,13 @@ def test_the_stored_active_tension_is_scaled_in_the_infarct(runs):
     pts = gauss_tensor(4).points
     E, q = frames.shape[:2]
     ls = np.array(
-        [[lp.ls_ref * np.linalg.norm(deformation_at(X, x, e, pts[g]) @ frames[e, g, :, 0]) for g in range(q)]
-         for e in range(E)]
+        [
+            [
+                lp.ls_ref * np.linalg.norm(deformation_at(X, x, e, pts[g]) @ frames[e, g, :, 0])
+                for g in range(q)
+            ]
+            for e in range(E)
+        ]
     )
     lsc, c = sol.beat["resume"]["lumens"]["lsc"], sol.beat["resume"]["lumens"]["c"]
     scale = np.ones((E, q))
@@ -94,7 +99,7 @@ def test_the_stored_active_tension_is_scaled_in_the_infarct(runs):
     )
     got = sol.gauss_fields["active_tension"][-1]
     assert want[INFARCT].max() > 0.5  # kPa: contraction has begun in the infarct too
-    # the solver's Gauss-point gradients and shared.geometry's differ by round-off only
+    # the solver's Gauss-point gradients and shared.numerics.geometry's differ by round-off only
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
 
 

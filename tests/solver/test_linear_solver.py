@@ -127,8 +127,8 @@ def test_named_backend_that_is_not_installed_is_an_error(monkeypatch):
 
 def test_request_naming_a_missing_backend_fails_validation(monkeypatch):
     import solver_service.mechanics.linear_solver as ls
-    from shared.errors import DocumentError
-    from shared.simulation_request import SimulationRequest
+    from shared.documents.errors import DocumentError
+    from shared.documents.simulation_request import SimulationRequest
     from solver_service.simulate import validate_request
 
     monkeypatch.setattr(ls, "available_backends", lambda: ["dense", "superlu"])

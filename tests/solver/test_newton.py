@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from shared.simulation_request import DEFAULT_SOLVER, SimulationRequest
+from shared.documents.simulation_request import DEFAULT_SOLVER, SimulationRequest
 from solver_service import land
 from solver_service.mechanics import newton
 from solver_service.mechanics.linear_solver import LinearSolver
@@ -129,7 +129,7 @@ def test_reuse_strategies_factorise_less(sphere_solutions):
     ],
 )
 def test_solver_block_validation_names_the_field(solver, path):
-    from shared.errors import DocumentError
+    from shared.documents.errors import DocumentError
 
     d = land.problem1(nx=1, ny=1, nz=1).to_dict()
     d["solver"] = solver

@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.mesh_document import LABEL_CODE
-from shared.simulation_request import SimulationRequest
+from shared.documents.mesh_document import LABEL_CODE
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates import beam, lv_ellipsoid
 from solver_service.mechanics import load_stepping
 from solver_service.mechanics.linear_solver import LinearSolver

@@ -17,12 +17,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.beat_request import BeatChoices, build_beat_request
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
+from shared.documents.beat_request import BeatChoices, build_beat_request
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.numerics.topology import FACE_AXES
 from shared.templates.beam import beam
 from shared.templates.lv_ellipsoid import lv_ellipsoid
-from shared.topology import FACE_AXES
 from solver_service.fem.faces import face_groups
 from solver_service.fem.space import build_space
 from solver_service.mechanics.pericardium import (
@@ -58,8 +58,11 @@ def _linear(X, A):
         # end face x = 0, N = −x: only u·N counts, the tangential u_y = c z adds nothing
         ("x0", np.outer([0, 1.0, 0], [0, 0, 0.4]), 0.0),
         # bottom face z = 0 with u_x = d x, tangential: nothing; u_z = e y: ½ k e² L W³ / 3
-        ("z0", np.outer([0, 0, 1.0], [0, 0.5, 0]) + np.outer([1.0, 0, 0], [0.2, 0, 0]),
-         0.5 * K * 0.5**2 * L * W**3 / 3),
+        (
+            "z0",
+            np.outer([0, 0, 1.0], [0, 0.5, 0]) + np.outer([1.0, 0, 0], [0.2, 0, 0]),
+            0.5 * K * 0.5**2 * L * W**3 / 3,
+        ),
     ],
 )
 def test_the_spring_energy_of_a_linear_displacement_on_a_box_face(face_set, A, want):
@@ -159,7 +162,10 @@ def _beat(**changes):
 def test_the_request_option_is_written_validated_and_bounded():
     req = _beat()
     assert req["beat"]["pericardium"] == {
-        "face_set": "epicardium", "stiffness_kpa_per_mm": 0.5, "full_to": 1.0, "zero_from": 1.0
+        "face_set": "epicardium",
+        "stiffness_kpa_per_mm": 0.5,
+        "full_to": 1.0,
+        "zero_from": 1.0,
     }
     plain = build_beat_request(lv_ellipsoid(4, 2, 1, size="human"), BeatChoices())
     assert "pericardium" not in plain["beat"]  # older requests keep their digest
@@ -207,9 +213,19 @@ def test_a_spring_held_base():
     z_b = float(mesh.node_positions[mesh.node_sets["base"], 2].mean())
     ue = _linear(X, np.outer([0, 0, 1.0], [0, 0, 0.3 / z_b]))
     area = sum(
-        float(np.einsum("q,eq->", g.weights, np.linalg.norm(np.cross(
-            np.einsum("qa,eai->eqi", g.dphi[:, :, FACE_AXES[g.face][0]], X[g.elements]),
-            np.einsum("qa,eai->eqi", g.dphi[:, :, FACE_AXES[g.face][1]], X[g.elements])), axis=-1)))
+        float(
+            np.einsum(
+                "q,eq->",
+                g.weights,
+                np.linalg.norm(
+                    np.cross(
+                        np.einsum("qa,eai->eqi", g.dphi[:, :, FACE_AXES[g.face][0]], X[g.elements]),
+                        np.einsum("qa,eai->eqi", g.dphi[:, :, FACE_AXES[g.face][1]], X[g.elements]),
+                    ),
+                    axis=-1,
+                ),
+            )
+        )
         for g in face_groups(mesh.face_sets["base"])
     )
     assert abs(spring_energy(springs, ue) - 0.5 * 1.5 * 0.3**2 * area) <= 1e-12 * area

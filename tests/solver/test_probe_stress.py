@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from shared import document_files
-from shared.simulation_request import SimulationRequest
-from shared.solution_document import SolutionDocument
+from shared.documents import document_files
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.solution_document import SolutionDocument
 from shared.templates import beam
 from solver_service.simulate import run_simulation
 

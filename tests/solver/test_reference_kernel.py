@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.simulation_request import SimulationRequest
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates import lv_ellipsoid
 from solver_service.mechanics.problem import evaluate
 from solver_service.simulate import build

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates import beam
 from solver_service import land
 from solver_service.fem.faces import face_groups, follower_pressure
@@ -205,7 +205,7 @@ def test_run_simulation_holds_the_mumps_openblas_to_one_thread():
         "seen = []\n"
         "def progress(p):\n"
         "    seen.extend(i['num_threads'] for i in threadpool_info() if 'openblasp' in i['filepath'])\n"
-        "from shared.simulation_request import SimulationRequest\n"
+        "from shared.documents.simulation_request import SimulationRequest\n"
         "d = land.sphere({'model': 'neo_hookean', 'parameters': {'mu': 10.0}}, 2.0, n=2, steps=1).to_dict()\n"
         "d['solver']['linear_solver'] = 'mumps'\n"
         "run_simulation(SimulationRequest.from_dict(d), progress=progress)\n"

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
 from solver_service.mechanics import step_control as sc
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

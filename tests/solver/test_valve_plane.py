@@ -10,9 +10,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.mesh_document import LABEL_CODE
-from shared.simulation_request import SimulationRequest
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE
+from shared.documents.simulation_request import SimulationRequest
 from shared.templates import lv_ellipsoid
 from solver_service.fem.dofmap import build_dofmap
 from solver_service.mechanics.constraints import ValvePlane, request_constraints, ring_modes, valve_planes
@@ -365,10 +365,11 @@ def _twist_mesh(Q=None):
     axis.
 
     The alignment axis is tilted off the LV axis: along it, ``axis x n`` vanishes at the apex node
-    and round-off picks the sign of the apex fibres (shared.frame_interpolation.align_to_axis), so the
+    and round-off picks the sign of the apex fibres
+    (shared.physiology.frame_interpolation.align_to_axis), so the
     interpolated apex frames of a turned mesh were not the turned frames (measured 1.8 apart).
     """
-    from shared.fibres import HelixRule, with_frames, with_template_fibres
+    from shared.physiology.fibres import HelixRule, with_frames, with_template_fibres
 
     mesh = with_template_fibres(
         lv_ellipsoid(circumferential=4, longitudinal=2, transmural=1), HelixRule(60.0, 60.0)

@@ -6,12 +6,12 @@ from functools import cache
 
 import numpy as np
 
-from shared.geometry import at_points
+from shared.numerics.geometry import at_points
+from shared.numerics.topology import FACE_LOCAL_NODES, face_xi
 from shared.subdivision import derive_hermite
 from shared.subdivision.quality import g1_summary, surface_points
 from shared.templates import control_meshes as cm
 from shared.templates import template_control_mesh
-from shared.topology import FACE_LOCAL_NODES, face_xi
 
 
 @cache

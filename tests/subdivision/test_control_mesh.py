@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from shared import document_files
-from shared.errors import DocumentError, UnsupportedVersion
+from shared.documents import document_files
+from shared.documents.errors import DocumentError, UnsupportedVersion
 from shared.subdivision import (
     CONTROL_FORMAT,
     ControlMesh,

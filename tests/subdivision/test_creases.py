@@ -42,8 +42,9 @@ def test_a_crease_through_a_layered_hex_plate_stays_sharp():
     N = c.n_nodes
     top = c.nodes + np.array([0.0, 0.0, 0.2])
     hexes = np.hstack([c.quads, c.quads + N])
-    plate = ControlMesh(nodes=np.vstack([c.nodes, top]), hexes=hexes,
-                        crease_edges=np.vstack([crease, crease + N])).validated()
+    plate = ControlMesh(
+        nodes=np.vstack([c.nodes, top]), hexes=hexes, crease_edges=np.vstack([crease, crease + N])
+    ).validated()
     doc, report = derive(plate)
     assert report.scheme == "layered" and report.ok
     ext = exterior(plate.hexes)

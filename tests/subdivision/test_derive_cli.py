@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from shared import document_files
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
 from shared.subdivision import ControlMesh
 from shared.templates import control_meshes as cm
 from solver_service.cli import main
@@ -33,8 +33,22 @@ def test_derive_writes_the_mesh_and_prints_the_report(lv_control_file, tmp_path,
 
 
 def test_derive_json_report(lv_control_file, tmp_path, capsys):
-    assert main(["derive", str(lv_control_file), "--out", str(tmp_path / "lv.json"), "--json",
-                 "--levels", "3", "--cross-derivatives", "zero"]) == 0
+    assert (
+        main(
+            [
+                "derive",
+                str(lv_control_file),
+                "--out",
+                str(tmp_path / "lv.json"),
+                "--json",
+                "--levels",
+                "3",
+                "--cross-derivatives",
+                "zero",
+            ]
+        )
+        == 0
+    )
     report = json.loads(capsys.readouterr().out)
     assert report["levels"] == 3 and report["scheme"] == "layered"
     assert report["inverted"] == [] and report["g1_mismatch_deg"]["ordinary"]["max"] < 1e-6

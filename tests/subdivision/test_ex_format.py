@@ -1,5 +1,5 @@
 """T20, the exchange-format half: derived meshes to the zinc/cmgui EX format and back
-(:mod:`shared.ex_format`), with the derivative labels mapped by name (§1.2, §5 T20)."""
+(:mod:`shared.formats.ex_format`), with the derivative labels mapped by name (§1.2, §5 T20)."""
 
 import re
 from dataclasses import replace
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from shared import document_files
-from shared.errors import DocumentError
-from shared.ex_format import LABELS, ZINC_OF, read_ex, write_ex
-from shared.mesh_document import LABEL_CODE, PARAMETER_LABELS, MeshDocument
+from shared.documents import document_files
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import LABEL_CODE, PARAMETER_LABELS, MeshDocument
+from shared.formats.ex_format import LABELS, ZINC_OF, read_ex, write_ex
 from shared.subdivision import control_mesh_from_heart_mesh, derive
 from shared.templates import beam, template_control_mesh
 
@@ -32,8 +32,13 @@ def _bent_beam():
     c = control_mesh_from_heart_mesh(beam(length=4.0, width=1.0, height=1.0, nx=4, ny=2, nz=2))
     X = c.nodes
     th, R = X[:, 0] / 4 * 1.2, 3 + X[:, 2]
-    c = replace(c, nodes=np.stack([R * np.sin(th), X[:, 1] + 0.1 * X[:, 0] ** 2 / 4, R * np.cos(th)], 1),
-                hexes=_rotated(c.hexes, range(0, c.n_elements, 3)), face_sets={}, cavities={})
+    c = replace(
+        c,
+        nodes=np.stack([R * np.sin(th), X[:, 1] + 0.1 * X[:, 0] ** 2 / 4, R * np.cos(th)], 1),
+        hexes=_rotated(c.hexes, range(0, c.n_elements, 3)),
+        face_sets={},
+        cavities={},
+    )
     doc, report = derive(c)
     assert report.n_extraordinary == 0 and report.ok
     return doc
@@ -47,8 +52,16 @@ def _by_node_label(doc):
 def test_label_table_maps_project_zinc_and_ex_names():
     # binary slot order x, d1, d2, d12, d3, d13, d23, d123 (§1.2) and zinc's VALUE_LABEL names
     assert [p for p, _, _ in LABELS] == list(PARAMETER_LABELS[:8])
-    assert ZINC_OF == {"x": "VALUE", "d1": "D_DS1", "d2": "D_DS2", "d12": "D2_DS1DS2", "d3": "D_DS3",
-                       "d13": "D2_DS1DS3", "d23": "D2_DS2DS3", "d123": "D3_DS1DS2DS3"}
+    assert ZINC_OF == {
+        "x": "VALUE",
+        "d1": "D_DS1",
+        "d2": "D_DS2",
+        "d12": "D2_DS1DS2",
+        "d3": "D_DS3",
+        "d13": "D2_DS1DS3",
+        "d23": "D2_DS2DS3",
+        "d123": "D3_DS1DS2DS3",
+    }
     for p, z, ex in LABELS:  # the EX text label is the zinc name spelt as a derivative
         if p != "x":
             order = len(p) - 1
@@ -98,8 +111,11 @@ def test_labels_are_read_by_name_not_by_position():
     E = ref.n_elements
     pr, ps = ref.element_map.params.reshape(E, 8, 8), swapped.element_map.params.reshape(E, 8, 8)
     lab = ref.parameter_label[pr]
-    hit = ((lab[:, :, 0] == LABEL_CODE["x"]) & (lab[:, :, 1] == LABEL_CODE["d1"])
-           & (lab[:, :, 2] == LABEL_CODE["d2"]))
+    hit = (
+        (lab[:, :, 0] == LABEL_CODE["x"])
+        & (lab[:, :, 1] == LABEL_CODE["d1"])
+        & (lab[:, :, 2] == LABEL_CODE["d2"])
+    )
     assert hit.any() and not hit.all()  # the rotated elements' nodes read other labels
     assert_array_equal(ps[:, :, 1][hit], pr[:, :, 2][hit])
     assert_array_equal(ps[:, :, 2][hit], pr[:, :, 1][hit])
@@ -132,7 +148,7 @@ def test_zinc_reads_the_file_and_its_rewrite_reads_back(tmp_path):
     from cmlibs.zinc.node import Node
     from cmlibs.zinc.result import RESULT_OK
 
-    from shared.geometry import at_points
+    from shared.numerics.geometry import at_points
 
     doc = _bent_beam()
     path = tmp_path / "beam.exf"
@@ -146,8 +162,10 @@ def test_zinc_reads_the_file_and_its_rewrite_reads_back(tmp_path):
     nodes = fm.findNodesetByFieldDomainType(Field.DOMAIN_TYPE_NODES)
     assert mesh.getSize() == doc.n_elements and nodes.getSize() == doc.n_nodes
     cache = fm.createFieldcache()
-    value = {(int(n), int(k)): v for n, k, v in zip(doc.parameter_node, doc.parameter_label, doc.parameters,
-                                                     strict=True)}
+    value = {
+        (int(n), int(k)): v
+        for n, k, v in zip(doc.parameter_node, doc.parameter_label, doc.parameters, strict=True)
+    }
     for n in range(doc.n_nodes):  # every parameter, asked for by zinc's value label name
         cache.setNode(nodes.findNodeByIdentifier(n + 1))
         for p, z, _ in LABELS:

@@ -3,9 +3,9 @@
 import numpy as np
 from numpy.testing import assert_allclose
 
-from shared.hermite import hermite_1d
+from shared.numerics.hermite import hermite_1d
+from shared.numerics.tricubic import tensor_basis
 from shared.subdivision.fit import SAMPLE_XI, fit_elements, fit_matrix, sample_indices
-from shared.tricubic import tensor_basis
 
 
 def _poly(coef, xi, order):

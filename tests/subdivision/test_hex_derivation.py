@@ -8,10 +8,10 @@ import pytest
 from derivations import ellipsoid_distance, face_gap, lv, shell
 from numpy.testing import assert_allclose, assert_array_equal
 
-from shared import document_files
-from shared.cavity import cavity_volume
-from shared.geometry import at_points
-from shared.mesh_document import PARAMETER_LABELS, MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import PARAMETER_LABELS, MeshDocument
+from shared.numerics.cavity import cavity_volume
+from shared.numerics.geometry import at_points
 from shared.subdivision import derive, derive_hermite
 from shared.subdivision.quality import surface_points
 from shared.templates import control_meshes as cm
@@ -21,9 +21,16 @@ from shared.templates.lv_ellipsoid import ENDO_RL, ENDO_RS, EPI_RL, EPI_RS, exac
 WALL = 3.0  # mm, LV wall thickness (10 - 7 and 20 - 17)
 
 
-@pytest.mark.parametrize("make", [lambda: shell(2, 2, "auto"), lambda: shell(2, 3, "linear"), lambda: lv(),
-                                  lambda: derive_hermite(cm.cube_ball(2))],
-                         ids=["shell-v2", "shell3-v1", "lv", "ball"])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: shell(2, 2, "auto"),
+        lambda: shell(2, 3, "linear"),
+        lambda: lv(),
+        lambda: derive_hermite(cm.cube_ball(2)),
+    ],
+    ids=["shell-v2", "shell3-v1", "lv", "ball"],
+)
 def test_t9_c0_across_shared_faces(make):
     d = make()
     P = d.control.nodes
@@ -61,8 +68,11 @@ def _xi_map(ref_nodes, new_nodes):
     return M, t
 
 
-SYMMETRIES = [(p, f) for p in ((0, 1, 2), (1, 2, 0), (2, 0, 1), (0, 2, 1), (2, 1, 0), (1, 0, 2))
-              for f in np.ndindex(2, 2, 2)]  # the 48 symmetries of the cube (24 rotations + reflections)
+SYMMETRIES = [
+    (p, f)
+    for p in ((0, 1, 2), (1, 2, 0), (2, 0, 1), (0, 2, 1), (2, 1, 0), (1, 0, 2))
+    for f in np.ndindex(2, 2, 2)
+]  # the 48 symmetries of the cube (24 rotations + reflections)
 
 
 def _renumber(hexes, rng):
@@ -80,8 +90,11 @@ def _renumber(hexes, rng):
 def test_t17_invariance_under_renumbering_reordering_and_rigid_motion(name):
     from dataclasses import replace
 
-    control = {"lv": lambda: template_control_mesh("lv-ellipsoid", longitudinal=6),
-               "shell3": lambda: cm.thick_shell(2, 3), "ball": lambda: cm.cube_ball(2)}[name]()
+    control = {
+        "lv": lambda: template_control_mesh("lv-ellipsoid", longitudinal=6),
+        "shell3": lambda: cm.thick_shell(2, 3),
+        "ball": lambda: cm.cube_ball(2),
+    }[name]()
     rng = np.random.default_rng(17)
     ref = derive_hermite(control)
     g = np.array([0.0, 0.37, 1.0])
@@ -93,8 +106,9 @@ def test_t17_invariance_under_renumbering_reordering_and_rigid_motion(name):
     # 1. every element's local numbering moved by one of the 48 cube symmetries (half reflect:
     #    derive re-orients those), and 2. the element order shuffled
     order = rng.permutation(E)
-    moved = replace(control, hexes=_renumber(control.hexes, rng)[order], face_sets={}, element_sets={},
-                    cavities={})
+    moved = replace(
+        control, hexes=_renumber(control.hexes, rng)[order], face_sets={}, element_sets={}, cavities={}
+    )
     d = derive_hermite(moved)
     Xd = d.element_values()
     pts = []
@@ -114,8 +128,17 @@ def test_t17_invariance_under_renumbering_reordering_and_rigid_motion(name):
     assert np.abs(x - (x_ref @ R.T + shift)).max() <= 1e-12 * (scale + np.abs(shift).max())
 
 
-@pytest.mark.parametrize("N,layers,scheme", [(2, 2, "layered"), (2, 2, "linear"), (2, 3, "layered"),
-                                             (2, 3, "linear"), (4, 3, "layered"), (4, 3, "linear")])
+@pytest.mark.parametrize(
+    "N,layers,scheme",
+    [
+        (2, 2, "layered"),
+        (2, 2, "linear"),
+        (2, 3, "layered"),
+        (2, 3, "linear"),
+        (4, 3, "layered"),
+        (4, 3, "linear"),
+    ],
+)
 def test_t18_jacobian_positive_on_thick_shells(N, layers, scheme):
     _, report = derive(cm.thick_shell(N, layers), scheme=scheme)
     assert not report.inverted
@@ -125,8 +148,12 @@ def test_t18_jacobian_positive_on_thick_shells(N, layers, scheme):
 
 
 def test_t18_jacobian_positive_on_lv_and_ball():
-    for control in (template_control_mesh("lv-ellipsoid"),
-                    template_control_mesh("lv-ellipsoid", transmural=2), cm.cube_ball(2), cm.cube_ball(3)):
+    for control in (
+        template_control_mesh("lv-ellipsoid"),
+        template_control_mesh("lv-ellipsoid", transmural=2),
+        cm.cube_ball(2),
+        cm.cube_ball(3),
+    ):
         _, report = derive(control)
         assert report.ok and report.min_scaled_jacobian.min() > 0.1
 

@@ -55,9 +55,11 @@ def test_hybrid_on_a_layered_mesh_is_the_layered_scheme(name):
     # One block covering everything: the exterior substitution (the 2D scheme on the whole
     # exterior) equals V2's own rules there (layer faces, and the LV's base ring), so the points
     # agree to rounding.
-    control = {"lv": lambda: template_control_mesh("lv-ellipsoid"),
-               "lv2": lambda: template_control_mesh("lv-ellipsoid", transmural=2),
-               "shell3": lambda: cm.thick_shell(2, 3)}[name]()
+    control = {
+        "lv": lambda: template_control_mesh("lv-ellipsoid"),
+        "lv2": lambda: template_control_mesh("lv-ellipsoid", transmural=2),
+        "shell3": lambda: cm.thick_shell(2, 3),
+    }[name]()
     control, _ = orient(control)
     a, b = subdivide(control, 2, "layered"), subdivide(control, 2, "hybrid")
     assert b.scheme == "hybrid" and np.all(b.region == 0) and b.in_block.all()

@@ -48,9 +48,11 @@ def test_regularisation_keeps_control_nodes_and_the_exterior_exactly():
     assert moved.sum() > 1000  # it did act on the interior (measured: all its 2676 new points)
 
 
-@pytest.mark.parametrize("make", [lambda: cm.cube_ball(3), lambda: cm.thick_shell(4, 3),
-                                  lambda: cm.cube_ball(2, shell_layers=3)],
-                         ids=["ball3", "shell4", "ball-thick-wall"])
+@pytest.mark.parametrize(
+    "make",
+    [lambda: cm.cube_ball(3), lambda: cm.thick_shell(4, 3), lambda: cm.cube_ball(2, shell_layers=3)],
+    ids=["ball3", "shell4", "ball-thick-wall"],
+)
 def test_lattices_without_a_poor_cell_are_left_alone(make):
     control, _ = orient(make())
     a = subdivide(control, 2, "linear")
@@ -90,5 +92,11 @@ def test_bad_relaxation_factor_is_refused():
     control = _shell()
     sub = subdivide(control, 1, "linear")
     with pytest.raises(ValueError, match="relax"):
-        regularise(sub.points, sub.lattice, np.zeros(sub.points.shape[0], bool), np.zeros((0, 4), np.int64),
-                   sub.curves, relax=1.5)
+        regularise(
+            sub.points,
+            sub.lattice,
+            np.zeros(sub.points.shape[0], bool),
+            np.zeros((0, 4), np.int64),
+            sub.curves,
+            relax=1.5,
+        )

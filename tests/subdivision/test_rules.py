@@ -85,7 +85,7 @@ def _smooth(x, y):
 
 def _errors(n):
     sub = subdivide(cm.plane_grid(n, height=_smooth), 1)
-    P = sub.points[n * 0 + (n + 1) ** 2:]  # new points only
+    P = sub.points[n * 0 + (n + 1) ** 2 :]  # new points only
     err = np.abs(P[:, 2] - _smooth(P[:, 0], P[:, 1]))
     ring = 3.0 / n
     inner = np.all((P[:, :2] >= ring - 1e-12) & (P[:, :2] <= 1 - ring + 1e-12), axis=1)
@@ -129,8 +129,9 @@ def test_t5_published_stencils_for_valence_3_5_6():
     # the numeric table of §3.2
     assert_allclose(edge_weights(3)[1], [0.416667, -0.083333, -0.083333], atol=1e-6)
     assert_allclose(face_weights(5)[1], [0.244506, 0.244506, 0.010255, -0.134520, 0.010255], atol=1e-6)
-    assert_allclose(face_weights(6)[2], [0.177083, -0.052083, -0.010417, 0.010417, -0.010417, -0.052083],
-                    atol=1e-6)
+    assert_allclose(
+        face_weights(6)[2], [0.177083, -0.052083, -0.010417, 0.010417, -0.010417, -0.052083], atol=1e-6
+    )
 
 
 # ---------------------------------------------------------------- T6: spectrum of the 2-ring matrix
@@ -139,15 +140,18 @@ def _two_ring(n):
 
     Point ids: v = 0; sector j: e_j, d_j, f_j (2,0), g_j (2,1), h_j (1,2), k_j (2,2) = 1 + 6j + (0..5).
     """
+
     def pid(j, name):
         return 1 + 6 * (j % n) + "edfghk".index(name)
 
     quads = []
     for j in range(n):
-        cyc = [(0, pid(j, "e"), pid(j, "d"), pid(j + 1, "e")),
-               (pid(j, "e"), pid(j, "f"), pid(j, "g"), pid(j, "d")),
-               (pid(j + 1, "e"), pid(j, "d"), pid(j, "h"), pid(j + 1, "f")),
-               (pid(j, "d"), pid(j, "g"), pid(j, "k"), pid(j, "h"))]
+        cyc = [
+            (0, pid(j, "e"), pid(j, "d"), pid(j + 1, "e")),
+            (pid(j, "e"), pid(j, "f"), pid(j, "g"), pid(j, "d")),
+            (pid(j + 1, "e"), pid(j, "d"), pid(j, "h"), pid(j + 1, "f")),
+            (pid(j, "d"), pid(j, "g"), pid(j, "k"), pid(j, "h")),
+        ]
         quads += [[c[0], c[1], c[3], c[2]] for c in cyc]
     return np.array(quads), pid
 

@@ -17,16 +17,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.geometry import at_points
-from shared.mesh_document import LABEL_CODE
-from shared.quadrature import gauss_tensor
+from shared.documents.mesh_document import LABEL_CODE
+from shared.numerics.geometry import at_points
+from shared.numerics.quadrature import gauss_tensor
+from shared.numerics.topology import FACE_LOCAL_NODES
 from shared.subdivision import derive
 from shared.templates import control_meshes as cm
-from shared.topology import FACE_LOCAL_NODES
 
 simulate = pytest.importorskip("solver_service.simulate")
 load_stepping = pytest.importorskip("solver_service.mechanics.load_stepping")
-from shared.simulation_request import SimulationRequest  # noqa: E402
+from shared.documents.simulation_request import SimulationRequest  # noqa: E402
 from solver_service.mechanics.linear_solver import LinearSolver  # noqa: E402
 from solver_service.mechanics.newton import NewtonOptions  # noqa: E402
 
@@ -48,18 +48,25 @@ def test_t16_linear_displacement_on_a_derived_mesh_with_extraordinary_nodes():
     exact = mesh.parameters @ (A - np.eye(3)).T  # the map is linear in the parameters
     exact[mesh.parameter_label == LABEL_CODE["x"]] += SHIFT
 
-    req = SimulationRequest.from_dict({
-        "format": "hermite-heart-simulation-request", "version": 1, "mesh": mesh.to_dict(),
-        "materials": [{"model": "neo_hookean", "parameters": {"mu": 10.0}}],
-        "incompressibility": {"method": "penalty", "bulk_modulus": 100.0},
-        "constraints": [{"face_set": "outer", "components": [0, 1, 2], "labels": "face"}],
-        "load_steps": {"count": 4, "max_cuts": 3}, "quadrature": {"order": 5}})
+    req = SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": mesh.to_dict(),
+            "materials": [{"model": "neo_hookean", "parameters": {"mu": 10.0}}],
+            "incompressibility": {"method": "penalty", "bulk_modulus": 100.0},
+            "constraints": [{"face_set": "outer", "components": [0, 1, 2], "labels": "face"}],
+            "load_steps": {"count": 4, "max_cuts": 3},
+            "quadrature": {"order": 5},
+        }
+    )
     pr = simulate.build(req).problem
     n_u = pr.dofmap.n_u
     pr.prescribed = np.zeros(pr.n_dofs)
     pr.prescribed[:n_u] = exact.reshape(-1)
-    out = load_stepping.run(pr, np.zeros(pr.n_dofs), 0.0, 4, 3, LinearSolver(), NewtonOptions(rtol=1e-12),
-                            lambda lam, res: None)
+    out = load_stepping.run(
+        pr, np.zeros(pr.n_dofs), 0.0, 4, 3, LinearSolver(), NewtonOptions(rtol=1e-12), lambda lam, res: None
+    )
     assert out.outcome == "converged"
     free = pr.dofmap.free[:n_u].reshape(-1, 3).any(axis=1)
     # every parameter of the interior extraordinary nodes is free: the solver finds them

@@ -50,8 +50,9 @@ def _mean_edge(d):
     return float(np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1).mean())
 
 
-@pytest.mark.parametrize("make", [lambda: cube(4), lambda: ico(1), lambda: hemi(8)],
-                         ids=["cube", "ico", "hemi"])
+@pytest.mark.parametrize(
+    "make", [lambda: cube(4), lambda: ico(1), lambda: hemi(8)], ids=["cube", "ico", "hemi"]
+)
 def test_t9_c0_along_shared_edges(make):
     d = make()
     assert _c0_gap_surface(d) <= 1e-12 * _mean_edge(d)  # measured 0
@@ -66,8 +67,9 @@ def test_t11_tangent_plane_at_extraordinary_nodes(any_derivation):
     X = d.element_dofs
     cells = d.control.cells
     worst = 0.0
-    for node, normals, spokes in zip(d.frames.nodes, d.frames.patch_normals, d.frames.patch_spokes,
-                                     strict=True):
+    for node, normals, spokes in zip(
+        d.frames.nodes, d.frames.patch_normals, d.frames.patch_spokes, strict=True
+    ):
         e_i, c_i = np.nonzero(cells == node)
         for n_p, sp in zip(normals, spokes, strict=True):
             for e, c in zip(e_i, c_i, strict=True):
@@ -87,8 +89,9 @@ def test_t12_t14_cube_sphere(N):
     assert radial_error(d) <= 0.06 / N**2  # measured 3.38e-3, 2.96e-3, 7.20e-4, 1.63e-4
 
 
-@pytest.mark.parametrize("level,g_sphere,g_ell,shape", [(0, 4.5, 8.0, 3e-3), (1, 1.4, 2.6, 7e-4),
-                                                        (2, 0.75, 1.4, 2e-4)])
+@pytest.mark.parametrize(
+    "level,g_sphere,g_ell,shape", [(0, 4.5, 8.0, 3e-3), (1, 1.4, 2.6, 7e-4), (2, 0.75, 1.4, 2e-4)]
+)
 def test_t13_t14_ico_quad_sphere_and_ellipsoid(level, g_sphere, g_ell, shape):
     ds, de = ico(level), ico(level, ELLIPSOID)
     assert g1(ds)[1] <= g_sphere  # measured 3.53, 1.12, 0.58 deg

@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
-from shared.mesh_summary import mesh_summary
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_summary import mesh_summary
+from shared.numerics.topology import FACE_LOCAL_NODES, exterior_faces
 from shared.subdivision.derive import derive
 from shared.templates import TEMPLATES, template_control_mesh
 from shared.templates.biventricular import biventricular_control
-from shared.topology import FACE_LOCAL_NODES, exterior_faces
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +87,8 @@ def test_surfaces_partition_the_exterior(derived):
 
 def test_cavities_are_closed_by_their_base_rims(derived):
     control, doc, _ = derived
-    from shared.cavity import _FACE_EDGES, rim_edges
-    from shared.topology import FACE_LOCAL_NODES
+    from shared.numerics.cavity import _FACE_EDGES, rim_edges
+    from shared.numerics.topology import FACE_LOCAL_NODES
 
     for cav, rim_set in (("lv", "mitral_annulus"), ("rv", "tricuspid_annulus")):
         faces = doc.face_sets[doc.cavities[cav]]
@@ -193,7 +193,7 @@ def test_the_insertion_band_keeps_the_rv_wall_volume_under_refinement():
     # meshes: uniform columns 39.7 / 36.3 / 33.1 mL at k 2 / 3 / 4 (rows 3 / 3 / 4; the wedges shrink
     # as 1/k, so a finer k is another geometry); with a 15-degree band 31.8 / 31.2 mL at k 3 / 4
     # (1.9 %; the cap row's wedges still narrow with k: 5.3 -> 4.2 mL)
-    from shared.geometry import element_volumes
+    from shared.numerics.geometry import element_volumes
 
     geo = {"lv_endo": (19.0, 46.0), "lv_epi": (33.5, 56.0), "base_z": 14.0, "rv_depth": 15.0}
 

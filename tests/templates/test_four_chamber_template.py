@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.cavity import rim_edges
-from shared.fibres import with_template_fibres
-from shared.mesh_summary import mesh_summary
+from shared.documents.mesh_summary import mesh_summary
+from shared.numerics.cavity import rim_edges
+from shared.numerics.topology import exterior_faces
+from shared.physiology.fibres import with_template_fibres
 from shared.subdivision.derive import derive
 from shared.templates import TEMPLATES, template_control_mesh
 from shared.templates.four_chamber import four_chamber_control
-from shared.topology import exterior_faces
 
 ORIFICES = ("aortic_orifice", "pulmonary_orifice", "pv_1", "pv_2", "pv_3", "pv_4", "svc", "ivc")
 
@@ -119,7 +119,7 @@ def test_the_insertion_band_keeps_the_rv_and_ra_walls_under_refinement():
     31.8 -> 30.1 mL (-5.3 %), RA 12.0 -> 11.1 mL (-7.9 %); with a 15-degree band RV 30.01 / 30.00,
     RA 11.25 / 11.02 mL (the RA's 2 %: its thin free wall's interpolatory shape over the extra
     atrial row). Tolerances: 1 % on the RV, 3.5 % on the RA; the uniform RV must move > 4 %."""
-    from shared.geometry import element_volumes
+    from shared.numerics.geometry import element_volumes
 
     geo = {
         "lv_endo": (19.0, 46.0),
@@ -152,7 +152,7 @@ def test_the_insertion_band_keeps_the_rv_and_ra_walls_under_refinement():
 
 
 def test_the_insertion_band_must_fit_in_its_sector():
-    from shared.errors import DocumentError
+    from shared.documents.errors import DocumentError
 
     for bad in (0.0, -5.0, 80.0):
         with pytest.raises(DocumentError, match="insertion_band") as e:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from shared.mesh_summary import mesh_summary
+from shared.documents.mesh_summary import mesh_summary
 from shared.templates import lv_ellipsoid
 from shared.templates.lv_ellipsoid import SIZES, exact_cavity_volume
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from shared.subdivision.derive import derive
 from shared.templates import TEMPLATES, template_control_mesh
 from shared.templates.resolution import (

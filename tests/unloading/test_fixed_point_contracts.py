@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from shared import fibres
-from shared.mesh_document import MeshDocument
+from shared.documents.mesh_document import MeshDocument
+from shared.physiology import fibres
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 from solver_service.unloading.unload import cavity_volumes_ml, fixed_point_unload, inflate, passive_model
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared.errors import DocumentError
+from shared.documents.errors import DocumentError
 from solver_service.unloading import klotz_edpvr
 from solver_service.unloading.klotz import AN
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 import pytest
 from threadpoolctl import threadpool_limits
 
-from shared import fibres
-from shared.errors import DocumentError
-from shared.mesh_document import MeshDocument
+from shared.documents.errors import DocumentError
+from shared.documents.mesh_document import MeshDocument
+from shared.physiology import fibres
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 from solver_service.unloading.unload import (
     DEFAULT_EDP_MMHG,

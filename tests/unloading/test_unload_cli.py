@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from shared import document_files
+from shared.documents import document_files
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 from solver_service.cli import main
 

@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shared import document_files, fibres
-from shared.mesh_document import MeshDocument
+from shared.documents import document_files
+from shared.documents.mesh_document import MeshDocument
+from shared.physiology import fibres
 from shared.templates.lv_ellipsoid import lv_ellipsoid
 from solver_service.unloading.klotz import klotz_edpvr
 from solver_service.unloading.unload import (

@@ -206,9 +206,9 @@ def solve(
         channel.report(job_id, dict(last))
 
     try:
-        from shared.document_files import dumps_npz, loads_npz
-        from shared.simulation_request import SimulationRequest
-        from shared.solution_document import SolutionDocument
+        from shared.documents.document_files import dumps_npz, loads_npz
+        from shared.documents.simulation_request import SimulationRequest
+        from shared.documents.solution_document import SolutionDocument
 
         request = SimulationRequest.from_dict(json.loads(request_json))
         resume = None if resume_npz is None else SolutionDocument.from_dict(loads_npz(resume_npz))
@@ -247,7 +247,7 @@ def solve(
             # A numerical failure after a checkpoint: the converged steps are the result.
             from dataclasses import replace
 
-            from shared.document_files import dumps_npz
+            from shared.documents.document_files import dumps_npz
 
             failure["message"] += "; the steps converged before it are in the result"
             result = dumps_npz(replace(partial, outcome="failed", failure=failure).to_dict())

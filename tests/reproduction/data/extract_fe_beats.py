@@ -26,8 +26,8 @@ CASES = ("healthy", "infarct")
 
 
 def main(*roots: str) -> None:
-    from shared import document_files
-    from shared.solution_document import SolutionDocument
+    from shared.documents import document_files
+    from shared.documents.solution_document import SolutionDocument
 
     arrays, meta = {}, {"runs": {}}
     for run in RUNS:

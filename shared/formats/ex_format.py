@@ -24,8 +24,8 @@ The subset, stated honestly: only ordinary nodes (every element value is exactly
 parameter times one scale factor). Meshes with extraordinary or collapsed nodes (ensemble
 parameters ``g1..g3``, an element value combining several parameters), with more than one
 version of a derivative, or with a node lacking one of the 8 labels are refused with a
-:class:`~shared.errors.DocumentError` naming the element/node. Sets, cavities, node fields and
-metadata are not carried (EX groups are not written). Reading is :mod:`shared.ex_reader`'s
+:class:`~shared.documents.errors.DocumentError` naming the element/node. Sets, cavities, node fields and
+metadata are not carried (EX groups are not written). Reading is :mod:`shared.formats.ex_reader`'s
 general importer (zinc 4.x / scaffoldmaker files: fewer labels, ``zero``, general scale factors,
 versions, mixed Hermite-Lagrange bases, groups), of which this writer's output is a special
 case. Checked against zinc (``cmlibs.zinc`` 4.2.1, an optional test): it reads the written file
@@ -38,9 +38,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DocumentError
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import PARAMETER_LABELS, MeshDocument
 from .ex_reader import import_ex
-from .mesh_document import PARAMETER_LABELS, MeshDocument
 
 IntArray = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -189,6 +189,6 @@ def write_ex(doc: MeshDocument, region: str = "/") -> str:
 
 def read_ex(text: str) -> MeshDocument:
     """A :class:`MeshDocument` from EX text: this module's own output, zinc's rewrite of it, and
-    the general zinc 4.x / scaffoldmaker files that :func:`shared.ex_reader.import_ex` reads
+    the general zinc 4.x / scaffoldmaker files that :func:`shared.formats.ex_reader.import_ex` reads
     (which also returns a report: elements per basis, what was left out)."""
     return import_ex(text)[0]

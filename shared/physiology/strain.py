@@ -12,7 +12,7 @@ for a common standard for 2D speckle tracking echocardiography*, Eur Heart J Car
   oriented endocardium → epicardium (:func:`transmural_coordinates` reads which ξ is transmural
   from the cavities' and the epicardial face sets); it is the normal of the material surfaces
   parallel to the wall. ``e_c`` (circumferential) = ``a x e_r / |a x e_r|``, ``a`` the unit
-  long axis (apex → base, :mod:`shared.segments`): tangent to the wall and perpendicular to the
+  long axis (apex → base, :mod:`shared.physiology.segments`): tangent to the wall and perpendicular to the
   long axis. ``e_l`` (longitudinal) = ``e_r x e_c``: the long axis projected into the wall's
   tangent plane (apex → base). The same rule serves the LV, the RV and the atria, all with the
   heart's (LV's) long axis. Where ``a`` is normal to the wall (``|a x e_r|`` below
@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .mesh_document import MeshDocument
+from ..documents.mesh_document import MeshDocument
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -5,7 +5,7 @@ scaffoldmaker meshes; ``../shared/docs/verification-benchmarks.md`` §5 lists wh
 contain) and to ``../shared/docs/hermite-subdivision.md`` §1 (basis, derivative labels, scale
 factors, versions). numpy and stdlib only (``shared/`` runs inside Blender).
 
-What is read, and how it becomes a :class:`~shared.mesh_document.MeshDocument`:
+What is read, and how it becomes a :class:`~shared.documents.mesh_document.MeshDocument`:
 
 * **Nodes** of the ``nodes`` nodeset carrying the coordinate field (a rectangular cartesian
   field of 3 components; ``coordinates`` if several): any subset of the value labels
@@ -23,18 +23,18 @@ What is read, and how it becomes a :class:`~shared.mesh_document.MeshDocument`:
   linear function is the cubic Hermite one whose two end derivatives equal the difference of
   the end values, so a derivative slot in that direction is (term list at the far corner) minus
   (term list at the near corner). Hence an element value may read parameters of another node of
-  the element; the document allows that (``shared.mesh_document``). zinc's tricubic
+  the element; the document allows that (``shared.documents.mesh_document``). zinc's tricubic
   ``c.HermiteSerendipity`` (value and first derivatives only, alone or with an ``l.Lagrange``
   direction) is not "tricubic Hermite with zero cross derivatives": its functions lie in the
   tricubic space with corner cross derivatives given by mixed differences
-  (:func:`shared.ex_basis.tricubic_terms`), which is how it is mapped, exactly.
+  (:func:`shared.formats.ex_basis.tricubic_terms`), which is how it is mapped, exactly.
 * **Faces**: 2-D elements named in a 3-D element's ``Faces:`` list become (element, local face)
   pairs (zinc's face order xi1=0, xi1=1, xi2=0, ... equals ours, ``2 * axis + side``).
 * **Groups** become sets of the same name: their nodes a node set, their 3-D elements an
   element set, their 2-D elements a face set (each 2-D element as every (3-D element, face) it
   bounds). 2-D elements that bound no 3-D element and 1-D elements are skipped with a note.
 
-Everything else is refused with a :class:`~shared.errors.DocumentError` whose path is the line
+Everything else is refused with a :class:`~shared.documents.errors.DocumentError` whose path is the line
 number and whose message names, in words, the construct and the element / node / field.
 
 The reader is a table (:data:`LINE_HANDLERS`): each line that starts a construct goes, with the
@@ -52,11 +52,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..documents.mesh_document import MeshDocument
 from .ex_build import build_document
 from .ex_headers import ElementTemplate, NodeField, element_header, node_header, parse_label
 from .ex_lines import KEYWORD, RANGE, LineReader, ranges
 from .ex_report import ImportReport
-from .mesh_document import MeshDocument
 
 __all__ = ["LINE_HANDLERS", "ImportReport", "Scan", "import_ex"]
 

@@ -2,7 +2,7 @@
 
 :func:`build_beat_request` turns a heart mesh and the choices into the versioned
 ``protocol: beat`` simulation request (validated by
-:class:`shared.simulation_request.SimulationRequest`). The add-on's Simulate panel
+:class:`shared.documents.simulation_request.SimulationRequest`). The add-on's Simulate panel
 (``blender_addon/request_builder.py``), the CLI (``hermite-heart beat-request``),
 ``examples/beat_lv.py``, ``tools/main_job.py`` and the reproduction
 (``solver_service/reproduction/protocol.py``) all build their beats here, so the same heart with
@@ -43,10 +43,9 @@ from typing import Any
 
 import numpy as np
 
-from . import fibres
+from ..physiology import defaults, fibres
 from .errors import DocumentError
 from .mesh_document import MeshDocument
-from .physiology import defaults
 from .simulation_request import FORMAT, SimulationRequest
 
 FE_CHAMBER_NAMES = ("lv", "rv", "la", "ra")
@@ -208,7 +207,7 @@ def valve_plane_constraints(
         )
     if motion == "fixed":
         return [{"face_set": face_set, "components": [0, 1, 2], "labels": "face"}], {}
-    from .topology import FACE_LOCAL_NODES
+    from ..numerics.topology import FACE_LOCAL_NODES
 
     faces = np.asarray(mesh.face_sets[face_set], dtype=np.int64)
     nodes = np.unique(mesh.elements[faces[:, 0][:, None], FACE_LOCAL_NODES[faces[:, 1]]])
@@ -238,7 +237,7 @@ def with_beat_fibres(mesh: MeshDocument, helix_deg: tuple[float, float] = (60.0,
     """The mesh with nodal fibre frames: its own if it has them, else the helix rule of its chambers.
 
     The chambers are those of its template (``metadata.template.name``), else recognised by their
-    element and face sets (:data:`shared.fibres.TEMPLATE_CHAMBERS`: an LV with
+    element and face sets (:data:`shared.physiology.fibres.TEMPLATE_CHAMBERS`: an LV with
     ``endocardium``/``epicardium``, a biventricular or four-chamber heart by its ``lv_``/``rv_``/
     ``la_``/``ra_endocardium``); an LV-only mesh without an ``LV`` element set gets one (all its
     elements). Deterministic: the same mesh and angles give the same frames.
@@ -443,16 +442,24 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
             "fe_chambers": chambers,
             "output": {"state_every_ms": float(choices.state_every_ms)},
             **(
-                {"pericardium": {"face_set": "epicardium",
-                                 "stiffness_kpa_per_mm": float(choices.pericardium_kpa_per_mm),
-                                 "full_to": float(choices.pericardium_taper[0]),
-                                 "zero_from": float(choices.pericardium_taper[1])}}
+                {
+                    "pericardium": {
+                        "face_set": "epicardium",
+                        "stiffness_kpa_per_mm": float(choices.pericardium_kpa_per_mm),
+                        "full_to": float(choices.pericardium_taper[0]),
+                        "zero_from": float(choices.pericardium_taper[1]),
+                    }
+                }
                 if choices.pericardium_kpa_per_mm > 0.0
                 else {}
             ),
             **(
-                {"base_spring": {"face_set": fixed,
-                                 "stiffness_kpa_per_mm": float(choices.base_spring_kpa_per_mm)}}
+                {
+                    "base_spring": {
+                        "face_set": fixed,
+                        "stiffness_kpa_per_mm": float(choices.base_spring_kpa_per_mm),
+                    }
+                }
                 if choices.base_spring_kpa_per_mm > 0.0
                 else {}
             ),

@@ -6,10 +6,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from .errors import DocumentError
-from .mesh_document import require_mapping
-from .physiology.bounds import check_beat
-from .physiology.defaults import (
+from ..physiology.bounds import check_beat
+from ..physiology.defaults import (
     ACTIVE,
     HEART_RATE,
     PRERUN_BEATS,
@@ -19,6 +17,8 @@ from .physiology.defaults import (
     TIME_STEPS,
     cycle_length_s,
 )
+from .errors import DocumentError
+from .mesh_document import require_mapping
 from .request_fields import finite_number, integer_at_least, nested_numbers, nonempty_name, unknown_keys
 
 BEAT_VERSION = 1

@@ -1,6 +1,6 @@
 """Log-Euclidean interpolation of nodal fibre frames (rotations ``R = [f s n]``, fibres as axes).
 
-The frames are those of :mod:`shared.fibres` (``node_fields["fibre_frame"]``, shape (N, 3, 3)).
+The frames are those of :mod:`shared.physiology.fibres` (``node_fields["fibre_frame"]``, shape (N, 3, 3)).
 
 Interpolation [E, after Arsigny et al.'s log-Euclidean mean]: in an element with corner frames
 ``R_a`` and trilinear corner weights ``w_a(xi)`` (the weights of the element's 8 corners, not the

@@ -1,7 +1,7 @@
 """Evaluate a Hermite mesh (or any field interpolated like it) at points, all elements at once.
 
 Every function takes the element values ``X`` of shape (E, 64, c) — from
-:meth:`shared.mesh_document.MeshDocument.element_values` for the geometry, or for any
+:meth:`shared.documents.mesh_document.MeshDocument.element_values` for the geometry, or for any
 parameter array carried by the same local-to-global map (a displacement, a deformed state).
 """
 

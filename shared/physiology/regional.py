@@ -39,12 +39,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DocumentError
-from .geometry import at_reference_points
-from .mesh_document import MeshDocument
-from .quadrature import Quadrature, gauss_tensor
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..documents.solution_document import SolutionDocument
+from ..numerics.geometry import at_reference_points
+from ..numerics.quadrature import Quadrature, gauss_tensor
 from .segments import SEGMENT_NAMES, aha_segments, element_regions, lv_axis, lv_elements
-from .solution_document import SolutionDocument
 from .strain import (
     cardiac_frames,
     engineering,
@@ -140,8 +140,13 @@ class RegionalAnalysis:
             "t_ed_s": self.t_ed,
             "t_es_s": self.t_es,
             "valve_events_s": dict(self.events),
-            "units": {"strain": "% (engineering, relative to ED)", "work": "kPa (kJ/m^3)", "time": "s",
-                      "volume": "mL", "fibre_stress": "kPa"},
+            "units": {
+                "strain": "% (engineering, relative to ED)",
+                "work": "kPa (kJ/m^3)",
+                "time": "s",
+                "volume": "mL",
+                "fibre_stress": "kPa",
+            },
             "segments": [{k: clean(v) for k, v in r.items()} for r in self.rows()],
             "time_s": self.time.tolist(),
             "curves_pct": {
@@ -169,8 +174,9 @@ def beat_window(solution: SolutionDocument, beat: int = -1) -> tuple[NDArray[np.
     return sel, int(b.get("beat", beat % len(beats) + 1))
 
 
-def region_weights(mesh: MeshDocument, segment: NDArray[np.int64], dV: FloatArray
-                   ) -> tuple[list[str], list[str], FloatArray]:
+def region_weights(
+    mesh: MeshDocument, segment: NDArray[np.int64], dV: FloatArray
+) -> tuple[list[str], list[str], FloatArray]:
     """Keys, labels and normalised weights (R, E·q) of every non-empty region."""
     keys, labels, masks = [], [], []
     for k in range(1, 18):
@@ -196,12 +202,21 @@ def midpoint_rule(n: int) -> Quadrature:
     return Quadrature(points=pts, weights=np.full(n**3, 1.0 / n**3))
 
 
-def analyse_states(mesh: MeshDocument, states: FloatArray, time: FloatArray, i_ed: int, i_es: int, *,
-                   fibres: Callable[[FloatArray, FloatArray], FloatArray | None] | None = None,
-                   order: int = 4,
-                   fibre_stress: FloatArray | None = None,
-                   stress_index: NDArray[np.int64] | None = None, subcells: int | None = None,
-                   beat: int = 0, events: dict[str, float] | None = None) -> RegionalAnalysis:
+def analyse_states(
+    mesh: MeshDocument,
+    states: FloatArray,
+    time: FloatArray,
+    i_ed: int,
+    i_es: int,
+    *,
+    fibres: Callable[[FloatArray, FloatArray], FloatArray | None] | None = None,
+    order: int = 4,
+    fibre_stress: FloatArray | None = None,
+    stress_index: NDArray[np.int64] | None = None,
+    subcells: int | None = None,
+    beat: int = 0,
+    events: dict[str, float] | None = None,
+) -> RegionalAnalysis:
     """The analysis of given states (S, P, 3) at ``time`` (S,) with ED and ES indices, at the
     ``order``³ Gauss points of each element or (``subcells`` n) the centres of n³ sub-cells.
 
@@ -254,7 +269,7 @@ def analyse_states(mesh: MeshDocument, states: FloatArray, time: FloatArray, i_e
         idx = np.arange(J.shape[0]) if stress_index is None else np.asarray(stress_index)
         fs = np.asarray(fibre_stress)[idx]
         if subcells is not None:
-            from .gauss_fields import evaluate
+            from ..numerics.gauss_fields import evaluate
 
             E, q = dV.shape
             fs = evaluate(fs, order, np.repeat(np.arange(E), q), np.tile(quad.points, (E, 1)))
@@ -266,7 +281,18 @@ def analyse_states(mesh: MeshDocument, states: FloatArray, time: FloatArray, i_e
     elif lam_f is not None:
         notes.append("the solution has no fibre_stress Gauss field: no regional work")
     return RegionalAnalysis(
-        time=np.asarray(time, dtype=float), i_ed=int(i_ed), i_es=int(i_es), regions=keys, labels=labels,
-        volume_ml=vol / 1000.0, curves=curves, es_green_lagrange=es_gl, fibre_stress=sigma,
-        work_kpa=work, segment=segment, beat=beat, notes=notes, events=dict(events or {}),
+        time=np.asarray(time, dtype=float),
+        i_ed=int(i_ed),
+        i_es=int(i_es),
+        regions=keys,
+        labels=labels,
+        volume_ml=vol / 1000.0,
+        curves=curves,
+        es_green_lagrange=es_gl,
+        fibre_stress=sigma,
+        work_kpa=work,
+        segment=segment,
+        beat=beat,
+        notes=notes,
+        events=dict(events or {}),
     )

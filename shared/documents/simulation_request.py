@@ -7,7 +7,7 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``mesh``            an inline mesh document (``hermite-heart-mesh`` dict), or
 ``mesh_id``         a reference the service resolves (exactly one of the two)
 ``materials``       list of ``{element_set (null = all), model, parameters}``; models and
-                    (:data:`shared.request_sections.MATERIAL_PARAMETERS`); later entries override
+                    (:data:`shared.documents.request_sections.MATERIAL_PARAMETERS`); later entries override
 ``incompressibility`` ``{method: mixed | penalty, pressure: continuous | discontinuous (mixed),
                     stabilisation (kPa, mixed: extra κ (J − 1 − ln J), zero at J = 1; default 0,
                     :data:`BEAT_STABILISATION_KPA` with ``protocol: beat``),
@@ -15,7 +15,7 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``fibres``          ``{rule: none}``, ``{rule: uniform, fibre, sheet}`` or
                     ``{rule: land-helix, endo_deg, epi_deg, endo: [rs, rl], epi: [rs, rl]}`` or
                     ``{rule: nodal, field: fibre_frame, axis: [x, y, z] | null}`` (the mesh's
-                    nodal frames, log-Euclidean interpolated; shared/fibres.py)
+                    nodal frames, log-Euclidean interpolated; shared/physiology/fibres.py)
 ``loads``           ``{type: pressure, face_set, value}`` (follower, kPa) and
                     ``{type: active_tension, element_set (null = all), value, transverse_fraction}``
 ``constraints``     ``{node_set | face_set, components [0..2], labels: face | all | [names],
@@ -33,7 +33,8 @@ copied into the Blender add-on). Units: mm, kPa. Fields:
 ``metadata``        free provenance
 ``protocol``        ``static`` (default: load stepping to the loads above) or ``beat`` (a
                     heartbeat coupled to a closed-loop circulation; needs ``beat``)
-``beat``            the heartbeat block (version 1; see :func:`shared.request_beat.beat_block` for fields,
+``beat``            the heartbeat block (version 1; see
+:func:`shared.documents.request_beat.beat_block` for fields,
                     units s, mmHg, mL inside ``circulation``); only with ``protocol: beat``
 ==================  ==========================================================================
 """

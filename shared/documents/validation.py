@@ -1,6 +1,6 @@
 """Field-level validation shared by every versioned document (mesh, control mesh, request).
 
-Each helper converts one field and raises :class:`~shared.errors.DocumentError` naming the
+Each helper converts one field and raises :class:`~shared.documents.errors.DocumentError` naming the
 field path and what is wrong: the header first (format, then version), then type, rank,
 width, index range and finiteness (house style §4.2 rule 1, glTF's check_version habit).
 """

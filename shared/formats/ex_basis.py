@@ -2,7 +2,7 @@
 
 The per-direction bases of zinc's element field templates (``c.Hermite``, ``l.Lagrange``,
 ``c.HermiteSerendipity``), the EX value labels and the map of one element's basis-function terms
-onto the 64 tricubic element values (:func:`tricubic_terms`); see :mod:`shared.ex_reader`.
+onto the 64 tricubic element values (:func:`tricubic_terms`); see :mod:`shared.formats.ex_reader`.
 """
 
 from __future__ import annotations

@@ -52,9 +52,9 @@ states (every ``beat.output.state_every_ms``) and ``load_fraction`` is t / (beat
 
 ``gauss_order``            int                 n of the n³ Gauss points of ``gauss_fields`` (0: none)
 ``gauss_fields``           {name: (S, E, n³)}  beat runs: fields at the solver's Gauss points
-                                               (:func:`shared.quadrature.gauss_tensor` order,
+                                               (:func:`shared.numerics.quadrature.gauss_tensor` order,
                                                ξ₁ fastest; evaluate anywhere with
-                                               :func:`shared.gauss_fields.evaluate`):
+                                               :func:`shared.numerics.gauss_fields.evaluate`):
                                                ``active_tension`` T_a (kPa), the Lumens fibre
                                                stress σ_f of S_act = σ_f((1 − η) f₀⊗f₀ + η I);
                                                ``fibre_stress`` f·σ·f (kPa), the Cauchy stress

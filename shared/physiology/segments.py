@@ -40,20 +40,31 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DocumentError
-from .geometry import at_points
-from .mesh_document import MeshDocument
-from .topology import face_xi
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..numerics.geometry import at_points
+from ..numerics.topology import face_xi
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 SEGMENT_NAMES = (
-    "basal anterior", "basal anteroseptal", "basal inferoseptal", "basal inferior",
-    "basal inferolateral", "basal anterolateral",
-    "mid anterior", "mid anteroseptal", "mid inferoseptal", "mid inferior",
-    "mid inferolateral", "mid anterolateral",
-    "apical anterior", "apical septal", "apical inferior", "apical lateral",
+    "basal anterior",
+    "basal anteroseptal",
+    "basal inferoseptal",
+    "basal inferior",
+    "basal inferolateral",
+    "basal anterolateral",
+    "mid anterior",
+    "mid anteroseptal",
+    "mid inferoseptal",
+    "mid inferior",
+    "mid inferolateral",
+    "mid anterolateral",
+    "apical anterior",
+    "apical septal",
+    "apical inferior",
+    "apical lateral",
     "apex",
 )  # segment k is SEGMENT_NAMES[k - 1]
 BASE_FACE_SETS = ("base", "mitral_annulus", "av_plane")
@@ -105,15 +116,16 @@ def lv_elements(doc: MeshDocument) -> IntArray:
 def lv_axis(doc: MeshDocument, parameters: FloatArray | None = None) -> LVAxis:
     """The LV long axis of the mesh (default the reference geometry); see the module docstring.
 
-    Raises :class:`~shared.errors.DocumentError` at ``face_sets`` when the mesh has no base
+    Raises :class:`~shared.documents.errors.DocumentError` at ``face_sets`` when the mesh has no base
     face set, or at ``cavities`` without an LV cavity (``lv``, else the only cavity).
     """
     X = doc.element_values(parameters)
     lv = lv_elements(doc)
     name = next((n for n in BASE_FACE_SETS if n in doc.face_sets and len(doc.face_sets[n])), None)
     if name is None:
-        raise DocumentError("face_sets",
-                            f"regional analysis needs a base face set, one of {list(BASE_FACE_SETS)}")
+        raise DocumentError(
+            "face_sets", f"regional analysis needs a base face set, one of {list(BASE_FACE_SETS)}"
+        )
     faces = np.asarray(doc.face_sets[name], dtype=np.int64)
     own = faces[np.isin(faces[:, 0], lv)]
     P = _face_samples(doc, own if len(own) else faces, X)
@@ -125,8 +137,9 @@ def lv_axis(doc: MeshDocument, parameters: FloatArray | None = None) -> LVAxis:
     only = next(iter(doc.cavities.values())) if len(doc.cavities) == 1 else None
     cavity = doc.cavities.get("lv") or only
     if cavity is None or cavity not in doc.face_sets:
-        raise DocumentError("cavities",
-                            "regional analysis needs the LV cavity 'lv' (its endocardial face set)")
+        raise DocumentError(
+            "cavities", "regional analysis needs the LV cavity 'lv' (its endocardial face set)"
+        )
     endo = np.asarray(doc.face_sets[cavity], dtype=np.int64)
     h_endo = float(np.min((_face_samples(doc, endo, X, 9) - c) @ normal))
     rv = doc.element_sets.get("RV")
@@ -174,8 +187,10 @@ def element_regions(doc: MeshDocument) -> dict[str, IntArray]:
     has) and, with an ``infarct`` set, ``infarct``, ``border_zone`` and ``remote`` (module
     docstring)."""
     out: dict[str, IntArray] = {
-        n: np.asarray(doc.element_sets[n], dtype=np.int64) for n in ("LV", "RV", "LA", "RA")
-        if n in doc.element_sets and len(doc.element_sets[n])}
+        n: np.asarray(doc.element_sets[n], dtype=np.int64)
+        for n in ("LV", "RV", "LA", "RA")
+        if n in doc.element_sets and len(doc.element_sets[n])
+    }
     inf = doc.element_sets.get(INFARCT_SET)
     if inf is not None and len(inf):
         lv = lv_elements(doc)

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..documents.mesh_document import LABEL_CODE, MeshDocument
+from ..numerics.local_to_global import ElementMap
+from ..subdivision.quality import scaled_jacobians
 from .ex_basis import EX_OF_PROJECT, HERMITE, LINEAR, SERENDIPITY, basis_factors, basis_kinds, tricubic_terms
-from .local_to_global import ElementMap
-from .mesh_document import LABEL_CODE, MeshDocument
-from .subdivision.quality import scaled_jacobians
 
 
 def build_document(r, nodes, node_line, elems, groups, skipped_nodes, coord_names, source):  # type: ignore[no-untyped-def]
-    """The document and the completed report of what :func:`shared.ex_reader.import_ex` parsed.
+    """The document and the completed report of what :func:`shared.formats.ex_reader.import_ex` parsed.
 
     Parameters
     ----------

@@ -3,7 +3,7 @@
 Voigt et al. 2015 (*Definitions for a common standard for 2D speckle tracking echocardiography*,
 Eur Heart J Cardiovasc Imaging 16:1-11) time end-diastole at mitral valve closure and
 end-systole at aortic valve closure; :func:`instants` picks the stored states nearest those
-events of a beat solution (:mod:`shared.solution_document`: ``series.t``, ``series.valves`` with
+events of a beat solution (:mod:`shared.documents.solution_document`: ``series.t``, ``series.valves`` with
 the names ``beat.valves``), with a volume rule for runs without the LV valves. Used by the
 regional analysis and by the add-on's timeline markers. numpy only.
 """
@@ -13,15 +13,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DocumentError
-from .solution_document import SolutionDocument
+from ..documents.errors import DocumentError
+from ..documents.solution_document import SolutionDocument
 
 
 def lv_cavity(solution: SolutionDocument) -> str:
     """The LV cavity's name in ``cavity_volumes`` (the FE chamber ``lv``, else the first)."""
     chambers = solution.beat.get("chambers", {}) if solution.beat else {}
-    cav = (chambers.get("lv") or next(iter(chambers.values()), None)
-           or next(iter(solution.cavity_volumes), None))
+    cav = (
+        chambers.get("lv") or next(iter(chambers.values()), None) or next(iter(solution.cavity_volumes), None)
+    )
     if cav is None or cav not in solution.cavity_volumes:
         raise DocumentError("cavity_volumes", "the solution has no LV cavity volume")
     return cav

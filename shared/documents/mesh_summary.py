@@ -6,10 +6,10 @@ from typing import Any
 
 import numpy as np
 
-from .cavity import cavity_volume
-from .geometry import element_volumes, jacobian_determinants
+from ..numerics.cavity import cavity_volume
+from ..numerics.geometry import element_volumes, jacobian_determinants
+from ..numerics.quadrature import gauss_tensor
 from .mesh_document import MeshDocument
-from .quadrature import gauss_tensor
 
 
 def mesh_summary(doc: MeshDocument, parameters: np.ndarray | None = None) -> dict[str, Any]:

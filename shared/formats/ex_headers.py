@@ -2,7 +2,7 @@
 
 A node template lists each field's components with their value labels and versions; an element
 template lists its scale-factor sets and, per field component, the basis and the terms of each basis
-function. Both are parsed from a :class:`~shared.ex_lines.LineReader` at its cursor.
+function. Both are parsed from a :class:`~shared.formats.ex_lines.LineReader` at its cursor.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """The heart-mesh document: a versioned tricubic-Hermite hexahedral mesh.
 
 Format ``hermite-heart-mesh``, version 1. One :meth:`MeshDocument.to_dict` feeds both
-encodings (JSON and NPZ, :mod:`shared.document_files`); :meth:`MeshDocument.from_dict`
+encodings (JSON and NPZ, :mod:`shared.documents.document_files`); :meth:`MeshDocument.from_dict`
 validates before it builds anything: format and version first, then every field's type,
-shape, dtype, index range and finiteness, raising :class:`~shared.errors.DocumentError` with
+shape, dtype, index range and finiteness, raising :class:`~shared.documents.errors.DocumentError` with
 the field path.
 
 Fields (lengths in mm):
@@ -17,7 +17,7 @@ field                     type / shape           meaning
 ``parameter_label``       str (P,)               one of :data:`PARAMETER_LABELS`
 ``parameter_version``     int (P,)               version of a derivative (§1.4), 0 default
 ``elements``              int (E, 8)             global nodes, xi1-fastest local order
-``map_rows/params/...``   (nnz,)                 :class:`~shared.local_to_global.ElementMap`
+``map_rows/params/...``   (nnz,)                 :class:`~shared.numerics.local_to_global.ElementMap`
 ``node_sets``             {name: int (k,)}       e.g. ``base``, ``apex_endo``
 ``face_sets``             {name: int (k, 2)}     (element, local face) pairs
 ``element_sets``          {name: int (k,)}       regions: LV, RV, LA, RA, infarct
@@ -32,7 +32,7 @@ derivatives at an extraordinary or collapsed node (§2.3). Labels are stored by 
 integer slot order stays an internal matter (§1.2 "convert only at I/O, by name").
 
 Local faces are numbered ``2 * axis + side``: 0 xi1=0, 1 xi1=1, 2 xi2=0, 3 xi2=1, 4 xi3=0,
-5 xi3=1 (:mod:`shared.topology`).
+5 xi3=1 (:mod:`shared.numerics.topology`).
 """
 
 from __future__ import annotations
@@ -43,8 +43,8 @@ from typing import Any
 
 import numpy as np
 
+from ..numerics.local_to_global import VALUES_PER_ELEMENT, ElementMap
 from .errors import DocumentError
-from .local_to_global import VALUES_PER_ELEMENT, ElementMap
 from .validation import (  # re-exported: other documents import them from here too
     FloatArray,
     IntArray,
@@ -63,7 +63,6 @@ FORMAT = "hermite-heart-mesh"
 SUPPORTED_VERSIONS = (1,)
 PARAMETER_LABELS = ("x", "d1", "d2", "d12", "d3", "d13", "d23", "d123", "g1", "g2", "g3")
 LABEL_CODE = {name: i for i, name in enumerate(PARAMETER_LABELS)}
-
 
 
 @dataclass(frozen=True)
@@ -260,7 +259,7 @@ def _parse(data: Any) -> MeshDocument:
     local = rows % VALUES_PER_ELEMENT
     owner = elements[el_of, local // 8]
     # A value may read a parameter of any node of its element, not only its own corner's: an
-    # imported Lagrange-linear direction is a difference of two corners (shared.ex_reader).
+    # imported Lagrange-linear direction is a difference of two corners (shared.formats.ex_reader).
     wrong = np.flatnonzero((pnode[cols][:, None] != elements[el_of]).all(axis=1))
     if wrong.size:
         t = int(wrong[0])

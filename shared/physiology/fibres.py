@@ -4,7 +4,7 @@ A *fibre frame* is a rotation matrix ``R = [f s n]`` (columns: fibre, sheet, she
 per node in the heart-mesh document's ``node_fields["fibre_frame"]``, shape (N, 3, 3). Jafari et
 al. (2019) interpolate nodal frames to Gauss points with the log-Euclidean method
 (``../shared/docs/physiology.md`` §1.6, "Fibre vectors"); this module generates the nodal frames
-from rules, :mod:`shared.frame_interpolation` interpolates them.
+from rules, :mod:`shared.physiology.frame_interpolation` interpolates them.
 
 Rules [E]:
 
@@ -34,10 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import DocumentError
-from .geometry import at_points
-from .mesh_document import MeshDocument
-from .topology import FACE_AXES, FACE_NORMAL_SIGN, face_xi
+from ..documents.errors import DocumentError
+from ..documents.mesh_document import MeshDocument
+from ..numerics.geometry import at_points
+from ..numerics.topology import FACE_AXES, FACE_NORMAL_SIGN, face_xi
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -77,7 +77,7 @@ def _face_corner_normals(doc: MeshDocument, X: FloatArray, faces: IntArray) -> t
     Sampled 1e-6 inside the face (in xi), so a face that degenerates at a collapsed apex still
     has a normal there; the offset moves a smooth normal by O(1e-6).
     """
-    from .topology import FACE_LOCAL_NODES
+    from ..numerics.topology import FACE_LOCAL_NODES
 
     eps = 1e-6
     st = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], dtype=float) * (1 - 2 * eps) + eps
@@ -220,7 +220,7 @@ def with_frames(
     """A copy of the document with ``node_fields["fibre_frame"] = frames`` (N, 3, 3).
 
     ``axis`` (the sign alignment to interpolate with, see
-    :func:`shared.frame_interpolation.interpolate_frames`) and ``rule`` (provenance) are recorded
+    :func:`shared.physiology.frame_interpolation.interpolate_frames`) and ``rule`` (provenance) are recorded
     in ``metadata["fibres"]``.
     """
     from dataclasses import replace

@@ -2,7 +2,7 @@
 
 The solver computes some fields only at its quadrature points (the active tension of the
 Lumens model, whose history lives there, and stresses, which need the constitutive law): per
-element an (n³,) vector in :func:`shared.quadrature.gauss_tensor` order (ξ₁ fastest). Through
+element an (n³,) vector in :func:`shared.numerics.quadrature.gauss_tensor` order (ξ₁ fastest). Through
 n Gauss–Legendre points per direction there is exactly one tensor-product polynomial of degree
 n − 1 per direction; :func:`weights` are its Lagrange basis values at any ξ in [0, 1]³, so the
 field is reproduced exactly at the Gauss points and extrapolated smoothly to the element faces

@@ -1,7 +1,7 @@
 """The body sections of a simulation request: materials, loads, constraints and fibres.
 
 Each parser takes the section's JSON value and the field path, and returns the plain validated
-dict the solver reads (:class:`shared.simulation_request.SimulationRequest`).
+dict the solver reads (:class:`shared.documents.simulation_request.SimulationRequest`).
 """
 
 from __future__ import annotations
@@ -139,7 +139,9 @@ def fibres_spec(f: Any) -> dict[str, Any]:
         if sum(v * v for v in fib) == 0:
             raise DocumentError("fibres.fibre", "must not be zero")
         return {"rule": rule, "fibre": fib, "sheet": sheet}
-    if rule == "nodal":  # the mesh's node_fields[field] (N, 3, 3), log-Euclidean (shared/fibres.py)
+    if (
+        rule == "nodal"
+    ):  # the mesh's node_fields[field] (N, 3, 3), log-Euclidean (shared/physiology/fibres.py)
         out = {"rule": rule, "field": nonempty_name(f.get("field", "fibre_frame"), "fibres.field")}
         if f.get("axis") is not None:
             axis = vector(f["axis"], "fibres.axis")

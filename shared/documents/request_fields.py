@@ -1,7 +1,7 @@
 """Field validators of the request documents: numbers, names, vectors and lists, each error naming its path.
 
-Used by :mod:`shared.simulation_request` and its sections (:mod:`shared.request_sections`,
-:mod:`shared.request_beat`); numpy + stdlib only.
+Used by :mod:`shared.documents.simulation_request` and its sections (:mod:`shared.documents.request_sections`,
+:mod:`shared.documents.request_beat`); numpy + stdlib only.
 """
 
 from __future__ import annotations

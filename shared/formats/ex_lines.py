@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 import shlex
 
-from .errors import DocumentError
+from ..documents.errors import DocumentError
 from .ex_report import ImportReport
 
 #: a line that starts a new EX construct (ends a block of data lines)

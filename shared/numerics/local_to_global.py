@@ -1,7 +1,7 @@
 """The general linear local-to-global map of a Hermite mesh.
 
 Every element value (64 per element and coordinate, index ``a = node * 8 + slot``; see
-:mod:`shared.tricubic`) is a linear combination of global nodal parameters::
+:mod:`shared.numerics.tricubic`) is a linear combination of global nodal parameters::
 
     X[e, a, :] = sum_{t : rows[t] == 64 e + a} weights[t] * parameters[params[t], :]
 

@@ -2,7 +2,7 @@
 
 A :class:`Jet` holds, for a scalar function f(p1, p2, p3), the eight values
 ``d^{|b|} f / prod_i dp_i^{b_i}`` for ``b`` in {0,1}^3, in the binary slot order of
-:mod:`shared.tricubic` (f, f1, f2, f12, f3, f13, f23, f123). These are exactly the DOFs
+:mod:`shared.numerics.tricubic` (f, f1, f2, f12, f3, f13, f23, f123). These are exactly the DOFs
 of a tricubic Hermite node, so a template written as an analytic map of its parametric
 coordinates gets exact nodal derivatives (``../shared/docs/hermite-subdivision.md`` §1.2)
 by evaluating it once on jets. Arithmetic is that of hyper-dual numbers with three

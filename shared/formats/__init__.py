@@ -1,0 +1,1 @@
+"""Readers and writers of other programs' file formats (CMISS/OpenCMISS EX)."""

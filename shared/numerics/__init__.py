@@ -1,0 +1,1 @@
+"""Cubic-Hermite bases, quadrature, local-to-global maps and geometry kernels (numpy only)."""
