@@ -19,7 +19,7 @@ accepted step reaches ``--t-end`` (default 0.05 s):
 1. the old tree straight to t_end;
 2. this tree straight to t_end;
 3. the old tree stopped at ``--stop-at`` (default t_end / 2): its partial solution is the old
-   code's checkpoint (``beat.resume`` version 1), written and read back as the service's NPZ;
+   code's checkpoint (``beat.resume``, version 1 or 2), written and read back as the service's NPZ;
 4. the old tree resuming that checkpoint to t_end;
 5. this tree resuming the same checkpoint to t_end.
 
@@ -62,11 +62,12 @@ def build_request(case: str) -> dict:
 
         return beat_request()
     from solver_service.reproduction import jafari2019 as jf
+    from solver_service.reproduction.protocol import jafari_request
 
     mesh_name = {"biv": "biventricular", "4ch": "four-chamber"}[case]
     opts = jf.Options(out=Path(tempfile.gettempdir()), mesh=mesh_name, quick=True)
     mesh, _, _ = jf.prepare(opts)
-    return jf.jafari_request(
+    return jafari_request(
         mesh,
         beats=1,
         dt_s=opts.dt_s,
@@ -213,8 +214,8 @@ def main(argv=None) -> int:
                 print(f"  {case} {key:<12} {wall:6.1f} s wall {cpu:6.1f} s CPU")
         old, new, stopped, old_res, new_res = (load(paths[k]) for k in keys)
         r = stopped.beat.get("resume")
-        if r is None or r["version"] != 1:
-            raise AssertionError("the old tree's stopped run has no version-1 resume block")
+        if r is None or r["version"] not in (1, 2):
+            raise AssertionError("the old tree's stopped run has no resume block (version 1 or 2)")
         d_new, where_new = difference(old, new)
         d_res, where_res = difference(old_res, new_res)
         d_direct, where_direct = difference(old, new_res, effort=False)

@@ -153,8 +153,8 @@ EQUIVALENT: dict[tuple[str, str, str], str] = {
     ): "one more cut allowed: differs only for an inflation that fails six times",
     (
         "solver_service/unloading/unload.py",
-        "opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))",
-        "opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 11))",
+        "opts = coupled_options(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))",
+        "opts = coupled_options(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 11))",
     ): "min(1e-6, tol/10) and min(1e-6, tol/11) are both 1e-6 for every tol >= 1.1e-5 (the default is 1e-4)",
     (
         "solver_service/unloading/unload.py",

@@ -37,61 +37,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .coupled_body import Body
+from .coupled_body import Body, BodyEvaluation
 from .coupled_secant import CoupledSecant
 from .linear_solver import LinearSolver
 from .newton import mark_stale
+from .newton_options import COUPLED_STRATEGIES as STRATEGIES
+from .newton_options import NewtonOptions, coupled_options
 
 # 0D step for given cavity pressures (kPa, (k,)): V0D (mm³, (k,)) and dV0D/dP (mm³/kPa, (k, k))
 ZeroD = Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
 
-
-STRATEGIES = ("newton", "newton-krylov", "modified-newton", "secant")
-
-
-@dataclass(frozen=True)
-class CouplingOptions:
-    """Tolerances of the bordered Newton.
-
-    Converged when ‖R‖ ≤ max(atol, rtol · scale) and every |V_k − V0D_k| ≤ vtol · V_k.
-    ``vtol`` 1e-6 is well inside the 1e-4 volume criterion of Kerckhoffs/Jafari (§3.4), so
-    that criterion holds at every accepted step with margin. ``strategy`` "newton" factorises
-    every iteration; "newton-krylov" first solves the k + 1 systems by GMRES preconditioned by
-    the previous factor (the factor of an earlier iteration or time step) and refactorises
-    only when GMRES misses ``krylov_rtol`` within ``krylov_max`` iterations; "modified-newton"
-    uses the current factor (of an earlier iteration or time step) as K itself, with the
-    exact B, G and D of the iterate in the bordered elimination, and assembles and refactorises
-    the tangent only when the merit's square root contracts by less than ``refactor_rate`` in
-    an iteration, when the line search fails with an old factor, or when there is none
-    (:func:`solve_step`); ``anderson`` m > 0 accelerates its corrections over the last m;
-    "secant" is modified Newton with a multisecant memory kept across time steps and cost-based
-    refactorisation (:mod:`.coupled_secant`: ``secant_window`` pairs, a tangent +
-    factorisation counted as ``secant_factor_cost`` corrections). ``reuse_load_solves``: the
-    modified strategies keep Z = K⁻¹B of the iteration that factorised K for the later
-    iterations on that factor and back-solve the residual alone (an approximate Jacobian like
-    the old factor itself: the converged state is the residual's; the biventricular beat to
-    0.2 s: 374 instead of 382 iterations, 703 instead of 1 463 back-solves, 10 % less CPU, the
-    same cavity volumes and pressures to 1e-5).
-    """
-
-    max_iterations: int = 25
-    rtol: float = 1e-9
-    atol: float = 1e-10
-    vtol: float = 1e-6
-    max_backtracks: int = 8
-    growth: float = 100.0
-    strategy: str = "newton"
-    krylov_max: int = 30
-    krylov_rtol: float = 1e-10
-    refactor_rate: float = 0.25
-    anderson: int = 0
-    secant_window: int = 20
-    secant_factor_cost: int = 48
-    reuse_load_solves: bool = True
-
-    def __post_init__(self) -> None:
-        if self.strategy not in STRATEGIES:
-            raise ValueError(f"unknown coupling strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}")
+__all__ = ["STRATEGIES", "CoupledResult", "Iterate", "NewtonOptions", "coupled_options", "solve_step"]
 
 
 @dataclass
@@ -115,21 +71,279 @@ class CoupledResult:
     refactor_reasons: list[str] = field(default_factory=list)  # secant: why each factorisation
 
 
-def _directions(solver: LinearSolver, K, rhs: NDArray[np.float64], options: CouplingOptions):
-    """K⁻¹ rhs (n, m); by GMRES on the old factor first when the strategy allows."""
-    n = K.shape[0]
-    if options.strategy == "newton-krylov" and solver.factor_size == n:
-        cols, ok = [], True
-        for j in range(rhs.shape[1]):
-            res = solver.krylov(K, rhs[:, j], rtol=options.krylov_rtol, maxiter=options.krylov_max)
-            if not res.converged:
-                ok = False
-                break
-            cols.append(res.x)
-        if ok:
-            return np.column_stack(cols)
-    solver.factorise(K)
-    return solver.back_solve(rhs)
+@dataclass
+class Iterate:
+    """One state of the coupled iteration: the body's unknowns ``x`` (all dofs) and cavity
+    pressures ``P`` (kPa, (k,)), the body's evaluation there, the 0D step's volumes ``V0`` (mm³,
+    (k,)) and Jacobian ``D`` (mm³/kPa, (k, k)), ``norm`` = ‖R‖ and ``gerr`` = max_k
+    |V_k − V0D_k| / V_k."""
+
+    x: NDArray[np.float64]
+    P: NDArray[np.float64]
+    ev: BodyEvaluation
+    V0: NDArray[np.float64]
+    D: NDArray[np.float64]
+    norm: float
+    gerr: float
+
+
+@dataclass
+class Step:
+    """What one :func:`solve_step` call holds fixed: the problem, the tolerances and the
+    residual scale (kPa·mm² per unit pressure load)."""
+
+    body: Body
+    zero_d: ZeroD
+    solver: LinearSolver
+    options: NewtonOptions
+    scale: float
+    target: float  # the ‖R‖ tolerance max(atol, rtol · scale)
+
+    def at(self, x: NDArray[np.float64], P: NDArray[np.float64], ev: BodyEvaluation) -> Iterate:
+        """The iterate at (x, P) with the body's evaluation ``ev`` there (solves the 0D step)."""
+        V0, D = self.zero_d(P)
+        r = float(np.linalg.norm(ev.residual))
+        gv = float(np.max(np.abs(ev.V - V0) / np.maximum(np.abs(ev.V), 1e-30)))
+        return Iterate(x, P, ev, V0, D, r, gv)
+
+    def done(self, s: Iterate) -> bool:
+        """Both tolerances met at ``s``."""
+        return s.norm <= self.target and s.gerr <= self.options.vtol
+
+    def merit(self, s: Iterate) -> float:
+        """Both parts relative: force imbalance per unit pressure load, volume mismatch per
+        volume (dividing by the two tolerances instead weighted them 1e4 apart and stalled the
+        search)."""
+        return (s.norm / self.scale) ** 2 + s.gerr**2
+
+    def z(self, s: Iterate) -> NDArray[np.float64]:
+        """The coupled unknowns (y, P) of ``s``, (n_free + k,)."""
+        return np.concatenate([s.x[self.body.free], s.P])
+
+    @staticmethod
+    def eliminate(Y: NDArray[np.float64], s: Iterate) -> NDArray[np.float64]:
+        """The correction f = (dy, dP) of the bordered system from Y = K⁻¹[−R, −B] at ``s``
+        (module docstring); raises LinAlgError."""
+        a, Z = Y[:, 0], Y[:, 1:]
+        dP = np.linalg.solve(s.ev.G.T @ Z - s.D, -(s.ev.V - s.V0) - s.ev.G.T @ a)
+        return np.concatenate([a + Z @ dP, dP])
+
+    def search(self, s: Iterate, d: NDArray[np.float64], first: bool, tangent: bool):
+        """Backtracking on the merit from ``s`` along d = (dy, dP): (accepted iterate, alpha),
+        or (None, 0) when no step length of ``max_backtracks`` halvings is accepted."""
+        o, m0, nf = self.options, self.merit(s), d.size - s.P.size
+        alpha = 1.0
+        for k in range(o.max_backtracks + 1):
+            xt = self.body.step(s.x, d[:nf], alpha)
+            Pt = s.P + alpha * d[nf:]
+            ev_t = self.body.evaluate(xt, Pt, tangent)
+            if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
+                t = self.at(xt, Pt, ev_t)
+                m_t = self.merit(t)
+                if m_t < m0 or self.done(t) or (k == 0 and first and m_t < o.growth * m0):
+                    return t, alpha
+            alpha *= 0.5
+        return None, 0.0
+
+
+class FullNewton:
+    """``newton``: the tangent of every iterate, factorised every iteration."""
+
+    tangent = True  # evaluate the tangent at every trial state
+    fresh = True  # the last direction came from the iterate's own tangent
+
+    def __init__(self, step: Step, n_free: int):
+        self.step, self.solver, self.options = step, step.solver, step.options
+
+    def prepare(self, s: Iterate, m0: float) -> None:
+        """Before the iteration's linear solves (merit ``m0`` at ``s``)."""
+
+    def directions(self, s: Iterate, rhs: NDArray[np.float64], m0: float) -> NDArray[np.float64]:
+        """K⁻¹ rhs (n, k + 1) at ``s``; raises RuntimeError for a singular K."""
+        self.solver.factorise(s.ev.tangent)
+        return self.solver.back_solve(rhs)
+
+    def correct(self, s: Iterate, f: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The direction to search along for the plain correction ``f`` (``f`` itself: plain)."""
+        return f
+
+    def rejected(self, s: Iterate, f: NDArray[np.float64]) -> None:
+        """The corrected direction failed the line search; the plain ``f`` is tried next."""
+
+    def applied(self, f: NDArray[np.float64], d: NDArray[np.float64], alpha: float) -> None:
+        """The iteration's plain correction ``f`` and searched direction ``d``, ``alpha`` of it taken."""
+
+    def retry(self) -> bool:
+        """The line search failed: True to retry from the same iterate with a new factor."""
+        return False
+
+    def accepted(self, m0: float, new: Iterate, it: int) -> None:
+        """Iteration ``it`` moved from merit ``m0`` to ``new``."""
+
+    def converged(self, s: Iterate) -> None:
+        """The step converged at ``s``."""
+
+    def failed(self) -> None:
+        """The step failed."""
+
+
+class NewtonKrylov(FullNewton):
+    """``newton-krylov``: the k + 1 systems by GMRES preconditioned by the previous factor,
+    refactorising only when GMRES misses ``krylov_rtol`` within ``krylov_max`` iterations."""
+
+    def directions(self, s, rhs, m0):
+        K, o = s.ev.tangent, self.options
+        if self.solver.factor_size == K.shape[0]:
+            cols = []
+            for j in range(rhs.shape[1]):
+                res = self.solver.krylov(K, rhs[:, j], rtol=o.krylov_rtol, maxiter=o.krylov_max)
+                if not res.converged:
+                    break
+                cols.append(res.x)
+            else:
+                return np.column_stack(cols)
+        return super().directions(s, rhs, m0)
+
+
+class ModifiedNewton(FullNewton):
+    """``modified-newton``: the current factor as K, refactorised when the merit's square root
+    contracts by less than ``refactor_rate``, when the line search fails with an old factor or
+    when there is none; Anderson-accelerated over the last ``anderson`` corrections."""
+
+    tangent = False  # no tangent assembly while the old factor serves
+
+    def __init__(self, step: Step, n_free: int):
+        super().__init__(step, n_free)
+        self.refactor = self.solver.stale or self.solver.factor_size != n_free
+        self.why = ""  # why this iteration refactorises (the secant's record)
+        # Anderson: the last applied increments dU and correction differences dF (columns over
+        # (y, P)); f_prev the last plain correction, s_prev the last applied increment
+        self.dU: list[NDArray[np.float64]] = []
+        self.dF: list[NDArray[np.float64]] = []
+        self.f_prev: NDArray[np.float64] | None = None
+        self.s_prev: NDArray[np.float64] | None = None
+
+    def directions(self, s, rhs, m0):
+        solver, o = self.solver, self.options
+        self.fresh = True
+        if self.refactor:
+            if s.ev.tangent is None:  # the same state again, now with its tangent
+                s.ev = self.step.body.evaluate(s.x, s.P, True)
+            solver.factorise(s.ev.tangent)
+            self.refactorised(m0)
+        self.fresh = self.refactor
+        kept = solver.load_solves
+        if (
+            o.reuse_load_solves
+            and kept is not None
+            and kept[0] == solver.factorisations
+            and kept[1].shape == s.ev.B.shape
+        ):
+            # Z = K⁻¹B of the factor's own iteration: an approximate Jacobian like the old
+            # factor itself (the converged state is the residual's), one column
+            return np.column_stack([solver.back_solve(rhs[:, :1]), kept[1]])
+        Y = solver.back_solve(rhs)
+        solver.load_solves = (solver.factorisations, Y[:, 1:].copy())
+        return Y
+
+    def refactorised(self, m0: float) -> None:
+        """A new factor was made at merit ``m0``."""
+
+    def correct(self, s, f):
+        m = self.options.anderson
+        if m <= 0:
+            return f
+        if self.refactor or self.f_prev is None:  # a new factor is a new fixed-point map: new history
+            self.dU.clear()
+            self.dF.clear()
+        else:
+            self.dF.append(f - self.f_prev)
+            self.dU.append(self.s_prev)
+            del self.dF[:-m], self.dU[:-m]
+        if not self.dF:
+            return f
+        Fm, Um = np.column_stack(self.dF), np.column_stack(self.dU)
+        gamma = np.linalg.lstsq(Fm, f, rcond=None)[0]
+        return f - (Um + Fm) @ gamma
+
+    def rejected(self, s, f):
+        self.dU.clear()
+        self.dF.clear()
+
+    def applied(self, f, d, alpha):
+        self.f_prev, self.s_prev = f, alpha * d
+
+    def retry(self):
+        if self.fresh:
+            return False
+        # an old factor's direction: retry from here with the tangent of here
+        self.refactor = True
+        self.why = "line search failed with the old factor"
+        self.f_prev = None
+        return True
+
+    def accepted(self, m0, new, it):
+        self.refactor = not (self.step.merit(new) <= self.options.refactor_rate**2 * m0)
+
+
+class Secant(ModifiedNewton):
+    """``secant``: modified Newton with the multisecant memory and cost-based refactorisation
+    of :mod:`.coupled_secant`."""
+
+    def __init__(self, step: Step, n_free: int):
+        super().__init__(step, n_free)
+        o = step.options
+        self.n_free = n_free
+        # the merit's square root at the tolerance: the contraction rule's goal
+        level = float(np.hypot(step.target / step.scale, o.vtol))
+        self.sec = CoupledSecant(self.solver, o.secant_window, o.secant_factor_cost, o.max_iterations, level)
+
+    def prepare(self, s, m0):
+        why = self.why or self.sec.refactor_reason(self.n_free)
+        self.refactor, self.why = bool(why), why
+
+    def refactorised(self, m0):
+        self.sec.refactorised(self.why, float(np.sqrt(m0)))
+
+    def directions(self, s, rhs, m0):
+        try:
+            return super().directions(s, rhs, m0)
+        finally:
+            self.why = ""
+
+    def correct(self, s, f):
+        return self.sec.correct(self.step.z(s), f)
+
+    def rejected(self, s, f):
+        super().rejected(s, f)
+        self.sec.forget(self.step.z(s), f)
+
+    def accepted(self, m0, new, it):
+        why_stale = self.sec.verdict(float(np.sqrt(self.step.merit(new))), it)
+        if why_stale:
+            mark_stale(self.solver, why_stale)
+
+    def converged(self, s):
+        solver = self.solver
+        if self.sec.memory.active(solver) and not solver.stale:
+            # the last pair, so the next step starts with it (one back-solve, no factorisation)
+            Y = solver.back_solve(np.column_stack([-s.ev.residual, -s.ev.B]))
+            try:
+                f = self.step.eliminate(Y, s)
+            except np.linalg.LinAlgError:
+                f = None
+            self.sec.converged(self.step.z(s), f if f is not None and np.all(np.isfinite(f)) else None)
+
+    def failed(self):
+        self.sec.failed()
+
+
+STRATEGY = {
+    "newton": FullNewton,
+    "newton-krylov": NewtonKrylov,
+    "modified-newton": ModifiedNewton,
+    "secant": Secant,
+}
 
 
 def solve_step(
@@ -138,14 +352,16 @@ def solve_step(
     x0: NDArray[np.float64],
     P0: NDArray[np.float64],
     solver: LinearSolver,
-    options: CouplingOptions = CouplingOptions(),
+    options: NewtonOptions | None = None,
     scale: float | None = None,
     on_iteration: Callable[[int, float, float], None] | None = None,
 ) -> CoupledResult:
     """Solve one coupled step from (x0, P0); see the module docstring.
 
-    ``scale``: the residual norm ``rtol`` refers to (default: ‖B‖ times max(|P|, 1 kPa) at the
-    start, the size of the pressure load). ``on_iteration(it, ‖R‖, volume error)``.
+    ``options``: default :func:`coupled_options` (); its ``strategy`` picks the strategy object
+    (:data:`STRATEGY`). ``scale``: the residual norm ``rtol`` refers to (default: ‖B‖ times
+    max(|P|, 1 kPa) at the start, the size of the pressure load). ``on_iteration(it, ‖R‖,
+    volume error)``.
 
     With ``options.strategy`` "modified-newton" the factor in ``solver`` (any earlier
     iteration's or time step's, of the same size) is K of the elimination while the merit's
@@ -158,202 +374,72 @@ def solve_step(
     tolerances as full Newton's; it differs from it within them.
     """
     t0 = time.perf_counter()
+    o = coupled_options() if options is None else options
+    if o.strategy not in STRATEGY:
+        raise ValueError(f"unknown coupling strategy {o.strategy!r}; known: {', '.join(STRATEGIES)}")
+    kind = STRATEGY[o.strategy]
     f0, k0 = solver.factorisations, solver.krylov_iterations
-    x = x0.copy()
-    P = np.array(P0, dtype=float)
-    modified = options.strategy in ("modified-newton", "secant")
-    # modified Newton assembles a tangent only to refactorise: none while the old factor serves
-    refactor = not modified or solver.stale
-    ev = body.evaluate(x, P, not modified)
-    if modified and solver.factor_size != ev.residual.size:
-        refactor = True
-    # Anderson acceleration of modified Newton (options.anderson > 0): the last applied
-    # increments dU and correction differences dF (columns over (y, P)), f_prev the last correction
-    dU: list[NDArray[np.float64]] = []
-    dF: list[NDArray[np.float64]] = []
-    f_prev = s_prev = None
+    x, P = x0.copy(), np.array(P0, dtype=float)
+    ev = body.evaluate(x, P, kind.tangent)
     V0, D = zero_d(P)
     if scale is None:
         scale = float(np.linalg.norm(ev.B, axis=0).max() * max(np.abs(P).max(), 1.0))
-    target = max(options.atol, options.rtol * scale)
-    sec = None
-    if options.strategy == "secant":
-        # the merit's square root at the tolerance: the contraction rule's goal
-        level = float(np.hypot(target / scale, options.vtol))
-        sec = CoupledSecant(
-            solver, options.secant_window, options.secant_factor_cost, options.max_iterations, level
-        )
-    n_free = ev.residual.size
-
-    def z_of(x_, P_):
-        return np.concatenate([x_[body.free], P_])
-
-    def measures(ev_, V0_):
-        r = float(np.linalg.norm(ev_.residual))
-        gv = float(np.max(np.abs(ev_.V - V0_) / np.maximum(np.abs(ev_.V), 1e-30)))
-        return r, gv
-
-    norm, gerr = measures(ev, V0)
-    history, verr = [norm], [gerr]
+    step = Step(body, zero_d, solver, o, scale, max(o.atol, o.rtol * scale))
+    strategy = kind(step, ev.residual.size)
+    r = float(np.linalg.norm(ev.residual))
+    gv = float(np.max(np.abs(ev.V - V0) / np.maximum(np.abs(ev.V), 1e-30)))
+    s = Iterate(x, P, ev, V0, D, r, gv)
+    history, verr = [s.norm], [s.gerr]
 
     def result(ok: bool, it: int, reason: str = "", min_J=None) -> CoupledResult:
         worst = -1 if min_J is None else int(np.argmin(min_J))
-        if sec is not None and not ok:
-            sec.failed()
+        if not ok:
+            strategy.failed()
         return CoupledResult(
-            ok,
-            x,
-            P,
-            it,
-            history,
-            verr,
-            ev.V.copy(),
-            V0.copy(),
-            reason,
-            worst,
+            ok, s.x, s.P, it, history, verr, s.ev.V.copy(), s.V0.copy(), reason, worst,
             float("nan") if min_J is None else float(min_J[worst]),
-            solver.factorisations - f0,
-            solver.krylov_iterations - k0,
+            solver.factorisations - f0, solver.krylov_iterations - k0,
             {"total_s": time.perf_counter() - t0},
-            [] if sec is None else sec.reasons,
-        )
+            strategy.sec.reasons if isinstance(strategy, Secant) else [],
+        )  # fmt: skip
 
     if not np.all(ev.min_J > 0):
         return result(False, 0, "inverted element (det F <= 0) in the starting state", ev.min_J)
-
-    def merit(n_, g_):
-        # both parts relative: force imbalance per unit pressure load, volume mismatch per volume
-        # (dividing by the two tolerances instead weighted them 1e4 apart and stalled the search)
-        return (n_ / scale) ** 2 + g_**2
-
-    def eliminate(Y, ev_, V0_, D_):
-        """(dy, dP) of the bordered system from Y = K⁻¹[−R, −B]; raises LinAlgError."""
-        a, Z = Y[:, 0], Y[:, 1:]
-        dP_ = np.linalg.solve(ev_.G.T @ Z - D_, -(ev_.V - V0_) - ev_.G.T @ a)
-        return a + Z @ dP_, dP_
-
-    def converged(it_):
-        if sec is not None and sec.memory.active(solver) and not solver.stale:
-            # the last pair, so the next step starts with it (one back-solve, no factorisation)
-            Y_ = solver.back_solve(np.column_stack([-ev.residual, -ev.B]))
-            try:
-                f_ = np.concatenate(eliminate(Y_, ev, V0, D))
-            except np.linalg.LinAlgError:
-                f_ = None
-            sec.converged(z_of(x, P), f_ if f_ is not None and np.all(np.isfinite(f_)) else None)
-        return result(True, it_)
-
-    forced = ""  # secant: why this iteration must refactorise (a failed line search)
-    for it in range(1, options.max_iterations + 1):
-        if norm <= target and gerr <= options.vtol:
-            return converged(it - 1)
-        rhs = np.column_stack([-ev.residual, -ev.B])
-        m0 = merit(norm, gerr)
-        if sec is not None:
-            why = forced or sec.refactor_reason(n_free)
-            refactor, forced = bool(why), ""
-        fresh = True
+    for it in range(1, o.max_iterations + 1):
+        if step.done(s):
+            strategy.converged(s)
+            return result(True, it - 1)
+        rhs = np.column_stack([-s.ev.residual, -s.ev.B])
+        m0 = step.merit(s)
+        strategy.prepare(s, m0)
         try:
-            if not modified:
-                Y = _directions(solver, ev.tangent, rhs, options)
-            else:
-                if refactor:
-                    if ev.tangent is None:  # the same state again, now with its tangent
-                        ev = body.evaluate(x, P, True)
-                    solver.factorise(ev.tangent)
-                    if sec is not None:
-                        sec.refactorised(why, float(np.sqrt(m0)))
-                fresh = refactor
-                kept = solver.load_solves
-                if (
-                    options.reuse_load_solves
-                    and kept is not None
-                    and kept[0] == solver.factorisations
-                    and kept[1].shape == ev.B.shape
-                ):
-                    # Z = K⁻¹B of the factor's own iteration: an approximate Jacobian like the
-                    # old factor itself (the converged state is the residual's), one column
-                    Y = np.column_stack([solver.back_solve(rhs[:, :1]), kept[1]])
-                else:
-                    Y = solver.back_solve(rhs)
-                    solver.load_solves = (solver.factorisations, Y[:, 1:].copy())
+            Y = strategy.directions(s, rhs, m0)
         except RuntimeError as exc:
-            return result(False, it, f"singular tangent ({exc})", ev.min_J)
+            return result(False, it, f"singular tangent ({exc})", s.ev.min_J)
         try:
-            dy, dP = eliminate(Y, ev, V0, D)
+            f = step.eliminate(Y, s)
         except np.linalg.LinAlgError:
-            return result(False, it, "singular cavity Schur complement", ev.min_J)
-        if not (np.all(np.isfinite(dy)) and np.all(np.isfinite(dP))):
-            return result(False, it, "linear solve produced non-finite values", ev.min_J)
-
-        def search(dy_, dP_, x_=x, P_=P, m0_=m0, first=it == 1):
-            """Backtracking on the merit from (x_, P_) along (dy_, dP_): (accepted, alpha) or (None, 0)."""
-            alpha = 1.0
-            for k in range(options.max_backtracks + 1):
-                xt = body.step(x_, dy_, alpha)
-                Pt = P_ + alpha * dP_
-                ev_t = body.evaluate(xt, Pt, not modified)
-                if np.all(ev_t.min_J > 0) and np.all(np.isfinite(ev_t.residual)):
-                    V0t, Dt = zero_d(Pt)
-                    n_t, g_t = measures(ev_t, V0t)
-                    m_t = merit(n_t, g_t)
-                    if (
-                        m_t < m0_
-                        or (n_t <= target and g_t <= options.vtol)
-                        or (k == 0 and first and m_t < options.growth * m0_)
-                    ):
-                        return (xt, Pt, ev_t, V0t, Dt, n_t, g_t), alpha
-                alpha *= 0.5
-            return None, 0.0
-
-        f = np.concatenate([dy, dP])
-        d = f
-        if sec is not None:
-            z = z_of(x, P)
-            d = sec.correct(z, f)
-        elif modified and options.anderson > 0:
-            if refactor or f_prev is None:  # a new factor is a new fixed-point map: new history
-                dU.clear()
-                dF.clear()
-            else:
-                dF.append(f - f_prev)
-                dU.append(s_prev)
-                del dF[: -options.anderson], dU[: -options.anderson]
-            if dF:
-                Fm, Um = np.column_stack(dF), np.column_stack(dU)
-                gamma = np.linalg.lstsq(Fm, f, rcond=None)[0]
-                d = f - (Um + Fm) @ gamma
-        nf = dy.size
-        accepted, alpha = search(d[:nf], d[nf:])
-        if accepted is None and d is not f:  # the accelerated step failed: the plain one, new history
-            dU.clear()
-            dF.clear()
-            if sec is not None:
-                sec.forget(z, f)
+            return result(False, it, "singular cavity Schur complement", s.ev.min_J)
+        if not np.all(np.isfinite(f)):
+            return result(False, it, "linear solve produced non-finite values", s.ev.min_J)
+        d = strategy.correct(s, f)
+        new, alpha = step.search(s, d, it == 1, kind.tangent)
+        if new is None and d is not f:  # the accelerated step failed: the plain one, new history
+            strategy.rejected(s, f)
             d = f
-            accepted, alpha = search(dy, dP)
-        f_prev, s_prev = f, alpha * d
-        if accepted is None:
-            if not fresh:  # an old factor's direction: retry from here with the tangent of here
-                refactor = True
-                forced = "line search failed with the old factor"
-                f_prev = None
+            new, alpha = step.search(s, f, it == 1, kind.tangent)
+        strategy.applied(f, d, alpha)
+        if new is None:
+            if strategy.retry():
                 continue
-            return result(False, it, "line search failed (no decrease with det F > 0)", ev.min_J)
-        if sec is not None:
-            why_stale = sec.verdict(float(np.sqrt(merit(accepted[5], accepted[6]))), it)
-            if why_stale:
-                mark_stale(solver, why_stale)
-        elif modified:
-            m_new = merit(accepted[5], accepted[6])
-            refactor = not (m_new <= options.refactor_rate**2 * m0)
-        x, P, ev, V0, D, norm, gerr = accepted
-        history.append(norm)
-        verr.append(gerr)
+            return result(False, it, "line search failed (no decrease with det F > 0)", s.ev.min_J)
+        strategy.accepted(m0, new, it)
+        s = new
+        history.append(s.norm)
+        verr.append(s.gerr)
         if on_iteration is not None:
-            on_iteration(it, norm, gerr)
-    if norm <= target and gerr <= options.vtol:
-        return converged(options.max_iterations)
-    return result(
-        False, options.max_iterations, f"no convergence in {options.max_iterations} iterations", ev.min_J
-    )
+            on_iteration(it, s.norm, s.gerr)
+    if step.done(s):
+        strategy.converged(s)
+        return result(True, o.max_iterations)
+    return result(False, o.max_iterations, f"no convergence in {o.max_iterations} iterations", s.ev.min_J)

@@ -176,7 +176,7 @@ class LinearSolver:
     memory: dict = field(default_factory=dict, repr=False)
     _state: dict = field(default_factory=dict, repr=False)
     # the coupled Newton's K⁻¹B (n, k) with the factorisation count it was solved with
-    # (mechanics/coupling.py, CouplingOptions.reuse_load_solves): valid while that factor is
+    # (mechanics/coupling.py, NewtonOptions.reuse_load_solves): valid while that factor is
     load_solves: tuple[int, NDArray[np.float64]] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:

@@ -1,11 +1,14 @@
-"""Options of :func:`.newton.solve`: tolerances, the correction strategy and its settings
-(the strategies are described in :mod:`.newton`), and what ``auto`` stands for."""
+"""Options of both Newton drivers, :func:`.newton.solve` and the bordered 3D–0D
+:func:`.coupling.solve_step`: tolerances, the correction strategy and its settings (the
+strategies are described in :mod:`.newton` and :mod:`.coupling`), what ``auto`` stands for,
+and the coupled step's defaults (:func:`coupled_options`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
+COUPLED_STRATEGIES = STRATEGIES[1:]  # the coupled step has no "auto": its caller picks
 # "auto" is Newton-Krylov with the *fixed* GMRES tolerance krylov_rtol (every correction as
 # accurate as a direct one): on every exact sphere (neo-Hookean n = 2 / 4 / 6, Mooney-Rivlin and
 # isotropic Guccione n = 2 / 4) and on Land P1-P3 it takes the same Newton iterations per load
@@ -46,6 +49,12 @@ class NewtonOptions:
     taken (0: none); ``secant_keep`` false restarts the pairs every solve and
     ``secant_precondition`` false preconditions that GMRES by the bare factor (both only to
     measure what the memory brings).
+
+    Read by the coupled step only (:func:`.coupling.solve_step`, whose defaults are
+    :func:`coupled_options`): ``vtol``, the cavity volume tolerance |V_k − V0D_k| ≤ vtol · V_k
+    (dimensionless); ``reuse_load_solves``, the modified strategies' reuse of Z = K⁻¹B of the
+    factor's own iteration. Read by :func:`.newton.solve` only: ``line_search``,
+    ``refactor_after``, ``krylov_adaptive`` and ``secant_finish/keep/precondition``.
     """
 
     max_iterations: int = 25
@@ -66,7 +75,31 @@ class NewtonOptions:
     secant_finish: float = 1e3
     secant_keep: bool = True
     secant_precondition: bool = True
+    vtol: float = 1e-6
+    reuse_load_solves: bool = True
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ValueError(f"unknown Newton strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}")
+
+
+def coupled_options(**changes) -> NewtonOptions:
+    """The coupled step's options: :class:`NewtonOptions` with ``changes`` over the coupled
+    defaults, GMRES to ``krylov_rtol`` 1e-10 within ``krylov_max`` 30 (each of the k + 1
+    bordered solves as accurate as a direct one; rationale in :mod:`.coupling`).
+
+    Raises
+    ------
+    ValueError
+        ``strategy`` not one of :data:`COUPLED_STRATEGIES`, or an unknown option name.
+    """
+    strategy = changes.get("strategy", "newton")
+    if strategy not in COUPLED_STRATEGIES:
+        raise ValueError(f"unknown coupling strategy {strategy!r}; known: {', '.join(COUPLED_STRATEGIES)}")
+    names = {f.name for f in fields(NewtonOptions)}
+    unknown = sorted(set(changes) - names)
+    if unknown:
+        raise ValueError(
+            f"unknown coupling option(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}"
+        )
+    return NewtonOptions(**{"krylov_max": 30, "krylov_rtol": 1e-10, **changes})

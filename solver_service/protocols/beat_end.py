@@ -26,7 +26,7 @@ from shared.documents.solution_document import SolutionDocument
 
 from ..circulation import r1
 from ..circulation.metrics import MMHG_TO_KPA, chamber_metrics
-from ..mechanics.coupling import CouplingOptions
+from ..mechanics.newton import NewtonOptions
 from .beat_document import beat_document
 from .beat_model import BeatModel, inflation_options
 from .beat_state import BeatState, resume_block, start_beat
@@ -105,7 +105,7 @@ def finish(
     outcome: str,
     failure: dict | None,
     solver,
-    options: CouplingOptions,
+    options: NewtonOptions,
     t_wall: float,
     t_loop: float,
 ) -> SolutionDocument:

@@ -24,7 +24,7 @@ from ..circulation.parameters import R1Parameters
 from ..fem.faces import face_groups
 from ..mechanics import lumens as lm
 from ..mechanics.coupled_body import FEBody
-from ..mechanics.coupling import CouplingOptions
+from ..mechanics.coupling import coupled_options
 from ..mechanics.newton import NewtonOptions
 from ..mechanics.problem import PressureLoad
 
@@ -178,7 +178,7 @@ def inflation_options(sv: dict) -> NewtonOptions:
     return opts
 
 
-def coupling_options(sv: dict) -> CouplingOptions:
+def coupling_options(sv: dict) -> NewtonOptions:
     """The coupled steps' options of the request's ``solver`` block: its strategy, each the
     bordered analogue of newton.py's (secant: :mod:`~..mechanics.coupled_secant`); auto is full
     Newton, as in the static parts of a beat (see :func:`newton_options`)."""
@@ -188,4 +188,4 @@ def coupling_options(sv: dict) -> CouplingOptions:
     extra = {
         k: sv[k] for k in ("refactor_rate", "anderson", "secant_window", "secant_factor_cost") if k in sv
     }
-    return CouplingOptions(max_iterations=sv["max_iterations"], rtol=sv["rtol"], strategy=strategy, **extra)
+    return coupled_options(max_iterations=sv["max_iterations"], rtol=sv["rtol"], strategy=strategy, **extra)

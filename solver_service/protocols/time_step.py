@@ -28,7 +28,8 @@ from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import lumens as lm
 from ..mechanics import step_control
 from ..mechanics.coupled_body import FEBody
-from ..mechanics.coupling import CouplingOptions, solve_step
+from ..mechanics.coupling import solve_step
+from ..mechanics.newton import NewtonOptions
 from .beat_model import BeatModel
 from .beat_state import BeatState, record, sample
 from .cardiac_phase import advance_phase
@@ -149,7 +150,7 @@ def time_step(
     model: BeatModel,
     state: BeatState,
     solver,
-    options: CouplingOptions,
+    options: NewtonOptions,
     progress,
     t_wall: float,
 ) -> tuple[bool, dict | None]:

@@ -58,7 +58,7 @@ from shared.physiology.defaults import HO_JAFARI
 from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import load_stepping
 from ..mechanics.coupled_body import FEBody
-from ..mechanics.coupling import CouplingOptions, solve_step
+from ..mechanics.coupling import coupled_options, solve_step
 from ..mechanics.linear_solver import LinearSolver
 from ..mechanics.newton import NewtonOptions
 from .klotz import klotz_edpvr
@@ -248,7 +248,7 @@ def klotz_unload(
     v_start = body.volumes(x)
     v0 = np.array([curves[c].v0 * ML for c in chambers])
     solver = LinearSolver("auto")
-    opts = CouplingOptions(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))
+    opts = coupled_options(max_iterations=25, rtol=1e-9, vtol=min(1e-6, tol / 10))
     P = np.zeros(len(chambers))
     frac, incr, its, cuts = 0.0, 1.0 / steps, 0, 0
     while frac < 1.0 - 1e-12:

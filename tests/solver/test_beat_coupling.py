@@ -14,7 +14,7 @@ from solver_service.circulation.metrics import MMHG_TO_KPA, chamber_metrics
 from solver_service.circulation.parameters import R1Parameters
 from solver_service.circulation.r1 import COMPARTMENTS, run
 from solver_service.mechanics.coupled_body import ElastanceBody
-from solver_service.mechanics.coupling import CouplingOptions, solve_step
+from solver_service.mechanics.coupling import coupled_options, solve_step
 from solver_service.mechanics.linear_solver import LinearSolver
 from solver_service.protocols.zero_d import ML_TO_MM3, CirculationStep
 
@@ -38,7 +38,7 @@ def _coupled_run(params, beats, dt, chambers=("lv",), strategy="newton"):
         x0 = state.volumes[idx] * ML_TO_MM3
         P0 = state.pressures[idx] * MMHG_TO_KPA
         zd = CirculationStep(state, t_next, dt_, p, chambers)
-        opts = CouplingOptions(vtol=1e-10, strategy=strategy)
+        opts = coupled_options(vtol=1e-10, strategy=strategy)
         res = solve_step(body, zd, x0, P0, solver, opts, scale=1.0)
         assert res.converged, res.reason
         zd(res.P)  # the 0D state of the converged pressures
@@ -169,7 +169,7 @@ def test_fe_body_volumes_on_the_cavity_elements_equal_the_whole_mesh_sums():
 
 
 def test_reused_load_solves_reach_the_same_steps_with_fewer_back_solve_columns(monkeypatch):
-    # CouplingOptions.reuse_load_solves (on by default): on an old factor the coupled secant
+    # NewtonOptions.reuse_load_solves (on by default): on an old factor the coupled secant
     # back-solves the residual alone and keeps Z = K⁻¹B of the factorising iteration. It changes
     # the approximate Jacobian, not the equations: the accepted states agree with the run that
     # back-solves every column to the Newton tolerance (rtol 1e-6 of the pressure load; measured
@@ -212,3 +212,33 @@ def test_reused_load_solves_reach_the_same_steps_with_fewer_back_solve_columns(m
     assert np.max(np.abs(va - vb)) <= 1e-6
     assert np.max(np.abs(a.series["lv.p_kpa"] - b.series["lv.p_kpa"])) <= 1e-5
     assert columns[True] < 0.9 * columns[False]
+
+
+def test_coupled_options_are_newton_options_with_the_coupled_gmres_defaults_and_checked_names():
+    # One options class for both drivers (issue 27): the coupled step's defaults differ from
+    # newton.solve's only in GMRES (every one of the k + 1 bordered solves to 1e-10 within 30).
+    from dataclasses import fields
+
+    from solver_service.mechanics.newton import NewtonOptions
+
+    opts = coupled_options(strategy="secant", vtol=1e-8)
+    assert type(opts) is NewtonOptions
+    base = NewtonOptions()
+    differ = {f.name for f in fields(NewtonOptions) if getattr(opts, f.name) != getattr(base, f.name)}
+    assert differ == {"strategy", "vtol", "krylov_max", "krylov_rtol"}
+    assert (opts.krylov_max, opts.krylov_rtol) == (30, 1e-10)
+    # the coupled step has no "auto" (its caller, beat_model.coupling_options, picks)
+    with pytest.raises(ValueError, match="unknown coupling strategy 'auto'"):
+        coupled_options(strategy="auto")
+    with pytest.raises(ValueError, match=r"unknown coupling option.*vtoll"):
+        coupled_options(vtoll=1e-6)
+    body = ElastanceBody(np.array([1.0]), np.array([0.0]))
+    with pytest.raises(ValueError, match="unknown coupling strategy 'auto'"):
+        solve_step(
+            body,
+            lambda P: (P, np.eye(1)),
+            np.ones(1),
+            np.ones(1),
+            LinearSolver("dense"),
+            NewtonOptions(strategy="auto"),
+        )
