@@ -72,6 +72,7 @@ nav:
       - "The beat protocol in pieces: state, checkpoints, failures": beat-protocol.md
       - Unloading: reference/unloading.md
       - Performance settings: reference/performance.md
+      - "The coupled 3D-0D step: one bordered Newton, strategy objects": reference/coupled-step.md
       - "Both cores; the kernels and Newton splits (issues 21, 27)": threads.md
       - Verification figures: reference/verification.md
       - Development and tests: development.md

@@ -89,8 +89,9 @@ class Iterate:
 
 @dataclass
 class Step:
-    """What one :func:`solve_step` call holds fixed: the problem, the tolerances and the
-    residual scale (kPa·mm² per unit pressure load)."""
+    """One :func:`solve_step` call: the problem, the tolerances and the residual scale
+    (kPa·mm² per unit pressure load), held fixed, and its record (the ‖R‖ and volume error of
+    every accepted iterate; the solver's counts and the clock at the start)."""
 
     body: Body
     zero_d: ZeroD
@@ -98,6 +99,26 @@ class Step:
     options: NewtonOptions
     scale: float
     target: float  # the ‖R‖ tolerance max(atol, rtol · scale)
+    t0: float  # time.perf_counter() at the start (s)
+    counts0: tuple[int, int]  # solver.factorisations, solver.krylov_iterations at the start
+    history: list[float] = field(default_factory=list)
+    verr: list[float] = field(default_factory=list)
+
+    def result(
+        self, strategy: FullNewton, s: Iterate, ok: bool, it: int, reason: str = "", min_J=None
+    ) -> CoupledResult:
+        """The outcome at ``s`` after ``it`` iterations (``min_J``: the smallest det F per
+        element, for the worst element of a failure); tells ``strategy`` of a failure."""
+        worst = -1 if min_J is None else int(np.argmin(min_J))
+        if not ok:
+            strategy.failed()
+        f0, k0 = self.counts0
+        return CoupledResult(
+            ok, s.x, s.P, it, self.history, self.verr, s.ev.V.copy(), s.V0.copy(), reason, worst,
+            float("nan") if min_J is None else float(min_J[worst]),
+            self.solver.factorisations - f0, self.solver.krylov_iterations - k0,
+            {"total_s": time.perf_counter() - self.t0}, strategy.reasons(),
+        )  # fmt: skip
 
     def at(self, x: NDArray[np.float64], P: NDArray[np.float64], ev: BodyEvaluation) -> Iterate:
         """The iterate at (x, P) with the body's evaluation ``ev`` there (solves the 0D step)."""
@@ -185,6 +206,10 @@ class FullNewton:
 
     def failed(self) -> None:
         """The step failed."""
+
+    def reasons(self) -> list[str]:
+        """Why each factorisation of this step (recorded by the secant only)."""
+        return []
 
 
 class NewtonKrylov(FullNewton):
@@ -337,6 +362,9 @@ class Secant(ModifiedNewton):
     def failed(self):
         self.sec.failed()
 
+    def reasons(self):
+        return self.sec.reasons
+
 
 STRATEGY = {
     "newton": FullNewton,
@@ -378,50 +406,40 @@ def solve_step(
     if o.strategy not in STRATEGY:
         raise ValueError(f"unknown coupling strategy {o.strategy!r}; known: {', '.join(STRATEGIES)}")
     kind = STRATEGY[o.strategy]
-    f0, k0 = solver.factorisations, solver.krylov_iterations
+    counts0 = (solver.factorisations, solver.krylov_iterations)
     x, P = x0.copy(), np.array(P0, dtype=float)
     ev = body.evaluate(x, P, kind.tangent)
     V0, D = zero_d(P)
     if scale is None:
         scale = float(np.linalg.norm(ev.B, axis=0).max() * max(np.abs(P).max(), 1.0))
-    step = Step(body, zero_d, solver, o, scale, max(o.atol, o.rtol * scale))
+    step = Step(body, zero_d, solver, o, scale, max(o.atol, o.rtol * scale), t0, counts0)
     strategy = kind(step, ev.residual.size)
     r = float(np.linalg.norm(ev.residual))
     gv = float(np.max(np.abs(ev.V - V0) / np.maximum(np.abs(ev.V), 1e-30)))
     s = Iterate(x, P, ev, V0, D, r, gv)
-    history, verr = [s.norm], [s.gerr]
-
-    def result(ok: bool, it: int, reason: str = "", min_J=None) -> CoupledResult:
-        worst = -1 if min_J is None else int(np.argmin(min_J))
-        if not ok:
-            strategy.failed()
-        return CoupledResult(
-            ok, s.x, s.P, it, history, verr, s.ev.V.copy(), s.V0.copy(), reason, worst,
-            float("nan") if min_J is None else float(min_J[worst]),
-            solver.factorisations - f0, solver.krylov_iterations - k0,
-            {"total_s": time.perf_counter() - t0},
-            strategy.sec.reasons if isinstance(strategy, Secant) else [],
-        )  # fmt: skip
-
+    step.history.append(s.norm)
+    step.verr.append(s.gerr)
     if not np.all(ev.min_J > 0):
-        return result(False, 0, "inverted element (det F <= 0) in the starting state", ev.min_J)
+        return step.result(
+            strategy, s, False, 0, "inverted element (det F <= 0) in the starting state", ev.min_J
+        )
     for it in range(1, o.max_iterations + 1):
         if step.done(s):
             strategy.converged(s)
-            return result(True, it - 1)
+            return step.result(strategy, s, True, it - 1)
         rhs = np.column_stack([-s.ev.residual, -s.ev.B])
         m0 = step.merit(s)
         strategy.prepare(s, m0)
         try:
             Y = strategy.directions(s, rhs, m0)
         except RuntimeError as exc:
-            return result(False, it, f"singular tangent ({exc})", s.ev.min_J)
+            return step.result(strategy, s, False, it, f"singular tangent ({exc})", s.ev.min_J)
         try:
             f = step.eliminate(Y, s)
         except np.linalg.LinAlgError:
-            return result(False, it, "singular cavity Schur complement", s.ev.min_J)
+            return step.result(strategy, s, False, it, "singular cavity Schur complement", s.ev.min_J)
         if not np.all(np.isfinite(f)):
-            return result(False, it, "linear solve produced non-finite values", s.ev.min_J)
+            return step.result(strategy, s, False, it, "linear solve produced non-finite values", s.ev.min_J)
         d = strategy.correct(s, f)
         new, alpha = step.search(s, d, it == 1, kind.tangent)
         if new is None and d is not f:  # the accelerated step failed: the plain one, new history
@@ -432,14 +450,16 @@ def solve_step(
         if new is None:
             if strategy.retry():
                 continue
-            return result(False, it, "line search failed (no decrease with det F > 0)", s.ev.min_J)
+            reason = "line search failed (no decrease with det F > 0)"
+            return step.result(strategy, s, False, it, reason, s.ev.min_J)
         strategy.accepted(m0, new, it)
         s = new
-        history.append(s.norm)
-        verr.append(s.gerr)
+        step.history.append(s.norm)
+        step.verr.append(s.gerr)
         if on_iteration is not None:
             on_iteration(it, s.norm, s.gerr)
     if step.done(s):
         strategy.converged(s)
-        return result(True, o.max_iterations)
-    return result(False, o.max_iterations, f"no convergence in {o.max_iterations} iterations", s.ev.min_J)
+        return step.result(strategy, s, True, o.max_iterations)
+    reason = f"no convergence in {o.max_iterations} iterations"
+    return step.result(strategy, s, False, o.max_iterations, reason, s.ev.min_J)
