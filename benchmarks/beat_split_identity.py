@@ -11,7 +11,9 @@ case's request is built once by this tree's builders (both trees run the same JS
 - ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
   --quick``'s healthy request);
 - ``4ch`` (not in the default ``--cases``): the four-chamber one (``reproduce jafari2019
-  --quick``), with FE atria activated 0.12 s before the ventricles.
+  --quick``), with FE atria activated 0.12 s before the ventricles;
+- ``lv-newton``, ``lv-anderson`` (not in the default): the LV by full Newton, and by modified
+  Newton with Anderson acceleration (5), the coupled strategies the other cases do not run.
 
 Per case, every run a fresh child process with ``PYTHONPATH`` = its tree, each stopped once an
 accepted step reaches ``--t-end`` (default 0.05 s):
@@ -48,7 +50,13 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ("lv", "biv")  # the default; "4ch" too on request
+CASES = ("lv", "biv")  # the default; "4ch", "lv-newton", "lv-anderson" too on request
+# the LV cases: (solver.strategy, other solver settings); None: the fixture's own (Newton-Krylov)
+LV_STRATEGY = {
+    "lv": (None, {}),
+    "lv-newton": ("newton", {}),
+    "lv-anderson": ("modified-newton", {"anderson": 5}),
+}
 BOUND = 1e-10
 EFFORT = {"newton_iterations", "factorisations", "krylov_iterations", "residual"}
 TIMING = {"wall_s", "peak_memory_mb"}
@@ -56,11 +64,14 @@ TIMING = {"wall_s", "peak_memory_mb"}
 
 def build_request(case: str) -> dict:
     """The beat request (a plain dict) of ``case``, by this tree's builders."""
-    if case == "lv":
+    if case in LV_STRATEGY:
         sys.path.insert(0, str(ROOT / "tests" / "solver"))
         from lv_beat_fixture import beat_request
 
-        return beat_request()
+        strategy, extra = LV_STRATEGY[case]
+        req = beat_request() if strategy is None else beat_request(strategy=strategy)
+        req["solver"].update(extra)
+        return req
     from solver_service.reproduction import jafari2019 as jf
     from solver_service.reproduction.protocol import jafari_request
 
