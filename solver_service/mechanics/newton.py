@@ -93,6 +93,16 @@ ETA_MAX = 1e-2  # loosest GMRES tolerance of the adaptive forcing (NewtonOptions
 
 
 @dataclass
+class Trial:
+    """A line-search trial state: all dofs ``x``, the evaluation there (its tangent None when
+    only the residual was assembled) and ``norm`` = ‖R‖ on the free dofs."""
+
+    x: NDArray[np.float64]
+    ev: Evaluation
+    norm: float
+
+
+@dataclass
 class NewtonResult:
     converged: bool
     x: NDArray[np.float64]
@@ -374,7 +384,8 @@ def solve(
         # converges quadratically, so a monotone test stalls it), and backtracking aims at
         # s(α) = R(x + α dx)·dx = 0 (Bonet & Wood). Load-step cutting catches the rest.
         s0 = float(r @ dx)
-        alpha, accepted = 1.0, None
+        alpha = 1.0
+        accepted: Trial | None = None
         for k in range(options.max_backtracks + 1):
             # x + α dx, valve-ring masters retracted (rotation composed), slaves recomputed
             trial = problem.dofmap.step(x, dx, alpha)
@@ -394,7 +405,7 @@ def solve(
                     or abs(s_t) <= 0.5 * abs(s0)
                     or (k == 0 and it == 1 and n_t < options.growth * norm and (from_fresh or krylov))
                 ):
-                    accepted = (trial, ev_t, n_t)
+                    accepted = Trial(trial, ev_t, n_t)
                     break
                 # secant step towards s(α) = 0, kept inside [0.1 α, 0.7 α]
                 ratio = s0 / (s0 - s_t) if s0 != s_t else 0.5
@@ -427,17 +438,16 @@ def solve(
         if accepted is None:
             last = ev_t.min_J if not np.all(ev_t.min_J > 0) else ev.min_J
             return fail("line search failed (no decrease with det F > 0)", it, last)
-        if corr.needs_tangent and accepted[1].tangent is None and accepted[2] > target:
-            ev_full = evaluate(problem, accepted[0], lam)
-            t_asm += ev_full.assembly_s
-            accepted = (accepted[0], ev_full, accepted[2])
-        if options.strategy == "modified-newton" and accepted[2] > options.refactor_rate * norm:
+        if corr.needs_tangent and accepted.ev.tangent is None and accepted.norm > target:
+            accepted.ev = evaluate(problem, accepted.x, lam)
+            t_asm += accepted.ev.assembly_s
+        if options.strategy == "modified-newton" and accepted.norm > options.refactor_rate * norm:
             mark_stale(solver, "slow contraction")  # the factor is too far from the tangent
         if options.strategy == "secant":
-            why = corr.secant_verdict(accepted[2], it)
+            why = corr.secant_verdict(accepted.norm, it)
             if why:
                 mark_stale(solver, why)
-        x, ev, norm = accepted
+        x, ev, norm = accepted.x, accepted.ev, accepted.norm
         r = ev.residual[free]
         history.append(norm)
         if on_iteration is not None:
