@@ -76,6 +76,20 @@ PLAN = {
         "tests/solver/test_constraints.py",
         "tests/solver/test_valve_plane.py",
     ],
+    # the parts split off the modules above (issue 27), with the same tests
+    "solver_service/circulation/network.py": [
+        "tests/circulation/test_r1.py",
+        "tests/circulation/test_r1_diodes.py",
+        "tests/circulation/test_r1_trace.py",
+    ],
+    "solver_service/mechanics/valve_rings.py": [
+        "tests/solver/test_constraints.py",
+        "tests/solver/test_valve_plane.py",
+    ],
+    "solver_service/mechanics/coupled_body.py": [
+        "tests/solver/test_beat_coupling.py",
+        "tests/solver/test_cavity_kernel.py",
+    ],
     "solver_service/unloading/unload.py": [
         "tests/unloading/test_fixed_point_contracts.py",
         "tests/unloading/test_klotz_contracts.py",
@@ -88,7 +102,7 @@ PLAN = {
         "infarct or groove",
     ],
 }
-BEAT_CORE = list(PLAN)[-7:]  # the seven modules above
+BEAT_CORE = list(PLAN)[-10:]  # the ten modules above
 
 # Survivors judged equivalent (no test can tell them from the original, because the program's
 # behaviour is the same): (module, original line, mutated line) -> why. Stripped source lines, so
