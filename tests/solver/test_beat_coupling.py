@@ -242,3 +242,27 @@ def test_coupled_options_are_newton_options_with_the_coupled_gmres_defaults_and_
             LinearSolver("dense"),
             NewtonOptions(strategy="auto"),
         )
+
+
+def test_a_converged_secant_step_hands_its_last_pair_to_the_next(monkeypatch):
+    # coupling.Secant.converged back-solves the converged state's residual on the kept factor and
+    # gives the memory that last (z, f) pair, so the next step starts with it. Without it the
+    # run still converges (the memory only accelerates), 3 % more iterations on the surrogate
+    # LV (2955 -> 3046): too small for an iteration-count bound, so the pair is checked itself.
+    from solver_service.mechanics import coupled_secant
+
+    pairs = []
+    original = coupled_secant.CoupledSecant.converged
+
+    def spy(self, z, f):
+        if self.memory.active(self.solver) and not self.solver.stale:
+            pairs.append(f)
+        return original(self, z, f)
+
+    monkeypatch.setattr(coupled_secant.CoupledSecant, "converged", spy)
+    _, stats = _coupled_run(R1Parameters.from_dict({}), beats=1, dt=2e-3, strategy="secant")
+    assert len(pairs) > 0.5 * len(stats["iterations"])  # the memory is active in most steps
+    assert all(f is not None and np.all(np.isfinite(f)) for f in pairs)
+    # (the correction itself may be exactly zero: on a step whose factor is the body's own
+    # linear tangent the converged state needs none)
+    assert all(np.shape(f) == np.shape(pairs[0]) for f in pairs)
