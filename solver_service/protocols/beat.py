@@ -42,6 +42,7 @@ from collections.abc import Callable
 from shared.documents.errors import DocumentError
 from shared.documents.simulation_request import SimulationRequest
 from shared.documents.solution_document import SolutionDocument, check_resume
+from shared.physiology.defaults import ACTIVE
 
 from ..mechanics.linear_solver import LinearSolver
 from .beat_end import end_of_beat, finish
@@ -87,7 +88,7 @@ def run_beat(
     options = coupling_options(request.solver)
     model.setup.problem.active_eta = model.eta
     active = model.beat["active"]
-    model.setup.problem.active_transverse = active.get("transverse_directions", "sheet_and_normal")
+    model.setup.problem.active_transverse = active.get("transverse_directions", ACTIVE.transverse_directions)
     if resume is not None and resume_from is not None:  # a stopped run goes on from its checkpoint
         state = resumed_state(resume_from, resume, model, solver)  # (no pre-run, no inflation)
     else:
