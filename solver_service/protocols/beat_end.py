@@ -62,6 +62,7 @@ def end_of_beat(model: BeatModel, state: BeatState, solver) -> bool:
         wall_s=time.perf_counter() - state.beat_wall0,
         steps=state.beat_steps,
         newton_iterations=state.beat_newton_iterations,
+        newton_rescues=state.beat_newton_rescues,
         factorisations=solver.factorisations - state.beat_fact0,
         peak_memory_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,  # process peak RSS
     )

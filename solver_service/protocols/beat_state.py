@@ -89,6 +89,8 @@ class BeatState:
     beat_index: int = field(default=0, metadata=_RESUME)  # the current beat (0-based)
     beat_steps: int = field(default=0, metadata=_RESUME)  # its accepted steps so far
     beat_newton_iterations: int = field(default=0, metadata=_RESUME)
+    # steps of the beat a failed secant/modified-Newton solve left to full Newton (time_step)
+    beat_newton_rescues: int = field(default=0, metadata=_RESUME)
     # marks of the current beat's start (perf_counter, the solver's factorisation count); the
     # resume block stores the beat's wall time and factorisations so far instead
     beat_wall0: float = 0.0
@@ -167,7 +169,7 @@ def gauss_sample(problem, x, sigma_f) -> dict:
 
 def start_beat(state: BeatState, solver) -> None:
     """Reset the current beat's counters (at t = 0 and after each beat's end)."""
-    state.beat_steps = state.beat_newton_iterations = 0
+    state.beat_steps = state.beat_newton_iterations = state.beat_newton_rescues = 0
     state.beat_wall0, state.beat_fact0 = time.perf_counter(), solver.factorisations
 
 

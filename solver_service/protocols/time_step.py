@@ -20,6 +20,7 @@ controller's hook: what it needs from one step to the next belongs in
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +38,9 @@ from .cardiac_phase import advance_phase
 from .inflation import fibre_stretch_invariant
 from .step_laws import active_law
 from .zero_d import ML_TO_MM3, CirculationStep
+
+# strategies whose failed step is tried once more by full Newton before it is cut (time_step)
+FALLBACK_TO_NEWTON = ("secant", "modified-newton")
 
 
 def onsets(model: BeatModel) -> NDArray[np.float64]:
@@ -181,6 +185,26 @@ def time_step(
     res = solve_step(body, zd, x0, P0, solver, options, scale=state.scale, on_iteration=on_it)
     if not res.converged and x0 is not state.x:
         res = solve_step(body, zd, state.x, state.P, solver, options, scale=state.scale, on_iteration=on_it)
+    if not res.converged and options.strategy in FALLBACK_TO_NEWTON:
+        # An old factor's path can reach an iterate where even its fresh tangent's direction
+        # finds no decrease (the diode valves and a freed base make the merit kinked): the
+        # step once more by full Newton, every iteration on its own tangent, before the step
+        # is cut. Its factor is this state's, so the next step's secant starts from it.
+        failed = res
+        res = solve_step(
+            body,
+            zd,
+            state.x,
+            state.P,
+            solver,
+            replace(options, strategy="newton"),
+            scale=state.scale,
+            on_iteration=on_it,
+        )
+        if res.converged:
+            state.beat_newton_rescues += 1
+        else:
+            res = failed
     origin = factor_origin(solver)
     if origin is not None and origin["stage"] == "beat" and "t" not in origin:
         # the active law of the factor's tangent: what a resumed run needs to make it again
