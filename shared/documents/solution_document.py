@@ -73,7 +73,8 @@ or the halved step after a failed attempt), ``cuts``, ``valve_changed``, ``next_
 unknowns and cavity pressures), ``x_prev``/``P_prev`` (the previous step's, for the
 predictor; null before the first step), optionally ``x_prev2``/``P_prev2``/``dt_last2`` (the
 state before those, for the quadratic predictor; null or absent when it does not apply) and
-``smooth`` (steps since the last valve event), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
+``smooth`` (steps since the last valve event), optionally ``beat_newton_rescues`` (the beat's
+steps a failed secant solve left to full Newton), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
 null without Lumens) and ``circulation`` {``t``, ``volumes``, ``pressures``, ``flows``
 (len(compartments) / len(flows)), ``valves`` (len(valves), bools)}; version 2 adds ``ejected``
 {chamber: s} (the last state with each chamber's outflow valve open; a version-1 reader rebuilds
@@ -365,6 +366,11 @@ def check_resume(beat: dict[str, Any], n_dofs: int) -> dict[str, Any]:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
         raise DocumentError(f"{path}.smooth", f"must be a non-negative integer, got {v!r}")
     out["smooth"] = int(v)
+    # optional (added without a version bump): the beat's steps rescued by full Newton
+    v = r.get("beat_newton_rescues", 0)
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+        raise DocumentError(f"{path}.beat_newton_rescues", f"must be a non-negative integer, got {v!r}")
+    out["beat_newton_rescues"] = int(v)
     lum = r.get("lumens")
     if lum is not None:
         lum = require_mapping(lum, f"{path}.lumens")
