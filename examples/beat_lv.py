@@ -69,6 +69,7 @@ def beat_request(
     base_spring: float = 0.0,
     lid_load: bool = False,
     base: str = "fixed",
+    annulus: float = 0.0,
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -109,6 +110,7 @@ def beat_request(
         pericardium_taper=tuple(pericardium_taper),
         base_spring_kpa_per_mm=base_spring,
         lid_load=lid_load,
+        annulus_stiffness_n=annulus,
         fe_chambers={"lv": "lv"},
         state_every_ms=state_every_ms,
         metadata={
@@ -179,6 +181,14 @@ def main(argv=None) -> int:
         help="the closed valves' pressure on the orifice, carried by the base ring (beat.lid_load)",
     )
     ap.add_argument(
+        "--annulus",
+        type=float,
+        default=0.0,
+        metavar="EA",
+        help="the fibrous annulus: a hoop spring of stiffness EA (N) along the endocardial rim "
+        "(beat.annulus; 0: none; docs/lid-load.md)",
+    )
+    ap.add_argument(
         "--base",
         default="fixed",
         choices=["fixed", "lid-held"],
@@ -205,6 +215,7 @@ def main(argv=None) -> int:
         base_spring=a.base_spring,
         lid_load=a.lid_load,
         base=a.base,
+        annulus=a.annulus,
     )
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")

@@ -115,6 +115,9 @@ class BeatChoices:
         The closed valves' lid (``beat.lid_load``): each FE cavity's pressure on its orifice,
         carried by the rim, so that a free or spring-held base is in equilibrium; False: the
         base's constraint carries it.
+    annulus_stiffness_n : float
+        Hoop stiffness ``EA`` (N) of the fibrous annulus along each FE cavity's rim
+        (``beat.annulus``); 0: none.
     metadata : dict
         Provenance written into the request (not part of its digest).
     """
@@ -142,6 +145,7 @@ class BeatChoices:
     pericardium_taper: tuple[float, float] = (1.0, 1.0)
     base_spring_kpa_per_mm: float = 0.0
     lid_load: bool = False
+    annulus_stiffness_n: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -380,6 +384,11 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 else {}
             ),
             **({"lid_load": True} if choices.lid_load else {}),
+            **(
+                {"annulus": {"stiffness_n": float(choices.annulus_stiffness_n)}}
+                if choices.annulus_stiffness_n > 0.0
+                else {}
+            ),
         },
         "metadata": {
             **choices.metadata,

@@ -77,6 +77,9 @@ def beat_block(b: Any) -> dict[str, Any]:
     ``lid_load``           true: the closed valves' lid, the cavity pressure on each FE cavity's
                            orifice carried by its rim (solver_service/mechanics/lid_load.py);
                            absent or false: none (the base's constraint carries it)
+    ``annulus``            ``{stiffness_n}``: the fibrous annulus, a hoop spring of axial
+                           stiffness ``EA`` (N) along the rim of every FE cavity
+                           (solver_service/mechanics/annulus.py); absent: none
     """
     b = require_mapping(b, "beat")
     allowed = {
@@ -99,6 +102,7 @@ def beat_block(b: Any) -> dict[str, Any]:
         "pericardium",
         "base_spring",
         "lid_load",
+        "annulus",
     }
     unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
@@ -267,6 +271,8 @@ def beat_block(b: Any) -> dict[str, Any]:
             raise DocumentError("beat.lid_load", f"expected true or false, got {b['lid_load']!r}")
         if b["lid_load"]:
             block["lid_load"] = True
+    if "annulus" in b:  # only when given: older requests keep their digest
+        block["annulus"] = _annulus(b["annulus"])
     check_beat(block)  # physical bounds of every number, distinct cavities (physiology/bounds.py)
     return block
 
@@ -307,6 +313,15 @@ def _pericardium(p: Any) -> dict[str, Any]:
         "zero_from": zero_from,
     }
     return out
+
+
+def _annulus(p: Any) -> dict[str, float]:
+    """``beat.annulus``: ``{stiffness_n}``, the hoop stiffness ``EA`` (N, > 0) of the rim's ring."""
+    p = require_mapping(p, "beat.annulus")
+    unknown_keys(p, {"stiffness_n"}, "beat.annulus")
+    if "stiffness_n" not in p:
+        raise DocumentError("beat.annulus.stiffness_n", "missing (N)")
+    return {"stiffness_n": finite_number(p["stiffness_n"], "beat.annulus.stiffness_n", positive=True)}
 
 
 def _base_spring(p: Any) -> dict[str, Any]:

@@ -65,6 +65,10 @@ BEAT_BOUNDS: dict[str, Bound] = {
     # normal, a clamp; beyond it the spring only worsens the conditioning
     "pericardium.stiffness_kpa_per_mm": Bound(0.0, 100.0, "kPa/mm", "a normal spring on the epicardium"),
     "base_spring.stiffness_kpa_per_mm": Bound(0.0, 100.0, "kPa/mm", "a normal spring on the valve plane"),
+    # --- the fibrous annulus's hoop spring (solver_service/mechanics/annulus.py): EA of a
+    # collagen ring (modulus of tens of MPa, section a few mm²) is of order 10-100 N; 1000 N
+    # holds the rim's length to well under 1 % against the wall
+    "annulus.stiffness_n": Bound(0.0, 1000.0, "N", "the annulus's hoop stiffness EA"),
     "pericardium.full_to": Bound(0.0, 1.0, "", "a height fraction, apex 0 to base 1"),
     "pericardium.zero_from": Bound(0.0, 1.0, "", "a height fraction, apex 0 to base 1"),
     # --- R1 circulation overrides (physiology.md §3.1; mmHg, mL, s)

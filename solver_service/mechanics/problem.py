@@ -30,6 +30,7 @@ from ..fem.faces import FaceGroup, follower_pressure
 from ..fem.kinematics import deformation_gradient
 from ..fem.space import Space
 from .active_stress import active_terms, fibre_invariant, transverse_tensor
+from .annulus import add_annuli
 from .lid_load import add_lids
 from .pericardium import NormalSpring, add_springs
 
@@ -95,6 +96,8 @@ class Problem:
     springs: list[NormalSpring] = field(default_factory=list)
     #: valve lids (:mod:`.lid_load`): (LidLoad, LidScatter), each loaded by its pressure load
     lids: list = field(default_factory=list)
+    #: hoop springs along cavity rims (:mod:`.annulus`): the fibrous annulus
+    annuli: list = field(default_factory=list)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -148,6 +151,7 @@ def evaluate(
     else:
         R, data, min_J, vectors = _evaluate_reference(problem, x, lam, with_tangent, pressures, load_vectors)
     add_springs(problem.springs, problem.dofmap, x, R, data if with_tangent else None)
+    add_annuli(problem.annuli, problem.dofmap, x, R, data if with_tangent else None)
     by_name = {ld.name: P for ld, P in zip(problem.pressures, pressures, strict=True)}
     lid_data = data if with_tangent else None
     add_lids(problem.lids, problem.dofmap, problem.space.X, x, by_name, R, lid_data, vectors)

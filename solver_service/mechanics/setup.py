@@ -24,6 +24,7 @@ from ..fem.dofmap import build_dofmap
 from ..fem.faces import face_groups
 from ..fem.space import Space, build_space
 from .active_stress import active_stress_tensor
+from .annulus import Annulus, annulus
 from .constraints import request_constraints
 from .fibres import land_helix_frames, nodal_frames, nodal_frames_at, uniform_frames
 from .lid_load import LidLoad, lid_loads, lid_scatter
@@ -165,6 +166,26 @@ def _lids(mesh, request) -> list[LidLoad]:
     return out
 
 
+def _annuli(mesh, space, request) -> list[Annulus]:
+    """The fibrous annuli of ``beat.annulus`` (:mod:`.annulus`): a hoop spring along the rim of
+    every FE chamber's cavity (none without the key)."""
+    beat = request.beat or {}
+    if "annulus" not in beat:
+        return []
+    k = 1000.0 * beat["annulus"]["stiffness_n"]  # N -> kPa·mm² (mN)
+    out: list[Annulus] = []
+    for ch, cav in beat["fe_chambers"].items():
+        if cav not in mesh.cavities:
+            raise DocumentError(
+                f"beat.fe_chambers.{ch}", f"unknown cavity {cav!r}; the mesh has {sorted(mesh.cavities)}"
+            )
+        try:
+            out.append(annulus(mesh.elements, mesh.face_sets[mesh.cavities[cav]], space.X, k))
+        except ValueError as e:
+            raise DocumentError("beat.annulus", f"cavity {cav!r} of chamber {ch!r}: {e}") from None
+    return out
+
+
 def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
     """Validate and assemble the fixed parts of a simulation (raises DocumentError).
 
@@ -221,6 +242,7 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
             active = term if active is None else active + term
     springs = _pericardium(mesh, space, request)  # checked in validation too: it names a face set
     lids = _lids(mesh, request)
+    annuli = _annuli(mesh, space, request)
     probes = [
         (p["name"], *locate(mesh, space.X, p["point"], f"probes[{i}].point"))
         for i, p in enumerate(request.probes)
@@ -249,5 +271,6 @@ def build(request: SimulationRequest, *, assemble: bool = True) -> Setup:
         n_parameters=mesh.n_parameters,
         springs=springs,
         lids=[(lid, lid_scatter(lid, dofmap)) for lid in lids],
+        annuli=annuli,
     )
     return Setup(mesh, problem, probes, time.perf_counter() - t0, laws)
