@@ -1,30 +1,39 @@
-"""The fibrous annulus: a hoop spring along a cavity's rim, so that the orifice cannot flare.
+"""The fibrous annulus: a tension-only hoop spring along a cavity's rim, so the orifice cannot flare.
 
-The mitral annulus is a ring of dense collagen that the valve leaflets hang from. It bends and
-moves with the base, and its perimeter changes by only about a tenth over the cycle, while the
-myocardium beside it stretches by a third in filling (docs/lid-load.md, "An annulus"). A free
-or sliding base of this model has no such ring: under the filling pressure its endocardial rim
-flares from 18.1 to 25.7 mm radius. Here the rim curve ``γ(s)`` of each loop of an FE cavity's
-face set gets the energy of an elastic string of axial stiffness ``k`` (``EA``, N)::
+The mitral annulus is a ring of dense collagen that the valve leaflets hang from. Its
+circumference stays near its size all through the cycle: Ormiston et al. 1981 (*Size and motion
+of the mitral valve annulus in man*, Circulation 64:113–120) measured its area falling by
+26 ± 3 % from late diastole to mid-systole (about 13 % of circumference), and 3-D echo of normal
+controls gives a circumference of 10.2–11.6 cm over systole (Kwan et al. 2009, J Korean Med Sci
+24:203–208, found it enlarging from early to late systole). The human LV template's endocardial
+rim is 11.35 cm round, that size; but a free or sliding base of this model has no ring, and
+under the filling pressure its rim flares from 18.1 to 25.7 mm radius (+42 %; docs/lid-load.md).
+Collagen fibres carry tension and buckle in compression, and the annulus narrows in systole with
+the myocardium around it (the ring deepens its saddle), so the ring here resists stretching only.
+The rim curve ``γ(s)`` of each loop of an FE cavity's face set gets the energy of an elastic
+string of axial stiffness ``k`` (``EA``, N) that is slack when shorter than its reference::
 
-    Π = ½ k ∫ (λ − 1)² dS,     λ = |γ'| / |Γ'|,
+    Π = ½ k ∫ (λ − 1)₊² dS,     λ = |γ'| / |Γ'|,   (a)₊ = max(a, 0),
 
 with ``Γ`` the reference rim and ``dS = |Γ'| dξ`` its reference length element. With the basis
 derivatives ``φ'_a`` along the edge at the rim points ``g``, ``t = γ'/|γ'|`` and
 ``S_g = |Γ'_g|``, the force on the element value ``a`` (residual, internal minus external) and
 its derivative are::
 
-    f_a = k Σ_g w_g (λ_g − 1) φ'_ga t_g,
-    K_ab = k Σ_g w_g φ'_ga φ'_gb [ t tᵀ / S_g + (λ_g − 1)/|γ'_g| (I − t tᵀ) ],
+    f_a = k Σ_g w_g (λ_g − 1)₊ φ'_ga t_g,
+    K_ab = k Σ_g w_g φ'_ga φ'_gb [ H(λ_g − 1) t tᵀ / S_g + (λ_g − 1)₊ /|γ'_g| (I − t tᵀ) ],
 
-``w_g`` the Gauss line weights in the edge parameter. The second term is the string's geometric
-stiffness: negative for a ring in compression (the exact Hessian, symmetric; Newton keeps it).
-The rim points lie on one element's edge, so the term couples only that element's values: its
-tangent lies in the element pattern (unlike the lid's centroid, no clique is needed).
+``w_g`` the Gauss line weights in the edge parameter, ``H`` the unit step. In tension both terms
+are positive semi-definite (the string's geometric stiffness holds it against buckling out of
+plane); a compressed string of compressive stiffness would be unstable there, and a free base
+with one failed at the start of contraction. ``Π`` is C¹ in ``λ``; its Hessian steps at
+``λ = 1``, which Newton meets only where a rim point passes exactly through its reference
+length. The rim points lie on one element's edge, so the term couples only that element's
+values: its tangent lies in the element pattern (unlike the lid's centroid, no clique).
 
-The ring resists the change of its length only, not its bending nor its motion: a rigid motion
-of the rim is free of force, a uniform radial growth ``ρ → ρ (1 + ε)`` costs ``½ k ε² L``
-(tested), and its tangential-only dependence leaves the wall free to twist the ring.
+A rigid motion of the rim is free of force, a uniform radial growth ``ρ → ρ (1 + ε)`` costs
+``½ k ε² L`` for ε > 0 and nothing for ε < 0 (tested); the ring resists neither bending nor
+twist.
 
 Units: mm; ``k`` in kPa·mm² = mN (the request gives N).
 """
@@ -107,15 +116,15 @@ def hoop_force(
     s = np.linalg.norm(gp, axis=-1)
     t = gp / s[..., None]
     lam = s / ring.speed
-    energy = 0.5 * ring.stiffness * float(np.sum(ring.w * ring.speed * (lam - 1.0) ** 2))
-    c = ring.stiffness * ring.w * (lam - 1.0)  # (m, g)
+    stretch = np.maximum(lam - 1.0, 0.0)  # slack in compression
+    energy = 0.5 * ring.stiffness * float(np.sum(ring.w * ring.speed * stretch**2))
+    c = ring.stiffness * ring.w * stretch  # (m, g)
     f = np.einsum("mg,mga,mgi->mai", c, ring.dphi, t, optimize=True)
     if not tangent:
         return energy, f, None
     tt = t[..., :, None] * t[..., None, :]
-    B = (ring.stiffness * ring.w / ring.speed)[..., None, None] * tt + (c / s)[..., None, None] * (
-        np.eye(3) - tt
-    )
+    taut = (lam > 1.0) * ring.stiffness * ring.w / ring.speed
+    B = taut[..., None, None] * tt + (c / s)[..., None, None] * (np.eye(3) - tt)
     K = np.einsum("mga,mgij,mgb->maibj", ring.dphi, B, ring.dphi, optimize=True)
     return energy, f, K
 

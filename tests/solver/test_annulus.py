@@ -3,7 +3,8 @@
 Checked (solver_service/mechanics/annulus.py):
 - **closed form**: a uniform in-plane scaling of the human LV's base ring by ``1 + ε`` stretches
   every rim point by exactly ``λ = 1 + ε`` (the rim is flat, so its tangent lies in the plane
-  the scaling stretches), so the energy is ``½ k ε² L`` with ``L`` the reference rim length; the
+  the scaling stretches), so the energy is ``½ k ε² L`` with ``L`` the reference rim length
+  for ε > 0, and zero for ε < 0 (tension only: the ring is slack when contracted); the
   rim length itself is that of the 6-element Hermite circle, ``2π r`` to 2e-3;
 - **rigid motions are free**: a finite rotation and translation of the whole mesh gives zero
   energy and force (to round-off, 1e-10 of the force of a 1 % stretch);
@@ -48,7 +49,7 @@ def test_a_uniform_radial_stretch_costs_half_k_eps_squared_times_the_length():
     # the 6-element cubic Hermite circle is 1.6e-3 short of the true one (its nodal derivatives
     # are the circle's): the rim is that curve, not the circle
     assert abs(ring.length - 2 * np.pi * endo_r) <= 2e-3 * ring.length
-    for eps in (0.05, -0.1, 0.3):
+    for eps in (0.05, 0.3):
         S = np.diag([1 + eps, 1 + eps, 1.0])
         u = ring.X @ (S - np.eye(3)).T  # the scaling's element values (a linear map: all slots)
         energy, f, _ = hoop_force(ring, u)
@@ -58,6 +59,21 @@ def test_a_uniform_radial_stretch_costs_half_k_eps_squared_times_the_length():
         assert abs(np.sum(f * (ring.X @ (S - np.eye(3)).T)) / eps - K_MN * eps * ring.length) <= (
             1e-10 * K_MN * abs(eps) * ring.length
         )
+
+
+def test_a_contracting_ring_is_slack():
+    """Collagen buckles in compression: a uniform contraction costs nothing, and a ring stretched
+    on one side only and shortened on the other is loaded only where it is stretched."""
+    _, ring = _ring()
+    for eps in (-0.01, -0.2):
+        u = eps * ring.X * np.array([1.0, 1.0, 0.0])
+        energy, f, K = hoop_force(ring, u, tangent=True)
+        assert energy == 0.0 and not f.any() and not K.any()
+    u = 0.1 * ring.X * np.array([1.0, 0.0, 0.0])  # stretch along x: the rim's ends at ±y barely
+    _, f, _ = hoop_force(ring, u)
+    lam = np.linalg.norm(ring.dphi @ (ring.X + u), axis=-1) / ring.speed
+    assert (lam > 1).any() and np.isclose(lam.min(), 1.0, atol=1e-3)
+    assert np.abs(f).max() > 0.0
 
 
 def test_a_rigid_motion_is_free_of_energy_and_force():
@@ -75,6 +91,9 @@ def test_force_and_stiffness_match_central_differences():
     _, ring = _ring()
     rng = np.random.default_rng(3)
     u = 0.1 * ring.X * rng.normal(size=(1, 1, 3)) + 0.5 * rng.normal(size=ring.X.shape)
+    lam = np.linalg.norm(ring.dphi @ (ring.X + u), axis=-1) / ring.speed
+    # taut and slack points both, none within the differences' reach of the step at λ = 1
+    assert (lam > 1.01).any() and (lam < 0.99).any() and np.abs(lam - 1).min() > 1e-3
     _, f, K = hoop_force(ring, u, tangent=True)
     h = 1e-5
     dirs = rng.normal(size=(4, *u.shape))
