@@ -10,7 +10,9 @@ L T`` element counts, ``--beats N``, ``--dt S``, ``--sigma-scale S``, ``--fit no
 (``beat.circulation.fit``: the 0D LV refitted to the FE beat, ``solver_service/protocols/beat.py``);
 ``--base lid-held`` frees the base and holds it by a tapered pericardium and a base spring, with the
 closed valves' lid load (``defaults.LID_HELD_BASE``, docs/lid-load.md: 10 of 16 segments in the
-echo strain ranges in beat 3, against 8 with the fixed base);
+echo strain ranges in beat 3, against 8 with the fixed base); ``--annulus EA`` adds the fibrous
+annulus, a tension-only hoop spring of stiffness EA (N) on the endocardial rim (``beat.annulus``,
+docs/lid-load.md "The annulus": an option, in no preset);
 ``--mesh-file LV.json`` beats a derived LV of your own instead (e.g. one fitted to a segmentation, README
 "Modelling control meshes"): it needs the face sets ``endocardium``, ``epicardium`` and ``base`` and the
 cavity ``lv``, and gets nodal helix fibres (+60° → −60°, ``shared.physiology.fibres``) unless it
