@@ -25,8 +25,8 @@ its derivative are::
 
 ``w_g`` the Gauss line weights in the edge parameter, ``H`` the unit step. In tension both terms
 are positive semi-definite (the string's geometric stiffness holds it against buckling out of
-plane); a compressed string of compressive stiffness would be unstable there, and a free base
-with one failed at the start of contraction. ``Π`` is C¹ in ``λ``; its Hessian steps at
+plane); a string that also resisted shortening would have a negative geometric stiffness in
+compression, which a real collagen ring does not offer either. ``Π`` is C¹ in ``λ``; its Hessian steps at
 ``λ = 1``, which Newton meets only where a rim point passes exactly through its reference
 length. The rim points lie on one element's edge, so the term couples only that element's
 values: its tangent lies in the element pattern (unlike the lid's centroid, no clique).
