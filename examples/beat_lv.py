@@ -150,9 +150,10 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--valve-plane",
         default="fixed",
-        choices=["fixed", "sliding", "free"],
-        help="base held: fixed (face trace), sliding (normal component only) or free "
-        "(in-plane pins only; needs --pericardium)",
+        choices=["fixed", "sliding", "free", "translating"],
+        help="base held: fixed (face trace), sliding (normal component only), free "
+        "(in-plane pins only; needs --pericardium) or translating (flat, moving along the axis "
+        "as one; needs --pericardium or --base-spring)",
     )
     ap.add_argument(
         "--pericardium",

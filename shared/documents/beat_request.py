@@ -250,12 +250,13 @@ def _check_choices(mesh: MeshDocument, choices: BeatChoices) -> str:
             f"unknown region {choices.infarct_set!r}; the mesh has {sorted(mesh.element_sets)} "
             "(mark one from a selection)",
         )
-    if choices.valve_plane == "free" and not (
+    if choices.valve_plane in ("free", "translating") and not (
         choices.pericardium_kpa_per_mm > 0.0 or choices.base_spring_kpa_per_mm > 0.0
     ):
         raise DocumentError(
             "beat.valve_plane",
-            "a free valve plane needs a pericardium or a base spring (pericardium_kpa_per_mm or "
+            f"a {choices.valve_plane} valve plane needs a pericardium or a base spring "
+            "(pericardium_kpa_per_mm or "
             "base_spring_kpa_per_mm > 0) to hold the heart along its axis",
         )
     if choices.pericardium_kpa_per_mm > 0.0 and "epicardium" not in mesh.face_sets:
@@ -397,6 +398,8 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 if choices.valve_plane == "fixed"
                 else f"face set {fixed!r} sliding (normal component held; apex and one node pinned in plane)"
                 if choices.valve_plane == "sliding"
+                else f"face set {fixed!r} translating (flat, one axial unknown; apex and two nodes pinned)"
+                if choices.valve_plane == "translating"
                 else f"face set {fixed!r} free (apex and one node pinned in plane)"
             ),
         },

@@ -19,7 +19,7 @@ MATERIAL_PARAMETERS: dict[str, tuple[str, ...]] = {
     "holzapfel_ogden": ("a", "b", "af", "bf"),
 }
 FIBRE_RULES = ("none", "uniform", "land-helix", "nodal")
-VALVE_MOTIONS = ("rigid", "in_plane", "fixed")
+VALVE_MOTIONS = ("rigid", "in_plane", "fixed", "axial")
 
 
 def material_spec(m: Any, path: str) -> dict[str, Any]:
@@ -76,15 +76,30 @@ def load_spec(ld: Any, path: str) -> dict[str, Any]:
 
 
 def valve_plane_spec(c: dict[str, Any], path: str) -> dict[str, Any]:
-    """``{type: valve_plane, node_set, motion: rigid | in_plane | fixed}``; the set and the ring's
-    geometry (3+ nodes, not collinear) are checked against the mesh by the solver
+    """``{type: valve_plane, node_set, motion: rigid | in_plane | fixed}``, or ``{type: valve_plane,
+    face_set, motion: axial}`` (a flat face that translates along its normal, its nodes free in
+    the plane); the set and the ring's geometry (3+ nodes, not collinear; an axial face flat in a
+    coordinate plane) are checked against the mesh by the solver
     (solver_service/mechanics/constraints.py), naming this path."""
-    unknown_keys(c, {"type", "node_set", "motion"}, path)
-    if "node_set" not in c:
-        raise DocumentError(f"{path}.node_set", "a valve plane needs the node set of its annulus")
+    unknown_keys(c, {"type", "node_set", "face_set", "motion"}, path)
     motion = c.get("motion")
     if motion not in VALVE_MOTIONS:
         raise DocumentError(f"{path}.motion", f"must be one of {list(VALVE_MOTIONS)}, got {motion!r}")
+    if motion == "axial":
+        if "face_set" not in c or "node_set" in c:
+            raise DocumentError(
+                f"{path}.face_set",
+                "a translating (axial) valve plane needs the face set that translates (and no node_set)",
+            )
+        return {
+            "type": "valve_plane",
+            "face_set": nonempty_name(c["face_set"], f"{path}.face_set"),
+            "motion": motion,
+        }
+    if "face_set" in c:
+        raise DocumentError(f"{path}.face_set", f"only an axial valve plane takes a face set, not {motion!r}")
+    if "node_set" not in c:
+        raise DocumentError(f"{path}.node_set", "a valve plane needs the node set of its annulus")
     return {
         "type": "valve_plane",
         "node_set": nonempty_name(c["node_set"], f"{path}.node_set"),

@@ -4,7 +4,9 @@ The lv-ellipsoid's and biventricular ``base`` and the four-chamber ``av_plane`` 
 templates' orifices (:data:`VALVE_ANNULI`); :func:`valve_plane_constraints` writes the request's
 constraints that hold it (``fixed``: the paper's rigid base; ``sliding``: flat and in place, its
 ring free in the plane; ``free``: held by two in-plane pins only, with a pericardium or base
-spring). Used by :func:`.beat_request.build_beat_request`, the add-on's panel and the unloading.
+spring; ``translating``: flat, perpendicular to the axis and moving along it as one, its ring free
+in the plane, with the same pins). Used by :func:`.beat_request.build_beat_request`, the add-on's
+panel and the unloading.
 """
 
 from __future__ import annotations
@@ -27,7 +29,10 @@ VALVE_ANNULI = ("mitral_annulus", "tricuspid_annulus", "aortic_orifice", "pulmon
 # in it (:func:`valve_plane_constraints`).
 # ``free`` holds nothing of the plane but the same in-plane pins: the base moves along the axis
 # as the wall pulls it, held only by the pericardium (it needs ``pericardium_kpa_per_mm`` > 0).
-VALVE_PLANE_MOTIONS = ("fixed", "sliding", "free")
+# ``translating``: the sliding plane's kinematics plus one axial unknown shared by the whole
+# face (``{type: valve_plane, face_set, motion: axial}``): flat and perpendicular to the axis, it
+# moves along it as one (a pericardium or base spring holds it, as for ``free``).
+VALVE_PLANE_MOTIONS = ("fixed", "sliding", "free", "translating")
 # A sliding plane's normal must be a coordinate axis to this tolerance: the constraint holds one
 # Cartesian component of every face-trace parameter (the templates' planes are z = const).
 AXIS_TOLERANCE = 1e-9
@@ -75,6 +80,13 @@ def valve_plane_constraints(
     translation is held only by a pericardium or a base spring (the builder refuses ``free``
     without one).
 
+    ``translating``: the face set as a valve-plane multi-point constraint ``{type: valve_plane,
+    face_set, motion: axial}`` (one axial unknown: the normal component of every face-trace
+    position is it, that of every in-face derivative zero, so the face stays flat and
+    perpendicular to the axis wherever it moves along it), and the same three pins as ``free``.
+    With the apex held along the axis and the lid loaded this is the sliding base translated
+    (docs/lid-load.md); what holds it along the axis is a pericardium or a base spring.
+
     Raises
     ------
     DocumentError
@@ -98,7 +110,7 @@ def valve_plane_constraints(
     if abs(abs(normal[k]) - 1.0) > AXIS_TOLERANCE:
         raise DocumentError(
             "beat.valve_plane",
-            f"a sliding valve plane needs face set {face_set!r} in a coordinate plane; its normal is "
+            f"a {motion} valve plane needs face set {face_set!r} in a coordinate plane; its normal is "
             f"{np.round(normal, 6).tolist()} (use 'fixed')",
         )
     i, j = [a for a in range(3) if a != k]
@@ -110,8 +122,10 @@ def valve_plane_constraints(
         {"node_set": "valve_plane_apex", "components": [i, j], "labels": ["x"]},
         {"node_set": "valve_plane_pin", "components": [j], "labels": ["x"]},
     ]
+    if motion == "translating":
+        constraints.insert(0, {"type": "valve_plane", "face_set": face_set, "motion": "axial"})
     sets = {"valve_plane_apex": np.array([apex]), "valve_plane_pin": np.array([pin])}
-    if motion == "free":
+    if motion in ("free", "translating"):
         # a free base may lean about the apex: one tangential pin would carry the wall's twisting
         # torque as a sideways force on the base and tilt the heart; with the opposite node held
         # the same way the torque is a couple and the base stays centred (docs/lid-load.md)

@@ -15,7 +15,8 @@ A constraint fixes chosen components of chosen *parameters* of the displacement 
 Values: the value-slot (``x``) parameters get ``displacement`` (mm, at load fraction 1),
 derivative parameters 0.
 
-Valve planes (``{type: valve_plane, node_set, motion}``) are multi-point constraints, in
+Valve planes (``{type: valve_plane, node_set, motion}``, or ``{type: valve_plane, face_set,
+motion: axial}`` for a flat face that translates along its normal) are multi-point constraints, in
 :mod:`solver_service.mechanics.valve_rings`; :func:`request_constraints` reads a request's list
 of both kinds.
 """
@@ -36,6 +37,7 @@ from shared.numerics.topology import FACE_LOCAL_NODES
 from .valve_rings import (
     MultiPointConstraints,
     ValvePlane,
+    face_trace_parameters,
     ring_blocked_modes,
     ring_modes,
     valve_planes,
@@ -51,19 +53,6 @@ class Constraint:
     components: tuple[int, ...] = (0, 1, 2)
     labels: str | tuple[str, ...] = "face"
     displacement: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-def face_trace_parameters(mesh: MeshDocument, faces: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Parameters (sorted, unique) that determine the field on the faces (k, 2)."""
-    emap = mesh.element_map
-    axis = faces[:, 1] // 2
-    nodes = FACE_LOCAL_NODES[faces[:, 1]]  # (k, 4)
-    slots = np.arange(8)
-    in_face = ((slots[None, :] >> axis[:, None]) & 1) == 0  # (k, 8)
-    rows = (64 * faces[:, 0])[:, None, None] + 8 * nodes[:, :, None] + slots[None, None, :]
-    rows = rows[np.broadcast_to(in_face[:, None, :], rows.shape)]
-    hit = np.isin(emap.rows, rows) & (np.abs(emap.weights) > 1e-12 * np.abs(emap.weights).max())
-    return np.unique(emap.params[hit])
 
 
 def constrained_parameters(mesh: MeshDocument, c: Constraint, path: str) -> NDArray[np.int64]:
@@ -143,7 +132,8 @@ def request_constraints(
     planes = []
     for k, c in enumerate(constraints):
         if c.get("type") == "valve_plane":
-            planes.append((k, ValvePlane(node_set=c["node_set"], motion=c["motion"])))
+            plane = ValvePlane(node_set=c.get("node_set"), motion=c["motion"], face_set=c.get("face_set"))
+            planes.append((k, plane))
             continue
         labels = c.get("labels", "face" if c.get("face_set") is not None else "all")  # the parser's defaults
         one = Constraint(
@@ -158,9 +148,7 @@ def request_constraints(
         value[f] = v[f]
         owner[f] = k
     mpc, ring_fixed = valve_planes(mesh, planes, path)
-    for k, plane in planes:
-        params, _ = ring_modes(mesh, plane, f"{path}[{k}]")
-        dofs = (3 * params[:, None] + np.arange(3)).reshape(-1)
+    for k, _name, _motion, _m0, _m, dofs in mpc.rings:  # a ring's slaves (an axial plane's: normal only)
         hit = owner[dofs] >= 0
         if hit.any():
             node = int(mesh.parameter_node[dofs[hit][0] // 3])

@@ -27,6 +27,15 @@ parameter's current vector ``x_p − c − a`` or ``d_p``, ``r_p`` its residual)
 of the reduced tangent (:meth:`~MultiPointConstraints.geometric`), which keeps Newton quadratic.
 ``fixed`` is the Dirichlet constraint "all parameters, all components, zero". The ring's
 parameters leave the free set and the masters join the global unknowns.
+
+**A translating plane** (``axial``, on a *face set*: ``{type: valve_plane, face_set, motion:
+axial}``): the face stays flat and perpendicular to its normal ``n`` (a coordinate axis ``k``)
+and moves along it as one, while its nodes move freely in the plane. One master ``w`` (mm): the
+``k`` component of every position parameter of the face's trace is ``w``, that of every
+in-face derivative parameter zero (so every point of the face has ``x_k = X_k + w``), the other
+components are free unknowns. The map is linear and constant (``T`` has one entry per position,
+no geometric term); the master's equation is the sum of the face's ``k`` forces, so its reaction
+is the plane's resultant along the axis.
 """
 
 from __future__ import annotations
@@ -39,8 +48,11 @@ from numpy.typing import NDArray
 
 from shared.documents.errors import DocumentError
 from shared.documents.mesh_document import LABEL_CODE, MeshDocument
+from shared.numerics.topology import FACE_LOCAL_NODES
 
-VALVE_MOTIONS = ("rigid", "in_plane", "fixed")
+VALVE_MOTIONS = ("rigid", "in_plane", "fixed", "axial")
+#: a translating (``axial``) plane's normal must be a coordinate axis to this tolerance
+AXIS_TOLERANCE = 1e-9
 #: positions closer to a line than this fraction of the ring's size make the plane undefined
 COLLINEAR_TOL = 1e-6
 #: components of the best-fit plane's unit frame below this are SVD round-off and set to zero, so
@@ -52,8 +64,9 @@ FRAME_ROUNDOFF = 1e-12
 class ValvePlane:
     """An annulus (node set) that moves rigidly, in its plane, or not at all."""
 
-    node_set: str
+    node_set: str | None
     motion: str = "rigid"
+    face_set: str | None = None  # ``axial`` only: the face set that translates
 
 
 @dataclass(frozen=True)
@@ -87,6 +100,7 @@ class Ring:
     coo: slice
     coo_row: NDArray[np.int64]
     coo_col: NDArray[np.int64]
+    axis: int = -1  # ``axial``: the normal's coordinate k (its dofs are ``3 p + k`` only)
 
     def rotation(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Translation a (3,) mm and ``R − I`` (3, 3) of the ring's masters ``z`` (m,).
@@ -107,13 +121,17 @@ class Ring:
     def current(self, z: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Displacements (r, 3) of the ring's parameters and their current vectors y (r, 3):
         ``x_p − c − a = R (X_p − c)`` of a position, ``d_p = R D_p`` of a derivative (mm)."""
+        if self.motion == "axial":  # (r, 1): the k component only; derivatives held at zero
+            return np.where(self.is_x, z[0], 0.0)[:, None], self.ref[:, self.axis : self.axis + 1]
         a, RmI = self.rotation(z)
         turn = self.ref @ RmI.T
         return np.where(self.is_x[:, None], a, 0.0) + turn, self.ref + turn
 
     def tangent(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
         """T (3 r, m): ring displacement increments per master increment (translation, spin) at the
-        current vectors y (r, 3)."""
+        current vectors y (r, 3); ``axial``: (r, 1), constant."""
+        if self.motion == "axial":
+            return self.is_x[:, None].astype(np.float64)
         modes = np.concatenate([np.where(self.is_x[:, None, None], np.eye(3), 0.0), _cross_rows(y)], axis=2)
         if self.motion == "in_plane":
             t1, t2, n = self.frame
@@ -190,6 +208,8 @@ class MultiPointConstraints:
         """
         out = []
         for ring in self.kinematics:
+            if ring.motion == "axial":  # linear and constant: no geometric term
+                continue
             _, y = ring.current(z[ring.m0 : ring.m0 + ring.m])
             r = r_u[ring.dofs].reshape(-1, 3)
             H = y.T @ r - float(np.sum(r * y)) * np.eye(3)
@@ -204,6 +224,8 @@ class MultiPointConstraints:
         """(row master, column master) (h,) of :meth:`geometric`'s values."""
         rows, cols = [], []
         for ring in self.kinematics:
+            if ring.motion == "axial":
+                continue
             if ring.motion == "rigid":
                 i, j = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
                 rows.append(ring.m0 + 3 + i.reshape(-1))
@@ -221,6 +243,9 @@ class MultiPointConstraints:
 
         z = np.zeros(self.n_masters)
         for ring in self.kinematics:
+            if ring.motion == "axial":  # the mean normal displacement of the positions
+                z[ring.m0] = float(np.mean(u[ring.dofs][ring.is_x]))
+                continue
             P = ring.ref[ring.is_x]
             Q = P + u[ring.dofs].reshape(-1, 3)[ring.is_x]  # current x − c
             Pc, Qc = P - P.mean(axis=0), Q - Q.mean(axis=0)
@@ -263,6 +288,8 @@ def _ring_geometry(mesh: MeshDocument, plane: ValvePlane, path: str):
         raise DocumentError(
             f"{path}.motion", f"unknown motion {plane.motion!r}; known: {list(VALVE_MOTIONS)}"
         )
+    if plane.motion == "axial":
+        return _axial_geometry(mesh, plane, path)
     if plane.node_set not in mesh.node_sets:
         raise DocumentError(
             f"{path}.node_set", f"unknown node set {plane.node_set!r}; the mesh has {sorted(mesh.node_sets)}"
@@ -290,25 +317,93 @@ def _ring_geometry(mesh: MeshDocument, plane: ValvePlane, path: str):
     return params, is_x, c, frame
 
 
+def face_trace_parameters(mesh: MeshDocument, faces: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Parameters (sorted, unique) that determine the field on the faces (k, 2)."""
+    emap = mesh.element_map
+    axis = faces[:, 1] // 2
+    nodes = FACE_LOCAL_NODES[faces[:, 1]]  # (k, 4)
+    slots = np.arange(8)
+    in_face = ((slots[None, :] >> axis[:, None]) & 1) == 0  # (k, 8)
+    rows = (64 * faces[:, 0])[:, None, None] + 8 * nodes[:, :, None] + slots[None, None, :]
+    rows = rows[np.broadcast_to(in_face[:, None, :], rows.shape)]
+    hit = np.isin(emap.rows, rows) & (np.abs(emap.weights) > 1e-12 * np.abs(emap.weights).max())
+    return np.unique(emap.params[hit])
+
+
+def _axial_geometry(mesh: MeshDocument, plane: ValvePlane, path: str):
+    """A translating plane's face-trace parameters (r,), is_x (r,), the face nodes' centroid (3,)
+    and the frame (rows t1, t2, n) of its coordinate normal; DocumentError naming ``path``."""
+    if plane.face_set is None:
+        raise DocumentError(f"{path}.face_set", "a translating (axial) valve plane needs its face set")
+    if plane.face_set not in mesh.face_sets:
+        raise DocumentError(
+            f"{path}.face_set", f"unknown face set {plane.face_set!r}; the mesh has {sorted(mesh.face_sets)}"
+        )
+    faces = np.asarray(mesh.face_sets[plane.face_set], dtype=np.int64)
+    nodes = np.unique(mesh.elements[faces[:, 0][:, None], FACE_LOCAL_NODES[faces[:, 1]]])
+    X = mesh.node_positions[nodes]
+    c = X.mean(axis=0)
+    _, sv, vt = np.linalg.svd(X - c)
+    if nodes.size < 3 or sv[1] <= COLLINEAR_TOL * sv[0]:
+        raise DocumentError(f"{path}.face_set", f"the face set {plane.face_set!r} spans no plane")
+    n = vt[2]
+    k = int(np.argmax(np.abs(n)))
+    if abs(abs(n[k]) - 1.0) > AXIS_TOLERANCE or sv[2] > AXIS_TOLERANCE * sv[0]:
+        raise DocumentError(
+            f"{path}.face_set",
+            f"a translating valve plane needs face set {plane.face_set!r} flat in a coordinate plane; its "
+            f"normal is {np.round(n, 6).tolist()} (use 'fixed')",
+        )
+    params = face_trace_parameters(mesh, faces)  # the same parameters a Dirichlet face holds
+    is_x = mesh.parameter_label[params] == LABEL_CODE["x"]
+    frame = np.zeros((3, 3))
+    frame[0, (k + 1) % 3], frame[1, (k + 2) % 3], frame[2, k] = 1.0, 1.0, 1.0
+    return params, is_x, c, frame
+
+
 def ring_modes(
     mesh: MeshDocument, plane: ValvePlane, path: str
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """The ring's parameters (r,) and its admissible displacement modes at the reference (r, 3, m):
     the tangent space of its rigid (in-plane) motions at the identity.
 
-    ``m`` = 6 (rigid: a then ω) or 3 (in plane: s1, s2, θ); ``fixed`` gives m = 0.
+    ``m`` = 6 (rigid: a then ω) or 3 (in plane: s1, s2, θ); ``fixed`` gives m = 0; ``axial``
+    m = 1 (the translation along the normal; its in-plane components are free, not modes).
     Raises DocumentError naming ``path`` for an unknown set or motion and a degenerate ring.
     """
     params, is_x, c, frame = _ring_geometry(mesh, plane, path)
     if plane.motion == "fixed":
         return params, np.zeros((params.size, 3, 0))
     ring = _make_ring(mesh, 0, plane, 0, params, is_x, c, frame)
+    if plane.motion == "axial":
+        modes = np.zeros((params.size, 3, 1))
+        modes[:, ring.axis, 0] = is_x
+        return params, modes
     return params, ring.tangent(ring.ref).reshape(params.size, 3, ring.m)
 
 
 def _make_ring(mesh, k, plane, m0, params, is_x, c, frame, coo=slice(0, 0), row=None, col=None) -> Ring:
     ref = mesh.parameters[params] - np.where(is_x[:, None], c, 0.0)  # X - c, or the derivative itself
     empty = np.zeros(0, dtype=np.int64)
+    if plane.motion == "axial":
+        axis = int(np.argmax(np.abs(frame[2])))
+        return Ring(
+            index=k,
+            node_set=plane.face_set or "",
+            motion="axial",
+            m0=m0,
+            m=1,
+            params=params,
+            is_x=is_x,
+            ref=ref,
+            c=c,
+            frame=frame,
+            dofs=3 * params + axis,
+            coo=coo,
+            coo_row=empty if row is None else row,
+            coo_col=empty if col is None else col,
+            axis=axis,
+        )
     return Ring(
         index=k,
         node_set=plane.node_set,
@@ -330,6 +425,8 @@ def _make_ring(mesh, k, plane, m0, params, is_x, c, frame, coo=slice(0, 0), row=
 def _structure(ring: Ring) -> NDArray[np.bool_]:
     """(3 r, m) entries of T that some state can make non-zero (rows ``3 i + comp``)."""
     r = ring.params.size
+    if ring.motion == "axial":  # one weight per position: its normal component is the master
+        return ring.is_x[:, None].copy()
     comp = np.arange(3)
     spin = comp[:, None] != comp[None, :]  # (ω × y)_k has no ω_k term
     if ring.motion == "rigid":
@@ -377,16 +474,17 @@ def valve_planes(
         dofs = (3 * params[:, None] + np.arange(3)).reshape(-1)
         if plane.motion == "fixed":
             fixed[dofs] = True
-            rings.append((k, plane.node_set, plane.motion, m0, 0, dofs))
+            rings.append((k, plane.node_set or plane.face_set, plane.motion, m0, 0, dofs))
             continue
         ring = _make_ring(mesh, k, plane, m0, params, is_x, c, frame)
+        dofs = ring.dofs  # an axial plane's slaves: the normal components only
         r, j = np.nonzero(_structure(ring))
         ring = replace(ring, coo=slice(n_coo, n_coo + r.size), coo_row=r, coo_col=j)
         rows.append(dofs[r])
         masters.append(m0 + j)
         coef.append(ring.tangent(ring.ref)[r, j])
         slaves.append(dofs)
-        rings.append((k, plane.node_set, plane.motion, m0, ring.m, dofs))
+        rings.append((k, plane.node_set or plane.face_set, plane.motion, m0, ring.m, dofs))
         kin.append(ring)
         m0 += ring.m
         n_coo += r.size

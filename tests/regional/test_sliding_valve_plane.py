@@ -48,7 +48,9 @@ def test_fixed_is_the_old_constraint_and_sliding_holds_the_normal_and_three_pins
 def test_bad_valve_plane_choices_name_the_field(tiny):
     with pytest.raises(DocumentError) as e:
         build_beat_request(tiny, BeatChoices(valve_plane="hinged"))
-    assert e.value.path == "beat.valve_plane" and "known: ['fixed', 'sliding', 'free']" in str(e.value)
+    assert e.value.path == "beat.valve_plane" and "known: ['fixed', 'sliding', 'free', 'translating']" in str(
+        e.value
+    )
     # a base plane that is not a coordinate plane: tilted 10 degrees about x
     c, s = np.cos(np.radians(10)), np.sin(np.radians(10))
     R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
