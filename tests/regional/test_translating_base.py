@@ -125,3 +125,48 @@ def test_bad_translating_choices_name_the_field():
     with pytest.raises(DocumentError) as e:
         build(SimulationRequest.from_dict(doc))
     assert e.value.path == "constraints[0].face_set" and "flat" in str(e.value)
+
+
+def test_with_the_apex_held_axially_it_is_the_sliding_base_translated():
+    """With the lid loaded and the apex held along the axis, the translating base's beat is the
+    sliding base's, moved along the axis so that the apex stays put (docs/lid-load.md): every
+    equation of the sliding base is translation-invariant, and the one new equation, the base's
+    axial balance, holds because the lid's resultant ``P A`` is exactly the sliding base's
+    reaction. One beat of the 6 x 3 x 1 LV at 10-20 ms steps (about 30 s on the loaded machine),
+    compared state by state: positions after removing the apex's axial displacement, and the LV
+    volume, to the solver's tolerance. (On the 4 x 1 x 1 mesh the two differ by up to 2 mm: not
+    understood; docs/lid-load.md.)"""
+    from beat_lv import beat_request
+    from threadpoolctl import threadpool_limits
+
+    from solver_service.simulate import run_simulation
+
+    coarse = {"mesh": (6, 3, 1), "beats": 1, "dt": 0.01, "dt_max": 0.02, "prerun_beats": 1}
+    coarse["state_every_ms"] = 20.0
+    sliding = SimulationRequest.from_dict(beat_request(valve_plane="sliding", **coarse))
+    doc = beat_request(valve_plane="translating", base_spring=1e-9, lid_load=True, **coarse)
+    for c in doc["constraints"]:
+        if c.get("node_set") == "valve_plane_apex":
+            c["components"] = [0, 1, 2]  # the apex held along the axis too
+    translating = SimulationRequest.from_dict(doc)
+    with threadpool_limits(limits=1):
+        a, b = run_simulation(sliding), run_simulation(translating)
+    assert a.converged and b.converged
+    assert np.allclose(a.time, b.time)
+    mesh = sliding.mesh
+    apex = np.flatnonzero(
+        (mesh.parameter_label == LABEL_CODE["x"])
+        & (mesh.parameter_node == int(np.argmin(mesh.node_positions[:, 2])))
+    )
+    pa, pb = np.asarray(a.parameters), np.asarray(b.parameters)
+    shift = pa[:, apex, 2].mean(axis=1) - mesh.parameters[apex, 2].mean()  # the sliding apex's rise
+    assert np.abs(shift).max() > 1.0  # the sliding apex moves: the comparison is not trivial
+    moved = pa.copy()
+    is_x = mesh.parameter_label == LABEL_CODE["x"]
+    moved[:, is_x, 2] -= shift[:, None]
+    size = np.abs(mesh.parameters).max()
+    # the coupled solve's rtol 1e-6 on each step, over the beat's ~60 steps: 2e-5 of the heart's
+    # size (about 0.001 mm; measured 3.2e-4 mm at t = 0.42 s, 8.5e-6 mm at ED)
+    assert np.abs(moved - pb).max() <= 2e-5 * size
+    va, vb = (np.asarray(s.cavity_volumes["lv"]) for s in (a, b))
+    assert np.abs(va - vb).max() <= 1e-5 * va.max()
