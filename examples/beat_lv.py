@@ -10,7 +10,9 @@ L T`` element counts, ``--beats N``, ``--dt S``, ``--sigma-scale S``, ``--fit no
 (``beat.circulation.fit``: the 0D LV refitted to the FE beat, ``solver_service/protocols/beat.py``);
 ``--base lid-held`` frees the base and holds it by a tapered pericardium and a base spring, with the
 closed valves' lid load (``defaults.LID_HELD_BASE``, docs/lid-load.md: 10 of 16 segments in the
-echo strain ranges in beat 3, against 8 with the fixed base);
+echo strain ranges in beat 3, against 8 with the fixed base); ``--annulus EA`` adds the fibrous
+annulus, a tension-only hoop spring of stiffness EA (N) on the endocardial rim (``beat.annulus``,
+docs/lid-load.md "The annulus": an option, in no preset);
 ``--mesh-file LV.json`` beats a derived LV of your own instead (e.g. one fitted to a segmentation, README
 "Modelling control meshes"): it needs the face sets ``endocardium``, ``epicardium`` and ``base`` and the
 cavity ``lv``, and gets nodal helix fibres (+60° → −60°, ``shared.physiology.fibres``) unless it
@@ -69,6 +71,7 @@ def beat_request(
     base_spring: float = 0.0,
     lid_load: bool = False,
     base: str = "fixed",
+    annulus: float = 0.0,
 ) -> dict:
     """The request document (a dict) of the human LV heartbeat.
 
@@ -109,6 +112,7 @@ def beat_request(
         pericardium_taper=tuple(pericardium_taper),
         base_spring_kpa_per_mm=base_spring,
         lid_load=lid_load,
+        annulus_stiffness_n=annulus,
         fe_chambers={"lv": "lv"},
         state_every_ms=state_every_ms,
         metadata={
@@ -146,9 +150,10 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--valve-plane",
         default="fixed",
-        choices=["fixed", "sliding", "free"],
-        help="base held: fixed (face trace), sliding (normal component only) or free "
-        "(in-plane pins only; needs --pericardium)",
+        choices=["fixed", "sliding", "free", "translating"],
+        help="base held: fixed (face trace), sliding (normal component only), free "
+        "(in-plane pins only; needs --pericardium) or translating (flat, moving along the axis "
+        "as one; needs --pericardium or --base-spring)",
     )
     ap.add_argument(
         "--pericardium",
@@ -179,6 +184,14 @@ def main(argv=None) -> int:
         help="the closed valves' pressure on the orifice, carried by the base ring (beat.lid_load)",
     )
     ap.add_argument(
+        "--annulus",
+        type=float,
+        default=0.0,
+        metavar="EA",
+        help="the fibrous annulus: a hoop spring of stiffness EA (N) along the endocardial rim "
+        "(beat.annulus; 0: none; docs/lid-load.md)",
+    )
+    ap.add_argument(
         "--base",
         default="fixed",
         choices=["fixed", "lid-held"],
@@ -205,6 +218,7 @@ def main(argv=None) -> int:
         base_spring=a.base_spring,
         lid_load=a.lid_load,
         base=a.base,
+        annulus=a.annulus,
     )
     Path(a.out).write_text(json.dumps(req))
     print(f"wrote {a.out}")

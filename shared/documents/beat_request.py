@@ -115,6 +115,9 @@ class BeatChoices:
         The closed valves' lid (``beat.lid_load``): each FE cavity's pressure on its orifice,
         carried by the rim, so that a free or spring-held base is in equilibrium; False: the
         base's constraint carries it.
+    annulus_stiffness_n : float
+        Hoop stiffness ``EA`` (N) of the fibrous annulus along each FE cavity's rim
+        (``beat.annulus``); 0: none.
     metadata : dict
         Provenance written into the request (not part of its digest).
     """
@@ -142,6 +145,7 @@ class BeatChoices:
     pericardium_taper: tuple[float, float] = (1.0, 1.0)
     base_spring_kpa_per_mm: float = 0.0
     lid_load: bool = False
+    annulus_stiffness_n: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -246,12 +250,13 @@ def _check_choices(mesh: MeshDocument, choices: BeatChoices) -> str:
             f"unknown region {choices.infarct_set!r}; the mesh has {sorted(mesh.element_sets)} "
             "(mark one from a selection)",
         )
-    if choices.valve_plane == "free" and not (
+    if choices.valve_plane in ("free", "translating") and not (
         choices.pericardium_kpa_per_mm > 0.0 or choices.base_spring_kpa_per_mm > 0.0
     ):
         raise DocumentError(
             "beat.valve_plane",
-            "a free valve plane needs a pericardium or a base spring (pericardium_kpa_per_mm or "
+            f"a {choices.valve_plane} valve plane needs a pericardium or a base spring "
+            "(pericardium_kpa_per_mm or "
             "base_spring_kpa_per_mm > 0) to hold the heart along its axis",
         )
     if choices.pericardium_kpa_per_mm > 0.0 and "epicardium" not in mesh.face_sets:
@@ -380,6 +385,11 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 else {}
             ),
             **({"lid_load": True} if choices.lid_load else {}),
+            **(
+                {"annulus": {"stiffness_n": float(choices.annulus_stiffness_n)}}
+                if choices.annulus_stiffness_n > 0.0
+                else {}
+            ),
         },
         "metadata": {
             **choices.metadata,
@@ -388,6 +398,8 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 if choices.valve_plane == "fixed"
                 else f"face set {fixed!r} sliding (normal component held; apex and one node pinned in plane)"
                 if choices.valve_plane == "sliding"
+                else f"face set {fixed!r} translating (flat, one axial unknown; apex and two nodes pinned)"
+                if choices.valve_plane == "translating"
                 else f"face set {fixed!r} free (apex and one node pinned in plane)"
             ),
         },
