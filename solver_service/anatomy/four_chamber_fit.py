@@ -47,6 +47,9 @@ from shared.templates.four_chamber import four_chamber_control
 FloatArray = NDArray[np.float64]
 SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium")
 QUALITY_FLOOR = 0.2  # the bar for the derived mesh
+# the fit's floor stands this far above the bar: an element the fit leaves at its floor falls by
+# up to 2e-5 when the nodes are rounded to 0.1 um for storage
+FLOOR_MARGIN = 1e-3
 # the coarse idealised four-chamber resolution; the RV spans about +-45 degrees round the LV axis
 # in the target (tricuspid centre at -39, pulmonary at +60 degrees)
 START: dict[str, Any] = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
@@ -234,11 +237,10 @@ LAYOUT_START: dict[str, Any] = {
     "curtain_pull": 0.2,
 }
 # the atria's turn against the ventricles in the start (degrees, and the height in mm over which
-# it grows): the target's RA centroid is 38 degrees round from its RV's. Chosen while the AV
-# plane was not yet flattened, when 25 over 60 mm was the largest turn that kept every start
-# element at scaled Jacobian >= 0.2 (20 over 20 mm: 0.145). With the flat AV plane -40 degrees
-# also keeps it (0.256) and fits 4 % closer; not stored (docs/anatomy.md)
-LAYOUT_TWIST = (-25.0, 60.0)
+# it grows): the target's RA centroid is 38 degrees round from its RV's. With the AV plane put back
+# flat after the warp, -40 over 60 mm keeps every start element at scaled Jacobian >= 0.2 (0.256)
+# and fits closer on every surface than -25 (docs/anatomy.md); -55 fits no closer
+LAYOUT_TWIST = (-40.0, 60.0)
 # rings whose control nodes the layout's start warp puts on the target's (centre and mean radius)
 LAYOUT_RINGS = {"mitral": "mitral_annulus", "aortic": "aortic_orifice", "pulmonary": "pulmonary_orifice"}
 
@@ -347,7 +349,7 @@ def fit_layout(
         smoothing=smoothing,
         tol=1e-4,
         fixed_dofs=np.stack([av, np.full(av.size, 2)], axis=1),
-        min_scaled_jacobian=QUALITY_FLOOR,
+        min_scaled_jacobian=QUALITY_FLOOR + FLOOR_MARGIN,
         backtrack="local",
         two_way=two_way,
         keep_floor=True,
