@@ -46,6 +46,10 @@ LOCAL_HALVINGS = 20  # the update near a bad element shrinks to about 1e-6 at mo
 # rings of elements round a bad one whose nodes are slowed with it (three slowed too much of the
 # coarse four-chamber start: its fit stalled higher)
 LOCAL_RINGS = 2
+# when the halvings leave an element below its bound (its value then depends on nodes outside
+# the slowed ones: the stencils of extraordinary nodes reach further), the update is set to zero
+# on the nodes of this many more rings round it, one ring more each try, before the fit stops
+LOCAL_WIDEN = 3
 
 
 @dataclass(frozen=True)
@@ -185,6 +189,42 @@ def _nearest(queries: FloatArray, points: FloatArray, chunk: int = 512) -> NDArr
     return out
 
 
+def _sliding_update(
+    W: FloatArray,
+    R: FloatArray,
+    plane: NDArray[np.bool_],
+    sliding: float,
+    A: FloatArray,
+    fixed_c: NDArray[np.bool_],
+) -> FloatArray:
+    """The update (N, 3) with the rows ``plane`` (S,) point-to-plane by the share ``sliding``.
+
+    Rows (S, N) ``W`` and residuals (S, 3) ``R``; ``A`` (N, N) is the point-to-point normal
+    matrix plus the penalty (what the point-to-point update solves, per component), ``fixed_c``
+    (N, 3) the fixed dofs. Along the unit residual n of a plane row the data term is kept whole;
+    across it, only ``1 - sliding`` of it, so the normal matrix loses
+    ``sliding (I - n n^T)`` of each such row's ``w w^T`` (coupling the components) and the
+    right-hand side nothing (the residual has no part across itself).
+    """
+    N = W.shape[1]
+    norm = np.linalg.norm(R, axis=1)
+    n = np.where((norm > 1e-12)[:, None], R / np.maximum(norm, 1e-300)[:, None], 0.0)
+    Wp = W[plane] * np.sqrt(sliding)
+    n_p = n[plane]
+    big = np.zeros((3 * N, 3 * N))
+    WtW = Wp.T @ Wp
+    for c in range(3):
+        big[c * N : (c + 1) * N, c * N : (c + 1) * N] = A - WtW
+        for d in range(3):
+            blk = (Wp * (n_p[:, c] * n_p[:, d])[:, None]).T @ Wp
+            big[c * N : (c + 1) * N, d * N : (d + 1) * N] += blk
+    rhs = (W.T @ R).T.ravel()  # component-major, as ``big``
+    free = ~fixed_c.T.ravel()
+    x = np.zeros(3 * N)
+    x[free] = np.linalg.solve(big[np.ix_(free, free)], rhs[free])
+    return x.reshape(3, N).T
+
+
 def fit_to_surfaces(
     control: ControlMesh,
     targets: Sequence[tuple[str, ArrayLike, ArrayLike]],
@@ -199,6 +239,7 @@ def fit_to_surfaces(
     backtrack: str = "global",
     two_way: float = 0.0,
     keep_floor: bool = False,
+    sliding: float = 0.0,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -217,7 +258,9 @@ def fit_to_surfaces(
     ``backtrack``: ``"global"`` shortens the whole update as just said; ``"local"`` instead halves
     the update only at the nodes of the elements that fall below the floor (and of two rings of
     elements round them), up to twenty times, so that a few bad elements near a fold do not
-    stop the rest of the mesh from moving. An element already below the floor when the fit starts
+    stop the rest of the mesh from moving; if an element is still below after that, the update
+    is set to zero on a region round it that grows by one ring a try (:data:`LOCAL_WIDEN` tries),
+    and only then does the fit stop. An element already below the floor when the fit starts
     may lose at most :data:`LOCAL_SLACK` of its scaled Jacobian over the whole fit, and so may one
     that starts less than that above the floor; with ``keep_floor`` an element that starts at or
     above the floor stays there, so a start that meets the floor everywhere ends meeting it.
@@ -227,6 +270,11 @@ def fit_to_surfaces(
     target; it never moves the surface towards a part of the target that it does not yet cover
     (a chamber's far wall, an outflow tract), which the second term does. The reported RMS and
     max stay the one-way surface -> target distances.
+    ``sliding`` (0..1): the share of each one-way residual's data term that only acts along the
+    residual (point-to-plane: the sample's distance to the target's tangent plane at its
+    projection, which lets the surface slide along the target); 0 is the point-to-point term
+    above, 1 drops the tangential part altogether. The update then couples x, y and z (a 3N
+    system instead of three N ones).
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -247,6 +295,8 @@ def fit_to_surfaces(
         raise DocumentError("smoothing", f"must be >= 0, got {smoothing}")
     if not two_way >= 0:
         raise DocumentError("two_way", f"must be >= 0, got {two_way}")
+    if not 0.0 <= sliding <= 1.0:
+        raise DocumentError("sliding", f"must lie in [0, 1], got {sliding}")
     if backtrack not in ("global", "local"):
         raise DocumentError("backtrack", f"must be 'global' or 'local', got {backtrack!r}")
     surfaces = [(name, np.asarray(V, dtype=np.float64), np.asarray(T)) for name, V, T in targets]
@@ -269,7 +319,7 @@ def fit_to_surfaces(
     mesh, quality = derive(current)
     sj_start = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
     for it in range(int(iterations) + 1):
-        dist_all, res_all, W_rows = [], [], []
+        dist_all, res_all, W_rows, plane_rows = [], [], [], []
         values = mesh.element_values()  # once per derivation, shared by every fitted face set
         for name, V, T in surfaces:
             faces = mesh.face_sets[name]
@@ -283,11 +333,13 @@ def fit_to_surfaces(
             dist_all.append(dist)
             res_all.append(proj - pts)
             W_rows.append(W)
+            plane_rows.append(np.ones(pts.shape[0], dtype=bool))
             if two_way > 0:
                 near = _nearest(V, pts)
                 wt = np.sqrt(two_way * pts.shape[0] / V.shape[0])
                 res_all.append(wt * (V - pts[near]))
                 W_rows.append(wt * W[near])
+                plane_rows.append(np.zeros(V.shape[0], dtype=bool))
         dist = np.concatenate(dist_all)  # the one-way distances only
         rms_hist.append(float(np.sqrt(np.mean(dist**2))))
         max_hist.append(float(dist.max()))
@@ -301,11 +353,15 @@ def fit_to_surfaces(
         A = W.T @ W
         mu = smoothing * float(np.mean(np.diag(A)[np.diag(A) > 0]))
         A = A + mu * LtL + 1e-9 * mu * np.eye(N)
-        rhs = W.T @ np.vstack(res_all)
+        R = np.vstack(res_all)
         delta = np.zeros((N, 3))
-        for c in range(3):
-            free = ~fixed_c[:, c]
-            delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
+        if sliding > 0:
+            delta = _sliding_update(W, R, np.concatenate(plane_rows), sliding, A, fixed_c)
+        else:
+            rhs = W.T @ R
+            for c in range(3):
+                free = ~fixed_c[:, c]
+                delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
         trial = replace(current, nodes=current.nodes + delta)
         t_mesh, t_quality = derive(trial)
         floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
@@ -323,18 +379,21 @@ def fit_to_surfaces(
             allowed = np.maximum(allowed, 1e-3)
             scale = np.ones(N)
             ok = False
-            for _ in range(LOCAL_HALVINGS):
+            for attempt in range(LOCAL_HALVINGS + LOCAL_WIDEN + 1):
                 sj = np.asarray(t_quality.min_scaled_jacobian)
                 low = np.flatnonzero(sj < allowed)
                 if low.size == 0 and not t_quality.inverted:
                     ok = True
                     break
+                if attempt == LOCAL_HALVINGS + LOCAL_WIDEN:
+                    break
                 low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
                 nodes = np.unique(current.hexes[low])
-                for _ring in range(LOCAL_RINGS):
+                widen = max(0, attempt - LOCAL_HALVINGS + 1)
+                for _ring in range(LOCAL_RINGS + widen):
                     near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
                     nodes = np.unique(current.hexes[near])
-                scale[nodes] *= 0.5
+                scale[nodes] = 0.0 if widen else 0.5 * scale[nodes]
                 trial = replace(current, nodes=current.nodes + scale[:, None] * delta)
                 t_mesh, t_quality = derive(trial)
             if not ok:

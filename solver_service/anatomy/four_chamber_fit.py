@@ -337,6 +337,7 @@ def fit_layout(
     smoothing: float = 0.1,
     two_way: float = 0.0,
     progress=None,
+    sliding: float = 0.0,
 ) -> FitResult:
     """Fit ``start`` (e.g. :func:`layout_start`) to the target's five surfaces as
     :func:`fit_four_chamber` fits the capsule: the AV plane's nodes held in z = 0, the quality
@@ -353,6 +354,7 @@ def fit_layout(
         backtrack="local",
         two_way=two_way,
         keep_floor=True,
+        sliding=sliding,
         progress=progress,
     )
 

@@ -120,3 +120,81 @@ def test_keep_floor_keeps_the_elements_that_start_above_the_floor_there():
         low[keep] = float(np.min(r.quality.min_scaled_jacobian)) - floor
         assert r.rms[-1] < 0.5 * r.rms[0], r.summary()
     assert low[False] < 0.0 <= low[True], low
+
+
+@pytest.mark.slow
+def test_local_backtracking_widens_where_halving_stalls():
+    """On the human four-chamber start an element the fit leaves at the floor depends on nodes
+    more than two rings away (an extraordinary node's stencil), so halving the update near it
+    never lifts it back; before the widening the fit stopped there after 8 updates (RMS 2.38 mm).
+    With it every one of 10 updates is taken, no element ends under the fit's floor, and the RMS
+    never rises (each accepted update is a shortened Gauss-Newton step)."""
+    pytest.importorskip("scaffoldmaker")
+    from solver_service.anatomy.four_chamber_fit import (
+        FLOOR_MARGIN,
+        LAYOUT_TWIST,
+        QUALITY_FLOOR,
+        fit_layout,
+        layout_start,
+    )
+    from solver_service.anatomy.scaffold_target import four_chamber_target
+
+    tg = four_chamber_target()
+    start = layout_start(tg, twist=LAYOUT_TWIST[0], twist_height=LAYOUT_TWIST[1])
+    r = fit_layout(tg, start, iterations=10)
+    assert len(r.rms) - 1 == 10, r.summary()
+    assert float(np.min(r.quality.min_scaled_jacobian)) >= QUALITY_FLOOR + FLOOR_MARGIN - 1e-12
+    assert np.all(np.diff(r.rms) <= 1e-9), r.rms
+    assert r.rms[-1] < r.rms[8] - 1e-3 and r.rms[-1] < 2.38, r.summary()  # it goes on past 8
+
+
+def test_sliding_update_minimises_the_mixed_point_to_plane_term():
+    """The sliding update is the minimiser of its objective: on a random problem (12 nodes, 40
+    rows, 10 of them point-to-point two-way rows, two fixed dofs) the finite-difference gradient of
+    J(d) = sum_plane [s (n.(w d - r))^2 + (1 - s)|w d - r|^2] + sum_other |w d - r|^2 + mu |L d|^2
+    vanishes at the returned update on every free dof (to 1e-6 of the gradient's size at d = 0:
+    central differences on a quadratic are exact up to round-off), the fixed dofs stay 0, and at
+    s -> 0 it is the per-component point-to-point update."""
+    from shared.modelling.surface_fit import _sliding_update
+
+    rng = np.random.default_rng(3)
+    N, S = 12, 40
+    W = rng.random((S, N)) * (rng.random((S, N)) < 0.3)
+    R = rng.normal(size=(S, 3))
+    plane = np.arange(S) < 30
+    Lm = rng.normal(size=(N, N))
+    mu = 0.1
+    A = W.T @ W + mu * Lm.T @ Lm
+    fixed = np.zeros((N, 3), dtype=bool)
+    fixed[2, 1] = fixed[7, 2] = True
+    s = 0.7
+
+    def J(d):
+        E = W @ d - R
+        n = R / np.linalg.norm(R, axis=1)[:, None]
+        along = np.einsum("ij,ij->i", n, E)
+        full = np.einsum("ij,ij->i", E, E)
+        return float(
+            np.sum(np.where(plane, s * along**2 + (1 - s) * full, full)) + mu * np.sum((Lm @ d) ** 2)
+        )
+
+    def grad(d, h=1e-5):
+        g = np.zeros_like(d)
+        for i in range(N):
+            for c in range(3):
+                e = np.zeros_like(d)
+                e[i, c] = h
+                g[i, c] = (J(d + e) - J(d - e)) / (2 * h)
+        return g
+
+    d = _sliding_update(W, R, plane, s, A, fixed)
+    assert np.all(d[fixed] == 0.0)
+    g0 = np.abs(grad(np.zeros((N, 3)))[~fixed]).max()
+    assert np.abs(grad(d)[~fixed]).max() < 1e-6 * g0
+    d0 = _sliding_update(W, R, plane, 1e-12, A, fixed)
+    ref = np.zeros((N, 3))
+    rhs = W.T @ R
+    for c in range(3):
+        free = ~fixed[:, c]
+        ref[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
+    np.testing.assert_allclose(d0, ref, atol=1e-9 * np.abs(ref).max())
