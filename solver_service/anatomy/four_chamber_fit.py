@@ -241,6 +241,11 @@ LAYOUT_START: dict[str, Any] = {
 # flat after the warp, -40 over 60 mm keeps every start element at scaled Jacobian >= 0.2 (0.256)
 # and fits closer on every surface than -25 (docs/anatomy.md); -55 fits no closer
 LAYOUT_TWIST = (-40.0, 60.0)
+# the share of the one-way data term that acts only along each residual (point-to-plane, so the
+# surface slides along the target; ``fit_to_surfaces(sliding=...)``): 0.9 fitted 2 % closer
+# overall than 0 (point-to-point) and 6 % closer than 1 (pure point-to-plane, which leaves the
+# tangential motion to the smoothing alone)
+SLIDING = 0.9
 # rings whose control nodes the layout's start warp puts on the target's (centre and mean radius)
 LAYOUT_RINGS = {"mitral": "mitral_annulus", "aortic": "aortic_orifice", "pulmonary": "pulmonary_orifice"}
 
@@ -371,7 +376,7 @@ def fit_four_chamber(
     its metadata carrying the target's provenance and the distances (``metadata.anatomy``), as
     the biventricular fit's."""
     start = layout_start(target, twist=LAYOUT_TWIST[0], twist_height=LAYOUT_TWIST[1])
-    result = fit_layout(target, start, iterations, smoothing, two_way, progress)
+    result = fit_layout(target, start, iterations, smoothing, two_way, progress, sliding=SLIDING)
     distances = surface_distances(result.mesh, target, names=list(SURFACES))
     meta = dict(result.control.metadata)
     meta["generator"] = "hermite-heart anatomy fit --heart four-chamber"
@@ -379,6 +384,7 @@ def fit_four_chamber(
         **meta["template"],
         "anatomy": "human",
         "fit_start": {"twist": LAYOUT_TWIST[0], "twist_height": LAYOUT_TWIST[1]},
+        "fit": {"smoothing": smoothing, "two_way": two_way, "sliding": SLIDING},
     }
     meta["anatomy"] = {
         "target": {k: v for k, v in target.metadata.items() if k != "groups"},
