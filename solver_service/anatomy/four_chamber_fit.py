@@ -20,7 +20,9 @@ four-chamber fit"). What is here:
 * :func:`fit_four_chamber` / :func:`fit_layout`:
   :func:`shared.modelling.surface_fit.fit_to_surfaces` on all five surfaces together (LV, RV,
   LA, RA endocardia and the epicardium), the AV plane's nodes held in z = 0, with the local
-  quality backtracking and ``keep_floor`` (so the fit ends with every element at >= 0.2).
+  quality backtracking and ``keep_floor`` (so the fit ends with every element at >= 0.2), the
+  sliding (mostly point-to-plane) data term :data:`SLIDING`, and a second stage with the
+  lighter smoothing :data:`FINE_SMOOTHING` once the first stops.
 * :func:`start_control`: the earlier start, the idealised capsule warped the same way (the
   third attempt in docs/anatomy.md), kept for comparison.
 
@@ -246,6 +248,10 @@ LAYOUT_TWIST = (-40.0, 60.0)
 # overall than 0 (point-to-point) and 6 % closer than 1 (pure point-to-plane, which leaves the
 # tangential motion to the smoothing alone)
 SLIDING = 0.9
+# the second stage's smoothing: once the first (0.1) stops, the fit goes on with a lighter
+# penalty on the update (2 % closer overall); from the start 0.03 fits worse (2.64 against 2.38
+# mm at update 9), as the large first updates need the damping
+FINE_SMOOTHING = 0.03
 # rings whose control nodes the layout's start warp puts on the target's (centre and mean radius)
 LAYOUT_RINGS = {"mitral": "mitral_annulus", "aortic": "aortic_orifice", "pulmonary": "pulmonary_orifice"}
 
@@ -372,11 +378,20 @@ def fit_four_chamber(
     progress=None,
 ) -> FitResult:
     """The human four-chamber fit: :func:`layout_start` (the valve-ring layout, its atria turned
-    by :data:`LAYOUT_TWIST`) fitted by :func:`fit_layout`; the result's nodes rounded to 0.1 µm and
+    by :data:`LAYOUT_TWIST`) fitted by :func:`fit_layout` with ``smoothing``, then again from
+    there with :data:`FINE_SMOOTHING` (at most ``iterations`` updates each, both with
+    :data:`SLIDING`); the result's nodes rounded to 0.1 µm and
     its metadata carrying the target's provenance and the distances (``metadata.anatomy``), as
     the biventricular fit's."""
     start = layout_start(target, twist=LAYOUT_TWIST[0], twist_height=LAYOUT_TWIST[1])
-    result = fit_layout(target, start, iterations, smoothing, two_way, progress, sliding=SLIDING)
+    first = fit_layout(target, start, iterations, smoothing, two_way, progress, sliding=SLIDING)
+    result = fit_layout(target, first.control, iterations, FINE_SMOOTHING, two_way, progress, sliding=SLIDING)
+    result = replace(
+        result,
+        rms=first.rms + result.rms[1:],
+        max=first.max + result.max[1:],
+        per_target={k: v + result.per_target[k][1:] for k, v in first.per_target.items()},
+    )
     distances = surface_distances(result.mesh, target, names=list(SURFACES))
     meta = dict(result.control.metadata)
     meta["generator"] = "hermite-heart anatomy fit --heart four-chamber"
@@ -384,7 +399,7 @@ def fit_four_chamber(
         **meta["template"],
         "anatomy": "human",
         "fit_start": {"twist": LAYOUT_TWIST[0], "twist_height": LAYOUT_TWIST[1]},
-        "fit": {"smoothing": smoothing, "two_way": two_way, "sliding": SLIDING},
+        "fit": {"smoothing": [smoothing, FINE_SMOOTHING], "two_way": two_way, "sliding": SLIDING},
     }
     meta["anatomy"] = {
         "target": {k: v for k, v in target.metadata.items() if k != "groups"},
