@@ -50,16 +50,16 @@ def test_derives_fast_with_valid_hexes_and_the_layout_sets():
 
 
 def test_cavities_are_adult_sized_and_the_aha_sets_are_there():
-    """Cavities near the target's (measured: LV 136.7, RV 100.9, LA 45.0, RA 53.9 mL against
-    146.0, 124.5, 49.7, 54.3): LV and the atria within 10 %, the RV within 20 % (its outflow tract
-    up to the pulmonary ring is missing, docs/anatomy.md); every element in one chamber, the
-    AHA-like LV regions non-empty."""
+    """Cavities near the target's (measured: LV 138.3, RV 117.7, LA 45.6, RA 54.5 mL against
+    146.0, 124.5, 49.7, 54.3): every chamber within 10 % (the RV was 19 % under before the
+    sliding fit, docs/anatomy.md); every element in one chamber, the AHA-like LV regions
+    non-empty."""
     mesh = anatomical("four-chamber", "human")
     s = mesh_summary(mesh)
     v = {c: x / 1e3 for c, x in s["cavities_mm3"].items()}
     target_ml = {"lv": 146.0, "rv": 124.5, "la": 49.7, "ra": 54.3}  # the target's, docs/anatomy.md
     for c, want in target_ml.items():
-        assert abs(v[c] - want) < (0.2 if c == "rv" else 0.1) * want, (c, v[c])
+        assert abs(v[c] - want) < 0.1 * want, (c, v[c])
     es = mesh.element_sets
     chambers = np.concatenate([es[c] for c in ("LV", "RV", "LA", "RA")])
     assert chambers.size == np.unique(chambers).size == mesh.n_elements
@@ -71,7 +71,7 @@ def test_stored_distances_are_reproduced_on_a_regenerated_target(target):
     """The stored ``metadata.anatomy.distances_mm`` are what ``info --against`` measures on the
     target regenerated with scaffoldmaker, to 1e-3 mm (the nodes are stored to 0.1 µm). They do
     not meet the issue's goal (RMS <= 1 mm): the bound here is the fit's own result, so that a
-    worse fit fails, with the overall RMS under the third attempt's 3.1 mm."""
+    worse fit fails, with the overall RMS under 2.21 mm (the stored fit's 2.20)."""
     mesh = anatomical("four-chamber", "human")
     d = surface_distances(mesh, target, names=list(SURFACES))
     stored = mesh.metadata["anatomy"]["distances_mm"]
@@ -80,7 +80,7 @@ def test_stored_distances_are_reproduced_on_a_regenerated_target(target):
             assert abs(v[key] - stored[name][key]) < 1e-3, (name, key, v[key], stored[name][key])
     n = np.array([d[k]["points"] for k in SURFACES])
     overall = float(np.sqrt(np.sum(n * np.array([d[k]["rms"] ** 2 for k in SURFACES])) / n.sum()))
-    assert overall < 3.1, overall
+    assert overall < 2.21, overall  # 2.20 mm; the fit stored before this one: 2.48
 
 
 def test_cli_template_four_chamber_human(tmp_path):
