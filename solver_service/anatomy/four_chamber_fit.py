@@ -20,7 +20,9 @@ four-chamber fit"). What is here:
 * :func:`fit_four_chamber` / :func:`fit_layout`:
   :func:`shared.modelling.surface_fit.fit_to_surfaces` on all five surfaces together (LV, RV,
   LA, RA endocardia and the epicardium), the AV plane's nodes held in z = 0, with the local
-  quality backtracking and ``keep_floor`` (so the fit ends with every element at >= 0.2).
+  quality backtracking and ``keep_floor`` (so the fit ends with every element at >= 0.2), the
+  sliding (mostly point-to-plane) data term :data:`SLIDING`, and a second stage with the
+  lighter smoothing :data:`FINE_SMOOTHING` once the first stops.
 * :func:`start_control`: the earlier start, the idealised capsule warped the same way (the
   third attempt in docs/anatomy.md), kept for comparison.
 
@@ -47,6 +49,9 @@ from shared.templates.four_chamber import four_chamber_control
 FloatArray = NDArray[np.float64]
 SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium")
 QUALITY_FLOOR = 0.2  # the issue's bar for the derived mesh
+# the fit's floor stands this far above the bar: an element the fit leaves at its floor falls by
+# up to 2e-5 when the nodes are rounded to 0.1 um for storage
+FLOOR_MARGIN = 1e-3
 # the coarse idealised four-chamber resolution; the RV spans about +-45 degrees round the LV axis
 # in the target (tricuspid centre at -39, pulmonary at +60 degrees)
 START: dict[str, Any] = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
@@ -234,11 +239,19 @@ LAYOUT_START: dict[str, Any] = {
     "curtain_pull": 0.2,
 }
 # the atria's turn against the ventricles in the start (degrees, and the height in mm over which
-# it grows): the target's RA centroid is 38 degrees round from its RV's. Chosen while the AV
-# plane was not yet flattened, when 25 over 60 mm was the largest turn that kept every start
-# element at scaled Jacobian >= 0.2 (20 over 20 mm: 0.145). With the flat AV plane -40 degrees
-# also keeps it (0.256) and fits 4 % closer; not stored (docs/anatomy.md)
-LAYOUT_TWIST = (-25.0, 60.0)
+# it grows): the target's RA centroid is 38 degrees round from its RV's. With the AV plane put back
+# flat after the warp, -40 over 60 mm keeps every start element at scaled Jacobian >= 0.2 (0.256)
+# and fits closer on every surface than -25 (docs/anatomy.md); -55 fits no closer
+LAYOUT_TWIST = (-40.0, 60.0)
+# the share of the one-way data term that acts only along each residual (point-to-plane, so the
+# surface slides along the target; ``fit_to_surfaces(sliding=...)``): 0.9 fitted 2 % closer
+# overall than 0 (point-to-point) and 6 % closer than 1 (pure point-to-plane, which leaves the
+# tangential motion to the smoothing alone)
+SLIDING = 0.9
+# the second stage's smoothing: once the first (0.1) stops, the fit goes on with a lighter
+# penalty on the update (2 % closer overall); from the start 0.03 fits worse (2.64 against 2.38
+# mm at update 9), as the large first updates need the damping
+FINE_SMOOTHING = 0.03
 # rings whose control nodes the layout's start warp puts on the target's (centre and mean radius)
 LAYOUT_RINGS = {"mitral": "mitral_annulus", "aortic": "aortic_orifice", "pulmonary": "pulmonary_orifice"}
 
@@ -335,6 +348,7 @@ def fit_layout(
     smoothing: float = 0.1,
     two_way: float = 0.0,
     progress=None,
+    sliding: float = 0.0,
 ) -> FitResult:
     """Fit ``start`` (e.g. :func:`layout_start`) to the target's five surfaces as
     :func:`fit_four_chamber` fits the capsule: the AV plane's nodes held in z = 0, the quality
@@ -347,10 +361,11 @@ def fit_layout(
         smoothing=smoothing,
         tol=1e-4,
         fixed_dofs=np.stack([av, np.full(av.size, 2)], axis=1),
-        min_scaled_jacobian=QUALITY_FLOOR,
+        min_scaled_jacobian=QUALITY_FLOOR + FLOOR_MARGIN,
         backtrack="local",
         two_way=two_way,
         keep_floor=True,
+        sliding=sliding,
         progress=progress,
     )
 
@@ -363,11 +378,20 @@ def fit_four_chamber(
     progress=None,
 ) -> FitResult:
     """The human four-chamber fit: :func:`layout_start` (the valve-ring layout, its atria turned
-    by :data:`LAYOUT_TWIST`) fitted by :func:`fit_layout`; the result's nodes rounded to 0.1 µm and
+    by :data:`LAYOUT_TWIST`) fitted by :func:`fit_layout` with ``smoothing``, then again from
+    there with :data:`FINE_SMOOTHING` (at most ``iterations`` updates each, both with
+    :data:`SLIDING`); the result's nodes rounded to 0.1 µm and
     its metadata carrying the target's provenance and the distances (``metadata.anatomy``), as
     the biventricular fit's."""
     start = layout_start(target, twist=LAYOUT_TWIST[0], twist_height=LAYOUT_TWIST[1])
-    result = fit_layout(target, start, iterations, smoothing, two_way, progress)
+    first = fit_layout(target, start, iterations, smoothing, two_way, progress, sliding=SLIDING)
+    result = fit_layout(target, first.control, iterations, FINE_SMOOTHING, two_way, progress, sliding=SLIDING)
+    result = replace(
+        result,
+        rms=first.rms + result.rms[1:],
+        max=first.max + result.max[1:],
+        per_target={k: v + result.per_target[k][1:] for k, v in first.per_target.items()},
+    )
     distances = surface_distances(result.mesh, target, names=list(SURFACES))
     meta = dict(result.control.metadata)
     meta["generator"] = "hermite-heart anatomy fit --heart four-chamber"
@@ -375,6 +399,7 @@ def fit_four_chamber(
         **meta["template"],
         "anatomy": "human",
         "fit_start": {"twist": LAYOUT_TWIST[0], "twist_height": LAYOUT_TWIST[1]},
+        "fit": {"smoothing": [smoothing, FINE_SMOOTHING], "two_way": two_way, "sliding": SLIDING},
     }
     meta["anatomy"] = {
         "target": {k: v for k, v in target.metadata.items() if k != "groups"},
