@@ -29,6 +29,7 @@ ACTIVE_MODELS = ("lumens", "none")
 TRANSVERSE_DIRECTIONS = ("sheet_and_normal", "sheet")
 CIRCULATION_MODELS = ("R1",)
 FE_CHAMBERS = ("lv", "rv", "la", "ra")
+TIME_SCHEMES = ("euler", "bdf2")  # beat.time_scheme
 
 
 def beat_block(b: Any) -> dict[str, Any]:
@@ -64,6 +65,12 @@ def beat_block(b: Any) -> dict[str, Any]:
                            other chambers stay 0D elastances
     ``inflation_steps``    load steps of the passive inflation to the pre-run's EDP (4)
     ``output``             ``{state_every_ms (10): playback states}``; scalars every step
+    ``time_scheme``        ``euler`` (default: backward Euler on the 0D loop, the Lumens Lsc
+                           step with Ls frozen at its end value) or ``bdf2`` (the 0D loop by
+                           variable-step BDF2, backward Euler on the step after a valve event;
+                           Lsc integrated exactly for Ls linear over the step): second order
+                           in the step for the states that carry time error
+                           (solver_service/protocols/zero_d.py, mechanics/lumens.py)
     ``step_control``       null (the fixed rule above) or ``{tolerance_ml, tolerance_mmhg}``:
                            adaptive steps in [dt_s, dt_max_s] from a local-error estimate on the
                            FE cavity volumes and pressures (solver_service/mechanics/step_control.py)
@@ -99,6 +106,7 @@ def beat_block(b: Any) -> dict[str, Any]:
         "pericardium",
         "base_spring",
         "lid_load",
+        "time_scheme",
     }
     unknown_keys(b, allowed, "beat")
     version = b.get("version", BEAT_VERSION)
@@ -256,6 +264,11 @@ def beat_block(b: Any) -> dict[str, Any]:
             )
         },
     }
+    scheme = b.get("time_scheme", "euler")
+    if scheme not in TIME_SCHEMES:
+        raise DocumentError("beat.time_scheme", f"must be one of {list(TIME_SCHEMES)}, got {scheme!r}")
+    if scheme != "euler":  # only when chosen: the requests written before the option keep their digest
+        block["time_scheme"] = scheme
     if b.get("step_control") is not None:  # absent: the fixed rule (stored requests keep their digest)
         block["step_control"] = _step_control(b["step_control"])
     if "pericardium" in b:  # only when given: the requests written before it keep their digest

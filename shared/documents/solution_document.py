@@ -73,7 +73,9 @@ or the halved step after a failed attempt), ``cuts``, ``valve_changed``, ``next_
 unknowns and cavity pressures), ``x_prev``/``P_prev`` (the previous step's, for the
 predictor; null before the first step), optionally ``x_prev2``/``P_prev2``/``dt_last2`` (the
 state before those, for the quadratic predictor; null or absent when it does not apply) and
-``smooth`` (steps since the last valve event), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
+``smooth`` (steps since the last valve event), optionally ``volumes_prev`` (the 0D volumes at
+t − dt_last) and ``i4`` ((E, q), the Lumens fibre invariant at t; both for ``beat.time_scheme``
+bdf2, null or absent otherwise), ``lumens`` {``lsc``, ``c``: (E, q)} (Lumens history;
 null without Lumens) and ``circulation`` {``t``, ``volumes``, ``pressures``, ``flows``
 (len(compartments) / len(flows)), ``valves`` (len(valves), bools)}; version 2 adds ``ejected``
 {chamber: s} (the last state with each chamber's outflow valve open; a version-1 reader rebuilds
@@ -386,6 +388,12 @@ def check_resume(beat: dict[str, Any], n_dofs: int) -> dict[str, Any]:
     if valves.dtype != np.bool_ or valves.ndim != 1 or (n_v is not None and valves.shape != (n_v,)):
         raise DocumentError(f"{path}.circulation.valves", f"must be {n_v or 'a list of'} booleans")
     out["circulation"]["valves"] = valves
+    # optional (added without a version bump): beat.time_scheme bdf2's 0D volumes at t − dt_last
+    # and the Lumens I4 at t
+    v = r.get("volumes_prev")
+    out["volumes_prev"] = None if v is None else float_array(v, f"{path}.volumes_prev", (n_c,))
+    v = r.get("i4")
+    out["i4"] = None if v is None else float_array(v, f"{path}.i4", (None, None))
     # optional (added without a version bump): the linear solver's memory
     out["solver"] = (
         None if r.get("solver") is None else _check_solver(r["solver"], f"{path}.solver", n_dofs, k)
@@ -408,7 +416,10 @@ def _check_solver(v: Any, path: str, n_dofs: int, k: int) -> dict[str, Any]:
         if lum is not None:
             lum = require_mapping(lum, f"{path}.lumens")
             lsc = float_array(lum.get("lsc"), f"{path}.lumens.lsc", (None, None))
+            i4 = lum.get("i4")  # optional: I4 at t (beat.time_scheme bdf2)
             lum = {"lsc": lsc, "c": float_array(lum.get("c"), f"{path}.lumens.c", lsc.shape)}
+            if i4 is not None:
+                lum["i4"] = float_array(i4, f"{path}.lumens.i4", lsc.shape)
         out["lumens"] = lum
     else:
         out["lam"] = float(float_array(b.get("lam"), f"{path}.lam", ()))

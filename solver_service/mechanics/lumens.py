@@ -127,8 +127,10 @@ def update(
     ls_next: ArrayLike,
     params: LumensParameters = LumensParameters(),
     contractility: ArrayLike = 1.0,
+    ls_n: ArrayLike | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """One step t_n → t_n + Δt with Ls frozen at ``ls_next``; nothing is committed.
+    """One step t_n → t_n + Δt with Ls frozen at ``ls_next`` (or linear from ``ls_n``); nothing
+    is committed.
 
     Parameters
     ----------
@@ -143,6 +145,13 @@ def update(
     params : LumensParameters
     contractility : float or array (n,)
         Contractility scale per point (1 healthy, 0.1 infarct, §2.6).
+    ls_n : array (n,) or None
+        Ls_n (µm) at the start of the step: the Lsc ODE is then integrated exactly for Ls
+        linear in t between Ls_n and ``ls_next`` (second order in Δt where Ls moves), with
+        y = Lsc + Lse_iso, k = v_max/Lse_iso, ρ = e^{−kΔt}:
+        y_{n+1} = Ls_{n+1} + (y_n − Ls_n)·ρ − (Ls_{n+1} − Ls_n)·(1 − ρ)/(kΔt).
+        None: Ls frozen at ``ls_next`` over the step (§2.3; first order: in steady shortening
+        at dLs/dt = s it lags the exact Ls − Lsc by s·Δt/2).
 
     Returns
     -------
@@ -154,8 +163,16 @@ def update(
     lsc_n = np.asarray(lsc_n, dtype=float)
     c_n = np.asarray(c_n, dtype=float)
     ls = np.asarray(ls_next, dtype=float)
-    rho = np.exp(-params.v_max * dt / params.lse_iso)
-    lsc = (ls - params.lse_iso) + (lsc_n - ls + params.lse_iso) * rho
+    kdt = params.v_max * dt / params.lse_iso
+    rho = np.exp(-kdt)
+    if ls_n is None:
+        lsc = (ls - params.lse_iso) + (lsc_n - ls + params.lse_iso) * rho
+        slope, rest = 1.0 - rho, rho  # ∂Lsc_{n+1}/∂Ls_{n+1} and 1 − it
+    else:
+        ls0 = np.asarray(ls_n, dtype=float)
+        rest = (1.0 - rho) / kdt
+        slope = 1.0 - rest
+        lsc = (ls - params.lse_iso) + (lsc_n - ls0 + params.lse_iso) * rho - (ls - ls0) * rest
     if params.c_update == "euler":
         c = c_n + dt * contractility_rate(lsc_n, c_n, t_n, params)
     else:
@@ -163,7 +180,7 @@ def update(
     k = params.sigma_act * params.sigma_scale * np.asarray(contractility, dtype=float) * c / params.lse_iso
     on = lsc > params.lsc0
     sigma = np.where(on, k * (lsc - params.lsc0) * (ls - lsc), 0.0)
-    dsigma = np.where(on, k * ((1.0 - rho) * (ls - lsc) + rho * (lsc - params.lsc0)), 0.0)
+    dsigma = np.where(on, k * (slope * (ls - lsc) + rest * (lsc - params.lsc0)), 0.0)
     return lsc, c, sigma, dsigma
 
 
@@ -188,14 +205,19 @@ def active_fibre_stress(
     params: LumensParameters = LumensParameters(),
     contractility: ArrayLike = 1.0,
     ls_ref: float | None = None,
+    i4_n: ArrayLike | None = None,
 ) -> tuple[LumensState, FloatArray, FloatArray]:
     """σ_f (kPa) from the fibre invariant I4 = f0·C·f0 (n,), with Ls = Ls_ref·√I4 (§2.2).
 
     Returns the trial state at t_n + Δt, σ_f (n,) and ∂σ_f/∂I4 (n,) in kPa, for the S_act and
     ℂ_act of §2.4–§2.5 (ℂ_act = 2·(0.7M + 0.3I) ⊗ ∂σ_f/∂C with ∂σ_f/∂C = ∂σ_f/∂I4 · M).
-    ``ls_ref`` defaults to ``params.ls_ref`` (µm).
+    ``ls_ref`` defaults to ``params.ls_ref`` (µm). ``i4_n``: I4 at t_n (n,), for Ls linear over
+    the step (:func:`update`'s ``ls_n``); None: Ls frozen at its end value.
     """
     ref = params.ls_ref if ls_ref is None else ls_ref
     stretch = np.sqrt(np.asarray(i4, dtype=float))
-    lsc, c, sigma, dsigma_dls = update(state_n.lsc, state_n.c, t_n, dt, ref * stretch, params, contractility)
+    ls_n = None if i4_n is None else ref * np.sqrt(np.asarray(i4_n, dtype=float))
+    lsc, c, sigma, dsigma_dls = update(
+        state_n.lsc, state_n.c, t_n, dt, ref * stretch, params, contractility, ls_n
+    )
     return LumensState(lsc, c), sigma, dsigma_dls * ref / (2.0 * stretch)

@@ -89,6 +89,7 @@ def end_of_beat(model: BeatModel, state: BeatState, solver) -> bool:
             state.circulation, model.params, fits, RESEED_BEATS, T, chambers, v_ml, state.P / MMHG_TO_KPA
         )
         state.fit = {"after_beat": state.beat_index + 1, "chambers": fits}
+        state.volumes_prev = None  # a new 0D state: BDF2 (beat.time_scheme) restarts by Euler
     state.beat_index += 1
     start_beat(state, solver)
     return len(state.beats) >= 2 and all(

@@ -84,6 +84,10 @@ class BeatState:
     P_prev2: NDArray[np.float64] | None = field(default=None, metadata=_RESUME)
     dt_last2: float | None = field(default=None, metadata=_RESUME)  # t_prev − t_prev2
     smooth: int = field(default=0, metadata=_RESUME)  # accepted steps since the last valve event
+    # beat.time_scheme bdf2: the 0D volumes (8,) mL at t − dt_last (None on the first step, after
+    # a valve event or a reseed: backward Euler then) and the Lumens I4 (E, q) at t (Ls_n)
+    volumes_prev: NDArray[np.float64] | None = field(default=None, metadata=_RESUME)
+    i4: NDArray[np.float64] | None = field(default=None, metadata=_RESUME)
     phase: dict[str, str] = field(default_factory=dict, metadata=_RESUME)  # chamber -> phase label
     ejected: dict[str, float] = field(default_factory=dict, metadata=_RESUME)  # last outflow (s)
     beat_index: int = field(default=0, metadata=_RESUME)  # the current beat (0-based)

@@ -131,6 +131,7 @@ def inflate(
         phase={ch: "filling" for ch in chambers},
         ejected={ch: 0.0 for ch in chambers},  # the last state with the outflow valve open (s)
         series=empty_series(chambers),
+        i4=i4 if beat.get("time_scheme", "euler") == "bdf2" else None,
         prerun=info,
         inflation=inflation_info,
     )

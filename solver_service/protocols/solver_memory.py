@@ -67,7 +67,7 @@ def restore(block: dict[str, Any] | None, model: BeatModel, solver, inflation: d
             h = block["lumens"]
             if lp is not None and h is not None:
                 problem.active_law = active_law(
-                    model, lm.LumensState(h["lsc"], h["c"]), block["t"], block["dt"]
+                    model, lm.LumensState(h["lsc"], h["c"]), block["t"], block["dt"], h.get("i4")
                 )
             K = model.body.evaluate(block["x"], block["P"], True).tangent
         else:  # the inflation's static Newton at load fraction lam

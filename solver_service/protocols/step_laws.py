@@ -42,13 +42,14 @@ def inflation_loads(loads: list, chambers, edp_mmhg) -> list:
     ]
 
 
-def active_law(model: BeatModel, h: lm.LumensState, t: float, dt: float):
+def active_law(model: BeatModel, h: lm.LumensState, t: float, dt: float, i4_n=None):
     """The Lumens active law (i4 -> σ_f, dσ_f/di4, (E, q) kPa) of a step of ``dt`` (s) from ``t``
-    with the history ``h`` at t (the history is committed only on a converged step)."""
+    with the history ``h`` at t (the history is committed only on a converged step); ``i4_n``
+    (E, q): I4 at t, for Ls linear over the step (``beat.time_scheme`` bdf2), else None."""
     lp, tloc = model.lumens, np.mod(t - model.onset, model.cycle)
 
     def law(i4, _h=h, _t=tloc, _dt=dt):
-        _, s, ds = lm.active_fibre_stress(i4, _h, _t, _dt, lp, model.contractility)
+        _, s, ds = lm.active_fibre_stress(i4, _h, _t, _dt, lp, model.contractility, i4_n=i4_n)
         return s, ds
 
     return law

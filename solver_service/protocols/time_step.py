@@ -39,6 +39,11 @@ from .step_laws import active_law
 from .zero_d import ML_TO_MM3, CirculationStep
 
 
+def second_order(model: BeatModel) -> bool:
+    """Whether the beat runs ``beat.time_scheme`` bdf2 (0D BDF2, Lsc with Ls linear over a step)."""
+    return model.beat.get("time_scheme", "euler") == "bdf2"
+
+
 def onsets(model: BeatModel) -> NDArray[np.float64]:
     """Activation onsets within a cycle (s, in [0, T)): FE element sets and the 0D chambers."""
     T = model.cycle
@@ -166,10 +171,14 @@ def time_step(
     dt = choose_dt(model, state)
     t_next = state.t + dt
     state.step += 1
+    bdf2 = second_order(model)
     if lp is not None:
         assert state.lumens is not None  # a Lumens model has its history
-        problem.active_law = active_law(model, state.lumens, state.t, dt)
-    zd = CirculationStep(state.circulation, t_next, dt, model.params, model.chambers)
+        problem.active_law = active_law(model, state.lumens, state.t, dt, state.i4 if bdf2 else None)
+    previous = None
+    if bdf2 and state.volumes_prev is not None and state.dt_last:
+        previous = (state.volumes_prev, state.dt_last)
+    zd = CirculationStep(state.circulation, t_next, dt, model.params, model.chambers, previous)
     x0, P0 = predictor(model, state, dt)
 
     def on_it(it, rn, ge, _P=state.P):
@@ -185,7 +194,10 @@ def time_step(
     if origin is not None and origin["stage"] == "beat" and "t" not in origin:
         # the active law of the factor's tangent: what a resumed run needs to make it again
         h = state.lumens
-        origin.update(t=state.t, dt=dt, lumens=None if h is None else {"lsc": h.lsc.copy(), "c": h.c.copy()})
+        lum = None if h is None else {"lsc": h.lsc.copy(), "c": h.c.copy()}
+        if lum is not None and bdf2 and state.i4 is not None:
+            lum["i4"] = state.i4.copy()
+        origin.update(t=state.t, dt=dt, lumens=lum)
     if not res.converged:
         state.cuts += 1
         if state.cuts > model.beat["max_cuts"]:
@@ -219,13 +231,24 @@ def commit(model: BeatModel, state: BeatState, zd: CirculationStep, res, dt: flo
     zd(res.P)
     assert zd.last is not None  # it has just run
     new_state = zd.last.state
+    bdf2 = second_order(model)
     if lp is not None:
         assert state.lumens is not None  # a Lumens model has its history
         i4 = fibre_stretch_invariant(model.setup.problem, res.x)
         state.lumens, state.sigma_f = lm.active_fibre_stress(
-            i4, state.lumens, np.mod(state.t - model.onset, T), dt, lp, model.contractility
+            i4,
+            state.lumens,
+            np.mod(state.t - model.onset, T),
+            dt,
+            lp,
+            model.contractility,
+            i4_n=state.i4 if bdf2 else None,
         )[:2]
+        state.i4 = i4 if bdf2 else None
     state.valve_changed = bool(np.any(new_state.valves != state.circulation.valves))
+    # BDF2's two-step history; across a valve event (a kink of the 0D trajectory) the next step
+    # is backward Euler
+    state.volumes_prev = state.circulation.volumes if bdf2 and not state.valve_changed else None
     state.cut, state.cuts = None, 0
     # the quadratic needs three states on one side of a valve event (a kink in the
     # trajectory): the last two steps moved no valve
