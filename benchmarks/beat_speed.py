@@ -24,6 +24,11 @@ Before timing, each tree runs the LV for 2 ms untimed (``--no-warm`` skips it) s
 kernel cache is compiled.
 ``--base DIR``: the old tree (default ``/work/wt/base9d2``, a ``git worktree`` of 9d2aa3b).
 
+``--time-scheme bdf2``, ``--dt-scale F``: the new tree's request with ``beat.time_scheme`` bdf2
+(and the Lumens C step ``exact``, :func:`variant`) and/or ``dt_s``, ``dt_max_s`` times F: the
+dt-refinement study of docs/performance.md ("Fourth pass") is ``--only new --cases biv`` at
+F = 0.25, 0.5, 1, 2 for each scheme.
+
 ``--resume-check``: instead, this tree only, per case: the beat straight to ``--t-end``
 (default 0.05 s) and stopped at half of it, checkpointed through the service's NPZ and
 resumed to it; prints the largest absolute difference of the two over every stored state,
@@ -95,6 +100,20 @@ def base_request(case: str, request: dict) -> dict:
     return old
 
 
+def variant(request: dict, scheme: str, scale: float) -> dict:
+    """``request`` with ``beat.time_scheme`` ``scheme`` (bdf2 also integrates the Lumens C
+    exactly over a step, ``beat.active.c_update`` exact: the Euler C step's lag is first order)
+    and ``dt_s``, ``dt_max_s`` times ``scale``."""
+    out = copy.deepcopy(request)
+    beat = out["beat"]
+    if scheme != "euler":
+        beat["time_scheme"] = scheme
+        beat["active"]["c_update"] = "exact"
+    beat["dt_s"] *= scale
+    beat["dt_max_s"] *= scale
+    return out
+
+
 def worker(request_path: str, out_path: str, t_end: float | None) -> None:
     """Child: run one request with the solver on ``PYTHONPATH``; write the figures as JSON."""
     import resource
@@ -150,8 +169,9 @@ def worker(request_path: str, out_path: str, t_end: float | None) -> None:
     Path(out_path).write_text(json.dumps(out))
 
 
-def resume_check(case: str, t_end: float) -> float:
-    """Largest |resumed − straight| of ``case``'s beat to ``t_end`` (s), stopped at t_end / 2."""
+def resume_check(case: str, t_end: float, scheme: str = "euler", scale: float = 1.0) -> float:
+    """Largest |resumed − straight| of ``case``'s beat to ``t_end`` (s), stopped at t_end / 2
+    (the request as :func:`variant` makes it)."""
     import numpy as np
 
     from shared.documents.document_files import dumps_npz, loads_npz
@@ -159,7 +179,7 @@ def resume_check(case: str, t_end: float) -> float:
     from shared.documents.solution_document import SolutionDocument
     from solver_service.simulate import run_simulation
 
-    req = SimulationRequest.from_dict(build_request(case))
+    req = SimulationRequest.from_dict(variant(build_request(case), scheme, scale))
 
     def run(until: float, resume=None):
         last = {"t": -1.0}
@@ -241,6 +261,10 @@ def main() -> None:
     ap.add_argument("--no-warm", action="store_true", help="skip the untimed kernel-compiling run per tree")
     ap.add_argument("--json", help="write all runs here")
     ap.add_argument("--resume-check", action="store_true", help="stopped and resumed vs straight (this tree)")
+    ap.add_argument(
+        "--time-scheme", choices=("euler", "bdf2"), default="euler", help="the new run's beat.time_scheme"
+    )
+    ap.add_argument("--dt-scale", type=float, default=1.0, help="the new run's dt_s and dt_max_s times this")
     a = ap.parse_args()
     if a.worker:
         worker(a.worker, a.out, a.t_end)
@@ -253,7 +277,7 @@ def main() -> None:
     if a.resume_check:
         worst = 0.0
         for case in cases:
-            d = resume_check(case, 0.05 if a.t_end is None else a.t_end)
+            d = resume_check(case, 0.05 if a.t_end is None else a.t_end, a.time_scheme, a.dt_scale)
             print(f"{case}: max |resumed - straight| = {d:.3e}", flush=True)
             worst = max(worst, d)
         raise SystemExit(0 if worst == 0.0 else 1)
@@ -278,7 +302,7 @@ def main() -> None:
     for case in cases:
         req = build_request(case)
         paths = {"new": tmp / f"{case}.json", "old": tmp / f"{case}_base.json"}
-        document_files.save(req, paths["new"])
+        document_files.save(variant(req, a.time_scheme, a.dt_scale), paths["new"])
         document_files.save(base_request(case, req), paths["old"])
         print(f"{case}: requests {paths['old']} (old), {paths['new']} (new)  (load {os.getloadavg()[0]:.1f})")
         runs: dict[str, list] = {"old": [], "new": []}

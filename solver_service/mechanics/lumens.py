@@ -10,6 +10,10 @@ the sarcomere length Ls (µm) and t, the time since *local* activation (s). With
   C_{n+1} = C_n + Δt·[C_L(Lsc_n)·F_rise(t_n)/τ_R + (C_rest − C_n)/τ_D / (1 + exp((T(Lsc_n) − t_n)/τ_D))]
   (``c_update="euler"``, the default), or with the same lagging but F_rise and the decay weight
   integrated exactly over the step (``c_update="exact"``, our option);
+- with Ls_n also given (``beat.time_scheme`` bdf2, :func:`update` ``ls_n``): Lsc integrated
+  exactly for Ls linear over the step, and (``"exact"``) C by the variation of constants with
+  C_L and T at the midpoint Lsc: second order in Δt (tests/solver/test_time_scheme.py); C then
+  depends on Ls_{n+1} and the tangent carries ∂C_{n+1}/∂Ls_{n+1};
 - σ_f = σ_act·s·C_{n+1}·(Lsc_{n+1} − Lsc0)·(Ls_{n+1} − Lsc_{n+1})/Lse_iso for Lsc_{n+1} > Lsc0, else 0,
   where s = ``sigma_scale`` × the point's contractility scale (0.1 in an infarct, §2.6).
 
@@ -173,28 +177,71 @@ def update(
         rest = (1.0 - rho) / kdt
         slope = 1.0 - rest
         lsc = (ls - params.lse_iso) + (lsc_n - ls0 + params.lse_iso) * rho - (ls - ls0) * rest
+    dc = None  # ∂C_{n+1}/∂Ls_{n+1}: nonzero only with C_L and T at the step's midpoint
     if params.c_update == "euler":
         c = c_n + dt * contractility_rate(lsc_n, c_n, t_n, params)
-    else:
+    elif ls_n is None:
         c = _exact_c(lsc_n, c_n, np.asarray(t_n, dtype=float), dt, params)
+    else:
+        # with Ls linear over the step, C_L and T at the midpoint Lsc (Lsc_n + Lsc_{n+1})/2:
+        # lagged on Lsc_n they keep a first-order error in C
+        c, dc_dx = _exact_c(0.5 * (lsc_n + lsc), c_n, np.asarray(t_n, dtype=float), dt, params, True)
+        dc = dc_dx * 0.5 * slope
     k = params.sigma_act * params.sigma_scale * np.asarray(contractility, dtype=float) * c / params.lse_iso
     on = lsc > params.lsc0
     sigma = np.where(on, k * (lsc - params.lsc0) * (ls - lsc), 0.0)
     dsigma = np.where(on, k * (slope * (ls - lsc) + rest * (lsc - params.lsc0)), 0.0)
+    if dc is not None:
+        k_dc = (
+            params.sigma_act
+            * params.sigma_scale
+            * np.asarray(contractility, dtype=float)
+            * dc
+            / params.lse_iso
+        )
+        dsigma = dsigma + np.where(on, k_dc * (lsc - params.lsc0) * (ls - lsc), 0.0)
     return lsc, c, sigma, dsigma
 
 
-def _exact_c(lsc_n: FloatArray, c_n: FloatArray, t_n: FloatArray, dt: float, params: LumensParameters):
-    """C_{n+1} with C_L(Lsc_n), T(Lsc_n) frozen: the rise integrated exactly, then the linear decay
-    dC/dt = (C_rest − C)·w(t)/τ_D, w = 1/(1 + e^{(T − t)/τ_D}), whose weight integrates to a
-    softplus: exp(−∫w dt/τ_D) = (1 + e^{(t_n − T)/τ_D}) / (1 + e^{(t_{n+1} − T)/τ_D})."""
+def _exact_c(
+    lsc_n: FloatArray,
+    c_n: FloatArray,
+    t_n: FloatArray,
+    dt: float,
+    params: LumensParameters,
+    midpoint: bool = False,
+):
+    """C_{n+1} with C_L(Lsc), T(Lsc) frozen at ``lsc_n`` (µm): the rise integrated exactly, then
+    the linear decay dC/dt = (C_rest − C)·w(t)/τ_D, w = 1/(1 + e^{(T − t)/τ_D}), whose weight
+    integrates to a softplus: F(s, t) = exp(−∫_s^t w/τ_D) = (1 + e^{(s − T)/τ_D}) / (1 + e^{(t − T)/τ_D}).
+
+    ``midpoint`` (``lsc_n`` then the step's midpoint Lsc): instead of the rise followed by the
+    decay over the whole step (a first-order splitting), the variation of constants
+    C_{n+1} − C_rest = (C_n − C_rest)·F(t_n, t_{n+1}) + ∫ C_L F_rise(s)/τ_R · F(s, t_{n+1}) ds
+    with the integral's decay taken at the midpoint, ΔI·F(t_n + Δt/2, t_{n+1}) (second order);
+    returns (C_{n+1}, ∂C_{n+1}/∂lsc_n)."""
     c_l = np.tanh(4.0 * (lsc_n - params.lsc0) ** 2)
     duration = params.tau_sc * (0.29 + 0.3 * lsc_n)
-    c = c_n + c_l * (rise_integral(t_n + dt, params.tau_r) - rise_integral(t_n, params.tau_r))
+    rise = rise_integral(t_n + dt, params.tau_r) - rise_integral(t_n, params.tau_r)
     a = (t_n - duration) / params.tau_d
     b = (t_n + dt - duration) / params.tau_d
     factor = np.exp(np.logaddexp(0.0, a) - np.logaddexp(0.0, b))
-    return params.c_rest + (c - params.c_rest) * factor
+    if not midpoint:
+        c = c_n + c_l * rise
+        return params.c_rest + (c - params.c_rest) * factor
+    m = (t_n + 0.5 * dt - duration) / params.tau_d
+    f_mid = np.exp(np.logaddexp(0.0, m) - np.logaddexp(0.0, b))
+    out = params.c_rest + (c_n - params.c_rest) * factor + c_l * rise * f_mid
+    dc_l = (1.0 - c_l**2) * 8.0 * (lsc_n - params.lsc0)
+    # d(softplus(u) − softplus(b))/dlsc = (logistic(u) − logistic(b))·(−0.3 τ_sc/τ_D)
+    g = -0.3 * params.tau_sc / params.tau_d
+
+    def logistic(u):
+        return 0.5 * (1.0 + np.tanh(0.5 * u))
+
+    d_ab = (logistic(a) - logistic(b)) * g
+    d_mb = (logistic(m) - logistic(b)) * g
+    return out, (c_n - params.c_rest) * factor * d_ab + rise * f_mid * (dc_l + c_l * d_mb)
 
 
 def active_fibre_stress(

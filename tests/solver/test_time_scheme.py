@@ -151,11 +151,56 @@ def test_lsc_with_ls_linear_is_second_order_for_a_smooth_ls():
     assert all(1.7 < o < 2.1 for o in linear), linear
 
 
+def test_the_whole_lumens_step_is_second_order_with_ls_linear_and_the_exact_c():
+    # The sarcomere's two ODEs (Lsc and C, physiology.md §2.1) under a prescribed Ls(t) through
+    # a twitch (rise, plateau, decay: t from 0.02 to 0.42 s after onset); reference solve_ivp
+    # at 1e-11. beat.time_scheme bdf2's step (Ls linear, C exact with C_L and T at the midpoint
+    # Lsc) is second order in both states and in σ_f; the default's (Ls frozen, explicit C) first.
+    params = LumensParameters(c_update="exact")
+    euler = LumensParameters()
+    from solver_service.mechanics.lumens import contractility_rate
+
+    def ls(t):
+        return 2.15 - 0.12 * np.sin(np.pi * (t - 0.02) / 0.4)
+
+    t0, t1 = 0.02, 0.42
+    k = params.v_max / params.lse_iso
+
+    def rhs(t, y):
+        return [k * (ls(t) - y[0] - params.lse_iso), float(contractility_rate(y[0], y[1], t, params))]
+
+    y0 = [ls(t0) - params.lse_iso, 0.05]
+    ref = solve_ivp(rhs, (t0, t1), y0, method="Radau", rtol=1e-11, atol=1e-13).y[:, -1]
+
+    def run(dt, second):
+        lsc, c, t = np.array([y0[0]]), np.array([y0[1]]), t0
+        for _ in range(round((t1 - t0) / dt)):
+            lsc, c, _, _ = update(
+                lsc,
+                c,
+                t,
+                dt,
+                np.array([ls(t + dt)]),
+                params if second else euler,
+                ls_n=np.array([ls(t)]) if second else None,
+            )
+            t += dt
+        return max(abs(lsc[0] - ref[0]), abs(c[0] - ref[1]) / 2.0)
+
+    hs = [4e-3, 2e-3, 1e-3, 5e-4]
+    first = _orders([run(h, False) for h in hs])
+    second = _orders([run(h, True) for h in hs])
+    print("observed orders: default", first, "bdf2", second)
+    assert abs(first[-1] - 1.0) < 0.15, first
+    assert abs(second[-1] - 2.0) < 0.15, second
+
+
+@pytest.mark.parametrize("mode", ["euler", "exact"])
 @pytest.mark.parametrize("dt", [1e-3, 6e-3])
-def test_the_linear_ls_tangent_matches_finite_differences(dt):
+def test_the_linear_ls_tangent_matches_finite_differences(dt, mode):
     rng = np.random.default_rng(7)
     n = 30
-    params = LumensParameters(sigma_scale=0.8)
+    params = LumensParameters(sigma_scale=0.8, c_update=mode)
     i4_n = rng.uniform(0.9, 1.35, n)
     i4 = i4_n * rng.uniform(0.97, 1.03, n)
     ls_n = params.ls_ref * np.sqrt(i4_n)
@@ -169,6 +214,8 @@ def test_the_linear_ls_tangent_matches_finite_differences(dt):
     # at h = 1e-7 are good to ~1e-8 relative, so 1e-6 is a strict check
     assert np.all(new.lsc > params.lsc0)  # every point on the active branch
     np.testing.assert_allclose(d, (sp - sm) / (2 * h), rtol=1e-6)
+    if mode == "exact":  # its C_L and T at the midpoint Lsc: not the frozen step's C
+        return
     # without motion over the step (I4_n = I4) the stress differs from the frozen step's only by
     # the Lsc update's weights: equal Ls at both ends is the same ODE
     same = active_fibre_stress(i4, state, t, dt, params, i4_n=i4)[1]
