@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..fem.dofmap import U_DOFS
-from ..fem.kinematics import deformation_gradient
+from ..fem.kernels import deformation
 from .active_stress import transverse_tensor
 
 
@@ -37,9 +37,8 @@ def fibre_cauchy_stress(
     sp_, dm = problem.space, problem.dofmap
     E, q = sp_.dV.shape
     loc = dm.gather(x)
-    F = deformation_gradient(sp_.G, loc[:, :U_DOFS].reshape(E, 64, 3))  # (E, q, 3, 3)
-    C = np.einsum("eqkI,eqkJ->eqIJ", F, F)
-    J = np.linalg.det(F)
+    # the residual's compiled kinematics (fem/kernels.py): F, J and C of its Gauss points
+    _, J, C = deformation(sp_.G, loc[:, :U_DOFS].reshape(E, 64, 3))
     S = np.zeros((E, q, 3, 3))
     for region in problem.regions:
         els = region.elements
@@ -54,18 +53,18 @@ def fibre_cauchy_stress(
         eta = np.broadcast_to(np.asarray(problem.active_eta, dtype=float), (E, q))
         A = transverse_tensor(problem.frames, eta, getattr(problem, "active_transverse", "sheet_and_normal"))
         S += np.asarray(sigma_f)[..., None, None] * A
+    # the volumetric part h C⁻¹ contributes (C f₀)·h C⁻¹ (C f₀)/(J I₄) = h/J exactly: no inverse
+    # of the (E, q) C's (numpy's batched 3x3 inverse was two thirds of this function's time)
+    hyd = np.zeros((E, q))
     kind, kappa = problem.volumetric
-    if kind != "none":
-        Ci = np.linalg.inv(C)
-        if kind == "mixed":
-            p = loc[:, U_DOFS:] @ sp_.psi.T  # (E, q)
-            hyd = -p * J + (kappa * (J - 1.0) if kappa else 0.0)  # stabilisation κ (J − 1 − ln J)
-            S += hyd[..., None, None] * Ci
-        else:
-            for region in problem.regions:
-                els = region.elements
-                hyd = kappa * J[els] * (J[els] - 1.0) - region.reference_pressure
-                S[els] += hyd[..., None, None] * Ci[els]
+    if kind == "mixed":
+        p = loc[:, U_DOFS:] @ sp_.psi.T  # (E, q)
+        hyd = -p * J + (kappa * (J - 1.0) if kappa else 0.0)  # stabilisation κ (J − 1 − ln J)
+    elif kind != "none":
+        for region in problem.regions:
+            els = region.elements
+            hyd[els] = kappa * J[els] * (J[els] - 1.0) - region.reference_pressure
     Cf = np.einsum("eqij,eqj->eqi", C, f0)
     i4 = np.einsum("eqi,eqi->eq", f0, Cf)
-    return np.einsum("eqi,eqij,eqj->eq", Cf, S, Cf) / (J * i4)
+    SCf = np.einsum("eqij,eqj->eqi", S, Cf)
+    return np.einsum("eqi,eqi->eq", Cf, SCf) / (J * i4) + hyd / J
