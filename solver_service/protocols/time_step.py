@@ -3,7 +3,10 @@
 Every step solves the bordered 3D–0D Newton (:mod:`solver_service.mechanics.coupling`, scheme C
 of physiology.md §3.4) with the Lumens stress at every Gauss point
 (:mod:`solver_service.mechanics.lumens`, its history committed only on a converged step) and the
-backward-Euler R1 step inside (:class:`~.zero_d.CirculationStep`). The start is extrapolated
+backward-Euler R1 step inside (:class:`~.zero_d.CirculationStep`; with ``beat.time_scheme``
+bdf2 the R1 step is BDF2 after a smooth step and the Lumens step takes Ls linear over the step,
+:func:`second_order`: the two-step history, the 0D volumes at t − Δt and I4 at t, lives in
+:class:`~.beat_state.BeatState`). The start is extrapolated
 from the last accepted states (:func:`predictor_weights`); a start that fails is retried once
 from the last state. A failed step is discarded (FE state, Lumens history, 0D state) and
 retried with half the step, ``max_cuts`` times in a row, then the run fails with a structured
