@@ -3,7 +3,10 @@
 Every step solves the bordered 3D–0D Newton (:mod:`solver_service.mechanics.coupling`, scheme C
 of physiology.md §3.4) with the Lumens stress at every Gauss point
 (:mod:`solver_service.mechanics.lumens`, its history committed only on a converged step) and the
-backward-Euler R1 step inside (:class:`~.zero_d.CirculationStep`). The start is extrapolated
+backward-Euler R1 step inside (:class:`~.zero_d.CirculationStep`; with ``beat.time_scheme``
+bdf2 the R1 step is BDF2 after a smooth step and the Lumens step takes Ls linear over the step,
+:func:`second_order`: the two-step history, the 0D volumes at t − Δt and I4 at t, lives in
+:class:`~.beat_state.BeatState`). The start is extrapolated
 from the last accepted states (:func:`predictor_weights`); a start that fails is retried once
 from the last state. A failed step is discarded (FE state, Lumens history, 0D state) and
 retried with half the step, ``max_cuts`` times in a row, then the run fails with a structured
@@ -41,6 +44,11 @@ from .zero_d import ML_TO_MM3, CirculationStep
 
 # strategies whose failed step is tried once more by full Newton before it is cut (time_step)
 FALLBACK_TO_NEWTON = ("secant", "modified-newton")
+
+
+def second_order(model: BeatModel) -> bool:
+    """Whether the beat runs ``beat.time_scheme`` bdf2 (0D BDF2, Lsc with Ls linear over a step)."""
+    return model.beat.get("time_scheme", "euler") == "bdf2"
 
 
 def onsets(model: BeatModel) -> NDArray[np.float64]:
@@ -170,10 +178,14 @@ def time_step(
     dt = choose_dt(model, state)
     t_next = state.t + dt
     state.step += 1
+    bdf2 = second_order(model)
     if lp is not None:
         assert state.lumens is not None  # a Lumens model has its history
-        problem.active_law = active_law(model, state.lumens, state.t, dt)
-    zd = CirculationStep(state.circulation, t_next, dt, model.params, model.chambers)
+        problem.active_law = active_law(model, state.lumens, state.t, dt, state.i4 if bdf2 else None)
+    previous = None
+    if bdf2 and state.volumes_prev is not None and state.dt_last:
+        previous = (state.volumes_prev, state.dt_last)
+    zd = CirculationStep(state.circulation, t_next, dt, model.params, model.chambers, previous)
     x0, P0 = predictor(model, state, dt)
 
     def on_it(it, rn, ge, _P=state.P):
@@ -209,7 +221,10 @@ def time_step(
     if origin is not None and origin["stage"] == "beat" and "t" not in origin:
         # the active law of the factor's tangent: what a resumed run needs to make it again
         h = state.lumens
-        origin.update(t=state.t, dt=dt, lumens=None if h is None else {"lsc": h.lsc.copy(), "c": h.c.copy()})
+        lum = None if h is None else {"lsc": h.lsc.copy(), "c": h.c.copy()}
+        if lum is not None and bdf2 and state.i4 is not None:
+            lum["i4"] = state.i4.copy()
+        origin.update(t=state.t, dt=dt, lumens=lum)
     if not res.converged:
         state.cuts += 1
         if state.cuts > model.beat["max_cuts"]:
@@ -243,13 +258,24 @@ def commit(model: BeatModel, state: BeatState, zd: CirculationStep, res, dt: flo
     zd(res.P)
     assert zd.last is not None  # it has just run
     new_state = zd.last.state
+    bdf2 = second_order(model)
     if lp is not None:
         assert state.lumens is not None  # a Lumens model has its history
         i4 = fibre_stretch_invariant(model.setup.problem, res.x)
         state.lumens, state.sigma_f = lm.active_fibre_stress(
-            i4, state.lumens, np.mod(state.t - model.onset, T), dt, lp, model.contractility
+            i4,
+            state.lumens,
+            np.mod(state.t - model.onset, T),
+            dt,
+            lp,
+            model.contractility,
+            i4_n=state.i4 if bdf2 else None,
         )[:2]
+        state.i4 = i4 if bdf2 else None
     state.valve_changed = bool(np.any(new_state.valves != state.circulation.valves))
+    # BDF2's two-step history; across a valve event (a kink of the 0D trajectory) the next step
+    # is backward Euler
+    state.volumes_prev = state.circulation.volumes if bdf2 and not state.valve_changed else None
     state.cut, state.cuts = None, 0
     # the quadratic needs three states on one side of a valve event (a kink in the
     # trajectory): the last two steps moved no valve
