@@ -94,7 +94,11 @@ DEFAULT_SOLVER = {
     "secant_window": 20,
     "secant_factor_cost": 48,
     "secant_finish": 1e3,
+    "factor_precision": "auto",
 }
+# solver_service/mechanics/linear_solver.py PRECISIONS, and auto (newton_options.resolve_precision:
+# single for the modified strategies in a beat, whose factor is an approximate Jacobian)
+FACTOR_PRECISIONS = ("auto", "double", "single")
 # solver_service/mechanics/newton.py STRATEGIES (auto: Newton-Krylov with the fixed forcing krylov_rtol in
 # static load stepping, full Newton in a beat)
 NEWTON_STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
@@ -257,6 +261,13 @@ def _parse(data: Any) -> SimulationRequest:
                 "solver.strategy", f"must be one of {', '.join(NEWTON_STRATEGIES)}, got {sv['strategy']!r}"
             )
         solver["strategy"] = sv["strategy"]
+    if "factor_precision" in sv:
+        if sv["factor_precision"] not in FACTOR_PRECISIONS:
+            raise DocumentError(
+                "solver.factor_precision",
+                f"must be one of {', '.join(FACTOR_PRECISIONS)}, got {sv['factor_precision']!r}",
+            )
+        solver["factor_precision"] = sv["factor_precision"]
     for key in ("krylov_max", "refactor_after", "secant_window", "secant_factor_cost"):
         if key in sv:
             solver[key] = integer_at_least(sv[key], f"solver.{key}", 1)

@@ -250,7 +250,7 @@ class ModifiedNewton(FullNewton):
         self.s_prev: NDArray[np.float64] | None = None
 
     def directions(self, s, rhs, m0):
-        solver, o = self.solver, self.options
+        solver = self.solver
         self.fresh = True  # the last direction came from the iterate's own tangent
         if self.refactor:
             if s.ev.tangent is None:  # the same state again, now with its tangent
@@ -259,16 +259,22 @@ class ModifiedNewton(FullNewton):
             note_factor(solver, stage="beat", x=s.x, P=s.P)
             self.refactorised(m0)
         self.fresh = self.refactor
+        return self.load_solved(rhs)
+
+    def load_solved(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Y = K⁻¹ rhs (n, k + 1) for rhs = [−R, −B] by the current factor, with the columns
+        of −B taken from the factor's own iteration when ``reuse_load_solves`` (one back-solve
+        column instead of k + 1: Z = K⁻¹B of that iteration is an approximate Jacobian like
+        the old factor itself, and the converged state is the residual's)."""
+        solver = self.solver
         kept = solver.load_solves
         if (
-            o.reuse_load_solves
+            self.options.reuse_load_solves
             and kept is not None
             and kept[0] == solver.factorisations
-            and kept[1].shape == s.ev.B.shape
+            and kept[1].shape == (rhs.shape[0], rhs.shape[1] - 1)
         ):
-            # Z = K⁻¹B of the factor's own iteration: an approximate Jacobian like the old
-            # factor itself (the converged state is the residual's), one column
-            return np.column_stack([solver.back_solve(rhs[:, :1]), kept[1]])
+            return np.column_stack([solver.back_solve(rhs[:, 0]), kept[1]])
         Y = solver.back_solve(rhs)
         solver.load_solves = (solver.factorisations, Y[:, 1:].copy())
         return Y
@@ -353,8 +359,9 @@ class Secant(ModifiedNewton):
     def converged(self, s):
         solver = self.solver
         if self.sec.memory.active(solver) and not solver.stale:
-            # the last pair, so the next step starts with it (one back-solve, no factorisation)
-            Y = solver.back_solve(np.column_stack([-s.ev.residual, -s.ev.B]))
+            # the last pair, so the next step starts with it (one back-solve column with the
+            # factor's Z, as every correction of this factor: the pairs learn one map)
+            Y = self.load_solved(np.column_stack([-s.ev.residual, -s.ev.B]))
             try:
                 f = self.step.eliminate(Y, s)
             except np.linalg.LinAlgError:

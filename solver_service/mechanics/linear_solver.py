@@ -47,6 +47,18 @@ need not refactorise for every system. The API, for callers with their own Newto
 ``solver.solve(K, b)``
     ``factorise(K)`` then ``back_solve(b)``: a fresh direct solve (full Newton).
 
+``solver.precision``
+    ``"double"`` (default) or ``"single"``: the dense and MUMPS backends then factorise a
+    float32 copy of K (LAPACK ``sgetrf``, MUMPS ``s`` arithmetic) and back-solve in float32,
+    the result returned as float64; the others stay double (``factor_precision`` says which
+    the current factor has). Half the factor's bytes: the back-solve reads half the memory
+    and the factorisation does its flops in single. On the four-chamber tangent (n = 10 656,
+    1.7e7 factor entries) a back-solve is ~2.2x and a factorisation ~2x faster, and
+    ‖x_single − x_double‖/‖x_double‖ ≈ 3e-6: for callers whose factor is an approximate
+    Jacobian anyway (modified Newton, the secants, a Krylov preconditioner) whose convergence
+    is tested on the true residual. Not for a caller that takes the back-solve as the exact
+    solution (full Newton to 1e-9).
+
 ``solver.stale``
     A flag for callers sharing one solver across Newton loops: set it to ask the next user
     for a refactorisation (``newton.solve`` sets it after a slow Krylov solve or a failure;
@@ -85,6 +97,8 @@ from numpy.typing import NDArray
 DENSE_LIMIT = 2500  # unknowns up to which dense LU beats SuperLU and PARDISO here
 DENSE_LIMIT_MUMPS = 1500  # between n = 1082 (dense faster when quiet) and 1917 (MUMPS 2x faster)
 BACKENDS = ("auto", "dense", "superlu", "pardiso", "mumps", "umfpack")
+PRECISIONS = ("double", "single")
+SINGLE_BACKENDS = ("dense", "mumps")  # those that factorise in single precision when asked
 
 
 @functools.cache
@@ -161,6 +175,7 @@ class LinearSolver:
 
     backend: str = "auto"
     ordering: str = "COLAMD"
+    precision: str = "double"  # or "single" (dense and MUMPS; module docstring)
     reuse: bool = True  # keep the symbolic analysis while the pattern is unchanged
     factor_s: float = 0.0
     solve_s: float = 0.0
@@ -183,6 +198,8 @@ class LinearSolver:
         # an explicit backend that is not installed is an error (the request validation turns
         # it into DocumentError("solver.linear_solver")); only "auto" chooses among the installed
         check_backend(self.backend)
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"unknown factor precision {self.precision!r}; known: {', '.join(PRECISIONS)}")
         self.used: set[str] = set()
         self._factor: tuple[str, Any, sp.csr_matrix] | None = None  # (backend, its factor object, K)
 
@@ -215,6 +232,16 @@ class LinearSolver:
         return self._factor is not None
 
     @property
+    def factor_precision(self) -> str:
+        """``"single"`` or ``"double"``: the current factor's arithmetic (``""`` without one)."""
+        if self._factor is None:
+            return ""
+        return "single" if self._single(self._factor[0]) else "double"
+
+    def _single(self, backend: str) -> bool:
+        return self.precision == "single" and backend in SINGLE_BACKENDS
+
+    @property
     def factor_size(self) -> int:
         """Order n of the current factor (0 when there is none)."""
         return 0 if self._factor is None else self._factor[2].shape[0]
@@ -234,7 +261,8 @@ class LinearSolver:
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("error", sla.LinAlgWarning)
-                        obj = sla.lu_factor(K.toarray(), check_finite=False)
+                        dense = K.toarray().astype(np.float32 if self._single(backend) else np.float64)
+                        obj = sla.lu_factor(dense, check_finite=False, overwrite_a=True)
                 except (ValueError, np.linalg.LinAlgError, sla.LinAlgWarning) as exc:
                     raise RuntimeError(str(exc)) from None
                 if not np.all(np.isfinite(obj[0])) or np.any(np.diag(obj[0]) == 0.0):
@@ -274,12 +302,13 @@ class LinearSolver:
         if b.shape[0] != K.shape[0]:
             raise ValueError(f"right-hand side has {b.shape[0]} rows, the factor {K.shape[0]}")
         t0 = time.perf_counter()
+        rhs = b.astype(np.float32) if self._single(backend) else b
         if backend == "dense":
-            x = sla.lu_solve(obj, b, check_finite=False)
+            x = sla.lu_solve(obj, rhs, check_finite=False)
         elif backend == "pardiso":
             x = np.asarray(obj.solve(K, b))  # the stored factor of this K: phase 33 only
         elif backend == "mumps":
-            x = np.asarray(obj.solve(b))
+            x = np.asarray(obj.solve(rhs))
         elif backend == "umfpack":
             from kvxopt import matrix, umfpack
 
@@ -399,15 +428,22 @@ class LinearSolver:
     def _mumps_factor(self, K: sp.csr_matrix):
         import mumps
 
-        reuse = self._same_pattern(K) and self._state.get("kind") == "mumps"
+        kind = "mumps-single" if self._single("mumps") else "mumps"
+        reuse = self._same_pattern(K) and self._state.get("kind") == kind
         if not reuse:
-            self._state.update(kind="mumps", ctx=mumps.Context(), pattern=(K.indptr, K.indices))
+            self._state.update(kind=kind, ctx=mumps.Context(), pattern=(K.indptr, K.indices))
             self.analyses += 1
         ctx = self._state["ctx"]
+        A = K.tocoo()
+        if kind == "mumps-single":
+            # the binding picks MUMPS's arithmetic (s/d) by the entries' dtype; the entries are
+            # replaced in place (scipy's coo astype sums duplicates first: 1.5 s on the
+            # four-chamber tangent, twice its factorisation)
+            A.data = A.data.astype(np.float32)
         try:
             # MUMPS still pivots numerically in a reused analysis (delayed pivots), so a
             # changed tangent of the same pattern is factorised as accurately as a fresh one.
-            ctx.factor(K.tocoo(), ordering="auto", reuse_analysis=reuse)
+            ctx.factor(A, ordering="auto", reuse_analysis=reuse)
         except mumps.MUMPSError as exc:
             self._state.clear()
             raise RuntimeError(f"MUMPS: {exc}") from None

@@ -33,6 +33,25 @@ def resolve_options(options: NewtonOptions) -> NewtonOptions:
     return replace(options, strategy=AUTO, krylov_adaptive=False)
 
 
+APPROXIMATE_FACTOR = ("modified-newton", "secant")  # strategies whose factor is an approximate Jacobian
+
+
+def resolve_precision(precision: str, strategy: str) -> str:
+    """The factor precision (:attr:`.linear_solver.LinearSolver.precision`) a beat's linear
+    solver gets for the request's ``solver.factor_precision`` and ``solver.strategy``.
+
+    ``auto`` is ``single`` for the modified strategies (:data:`APPROXIMATE_FACTOR`: their
+    factor belongs to an earlier state, its error, ~1e-2 of the tangent, is what the secant
+    memory or the contraction test already handles, and every iterate is tested on the true
+    residual; a single-precision factor adds a relative error ~3e-6 to each back-solve on the
+    four-chamber tangent) and ``double`` for full Newton and Newton-Krylov, which take a
+    back-solve as the exact Newton step. ``double`` / ``single`` are kept as given.
+    """
+    if precision == "auto":
+        return "single" if strategy in APPROXIMATE_FACTOR else "double"
+    return precision
+
+
 @dataclass(frozen=True)
 class NewtonOptions:
     """Tolerances: converged when ‖R‖ ≤ max(atol, rtol ‖R₀‖) (kPa·mm² residual units).

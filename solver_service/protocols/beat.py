@@ -45,6 +45,7 @@ from shared.documents.solution_document import SolutionDocument, check_resume
 from shared.physiology.defaults import ACTIVE
 
 from ..mechanics.linear_solver import LinearSolver
+from ..mechanics.newton_options import resolve_precision
 from .beat_end import end_of_beat, finish
 from .beat_model import BeatModel, build_beat, circulation_parameters, coupling_options
 from .beat_state import BeatState, resumed_state
@@ -84,7 +85,10 @@ def run_beat(
     resume = _resume_block(resume_from)
     t_wall = time.perf_counter()
     model = build_beat(request)
-    solver = LinearSolver(request.solver["linear_solver"])
+    sv = request.solver
+    solver = LinearSolver(
+        sv["linear_solver"], precision=resolve_precision(sv.get("factor_precision", "auto"), sv["strategy"])
+    )
     options = coupling_options(request.solver)
     model.setup.problem.active_eta = model.eta
     active = model.beat["active"]
