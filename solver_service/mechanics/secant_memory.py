@@ -9,6 +9,9 @@ from numpy.typing import NDArray
 
 from .linear_solver import LinearSolver
 
+# smallest kept singular value of ΔF relative to the largest (SecantMemory._operator)
+RCOND = 1e-6
+
 
 class SecantMemory:
     """Multisecant (Anderson type II) correction of a fixed factor's inverse, kept across solves.
@@ -80,28 +83,35 @@ class SecantMemory:
         self.last = (x.copy(), f.copy())
 
     def _operator(self):
-        """(U, W, A): γ = W (Uᵀ f) is the truncated least-squares solution, A = ΔX + ΔF.
+        """(D, W, A): γ = W (D f) is the truncated least-squares solution, A = ΔX + ΔF (n, m),
+        D = ΔFᵀ (m, n).
 
-        Made once per change of the memory (a thin SVD of the (n, m) ΔF, ~n m² flops), so
-        each application costs ~4 n m flops: a Krylov solve preconditioned by the corrected
-        inverse applies it once per iteration with the memory unchanged.
+        Made once per change of the memory from the Gram matrix ΔFᵀΔF (m, m; one BLAS-3
+        product, ~n m² flops, and an m × m eigendecomposition): W = V Λ⁻¹ Vᵀ over the kept
+        eigenpairs, the normal equations' solution. A thin SVD of the (n, m) ΔF forms U as
+        well (3.4 ms per change on the four-chamber heart, 2.4 s of its beat; the Gram form
+        0.3 ms). The normal equations square the condition number: a kept singular value at
+        σ/σ₀ = 1e-5 (the smallest in a biventricular beat; the columns are unit vectors, so
+        only nearly parallel pairs make small ones) loses 1e-6 of γ's accuracy, which the
+        secant's approximate inverse does not notice (its pairs are first-order themselves).
+        Eigenvalues below ``RCOND²``·λ_max (σ/σ₀ < 1e-6: the Gram matrix resolves eigenvalues to
+        ~m eps λ_max, 1e-15, a thousandth of that) are truncated, not amplified. Each application
+        costs ~4 n m flops.
         """
         if self._op is None:
-            dF = np.array(self.dF).T  # (n, m), unit columns
-            U, sv, Vt = np.linalg.svd(dF, full_matrices=False)
-            # rcond 1e-10: nearly parallel pairs (two load steps teaching the same mode)
-            # are truncated, not amplified
-            keep = sv > 1e-10 * sv[0]
-            W = Vt[keep].T / sv[keep]
-            self._op = (U[:, keep], W, np.array(self.dX).T + dF)
+            D = np.array(self.dF)  # (m, n), unit rows
+            lam, V = np.linalg.eigh(D @ D.T)
+            keep = lam > RCOND**2 * lam[-1]
+            W = (V[:, keep] / lam[keep]) @ V[:, keep].T
+            self._op = (D, W, np.array(self.dX).T + D.T)
         return self._op
 
     def correct(self, f: NDArray[np.float64]) -> NDArray[np.float64]:
         """The corrected step dx = f − (ΔX + ΔF) γ (f itself with an empty memory)."""
         if not self.dX or self.dF[0].shape != f.shape:
             return f
-        U, W, A = self._operator()
-        return f - A @ (W @ (U.T @ f))
+        D, W, A = self._operator()
+        return f - A @ (W @ (D @ f))
 
     def apply_inverse(self, r: NDArray[np.float64], back_solve) -> NDArray[np.float64]:
         """H r (≈ K⁻¹ r): what a Newton step −H R uses; for tests of the secant equations."""

@@ -206,3 +206,32 @@ def test_renewal_refactorises_when_the_tangent_drifts(monkeypatch):
     assert reasons[0] == "no factor of this size"
     assert any("renewal" in why for why in reasons)
     assert 2 <= s.factorisations <= 4  # measured: 2 (the first, and one renewal after 6 solves)
+
+
+def test_the_memorys_correction_is_the_least_squares_one_and_truncates_parallel_pairs():
+    """SecantMemory.correct by the Gram matrix of ΔF: dx = f − (ΔX + ΔF) γ with γ the
+    least-squares solution of ΔF γ ≈ f (numpy's lstsq by SVD: equal to 1e-10 relative for
+    singular values down to 1e-3 of the largest, where the normal equations lose
+    κ² eps ≈ 1e-10); a pair parallel to another to 1e-9 (a singular value ~1e-9 of the
+    largest, below RCOND 1e-6) is truncated: the correction stays the size of the well-posed one."""
+    rng = np.random.default_rng(5)
+    n, m = 400, 8
+    mem = newton.SecantMemory(window=m)
+    mem.reset(0)
+    for _ in range(m + 1):
+        mem.add(rng.standard_normal(n), rng.standard_normal(n))
+    dF, dX = np.array(mem.dF).T, np.array(mem.dX).T
+    sv = np.linalg.svd(dF, compute_uv=False)
+    assert sv[-1] / sv[0] > 1e-3
+    f = rng.standard_normal(n)
+    gamma = np.linalg.lstsq(dF, f, rcond=None)[0]
+    want = f - (dX + dF) @ gamma
+    assert np.linalg.norm(mem.correct(f) - want) <= 1e-10 * np.linalg.norm(want)
+    # a duplicate pair, off by 1e-9: without truncation γ would carry a 1e9-amplified component
+    mem.dF.append(mem.dF[-1] + 1e-9 * rng.standard_normal(n))
+    mem.dX.append(mem.dX[-1] + rng.standard_normal(n))
+    mem._op = None
+    sv = np.linalg.svd(np.array(mem.dF).T, compute_uv=False)
+    assert sv[-1] / sv[0] < 1e-8
+    got = mem.correct(f)
+    assert np.all(np.isfinite(got)) and np.linalg.norm(got) <= 10.0 * np.linalg.norm(want)
