@@ -94,10 +94,10 @@ DEFAULT_SOLVER = {
     "secant_window": 20,
     "secant_factor_cost": 48,
     "secant_finish": 1e3,
-    "factor_precision": "auto",
 }
-# solver_service/mechanics/linear_solver.py PRECISIONS, and auto (newton_options.resolve_precision:
-# single for the modified strategies in a beat, whose factor is an approximate Jacobian)
+# solver.factor_precision, optional and kept only when given (older requests keep their digest):
+# solver_service/mechanics/linear_solver.py PRECISIONS, and auto, the default
+# (newton_options.resolve_precision: single for the modified strategies in a beat)
 FACTOR_PRECISIONS = ("auto", "double", "single")
 # solver_service/mechanics/newton.py STRATEGIES (auto: Newton-Krylov with the fixed forcing krylov_rtol in
 # static load stepping, full Newton in a beat)
@@ -239,7 +239,7 @@ def _parse(data: Any) -> SimulationRequest:
     quad = {"order": integer_at_least(quad.get("order", 4), "quadrature.order", 2)}
     solver: dict[str, Any] = dict(DEFAULT_SOLVER)
     sv = require_mapping(d.get("solver", {}), "solver")
-    unknown_keys(sv, set(DEFAULT_SOLVER), "solver")
+    unknown_keys(sv, {*DEFAULT_SOLVER, "factor_precision"}, "solver")
     if "max_iterations" in sv:
         solver["max_iterations"] = integer_at_least(sv["max_iterations"], "solver.max_iterations", 1)
     if "rtol" in sv:

@@ -75,7 +75,11 @@ def test_auto_is_single_for_the_modified_strategies_and_the_request_checks_the_n
     assert resolve_precision("double", "secant") == "double"
     assert resolve_precision("single", "newton") == "single"
     doc = beat_request((4, 2, 1), beats=1, strategy="secant")
-    assert SimulationRequest.from_dict(doc).solver["factor_precision"] == "auto"
+    plain = SimulationRequest.from_dict(doc)
+    assert "factor_precision" not in plain.solver  # older requests keep their digest
+    doc["solver"]["factor_precision"] = "single"
+    chosen = SimulationRequest.from_dict(doc)
+    assert chosen.solver["factor_precision"] == "single" and chosen.digest() != plain.digest()
     doc["solver"]["factor_precision"] = "float16"
     with pytest.raises(DocumentError) as err:
         SimulationRequest.from_dict(doc)
