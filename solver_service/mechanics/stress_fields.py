@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..fem.dofmap import U_DOFS
-from ..fem.kinematics import deformation_gradient
+from ..fem.kernels import deformation
 from .active_stress import transverse_tensor
 
 
@@ -37,9 +37,9 @@ def fibre_cauchy_stress(
     sp_, dm = problem.space, problem.dofmap
     E, q = sp_.dV.shape
     loc = dm.gather(x)
-    F = deformation_gradient(sp_.G, loc[:, :U_DOFS].reshape(E, 64, 3))  # (E, q, 3, 3)
-    C = np.einsum("eqkI,eqkJ->eqIJ", F, F)
-    J = np.linalg.det(F)
+    # the compiled kinematics (numpy's einsum F, C and det took 60 % of a call, 3 s of a
+    # four-chamber beat's 81 stored states); equal to them to round-off
+    _, J, C = deformation(sp_.G, loc[:, :U_DOFS].reshape(E, 64, 3))  # (E, q), (E, q, 3, 3)
     S = np.zeros((E, q, 3, 3))
     for region in problem.regions:
         els = region.elements
