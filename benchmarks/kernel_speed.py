@@ -30,6 +30,11 @@ vectors (relative to the largest entry), and of each thread count against one th
 each optional backend's import time in a fresh interpreter. ``--beats lv,biv``: also one
 whole beat per case, the same request in both trees, with the metrics' differences.
 
+``--sites lv,biv,4ch``: instead, this tree only, one whole beat per case (``--sites-t-end S``: to
+simulated time S) with every ``LinearSolver.back_solve`` and ``factorise`` counted by its caller
+(the three innermost frames outside the linear solver): calls, right-hand-side columns, seconds.
+This is where a beat's back-solve columns come from (docs/performance.md, fourth pass).
+
 The machine is shared: read ratios from the same run, and the load printed beside them.
 """
 
@@ -285,6 +290,70 @@ def import_costs(backends: list[str]) -> dict:
     return out
 
 
+def call_sites(case: str, t_end: float | None) -> dict:
+    """One beat of ``case`` in this process with the linear solver's calls counted by caller:
+    ``{"back_solve": {site: [calls, columns, s]}, "factorise": {site: [calls, s]}, ...}``."""
+    import collections
+    import traceback
+
+    from shared.documents.simulation_request import SimulationRequest
+    from solver_service.mechanics import linear_solver as ls
+    from solver_service.simulate import run_simulation
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from beat_speed import build_request
+
+    solves: dict = collections.defaultdict(lambda: [0, 0, 0.0])
+    factors: dict = collections.defaultdict(lambda: [0, 0.0])
+    orig_solve, orig_factor = ls.LinearSolver.back_solve, ls.LinearSolver.factorise
+
+    def site() -> str:
+        frames = [f for f in traceback.extract_stack()[:-2] if "linear_solver" not in f.filename]
+        return " < ".join(f"{Path(f.filename).name}:{f.name}" for f in reversed(frames[-3:]))
+
+    def back_solve(self, b):
+        t = time.perf_counter()
+        x = orig_solve(self, b)
+        rec = solves[site()]
+        rec[0] += 1
+        rec[1] += 1 if np.ndim(b) == 1 else np.shape(b)[1]
+        rec[2] += time.perf_counter() - t
+        return x
+
+    def factorise(self, K):
+        t = time.perf_counter()
+        orig_factor(self, K)
+        rec = factors[site()]
+        rec[0] += 1
+        rec[1] += time.perf_counter() - t
+
+    last = {"t": 0.0}
+
+    def progress(p):
+        if p.get("accepted"):
+            last["t"] = p["t"]
+
+    req = SimulationRequest.from_dict(build_request(case))
+    ls.LinearSolver.back_solve, ls.LinearSolver.factorise = back_solve, factorise  # type: ignore[method-assign]
+    try:
+        w0, c0 = time.perf_counter(), time.process_time()
+        sol = run_simulation(
+            req, progress=progress, should_stop=lambda: t_end is not None and last["t"] >= t_end - 1e-9
+        )
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    finally:
+        ls.LinearSolver.back_solve, ls.LinearSolver.factorise = orig_solve, orig_factor  # type: ignore[method-assign]
+    return {
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "newton": int(sum(sol.series["newton_iterations"])),
+        "steps": len(sol.series["t"]) - 1,
+        "back_solve": dict(solves),
+        "factorise": dict(factors),
+        "load": os.getloadavg()[0],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--child", nargs="*", help=argparse.SUPPRESS)
@@ -300,8 +369,30 @@ def main() -> None:
     ap.add_argument(
         "--beats", default="", help="also whole beats, the same request in both trees (lv, biv, 4ch)"
     )
+    ap.add_argument(
+        "--sites", default="", help="instead: back-solve/factorise calls by caller over one beat per case"
+    )
+    ap.add_argument(
+        "--sites-t-end", type=float, default=None, help="--sites: stop at this simulated time (s)"
+    )
     ap.add_argument("--json", help="write everything here")
     a = ap.parse_args()
+    if a.sites:
+        sys.path.insert(0, str(ROOT))
+        out = {}
+        for case in [c.strip() for c in a.sites.split(",") if c.strip()]:
+            r = out[case] = call_sites(case, a.sites_t_end)
+            print(
+                f"{case}: wall {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s, {r['steps']} steps, "
+                f"{r['newton']} iterations (load {r['load']:.1f})"
+            )
+            for k, (n, cols, t) in sorted(r["back_solve"].items(), key=lambda kv: -kv[1][1]):
+                print(f"  back-solve calls {n:5d} columns {cols:5d} {t:7.2f} s  {k}")
+            for k, (n, t) in sorted(r["factorise"].items(), key=lambda kv: -kv[1][1]):
+                print(f"  factorise  calls {n:5d}               {t:7.2f} s  {k}")
+        if a.json:
+            Path(a.json).write_text(json.dumps(out, indent=1))
+        return
     threads = [int(t) for t in a.threads.split(",")]
     backends = [b.strip() for b in a.backends.split(",") if b.strip()]
     if a.child:
