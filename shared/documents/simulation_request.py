@@ -95,6 +95,10 @@ DEFAULT_SOLVER = {
     "secant_factor_cost": 48,
     "secant_finish": 1e3,
 }
+# solver.factor_precision, optional and kept only when given (older requests keep their digest):
+# solver_service/mechanics/linear_solver.py PRECISIONS, and auto, the default
+# (newton_options.resolve_precision: single for the modified strategies in a beat)
+FACTOR_PRECISIONS = ("auto", "double", "single")
 # solver_service/mechanics/newton.py STRATEGIES (auto: Newton-Krylov with the fixed forcing krylov_rtol in
 # static load stepping, full Newton in a beat)
 NEWTON_STRATEGIES = ("auto", "newton", "newton-krylov", "modified-newton", "secant")
@@ -235,7 +239,7 @@ def _parse(data: Any) -> SimulationRequest:
     quad = {"order": integer_at_least(quad.get("order", 4), "quadrature.order", 2)}
     solver: dict[str, Any] = dict(DEFAULT_SOLVER)
     sv = require_mapping(d.get("solver", {}), "solver")
-    unknown_keys(sv, set(DEFAULT_SOLVER), "solver")
+    unknown_keys(sv, {*DEFAULT_SOLVER, "factor_precision"}, "solver")
     if "max_iterations" in sv:
         solver["max_iterations"] = integer_at_least(sv["max_iterations"], "solver.max_iterations", 1)
     if "rtol" in sv:
@@ -257,6 +261,13 @@ def _parse(data: Any) -> SimulationRequest:
                 "solver.strategy", f"must be one of {', '.join(NEWTON_STRATEGIES)}, got {sv['strategy']!r}"
             )
         solver["strategy"] = sv["strategy"]
+    if "factor_precision" in sv:
+        if sv["factor_precision"] not in FACTOR_PRECISIONS:
+            raise DocumentError(
+                "solver.factor_precision",
+                f"must be one of {', '.join(FACTOR_PRECISIONS)}, got {sv['factor_precision']!r}",
+            )
+        solver["factor_precision"] = sv["factor_precision"]
     for key in ("krylov_max", "refactor_after", "secant_window", "secant_factor_cost"):
         if key in sv:
             solver[key] = integer_at_least(sv[key], f"solver.{key}", 1)
