@@ -35,9 +35,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--beats must be >= 1, got {args.beats}")
     if not 1e-4 <= args.dt <= 0.01:
         raise UserError(f"--dt must lie in [0.0001, 0.01] s, got {args.dt}")
-    if args.reference is not None and args.unload != "none":
+    if args.reference is not None and args.unload not in (None, "none"):
         raise UserError("--reference is run as given: drop --unload (unload first: hermite-heart unload)")
-    if args.unload != "none" and args.geometry == "unloaded":
+    if args.unload not in (None, "none") and args.geometry == "unloaded":
         raise UserError(
             "--geometry unloaded is already the zero-pressure state: drop --unload or use --geometry ed"
         )
@@ -64,16 +64,11 @@ def run(args: argparse.Namespace) -> int:
             raise UserError('--envelope-grid must be a JSON object, e.g. {"lv_scale": [1, 0.5]}')
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
-    if args.anatomy == "human" and args.mesh != "biventricular":
-        raise UserError(
-            f"--anatomy human: the reproduction does not run on a human {args.mesh} heart yet (the "
-            "human four-chamber template is preliminary, docs/anatomy.md); use --mesh biventricular "
-            "--anatomy human, or --anatomy idealised"
-        )
     if args.anatomy == "human" and (args.resolution != "coarse" or args.convergence):
+        elements = {"biventricular": 152, "four-chamber": 232}.get(args.mesh, "?")
         raise UserError(
-            "--anatomy human: the human biventricular template has one resolution (152 elements, the "
-            "fit's): drop --resolution and --convergence"
+            f"--anatomy human: the human {args.mesh} template has one resolution ({elements} "
+            "elements, the fit's): drop --resolution and --convergence"
         )
     circulation = None
     if args.circulation is not None:
@@ -112,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         unloading_check=not args.no_unloading_check,
         time_limit_min=args.time_limit,
         convergence_time_limit_min=args.convergence_time_limit,
-        unload=None if args.unload == "none" else args.unload,
+        unload=args.unload,  # None: the mesh's default (jafari2019.unload_of)
         workers=args.workers,
         dt_s=args.dt,
         prerun_beats=args.prerun_beats,
@@ -234,9 +229,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--anatomy",
         choices=["idealised", "human"],
         default="idealised",
-        help="idealised (default: the parametric template) or human (the biventricular template "
-        "fitted to scaffoldmaker's Human 1 ventricles, docs/anatomy.md; --mesh biventricular only, "
-        "152 elements; --geometry unloaded scales it to a 49.8 mL LV cavity, ed keeps its 145.5 mL)",
+        help="idealised (default: the parametric template) or human (the templates fitted to "
+        "scaffoldmaker's Human 1 heart, docs/anatomy.md: biventricular 152 elements, four-chamber 232; "
+        "--geometry unloaded scales one to a 49.8 mL LV cavity, ed keeps its stored ED size; the "
+        "four-chamber one is unloaded by the fixed point by default, docs/human-four-chamber.md)",
     )
     p.add_argument(
         "--resolution",
@@ -278,8 +274,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument(
         "--unload",
         choices=["none", "klotz", "fixed-point"],
-        default="none",
-        help="unload the template to a zero-pressure reference first (physiology.md 4)",
+        default=None,
+        help="unload the template to a zero-pressure reference first (physiology.md 4); default none, "
+        "but fixed-point on the human four-chamber heart unless --geometry or --reference is given "
+        "(its stored size is an end-diastolic shape, docs/human-four-chamber.md)",
     )
     p.add_argument(
         "--infarct-set",

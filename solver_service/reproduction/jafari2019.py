@@ -61,49 +61,50 @@ GEOMETRIES = template_resolution.GEOMETRIES["biventricular"]
 FOUR_CHAMBER_GEOMETRIES = template_resolution.GEOMETRIES["four-chamber"]
 
 
-# The human biventricular template (shared.templates.anatomical, docs/anatomy.md): one stored
-# resolution (152 elements, the fit's) at the fitted end-diastolic size (LV 145.5 / RV 113.0 mL).
-# "unloaded" scales it uniformly about the base plane until its LV cavity holds the idealised
-# unloaded template's 49.8 mL (the shape kept, so the two differ in shape alone; RV 38.7 mL,
-# wall 84 mL: an ED shape scaled down keeps the ED wall-to-cavity ratio, thinner than a true
-# zero-pressure state's); "ed" is the stored size.
+# The human templates (shared.templates.anatomical, docs/anatomy.md): one stored resolution each
+# (biventricular 152 elements, four-chamber 232), fitted at end-diastolic size (LV 145.5 and
+# 136.7 mL). "unloaded" scales one uniformly about the base plane until its LV cavity holds the
+# idealised unloaded template's 49.8 mL (the shape kept, so the two differ in shape alone; an ED
+# shape scaled down keeps the ED wall-to-cavity ratio, thinner than a true zero-pressure
+# state's); "ed" is the stored size. The human four-chamber heart's default is the stored size
+# as the end-diastolic shape, unloaded by the fixed point (:func:`unload_of`,
+# docs/human-four-chamber.md), so that its wall is the fitted one.
 ANATOMIES = ("idealised", "human")
 HUMAN_UNLOADED_LV_ML = 49.8
 HUMAN_RESOLUTIONS = ("coarse",)
+HUMAN_ELEMENTS = {"biventricular": 152, "four-chamber": 232}
+# the unloading a run on the human four-chamber heart takes when neither --geometry nor --unload
+# nor --reference is given (unloading.unload.unload_for_reproduction)
+HUMAN_FOUR_CHAMBER_UNLOAD = "fixed-point"
 
 
 def check_anatomy(name: str, anatomy: str, resolution: str = "coarse") -> None:
     """DocumentError unless ``anatomy`` exists for the mesh ``name`` at ``resolution``."""
     if anatomy not in ANATOMIES:
         raise DocumentError("anatomy", f"must be one of {list(ANATOMIES)}, got {anatomy!r}")
-    if anatomy == "human" and name != "biventricular":
-        raise DocumentError(
-            "anatomy",
-            f"the reproduction does not run on a human {name} heart yet (the human four-chamber "
-            "template is preliminary: its fit misses by 1.5-5.3 mm RMS, docs/anatomy.md); "
-            "use --mesh biventricular with --anatomy human, or --anatomy idealised",
-        )
+    if name not in LEVEL_OF:
+        raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
     if anatomy == "human" and resolution not in HUMAN_RESOLUTIONS:
         raise DocumentError(
             "resolution",
-            f"the human biventricular template has one resolution, {HUMAN_RESOLUTIONS[0]!r} (152 "
-            f"elements, the fit's), got {resolution!r}",
+            f"the human {name} template has one resolution, {HUMAN_RESOLUTIONS[0]!r} "
+            f"({HUMAN_ELEMENTS[name]} elements, the fit's), got {resolution!r}",
         )
 
 
-def human_heart(geometry: str = "unloaded") -> MeshDocument:
-    """The human biventricular template at ``geometry`` ("unloaded" or "ed"; see :data:`ANATOMIES`)."""
+def human_heart(geometry: str = "unloaded", name: str = "biventricular") -> MeshDocument:
+    """The human ``name`` template at ``geometry`` ("unloaded" or "ed"; see :data:`ANATOMIES`)."""
     from shared.templates.anatomical import anatomical
 
     from ..unloading.unload import cavity_volumes_ml
 
     if geometry not in ("unloaded", "ed"):
         raise DocumentError("geometry", f"must be one of ['ed', 'unloaded'], got {geometry!r}")
-    mesh = anatomical("biventricular", "human")
+    mesh = anatomical(name, "human")
     if geometry == "ed":
         return mesh
     scale = (HUMAN_UNLOADED_LV_ML / cavity_volumes_ml(mesh)["lv"]) ** (1.0 / 3.0)
-    return anatomical("biventricular", "human", scale=scale)
+    return anatomical(name, "human", scale=scale)
 
 
 def template_options(name: str, resolution: str = "coarse", geometry: str = "ed") -> dict[str, Any]:
@@ -121,12 +122,14 @@ class Options:
 
     out: Path
     mesh: str = "four-chamber"  # the paper's heart; "biventricular": the ventricles alone
-    anatomy: str = "idealised"  # "human": the fitted human template (biventricular only, ANATOMIES)
+    anatomy: str = "idealised"  # "human": the fitted human template (ANATOMIES)
     beats: int = 7
     quick: bool = False
     resolution: str = "coarse"
     geometry: str | None = None  # "unloaded" | "ed" (None: "ed" when unloading, else "unloaded")
-    unload: str | None = None  # None | "klotz" | "fixed-point"
+    # None | "none" | "klotz" | "fixed-point" (None: the human four-chamber heart's
+    # HUMAN_FOUR_CHAMBER_UNLOAD unless geometry or reference is given, else none; unload_of)
+    unload: str | None = None
     workers: int = 2
     dt_s: float = DT_S  # protocol.DT_S (its dt_max 2x, relaxed after 0.35 s)
     prerun_beats: int = 10
@@ -166,21 +169,37 @@ def heart_mesh(
     ``resolution`` and ``geometry`` pick the template options (:func:`template_options`:
     :data:`RESOLUTIONS` / :data:`GEOMETRIES` for the biventricular mesh,
     :data:`FOUR_CHAMBER_RESOLUTIONS` / :data:`FOUR_CHAMBER_GEOMETRIES` for the four-chamber one);
-    ``anatomy`` "human" takes the fitted human biventricular template (:func:`human_heart`).
+    ``anatomy`` "human" takes the fitted human template (:func:`human_heart`).
     """
     from shared.templates import TEMPLATES
 
     check_anatomy(name, anatomy, resolution)
     if anatomy == "human":
-        return with_fibres(human_heart(geometry))
+        return with_fibres(human_heart(geometry, name))
     return with_fibres(TEMPLATES[name](**template_options(name, resolution, geometry)))
+
+
+def unload_of(opts: Options) -> str | None:
+    """The unloading a run does (None: none): ``opts.unload`` ("none": none); else, on the human
+    four-chamber heart with no ``geometry`` and no ``reference`` given,
+    :data:`HUMAN_FOUR_CHAMBER_UNLOAD` (its stored size is an end-diastolic shape); else none."""
+    if opts.unload is not None:
+        return None if opts.unload == "none" else opts.unload
+    if (
+        opts.anatomy == "human"
+        and opts.mesh == "four-chamber"
+        and opts.geometry is None
+        and opts.reference is None
+    ):
+        return HUMAN_FOUR_CHAMBER_UNLOAD
+    return None
 
 
 def geometry_of(opts: Options) -> str:
     """The template geometry a run uses: ``opts.geometry``, else "ed" when unloading, else "unloaded"."""
     if opts.geometry is not None:
         return opts.geometry
-    return "ed" if opts.unload else "unloaded"
+    return "ed" if unload_of(opts) else "unloaded"
 
 
 def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument, dict, dict]:
@@ -197,11 +216,13 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
         unload_info["reference"] = str(opts.reference)
     else:
         mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts), opts.anatomy)
-    if opts.unload and opts.reference is None:
+    unload = unload_of(opts)
+    if unload and opts.reference is None:
         from ..unloading.unload import unload_for_reproduction
 
-        mesh, unload_info = unload_for_reproduction(mesh, opts.unload, log=log)
-        document_files.save(mesh.to_dict(), Path(opts.out) / f"unloaded_{opts.unload}_{resolution}.npz")
+        mesh, unload_info = unload_for_reproduction(mesh, unload, log=log)
+        Path(opts.out).mkdir(parents=True, exist_ok=True)
+        document_files.save(mesh.to_dict(), Path(opts.out) / f"unloaded_{unload}_{resolution}.npz")
     elif opts.reference is None and geometry_of(opts) == "unloaded":
         from ..unloading.unload import cavity_volumes_ml
 
@@ -256,7 +277,7 @@ def reproduce(opts: Options) -> dict:
         f"elements; infarct {len(region['elements'])} elements = {100 * region['fraction']:.1f} % of "
         "the LV wall volume"
     )
-    checking = opts.unloading_check and opts.reference is None and not opts.unload
+    checking = opts.unloading_check and opts.reference is None and not unload_of(opts)
     results, sols, check = run_cases(
         mesh,
         opts,
@@ -343,6 +364,7 @@ def reproduce(opts: Options) -> dict:
             "anatomy": opts.anatomy,
             "resolution": opts.resolution,
             "geometry": geometry_of(opts),
+            "unload": unload_of(opts),
             "elements": mesh.n_elements,
             "digest": mesh.digest(),
         },
@@ -464,12 +486,12 @@ def _reference_words(opts: Options, info: dict) -> str:
     if opts.reference is not None:
         how = info.get("method")
         return f"{opts.reference} ({'unloaded by ' + how if how else 'as given'})"
-    if opts.unload:
-        return f"the ED-sized template unloaded by {opts.unload}"
+    if unload_of(opts):
+        return f"the ED-sized template unloaded by {unload_of(opts)}"
     if geometry_of(opts) == "unloaded":
         vols = ", ".join(f"{k.split('_')[0].upper()} {v:.1f}" for k, v in info.get("volumes_ml", {}).items())
         return f"the template sized as the zero-pressure state ({vols} mL), inflated by the beat"
     return "the ED-sized template geometry (not unloaded)"
 
 
-__all__ = ["Options", "heart_mesh", "prepare", "reproduce"]
+__all__ = ["Options", "heart_mesh", "prepare", "reproduce", "unload_of"]

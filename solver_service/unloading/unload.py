@@ -400,21 +400,42 @@ def _warm_inflation(model: PassiveModel, edp_mmhg: dict[str, float], steps: int,
 # Assumed end-diastolic pressures of the imaged (template) geometry, physiology.md §4.2 step 1:
 # LV 8-10 mmHg, RV 4-6 mmHg; we take the middle.
 DEFAULT_EDP_MMHG = {"lv": 9.0, "rv": 5.0}
+# At end diastole the mitral and tricuspid valves are open (no transvalvular gradient to speak of),
+# so an FE atrium's end-diastolic pressure is its ventricle's: the fixed point unloads the atria at
+# the pressure of the ventricle on their side. Klotz's law is a ventricle's, so Klotz deflates the
+# ventricles alone.
+ATRIUM_OF_VENTRICLE = {"la": "lv", "ra": "rv"}
+
+
+def reproduction_edp_mmhg(mesh: MeshDocument, method: str) -> dict[str, float]:
+    """The assumed end-diastolic pressure (mmHg) of each chamber of ``mesh`` the ``method`` unloads.
+
+    The ventricles :data:`DEFAULT_EDP_MMHG`; with ``method`` "fixed-point", FE atria (cavities
+    ``la``/``ra`` beside their ventricle) too, at their ventricle's (:data:`ATRIUM_OF_VENTRICLE`).
+    """
+    edp: dict[str, float] = {c: DEFAULT_EDP_MMHG[c] for c in ("lv", "rv") if c in mesh.cavities}
+    if method == "fixed-point":
+        for atrium, ventricle in ATRIUM_OF_VENTRICLE.items():
+            if atrium in mesh.cavities and ventricle in edp:
+                edp[atrium] = edp[ventricle]
+    return edp
 
 
 def unload_for_reproduction(
     mesh: MeshDocument, method: str, log: Callable[[str], None] | None = None
 ) -> tuple[MeshDocument, dict]:
-    """Unload a template heart taken as the ED geometry (EDV = its cavities, EDP :data:`DEFAULT_EDP_MMHG`)."""
-    chambers = [c for c in ("lv", "rv") if c in mesh.cavities]
-    edp: dict[str, float] = {c: DEFAULT_EDP_MMHG[c] for c in chambers}
+    """Unload a template heart taken as the ED geometry (EDV = its cavities, EDP
+    :func:`reproduction_edp_mmhg`: the ventricles :data:`DEFAULT_EDP_MMHG`, FE atria their
+    ventricle's under the fixed point)."""
+    if method not in ("klotz", "fixed-point"):
+        raise DocumentError("unload", f"must be 'klotz' or 'fixed-point', got {method!r}")
+    edp = reproduction_edp_mmhg(mesh, method)
+    chambers = list(edp)
     vols = cavity_volumes_ml(mesh)
     if method == "klotz":
         ref, note = klotz_unload(mesh, {c: vols[c] for c in chambers}, edp, log=log)
-    elif method == "fixed-point":
-        ref, note = fixed_point_unload(mesh, edp, log=log)
     else:
-        raise DocumentError("unload", f"must be 'klotz' or 'fixed-point', got {method!r}")
+        ref, note = fixed_point_unload(mesh, edp, log=log)
     after = cavity_volumes_ml(ref)
     note = {**note, "volumes_ml": {f"{c}_unloaded_ml": after[c] for c in chambers}}
     return ref, note

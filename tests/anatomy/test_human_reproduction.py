@@ -25,9 +25,10 @@ from solver_service.unloading.unload import cavity_volumes_ml, wall_volume_mm3
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        # the default mesh is the four-chamber heart, whose human template is preliminary
-        (["--anatomy", "human"], "does not run on a human four-chamber heart yet"),
-        (["--anatomy", "human", "--mesh", "four-chamber"], "does not run on a human four-chamber heart yet"),
+        # the human four-chamber heart runs (tests/reproduction/test_human_anatomy_four_chamber.py);
+        # each human template has one resolution
+        (["--anatomy", "human", "--resolution", "refined"], "four-chamber template has one resolution"),
+        (["--anatomy", "human", "--convergence"], "232 elements"),
         (["--anatomy", "human", "--mesh", "biventricular", "--resolution", "refined"], "one resolution"),
         (["--anatomy", "human", "--mesh", "biventricular", "--convergence"], "one resolution"),
     ],
@@ -41,8 +42,10 @@ def test_human_anatomy_refusals(tmp_path, capsys, args, message):
 
 
 def test_library_refuses_before_any_solve(tmp_path):
-    opts = jafari2019.Options(out=tmp_path / "o", mesh="four-chamber", anatomy="human", quick=True)
-    with pytest.raises(DocumentError, match="does not run on a human four-chamber heart yet"):
+    opts = jafari2019.Options(
+        out=tmp_path / "o", mesh="biventricular", anatomy="human", quick=True, resolution="draft"
+    )
+    with pytest.raises(DocumentError, match="biventricular template has one resolution"):
         jafari2019.reproduce(opts)
     with pytest.raises(DocumentError, match="anatomy"):
         jafari2019.heart_mesh("biventricular", "coarse", "unloaded", "martian")

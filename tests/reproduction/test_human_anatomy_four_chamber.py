@@ -1,0 +1,126 @@
+"""``reproduce jafari2019 --anatomy human`` on the four-chamber heart: what it runs on, no solve.
+
+The run itself (the fixed-point unloading, then one beat of both cases, minutes) is
+``tests/reproduction/test_human_anatomy_quick.py`` (benchmark). Here, cheaply: the default run
+unloads the stored end-diastolic shape by the fixed point at the assumed EDPs, the other choices
+(``--geometry``, ``--unload none``, a reference) keep their meaning, and the quick run's request on
+the human four-chamber mesh builds and validates, with its four FE chambers, the valve plane held,
+a 10-20 % infarct inside the LV wall and every material point the metrics need.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shared.documents.errors import DocumentError
+from shared.documents.simulation_request import SimulationRequest
+from shared.documents.valve_plane import valve_plane_face_set
+from shared.templates.anatomical import anatomical
+from solver_service.reproduction import jafari2019
+from solver_service.reproduction.metrics import distances, material_points
+from solver_service.reproduction.protocol import INFARCT_SET, jafari_request, with_element_set
+from solver_service.reproduction.validation_metrics import landmarks
+from solver_service.unloading.unload import (
+    DEFAULT_EDP_MMHG,
+    cavity_volumes_ml,
+    reproduction_edp_mmhg,
+    unload_for_reproduction,
+)
+
+
+def _opts(**kw) -> jafari2019.Options:
+    return jafari2019.Options(out=Path("unused"), mesh="four-chamber", anatomy="human", quick=True, **kw)
+
+
+def test_default_run_unloads_the_stored_ed_shape_by_the_fixed_point():
+    opts = _opts()
+    assert jafari2019.unload_of(opts) == "fixed-point"
+    assert jafari2019.geometry_of(opts) == "ed"
+    # an explicit choice wins: the scaled template, the stored size as given, another method
+    assert jafari2019.unload_of(_opts(geometry="unloaded")) is None
+    assert jafari2019.geometry_of(_opts(geometry="unloaded")) == "unloaded"
+    assert jafari2019.unload_of(_opts(geometry="ed")) is None
+    assert jafari2019.unload_of(_opts(unload="none")) is None
+    assert jafari2019.unload_of(_opts(unload="klotz")) == "klotz"
+    assert jafari2019.unload_of(_opts(reference=Path("ref.npz"))) is None
+    # the idealised hearts and the human biventricular one keep their defaults (no unloading)
+    assert jafari2019.unload_of(replace(opts, anatomy="idealised")) is None
+    assert jafari2019.unload_of(replace(opts, mesh="biventricular")) is None
+
+
+def test_unloading_pressures_of_the_four_chamber_heart():
+    mesh = jafari2019.heart_mesh("four-chamber", "coarse", "ed", "human")
+    # the fixed point unloads all four FE chambers: the atria at their ventricle's EDP (the AV
+    # valves are open at end diastole); Klotz's law is a ventricle's, so it deflates LV and RV
+    lv, rv = DEFAULT_EDP_MMHG["lv"], DEFAULT_EDP_MMHG["rv"]
+    assert reproduction_edp_mmhg(mesh, "fixed-point") == {"lv": lv, "rv": rv, "la": lv, "ra": rv}
+    assert reproduction_edp_mmhg(mesh, "klotz") == {"lv": lv, "rv": rv}
+    # the biventricular heart has no FE atria: the ventricles alone either way
+    bi = jafari2019.heart_mesh("biventricular", "coarse", "ed", "human")
+    assert reproduction_edp_mmhg(bi, "fixed-point") == {"lv": lv, "rv": rv}
+    with pytest.raises(DocumentError, match="unload"):
+        unload_for_reproduction(mesh, "backwards")
+
+
+def test_quick_request_on_the_human_four_chamber_mesh_builds_and_validates():
+    opts = _opts()
+    stored = anatomical("four-chamber", "human")
+    mesh = jafari2019.heart_mesh("four-chamber", "coarse", jafari2019.geometry_of(opts), "human")
+    assert mesh.n_elements == jafari2019.HUMAN_ELEMENTS["four-chamber"] == 232
+    np.testing.assert_array_equal(mesh.parameters, stored.parameters)  # the stored (ED) shape
+    assert mesh.node_fields["fibre_frame"].shape[0] == mesh.n_nodes
+    region = jafari2019.infarct_region(mesh, opts)
+    # the grown infarct: inside the LV wall (the AHA sets' union), 10-20 % of its volume
+    assert 0.10 < region.fraction < 0.20
+    assert set(region.elements.tolist()) <= set(mesh.element_sets["LV"].tolist())
+    assert set(region.elements.tolist()) & set(mesh.element_sets["apical_anterior"].tolist())
+    mesh = with_element_set(mesh, INFARCT_SET, region.elements)
+    beats = 1  # --quick
+    for label, infarct in (("healthy", None), ("infarct", INFARCT_SET)):
+        req = jafari_request(mesh, beats=beats, infarct_set=infarct, fit=opts.fit, label=label)
+        SimulationRequest.from_dict(req)  # validated as the worker does
+        (fixed,) = req["constraints"]
+        assert fixed["face_set"] == valve_plane_face_set(mesh) and fixed["components"] == [0, 1, 2]
+        assert set(req["mesh"]["cavities"]) == {"lv", "rv", "la", "ra"}
+        assert req["beat"]["beats"] == 1
+    # every metric's material point exists on this template (apex-base, the LV and RV diameters,
+    # the RV basal ratio; the atrium-apex distance's LA roof), and lies where it should
+    points = landmarks(mesh)
+    for name in (
+        "apex_epi",
+        "lv_septal_mid",
+        "lv_lateral_mid",
+        "rv_septal_mid",
+        "rv_free_mid",
+        "rv_septal_basal",
+        "rv_free_basal",
+        "la_roof",
+    ):
+        assert name in points, name
+    d = distances(mesh, material_points(mesh), mesh.parameters)
+    # apex to the mitral centroid: the LV's long axis, 60-120 mm in an adult heart at ED
+    assert 60.0 < d["apex_base"] < 120.0
+    assert 0.0 < d["rv_basal"] < d["apex_base"] and 0.0 < d["lv_septum_lateral"] < d["apex_base"]
+    assert points["la_roof"].reference[2] > 0.0 > points["apex_epi"].reference[2]  # base at z = 0
+
+
+def test_human_resolution_refused_by_the_library_before_any_solve(tmp_path):
+    opts = replace(_opts(), out=tmp_path / "o", resolution="refined")
+    with pytest.raises(DocumentError, match=r"one resolution.*232 elements"):
+        jafari2019.reproduce(opts)
+    assert not (tmp_path / "o" / "provenance.json").exists()
+
+
+def test_unloaded_geometry_scales_the_four_chamber_heart():
+    """--geometry unloaded: the stored shape scaled about the base plane to a 49.8 mL LV."""
+    ed = anatomical("four-chamber", "human")
+    mesh = jafari2019.heart_mesh("four-chamber", "coarse", "unloaded", "human")
+    s = mesh.metadata["anatomy"]["scale"]
+    v, v_ed = cavity_volumes_ml(mesh), cavity_volumes_ml(ed)
+    assert v["lv"] == pytest.approx(jafari2019.HUMAN_UNLOADED_LV_ML, rel=1e-12)
+    for c in ("rv", "la", "ra"):  # a uniform scale: every cavity by s**3 (round-off)
+        assert v[c] / v_ed[c] == pytest.approx(s**3, rel=1e-10)
