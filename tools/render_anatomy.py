@@ -59,10 +59,10 @@ def _surface(mesh, keep: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarr
     return v, t.triangles()
 
 
-def _label(text: str, at: np.ndarray, camera: bpy.types.Object) -> None:
-    """A text object at ``at`` (mm), turned to face the camera."""
+def _label(text: str, at: np.ndarray, camera: bpy.types.Object, size: float = 9.0) -> None:
+    """A text object at ``at`` (mm), ``size`` mm high, turned to face the camera."""
     curve = bpy.data.curves.new(text, "FONT")
-    curve.body, curve.size, curve.align_x = text, 9.0, "CENTER"
+    curve.body, curve.size, curve.align_x = text, size, "CENTER"
     obj = bpy.data.objects.new(text, curve)
     obj.location = Vector(at.tolist())
     obj.rotation_euler = camera.rotation_euler

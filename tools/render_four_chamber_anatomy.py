@@ -36,6 +36,9 @@ ROW = 190.0  # mm between the whole row and the cut-away row
 # atria lie behind it (their centres at y -8 and -14 mm), so its cut is a little further back
 CUT_Y = {"idealised": 0.0, "human": -5.0}
 PINK, RED = (0.86, 0.55, 0.52, 1.0), (0.80, 0.32, 0.30, 1.0)
+# the atria's elements in a lighter shade of their heart's colour: the cut opens the mitral and
+# tricuspid orifices, so each atrium's cavity runs on into its ventricle's
+ATRIAL = {PINK: (0.95, 0.80, 0.70, 1.0), RED: (0.92, 0.62, 0.45, 1.0)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,20 +58,30 @@ def main(argv: list[str] | None = None) -> int:
     scene.render.resolution_x, scene.render.resolution_y = 1000, 1000
     _clear(scene)
     direction = Vector((0.0, 1.0, 0.3))
-    target = Vector((0.0, 0.0, -25.0 - ROW / 2))
-    _camera(scene, target, direction, 600.0)
-    front = np.array([0.0, 1.0, 0.0])
+    target = Vector((0.0, 0.0, -15.0 - ROW / 2))
+    _camera(scene, target, direction, 640.0)
+    # labels brought towards the camera along its own line of sight: in front of every wall, and
+    # drawn where the point they name is seen
+    front = np.array(direction.normalized().to_tuple())
     for name, mesh, shift, color in hearts:
         v, t = _surface(mesh)
         _object(f"{name} whole", v + shift, t, color)
-        keep = mesh.node_positions[mesh.elements].mean(axis=1)[:, 1] <= CUT_Y[name]  # element centres
-        v, t = _surface(mesh, keep)
+        centres = mesh.node_positions[mesh.elements].mean(axis=1)
+        keep = centres[:, 1] <= CUT_Y[name]
+        atrial = np.isin(
+            np.arange(mesh.n_elements), np.concatenate([mesh.element_sets[s] for s in ("LA", "RA")])
+        )
         low = shift + np.array([0.0, 0.0, -ROW])
-        _object(f"{name} cut", v + low, t, color)
+        for part, shade in ((keep & ~atrial, color), (keep & atrial, ATRIAL[color])):
+            v, t = _surface(mesh, part)
+            _object(f"{name} cut", v + low, t, shade)
+        for cavity in ("LV", "RV", "LA", "RA"):  # at each chamber's element centroid, brought forward
+            at = centres[mesh.element_sets[cavity]].mean(axis=0)
+            _label(cavity, low + np.array([at[0], 0.0, at[2]]) + 80.0 * front, scene.camera, size=8.0)
         words = "idealised" if name == "idealised" else "human (fitted to scaffoldmaker)"
-        _label(words, low + np.array([0.0, 0.0, -100.0]) + 40.0 * front, scene.camera)
-    _label("front", np.array([0.0, 40.0, 75.0]), scene.camera)
-    _label("front half cut away", np.array([0.0, 40.0, 75.0 - ROW]), scene.camera)
+        _label(words, low + np.array([0.0, 0.0, -105.0]) + 80.0 * front, scene.camera)
+    _label("front", np.array([0.0, 0.0, 70.0]) + 80.0 * front, scene.camera)
+    _label("front half cut away", np.array([0.0, 0.0, 70.0 - ROW]) + 80.0 * front, scene.camera)
     _render(scene, args.out / "anatomy_4ch_side_by_side.png")
     return 0
 
