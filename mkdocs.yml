@@ -60,6 +60,7 @@ nav:
       - "The pericardium and the base: epicardial and valve-plane springs": pericardium.md
       - "The closed valves' lid: the cavity pressure on the orifice": lid-load.md
       - Anatomical templates fitted to a human heart: anatomy.md
+      - "The human four-chamber heart through the reproduction": human-four-chamber.md
       - "The paper's validation metrics, calibration, envelope": reproduction-metrics.md
   - Reference:
       - Templates: reference/templates.md

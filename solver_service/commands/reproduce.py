@@ -65,10 +65,9 @@ def run(args: argparse.Namespace) -> int:
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
     if args.anatomy == "human" and (args.resolution != "coarse" or args.convergence):
-        elements = {"biventricular": 152, "four-chamber": 232}.get(args.mesh, "?")
         raise UserError(
-            f"--anatomy human: the human {args.mesh} template has one resolution ({elements} "
-            "elements, the fit's): drop --resolution and --convergence"
+            f"--anatomy human: the human {args.mesh} template has one resolution (the fit's): drop "
+            "--resolution and --convergence"
         )
     circulation = None
     if args.circulation is not None:

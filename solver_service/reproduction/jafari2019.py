@@ -72,7 +72,6 @@ FOUR_CHAMBER_GEOMETRIES = template_resolution.GEOMETRIES["four-chamber"]
 ANATOMIES = ("idealised", "human")
 HUMAN_UNLOADED_LV_ML = 49.8
 HUMAN_RESOLUTIONS = ("coarse",)
-HUMAN_ELEMENTS = {"biventricular": 152, "four-chamber": 232}
 # the unloading a run on the human four-chamber heart takes when neither --geometry nor --unload
 # nor --reference is given (unloading.unload.unload_for_reproduction)
 HUMAN_FOUR_CHAMBER_UNLOAD = "fixed-point"
@@ -87,8 +86,8 @@ def check_anatomy(name: str, anatomy: str, resolution: str = "coarse") -> None:
     if anatomy == "human" and resolution not in HUMAN_RESOLUTIONS:
         raise DocumentError(
             "resolution",
-            f"the human {name} template has one resolution, {HUMAN_RESOLUTIONS[0]!r} "
-            f"({HUMAN_ELEMENTS[name]} elements, the fit's), got {resolution!r}",
+            f"the human {name} template has one resolution, {HUMAN_RESOLUTIONS[0]!r} (the fit's), "
+            f"got {resolution!r}",
         )
 
 

@@ -28,7 +28,7 @@ from solver_service.unloading.unload import cavity_volumes_ml, wall_volume_mm3
         # the human four-chamber heart runs (tests/reproduction/test_human_anatomy_four_chamber.py);
         # each human template has one resolution
         (["--anatomy", "human", "--resolution", "refined"], "four-chamber template has one resolution"),
-        (["--anatomy", "human", "--convergence"], "232 elements"),
+        (["--anatomy", "human", "--convergence"], "four-chamber template has one resolution"),
         (["--anatomy", "human", "--mesh", "biventricular", "--resolution", "refined"], "one resolution"),
         (["--anatomy", "human", "--mesh", "biventricular", "--convergence"], "one resolution"),
     ],

@@ -70,7 +70,7 @@ def test_quick_request_on_the_human_four_chamber_mesh_builds_and_validates():
     opts = _opts()
     stored = anatomical("four-chamber", "human")
     mesh = jafari2019.heart_mesh("four-chamber", "coarse", jafari2019.geometry_of(opts), "human")
-    assert mesh.n_elements == jafari2019.HUMAN_ELEMENTS["four-chamber"] == 232
+    assert mesh.n_elements == stored.n_elements
     np.testing.assert_array_equal(mesh.parameters, stored.parameters)  # the stored (ED) shape
     assert mesh.node_fields["fibre_frame"].shape[0] == mesh.n_nodes
     region = jafari2019.infarct_region(mesh, opts)
@@ -110,7 +110,7 @@ def test_quick_request_on_the_human_four_chamber_mesh_builds_and_validates():
 
 def test_human_resolution_refused_by_the_library_before_any_solve(tmp_path):
     opts = replace(_opts(), out=tmp_path / "o", resolution="refined")
-    with pytest.raises(DocumentError, match=r"one resolution.*232 elements"):
+    with pytest.raises(DocumentError, match="four-chamber template has one resolution"):
         jafari2019.reproduce(opts)
     assert not (tmp_path / "o" / "provenance.json").exists()
 
