@@ -66,15 +66,17 @@ FOUR_CHAMBER_GEOMETRIES = template_resolution.GEOMETRIES["four-chamber"]
 # 136.7 mL). "unloaded" scales one uniformly about the base plane until its LV cavity holds the
 # idealised unloaded template's 49.8 mL (the shape kept, so the two differ in shape alone; an ED
 # shape scaled down keeps the ED wall-to-cavity ratio, thinner than a true zero-pressure
-# state's); "ed" is the stored size. The human four-chamber heart's default is the stored size
-# as the end-diastolic shape, unloaded by the fixed point (:func:`unload_of`,
-# docs/human-four-chamber.md), so that its wall is the fitted one.
+# state's); "ed" is the stored size, and ``--unload`` takes it as the end-diastolic shape and
+# unloads it (unloading.unload.unload_for_reproduction).
 ANATOMIES = ("idealised", "human")
 HUMAN_UNLOADED_LV_ML = 49.8
 HUMAN_RESOLUTIONS = ("coarse",)
-# the unloading a run on the human four-chamber heart takes when neither --geometry nor --unload
-# nor --reference is given (unloading.unload.unload_for_reproduction)
-HUMAN_FOUR_CHAMBER_UNLOAD = "fixed-point"
+# The unloading a run on the human four-chamber heart takes when neither geometry nor unload nor
+# reference is given (unload_of). None, so "unloaded" (the scaled fit), as on the human
+# biventricular heart: on this template the fixed point stalls at a parameter error of ~2 %
+# (its tolerance 1e-4) and Klotz's deflation fails half-way to V0 (docs/human-four-chamber.md,
+# measured). "fixed-point" here makes the unloaded stored shape the default once one converges.
+HUMAN_FOUR_CHAMBER_UNLOAD: str | None = None
 
 
 def check_anatomy(name: str, anatomy: str, resolution: str = "coarse") -> None:
@@ -127,7 +129,7 @@ class Options:
     resolution: str = "coarse"
     geometry: str | None = None  # "unloaded" | "ed" (None: "ed" when unloading, else "unloaded")
     # None | "none" | "klotz" | "fixed-point" (None: the human four-chamber heart's
-    # HUMAN_FOUR_CHAMBER_UNLOAD unless geometry or reference is given, else none; unload_of)
+    # HUMAN_FOUR_CHAMBER_UNLOAD, today none, unless geometry or reference is given; unload_of)
     unload: str | None = None
     workers: int = 2
     dt_s: float = DT_S  # protocol.DT_S (its dt_max 2x, relaxed after 0.35 s)
@@ -181,7 +183,8 @@ def heart_mesh(
 def unload_of(opts: Options) -> str | None:
     """The unloading a run does (None: none): ``opts.unload`` ("none": none); else, on the human
     four-chamber heart with no ``geometry`` and no ``reference`` given,
-    :data:`HUMAN_FOUR_CHAMBER_UNLOAD` (its stored size is an end-diastolic shape); else none."""
+    :data:`HUMAN_FOUR_CHAMBER_UNLOAD` (its stored size is an end-diastolic shape; today None, so
+    the scaled fit); else none."""
     if opts.unload is not None:
         return None if opts.unload == "none" else opts.unload
     if (

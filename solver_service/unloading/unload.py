@@ -436,8 +436,13 @@ def unload_for_reproduction(
         ref, note = klotz_unload(mesh, {c: vols[c] for c in chambers}, edp, log=log)
     else:
         ref, note = fixed_point_unload(mesh, edp, log=log)
+    # every cavity of the new reference (an atrium Klotz leaves free has one too: its stored shape
+    # as the ventricles' deflation left it)
     after = cavity_volumes_ml(ref)
-    note = {**note, "volumes_ml": {f"{c}_unloaded_ml": after[c] for c in chambers}}
+    note = {
+        **note,
+        "volumes_ml": {f"{c}_unloaded_ml": v for c, v in after.items() if c in ("lv", "rv", "la", "ra")},
+    }
     return ref, note
 
 

@@ -1,11 +1,11 @@
 """``reproduce jafari2019 --anatomy human`` on the four-chamber heart: what it runs on, no solve.
 
-The run itself (the fixed-point unloading, then one beat of both cases, minutes) is
-``tests/reproduction/test_human_anatomy_quick.py`` (benchmark). Here, cheaply: the default run
-unloads the stored end-diastolic shape by the fixed point at the assumed EDPs, the other choices
-(``--geometry``, ``--unload none``, a reference) keep their meaning, and the quick run's request on
-the human four-chamber mesh builds and validates, with its four FE chambers, the valve plane held,
-a 10-20 % infarct inside the LV wall and every material point the metrics need.
+The run itself (one beat of both cases, minutes) is ``tests/reproduction/test_human_anatomy_quick.py``
+(benchmark). Here, cheaply: the default reference (the stored fit scaled to a 49.8 mL LV) and the
+unloading choices (``--unload`` takes the stored shape as the end-diastolic one and unloads all four
+chambers by the fixed point, the atria at their ventricle's EDP), and the quick run's request on the
+human four-chamber mesh builds and validates, with its four FE chambers, the valve plane held, a
+10-20 % infarct inside the LV wall and every material point the metrics need.
 """
 
 from __future__ import annotations
@@ -36,10 +36,14 @@ def _opts(**kw) -> jafari2019.Options:
     return jafari2019.Options(out=Path("unused"), mesh="four-chamber", anatomy="human", quick=True, **kw)
 
 
-def test_default_run_unloads_the_stored_ed_shape_by_the_fixed_point():
+def test_default_run_and_the_unloading_choices():
     opts = _opts()
-    assert jafari2019.unload_of(opts) == "fixed-point"
-    assert jafari2019.geometry_of(opts) == "ed"
+    # the default: jafari2019.HUMAN_FOUR_CHAMBER_UNLOAD (none today: neither unloading converges on
+    # this template, docs/human-four-chamber.md), so the scaled fit, as on the biventricular heart
+    assert jafari2019.unload_of(opts) == jafari2019.HUMAN_FOUR_CHAMBER_UNLOAD
+    assert jafari2019.geometry_of(opts) == ("ed" if jafari2019.HUMAN_FOUR_CHAMBER_UNLOAD else "unloaded")
+    assert jafari2019.unload_of(_opts(unload="fixed-point")) == "fixed-point"
+    assert jafari2019.geometry_of(_opts(unload="fixed-point")) == "ed"
     # an explicit choice wins: the scaled template, the stored size as given, another method
     assert jafari2019.unload_of(_opts(geometry="unloaded")) is None
     assert jafari2019.geometry_of(_opts(geometry="unloaded")) == "unloaded"
@@ -50,6 +54,7 @@ def test_default_run_unloads_the_stored_ed_shape_by_the_fixed_point():
     # the idealised hearts and the human biventricular one keep their defaults (no unloading)
     assert jafari2019.unload_of(replace(opts, anatomy="idealised")) is None
     assert jafari2019.unload_of(replace(opts, mesh="biventricular")) is None
+    assert jafari2019.unload_of(replace(opts, anatomy="idealised", unload="klotz")) == "klotz"
 
 
 def test_unloading_pressures_of_the_four_chamber_heart():
@@ -71,7 +76,10 @@ def test_quick_request_on_the_human_four_chamber_mesh_builds_and_validates():
     stored = anatomical("four-chamber", "human")
     mesh = jafari2019.heart_mesh("four-chamber", "coarse", jafari2019.geometry_of(opts), "human")
     assert mesh.n_elements == stored.n_elements
-    np.testing.assert_array_equal(mesh.parameters, stored.parameters)  # the stored (ED) shape
+    # the default reference: the stored shape scaled about the base plane to a 49.8 mL LV cavity
+    # (a uniform scale, so every element value times s: the subdivision is linear in the nodes)
+    s = (jafari2019.HUMAN_UNLOADED_LV_ML / cavity_volumes_ml(stored)["lv"]) ** (1.0 / 3.0)
+    np.testing.assert_allclose(mesh.element_values(), s * stored.element_values(), rtol=0, atol=1e-9)
     assert mesh.node_fields["fibre_frame"].shape[0] == mesh.n_nodes
     region = jafari2019.infarct_region(mesh, opts)
     # the grown infarct: inside the LV wall (the AHA sets' union), 10-20 % of its volume
@@ -102,7 +110,7 @@ def test_quick_request_on_the_human_four_chamber_mesh_builds_and_validates():
     ):
         assert name in points, name
     d = distances(mesh, material_points(mesh), mesh.parameters)
-    # apex to the mitral centroid: the LV's long axis, 60-120 mm in an adult heart at ED
+    # apex to the mitral centroid: the LV's long axis, 60-120 mm (the ED-sized fit's, scaled by s ~ 0.72)
     assert 60.0 < d["apex_base"] < 120.0
     assert 0.0 < d["rv_basal"] < d["apex_base"] and 0.0 < d["lv_septum_lateral"] < d["apex_base"]
     assert points["la_roof"].reference[2] > 0.0 > points["apex_epi"].reference[2]  # base at z = 0
