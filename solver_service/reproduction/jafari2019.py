@@ -3,7 +3,8 @@
 Steps (issue 12, ``../shared/docs/physiology.md`` §0, §2.6, §4, §5):
 
 1. the mesh: the ``biventricular`` template at the chosen resolution (coarse by default:
-   ``k=4, rows=4``, 108 elements, :data:`RESOLUTIONS`) or ``four-chamber``; optionally unloaded
+   ``k=4, rows=4``, 108 elements, :data:`RESOLUTIONS`) or ``four-chamber``, idealised or
+   ``anatomy="human"`` (the fitted human templates, :func:`human_heart`); optionally unloaded
    (§4.2 Klotz or §4.3 fixed point, :mod:`solver_service.unloading`) so that the beat's passive
    inflation starts from a zero-pressure reference;
 2. the infarct element set grown on it (:mod:`.infarct`, ~15 % of the LV wall volume);
