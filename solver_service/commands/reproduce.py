@@ -230,8 +230,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="idealised",
         help="idealised (default: the parametric template) or human (the templates fitted to "
         "scaffoldmaker's Human 1 heart, docs/anatomy.md: biventricular 152 elements, four-chamber 232; "
-        "--geometry unloaded scales one to a 49.8 mL LV cavity, ed keeps its stored ED size; the "
-        "four-chamber one is unloaded by the fixed point by default, docs/human-four-chamber.md)",
+        "--geometry unloaded (the default) scales one to a 49.8 mL LV cavity, ed keeps its stored ED "
+        "size; docs/human-four-chamber.md)",
     )
     p.add_argument(
         "--resolution",
@@ -274,9 +274,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--unload",
         choices=["none", "klotz", "fixed-point"],
         default=None,
-        help="unload the template to a zero-pressure reference first (physiology.md 4); default none, "
-        "but fixed-point on the human four-chamber heart unless --geometry or --reference is given "
-        "(its stored size is an end-diastolic shape, docs/human-four-chamber.md)",
+        help="take the template's ED size as the end-diastolic shape and unload it to a zero-pressure "
+        "reference first (physiology.md 4; fixed-point unloads FE atria too, at their ventricle's "
+        "EDP); default none (on the human four-chamber heart neither converges yet, "
+        "docs/human-four-chamber.md)",
     )
     p.add_argument(
         "--infarct-set",
