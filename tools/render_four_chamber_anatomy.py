@@ -79,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
             at = centres[mesh.element_sets[cavity]].mean(axis=0)
             _label(cavity, low + np.array([at[0], 0.0, at[2]]) + 80.0 * front, scene.camera, size=8.0)
         words = "idealised" if name == "idealised" else "human (fitted to scaffoldmaker)"
-        _label(words, low + np.array([0.0, 0.0, -105.0]) + 80.0 * front, scene.camera)
+        # both captions on one line under the cut row, whatever each heart's own height
+        _label(words, np.array([shift[0], 0.0, -ROW - 105.0]) + 80.0 * front, scene.camera)
     _label("front", np.array([0.0, 0.0, 70.0]) + 80.0 * front, scene.camera)
     _label("front half cut away", np.array([0.0, 0.0, 70.0 - ROW]) + 80.0 * front, scene.camera)
     _render(scene, args.out / "anatomy_4ch_side_by_side.png")
