@@ -13,11 +13,11 @@ them (``../shared/docs/jafari-identifiability.md``); they are the envelope's axe
 
 The fit loop is 0D: each FE case is replaced by its surrogate (:func:`~.fe_heart.fe_heart`,
 fitted chamber laws), run to its periodic beat by compiled RK4
-(:func:`~solver_service.circulation.surrogate.periodic_beat`), and the four parameters are found
+(:func:`~.calibrate_periodic.anderson_periodic_beat`), and the four parameters are found
 by Levenberg–Marquardt (``scipy.optimize.least_squares``) on their logarithms. The surrogate's
 error against each FE run is corrected by space mapping with a Broyden-updated correction
 (:mod:`.space_mapping`), and each calibrated point is run on the FE heart
-(:func:`calibrate_reproduction`) until its healthy row is within 1 %. The infarct row is
+(:func:`.calibrate_runs.calibrate_reproduction`) until its healthy row is within 1 %. The infarct row is
 predicted by the infarct surrogate under the calibrated circulation, times its own FE ratios.
 """
 
@@ -36,8 +36,9 @@ from numpy.typing import NDArray
 from ..circulation.chamber_law import ChamberLaw
 from ..circulation.metrics import loop_work
 from ..circulation.parameters import R1Parameters
-from ..circulation.surrogate import periodic_beat, stable_dt
-from .fe_heart import fe_heart, fe_surrogate, scaled_laws, scaled_reference
+from ..circulation.surrogate import stable_dt
+from .calibrate_periodic import anderson_periodic_beat
+from .fe_heart import fe_heart, fe_surrogate, scaled_laws
 from .paper_rows import MMHG_TO_KPA, PAPER_EFFECTS, PAPER_HEALTHY, PAPER_INFARCT, ROW
 from .space_mapping import SpaceMapping
 
@@ -112,9 +113,11 @@ def periodic_row(
     (``laws``: fitted chamber laws replacing R1's, :mod:`~solver_service.circulation.chamber_law`).
 
     RK4 at Δt 1 ms, shorter with fitted laws where their exponential EDPVR is stiff
-    (:func:`~solver_service.circulation.surrogate.stable_dt`)."""
+    (:func:`~solver_service.circulation.surrogate.stable_dt`); the periodic state by
+    Anderson-accelerated shooting (:func:`~.calibrate_periodic.anderson_periodic_beat`: the plain
+    iteration's criterion, ~15 beats from R1's initial state where plain iteration took 160–330)."""
     dt = stable_dt(params, laws)
-    vol, pres, _ = periodic_beat(params, volumes0, tol_ml=tol_ml, max_beats=2000, dt=dt, laws=laws)
+    vol, pres, _ = anderson_periodic_beat(params, volumes0, tol_ml=tol_ml, max_beats=2000, dt=dt, laws=laws)
     return row_of_beat(vol, pres), vol[-1]
 
 
@@ -193,7 +196,8 @@ def calibrate(
         if state["n"] >= max_evaluations:
             raise _Budget
         try:
-            r = np.array([math.log(evaluate(z)[k] / target[k]) for k in ROW]) + offset(z)
+            row = evaluate(z)  # one periodic beat per trial point
+            r = np.array([math.log(row[k] / target[k]) for k in ROW]) + offset(z)
         except (RuntimeError, FloatingPointError, ValueError):
             # no periodic beat at this trial point (e.g. a chamber overfilled past its fitted EDPVR):
             # a residual far above any reached one makes Levenberg–Marquardt shorten its step
@@ -370,89 +374,6 @@ def _reusable(run_opts) -> dict | None:
     return prov
 
 
-def calibrate_reproduction(
-    opts,
-    target: str = "paper",
-    rounds: int = 4,
-    law: str = "klotz",
-    fit: str = "size",
-    tol_pct: float = 1.0,
-    stressed_volume: float | None = None,
-) -> dict:
-    """``reproduce jafari2019 --calibrate paper``: FE run, 0D calibration on its surrogates, FE
-    confirmation; up to ``rounds`` calibrate–confirm rounds, stopping once the FE healthy row is
-    within ``tol_pct`` of the goal on all four numbers. ``fit`` "size" fits :data:`FITTED_SIZE`
-    (the mesh scaled for each round, :func:`~.fe_heart.scaled_mesh`, ``DIR/roundK_mesh.npz``
-    given as the run's reference) with the stressed volume held at ``stressed_volume`` (mL, default
-    :data:`STRESSED_VOLUME_ML`), "circulation" :data:`FITTED`. The surrogate is the first FE
-    run's (:func:`coarse_models`, ``law``), kept over the rounds; each FE run adds a point to one
-    :class:`~.space_mapping.SpaceMapping` (Broyden-updated correction). Writes
-    ``DIR/calibration.md|json`` beside each round's reproduction outputs
-    (``DIR/uncalibrated/``, ``DIR/round1/``, …) and returns the summary dict. An FE run whose
-    folder already holds a finished reproduction with the same options is not run again.
-    """
-    from shared.documents import document_files
-    from shared.documents.solution_document import SolutionDocument
-
-    from . import jafari2019
-    from .calibration_report import calibration_md
-    from .protocol import CIRCULATION
-
-    if target not in TARGETS:
-        raise ValueError(f"unknown calibration target {target!r}; known: {', '.join(TARGETS)}")
-    fitted = {"size": FITTED_SIZE, "circulation": FITTED}.get(fit)
-    if fitted is None:
-        raise ValueError(f"unknown calibration fit {fit!r}; known: size, circulation")
-    goal = TARGETS[target]
-    out = Path(opts.out)
-    out.mkdir(parents=True, exist_ok=True)
-    circ = dict(CIRCULATION if opts.circulation is None else opts.circulation)
-    stages: list[dict] = []
-    mapping, coarse, scale = SpaceMapping(), None, 1.0
-    held = STRESSED_VOLUME_ML if stressed_volume is None else float(stressed_volume)
-    hold = {"stressed_volume": held} if fit == "size" else None
-    run_opts = replace(opts, out=out / "uncalibrated", circulation=circ)
-    for k in range(rounds + 1):
-        prov = _reusable(run_opts)
-        if prov is None:
-            _log(f"calibration: FE run {k} of {rounds} ({run_opts.out}), heart scale {scale:.5g}, "
-                 f"R1 overrides {json.dumps(circ)}")  # fmt: skip
-            prov = jafari2019.reproduce(run_opts)
-        else:
-            _log(f"calibration: FE run {k} of {rounds}: reusing the finished run in {run_opts.out}")
-        fe = {c: _table_row(prov["summaries"][c]) for c in ("healthy", "infarct")}
-        sols = {
-            c: SolutionDocument.from_dict(document_files.load(prov["results"][c]["solution"]))
-            for c in ("healthy", "infarct")
-        }
-        if coarse is None:
-            coarse = coarse_models(sols, circ, law)
-            coarse = {c: (p, scaled_laws(laws, 1.0 / scale)) for c, (p, laws) in coarse.items()}
-        done = k == rounds or max(abs(100.0 * (fe["healthy"][q] / goal[q] - 1.0)) for q in ROW) < tol_pct
-        stage, cal = calibration_stage(fe, sols, circ, goal, not done, law, coarse, mapping, fitted, scale,
-                                       hold)  # fmt: skip
-        stage["run"] = str(run_opts.out)
-        stage["periodicity"] = prov.get("periodicity")
-        stages.append(stage)
-        summary = {"target": target, "goal": goal, "paper_infarct": PAPER_INFARCT, "fitted": list(fitted),
-                   "hold": hold, "tol_pct": tol_pct, "stages": stages}  # fmt: skip
-        (out / "calibration.json").write_text(json.dumps(summary, indent=1, default=float))  # each stage
-        (out / "calibration.md").write_text(calibration_md(summary))
-        if cal is None:
-            break
-        _log(
-            "calibration (0D): "
-            + ", ".join(f"{n} {v:.4g}" for n, v in cal.values.items())
-            + f"; residuals {max(abs(r) for r in cal.residuals_pct.values()):.1e} %; {cal.message}"
-        )
-        if not cal.success:
-            break
-        circ, scale = stage["next_circulation"], float(stage["next_heart_scale"])
-        ref = scaled_reference(opts, scale, out / f"round{k + 1}_mesh.npz")
-        run_opts = replace(opts, out=out / f"round{k + 1}", circulation=circ, reference=ref)
-    return summary
-
-
 def _table_row(s: dict) -> dict[str, float]:
     keys = (*ROW, "total_work_kpa_ml", "lv_edv_ml", "lv_esv_ml", "lv_ef_pct", "rv_edv_ml", "rv_esv_ml")
     return {k: float(s[k]) for k in keys if k in s}
@@ -472,7 +393,6 @@ __all__ = [
     "ROW",
     "Calibration",
     "calibrate",
-    "calibrate_reproduction",
     "calibration_stage",
     "coarse_models",
     "effects",
