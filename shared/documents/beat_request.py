@@ -115,6 +115,12 @@ class BeatChoices:
         The closed valves' lid (``beat.lid_load``): each FE cavity's pressure on its orifice,
         carried by the rim, so that a free or spring-held base is in equilibrium; False: the
         base's constraint carries it.
+    steady_state_ml : float or None
+        ``beat.steady_state_ml``: the run stops once every FE chamber's EDV changed by less than
+        this (mL) from the previous beat; None: the parser's default (1 mL), not written.
+    steady_state_pct : float or None
+        ``beat.steady_state_pct``: a stricter steady state, also every FE chamber's stroke work
+        and peak pressure within this (%) of the previous beat's; None: no such criterion.
     metadata : dict
         Provenance written into the request (not part of its digest).
     """
@@ -142,6 +148,8 @@ class BeatChoices:
     pericardium_taper: tuple[float, float] = (1.0, 1.0)
     base_spring_kpa_per_mm: float = 0.0
     lid_load: bool = False
+    steady_state_ml: float | None = None
+    steady_state_pct: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -380,6 +388,15 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 else {}
             ),
             **({"lid_load": True} if choices.lid_load else {}),
+            # only when chosen: the requests written before them keep their digest
+            **{
+                k: float(v)
+                for k, v in (
+                    ("steady_state_ml", choices.steady_state_ml),
+                    ("steady_state_pct", choices.steady_state_pct),
+                )
+                if v is not None
+            },
         },
         "metadata": {
             **choices.metadata,

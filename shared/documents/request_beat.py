@@ -40,6 +40,8 @@ def beat_block(b: Any) -> dict[str, Any]:
                            must be >= 8 tau_r = 0.384 s (physiology.md §2.1 timing)
     ``beats``              beats to run (1); the run stops earlier at a periodic steady state,
                            ``steady_state_ml`` (1.0 mL) change of every FE chamber's EDV
+                           and, if ``steady_state_pct`` is given, of its stroke work and
+                           peak pressure by less than that many % (a strict steady state)
     ``dt_s``               time step (0.001) wherever an activation rises or a valve moves
     ``dt_max_s``           diastolic step (0.005, = dt_s disables adaptivity): the step doubles
                            (up to dt_max_s) after a step in which no valve changed state while
@@ -94,6 +96,7 @@ def beat_block(b: Any) -> dict[str, Any]:
         "fe_chambers",
         "inflation_steps",
         "steady_state_ml",
+        "steady_state_pct",
         "output",
         "step_control",
         "pericardium",
@@ -256,6 +259,10 @@ def beat_block(b: Any) -> dict[str, Any]:
             )
         },
     }
+    if "steady_state_pct" in b:  # only when given: the requests written before it keep their digest
+        block["steady_state_pct"] = finite_number(
+            b["steady_state_pct"], "beat.steady_state_pct", positive=True
+        )
     if b.get("step_control") is not None:  # absent: the fixed rule (stored requests keep their digest)
         block["step_control"] = _step_control(b["step_control"])
     if "pericardium" in b:  # only when given: the requests written before it keep their digest

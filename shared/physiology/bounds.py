@@ -47,6 +47,7 @@ BEAT_BOUNDS: dict[str, Bound] = {
     # --- timing and output (the cycle itself is bounded by the request parser)
     "relaxed_after_s": Bound(0.0, 10.0, "s", "a local time since activation onset"),
     "steady_state_ml": Bound(1e-6, 1000.0, "mL", "an EDV change; a ventricle holds < 1 L"),
+    "steady_state_pct": Bound(1e-6, 100.0, "%", "a beat-to-beat change of work and peak pressure"),
     "output.state_every_ms": Bound(0.1, 10000.0, "ms", "playback state interval"),
     # --- Lumens active contraction (physiology.md §2.3; defaults in mechanics/lumens.py)
     "active.parameters.sigma_act": Bound(1e-3, 1000.0, "kPa", "peak active stress is ~100 kPa"),

@@ -62,6 +62,12 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--envelope-grid is not JSON: {exc}") from None
         if not isinstance(args.envelope_grid, dict):
             raise UserError('--envelope-grid must be a JSON object, e.g. {"lv_scale": [1, 0.5]}')
+    for name in ("steady_state_ml", "steady_state_pct"):
+        v = getattr(args, name)
+        if v is not None and not v > 0:
+            raise UserError(f"--{name.replace('_', '-')} must be > 0, got {v}")
+    if args.calibrate_start is not None:
+        args.calibrate_start = _calibrate_start(args.calibrate_start)
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
     if args.anatomy == "human" and args.mesh != "biventricular":
@@ -123,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         reference=None if args.reference is None else Path(args.reference),
         infarct_set=args.infarct_set,
         infarct_seed=args.infarct_seed,
+        steady_state_ml=args.steady_state_ml,
+        steady_state_pct=args.steady_state_pct,
         progress=not args.quiet,
     )
     if args.calibrate is not None:
@@ -164,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _calibrate(args: argparse.Namespace, opts) -> int:
     """``--calibrate paper``: FE runs and 0D calibrations in rounds (reproduction.calibrate)."""
-    from ..reproduction.calibrate import calibrate_reproduction
+    from ..reproduction.calibrate_runs import calibrate_reproduction
 
     try:
         summary = calibrate_reproduction(
@@ -173,6 +181,7 @@ def _calibrate(args: argparse.Namespace, opts) -> int:
             args.calibrate_rounds,
             fit=args.calibrate_fit,
             stressed_volume=args.calibrate_stressed_volume,
+            start=args.calibrate_start,
         )
     except RuntimeError as exc:
         raise UserError(str(exc)) from None
@@ -186,6 +195,39 @@ def _calibrate(args: argparse.Namespace, opts) -> int:
         print(validation.read_text())
     print(f"outputs in {args.out} (calibration.md|json; each FE run in its own folder)")
     return 0
+
+
+def _calibrate_start(text: str) -> dict:
+    """``--calibrate-start``: a point ``{"circulation": R1 overrides, "heart_scale": λ}`` (JSON, or
+    ``@FILE``), or a previous calibration's folder (its last proposal, else its last FE run's point)."""
+    path = Path(text[1:] if text.startswith("@") else text)
+    if path.is_dir():
+        from ..reproduction.calibrate_runs import start_of
+
+        try:
+            return start_of(path)
+        except (OSError, ValueError, KeyError, IndexError) as exc:
+            raise UserError(f"--calibrate-start {path}: no calibration.json with a stage ({exc})") from None
+    try:
+        point = json.loads(path.read_text() if text.startswith("@") else text)
+    except OSError as exc:
+        raise UserError(f"--calibrate-start: cannot read {path}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"--calibrate-start is neither a folder nor JSON: {exc}") from None
+    if not isinstance(point, dict) or not isinstance(point.get("circulation"), dict):
+        raise UserError('--calibrate-start must be {"circulation": {...R1 overrides}, "heart_scale": 1.1}')
+    scale = point.get("heart_scale", 1.0)
+    if not isinstance(scale, (int, float)) or not 0.2 <= scale <= 5.0:
+        raise UserError(f"--calibrate-start: heart_scale must be a number in [0.2, 5], got {scale!r}")
+    from shared.documents.errors import DocumentError
+
+    from ..circulation.parameters import R1Parameters
+
+    try:
+        R1Parameters.from_dict(point["circulation"], path="--calibrate-start.circulation")
+    except DocumentError as exc:
+        raise UserError(str(exc)) from None
+    return {"circulation": point["circulation"], "heart_scale": float(scale)}
 
 
 def _envelope(args: argparse.Namespace, opts) -> int:
@@ -362,6 +404,28 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default=None,
         help="the stressed blood volume (mL) the size fit holds (default calibrate.STRESSED_VOLUME_ML, "
         "1600: normal filling pressures on the draft heart, docs/reproduction-metrics.md §2d)",
+    )
+    p.add_argument(
+        "--calibrate-start",
+        default=None,
+        help='the first FE run\'s point instead of --circulation at scale 1: JSON {"circulation": {...}, '
+        '"heart_scale": 1.1}, @FILE, or a previous calibration folder (its last proposal), e.g. to '
+        "confirm a calibration on a strict steady state (--steady-state-pct)",
+    )
+    p.add_argument(
+        "--steady-state-ml",
+        type=float,
+        default=None,
+        help="stop each FE case once every FE chamber's EDV changed by less than this (mL) over a beat "
+        "(beat.steady_state_ml; default the beat protocol's 1 mL)",
+    )
+    p.add_argument(
+        "--steady-state-pct",
+        type=float,
+        default=None,
+        help="a strict steady state: also every FE chamber's stroke work and peak pressure within this "
+        "(%%) of the previous beat's (beat.steady_state_pct; with --calibrate the FE row counts only "
+        "on a beat this periodic)",
     )
     p.add_argument(
         "--envelope",

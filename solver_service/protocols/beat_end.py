@@ -2,7 +2,8 @@
 
 **Beats**: metrics per beat and chamber (EDV, ESV, SV, EF, peak p, EDP, W = −∮ p dV,
 :func:`beat_metrics`); the run stops after ``beats`` or when every FE chamber's EDV changed by
-less than ``steady_state_ml`` from the previous beat (:func:`end_of_beat`).
+less than ``steady_state_ml`` from the previous beat, and with ``steady_state_pct`` its work
+and peak pressure by less than that many % (:func:`end_of_beat`, :func:`steady`).
 
 **Fit** (``circulation.fit: first-beat``; ``every-beat`` refits after each beat): the pre-run's
 elastance LV is not the FE heart (R1's LV fills to 129 mL and ejects 71 mL; the human FE LV 79
@@ -91,10 +92,25 @@ def end_of_beat(model: BeatModel, state: BeatState, solver) -> bool:
         state.fit = {"after_beat": state.beat_index + 1, "chambers": fits}
     state.beat_index += 1
     start_beat(state, solver)
-    return len(state.beats) >= 2 and all(
-        abs(state.beats[-1]["chambers"][c]["edv"] - state.beats[-2]["chambers"][c]["edv"])
-        < beat["steady_state_ml"]
+    return len(state.beats) >= 2 and steady(state.beats[-2], state.beats[-1], chambers, beat)
+
+
+def steady(before: dict, last: dict, chambers, beat: dict) -> bool:
+    """Whether two consecutive beats' metrics (:func:`beat_metrics`) are a periodic steady state:
+    every FE chamber's EDV changed by less than ``beat["steady_state_ml"]`` (mL) and, where
+    ``beat["steady_state_pct"]`` is given, its stroke work (kPa·mL) and peak pressure by less than
+    that many % (the EDV settles first: the arterial compartment's time constant is about a beat,
+    so the works and pressures still drift when the EDV has stopped moving)."""
+    a, b = before["chambers"], last["chambers"]
+    if any(abs(b[c]["edv"] - a[c]["edv"]) >= beat["steady_state_ml"] for c in chambers):
+        return False
+    pct = beat.get("steady_state_pct")
+    if pct is None:
+        return True
+    return all(
+        abs(b[c][k] - a[c][k]) < 0.01 * pct * abs(a[c][k])
         for c in chambers
+        for k in ("work_kpa_ml", "peak_pressure")
     )
 
 

@@ -146,6 +146,10 @@ class Options:
     # patch; else a patch grown from the seed infarct.SEEDS[infarct_seed] to TARGET_FRACTION
     infarct_set: str | None = None
     infarct_seed: str = "apical-anterior"
+    # the periodic steady state that stops each case early (beat.steady_state_ml, mL, and
+    # beat.steady_state_pct, %: work and peak pressure too); None: the beat protocol's (EDV < 1 mL)
+    steady_state_ml: float | None = None
+    steady_state_pct: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
     # how the run is shown and stopped, not what it computes (UNRECORDED_OPTIONS: not in the
     # provenance): a bar per case on a terminal, a line per beat in a log (stderr)

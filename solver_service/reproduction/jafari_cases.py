@@ -134,6 +134,9 @@ def run_cases(
         common["c_rest"] = opts.c_rest
     if opts.circulation is not None:
         common["circulation"] = opts.circulation
+    for k in ("steady_state_ml", "steady_state_pct"):  # None: the beat protocol's own criterion
+        if getattr(opts, k, None) is not None:
+            common[k] = getattr(opts, k)
     requests = {
         "healthy": jafari_request(mesh, label="healthy", **common),
         "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),

@@ -69,6 +69,8 @@ def jafari_request(
     fixed_face_set: str | None = None,
     circulation: dict[str, Any] | None = None,
     label: str = "",
+    steady_state_ml: float | None = None,
+    steady_state_pct: float | None = None,
 ) -> dict[str, Any]:
     """A validated ``protocol: beat`` request mapping:
     :func:`shared.documents.beat_request.build_beat_request`.
@@ -97,6 +99,9 @@ def jafari_request(
         R1 overrides (``beat.circulation.parameters``, nested field names of
         :class:`~solver_service.circulation.parameters.R1Parameters`); default :data:`CIRCULATION`,
         ``{}`` for R1's own parameters.
+    steady_state_ml, steady_state_pct : float, optional
+        ``beat.steady_state_ml`` (mL) and ``beat.steady_state_pct`` (%): the periodic steady
+        state that ends the run early (None: the builder's, an EDV change below 1 mL).
     """
     circ = CIRCULATION if circulation is None else circulation
     R1Parameters.from_dict(circ, path="beat.circulation.parameters")  # bad field -> DocumentError now
@@ -114,6 +119,8 @@ def jafari_request(
         fit=fit,
         circulation=circ,
         state_every_ms=state_every_ms,
+        steady_state_ml=steady_state_ml,
+        steady_state_pct=steady_state_pct,
         metadata={"reproduction": "jafari2019", "case": label or ("infarct" if infarct_set else "healthy")},
     )
     return build_beat_request(mesh, choices)

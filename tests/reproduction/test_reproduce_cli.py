@@ -33,6 +33,19 @@ from solver_service.cli import main
         (["jafari2019", "--calibrate", "paper", "--envelope"], "--calibrate or --envelope"),
         (["jafari2019", "--envelope", "--envelope-workers", "0"], "--envelope-workers must be >= 1"),
         (["jafari2019", "--envelope", "--envelope-from", "no/such/run"], "holds no reproduction outputs"),
+        # the strict steady state and the calibration's start point (docs/reproduction-metrics.md §2e)
+        (["jafari2019", "--steady-state-pct", "0"], "--steady-state-pct must be > 0"),
+        (["jafari2019", "--steady-state-ml", "-1"], "--steady-state-ml must be > 0"),
+        (["jafari2019", "--calibrate", "paper", "--calibrate-start", "{x"], "neither a folder nor JSON"),
+        (["jafari2019", "--calibrate", "paper", "--calibrate-start", '{"heart_scale": 1}'], '{"circulation"'),
+        (
+            ["jafari2019", "--calibrate-start", '{"circulation": {}, "heart_scale": 9}'],
+            "heart_scale must be a number in [0.2, 5]",
+        ),
+        (
+            ["jafari2019", "--calibrate", "paper", "--calibrate-start", '{"circulation": {"sa": {"c": 1}}}'],
+            "--calibrate-start.circulation.sa.c",
+        ),
     ],
 )
 def test_reproduce_argument_errors(tmp_path, capsys, args, message):
