@@ -217,7 +217,12 @@ def calibrate(
         z, msg = best["z"], f"stopped after {max_evaluations} evaluations (best point kept)"
     except (RuntimeError, FloatingPointError, ValueError) as exc:  # no periodic beat on the way
         z, msg = (z0 if best["z"] is None else best["z"]), f"failed: {exc} (best point kept)"
-    row = evaluate(z)
+    try:
+        row = evaluate(z)
+    except (RuntimeError, FloatingPointError, ValueError) as exc:  # the best point has no periodic beat
+        state["v"] = None
+        row = {k: math.nan for k in ROW}
+        msg = f"{msg}; no periodic beat at the point kept ({exc})"
     corrected = {k: row[k] * math.exp(o) for k, o in zip(ROW, offset(z), strict=True)}
     res = {k: 100.0 * (corrected[k] - target[k]) / target[k] for k in ROW}
     return Calibration(
@@ -229,7 +234,7 @@ def calibrate(
         evaluations=state["n"],
         condition=cond,
         message=msg,
-        volumes=[float(x) for x in state["v"]],
+        volumes=[] if state["v"] is None else [float(x) for x in state["v"]],
     )
 
 

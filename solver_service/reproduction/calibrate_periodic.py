@@ -35,9 +35,10 @@ def anderson_periodic_beat(
     same criterion: every boundary volume within ``tol_ml`` mL after one beat) with the boundary
     state updated by Anderson acceleration of depth ``memory``.
 
-    Safeguards: a proposal with a negative or non-finite volume, or a residual that grew tenfold
-    over the last, restarts from the plain step Φ(v) with the memory cleared. RuntimeError after
-    ``max_beats`` beats, or where a beat itself is not finite."""
+    Safeguards: a proposal with a negative or non-finite volume, a residual that grew tenfold over
+    the last, or a beat from a proposal that is not finite (a chamber driven outside its fitted
+    laws) clears the memory and goes on from the plain step Φ(v). RuntimeError after
+    ``max_beats`` beats, or where a beat from a plain step is not finite (no periodic beat)."""
     from solver_service.circulation.r1 import initial_state
     from solver_service.circulation.surrogate import rk4_beats
 
@@ -46,11 +47,16 @@ def anderson_periodic_beat(
     xs: list[NDArray[np.float64]] = []
     fs: list[NDArray[np.float64]] = []
     last = np.inf
+    plain = v.copy()  # the last state reached by a plain step (or the start): the fallback
+    accelerated = False
     for k in range(1, max_beats + 1):
         vol, pres = rk4_beats(params, v, 1, dt, laws)
         phi = vol[-1]
-        if not np.all(np.isfinite(phi)):
-            raise RuntimeError("the 0D beat is not finite (a chamber outside its fitted laws)")
+        if not np.all(np.isfinite(vol)):
+            if not accelerated:
+                raise RuntimeError("the 0D beat is not finite (a chamber outside its fitted laws)")
+            v, xs, fs, last, accelerated = plain.copy(), [], [], np.inf, False  # back to the plain path
+            continue
         f = phi - v
         norm = float(np.max(np.abs(f)))
         if norm < tol_ml:
@@ -58,6 +64,7 @@ def anderson_periodic_beat(
         if norm > 10.0 * last:  # the acceleration overshot: plain steps from here
             xs, fs = [], []
         last = norm
+        plain = phi.copy()
         xs.append(v.copy())
         fs.append(f)
         if len(xs) > memory + 1:
@@ -71,6 +78,7 @@ def anderson_periodic_beat(
             nxt = phi - (dx + df) @ gamma
             if not np.all(np.isfinite(nxt)) or np.any(nxt <= 0.0):
                 nxt, xs, fs = phi, [], []
+        accelerated = nxt is not phi
         v = nxt
     raise RuntimeError(f"R1 reached no periodic beat (boundary change < {tol_ml} mL) in {max_beats} beats")
 

@@ -62,17 +62,23 @@ def _steps(a: tuple[int, int], b: tuple[int, int]) -> int:
     return abs(a[0] - b[0]) + abs(a[1] - b[1])
 
 
-def corner_runs(opts, outcomes: list, src, n: int = 4, only=None) -> list[dict[str, Any]]:
+def corner_runs(
+    opts, outcomes: list, src, n: int = 4, only=None, concurrent: bool = True
+) -> list[dict[str, Any]]:
     """Run the FE corners (:func:`corner_outcomes`) in ``opts.out/cornerK`` (a finished run with the
     same options is reused; ``only``: the corner numbers K to run, e.g. to share them between
-    processes); returns one record per corner (FE rows and effects, the surrogate's)."""
-    from . import jafari2019
+    processes); returns one record per corner (FE rows and effects, the surrogate's).
 
+    ``concurrent``: every corner's reproduction at once, each in its own Python process
+    (:func:`run_concurrently`), instead of one after another: on the shared machine each case
+    process gets a share of the cores, so the corners' wall time is about one corner's rather than
+    the sum (on an idle machine with as many cores as case processes, the same)."""
     out = Path(opts.out)
-    done = []
-    for k, o in enumerate(corner_outcomes(outcomes, n), start=1):
-        if only is not None and k not in only:
-            continue
+    chosen = [
+        (k, o) for k, o in enumerate(corner_outcomes(outcomes, n), start=1) if only is None or k in only
+    ]
+    runs = []
+    for k, o in chosen:
         p = o.point
         heart = replace(
             src.base, sv=replace(src.base.sv, compliance=p.c_sv), pv=replace(src.base.pv, compliance=p.c_pv)
@@ -82,18 +88,60 @@ def corner_runs(opts, outcomes: list, src, n: int = 4, only=None) -> list[dict[s
         circ.setdefault("pv", {})["compliance"] = p.c_pv
         scale = float(o.calibration.get("heart_scale", 1.0))
         ref = scaled_reference(opts, scale, out / f"corner{k}_mesh.npz")
-        run_opts = replace(opts, out=out / f"corner{k}", circulation=circ, reference=ref)
-        prov = _reusable(run_opts) or jafari2019.reproduce(run_opts)
+        runs.append(replace(opts, out=out / f"corner{k}", circulation=circ, reference=ref))
+    provs = run_concurrently(runs) if concurrent else [_run(r) for r in runs]
+    done = []
+    for (k, o), run_opts, prov in zip(chosen, runs, provs, strict=True):
+        p = o.point
+        scale = float(o.calibration.get("heart_scale", 1.0))
         fe = {c: _table_row(prov["summaries"][c]) for c in ("healthy", "infarct")}
         fe_eff = effects(fe["healthy"], fe["infarct"])
         done.append({
-            "corner": k, "c_sv": p.c_sv, "c_pv": p.c_pv, "heart_scale": scale, "circulation": circ,
+            "corner": k, "c_sv": p.c_sv, "c_pv": p.c_pv, "heart_scale": scale,
+            "circulation": run_opts.circulation,
             "run": str(run_opts.out), "fe": fe, "fe_effects": fe_eff, "surrogate_effects": o.periodic,
             "row_error_pct": {q: 100.0 * (fe["healthy"][q] / PAPER_HEALTHY[q] - 1.0) for q in ROW},
             "effect_error_points": {q: fe_eff[q] - o.periodic[q] for q in EFFECT_KEYS},
-            "periodicity": prov.get("periodicity"),
+            "periodicity": prov.get("periodicity"), "wall_s": prov.get("wall_s"),
         })  # fmt: skip
     return done
+
+
+def _run(run_opts) -> dict:
+    from . import jafari2019
+
+    return _reusable(run_opts) or jafari2019.reproduce(run_opts)
+
+
+def run_concurrently(runs: list) -> list[dict]:
+    """The provenance of each reproduction in ``runs`` (``jafari2019.Options``), the unfinished ones
+    run at once, each in a fresh Python process (``python -m`` this module on its pickled options;
+    a fresh process rather than a thread, because each reproduction forks its own case workers).
+    Its stderr goes to ``OUT.log`` beside its folder; a failed run raises RuntimeError naming it."""
+    import pickle
+    import subprocess
+    import sys
+
+    procs = {}
+    for i, r in enumerate(runs):
+        if _reusable(r) is not None:
+            continue
+        out = Path(r.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        job = out.parent / f"{out.name}.options.pkl"
+        job.write_bytes(pickle.dumps(replace(r, progress=False, interrupt=None)))
+        log = (out.parent / f"{out.name}.log").open("w")
+        procs[i] = (subprocess.Popen([sys.executable, "-m", __name__, str(job)], stdout=log, stderr=log), log)
+    for i, (proc, log) in procs.items():
+        rc = proc.wait()
+        log.close()
+        if rc != 0:
+            raise RuntimeError(f"the FE run in {runs[i].out} failed (exit {rc}); see {runs[i].out}.log")
+    provs = [_reusable(r) for r in runs]
+    missing = [str(r.out) for r, p in zip(runs, provs, strict=True) if p is None]
+    if missing:
+        raise RuntimeError(f"no finished reproduction in {', '.join(missing)}")
+    return [p for p in provs if p is not None]
 
 
 def _effects(e: dict[str, float]) -> str:
@@ -131,4 +179,13 @@ def corners_md(done: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["corner_outcomes", "corner_runs", "corners_md"]
+__all__ = ["corner_outcomes", "corner_runs", "corners_md", "run_concurrently"]
+
+
+if __name__ == "__main__":  # one corner's reproduction, from run_concurrently (its pickled options)
+    import pickle
+    import sys
+
+    from . import jafari2019
+
+    jafari2019.reproduce(pickle.loads(Path(sys.argv[1]).read_bytes()))

@@ -171,3 +171,25 @@ def test_corners_are_the_venous_extremes_with_the_nearest_calibrated_point_stand
     }
     text = corners_md([rec])
     assert "to 0.5 %" in text and "to 1.0 percentage points" in text
+
+
+def test_concurrent_corner_runs_name_the_run_that_failed(tmp_path):
+    """The corners run at once, each in its own process (envelope_corners.run_concurrently): a run
+    that fails (here: its reference mesh does not exist) is named with its log, not lost."""
+    from pathlib import Path
+
+    from solver_service.reproduction import jafari2019
+    from solver_service.reproduction.envelope_corners import run_concurrently
+
+    bad = jafari2019.Options(
+        out=tmp_path / "corner1",
+        mesh="biventricular",
+        resolution="draft",
+        reference=Path(tmp_path / "no_such_mesh.npz"),
+        unloading_check=False,
+        progress=False,
+    )
+    with pytest.raises(RuntimeError, match=r"corner1 failed \(exit 1\); see .*corner1\.log"):
+        run_concurrently([bad])
+    assert "no_such_mesh" in (tmp_path / "corner1.log").read_text()
+    assert run_concurrently([]) == []
