@@ -117,7 +117,9 @@ def test_fe_beat_with_no_late_filling_is_named(data):
 # is the uncalibrated (scale 1) run's fitted laws with every volume ×λ³ (scaled_laws). Measured
 # errors (%), healthy, rounds 1 / 2 / 3 / 4: LV work +2.9 +9.7 +8.6 +8.6; RV work +7.3 +7.0 +7.2
 # +7.3; LV peak +10.1 +2.9 +6.3 +5.8; lowest +2.0 +4.4 +3.9 +3.9; infarct effects (total, LV peak,
-# RV, LV work, lowest) within 1.9 points of FE's. Tolerances: those plus about a quarter.
+# RV, LV work, lowest) within 1.9 points of FE's. ``strict_start``: §2e's start point run to a
+# strict steady state (beat 11 healthy, 13 infarct, 0.1 %; λ 1.115): +6.4 / +8.1 / +4.6 / +1.8 %,
+# effects within 2.44 points (LV work). Tolerances: those plus about a quarter.
 SCALED = Path(__file__).with_name("data") / "fe_beats_scaled.npz"
 SCALED_TOLERANCE_PCT = {
     "lv_work_kpa_ml": 12.0,
@@ -125,7 +127,7 @@ SCALED_TOLERANCE_PCT = {
     "lv_peak_pressure_mmhg": 13.0,
     "min_aortic_pressure_mmhg": 5.5,
 }
-EFFECT_TOLERANCE_POINTS = 2.5
+EFFECT_TOLERANCE_POINTS = 3.0
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +157,7 @@ def scaled():
     return out
 
 
-@pytest.mark.parametrize("run", ["round1", "round2", "round3", "round4"])
+@pytest.mark.parametrize("run", ["round1", "round2", "round3", "round4", "strict_start"])
 def test_envelope_surrogate_reproduces_fe_beats_of_a_scaled_heart(scaled, run):
     r = scaled[run]
     assert r["scale"] > 1.05  # a heart of another size than the one the laws were fitted on
@@ -169,12 +171,17 @@ def test_envelope_surrogate_reproduces_fe_beats_of_a_scaled_heart(scaled, run):
 # 3 (110, 40; 1.194). Measured, the surrogate without the calibration's offset: healthy row within
 # 9.6 / 12.9 / 14.8 % (lowest; LV work and peak; LV work), infarct effects within 6.3 / 3.4 / 0.7
 # points (corner 1 overstates every effect: total -12.8 against -8.5 %, LV work -16.9 / -10.6;
-# corner 2 the RV effect, -1.5 / -4.8). The bounds: the largest plus about a quarter.
+# corner 2 the RV effect, -1.5 / -4.8). The second envelope's corners (``e2cornerK``, §3 "Results,
+# timed": (15, 40; 1.107), (5, 40; 1.111), (110, 5; 1.108), (110, 40; 1.156)): row within 8.3 /
+# 10.6 / 14.1 / 8.5 %, effects within 5.5 / 5.6 / 3.8 / 0.7 points. The bounds: the largest plus
+# about a quarter.
 CORNER_ROW_PCT = 18.5
 CORNER_EFFECT_POINTS = 8.0
 
 
-@pytest.mark.parametrize("run", ["corner1", "corner2", "corner3"])
+@pytest.mark.parametrize(
+    "run", ["corner1", "corner2", "corner3", "e2corner1", "e2corner2", "e2corner3", "e2corner4"]
+)
 def test_envelope_surrogate_at_its_fe_corners_within_the_measured_tolerance(scaled, run):
     r = scaled[run]
     assert r["scale"] > 1.1

@@ -14,6 +14,10 @@ row (``meta_json``). Run once by hand, naming each run::
 
     PYTHONPATH=. python tests/reproduction/data/extract_scaled_beats.py uncalibrated=CAL/uncalibrated \
         round1=CAL/round1 ... corner1=ENV/corner1 ...
+
+The stored file (2026-12-24 evening) names: uncalibrated, round1-4 (CAL, §2d), corner1-3 (the first
+envelope's corners), strict_start (§2e's start point, a strict steady state) and e2corner1-4 (the
+timed envelope's corners, §3).
 """
 
 from __future__ import annotations
