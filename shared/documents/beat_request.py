@@ -118,6 +118,12 @@ class BeatChoices:
     annulus_stiffness_n : float
         Hoop stiffness ``EA`` (N) of the fibrous annulus along each FE cavity's rim
         (``beat.annulus``); 0: none.
+    steady_state_ml : float or None
+        ``beat.steady_state_ml``: the run stops once every FE chamber's EDV changed by less than
+        this (mL) from the previous beat; None: the parser's default (1 mL), not written.
+    steady_state_pct : float or None
+        ``beat.steady_state_pct``: a stricter steady state, also every FE chamber's stroke work
+        and peak pressure within this (%) of the previous beat's; None: no such criterion.
     metadata : dict
         Provenance written into the request (not part of its digest).
     """
@@ -146,6 +152,8 @@ class BeatChoices:
     base_spring_kpa_per_mm: float = 0.0
     lid_load: bool = False
     annulus_stiffness_n: float = 0.0
+    steady_state_ml: float | None = None
+    steady_state_pct: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def with_(self, **changes: Any) -> BeatChoices:
@@ -390,6 +398,15 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
                 if choices.annulus_stiffness_n > 0.0
                 else {}
             ),
+            # only when chosen: the requests written before them keep their digest
+            **{
+                k: float(v)
+                for k, v in (
+                    ("steady_state_ml", choices.steady_state_ml),
+                    ("steady_state_pct", choices.steady_state_pct),
+                )
+                if v is not None
+            },
         },
         "metadata": {
             **choices.metadata,
