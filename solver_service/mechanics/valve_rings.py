@@ -474,7 +474,7 @@ def valve_planes(
         dofs = (3 * params[:, None] + np.arange(3)).reshape(-1)
         if plane.motion == "fixed":
             fixed[dofs] = True
-            rings.append((k, plane.node_set or plane.face_set, plane.motion, m0, 0, dofs))
+            rings.append((k, str(plane.node_set or plane.face_set), plane.motion, m0, 0, dofs))
             continue
         ring = _make_ring(mesh, k, plane, m0, params, is_x, c, frame)
         dofs = ring.dofs  # an axial plane's slaves: the normal components only
@@ -484,7 +484,7 @@ def valve_planes(
         masters.append(m0 + j)
         coef.append(ring.tangent(ring.ref)[r, j])
         slaves.append(dofs)
-        rings.append((k, plane.node_set or plane.face_set, plane.motion, m0, ring.m, dofs))
+        rings.append((k, str(plane.node_set or plane.face_set), plane.motion, m0, ring.m, dofs))
         kin.append(ring)
         m0 += ring.m
         n_coo += r.size
