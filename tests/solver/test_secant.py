@@ -235,3 +235,12 @@ def test_the_memorys_correction_is_the_least_squares_one_and_truncates_parallel_
     assert sv[-1] / sv[0] < 1e-8
     got = mem.correct(f)
     assert np.all(np.isfinite(got)) and np.linalg.norm(got) <= 10.0 * np.linalg.norm(want)
+    # off by 1e-7 instead: σ/σ₀ ~ 1e-7 is below RCOND but its Gram eigenvalue (~1e-14 λ_max)
+    # stands clear of the eigensolver's noise (~m eps λ_max ≈ 2e-15), so only the threshold,
+    # not the sign of round-off, decides that it is dropped
+    mem.dF[-1] = mem.dF[-2] + 1e-7 * rng.standard_normal(n)
+    mem._op = None
+    sv = np.linalg.svd(np.array(mem.dF).T, compute_uv=False)
+    assert 1e-8 < sv[-1] / sv[0] < 1e-6
+    got = mem.correct(f)
+    assert np.all(np.isfinite(got)) and np.linalg.norm(got) <= 10.0 * np.linalg.norm(want)
