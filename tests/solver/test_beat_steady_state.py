@@ -78,3 +78,18 @@ def test_steady_state_pct_is_parsed_optional_and_checked():
         strict["beat"]["steady_state_pct"] = bad
         with pytest.raises(DocumentError, match=r"beat\.steady_state_pct"):
             SimulationRequest.from_dict(strict)
+
+
+@pytest.mark.parametrize("moving", ["edv", "work_kpa_ml", "peak_pressure"])
+@pytest.mark.parametrize("chamber", ["lv", "rv"])
+def test_each_quantity_of_each_chamber_can_hold_the_run_back(moving, chamber):
+    # two chambers settled except one quantity of one of them, which moved 1 % (1 mL for the
+    # EDV): the strict criterion at 0.5 % / 0.5 mL is not met; with that quantity settled it is
+    settled = {"edv": 100.0, "work_kpa_ml": 500.0, "peak_pressure": 120.0}
+    before = {"chambers": {"lv": dict(settled), "rv": dict(settled)}}
+    after = copy.deepcopy(before)
+    after["chambers"][chamber][moving] *= 1.01
+    beat = {"steady_state_ml": 0.5, "steady_state_pct": 0.5}
+    assert not steady(before, after, ["lv", "rv"], beat)
+    after["chambers"][chamber][moving] = settled[moving] * 1.001
+    assert steady(before, after, ["lv", "rv"], beat)
