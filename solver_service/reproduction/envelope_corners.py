@@ -18,7 +18,9 @@ from typing import Any
 
 from .calibrate import PAPER_HEALTHY, ROW, _reusable, _table_row, effects, overrides, with_fitted
 from .fe_heart import scaled_reference
+from .paper_rows import PAPER_EFFECTS
 
+NEAR = " (nearest the paper)"  # the label of the FE run nearest the paper (corners_md)
 EFFECT_KEYS = (
     "total_work_pct",
     "lv_peak_pressure_pct",
@@ -57,6 +59,21 @@ def corner_outcomes(outcomes: list, n: int = 4) -> list:
     return chosen[:n]
 
 
+def nearest_paper(outcomes: list):
+    """The calibrated FE-law outcome at the strongest LV whose periodic effects (total work, LV
+    peak, RV work) are nearest the paper's (Euclidean, percentage points); None if none has
+    them. The FE run there checks the surrogate where the envelope comes closest to the paper."""
+    keys = EFFECT_KEYS[:3]
+    fe = [o for o in outcomes if o.point.law == "FE"]
+    if not fe:
+        return None
+    top = max(o.point.lv_scale for o in fe)  # the FE heart as it is (as corner_outcomes)
+    fe = [o for o in fe if o.point.lv_scale == top and o.success and all(k in o.periodic for k in keys)]
+    if not fe:
+        return None
+    return min(fe, key=lambda o: sum((o.periodic[k] - PAPER_EFFECTS[k]) ** 2 for k in keys))
+
+
 def _steps(a: tuple[int, int], b: tuple[int, int]) -> int:
     """Grid steps between two (C_sv, C_pv) rank pairs."""
     return abs(a[0] - b[0]) + abs(a[1] - b[1])
@@ -74,9 +91,11 @@ def corner_runs(
     process gets a share of the cores, so the corners' wall time is about one corner's rather than
     the sum (on an idle machine with as many cores as case processes, the same)."""
     out = Path(opts.out)
-    chosen = [
-        (k, o) for k, o in enumerate(corner_outcomes(outcomes, n), start=1) if only is None or k in only
-    ]
+    picked = corner_outcomes(outcomes, n)
+    near = nearest_paper(outcomes) if n > 0 else None
+    if near is not None and all(o is not near for o in picked):
+        picked.append(near)  # one more FE run, where the envelope comes closest to the paper
+    chosen = [(k, o) for k, o in enumerate(picked, start=1) if only is None or k in only]
     runs = []
     for k, o in chosen:
         p = o.point
@@ -103,6 +122,7 @@ def corner_runs(
             "row_error_pct": {q: 100.0 * (fe["healthy"][q] / PAPER_HEALTHY[q] - 1.0) for q in ROW},
             "effect_error_points": {q: fe_eff[q] - o.periodic[q] for q in EFFECT_KEYS},
             "periodicity": prov.get("periodicity"), "wall_s": prov.get("wall_s"),
+            "nearest_paper": o is near,
         })  # fmt: skip
     return done
 
@@ -163,7 +183,8 @@ def corners_md(done: list[dict[str, Any]]) -> str:
     for d in done:
         fe, su = d["fe_effects"], d["surrogate_effects"]
         lines.append(
-            f"| {d['corner']} | {d['c_sv']:g} | {d['c_pv']:g} | {d['heart_scale']:.4f} | "
+            f"| {d['corner']}{NEAR if d.get('nearest_paper') else ''} | {d['c_sv']:g} | {d['c_pv']:g} | "
+            f"{d['heart_scale']:.4f} | "
             + ", ".join(f"{d['row_error_pct'][q]:+.2f}" for q in ROW)
             + f" | {_effects(fe)} | {_effects(su)} |"
         )
@@ -171,7 +192,7 @@ def corners_md(done: list[dict[str, Any]]) -> str:
     eff_tol = max(abs(d["effect_error_points"][q]) for d in done for q in EFFECT_KEYS[:3])
     lines += [
         "",
-        f"Measured tolerance over {len(done)} corners: the surrogate holds the healthy row on the FE heart "
+        f"Measured tolerance over {len(done)} FE runs: the surrogate holds the healthy row on the FE heart "
         f"to {row_tol:.1f} % (largest miss of the four numbers), and its periodic infarct effects (total, LV "
         f"peak, RV work) agree with FE to {eff_tol:.1f} percentage points.",
         "",
@@ -179,7 +200,7 @@ def corners_md(done: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["corner_outcomes", "corner_runs", "corners_md", "run_concurrently"]
+__all__ = ["corner_outcomes", "corner_runs", "corners_md", "nearest_paper", "run_concurrently"]
 
 
 if __name__ == "__main__":  # one corner's reproduction, from run_concurrently (its pickled options)

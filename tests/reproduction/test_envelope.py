@@ -193,3 +193,21 @@ def test_concurrent_corner_runs_name_the_run_that_failed(tmp_path):
         run_concurrently([bad])
     assert "no_such_mesh" in (tmp_path / "corner1.log").read_text()
     assert run_concurrently([]) == []
+
+
+def test_the_fe_run_nearest_the_paper_is_the_calibrated_full_strength_fe_point_closest_in_effects():
+    from solver_service.reproduction.envelope_corners import nearest_paper
+
+    def outcome(c_sv, total, lv, rv, ok=True, law="FE", s=1.0):
+        effects = {"total_work_pct": total, "lv_peak_pressure_pct": lv, "rv_work_pct": rv}
+        return env.Outcome(env.Point(c_sv, 40.0, s, law, 1.0, 1.0), ok, {}, {}, {}, effects)
+
+    outs = [
+        outcome(5.0, -9.0, -6.0, -5.0),
+        outcome(15.0, -15.0, -9.0, -7.0),  # nearest the paper's (-19.8, -13.1, -10.4) of those eligible
+        outcome(40.0, -19.8, -13.1, -10.4, ok=False),  # on the paper, but not calibrated
+        outcome(110.0, -19.0, -13.0, -10.0, law="Emax x0.75"),  # no FE counterpart
+        outcome(110.0, -19.0, -13.0, -10.0, s=0.5),  # a weaker LV than the FE heart's
+    ]
+    assert nearest_paper(outs) is outs[1]
+    assert nearest_paper(outs[2:]) is None
