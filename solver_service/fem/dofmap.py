@@ -194,6 +194,31 @@ class DofMap:
         )
         return np.asarray(data, dtype=np.float64)  # float64 already (weighted): no copy
 
+    def add_displacement_terms(
+        self,
+        elements: NDArray[np.int64],
+        f: NDArray[np.float64],
+        K: NDArray[np.float64] | None,
+        residual: NDArray[np.float64],
+        data: NDArray[np.float64] | None,
+    ) -> None:
+        """Add element forces ``f`` (k, U_DOFS) to ``residual`` (n_dofs,) and, when both are
+        given, element stiffnesses ``K`` (k, U_DOFS, U_DOFS) to the CSR ``data`` (nnz + 1,), in
+        place: terms on the displacement parameters only (springs, hoops), padded to the
+        local size and scattered as ``Tᵀ R_e``, ``Tᵀ K_e T``."""
+        k, n_loc = elements.size, U_DOFS + (8 if self.n_p else 0)  # as gather's element vectors
+        Re = np.zeros((k, n_loc))
+        Re[:, :U_DOFS] = f
+        residual += self.vector(Re, elements)
+        if data is None or K is None:
+            return
+        Ke = np.zeros((k, n_loc, n_loc))
+        Ke[:, :U_DOFS, :U_DOFS] = K
+        counts = self.counts[elements]
+        for c in np.unique(counts):  # matrix_data pads to the group's largest triplet count
+            sel = np.flatnonzero(counts == c)
+            data += self.matrix_data(Ke[sel], elements[sel])
+
     def matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
         """The reduced CSR matrix of summed :meth:`matrix_data` (the sink entry dropped)."""
         return sp.csr_matrix((data[: self.nnz], self.indices, self.indptr), shape=(self.n_free, self.n_free))

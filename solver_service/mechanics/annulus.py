@@ -145,19 +145,9 @@ def add_annuli(
     if not rings:
         return
     loc = dofmap.gather(x)
-    n_loc = loc.shape[1]
     for ring in rings:
         m = ring.elements.size
         u = loc[ring.elements, :U_DOFS].reshape(m, 64, 3)
         _, f, K = hoop_force(ring, u, tangent=data is not None)
-        Re = np.zeros((m, n_loc))
-        Re[:, :U_DOFS] = f.reshape(m, U_DOFS)
-        residual += dofmap.vector(Re, ring.elements)
-        if data is None or K is None:
-            continue
-        Ke = np.zeros((m, n_loc, n_loc))
-        Ke[:, :U_DOFS, :U_DOFS] = K.reshape(m, U_DOFS, U_DOFS)
-        counts = dofmap.counts[ring.elements]
-        for cnt in np.unique(counts):  # matrix_data pads to the group's largest triplet count
-            sel = np.flatnonzero(counts == cnt)
-            data += dofmap.matrix_data(Ke[sel], ring.elements[sel])
+        Ku = None if K is None else K.reshape(m, U_DOFS, U_DOFS)
+        dofmap.add_displacement_terms(ring.elements, f.reshape(m, U_DOFS), Ku, residual, data)

@@ -144,16 +144,6 @@ def add_springs(
     if not springs:
         return
     loc = dofmap.gather(x)
-    n_loc = loc.shape[1]
     for s in springs:
-        Re = np.zeros((s.elements.size, n_loc))
-        Re[:, :U_DOFS] = np.einsum("eab,eb->ea", s.matrix, loc[s.elements, :U_DOFS])
-        residual += dofmap.vector(Re, s.elements)
-        if data is None:
-            continue
-        Ke = np.zeros((s.elements.size, n_loc, n_loc))
-        Ke[:, :U_DOFS, :U_DOFS] = s.matrix
-        counts = dofmap.counts[s.elements]
-        for c in np.unique(counts):  # matrix_data pads to the group's largest triplet count
-            sel = np.flatnonzero(counts == c)
-            data += dofmap.matrix_data(Ke[sel], s.elements[sel])
+        f = np.einsum("eab,eb->ea", s.matrix, loc[s.elements, :U_DOFS])
+        dofmap.add_displacement_terms(s.elements, f, s.matrix, residual, data)
