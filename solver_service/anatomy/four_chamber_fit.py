@@ -207,6 +207,12 @@ def start_landmarks(control: ControlMesh, target: SurfaceTarget) -> tuple[FloatA
     rq = float(np.linalg.norm(Q - cq, axis=1).mean())
     src.append(Q)
     dst.append(mitral.centre + (mitral.radius / rq) * (Q - cq))
+    return _with_atria_and_held(control, target, src, dst)
+
+
+def _with_atria_and_held(control: ControlMesh, target: SurfaceTarget, src: list, dst: list):
+    """The warp's landmarks (S, D − S) (n, 3): ``src``/``dst`` so far, each atrium's top three
+    nodes moved by its centroid's offset from the target's, the nodes below the held level kept."""
     for name in ("la_endocardium", "ra_endocardium"):
         ids = _face_nodes(control, name)
         Q = control.nodes[ids]
@@ -294,18 +300,7 @@ def layout_landmarks(
         D[:, 2] = Q[:, 2]
         src.append(Q)
         dst.append(D)
-    for name in ("la_endocardium", "ra_endocardium"):
-        ids = _face_nodes(control, name)
-        Q = control.nodes[ids]
-        shift = target.vertices[name].mean(axis=0) - Q.mean(axis=0)
-        pick = ids[np.argsort(-Q[:, 2])[:3]]
-        src.append(control.nodes[pick])
-        dst.append(control.nodes[pick] + shift)
-    held = control.nodes[control.nodes[:, 2] < -HELD_BELOW]
-    src.append(held)
-    dst.append(held)
-    S = np.vstack(src)
-    return S, np.vstack(dst) - S
+    return _with_atria_and_held(control, target, src, dst)
 
 
 def atrial_twist(nodes: FloatArray, twist: float, height: float) -> FloatArray:
