@@ -15,7 +15,7 @@ Blender; the solver calls this one, and the tests pin it to the numpy reference 
 
 from __future__ import annotations
 
-import weakref
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -192,31 +192,47 @@ def _compact(*tables: NDArray[np.float64]) -> tuple:
     return (idx, *out)
 
 
-# compact tables per plan (by id, checked against a weak reference: plans are immutable)
-_COMPACT: dict[int, tuple] = {}
+@dataclass(frozen=True)
+class CompactCavity:
+    """A :class:`~shared.numerics.cavity.CavityPlan` with its tables cut to the nonzero basis
+    functions (:func:`_compact`), built once per plan by :func:`compact_cavity` and kept by its
+    owner (the FE body keeps one per cavity): compacting costs a Python pass over the rows, a
+    coupled iteration's volume a few hundred microseconds.
+
+    Attributes
+    ----------
+    plan : CavityPlan
+        The plan the tables come from (its element indices, weights and loops are used as they are).
+    face, edge, sample : tuple of arrays
+        ``(idx, phi, dphi_s, dphi_t)``, ``(idx, edge_phi, edge_dphi)`` and ``(idx, sample_phi)``:
+        per row the kept basis indices (n, m) and the tables (n, ..., m).
+    """
+
+    plan: CavityPlan
+    face: tuple
+    edge: tuple
+    sample: tuple
 
 
-def _compact_plan(plan: CavityPlan) -> tuple:
-    got = _COMPACT.get(id(plan))
-    if got is not None and got[0]() is plan:
-        return got[1]
-    tables = (
-        _compact(plan.phi, plan.dphi_s, plan.dphi_t),
-        _compact(plan.edge_phi, plan.edge_dphi),
-        _compact(plan.sample_phi),
+def compact_cavity(plan: CavityPlan) -> CompactCavity:
+    """The plan's compact tables (:class:`CompactCavity`)."""
+    return CompactCavity(
+        plan=plan,
+        face=_compact(plan.phi, plan.dphi_s, plan.dphi_t),
+        edge=_compact(plan.edge_phi, plan.edge_dphi),
+        sample=_compact(plan.sample_phi),
     )
-    for key in [k for k, v in _COMPACT.items() if v[0]() is None]:
-        del _COMPACT[key]
-    _COMPACT[id(plan)] = (weakref.ref(plan), tables)
-    return tables
 
 
-def cavity_volume(plan: CavityPlan, X: NDArray[np.float64], gradient: bool = False):
+def cavity_volume(plan: CavityPlan | CompactCavity, X: NDArray[np.float64], gradient: bool = False):
     """Cavity volume (mm³) of element values ``X`` (E, 64, 3) by ``plan``; with ``gradient`` also
-    dV/dX (E, 64, 3) in mm²: :func:`shared.numerics.cavity.volume`, compiled."""
+    dV/dX (E, 64, 3) in mm²: :func:`shared.numerics.cavity.volume`, compiled. ``plan`` is best a
+    :class:`CompactCavity` kept by the caller; a bare plan is compacted for this call only."""
+    compact = plan if isinstance(plan, CompactCavity) else compact_cavity(plan)
+    plan = compact.plan
     X = np.ascontiguousarray(X, dtype=np.float64)
     grad = np.zeros(X.shape if gradient else (1, 64, 3))
-    (fi, phi, ds, dt), (ei, ephi, edphi), (si, sphi) = _compact_plan(plan)
+    (fi, phi, ds, dt), (ei, ephi, edphi), (si, sphi) = compact.face, compact.edge, compact.sample
     V = _cavity(
         X,
         plan.face_el,

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from shared.numerics.cavity import CavityPlan, cavity_plan
 
-from ..fem.cavity_kernel import cavity_volume
+from ..fem.cavity_kernel import cavity_volume, compact_cavity
 
 if TYPE_CHECKING:  # problem.py is imported where it is used (evaluate): only its type here
     from .problem import Problem
@@ -69,7 +69,8 @@ class FEBody:
     problem: Problem
     loads: Sequence[str]
     plans: Sequence[CavityPlan]
-    # per cavity: (its elements (m,) ascending, its plan renumbered to them), built on first use
+    # per cavity: (its elements (m,) ascending, its plan renumbered to them and compacted,
+    # fem.cavity_kernel.CompactCavity), built on first use
     _local: list | None = field(default=None, init=False, repr=False)
 
     @property
@@ -117,7 +118,7 @@ class FEBody:
                 sub = dataclasses.replace(
                     plan, face_el=idx(plan.face_el), edge_el=idx(plan.edge_el), sample_el=idx(plan.sample_el)
                 )
-                out.append((els, sub))
+                out.append((els, compact_cavity(sub)))
             self._local = out
         return self._local
 
