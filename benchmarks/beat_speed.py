@@ -11,7 +11,8 @@ same request with the solver block and fixed time steps 9d2aa3b's builders gave 
   sheet_and_normal``, 1 beat);
 - ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
   --quick``'s healthy request);
-- ``4ch``: the four-chamber reproduction default (``reproduce jafari2019 --quick``'s healthy request).
+- ``4ch``: the idealised four-chamber reproduction (``reproduce jafari2019 --anatomy idealised
+  --quick``'s healthy request; the default until 2026-12-25).
 
 Every run is a fresh child process (``PYTHONPATH`` = the tree it measures), old and new
 alternating (round 0 old first, round 1 new first, ...), so the two see the same machine. Per
@@ -74,7 +75,10 @@ def build_request(case: str) -> dict:
     from solver_service.reproduction.protocol import jafari_request
 
     opts = jf.Options(
-        out=Path(tempfile.gettempdir()), mesh="biventricular" if case == "biv" else "four-chamber", quick=True
+        out=Path(tempfile.gettempdir()),
+        mesh="biventricular" if case == "biv" else "four-chamber",
+        anatomy="idealised",  # the idealised templates: this benchmark's recorded beats
+        quick=True,
     )
     mesh, _, _ = jf.prepare(opts)
     return jafari_request(

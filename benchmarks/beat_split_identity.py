@@ -10,8 +10,8 @@ case's request is built once by this tree's builders (both trees run the same JS
   Newton-Krylov, the first-beat fit);
 - ``biv``: the biventricular reproduction default (``reproduce jafari2019 --mesh biventricular
   --quick``'s healthy request);
-- ``4ch`` (not in the default ``--cases``): the four-chamber one (``reproduce jafari2019
-  --quick``), with FE atria activated 0.12 s before the ventricles;
+- ``4ch`` (not in the default ``--cases``): the idealised four-chamber one (``reproduce jafari2019
+  --anatomy idealised --quick``), with FE atria activated 0.12 s before the ventricles;
 - ``lv-newton``, ``lv-anderson`` (not in the default): the LV by full Newton, and by modified
   Newton with Anderson acceleration (5), the coupled strategies the other cases do not run.
 
@@ -76,7 +76,7 @@ def build_request(case: str) -> dict:
     from solver_service.reproduction.protocol import jafari_request
 
     mesh_name = {"biv": "biventricular", "4ch": "four-chamber"}[case]
-    opts = jf.Options(out=Path(tempfile.gettempdir()), mesh=mesh_name, quick=True)
+    opts = jf.Options(out=Path(tempfile.gettempdir()), mesh=mesh_name, anatomy="idealised", quick=True)
     mesh, _, _ = jf.prepare(opts)
     return jafari_request(
         mesh,

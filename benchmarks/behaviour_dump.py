@@ -188,7 +188,7 @@ def requests(out):
 
     with tempfile.TemporaryDirectory() as d:
         for mesh_name in ("biventricular", "four-chamber"):
-            opts = jafari2019.Options(out=Path(d), mesh=mesh_name)
+            opts = jafari2019.Options(out=Path(d), mesh=mesh_name, anatomy="idealised")
             mesh, region, info = jafari2019.prepare(opts)
             flat(region, f"jafari[{mesh_name}].region", out)
             flat(info, f"jafari[{mesh_name}].unload_info", out)

@@ -1,6 +1,6 @@
 """Coupled-step strategies side by side on windows of a reproduction beat (four-chamber or BiV).
 
-From checkpoints of the healthy ``reproduce jafari2019`` beat (reached with modified Newton),
+From checkpoints of the healthy idealised ``reproduce jafari2019`` beat (reached with modified Newton),
 each variant runs the same ``W`` steps; printed per variant: CPU and wall per step, Newton
 iterations, factorisations, and the end state's difference from the first variant's (max |dx| in
 mm, max relative difference of the cavity pressures). docs/records/reproduction-record.md "On the
@@ -44,7 +44,7 @@ def main() -> None:
     names = args[3].split(",") if len(args) > 3 else list(VARIANTS)
     preload_mumps()  # before the BLAS limit, or MUMPS's own OpenBLAS escapes it
     with threadpool_limits(limits=1):  # as run_simulation
-        mesh, _, _ = prepare(Options(out=Path("."), mesh=mesh_name, quick=True))
+        mesh, _, _ = prepare(Options(out=Path("."), mesh=mesh_name, anatomy="idealised", quick=True))
         base = jafari_request(mesh, label="healthy", beats=1, fit="first-beat")
 
         def request(name):

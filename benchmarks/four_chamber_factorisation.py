@@ -1,6 +1,6 @@
 """MUMPS on the four-chamber reproduction tangent: size, fill-in, flops and options side by side.
 
-The reduced tangent of the coarse four-chamber ``reproduce jafari2019`` body (230 elements,
+The reduced tangent of the coarse idealised four-chamber ``reproduce jafari2019`` body (230 elements,
 n = 10 656 free unknowns, the four cavity pressures at 1 kPa, zero displacement: the pattern of
 every Newton matrix of the beat; at this state it is nearly symmetric and ill-conditioned, so the
 GMRES counts are not the beat's), factorised by python-mumps with each ordering, as LDLᵀ of its
@@ -30,7 +30,7 @@ from solver_service.reproduction.protocol import jafari_request
 
 
 def tangent() -> sp.csr_matrix:
-    mesh, _, _ = prepare(Options(out=Path("."), mesh="four-chamber", quick=True))
+    mesh, _, _ = prepare(Options(out=Path("."), mesh="four-chamber", anatomy="idealised", quick=True))
     model = build_beat(SimulationRequest.from_dict(jafari_request(mesh, beats=1)))
     x = np.zeros(model.body.problem.dofmap.n_dofs)
     return model.body.evaluate(x, np.ones(len(model.body.loads)), True).tangent

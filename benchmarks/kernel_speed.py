@@ -5,7 +5,7 @@ old tree beside new, at a realistic beat state.
 [--threads 1,2] [--repeat 5] [--t-state 0.12] [--backends mumps,pardiso,superlu,umfpack] [--json OUT]``
 
 The state: the case's default beat request (``benchmarks/beat_speed.py``'s builders: the
-four-chamber / biventricular healthy request of ``reproduce jafari2019 --quick``) is run by this
+idealised four-chamber / biventricular healthy request of ``reproduce jafari2019 --quick``) is run by this
 tree's solver to simulated time ``--t-state`` (default 0.12 s: the ejection phase, all four
 chambers active), and the last (x, P) its coupled body was evaluated at is kept
 (``--cache``, default ``$TMPDIR/kernel_speed``; reused on later runs).

@@ -70,7 +70,9 @@ def surrogate_beat(**opts) -> list:
 
 out = {}
 with threadpool_limits(limits=1):
-    mesh, _, _ = prepare(Options(out=Path(tempfile.gettempdir()), mesh="four-chamber", quick=True))
+    mesh, _, _ = prepare(
+        Options(out=Path(tempfile.gettempdir()), mesh="four-chamber", anatomy="idealised", quick=True)
+    )
     model = build_beat(SimulationRequest.from_dict(jafari_request(mesh, beats=1)))
     body = model.body
     x = 1e-3 * np.random.default_rng(0).standard_normal(body.problem.dofmap.n_dofs)

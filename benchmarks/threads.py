@@ -1,6 +1,6 @@
 """One thread against two on the four-chamber Newton matrix: element kernels and MUMPS.
 
-The coarse four-chamber ``reproduce jafari2019`` body (230 elements, n = 10 656 free unknowns),
+The coarse idealised four-chamber ``reproduce jafari2019`` body (230 elements, n = 10 656 free unknowns),
 at a random small displacement with the four cavity pressures at 1 kPa. In one process, for
 1 and 2 threads alternately (best of ``--repeat``):
 
@@ -83,7 +83,7 @@ def main() -> None:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as kernels.threads() sets it
     print(f"load {os.getloadavg()[0]:.2f}, cores {os.cpu_count()}", flush=True)
     gauge()
-    mesh, _, _ = prepare(Options(out=Path("."), mesh="four-chamber", quick=True))
+    mesh, _, _ = prepare(Options(out=Path("."), mesh="four-chamber", anatomy="idealised", quick=True))
     model = build_beat(SimulationRequest.from_dict(jafari_request(mesh, beats=1)))
     body = model.body
     n_dofs = body.problem.dofmap.n_dofs

@@ -1,12 +1,13 @@
 """``hermite-heart reproduce jafari2019 --out DIR [--mesh four-chamber|biventricular]
-[--anatomy idealised|human] [--beats 7] [--quick]``.
+[--anatomy human|idealised] [--beats 7] [--quick]``.
 
 Runs the healthy and the acute-infarct heart of Jafari et al. 2019 side by side (two worker
 processes) and writes ``DIR/table3.csv``, ``DIR/table3.md``, ``DIR/pv_loops.png``,
 ``DIR/metrics.csv``, ``DIR/provenance.json`` and the two solution documents
 (:mod:`solver_service.reproduction.jafari2019`). Prints the headline relative effects, the wall
-time and the peak memory. The default mesh is the paper's four-chamber heart; ``--mesh
-biventricular`` runs the ventricles alone (about a fifth of the time). ``--quick``: one beat on
+time and the peak memory. The default mesh is the paper's four-chamber heart, on the human
+template (``--anatomy idealised``: the parametric one); ``--mesh biventricular`` runs the
+ventricles alone (the idealised template by default; about a fifth of the time). ``--quick``: one beat on
 the coarse mesh (the tests' variant). Progress on stderr: a bar per case on a terminal (beat, time
 in the cycle, phase, Newton iteration, ETA), a line per beat in a log; Ctrl-C stops both cases
 after their current step, writes the tables of the beats they completed and exits 130.
@@ -70,10 +71,14 @@ def run(args: argparse.Namespace) -> int:
         args.calibrate_start = _calibrate_start(args.calibrate_start)
     if args.convergence_beats < 1:
         raise UserError(f"--convergence-beats must be >= 1, got {args.convergence_beats}")
-    if args.anatomy == "human" and (args.resolution != "coarse" or args.convergence):
+    from ..reproduction.human_heart import anatomy_of
+
+    anatomy = anatomy_of(args.mesh, args.anatomy)  # None: the mesh's default (four-chamber human)
+    if anatomy == "human" and (args.resolution != "coarse" or args.convergence):
+        given = "--anatomy human" if args.anatomy else f"the {args.mesh} mesh's default anatomy, human,"
         raise UserError(
-            f"--anatomy human: the human {args.mesh} template has one resolution (the fit's): drop "
-            "--resolution and --convergence"
+            f"{given}: the human {args.mesh} template has one resolution (the fit's): drop "
+            "--resolution and --convergence, or run the idealised template (--anatomy idealised)"
         )
     circulation = None
     if args.circulation is not None:
@@ -102,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     opts = Options(
         out=Path(args.out),
         mesh=args.mesh,
-        anatomy=args.anatomy,
+        anatomy=anatomy,
         beats=args.beats,
         quick=args.quick,
         resolution=args.resolution,
@@ -269,27 +274,29 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument(
         "--anatomy",
         choices=["idealised", "human"],
-        default="idealised",
-        help="idealised (default: the parametric template) or human (the templates fitted to "
-        "scaffoldmaker's Human 1 heart, docs/anatomy.md: biventricular 152 elements, four-chamber 232; "
-        "--geometry unloaded (the default) scales one to a 49.8 mL LV cavity, ed keeps its stored ED "
-        "size; docs/human-four-chamber.md)",
+        default=None,
+        help="human (the four-chamber mesh's default: the template fitted to scaffoldmaker's Human 1 "
+        "heart, 226 elements, docs/human-four-chamber.md; --geometry unloaded, the default, scales it "
+        "to a 49.8 mL LV cavity, ed keeps its stored ED size; it stops on the strict steady state, "
+        "--steady-state-pct 1, unless given) or idealised (the parametric template: the "
+        "biventricular mesh's default, and the four-chamber run of docs/records/jafari2019.md's "
+        "Table 3; its --resolution and --convergence)",
     )
     p.add_argument(
         "--resolution",
         choices=["draft", "coarse", "refined"],
         default="coarse",
-        help="template resolution (coarse: biventricular k=4 rows=4, 108 elements; refined k=5 rows=5, "
-        "165 elements; draft (biventricular only) k=3 rows=3, 63 elements; four-chamber k=4 "
-        "rows 5/4, 230 elements)",
+        help="idealised template resolution (coarse: biventricular k=4 rows=4, 108 elements; refined "
+        "k=5 rows=5, 165 elements; draft (biventricular only) k=3 rows=3, 63 elements; four-chamber "
+        "k=4 rows 5/4, 230 elements); the human templates have one, coarse",
     )
     p.add_argument(
         "--geometry",
         choices=["unloaded", "ed"],
         default=None,
-        help="template size: 'unloaded' (zero-pressure; LV 50.1 / RV 46.7 mL biventricular, LV 49.8 / "
-        "RV 46.3 / LA 31.0 / RA 25.0 mL four-chamber; default) or 'ed' (the template's own ED size, "
-        "the default with --unload)",
+        help="template size: 'unloaded' (zero-pressure; idealised LV 50.1 / RV 46.7 mL biventricular, "
+        "LV 49.8 / RV 46.3 / LA 31.0 / RA 25.0 mL four-chamber; human: scaled to LV 49.8 mL; "
+        "default) or 'ed' (the template's own ED size, the default with --unload)",
     )
     p.add_argument(
         "--convergence",
@@ -318,8 +325,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default=None,
         help="take the template's ED size as the end-diastolic shape and unload it to a zero-pressure "
         "reference first (physiology.md 4; fixed-point unloads FE atria too, at their ventricle's "
-        "EDP); default none (on the human four-chamber heart neither converges yet, "
-        "docs/human-four-chamber.md)",
+        "EDP); default none (on the human four-chamber heart Klotz's deflation converges, but the "
+        "beat's passive inflation from it had not in 16 min; docs/human-four-chamber.md)",
     )
     p.add_argument(
         "--infarct-set",
@@ -422,8 +429,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         type=float,
         default=None,
         help="a strict steady state: also every FE chamber's stroke work and peak pressure within this "
-        "(%%) of the previous beat's (beat.steady_state_pct; with --calibrate the FE row counts only "
-        "on a beat this periodic)",
+        "(%%) of the previous beat's (beat.steady_state_pct; default 1 on the human four-chamber "
+        "heart, none (the EDV rule alone) on the idealised ones; with --calibrate the FE row counts "
+        "only on a beat this periodic)",
     )
     p.add_argument(
         "--envelope",

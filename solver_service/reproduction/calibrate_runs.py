@@ -23,6 +23,7 @@ from .calibrate import (
     scaled_laws,
 )
 from .fe_heart import scaled_reference
+from .human_heart import steady_state_pct_of
 from .space_mapping import SpaceMapping
 
 
@@ -103,7 +104,7 @@ def calibrate_reproduction(
     goal = TARGETS[target]
     out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
-    strict = getattr(opts, "steady_state_pct", None)
+    strict = steady_state_pct_of(opts)  # the runs' own stop rule (the human heart's by default)
     stages: list[dict] = []
     mapping, coarse = SpaceMapping(), None
     held = STRESSED_VOLUME_ML if stressed_volume is None else float(stressed_volume)

@@ -4,7 +4,8 @@ Steps (issue 12, ``../shared/docs/physiology.md`` §0, §2.6, §4, §5):
 
 1. the mesh: the ``biventricular`` template at the chosen resolution (coarse by default:
    ``k=4, rows=4``, 108 elements, :data:`RESOLUTIONS`) or ``four-chamber``, idealised or
-   ``anatomy="human"`` (the fitted human templates, :func:`human_heart`); optionally unloaded
+   ``anatomy="human"`` (the fitted human templates, :mod:`.human_heart`: the four-chamber
+   mesh's default anatomy, with its own stop rule); optionally unloaded
    (§4.2 Klotz or §4.3 fixed point, :mod:`solver_service.unloading`) so that the beat's passive
    inflation starts from a zero-pressure reference;
 2. the infarct element set grown on it (:mod:`.infarct`, ~15 % of the LV wall volume);
@@ -33,7 +34,14 @@ from shared.documents.errors import DocumentError
 from shared.documents.mesh_document import MeshDocument
 from shared.templates import resolution as template_resolution
 
+from . import human_heart as human
 from . import report, report_figures, validation_report
+from .human_heart import (
+    anatomy_of,
+    check_anatomy,
+    human_heart,
+    steady_state_pct_of,
+)
 from .infarct import SEEDS, TARGET_FRACTION, grow_infarct, region_of_set
 from .jafari_cases import log, run_cases
 from .protocol import DT_S, INFARCT_SET, with_element_set, with_fibres
@@ -62,53 +70,6 @@ GEOMETRIES = template_resolution.GEOMETRIES["biventricular"]
 FOUR_CHAMBER_GEOMETRIES = template_resolution.GEOMETRIES["four-chamber"]
 
 
-# The human templates (shared.templates.anatomical, docs/anatomy.md): one stored resolution each
-# (biventricular 152 elements, four-chamber 232), fitted at end-diastolic size (LV 145.5 and
-# 136.7 mL). "unloaded" scales one uniformly about the base plane until its LV cavity holds the
-# idealised unloaded template's 49.8 mL (the shape kept, so the two differ in shape alone; an ED
-# shape scaled down keeps the ED wall-to-cavity ratio, thinner than a true zero-pressure
-# state's); "ed" is the stored size, and ``--unload`` takes it as the end-diastolic shape and
-# unloads it (unloading.unload.unload_for_reproduction).
-ANATOMIES = ("idealised", "human")
-HUMAN_UNLOADED_LV_ML = 49.8
-HUMAN_RESOLUTIONS = ("coarse",)
-# The unloading a run on the human four-chamber heart takes when neither geometry nor unload nor
-# reference is given (unload_of). None, so "unloaded" (the scaled fit), as on the human
-# biventricular heart: on this template the fixed point stalls at a parameter error of ~2 %
-# (its tolerance 1e-4) and Klotz's deflation fails half-way to V0 (docs/human-four-chamber.md,
-# measured). "fixed-point" here makes the unloaded stored shape the default once one converges.
-HUMAN_FOUR_CHAMBER_UNLOAD: str | None = None
-
-
-def check_anatomy(name: str, anatomy: str, resolution: str = "coarse") -> None:
-    """DocumentError unless ``anatomy`` exists for the mesh ``name`` at ``resolution``."""
-    if anatomy not in ANATOMIES:
-        raise DocumentError("anatomy", f"must be one of {list(ANATOMIES)}, got {anatomy!r}")
-    if name not in LEVEL_OF:
-        raise DocumentError("mesh", f"must be 'biventricular' or 'four-chamber', got {name!r}")
-    if anatomy == "human" and resolution not in HUMAN_RESOLUTIONS:
-        raise DocumentError(
-            "resolution",
-            f"the human {name} template has one resolution, {HUMAN_RESOLUTIONS[0]!r} (the fit's), "
-            f"got {resolution!r}",
-        )
-
-
-def human_heart(geometry: str = "unloaded", name: str = "biventricular") -> MeshDocument:
-    """The human ``name`` template at ``geometry`` ("unloaded" or "ed"; see :data:`ANATOMIES`)."""
-    from shared.templates.anatomical import anatomical
-
-    from ..unloading.unload import cavity_volumes_ml
-
-    if geometry not in ("unloaded", "ed"):
-        raise DocumentError("geometry", f"must be one of ['ed', 'unloaded'], got {geometry!r}")
-    mesh = anatomical(name, "human")
-    if geometry == "ed":
-        return mesh
-    scale = (HUMAN_UNLOADED_LV_ML / cavity_volumes_ml(mesh)["lv"]) ** (1.0 / 3.0)
-    return anatomical(name, "human", scale=scale)
-
-
 def template_options(name: str, resolution: str = "coarse", geometry: str = "ed") -> dict[str, Any]:
     """Template keyword arguments of a mesh name, resolution and geometry (DocumentError if unknown)."""
     if name not in LEVEL_OF:
@@ -124,13 +85,16 @@ class Options:
 
     out: Path
     mesh: str = "four-chamber"  # the paper's heart; "biventricular": the ventricles alone
-    anatomy: str = "idealised"  # "human": the fitted human template (ANATOMIES)
+    # "idealised" | "human" (the fitted human template); None: the mesh's
+    # human_heart.DEFAULT_ANATOMY (four-chamber human, biventricular idealised), set on creation
+    anatomy: str | None = None
     beats: int = 7
     quick: bool = False
     resolution: str = "coarse"
     geometry: str | None = None  # "unloaded" | "ed" (None: "ed" when unloading, else "unloaded")
     # None | "none" | "klotz" | "fixed-point" (None: the human four-chamber heart's
-    # HUMAN_FOUR_CHAMBER_UNLOAD, today none, unless geometry or reference is given; unload_of)
+    # human_heart.HUMAN_FOUR_CHAMBER_UNLOAD, today none, unless geometry or reference is given;
+    # unload_of)
     unload: str | None = None
     workers: int = 2
     dt_s: float = DT_S  # protocol.DT_S (its dt_max 2x, relaxed after 0.35 s)
@@ -152,7 +116,8 @@ class Options:
     infarct_set: str | None = None
     infarct_seed: str = "apical-anterior"
     # the periodic steady state that stops each case early (beat.steady_state_ml, mL, and
-    # beat.steady_state_pct, %: work and peak pressure too); None: the beat protocol's (EDV < 1 mL)
+    # beat.steady_state_pct, %: work and peak pressure too); None: the beat protocol's (EDV < 1 mL),
+    # and on the human four-chamber heart HUMAN_FOUR_CHAMBER_STEADY_STATE_PCT (steady_state_pct_of)
     steady_state_ml: float | None = None
     steady_state_pct: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
@@ -162,6 +127,9 @@ class Options:
     # Ctrl-C (a solver_service.interrupt.StopOnInterrupt): the cases stop between time steps and
     # the tables use the beats both completed, as with a time limit
     interrupt: Any = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "anatomy", anatomy_of(self.mesh, self.anatomy))
 
 
 UNRECORDED_OPTIONS = ("progress", "interrupt")
@@ -188,8 +156,8 @@ def heart_mesh(
 def unload_of(opts: Options) -> str | None:
     """The unloading a run does (None: none): ``opts.unload`` ("none": none); else, on the human
     four-chamber heart with no ``geometry`` and no ``reference`` given,
-    :data:`HUMAN_FOUR_CHAMBER_UNLOAD` (its stored size is an end-diastolic shape; today None, so
-    the scaled fit); else none."""
+    ``human_heart.HUMAN_FOUR_CHAMBER_UNLOAD`` (its stored size is an end-diastolic shape; today
+    None, so the scaled fit); else none."""
     if opts.unload is not None:
         return None if opts.unload == "none" else opts.unload
     if (
@@ -198,7 +166,7 @@ def unload_of(opts: Options) -> str | None:
         and opts.geometry is None
         and opts.reference is None
     ):
-        return HUMAN_FOUR_CHAMBER_UNLOAD
+        return human.HUMAN_FOUR_CHAMBER_UNLOAD
     return None
 
 
@@ -222,7 +190,7 @@ def prepare(opts: Options, resolution: str | None = None) -> tuple[MeshDocument,
         unload_info["volumes_ml"] = {f"{c}_unloaded_ml": vols[c] for c in CHAMBERS if c in vols}
         unload_info["reference"] = str(opts.reference)
     else:
-        mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts), opts.anatomy)
+        mesh = heart_mesh(opts.mesh, resolution, geometry_of(opts), anatomy_of(opts.mesh, opts.anatomy))
     unload = unload_of(opts)
     if unload and opts.reference is None:
         from ..unloading.unload import unload_for_reproduction
@@ -274,8 +242,9 @@ def reproduce(opts: Options) -> dict:
     if opts.convergence:
         finer = finer_resolution(opts)  # fail before the chosen mesh's cases run, not after
         if opts.infarct_set is not None:  # the refined template must carry the set too
-            infarct_region(heart_mesh(opts.mesh, finer, geometry_of(opts), opts.anatomy), opts)
-    check_anatomy(opts.mesh, opts.anatomy, opts.resolution)
+            anatomy = anatomy_of(opts.mesh, opts.anatomy)
+            infarct_region(heart_mesh(opts.mesh, finer, geometry_of(opts), anatomy), opts)
+    check_anatomy(opts.mesh, anatomy_of(opts.mesh, opts.anatomy), opts.resolution)
     with clock.stage("mesh: template, derivation, fibres, infarct"):
         mesh, region, unload_info = prepare(opts)
     log(
@@ -375,6 +344,8 @@ def reproduce(opts: Options) -> dict:
             "elements": mesh.n_elements,
             "digest": mesh.digest(),
         },
+        # the periodic state that stopped each case (None: the beat protocol's, EDV within 1 mL)
+        "stop_rule": {"steady_state_ml": opts.steady_state_ml, "steady_state_pct": steady_state_pct_of(opts)},
         "infarct": region,
         "unloading": unload_info,
         "unloading_check": check,

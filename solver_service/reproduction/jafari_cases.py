@@ -19,6 +19,7 @@ from shared.documents import document_files
 from shared.documents.mesh_document import MeshDocument
 
 from . import report
+from .human_heart import steady_state_pct_of
 from .protocol import INFARCT_SET, jafari_request
 from .stages import StageClock, case_stages
 
@@ -104,6 +105,34 @@ def run_case(
     }
 
 
+def case_requests(mesh: MeshDocument, opts: Options, beats: int) -> dict[str, dict]:
+    """The healthy and the infarct beat request of ``opts`` on ``mesh``
+    (:func:`.protocol.jafari_request`), identical but for the infarct's contractility; their stop
+    rule is :func:`.human_heart.steady_state_pct_of`'s."""
+    common: dict[str, Any] = {
+        "beats": beats,
+        "dt_s": opts.dt_s,
+        "dt_max_s": 2.0 * opts.dt_s,  # protocol.DT_MAX_S at the default step
+        "prerun_beats": opts.prerun_beats,
+        "fit": opts.fit,
+    }
+    if opts.sigma_scale is not None:
+        common["sigma_scale"] = opts.sigma_scale
+    if opts.c_rest is not None:
+        common["c_rest"] = opts.c_rest
+    if opts.circulation is not None:
+        common["circulation"] = opts.circulation
+    if opts.steady_state_ml is not None:  # None: the beat protocol's own criterion (1 mL)
+        common["steady_state_ml"] = opts.steady_state_ml
+    pct = steady_state_pct_of(opts)  # the human four-chamber heart's strict rule by default
+    if pct is not None:
+        common["steady_state_pct"] = pct
+    return {
+        "healthy": jafari_request(mesh, label="healthy", **common),
+        "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
+    }
+
+
 def run_cases(
     mesh: MeshDocument,
     opts: Options,
@@ -121,26 +150,7 @@ def run_cases(
     deadline = None if limit_min is None else time.time() + 60.0 * limit_min
     from shared.documents.solution_document import SolutionDocument
 
-    common: dict[str, Any] = {
-        "beats": beats,
-        "dt_s": opts.dt_s,
-        "dt_max_s": 2.0 * opts.dt_s,  # protocol.DT_MAX_S at the default step
-        "prerun_beats": opts.prerun_beats,
-        "fit": opts.fit,
-    }
-    if opts.sigma_scale is not None:
-        common["sigma_scale"] = opts.sigma_scale
-    if opts.c_rest is not None:
-        common["c_rest"] = opts.c_rest
-    if opts.circulation is not None:
-        common["circulation"] = opts.circulation
-    for k in ("steady_state_ml", "steady_state_pct"):  # None: the beat protocol's own criterion
-        if getattr(opts, k, None) is not None:
-            common[k] = getattr(opts, k)
-    requests = {
-        "healthy": jafari_request(mesh, label="healthy", **common),
-        "infarct": jafari_request(mesh, infarct_set=INFARCT_SET, label="infarct", **common),
-    }
+    requests = case_requests(mesh, opts, beats)
     names = {c: f"{c}{tag}" for c in requests}
     results: dict[str, dict] = {}
     side = side_s = None

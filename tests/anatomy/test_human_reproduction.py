@@ -17,7 +17,7 @@ from shared.documents.errors import DocumentError
 from shared.documents.simulation_request import SimulationRequest
 from shared.templates.anatomical import anatomical
 from solver_service.cli import main
-from solver_service.reproduction import jafari2019
+from solver_service.reproduction import human_heart, jafari2019
 from solver_service.reproduction.protocol import INFARCT_SET, jafari_request
 from solver_service.unloading.unload import cavity_volumes_ml, wall_volume_mm3
 
@@ -68,7 +68,7 @@ def test_human_unloaded_mesh_is_the_fit_scaled():
     # with separate scale factors) up to round-off; volumes go as s**3 in every cavity and the wall
     np.testing.assert_allclose(mesh.element_values(), s * ed.element_values(), rtol=0, atol=1e-9)
     v, v_ed = cavity_volumes_ml(mesh), cavity_volumes_ml(ed)
-    assert v["lv"] == pytest.approx(jafari2019.HUMAN_UNLOADED_LV_ML, rel=1e-12)
+    assert v["lv"] == pytest.approx(human_heart.HUMAN_UNLOADED_LV_ML, rel=1e-12)
     assert v["rv"] / v_ed["rv"] == pytest.approx(s**3, rel=1e-10)
     assert wall_volume_mm3(mesh) / wall_volume_mm3(ed) == pytest.approx(s**3, rel=1e-10)
     assert 0.69 < s < 0.71  # (49.8 / 145.47) ** (1/3)

@@ -20,7 +20,7 @@ from shared.documents.errors import DocumentError
 from shared.documents.simulation_request import SimulationRequest
 from shared.documents.valve_plane import valve_plane_face_set
 from shared.templates.anatomical import anatomical
-from solver_service.reproduction import jafari2019
+from solver_service.reproduction import human_heart, jafari2019
 from solver_service.reproduction.metrics import distances, material_points
 from solver_service.reproduction.protocol import INFARCT_SET, jafari_request, with_element_set
 from solver_service.reproduction.validation_metrics import landmarks
@@ -38,10 +38,10 @@ def _opts(**kw) -> jafari2019.Options:
 
 def test_default_run_and_the_unloading_choices():
     opts = _opts()
-    # the default: jafari2019.HUMAN_FOUR_CHAMBER_UNLOAD (none today: neither unloading converges on
+    # the default: human_heart.HUMAN_FOUR_CHAMBER_UNLOAD (none today: neither unloading converges on
     # this template, docs/human-four-chamber.md), so the scaled fit, as on the biventricular heart
-    assert jafari2019.unload_of(opts) == jafari2019.HUMAN_FOUR_CHAMBER_UNLOAD
-    assert jafari2019.geometry_of(opts) == ("ed" if jafari2019.HUMAN_FOUR_CHAMBER_UNLOAD else "unloaded")
+    assert jafari2019.unload_of(opts) == human_heart.HUMAN_FOUR_CHAMBER_UNLOAD
+    assert jafari2019.geometry_of(opts) == ("ed" if human_heart.HUMAN_FOUR_CHAMBER_UNLOAD else "unloaded")
     assert jafari2019.unload_of(_opts(unload="fixed-point")) == "fixed-point"
     assert jafari2019.geometry_of(_opts(unload="fixed-point")) == "ed"
     # an explicit choice wins: the scaled template, the stored size as given, another method
@@ -78,7 +78,7 @@ def test_quick_request_on_the_human_four_chamber_mesh_builds_and_validates():
     assert mesh.n_elements == stored.n_elements
     # the default reference: the stored shape scaled about the base plane to a 49.8 mL LV cavity
     # (a uniform scale, so every element value times s: the subdivision is linear in the nodes)
-    s = (jafari2019.HUMAN_UNLOADED_LV_ML / cavity_volumes_ml(stored)["lv"]) ** (1.0 / 3.0)
+    s = (human_heart.HUMAN_UNLOADED_LV_ML / cavity_volumes_ml(stored)["lv"]) ** (1.0 / 3.0)
     np.testing.assert_allclose(mesh.element_values(), s * stored.element_values(), rtol=0, atol=1e-9)
     assert mesh.node_fields["fibre_frame"].shape[0] == mesh.n_nodes
     region = jafari2019.infarct_region(mesh, opts)
@@ -129,6 +129,35 @@ def test_unloaded_geometry_scales_the_four_chamber_heart():
     mesh = jafari2019.heart_mesh("four-chamber", "coarse", "unloaded", "human")
     s = mesh.metadata["anatomy"]["scale"]
     v, v_ed = cavity_volumes_ml(mesh), cavity_volumes_ml(ed)
-    assert v["lv"] == pytest.approx(jafari2019.HUMAN_UNLOADED_LV_ML, rel=1e-12)
+    assert v["lv"] == pytest.approx(human_heart.HUMAN_UNLOADED_LV_ML, rel=1e-12)
     for c in ("rv", "la", "ra"):  # a uniform scale: every cavity by s**3 (round-off)
         assert v[c] / v_ed[c] == pytest.approx(s**3, rel=1e-10)
+
+
+def test_the_default_run_is_the_human_heart_with_the_strict_stop_rule():
+    """``reproduce jafari2019``'s defaults: the four-chamber mesh on the human template, stopped on
+    the strict steady state; ``--anatomy idealised`` and the biventricular mesh keep today's run."""
+    unused = Path("unused")
+    assert jafari2019.Options(out=unused).anatomy == "human"
+    assert jafari2019.Options(out=unused, mesh="biventricular").anatomy == "idealised"
+    assert jafari2019.Options(out=unused, anatomy="idealised").anatomy == "idealised"
+    # the stop rule: the human four-chamber heart's strict steady state unless one is given; the
+    # idealised hearts (and the human biventricular one, never run to periodic) the EDV rule alone
+    pct = human_heart.HUMAN_FOUR_CHAMBER_STEADY_STATE_PCT
+    assert human_heart.steady_state_pct_of(_opts()) == pct == 1.0
+    assert human_heart.steady_state_pct_of(_opts(steady_state_pct=0.5)) == 0.5
+    assert human_heart.steady_state_pct_of(jafari2019.Options(out=unused, anatomy="idealised")) is None
+    bi_human = jafari2019.Options(out=unused, mesh="biventricular", anatomy="human")
+    assert human_heart.steady_state_pct_of(bi_human) is None
+    # both cases' requests carry it, beside the EDV rule's 1 mL; the idealised run's requests have
+    # no such field, as before this default. The stop rule is the options', not the mesh's: a
+    # cheap mesh shows the plumbing.
+    from solver_service.reproduction.jafari_cases import case_requests
+
+    mesh = jafari2019.heart_mesh("biventricular", "draft", "unloaded")
+    mesh = with_element_set(mesh, INFARCT_SET, mesh.element_sets["LV"][:3])
+    for opts, want in ((_opts(), pct), (_opts(steady_state_pct=0.5), 0.5)):
+        for req in case_requests(mesh, opts, 7).values():
+            assert req["beat"]["steady_state_pct"] == want and req["beat"]["steady_state_ml"] == 1.0
+    for req in case_requests(mesh, jafari2019.Options(out=unused, anatomy="idealised"), 7).values():
+        assert "steady_state_pct" not in req["beat"] and req["beat"]["steady_state_ml"] == 1.0

@@ -18,7 +18,7 @@ import pytest
 
 from shared.templates.anatomical import anatomical
 from solver_service.cli import main
-from solver_service.reproduction.jafari2019 import HUMAN_UNLOADED_LV_ML
+from solver_service.reproduction.human_heart import HUMAN_UNLOADED_LV_ML
 
 pytestmark = [pytest.mark.benchmark, pytest.mark.timeout(5400)]
 

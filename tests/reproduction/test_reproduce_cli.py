@@ -19,10 +19,18 @@ from solver_service.cli import main
         (["jafari2019", "--circulation", "{sys: 1}"], "--circulation is not JSON"),
         (["jafari2019", "--circulation", "[1]"], "--circulation must be a JSON object"),
         (["jafari2019", "--circulation", '{"resistances": {"syss": 1}}'], "--circulation.resistances.syss"),
-        # the four-chamber mesh has no "draft" resolution and its refined one no refinement: refused
-        # before any solve (--convergence would otherwise fail only after the chosen mesh's cases ran)
-        (["jafari2019", "--mesh", "four-chamber", "--resolution", "refined", "--convergence"], "no refine"),
-        (["jafari2019", "--mesh", "four-chamber", "--resolution", "draft"], "resolution"),
+        # the idealised four-chamber mesh has no "draft" resolution and its refined one no
+        # refinement: refused before any solve (--convergence would otherwise fail only after the
+        # chosen mesh's cases ran)
+        (
+            ["jafari2019", "--anatomy", "idealised", "--resolution", "refined", "--convergence"],
+            "no refine",
+        ),
+        (["jafari2019", "--anatomy", "idealised", "--resolution", "draft"], "resolution"),
+        # the four-chamber mesh's default anatomy is the human template, which has one resolution:
+        # the refusal says so and names the way to the idealised template's resolutions
+        (["jafari2019", "--resolution", "refined"], "default anatomy, human,"),
+        (["jafari2019", "--mesh", "four-chamber", "--convergence"], "--anatomy idealised"),
         # an infarct given by name must exist and lie in the LV wall: refused before any solve
         (["jafari2019", "--mesh", "biventricular", "--infarct-set", "nope"], "unknown element set 'nope'"),
         (["jafari2019", "--mesh", "biventricular", "--infarct-set", "RV"], "is not in the LV wall"),

@@ -1,9 +1,10 @@
-"""``hermite-heart reproduce jafari2019 --mesh four-chamber --quick``: one beat of the coarse four-chamber
-heart (230 elements, four FE chambers), healthy and infarct side by side, end to end, with the
-four-cavity unloading check alongside (benchmark: with modified Newton and the 3 / 6 ms step a
-four-chamber beat is 213 steps, ~230 s of CPU per case; 30 min of wall time at load 11-14 on the 2-core
-machine, the last 6 min the unloading check alone; every assertion below held for that run of the
-same command on 2026-12-15, f3cd404).
+"""``hermite-heart reproduce jafari2019 --mesh four-chamber --anatomy idealised --quick``: one beat
+of the coarse idealised four-chamber heart (230 elements, four FE chambers), healthy and infarct
+side by side, end to end, with the four-cavity unloading check alongside (benchmark: with modified
+Newton and the 3 / 6 ms step a four-chamber beat is 213 steps, ~230 s of CPU per case; 30 min of
+wall time at load 11-14 on the 2-core machine, the last 6 min the unloading check alone; every
+assertion below held for that run of the same command, then without ``--anatomy idealised``, the
+default before, on 2026-12-15, f3cd404).
 
 Checks what must hold for any correct run, not the paper's numbers (README "Reproducing the paper
 on the four-chamber mesh" has the measured table): every output is written, the ventricular loops
@@ -24,7 +25,10 @@ pytestmark = pytest.mark.benchmark
 
 def test_reproduce_four_chamber_quick(tmp_path, capsys):
     rc = main(
-        ["reproduce", "jafari2019", "--mesh", "four-chamber", "--out", str(tmp_path), "--quick", "--json"]
+        [
+            *("reproduce", "jafari2019", "--mesh", "four-chamber", "--anatomy", "idealised"),
+            *("--out", str(tmp_path), "--quick", "--json"),
+        ]
     )
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert rc == 0
