@@ -1,4 +1,5 @@
-"""``reproduce jafari2019 --mesh four-chamber``: the mesh, the valve plane, four FE chambers, the infarct.
+"""``reproduce jafari2019 --anatomy idealised``: the idealised four-chamber mesh, its valve plane,
+four FE chambers, the infarct.
 
 No beat here (a four-chamber beat takes many minutes on 2 cores: the benchmark-marked test at
 the end); these check what the run is built from.
