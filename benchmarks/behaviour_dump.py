@@ -184,11 +184,16 @@ def requests(out):
 
     INFARCT_SET = "infarct"
 
+    import dataclasses
     import tempfile
 
+    # the idealised templates (the four-chamber default until 2026-12-25); a tree older than the
+    # anatomy option (2026-12-24) has them as its only meshes
+    fields = {f.name for f in dataclasses.fields(jafari2019.Options)}
+    idealised = {"anatomy": "idealised"} if "anatomy" in fields else {}
     with tempfile.TemporaryDirectory() as d:
         for mesh_name in ("biventricular", "four-chamber"):
-            opts = jafari2019.Options(out=Path(d), mesh=mesh_name, anatomy="idealised")
+            opts = jafari2019.Options(out=Path(d), mesh=mesh_name, **idealised)
             mesh, region, info = jafari2019.prepare(opts)
             flat(region, f"jafari[{mesh_name}].region", out)
             flat(info, f"jafari[{mesh_name}].unload_info", out)
