@@ -4,8 +4,12 @@
     scaffoldmaker's human biventricular (or four-chamber) scaffold as target surfaces (mm), LV
     cavity scaled to a normal adult EDV; ``--stl-dir`` also writes each surface as an STL file
     (for ``model fit``)
+``anatomy target --source hubmap --glb VH_M_Heart.glb --out TARGET.npz [--heart ...]``
+    the HuBMAP segmented human heart (CC BY 4.0) as target surfaces, real size
+    (:mod:`solver_service.anatomy.hubmap_target`)
 ``anatomy fit [--target TARGET.npz] [--heart biventricular|four-chamber] --out CONTROL.json``
-    the biventricular control mesh fitted to it (what ``shared/templates/data/`` stores); with
+    the biventricular control mesh fitted to it (what ``shared/templates/data/`` stores; a HuBMAP
+    target gets the start of :mod:`solver_service.anatomy.hubmap_fit`); with
     ``--heart four-chamber`` the four-chamber valve-ring layout's fit
     (:mod:`solver_service.anatomy.four_chamber_fit`, stored as ``four_chamber_human.json``), which
     does not reach the issue's distance bounds yet (docs/anatomy.md)
@@ -39,10 +43,27 @@ def _target(path: str | None, lv_edv: float = 146.0, heart: str = "biventricular
     return SurfaceTarget.from_dict(document_files.load(path))
 
 
+def _hubmap(glb: str | None, heart: str) -> SurfaceTarget:
+    from ..anatomy.glb_reader import GlbError
+    from ..anatomy.hubmap_target import HubmapError, hubmap_target
+
+    if glb is None:
+        raise UserError("--glb: --source hubmap needs the GLB file (VH_M_Heart.glb, docs/anatomy.md)")
+    if not Path(glb).is_file():
+        raise UserError(f"--glb: {glb}: no such file")
+    try:
+        return hubmap_target(glb, heart=heart)
+    except (GlbError, HubmapError) as exc:
+        raise UserError(f"--glb: {exc}") from None
+
+
 def run_target(args: argparse.Namespace) -> int:
     if not 20.0 <= args.lv_edv <= 400.0:
         raise UserError(f"--lv-edv: {args.lv_edv} mL is not an adult LV (20..400)")
-    target = _target(None, args.lv_edv, args.heart)
+    if args.source == "hubmap":
+        target = _hubmap(args.glb, args.heart)
+    else:
+        target = _target(None, args.lv_edv, args.heart)
     path = document_files.save(target.to_dict(), args.out)
     m = target.metadata
     cavities = ", ".join(
@@ -83,6 +104,8 @@ def run_fit(args: argparse.Namespace) -> int:
             f"--target: the {args.heart} fit needs the surfaces {missing}; the target has {target.names}"
         )
     fit = fit_four_chamber if args.heart == "four-chamber" else fit_biventricular
+    if args.heart == "biventricular" and str(target.metadata.get("source", "")).startswith("HuBMAP"):
+        from ..anatomy.hubmap_fit import fit_hubmap_biventricular as fit  # its own start
     result = fit(
         target,
         iterations=args.iterations,
@@ -116,6 +139,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="biventricular",
         help="scaffold: '3D Heart Ventricles 1' or '3D Heart 1' (both 'Human 1')",
     )
+    t.add_argument(
+        "--source",
+        choices=("scaffold", "hubmap"),
+        default="scaffold",
+        help="scaffoldmaker (generated now) or the HuBMAP segmented heart read from --glb",
+    )
+    t.add_argument("--glb", help="with --source hubmap: the HuBMAP heart GLB (VH_M_Heart.glb)")
     t.add_argument("--stl-dir", help="also write each surface as DIR/NAME.stl")
     t.set_defaults(func=run_target)
     f = a.add_parser("fit", help="fit the biventricular (or four-chamber) control mesh to a target")
