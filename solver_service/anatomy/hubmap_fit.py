@@ -25,6 +25,9 @@ from .biventricular_fit import QUALITY_FLOOR, RV_START, SURFACES
 from .four_chamber_fit import FLOOR_MARGIN, SLIDING
 
 MID_BAND_MM = (-50.0, -15.0)  # the heights (mm) whose RV cross-sections size the start's RV
+# the update's smoothing: 0.2 fitted all samples to 1.20 mm RMS against 1.51 with the scaffold
+# fit's 0.1 and 1.82 with 0.05 (15, 12 and 11 updates; the four-chamber fit found the same)
+SMOOTHING = 0.2
 
 
 def rv_layout(target: SurfaceTarget) -> dict[str, float]:
@@ -71,7 +74,7 @@ def start_control(target: SurfaceTarget, k: int = 4, rows: int = 6):  # type: ig
 
 
 def fit_hubmap_biventricular(
-    target: SurfaceTarget, iterations: int = 40, smoothing: float = 0.1, progress=None
+    target: SurfaceTarget, iterations: int = 40, smoothing: float = SMOOTHING, progress=None
 ) -> FitResult:
     """Fit the biventricular control mesh to the HuBMAP target (see the module docstring).
 

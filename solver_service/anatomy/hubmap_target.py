@@ -122,6 +122,22 @@ def heart_frame(
     return origin, np.stack([x, np.cross(z, x), z])
 
 
+def _valve_ring(V: np.ndarray, T: np.ndarray) -> dict[str, Any]:
+    """A valve's ring (mm, our frame): its leaflets' area centroid, the normal of their
+    least-squares plane (sign: +z) and the 95th percentile of their distance from the centre
+    in that plane (the annulus radius, within the leaflets' spread)."""
+    c = _area_centroid(V, T)
+    n = np.linalg.svd(V - c, full_matrices=False)[2][2]
+    n = n if n[2] >= 0 else -n
+    d = V - c
+    r = np.linalg.norm(d - (d @ n)[:, None] * n, axis=1)
+    return {
+        "centre": c.round(2).tolist(),
+        "normal": n.round(4).tolist(),
+        "radius": float(np.percentile(r, 95)),
+    }
+
+
 def _area_centroid(V: np.ndarray, T: np.ndarray) -> np.ndarray:
     c, _, a = face_frames(V, T)
     return (c * a[:, None]).sum(axis=0) / a.sum()
@@ -178,9 +194,7 @@ def hubmap_target(
     if cell_mm > 0:
         surfaces = {name: cluster_decimate(V, T, cell_mm) for name, (V, T) in surfaces.items()}
     apex = inner["lv"][0][np.argmin(inner["lv"][0][:, 2])]
-    valve_z = {
-        v: float(((_area_centroid(*VT) - origin) @ R.T)[2]) for v, VT in zip(VALVES, valves, strict=True)
-    }
+    valve_rings = {v: _valve_ring(place(VT)[0], VT[1]) for v, VT in zip(VALVES, valves, strict=True)}
     face_counts = {
         k: {
             s: int(np.sum(labels[k] == c))
@@ -207,7 +221,7 @@ def hubmap_target(
         "normal_ranges_ml": {"lv_edv": LV_EDV_RANGE_ML, "rv_edv": RV_EDV_RANGE_ML, "la_max": LA_MAX_RANGE_ML},
         "base_z_mm": 0.0,
         "lv_apex_mm": apex.tolist(),
-        "valve_centroid_z_mm": valve_z,
+        "valve_rings_mm": valve_rings,
         "origin_glb_mm": origin.tolist(),
         "rotation": R.tolist(),
         "face_labels": face_counts,
