@@ -9,6 +9,8 @@ orifices, and pieces lying against a neighbouring wall. :func:`wall_sides` label
 * otherwise ``OUTER`` where its outward normal points the same way as the outward normal of the
   nearest plane of the solid's convex hull (the side a face looks to: an epicardial face looks
   out of the hull, an endocardial face across the cavity into the hull), else ``INNER``;
+* an OUTER face more than ``see_depth_mm`` inside the hull whose outward ray meets the solid
+  itself is INNER (a trabecula's side that faces the septum looks across the cavity);
 * an OUTER face inside (or within ``contact_mm`` of) a ``covers`` solid is CONTACT too;
 * then every edge-connected patch of one label smaller than ``min_patch`` of that label's faces
   takes the other label (trabeculae and small folds the hull test gets wrong are islands).
@@ -71,6 +73,29 @@ def surface_distance(
     return np.where(behind, -d[rows, j], d[rows, j])
 
 
+def ray_hits(O: FloatArray, D: FloatArray, V: FloatArray, T: IntArray, t_min: float) -> NDArray[np.bool_]:
+    """Whether the ray from each O along D (r, 3) meets a triangle at a distance > ``t_min``
+    (Moller-Trumbore, every ray against every triangle, in chunks)."""
+    A = V[T[:, 0]]
+    E1, E2 = V[T[:, 1]] - A, V[T[:, 2]] - A
+    hit = np.zeros(O.shape[0], dtype=bool)
+    step = max(1, 2_000_000 // max(T.shape[0], 1))
+    for s in range(0, O.shape[0], step):
+        o, d = O[s : s + step, None, :], D[s : s + step, None, :]
+        P = np.cross(d, E2[None])
+        det = np.einsum("ijk,jk->ij", P, E1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / det
+            S = o - A[None]
+            u = np.einsum("ijk,ijk->ij", S, P) * inv
+            Q = np.cross(S, E1[None])
+            v = np.einsum("ijk,ijk->ij", d, Q) * inv
+            t = np.einsum("jk,ijk->ij", E2, Q) * inv
+            ok = (np.abs(det) > 1e-12) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > t_min)
+        hit[s : s + step] = ok.any(axis=1)
+    return hit
+
+
 def face_patches(T: IntArray, mask: NDArray[np.bool_]) -> IntArray:
     """Edge-connected patch number (m,) of each masked face (-1 for the others)."""
     faces = np.flatnonzero(mask)
@@ -94,6 +119,7 @@ def wall_sides(
     contact_mm: float = 1.0,
     min_patch: float = 0.02,
     covers: list[tuple[FloatArray, IntArray]] | None = None,
+    see_depth_mm: float = 3.0,
 ) -> IntArray:
     """Label each face of a closed wall solid INNER, OUTER or CONTACT (see the module docstring).
 
@@ -107,6 +133,9 @@ def wall_sides(
         Interface distance (mm): below the thinnest wall, above the segmentation's gaps.
     min_patch : float
         Patches of INNER (OUTER) faces smaller than this fraction of all INNER (OUTER) faces flip.
+    see_depth_mm : float
+        An OUTER face more than this (mm) inside the hull whose outward ray meets the solid
+        itself is INNER (it looks across a cavity, not out).
     covers : list of (V, T)
         Solids that overlap the wall (the HuBMAP septum lies across both ventricles' septal
         parts): an OUTER face inside one, or within ``contact_mm`` of it, is CONTACT. Only OUTER
@@ -123,6 +152,13 @@ def wall_sides(
         nearest = np.argmax(c[s : s + 4096] @ hull[:, :3].T + hull[:, 3], axis=1)
         side[s : s + 4096] = np.einsum("ij,ij->i", n[s : s + 4096], hull[nearest, :3])
     labels = np.where(side > 0, OUTER, INNER)
+    # an OUTER face deep inside the hull that looks at the solid itself looks across a cavity (a
+    # trabecula's or a papillary bulge's side facing the septum): INNER
+    depth = -np.max(c @ hull[:, :3].T + hull[:, 3], axis=1) if T.shape[0] else np.zeros(0)
+    deep = np.flatnonzero((labels == OUTER) & (depth > see_depth_mm))
+    if deep.size:
+        seen = ray_hits(c[deep], n[deep], V, T, t_min=0.5 * contact_mm)
+        labels[deep[seen]] = INNER
     for Vo, To in others or []:
         labels[surface_distance(c, Vo, To) < contact_mm] = CONTACT
     for Vc, Tc in covers or []:

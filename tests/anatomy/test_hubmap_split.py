@@ -89,6 +89,20 @@ def test_cup_sides_exact():
     assert np.array_equal(labels[sides], truth[sides])
 
 
+def test_a_trabecula_faces_the_cavity():
+    # a 4 mm ball inside the shell's cavity, part of the same solid (a detached trabecula): the
+    # hull test alone calls the half of it that looks towards the near wall OUTER; its outward
+    # rays all meet the shell's inner side, so every one of its faces is INNER
+    V, T, truth = _shell(20.0, 30.0)
+    Vb, Tb = _sphere(4.0, n_theta=8, n_phi=48)
+    Vb = Vb + [8.0, 0.0, 0.0]
+    V = np.vstack([V, Vb])
+    T = np.vstack([T, Tb + V.shape[0] - Vb.shape[0]])
+    labels = wall_sides(V, T, min_patch=0.0)  # no patch flips: the ray rule alone
+    assert np.array_equal(labels[: truth.size], truth)
+    assert np.all(labels[truth.size :] == INNER)
+
+
 def test_contact_faces_exact():
     # two 10 mm boxes, the second 0.5 mm above the first: the facing sides touch, nothing else
     # within the 1 mm contact distance; the 2 x 2 subdivided faces let the patch rule act
