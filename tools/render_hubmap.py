@@ -40,7 +40,7 @@ COLOURS = {
     "ra_endocardium": (0.25, 0.72, 0.75, 1.0),
 }
 RED, GREY = (0.80, 0.32, 0.30, 1.0), (0.2, 0.2, 0.22, 1.0)
-CENTRE = Vector((15.0, 0.0, -15.0))  # mm, about the heart's middle in the target frame
+CENTRE = Vector((15.0, 0.0, -12.0))  # mm, about the heart's middle in the target frame
 
 
 def _wire(name, V, T, thickness: float = 0.2) -> None:
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
             _object(name, V, _cut(V, T, keep_y), colour)
         V, T = target.vertices["epicardium"], target.triangles["epicardium"]
         _wire("epicardium", V, _cut(V, T, keep_y))
-        _camera(scene, CENTRE, direction, 480.0)
+        _camera(scene, CENTRE, direction, 370.0)
         _render(scene, args.out / f"hubmap_target_{view}.png")
     if args.fit is not None:
         if args.ventricles is None:
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in ventricles.names:
             V, T = ventricles.vertices[name], ventricles.triangles[name]
             _wire(f"target {name}", V, _cut(V, T, 0.0))
-        _camera(scene, Vector((15.0, 0.0, -40.0)), Vector((0.0, 1.0, 0.35)), 400.0)
+        _camera(scene, Vector((15.0, 0.0, -40.0)), Vector((0.0, 1.0, 0.35)), 300.0)
         _render(scene, args.out / "hubmap_bv_fit_cut.png")
     return 0
 

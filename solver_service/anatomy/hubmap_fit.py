@@ -25,9 +25,10 @@ from .biventricular_fit import QUALITY_FLOOR, RV_START, SURFACES
 from .four_chamber_fit import FLOOR_MARGIN, SLIDING
 
 MID_BAND_MM = (-50.0, -15.0)  # the heights (mm) whose RV cross-sections size the start's RV
-# the update's smoothing: 0.2 fitted all samples to 1.20 mm RMS against 1.51 with the scaffold
-# fit's 0.1 and 1.82 with 0.05 (15, 12 and 11 updates; the four-chamber fit found the same);
-# 0.4 gives 1.15 mm in 20 updates (46 s CPU against 32)
+# the update's smoothing: on the target's build before the trabecula rule (wall_surfaces), 0.2
+# fitted all samples to 1.20 mm RMS against 1.51 with the scaffold fit's 0.1 and 1.82 with 0.05
+# (15, 12 and 11 updates; the four-chamber fit found the same); 0.4 gave 1.15 mm in 20 updates
+# (46 s CPU against 32)
 SMOOTHING = 0.2
 
 

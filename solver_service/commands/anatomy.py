@@ -21,7 +21,9 @@ Needs ``scaffoldmaker`` (installed with the service); the numerics are in
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -103,9 +105,11 @@ def run_fit(args: argparse.Namespace) -> int:
         raise UserError(
             f"--target: the {args.heart} fit needs the surfaces {missing}; the target has {target.names}"
         )
-    fit = fit_four_chamber if args.heart == "four-chamber" else fit_biventricular
+    fit: Callable[..., Any] = fit_four_chamber if args.heart == "four-chamber" else fit_biventricular
     if args.heart == "biventricular" and str(target.metadata.get("source", "")).startswith("HuBMAP"):
-        from ..anatomy.hubmap_fit import fit_hubmap_biventricular as fit  # its own start
+        from ..anatomy.hubmap_fit import fit_hubmap_biventricular
+
+        fit = fit_hubmap_biventricular  # its own start
     result = fit(
         target,
         iterations=args.iterations,

@@ -41,5 +41,5 @@ def test_fit_meets_the_bar_on_the_lv():
     result = fit_hubmap_biventricular(_target())
     d = result.control.metadata["anatomy"]["distances_mm"]
     assert d["lv_endocardium"]["rms"] <= 1.0 and d["lv_endocardium"]["max"] <= 3.0
-    assert d["rv_endocardium"]["rms"] <= 1.2 * 2.17 and d["epicardium"]["rms"] <= 1.2 * 1.0
+    assert d["rv_endocardium"]["rms"] <= 1.2 * 2.12 and d["epicardium"]["rms"] <= 1.2 * 0.98
     assert float(np.min(result.quality.min_scaled_jacobian)) >= 0.2

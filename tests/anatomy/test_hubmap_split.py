@@ -75,7 +75,7 @@ def _shell(r_in: float, r_out: float, top: float = np.pi) -> tuple[np.ndarray, n
 
 def test_shell_sides_exact():
     V, T, truth = _shell(20.0, 30.0)
-    c, n, a = face_frames(V, T)
+    c, n, _ = face_frames(V, T)
     assert np.all(np.einsum("ij,ij->i", n, c) * np.where(truth == OUTER, 1, -1) > 0)  # orientation
     assert np.array_equal(wall_sides(V, T), truth)
 
@@ -95,7 +95,7 @@ def test_a_trabecula_faces_the_cavity():
     # rays all meet the shell's inner side, so every one of its faces is INNER
     V, T, truth = _shell(20.0, 30.0)
     Vb, Tb = _sphere(4.0, n_theta=8, n_phi=48)
-    Vb = Vb + [8.0, 0.0, 0.0]
+    Vb = Vb + np.array([8.0, 0.0, 0.0])
     V = np.vstack([V, Vb])
     T = np.vstack([T, Tb + V.shape[0] - Vb.shape[0]])
     labels = wall_sides(V, T, min_patch=0.0)  # no patch flips: the ray rule alone
@@ -183,7 +183,7 @@ def test_glb_reads_back(tmp_path):
     _glb(tmp_path / "ball.glb", V, T.ravel(), node)
     meshes = read_glb(tmp_path / "ball.glb")
     W, S = meshes["VH_M_ball"]
-    expect = np.stack([-2 * V[:, 1], 2 * V[:, 0], 2 * V[:, 2]], axis=1) + [1.0, 2.0, 3.0]
+    expect = np.stack([-2 * V[:, 1], 2 * V[:, 0], 2 * V[:, 2]], axis=1) + np.array([1.0, 2.0, 3.0])
     np.testing.assert_allclose(W, expect, atol=1e-6)  # float32 storage
     assert np.array_equal(S, T)
     U, R = weld(W, S)  # no duplicates to weld: the same faces
