@@ -8,6 +8,10 @@ on +x), its radial reach the septum-to-free-wall depth. The fit is
 :func:`shared.modelling.surface_fit.fit_to_surfaces` on the three ventricular surfaces, the base
 nodes held in z = 0, with the four-chamber fit's settings (local quality backtracking with
 ``keep_floor``, so every element ends at scaled Jacobian >= 0.2, and the sliding data term).
+
+:func:`fit_hubmap_four_chamber` fits the four-chamber layout (:mod:`.four_chamber_fit`) to the
+five surfaces, its start warped onto the mitral leaflets' ring (docs/anatomy.md: measured, it
+does not reach the goal, and it is not stored).
 """
 
 from __future__ import annotations
@@ -18,11 +22,24 @@ import numpy as np
 
 from shared.modelling.surface_fit import FitResult, fit_to_surfaces
 from shared.modelling.surface_target import SurfaceTarget, surface_distances
+from shared.numerics.topology import FACE_LOCAL_NODES
+from shared.subdivision.control_mesh import ControlMesh
 from shared.subdivision.derive import derive
 from shared.templates.biventricular import biventricular_control
 
 from .biventricular_fit import QUALITY_FLOOR, RV_START, SURFACES
-from .four_chamber_fit import FLOOR_MARGIN, SLIDING
+from .four_chamber_fit import (
+    DOME_LAYOUT,
+    FINE_SMOOTHING,
+    FLOOR_MARGIN,
+    HELD_BELOW,
+    SLIDING,
+    atrial_twist,
+    fit_layout,
+    layout_sized_control,
+    thin_plate_warp,
+)
+from .four_chamber_fit import SURFACES as FOUR_CHAMBER_SURFACES
 
 MID_BAND_MM = (-50.0, -15.0)  # the heights (mm) whose RV cross-sections size the start's RV
 # the update's smoothing: on the target's build before the trabecula rule (wall_surfaces), 0.2
@@ -58,7 +75,7 @@ def _turned(target: SurfaceTarget, degrees: float) -> SurfaceTarget:
     return replace(target, vertices={n: V @ Rz.T for n, V in target.vertices.items()})
 
 
-def start_control(target: SurfaceTarget, k: int = 4, rows: int = 6):  # type: ignore[no-untyped-def]
+def start_control(target: SurfaceTarget, k: int = 4, rows: int = 6) -> ControlMesh:
     """The idealised mesh sized to the target's LV and RV (base plane at the target's base)."""
     axes = []
     for name in ("lv_endocardium", "epicardium"):
@@ -76,9 +93,14 @@ def start_control(target: SurfaceTarget, k: int = 4, rows: int = 6):  # type: ig
 
 
 def fit_hubmap_biventricular(
-    target: SurfaceTarget, iterations: int = 40, smoothing: float = SMOOTHING, progress=None
+    target: SurfaceTarget,
+    iterations: int = 40,
+    smoothing: float = SMOOTHING,
+    progress=None,
+    two_way: float = 0.0,
 ) -> FitResult:
     """Fit the biventricular control mesh to the HuBMAP target (see the module docstring).
+    ``two_way``: the weight of the target -> surface data term (``fit_to_surfaces``).
 
     The target is turned about z by the RV's centre azimuth first (so the RV lies on +x, as the
     template's does); the fitted mesh is turned back into the target's frame. The result's
@@ -99,6 +121,7 @@ def fit_hubmap_biventricular(
         backtrack="local",
         keep_floor=True,
         sliding=SLIDING,
+        two_way=two_way,
         progress=progress,
     )
     a = np.radians(turn)
@@ -123,5 +146,69 @@ def fit_hubmap_biventricular(
         },
     }
     control = replace(control, nodes=np.round(control.nodes, 4), metadata=meta).validated()
+    mesh, quality = derive(control)
+    return replace(result, control=control, mesh=mesh, quality=quality)
+
+
+# --- the four-chamber layout on the HuBMAP heart (measured; not a template) -------------------
+
+MITRAL_RADIUS_MM = 16.0  # the start's mitral ring: the leaflets (21.7 mm) spread past the annulus
+
+
+def four_chamber_start(target: SurfaceTarget, twist: float = 0.0) -> ControlMesh:
+    """The four-chamber valve-ring layout (the RA as a dome) sized to the target's LV and warped
+    as :func:`~solver_service.anatomy.four_chamber_fit.layout_start` warps it, with the mitral
+    ring taken from the target's mitral leaflets (``metadata['valve_rings_mm']``) instead of an
+    endocardial rim: the HuBMAP LV has one base opening for the mitral and the aortic valve, so
+    ``orifice_rings`` finds no mitral rim. ``twist``: the atria's turn (degrees over 60 mm)."""
+    control = layout_sized_control(target, 0.0, **DOME_LAYOUT)
+    if twist:
+        control = replace(control, nodes=atrial_twist(control.nodes, twist, 60.0))
+    ring = target.metadata["valve_rings_mm"]["mitral_valve"]
+    Q = control.nodes[control.node_sets["mitral_annulus"]]
+    cq = Q.mean(axis=0)
+    rq = float(np.linalg.norm((Q - cq)[:, :2], axis=1).mean())
+    centre = np.array([ring["centre"][0], ring["centre"][1], 0.0])
+    D = centre + (min(float(ring["radius"]), MITRAL_RADIUS_MM) / rq) * (Q - cq)
+    D[:, 2] = Q[:, 2]
+    src, dst = [Q], [D]
+    for name in ("la_endocardium", "ra_endocardium"):  # each atrium's top moved by its centroid's shift
+        f = control.face_sets[name]
+        ids = np.unique(control.hexes[f[:, 0][:, None], FACE_LOCAL_NODES[f[:, 1]]])
+        top = ids[np.argsort(-control.nodes[ids, 2])[:3]]
+        shift = target.vertices[name].mean(axis=0) - control.nodes[ids].mean(axis=0)
+        src.append(control.nodes[top])
+        dst.append(control.nodes[top] + shift)
+    held = control.nodes[control.nodes[:, 2] < -HELD_BELOW]
+    S, E = np.vstack([*src, held]), np.vstack([*dst, held])
+    nodes = control.nodes + thin_plate_warp(S, E - S, control.nodes)
+    nodes[control.node_sets["av_plane"], 2] = control.metadata["template"]["base_z"]
+    return replace(control, nodes=nodes).validated()
+
+
+def fit_hubmap_four_chamber(
+    target: SurfaceTarget, iterations: int = 40, smoothing: float = SMOOTHING, progress=None
+) -> FitResult:
+    """The four-chamber layout fitted to the HuBMAP heart's five surfaces: :func:`four_chamber_start`,
+    then :func:`~solver_service.anatomy.four_chamber_fit.fit_layout` with ``smoothing`` and again
+    with its fine smoothing (the stored four-chamber fit's two stages); distances in
+    ``metadata['anatomy']`` as the biventricular fit's."""
+    start = four_chamber_start(target)
+    first = fit_layout(target, start, iterations, smoothing, 0.0, progress, sliding=SLIDING)
+    result = fit_layout(target, first.control, iterations, FINE_SMOOTHING, 0.0, progress, sliding=SLIDING)
+    result = replace(result, rms=first.rms + result.rms[1:], max=first.max + result.max[1:])
+    distances = surface_distances(result.mesh, target, names=list(FOUR_CHAMBER_SURFACES))
+    meta = dict(result.control.metadata)
+    meta["generator"] = "hermite-heart anatomy fit --heart four-chamber (HuBMAP target)"
+    meta["template"] = {**meta["template"], "anatomy": "hubmap-male"}
+    meta["anatomy"] = {
+        "target": {k: target.metadata[k] for k in ("source", "doi", "licence") if k in target.metadata},
+        "fit_iterations": len(result.rms) - 1,
+        "distances_mm": {
+            k: {m: round(v[m], 3) for m in ("rms", "max", "rms_back", "max_back")}
+            for k, v in distances.items()
+        },
+    }
+    control = replace(result.control, nodes=np.round(result.control.nodes, 4), metadata=meta).validated()
     mesh, quality = derive(control)
     return replace(result, control=control, mesh=mesh, quality=quality)

@@ -110,6 +110,10 @@ def run_fit(args: argparse.Namespace) -> int:
         from ..anatomy.hubmap_fit import fit_hubmap_biventricular
 
         fit = fit_hubmap_biventricular  # its own start
+    if args.heart == "four-chamber" and str(target.metadata.get("source", "")).startswith("HuBMAP"):
+        from ..anatomy.hubmap_fit import fit_hubmap_four_chamber
+
+        fit = fit_hubmap_four_chamber  # the mitral ring from the leaflets
     result = fit(
         target,
         iterations=args.iterations,

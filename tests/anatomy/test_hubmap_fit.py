@@ -43,3 +43,22 @@ def test_fit_meets_the_bar_on_the_lv():
     assert d["lv_endocardium"]["rms"] <= 1.0 and d["lv_endocardium"]["max"] <= 3.0
     assert d["rv_endocardium"]["rms"] <= 1.2 * 2.12 and d["epicardium"]["rms"] <= 1.2 * 0.98
     assert float(np.min(result.quality.min_scaled_jacobian)) >= 0.2
+
+
+def test_four_chamber_start_on_the_mitral_leaflets():
+    # the thin-plate warp is exact at its landmarks: the start's mitral ring is centred on the
+    # leaflets' centre and has the capped radius (16 mm); the start derives with no element inverted
+    # (its minimum scaled Jacobian is 0.19, just under the floor the fit keeps the rest above)
+    from solver_service.anatomy.hubmap_fit import MITRAL_RADIUS_MM, four_chamber_start
+
+    t = SurfaceTarget.from_dict(document_files.load(VENTRICLES.parent / "hubmap_male_heart.npz"))
+    start = four_chamber_start(t)
+    Q = start.nodes[start.node_sets["mitral_annulus"]]
+    centre = np.array(t.metadata["valve_rings_mm"]["mitral_valve"]["centre"][:2])
+    np.testing.assert_allclose(Q[:, :2].mean(axis=0), centre, atol=1e-6)
+    radius = np.linalg.norm(Q[:, :2] - centre, axis=1).mean()
+    assert radius == pytest.approx(
+        min(MITRAL_RADIUS_MM, t.metadata["valve_rings_mm"]["mitral_valve"]["radius"])
+    )
+    _, quality = derive(start)
+    assert quality.ok and float(np.min(quality.min_scaled_jacobian)) > 0.15

@@ -117,6 +117,16 @@ def test_cli_needs_the_glb(tmp_path, capsys):
     bad.write_text("not a glb")
     assert main(["anatomy", "target", "--source", "hubmap", "--glb", str(bad), "--out", out]) != 0
     assert "--glb" in capsys.readouterr().err and not Path(out).exists()
+    # a valid GLB without the heart's structures: the error names the one missing
+    from test_hubmap_split import _glb, _sphere
+
+    V, T = _sphere(1.0, n_theta=4, n_phi=6)
+    _glb(tmp_path / "ball.glb", V, T.ravel(), {"name": "VH_M_ball"})
+    assert (
+        main(["anatomy", "target", "--source", "hubmap", "--glb", str(tmp_path / "ball.glb"), "--out", out])
+        != 0
+    )
+    assert "heart_left_ventricle" in capsys.readouterr().err
 
 
 @pytest.mark.benchmark
