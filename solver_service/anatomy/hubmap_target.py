@@ -10,13 +10,14 @@ across both ventricles' septal parts (it overlaps them), so it gives no surface 
 :func:`hubmap_target` turns the file into a :class:`~shared.modelling.surface_target.SurfaceTarget`:
 
 1. each wall solid's faces are split (:func:`~solver_service.anatomy.wall_surfaces.wall_sides`)
-   into its cavity side, its outer side and its interfaces with the other three walls (dropped);
+   into its cavity side, its outer side and its interfaces (dropped): faces against the other
+   three walls, and outer faces inside the septum solid (its ``covers``);
 2. the frame is ours (as :mod:`solver_service.anatomy.scaffold_target`): z along the LV
    cavity side's principal (long) axis, through its area centroid, pointing from the apex to
    the valves; z = 0 at the mean height of the four valves' centroids (the AV plane); x
    towards the RV endocardium's centroid; mm, real size (no scaling: the LV cavity it gives is
    in ``metadata['lv_cavity_ml']``, beside the normal range). ``axis="valves"`` takes z along
-   the valve centroids' plane normal instead (the LV then leans 26 degrees off z);
+   the valve centroids' plane normal instead (the LV then leans about 26 degrees off z);
 3. the surfaces: ``lv_endocardium``, ``rv_endocardium`` (free wall and septum), ``la_endocardium``,
    ``ra_endocardium`` (the cavity sides) and ``epicardium`` (the four walls' outer sides; the
    ventricles' only for ``heart="biventricular"``, where the three ventricular surfaces are also
@@ -47,10 +48,11 @@ from .wall_surfaces import (
     weld,
 )
 
-# node-name endings (the male file's start VH_M_, the female's VH_F_)
+# node-name endings (the male file's names are VH_M_heart_left_ventricle, ..., the female's
+# VH_F_left_ventricle, ...)
 WALLS = {
-    "lv": "heart_left_ventricle",
-    "rv": "heart_right_ventricle",
+    "lv": "left_ventricle",
+    "rv": "right_ventricle",
     "la": "left_cardiac_atrium",
     "ra": "right_cardiac_atrium",
 }
@@ -151,7 +153,7 @@ def hubmap_target(
     Parameters
     ----------
     path : str or Path
-        The GLB (``VH_M_Heart.glb``; the female ``VH_F_Heart.glb`` has the same structures).
+        The GLB (``VH_M_Heart.glb``; the female ``VH_F_Heart.glb`` names the same structures).
     heart : {"four-chamber", "biventricular"}
         Five surfaces, or the three ventricular ones cut at the AV plane.
     cell_mm : float

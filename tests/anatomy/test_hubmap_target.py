@@ -126,7 +126,7 @@ def test_cli_needs_the_glb(tmp_path, capsys):
         main(["anatomy", "target", "--source", "hubmap", "--glb", str(tmp_path / "ball.glb"), "--out", out])
         != 0
     )
-    assert "heart_left_ventricle" in capsys.readouterr().err
+    assert "left_ventricle" in capsys.readouterr().err
 
 
 @pytest.mark.benchmark
