@@ -132,7 +132,8 @@ def test_cli_needs_the_glb(tmp_path, capsys):
 @pytest.mark.benchmark
 @pytest.mark.skipif(not os.environ.get("HUBMAP_GLB"), reason="set HUBMAP_GLB to the VH_M_Heart.glb file")
 def test_rebuild_from_the_glb():
-    # about 30 s CPU: the stored files are what the builder gives now
+    # about 3 min CPU (two builds; 178 s at load average 4.5): the stored files are what the
+    # builder gives now
     from solver_service.anatomy.hubmap_target import hubmap_target
 
     for path, heart in ((HEART, "four-chamber"), (VENTRICLES, "biventricular")):
