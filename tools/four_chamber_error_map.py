@@ -1,0 +1,210 @@
+"""Where a four-chamber fit misses its target: the distances per face and per target region.
+
+Usage::
+
+    hermite-heart anatomy target --heart four-chamber --out human_4ch.npz
+    hermite-heart template four-chamber --anatomy human --control --out h4_control.json
+    python tools/four_chamber_error_map.py h4_control.json human_4ch.npz [--worst 10] [--json map.json]
+
+Prints, for the derived mesh of a control mesh fitted by ``anatomy fit --heart four-chamber``:
+
+* the ``--worst`` faces by their largest surface -> target distance (``info --against``'s
+  6 x 6 samples per face): the surface, the element, its layout tag (for the RA-as-dome layout,
+  e.g. ``sheet a j``: RV/RA sheet column a, row j; ``side``: the LV/LA capsule; ``roof``,
+  ``cap``), its derived minimum scaled Jacobian, where the face's centre is (mm) and the target
+  ring (mitral, aortic, tricuspid, pulmonary, SVC, IVC, PV) or the apex nearest it;
+* target -> surface per target surface and region (each target vertex binned by the ring or apex
+  nearest it): RMS, max, and the share of vertices more than 3 mm off;
+* the elements at the quality floor (derived minimum scaled Jacobian below 0.21), with their tags.
+
+``--json`` also writes per face (element, local face, surface, rms, max, centre, ...) and per
+target vertex (its distance). ``tools/render_four_chamber_fit.py --error`` draws the faces
+coloured by distance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from shared.documents import document_files  # noqa: E402
+from shared.modelling.surface_projection import project_to_mesh  # noqa: E402
+from shared.modelling.surface_target import SurfaceTarget, face_grid_points  # noqa: E402
+from shared.numerics.geometry import at_points  # noqa: E402
+from shared.numerics.topology import face_xi  # noqa: E402
+from shared.subdivision.control_mesh import ControlMesh  # noqa: E402
+from shared.subdivision.derive import derive  # noqa: E402
+from solver_service.anatomy.four_chamber_fit import SURFACES, orifice_rings  # noqa: E402
+
+FLOOR_SHOWN = 0.21  # elements listed as "at the floor" (the fit's floor is 0.201)
+OFF = 3.0  # mm: the issue's max bound; the share of target vertices beyond it is printed
+
+
+def layout_tags(control: ControlMesh) -> list[str] | None:
+    """Each hex's layout tag (``"sheet a j"`` ...) for the RA-as-dome layout, rebuilt from the
+    control's ``metadata.template`` options (hex order does not depend on the sizes), or None for
+    another layout."""
+    t = control.metadata.get("template", {})
+    if t.get("ra") != "dome":
+        return None
+    from shared.templates.anatomical_four_chamber_dome import dome_holes, dome_mesh
+    from shared.templates.capsule import CapsuleChart
+    from shared.templates.four_chamber import _checked_shape
+    from shared.templates.shell_geometry import insertion_band_rad
+
+    k, rv, ra = t["k"], t["rows_v"], t["rows_a"]
+    shape = _checked_shape(
+        tuple(t["lv_endo"]), tuple(t["lv_epi"]), t["base_z"], tuple(t["la_axes"]), t["la_wall"],
+        5.5, t["rv_half_angle"], k, rv, ra,
+    )  # fmt: skip
+    ch = CapsuleChart(k, rv, ra)
+    half = np.radians(t["rv_half_angle"])
+    build, _ = dome_mesh(
+        ch, shape, t["ra_columns"], tuple(t["lv_endo"]), tuple(t["lv_epi"]), half,
+        insertion_band_rad(None, t["rv_half_angle"]), np.radians(t["cap_angle"]) / (np.pi / 4),
+        t["rv_depth"], t["rv_wall"], t["ra_depth"], t["ra_wall"],
+    )  # fmt: skip
+    holes = dome_holes(ch, t["ra_columns"], t.get("caval_hexes", 1))
+    gone = {g for group in holes.values() for g in group}
+    tags = [" ".join(map(str, tag)) for tag in build.tags if tag not in gone]
+    if len(tags) != control.n_elements:
+        return None
+    return tags
+
+
+def landmarks(target: SurfaceTarget) -> dict[str, np.ndarray]:
+    """Points (n, 3) of each named place: the target's rings (their rim vertices), the PVs as one,
+    and the apex (the LV epicardium's lowest target vertex)."""
+    rings = orifice_rings(target)
+    out = {n: r.points for n, r in rings.items() if not n.startswith("pv_")}
+    out["PV"] = np.vstack([r.points for n, r in rings.items() if n.startswith("pv_")])
+    epi = target.vertices["epicardium"]
+    out["apex"] = epi[[np.argmin(epi[:, 2])]]
+    return out
+
+
+def nearest_place(points: np.ndarray, places: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
+    """For each of ``points`` (P, 3): the nearest place's name and its distance (mm)."""
+    names = list(places)
+    d = np.stack([np.linalg.norm(points[:, None] - places[n][None], axis=2).min(axis=1) for n in names], 1)
+    i = np.argmin(d, axis=1)
+    return [names[j] for j in i], d[np.arange(len(points)), i]
+
+
+def face_map(mesh, target: SurfaceTarget, samples: int = 6, names=SURFACES) -> list[dict]:
+    """Per face of each of ``names`` (default: the five fitted surfaces): element, local face,
+    surface, rms, max (mm), centre (mm)."""
+    rows = []
+    X = mesh.element_values()
+    for name in names:
+        faces = mesh.face_sets[name]
+        pts = face_grid_points(mesh, faces, samples)
+        _, d = project_to_mesh(pts, target.vertices[name], target.triangles[name])
+        d = d.reshape(len(faces), samples * samples)
+        centre = np.vstack([at_points(X, np.array([e]), face_xi(int(lf), np.array([[0.5, 0.5]])))[0]
+                            for e, lf in faces])  # fmt: skip
+        for (e, lf), di, c in zip(faces, d, centre, strict=True):
+            rows.append({"surface": name, "element": int(e), "face": int(lf),
+                         "rms": float(np.sqrt(np.mean(di**2))), "max": float(di.max()),
+                         "centre": [round(float(v), 1) for v in c]})  # fmt: skip
+    return rows
+
+
+def back_map(mesh, target: SurfaceTarget, n: int = 12) -> dict[str, np.ndarray]:
+    """Per target surface: each target vertex's distance (mm) to the nearest of an n x n sampling
+    of each face of the fitted surface of that name (12 x 12: spacing under 2 mm on the largest
+    faces, so within ~1 mm of the distance to the surface itself)."""
+    out = {}
+    for name in SURFACES:
+        pts = face_grid_points(mesh, mesh.face_sets[name], n)
+        V = target.vertices[name]
+        out[name] = np.concatenate(
+            [
+                np.linalg.norm(V[s : s + 512, None] - pts[None], axis=2).min(axis=1)
+                for s in range(0, len(V), 512)
+            ]
+        )
+    return out
+
+
+def _fmt(v) -> str:
+    return "(" + ", ".join(f"{x:.1f}" for x in v) + ")"
+
+
+def worst_lines(rows: list[dict], worst: int) -> list[str]:
+    """The ``worst`` faces by their largest distance, one line each, and each surface's share of
+    its squared misfit on its worst five faces."""
+    lines = [f"worst {worst} faces, surface -> target (mm; 36 samples a face):",
+             "surface            el tag            sJ   max   rms  centre           near"]  # fmt: skip
+    for r in sorted(rows, key=lambda q: -q["max"])[:worst]:
+        lines.append(f"{r['surface']:16s} {r['element']:4d} {r['tag']:12s} {r['sj']:5.2f} {r['max']:5.1f} "
+                     f"{r['rms']:5.1f}  {_fmt(r['centre'])}  {r['near']} {r['near_mm']} mm")  # fmt: skip
+    lines.append("share of each surface's squared misfit on its worst 5 faces:")
+    for name in SURFACES:
+        s = sorted((q["rms"] ** 2 for q in rows if q["surface"] == name), reverse=True)
+        lines.append(f"  {name:16s} {sum(s[:5]) / sum(s):5.0%} of {len(s)} faces")
+    return lines
+
+
+def back_lines(target: SurfaceTarget, back: dict[str, np.ndarray], places) -> list[str]:
+    """Target -> surface per surface and per region (the nearest place), with the share > OFF mm."""
+    lines = [f"target -> surface per region (vertices binned by the nearest place; share > {OFF} mm):"]
+    for name in SURFACES:
+        d = back[name]
+        w = np.array(nearest_place(target.vertices[name], places)[0])
+        line = [f"{name}: all {np.sqrt(np.mean(d**2)):.2f} / {d.max():.1f}"]
+        for place in places:
+            dd = d[w == place]
+            if dd.size >= 10:
+                rms, share = np.sqrt(np.mean(dd**2)), np.mean(dd > OFF)
+                line.append(f"{place} {rms:.1f}/{dd.max():.1f} ({share:.0%} of {dd.size})")
+        lines.append("  " + "; ".join(line))
+        if (d > OFF).any():
+            far, at = target.vertices[name][d > OFF].mean(axis=0), target.vertices[name][np.argmax(d)]
+            lines.append(f"    far vertices' centroid {_fmt(far)}, worst at {_fmt(at)}")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("control", type=Path, help="fitted control mesh (anatomy fit --heart four-chamber)")
+    p.add_argument("target", type=Path, help="its target (anatomy target --heart four-chamber)")
+    p.add_argument("--worst", type=int, default=10, help="how many of the worst faces to list")
+    p.add_argument("--json", type=Path, help="write the per-face and per-vertex map here")
+    args = p.parse_args(argv)
+    control = ControlMesh.from_dict(document_files.load(args.control))
+    target = SurfaceTarget.from_dict(document_files.load(args.target))
+    mesh, report = derive(control)
+    sj = np.asarray(report.min_scaled_jacobian)
+    tags = layout_tags(control) or [""] * control.n_elements
+    places = landmarks(target)
+    rows = face_map(mesh, target)
+    where, dist = nearest_place(np.array([r["centre"] for r in rows]), places)
+    for r, w, d in zip(rows, where, dist, strict=True):
+        r.update(near=w, near_mm=round(float(d), 1), tag=tags[r["element"]], sj=float(sj[r["element"]]))
+    back = back_map(mesh, target)
+    low = np.flatnonzero(sj < FLOOR_SHOWN)
+    lines = [*worst_lines(rows, args.worst), "", *back_lines(target, back, places), ""]
+    lines.append(
+        f"elements at the quality floor (derived min scaled Jacobian < {FLOOR_SHOWN}; min {sj.min():.4f}):"
+    )
+    for e in low[np.argsort(sj[low])]:
+        chamber = "/".join(n for n in ("LV", "RV", "LA", "RA") if e in control.element_sets[n])
+        centre = mesh.node_positions[mesh.elements[e]].mean(axis=0)
+        lines.append(f"  {e:4d} {tags[e]:12s} {chamber:4s} {sj[e]:.4f}  centre {_fmt(centre)}")
+    print("\n".join(lines))
+    if args.json:
+        vertices = {n: {"distance": back[n].round(2).tolist()} for n in SURFACES}
+        args.json.write_text(json.dumps({"faces": rows, "vertices": vertices}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
