@@ -12,7 +12,8 @@ four-chamber fit"). What is here:
 * :func:`layout_start`: the valve-ring layout of
   :mod:`shared.templates.anatomical_four_chamber` (aortic ring beside the mitral, pulmonary
   beside the tricuspid, both in the AV plane; coarse: k 4, rows 5/4, 232 hexahedra, or 226 with
-  the RA as its own dome, :data:`DOME_LAYOUT`, the stored fit's; RV half-angle 45 degrees) sized
+  the RA as its own dome, :data:`DOME_LAYOUT`, the stored fit's, or 283 with that at k 5,
+  :data:`FINE_DOME_LAYOUT`; RV half-angle 45 degrees) sized
   to the target's LV, its atria turned about the LV axis
   (:func:`atrial_twist`), then warped by a thin-plate spline (:func:`thin_plate_warp`) that puts
   its mitral ring on the target's, moves the atria's tops by the shift of the target's atrial
@@ -266,6 +267,13 @@ FINE_SMOOTHING = 0.03
 # than -40 (3.10 against 4.09 mm RMS)
 DOME_LAYOUT: dict[str, Any] = {"ra": "dome", "rv_wall": 6.0, "la_wall_insertion": 8.0}
 DOME_TWIST = (-20.0, 60.0)
+# the dome at k 5 (five RV sheet columns over the septum instead of four: 283 hexahedra against
+# 226). Built, its minimum scaled Jacobian is 0.215, its start's 0.239; it fits to 1.38 mm RMS over
+# all samples against k 4's 1.62, the RV most (1.52 against 2.15 mm), but its RA cavity is 27 %
+# under the target's and the one beat on that fit fails in its preload inflation (no convergence
+# at load fraction 1/256; the layout as built beats), so it is not the stored fit (docs/anatomy.md,
+# "The dome at k 5"); with the RV's half-angle 56.25 (k 4's column width) it fits worse
+FINE_DOME_LAYOUT: dict[str, Any] = {**DOME_LAYOUT, "k": 5}
 # the stored fit's (``fit_four_chamber``'s defaults): the RA as its own dome, its atria turned by
 # DOME_TWIST, first-stage smoothing 0.2. On the dome 0.2 fits to 1.62 mm RMS over all samples
 # against 2.38 with 0.1 (the smoother updates leave fewer elements at the quality floor, so the

@@ -19,9 +19,10 @@ SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardiu
 ORIFICES = ("aortic_orifice", "pulmonary_orifice", *VEIN_HOLES)
 
 
-@pytest.fixture(scope="module", params=[1, 2], ids=["caval1", "caval2"])
+@pytest.fixture(scope="module", params=[(1, 4), (2, 4), (1, 5)], ids=["caval1", "caval2", "k5"])
 def derived(request):
-    control = anatomical_four_chamber_control(ra="dome", caval_hexes=request.param)
+    caval, k = request.param
+    control = anatomical_four_chamber_control(ra="dome", caval_hexes=caval, k=k)
     t0 = time.perf_counter()
     doc, report = derive(control)
     return control, doc, report, time.perf_counter() - t0
@@ -51,10 +52,14 @@ def _nodes(control, name):
 def test_derives_valid_and_fast(derived):
     control, _, report, seconds = derived
     caval = control.metadata["template"].get("caval_hexes", 1)
-    # 238 - 16 + 15 roof hexes (3 x 5) - 28 + 23 RA hexes, less 4 PV and 2 or 4 caval hexes
-    assert control.n_elements == (226 if caval == 1 else 224)
+    # k 4: 238 - 16 + 15 roof hexes (3 x 5) - 28 + 23 RA hexes, less 4 PV and 2 or 4 caval hexes;
+    # k 5 (FINE_DOME_LAYOUT, fitted, not stored): 303 - 25 + 21 roof hexes (3 x 7) - 33 + 23 RA
+    # hexes, less 6
+    want = {(1, 4): 226, (2, 4): 224, (1, 5): 283}
+    assert control.n_elements == want[(caval, control.metadata["template"]["k"])]
     assert report.ok
-    assert report.min_scaled_jacobian.min() >= 0.2  # the issue's bar (measured 0.211 both ways)
+    # the issue's bar (measured 0.211 at k 4 both ways, 0.215 at k 5)
+    assert report.min_scaled_jacobian.min() >= 0.2
     assert report.g1_ordinary_max_deg < 1e-6  # G1 across every ordinary edge (measured 8e-14 deg)
     assert seconds < 2.0
     # no node is left over from the capsule's square roof or the sheet's RA half

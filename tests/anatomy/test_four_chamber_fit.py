@@ -101,13 +101,20 @@ def test_orifices_and_the_start_on_the_human_target():
 @pytest.mark.slow
 def test_the_dome_start_is_valid_and_closer_to_the_ra():
     """The RA-as-dome layout's start (DOME_LAYOUT, DOME_TWIST) derives with every element at
-    scaled Jacobian >= 0.2 (measured 0.218; at the sheet's wall options 0.054), and its RA starts
-    closer to the target's RA, by the largest distance, than the stored fit's start (measured
-    12.5 against 22.5 mm): the dome no longer covers the target's aortic root."""
+    scaled Jacobian >= 0.2 (measured 0.218; at the sheet's wall options 0.054; at k 5
+    0.239), and its RA starts closer to the target's RA, by the largest distance, than the
+    sheet fit's start (measured 12.5 against 22.5 mm): the dome no longer covers the target's
+    aortic root."""
     pytest.importorskip("scaffoldmaker")
     from shared.modelling.surface_target import surface_distances
     from shared.subdivision.derive import derive
-    from solver_service.anatomy.four_chamber_fit import DOME_LAYOUT, DOME_TWIST, LAYOUT_TWIST, layout_start
+    from solver_service.anatomy.four_chamber_fit import (
+        DOME_LAYOUT,
+        DOME_TWIST,
+        FINE_DOME_LAYOUT,
+        LAYOUT_TWIST,
+        layout_start,
+    )
     from solver_service.anatomy.scaffold_target import four_chamber_target
 
     tg = four_chamber_target()
@@ -116,6 +123,9 @@ def test_the_dome_start_is_valid_and_closer_to_the_ra():
     d_doc, d_q = derive(dome)
     s_doc, _ = derive(sheet)
     assert d_q.ok and d_q.min_scaled_jacobian.min() >= 0.2
+    # the dome at k 5 (FINE_DOME_LAYOUT; measured 0.239)
+    fine = layout_start(tg, twist=DOME_TWIST[0], twist_height=DOME_TWIST[1], **FINE_DOME_LAYOUT)
+    assert derive(fine)[1].min_scaled_jacobian.min() >= 0.2
     d = surface_distances(d_doc, tg, names=["ra_endocardium"])["ra_endocardium"]
     s = surface_distances(s_doc, tg, names=["ra_endocardium"])["ra_endocardium"]
     assert d["max"] < s["max"] - 3.0
