@@ -28,6 +28,9 @@ from .keys import CYCLIC, lookup_rows, sorted_rows, unit
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+# |n_P x n_P'| below which two patches' tangent planes count as one (sin of ~2e-4 degrees): far
+# below any real ridge, far above the round-off of unit normals (~1e-16)
+RIDGE_MIN_SINE = 1e-6
 CROSS_OPTIONS = ("derived", "zero")
 
 
@@ -118,8 +121,18 @@ def project_extraordinary(
                 nv = n_p[pis[0]]
                 proj[int(s)] = np.eye(3) - np.outer(nv, nv)
             else:
-                ln = unit(np.cross(n_p[pis[0]], n_p[pis[1]]))
-                proj[int(s)] = np.outer(ln, ln)
+                n1, n2 = n_p[pis[0]], n_p[pis[1]]
+                c = np.cross(n1, n2)
+                if np.linalg.norm(c) > RIDGE_MIN_SINE:
+                    ln = unit(c)
+                    proj[int(s)] = np.outer(ln, ln)
+                else:
+                    # the two patches' tangent planes coincide (a fin folded back on itself,
+                    # n2 = -n1, or coplanar patches): the ridge line n1 x n2 is undefined, and its
+                    # round-off direction would turn the spoke anywhere; the spoke lies in the
+                    # common plane, so it is projected onto that plane (still coplanar: G1, T11)
+                    nv = unit(n1 + np.sign(np.dot(n1, n2) or 1.0) * n2)
+                    proj[int(s)] = np.eye(3) - np.outer(nv, nv)
             for pi in pis:
                 per_patch[pi].append(int(s))
         spokes_of.append([np.array(v, dtype=np.int64) for v in per_patch])
