@@ -32,10 +32,19 @@ from ..documents.errors import DocumentError
 from ..documents.mesh_document import MeshDocument
 from ..numerics.geometry import at_points
 from ..numerics.topology import FACE_LOCAL_NODES, face_xi
+from ..numerics.tricubic import tricubic_basis
 from ..subdivision.classify import element_lines
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.derive import derive
 from ..subdivision.quality import QualityReport
+from .fit_jacobian import (
+    block_update,
+    colouring,
+    corner_jacobian,
+    data_metrics,
+    sample_jacobian,
+    supports,
+)
 from .surface_projection import project_to_mesh
 
 FloatArray = NDArray[np.float64]
@@ -240,6 +249,10 @@ def fit_to_surfaces(
     two_way: float = 0.0,
     keep_floor: bool = False,
     sliding: float = 0.0,
+    model: str = "corner",
+    jacobian_every: int = 1,
+    data_power: float = 2.0,
+    hinge: tuple[float, float] | None = None,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -275,6 +288,13 @@ def fit_to_surfaces(
     projection, which lets the surface slide along the target); 0 is the point-to-point term
     above, 1 drops the tangential part altogether. The update then couples x, y and z (a 3N
     system instead of three N ones).
+    ``model``: how a sample moves with the control nodes (:mod:`.fit_jacobian`): ``"corner"``
+    (the bilinear corner weights above) or ``"exact"`` (the derivation's own Jacobian by forward
+    differences, recomputed every ``jacobian_every`` updates; its first computation also finds
+    each node's support, one derivation per node). ``data_power`` (>= 2) and ``hinge`` ((τ mm,
+    β) or None) weigh the samples far from the target more
+    (:func:`.fit_jacobian.data_metrics`); they and ``model="exact"`` solve the update as one 3N
+    system, as ``sliding`` does.
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -297,6 +317,15 @@ def fit_to_surfaces(
         raise DocumentError("two_way", f"must be >= 0, got {two_way}")
     if not 0.0 <= sliding <= 1.0:
         raise DocumentError("sliding", f"must lie in [0, 1], got {sliding}")
+    if model not in ("corner", "exact"):
+        raise DocumentError("model", f"must be 'corner' or 'exact', got {model!r}")
+    if not (1 <= int(jacobian_every) <= 100):
+        raise DocumentError("jacobian_every", f"must be in 1..100, got {jacobian_every}")
+    if not data_power >= 2.0:
+        raise DocumentError("data_power", f"must be >= 2, got {data_power}")
+    if hinge is not None and not (len(hinge) == 2 and hinge[0] >= 0 and hinge[1] >= 0):
+        raise DocumentError("hinge", f"expected (threshold mm >= 0, weight >= 0), got {hinge!r}")
+    blocks = model == "exact" or data_power != 2.0 or hinge is not None
     if backtrack not in ("global", "local"):
         raise DocumentError("backtrack", f"must be 'global' or 'local', got {backtrack!r}")
     surfaces = [(name, np.asarray(V, dtype=np.float64), np.asarray(T)) for name, V, T in targets]
@@ -318,8 +347,10 @@ def fit_to_surfaces(
     current = control
     mesh, quality = derive(current)
     sj_start = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
+    exact: dict = {}  # the exact model's samples, supports, colours and its last Jacobian
     for it in range(int(iterations) + 1):
         dist_all, res_all, W_rows, plane_rows = [], [], [], []
+        corner_rows, near_rows, el_rows, xi_rows = [], [], [], []
         values = mesh.element_values()  # once per derivation, shared by every fitted face set
         for name, V, T in surfaces:
             faces = mesh.face_sets[name]
@@ -328,18 +359,27 @@ def fit_to_surfaces(
             proj, dist = project_to_mesh(pts, V, T)
             per_target[name].append((float(np.sqrt(np.mean(dist**2))), float(dist.max())))
             corners = mesh.elements[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(samples * samples)]]
-            W = np.zeros((pts.shape[0], N))
-            np.add.at(W, (np.repeat(np.arange(pts.shape[0]), 4), corners.ravel()), w.ravel())
+            if blocks:
+                offset = sum(len(r) for r in el_rows)
+                corner_rows.append((corners, w))
+                el_rows.append(el)
+                xi_rows.append(xi)
+            else:
+                W = np.zeros((pts.shape[0], N))
+                np.add.at(W, (np.repeat(np.arange(pts.shape[0]), 4), corners.ravel()), w.ravel())
+                W_rows.append(W)
             dist_all.append(dist)
             res_all.append(proj - pts)
-            W_rows.append(W)
             plane_rows.append(np.ones(pts.shape[0], dtype=bool))
             if two_way > 0:
                 near = _nearest(V, pts)
                 wt = np.sqrt(two_way * pts.shape[0] / V.shape[0])
-                res_all.append(wt * (V - pts[near]))
-                W_rows.append(wt * W[near])
-                plane_rows.append(np.zeros(V.shape[0], dtype=bool))
+                if blocks:
+                    near_rows.append((offset + near, wt * wt, V - pts[near]))
+                else:
+                    res_all.append(wt * (V - pts[near]))
+                    W_rows.append(wt * W[near])
+                    plane_rows.append(np.zeros(V.shape[0], dtype=bool))
         dist = np.concatenate(dist_all)  # the one-way distances only
         rms_hist.append(float(np.sqrt(np.mean(dist**2))))
         max_hist.append(float(dist.max()))
@@ -349,6 +389,34 @@ def fit_to_surfaces(
             it > 0 and abs(rms_hist[-2] - rms_hist[-1]) <= tol * max(rms_hist[-2], 1e-12)
         ):
             break
+        if blocks:
+            if model == "exact":
+                if "support" not in exact:
+                    exact["el"] = np.concatenate(el_rows)
+                    exact["phi"] = tricubic_basis(np.vstack(xi_rows))[0]
+                    exact["support"] = supports(current, exact["el"], exact["phi"], ~fixed_c)
+                    exact["colour"] = colouring(exact["support"], exact["el"].size)
+                if it - exact.get("at", -(10**9)) >= int(jacobian_every):
+                    exact["jac"] = sample_jacobian(
+                        current, exact["el"], exact["phi"], ~fixed_c, exact["support"], exact["colour"]
+                    )
+                    exact["at"] = it
+                jac = exact["jac"]
+            else:
+                jac = corner_jacobian(
+                    np.vstack([c for c, _ in corner_rows]), np.vstack([w for _, w in corner_rows]), N
+                )
+            metric, vec, wpp = data_metrics(np.vstack(res_all), sliding, data_power, hinge)
+            groups = [(jac, metric, vec, wpp)]
+            for rows, wt2, res in near_rows:
+                ones = np.full(rows.size, wt2)
+                groups.append((jac.rows(rows), ones[:, None, None] * np.eye(3)[None], wt2 * res, ones))
+            delta = block_update(groups, LtL, smoothing, fixed_c)
+            stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, N)
+            if stepped is None:
+                break
+            current, mesh, quality = stepped
+            continue
         W = np.vstack(W_rows)
         A = W.T @ W
         mu = smoothing * float(np.mean(np.diag(A)[np.diag(A) > 0]))
@@ -362,54 +430,67 @@ def fit_to_surfaces(
             for c in range(3):
                 free = ~fixed_c[:, c]
                 delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
-        trial = replace(current, nodes=current.nodes + delta)
-        t_mesh, t_quality = derive(trial)
-        floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
-
-        def bad(q: QualityReport, floor: float = floor) -> bool:
-            return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
-
-        if backtrack == "local":
-            # per element: stay at or above the floor, or, if it started the fit below it,
-            # within LOCAL_SLACK of where it started (the subdivision stencil reaches two rings,
-            # so a still node's element still changes a little); and never inverted
-            allowed = np.minimum(float(min_scaled_jacobian), sj_start - LOCAL_SLACK)
-            if keep_floor:
-                allowed = np.where(sj_start >= min_scaled_jacobian, float(min_scaled_jacobian), allowed)
-            allowed = np.maximum(allowed, 1e-3)
-            scale = np.ones(N)
-            ok = False
-            for attempt in range(LOCAL_HALVINGS + LOCAL_WIDEN + 1):
-                sj = np.asarray(t_quality.min_scaled_jacobian)
-                low = np.flatnonzero(sj < allowed)
-                if low.size == 0 and not t_quality.inverted:
-                    ok = True
-                    break
-                if attempt == LOCAL_HALVINGS + LOCAL_WIDEN:
-                    break
-                low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
-                nodes = np.unique(current.hexes[low])
-                widen = max(0, attempt - LOCAL_HALVINGS + 1)
-                for _ring in range(LOCAL_RINGS + widen):
-                    near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
-                    nodes = np.unique(current.hexes[near])
-                scale[nodes] = 0.0 if widen else 0.5 * scale[nodes]
-                trial = replace(current, nodes=current.nodes + scale[:, None] * delta)
-                t_mesh, t_quality = derive(trial)
-            if not ok:
-                break
-            current, mesh, quality = trial, t_mesh, t_quality
-            continue
-        step = 1.0
-        while bad(t_quality) and step > 1.0 / 16:
-            # keep every element valid: shorten the update until no element inverts (or drops
-            # below the quality floor)
-            step *= 0.5
-            trial = replace(current, nodes=current.nodes + step * delta)
-            t_mesh, t_quality = derive(trial)
-        if bad(t_quality):
+        stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, N)
+        if stepped is None:
             break
-        current, mesh, quality = trial, t_mesh, t_quality
+        current, mesh, quality = stepped
     return FitResult(
         control=current, mesh=mesh, quality=quality, rms=rms_hist, max=max_hist, per_target=per_target
     )
+
+
+def _step(
+    current: ControlMesh,
+    delta: FloatArray,
+    quality: QualityReport,
+    sj_start: FloatArray,
+    min_scaled_jacobian: float,
+    backtrack: str,
+    keep_floor: bool,
+    N: int,
+):
+    """The update ``delta`` (N, 3) applied with :func:`fit_to_surfaces`' quality backtracking:
+    (control, mesh, quality) after it, or None when no shortened update keeps the bounds."""
+    trial = replace(current, nodes=current.nodes + delta)
+    t_mesh, t_quality = derive(trial)
+    floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
+
+    def bad(q: QualityReport, floor: float = floor) -> bool:
+        return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
+
+    if backtrack == "local":
+        # per element: stay at or above the floor, or, if it started the fit below it,
+        # within LOCAL_SLACK of where it started (the subdivision stencil reaches two rings,
+        # so a still node's element still changes a little); and never inverted
+        allowed = np.minimum(float(min_scaled_jacobian), sj_start - LOCAL_SLACK)
+        if keep_floor:
+            allowed = np.where(sj_start >= min_scaled_jacobian, float(min_scaled_jacobian), allowed)
+        allowed = np.maximum(allowed, 1e-3)
+        scale = np.ones(N)
+        ok = False
+        for attempt in range(LOCAL_HALVINGS + LOCAL_WIDEN + 1):
+            sj = np.asarray(t_quality.min_scaled_jacobian)
+            low = np.flatnonzero(sj < allowed)
+            if low.size == 0 and not t_quality.inverted:
+                ok = True
+                break
+            if attempt == LOCAL_HALVINGS + LOCAL_WIDEN:
+                break
+            low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
+            nodes = np.unique(current.hexes[low])
+            widen = max(0, attempt - LOCAL_HALVINGS + 1)
+            for _ring in range(LOCAL_RINGS + widen):
+                near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
+                nodes = np.unique(current.hexes[near])
+            scale[nodes] = 0.0 if widen else 0.5 * scale[nodes]
+            trial = replace(current, nodes=current.nodes + scale[:, None] * delta)
+            t_mesh, t_quality = derive(trial)
+        return (trial, t_mesh, t_quality) if ok else None
+    step = 1.0
+    while bad(t_quality) and step > 1.0 / 16:
+        # keep every element valid: shorten the update until no element inverts (or drops
+        # below the quality floor)
+        step *= 0.5
+        trial = replace(current, nodes=current.nodes + step * delta)
+        t_mesh, t_quality = derive(trial)
+    return None if bad(t_quality) else (trial, t_mesh, t_quality)

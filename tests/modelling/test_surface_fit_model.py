@@ -1,0 +1,154 @@
+"""The surface fitter's model (shared.modelling.fit_jacobian): the derivation's own Jacobian,
+the corner-weight model, the block update and the far-sample terms."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from shared.documents.errors import DocumentError
+from shared.modelling.fit_jacobian import (
+    block_update,
+    colouring,
+    corner_jacobian,
+    data_metrics,
+    sample_jacobian,
+    sample_points,
+    supports,
+)
+from shared.modelling.surface_fit import _samples, _sliding_update, fit_to_surfaces, laplacian
+from shared.numerics.topology import FACE_LOCAL_NODES
+from shared.numerics.tricubic import tricubic_basis
+from shared.subdivision.derive import derive_hermite
+from shared.subdivision.refine import regularised, subdivide
+from shared.templates import template_control_mesh
+
+
+def _small():
+    """A coarse LV (4 x 3 x 1: 9 hexahedra, 24 nodes) and its endocardial samples (4 x 4 a face)."""
+    c = template_control_mesh("lv-ellipsoid", circumferential=4, longitudinal=3)
+    oc = derive_hermite(c).control  # the derivation's element numbering (oriented)
+    faces = oc.face_sets["endocardium"]
+    el, xi, w = _samples(faces, 4)
+    corners = oc.hexes[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(16)]]
+    return c, el, tricubic_basis(xi)[0], w, corners
+
+
+def test_the_lattice_is_linear_in_the_nodes_but_the_derived_surface_is_not():
+    """The subdivision (with its regularisation) is linear: an affine combination of two node sets
+    gives the same combination of lattices to round-off. The derived surface is not (unit tangents,
+    arc lengths, tangent-plane projections): the same combination misses by far more than
+    round-off. It is positively homogeneous, so doubling the nodes doubles the surface exactly."""
+    c, el, phi, _, _ = _small()
+    rng = np.random.default_rng(0)
+    X1, X2 = c.nodes, c.nodes + rng.normal(scale=1.0, size=c.nodes.shape)
+
+    def lattice(X):
+        return regularised(subdivide(replace(c, nodes=X), 2)).points
+
+    mix = lattice(0.3 * X1 + 0.7 * X2) - (0.3 * lattice(X1) + 0.7 * lattice(X2))
+    assert np.abs(mix).max() < 1e-12 * np.abs(X1).max()  # round-off of ~30 mm coordinates
+    P = [sample_points(replace(c, nodes=X), el, phi) for X in (X1, X2, 0.3 * X1 + 0.7 * X2, 2 * X1)]
+    assert np.abs(P[2] - (0.3 * P[0] + 0.7 * P[1])).max() > 1e-3  # mm: far above round-off
+    np.testing.assert_allclose(P[3], 2 * P[0], rtol=0, atol=1e-12)
+
+
+def test_exact_jacobian_predicts_the_samples_motion_and_the_corner_model_does_not():
+    """J δ against the derived samples' displacement under h δ. A forward-difference Jacobian of
+    a smooth map misses by O(h²) (the map's second-order term): the relative error falls tenfold
+    from h = 1e-2 to 1e-3 and is below 1e-4 there (measured 2.4e-5). The corner weights miss the
+    nodal derivatives' part of the motion: 25 % at every h."""
+    c, el, phi, w, corners = _small()
+    free = np.ones((c.n_nodes, 3), dtype=bool)
+    sup = supports(c, el, phi, free)
+    colour = colouring(sup, el.size)
+    for a in range(c.n_nodes):  # one colour's supports are disjoint
+        same = np.flatnonzero((colour == colour[a]) & (np.arange(c.n_nodes) != a))
+        assert not any(np.intersect1d(sup[a], sup[b]).size for b in same)
+    J = sample_jacobian(c, el, phi, free, sup, colour)
+    Jc = corner_jacobian(corners, w, c.n_nodes)
+    dX = np.random.default_rng(3).normal(size=c.nodes.shape)
+    P0 = sample_points(c, el, phi)
+    err = {}
+    for h in (1e-2, 1e-3):
+        D = sample_points(replace(c, nodes=c.nodes + h * dX), el, phi) - P0
+        scale = np.abs(D).max()
+        err[h] = np.abs(D - h * J.apply(dX)).max() / scale
+        assert np.abs(D - h * Jc.apply(dX)).max() / scale > 0.2
+    assert err[1e-3] < 1e-4 and 7 < err[1e-2] / err[1e-3] < 13, err
+
+
+def test_block_update_of_the_corner_model_is_the_sliding_update():
+    """The same corner-weight data term solved by the block path (:func:`block_update` with
+    :func:`data_metrics`) and by :func:`_sliding_update`: the same 3N system, so the same update
+    to round-off."""
+    c, el, phi, w, corners = _small()
+    N = c.n_nodes
+    rng = np.random.default_rng(5)
+    R = rng.normal(size=(el.size, 3))
+    Jc = corner_jacobian(corners, w, N)
+    W = np.zeros((el.size, N))
+    np.add.at(W, (np.repeat(np.arange(el.size), 4), corners.ravel()), w.ravel())
+    LtL = laplacian(c.hexes, N).T @ laplacian(c.hexes, N)
+    fixed = np.zeros((N, 3), dtype=bool)
+    fixed[c.node_sets["base"], 2] = True
+    A = W.T @ W
+    mu = 0.1 * float(np.mean(np.diag(A)[np.diag(A) > 0]))
+    A = A + mu * LtL + 1e-9 * mu * np.eye(N)
+    ref = _sliding_update(W, R, np.ones(el.size, dtype=bool), 0.9, A, fixed)
+    metric, vec, wpp = data_metrics(R, sliding=0.9)
+    got = block_update([(Jc, metric, vec, wpp)], LtL, 0.1, fixed)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
+def test_far_sample_terms_give_the_gradient_of_their_objective():
+    """With B = I (each sample its own node), ``Σ Bᵀ M r`` is minus half the gradient at δ = 0 of
+    ``Σ w ((1 − σ)|r − δ|² + σ (n·(r − δ))²) + β Σ max(0, |r − δ| − τ)²`` (w the IRLS weights,
+    held fixed): checked by central differences (step 1e-6 mm; the objective is smooth there, no
+    distance sits at τ)."""
+    rng = np.random.default_rng(7)
+    R = rng.normal(size=(12, 3)) * rng.uniform(0.2, 3.0, size=(12, 1))
+    sigma, p, tau, beta = 0.6, 4.0, 1.5, 2.0
+    metric, vec, w = data_metrics(R, sliding=sigma, power=p, hinge=(tau, beta))
+    d = np.linalg.norm(R, axis=1)
+    np.testing.assert_allclose(w, np.maximum(1.0, d / np.sqrt(np.mean(d**2))) ** (p - 2))
+    n = R / d[:, None]
+
+    def objective(delta):
+        e = R - delta
+        dist = np.linalg.norm(e, axis=1)
+        return float(
+            np.sum(w * ((1 - sigma) * np.sum(e * e, axis=1) + sigma * np.sum(n * e, axis=1) ** 2))
+            + beta * np.sum(np.maximum(0.0, dist - tau) ** 2)
+        )
+
+    h = 1e-6
+    grad = np.zeros_like(R)
+    for i in range(R.shape[0]):
+        for c in range(3):
+            e = np.zeros_like(R)
+            e[i, c] = h
+            grad[i, c] = (objective(e) - objective(-e)) / (2 * h)
+    np.testing.assert_allclose(-0.5 * grad, vec, rtol=0, atol=1e-6)
+    # the metric is the Gauss-Newton Hessian (half): symmetric, n nᵀ-weighted along each residual
+    np.testing.assert_allclose(metric, np.transpose(metric, (0, 2, 1)))
+    hinge_on = d > tau
+    along = np.einsum("sa,sab,sb->s", n, metric, n)
+    np.testing.assert_allclose(along, w + beta * hinge_on)
+
+
+def test_model_options_are_checked():
+    c = template_control_mesh("lv-ellipsoid", circumferential=4, longitudinal=3)
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    T = np.array([[0, 1, 2]])
+    for kwargs, path in (
+        ({"model": "tangent"}, "model"),
+        ({"data_power": 1.5}, "data_power"),
+        ({"hinge": (-1.0, 1.0)}, "hinge"),
+        ({"jacobian_every": 0}, "jacobian_every"),
+    ):
+        with pytest.raises(DocumentError) as e:
+            fit_to_surfaces(c, [("endocardium", V, T)], **kwargs)
+        assert e.value.path == path
