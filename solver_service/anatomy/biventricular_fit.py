@@ -16,6 +16,7 @@ scaled Jacobian would fall below :data:`QUALITY_FLOOR`.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -47,8 +48,12 @@ def start_control(target: SurfaceTarget, k: int = 4, rows: int = 6) -> ControlMe
     )
 
 
-def fit_biventricular(target: SurfaceTarget, iterations: int = 40, progress=None) -> FitResult:
-    """Fit the biventricular control mesh to the target's three surfaces (see the module docstring)."""
+def fit_biventricular(
+    target: SurfaceTarget, iterations: int = 40, progress=None, **fit_options: Any
+) -> FitResult:
+    """Fit the biventricular control mesh to the target's three surfaces (see the module docstring).
+    ``fit_options``: more keywords of :func:`~shared.modelling.surface_fit.fit_to_surfaces` (e.g.
+    ``model="exact"``; none by default, the stored fit's corner model)."""
     start = start_control(target)
     base = start.node_sets["base"]
     result = fit_to_surfaces(
@@ -59,6 +64,7 @@ def fit_biventricular(target: SurfaceTarget, iterations: int = 40, progress=None
         fixed_dofs=np.stack([base, np.full(base.size, 2)], axis=1),
         min_scaled_jacobian=QUALITY_FLOOR,
         progress=progress,
+        **fit_options,
     )
     distances = surface_distances(result.mesh, target, names=list(SURFACES))
     meta = dict(result.control.metadata)

@@ -360,10 +360,13 @@ def fit_layout(
     two_way: float = 0.0,
     progress=None,
     sliding: float = 0.0,
+    **fit_options: Any,
 ) -> FitResult:
     """Fit ``start`` (e.g. :func:`layout_start`) to the target's five surfaces as
     :func:`fit_four_chamber` fits the capsule: the AV plane's nodes held in z = 0, the quality
-    floor 0.2 with the local backtracking."""
+    floor 0.2 with the local backtracking. ``fit_options``: more keywords of
+    :func:`~shared.modelling.surface_fit.fit_to_surfaces` (``model``, ``data_power``, ``hinge``,
+    ``jacobian_every``; docs/anatomy.md, "The fitter's model")."""
     av = start.node_sets["av_plane"]
     return fit_to_surfaces(
         start,
@@ -378,6 +381,7 @@ def fit_layout(
         keep_floor=True,
         sliding=sliding,
         progress=progress,
+        **fit_options,
     )
 
 
@@ -389,6 +393,7 @@ def fit_four_chamber(
     progress=None,
     layout: dict[str, Any] | None = None,
     twist: tuple[float, float] | None = None,
+    **fit_options: Any,
 ) -> FitResult:
     """The human four-chamber fit: :func:`layout_start` (the valve-ring layout, by default
     :data:`STORED_LAYOUT` turned by :data:`STORED_TWIST`) fitted by :func:`fit_layout` with
@@ -399,13 +404,18 @@ def fit_four_chamber(
     the biventricular fit's. ``layout``: options of the layout
     (:func:`~shared.templates.anatomical_four_chamber.anatomical_four_chamber_control`, e.g.
     ``{"caval_hexes": 2}``, or :data:`DOME_LAYOUT`) over :data:`LAYOUT_START`; ``twist``: the
-    atria's turn (degrees, height mm; :func:`atrial_twist`)."""
+    atria's turn (degrees, height mm; :func:`atrial_twist`); ``fit_options``: as
+    :func:`fit_layout`'s, for both stages (none by default: the stored fit's corner model)."""
     layout = STORED_LAYOUT if layout is None else layout
     twist = STORED_TWIST if twist is None else twist
     smoothing = STORED_SMOOTHING if smoothing is None else smoothing
     start = layout_start(target, twist=twist[0], twist_height=twist[1], **layout)
-    first = fit_layout(target, start, iterations, smoothing, two_way, progress, sliding=SLIDING)
-    result = fit_layout(target, first.control, iterations, FINE_SMOOTHING, two_way, progress, sliding=SLIDING)
+    first = fit_layout(
+        target, start, iterations, smoothing, two_way, progress, sliding=SLIDING, **fit_options
+    )
+    result = fit_layout(
+        target, first.control, iterations, FINE_SMOOTHING, two_way, progress, sliding=SLIDING, **fit_options
+    )
     result = replace(
         result,
         rms=first.rms + result.rms[1:],

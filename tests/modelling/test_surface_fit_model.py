@@ -84,7 +84,7 @@ def test_block_update_of_the_corner_model_is_the_sliding_update():
     """The same corner-weight data term solved by the block path (:func:`block_update` with
     :func:`data_metrics`) and by :func:`_sliding_update`: the same 3N system, so the same update
     to round-off."""
-    c, el, phi, w, corners = _small()
+    c, el, _, w, corners = _small()
     N = c.n_nodes
     rng = np.random.default_rng(5)
     R = rng.normal(size=(el.size, 3))
