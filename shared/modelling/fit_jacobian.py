@@ -212,6 +212,7 @@ def block_update(
     LtL: FloatArray,
     smoothing: float,
     fixed: NDArray[np.bool_],
+    scale_groups: list[tuple[SampleJacobian, FloatArray]] | None = None,
 ) -> FloatArray:
     """The regularised Gauss–Newton update (N, 3) of data terms given as blocks.
 
@@ -220,14 +221,17 @@ def block_update(
     which sets the penalty as :func:`~.surface_fit.fit_to_surfaces` does for the corner model: μ =
     ``smoothing`` times the mean positive diagonal of ``Σ w_s B_sᵀ B_s``. The penalty is
     ``μ ‖L δ‖²`` on each axis (``LtL`` (N, N) = LᵀL). ``fixed`` (N, 3): dofs that stay.
+    ``scale_groups`` ((jac, w) pairs), if given, set μ instead of the groups' own Jacobians: the
+    exact model passes the corner model's, so that both penalise an update alike.
     """
     N = LtL.shape[0]
     A = np.zeros((3 * N, 3 * N))
     rhs = np.zeros((N, 3))
     diag = np.zeros(3 * N)
-    for jac, metric, vec, w in groups:
+    for jac, metric, vec, _ in groups:
         A += normal_matrix(jac, metric)
         rhs += transpose_apply(jac, vec)
+    for jac, w in scale_groups if scale_groups is not None else [(g[0], g[3]) for g in groups]:
         sq = np.einsum("skac,skac->skc", jac.blocks, jac.blocks) * w[:, None, None]  # (S, K, 3)
         for c in range(3):
             diag[c::3] += np.bincount(jac.nodes.ravel(), weights=sq[:, :, c].ravel(), minlength=N)

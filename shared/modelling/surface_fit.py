@@ -401,17 +401,18 @@ def fit_to_surfaces(
                         current, exact["el"], exact["phi"], ~fixed_c, exact["support"], exact["colour"]
                     )
                     exact["at"] = it
-                jac = exact["jac"]
-            else:
-                jac = corner_jacobian(
-                    np.vstack([c for c, _ in corner_rows]), np.vstack([w for _, w in corner_rows]), N
-                )
+            corner = corner_jacobian(
+                np.vstack([c for c, _ in corner_rows]), np.vstack([w for _, w in corner_rows]), N
+            )
+            jac = exact["jac"] if model == "exact" else corner
             metric, vec, wpp = data_metrics(np.vstack(res_all), sliding, data_power, hinge)
             groups = [(jac, metric, vec, wpp)]
+            scale = [(corner, wpp)]  # μ from the corner model's diagonal, whichever model
             for rows, wt2, res in near_rows:
                 ones = np.full(rows.size, wt2)
                 groups.append((jac.rows(rows), ones[:, None, None] * np.eye(3)[None], wt2 * res, ones))
-            delta = block_update(groups, LtL, smoothing, fixed_c)
+                scale.append((corner.rows(rows), ones))
+            delta = block_update(groups, LtL, smoothing, fixed_c, scale)
             stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, N)
             if stepped is None:
                 break

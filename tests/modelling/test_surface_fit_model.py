@@ -152,3 +152,38 @@ def test_model_options_are_checked():
         with pytest.raises(DocumentError) as e:
             fit_to_surfaces(c, [("endocardium", V, T)], **kwargs)
         assert e.value.path == path
+
+
+def _sphere(r: float, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A triangulated UV sphere of radius r (mm) about the origin."""
+    u = np.linspace(0, np.pi, n + 1)[1:-1]
+    v = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
+    U, W = np.meshgrid(u, v, indexing="ij")
+    P = np.stack([np.sin(U) * np.cos(W), np.sin(U) * np.sin(W), np.cos(U)], -1).reshape(-1, 3)
+    m, k = n - 1, 2 * n
+    i, j = np.meshgrid(np.arange(m - 1), np.arange(k), indexing="ij")
+    a, b = i * k + j, i * k + (j + 1) % k
+    T = [np.stack([a, a + k, b], -1).reshape(-1, 3), np.stack([b, a + k, b + k], -1).reshape(-1, 3)]
+    jj = np.arange(k)
+    T += [np.stack([np.full(k, m * k), jj, (jj + 1) % k], 1)]
+    T += [np.stack([np.full(k, m * k + 1), (m - 1) * k + (jj + 1) % k, (m - 1) * k + jj], 1)]
+    return r * np.vstack([P, [[0, 0, 1], [0, 0, -1]]]), np.vstack(T)
+
+
+def test_exact_model_and_hinge_updates_move_the_surface_onto_the_target():
+    """One update of each new path on the coarse LV against a sphere 3 mm outside most of its
+    endocardium (3.5 mm RMS): the corner model's update, the exact model's (supports, colouring,
+    J, the 3N solve) and the corner model's with a hinge at 1 mm each at least halve the RMS
+    (measured: to 0.34, 0.37 and 0.16 of it; 1.7 s CPU in all, 1.5 of it the exact model's J)."""
+    c = _small()[0]
+    V, T = _sphere(12.0)
+    out = {}
+    for name, kw in (
+        ("corner", {}),
+        ("exact", {"model": "exact"}),
+        ("hinge", {"hinge": (1.0, 5.0)}),
+    ):
+        r = fit_to_surfaces(c, [("endocardium", V, T)], iterations=1, samples=2, **kw)
+        assert r.rms[1] < 0.5 * r.rms[0], (name, r.rms)
+        out[name] = r.rms[1]
+    assert out["hinge"] < 0.7 * out["corner"]  # the far samples pulled harder (0.55 against 1.20 mm)
