@@ -17,6 +17,11 @@ Two models, both held as a :class:`SampleJacobian` (a 3 × 3 block per sample an
   *supports* (the samples they move, :func:`supports`) are disjoint are perturbed together
   (:func:`colouring`): one derivation per colour and axis instead of one per degree of freedom.
 
+The update solves the data terms plus the fitter's penalty as one 3N system: :func:`block_update`
+for blocks (either model; :func:`data_metrics` gives each sample's metric), and
+:func:`sliding_update` for the corner model's dense rows with the sliding term (the path of the
+stored fits).
+
 Shapes: S samples, N control nodes, K the most nodes one sample depends on.
 """
 
@@ -275,3 +280,39 @@ def data_metrics(
         metric = metric + h[:, None, None] * nn
         vec = vec + (h * np.maximum(d - tau, 0.0))[:, None] * n
     return metric, vec, w
+
+
+def sliding_update(
+    W: FloatArray,
+    R: FloatArray,
+    plane: NDArray[np.bool_],
+    sliding: float,
+    A: FloatArray,
+    fixed_c: NDArray[np.bool_],
+) -> FloatArray:
+    """The update (N, 3) with the rows ``plane`` (S,) point-to-plane by the share ``sliding``.
+
+    Rows (S, N) ``W`` and residuals (S, 3) ``R``; ``A`` (N, N) is the point-to-point normal
+    matrix plus the penalty (what the point-to-point update solves, per component), ``fixed_c``
+    (N, 3) the fixed dofs. Along the unit residual n of a plane row the data term is kept whole;
+    across it, only ``1 - sliding`` of it, so the normal matrix loses
+    ``sliding (I - n n^T)`` of each such row's ``w w^T`` (coupling the components) and the
+    right-hand side nothing (the residual has no part across itself).
+    """
+    N = W.shape[1]
+    norm = np.linalg.norm(R, axis=1)
+    n = np.where((norm > 1e-12)[:, None], R / np.maximum(norm, 1e-300)[:, None], 0.0)
+    Wp = W[plane] * np.sqrt(sliding)
+    n_p = n[plane]
+    big = np.zeros((3 * N, 3 * N))
+    WtW = Wp.T @ Wp
+    for c in range(3):
+        big[c * N : (c + 1) * N, c * N : (c + 1) * N] = A - WtW
+        for d in range(3):
+            blk = (Wp * (n_p[:, c] * n_p[:, d])[:, None]).T @ Wp
+            big[c * N : (c + 1) * N, d * N : (d + 1) * N] += blk
+    rhs = (W.T @ R).T.ravel()  # component-major, as ``big``
+    free = ~fixed_c.T.ravel()
+    x = np.zeros(3 * N)
+    x[free] = np.linalg.solve(big[np.ix_(free, free)], rhs[free])
+    return x.reshape(3, N).T

@@ -45,6 +45,7 @@ from .fit_jacobian import (
     sample_jacobian,
     supports,
 )
+from .fit_jacobian import sliding_update as _sliding_update
 from .surface_projection import project_to_mesh
 
 FloatArray = NDArray[np.float64]
@@ -198,42 +199,6 @@ def _nearest(queries: FloatArray, points: FloatArray, chunk: int = 512) -> NDArr
     return out
 
 
-def _sliding_update(
-    W: FloatArray,
-    R: FloatArray,
-    plane: NDArray[np.bool_],
-    sliding: float,
-    A: FloatArray,
-    fixed_c: NDArray[np.bool_],
-) -> FloatArray:
-    """The update (N, 3) with the rows ``plane`` (S,) point-to-plane by the share ``sliding``.
-
-    Rows (S, N) ``W`` and residuals (S, 3) ``R``; ``A`` (N, N) is the point-to-point normal
-    matrix plus the penalty (what the point-to-point update solves, per component), ``fixed_c``
-    (N, 3) the fixed dofs. Along the unit residual n of a plane row the data term is kept whole;
-    across it, only ``1 - sliding`` of it, so the normal matrix loses
-    ``sliding (I - n n^T)`` of each such row's ``w w^T`` (coupling the components) and the
-    right-hand side nothing (the residual has no part across itself).
-    """
-    N = W.shape[1]
-    norm = np.linalg.norm(R, axis=1)
-    n = np.where((norm > 1e-12)[:, None], R / np.maximum(norm, 1e-300)[:, None], 0.0)
-    Wp = W[plane] * np.sqrt(sliding)
-    n_p = n[plane]
-    big = np.zeros((3 * N, 3 * N))
-    WtW = Wp.T @ Wp
-    for c in range(3):
-        big[c * N : (c + 1) * N, c * N : (c + 1) * N] = A - WtW
-        for d in range(3):
-            blk = (Wp * (n_p[:, c] * n_p[:, d])[:, None]).T @ Wp
-            big[c * N : (c + 1) * N, d * N : (d + 1) * N] += blk
-    rhs = (W.T @ R).T.ravel()  # component-major, as ``big``
-    free = ~fixed_c.T.ravel()
-    x = np.zeros(3 * N)
-    x[free] = np.linalg.solve(big[np.ix_(free, free)], rhs[free])
-    return x.reshape(3, N).T
-
-
 def fit_to_surfaces(
     control: ControlMesh,
     targets: Sequence[tuple[str, ArrayLike, ArrayLike]],
@@ -350,7 +315,10 @@ def fit_to_surfaces(
     exact: dict = {}  # the exact model's samples, supports, colours and its last Jacobian
     for it in range(int(iterations) + 1):
         dist_all, res_all, W_rows, plane_rows = [], [], [], []
-        corner_rows, near_rows, el_rows, xi_rows = [], [], [], []
+        corner_rows: list[tuple[NDArray[np.int64], FloatArray]] = []
+        near_rows: list[tuple[NDArray[np.int64], float, FloatArray]] = []
+        el_rows: list[NDArray[np.int64]] = []
+        xi_rows: list[FloatArray] = []
         values = mesh.element_values()  # once per derivation, shared by every fitted face set
         for name, V, T in surfaces:
             faces = mesh.face_sets[name]
@@ -360,7 +328,7 @@ def fit_to_surfaces(
             per_target[name].append((float(np.sqrt(np.mean(dist**2))), float(dist.max())))
             corners = mesh.elements[el[:, None], FACE_LOCAL_NODES[faces[:, 1].repeat(samples * samples)]]
             if blocks:
-                offset = sum(len(r) for r in el_rows)
+                offset = int(sum(r.size for r in el_rows))
                 corner_rows.append((corners, w))
                 el_rows.append(el)
                 xi_rows.append(xi)
