@@ -218,6 +218,8 @@ def fit_to_surfaces(
     jacobian_every: int = 1,
     data_power: float = 2.0,
     hinge: tuple[float, float] | None = None,
+    local_rings: int = LOCAL_RINGS,
+    local_widen: int = LOCAL_WIDEN,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -259,7 +261,10 @@ def fit_to_surfaces(
     each node's support, one derivation per node). ``data_power`` (>= 2) and ``hinge`` ((τ mm,
     β) or None) weigh the samples far from the target more
     (:func:`.fit_jacobian.data_metrics`); they and ``model="exact"`` solve the update as one 3N
-    system, as ``sliding`` does.
+    system, as ``sliding`` does. ``local_rings`` / ``local_widen``: the local backtracking's
+    rings (:data:`LOCAL_RINGS`, :data:`LOCAL_WIDEN`); the update is zeroed on
+    ``local_rings + 1 .. local_rings + local_widen`` rings in turn (1 and 6 fit the human
+    four-chamber heart closer than the defaults 2 and 3: docs/anatomy.md, "The fitter's model").
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -290,6 +295,9 @@ def fit_to_surfaces(
         raise DocumentError("data_power", f"must be >= 2, got {data_power}")
     if hinge is not None and not (len(hinge) == 2 and hinge[0] >= 0 and hinge[1] >= 0):
         raise DocumentError("hinge", f"expected (threshold mm >= 0, weight >= 0), got {hinge!r}")
+    if not (0 <= int(local_rings) <= 10 and 0 <= int(local_widen) <= 10):
+        raise DocumentError("local_rings", f"rings must be in 0..10, got {local_rings}, {local_widen}")
+    rings = (int(local_rings), int(local_widen))
     blocks = model == "exact" or data_power != 2.0 or hinge is not None
     if backtrack not in ("global", "local"):
         raise DocumentError("backtrack", f"must be 'global' or 'local', got {backtrack!r}")
@@ -381,7 +389,9 @@ def fit_to_surfaces(
                 groups.append((jac.rows(rows), ones[:, None, None] * np.eye(3)[None], wt2 * res, ones))
                 scale.append((corner.rows(rows), ones))
             delta = block_update(groups, LtL, smoothing, fixed_c, scale)
-            stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, N)
+            stepped = _step(
+                current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings
+            )
             if stepped is None:
                 break
             current, mesh, quality = stepped
@@ -399,7 +409,7 @@ def fit_to_surfaces(
             for c in range(3):
                 free = ~fixed_c[:, c]
                 delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
-        stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, N)
+        stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings)
         if stepped is None:
             break
         current, mesh, quality = stepped
@@ -416,10 +426,13 @@ def _step(
     min_scaled_jacobian: float,
     backtrack: str,
     keep_floor: bool,
-    N: int,
+    rings: tuple[int, int] = (LOCAL_RINGS, LOCAL_WIDEN),
 ):
     """The update ``delta`` (N, 3) applied with :func:`fit_to_surfaces`' quality backtracking:
-    (control, mesh, quality) after it, or None when no shortened update keeps the bounds."""
+    (control, mesh, quality) after it, or None when no shortened update keeps the bounds.
+    ``rings``: the local backtracking's (rings slowed, widening tries)."""
+    N = current.n_nodes
+    local_rings, local_widen = rings
     trial = replace(current, nodes=current.nodes + delta)
     t_mesh, t_quality = derive(trial)
     floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
@@ -437,18 +450,18 @@ def _step(
         allowed = np.maximum(allowed, 1e-3)
         scale = np.ones(N)
         ok = False
-        for attempt in range(LOCAL_HALVINGS + LOCAL_WIDEN + 1):
+        for attempt in range(LOCAL_HALVINGS + local_widen + 1):
             sj = np.asarray(t_quality.min_scaled_jacobian)
             low = np.flatnonzero(sj < allowed)
             if low.size == 0 and not t_quality.inverted:
                 ok = True
                 break
-            if attempt == LOCAL_HALVINGS + LOCAL_WIDEN:
+            if attempt == LOCAL_HALVINGS + local_widen:
                 break
             low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
             nodes = np.unique(current.hexes[low])
             widen = max(0, attempt - LOCAL_HALVINGS + 1)
-            for _ring in range(LOCAL_RINGS + widen):
+            for _ring in range(local_rings + widen):
                 near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
                 nodes = np.unique(current.hexes[near])
             scale[nodes] = 0.0 if widen else 0.5 * scale[nodes]

@@ -21,7 +21,7 @@ from shared.modelling.fit_jacobian import (
 from shared.modelling.surface_fit import _samples, _sliding_update, fit_to_surfaces, laplacian
 from shared.numerics.topology import FACE_LOCAL_NODES
 from shared.numerics.tricubic import tricubic_basis
-from shared.subdivision.derive import derive_hermite
+from shared.subdivision.derive import derive, derive_hermite
 from shared.subdivision.refine import regularised, subdivide
 from shared.templates import template_control_mesh
 
@@ -187,3 +187,33 @@ def test_exact_model_and_hinge_updates_move_the_surface_onto_the_target():
         assert r.rms[1] < 0.5 * r.rms[0], (name, r.rms)
         out[name] = r.rms[1]
     assert out["hinge"] < 0.7 * out["corner"]  # the far samples pulled harder (0.55 against 1.20 mm)
+
+
+def test_local_backtracking_rings_are_options_and_keep_the_floor():
+    """``local_rings`` / ``local_widen`` change which nodes the local backtracking slows and
+    zeroes, not the bound: with a floor 0.005 under the coarse LV's worst element (0.824) and
+    ``keep_floor``, a fit pulled onto a squat spheroid (which, left free, lowers the quality to
+    0.587) ends at or above the floor with the defaults (2, 3) and with (1, 6) (measured 0.8216
+    for both: on 9 hexahedra the rings cover the mesh either way), and both get closer."""
+    c = _small()[0]
+    V, T = _sphere(12.0)
+    V = V * np.array([1.0, 1.0, 0.6])
+    _, q0 = derive(c)
+    floor = float(np.min(q0.min_scaled_jacobian)) - 0.005
+    for rings in ((2, 3), (1, 6)):
+        r = fit_to_surfaces(
+            c,
+            [("endocardium", V, T)],
+            iterations=2,
+            samples=2,
+            min_scaled_jacobian=floor,
+            backtrack="local",
+            keep_floor=True,
+            local_rings=rings[0],
+            local_widen=rings[1],
+        )
+        assert float(np.min(r.quality.min_scaled_jacobian)) >= floor - 1e-12, rings
+        assert r.rms[-1] < 0.8 * r.rms[0], (rings, r.rms)
+    with pytest.raises(DocumentError) as e:
+        fit_to_surfaces(c, [("endocardium", V, T)], local_rings=-1)
+    assert e.value.path == "local_rings"
