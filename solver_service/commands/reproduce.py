@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         geometry=args.geometry,
         convergence=args.convergence,
         convergence_beats=args.convergence_beats,
-        unloading_check=not args.no_unloading_check,
+        unloading_check=args.unloading_check,
         time_limit_min=args.time_limit,
         convergence_time_limit_min=args.convergence_time_limit,
         unload=args.unload,  # None: the mesh's default (jafari2019.unload_of)
@@ -313,9 +313,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("--convergence-time-limit", type=float, default=None, help="minutes for the refined cases")
     p.add_argument(
-        "--no-unloading-check",
-        action="store_true",
-        help="skip Klotz / fixed-point unloading of the healthy ED state (unloading.md)",
+        "--unloading-check",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="Klotz / fixed-point unloading of the healthy ED state beside the cases (unloading.md); "
+        "default on, but off on the human four-chamber heart (its fixed point misses the "
+        "tolerance there and takes longer than the cases: docs/human-four-chamber.md)",
     )
     p.add_argument("--beats", type=int, default=7, help="beats to run (default 7; stops at a steady state)")
     p.add_argument("--quick", action="store_true", help="one beat on the coarse mesh (a test-sized run)")

@@ -42,6 +42,13 @@ HUMAN_FOUR_CHAMBER_UNLOAD: str | None = None
 # (docs/human-four-chamber.md, "The full run"). The idealised hearts keep the EDV rule: their
 # recorded Table 3 (docs/records/jafari2019.md) is periodic under it (changes <= 0.7 % at beat 4).
 HUMAN_FOUR_CHAMBER_STEADY_STATE_PCT = 1.0
+# Whether a run on the human four-chamber heart unloads its healthy ED state beside the cases
+# when ``unloading_check`` is not given (:func:`unloading_check_of`). Off: there the check's fixed
+# point does not reach its tolerance (error 5.3e-4 after its 10 iterations, tolerance 1e-4) and
+# it takes longer than the two cases together (864 s beside a full run's 958 s at load 4-8; a
+# quick run 246 against 122 CPU-s), on a reference that is the ED fit scaled, not an unloaded
+# state (docs/human-four-chamber.md, "The default"). ``--unloading-check`` runs it.
+HUMAN_FOUR_CHAMBER_UNLOADING_CHECK = False
 
 
 def anatomy_of(mesh: str, anatomy: str | None) -> str:
@@ -61,6 +68,17 @@ def steady_state_pct_of(opts: Any) -> float | None:
     if opts.anatomy == "human" and opts.mesh == "four-chamber":
         return HUMAN_FOUR_CHAMBER_STEADY_STATE_PCT
     return None
+
+
+def unloading_check_of(opts: Any) -> bool:
+    """Whether the run unloads its healthy ED state beside the cases: ``opts.unloading_check``;
+    else, on the human four-chamber heart, :data:`HUMAN_FOUR_CHAMBER_UNLOADING_CHECK`; else True.
+    ``opts``: a :class:`~.jafari2019.Options`."""
+    if opts.unloading_check is not None:
+        return bool(opts.unloading_check)
+    if opts.anatomy == "human" and opts.mesh == "four-chamber":
+        return HUMAN_FOUR_CHAMBER_UNLOADING_CHECK
+    return True
 
 
 def check_anatomy(name: str, anatomy: str, resolution: str = "coarse") -> None:

@@ -41,6 +41,7 @@ from .human_heart import (
     check_anatomy,
     human_heart,
     steady_state_pct_of,
+    unloading_check_of,
 )
 from .infarct import SEEDS, TARGET_FRACTION, grow_infarct, region_of_set
 from .jafari_cases import log, run_cases
@@ -110,7 +111,9 @@ class Options:
     convergence_beats: int = 1  # beats of the refined run (compared beat by beat with the chosen mesh)
     time_limit_min: float | None = None  # wall budget of the chosen mesh's cases (completed beats kept)
     convergence_time_limit_min: float | None = None  # wall budget of the refined cases
-    unloading_check: bool = True  # Klotz and fixed point on the healthy ED state (known reference)
+    # Klotz and fixed point on the healthy ED state beside the cases (known reference); None: the
+    # anatomy's default (human_heart.unloading_check_of: on, but off on the human four-chamber heart)
+    unloading_check: bool | None = None
     # the infarct: the mesh's element set of this name (e.g. marked in the add-on) instead of a grown
     # patch; else a patch grown from the seed infarct.SEEDS[infarct_seed] to TARGET_FRACTION
     infarct_set: str | None = None
@@ -130,6 +133,7 @@ class Options:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "anatomy", anatomy_of(self.mesh, self.anatomy))
+        object.__setattr__(self, "unloading_check", unloading_check_of(self))
 
 
 UNRECORDED_OPTIONS = ("progress", "interrupt")

@@ -161,3 +161,27 @@ def test_the_default_run_is_the_human_heart_with_the_strict_stop_rule():
             assert req["beat"]["steady_state_pct"] == want and req["beat"]["steady_state_ml"] == 1.0
     for req in case_requests(mesh, jafari2019.Options(out=unused, anatomy="idealised"), 7).values():
         assert "steady_state_pct" not in req["beat"] and req["beat"]["steady_state_ml"] == 1.0
+
+
+def test_the_unloading_check_is_off_by_default_on_the_human_four_chamber_heart_only():
+    """``unloading_check`` None is the anatomy's default: off on the human four-chamber heart
+    (its fixed point misses the tolerance there and outlasts the cases), on elsewhere; a given
+    value wins, and the CLI's ``--unloading-check`` / ``--no-unloading-check`` give it."""
+    import argparse
+
+    from solver_service.commands import reproduce
+
+    unused = Path("unused")
+    assert human_heart.HUMAN_FOUR_CHAMBER_UNLOADING_CHECK is False
+    assert jafari2019.Options(out=unused).unloading_check is False
+    assert jafari2019.Options(out=unused, anatomy="idealised").unloading_check is True
+    assert jafari2019.Options(out=unused, mesh="biventricular").unloading_check is True
+    assert jafari2019.Options(out=unused, mesh="biventricular", anatomy="human").unloading_check is True
+    assert jafari2019.Options(out=unused, unloading_check=True).unloading_check is True
+    assert jafari2019.Options(out=unused, anatomy="idealised", unloading_check=False).unloading_check is False
+    parser = argparse.ArgumentParser()
+    reproduce.register(parser.add_subparsers())
+    base = ["reproduce", "jafari2019", "--out", "x"]
+    assert parser.parse_args(base).unloading_check is None
+    assert parser.parse_args([*base, "--unloading-check"]).unloading_check is True
+    assert parser.parse_args([*base, "--no-unloading-check"]).unloading_check is False
