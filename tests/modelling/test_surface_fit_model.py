@@ -217,3 +217,17 @@ def test_local_backtracking_rings_are_options_and_keep_the_floor():
     with pytest.raises(DocumentError) as e:
         fit_to_surfaces(c, [("endocardium", V, T)], local_rings=-1)
     assert e.value.path == "local_rings"
+
+
+def test_colouring_keeps_each_colours_supports_disjoint_and_shares_colours():
+    """The colouring on supports that overlap in part (a chain: node i moves samples i and i+1),
+    where the coarse LV's supports (every node moves every sample) cannot tell: no two nodes of
+    one colour share a sample, and the greedy rule needs two colours, not one per node."""
+    n = 9
+    sup = [np.array([i, i + 1]) for i in range(n)]
+    colour = colouring(sup, n + 1)
+    for a in range(n):
+        for b in range(a + 1, n):
+            if colour[a] == colour[b]:
+                assert np.intersect1d(sup[a], sup[b]).size == 0, (a, b)
+    assert int(colour.max()) + 1 == 2
