@@ -282,6 +282,11 @@ FINE_DOME_LAYOUT: dict[str, Any] = {**DOME_LAYOUT, "k": 5}
 STORED_LAYOUT: dict[str, Any] = DOME_LAYOUT
 STORED_TWIST = DOME_TWIST
 STORED_SMOOTHING = 0.2
+# the stored fit's local backtracking (``fit_to_surfaces(local_rings=..., local_widen=...)``):
+# halve the update on 1 ring round an element at the quality floor (not 2), then zero it on 2..7
+# rings (not 3..5). Fewer nodes are frozen, so the fit goes on: 1.51 mm RMS over all samples
+# against 1.62 with 2 and 3, the RV's target -> surface 2.48 against 4.27 mm (docs/anatomy.md)
+STORED_FIT_OPTIONS: dict[str, Any] = {"local_rings": 1, "local_widen": 6}
 # rings whose control nodes the layout's start warp puts on the target's (centre and mean radius)
 LAYOUT_RINGS = {"mitral": "mitral_annulus", "aortic": "aortic_orifice", "pulmonary": "pulmonary_orifice"}
 
@@ -413,10 +418,12 @@ def fit_four_chamber(
     (:func:`~shared.templates.anatomical_four_chamber.anatomical_four_chamber_control`, e.g.
     ``{"caval_hexes": 2}``, or :data:`DOME_LAYOUT`) over :data:`LAYOUT_START`; ``twist``: the
     atria's turn (degrees, height mm; :func:`atrial_twist`); ``fit_options``: as
-    :func:`fit_layout`'s, for both stages (none by default: the stored fit's corner model)."""
+    :func:`fit_layout`'s, for both stages, over :data:`STORED_FIT_OPTIONS` (the stored fit's
+    corner model with its backtracking rings)."""
     layout = STORED_LAYOUT if layout is None else layout
     twist = STORED_TWIST if twist is None else twist
     smoothing = STORED_SMOOTHING if smoothing is None else smoothing
+    fit_options = {**STORED_FIT_OPTIONS, **fit_options}
     start = layout_start(target, twist=twist[0], twist_height=twist[1], **layout)
     first = fit_layout(
         target, start, iterations, smoothing, two_way, progress, sliding=SLIDING, **fit_options
@@ -437,7 +444,12 @@ def fit_four_chamber(
         **meta["template"],
         "anatomy": "human",
         "fit_start": {"twist": twist[0], "twist_height": twist[1], "layout": dict(layout)},
-        "fit": {"smoothing": [smoothing, FINE_SMOOTHING], "two_way": two_way, "sliding": SLIDING},
+        "fit": {
+            "smoothing": [smoothing, FINE_SMOOTHING],
+            "two_way": two_way,
+            "sliding": SLIDING,
+            **{k: v for k, v in fit_options.items() if isinstance(v, (int, float, str))},
+        },
     }
     meta["anatomy"] = {
         "target": {k: v for k, v in target.metadata.items() if k != "groups"},
