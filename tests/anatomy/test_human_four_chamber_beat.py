@@ -4,7 +4,8 @@
 reproduction's builder and defaults: 1 beat, R1 circulation, the AV plane held) and ``solve``. The
 stored end-diastolic-sized mesh is the zero-pressure reference, so the heart is dilated (it is
 not unloaded). Measured 587 s wall at load 16-17, 114 s CPU, 213 time steps, 1,192 Newton
-iterations, 824 MB (docs/anatomy.md).
+iterations, 824 MB on the sheet fit stored before (docs/anatomy.md); on the fit stored now 81 s
+inside pytest at load 3.5 (the solve 44 s: 214 time steps, 630 Newton iterations).
 
 Checks what must hold for any correct beat, not a paper's numbers: it converges, every
 chamber's loop is counter-clockwise (positive work), each chamber fills (EDV above its zero-pressure
@@ -22,8 +23,9 @@ import pytest
 
 pytestmark = pytest.mark.benchmark
 
-# zero-pressure cavities of the stored mesh (mL, docs/anatomy.md)
-REFERENCE_ML = {"lv": 136.7, "rv": 100.9, "la": 45.0, "ra": 53.9}
+# zero-pressure cavities of the stored mesh (mL, docs/anatomy.md: `info` of the stored fit; the
+# sheet fit stored before it had 136.7, 100.9, 45.0, 53.9)
+REFERENCE_ML = {"lv": 141.5, "rv": 119.0, "la": 46.0, "ra": 45.6}
 
 
 def check_beat(summary: dict) -> None:
@@ -36,8 +38,8 @@ def check_beat(summary: dict) -> None:
         assert c["work_kpa_ml"] > 0, name
         assert c["edv"] > REFERENCE_ML[name], name
         assert c["esv"] < c["edv"], name
-    assert 0.25 < ch["lv"]["ef"] < 0.8  # measured 0.346
-    assert ch["lv"]["peak_pressure"] > 2 * ch["rv"]["peak_pressure"]  # measured 210 / 27 mmHg
+    assert 0.25 < ch["lv"]["ef"] < 0.8  # measured 0.349
+    assert ch["lv"]["peak_pressure"] > 2 * ch["rv"]["peak_pressure"]  # measured 212 / 30 mmHg
     assert min(ch["lv"]["work_kpa_ml"], ch["rv"]["work_kpa_ml"]) > max(
         ch["la"]["work_kpa_ml"], ch["ra"]["work_kpa_ml"]
     )

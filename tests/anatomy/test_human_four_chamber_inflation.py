@@ -5,8 +5,9 @@ atria twice as stiff, nodal fibres of the four-chamber rule, LV 1 kPa, RV/LA/RA 
 veins moving in their planes) on the fitted human mesh (226 elements, the RA as its own dome,
 2 load steps). Its mitral and aortic rings share the curtain's nodes, and its tricuspid and
 pulmonary rings the crista's, so the rigid AV rings are the mitral and tricuspid node sets, which
-hold those shared nodes (the aortic and pulmonary rims' other nodes are left free). Minutes on
-2 cores (measured 202 s at load 25 on the fit stored before), so benchmark-marked.
+hold those shared nodes (the aortic and pulmonary rims' other nodes are left free). Up to minutes on
+2 cores (measured 202 s at load 25 on an earlier fit; 32 s at load 3.5 on the
+fit stored now, with the kernels cached), so benchmark-marked.
 """
 
 from __future__ import annotations
@@ -52,12 +53,12 @@ def test_human_four_chamber_inflation_with_valve_planes_converges():
     assert sol.converged
     for cav, v0 in sol.reference_cavity_volumes.items():
         # each cavity fills under its pressure, by less than a factor 2.5 at <= 1 kPa (measured
-        # LV 138.3 -> 213.8, RV 117.7 -> 186.0, LA 45.6 -> 58.7, RA 54.5 -> 73.8 mL)
+        # LV 141.5 -> 218.7, RV 119.0 -> 189.7, LA 46.0 -> 59.7, RA 45.6 -> 57.6 mL)
         assert v0 < sol.cavity_volumes[cav][-1] < 2.5 * v0, cav
     # every ring moves exactly rigidly (in plane for the veins): distances kept to round-off
     # (measured <= 1.4e-14 mm) although the AV rings turn (11-13 degrees on the fit stored before)
     assert max(example.ring_distortion(mesh, sol, constraints).values()) < 1e-8
-    # Newton ends superlinearly in every step (measured last ratios 1.6e-6 .. 1.9e-5)
+    # Newton ends superlinearly in every step (measured last ratios 3.6e-6 .. 7.3e-5)
     for h in sol.residuals:
         assert h[-1] <= 1e-3 * h[-2], h
-    assert np.ravel(sol.newton_iterations).sum() <= 60  # measured 39
+    assert np.ravel(sol.newton_iterations).sum() <= 60  # measured 30 (14 + 8 + 8; 39 before)
