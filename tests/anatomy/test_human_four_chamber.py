@@ -118,3 +118,19 @@ def test_cli_template_four_chamber_human(tmp_path):
         timeout=300,
     )
     assert p.returncode == 2 and "fixed resolution" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.benchmark
+def test_the_fits_defaults_give_the_stored_file(target):
+    """``fit_four_chamber``'s defaults (what ``anatomy fit --heart four-chamber`` runs) give the
+    stored control mesh: the same nodes to 1e-3 mm and the same stored distances (the nodes are
+    rounded to 0.1 µm, so a run on another BLAS may differ in the last digits; the fit is
+    deterministic on one machine: the CLI and this test gave the same file). About 4 min on 2 cores (measured
+    217 s wall at load 3-4 by the CLI, 186 s inside pytest)."""
+    from solver_service.anatomy.four_chamber_fit import fit_four_chamber
+
+    stored = anatomical_control("four-chamber", "human")
+    fitted = fit_four_chamber(target).control
+    assert np.abs(fitted.nodes - stored.nodes).max() < 1e-3
+    assert fitted.metadata["template"]["fit"] == stored.metadata["template"]["fit"]
+    assert fitted.metadata["anatomy"]["distances_mm"] == stored.metadata["anatomy"]["distances_mm"]
