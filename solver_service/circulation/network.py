@@ -39,14 +39,28 @@ class Network(NamedTuple):
     relaxation: NDArray[np.float64]
 
 
-_NETWORKS: dict[int, tuple[R1Parameters, Network]] = {}
+# The key under which a parameter object keeps its own arrays (see `network`).
+_CACHE_KEY = "_network_arrays"
 
 
 def network(params: R1Parameters) -> Network:
-    """The loop's constant arrays, cached per parameter object (identity: hashing costs more)."""
-    hit = _NETWORKS.get(id(params))
-    if hit is not None and hit[0] is params:
-        return hit[1]
+    """The loop's constant arrays, built once per parameter object and kept on it.
+
+    The RHS calls this at every stage of every step, so the arrays are built once. They live in
+    the frozen object's ``__dict__`` beside its fields: ``dataclasses.fields``, ``asdict``, ``==``
+    and ``replace`` ignore them (a replaced object builds its own), and no module-level table keyed
+    by ``id()`` can hand a new object a dead one's arrays. Every field is a frozen dataclass, so
+    the arrays cannot go stale.
+    """
+    hit = params.__dict__.get(_CACHE_KEY)
+    if hit is not None:
+        return hit
+    net = _build(params)
+    object.__setattr__(params, _CACHE_KEY, net)
+    return net
+
+
+def _build(params: R1Parameters) -> Network:
     r = params.resistances
     chambers = [getattr(params, c) for c in CHAMBERS]
     vessels = [params.sa, params.sv, params.pa, params.pv]
@@ -63,7 +77,4 @@ def network(params: R1Parameters) -> Network:
         contraction=np.array([c.contraction for c in chambers]),
         relaxation=np.array([c.relaxation for c in chambers]),
     )
-    if len(_NETWORKS) > 64:
-        _NETWORKS.clear()
-    _NETWORKS[id(params)] = (params, net)
     return net
