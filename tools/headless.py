@@ -37,9 +37,11 @@ in a temporary folder, which is put on ``sys.path`` and enabled through ``addon_
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -73,6 +75,9 @@ def enable_addon():
         if key == name or key.endswith(f".{name}"):
             return sys.modules[key]
     stage = Path(tempfile.mkdtemp(prefix="hermite-heart-addon-"))
+    # The staged copy is this process's alone: remove it when the process ends (every headless
+    # run used to leave one behind in the temporary folder).
+    atexit.register(shutil.rmtree, stage, ignore_errors=True)
     build_extension.stage(stage)
     sys.path.insert(0, str(stage))
     module = addon_utils.enable(name, default_set=True, handle_error=None)

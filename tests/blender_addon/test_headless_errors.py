@@ -13,11 +13,11 @@ pytest.importorskip("bpy")
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _headless(*args: str) -> subprocess.CompletedProcess:
+def _headless(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, str(ROOT / "tools" / "headless.py"), *args],
         cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})},
         capture_output=True,
         text=True,
         timeout=300,
@@ -41,6 +41,16 @@ def test_export_derived_before_derive_and_a_missing_fixed_face_set(tmp_path):
     assert res.returncode == 2 and "Traceback" not in res.stderr
     last = res.stderr.strip().splitlines()[-1]
     assert "face set 'base' to fix is missing" in last and last.startswith("error: run:")
+
+
+def test_a_headless_run_leaves_no_staged_addon_behind(tmp_path):
+    # Each run stages the add-on in a temporary folder; it must go when the process ends, or the
+    # folders pile up (161 of them after a day of test runs on the development machine).
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    res = _headless("template", "sphere-shell", "--out", str(tmp_path / "s.blend"), env={"TMPDIR": str(tmp)})
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert not list(tmp.glob("hermite-heart-addon-*"))
 
 
 def test_modelling_commands_run_headless(tmp_path):
