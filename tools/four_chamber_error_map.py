@@ -66,12 +66,19 @@ def layout_tags(control: ControlMesh) -> list[str] | None:
     )  # fmt: skip
     ch = CapsuleChart(k, rv, ra)
     half = np.radians(t["rv_half_angle"])
+    slot = t.get("aortic") == "slot"  # the slot layout: the same hexes, its own IVC place
+    m = t["ra_columns"]
     build, _ = dome_mesh(
-        ch, shape, t["ra_columns"], tuple(t["lv_endo"]), tuple(t["lv_epi"]), half,
+        ch, shape, m, tuple(t["lv_endo"]), tuple(t["lv_epi"]), half,
         insertion_band_rad(None, t["rv_half_angle"]), np.radians(t["cap_angle"]) / (np.pi / 4),
-        t["rv_depth"], t["rv_wall"], t["ra_depth"], t["ra_wall"],
+        t["rv_depth"], t["rv_wall"], t["ra_depth"], t["ra_wall"], m_range=(3, k) if slot else None,
     )  # fmt: skip
-    holes = dome_holes(ch, t["ra_columns"], t.get("caval_hexes", 1))
+    if slot:
+        from shared.templates.anatomical_four_chamber_slot import slot_holes
+
+        holes = slot_holes(ch, m, t.get("caval_hexes", 1), t.get("ivc_column", m - 1))
+    else:
+        holes = dome_holes(ch, m, t.get("caval_hexes", 1))
     gone = {g for group in holes.values() for g in group}
     tags = [" ".join(map(str, tag)) for tag in build.tags if tag not in gone]
     if len(tags) != control.n_elements:

@@ -34,6 +34,10 @@ ring in the top of the RV. This layout builds that from the same capsule and she
 * ``ra="dome"`` builds the RA as its own dome standing on the tricuspid part of the RV's top
   instead (:mod:`.anatomical_four_chamber_dome`; ``ra_columns`` of sector A's columns under it);
   ``ra="sheet"`` (default) is the layout above, node for node as before.
+* ``aortic="slot"`` (with ``ra="dome"``, ``ra_columns`` 5 .. k) puts the aortic ring between
+  the tricuspid and the pulmonary ring instead, over an RV roof
+  (:mod:`.anatomical_four_chamber_slot`; ``ivc_column``: the IVC's RA column);
+  ``aortic="arc"`` (default) is the arc past the sheet's insertion above.
 
 Each cavity still has one rim per opening, so the cavity lids of :mod:`shared.numerics.cavity`
 close them as before: the LV by its top loop (mitral and aortic valve planes together, in the AV
@@ -221,6 +225,8 @@ def anatomical_four_chamber_control(
     caval_hexes: int = 1,
     ra: str = "sheet",
     ra_columns: int = 3,
+    aortic: str = "arc",
+    ivc_column: int | None = None,
 ) -> ControlMesh:
     """Build the layout (module docstring; lengths mm, angles degrees; other options as in
     :func:`~shared.templates.four_chamber.four_chamber_control`).
@@ -251,7 +257,19 @@ def anatomical_four_chamber_control(
     if ra not in ("sheet", "dome"):
         raise DocumentError("template.ra", f"must be 'sheet' or 'dome', got {ra!r}")
     ch = CapsuleChart(k, rows_v, rows_a)
-    if ra == "dome":
+    if aortic not in ("arc", "slot") or (aortic == "slot" and ra != "dome"):
+        raise DocumentError("template.aortic", f"must be 'arc', or 'slot' with ra 'dome', got {aortic!r}")
+    if ivc_column is not None and aortic != "slot":
+        raise DocumentError("template.ivc_column", "only the slot layout (aortic 'slot') places the IVC")
+    if aortic == "slot":
+        from .anatomical_four_chamber_slot import slot_control_parts
+
+        P, H, face_sets, node_sets, element_sets = slot_control_parts(
+            ch, shape, ra_columns, lv_endo, lv_epi, half, ins_band, cap_scale,
+            (rv_depth, rv_wall, ra_depth, ra_wall), curtain_pull, caval_hexes, rv_half_angle,
+            ra_columns - 1 if ivc_column is None else ivc_column,
+        )  # fmt: skip
+    elif ra == "dome":
         from .anatomical_four_chamber_dome import dome_control_parts
 
         P, H, face_sets, node_sets, element_sets = dome_control_parts(
@@ -293,6 +311,8 @@ def anatomical_four_chamber_control(
             "turn": turn,
             **({"caval_hexes": caval_hexes} if caval_hexes != 1 else {}),
             **({"ra": ra, "ra_columns": ra_columns} if ra != "sheet" else {}),
+            **({"aortic": aortic} if aortic != "arc" else {}),
+            **({"ivc_column": ivc_column} if ivc_column is not None else {}),
         },
     }
     return ControlMesh(

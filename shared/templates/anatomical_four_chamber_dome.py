@@ -237,11 +237,15 @@ def dome_mesh(
     rv_wall: float,
     ra_depth: float,
     ra_wall: float,
+    m_range: tuple[int, int] | None = None,
 ) -> tuple[DomeBuild, HeartSheet]:
     """The dome layout's nodes (unused ones included: the capsule's square roof and the sheet's
-    upper half, dropped by :func:`compact`), hexes and tags, before any orifice."""
-    if not 3 <= m <= ch.k - 1:  # 3: room for two PV holes a hex apart across the roof's m columns
-        raise DocumentError("template.ra_columns", f"must lie in 3..{ch.k - 1}, got {m}")
+    upper half, dropped by :func:`compact`), hexes and tags, before any orifice; ``m_range``: the
+    ``ra_columns`` allowed (default 3 .. k - 1)."""
+    # 3: room for two PV holes a hex apart across the roof's m columns
+    lo, hi = (3, ch.k - 1) if m_range is None else m_range
+    if not lo <= m <= hi:
+        raise DocumentError("template.ra_columns", f"must lie in {lo}..{hi}, got {m}")
     build = DomeBuild(ch, m)
     layers, phi_ring, psi_ring = capsule_layout(ch, shape, lv_endo, lv_epi, half, ins_band, cap_scale)
     hexes, tags = capsule_blocks(ch)

@@ -274,6 +274,25 @@ DOME_TWIST = (-20.0, 60.0)
 # at load fraction 1/256; the layout as built beats), so it is not the stored fit (docs/anatomy.md,
 # "The dome at k 5"); with the RV's half-angle 56.25 (k 4's column width) it fits worse
 FINE_DOME_LAYOUT: dict[str, Any] = {**DOME_LAYOUT, "k": 5}
+# the aortic root between the RV's inlet and outlet (``aortic="slot"``, docs/anatomy.md "The
+# aortic slot"): the k 5 dome with the RA over the whole septal sector (ra_columns 5: the
+# tricuspid part, the RV roof and the crista), the RV's half-angle 75 degrees, the mesh turned by
+# 15 degrees, the atria by -30, and the start's warp putting the aortic ring on the target's as
+# well as the mitral (a node on both goes to the mean of its places). A coordinate search over
+# these (and the slot's shaping, shared.templates.anatomical_four_chamber_slot) for the largest
+# minimum scaled Jacobian gave 0.255 as built and 0.236 for the start; at the RV half-angle
+# 56.25 the start is at 0.05, with turn 0 at 0.19
+SLOT_LAYOUT: dict[str, Any] = {
+    **DOME_LAYOUT,
+    "aortic": "slot",
+    "k": 5,
+    "ra_columns": 5,
+    "rv_half_angle": 75.0,
+    "curtain_pull": 0.2,
+    "turn": 15.0,
+    "rings": ("mitral", "aortic"),
+}
+SLOT_TWIST = (-30.0, 60.0)
 # the stored fit's (``fit_four_chamber``'s defaults): the RA as its own dome, its atria turned by
 # DOME_TWIST, first-stage smoothing 0.2. On the dome 0.2 fits to 1.62 mm RMS over all samples
 # against 2.38 with 0.1 (the smoother updates leave fewer elements at the quality floor, so the
@@ -318,18 +337,26 @@ def layout_landmarks(
     tops moved by the shift of the target's atrial centroids, and every node more than
     :data:`HELD_BELOW` mm below the AV plane held (as :func:`start_landmarks`)."""
     found = orifice_rings(target)
-    src, dst = [], []
+    ids, dst = [], []
     for ring in rings:
-        Q = control.nodes[control.node_sets[LAYOUT_RINGS[ring]]]
+        nodes = control.node_sets[LAYOUT_RINGS[ring]]
+        Q = control.nodes[nodes]
         cq = Q.mean(axis=0)
         rq = float(np.linalg.norm((Q - cq)[:, :2], axis=1).mean())
         c = found[ring].centre.copy()
         c[2] = 0.0
         D = c + (found[ring].radius / rq) * (Q - cq)
         D[:, 2] = Q[:, 2]
-        src.append(Q)
+        ids.append(nodes)
         dst.append(D)
-    return _with_atria_and_held(control, target, src, dst)
+    # a node on two rings (the slot layout's aortic ring shares the curtain's with the mitral) goes
+    # to the mean of its places: the spline needs one displacement per landmark
+    all_ids = np.concatenate(ids)
+    uniq, inverse = np.unique(all_ids, return_inverse=True)
+    D = np.zeros((uniq.size, 3))
+    np.add.at(D, inverse, np.vstack(dst))
+    D /= np.bincount(inverse)[:, None]
+    return _with_atria_and_held(control, target, [control.nodes[uniq]], [D])
 
 
 def atrial_twist(nodes: FloatArray, twist: float, height: float) -> FloatArray:

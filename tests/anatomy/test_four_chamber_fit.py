@@ -113,7 +113,10 @@ def test_the_dome_start_is_valid_and_closer_to_the_ra():
         DOME_TWIST,
         FINE_DOME_LAYOUT,
         LAYOUT_TWIST,
+        SLOT_LAYOUT,
+        SLOT_TWIST,
         layout_start,
+        orifice_rings,
     )
     from solver_service.anatomy.scaffold_target import four_chamber_target
 
@@ -129,6 +132,15 @@ def test_the_dome_start_is_valid_and_closer_to_the_ra():
     d = surface_distances(d_doc, tg, names=["ra_endocardium"])["ra_endocardium"]
     s = surface_distances(s_doc, tg, names=["ra_endocardium"])["ra_endocardium"]
     assert d["max"] < s["max"] - 3.0
+    # the slot layout's start (SLOT_LAYOUT, SLOT_TWIST; measured 0.236), its warp putting the
+    # aortic ring on the target's as well as the mitral: its centre 4.7 mm from the target's
+    # (the k 4 dome's 30.8 mm; its pulmonary ring 34.7 mm from the target's, the slot's 16.0)
+    slot = layout_start(tg, twist=SLOT_TWIST[0], twist_height=SLOT_TWIST[1], **SLOT_LAYOUT)
+    assert derive(slot)[1].min_scaled_jacobian.min() >= 0.2
+    target = orifice_rings(tg)["aortic"].centre
+    for layout, bound in ((slot, 7.0), (dome, None)):
+        gap = np.linalg.norm(layout.nodes[layout.node_sets["aortic_orifice"]].mean(axis=0) - target)
+        assert gap < bound if bound else gap > 20.0, gap
 
 
 def test_fit_refuses_a_target_without_the_atria(tmp_path):
