@@ -28,10 +28,11 @@ four-chamber fit"). What is here:
 * :func:`start_control`: the earlier start, the idealised capsule warped the same way (the
   third attempt in docs/anatomy.md), kept for comparison.
 
-The layout cannot put the aortic ring between the tricuspid and pulmonary rings, where the
-target has it: in a one-hex wall an opening in the LV's top under the RV sheet would open the LV
-into the RV, so the aortic arc stands just past the sheet's anterior insertion. The largest
-misfits remain there (docs/anatomy.md).
+The stored layout cannot put the aortic ring between the tricuspid and pulmonary rings, where
+the target has it: in a one-hex wall an opening in the LV's top under the RV sheet would open the
+LV into the RV, so the aortic arc stands just past the sheet's anterior insertion. The largest
+misfits remain there. :data:`SLOT_LAYOUT` closes the RV under the root with a roof and puts the
+aortic ring there, but fits worse (docs/anatomy.md, "The aortic slot").
 """
 
 from __future__ import annotations
@@ -280,8 +281,9 @@ FINE_DOME_LAYOUT: dict[str, Any] = {**DOME_LAYOUT, "k": 5}
 # 15 degrees, the atria by -30, and the start's warp putting the aortic ring on the target's as
 # well as the mitral (a node on both goes to the mean of its places). A coordinate search over
 # these (and the slot's shaping, shared.templates.anatomical_four_chamber_slot) for the largest
-# minimum scaled Jacobian gave 0.255 as built and 0.236 for the start; at the RV half-angle
-# 56.25 the start is at 0.05, with turn 0 at 0.19
+# minimum scaled Jacobian gave 0.255 as built and 0.236 for the start (RV half-angle 56.25:
+# 0.03, 65: 0.18; not turned: 0.17). It fits worse than the stored fit (4.77 against 1.52 mm
+# RMS over all samples): the RA, standing on the roof, covers the target's aortic root
 SLOT_LAYOUT: dict[str, Any] = {
     **DOME_LAYOUT,
     "aortic": "slot",

@@ -18,6 +18,8 @@ from solver_service.anatomy.four_chamber_fit import DOME_LAYOUT
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 from four_chamber_error_map import face_map, layout_tags, nearest_place
 
+SLOT_OPTIONS = {"aortic": "slot", "k": 5, "ra_columns": 5, "rv_half_angle": 75.0, "curtain_pull": 0.2}
+
 
 @pytest.fixture(scope="module")
 def dome():
@@ -39,6 +41,18 @@ def test_layout_tags_follow_the_element_sets(dome):
     la = control.element_sets["LA"]
     assert all(kind[e][0] == "roof" or (kind[e][0] == "side" and kind[e][1] >= 5) for e in la)
     assert layout_tags(anatomical_four_chamber_control()) is None  # the sheet layout: no tags
+
+
+def test_layout_tags_of_the_slot_layout():
+    """The slot layout (297 hexes, its IVC in the dome's place or moved): the tags are rebuilt
+    with its holes, the aortic orifice's owners are the LV and RV top rows (the floor: LV columns
+    and roof columns 2, 3) and the LA and RA first rows above them (the ceiling)."""
+    for extra in ({}, {"ivc_column": 0}):
+        control = anatomical_four_chamber_control(**{**DOME_LAYOUT, **SLOT_OPTIONS, **extra})
+        tags = layout_tags(control)
+        assert tags is not None and len(tags) == control.n_elements
+        owners = sorted(tags[e] for e in control.face_sets["aortic_orifice"][:, 0])
+        assert owners == sorted(f"{k} {a} {j}" for k in ("side", "sheet") for a in (2, 3) for j in (4, 5))
 
 
 def test_a_target_made_of_the_mesh_itself_is_at_zero_and_a_moved_face_is_found(dome):
