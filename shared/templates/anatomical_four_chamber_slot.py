@@ -18,8 +18,9 @@ the RV. Here the RV is closed over the root first [E]:
   top, RV epicardium). The ceiling (the aorto-mitral curtain, i.e. the LA's first row over those
   columns, and the crista, the RA's first row standing on the roof) keeps the old ones. The
   curtain's endocardial node is pulled towards the LV axis by ``curtain_pull`` (of its radius),
-  the ceiling's other two by the same shift as the septum's top node, which goes to one LA
-  insertion wall (``la_wall_insertion``) outside the curtain's; all stay in the AV plane. The
+  the ceiling's other two by :data:`CEILING_SHIFT` of the shift that would put the septum's top
+  node one LA insertion wall (``la_wall_insertion``) outside the curtain's; all stay in the AV
+  plane. The
   aortic rim (its endocardial loop: the floor's LV edge and the curtain's) is a loop of 4 edges;
   the band of free faces round it runs out to the RV's epicardium.
 * **The pulmonary orifice** is the dome's: the RV's free top faces of sheet columns ``m - 1 ..
@@ -31,6 +32,10 @@ the RV. Here the RV is closed over the root first [E]:
   slot, the loop between the crista and the septum (3 edges); so the RA cavity has one more lid.
 * The IVC stands in the RA's second row over sheet column ``ivc_column`` (the dome's is ``m - 1``,
   beside the crista, where this layout's pulmonary ring is).
+
+The roof and the crista are flat wedges as merged; the shaping constants below make the layout
+and the fit's start valid. The fit on this layout is worse than the stored dome's: the RA, which
+must stand on the roof, covers the target's aortic root (docs/anatomy.md, "The aortic slot").
 
 Everything else (the LV, the LA and its roof with the PV holes, the SVC, the fibre rule
 "four-chamber", every set) is the dome's; ``mitral_annulus`` loses the floor's LV faces (as with
