@@ -354,6 +354,8 @@ def layout_landmarks(
     # a node on two rings (the slot layout's aortic ring shares the curtain's with the mitral) goes
     # to the mean of its places: the spline needs one displacement per landmark
     all_ids = np.concatenate(ids)
+    if np.unique(all_ids).size == all_ids.size:  # the landmarks in ring order, as before
+        return _with_atria_and_held(control, target, [control.nodes[all_ids]], [np.vstack(dst)])
     uniq, inverse = np.unique(all_ids, return_inverse=True)
     D = np.zeros((uniq.size, 3))
     np.add.at(D, inverse, np.vstack(dst))
