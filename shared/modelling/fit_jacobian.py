@@ -212,14 +212,15 @@ def transpose_apply(jac: SampleJacobian, vectors: FloatArray) -> FloatArray:
     return out
 
 
-def block_update(
+def block_system(
     groups: list[tuple[SampleJacobian, FloatArray, FloatArray, FloatArray]],
     LtL: FloatArray,
     smoothing: float,
     fixed: NDArray[np.bool_],
     scale_groups: list[tuple[SampleJacobian, FloatArray]] | None = None,
-) -> FloatArray:
-    """The regularised Gauss–Newton update (N, 3) of data terms given as blocks.
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """The regularised Gauss–Newton system of data terms given as blocks: ``(matrix, rhs, dofs)``
+    over the free dofs (:func:`solve_system`), what :func:`block_update` solves.
 
     Each group ``(jac, metric, vec, w)`` adds ``Σ_s (B_s δ − r_s)ᵀ M_s (B_s δ − r_s)`` through its
     metric (S, 3, 3) and ``vec`` (S, 3) = ``M_s r_s``; ``w`` (S,) is its point-to-point weight,
@@ -243,9 +244,27 @@ def block_update(
     mu = smoothing * float(np.mean(diag[diag > 0])) if (diag > 0).any() else smoothing
     A += np.kron(mu * LtL + 1e-9 * mu * np.eye(N), np.eye(3))
     free = ~np.asarray(fixed, dtype=bool).ravel()
-    x = np.zeros(3 * N)
-    x[free] = np.linalg.solve(A[np.ix_(free, free)], rhs.ravel()[free])
-    return x.reshape(N, 3)
+    return A[np.ix_(free, free)], rhs.ravel()[free], np.flatnonzero(free)
+
+
+def solve_system(system: tuple[FloatArray, FloatArray, IntArray], n_nodes: int) -> FloatArray:
+    """The update (N, 3) of a ``(matrix, rhs, dofs)`` system (:func:`block_system`,
+    :func:`sliding_system`): ``dofs`` are the free unknowns' node-major indices ``3 n + c``."""
+    M, rhs, dofs = system
+    x = np.zeros(3 * n_nodes)
+    x[dofs] = np.linalg.solve(M, rhs)
+    return x.reshape(n_nodes, 3)
+
+
+def block_update(
+    groups: list[tuple[SampleJacobian, FloatArray, FloatArray, FloatArray]],
+    LtL: FloatArray,
+    smoothing: float,
+    fixed: NDArray[np.bool_],
+    scale_groups: list[tuple[SampleJacobian, FloatArray]] | None = None,
+) -> FloatArray:
+    """The update (N, 3) of :func:`block_system` (its parameters)."""
+    return solve_system(block_system(groups, LtL, smoothing, fixed, scale_groups), LtL.shape[0])
 
 
 def data_metrics(
@@ -290,7 +309,20 @@ def sliding_update(
     A: FloatArray,
     fixed_c: NDArray[np.bool_],
 ) -> FloatArray:
-    """The update (N, 3) with the rows ``plane`` (S,) point-to-plane by the share ``sliding``.
+    """The update (N, 3) of :func:`sliding_system` (its parameters)."""
+    return solve_system(sliding_system(W, R, plane, sliding, A, fixed_c), W.shape[1])
+
+
+def sliding_system(
+    W: FloatArray,
+    R: FloatArray,
+    plane: NDArray[np.bool_],
+    sliding: float,
+    A: FloatArray,
+    fixed_c: NDArray[np.bool_],
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """The system ``(matrix, rhs, dofs)`` (:func:`solve_system`) of the update with the rows
+    ``plane`` (S,) point-to-plane by the share ``sliding``.
 
     Rows (S, N) ``W`` and residuals (S, 3) ``R``; ``A`` (N, N) is the point-to-point normal
     matrix plus the penalty (what the point-to-point update solves, per component), ``fixed_c``
@@ -313,6 +345,5 @@ def sliding_update(
             big[c * N : (c + 1) * N, d * N : (d + 1) * N] += blk
     rhs = (W.T @ R).T.ravel()  # component-major, as ``big``
     free = ~fixed_c.T.ravel()
-    x = np.zeros(3 * N)
-    x[free] = np.linalg.solve(big[np.ix_(free, free)], rhs[free])
-    return x.reshape(3, N).T
+    k = np.flatnonzero(free)
+    return big[np.ix_(free, free)], rhs[free], 3 * (k % N) + k // N  # node-major dofs

@@ -23,7 +23,8 @@ the history of RMS and max distances and the quality report of the final derivat
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -37,29 +38,25 @@ from ..subdivision.classify import element_lines
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.derive import derive
 from ..subdivision.quality import QualityReport
+from .fit_backtracking import LOCAL_HALVINGS as LOCAL_HALVINGS
+from .fit_backtracking import LOCAL_RINGS, LOCAL_WIDEN, element_floors
+from .fit_backtracking import LOCAL_SLACK as LOCAL_SLACK
+from .fit_backtracking import take_step as _step
 from .fit_jacobian import (
-    block_update,
+    block_system,
     colouring,
     corner_jacobian,
     data_metrics,
     sample_jacobian,
+    sliding_system,
+    solve_system,
     supports,
 )
 from .fit_jacobian import sliding_update as _sliding_update
+from .quality_constraint import QualityConstraint, constrained_update
 from .surface_projection import project_to_mesh
 
 FloatArray = NDArray[np.float64]
-# how far (scaled Jacobian, -) an element already below the quality floor may fall in one update
-# of the local backtracking: its neighbours' motion still reaches it through the stencil
-LOCAL_SLACK = 0.02
-LOCAL_HALVINGS = 20  # the update near a bad element shrinks to about 1e-6 at most
-# rings of elements round a bad one whose nodes are slowed with it (three slowed too much of the
-# coarse four-chamber start: its fit stalled higher)
-LOCAL_RINGS = 2
-# when the halvings leave an element below its bound (its value then depends on nodes outside
-# the slowed ones: the stencils of extraordinary nodes reach further), the update is set to zero
-# on the nodes of this many more rings round it, one ring more each try, before the fit stops
-LOCAL_WIDEN = 3
 
 
 @dataclass(frozen=True)
@@ -189,6 +186,11 @@ def fit_to_surface(
     )
 
 
+def _same(system: tuple[FloatArray, FloatArray, NDArray[np.int64]]):
+    """``system`` itself (the update's system, already built, handed on as a callable)."""
+    return system
+
+
 def _nearest(queries: FloatArray, points: FloatArray, chunk: int = 512) -> NDArray[np.int64]:
     """Index (Q,) of the nearest of ``points`` (P, 3) to each of ``queries`` (Q, 3), chunked."""
     pp = np.einsum("ij,ij->i", points, points)
@@ -220,6 +222,7 @@ def fit_to_surfaces(
     hinge: tuple[float, float] | None = None,
     local_rings: int = LOCAL_RINGS,
     local_widen: int = LOCAL_WIDEN,
+    quality_constraint: QualityConstraint | bool | None = None,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -265,6 +268,10 @@ def fit_to_surfaces(
     rings (:data:`LOCAL_RINGS`, :data:`LOCAL_WIDEN`); the update is zeroed on
     ``local_rings + 1 .. local_rings + local_widen`` rings in turn (1 and 6 fit the human
     four-chamber heart closer than the defaults 2 and 3: docs/anatomy.md, "The fitter's model").
+    ``quality_constraint`` (a :class:`~.quality_constraint.QualityConstraint`, or True for its
+    defaults): an update that would put an element under its floor is solved again with the
+    linearised scaled Jacobians of the points near the floor as constraints
+    (:func:`~.quality_constraint.constrained_update`); the backtracking then acts as before.
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -298,6 +305,13 @@ def fit_to_surfaces(
     if not (0 <= int(local_rings) <= 10 and 0 <= int(local_widen) <= 10):
         raise DocumentError("local_rings", f"rings must be in 0..10, got {local_rings}, {local_widen}")
     rings = (int(local_rings), int(local_widen))
+    if quality_constraint is True:
+        quality_constraint = QualityConstraint()
+    if not (quality_constraint in (None, False) or isinstance(quality_constraint, QualityConstraint)):
+        raise DocumentError(
+            "quality_constraint", f"expected QualityConstraint, True or None, got {quality_constraint!r}"
+        )
+    qc = quality_constraint if isinstance(quality_constraint, QualityConstraint) else None
     blocks = model == "exact" or data_power != 2.0 or hinge is not None
     if backtrack not in ("global", "local"):
         raise DocumentError("backtrack", f"must be 'global' or 'local', got {backtrack!r}")
@@ -388,7 +402,15 @@ def fit_to_surfaces(
                 ones = np.full(rows.size, wt2)
                 groups.append((jac.rows(rows), ones[:, None, None] * np.eye(3)[None], wt2 * res, ones))
                 scale.append((corner.rows(rows), ones))
-            delta = block_update(groups, LtL, smoothing, fixed_c, scale)
+            system = block_system(groups, LtL, smoothing, fixed_c, scale)
+            delta = solve_system(system, N)
+            if qc is not None:
+                floors = element_floors(
+                    sj_start, quality.min_scaled_jacobian, min_scaled_jacobian, backtrack, keep_floor
+                )
+                delta = constrained_update(
+                    current, delta, partial(_same, system), quality, floors, ~fixed_c, qc
+                )
             stepped = _step(
                 current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings
             )
@@ -409,6 +431,13 @@ def fit_to_surfaces(
             for c in range(3):
                 free = ~fixed_c[:, c]
                 delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
+        if qc is not None:  # the same system as a 3N one (sliding 0: the three blocks of A)
+            floors = element_floors(
+                sj_start, quality.min_scaled_jacobian, min_scaled_jacobian, backtrack, keep_floor
+            )
+            planes = np.concatenate(plane_rows)
+            ask = partial(sliding_system, W, R, planes, sliding, A, fixed_c)
+            delta = constrained_update(current, delta, ask, quality, floors, ~fixed_c, qc)
         stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings)
         if stepped is None:
             break
@@ -416,63 +445,3 @@ def fit_to_surfaces(
     return FitResult(
         control=current, mesh=mesh, quality=quality, rms=rms_hist, max=max_hist, per_target=per_target
     )
-
-
-def _step(
-    current: ControlMesh,
-    delta: FloatArray,
-    quality: QualityReport,
-    sj_start: FloatArray,
-    min_scaled_jacobian: float,
-    backtrack: str,
-    keep_floor: bool,
-    rings: tuple[int, int] = (LOCAL_RINGS, LOCAL_WIDEN),
-):
-    """The update ``delta`` (N, 3) applied with :func:`fit_to_surfaces`' quality backtracking:
-    (control, mesh, quality) after it, or None when no shortened update keeps the bounds.
-    ``rings``: the local backtracking's (rings slowed, widening tries)."""
-    N = current.n_nodes
-    local_rings, local_widen = rings
-    trial = replace(current, nodes=current.nodes + delta)
-    t_mesh, t_quality = derive(trial)
-    floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
-
-    def bad(q: QualityReport, floor: float = floor) -> bool:
-        return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
-
-    if backtrack == "local":
-        # per element: stay at or above the floor, or, if it started the fit below it,
-        # within LOCAL_SLACK of where it started (the subdivision stencil reaches two rings,
-        # so a still node's element still changes a little); and never inverted
-        allowed = np.minimum(float(min_scaled_jacobian), sj_start - LOCAL_SLACK)
-        if keep_floor:
-            allowed = np.where(sj_start >= min_scaled_jacobian, float(min_scaled_jacobian), allowed)
-        allowed = np.maximum(allowed, 1e-3)
-        scale = np.ones(N)
-        ok = False
-        for attempt in range(LOCAL_HALVINGS + local_widen + 1):
-            sj = np.asarray(t_quality.min_scaled_jacobian)
-            low = np.flatnonzero(sj < allowed)
-            if low.size == 0 and not t_quality.inverted:
-                ok = True
-                break
-            if attempt == LOCAL_HALVINGS + local_widen:
-                break
-            low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
-            nodes = np.unique(current.hexes[low])
-            widen = max(0, attempt - LOCAL_HALVINGS + 1)
-            for _ring in range(local_rings + widen):
-                near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
-                nodes = np.unique(current.hexes[near])
-            scale[nodes] = 0.0 if widen else 0.5 * scale[nodes]
-            trial = replace(current, nodes=current.nodes + scale[:, None] * delta)
-            t_mesh, t_quality = derive(trial)
-        return (trial, t_mesh, t_quality) if ok else None
-    step = 1.0
-    while bad(t_quality) and step > 1.0 / 16:
-        # keep every element valid: shorten the update until no element inverts (or drops
-        # below the quality floor)
-        step *= 0.5
-        trial = replace(current, nodes=current.nodes + step * delta)
-        t_mesh, t_quality = derive(trial)
-    return None if bad(t_quality) else (trial, t_mesh, t_quality)

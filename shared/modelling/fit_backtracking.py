@@ -1,0 +1,112 @@
+"""The surface fitter's quality backtracking: an update shortened until the derived mesh is valid.
+
+:func:`shared.modelling.surface_fit.fit_to_surfaces` takes each update through :func:`take_step`.
+The ``"global"`` rule halves the whole update; the ``"local"`` one halves it only near the
+elements that fall below their floor (:func:`element_floors`), then zeroes it on growing rings
+round them. :mod:`.quality_constraint` keeps the floor inside the update instead; this stays as
+its safety net.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..subdivision.control_mesh import ControlMesh
+from ..subdivision.derive import derive
+from ..subdivision.quality import QualityReport
+
+FloatArray = NDArray[np.float64]
+# how far (scaled Jacobian, -) an element already below the quality floor may fall in one update
+# of the local backtracking: its neighbours' motion still reaches it through the stencil
+LOCAL_SLACK = 0.02
+LOCAL_HALVINGS = 20  # the update near a bad element shrinks to about 1e-6 at most
+# rings of elements round a bad one whose nodes are slowed with it (three slowed too much of the
+# coarse four-chamber start: its fit stalled higher)
+LOCAL_RINGS = 2
+# when the halvings leave an element below its bound (its value then depends on nodes outside
+# the slowed ones: the stencils of extraordinary nodes reach further), the update is set to zero
+# on the nodes of this many more rings round it, one ring more each try, before the fit stops
+LOCAL_WIDEN = 3
+
+
+def element_floors(
+    sj_start: FloatArray,
+    sj_now: FloatArray,
+    min_scaled_jacobian: float,
+    backtrack: str,
+    keep_floor: bool,
+) -> FloatArray:
+    """The scaled Jacobian (E,) that each element must keep after an update.
+
+    ``"local"``: the floor, or, for an element that started the fit below it (or less than
+    :data:`LOCAL_SLACK` above), :data:`LOCAL_SLACK` under its start (``sj_start`` (E,)); with
+    ``keep_floor`` an element that started at or above the floor keeps the floor; never under
+    1e-3 (not inverted). ``"global"``: every element the floor or the current minimum (of
+    ``sj_now`` (E,)), whichever is less.
+    """
+    if backtrack != "local":
+        return np.full(sj_now.shape, min(float(min_scaled_jacobian), float(np.min(sj_now))))
+    # the subdivision stencil reaches two rings, so a still node's element still changes a little
+    allowed = np.minimum(float(min_scaled_jacobian), sj_start - LOCAL_SLACK)
+    if keep_floor:
+        allowed = np.where(sj_start >= min_scaled_jacobian, float(min_scaled_jacobian), allowed)
+    return np.maximum(allowed, 1e-3)
+
+
+def take_step(
+    current: ControlMesh,
+    delta: FloatArray,
+    quality: QualityReport,
+    sj_start: FloatArray,
+    min_scaled_jacobian: float,
+    backtrack: str,
+    keep_floor: bool,
+    rings: tuple[int, int] = (LOCAL_RINGS, LOCAL_WIDEN),
+):
+    """The update ``delta`` (N, 3) applied with :func:`~.surface_fit.fit_to_surfaces`' quality
+    backtracking: (control, mesh, quality) after it, or None when no shortened update keeps the
+    bounds. ``rings``: the local backtracking's (rings slowed, widening tries)."""
+    N = current.n_nodes
+    local_rings, local_widen = rings
+    trial = replace(current, nodes=current.nodes + delta)
+    t_mesh, t_quality = derive(trial)
+    floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
+
+    def bad(q: QualityReport, floor: float = floor) -> bool:
+        return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
+
+    if backtrack == "local":
+        allowed = element_floors(
+            sj_start, np.asarray(quality.min_scaled_jacobian), min_scaled_jacobian, backtrack, keep_floor
+        )
+        scale = np.ones(N)
+        ok = False
+        for attempt in range(LOCAL_HALVINGS + local_widen + 1):
+            sj = np.asarray(t_quality.min_scaled_jacobian)
+            low = np.flatnonzero(sj < allowed)
+            if low.size == 0 and not t_quality.inverted:
+                ok = True
+                break
+            if attempt == LOCAL_HALVINGS + local_widen:
+                break
+            low = np.union1d(low, np.asarray(t_quality.inverted, dtype=np.int64))
+            nodes = np.unique(current.hexes[low])
+            widen = max(0, attempt - LOCAL_HALVINGS + 1)
+            for _ring in range(local_rings + widen):
+                near = np.flatnonzero(np.isin(current.hexes, nodes).any(axis=1))
+                nodes = np.unique(current.hexes[near])
+            scale[nodes] = 0.0 if widen else 0.5 * scale[nodes]
+            trial = replace(current, nodes=current.nodes + scale[:, None] * delta)
+            t_mesh, t_quality = derive(trial)
+        return (trial, t_mesh, t_quality) if ok else None
+    step = 1.0
+    while bad(t_quality) and step > 1.0 / 16:
+        # keep every element valid: shorten the update until no element inverts (or drops
+        # below the quality floor)
+        step *= 0.5
+        trial = replace(current, nodes=current.nodes + step * delta)
+        t_mesh, t_quality = derive(trial)
+    return None if bad(t_quality) else (trial, t_mesh, t_quality)
