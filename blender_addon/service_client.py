@@ -106,6 +106,8 @@ def describe_outcome(job_id: str, status: dict[str, Any]) -> str:
                 where.append(f"{label} {failure[key]:g}")
         if isinstance(failure.get("worst_element"), int) and failure["worst_element"] >= 0:
             where.append(f"worst element {failure['worst_element']}")
+        if isinstance(failure.get("residual_element"), int) and failure["residual_element"] >= 0:
+            where.append(f"largest residual in element {failure['residual_element']}")
         if where:
             parts.append(", ".join(where))
         if failure.get("incident"):

@@ -11,7 +11,8 @@ states (every ``beat.output.state_every_ms``) and ``load_fraction`` is t / (beat
 ``outcome``                str                 ``converged`` | ``failed`` | ``cancelled``
 ``converged``              bool                every requested step converged
 ``failure``                dict or null        step, load_fraction, reason, residuals,
-                                               worst_element, worst_min_J
+                                               worst_element, worst_min_J (smallest det F);
+                                               load steps also residual_element(_norm)
 ``n_dofs``                 int                 unknowns (displacement + pressure)
 ``load_fraction``          float (S,)
 ``parameters``             float (S, P, 3)     deformed global parameters of each step

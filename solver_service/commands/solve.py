@@ -122,9 +122,10 @@ def run(args: argparse.Namespace) -> int:
         where = (
             f"t = {f['t']:.4f} s" if "t" in f else f"load fraction {f.get('load_fraction', float('nan')):.4g}"
         )
+        stuck = f"; largest residual in element {f['residual_element']}" if "residual_element" in f else ""
         print(
             f"  failure: {f['reason']} at {where} "
-            f"(worst element {f['worst_element']}, min det F {f['worst_min_J']:.3g})"
+            f"(worst element {f['worst_element']}, min det F {f['worst_min_J']:.3g}{stuck})"
         )
     if code == EXIT_INTERRUPTED:
         print(f"interrupted: the converged part ({sol.outcome}) is in {out}", file=sys.stderr)

@@ -4,6 +4,17 @@ The load fraction goes 0 → 1 through equal targets; a Newton failure halves th
 (from the last converged state) up to ``max_cuts`` times in a row, and a success lets the
 increment grow back (doubling, never past the next target). Every converged state is
 reported through ``on_step``; cancellation is checked between steps.
+
+A loose load path (``path_options``, e.g. the inflation's secant without its finishing
+correction) is only a saving: once one of its steps fails, that step is solved again with the
+full options at the same load and the path is dropped for the rest of the run, before any cut.
+Cutting cannot stand in for that: on the k 5 dome fit of the human four-chamber heart the loose
+secant stalled at 1.4 times its target even at load fraction 1/256, where the full options
+converge in 5 iterations (docs/anatomy.md, "The dome at k 5").
+
+A failure names, besides the element of the smallest det F (``worst_element``), the element
+whose dofs carry the largest residual (``residual_element``, :func:`residual_element`): where
+a stalled solve is stuck, which the smallest det F need not be.
 """
 
 from __future__ import annotations
@@ -48,7 +59,8 @@ def run(
     extrapolation from the last two converged states) or ``best`` (that extrapolation or the
     last converged state, whichever has the smaller residual at the new load: one residual
     evaluation more per step). ``path_options``: the Newton options of the steps short of the
-    full load (None: ``options``), e.g. a looser tolerance where only the last state is kept."""
+    full load (None: ``options``), e.g. a looser tolerance where only the last state is kept;
+    after its first failed step the run goes on with ``options`` (module docstring)."""
     if predictor not in PREDICTORS:
         raise ValueError(f"unknown predictor {predictor!r}; known: {', '.join(PREDICTORS)}")
     t0 = time.perf_counter()
@@ -116,6 +128,10 @@ def run(
             trial = x.copy()
             trial[fixed] = lam_try * prescribed[fixed]
             result = solve(problem, trial, lam_try, solver, opts, report, scale)
+        if not result.converged and opts is not options:
+            # the loose path failed: this load again with the full options, and no path after
+            path_options = None
+            result = solve(problem, trial, lam_try, solver, options, report, scale)
         if result.converged:
             history = [(lam, x)]
             x, lam = result.x, lam_try
@@ -126,6 +142,7 @@ def run(
             continue
         cuts += 1
         if cuts > max_cuts:
+            where = residual_element(problem, result.x, lam_try)
             return SteppingOutcome(
                 "failed",
                 x,
@@ -138,8 +155,31 @@ def run(
                     "residuals": result.residuals,
                     "worst_element": result.worst_element,
                     "worst_min_J": result.worst_min_J,
+                    "residual_element": where[0],
+                    "residual_element_norm": where[1],
                     "cuts": cuts - 1,
                 },
             )
         incr *= 0.5
     return SteppingOutcome("converged", x, lam, None)
+
+
+def residual_element(problem: Problem, x: NDArray[np.float64], lam: float) -> tuple[int, float]:
+    """The element whose free dofs (each counted once) carry the largest residual norm at the
+    unknowns ``x`` (n_dofs,) and load fraction ``lam``, and that norm (kPa·mm²).
+
+    Where a stalled solve is stuck. The smallest det F names the most compressed element, which
+    near the reference state may be anywhere: on the k 5 dome fit it was the LA's element 114 at
+    det F 0.992, while the residual sat on the RV's free pulmonary rim (elements 235-237).
+    """
+    dm = problem.dofmap
+    ev = evaluate(problem, x, lam, with_tangent=False)
+    R = np.zeros(dm.n_dofs)
+    R[dm.free] = ev.residual[dm.free]
+    g = np.sort(dm.glob, axis=1)  # (E, m) global dofs, the -1 padding first
+    once = np.ones(g.shape, dtype=bool)
+    once[:, 1:] = g[:, 1:] != g[:, :-1]  # a dof reached by several triplets counts once
+    vals = np.where((g >= 0) & once, R[np.maximum(g, 0)], 0.0)
+    norms = np.sqrt(np.einsum("em,em->e", vals, vals))
+    e = int(np.argmax(norms))
+    return e, float(norms[e])

@@ -218,6 +218,7 @@ def test_job_outcomes_read_as_one_line_not_a_raw_dict(core):
             "step": 3,
             "load_fraction": 0.6,
             "worst_element": 17,
+            "residual_element": 23,
             "residuals": [1.0, 0.5],
             "incident": "ab12",
         },
@@ -225,7 +226,7 @@ def test_job_outcomes_read_as_one_line_not_a_raw_dict(core):
     text = sc.describe_outcome("0123456789abcdef", failed)
     assert text == (
         "job 0123456789ab failed: no convergence in 25 iterations; step 3, load fraction 0.6, "
-        "worst element 17; incident ab12"
+        "worst element 17, largest residual in element 23; incident ab12"
     )
     cancelled = {
         "state": "cancelled",

@@ -12,7 +12,7 @@ from test_patch import affine_displacement, patch  # noqa: F401  (the exact affi
 from shared.templates import beam
 from solver_service.mechanics import load_stepping
 from solver_service.mechanics.linear_solver import LinearSolver
-from solver_service.mechanics.newton import NewtonOptions
+from solver_service.mechanics.newton import NewtonOptions, NewtonResult
 
 
 def _patch_problem():
@@ -90,3 +90,60 @@ def test_an_unknown_predictor_is_refused():
             lambda *a: None,
             predictor="x",
         )
+
+
+def test_a_failed_loose_step_is_solved_again_with_the_full_options_and_the_path_dropped(monkeypatch):
+    # the loose path's solve is made to fail at load fraction 0.4 (as the inflation's secant
+    # without its finish stalled on the k 5 dome fit at every cut: docs/anatomy.md): cutting
+    # only creeps towards 0.4, and the run failed; the full options must take over there
+    pr, exact = _patch_problem()
+    free = pr.dofmap.free[: pr.dofmap.n_u]
+    loose = NewtonOptions(rtol=1e-3, strategy="secant")
+    real = load_stepping.solve
+    calls: list[tuple[float, bool]] = []
+
+    def solve(problem, x0, lam, solver, options, *args):
+        calls.append((round(lam, 9), options is loose))
+        if options is loose and lam > 0.39:
+            return NewtonResult(False, x0, 20, [1.0], "no convergence (planted)")
+        return real(problem, x0, lam, solver, options, *args)
+
+    monkeypatch.setattr(load_stepping, "solve", solve)
+    out, steps = _run(pr, "best", loose)
+    # no cut: 0.4 converged at once with the full options, and every later step used them
+    assert [lam for lam, _ in steps] == pytest.approx([0.2, 0.4, 0.6, 0.8, 1.0])
+    assert calls == [(0.2, True), (0.4, True), (0.4, False), (0.6, False), (0.8, False), (1.0, False)]
+    # the exact affine solution to round-off (as above)
+    assert np.abs(out.x[: pr.dofmap.n_u] - exact)[free].max() <= 1e-9 * np.abs(exact).max()
+
+
+def test_the_residual_element_is_the_one_whose_dofs_carry_the_residual():
+    # a cantilever of three elements in a row, at rest (R = 0) but for one free dof of a node at
+    # the free end, which only element 2 holds: the residual K[:, d] delta lies on element 2's dofs
+    # alone, so it is that element and its norm is the whole residual's (to round-off)
+    from shared.documents.simulation_request import SimulationRequest
+    from solver_service.mechanics.problem import evaluate
+    from solver_service.simulate import build
+
+    mesh = beam(length=3.0, width=1.0, height=1.0, nx=3, ny=1, nz=1)
+    req = SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": mesh.to_dict(),
+            "materials": [{"model": "neo_hookean", "parameters": {"mu": 10.0}}],
+            "incompressibility": {"method": "penalty", "bulk_modulus": 100.0},
+            "constraints": [{"face_set": "x0", "components": [0, 1, 2], "labels": "face"}],
+            "load_steps": {"count": 1, "max_cuts": 0},
+            "quadrature": {"order": 4},
+        }
+    )
+    pr = build(req).problem
+    end = np.flatnonzero(np.isclose(mesh.node_positions[:, 0], 3.0))[0]
+    d = 3 * int(np.flatnonzero((mesh.parameter_node == end) & (mesh.parameter_label == 0))[0]) + 1
+    x = np.zeros(pr.n_dofs)
+    x[d] = 1e-3  # 1 um along y
+    element, norm = load_stepping.residual_element(pr, x, 0.0)
+    total = np.linalg.norm(evaluate(pr, x, 0.0, with_tangent=False).residual[pr.dofmap.free])
+    assert element == 2 and total > 0
+    assert norm == pytest.approx(total, rel=1e-12)

@@ -112,6 +112,8 @@ def test_diverging_solve_returns_structured_failure():
     f = sol.failure
     assert {"step", "load_fraction", "reason", "residuals", "worst_element", "worst_min_J"} <= set(f)
     assert 0 <= f["worst_element"] < req.mesh.n_elements and len(f["residuals"]) >= 1
+    # where the unconverged residual sits (load_stepping.residual_element)
+    assert 0 <= f["residual_element"] < req.mesh.n_elements and f["residual_element_norm"] > 0
 
 
 @pytest.mark.parametrize(
