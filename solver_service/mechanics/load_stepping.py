@@ -6,11 +6,12 @@ increment grow back (doubling, never past the next target). Every converged stat
 reported through ``on_step``; cancellation is checked between steps.
 
 A loose load path (``path_options``, e.g. the inflation's secant without its finishing
-correction) is only a saving: once one of its steps fails, that step is solved again with the
-full options at the same load and the path is dropped for the rest of the run, before any cut.
-Cutting cannot stand in for that: on the k 5 dome fit of the human four-chamber heart the loose
-secant stalled at 1.4 times its target even at load fraction 1/256, where the full options
-converge in 5 iterations (docs/anatomy.md, "The dome at k 5").
+correction) is only a saving, so it may not fail a run: where it would (``max_cuts`` cuts in a
+row spent), the load of that last try is solved again with the full options, the cuts start
+again and the path is dropped for the rest of the run. A run whose loose path converges, with
+cuts or without, is unchanged. More cuts cannot stand in for that: on the k 5 dome fit of the
+human four-chamber heart the loose secant stalled at 1.4 times its target even at load fraction
+1/256, where the full options converge in 5 iterations (docs/anatomy.md, "The dome at k 5").
 
 A failure names, besides the element of the smallest det F (``worst_element``), the element
 whose dofs carry the largest residual (``residual_element``, :func:`residual_element`): where
@@ -128,10 +129,6 @@ def run(
             trial = x.copy()
             trial[fixed] = lam_try * prescribed[fixed]
             result = solve(problem, trial, lam_try, solver, opts, report, scale)
-        if not result.converged and opts is not options:
-            # the loose path failed: this load again with the full options, and no path after
-            path_options = None
-            result = solve(problem, trial, lam_try, solver, options, report, scale)
         if result.converged:
             history = [(lam, x)]
             x, lam = result.x, lam_try
@@ -141,6 +138,12 @@ def run(
             incr = min(base, 2.0 * incr)
             continue
         cuts += 1
+        if cuts > max_cuts and opts is not options:
+            # the loose path would fail the run: this load again with the full options, the
+            # cuts afresh, and no loose path after (module docstring)
+            path_options = None
+            cuts = 0
+            continue
         if cuts > max_cuts:
             where = residual_element(problem, result.x, lam_try)
             return SteppingOutcome(

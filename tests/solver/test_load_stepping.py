@@ -92,10 +92,10 @@ def test_an_unknown_predictor_is_refused():
         )
 
 
-def test_a_failed_loose_step_is_solved_again_with_the_full_options_and_the_path_dropped(monkeypatch):
-    # the loose path's solve is made to fail at load fraction 0.4 (as the inflation's secant
-    # without its finish stalled on the k 5 dome fit at every cut: docs/anatomy.md): cutting
-    # only creeps towards 0.4, and the run failed; the full options must take over there
+def test_a_loose_path_that_would_fail_the_run_gives_way_to_the_full_options(monkeypatch):
+    # the loose path's solve is made to fail above load fraction 0.21 (as the inflation's secant
+    # without its finish stalled on the k 5 dome fit at every cut: docs/anatomy.md): with it the
+    # run failed after its 3 cuts (0.4, 0.3, 0.25, 0.225); the full options must take over there
     pr, exact = _patch_problem()
     free = pr.dofmap.free[: pr.dofmap.n_u]
     loose = NewtonOptions(rtol=1e-3, strategy="secant")
@@ -104,15 +104,18 @@ def test_a_failed_loose_step_is_solved_again_with_the_full_options_and_the_path_
 
     def solve(problem, x0, lam, solver, options, *args):
         calls.append((round(lam, 9), options is loose))
-        if options is loose and lam > 0.39:
+        if options is loose and lam > 0.21:
             return NewtonResult(False, x0, 20, [1.0], "no convergence (planted)")
         return real(problem, x0, lam, solver, options, *args)
 
     monkeypatch.setattr(load_stepping, "solve", solve)
     out, steps = _run(pr, "best", loose)
-    # no cut: 0.4 converged at once with the full options, and every later step used them
-    assert [lam for lam, _ in steps] == pytest.approx([0.2, 0.4, 0.6, 0.8, 1.0])
-    assert calls == [(0.2, True), (0.4, True), (0.4, False), (0.6, False), (0.8, False), (1.0, False)]
+    # the loose path as before up to its last cut, then that load with the full options, which
+    # every later step keeps
+    assert [c for c in calls if c[1]] == [(0.2, True), (0.4, True), (0.3, True), (0.25, True), (0.225, True)]
+    first_full = calls.index((0.225, False))
+    assert first_full == 5 and not any(loose for _, loose in calls[first_full:])
+    assert [lam for lam, _ in steps][:2] == pytest.approx([0.2, 0.225]) and steps[-1][0] == pytest.approx(1.0)
     # the exact affine solution to round-off (as above)
     assert np.abs(out.x[: pr.dofmap.n_u] - exact)[free].max() <= 1e-9 * np.abs(exact).max()
 
