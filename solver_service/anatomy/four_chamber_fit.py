@@ -270,9 +270,9 @@ DOME_TWIST = (-20.0, 60.0)
 # the dome at k 5 (five RV sheet columns over the septum instead of four: 283 hexahedra against
 # 226). Built, its minimum scaled Jacobian is 0.215, its start's 0.239; it fits to 1.38 mm RMS over
 # all samples against k 4's 1.62, the RV most (1.52 against 2.15 mm), but its RA cavity is 27 %
-# under the target's and the one beat on that fit fails in its preload inflation (no convergence
-# at load fraction 1/256; the layout as built beats), so it is not the stored fit (docs/anatomy.md,
-# "The dome at k 5"); with the RV's half-angle 56.25 (k 4's column width) it fits worse
+# under the target's, so it is not the stored fit (docs/anatomy.md, "The dome at k 5"). Its beat
+# failed in the preload inflation until the loose load path could give way to the full options
+# (mechanics/load_stepping.py); with the RV's half-angle 56.25 (k 4's column width) it fits worse
 FINE_DOME_LAYOUT: dict[str, Any] = {**DOME_LAYOUT, "k": 5}
 # the stored fit's (``fit_four_chamber``'s defaults): the RA as its own dome, its atria turned by
 # DOME_TWIST, first-stage smoothing 0.2. On the dome 0.2 fits to 1.62 mm RMS over all samples
