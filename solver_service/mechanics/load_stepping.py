@@ -61,7 +61,7 @@ def run(
     last converged state, whichever has the smaller residual at the new load: one residual
     evaluation more per step). ``path_options``: the Newton options of the steps short of the
     full load (None: ``options``), e.g. a looser tolerance where only the last state is kept;
-    after its first failed step the run goes on with ``options`` (module docstring)."""
+    where it would fail the run, the run goes on with ``options`` (module docstring)."""
     if predictor not in PREDICTORS:
         raise ValueError(f"unknown predictor {predictor!r}; known: {', '.join(PREDICTORS)}")
     t0 = time.perf_counter()
