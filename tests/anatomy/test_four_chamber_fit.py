@@ -5,11 +5,19 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from solver_service.anatomy.four_chamber_fit import atrial_twist, rim_loops, thin_plate_warp
+from solver_service.anatomy import four_chamber_fit
+from solver_service.anatomy.four_chamber_fit import (
+    Ring,
+    atrial_twist,
+    layout_landmarks,
+    rim_loops,
+    thin_plate_warp,
+)
 
 
 def _tube(n: int = 16, rows: int = 4) -> np.ndarray:
@@ -55,6 +63,76 @@ def test_atrial_twist_turns_only_above_the_av_plane_by_a_smoothstep():
     np.testing.assert_allclose(turn[P[:, 2] >= 60.0], -40.0, atol=1e-9)
     half = atrial_twist(np.array([[10.0, 0.0, 30.0]]), -40.0, 60.0)[0]
     assert abs(np.degrees(np.arctan2(half[1], half[0])) + 20.0) < 1e-9
+
+
+# nodes 0..3 a unit square round the origin, 4..7 one round (0, -2) (7 lifted by 1), 8 on no ring
+_NINE = np.array(
+    [
+        [1, 0, 0],
+        [-1, 0, 0],
+        [0, 1, 0],
+        [0, -1, 0],
+        [0, -3, 0],
+        [1, -2, 0],
+        [-1, -2, 0],
+        [0, -1, 1],
+        [5, 5, 5],
+    ],
+    dtype=float,
+)
+
+
+def _two_ring_landmarks(monkeypatch, aortic_ids):
+    """layout_landmarks on a 9-node layout: the mitral ring nodes 2, 0, 3, 1 (unit square round
+    the origin, given out of id order), the aortic ring ``aortic_ids``; the target's mitral ring
+    at (10, 0) radius 2, its aortic at (0, 20) radius 1 (centres' z dropped). The target's ring
+    finder and the atria's and held landmarks are left out (``_with_atria_and_held`` replaced by
+    the bare stack), so the landmarks are the rings' alone. Returns (S, S + D)."""
+    control = SimpleNamespace(
+        nodes=_NINE,
+        node_sets={"mitral_annulus": np.array([2, 0, 3, 1]), "aortic_orifice": np.array(aortic_ids)},
+    )
+    z = np.zeros(3)
+    rings = {
+        "mitral": Ring(np.array([10.0, 0.0, 5.0]), 2.0, z, np.zeros((0, 3))),
+        "aortic": Ring(np.array([0.0, 20.0, -3.0]), 1.0, z, np.zeros((0, 3))),
+    }
+    monkeypatch.setattr(four_chamber_fit, "orifice_rings", lambda target: rings)
+    monkeypatch.setattr(
+        four_chamber_fit,
+        "_with_atria_and_held",
+        lambda c, t, src, dst: (np.vstack(src), np.vstack(dst) - np.vstack(src)),
+    )
+    S, D = layout_landmarks(control, None, ("mitral", "aortic"))
+    return S, S + D
+
+
+def test_layout_landmarks_put_a_node_on_two_rings_at_the_mean_of_its_places(monkeypatch):
+    """Aortic ring 3, 4, 5, 6 (centre (0, -2), mean radius 1 in the plane) shares node 3 with the
+    mitral ring. The mitral ring maps x -> (10, 0, z) + 2 (x, y, 0), the aortic x -> x + (0, 22, 0):
+    node 3 (0, -1, 0) goes to (10, -2, 0) by one and to (0, 21, 0) by the other, so to their mean
+    (5, 9.5, 0); each other node to its one place. All values are dyadic: exact."""
+    S, places = _two_ring_landmarks(monkeypatch, [3, 4, 5, 6])
+    np.testing.assert_array_equal(S, _NINE[:7])  # one landmark per node, in id order
+    expect = np.array(
+        [[12, 0, 0], [8, 0, 0], [10, 2, 0], [5, 9.5, 0], [0, 19, 0], [1, 20, 0], [-1, 20, 0]], dtype=float
+    )
+    np.testing.assert_array_equal(places, expect)
+
+
+def test_layout_landmarks_without_a_shared_node_are_in_ring_order(monkeypatch):
+    """With no node on two rings the landmarks are each ring's nodes in its set's order, mitral
+    then aortic (as before the mean was added; the stored fit's start depends on it bit for bit):
+    aortic ring 4, 5, 6, 7 (centre (0, -2, 1/4), each node 1 from it in the plane) goes by
+    x -> x + (0, 22, 0), z kept."""
+    S, places = _two_ring_landmarks(monkeypatch, [4, 5, 6, 7])
+    order = [2, 0, 3, 1, 4, 5, 6, 7]
+    np.testing.assert_array_equal(S, _NINE[order])
+    expect = np.array(
+        [[10, 2, 0], [12, 0, 0], [10, -2, 0], [8, 0, 0], [0, 19, 0], [1, 20, 0], [-1, 20, 0], [0, 21, 1]],
+        dtype=float,
+    )
+    np.testing.assert_array_equal(places, expect)
 
 
 @pytest.mark.slow
