@@ -66,12 +66,14 @@ def layout_tags(control: ControlMesh) -> list[str] | None:
     )  # fmt: skip
     ch = CapsuleChart(k, rv, ra)
     half = np.radians(t["rv_half_angle"])
-    slot = t.get("aortic") == "slot"  # the slot layout: the same hexes, its own IVC place
+    # the slot layouts ("slot", "crista"): the dome's hexes, their own IVC place
+    slot = t.get("aortic") in ("slot", "crista")
+    m_range = (3, k) if t.get("aortic") == "slot" else None
     m = t["ra_columns"]
     build, _ = dome_mesh(
         ch, shape, m, tuple(t["lv_endo"]), tuple(t["lv_epi"]), half,
         insertion_band_rad(None, t["rv_half_angle"]), np.radians(t["cap_angle"]) / (np.pi / 4),
-        t["rv_depth"], t["rv_wall"], t["ra_depth"], t["ra_wall"], m_range=(3, k) if slot else None,
+        t["rv_depth"], t["rv_wall"], t["ra_depth"], t["ra_wall"], m_range=m_range,
     )  # fmt: skip
     if slot:
         from shared.templates.anatomical_four_chamber_slot import slot_holes

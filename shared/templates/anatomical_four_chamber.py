@@ -37,6 +37,8 @@ ring in the top of the RV. This layout builds that from the same capsule and she
 * ``aortic="slot"`` (with ``ra="dome"``, ``ra_columns`` 5 .. k) puts the aortic ring between
   the tricuspid and the pulmonary ring instead, over an RV roof
   (:mod:`.anatomical_four_chamber_slot`; ``ivc_column``: the IVC's RA column);
+  ``aortic="crista"`` (``ra_columns`` 3 .. k - 1) is its variant with the roof under the RA's
+  crista, so the RA keeps the dome's columns;
   ``aortic="arc"`` (default) is the arc past the sheet's insertion above.
 
 Each cavity still has one rim per opening, so the cavity lids of :mod:`shared.numerics.cavity`
@@ -257,17 +259,21 @@ def anatomical_four_chamber_control(
     if ra not in ("sheet", "dome"):
         raise DocumentError("template.ra", f"must be 'sheet' or 'dome', got {ra!r}")
     ch = CapsuleChart(k, rows_v, rows_a)
-    if aortic not in ("arc", "slot") or (aortic == "slot" and ra != "dome"):
-        raise DocumentError("template.aortic", f"must be 'arc', or 'slot' with ra 'dome', got {aortic!r}")
-    if ivc_column is not None and aortic != "slot":
-        raise DocumentError("template.ivc_column", "only the slot layout (aortic 'slot') places the IVC")
-    if aortic == "slot":
+    if aortic not in ("arc", "slot", "crista") or (aortic != "arc" and ra != "dome"):
+        raise DocumentError(
+            "template.aortic", f"must be 'arc', or 'slot' or 'crista' with ra 'dome', got {aortic!r}"
+        )
+    if ivc_column is not None and aortic == "arc":
+        raise DocumentError(
+            "template.ivc_column", "only the slot layouts (aortic 'slot', 'crista') place the IVC"
+        )
+    if aortic != "arc":
         from .anatomical_four_chamber_slot import slot_control_parts
 
         P, H, face_sets, node_sets, element_sets = slot_control_parts(
             ch, shape, ra_columns, lv_endo, lv_epi, half, ins_band, cap_scale,
             (rv_depth, rv_wall, ra_depth, ra_wall), curtain_pull, caval_hexes, rv_half_angle,
-            ra_columns - 1 if ivc_column is None else ivc_column,
+            ra_columns - 1 if ivc_column is None else ivc_column, aortic == "crista",
         )  # fmt: skip
     elif ra == "dome":
         from .anatomical_four_chamber_dome import dome_control_parts

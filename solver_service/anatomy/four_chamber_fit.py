@@ -295,6 +295,8 @@ SLOT_LAYOUT: dict[str, Any] = {
     "rings": ("mitral", "aortic"),
 }
 SLOT_TWIST = (-30.0, 60.0)
+# the slot under the RA's crista (``aortic="crista"``; the RA keeps the dome's 3 columns), started as the slot
+CRISTA_LAYOUT: dict[str, Any] = {**SLOT_LAYOUT, "aortic": "crista", "ra_columns": 3}
 # the stored fit's (``fit_four_chamber``'s defaults): the RA as its own dome, its atria turned by
 # DOME_TWIST, first-stage smoothing 0.2. On the dome 0.2 fits to 1.62 mm RMS over all samples
 # against 2.38 with 0.1 (the smoother updates leave fewer elements at the quality floor, so the

@@ -44,10 +44,12 @@ def test_layout_tags_follow_the_element_sets(dome):
 
 
 def test_layout_tags_of_the_slot_layout():
-    """The slot layout (297 hexes, its IVC in the dome's place or moved): the tags are rebuilt
+    """The slot layout (297 hexes, its IVC in the dome's place or moved) and its crista variant
+    (283): the tags are rebuilt
     with its holes, the aortic orifice's owners are the LV and RV top rows (the floor: LV columns
     and roof columns 2, 3) and the LA and RA first rows above them (the ceiling)."""
-    for extra in ({}, {"ivc_column": 0}):
+    # the crista variant (ra_columns 3) has its slot over the same columns
+    for extra in ({}, {"ivc_column": 0}, {"aortic": "crista", "ra_columns": 3}):
         control = anatomical_four_chamber_control(**{**DOME_LAYOUT, **SLOT_OPTIONS, **extra})
         tags = layout_tags(control)
         assert tags is not None and len(tags) == control.n_elements

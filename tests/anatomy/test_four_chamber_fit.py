@@ -187,6 +187,7 @@ def test_the_dome_start_is_valid_and_closer_to_the_ra():
     from shared.modelling.surface_target import surface_distances
     from shared.subdivision.derive import derive
     from solver_service.anatomy.four_chamber_fit import (
+        CRISTA_LAYOUT,
         DOME_LAYOUT,
         DOME_TWIST,
         FINE_DOME_LAYOUT,
@@ -215,8 +216,11 @@ def test_the_dome_start_is_valid_and_closer_to_the_ra():
     # (the k 4 dome's 30.8 mm; its pulmonary ring 34.7 mm from the target's, the slot's 16.0)
     slot = layout_start(tg, twist=SLOT_TWIST[0], twist_height=SLOT_TWIST[1], **SLOT_LAYOUT)
     assert derive(slot)[1].min_scaled_jacobian.min() >= 0.2
+    # its crista variant (CRISTA_LAYOUT, the RA on 3 columns; measured 0.217, aortic ring 4.7 mm)
+    crista = layout_start(tg, twist=SLOT_TWIST[0], twist_height=SLOT_TWIST[1], **CRISTA_LAYOUT)
+    assert derive(crista)[1].min_scaled_jacobian.min() >= 0.2
     target = orifice_rings(tg)["aortic"].centre
-    for layout, bound in ((slot, 7.0), (dome, None)):
+    for layout, bound in ((slot, 7.0), (crista, 7.0), (dome, None)):
         gap = np.linalg.norm(layout.nodes[layout.node_sets["aortic_orifice"]].mean(axis=0) - target)
         assert gap < bound if bound else gap > 20.0, gap
 
