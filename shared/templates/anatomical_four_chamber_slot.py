@@ -68,6 +68,7 @@ from .heart_sheet import HeartSheet
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 Tag = tuple[str, int, int]
+Pull = tuple[int, int, float]  # (node id, the node whose radius it moves towards, share of the way)
 SLOT_COLUMNS = 2  # RV sheet columns under the root (and LV columns of the aortic rim)
 MIN_TRICUSPID = 3  # RV sheet columns of the tricuspid part, its - wedge included
 # The shaping below was chosen by a coordinate search for the largest derived minimum scaled
@@ -106,10 +107,12 @@ CEILING_SHIFT = 0.3
 # epicardium's): the endocardial one just outside the septum's node m, the epicardial one out
 # over the roof, so the crista's hexes cover the roof as a fan
 CRISTA_FOOT = ((1.0, 0.1), (0.3, 0.7))
-# share of each foot node's move (in the plane) given to the RA node above it (row rows_v + 1)
+# share of each foot node's move (in the plane) given to the RA node above it (row rows_v + 1);
+# without it 0.149
 CRISTA_LIFT = 0.5
 # as RA_PULL, over node columns m - 2 .. m (RA_EDGE of it at m - 2 and m): the RA's first two rows
-# beside the roof near the LA's epicardium (else its hex m - 2 folds: -0.26)
+# beside the roof near the LA's epicardium, as its node m - 1 in the AV plane is the septum's
+# (without it -0.28)
 CRISTA_RA_PULL = (0.9, 0.7)
 
 
@@ -130,7 +133,7 @@ def slot_holes(ch: CapsuleChart, m: int, caval_hexes: int, ivc_column: int) -> d
     return holes
 
 
-def _pull(build: DomeBuild, pulls: list[tuple[int, int, float]]) -> None:
+def _pull(build: DomeBuild, pulls: list[Pull]) -> None:
     """Move each node ``n`` of ``pulls`` (n, ref, w) radially (about the LV axis) the share ``w`` of
     the way to the radius of node ``ref``, its z kept."""
     for n, ref, w in pulls:
@@ -151,14 +154,13 @@ def _turn_to(build: DomeBuild, n: int, phi: float, w: float) -> None:
     build.nodes[n] = np.array([r * np.cos(ph), r * np.sin(ph), p[2]])
 
 
-def _rv_roof(build: DomeBuild, sheet: HeartSheet, cols: list[int], ra_pulls: list) -> dict[int, int]:  # type: ignore[type-arg]
+def _rv_roof(build: DomeBuild, sheet: HeartSheet, cols: list[int], ra_pulls: list[Pull]) -> dict[int, int]:
     """The RV roof over sheet columns ``cols`` (its pulls, then ``ra_pulls``, then the merge onto
     the septum's top, then the outlet's turn); merged old -> septum node."""
     ch = build.ch
     rv, epi = ch.rows_v, ch.n_layer
     merged = {sheet.c_img[(a, rv)]: epi + ch.side_id(a, rv) for a in range(cols[0], cols[-1] + 2)}
-    # (node id, the capsule node whose radius it moves towards, share of the way)
-    pulls = [
+    pulls: list[Pull] = [
         (sheet.c_img[(a, rv - 1)], epi + ch.side_id(a, rv - 1), w)
         for a, w in zip(range(cols[0], cols[-1] + 2), ROOF_PULL, strict=True)
     ]
@@ -211,7 +213,7 @@ def _roof_and_slot(
     ch = build.ch
     rv, epi = ch.rows_v, ch.n_layer
     cols = slot_columns(m)
-    ra_pulls = []
+    ra_pulls: list[Pull] = []
     for a in range(cols[0] - 1, m + 1):
         edge = RA_EDGE if a in (cols[0] - 1, m) else 1.0
         ra_pulls += [
@@ -247,7 +249,7 @@ def _crista_roof_and_slot(
     ch = build.ch
     rv, epi = ch.rows_v, ch.n_layer
     cols = crista_columns(m)
-    ra_pulls = []
+    ra_pulls: list[Pull] = []
     for a in range(m - 2, m + 1):
         edge = RA_EDGE if a != m - 1 else 1.0
         ra_pulls += [
