@@ -28,15 +28,17 @@ pytestmark = pytest.mark.benchmark
 REFERENCE_ML = {"lv": 141.5, "rv": 119.0, "la": 46.0, "ra": 45.6}
 
 
-def check_beat(summary: dict) -> None:
-    """The checks of the module docstring on ``solve --json``'s summary of a one-beat run."""
+def check_beat(summary: dict, reference_ml: dict[str, float] | None = None) -> None:
+    """The checks of the module docstring on ``solve --json``'s summary of a one-beat run;
+    ``reference_ml``: the mesh's zero-pressure cavities (mL), by default the stored mesh's."""
+    reference_ml = REFERENCE_ML if reference_ml is None else reference_ml
     assert summary["converged"], summary.get("failure")
     (beat,) = summary["beats"]
     ch = beat["chambers"]
     assert set(ch) == {"lv", "rv", "la", "ra"}
     for name, c in ch.items():
         assert c["work_kpa_ml"] > 0, name
-        assert c["edv"] > REFERENCE_ML[name], name
+        assert c["edv"] > reference_ml[name], name
         assert c["esv"] < c["edv"], name
     assert 0.25 < ch["lv"]["ef"] < 0.8  # measured 0.349
     assert ch["lv"]["peak_pressure"] > 2 * ch["rv"]["peak_pressure"]  # measured 212 / 30 mmHg
@@ -58,3 +60,31 @@ def test_one_beat_on_the_human_four_chamber_template(tmp_path):
     cli("beat-request", str(mesh), "--out", str(req))
     out = cli("solve", str(req), "--out", str(tmp_path / "sol.npz"), "--json", "--quiet")
     check_beat(json.loads(out.strip().splitlines()[-1]))
+
+
+def test_one_beat_on_the_k5_dome_fit(tmp_path):
+    """The k 5 dome fit, ``fit_four_chamber(target, layout=FINE_DOME_LAYOUT)``, beats. Its beat
+    used to fail in the preload inflation: the loose load path (the secant without its finish)
+    stalled on the free pulmonary rim at every cut down to 1/256, until load_stepping let it give
+    way to the full options (docs/anatomy.md, "The dome at k 5"). 10-14 min on 2 cores: the fit
+    357 s wall (211 s CPU) and the beat 225 s wall (114 s CPU) at load 5-10 by scripts, 796 s
+    inside pytest at load 6-9 (2026-12-25)."""
+    pytest.importorskip("scaffoldmaker")
+    from shared.documents import document_files
+    from shared.documents.mesh_summary import mesh_summary
+    from shared.subdivision.derive import derive
+    from solver_service.anatomy.four_chamber_fit import FINE_DOME_LAYOUT, fit_four_chamber
+    from solver_service.anatomy.scaffold_target import four_chamber_target
+
+    mesh, _ = derive(fit_four_chamber(four_chamber_target(), layout=FINE_DOME_LAYOUT).control)
+    path, req = tmp_path / "k5.json", tmp_path / "beat.json"
+    document_files.save(mesh.to_dict(), str(path))
+    zero = {k: v / 1e3 for k, v in mesh_summary(mesh)["cavities_mm3"].items()}
+    cli = [sys.executable, "-m", "solver_service"]
+    for args in (
+        ["beat-request", str(path), "--out", str(req)],
+        ["solve", str(req), "--out", str(tmp_path / "sol.npz"), "--json", "--quiet"],
+    ):
+        p = subprocess.run([*cli, *args], capture_output=True, text=True, timeout=3000)
+        assert p.returncode == 0, p.stderr[-2000:] + p.stdout[-2000:]
+    check_beat(json.loads(p.stdout.strip().splitlines()[-1]), zero)
