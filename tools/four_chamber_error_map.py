@@ -15,7 +15,9 @@ Prints, for the derived mesh of a control mesh fitted by ``anatomy fit --heart f
   ring (mitral, aortic, tricuspid, pulmonary, SVC, IVC, PV) or the apex nearest it;
 * target -> surface per target surface and region (each target vertex binned by the ring or apex
   nearest it): RMS, max, and the share of vertices more than 3 mm off;
-* the elements at the quality floor (derived minimum scaled Jacobian below 0.21), with their tags.
+* the elements at the quality floor (derived minimum scaled Jacobian below 0.21), with their tags;
+* each orifice of the fit beside the target's (:func:`mesh_rings`): the centres' distance, both
+  centres' azimuth about the LV axis (z) and height, both radii.
 
 ``--json`` also writes per face (element, local face, surface, rms, max, centre, ...) and per
 target vertex (its distance). ``tools/render_four_chamber_fit.py --error`` draws the faces
@@ -25,6 +27,7 @@ coloured by distance.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -38,10 +41,18 @@ from shared.documents import document_files  # noqa: E402
 from shared.modelling.surface_projection import project_to_mesh  # noqa: E402
 from shared.modelling.surface_target import SurfaceTarget, face_grid_points  # noqa: E402
 from shared.numerics.geometry import at_points  # noqa: E402
+from shared.numerics.tessellation import tessellate  # noqa: E402
 from shared.numerics.topology import face_xi  # noqa: E402
 from shared.subdivision.control_mesh import ControlMesh  # noqa: E402
 from shared.subdivision.derive import derive  # noqa: E402
-from solver_service.anatomy.four_chamber_fit import SURFACES, orifice_rings  # noqa: E402
+from solver_service.anatomy.four_chamber_fit import (  # noqa: E402
+    SURFACES,
+    VEINS,
+    Ring,
+    _ring,
+    orifice_rings,
+    rim_loops,
+)
 
 FLOOR_SHOWN = 0.21  # elements listed as "at the floor" (the fit's floor is 0.201)
 OFF = 3.0  # mm: the issue's max bound; the share of target vertices beyond it is printed
@@ -96,6 +107,97 @@ def nearest_place(points: np.ndarray, places: dict[str, np.ndarray]) -> tuple[li
     d = np.stack([np.linalg.norm(points[:, None] - places[n][None], axis=2).min(axis=1) for n in names], 1)
     i = np.argmin(d, axis=1)
     return [names[j] for j in i], d[np.arange(len(points)), i]
+
+
+def surface_rims(mesh, names=SURFACES[:4], n: int = 6) -> dict[str, tuple[list[np.ndarray], np.ndarray]]:
+    """Per surface of ``names``: the points (k, 3) of each open rim loop of its n x n tessellation
+    (welded, so a rim is where the surface ends), and the mean (3,) of all its points (mm)."""
+    X = mesh.element_values()
+    out = {}
+    for name in names:
+        t = tessellate(X, mesh.elements, mesh.face_sets[name], n)
+        p, _ = at_points(X, t.element, t.xi)
+        out[name] = ([p[loop] for loop in rim_loops(t.triangles())], p.mean(axis=0))
+    return out
+
+
+def _on(P: np.ndarray, Q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Mask of the points P (k, 3) that are also points of Q (m, 3), within ``tol`` mm."""
+    return np.linalg.norm(P[:, None] - Q[None], axis=2).min(axis=1) < tol
+
+
+def mesh_rings(mesh, n: int = 6) -> dict[str, Ring]:
+    """The fit's orifices as rings (centre, mean radius, plane normal), named as the target's by
+    :func:`~solver_service.anatomy.four_chamber_fit.orifice_rings`, from the open rims of the
+    derived endocardia (:func:`surface_rims`).
+
+    The target's LV (RV) endocardium has two rims, the mitral and aortic (tricuspid and
+    pulmonary). The layout's has one: the ventricle's top is one opening, which the atrium's
+    floor meets along the valve ring and the aortic (pulmonary) slot's lips leave open. So the
+    mitral (tricuspid) ring is the ventricle's rim points that are also the atrium's, and the
+    aortic (pulmonary) ring is the rest of the two rims: the slot's floor lip and its ceiling
+    lip. The atrium's other rims are the veins': the RA's, the higher the SVC; the LA's four,
+    numbered by angle round the LA's centroid as the target's. Raises ValueError when a surface
+    does not have those rims."""
+    surfaces = surface_rims(mesh, n=n)
+    rims = {name: loops for name, (loops, _) in surfaces.items()}
+    out: dict[str, Ring] = {}
+    for v, a, ring, slot, veins in (
+        ("lv_endocardium", "la_endocardium", "mitral", "aortic", 4),
+        ("rv_endocardium", "ra_endocardium", "tricuspid", "pulmonary", 2),
+    ):
+        if len(rims[v]) != 1:
+            raise ValueError(f"fit {v}: expected 1 rim (its top), found {len(rims[v])}")
+        top = rims[v][0]
+        meets = [r for r in rims[a] if _on(r, top).any()]
+        others = [r for r in rims[a] if not _on(r, top).any()]
+        if len(meets) != 1 or len(others) != veins:
+            raise ValueError(f"fit {a}: expected 1 rim on the {v} and {veins} vein rims")
+        shared, floor = _on(top, meets[0]), meets[0]
+        if shared.all() or shared.sum() < 3:
+            raise ValueError(f"fit {v}: its rim has no {slot} slot beside the {ring} ring")
+        out[ring] = _ring(top[shared])
+        out[slot] = _ring(np.vstack([top[~shared], floor[~_on(floor, top)]]))
+        if a == "ra_endocardium":
+            out["svc"], out["ivc"] = (_ring(r) for r in sorted(others, key=lambda r: -r.mean(axis=0)[2]))
+        else:
+            c = surfaces[a][1]
+            others.sort(key=lambda r: np.mod(np.arctan2(*(r.mean(axis=0) - c)[[1, 0]]), 2 * np.pi))
+            out.update((name, _ring(r)) for name, r in zip(VEINS, others, strict=True))
+    return out
+
+
+def paired_veins(ours: dict[str, Ring], theirs: dict[str, Ring]) -> dict[str, Ring]:
+    """``ours`` with its pulmonary veins renamed to the target's they sit nearest: of the 24
+    pairings, the one with the least sum of centre distances. (Both are numbered by angle round
+    their own LA's centroid, so one vein across the first angle renumbers all four.)"""
+    best = min(
+        itertools.permutations(VEINS),
+        key=lambda perm: sum(
+            np.linalg.norm(ours[a].centre - theirs[b].centre) for a, b in zip(perm, VEINS, strict=True)
+        ),
+    )
+    return {**ours, **{b: ours[a] for a, b in zip(best, VEINS, strict=True)}}
+
+
+def ring_lines(ours: dict[str, Ring], theirs: dict[str, Ring]) -> list[str]:
+    """One line per orifice of ``theirs`` (the target's): the distance of our centre from theirs,
+    both azimuths about z (degrees from +x), heights z and radii (mm); our veins paired to the
+    target's by :func:`paired_veins`."""
+
+    def az(c: np.ndarray) -> float:
+        return float(np.degrees(np.arctan2(c[1], c[0])))
+
+    ours = paired_veins(ours, theirs)
+
+    lines = ["orifices, the fit's against the target's (mm; azimuth about z, degrees from +x; veins paired):",
+             "ring        offset   azimuth ours/target   z ours/target   radius ours/target"]  # fmt: skip
+    for name, t in theirs.items():
+        o = ours[name]
+        off = np.linalg.norm(o.centre - t.centre)
+        z, r = f"{o.centre[2]:6.1f} {t.centre[2]:6.1f}", f"{o.radius:6.1f} {t.radius:6.1f}"
+        lines.append(f"{name:10s} {off:7.1f}   {az(o.centre):8.0f} {az(t.centre):5.0f}        {z}     {r}")
+    return lines
 
 
 def face_map(mesh, target: SurfaceTarget, samples: int = 6, names=SURFACES) -> list[dict]:
@@ -192,6 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     back = back_map(mesh, target)
     low = np.flatnonzero(sj < FLOOR_SHOWN)
     lines = [*worst_lines(rows, args.worst), "", *back_lines(target, back, places), ""]
+    lines += [*ring_lines(mesh_rings(mesh), orifice_rings(target)), ""]
     lines.append(
         f"elements at the quality floor (derived min scaled Jacobian < {FLOOR_SHOWN}; min {sj.min():.4f}):"
     )

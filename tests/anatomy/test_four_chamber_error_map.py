@@ -16,7 +16,9 @@ from shared.templates.anatomical_four_chamber import anatomical_four_chamber_con
 from solver_service.anatomy.four_chamber_fit import DOME_LAYOUT
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-from four_chamber_error_map import face_map, layout_tags, nearest_place
+from four_chamber_error_map import face_map, layout_tags, mesh_rings, nearest_place, paired_veins, ring_lines
+
+from solver_service.anatomy.four_chamber_fit import VEINS, Ring
 
 
 @pytest.fixture(scope="module")
@@ -74,3 +76,57 @@ def test_nearest_place():
     places = {"a": np.array([[1.0, 0, 0]]), "b": np.array([[10.0, 0, 0], [8, 0, 0]])}
     names, d = nearest_place(np.array([[0.0, 0, 0], [9, 0, 0]]), places)
     assert names == ["a", "b"] and np.allclose(d, [1.0, 1.0])
+
+
+HOLES = ("mitral_annulus", "aortic_orifice", "tricuspid_annulus", "pulmonary_orifice", "svc", "ivc", *VEINS)
+RING_OF = dict(zip(("mitral", "aortic", "tricuspid", "pulmonary", "svc", "ivc", *VEINS), HOLES, strict=True))
+
+
+def test_mesh_rings_are_the_layouts_openings(dome):
+    """Each ring split off the derived endocardia's rims must be the layout's own opening: its
+    centre nearer the centroid of that opening's node set than of any other's (the sets are the
+    openings' nodes, built apart from the rims; a wrong split of a ventricle's top, or the SVC
+    and IVC swapped by the height rule, puts a centre nearer another set). The veins are named by
+    angle, not by the layout, so only the four together are checked against the four sets. The
+    aortic and pulmonary rings lie in the AV plane z = 0, where the layout builds them."""
+    _, mesh = dome
+    rings = mesh_rings(mesh)
+    assert sorted(rings) == sorted(RING_OF)
+    centroid = {h: mesh.node_positions[mesh.node_sets[h]].mean(axis=0) for h in HOLES}
+    for name, hole in RING_OF.items():
+        d = {h: np.linalg.norm(rings[name].centre - c) for h, c in centroid.items()}
+        nearest = min(d, key=d.get)
+        assert nearest == hole or (name in VEINS and nearest in VEINS), (name, nearest)
+    assert {min(centroid, key=lambda h: np.linalg.norm(rings[v].centre - centroid[h])) for v in VEINS} == set(
+        VEINS
+    )
+    for name in ("aortic", "pulmonary"):  # the slots' lips: faces of the AV plane
+        assert np.abs(rings[name].points[:, 2]).max() < 1e-9, name
+    # the valve rings: only their nodes are held in z = 0; the Hermite curve between two of them
+    # leaves the plane by 0.05 mm on the mitral, 0.005 on the tricuspid (measured)
+    for name in ("mitral", "tricuspid"):
+        assert np.abs(rings[name].points[:, 2]).max() < 0.1, name
+
+
+def test_ring_lines_give_the_shift_and_pair_renumbered_veins():
+    """Exact: the target's rings are ours moved by (3, 4, 0) mm with the veins renumbered; every
+    offset must be 5.0, and the pairing must undo the renumbering (else a vein's offset is the
+    ~25 mm between rings). The rings stand 36 degrees apart on a 40 mm circle, 24.7 mm from each
+    other, so any other pairing has two terms over 19.7 mm: the right one (sum 20) is the least."""
+    a = np.radians(36.0 * np.arange(len(RING_OF)))
+    ours = {n: Ring(np.array([40 * np.cos(t), 40 * np.sin(t), 0.0]), 5.0 + i, np.array([0.0, 0, 1]),
+                    np.zeros((0, 3))) for i, (n, t) in enumerate(zip(RING_OF, a, strict=True))}  # fmt: skip
+    shift = np.array([3.0, 4.0, 0.0])
+    moved = {n: Ring(r.centre + shift, r.radius, r.normal, r.points) for n, r in ours.items()}
+    theirs = {
+        **moved,
+        "pv_1": moved["pv_3"],
+        "pv_2": moved["pv_1"],
+        "pv_3": moved["pv_4"],
+        "pv_4": moved["pv_2"],
+    }
+    paired = paired_veins(ours, theirs)
+    assert all(paired[v] is ours[w] for v, w in zip(VEINS, ("pv_3", "pv_1", "pv_4", "pv_2"), strict=True))
+    rows = [line.split() for line in ring_lines(ours, theirs)[2:]]
+    assert [r[0] for r in rows] == list(RING_OF)
+    assert all(float(r[1]) == 5.0 and r[6] == r[7] for r in rows)
