@@ -88,7 +88,9 @@ def test_mesh_rings_are_the_layouts_openings(dome):
     openings' nodes, built apart from the rims; a wrong split of a ventricle's top, or the SVC
     and IVC swapped by the height rule, puts a centre nearer another set). The veins are named by
     angle, not by the layout, so only the four together are checked against the four sets. The
-    aortic and pulmonary rings lie in the AV plane z = 0, where the layout builds them."""
+    aortic and pulmonary rings lie in the AV plane z = 0, where the layout builds them, and are
+    their slots' two lips, found again from the slots' own face sets (a valve ring that keeps the
+    slot's lip, or a slot ring that loses one lip, fails here)."""
     _, mesh = dome
     rings = mesh_rings(mesh)
     assert sorted(rings) == sorted(RING_OF)
@@ -102,6 +104,23 @@ def test_mesh_rings_are_the_layouts_openings(dome):
     )
     for name in ("aortic", "pulmonary"):  # the slots' lips: faces of the AV plane
         assert np.abs(rings[name].points[:, 2]).max() < 1e-9, name
+    # the slots' lips are edges of the slots' own faces (the layout's orifice face sets), sampled
+    # alike (6 a face edge), so each lip point is one of their points; the valve ring shares
+    # with its slot at most the slot's two ends
+    X = mesh.element_values()
+    for ring, slot, faces in (
+        ("mitral", "aortic", "aortic_orifice"),
+        ("tricuspid", "pulmonary", "pulmonary_orifice"),
+    ):
+        t = tessellate(X, mesh.elements, mesh.face_sets[faces], 6)
+        F = at_points(X, t.element, t.xi)[0]
+        near = [np.linalg.norm(rings[n].points[:, None] - F[None], axis=2).min(axis=1) for n in (slot, ring)]
+        assert near[0].max() < 1e-6 and np.count_nonzero(near[1] < 1e-6) <= 2, (slot, ring)
+        # and both lips are in the slot's ring: every endocardial-edge point (xi3 = 0) of those
+        # faces but the two ends
+        lips = F[t.xi[:, 2] == 0.0]
+        missed = np.linalg.norm(lips[:, None] - rings[slot].points[None], axis=2).min(axis=1) > 1e-6
+        assert lips.size and np.count_nonzero(missed) <= 2, slot
     # the valve rings: only their nodes are held in z = 0; the Hermite curve between two of them
     # leaves the plane by 0.05 mm on the mitral, 0.005 on the tricuspid (measured)
     for name in ("mitral", "tricuspid"):
