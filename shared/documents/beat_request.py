@@ -52,6 +52,8 @@ from .simulation_request import FORMAT, SimulationRequest
 from .valve_plane import valve_plane_constraints, valve_plane_face_set
 
 FE_CHAMBER_NAMES = ("lv", "rv", "la", "ra")
+# the atria's element sets: stiffer (beat_materials) and activated earlier (build_beat_request)
+ATRIAL_SETS = ("LA", "RA")
 # CPU seconds per element per time step of a beat (one core, the coupled secant, one BLAS
 # thread): one-beat CPU time over elements x steps of benchmarks/beat_speed.py's beats on these
 # defaults, quiet (docs/performance.md, "Quiet rerun, seventh session"): four-chamber coarse
@@ -293,6 +295,29 @@ def _plain(a: Any) -> Any:
     raise TypeError(type(a))
 
 
+def beat_materials(
+    mesh: MeshDocument, regions: tuple[tuple[str, dict[str, float]], ...] = ()
+) -> list[dict[str, Any]]:
+    """The beat's passive laws of ``mesh``: its request's ``materials`` list.
+
+    Reduced Holzapfel–Ogden :data:`~shared.physiology.defaults.HO_JAFARI` everywhere, the
+    element sets :data:`ATRIAL_SETS` the mesh has stiffened by ``ATRIAL_STIFFENING``, then the
+    per-region laws ``regions`` ((element set, HO parameters in kPa), :attr:`BeatChoices.materials`)
+    on top: a later entry governs the elements it covers. The beat and the unloading
+    (:func:`solver_service.unloading.unload.passive_model`) both take their laws from here, so an
+    unloaded reference is the reference of the heart that beats.
+    """
+    ho = defaults.HO_JAFARI
+    mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho.parameters()}]
+    for atrium in ATRIAL_SETS:
+        if atrium in mesh.element_sets:
+            stiff = ho.stiffened(defaults.ATRIAL_STIFFENING).parameters()
+            mats.append({"element_set": atrium, "model": "holzapfel_ogden", "parameters": stiff})
+    for region, params in regions:
+        mats.append({"element_set": region, "model": "holzapfel_ogden", "parameters": dict(params)})
+    return mats
+
+
 def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -> dict[str, Any]:
     """The validated ``protocol: beat`` request mapping of a heart mesh and the user's choices.
 
@@ -325,16 +350,11 @@ def build_beat_request(mesh: MeshDocument, choices: BeatChoices | None = None) -
     constraints, pins = valve_plane_constraints(mesh, fixed, choices.valve_plane)
     if pins:
         fibred = replace(fibred, node_sets={**fibred.node_sets, **pins})
-    ho = defaults.HO_JAFARI
-    mats = [{"element_set": None, "model": "holzapfel_ogden", "parameters": ho.parameters()}]
+    mats = beat_materials(mesh, choices.materials)
     activation: list[dict[str, Any]] = [{"element_set": None, "onset_s": defaults.VENTRICULAR_ONSET_S}]
-    for atrium in ("LA", "RA"):
+    for atrium in ATRIAL_SETS:
         if atrium in mesh.element_sets:
-            stiff = ho.stiffened(defaults.ATRIAL_STIFFENING).parameters()
-            mats.append({"element_set": atrium, "model": "holzapfel_ogden", "parameters": stiff})
             activation.append({"element_set": atrium, "onset_s": defaults.ATRIAL_ONSET_S})
-    for region, params in choices.materials:
-        mats.append({"element_set": region, "model": "holzapfel_ogden", "parameters": dict(params)})
     active: dict[str, Any] = {
         "model": "lumens",
         "parameters": {"c_rest": float(choices.c_rest)},

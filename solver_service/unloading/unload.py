@@ -1,8 +1,8 @@
 """Unloaded reference states (``../shared/docs/physiology.md`` §4.2, §4.3).
 
-Two methods, both on the passive model of the reproduction (reduced Holzapfel–Ogden of Jafari
-2019, mixed u–p incompressibility, nodal fibres, the ``base`` face set fixed — the same valve
-plane as the beat):
+Two methods, both on the passive model of the beat (its laws,
+:func:`shared.documents.beat_request.beat_materials`: reduced Holzapfel–Ogden of Jafari 2019,
+the atria twice as stiff; mixed u–p incompressibility, nodal fibres, the beat's valve plane fixed):
 
 - **Klotz deflation** (§4.2): V0 = EDV·(0.6 − 0.006·EDP) per ventricle (:mod:`.klotz`), then
   volume-constrained passive solves from the loaded (imaged) geometry down to V0 — the bordered
@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from shared.documents.beat_request import beat_materials
 from shared.documents.errors import DocumentError
 from shared.documents.mesh_document import MeshDocument
 from shared.documents.simulation_request import FORMAT, SimulationRequest
@@ -53,7 +54,6 @@ from shared.documents.valve_plane import valve_plane_face_set
 from shared.numerics.cavity import cavity_plan, volume
 from shared.numerics.geometry import element_volumes
 from shared.physiology import fibres
-from shared.physiology.defaults import HO_JAFARI
 
 from ..circulation.metrics import MMHG_TO_KPA
 from ..mechanics import load_stepping
@@ -92,20 +92,22 @@ class PassiveModel:
         return self.mesh.parameters + dm.expand(x)[: dm.n_u].reshape(-1, 3)
 
 
-def passive_model(
+def passive_request(
     mesh: MeshDocument,
     chambers: tuple[str, ...] | None = None,
     *,
     fixed_face_set: str | None = None,
-    materials: dict | None = None,
-) -> PassiveModel:
-    """Assemble the passive model (HO of Jafari 2019, mixed, nodal fibres, ``fixed_face_set`` fixed;
-    default the mesh's valve plane, :func:`shared.documents.valve_plane.valve_plane_face_set`)."""
-    from ..simulate import build
+    materials: list[dict] | None = None,
+) -> SimulationRequest:
+    """The passive model's request: mixed, nodal fibres, ``fixed_face_set`` fixed (default the
+    mesh's valve plane, :func:`shared.documents.valve_plane.valve_plane_face_set`), a pressure load
+    ``cavity.<c>`` per chamber (default every lv/rv/la/ra cavity).
 
+    ``materials``: the request's ``materials`` list; default the beat's own laws,
+    :func:`shared.documents.beat_request.beat_materials` (HO of Jafari 2019, the atria's element
+    sets LA/RA stiffened), so that what is unloaded is the heart that beats."""
     if fixed_face_set is None:
         fixed_face_set = valve_plane_face_set(mesh)
-
     chambers = tuple(chambers or [c for c in mesh.cavities if c in ("lv", "rv", "la", "ra")])
     for c in chambers:
         if c not in mesh.cavities:
@@ -122,13 +124,7 @@ def passive_model(
         "format": FORMAT,
         "version": 1,
         "mesh": mesh.to_dict(),
-        "materials": [
-            {
-                "element_set": None,
-                "model": "holzapfel_ogden",
-                "parameters": dict(materials or HO_JAFARI.parameters()),
-            }
-        ],
+        "materials": beat_materials(mesh) if materials is None else materials,
         "incompressibility": {"method": "mixed", "pressure": "continuous"},
         "fibres": {"rule": "nodal"},
         "loads": [
@@ -139,14 +135,19 @@ def passive_model(
         "load_steps": {"count": 4, "max_cuts": 6},
         "solver": {"max_iterations": 25, "rtol": 1e-9, "linear_solver": "auto"},
     }
-    request = SimulationRequest.from_dict(data)
-    setup = build(request)
+    return SimulationRequest.from_dict(data)
+
+
+def passive_model(mesh: MeshDocument, chambers: tuple[str, ...] | None = None, **options) -> PassiveModel:
+    """Assemble the model of :func:`passive_request` (same arguments) with its cavity plans."""
+    from ..simulate import build
+
+    req = passive_request(mesh, chambers, **options)
+    setup = build(req)
     problem = setup.problem
+    names = [ld["name"] for ld in req.loads]
+    chambers = tuple(n.split(".", 1)[1] for n in names)
     plans = [cavity_plan(mesh.elements, mesh.face_sets[mesh.cavities[c]]) for c in chambers]
-    names = [f"cavity.{c}" for c in chambers]
-    have = {ld.name for ld in problem.pressures}
-    if not set(names) <= have:  # pragma: no cover - build names loads by the request
-        raise RuntimeError(f"pressure loads {names} not built (have {sorted(have)})")
     return PassiveModel(setup.mesh, problem, FEBody(problem, names, plans), chambers)
 
 
