@@ -5,8 +5,9 @@ Computes an unloaded (zero-pressure) reference of a loaded heart mesh
 as a heart-mesh document (deformed positions and Hermite derivatives, the same element map,
 fibres recomputed by the template rule). ``--edv`` defaults to the mesh's own cavity volumes
 (the mesh *is* the end-diastolic geometry); ``--edp`` is required. The fixed-point method uses
-only ``--edp``. The passive model is the reproduction's: reduced HO of Jafari 2019, mixed
-incompressibility, nodal fibres, the face set ``--fixed-face-set`` (``base``) fixed.
+only ``--edp``. The passive model is the beat's (:func:`solver_service.unloading.unload.passive_request`:
+the beat's laws, HO of Jafari 2019 with the atria twice as stiff; mixed incompressibility, nodal
+fibres, the valve plane fixed).
 """
 
 from __future__ import annotations
