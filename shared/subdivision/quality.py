@@ -120,6 +120,35 @@ def scaled_jacobians(X: FloatArray) -> tuple[FloatArray, FloatArray]:
     return sj.min(axis=1), sj.mean(axis=1)
 
 
+def boundary_points(n: int = 9) -> FloatArray:
+    """Reference points on the faces and edges of the unit cube, corners excluded, shape (q, 3).
+
+    An ``n`` x ``n`` lattice on each face (duplicates on shared edges removed), without the 8
+    corners: at a corner the Jacobian is the three nodal derivatives themselves, and where a sheet's
+    insertion line ends on the wall (the RV's two lower ends, the RA's upper ones) two of them are
+    collinear by construction (the wall element's corner lies on a straight surface line), so the
+    scaled Jacobian is exactly 0 there in every four-chamber template, idealised and human.
+    """
+    s = np.linspace(0.0, 1.0, n)
+    g = np.stack(np.meshgrid(s, s, s, indexing="ij"), -1).reshape(-1, 3)
+    on_face = np.any((g == 0.0) | (g == 1.0), axis=1)
+    corner = np.all((g == 0.0) | (g == 1.0), axis=1)
+    return g[on_face & ~corner]
+
+
+def boundary_scaled_jacobians(X: FloatArray, n: int = 9) -> FloatArray:
+    """Min scaled Jacobian per element over :func:`boundary_points` ``(n)``, shape (E,).
+
+    The Gauss points of :func:`scaled_jacobians` lie inside the element, so an element can pass
+    there and still fold along a face or an edge (det J < 0 on the boundary only): a sliver on the
+    mesh's surface that the solve never samples but a render shows. ``X``: (E, 64, 3) element values.
+    """
+    _, J = at_reference_points(X, boundary_points(n))  # (E, q, 3, 3)
+    det = np.linalg.det(J)
+    norms = np.linalg.norm(J, axis=2).prod(axis=-1)
+    return np.asarray((det / np.where(norms > 0, norms, 1.0)).min(axis=1))
+
+
 def _edge_gradients(X: FloatArray, el: IntArray, ca: IntArray, cb: IntArray, samples: int) -> FloatArray:
     """xi-gradients at ``samples`` points from local corner ca to cb of elements ``el``, (k, samples, 3, D).
 

@@ -20,6 +20,7 @@ from shared.numerics.geometry import jacobian_determinants
 from shared.numerics.quadrature import gauss_tensor
 from shared.subdivision.control_mesh import CONTROL_FORMAT, ControlMesh
 from shared.subdivision.derive import derive
+from shared.subdivision.quality import boundary_scaled_jacobians
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,6 +49,12 @@ def run(args: argparse.Namespace) -> int:
     # elements with det(dx/dxi) <= 0 at a 4x4x4 Gauss point: reported, never refused
     det = jacobian_determinants(doc.element_values(), gauss_tensor(4))
     s["inverted_elements"] = np.flatnonzero(det.min(axis=1) <= 0).tolist()
+    # the same on the elements' faces and edges (corners excluded: shared.subdivision.quality),
+    # where a fit can fold a sliver that no Gauss point sees
+    bsj = boundary_scaled_jacobians(doc.element_values())
+    s["boundary_min_scaled_jacobian"] = float(bsj.min()) if bsj.size else None
+    s["boundary_min_scaled_jacobian_element"] = int(bsj.argmin()) if bsj.size else None
+    s["boundary_folded_elements"] = np.flatnonzero(bsj <= 0).tolist()
     if ex_report is not None:
         s["ex_import"] = ex_report.to_dict()
     against = None
@@ -89,6 +96,14 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"  WARNING: {len(inv)} inverted element(s): det(dx/dxi) <= 0 at a Gauss point "
             f"(element indices {inv[:20]}{' ...' if len(inv) > 20 else ''})"
+        )
+    if s["boundary_min_scaled_jacobian"] is not None:
+        folded = s["boundary_folded_elements"]
+        where = f"elements {folded[:20]}{' ...' if len(folded) > 20 else ''}" if folded else "none"
+        print(
+            f"  on faces and edges   min scaled Jacobian {s['boundary_min_scaled_jacobian']:.3g} "
+            f"(element {s['boundary_min_scaled_jacobian_element']}; corners excluded); "
+            f"folded there: {where}"
         )
     if against is not None:
         print(f"  against {args.against} ({against['metadata'].get('source', 'no source recorded')}):")

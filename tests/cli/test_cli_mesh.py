@@ -51,6 +51,26 @@ def test_info_on_a_control_mesh_reports_the_mesh_it_derives_to(tmp_path):
     assert "derived here" in cli("info", str(control)).stdout
 
 
+def test_info_reports_folds_on_faces_and_edges_that_gauss_points_miss(tmp_path, capsys):
+    # The idealised four-chamber heart passes at every Gauss point, but where the RV sheet's
+    # insertion lines end on the LV (two septal elements at the bottom, two at the top of the RA's)
+    # the wall element's corner lies on a straight surface line: two nodal derivatives collinear,
+    # and det J dips just below 0 along the edge beside that corner (-0.003 scaled). In-process
+    # (solver_service.cli.main): two subprocesses would cost 10 s.
+    from solver_service.cli import main
+
+    control = tmp_path / "c.json"
+    assert main(["template", "four-chamber", "--control", "--out", str(control)]) == 0
+    capsys.readouterr()
+    assert main(["info", str(control), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["inverted_elements"] == [] and info["control_mesh"]["min_scaled_jacobian"] > 0.2
+    assert info["boundary_folded_elements"] == [0, 4, 259, 263]
+    assert -0.01 < info["boundary_min_scaled_jacobian"] < 0
+    assert main(["info", str(control)]) == 0
+    assert "on faces and edges" in capsys.readouterr().out
+
+
 def test_template_options_and_export(tmp_path):
     out = tmp_path / "s.npz"
     cli(
