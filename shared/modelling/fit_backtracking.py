@@ -4,7 +4,9 @@
 The ``"global"`` rule halves the whole update; the ``"local"`` one halves it only near the
 elements that fall below their floor (:func:`element_floors`), then zeroes it on growing rings
 round them. :mod:`.quality_constraint` keeps the floor inside the update instead; this stays as
-its safety net.
+its safety net. An element's quality is its minimum scaled Jacobian at the quality report's Gauss
+points, and with ``boundary`` (``fit_to_surfaces(boundary_quality=...)``) also on its faces and
+edges (:func:`element_quality`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from numpy.typing import NDArray
 
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.derive import derive
-from ..subdivision.quality import QualityReport
+from ..subdivision.quality import QualityReport, boundary_scaled_jacobians
 
 FloatArray = NDArray[np.float64]
 # how far (scaled Jacobian, -) an element already below the quality floor may fall in one update
@@ -30,6 +32,21 @@ LOCAL_RINGS = 2
 # the slowed ones: the stencils of extraordinary nodes reach further), the update is set to zero
 # on the nodes of this many more rings round it, one ring more each try, before the fit stops
 LOCAL_WIDEN = 3
+# the boundary lattice of ``fit_to_surfaces(boundary_quality=True)``: 5 x 5 per face, 90 points
+# an element (:func:`shared.subdivision.quality.boundary_points`), against the report's 9 (386)
+BOUNDARY_LATTICE = 5
+
+
+def element_quality(mesh, quality: QualityReport, boundary: int = 0) -> FloatArray:
+    """Each element's quality (E,): the minimum scaled Jacobian at the quality report's 4 x 4 x 4
+    Gauss points (``quality``'s, as is, when ``boundary`` is 0) or, with ``boundary`` n > 0, the
+    lesser of that and the minimum over the n x n face lattice
+    (:func:`~shared.subdivision.quality.boundary_scaled_jacobians` of ``mesh``'s element values):
+    an element folded on a face or an edge only passes the Gauss points."""
+    sj = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
+    if int(boundary) <= 0:
+        return sj
+    return np.minimum(sj, boundary_scaled_jacobians(mesh.element_values(), int(boundary)))
 
 
 def element_floors(
@@ -65,27 +82,36 @@ def take_step(
     backtrack: str,
     keep_floor: bool,
     rings: tuple[int, int] = (LOCAL_RINGS, LOCAL_WIDEN),
+    boundary: int = 0,
+    sj_now: FloatArray | None = None,
 ):
     """The update ``delta`` (N, 3) applied with :func:`~.surface_fit.fit_to_surfaces`' quality
     backtracking: (control, mesh, quality) after it, or None when no shortened update keeps the
-    bounds. ``rings``: the local backtracking's (rings slowed, widening tries)."""
+    bounds. ``rings``: the local backtracking's (rings slowed, widening tries). ``boundary``: the
+    face lattice of :func:`element_quality` (0: Gauss points only); ``sj_now`` (E,): ``current``'s
+    :func:`element_quality` (needed with ``boundary``; ``sj_start`` must be measured alike)."""
     N = current.n_nodes
     local_rings, local_widen = rings
     trial = replace(current, nodes=current.nodes + delta)
     t_mesh, t_quality = derive(trial)
-    floor = min(float(min_scaled_jacobian), float(np.min(quality.min_scaled_jacobian)))
+    if sj_now is None:
+        if boundary:
+            raise ValueError("take_step: boundary quality needs the current mesh's sj_now")
+        sj_now = np.asarray(quality.min_scaled_jacobian)
+    floor = min(float(min_scaled_jacobian), float(np.min(sj_now)))
 
-    def bad(q: QualityReport, floor: float = floor) -> bool:
-        return bool(q.inverted) or float(np.min(q.min_scaled_jacobian)) < floor
+    def measure(m, q: QualityReport) -> FloatArray:
+        return element_quality(m, q, boundary)
+
+    def bad(m, q: QualityReport, floor: float = floor) -> bool:
+        return bool(q.inverted) or float(np.min(measure(m, q))) < floor
 
     if backtrack == "local":
-        allowed = element_floors(
-            sj_start, np.asarray(quality.min_scaled_jacobian), min_scaled_jacobian, backtrack, keep_floor
-        )
+        allowed = element_floors(sj_start, np.asarray(sj_now), min_scaled_jacobian, backtrack, keep_floor)
         scale = np.ones(N)
         ok = False
         for attempt in range(LOCAL_HALVINGS + local_widen + 1):
-            sj = np.asarray(t_quality.min_scaled_jacobian)
+            sj = measure(t_mesh, t_quality)
             low = np.flatnonzero(sj < allowed)
             if low.size == 0 and not t_quality.inverted:
                 ok = True
@@ -103,10 +129,10 @@ def take_step(
             t_mesh, t_quality = derive(trial)
         return (trial, t_mesh, t_quality) if ok else None
     step = 1.0
-    while bad(t_quality) and step > 1.0 / 16:
+    while bad(t_mesh, t_quality) and step > 1.0 / 16:
         # keep every element valid: shorten the update until no element inverts (or drops
         # below the quality floor)
         step *= 0.5
         trial = replace(current, nodes=current.nodes + step * delta)
         t_mesh, t_quality = derive(trial)
-    return None if bad(t_quality) else (trial, t_mesh, t_quality)
+    return None if bad(t_mesh, t_quality) else (trial, t_mesh, t_quality)

@@ -28,7 +28,12 @@ linearised point at the floor, letting the rest of the element and its neighbour
 linearisation misses the derivation's curvature, which the ``margin`` absorbs; what it still misses
 the backtracking catches (it stays, as the safety net).
 
-Shapes: N control nodes, E elements, Q = 64 quadrature points per element, m constraint rows.
+With ``boundary`` n > 0 (``fit_to_surfaces(boundary_quality=...)``) an element's points are its
+Gauss points and the n x n lattice on its faces and edges, corners excluded
+(:func:`shared.subdivision.quality.boundary_points`): the rows then keep its faces unfolded too.
+
+Shapes: N control nodes, E elements, Q = 64 quadrature points per element (64 + 6n² − 12n with
+``boundary`` n: 154 for n = 5), m constraint rows.
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ from ..numerics.geometry import at_reference_points
 from ..numerics.quadrature import gauss_tensor
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.derive import derive_hermite
-from ..subdivision.quality import QualityReport
+from ..subdivision.quality import QualityReport, boundary_points
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -90,11 +95,14 @@ class QualityConstraint:
     passes: int = 3
 
 
-def point_scaled_jacobians(values: FloatArray) -> FloatArray:
+def point_scaled_jacobians(values: FloatArray, boundary: int = 0) -> FloatArray:
     """Scaled Jacobian ``det J / (|J_1| |J_2| |J_3|)`` (E, Q) at the quality report's Gauss points
-    of elements with values ``values`` (E, 64, 3) (as :func:`shared.subdivision.quality.scaled_jacobians`)."""
-    quad = gauss_tensor(4)
-    _, J = at_reference_points(values, quad.points)
+    of elements with values ``values`` (E, 64, 3) (as :func:`shared.subdivision.quality.scaled_jacobians`),
+    followed, with ``boundary`` n > 0, by those at :func:`~shared.subdivision.quality.boundary_points` (n)."""
+    points = gauss_tensor(4).points
+    if int(boundary) > 0:
+        points = np.vstack([points, boundary_points(int(boundary))])
+    _, J = at_reference_points(values, points)
     det = np.linalg.det(J)
     norms = np.linalg.norm(J, axis=2).prod(axis=-1)
     return det / np.where(norms > 0, norms, 1.0)
@@ -144,6 +152,7 @@ def quality_gradient(
     rings: int = QUALITY_RINGS,
     step: float = QUALITY_STEP,
     influence: int = INFLUENCE_RINGS,
+    boundary: int = 0,
 ) -> tuple[FloatArray, FloatArray, list[IntArray]]:
     """Scaled Jacobians and their gradients in the control nodes at the Gauss points of ``elements``.
 
@@ -161,6 +170,8 @@ def quality_gradient(
     influence : int
         A perturbation that moves one of an element's columns moves no other node within
         ``rings + influence`` rings of it (:func:`_colouring`).
+    boundary : int
+        With n > 0, the points include the n x n face lattice (:func:`point_scaled_jacobians`).
 
     Returns
     -------
@@ -175,7 +186,7 @@ def quality_gradient(
     elements = np.asarray(elements, dtype=np.int64)
     reach = element_reach(control.hexes, control.n_nodes, elements, rings)
     influence_nodes = element_reach(control.hexes, control.n_nodes, elements, rings + influence)
-    sj0 = point_scaled_jacobians(derive_hermite(control).element_values()[elements])
+    sj0 = point_scaled_jacobians(derive_hermite(control).element_values()[elements], boundary)
     R = max((r.size for r in reach), default=0)
     grad = np.zeros((elements.size, sj0.shape[1], R, 3))
     slot = [{int(n): k for k, n in enumerate(r.tolist())} for r in reach]
@@ -186,7 +197,8 @@ def quality_gradient(
                 continue
             X = control.nodes.copy()
             X[moving, c] += step
-            sj = point_scaled_jacobians(derive_hermite(replace(control, nodes=X)).element_values()[elements])
+            values = derive_hermite(replace(control, nodes=X)).element_values()[elements]
+            sj = point_scaled_jacobians(values, boundary)
             d = (sj - sj0) / step
             mv = set(moving.tolist())
             for i in range(elements.size):
@@ -229,9 +241,9 @@ def nonnegative_qp(Q: FloatArray, c: FloatArray, tol: float = 1e-12) -> FloatArr
     return lam
 
 
-def _element_mins(control: ControlMesh) -> tuple[FloatArray, FloatArray]:
+def _element_mins(control: ControlMesh, boundary: int = 0) -> tuple[FloatArray, FloatArray]:
     """Per-point (E, Q) and per-element minimum (E,) scaled Jacobians of ``control``'s derivation."""
-    sj = point_scaled_jacobians(derive_hermite(control).element_values())
+    sj = point_scaled_jacobians(derive_hermite(control).element_values(), boundary)
     return sj, sj.min(axis=1)
 
 
@@ -243,6 +255,7 @@ def constrained_update(
     floors: FloatArray,
     free: NDArray[np.bool_],
     options: QualityConstraint,
+    boundary: int = 0,
 ) -> FloatArray:
     """The update ``delta`` (N, 3) (the minimiser of the fit's quadratic model) made to keep the
     linearised quality rows (module docstring).
@@ -263,6 +276,9 @@ def constrained_update(
     free : (N, 3) bool
         The free dofs.
     options : QualityConstraint
+    boundary : int
+        With n > 0 the rows include the n x n face lattice's points, and ``floors`` must be
+        measured over them too (:func:`~.fit_backtracking.element_quality`).
 
     Returns
     -------
@@ -271,11 +287,14 @@ def constrained_update(
         constrained update (its backtracking is the caller's, as for any update).
     """
     N = current.n_nodes
-    sj_trial, low_trial = _element_mins(replace(current, nodes=current.nodes + delta))
+    sj_trial, low_trial = _element_mins(replace(current, nodes=current.nodes + delta), boundary)
     low = np.flatnonzero(low_trial < floors)
     if low.size == 0:
         return delta
-    sj_now = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
+    if boundary:
+        sj_now = _element_mins(current, boundary)[1]
+    else:
+        sj_now = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
     cand = set(np.flatnonzero(sj_now < floors + options.band).tolist()) | set(low.tolist())
     M, _, dofs = system()
     Minv = np.linalg.inv(M)
@@ -289,7 +308,7 @@ def constrained_update(
         new = np.array(sorted(set(cand) - set(cache)), dtype=np.int64)
         if new.size:
             sj0, grad, reach = quality_gradient(
-                current, new, free, options.rings, influence=options.influence
+                current, new, free, options.rings, influence=options.influence, boundary=boundary
             )
             for i, e in enumerate(new.tolist()):
                 cache[e] = (sj0[i], grad[i, :, : reach[i].size], reach[i])
@@ -316,7 +335,7 @@ def constrained_update(
         flat[dofs] = x
         out = flat.reshape(N, 3)
         predicted = G @ x
-        sj_trial, low_trial = _element_mins(replace(current, nodes=current.nodes + out))
+        sj_trial, low_trial = _element_mins(replace(current, nodes=current.nodes + out), boundary)
         for k, (e, p) in enumerate(keys):  # second-order correction: demand more where it fell short
             short = cache[e][0][p] + predicted[k] - sj_trial[e, p]
             if sj_trial[e, p] < floors[e] + 0.5 * options.margin and short > 0:

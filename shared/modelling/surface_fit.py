@@ -38,8 +38,8 @@ from ..subdivision.classify import element_lines
 from ..subdivision.control_mesh import ControlMesh
 from ..subdivision.derive import derive
 from ..subdivision.quality import QualityReport
+from .fit_backtracking import BOUNDARY_LATTICE, LOCAL_RINGS, LOCAL_WIDEN, element_floors, element_quality
 from .fit_backtracking import LOCAL_HALVINGS as LOCAL_HALVINGS
-from .fit_backtracking import LOCAL_RINGS, LOCAL_WIDEN, element_floors
 from .fit_backtracking import LOCAL_SLACK as LOCAL_SLACK
 from .fit_backtracking import take_step as _step
 from .fit_jacobian import (
@@ -223,6 +223,7 @@ def fit_to_surfaces(
     local_rings: int = LOCAL_RINGS,
     local_widen: int = LOCAL_WIDEN,
     quality_constraint: QualityConstraint | bool | None = None,
+    boundary_quality: bool | int = False,
     progress=None,
 ) -> FitResult:
     """Fit several face sets at once, each to its own target (e.g. a segmentation's endo- and
@@ -272,6 +273,10 @@ def fit_to_surfaces(
     defaults): an update that would put an element under its floor is solved again with the
     linearised scaled Jacobians of the points near the floor as constraints
     (:func:`~.quality_constraint.constrained_update`); the backtracking then acts as before.
+    ``boundary_quality`` (True, or the lattice n >= 2): an element's quality is the minimum over
+    its Gauss points and an n x n lattice on each face (:data:`BOUNDARY_LATTICE` for True;
+    :func:`.fit_backtracking.element_quality`), in the backtracking's floors and the constraint's
+    rows alike, so a fold on a face or an edge is refused too; False (default): Gauss points only.
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")
@@ -312,6 +317,9 @@ def fit_to_surfaces(
             "quality_constraint", f"expected QualityConstraint, True or None, got {quality_constraint!r}"
         )
     qc = quality_constraint if isinstance(quality_constraint, QualityConstraint) else None
+    nb = BOUNDARY_LATTICE if boundary_quality is True else boundary_quality
+    if not isinstance(nb, int) or nb == 1 or not 0 <= nb <= 20:
+        raise DocumentError("boundary_quality", f"expected True, False or 2..20, got {boundary_quality!r}")
     blocks = model == "exact" or data_power != 2.0 or hinge is not None
     if backtrack not in ("global", "local"):
         raise DocumentError("backtrack", f"must be 'global' or 'local', got {backtrack!r}")
@@ -333,7 +341,7 @@ def fit_to_surfaces(
     per_target: dict[str, list[tuple[float, float]]] = {name: [] for name in names}
     current = control
     mesh, quality = derive(current)
-    sj_start = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
+    sj_start = sj_now = element_quality(mesh, quality, nb)
     exact: dict = {}  # the exact model's samples, supports, colours and its last Jacobian
     for it in range(int(iterations) + 1):
         dist_all, res_all, W_rows, plane_rows = [], [], [], []
@@ -405,18 +413,26 @@ def fit_to_surfaces(
             system = block_system(groups, LtL, smoothing, fixed_c, scale)
             delta = solve_system(system, N)
             if qc is not None:
-                floors = element_floors(
-                    sj_start, quality.min_scaled_jacobian, min_scaled_jacobian, backtrack, keep_floor
-                )
+                floors = element_floors(sj_start, sj_now, min_scaled_jacobian, backtrack, keep_floor)
                 delta = constrained_update(
-                    current, delta, partial(_same, system), quality, floors, ~fixed_c, qc
+                    current, delta, partial(_same, system), quality, floors, ~fixed_c, qc, nb
                 )
             stepped = _step(
-                current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings
+                current,
+                delta,
+                quality,
+                sj_start,
+                min_scaled_jacobian,
+                backtrack,
+                keep_floor,
+                rings,
+                nb,
+                sj_now,
             )
             if stepped is None:
                 break
             current, mesh, quality = stepped
+            sj_now = element_quality(mesh, quality, nb)
             continue
         W = np.vstack(W_rows)
         A = W.T @ W
@@ -432,16 +448,17 @@ def fit_to_surfaces(
                 free = ~fixed_c[:, c]
                 delta[free, c] = np.linalg.solve(A[np.ix_(free, free)], rhs[free, c])
         if qc is not None:  # the same system as a 3N one (sliding 0: the three blocks of A)
-            floors = element_floors(
-                sj_start, quality.min_scaled_jacobian, min_scaled_jacobian, backtrack, keep_floor
-            )
+            floors = element_floors(sj_start, sj_now, min_scaled_jacobian, backtrack, keep_floor)
             planes = np.concatenate(plane_rows)
             ask = partial(sliding_system, W, R, planes, sliding, A, fixed_c)
-            delta = constrained_update(current, delta, ask, quality, floors, ~fixed_c, qc)
-        stepped = _step(current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings)
+            delta = constrained_update(current, delta, ask, quality, floors, ~fixed_c, qc, nb)
+        stepped = _step(
+            current, delta, quality, sj_start, min_scaled_jacobian, backtrack, keep_floor, rings, nb, sj_now
+        )
         if stepped is None:
             break
         current, mesh, quality = stepped
+        sj_now = element_quality(mesh, quality, nb)
     return FitResult(
         control=current, mesh=mesh, quality=quality, rms=rms_hist, max=max_hist, per_target=per_target
     )
