@@ -89,7 +89,8 @@ def take_step(
     backtracking: (control, mesh, quality) after it, or None when no shortened update keeps the
     bounds. ``rings``: the local backtracking's (rings slowed, widening tries). ``boundary``: the
     face lattice of :func:`element_quality` (0: Gauss points only); ``sj_now`` (E,): ``current``'s
-    :func:`element_quality` (needed with ``boundary``; ``sj_start`` must be measured alike)."""
+    :func:`element_quality` (needed with ``boundary``; ``sj_start`` must be measured alike). With
+    ``boundary`` the local rule lets an element that is under its floor now stay where it is."""
     N = current.n_nodes
     local_rings, local_widen = rings
     trial = replace(current, nodes=current.nodes + delta)
@@ -108,6 +109,11 @@ def take_step(
 
     if backtrack == "local":
         allowed = element_floors(sj_start, np.asarray(sj_now), min_scaled_jacobian, backtrack, keep_floor)
+        if boundary:
+            # an element folded now on a face (the four-chamber layout start folds one at -0.11)
+            # could only pass by unfolding in this one update, so the fit would stop at once:
+            # it may instead fold no further (the constraint's rows still ask it to unfold)
+            allowed = np.where(sj_now < allowed, np.minimum(allowed, sj_now), allowed)
         scale = np.ones(N)
         ok = False
         for attempt in range(LOCAL_HALVINGS + local_widen + 1):

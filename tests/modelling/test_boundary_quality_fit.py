@@ -67,6 +67,12 @@ def _after_two() -> FitResult:
     return fit_to_surfaces(_coarse_lv(), list(_targets()), iterations=2, **KW)
 
 
+@cache
+def _gauss_only() -> FitResult:
+    """4 updates under the backtracking, Gauss points only (folds elements 4 and 7)."""
+    return fit_to_surfaces(_coarse_lv(), list(_targets()), iterations=4, **KW)
+
+
 def _boundary_min(r: FitResult, n: int) -> np.ndarray:
     return boundary_scaled_jacobians(r.mesh.element_values(), n)
 
@@ -92,7 +98,7 @@ def test_the_backtracking_keeps_a_face_fold_out_that_the_gauss_points_let_in():
     -0.059 on the report's 9 x 9, measured). With boundary_quality the 5 x 5 lattice keeps the floor
     (0.163, and 0.163 on 9 x 9: the fold was not between the lattice points) for 0.323 mm RMS
     against 0.292. The bounds are far from the measured values either side of 0."""
-    off = fit_to_surfaces(_coarse_lv(), list(_targets()), iterations=4, **KW)
+    off = _gauss_only()
     on = fit_to_surfaces(_coarse_lv(), list(_targets()), iterations=4, boundary_quality=True, **KW)
     assert float(np.min(off.quality.min_scaled_jacobian)) >= FLOOR
     b = _boundary_min(off, 5)
@@ -167,3 +173,18 @@ def test_quality_gradient_at_the_boundary_points_matches_central_differences():
         err = float(np.abs(predicted - central).max())
         assert err < 1e-4 * scale, (e, err / scale)
         assert float(np.abs(predicted[64:] - central[64:]).max()) < 1e-4 * scale  # the new rows
+
+
+def test_an_element_folded_at_the_start_may_fold_no_further():
+    """From the Gauss-only fit above (elements 4 and 7 folded on their faces, -0.046) the
+    backtracking with boundary_quality accepts an update that leaves them no worse, instead of
+    stopping at the start (before this rule the fit returned after 0 updates, measured: they could
+    only pass by unfolding in one update); the constraint asks them to unfold and does (0.049 after
+    2 updates, measured). On this 9-element mesh every node is within the 2 slowed rings, so the
+    backtracking's update is zero there."""
+    off = _gauss_only()
+    start = _boundary_min(off, 5)
+    assert start[[4, 7]].max() < -0.02
+    r = fit_to_surfaces(off.control, list(_targets()), iterations=1, boundary_quality=True, **KW)
+    assert len(r.rms) >= 2, r.rms  # an update was taken
+    assert np.all(_boundary_min(r, 5) >= np.minimum(start, FLOOR) - 1e-12)
