@@ -10,6 +10,7 @@ import pytest
 from shared.documents.errors import DocumentError
 from shared.modelling.quality_constraint import (
     QualityConstraint,
+    constrained_update,
     element_reach,
     nonnegative_qp,
     point_scaled_jacobians,
@@ -161,3 +162,31 @@ def test_the_constraint_leaves_an_update_that_keeps_the_floor_as_it_is():
     with pytest.raises(DocumentError) as e:
         fit_to_surfaces(c, [("endocardium", V, T)], quality_constraint="yes")
     assert e.value.path == "quality_constraint"
+
+
+def test_the_constrained_update_keeps_its_rows_a_margin_above_the_floor():
+    """The rows the update keeps are ``sj + g·delta >= floor + margin``, not the floor itself: the
+    margin is what absorbs the derivation's curvature. One node of the coarse LV moved 90 % of the
+    way to element 4's centroid drops elements 0, 3, 4 and 7 to 0.42, 0.49, 0.35 and 0.59; with
+    the floor at 0.6 and one pass, the linear prediction (the same gradient the rows are built from,
+    recomputed here) over those elements' points is at least floor + margin, and it is active
+    there (equal to round-off of the QP's solve): a wrong-signed margin leaves it at 0.59."""
+    c = _coarse_lv()
+    _, q = derive(c)
+    hexes = np.asarray(c.hexes)
+    node = int(hexes[4][0])
+    delta = np.zeros_like(c.nodes)
+    delta[node] = 0.9 * (c.nodes[hexes[4]].mean(axis=0) - c.nodes[node])
+    n3 = 3 * c.n_nodes
+    opt = QualityConstraint(passes=1)
+    floors = np.full(len(hexes), 0.6)
+    free = np.ones((c.n_nodes, 3), dtype=bool)
+    out = constrained_update(
+        c, delta, lambda: (np.eye(n3), delta.ravel(), np.arange(n3)), q, floors, free, opt
+    )
+    assert not np.array_equal(out, delta)
+    low = np.array([0, 3, 4, 7])
+    sj0, grad, reach = quality_gradient(c, low, free, opt.rings, influence=opt.influence)
+    pred = [sj0[i] + np.einsum("qrk,rk->q", grad[i, :, : r.size], out[r]) for i, r in enumerate(reach)]
+    lowest = min(float(p.min()) for p in pred)
+    assert lowest == pytest.approx(0.6 + opt.margin, abs=1e-8)

@@ -150,3 +150,42 @@ def test_the_residual_element_is_the_one_whose_dofs_carry_the_residual():
     total = np.linalg.norm(evaluate(pr, x, 0.0, with_tangent=False).residual[pr.dofmap.free])
     assert element == 2 and total > 0
     assert norm == pytest.approx(total, rel=1e-12)
+
+
+def test_the_residual_element_counts_a_repeated_dof_once():
+    # the collapsed apex of the LV template: its four elements reach the apex node's dofs through
+    # several triplets each (312 triplets, 120 distinct dofs), so a norm over triplets would count
+    # them several times (2.67 against 1.74 here). At rest but for the apex's x, the reference is
+    # a direct per-element norm over each element's distinct free dofs; both are the same sum of
+    # the same residual entries, so they agree to round-off
+    from shared.documents.simulation_request import SimulationRequest
+    from shared.templates import lv_ellipsoid
+    from solver_service.mechanics.problem import evaluate
+    from solver_service.simulate import build
+
+    mesh = lv_ellipsoid(circumferential=4, longitudinal=2)
+    req = SimulationRequest.from_dict(
+        {
+            "format": "hermite-heart-simulation-request",
+            "version": 1,
+            "mesh": mesh.to_dict(),
+            "materials": [{"model": "neo_hookean", "parameters": {"mu": 10.0}}],
+            "incompressibility": {"method": "penalty", "bulk_modulus": 100.0},
+            "constraints": [{"face_set": "base", "components": [2], "labels": "face"}],
+            "load_steps": {"count": 1, "max_cuts": 0},
+            "quadrature": {"order": 3},
+        }
+    )
+    pr = build(req).problem
+    dm = pr.dofmap
+    assert any(np.unique(g[g >= 0]).size < (g >= 0).sum() for g in dm.glob)  # repeats exist
+    apex = int(np.argmin(mesh.node_positions[:, 2]))
+    d = 3 * int(np.flatnonzero((mesh.parameter_node == apex) & (mesh.parameter_label == 0))[0])
+    x = np.zeros(pr.n_dofs)
+    x[d] = 1e-3  # 1 um along x at the apex
+    element, norm = load_stepping.residual_element(pr, x, 0.0)
+    R = np.zeros(dm.n_dofs)
+    R[dm.free] = evaluate(pr, x, 0.0, with_tangent=False).residual[dm.free]
+    direct = np.array([np.linalg.norm(R[np.unique(g[g >= 0])]) for g in dm.glob])
+    assert norm == pytest.approx(direct[element], rel=1e-12)
+    assert norm == pytest.approx(direct.max(), rel=1e-12)
