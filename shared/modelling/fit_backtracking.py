@@ -38,15 +38,25 @@ BOUNDARY_LATTICE = 5
 
 
 def element_quality(mesh, quality: QualityReport, boundary: int = 0) -> FloatArray:
-    """Each element's quality (E,): the minimum scaled Jacobian at the quality report's 4 x 4 x 4
-    Gauss points (``quality``'s, as is, when ``boundary`` is 0) or, with ``boundary`` n > 0, the
-    lesser of that and the minimum over the n x n face lattice
+    """Each element's quality: the minimum scaled Jacobian at the quality report's 4 x 4 x 4
+    Gauss points (E,) (``quality``'s, as is, when ``boundary`` is 0) or, with ``boundary`` n > 0,
+    that and the minimum over the n x n face lattice side by side (E, 2)
     (:func:`~shared.subdivision.quality.boundary_scaled_jacobians` of ``mesh``'s element values):
-    an element folded on a face or an edge only passes the Gauss points."""
+    an element folded on a face or an edge only passes the Gauss points. The two kinds keep
+    their own floors (:func:`element_floors` works entrywise): an element that starts folded on a
+    face must not let its Gauss points down to that fold (one of the human four-chamber start's
+    did, to 0.025 under a floor of 0.2, while a face sat at -0.05)."""
     sj = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
     if int(boundary) <= 0:
         return sj
-    return np.minimum(sj, boundary_scaled_jacobians(mesh.element_values(), int(boundary)))
+    return np.stack([sj, boundary_scaled_jacobians(mesh.element_values(), int(boundary))], axis=1)
+
+
+def below(sj: FloatArray, floors: FloatArray) -> NDArray[np.bool_]:
+    """Elements (E,) whose quality ``sj`` ((E,) or (E, 2), :func:`element_quality`) is under
+    ``floors`` (of the same shape) in any of its kinds."""
+    low = np.asarray(sj) < np.asarray(floors)
+    return low if low.ndim == 1 else low.any(axis=1)
 
 
 def element_floors(
@@ -56,7 +66,9 @@ def element_floors(
     backtrack: str,
     keep_floor: bool,
 ) -> FloatArray:
-    """The scaled Jacobian (E,) that each element must keep after an update.
+    """The scaled Jacobian that each element must keep after an update, of the shape of
+    ``sj_start`` and ``sj_now``: (E,), or (E, 2) for the Gauss and boundary kinds of
+    :func:`element_quality` (every rule below applies to each kind alone).
 
     ``"local"``: the floor, or, for an element that started the fit below it (or less than
     :data:`LOCAL_SLACK` above), :data:`LOCAL_SLACK` under its start (``sj_start`` (E,)); with
@@ -65,7 +77,8 @@ def element_floors(
     ``sj_now`` (E,)), whichever is less.
     """
     if backtrack != "local":
-        return np.full(sj_now.shape, min(float(min_scaled_jacobian), float(np.min(sj_now))))
+        now = np.asarray(sj_now).min(axis=0)  # per kind
+        return np.broadcast_to(np.minimum(float(min_scaled_jacobian), now), np.shape(sj_now)).copy()
     # the subdivision stencil reaches two rings, so a still node's element still changes a little
     allowed = np.minimum(float(min_scaled_jacobian), sj_start - LOCAL_SLACK)
     if keep_floor:
@@ -99,16 +112,17 @@ def take_step(
         if boundary:
             raise ValueError("take_step: boundary quality needs the current mesh's sj_now")
         sj_now = np.asarray(quality.min_scaled_jacobian)
-    floor = min(float(min_scaled_jacobian), float(np.min(sj_now)))
+    sj_now = np.asarray(sj_now)
+    floor = element_floors(sj_start, sj_now, min_scaled_jacobian, "global", keep_floor)
 
     def measure(m, q: QualityReport) -> FloatArray:
         return element_quality(m, q, boundary)
 
-    def bad(m, q: QualityReport, floor: float = floor) -> bool:
-        return bool(q.inverted) or float(np.min(measure(m, q))) < floor
+    def bad(m, q: QualityReport, floor: FloatArray = floor) -> bool:
+        return bool(q.inverted) or bool(below(measure(m, q), floor).any())
 
     if backtrack == "local":
-        allowed = element_floors(sj_start, np.asarray(sj_now), min_scaled_jacobian, backtrack, keep_floor)
+        allowed = element_floors(sj_start, sj_now, min_scaled_jacobian, backtrack, keep_floor)
         if boundary:
             # an element folded now on a face (the four-chamber layout start folds one at -0.11)
             # could only pass by unfolding in this one update, so the fit would stop at once:
@@ -118,7 +132,7 @@ def take_step(
         ok = False
         for attempt in range(LOCAL_HALVINGS + local_widen + 1):
             sj = measure(t_mesh, t_quality)
-            low = np.flatnonzero(sj < allowed)
+            low = np.flatnonzero(below(sj, allowed))
             if low.size == 0 and not t_quality.inverted:
                 ok = True
                 break

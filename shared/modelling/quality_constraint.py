@@ -241,6 +241,18 @@ def nonnegative_qp(Q: FloatArray, c: FloatArray, tol: float = 1e-12) -> FloatArr
     return lam
 
 
+def _point_floors(floors: FloatArray, n_points: int) -> FloatArray:
+    """Per-point floors (E, Q) from per-element ones: (E,) for every point, or (E, 2) for the 64
+    Gauss points and the boundary lattice after them (:func:`point_scaled_jacobians`)."""
+    if floors.ndim == 1:
+        return np.repeat(floors[:, None], n_points, axis=1)
+    n_gauss = gauss_tensor(4).points.shape[0]
+    return np.concatenate(
+        [np.repeat(floors[:, :1], n_gauss, axis=1), np.repeat(floors[:, 1:], n_points - n_gauss, axis=1)],
+        axis=1,
+    )
+
+
 def _element_mins(control: ControlMesh, boundary: int = 0) -> tuple[FloatArray, FloatArray]:
     """Per-point (E, Q) and per-element minimum (E,) scaled Jacobians of ``control``'s derivation."""
     sj = point_scaled_jacobians(derive_hermite(control).element_values(), boundary)
@@ -271,8 +283,9 @@ def constrained_update(
         :func:`~.fit_jacobian.solve_system`); called only when a row is needed.
     quality : QualityReport
         ``current``'s derivation's report.
-    floors : (E,) float
-        The scaled Jacobian each element must keep (:func:`~.fit_backtracking.element_floors`).
+    floors : (E,) or (E, 2) float
+        The scaled Jacobian each element must keep (:func:`~.fit_backtracking.element_floors`);
+        with ``boundary``, its Gauss points' and its boundary lattice's, side by side.
     free : (N, 3) bool
         The free dofs.
     options : QualityConstraint
@@ -287,15 +300,16 @@ def constrained_update(
         constrained update (its backtracking is the caller's, as for any update).
     """
     N = current.n_nodes
-    sj_trial, low_trial = _element_mins(replace(current, nodes=current.nodes + delta), boundary)
-    low = np.flatnonzero(low_trial < floors)
+    sj_trial, _ = _element_mins(replace(current, nodes=current.nodes + delta), boundary)
+    floors = _point_floors(np.asarray(floors, dtype=np.float64), sj_trial.shape[1])  # (E, Q)
+    low = np.flatnonzero((sj_trial < floors).any(axis=1))
     if low.size == 0:
         return delta
     if boundary:
-        sj_now = _element_mins(current, boundary)[1]
+        near = (_element_mins(current, boundary)[0] < floors + options.band).any(axis=1)
     else:
-        sj_now = np.asarray(quality.min_scaled_jacobian, dtype=np.float64)
-    cand = set(np.flatnonzero(sj_now < floors + options.band).tolist()) | set(low.tolist())
+        near = np.asarray(quality.min_scaled_jacobian, dtype=np.float64) < floors[:, 0] + options.band
+    cand = set(np.flatnonzero(near).tolist()) | set(low.tolist())
     M, _, dofs = system()
     Minv = np.linalg.inv(M)
     where = np.full(3 * N, -1, dtype=np.int64)
@@ -318,7 +332,8 @@ def constrained_update(
             pts = np.flatnonzero(
                 (sj_e < floors[e] + options.band) | (sj_trial[e] < floors[e] + options.margin)
             )
-            pts = np.union1d(pts, [int(np.argmin(sj_e)), int(np.argmin(sj_trial[e]))])
+            worst = [int(np.argmin(sj_e - floors[e])), int(np.argmin(sj_trial[e] - floors[e]))]
+            pts = np.union1d(pts, worst)
             cols = where[3 * nodes_e[:, None] + np.arange(3)[None, :]]  # (R, 3)
             for p in pts.tolist():
                 row = np.zeros(dofs.size)
@@ -326,7 +341,7 @@ def constrained_update(
                 row[cols[ok]] = grad_e[p][ok]
                 keys.append((e, p))
                 G_rows.append(row)
-                h.append(floors[e] + options.margin - sj_e[p] + extra.get((e, p), 0.0))
+                h.append(floors[e, p] + options.margin - sj_e[p] + extra.get((e, p), 0.0))
         G = np.array(G_rows)
         AG = Minv @ G.T
         lam = nonnegative_qp(G @ AG, np.array(h) - G @ x0)
@@ -335,12 +350,12 @@ def constrained_update(
         flat[dofs] = x
         out = flat.reshape(N, 3)
         predicted = G @ x
-        sj_trial, low_trial = _element_mins(replace(current, nodes=current.nodes + out), boundary)
+        sj_trial, _ = _element_mins(replace(current, nodes=current.nodes + out), boundary)
         for k, (e, p) in enumerate(keys):  # second-order correction: demand more where it fell short
             short = cache[e][0][p] + predicted[k] - sj_trial[e, p]
-            if sj_trial[e, p] < floors[e] + 0.5 * options.margin and short > 0:
+            if sj_trial[e, p] < floors[e, p] + 0.5 * options.margin and short > 0:
                 extra[(e, p)] = extra.get((e, p), 0.0) + short
-        low = np.flatnonzero(low_trial < floors)
+        low = np.flatnonzero((sj_trial < floors).any(axis=1))
         if low.size == 0:
             break
         cand |= set(low.tolist())

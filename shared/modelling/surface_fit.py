@@ -273,10 +273,11 @@ def fit_to_surfaces(
     defaults): an update that would put an element under its floor is solved again with the
     linearised scaled Jacobians of the points near the floor as constraints
     (:func:`~.quality_constraint.constrained_update`); the backtracking then acts as before.
-    ``boundary_quality`` (True, or the lattice n >= 2): an element's quality is the minimum over
-    its Gauss points and an n x n lattice on each face (:data:`BOUNDARY_LATTICE` for True;
-    :func:`.fit_backtracking.element_quality`), in the backtracking's floors and the constraint's
-    rows alike, so a fold on a face or an edge is refused too; False (default): Gauss points only.
+    ``boundary_quality`` (True, or the lattice n >= 2): an element's quality is its minimum over
+    its Gauss points and, beside it with a floor of its own, over an n x n lattice on each face
+    (:data:`BOUNDARY_LATTICE` for True; :func:`.fit_backtracking.element_quality`), in the
+    backtracking's floors and the constraint's rows alike, so a fold on a face or an edge is
+    refused too; False (default): Gauss points only.
     """
     if control.dim != 3:
         raise DocumentError("hexes", "fitting needs a hexahedral control mesh")

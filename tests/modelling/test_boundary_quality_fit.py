@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from shared.documents.errors import DocumentError
-from shared.modelling.fit_backtracking import BOUNDARY_LATTICE, element_quality
+from shared.modelling.fit_backtracking import BOUNDARY_LATTICE, element_quality, take_step
 from shared.modelling.quality_constraint import QualityConstraint, point_scaled_jacobians, quality_gradient
 from shared.modelling.surface_fit import FitResult, fit_to_surfaces
 from shared.subdivision.derive import derive, derive_hermite
@@ -77,18 +77,23 @@ def _boundary_min(r: FitResult, n: int) -> np.ndarray:
     return boundary_scaled_jacobians(r.mesh.element_values(), n)
 
 
+def _bmin(mesh) -> np.ndarray:
+    return boundary_scaled_jacobians(mesh.element_values(), BOUNDARY_LATTICE)
+
+
 def test_points_are_the_gauss_points_then_the_boundary_lattice():
     """With ``boundary`` the constraint's points are the report's 64 Gauss points (the same values
     to the bit) followed by the 90 of boundary_points(5), whose minimum is the lead's
     boundary_scaled_jacobians (same points, same formula: to round-off); element_quality is the
-    lesser of the two minima, and with 0 the report's own array."""
+    two minima side by side (each kind keeps its own floor), and with 0 the report's own array."""
     mesh, q = derive(_coarse_lv())
     X = mesh.element_values()
     sj = point_scaled_jacobians(X, BOUNDARY_LATTICE)
     assert sj.shape == (9, 64 + 90)
     np.testing.assert_array_equal(sj[:, :64], point_scaled_jacobians(X))
     np.testing.assert_allclose(sj[:, 64:].min(axis=1), boundary_scaled_jacobians(X, 5), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(element_quality(mesh, q, 5), sj.min(axis=1), rtol=0, atol=1e-14)
+    kinds = np.stack([sj[:, :64].min(axis=1), sj[:, 64:].min(axis=1)], axis=1)
+    np.testing.assert_allclose(element_quality(mesh, q, 5), kinds, rtol=0, atol=1e-14)
     np.testing.assert_array_equal(element_quality(mesh, q, 0), q.min_scaled_jacobian)
 
 
@@ -188,3 +193,31 @@ def test_an_element_folded_at_the_start_may_fold_no_further():
     r = fit_to_surfaces(off.control, list(_targets()), iterations=1, boundary_quality=True, **KW)
     assert len(r.rms) >= 2, r.rms  # an update was taken
     assert np.all(_boundary_min(r, 5) >= np.minimum(start, FLOOR) - 1e-12)
+
+
+def test_each_kind_keeps_its_own_floor():
+    """An element folded on a face at the start must not let its Gauss points down to the fold.
+    The coarse LV with node 10 moved 3 mm along -x folds elements 5 and 6 on a face (-1.0 on the
+    5 x 5 lattice: the whole edge turned over) with their Gauss points at 0.76 (measured). The
+    apex node 22 moved 0.25 mm along x leaves the fold as it is and drops those Gauss points to
+    0.37 (measured); under a floor of 0.5 the backtracking halves it (0.125 mm: 0.656). With one
+    quality per element, the lesser of the two kinds, the fold's -1.0 was the element's floor and
+    the whole update passed (0.37: the human four-chamber fit let one element's Gauss points down
+    to 0.025 that way)."""
+    c = _coarse_lv()
+    X = c.nodes.copy()
+    X[10, 0] -= 3.0
+    cur = replace(c, nodes=X)
+    mesh, q = derive(cur)
+    sj = element_quality(mesh, q, BOUNDARY_LATTICE)
+    assert sj.shape == (9, 2) and sj[[5, 6], 1].max() < -0.9 and sj[[5, 6], 0].min() > 0.7
+    delta = np.zeros_like(X)
+    delta[22, 0] = 0.25
+    _, qt = derive(replace(cur, nodes=X + delta))
+    assert float(np.min(qt.min_scaled_jacobian)) < 0.4  # the whole update would pass under 0.5
+    out = take_step(cur, delta, q, sj, 0.5, "local", True, boundary=BOUNDARY_LATTICE, sj_now=sj)
+    assert out is not None
+    trial, t_mesh, t_quality = out
+    assert float(np.min(t_quality.min_scaled_jacobian)) >= 0.5
+    assert _bmin(t_mesh).min() >= sj[:, 1].min() - 1e-12  # and the fold goes no further
+    assert 0 < float(np.abs(trial.nodes - X).max()) < 0.25  # shortened, not dropped
