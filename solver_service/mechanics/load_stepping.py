@@ -13,6 +13,14 @@ cuts or without, is unchanged. More cuts cannot stand in for that: on the k 5 do
 human four-chamber heart the loose secant stalled at 1.4 times its target even at load fraction
 1/256, where the full options converge in 5 iterations (docs/anatomy.md, "The dome at k 5").
 
+A converged step resets the cuts only if its increment is at least the smallest that the cuts
+alone reach (``1 / count / 2**max_cuts``); only the full options' cuts after a loose path's
+fallback go under it. On the human four-chamber fit with the boundary-quality constraint the
+preload inflation stalled at load fraction 0.096 with its residual pinned at the tolerance:
+after the fallback a tiny increment met the tolerance at its predictor (0 iterations), the next
+failed in one (no decrease), and since every such "success" reset the cuts, the run crawled on
+by such increments (25 CPU-minutes, not ended) instead of failing.
+
 A failure names, besides the element of the smallest det F (``worst_element``), the element
 whose dofs carry the largest residual (``residual_element``, :func:`residual_element`): where
 a stalled solve is stuck, which the smallest det F need not be.
@@ -69,6 +77,7 @@ def run(
     lam = lam0
     base = 1.0 / count
     incr = base
+    smallest = base / 2.0**max_cuts * (1.0 - 1e-9)  # the cuts alone go no lower
     cuts = 0
     step = 0
     fixed = ~problem.dofmap.free
@@ -131,10 +140,14 @@ def run(
             result = solve(problem, trial, lam_try, solver, opts, report, scale)
         if result.converged:
             history = [(lam, x)]
+            if lam_try - lam >= smallest:
+                # a step under the cuts' smallest increment (the full options' after a loose
+                # path's fallback) says little of the next: were it to reset the cuts, a state
+                # stuck at the tolerance would crawl on by such steps for hours (docstring)
+                cuts = 0
             x, lam = result.x, lam_try
             on_step(lam, result)
             report(result.iterations, result.residuals[-1])
-            cuts = 0
             incr = min(base, 2.0 * incr)
             continue
         cuts += 1

@@ -189,3 +189,37 @@ def test_the_residual_element_counts_a_repeated_dof_once():
     direct = np.array([np.linalg.norm(R[np.unique(g[g >= 0])]) for g in dm.glob])
     assert norm == pytest.approx(direct[element], rel=1e-12)
     assert norm == pytest.approx(direct.max(), rel=1e-12)
+
+
+def test_a_state_stuck_at_the_tolerance_fails_instead_of_crawling(monkeypatch):
+    # above load fraction 0.3 the planted solve meets the tolerance at its predictor when the
+    # increment is under 0.004 (0 iterations) and fails in one iteration otherwise, as the human
+    # four-chamber fit's preload inflation did at 0.096 (its residual pinned at the tolerance).
+    # The loose path's 3 cuts (0.2 .. 0.025) and then the full options' (0.025 .. 0.003125)
+    # reach such an increment, under the smallest the cuts alone reach (0.2 / 2**3). Were such a
+    # "success" to reset the cuts, the run would crawl on by 0.003125 a step (456 solves here,
+    # measured; for hours there); it must end failed where it stuck, after its cuts
+    pr, _ = _patch_problem()
+    real = load_stepping.solve
+    loose = NewtonOptions(rtol=1e-3, strategy="secant")
+    state = {"lam": 0.0, "calls": 0}
+
+    def solve(problem, x0, lam, solver, options, *args):
+        state["calls"] += 1
+        if lam <= 0.3 + 1e-12:
+            out = real(problem, x0, lam, solver, options, *args)
+        elif lam - state["lam"] < 0.004:
+            out = NewtonResult(True, x0, 0, [1.0])
+        else:
+            return NewtonResult(False, x0, 1, [1.0, 1.0], "line search failed (planted)")
+        state["lam"] = lam
+        return out
+
+    monkeypatch.setattr(load_stepping, "solve", solve)
+    full = NewtonOptions(rtol=1e-12, strategy="secant")
+    out = load_stepping.run(
+        pr, np.zeros(pr.n_dofs), 0.0, 5, 3, LinearSolver(), full, lambda lam, res: None, path_options=loose
+    )
+    assert out.outcome == "failed" and state["calls"] < 30, (out.outcome, state)
+    assert out.failure["last_converged_load_fraction"] == pytest.approx(0.303125)
+    assert out.failure["reason"] == "line search failed (planted)" and out.failure["cuts"] == 3
