@@ -13,6 +13,12 @@ cuts or without, is unchanged. More cuts cannot stand in for that: on the k 5 do
 human four-chamber heart the loose secant stalled at 1.4 times its target even at load fraction
 1/256, where the full options converge in 5 iterations (docs/anatomy.md, "The dome at k 5").
 
+Nor may an accelerated correction (the secant, modified Newton: they save factorisations) fail
+a run: where the full options' cuts are spent too, the run goes on from the last converged
+state with full Newton, the increment and the cuts afresh. On that fit's preload the secant
+stalled at load fraction 0.096 (its fresh-factor retry found no decrease either) where full
+Newton, from the start, converges in 108 s.
+
 A converged step resets the cuts only if its increment is at least the smallest that the cuts
 alone reach (``1 / count / 2**max_cuts``); only the full options' cuts after a loose path's
 fallback go under it. On the human four-chamber fit with the boundary-quality constraint the
@@ -30,7 +36,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +46,8 @@ from .newton import NewtonOptions, NewtonResult, solve
 from .problem import Problem, evaluate
 
 PREDICTORS = ("secant", "best")
+# corrections that save factorisations but may stall where full Newton converges
+ACCELERATED = ("secant", "modified-newton")
 
 
 @dataclass
@@ -156,6 +164,14 @@ def run(
             # cuts afresh, and no loose path after (module docstring)
             path_options = None
             cuts = 0
+            continue
+        if cuts > max_cuts and options.strategy in ACCELERATED:
+            # nor may an accelerated correction: full Newton from the last converged state,
+            # the increment and the cuts afresh, for the rest of the run (module docstring)
+            options = replace(options, strategy="newton")
+            path_options = None
+            cuts = 0
+            incr = base
             continue
         if cuts > max_cuts:
             where = residual_element(problem, result.x, lam_try)

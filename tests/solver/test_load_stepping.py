@@ -223,3 +223,28 @@ def test_a_state_stuck_at_the_tolerance_fails_instead_of_crawling(monkeypatch):
     assert out.outcome == "failed" and state["calls"] < 30, (out.outcome, state)
     assert out.failure["last_converged_load_fraction"] == pytest.approx(0.303125)
     assert out.failure["reason"] == "line search failed (planted)" and out.failure["cuts"] == 3
+
+
+def test_a_secant_that_would_fail_the_run_gives_way_to_full_newton(monkeypatch):
+    # the secant's solve is made to fail above load fraction 0.21, with or without the loose
+    # path (as the human four-chamber fit's preload secant stalled at 0.096 where full Newton
+    # converges): once both have spent their cuts the run must go on with full Newton from the
+    # last converged state (0.2), the increment afresh, and end at the exact affine solution
+    pr, exact = _patch_problem()
+    free = pr.dofmap.free[: pr.dofmap.n_u]
+    real = load_stepping.solve
+    calls: list[tuple[float, str]] = []
+
+    def solve(problem, x0, lam, solver, options, *args):
+        calls.append((round(lam, 9), options.strategy))
+        if options.strategy == "secant" and lam > 0.21:
+            return NewtonResult(False, x0, 1, [1.0, 1.0], "line search failed (planted)")
+        return real(problem, x0, lam, solver, options, *args)
+
+    monkeypatch.setattr(load_stepping, "solve", solve)
+    out, steps = _run(pr, "best", NewtonOptions(rtol=1e-3, strategy="secant"))
+    first = [s for _, s in calls].index("newton")
+    assert all(s == "secant" for _, s in calls[:first]) and all(s == "newton" for _, s in calls[first:])
+    assert calls[first][0] == pytest.approx(0.4)  # from 0.2 with the whole increment again
+    assert steps[0][0] == pytest.approx(0.2) and steps[-1][0] == pytest.approx(1.0)
+    assert np.abs(out.x[: pr.dofmap.n_u] - exact)[free].max() <= 1e-9 * np.abs(exact).max()
