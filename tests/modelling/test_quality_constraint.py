@@ -137,11 +137,14 @@ def test_the_constraint_fits_closer_than_the_ring_backtracking_above_the_floor()
     inside = fit_to_surfaces(
         c, [("endocardium", V, T)], quality_constraint=QualityConstraint(influence=0), **kw
     )
-    # the backtracking's result, pinned to the code before the constraint (c6047f7)
+    # the backtracking's result, pinned to the code before the constraint (c6047f7), to 1e-4:
+    # numpy 2.4 gives 1.6e-5 less than 1.26 from the second update on (its round-off moves the
+    # halvings' floor tests; measured in CI's numpy-2 stage), far below what the test tells
+    # apart (0.929 against 0.671 mm)
     np.testing.assert_allclose(
         rings.rms,
         [1.2509847818970936, 0.9839875303466215, 0.9457213312300627, 0.9287031476950527],
-        rtol=1e-12,
+        rtol=1e-4,
     )
     for r in (rings, inside):
         assert float(np.min(r.quality.min_scaled_jacobian)) >= 0.8, r.summary()
