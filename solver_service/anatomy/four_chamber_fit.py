@@ -309,7 +309,21 @@ STORED_SMOOTHING = 0.2
 # halve the update on 1 ring round an element at the quality floor (not 2), then zero it on 2..7
 # rings (not 3..5). Fewer nodes are frozen, so the fit goes on: 1.51 mm RMS over all samples
 # against 1.62 with 2 and 3, the RV's target -> surface 2.48 against 4.27 mm (docs/anatomy.md)
-STORED_FIT_OPTIONS: dict[str, Any] = {"local_rings": 1, "local_widen": 6}
+# Since session 12 also the quality floor as a constraint inside the update, on the Gauss points
+# and, with floors of their own, on every face's 5 x 5 lattice (``quality_constraint``,
+# ``boundary_quality``): 0.84 mm RMS over all samples against 1.52, every Gauss point >= 0.201
+# and no fold on a face or an edge but the insertion-line ends' (-0.004), where the constraint
+# on the Gauss points alone folded faces to -0.32 and its inflation with valve planes failed
+# (docs/anatomy.md, "The quality floor as a constraint")
+STORED_FIT_OPTIONS: dict[str, Any] = {
+    "local_rings": 1,
+    "local_widen": 6,
+    "quality_constraint": True,
+    "boundary_quality": True,
+}
+# updates per stage: the constrained updates cost 15-25 s each (their gradients), and the second
+# stage gains 0.0003 mm an update after its fifth (0.8260 -> 0.8243 mm on the fitter's samples)
+STORED_ITERATIONS = 10
 # rings whose control nodes the layout's start warp puts on the target's (centre and mean radius)
 LAYOUT_RINGS = {"mitral": "mitral_annulus", "aortic": "aortic_orifice", "pulmonary": "pulmonary_orifice"}
 
@@ -433,7 +447,7 @@ def fit_layout(
 
 def fit_four_chamber(
     target: SurfaceTarget,
-    iterations: int = 40,
+    iterations: int | None = None,
     smoothing: float | None = None,
     two_way: float = 0.0,
     progress=None,
@@ -444,7 +458,8 @@ def fit_four_chamber(
     """The human four-chamber fit: :func:`layout_start` (the valve-ring layout, by default
     :data:`STORED_LAYOUT` turned by :data:`STORED_TWIST`) fitted by :func:`fit_layout` with
     ``smoothing`` (default :data:`STORED_SMOOTHING`), then again from
-    there with :data:`FINE_SMOOTHING` (at most ``iterations`` updates each, both with
+    there with :data:`FINE_SMOOTHING` (at most ``iterations`` updates each, by default
+    :data:`STORED_ITERATIONS`, both with
     :data:`SLIDING`); the result's nodes rounded to 0.1 µm and
     its metadata carrying the target's provenance and the distances (``metadata.anatomy``), as
     the biventricular fit's. ``layout``: options of the layout
@@ -456,6 +471,7 @@ def fit_four_chamber(
     layout = STORED_LAYOUT if layout is None else layout
     twist = STORED_TWIST if twist is None else twist
     smoothing = STORED_SMOOTHING if smoothing is None else smoothing
+    iterations = STORED_ITERATIONS if iterations is None else iterations
     fit_options = {**STORED_FIT_OPTIONS, **fit_options}
     start = layout_start(target, twist=twist[0], twist_height=twist[1], **layout)
     first = fit_layout(

@@ -94,7 +94,7 @@ def run_fit(args: argparse.Namespace) -> int:
     from ..anatomy.biventricular_fit import fit_biventricular
     from ..anatomy.four_chamber_fit import fit_four_chamber
 
-    if not 1 <= args.iterations <= 100:
+    if args.iterations is not None and not 1 <= args.iterations <= 100:
         raise UserError(f"--iterations: must be in 1..100, got {args.iterations}")
     target = _target(args.target, heart=args.heart)
     needed = {"four-chamber": ("la_endocardium", "ra_endocardium")}.get(args.heart, ())
@@ -116,7 +116,7 @@ def run_fit(args: argparse.Namespace) -> int:
         fit = fit_hubmap_four_chamber  # the mitral ring from the leaflets
     result = fit(
         target,
-        iterations=args.iterations,
+        **({} if args.iterations is None else {"iterations": args.iterations}),  # else the fit's own
         progress=lambda it, rms, mx: print(f"iteration {it}: RMS {rms:.4g} mm, max {mx:.4g} mm", flush=True),
     )
     print(result.summary())
@@ -164,6 +164,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default="biventricular",
         help="which control mesh (and, without --target, which scaffold) to fit",
     )
-    f.add_argument("--iterations", type=int, default=40)
+    f.add_argument(
+        "--iterations",
+        type=int,
+        default=None,
+        help="updates per stage (default: the fit's own, 40 biventricular, 10 four-chamber)",
+    )
     f.add_argument("--out", required=True, help="control-mesh document, .json or .npz")
     f.set_defaults(func=run_fit)

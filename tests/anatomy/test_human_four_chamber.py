@@ -51,12 +51,13 @@ def test_derives_fast_with_valid_hexes_and_the_layout_sets():
 
 
 def test_cavities_are_adult_sized_and_the_aha_sets_are_there():
-    """Cavities near the target's (measured: LV 141.5, RV 119.0, LA 46.0, RA 45.6 mL against
-    146.0, 124.5, 49.7, 54.3): the LV and LA within 10 %, the RV within 15 % (4 % under; 11 %
-    on the dome fit stored before: its outflow side ends at the free pulmonary top) and the RA
-    within 25 % (16 % under: the dome covers the target's RA less far round than the sheet did,
-    target -> surface RMS 4.7 mm; the sheet fit stored before had it within 1 %,
-    docs/anatomy.md); every element in one chamber, the AHA-like LV regions non-empty."""
+    """Cavities near the target's (measured: LV 141.8, RV 125.5, LA 46.8, RA 47.8 mL against
+    146.0, 124.5, 49.7, 54.3): the LV and LA within 10 %, the RV within 15 % (1 % over; 4 % under
+    on the fit stored before, 11 % on the dome fit before it: its outflow side ends at the free
+    pulmonary top) and the RA within 25 % (12 % under, 16 % on the fit before: the dome covers
+    the target's RA less far round than the sheet did, target -> surface RMS 4.8 mm; the sheet
+    fit stored before had it within 1 %, docs/anatomy.md); every element in one chamber, the
+    AHA-like LV regions non-empty."""
     mesh = anatomical("four-chamber", "human")
     s = mesh_summary(mesh)
     v = {c: x / 1e3 for c, x in s["cavities_mm3"].items()}
@@ -74,9 +75,9 @@ def test_cavities_are_adult_sized_and_the_aha_sets_are_there():
 def test_stored_distances_are_reproduced_on_a_regenerated_target(target):
     """The stored ``metadata.anatomy.distances_mm`` are what ``info --against`` measures on the
     target regenerated with scaffoldmaker, to 1e-3 mm (the nodes are stored to 0.1 µm). They do
-    not meet the issue's goal on every surface (RMS <= 1 mm: the LV's 0.69 and the LA's 0.92 do):
-    the bound here is the fit's own result, so that a worse fit fails, with the overall RMS under
-    1.53 mm (the stored fit's 1.524; the dome fit stored before it 1.630, the sheet fit 2.20)."""
+    not meet the issue's goal on every surface (RMS <= 1 mm: all but the RA's 1.125 do): the
+    bound here is the fit's own result, so that a worse fit fails, with the overall RMS under
+    0.85 mm (the stored fit's 0.843; the fits stored before it 1.524, 1.630, the sheet fit 2.20)."""
     mesh = anatomical("four-chamber", "human")
     d = surface_distances(mesh, target, names=list(SURFACES))
     stored = mesh.metadata["anatomy"]["distances_mm"]
@@ -85,7 +86,7 @@ def test_stored_distances_are_reproduced_on_a_regenerated_target(target):
             assert abs(v[key] - stored[name][key]) < 1e-3, (name, key, v[key], stored[name][key])
     n = np.array([d[k]["points"] for k in SURFACES])
     overall = float(np.sqrt(np.sum(n * np.array([d[k]["rms"] ** 2 for k in SURFACES])) / n.sum()))
-    assert overall < 1.53, overall  # 1.524 mm; the fits stored before this one: 1.63, 2.20, 2.48
+    assert overall < 0.85, overall  # 0.843 mm; the fits stored before this one: 1.524, 1.63, 2.20, 2.48
 
 
 def test_cli_template_four_chamber_human(tmp_path):

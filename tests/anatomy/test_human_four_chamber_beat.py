@@ -4,8 +4,12 @@
 reproduction's builder and defaults: 1 beat, R1 circulation, the AV plane held) and ``solve``. The
 stored end-diastolic-sized mesh is the zero-pressure reference, so the heart is dilated (it is
 not unloaded). Measured 587 s wall at load 16-17, 114 s CPU, 213 time steps, 1,192 Newton
-iterations, 824 MB on the sheet fit stored before (docs/anatomy.md); on the fit stored now 81 s
-inside pytest at load 3.5 (the solve 44 s: 214 time steps, 630 Newton iterations).
+iterations, 824 MB on the sheet fit stored before (docs/anatomy.md); 81 s inside pytest at load
+3.5 on the fit stored after it (the solve 44 s: 214 time steps, 630 Newton iterations); on the
+fit stored now (the quality constraint with the face lattice) the solve takes 105 s wall, 95 s
+CPU at load 2-3 (213 time steps, 625 Newton iterations, 691 MB; the beat itself 25 s, the
+rest mostly the preload inflation, where the secant stalls at load 0.096 and full Newton takes
+over: load_stepping).
 
 Checks what must hold for any correct beat, not a paper's numbers: it converges, every
 chamber's loop is counter-clockwise (positive work), each chamber fills (EDV above its zero-pressure
@@ -24,8 +28,8 @@ import pytest
 pytestmark = pytest.mark.benchmark
 
 # zero-pressure cavities of the stored mesh (mL, docs/anatomy.md: `info` of the stored fit; the
-# sheet fit stored before it had 136.7, 100.9, 45.0, 53.9)
-REFERENCE_ML = {"lv": 141.5, "rv": 119.0, "la": 46.0, "ra": 45.6}
+# fits stored before it had 141.5, 119.0, 46.0, 45.6 and, the sheet, 136.7, 100.9, 45.0, 53.9)
+REFERENCE_ML = {"lv": 141.8, "rv": 125.5, "la": 46.8, "ra": 47.8}
 
 
 def check_beat(summary: dict, reference_ml: dict[str, float] | None = None) -> None:
@@ -40,8 +44,8 @@ def check_beat(summary: dict, reference_ml: dict[str, float] | None = None) -> N
         assert c["work_kpa_ml"] > 0, name
         assert c["edv"] > reference_ml[name], name
         assert c["esv"] < c["edv"], name
-    assert 0.25 < ch["lv"]["ef"] < 0.8  # measured 0.349
-    assert ch["lv"]["peak_pressure"] > 2 * ch["rv"]["peak_pressure"]  # measured 212 / 30 mmHg
+    assert 0.25 < ch["lv"]["ef"] < 0.8  # measured 0.347 (0.349 on the fit stored before)
+    assert ch["lv"]["peak_pressure"] > 2 * ch["rv"]["peak_pressure"]  # measured 211 / 30 mmHg
     assert min(ch["lv"]["work_kpa_ml"], ch["rv"]["work_kpa_ml"]) > max(
         ch["la"]["work_kpa_ml"], ch["ra"]["work_kpa_ml"]
     )

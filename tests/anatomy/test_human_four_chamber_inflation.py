@@ -53,7 +53,7 @@ def test_human_four_chamber_inflation_with_valve_planes_converges():
     assert sol.converged
     for cav, v0 in sol.reference_cavity_volumes.items():
         # each cavity fills under its pressure, by less than a factor 2.5 at <= 1 kPa (measured
-        # LV 141.5 -> 218.7, RV 119.0 -> 189.7, LA 46.0 -> 59.7, RA 45.6 -> 57.6 mL)
+        # LV 141.8 -> 218.0, RV 125.5 -> 203.4, LA 46.8 -> 60.8, RA 47.8 -> 59.3 mL)
         assert v0 < sol.cavity_volumes[cav][-1] < 2.5 * v0, cav
     # every ring moves exactly rigidly (in plane for the veins): distances kept to round-off
     # (measured <= 1.4e-14 mm) although the AV rings turn (11-13 degrees on the fit stored before)
@@ -61,4 +61,6 @@ def test_human_four_chamber_inflation_with_valve_planes_converges():
     # Newton ends superlinearly in every step (measured last ratios 3.6e-6 .. 7.3e-5)
     for h in sol.residuals:
         assert h[-1] <= 1e-3 * h[-2], h
-    assert np.ravel(sol.newton_iterations).sum() <= 60  # measured 30 (14 + 8 + 8; 39 before)
+    assert (
+        np.ravel(sol.newton_iterations).sum() <= 60
+    )  # measured 36 (17 + 9 + 10; 30 and 39 on the fits before)
