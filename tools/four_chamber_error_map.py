@@ -45,14 +45,8 @@ from shared.numerics.tessellation import tessellate  # noqa: E402
 from shared.numerics.topology import face_xi  # noqa: E402
 from shared.subdivision.control_mesh import ControlMesh  # noqa: E402
 from shared.subdivision.derive import derive  # noqa: E402
-from solver_service.anatomy.four_chamber_fit import (  # noqa: E402
-    SURFACES,
-    VEINS,
-    Ring,
-    _ring,
-    orifice_rings,
-    rim_loops,
-)
+from solver_service.anatomy.four_chamber_fit import SURFACES  # noqa: E402
+from solver_service.anatomy.orifice_rings import VEINS, Ring, orifice_rings, rim_loops, ring_of  # noqa: E402
 
 FLOOR_SHOWN = 0.21  # elements listed as "at the floor" (the fit's floor is 0.201)
 OFF = 3.0  # mm: the max bound; the share of target vertices beyond it is printed
@@ -165,14 +159,14 @@ def mesh_rings(mesh, n: int = 6) -> dict[str, Ring]:
         shared, floor = _on(top, meets[0]), meets[0]
         if shared.all() or shared.sum() < 3:
             raise ValueError(f"fit {v}: its rim has no {slot} slot beside the {ring} ring")
-        out[ring] = _ring(top[shared])
-        out[slot] = _ring(np.vstack([top[~shared], floor[~_on(floor, top)]]))
+        out[ring] = ring_of(top[shared])
+        out[slot] = ring_of(np.vstack([top[~shared], floor[~_on(floor, top)]]))
         if a == "ra_endocardium":
-            out["svc"], out["ivc"] = (_ring(r) for r in sorted(others, key=lambda r: -r.mean(axis=0)[2]))
+            out["svc"], out["ivc"] = (ring_of(r) for r in sorted(others, key=lambda r: -r.mean(axis=0)[2]))
         else:
             c = surfaces[a][1]
             others.sort(key=lambda r: np.mod(np.arctan2(*(r.mean(axis=0) - c)[[1, 0]]), 2 * np.pi))
-            out.update((name, _ring(r)) for name, r in zip(VEINS, others, strict=True))
+            out.update((name, ring_of(r)) for name, r in zip(VEINS, others, strict=True))
     return out
 
 

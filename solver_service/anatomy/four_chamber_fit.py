@@ -4,8 +4,9 @@ The fit behind ``shared/templates/data/four_chamber_human.json`` (``template fou
 --anatomy human``). It does not reach the issue's distance bounds (docs/anatomy.md, "The
 four-chamber fit"). What is here:
 
-* :func:`orifice_rings`: every open rim of the target's surfaces (scaffoldmaker "3D Heart 1",
-  Human 1, :func:`~solver_service.anatomy.scaffold_target.four_chamber_target`) as a ring,
+* :func:`orifice_rings` (:mod:`.orifice_rings`): every open rim of the target's surfaces
+  (scaffoldmaker "3D Heart 1", Human 1,
+  :func:`~solver_service.anatomy.scaffold_target.four_chamber_target`) as a ring,
   named by the rule in its docstring: the centre, mean radius and plane normal of the mitral,
   aortic, tricuspid and pulmonary rings, the four pulmonary veins and the two venae cavae. These
   are the sizes and places a four-chamber layout's rounded rings must have.
@@ -37,7 +38,7 @@ aortic ring there, but fits worse (docs/anatomy.md, "The aortic slot").
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -49,6 +50,8 @@ from shared.numerics.topology import FACE_LOCAL_NODES
 from shared.subdivision.control_mesh import ControlMesh
 from shared.templates.four_chamber import four_chamber_control
 
+from .orifice_rings import VEINS, Ring, orifice_rings, rim_loops  # noqa: F401  (re-exported)
+
 FloatArray = NDArray[np.float64]
 SURFACES = ("lv_endocardium", "rv_endocardium", "la_endocardium", "ra_endocardium", "epicardium")
 QUALITY_FLOOR = 0.2  # the issue's bar for the derived mesh
@@ -58,98 +61,7 @@ FLOOR_MARGIN = 1e-3
 # the coarse idealised four-chamber resolution; the RV spans about +-45 degrees round the LV axis
 # in the target (tricuspid centre at -39, pulmonary at +60 degrees)
 START: dict[str, Any] = {"k": 4, "rows_v": 5, "rows_a": 4, "rv_half_angle": 45.0, "la_axes": (24.0, 24.0)}
-VEINS = ("pv_1", "pv_2", "pv_3", "pv_4")
 HELD_BELOW = 20.0  # mm below the AV plane: the start's warp leaves these nodes where they are
-
-
-@dataclass(frozen=True)
-class Ring:
-    """An open rim of a target surface, as a ring.
-
-    Attributes
-    ----------
-    centre : (3,) float
-        Mean of the rim's vertices (mm).
-    radius : float
-        Their mean distance from the centre (mm).
-    normal : (3,) float
-        Unit normal of their least-squares plane (sign arbitrary).
-    points : (n, 3) float
-        The rim's vertices (mm).
-    """
-
-    centre: FloatArray
-    radius: float
-    normal: FloatArray
-    points: FloatArray
-
-
-def rim_loops(triangles: NDArray[np.int64]) -> list[NDArray[np.int64]]:
-    """The vertex ids of each open rim of a triangle surface: edges used by one triangle, grouped
-    into connected loops."""
-    T = np.asarray(triangles, dtype=np.int64)
-    e = np.sort(np.vstack([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    edges = uniq[counts == 1]
-    adjacency: dict[int, list[int]] = {}
-    for a, b in edges.tolist():
-        adjacency.setdefault(a, []).append(b)
-        adjacency.setdefault(b, []).append(a)
-    seen: set[int] = set()
-    loops = []
-    for start in sorted(adjacency):
-        if start in seen:
-            continue
-        stack, comp = [start], []
-        while stack:
-            v = stack.pop()
-            if v in seen:
-                continue
-            seen.add(v)
-            comp.append(v)
-            stack.extend(adjacency[v])
-        loops.append(np.array(sorted(comp), dtype=np.int64))
-    return loops
-
-
-def _ring(points: FloatArray) -> Ring:
-    c = points.mean(axis=0)
-    _, _, vt = np.linalg.svd(points - c)
-    return Ring(c, float(np.linalg.norm(points - c, axis=1).mean()), vt[2], points)
-
-
-def orifice_rings(target: SurfaceTarget) -> dict[str, Ring]:
-    """The target's orifices, named: on the LV endocardium the larger rim is the mitral ring and
-    the other the aortic; on the RV the larger the tricuspid and the other the pulmonary; the RA's
-    rims other than the tricuspid (radius under 15 mm) are the venae cavae, the higher (z) the
-    SVC; the LA's four such rims are the pulmonary veins ``pv_1..4``, numbered by angle round the
-    LA's centroid seen from above (from the +x axis, anticlockwise). Raises ValueError when a
-    surface does not have the rims this needs."""
-
-    def rings(name: str) -> list[Ring]:
-        V, T = target.vertices[name], target.triangles[name]
-        return [_ring(V[loop]) for loop in rim_loops(T)]
-
-    out: dict[str, Ring] = {}
-    for surface, big, small in (
-        ("lv_endocardium", "mitral", "aortic"),
-        ("rv_endocardium", "tricuspid", "pulmonary"),
-    ):
-        r = sorted(rings(surface), key=lambda q: -q.radius)
-        if len(r) != 2:
-            raise ValueError(f"target {surface}: expected 2 rims (valve rings), found {len(r)}")
-        out[big], out[small] = r
-    ra = sorted((q for q in rings("ra_endocardium") if q.radius < 15.0), key=lambda q: -q.centre[2])
-    if len(ra) != 2:
-        raise ValueError(f"target ra_endocardium: expected 2 caval rims, found {len(ra)}")
-    out["svc"], out["ivc"] = ra
-    la = [q for q in rings("la_endocardium") if q.radius < 15.0]
-    if len(la) != 4:
-        raise ValueError(f"target la_endocardium: expected 4 pulmonary-vein rims, found {len(la)}")
-    c = target.vertices["la_endocardium"].mean(axis=0)
-    la.sort(key=lambda q: np.mod(np.arctan2(q.centre[1] - c[1], q.centre[0] - c[0]), 2 * np.pi))
-    out.update(zip(VEINS, la, strict=True))
-    return out
 
 
 def thin_plate_warp(sources: FloatArray, displacements: FloatArray, points: FloatArray) -> FloatArray:
@@ -467,7 +379,31 @@ def fit_four_chamber(
     ``{"caval_hexes": 2}``, or :data:`DOME_LAYOUT`) over :data:`LAYOUT_START`; ``twist``: the
     atria's turn (degrees, height mm; :func:`atrial_twist`); ``fit_options``: as
     :func:`fit_layout`'s, for both stages, over :data:`STORED_FIT_OPTIONS` (the stored fit's
-    corner model with its backtracking rings)."""
+    corner model with its backtracking rings).
+
+    BLAS runs on one thread during the fit: the constraint's active set follows the round-off
+    of its products, and with OpenBLAS's two threads on the 2-core machine the stored fit's run
+    took another path through it, still in its first stage's QP after 26 CPU-minutes, where one
+    thread gives the stored file in 5.5 min (tests/anatomy/test_human_four_chamber.py)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _fit_four_chamber(
+            target, iterations, smoothing, two_way, progress, layout, twist, **fit_options
+        )
+
+
+def _fit_four_chamber(
+    target: SurfaceTarget,
+    iterations: int | None,
+    smoothing: float | None,
+    two_way: float,
+    progress,
+    layout: dict[str, Any] | None,
+    twist: tuple[float, float] | None,
+    **fit_options: Any,
+) -> FitResult:
+    """:func:`fit_four_chamber`'s body (its thread limit apart)."""
     layout = STORED_LAYOUT if layout is None else layout
     twist = STORED_TWIST if twist is None else twist
     smoothing = STORED_SMOOTHING if smoothing is None else smoothing
