@@ -381,10 +381,12 @@ def fit_four_chamber(
     :func:`fit_layout`'s, for both stages, over :data:`STORED_FIT_OPTIONS` (the stored fit's
     corner model with its backtracking rings).
 
-    BLAS runs on one thread during the fit: the constraint's active set follows the round-off
-    of its products, and with OpenBLAS's two threads on the 2-core machine the stored fit's run
-    took another path through it, still in its first stage's QP after 26 CPU-minutes, where one
-    thread gives the stored file in 5.5 min (tests/anatomy/test_human_four_chamber.py)."""
+    BLAS runs on one thread during the fit, so that its result does not hang on the machine's
+    thread count: the constraint's active set follows the round-off of its products. With
+    OpenBLAS's two threads on the 2-core machine the stored fit's run was still in the
+    constraint's QP after 26 CPU-minutes (whether on another path or slowed by the threads was
+    not told apart), where one thread gives the stored file in 5.5 min
+    (tests/anatomy/test_human_four_chamber.py)."""
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
