@@ -126,8 +126,9 @@ def test_the_fits_defaults_give_the_stored_file(target):
     """``fit_four_chamber``'s defaults (what ``anatomy fit --heart four-chamber`` runs) give the
     stored control mesh: the same nodes to 1e-3 mm and the same stored distances (the nodes are
     rounded to 0.1 µm, so a run on another BLAS may differ in the last digits; the fit is
-    deterministic on one machine: the CLI and this test gave the same file). About 4 min on 2 cores (measured
-    217 s wall at load 3-4 by the CLI, 186 s inside pytest)."""
+    deterministic on one machine: the CLI and this test gave the same file). 5-8 min on 2 cores
+    (the constrained fit of session 12: 6.5 min wall at load 2 by the CLI, 328 s inside pytest at
+    load 2-3, 479 s at load 4-5; fit_four_chamber keeps BLAS on one thread)."""
     from solver_service.anatomy.four_chamber_fit import fit_four_chamber
 
     stored = anatomical_control("four-chamber", "human")
