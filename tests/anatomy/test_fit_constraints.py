@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from ellipsoid_target import triangulated_ellipsoid
 
 from shared.documents.errors import DocumentError
 from shared.modelling.surface_fit import fit_to_surfaces
@@ -11,31 +12,9 @@ from shared.subdivision.derive import derive
 from shared.templates import template_control_mesh
 
 
-def _ellipsoid(rs, rl, nu=40, nv=80):
-    u = np.linspace(0, np.pi, nu + 1)[1:-1]
-    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
-    U, W = np.meshgrid(u, v, indexing="ij")
-    pts = np.stack([rs * np.sin(U) * np.cos(W), rs * np.sin(U) * np.sin(W), rl * np.cos(U)], -1).reshape(
-        -1, 3
-    )
-    n = nu - 1
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(nv), indexing="ij")
-    a, b = i * nv + j, i * nv + (j + 1) % nv
-    tris = np.concatenate(
-        [np.stack([a, a + nv, b], -1).reshape(-1, 3), np.stack([b, a + nv, b + nv], -1).reshape(-1, 3)]
-    )
-    pts = np.vstack([pts, [[0, 0, rl], [0, 0, -rl]]])
-    jj = np.arange(nv)
-    caps = [
-        np.stack([np.full(nv, n * nv), jj, (jj + 1) % nv], 1),
-        np.stack([np.full(nv, n * nv + 1), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1),
-    ]
-    return pts, np.vstack([tris, *caps])
-
-
 def test_fixed_dofs_keep_the_base_plane_while_the_rim_slides_in_it():
     c = template_control_mesh("lv-ellipsoid")  # Land LV, base plane z = 5
-    V, T = _ellipsoid(8.5, 19.0)
+    V, T = triangulated_ellipsoid(8.5, 19.0)
     base = c.node_sets["base"]
     fd = np.stack([base, np.full(base.size, 2)], 1)
     r = fit_to_surfaces(c, [("endocardium", V, T)], iterations=4, fixed_dofs=fd)
@@ -57,7 +36,7 @@ def test_quality_floor_is_never_crossed():
     c = template_control_mesh("lv-ellipsoid")
     _, q0 = derive(c)
     start = float(np.min(q0.min_scaled_jacobian))
-    V, T = _ellipsoid(9.5, 15.0)  # a squat target, which lowers the quality if left free
+    V, T = triangulated_ellipsoid(9.5, 15.0)  # a squat target, which lowers the quality if left free
     free = fit_to_surfaces(c, [("endocardium", V, T)], iterations=3)
     floored = fit_to_surfaces(c, [("endocardium", V, T)], iterations=3, min_scaled_jacobian=1.0)
     assert float(np.min(floored.quality.min_scaled_jacobian)) >= start - 1e-12

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from ellipsoid_target import triangulated_ellipsoid
 
 from shared.documents.errors import DocumentError
 from shared.modelling.surface_fit import LOCAL_SLACK, fit_to_surfaces
@@ -11,29 +12,6 @@ from shared.modelling.surface_projection import project_to_mesh
 from shared.modelling.surface_target import face_grid_points
 from shared.subdivision.derive import derive
 from shared.templates import template_control_mesh
-
-
-def _ellipsoid(rs, rl, nu=40, nv=80):
-    """A triangulated ellipsoid (rs, rs, rl) about the origin (as in test_fit_constraints)."""
-    u = np.linspace(0, np.pi, nu + 1)[1:-1]
-    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
-    U, W = np.meshgrid(u, v, indexing="ij")
-    pts = np.stack([rs * np.sin(U) * np.cos(W), rs * np.sin(U) * np.sin(W), rl * np.cos(U)], -1).reshape(
-        -1, 3
-    )
-    n = nu - 1
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(nv), indexing="ij")
-    a, b = i * nv + j, i * nv + (j + 1) % nv
-    tris = np.concatenate(
-        [np.stack([a, a + nv, b], -1).reshape(-1, 3), np.stack([b, a + nv, b + nv], -1).reshape(-1, 3)]
-    )
-    pts = np.vstack([pts, [[0, 0, rl], [0, 0, -rl]]])
-    jj = np.arange(nv)
-    caps = [
-        np.stack([np.full(nv, n * nv), jj, (jj + 1) % nv], 1),
-        np.stack([np.full(nv, n * nv + 1), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1),
-    ]
-    return pts, np.vstack([tris, *caps])
 
 
 def _disc(centre_x: float, radius: float = 3.0, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +39,7 @@ def test_two_way_term_pulls_the_surface_towards_target_parts_it_does_not_cover()
     (mean disc distance under half the one-way one) is far from both measured values (5.64 and
     1.38 mm), so it tests the term, not round-off."""
     c = template_control_mesh("lv-ellipsoid")
-    V, T = _ellipsoid(8.5, 19.0)
+    V, T = triangulated_ellipsoid(8.5, 19.0)
     D, TD = _disc(14.0)
     VV, TT = np.vstack([V, D]), np.vstack([T, TD + len(V)])
     gaps = {}
@@ -86,7 +64,7 @@ def test_local_backtracking_bounds_every_element():
     through updates that lower no element at all)."""
     c = template_control_mesh("lv-ellipsoid")
     _, q0 = derive(c)
-    V, T = _ellipsoid(9.5, 15.0)  # a squat target, which lowers the quality if left free
+    V, T = triangulated_ellipsoid(9.5, 15.0)  # a squat target, which lowers the quality if left free
     r = fit_to_surfaces(c, [("endocardium", V, T)], iterations=3, min_scaled_jacobian=1.0, backtrack="local")
     sj0, sj = np.asarray(q0.min_scaled_jacobian), np.asarray(r.quality.min_scaled_jacobian)
     assert not r.quality.inverted
@@ -106,7 +84,7 @@ def test_keep_floor_keeps_the_elements_that_start_above_the_floor_there():
     c = template_control_mesh("lv-ellipsoid")
     _, q0 = derive(c)
     floor = float(np.min(q0.min_scaled_jacobian)) - 0.005
-    V, T = _ellipsoid(9.5, 15.0)
+    V, T = triangulated_ellipsoid(9.5, 15.0)
     low = {}
     for keep in (False, True):
         r = fit_to_surfaces(

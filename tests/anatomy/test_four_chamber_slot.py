@@ -6,11 +6,12 @@ import time
 
 import numpy as np
 import pytest
+from test_four_chamber_dome import _loops, _rim_nodes
 
 from shared.documents.errors import DocumentError
 from shared.documents.mesh_summary import mesh_summary
-from shared.numerics.cavity import _FACE_EDGES, rim_edges
-from shared.numerics.topology import FACE_LOCAL_NODES, exterior_faces
+from shared.numerics.cavity import rim_edges
+from shared.numerics.topology import exterior_faces
 from shared.physiology.fibres import with_template_fibres
 from shared.subdivision.derive import derive
 from shared.templates.anatomical_four_chamber import VEIN_HOLES, anatomical_four_chamber_control
@@ -38,22 +39,6 @@ def derived():
     t0 = time.perf_counter()
     doc, report = derive(control)
     return control, doc, report, time.perf_counter() - t0
-
-
-def _loops(control, name):
-    rims = rim_edges(control.hexes, control.face_sets[name])
-    return sorted(np.count_nonzero(rims[:, 2] == loop) for loop in np.unique(rims[:, 2]))
-
-
-def _rim_nodes(control, name):
-    """The node ids of each rim loop of a face set, largest loop first."""
-    f = control.face_sets[name]
-    rims = rim_edges(control.hexes, f)
-    g = control.hexes[f[rims[:, 0], 0][:, None], FACE_LOCAL_NODES[f[rims[:, 0], 1]]]
-    ends = np.asarray(_FACE_EDGES)[rims[:, 1]]
-    pairs = np.take_along_axis(g, ends, axis=1)
-    loops = [set(pairs[rims[:, 2] == lp].ravel().tolist()) for lp in np.unique(rims[:, 2])]
-    return sorted(loops, key=len, reverse=True)
 
 
 def _azimuth(P, ids):

@@ -13,6 +13,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from ellipsoid_target import triangulated_ellipsoid
 
 from shared.documents.errors import DocumentError
 from shared.modelling.fit_backtracking import BOUNDARY_LATTICE, element_quality, take_step
@@ -27,37 +28,17 @@ FLOOR = 1e-3
 KW = dict(backtrack="local", keep_floor=True)
 
 
-def _ellipsoid(rs, rl, nu=40, nv=80):
-    """A triangulated ellipsoid (rs, rs, rl) about the origin (as in tests/anatomy)."""
-    u = np.linspace(0, np.pi, nu + 1)[1:-1]
-    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
-    U, W = np.meshgrid(u, v, indexing="ij")
-    pts = np.stack([rs * np.sin(U) * np.cos(W), rs * np.sin(U) * np.sin(W), rl * np.cos(U)], -1).reshape(
-        -1, 3
-    )
-    n = nu - 1
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(nv), indexing="ij")
-    a, b = i * nv + j, i * nv + (j + 1) % nv
-    tris = np.concatenate(
-        [np.stack([a, a + nv, b], -1).reshape(-1, 3), np.stack([b, a + nv, b + nv], -1).reshape(-1, 3)]
-    )
-    pts = np.vstack([pts, [[0, 0, rl], [0, 0, -rl]]])
-    jj = np.arange(nv)
-    caps = [
-        np.stack([np.full(nv, n * nv), jj, (jj + 1) % nv], 1),
-        np.stack([np.full(nv, n * nv + 1), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1),
-    ]
-    return pts, np.vstack([tris, *caps])
-
-
 def _coarse_lv():
     return template_control_mesh("lv-ellipsoid", circumferential=4, longitudinal=3)
 
 
 @cache
 def _targets():
-    V, T = _ellipsoid(6.8, 16.0)
-    return (("endocardium", V + np.array([3.5, 0.0, 0.0]), T), ("epicardium", *_ellipsoid(9.7, 19.0)))
+    V, T = triangulated_ellipsoid(6.8, 16.0)
+    return (
+        ("endocardium", V + np.array([3.5, 0.0, 0.0]), T),
+        ("epicardium", *triangulated_ellipsoid(9.7, 19.0)),
+    )
 
 
 @cache

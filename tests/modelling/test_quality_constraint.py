@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from ellipsoid_target import triangulated_ellipsoid
 
 from shared.documents.errors import DocumentError
 from shared.modelling.quality_constraint import (
@@ -19,29 +20,6 @@ from shared.modelling.quality_constraint import (
 from shared.modelling.surface_fit import fit_to_surfaces
 from shared.subdivision.derive import derive, derive_hermite
 from shared.templates import template_control_mesh
-
-
-def _ellipsoid(rs, rl, nu=40, nv=80):
-    """A triangulated ellipsoid (rs, rs, rl) about the origin (as in tests/anatomy)."""
-    u = np.linspace(0, np.pi, nu + 1)[1:-1]
-    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
-    U, W = np.meshgrid(u, v, indexing="ij")
-    pts = np.stack([rs * np.sin(U) * np.cos(W), rs * np.sin(U) * np.sin(W), rl * np.cos(U)], -1).reshape(
-        -1, 3
-    )
-    n = nu - 1
-    i, j = np.meshgrid(np.arange(n - 1), np.arange(nv), indexing="ij")
-    a, b = i * nv + j, i * nv + (j + 1) % nv
-    tris = np.concatenate(
-        [np.stack([a, a + nv, b], -1).reshape(-1, 3), np.stack([b, a + nv, b + nv], -1).reshape(-1, 3)]
-    )
-    pts = np.vstack([pts, [[0, 0, rl], [0, 0, -rl]]])
-    jj = np.arange(nv)
-    caps = [
-        np.stack([np.full(nv, n * nv), jj, (jj + 1) % nv], 1),
-        np.stack([np.full(nv, n * nv + 1), (n - 1) * nv + (jj + 1) % nv, (n - 1) * nv + jj], 1),
-    ]
-    return pts, np.vstack([tris, *caps])
 
 
 def _coarse_lv():
@@ -131,7 +109,7 @@ def test_the_constraint_fits_closer_than_the_ring_backtracking_above_the_floor()
     ``rings=0``) with ``influence=0`` (on this coarse mesh every node is within one ring of every
     element, so the default would perturb one node at a time) keep the test cheap (about 1 s CPU)."""
     c = _coarse_lv()
-    V, T = _ellipsoid(7.0, 25.0)
+    V, T = triangulated_ellipsoid(7.0, 25.0)
     kw = dict(iterations=3, min_scaled_jacobian=0.8, backtrack="local", keep_floor=True)
     rings = fit_to_surfaces(c, [("endocardium", V, T)], **kw)
     inside = fit_to_surfaces(
@@ -156,7 +134,7 @@ def test_the_constraint_leaves_an_update_that_keeps_the_floor_as_it_is():
     against the squat target (9.5, 9.5, 15 mm) raises its quality (0.824 -> 0.88), so with the floor
     under the start no trial derivation is below it. And a bad option is a clear error."""
     c = _coarse_lv()
-    V, T = _ellipsoid(9.5, 15.0)
+    V, T = triangulated_ellipsoid(9.5, 15.0)
     kw = dict(iterations=3, min_scaled_jacobian=0.8, backtrack="local", keep_floor=True, sliding=0.9)
     off = fit_to_surfaces(c, [("endocardium", V, T)], **kw)
     on = fit_to_surfaces(c, [("endocardium", V, T)], quality_constraint=True, **kw)
